@@ -1,0 +1,242 @@
+"""The ``fditk`` command line (thin layer over the Python API)."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+EPILOG = """examples:
+  fditk robots
+  fditk residual log.csv --robot panda --gain 50 --out r.csv --json summary.json
+  fditk residual log.csv --robot my_arm.urdf --out r.csv --report report/
+  fditk codegen --robot ur5 --out ur5_residual/
+"""
+
+
+class UserError(Exception):
+    """An error in what the user asked for; printed without a traceback, exit code 2."""
+
+
+def _write_json(path, obj):
+    if path is None:
+        return
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(obj, indent=2) + "\n")
+    tmp.replace(path)
+
+
+def _robot_for_log(spec, log_path):
+    from .io import log_joints
+    from .robots import load_robot, lock_missing
+
+    robot = load_robot(spec)
+    present = log_joints(log_path)
+    unknown = [j for j in present if j not in robot.joint_names and j not in robot.locked]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = lock_missing(robot, present, where=f"log {log_path}")
+    for w in caught:
+        print(f"note: {w.message}")
+    if robot.locked:
+        print(f"note: locked joints {sorted(robot.locked)} (not in the model's active set)")
+    return robot, unknown
+
+
+def cmd_robots(args):
+    from .robots import ROBOTS, load_robot
+
+    out = {}
+    for name, entry in ROBOTS.items():
+        r = load_robot(name)
+        out[name] = {"joints": r.joint_names, "locked": sorted(r.locked),
+                     "description": entry.description}
+        print(f"{name:28s} {r.nv} joints  {entry.description}")
+    _write_json(args.json, {"robots": out})
+
+
+def cmd_residual(args):
+    from .io import check_output_path, read_robot_log, write_csv
+    from .residuals import MomentumResidual
+
+    robot, unknown = _robot_for_log(args.robot, args.log)
+    log = read_robot_log(args.log, robot.joint_names)
+    if unknown:
+        print(f"note: log joints {unknown} are not in robot {robot.name!r}; ignored")
+    ignored = [c for c in log.extra if not any(c == f"{k}_{j}" for k in ("q", "dq", "tau")
+                                               for j in unknown)]
+    if ignored:
+        print(f"note: columns {ignored} were ignored")
+    if args.out:
+        check_output_path(args.out, [args.log], args.force)
+    gen = MomentumResidual(robot, args.gain, method=args.method)
+    res = gen.residual(log.t, log.q, log.dq, log.tau)
+    if args.out:
+        cols = {"t": log.t}
+        for i, j in enumerate(robot.joint_names):
+            cols[f"r_{j}"] = res.r[:, i]
+        write_csv(args.out, cols)
+    rms, peak = res.rms, res.peak
+    print(f"robot {robot.name}: {log.n_samples} samples, {log.duration:.3f} s, gain "
+          f"{args.gain:g} 1/s, backend {gen.backend}")
+    print(f"{'joint':28s} {'RMS [N m]':>10s} {'peak [N m]':>11s}")
+    for j in robot.joint_names:
+        print(f"{j:28s} {rms[j]:10.4f} {peak[j]:11.4f}")
+    if args.out:
+        print(f"residuals written to {args.out}")
+    summary = {"robot": robot.name, "joints": robot.joint_names, "samples": log.n_samples,
+               "duration_s": log.duration, "gain": float(args.gain), "method": args.method,
+               "backend": gen.backend, "residual_rms": rms, "residual_peak": peak,
+               "locked_joints": sorted(robot.locked), "ignored_columns": ignored,
+               "out": args.out}
+    if args.report:
+        from .report import Report
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        rep = Report(args.report, f"Momentum residual: {Path(args.log).name} on {robot.name}")
+        rep.text(f"{log.n_samples} samples over {log.duration:.3f} s; K = {args.gain:g} 1/s "
+                 f"({args.method}). The residual estimates the joint torque the model lacks.")
+        rep.table(["joint", "RMS [N m]", "peak [N m]"],
+                  [[j, rms[j], peak[j]] for j in robot.joint_names])
+        fig, axes = plt.subplots(robot.nv, 1, figsize=(9, 1.6 * robot.nv + 1), sharex=True,
+                                 squeeze=False)
+        for i, j in enumerate(robot.joint_names):
+            ax = axes[i, 0]
+            ax.plot(log.t, res.r[:, i], lw=0.8)
+            ax.set_ylabel(f"r {j}\n[N m]", fontsize="small")
+            ax.grid(True, alpha=0.3)
+        axes[-1, 0].set_xlabel("t [s]")
+        rep.figure(fig, "residuals", "momentum residual per joint")
+        summary["report"] = str(rep.write())
+        print(f"report written to {summary['report']}")
+    _write_json(args.json, summary)
+
+
+def cmd_codegen(args):
+    from .codegen import generate_sources
+    from .residuals import MomentumResidual
+
+    from .robots import load_robot
+
+    robot = load_robot(args.robot)
+    out = Path(args.out)
+    if out.exists() and any(out.iterdir()) and not args.force:
+        raise UserError(f"{out} exists and is not empty; pass --force to write into it or "
+                        "choose another folder")
+    gen = MomentumResidual(robot, args.gain, backend="casadi")
+    srcs = generate_sources([gen.ingredients, gen.step_function], gen.prefix, robot.nv, out)
+    example = out / "example.c"
+    example.write_text(_EXAMPLE_C.format(nv=robot.nv, gain=args.gain, robot=robot.name))
+    files = {k: str(v) for k, v in srcs.items()}
+    files["example"] = str(example)
+    print(f"C sources for robot {robot.name} ({robot.nv} joints) written to {out}/:")
+    for k, v in files.items():
+        print(f"  {Path(v).name:28s} {k}")
+    print(f"build the example:  gcc -O2 -o example {out}/example.c {out}/fditk_residual.c "
+          f"{srcs['functions']} -I {out} -lm")
+    _write_json(args.json, {"robot": robot.name, "joints": robot.joint_names, "nv": robot.nv,
+                            "files": files, "prefix": gen.prefix})
+
+
+_EXAMPLE_C = """/* fditk example: online momentum residual for robot {robot}.
+ * Reads lines "t q[{nv}] dq[{nv}] tau[{nv}]" from stdin, prints "t r[{nv}]". */
+#include <stdio.h>
+#include "fditk_residual.h"
+
+int main(void) {{
+  double K[FDITK_NV], q[FDITK_NV], dq[FDITK_NV], tau[FDITK_NV], r[FDITK_NV], t;
+  fditk_residual_state st;
+  int i, ok;
+  for (i = 0; i < FDITK_NV; ++i) K[i] = {gain};
+  if (fditk_residual_init(&st, K)) return 1;
+  for (;;) {{
+    ok = scanf("%lf", &t) == 1;
+    for (i = 0; ok && i < FDITK_NV; ++i) ok = scanf("%lf", &q[i]) == 1;
+    for (i = 0; ok && i < FDITK_NV; ++i) ok = scanf("%lf", &dq[i]) == 1;
+    for (i = 0; ok && i < FDITK_NV; ++i) ok = scanf("%lf", &tau[i]) == 1;
+    if (!ok) break;
+    if (fditk_residual_step(&st, t, q, dq, tau, r)) return 2;
+    printf("%.17g", t);
+    for (i = 0; i < FDITK_NV; ++i) printf(" %.17g", r[i]);
+    printf("\\n");
+  }}
+  fditk_residual_free(&st);
+  return 0;
+}}
+"""
+
+
+def build_parser():
+    p = argparse.ArgumentParser(
+        prog="fditk",
+        description="Model-based fault detection, isolation and model-discrepancy diagnosis "
+                    "of robots.",
+        epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    def common(sp):
+        sp.add_argument("--json", metavar="PATH", help="write the machine-readable result here")
+
+    sp = sub.add_parser("robots", help="list the robots known by short name")
+    common(sp)
+    sp.set_defaults(func=cmd_robots)
+
+    sp = sub.add_parser(
+        "residual", help="generalized-momentum residual of a log",
+        description="Run the generalized-momentum residual generator on a robot log "
+                    "(CSV: t, q_<joint>, dq_<joint>, tau_<joint>). The residual estimates the "
+                    "joint torque the model lacks (N m).",
+        epilog="example:\n  fditk residual log.csv --robot panda --out r.csv --json s.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.add_argument("log", help="log CSV file")
+    sp.add_argument("--robot", required=True, metavar="NAME|URDF",
+                    help="robot short name (see `fditk robots`) or URDF path")
+    sp.add_argument("--gain", type=float, default=50.0, help="observer gain K in 1/s "
+                    "(default 50)")
+    sp.add_argument("--method", choices=["euler", "trapezoid"], default="euler",
+                    help="discretization (default euler)")
+    sp.add_argument("--out", metavar="CSV", help="write t, r_<joint> columns here")
+    sp.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
+    sp.add_argument("--force", action="store_true", help="replace existing output files")
+    common(sp)
+    sp.set_defaults(func=cmd_residual)
+
+    sp = sub.add_parser(
+        "codegen", help="write C sources of a robot's residual generator",
+        description="Write the CasADi-generated C code of the momentum residual, a driver "
+                    "with an online and a batch API (fditk_residual.h) and a tiny example.")
+    sp.add_argument("--robot", required=True, metavar="NAME|URDF")
+    sp.add_argument("--out", required=True, metavar="DIR")
+    sp.add_argument("--gain", type=float, default=50.0, help="gain used in example.c")
+    sp.add_argument("--force", action="store_true", help="write into a non-empty folder")
+    common(sp)
+    sp.set_defaults(func=cmd_codegen)
+    return p
+
+
+def main(argv=None):
+    from .io import LogFormatError
+    from .robots import RobotModelError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        args.func(args)
+    except (UserError, LogFormatError, RobotModelError, FileExistsError, ValueError) as exc:
+        print(f"fditk {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

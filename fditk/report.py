@@ -1,0 +1,79 @@
+"""Reports: PNG figures and one self-contained HTML page (images embedded)."""
+from __future__ import annotations
+
+import base64
+import html
+import os
+from pathlib import Path
+
+__all__ = ["Report"]
+
+
+class Report:
+    """Collects figures and tables, then writes ``DIR/*.png`` and ``DIR/report.html``.
+
+    Parameters
+    ----------
+    folder : path
+        Created if needed; files fditk writes there are replaced, nothing else is touched.
+    title : str
+    """
+
+    def __init__(self, folder, title):
+        self.folder = Path(folder)
+        self.title = title
+        self._parts = []
+        self.files = []
+
+    def heading(self, text):
+        self._parts.append(f"<h2>{html.escape(text)}</h2>")
+
+    def text(self, text):
+        self._parts.append(f"<p>{html.escape(text)}</p>")
+
+    def preformatted(self, text):
+        self._parts.append(f"<pre>{html.escape(text)}</pre>")
+
+    def table(self, header, rows, caption=None):
+        cap = f"<caption>{html.escape(caption)}</caption>" if caption else ""
+        head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+        body = "".join("<tr>" + "".join(f"<td>{html.escape(_fmt(c))}</td>" for c in row)
+                       + "</tr>" for row in rows)
+        self._parts.append(f"<table>{cap}<tr>{head}</tr>{body}</table>")
+
+    def figure(self, fig, name, caption=None):
+        """Save a matplotlib figure as ``name.png`` and embed it."""
+        import matplotlib.pyplot as plt
+
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / f"{name}.png"
+        fig.savefig(path, dpi=110, bbox_inches="tight")
+        plt.close(fig)
+        self.files.append(str(path))
+        data = base64.b64encode(path.read_bytes()).decode()
+        cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
+        self._parts.append(f'<figure><img alt="{html.escape(name)}" '
+                           f'src="data:image/png;base64,{data}"/>{cap}</figure>')
+        return path
+
+    def write(self) -> Path:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        path = self.folder / "report.html"
+        css = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
+               "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;"
+               "padding:3px 8px;text-align:right}th{background:#eee}img{max-width:100%}"
+               "pre{background:#f6f6f6;padding:.6em;overflow-x:auto}")
+        page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>"
+                f"{html.escape(self.title)}</title><style>{css}</style></head><body>"
+                f"<h1>{html.escape(self.title)}</h1>{''.join(self._parts)}</body></html>")
+        tmp = path.with_name(path.name + ".part")
+        tmp.write_text(page)
+        os.replace(tmp, path)
+        self.files.append(str(path))
+        return path
+
+
+def _fmt(c):
+    if isinstance(c, float):
+        return f"{c:.4g}"
+    return str(c)

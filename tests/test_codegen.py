@@ -1,0 +1,93 @@
+"""Code generation: disk cache, rebuild on model change, fallback, user-facing C sources."""
+import os
+import shutil
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pytest
+
+import fditk
+import fditk.residuals as residuals
+from fditk.codegen import cache_dir
+
+from conftest import pin_reference_residual, random_log
+
+
+def test_cache_reused_and_rebuilt_on_change(tmp_path, monkeypatch):
+    monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "c"))
+    robot = fditk.load_robot("planar_2r")
+    g1 = fditk.MomentumResidual(robot, 10.0, backend="c")
+    assert g1.library.parent == tmp_path / "c"
+    stamp = g1.library.stat().st_mtime_ns
+    g2 = fditk.MomentumResidual(robot, 77.0, backend="c")       # gain is a runtime input
+    assert g2.library == g1.library and g2.library.stat().st_mtime_ns == stamp
+    robot.set_armature("joint1", 0.2)
+    g3 = fditk.MomentumResidual(robot, 10.0, backend="c")
+    assert g3.library != g1.library
+    assert len(list((tmp_path / "c").glob("*.so"))) == 2
+    # the rebuilt library has the new model
+    t, q, dq, tau = random_log(robot, 100)
+    np.testing.assert_allclose(g3.run(t, q, dq, tau),
+                               pin_reference_residual(robot, t, q, dq, tau, 10.0), atol=1e-9)
+    assert not any(p.suffix == ".so" for p in
+                   __import__("pathlib").Path(fditk.__file__).parent.rglob("*"))
+    assert cache_dir() == tmp_path / "c"
+
+
+def test_no_compiler_falls_back_with_one_warning(monkeypatch, tmp_path):
+    monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("FDITK_CC", "/nonexistent/cc")
+    monkeypatch.setattr(residuals, "_warned_fallback", False)
+    robot = fditk.load_robot("ur5")
+    with pytest.warns(RuntimeWarning, match="CasADi virtual machine"):
+        g = fditk.MomentumResidual(robot)
+    assert g.backend == "casadi"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        g2 = fditk.MomentumResidual(robot)     # only one warning per session
+    with pytest.raises(fditk.CodegenError, match="no C compiler"):
+        fditk.MomentumResidual(robot, backend="c")
+    t, q, dq, tau = random_log(robot, 100)
+    np.testing.assert_allclose(g2.run(t, q, dq, tau),
+                               pin_reference_residual(robot, t, q, dq, tau, 50.0), atol=1e-9)
+
+
+def test_broken_compiler_falls_back(monkeypatch, tmp_path):
+    fake = tmp_path / "cc"
+    fake.write_text("#!/bin/sh\necho 'fake compiler failure' >&2\nexit 1\n")
+    fake.chmod(0o755)
+    monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "empty"))
+    monkeypatch.setenv("FDITK_CC", str(fake))
+    with pytest.raises(fditk.CodegenError, match="fake compiler failure"):
+        fditk.MomentumResidual(fditk.load_robot("planar_2r"), backend="c")
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_codegen_cli_sources_build_and_match(tmp_path):
+    out = tmp_path / "src"
+    js = tmp_path / "cg.json"
+    cmd = [sys.executable, "-m", "fditk.cli", "codegen", "--robot", "ur5", "--out", str(out),
+           "--gain", "40", "--json", str(js)]
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    import json
+    info = json.loads(js.read_text())
+    assert info["nv"] == 6 and os.path.isfile(info["files"]["example"])
+    exe = tmp_path / "example"
+    build = subprocess.run(["gcc", "-O2", "-o", str(exe), str(out / "example.c"),
+                            str(out / "fditk_residual.c"), info["files"]["functions"],
+                            "-I", str(out), "-lm"], capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    robot = fditk.load_robot("ur5")
+    t, q, dq, tau = random_log(robot, 120, seed=4)
+    lines = "\n".join(" ".join(f"{v:.17g}" for v in np.concatenate([[t[k]], q[k], dq[k], tau[k]]))
+                      for k in range(len(t)))
+    run = subprocess.run([str(exe)], input=lines, capture_output=True, text=True)
+    assert run.returncode == 0
+    r_c = np.loadtxt(run.stdout.splitlines())[:, 1:]
+    np.testing.assert_allclose(r_c, pin_reference_residual(robot, t, q, dq, tau, 40.0), atol=1e-9)
+    # refuses to write into a non-empty folder without --force
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    assert proc.returncode == 2 and "--force" in proc.stderr

@@ -1,0 +1,136 @@
+"""Log reading errors and the command line (through a subprocess)."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fditk
+from fditk.io import read_robot_log
+
+from conftest import pin_reference_residual, random_log, shared_file
+
+
+def _write_log(path, robot, n=200, seed=0):
+    t, q, dq, tau = random_log(robot, n, seed)
+    cols = {"t": t}
+    for kind, arr in (("q", q), ("dq", dq), ("tau", tau)):
+        for i, j in enumerate(robot.joint_names):
+            cols[f"{kind}_{j}"] = arr[:, i]
+    cols["temperature"] = np.full(n, 30.0)
+    fditk.write_csv(path, cols)
+    return t, q, dq, tau
+
+
+def _fditk(*args):
+    return subprocess.run([sys.executable, "-m", "fditk.cli", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+def test_read_log_and_errors(tmp_path):
+    robot = fditk.load_robot("planar_2r")
+    f = tmp_path / "log.csv"
+    t, q, dq, tau = _write_log(f, robot)
+    log = read_robot_log(f)
+    assert log.joints == ["joint1", "joint2"] and log.q.shape == (200, 2)
+    np.testing.assert_array_equal(log.tau, tau)
+    assert list(log.extra) == ["temperature"]
+    text = f.read_text().splitlines()
+
+    def bad(lines, match):
+        g = tmp_path / "bad.csv"
+        g.write_text("\n".join(lines) + "\n")
+        with pytest.raises(fditk.LogFormatError, match=match):
+            read_robot_log(g)
+
+    row = text[5].split(",")
+    row[3] = "nan"
+    bad(text[:5] + [",".join(row)] + text[6:], r"bad.csv, line 6, column 'dq_joint1'.*NaN")
+    row = text[5].split(",")
+    row[2] = "abc"
+    bad(text[:5] + [",".join(row)] + text[6:], r"line 6, column 'q_joint2': 'abc' is not a number")
+    bad([text[0]] + text[1:4] + [text[2]] + text[5:], r"line 5, column 't'.*strictly increasing")
+    bad([text[0].replace("tau_joint2", "torque2")] + text[1:], r"column 'tau_joint2' is missing")
+    bad([text[0].replace("t,", "time,", 1)] + text[1:], r"no column 't'")
+    bad([], "empty")
+    with pytest.raises(fditk.LogFormatError, match="no such file"):
+        read_robot_log(tmp_path / "missing.csv")
+
+
+def test_cli_residual_matches_api(tmp_path):
+    robot = fditk.load_robot("planar_2r")
+    log = tmp_path / "log.csv"
+    t, q, dq, tau = _write_log(log, robot)
+    out, js, rep = tmp_path / "r.csv", tmp_path / "s.json", tmp_path / "rep"
+    proc = _fditk("residual", log, "--robot", "planar_2r", "--gain", 30, "--out", out,
+                  "--json", js, "--report", rep)
+    assert proc.returncode == 0, proc.stderr
+    assert "temperature" in proc.stdout        # ignored columns are named
+    s = json.loads(js.read_text())
+    assert s["joints"] == ["joint1", "joint2"] and s["samples"] == 200
+    data = np.loadtxt(out, delimiter=",", skiprows=1)
+    ref = pin_reference_residual(robot, t, q, dq, tau, 30.0)
+    np.testing.assert_allclose(data[:, 1:], ref, atol=1e-9)
+    assert s["residual_rms"]["joint2"] == pytest.approx(np.sqrt(np.mean(ref[:, 1] ** 2)))
+    html = (rep / "report.html").read_text()
+    assert "data:image/png;base64," in html and (rep / "residuals.png").is_file()
+    # no silent overwrite, never of the input
+    proc = _fditk("residual", log, "--robot", "planar_2r", "--out", out)
+    assert proc.returncode == 2 and "--force" in proc.stderr
+    proc = _fditk("residual", log, "--robot", "planar_2r", "--out", log, "--force")
+    assert proc.returncode == 2 and "input file" in proc.stderr
+    assert read_robot_log(log).n_samples == 200
+
+
+def test_cli_errors_name_the_problem(tmp_path):
+    robot = fditk.load_robot("planar_2r")
+    log = tmp_path / "log.csv"
+    _write_log(log, robot)
+    p = _fditk("residual", log, "--robot", "nosuchbot", "--out", tmp_path / "x.csv")
+    assert p.returncode == 2 and "nosuchbot" in p.stderr and "Traceback" not in p.stderr
+    p = _fditk("residual", log, "--robot", "ur5", "--out", tmp_path / "x.csv")
+    assert p.returncode == 2 and "no column for any joint" in p.stderr
+    p = _fditk("residual", log, "--robot", "planar_2r", "--gain", -3)
+    assert p.returncode == 2 and "gain must be positive" in p.stderr
+    p = _fditk("--help")
+    assert p.returncode == 0 and "residual" in p.stdout and "codegen" in p.stdout
+    p = _fditk("residual", "--help")
+    assert p.returncode == 0 and "--robot" in p.stdout
+
+
+def test_cli_locks_joints_missing_from_log(tmp_path):
+    robot = fditk.load_robot("ur5", lock=["wrist_3_joint"])
+    log = tmp_path / "log.csv"
+    _write_log(log, robot)
+    p = _fditk("residual", log, "--robot", "ur5", "--json", tmp_path / "s.json")
+    assert p.returncode == 0, p.stderr
+    assert "wrist_3_joint" in p.stdout and "locked" in p.stdout
+    s = json.loads((tmp_path / "s.json").read_text())
+    assert "wrist_3_joint" in s["locked_joints"] and len(s["joints"]) == 5
+
+
+def test_real_panda_log(tmp_path):
+    """Real Panda log: the CLI, generated C and Pinocchio agree; the model explains most torque."""
+    path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
+    js = tmp_path / "s.json"
+    p = _fditk("residual", path, "--robot", "panda", "--json", js)
+    assert p.returncode == 0, p.stderr
+    s = json.loads(js.read_text())
+    assert s["samples"] == 20544 and s["backend"] == "c"
+    robot = fditk.load_robot("panda")
+    log = read_robot_log(path, robot.joint_names)
+    r = fditk.MomentumResidual(robot).run(log.t, log.q, log.dq, log.tau)
+    ref = pin_reference_residual(robot, log.t, log.q, log.dq, log.tau, 50.0)
+    np.testing.assert_allclose(r, ref, atol=1e-9)
+    for i, j in enumerate(robot.joint_names):
+        assert s["residual_rms"][j] == pytest.approx(np.sqrt(np.mean(r[:, i] ** 2)), rel=1e-9)
+    # the nominal model explains most of the measured torque, not all (friction, inertias)
+    assert np.linalg.norm(r) < 0.3 * np.linalg.norm(log.tau)
+    assert all(v > 0.1 for v in s["residual_rms"].values())
+
+
+def test_all_names_exist():
+    for name in fditk.__all__:
+        assert hasattr(fditk, name), name
+    assert len(set(fditk.__all__)) == len(fditk.__all__)
