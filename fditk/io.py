@@ -191,13 +191,13 @@ def check_output_path(path, inputs=(), force=False) -> Path:
     return path
 
 
-def write_csv(path, columns: dict) -> Path:
-    """Write equal-length 1-D arrays as CSV columns (full double precision)."""
+def write_csv(path, columns: dict, digits: int = 17) -> Path:
+    """Write equal-length 1-D arrays as CSV columns (``digits`` significant digits, default full)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     names = list(columns)
     data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
     tmp = path.with_name(path.name + ".part")
-    np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt="%.17g")
+    np.savetxt(tmp, data, delimiter=",", header=",".join(names), comments="", fmt=f"%.{int(digits)}g")
     os.replace(tmp, path)
     return path

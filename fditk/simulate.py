@@ -77,10 +77,10 @@ class SimulationResult:
                     cols[f"{kind}_{j}"] = arr[:, i]
         return cols
 
-    def save(self, path, extra=True):
+    def save(self, path, extra=True, digits=17):
         """Write the log CSV (``t, q_*, dq_*, tau_*`` and, with ``extra``, the truth)."""
         from .io import write_csv
-        return write_csv(path, self.columns(extra))
+        return write_csv(path, self.columns(extra), digits)
 
 
 def _per_sample(x, n, nv, name):

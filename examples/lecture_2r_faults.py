@@ -1,0 +1,88 @@
+"""The lecture's worked example: planar 2R robot, faults on both actuators, K = diag(50, 50).
+
+Writes into OUT (default ``examples/out/lecture_2r``):
+
+* ``torques.png``: commanded and actual torques (joint 1 faulted in [15, 20] s,
+  joint 2 in [12, 18] s; total faults);
+* ``residuals.png``: the residuals r1, r2 next to the actual missing torque;
+* ``decoupling.png``: second simulation, total fault on joint 2 only plus noise on
+  the first channel: r1 sees its noise only, r2 the fault only;
+* ``planar_2r_faults.csv``: the first simulation as a standard log.
+
+Run ``python examples/lecture_2r_faults.py [OUT] [--fast]``; ``--fast`` simulates
+a shorter horizon (used by the test suite).
+"""
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+import fditk  # noqa: E402
+from fditk.models import planar_2r  # noqa: E402
+
+
+def main(out="examples/out/lecture_2r", fast=False):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    duration = 21.0 if fast else 25.0
+    dt = 2e-3 if fast else 1e-3
+    robot = fditk.load_robot("planar_2r")
+    gen = fditk.MomentumResidual(robot, gain=50.0)
+
+    sim = planar_2r.lecture_fault_scenario("total", duration=duration, dt=dt)
+    sim.save(out / "planar_2r_faults.csv")
+    r = gen.run(sim.t, sim.q, sim.dq, sim.tau)
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(sim.t, sim.tau[:, i], label=f"commanded tau{i + 1}")
+        ax.plot(sim.t, sim.tau_applied[:, i], "--", label=f"actual tau{i + 1}")
+        ax.set_ylabel("[N m]")
+        ax.legend(loc="upper left", fontsize="small")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Faults on both actuators (total): joint 1 in [15, 20] s, joint 2 in [12, 18] s")
+    axes[-1].set_xlabel("t [s]")
+    fig.savefig(out / "torques.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(sim.t, sim.tau_fault[:, i], color="0.6", lw=2, label="actual - commanded torque")
+        ax.plot(sim.t, r[:, i], label=f"residual r{i + 1}")
+        ax.set_ylabel("[N m]")
+        ax.legend(loc="upper left", fontsize="small")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Residuals, K = diag(50, 50): they reconstruct the missing torques")
+    axes[-1].set_xlabel("t [s]")
+    fig.savefig(out / "residuals.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    sim2 = planar_2r.lecture_fault_scenario("total", duration=duration, dt=dt, faulty=(1,),
+                                            torque_noise=[0.5, 0.0])
+    r2 = gen.run(sim2.t, sim2.q, sim2.dq, sim2.tau)
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    for i, ax in enumerate(axes):
+        ax.plot(sim2.t, r2[:, i], label=f"residual r{i + 1}")
+        ax.set_ylabel("[N m]")
+        ax.legend(loc="upper left", fontsize="small")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title("Total fault on joint 2 in [12, 18] s, noise on channel 1: decoupling")
+    axes[-1].set_xlabel("t [s]")
+    fig.savefig(out / "decoupling.png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+    on1 = (sim.t >= 15) & (sim.t < 20)
+    print(f"wrote {out}/torques.png, residuals.png, decoupling.png, planar_2r_faults.csv")
+    print(f"joint 1 fault window: max |r1 - missing torque| after 0.1 s settling = "
+          f"{np.abs(r[on1 & (sim.t > 15.1), 0] - sim.tau_fault[on1 & (sim.t > 15.1), 0]).max():.3f}"
+          f" N m of {np.abs(sim.tau_fault[on1, 0]).max():.2f} N m")
+    return {"t": sim.t, "r": r, "tau_fault": sim.tau_fault, "r_decoupling": r2}
+
+
+if __name__ == "__main__":
+    args = [a for a in sys.argv[1:] if not a.startswith("--")]
+    main(*args[:1], fast="--fast" in sys.argv)
