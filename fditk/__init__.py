@@ -10,8 +10,9 @@ Quick start::
 """
 from .codegen import CodegenError
 from .dynamics import SymbolicDynamics
-from .effects import (EFFECTS, ActuatorGain, Armature, CoulombFriction, Effect, TorqueBias,
-                      ViscousFriction)
+from .effects import (EFFECTS, ActuatorGain, Armature, CoulombFriction, Effect, EffectError,
+                      Payload, StribeckFriction, TorqueBias, ViscousFriction, make_effect,
+                      register_effect)
 from .io import LogFormatError, RobotLog, read_robot_log, write_csv
 from .residuals import MomentumResidual, OnlineResidual, ResidualResult, scan
 from .robots import ROBOTS, Robot, RobotModelError, load_robot, lock_missing
@@ -21,6 +22,7 @@ __version__ = "0.1.0"
 
 __all__ = [
     "ActuatorGain", "Armature", "CodegenError", "CoulombFriction", "EFFECTS", "Effect",
+    "EffectError", "Payload", "StribeckFriction", "make_effect", "register_effect",
     "LogFormatError", "MomentumResidual", "OnlineResidual", "ROBOTS", "ResidualResult", "Robot",
     "RobotLog", "RobotModelError", "SimulationResult", "SymbolicDynamics", "TorqueBias",
     "ViscousFriction", "load_robot", "lock_missing", "read_robot_log", "scan", "simulate",

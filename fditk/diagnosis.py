@@ -1,0 +1,733 @@
+"""Model-discrepancy diagnosis: which physical effect does the model lack, and how large is it?
+
+Acceleration-free: every candidate effect is linear in its coordinates
+``theta``, so its contribution to the momentum residual is the residual
+generator run on the effect's regressor (its momentum term ``dp/dtheta`` and its
+force term ``df/dtheta``).  With ``G`` those responses (one column per
+coordinate), the model with the effects added has the residual
+
+    r(theta) = r_nominal + G theta,
+
+and the diagnosis looks for the few effects whose ``theta`` make it small.
+Selection is greedy and grouped (an effect instance is a group of columns),
+scored on held-out contiguous blocks of the log (block cross-validation), and an
+effect is kept only when it also passes an F-test that counts the residual's
+autocorrelation (effective sample size), Bonferroni-corrected over the
+candidates.  Effects whose responses are nearly collinear on this log (a joint
+that never reverses cannot tell Coulomb friction from a bias) are reported as
+not identifiable, with what they are confused with.
+
+Residual and responses are low-pass filtered (zero-phase Butterworth, cut-off
+``K / 2 pi`` Hz, the residual's own bandwidth) before fitting: above it they hold
+only measurement noise, and the same velocity noise enters both the residual
+(``p = M dq``) and some responses (armature), which would otherwise be fitted as
+an effect.  RMS values are always reported on the unfiltered residual.
+"""
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import SymbolicDynamics
+from .effects import EFFECTS, V_SCALE, CoulombFriction, Effect, Payload, StribeckFriction
+from .io import RobotLog
+from .residuals import MomentumResidual
+from .robots import Robot
+
+__all__ = ["Diagnosis", "FittedEffect", "DEFAULT_CANDIDATES", "scan_columns",
+           "cross_correlation", "binned"]
+
+#: Effects tried by default (stribeck_friction is tried as an upgrade of a found Coulomb).
+DEFAULT_CANDIDATES = ("viscous_friction", "coulomb_friction", "stribeck_friction", "armature",
+                      "payload", "torque_bias", "actuator_gain")
+_STRIBECK_GRID = np.geomspace(0.02, 1.0, 9)
+
+
+def scan_columns(t, P, A, H, K, method="trapezoid"):
+    """The residual generator's linear map on many columns at once.
+
+    Parameters
+    ----------
+    t : (n,) array, s
+    P, A, H : (n, m) arrays
+        Momentum, drift and drift-at-zero-torque of each column.
+    K : (m,) array
+        Gain of the joint each column belongs to.
+    method : {"euler", "trapezoid"}
+
+    Returns
+    -------
+    R : (n, m) array
+        ``R[:, j]`` is the residual the generator returns for column ``j``.
+    """
+    n, m = P.shape
+    R = np.empty((n, m))
+    s = P[0].copy()
+    R[0] = K * (P[0] - s)
+    dt = np.diff(t)
+    if method == "trapezoid":
+        T = A - 0.5 * H
+        for k in range(1, n):
+            d = dt[k - 1]
+            s = (s + d * (T[k - 1] + 0.5 * H[k] + 0.5 * R[k - 1] + 0.5 * K * P[k])) / (
+                1.0 + 0.5 * d * K)
+            R[k] = K * (P[k] - s)
+    else:
+        for k in range(1, n):
+            s = s + dt[k - 1] * (A[k - 1] + R[k - 1])
+            R[k] = K * (P[k] - s)
+    return R
+
+
+def _acf_time(x, max_lag=None):
+    """Integrated autocorrelation time (samples) with Geyer's initial positive sequence."""
+    x = np.asarray(x, float) - np.mean(x)
+    n = x.size
+    if n < 4 or not np.any(x):
+        return 1.0
+    f = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n]
+    acf /= acf[0]
+    max_lag = n // 4 if max_lag is None else max_lag
+    tau = 1.0
+    for k in range(1, max_lag):
+        if acf[k] <= 0.0:
+            break
+        tau += 2 * acf[k]
+    return float(min(tau, n / 20.0))
+
+
+def cross_correlation(r, x, max_lag):
+    """Normalised cross-correlation ``corr(r[k], x[k - lag])`` for lags ``-max_lag..max_lag``."""
+    r = np.asarray(r, float) - np.mean(r)
+    x = np.asarray(x, float) - np.mean(x)
+    den = np.sqrt(np.sum(r * r) * np.sum(x * x))
+    lags = np.arange(-max_lag, max_lag + 1)
+    if den == 0:
+        return lags, np.zeros(lags.size)
+    out = np.array([np.sum(r[max(l, 0):r.size + min(l, 0)] * x[max(-l, 0):x.size - max(l, 0)])
+                    for l in lags]) / den
+    return lags, out
+
+
+def binned(x, y, bins=20):
+    """Mean and standard deviation of ``y`` in equal-count bins of ``x``."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
+    centres, means, stds = [], [], []
+    for b in range(max(len(edges) - 1, 1)):
+        m = idx == b
+        if m.sum() < 3:
+            continue
+        centres.append(float(np.mean(x[m])))
+        means.append(float(np.mean(y[m])))
+        stds.append(float(np.std(y[m])))
+    return np.array(centres), np.array(means), np.array(stds)
+
+
+@dataclass
+class _Candidate:
+    name: str                 # effect interface name
+    joint: str | None
+    cls: type
+    ncols: int
+    joints_idx: list          # joints whose residual it changes
+    fixed: dict = field(default_factory=dict)   # non-linear parameters held fixed (vs)
+    replaces: int | None = None                 # candidate id it upgrades (stribeck)
+    cols: list = field(default_factory=list)     # global column ids
+
+    @property
+    def label(self):
+        if self.name == "stribeck_friction":
+            return f"{self.name}@{self.joint}(vs={self.fixed['vs']:.3g})"
+        return f"{self.name}@{self.joint}" if self.joint else self.name
+
+
+@dataclass
+class FittedEffect:
+    """One effect of a diagnosis, with its estimate and evidence.
+
+    Attributes
+    ----------
+    effect : fditk.effects.Effect
+        The effect at its estimated parameters.
+    std : dict
+        One standard deviation of each fitted parameter (autocorrelation-aware).
+    explained_fraction : float
+        Share of the residual energy of the effect's joints (all joints for a
+        payload) that the effect explains, given the other significant effects.
+    significant : bool
+    identifiable : bool
+        False when the log cannot tell it from the effects in ``confused_with``.
+    p_value : float
+    """
+
+    effect: Effect
+    std: dict
+    explained_fraction: float
+    significant: bool
+    identifiable: bool = True
+    confused_with: list = field(default_factory=list)
+    p_value: float = float("nan")
+
+    def to_dict(self):
+        return {"effect": self.effect.name, "joints": self.effect.joints,
+                "parameters": self.effect.public_parameters(),
+                "std": self.std, "explained_fraction": float(self.explained_fraction),
+                "significant": bool(self.significant), "identifiable": bool(self.identifiable),
+                "confused_with": list(self.confused_with),
+                "p_value": float(self.p_value)}
+
+
+class Diagnosis:
+    """Fit a library of named physical effects to a log's momentum residual.
+
+    Parameters
+    ----------
+    robot : Robot
+        The user's model (with any effects it already has).
+    gain : float
+        Residual gain K [1/s].
+    method : {"trapezoid", "euler"}
+        Residual discretization; the default keeps the generator's own
+        discretization error from looking like a missing effect.
+    candidates : sequence of str, optional
+        Effect names to try (default :data:`DEFAULT_CANDIDATES`).
+    folds : int
+        Contiguous blocks for cross-validation.
+    alpha : float
+        Family-wise significance level of the F-tests (Bonferroni over candidates).
+    min_fraction : float
+        Smallest share of a joint's residual energy an effect must explain to be kept.
+    collinearity : float
+        |cosine| between two effects' responses above which they are not told apart.
+
+    Examples
+    --------
+    >>> d = Diagnosis(robot).fit(log)
+    >>> d.summary()
+    >>> better = d.improved_robot()
+    """
+
+    def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=5,
+                 alpha=1e-3, min_fraction=0.01, collinearity=0.98, max_effects=None,
+                 verbose=False):
+        self.robot = robot
+        self.gain = gain
+        self.method = method
+        self.candidates = candidates
+        self.folds = folds
+        self.alpha = alpha
+        self.min_fraction = min_fraction
+        self.collinearity = collinearity
+        self.max_effects = max_effects
+        self.verbose = verbose
+
+    # ------------------------------------------------------------ regressors
+    def _build_candidates(self, robot):
+        names = list(DEFAULT_CANDIDATES if self.candidates is None else self.candidates)
+        for n in names:
+            if n not in EFFECTS:
+                raise ValueError(f"unknown candidate effect {n!r}; known: {sorted(EFFECTS)}")
+        cands = []
+        for name in names:
+            cls = EFFECTS[name]
+            if name == "stribeck_friction":
+                continue
+            if cls.per_joint:
+                for i, j in enumerate(robot.joint_names):
+                    cands.append(_Candidate(name, j, cls, len(cls.linear_names), [i]))
+            else:
+                cands.append(_Candidate(name, None, cls, len(cls.linear_names),
+                                        list(range(robot.nv))))
+        if "stribeck_friction" in names and "coulomb_friction" in names:
+            base = {c.joint: k for k, c in enumerate(cands) if c.name == "coulomb_friction"}
+            for j, k in base.items():
+                for vs in _STRIBECK_GRID:
+                    cands.append(_Candidate("stribeck_friction", j, StribeckFriction, 2,
+                                            cands[k].joints_idx, {"vs": float(vs)}, k))
+        return cands
+
+    def _regressor_function(self, dyn, cands):
+        """CasADi function (q, dq, tau) -> (Pi, Phi, Phi_h), nv x total columns."""
+        cols_p, cols_f = [], []
+        for c in cands:
+            th = ca.SX.sym("th", c.ncols)
+            if c.cls is StribeckFriction:
+                pe, fe = c.cls.linear_terms(dyn, c.joint, [th[0], th[1]], c.fixed["vs"], V_SCALE)
+            else:
+                pe, fe = c.cls.linear_terms(dyn, c.joint, [th[i] for i in range(c.ncols)])
+            Jp = ca.jacobian(pe, th)
+            Jf = ca.jacobian(fe, th)
+            z = ca.DM.zeros(c.ncols)
+            cols_p.append(ca.substitute(Jp, th, z))
+            cols_f.append(ca.substitute(Jf, th, z))
+        Pi = ca.horzcat(*cols_p)
+        Phi = ca.horzcat(*cols_f)
+        Phi_h = ca.substitute(Phi, dyn.tau, ca.SX.zeros(dyn.nv))
+        return ca.Function("regressors", [dyn.q, dyn.dq, dyn.tau], [Pi, Phi, Phi_h])
+
+    def _responses(self, dyn, cands, t, q, dq, tau, K):
+        """Per joint: (n, ncols_i) responses and the global column ids acting on it."""
+        f = self._regressor_function(dyn, cands)
+        ncol = sum(c.ncols for c in cands)
+        k = 0
+        for c in cands:
+            c.cols = list(range(k, k + c.ncols))
+            k += c.ncols
+        n, nv = q.shape
+        Pi = np.empty((n, nv, ncol))
+        Phi = np.empty_like(Pi)
+        Phh = np.empty_like(Pi)
+        chunk = 5000
+        fm = f.map(chunk)
+        for a in range(0, n, chunk):
+            b = min(a + chunk, n)
+            m = b - a
+            fmm = fm if m == chunk else f.map(m)
+            out = fmm(q[a:b].T, dq[a:b].T, tau[a:b].T)
+            for arr, o in zip((Pi, Phi, Phh), out):
+                arr[a:b] = np.array(o).reshape(nv, m, ncol).transpose(1, 0, 2)
+        per_joint = []
+        for i in range(nv):
+            ids = [g for c in cands if i in c.joints_idx for g in c.cols]
+            P, A, H = Pi[:, i, ids], Phi[:, i, ids], Phh[:, i, ids]
+            R = scan_columns(t, P, A, H, np.full(len(ids), K[i]), self.method)
+            per_joint.append((np.array(ids), R))
+        return per_joint
+
+    # ------------------------------------------------------------ statistics
+    def _grams(self, per_joint, r, folds):
+        n = r.shape[0]
+        edges = np.linspace(0, n, folds + 1).astype(int)
+        G = []
+        for i, (ids, R) in enumerate(per_joint):
+            w = self._w[i]
+            rows = []
+            for f in range(folds):
+                a, b = edges[f], edges[f + 1]
+                Rf, rf = R[a:b] * w, r[a:b, i] * w
+                rows.append((Rf.T @ Rf, Rf.T @ rf, float(rf @ rf)))
+            G.append(rows)
+        return G, edges
+
+    def _fit(self, S_cols, train_folds, joints=None):
+        """Least squares over the train folds; returns theta for the global columns S_cols."""
+        S_cols = list(S_cols)
+        m = len(S_cols)
+        if m == 0:
+            return np.zeros(0)
+        pos = {g: k for k, g in enumerate(S_cols)}
+        A = np.zeros((m, m))
+        b = np.zeros(m)
+        for i, (ids, _) in enumerate(self._per_joint):
+            loc = [k for k, g in enumerate(ids) if g in pos]
+            if not loc:
+                continue
+            glob = [pos[ids[k]] for k in loc]
+            for f in train_folds:
+                Af, bf, _ = self._gram[i][f]
+                A[np.ix_(glob, glob)] += Af[np.ix_(loc, loc)]
+                b[glob] += bf[loc]
+        ridge = 1e-10 * (np.trace(A) / max(m, 1) + 1e-300)
+        return -np.linalg.solve(A + ridge * np.eye(m), b)
+
+    def _sse(self, S_cols, theta, folds, joint):
+        """Weighted SSE of joint ``joint`` over ``folds`` with the columns S_cols at theta."""
+        ids, _ = self._per_joint[joint]
+        pos = {g: k for k, g in enumerate(S_cols)}
+        loc = [k for k, g in enumerate(ids) if g in pos]
+        th = np.array([theta[pos[ids[k]]] for k in loc])
+        tot = 0.0
+        for f in folds:
+            Af, bf, cf = self._gram[joint][f]
+            if loc:
+                tot += cf + 2 * bf[loc] @ th + th @ Af[np.ix_(loc, loc)] @ th
+            else:
+                tot += cf
+        return tot
+
+    def _scores(self, S):
+        """CV SSE per joint and train SSE per joint for the candidate set S."""
+        cols = [g for c in S for g in self._cands[c].cols]
+        F = range(self.folds)
+        cv = np.zeros(self.robot_.nv)
+        for f in F:
+            th = self._fit(cols, [g for g in F if g != f])
+            for i in range(self.robot_.nv):
+                cv[i] += self._sse(cols, th, [f], i)
+        th = self._fit(cols, F)
+        tr = np.array([self._sse(cols, th, F, i) for i in range(self.robot_.nv)])
+        return cv, tr, th
+
+    # ------------------------------------------------------------------- fit
+    def fit(self, log: RobotLog, *, progress=None):
+        """Diagnose a log.
+
+        Parameters
+        ----------
+        log : RobotLog
+            With the robot's joints (``log.select(robot.joint_names)``).
+        progress : callable, optional
+            ``progress(step, total, text)`` for progress bars.
+
+        Returns
+        -------
+        self
+        """
+        robot = self.robot
+        if not isinstance(robot, Robot):
+            raise TypeError("robot must be a fditk Robot")
+        log = log.select(robot.joint_names)
+        self.robot_ = robot
+        self.log_ = log
+        t, q, dq, tau = log.t, log.q, log.dq, log.tau
+        n, nv = q.shape
+        if n < 10 * self.folds:
+            raise ValueError(f"log {log.path}: {n} samples are too few to diagnose "
+                             f"(need at least {10 * self.folds})")
+        gen = MomentumResidual(robot, self.gain, method=self.method)
+        self.K_ = gen.K
+        r = gen.run(t, q, dq, tau)
+        self.residual_ = r
+        self.rms_before_ = np.sqrt(np.mean(r**2, axis=0))
+        scale = np.maximum(self.rms_before_, 1e-6 * max(self.rms_before_.max(), 1e-12))
+        self._w = 1.0 / scale
+        step = (lambda k, tot, txt: progress(k, tot, txt)) if progress else (lambda *a: None)
+        step(1, 4, "regressors")
+        dyn = SymbolicDynamics(robot)
+        self._cands = self._build_candidates(robot)
+        self._per_joint = self._responses(dyn, self._cands, t, q, dq, tau, self.K_)
+        self._rf = self._lowpass(t, r)
+        self._per_joint = [(ids, self._lowpass(t, R)) for ids, R in self._per_joint]
+        self._gram, self._edges = self._grams(self._per_joint, self._rf, self.folds)
+        step(2, 4, "selection")
+        self._select()
+        step(3, 4, "refinement")
+        self._refine(dyn, t, q, dq, tau)
+        step(4, 4, "re-run")
+        self._finish(gen)
+        return self
+
+    def _lowpass(self, t, x):
+        """Zero-phase 4th-order Butterworth at K / 2 pi Hz (mean sample rate)."""
+        from scipy.signal import butter, sosfiltfilt
+
+        fs = (len(t) - 1) / (t[-1] - t[0])
+        fc = float(np.min(self.K_)) / (2 * np.pi)
+        if fc >= 0.45 * fs:
+            return x
+        sos = butter(4, fc, fs=fs, output="sos")
+        return sosfiltfilt(sos, x, axis=0)
+
+    def _excitation_notes(self):
+        notes = []
+        dq = self.log_.dq
+        for i, j in enumerate(self.robot_.joint_names):
+            pos = np.mean(dq[:, i] > 3 * V_SCALE)
+            neg = np.mean(dq[:, i] < -3 * V_SCALE)
+            if np.ptp(self.log_.q[:, i]) < 1e-3 and np.abs(dq[:, i]).max() < 3 * V_SCALE:
+                notes.append(f"joint {j} does not move in this log: its friction, inertia and "
+                             "gain cannot be identified")
+            elif min(pos, neg) < 0.01:
+                way = "positive" if pos > neg else "negative"
+                notes.append(f"joint {j} never reverses (velocity {way} throughout): Coulomb "
+                             "friction cannot be told from a torque bias on it")
+        return notes
+
+    def _select(self):
+        cands = self._cands
+        nv = self.robot_.nv
+        n_cand = sum(1 for c in cands if c.replaces is None)
+        alpha = self.alpha / max(n_cand, 1)
+        S = []
+        cv0, tr0, _ = self._scores(S)
+        self._sse_nominal = tr0
+        self._cv_nominal = cv0
+        cur_cv, cur_tr = cv0, tr0
+        self.trace_ = []
+        limit = self.max_effects or len(cands)
+        while len(S) < limit:
+            best = None
+            for k, c in enumerate(cands):
+                if k in S:
+                    continue
+                if c.replaces is not None and c.replaces not in S:
+                    continue
+                if c.replaces is None and any(cands[s].replaces == k for s in S):
+                    continue
+                trial = [s for s in S if s != c.replaces] + [k]
+                cv, tr, _ = self._scores(trial)
+                J = c.joints_idx
+                gain_cv = cur_cv[J].sum() - cv[J].sum()
+                if best is None or gain_cv > best[1]:
+                    best = (k, gain_cv, cv, tr, trial)
+            if best is None:
+                break
+            k, gain_cv, cv, tr, trial = best
+            c = cands[k]
+            J = c.joints_idx
+            extra = c.ncols - (cands[c.replaces].ncols if c.replaces is not None else 0)
+            p_val = self._f_test(cur_tr[J].sum(), tr[J].sum(), extra, trial, J)
+            frac = (cur_tr[J].sum() - tr[J].sum()) / max(self._sse_nominal[J].sum(), 1e-300)
+            ok = gain_cv > 0 and p_val < alpha and frac >= self.min_fraction
+            self.trace_.append({"candidate": c.label, "cv_gain": float(gain_cv),
+                                "p_value": float(p_val), "fraction": float(frac),
+                                "accepted": bool(ok)})
+            if self.verbose:
+                print(self.trace_[-1])
+            if not ok:
+                break
+            S = trial
+            cur_cv, cur_tr = cv, tr
+        self._S = S
+        self._alpha_used = alpha
+
+    def _f_test(self, sse0, sse1, extra, S, J):
+        """p-value of adding ``extra`` parameters (effective sample size from the residual)."""
+        from scipy import stats
+
+        if sse1 <= 0 or extra <= 0:
+            return 0.0 if sse1 < sse0 else 1.0
+        e = self._current_residual(S)
+        n_eff = 0.0
+        for i in J:
+            n_eff += e.shape[0] / _acf_time(e[:, i])
+        p_tot = sum(self._cands[s].ncols for s in S if set(self._cands[s].joints_idx) & set(J))
+        dof = max(n_eff - p_tot, 1.0)
+        F = ((sse0 - sse1) / extra) / (sse1 / dof)
+        if F <= 0:
+            return 1.0
+        return float(stats.f.sf(F, extra, dof))
+
+    def _current_residual(self, S):
+        cols = [g for c in S for g in self._cands[c].cols]
+        th = self._fit(cols, range(self.folds))
+        pos = {g: k for k, g in enumerate(cols)}
+        e = self._rf.copy()
+        for i, (ids, R) in enumerate(self._per_joint):
+            loc = [k for k, g in enumerate(ids) if g in pos]
+            if loc:
+                e[:, i] += R[:, loc] @ th[[pos[ids[k]] for k in loc]]
+        return e
+
+    def _refine(self, dyn, t, q, dq, tau):
+        """Refine Stribeck velocities (1-D search); estimates of the selected set."""
+        from scipy.optimize import minimize_scalar
+
+        S = self._S
+        cands = self._cands
+        self._vs = {}
+        for k in S:
+            c = cands[k]
+            if c.name != "stribeck_friction":
+                continue
+            i = c.joints_idx[0]
+            others = [s for s in S if s != k]
+
+            def sse_for(logvs, c=c, i=i, others=others):
+                cc = _Candidate(c.name, c.joint, c.cls, 2, [i], {"vs": float(np.exp(logvs))})
+                f = self._regressor_function(dyn, [cc])
+                out = f.map(len(t))(q.T, dq.T, tau.T)
+                P, A, H = (np.array(o).reshape(self.robot_.nv, len(t), 2)[i] for o in out)
+                R = self._lowpass(t, scan_columns(t, P, A, H, np.full(2, self.K_[i]),
+                                                  self.method))
+                e = self._current_residual(others)[:, i]
+                th, *_ = np.linalg.lstsq(R, -e, rcond=None)
+                return float(np.sum((e + R @ th) ** 2)), th
+            g = np.log(_STRIBECK_GRID)
+            b = int(np.argmin(np.abs(g - np.log(c.fixed["vs"]))))
+            lo, hi = g[max(b - 1, 0)], g[min(b + 1, len(g) - 1)]
+            res = minimize_scalar(lambda x: sse_for(x)[0], bounds=(lo, hi), method="bounded",
+                                  options={"xatol": 0.01})
+            self._vs[k] = float(np.exp(res.x))
+
+    def _finish(self, gen):
+        robot = self.robot_
+        S = self._S
+        cands = self._cands
+        cols = [g for k in S for g in cands[k].cols]
+        th = self._fit(cols, range(self.folds))
+        pos = {g: i for i, g in enumerate(cols)}
+        e = self._current_residual(S)
+        # parameter covariance, autocorrelation-aware
+        effects, fitted = [], []
+        for k in S:
+            c = cands[k]
+            theta = th[[pos[g] for g in c.cols]]
+            fixed = {}
+            if c.name == "stribeck_friction":
+                fixed = {"vs": self._vs.get(k, c.fixed["vs"])}
+            eff = c.cls.from_linear(c.joint, theta, **fixed)
+            effects.append(eff)
+            fitted.append((k, c, eff, theta))
+        self.effects_ = effects
+        self.improved_ = robot.with_effects(*effects) if effects else robot
+        gen2 = MomentumResidual(self.improved_, self.gain, method=self.method)
+        log = self.log_
+        self.residual_after_ = gen2.run(log.t, log.q, log.dq, log.tau)
+        self.rms_after_ = np.sqrt(np.mean(self.residual_after_**2, axis=0))
+        # evidence per effect: drop-one explained fraction, std, identifiability
+        full_tr = self._scores(S)[1]
+        results = []
+        for k, c, eff, theta in fitted:
+            J = c.joints_idx
+            rest = [s for s in S if s != k]       # drop-one (a Stribeck drops to nothing)
+            tr_rest = self._scores(rest)[1]
+            frac = (tr_rest[J].sum() - full_tr[J].sum()) / max(self._sse_nominal[J].sum(), 1e-300)
+            std = self._std(k, c, S, th, pos, e)
+            confused = self._confusions(k, S)
+            p = next((tr["p_value"] for tr in self.trace_ if tr["candidate"] == c.label), np.nan)
+            results.append(FittedEffect(eff, std, float(frac), True, not confused, confused,
+                                        float(p)))
+        results.sort(key=lambda f: -f.explained_fraction)
+        self.fitted_ = results
+        self.notes_ = self._excitation_notes()
+        for f in results:
+            if not f.identifiable:
+                self.notes_.append(f"{f.effect.label} explains the residual, but this log cannot "
+                                   f"tell it from {', '.join(f.confused_with)}: excite the joint "
+                                   "differently (e.g. reverse it) to tell them apart")
+        if not results:
+            self.notes_.insert(0, "no significant effect is missing: the residual is "
+                               "consistent with noise for every candidate effect")
+        # candidates that were not significant, best single-add first (for the report)
+        self.rejected_ = self._rejected(S)
+
+    def _std(self, k, c, S, th, pos, e):
+        cols = [g for s in S for g in self._cands[s].cols]
+        m = len(cols)
+        A = np.zeros((m, m))
+        for i, (ids, R) in enumerate(self._per_joint):
+            loc = [j for j, g in enumerate(ids) if g in pos]
+            if not loc:
+                continue
+            glob = [pos[ids[j]] for j in loc]
+            for f in range(self.folds):
+                A[np.ix_(glob, glob)] += self._gram[i][f][0][np.ix_(loc, loc)]
+        J = c.joints_idx
+        n = e.shape[0]
+        sse = sum(np.sum((e[:, i] * self._w[i]) ** 2) for i in J)
+        tau_i = np.mean([_acf_time(e[:, i]) for i in J])
+        sigma2 = sse / max(n * len(J) - m, 1)
+        try:
+            cov = np.linalg.inv(A) * sigma2 * tau_i
+        except np.linalg.LinAlgError:
+            cov = np.full((m, m), np.inf)
+        sd = np.sqrt(np.maximum(np.diag(cov)[[pos[g] for g in c.cols]], 0.0))
+        names = c.cls.linear_names
+        out = {}
+        if c.name == "payload":
+            m_est = th[pos[c.cols[0]]]
+            out["mass"] = float(sd[0])
+            out["com"] = [float(s / abs(m_est)) if abs(m_est) > 1e-9 else float("inf")
+                          for s in sd[1:]]
+        elif c.name == "actuator_gain":
+            out["gain"] = float(sd[0])
+        else:
+            out = {nm: float(s) for nm, s in zip(names, sd)}
+        return out
+
+    def _confusions(self, k, S):
+        """Other candidates whose response is nearly collinear with candidate k's on this log."""
+        cands = self._cands
+        c = cands[k]
+        if c.name == "payload":
+            return []
+        i = c.joints_idx[0]
+        ids, R = self._per_joint[i]
+        where = {g: j for j, g in enumerate(ids)}
+        x = R[:, [where[g] for g in c.cols]]
+        out = []
+        for k2, c2 in enumerate(cands):
+            if k2 == k or c2.joint != c.joint or c2.replaces is not None or k2 == c.replaces:
+                continue
+            if c.name == "stribeck_friction" and c2.name == "coulomb_friction":
+                continue
+            y = R[:, [where[g] for g in c2.cols]]
+            # largest |cos| between the column spaces (first principal angle)
+            qx, _ = np.linalg.qr(x)
+            qy, _ = np.linalg.qr(y)
+            cos = np.linalg.svd(qx.T @ qy, compute_uv=False).max()
+            if cos > self.collinearity and k2 not in S:
+                out.append(c2.name + f"@{c2.joint}")
+        return out
+
+    def _rejected(self, S):
+        cands = self._cands
+        cur_tr = self._scores(S)[1]
+        out = []
+        for k, c in enumerate(cands):
+            if k in S or c.replaces is not None:
+                continue
+            if any(cands[s].replaces == k for s in S):
+                continue
+            tr = self._scores(S + [k])[1]
+            J = c.joints_idx
+            frac = (cur_tr[J].sum() - tr[J].sum()) / max(self._sse_nominal[J].sum(), 1e-300)
+            out.append((c.label, float(frac)))
+        out.sort(key=lambda x: -x[1])
+        return out
+
+    # ---------------------------------------------------------------- output
+    @property
+    def joints(self):
+        return self.robot_.joint_names
+
+    def to_dict(self) -> dict:
+        """The diagnosis in the JSON layout of ``fditk diagnose``."""
+        j = self.joints
+        return {
+            "robot": self.robot_.name,
+            "joints": j,
+            "samples": int(self.log_.n_samples),
+            "duration_s": float(self.log_.duration),
+            "residual_rms": {jn: float(v) for jn, v in zip(j, self.rms_before_)},
+            "effects": [f.to_dict() for f in self.fitted_],
+            "residual_rms_after": {jn: float(v) for jn, v in zip(j, self.rms_after_)},
+            "notes": list(self.notes_),
+            "not_significant": [{"candidate": lab, "explained_fraction": fr}
+                                for lab, fr in self.rejected_[:10]],
+            "gain": float(np.asarray(self.gain).ravel()[0]),
+            "method": self.method,
+        }
+
+    def improved_robot(self) -> Robot:
+        """The robot with every significant effect added at its estimate."""
+        return self.improved_
+
+    def summary(self) -> str:
+        """Human-readable summary."""
+        lines = [f"robot {self.robot_.name}: {self.log_.n_samples} samples, "
+                 f"{self.log_.duration:.2f} s"]
+        if self.fitted_:
+            lines.append("missing effects, most explanatory first:")
+            for f in self.fitted_:
+                pars = ", ".join(_fmt_param(k, v, f.std.get(k))
+                                 for k, v in f.effect.public_parameters().items()
+                                 if k not in ("v_scale",) and not (k == "inertia" and
+                                                                   f.effect.name == "payload"))
+                flag = "" if f.identifiable else "  (NOT identifiable: or " + \
+                    ", ".join(f.confused_with) + ")"
+                lines.append(f"  {f.effect.label:40s} {pars:40s} explains "
+                             f"{100 * f.explained_fraction:5.1f} %{flag}")
+        for note in self.notes_:
+            lines.append(f"note: {note}")
+        lines.append(f"{'joint':28s} {'RMS before':>11s} {'RMS after':>10s}  [N m]")
+        for jn, a, b in zip(self.joints, self.rms_before_, self.rms_after_):
+            lines.append(f"{jn:28s} {a:11.4f} {b:10.4f}")
+        return "\n".join(lines)
+
+
+def _fmt_param(k, v, s):
+    if isinstance(v, list):
+        vals = ", ".join(f"{x:.3g}" for x in v)
+        return f"{k}=[{vals}]"
+    if s is not None and np.isfinite(s):
+        return f"{k}={v:.4g}±{s:.2g}"
+    return f"{k}={v:.4g}"

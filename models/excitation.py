@@ -1,0 +1,149 @@
+"""The hidden-effect simulator: an exciting trajectory tracked by a robot whose plant has
+effects that the user's model lacks.
+
+The reference is a finite Fourier series per joint (the usual excitation for
+identification), kept inside the joint limits; the controller is the nominal
+model's inverse dynamics of the reference (feed-forward) plus a PD correction
+with gains scaled by the joint inertia; the plant is the same robot *with* the
+hidden effects.  Measurement noise is added to q and dq; time stamps may be
+made non-uniform.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["fourier_trajectory", "inverse_dynamics", "hidden_effect_log"]
+
+
+def fourier_trajectory(robot, t, *, rng=0, amplitude=0.6, base_hz=0.12, harmonics=4,
+                       monotonic=(), speed=0.5):
+    """A smooth exciting reference ``q, dq, ddq`` (each ``(n, nv)``) inside the joint limits.
+
+    Parameters
+    ----------
+    robot : fditk.Robot
+    t : (n,) array, s
+    rng : int or Generator
+    amplitude : float, rad
+        Peak excursion of each joint about its centre.
+    base_hz : float
+        Fundamental frequency; harmonics ``1..harmonics`` of it are used.
+    monotonic : sequence of str
+        Joints that move one way only (``dq >= speed * 0.2 > 0``): a joint that never
+        reverses, to test what such a log can and cannot tell.
+    speed : float, rad/s
+        Mean velocity of the monotonic joints.
+    """
+    rng = np.random.default_rng(rng)
+    t = np.asarray(t, float)[:, None]
+    nv = robot.nv
+    w = 2 * np.pi * base_hz * np.arange(1, harmonics + 1)
+    a = rng.normal(size=(harmonics, nv)) / np.arange(1, harmonics + 1)[:, None]
+    b = rng.normal(size=(harmonics, nv)) / np.arange(1, harmonics + 1)[:, None]
+    q = np.zeros((t.shape[0], nv))
+    dq = np.zeros_like(q)
+    ddq = np.zeros_like(q)
+    for l in range(harmonics):
+        s, c = np.sin(w[l] * t), np.cos(w[l] * t)
+        q += (a[l] * s - b[l] * c) / w[l]
+        dq += a[l] * c + b[l] * s
+        ddq += w[l] * (-a[l] * s + b[l] * c)
+    span = np.ptp(q, axis=0)
+    span[span == 0] = 1.0
+    k = 2 * amplitude / span
+    q = (q - q.mean(axis=0)) * k
+    dq *= k
+    ddq *= k
+    lims = robot.limits
+    for i, j in enumerate(robot.joint_names):
+        lo, hi = lims[j]["lower"], lims[j]["upper"]
+        lo, hi = max(lo, -np.pi), min(hi, np.pi)
+        centre = 0.5 * (lo + hi)
+        half = 0.5 * (hi - lo)
+        if half < amplitude * 1.1:            # narrow joint: shrink the motion
+            scale = 0.8 * half / amplitude
+            q[:, i] *= scale
+            dq[:, i] *= scale
+            ddq[:, i] *= scale
+        q[:, i] += centre
+        if j in monotonic:
+            vmin = 0.2 * speed
+            # a monotonic ramp with a velocity ripple that never changes sign
+            ripple = 0.8 * speed * np.sin(w[0] * t[:, 0] * 2)
+            dq[:, i] = speed + ripple
+            dq[:, i] = np.maximum(dq[:, i], vmin)
+            q[:, i] = lo + 0.1 * (hi - lo) + np.concatenate(
+                [[0.0], np.cumsum(0.5 * (dq[1:, i] + dq[:-1, i]) * np.diff(t[:, 0]))])
+            q[:, i] = np.minimum(q[:, i], hi - 1e-3) if np.isfinite(hi) else q[:, i]
+            ddq[:, i] = np.gradient(dq[:, i], t[:, 0])
+    return q, dq, ddq
+
+
+def inverse_dynamics(robot, q, dq, ddq):
+    """Joint torques ``(n, nv)`` that the robot (with its effects) needs for ``q, dq, ddq``.
+
+    From ``dp/dt = tau + f(q, dq) - beta``:  ``tau = M_tot ddq + (dp/dq) dq - h(q, dq)``.
+    """
+    from fditk.dynamics import SymbolicDynamics
+
+    dyn = SymbolicDynamics(robot)
+    ddq_s = ca.SX.sym("ddq", robot.nv)
+    p = dyn.momentum
+    h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(robot.nv))
+    tau = ca.jacobian(p, dyn.dq) @ ddq_s + ca.jtimes(p, dyn.q, dyn.dq) - h
+    f = ca.Function("id", [dyn.q, dyn.dq, ddq_s], [tau]).map(len(q))
+    return np.array(f(np.asarray(q).T, np.asarray(dq).T, np.asarray(ddq).T)).T
+
+
+def hidden_effect_log(robot, effects=(), *, duration=10.0, rate=1000.0, rng=0,
+                      noise_q=2e-5, noise_dq=1e-3, nonuniform=False, monotonic=(),
+                      amplitude=0.6, bandwidth=15.0, substeps=1, tau_ext=None):
+    """Simulate a log of ``robot`` whose plant has ``effects`` that the model lacks.
+
+    Parameters
+    ----------
+    robot : fditk.Robot or str
+        The user's (nominal) model; also the controller's model.
+    effects : sequence of fditk.effects.Effect
+        The hidden physics of the plant.
+    duration : float, s
+    rate : float, Hz
+    rng : int
+    noise_q, noise_dq : float
+        Measurement noise standard deviations [rad, rad/s].
+    nonuniform : bool
+        Jitter the sampling steps by ±30 %.
+    monotonic : sequence of str
+        Joints that never reverse (see :func:`fourier_trajectory`).
+    amplitude : float, rad
+    bandwidth : float, rad/s
+        PD bandwidth: ``kp = bandwidth² M_ii``, ``kd = 2 bandwidth M_ii`` at the start.
+    tau_ext : (n, nv) array, optional
+        External joint torque (faults, collisions).
+
+    Returns
+    -------
+    fditk.simulate.SimulationResult
+    """
+    import fditk
+
+    if isinstance(robot, str):
+        robot = fditk.load_robot(robot)
+    gen = np.random.default_rng(rng)
+    n = int(round(duration * rate)) + 1
+    if nonuniform:
+        steps = (1.0 + 0.3 * gen.uniform(-1, 1, n - 1)) / rate
+        t = np.concatenate([[0.0], np.cumsum(steps)])
+    else:
+        t = np.arange(n) / rate
+    q, dq, ddq = fourier_trajectory(robot, t, rng=gen, amplitude=amplitude, monotonic=monotonic)
+    ff = inverse_dynamics(robot, q, dq, ddq)
+    from fditk.dynamics import SymbolicDynamics
+
+    M0 = np.array(SymbolicDynamics(robot).function("M")(q[0]))
+    mii = np.maximum(np.diag(M0), 1e-3)
+    plant = robot.with_effects(*effects)
+    return fditk.simulate(plant, t, q0=q[0], dq0=dq[0], q_ref=q, dq_ref=dq, tau_ff=ff,
+                          kp=bandwidth**2 * mii, kd=2 * bandwidth * mii, tau_ext=tau_ext,
+                          noise_q=noise_q, noise_dq=noise_dq, rng=gen, substeps=substeps)
