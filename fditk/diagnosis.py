@@ -10,10 +10,11 @@ coordinate), the model with the effects added has the residual
 
 and the diagnosis looks for the few effects whose ``theta`` make it small.
 Selection is greedy and grouped (an effect instance is a group of columns),
-scored on held-out contiguous blocks of the log (block cross-validation), and an
-effect is kept only when it also passes an F-test that counts the residual's
-autocorrelation (effective sample size), Bonferroni-corrected over the
-candidates.  Effects whose responses are nearly collinear on this log (a joint
+scored on held-out contiguous blocks of the log (block cross-validation); an
+effect is kept only when (i) it lowers the held-out error, consistently across
+the blocks (one-sided t-test over blocks), (ii) an F-test with the effective
+sample size of the autocorrelated residual finds it significant, and (iii) it
+explains a minimum share of its joints' residual.  Effects whose responses are nearly collinear on this log (a joint
 that never reverses cannot tell Coulomb friction from a bias) are reported as
 not identifiable, with what they are confused with.
 
@@ -47,7 +48,7 @@ DEFAULT_CANDIDATES = ("viscous_friction", "coulomb_friction", "stribeck_friction
 _STRIBECK_GRID = np.geomspace(0.02, 1.0, 9)
 
 
-def scan_columns(t, P, A, H, K, method="trapezoid"):
+def scan_columns(t, P, A, H, K, method="trapezoid", block=64):
     """The residual generator's linear map on many columns at once.
 
     Parameters
@@ -63,24 +64,92 @@ def scan_columns(t, P, A, H, K, method="trapezoid"):
     -------
     R : (n, m) array
         ``R[:, j]`` is the residual the generator returns for column ``j``.
+
+    Notes
+    -----
+    Both forms are first-order recursions ``s_k = a_k s_{k-1} + u_k``
+    (trapezoid: ``a_k = (1 - dt K/2) / (1 + dt K/2)``; Euler: ``a_k = 1 - dt K``),
+    solved in blocks with cumulative products, vectorised over columns and time.
     """
+    P, A, H = (np.asarray(x, float) for x in (P, A, H))
     n, m = P.shape
-    R = np.empty((n, m))
-    s = P[0].copy()
-    R[0] = K * (P[0] - s)
-    dt = np.diff(t)
+    K = np.broadcast_to(np.asarray(K, float), (m,))
+    d = np.diff(t)[:, None]
     if method == "trapezoid":
-        T = A - 0.5 * H
-        for k in range(1, n):
-            d = dt[k - 1]
-            s = (s + d * (T[k - 1] + 0.5 * H[k] + 0.5 * R[k - 1] + 0.5 * K * P[k])) / (
-                1.0 + 0.5 * d * K)
-            R[k] = K * (P[k] - s)
+        x = 0.5 * d * K
+        a = (1 - x) / (1 + x)
+        u = d * (A[:-1] - 0.5 * H[:-1] + 0.5 * H[1:] + 0.5 * K * (P[:-1] + P[1:])) / (1 + x)
+    else:
+        a = 1 - d * K
+        u = d * (A[:-1] + K * P[:-1])
+    s = np.empty((n, m))
+    s[0] = P[0]
+    if n > 1 and np.all(a > 0.05):
+        prev = s[0]
+        for b0 in range(0, n - 1, block):
+            b1 = min(b0 + block, n - 1)
+            cp = np.cumprod(a[b0:b1], axis=0)
+            blk = cp * (prev + np.cumsum(u[b0:b1] / cp, axis=0))
+            s[b0 + 1:b1 + 1] = blk
+            prev = blk[-1]
     else:
         for k in range(1, n):
-            s = s + dt[k - 1] * (A[k - 1] + R[k - 1])
-            R[k] = K * (P[k] - s)
-    return R
+            s[k] = a[k - 1] * s[k - 1] + u[k - 1]
+    return K * (P - s)
+
+
+def _eval_batch(f, inputs, out_shapes, chunk=2048):
+    """Evaluate a CasADi function on every sample: inputs ``(n, k)``, outputs ``(n, r, c)``.
+
+    Uses ``Function.map`` and ``Function.buffer`` so arrays are read and written in
+    place (no per-sample Python calls, no DM conversion).
+    """
+    n = inputs[0].shape[0]
+    outs = [np.empty((n, r, c)) for r, c in out_shapes]
+    cache = {}
+    for a in range(0, n, chunk):
+        b = min(a + chunk, n)
+        m = b - a
+        if m not in cache:
+            cache[m] = f.map(m).buffer()
+        buf, trig = cache[m]
+        ins = [np.ascontiguousarray(x[a:b], dtype=float) for x in inputs]
+        # a (m, k) C-order array is the column-major (k, m) matrix CasADi expects
+        res = [np.empty((m, c, r)) for r, c in out_shapes]   # column-major (r, m*c)
+        for i, x in enumerate(ins):
+            buf.set_arg(i, memoryview(x))
+        for i, y in enumerate(res):
+            buf.set_res(i, memoryview(y))
+        trig()
+        for o, y in zip(outs, res):
+            o[a:b] = y.transpose(0, 2, 1)
+    return outs
+
+
+def _solve(A, b):
+    """``theta = argmin |r + G theta|²`` from ``A = G^T G``, ``b = G^T r`` (tiny ridge)."""
+    m = A.shape[0]
+    ridge = 1e-10 * (np.trace(A) / max(m, 1) + 1e-300)
+    return -np.linalg.solve(A + ridge * np.eye(m), b)
+
+
+def _heldout_test(d):
+    """One-sided p-value that held-out SSE improvements ``d`` (one per fold) are positive.
+
+    A t-test over the contiguous blocks: blocks of a few seconds are close to
+    independent even when samples are not, which a sample-level test cannot assume.
+    """
+    from scipy import stats
+
+    d = np.asarray(d, float)
+    if d.size < 3:
+        return 0.0 if np.all(d > 0) else 1.0
+    m, sd = d.mean(), d.std(ddof=1)
+    if m <= 0:
+        return 1.0
+    if sd == 0:
+        return 0.0
+    return float(stats.t.sf(m / (sd / np.sqrt(d.size)), d.size - 1))
 
 
 def _acf_time(x, max_lag=None):
@@ -201,9 +270,15 @@ class Diagnosis:
     folds : int
         Contiguous blocks for cross-validation.
     alpha : float
-        Family-wise significance level of the F-tests (Bonferroni over candidates).
+        Significance level of the F-test for adding an effect, with the effective
+        sample size taken from the residual's autocorrelation (conservative while
+        other smooth model errors remain unexplained).
+    consistency : float
+        Level of the one-sided t-test, over the held-out blocks, that the effect
+        lowers the held-out error in general rather than in one block.
     min_fraction : float
-        Smallest share of a joint's residual energy an effect must explain to be kept.
+        Smallest share of its joints' residual energy an effect must explain: the
+        guard against effects that are statistically detectable but immaterial.
     collinearity : float
         |cosine| between two effects' responses above which they are not told apart.
 
@@ -214,15 +289,16 @@ class Diagnosis:
     >>> better = d.improved_robot()
     """
 
-    def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=5,
-                 alpha=1e-3, min_fraction=0.01, collinearity=0.98, max_effects=None,
-                 verbose=False):
+    def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=10,
+                 alpha=0.01, consistency=0.05, min_fraction=0.01, collinearity=0.98,
+                 max_effects=None, verbose=False):
         self.robot = robot
         self.gain = gain
         self.method = method
         self.candidates = candidates
         self.folds = folds
         self.alpha = alpha
+        self.consistency = consistency
         self.min_fraction = min_fraction
         self.collinearity = collinearity
         self.max_effects = max_effects
@@ -239,7 +315,13 @@ class Diagnosis:
             cls = EFFECTS[name]
             if name == "stribeck_friction":
                 continue
-            if cls.per_joint:
+            if name == "link_inertia":      # the last body is the payload's
+                for i, j in enumerate(robot.joint_names[:-1] if "payload" in names
+                                      else robot.joint_names):
+                    jid = robot.model.getJointId(j)
+                    sup = [int(x) - 1 for x in robot.model.supports[jid] if int(x) > 0]
+                    cands.append(_Candidate(name, j, cls, 10, sup))
+            elif cls.per_joint:
                 for i, j in enumerate(robot.joint_names):
                     cands.append(_Candidate(name, j, cls, len(cls.linear_names), [i]))
             else:
@@ -270,7 +352,8 @@ class Diagnosis:
         Pi = ca.horzcat(*cols_p)
         Phi = ca.horzcat(*cols_f)
         Phi_h = ca.substitute(Phi, dyn.tau, ca.SX.zeros(dyn.nv))
-        return ca.Function("regressors", [dyn.q, dyn.dq, dyn.tau], [Pi, Phi, Phi_h])
+        return ca.Function("regressors", [dyn.q, dyn.dq, dyn.tau],
+                           [ca.densify(Pi), ca.densify(Phi), ca.densify(Phi_h)])
 
     def _responses(self, dyn, cands, t, q, dq, tau, K):
         """Per joint: (n, ncols_i) responses and the global column ids acting on it."""
@@ -281,89 +364,79 @@ class Diagnosis:
             c.cols = list(range(k, k + c.ncols))
             k += c.ncols
         n, nv = q.shape
-        Pi = np.empty((n, nv, ncol))
-        Phi = np.empty_like(Pi)
-        Phh = np.empty_like(Pi)
-        chunk = 5000
-        fm = f.map(chunk)
-        for a in range(0, n, chunk):
-            b = min(a + chunk, n)
-            m = b - a
-            fmm = fm if m == chunk else f.map(m)
-            out = fmm(q[a:b].T, dq[a:b].T, tau[a:b].T)
-            for arr, o in zip((Pi, Phi, Phh), out):
-                arr[a:b] = np.array(o).reshape(nv, m, ncol).transpose(1, 0, 2)
-        per_joint = []
+        Pi, Phi, Phh = _eval_batch(f, [q, dq, tau], [(nv, ncol)] * 3)
+        ids = [np.array([g for c in cands if i in c.joints_idx for g in c.cols], dtype=int)
+               for i in range(nv)]
+        # one scan over every (joint, column) pair
+        Pc = np.concatenate([Pi[:, i, ids[i]] for i in range(nv)], axis=1)
+        Ac = np.concatenate([Phi[:, i, ids[i]] for i in range(nv)], axis=1)
+        Hc = np.concatenate([Phh[:, i, ids[i]] for i in range(nv)], axis=1)
+        Kc = np.concatenate([np.full(len(ids[i]), K[i]) for i in range(nv)])
+        R = scan_columns(t, Pc, Ac, Hc, Kc, self.method)
+        out, k = [], 0
         for i in range(nv):
-            ids = [g for c in cands if i in c.joints_idx for g in c.cols]
-            P, A, H = Pi[:, i, ids], Phi[:, i, ids], Phh[:, i, ids]
-            R = scan_columns(t, P, A, H, np.full(len(ids), K[i]), self.method)
-            per_joint.append((np.array(ids), R))
-        return per_joint
+            out.append((ids[i], R[:, k:k + len(ids[i])]))
+            k += len(ids[i])
+        return out
 
     # ------------------------------------------------------------ statistics
     def _grams(self, per_joint, r, folds):
-        n = r.shape[0]
+        """Per fold and joint, the Gram matrices of the weighted responses, embedded in the
+        global column space: ``A (F, nv, P, P)``, ``b (F, nv, P)``, ``c (F, nv)``."""
+        n, nv = r.shape
+        P = sum(c.ncols for c in self._cands)
         edges = np.linspace(0, n, folds + 1).astype(int)
-        G = []
+        A = np.zeros((folds, nv, P, P))
+        b = np.zeros((folds, nv, P))
+        c = np.zeros((folds, nv))
         for i, (ids, R) in enumerate(per_joint):
             w = self._w[i]
-            rows = []
             for f in range(folds):
-                a, b = edges[f], edges[f + 1]
-                Rf, rf = R[a:b] * w, r[a:b, i] * w
-                rows.append((Rf.T @ Rf, Rf.T @ rf, float(rf @ rf)))
-            G.append(rows)
-        return G, edges
+                lo, hi = edges[f], edges[f + 1]
+                Rf, rf = R[lo:hi] * w, r[lo:hi, i] * w
+                A[f, i][np.ix_(ids, ids)] = Rf.T @ Rf
+                b[f, i, ids] = Rf.T @ rf
+                c[f, i] = rf @ rf
+        self._A, self._b, self._c = A, b, c
+        self._A_tot = A.sum(axis=1)          # (F, P, P): all joints
+        self._b_tot = b.sum(axis=1)
+        return None, edges
 
-    def _fit(self, S_cols, train_folds, joints=None):
-        """Least squares over the train folds; returns theta for the global columns S_cols."""
-        S_cols = list(S_cols)
-        m = len(S_cols)
-        if m == 0:
+    def _cols(self, S):
+        return np.array([g for k in S for g in self._cands[k].cols], dtype=int)
+
+    def _fit(self, cols, train_folds):
+        """Least squares over ``train_folds``: theta for the global columns ``cols``."""
+        cols = np.asarray(cols, dtype=int)
+        if cols.size == 0:
             return np.zeros(0)
-        pos = {g: k for k, g in enumerate(S_cols)}
-        A = np.zeros((m, m))
-        b = np.zeros(m)
-        for i, (ids, _) in enumerate(self._per_joint):
-            loc = [k for k, g in enumerate(ids) if g in pos]
-            if not loc:
-                continue
-            glob = [pos[ids[k]] for k in loc]
-            for f in train_folds:
-                Af, bf, _ = self._gram[i][f]
-                A[np.ix_(glob, glob)] += Af[np.ix_(loc, loc)]
-                b[glob] += bf[loc]
-        ridge = 1e-10 * (np.trace(A) / max(m, 1) + 1e-300)
-        return -np.linalg.solve(A + ridge * np.eye(m), b)
+        tf = list(train_folds)
+        A = self._A_tot[tf][:, cols][:, :, cols].sum(axis=0)
+        b = self._b_tot[tf][:, cols].sum(axis=0)
+        return _solve(A, b)
 
-    def _sse(self, S_cols, theta, folds, joint):
-        """Weighted SSE of joint ``joint`` over ``folds`` with the columns S_cols at theta."""
-        ids, _ = self._per_joint[joint]
-        pos = {g: k for k, g in enumerate(S_cols)}
-        loc = [k for k, g in enumerate(ids) if g in pos]
-        th = np.array([theta[pos[ids[k]]] for k in loc])
-        tot = 0.0
-        for f in folds:
-            Af, bf, cf = self._gram[joint][f]
-            if loc:
-                tot += cf + 2 * bf[loc] @ th + th @ Af[np.ix_(loc, loc)] @ th
-            else:
-                tot += cf
-        return tot
+    def _scores_folds(self, S):
+        """Held-out SSE per fold and joint ``(folds, nv)``, train SSE per joint, theta."""
+        cols = self._cols(S)
+        F = self.folds
+        if cols.size == 0:
+            return self._c.copy(), self._c.sum(axis=0), np.zeros(0)
+        At = self._A_tot[:, cols][:, :, cols]               # (F, m, m)
+        bt = self._b_tot[:, cols]                           # (F, m)
+        Aall, ball = At.sum(axis=0), bt.sum(axis=0)
+        th_f = np.stack([_solve(Aall - At[f], ball - bt[f]) for f in range(F)])   # (F, m)
+        Aij = self._A[:, :, cols][:, :, :, cols]            # (F, nv, m, m)
+        bij = self._b[:, :, cols]                           # (F, nv, m)
+        cv = (self._c + 2 * np.einsum("fim,fm->fi", bij, th_f)
+              + np.einsum("fm,fimn,fn->fi", th_f, Aij, th_f))
+        th = _solve(Aall, ball)
+        tr = (self._c.sum(axis=0) + 2 * bij.sum(axis=0) @ th
+              + np.einsum("m,imn,n->i", th, Aij.sum(axis=0), th))
+        return cv, tr, th
 
     def _scores(self, S):
-        """CV SSE per joint and train SSE per joint for the candidate set S."""
-        cols = [g for c in S for g in self._cands[c].cols]
-        F = range(self.folds)
-        cv = np.zeros(self.robot_.nv)
-        for f in F:
-            th = self._fit(cols, [g for g in F if g != f])
-            for i in range(self.robot_.nv):
-                cv[i] += self._sse(cols, th, [f], i)
-        th = self._fit(cols, F)
-        tr = np.array([self._sse(cols, th, F, i) for i in range(self.robot_.nv)])
-        return cv, tr, th
+        cv_f, tr, th = self._scores_folds(S)
+        return cv_f.sum(axis=0), tr, th
 
     # ------------------------------------------------------------------- fit
     def fit(self, log: RobotLog, *, progress=None):
@@ -405,7 +478,8 @@ class Diagnosis:
         self._per_joint = self._responses(dyn, self._cands, t, q, dq, tau, self.K_)
         self._rf = self._lowpass(t, r)
         self._per_joint = [(ids, self._lowpass(t, R)) for ids, R in self._per_joint]
-        self._gram, self._edges = self._grams(self._per_joint, self._rf, self.folds)
+        _, self._edges = self._grams(self._per_joint, self._rf, self.folds)
+        self._cos_cache = {}
         step(2, 4, "selection")
         self._select()
         step(3, 4, "refinement")
@@ -443,17 +517,14 @@ class Diagnosis:
     def _select(self):
         cands = self._cands
         nv = self.robot_.nv
-        n_cand = sum(1 for c in cands if c.replaces is None)
-        alpha = self.alpha / max(n_cand, 1)
+        alpha = self.alpha
         S = []
-        cv0, tr0, _ = self._scores(S)
-        self._sse_nominal = tr0
-        self._cv_nominal = cv0
-        cur_cv, cur_tr = cv0, tr0
+        cur_cvf, cur_tr, _ = self._scores_folds(S)
+        self._sse_nominal = cur_tr
         self.trace_ = []
         limit = self.max_effects or len(cands)
         while len(S) < limit:
-            best = None
+            trials = []
             for k, c in enumerate(cands):
                 if k in S:
                     continue
@@ -461,32 +532,96 @@ class Diagnosis:
                     continue
                 if c.replaces is None and any(cands[s].replaces == k for s in S):
                     continue
+                if self._collinear_with(k, S):
+                    continue
                 trial = [s for s in S if s != c.replaces] + [k]
-                cv, tr, _ = self._scores(trial)
+                cvf, tr, _ = self._scores_folds(trial)
                 J = c.joints_idx
-                gain_cv = cur_cv[J].sum() - cv[J].sum()
-                if best is None or gain_cv > best[1]:
-                    best = (k, gain_cv, cv, tr, trial)
-            if best is None:
+                trials.append((cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial))
+            trials.sort(key=lambda x: -x[0])
+            accepted = None
+            for gain_cv, k, cvf, tr, trial in trials[:8]:
+                if gain_cv <= 0:
+                    break
+                c = cands[k]
+                J = c.joints_idx
+                extra = c.ncols - (cands[c.replaces].ncols if c.replaces is not None else 0)
+                p_val = _heldout_test(cur_cvf[:, J].sum(axis=1) - cvf[:, J].sum(axis=1))
+                p_f = self._f_test(cur_tr[J].sum(), tr[J].sum(), extra, trial, J)
+                frac = (cur_tr[J].sum() - tr[J].sum()) / max(self._sse_nominal[J].sum(), 1e-300)
+                ok = p_f < alpha and p_val < self.consistency and frac >= self.min_fraction
+                self.trace_.append({"candidate": c.label, "cv_gain": float(gain_cv),
+                                    "p_value": float(p_val), "p_value_f": float(p_f),
+                                    "fraction": float(frac), "accepted": bool(ok)})
+                if self.verbose:
+                    print(self.trace_[-1])
+                if ok:
+                    accepted = self._prefer(k, gain_cv, trials, S)
+                    break
+            if accepted is None:
                 break
-            k, gain_cv, cv, tr, trial = best
-            c = cands[k]
-            J = c.joints_idx
-            extra = c.ncols - (cands[c.replaces].ncols if c.replaces is not None else 0)
-            p_val = self._f_test(cur_tr[J].sum(), tr[J].sum(), extra, trial, J)
-            frac = (cur_tr[J].sum() - tr[J].sum()) / max(self._sse_nominal[J].sum(), 1e-300)
-            ok = gain_cv > 0 and p_val < alpha and frac >= self.min_fraction
-            self.trace_.append({"candidate": c.label, "cv_gain": float(gain_cv),
-                                "p_value": float(p_val), "fraction": float(frac),
-                                "accepted": bool(ok)})
-            if self.verbose:
-                print(self.trace_[-1])
-            if not ok:
-                break
-            S = trial
-            cur_cv, cur_tr = cv, tr
+            k = accepted
+            S = [s for s in S if s != cands[k].replaces] + [k]
+            cur_cvf, cur_tr, _ = self._scores_folds(S)
         self._S = S
         self._alpha_used = alpha
+
+    #: When two effects explain a joint equally well and the log cannot tell them apart,
+    #: the more common physical explanation is named (and flagged as not identifiable).
+    PRIORITY = ("coulomb_friction", "viscous_friction", "stribeck_friction", "torque_bias",
+                "armature", "actuator_gain", "payload", "link_inertia")
+
+    def _prefer(self, k, gain_cv, trials, S):
+        cands = self._cands
+        c = cands[k]
+        if len(c.joints_idx) != 1 or c.replaces is not None:
+            return k
+        confused = set(self._confusions(k, S))
+        best, best_rank = k, self._rank(c.name)
+        for g, k2, *_ in trials:
+            c2 = cands[k2]
+            if (c2.name + f"@{c2.joint}") in confused and g >= 0.95 * gain_cv and \
+                    self._rank(c2.name) < best_rank:
+                best, best_rank = k2, self._rank(c2.name)
+        if best != k:
+            self.trace_.append(dict(self.trace_[-1], candidate=cands[best].label,
+                                    preferred_over=c.label))
+        return best
+
+    def _cos(self, k1, k2):
+        """Largest |cosine| between two single-joint candidates' responses (cached)."""
+        key = (min(k1, k2), max(k1, k2))
+        if key not in self._cos_cache:
+            c1, c2 = self._cands[k1], self._cands[k2]
+            i = c1.joints_idx[0]
+            ids, R = self._per_joint[i]
+            where = {g: j for j, g in enumerate(ids)}
+            qx, _ = np.linalg.qr(R[:, [where[g] for g in c1.cols]])
+            qy, _ = np.linalg.qr(R[:, [where[g] for g in c2.cols]])
+            self._cos_cache[key] = float(np.linalg.svd(qx.T @ qy, compute_uv=False).max())
+        return self._cos_cache[key]
+
+    def _single(self, k):
+        c = self._cands[k]
+        return len(c.joints_idx) == 1 and c.name not in ("payload", "link_inertia")
+
+    def _collinear_with(self, k, S):
+        """True if candidate k cannot be told from an already selected effect on its joint."""
+        c = self._cands[k]
+        if not self._single(k):
+            return False
+        for s in S:
+            c2 = self._cands[s]
+            if s == c.replaces or c2.replaces == k or not self._single(s) or c2.joint != c.joint:
+                continue
+            if c.name == "stribeck_friction" or c2.name == "stribeck_friction":
+                continue
+            if self._cos(k, s) > self.collinearity:
+                return True
+        return False
+
+    def _rank(self, name):
+        return self.PRIORITY.index(name) if name in self.PRIORITY else len(self.PRIORITY)
 
     def _f_test(self, sse0, sse1, extra, S, J):
         """p-value of adding ``extra`` parameters (effective sample size from the residual)."""
@@ -582,7 +717,8 @@ class Diagnosis:
             frac = (tr_rest[J].sum() - full_tr[J].sum()) / max(self._sse_nominal[J].sum(), 1e-300)
             std = self._std(k, c, S, th, pos, e)
             confused = self._confusions(k, S)
-            p = next((tr["p_value"] for tr in self.trace_ if tr["candidate"] == c.label), np.nan)
+            p = next((tr["p_value"] for tr in reversed(self.trace_)
+                      if tr["candidate"] == c.label and tr["accepted"]), np.nan)
             results.append(FittedEffect(eff, std, float(frac), True, not confused, confused,
                                         float(p)))
         results.sort(key=lambda f: -f.explained_fraction)
@@ -600,16 +736,9 @@ class Diagnosis:
         self.rejected_ = self._rejected(S)
 
     def _std(self, k, c, S, th, pos, e):
-        cols = [g for s in S for g in self._cands[s].cols]
+        cols = self._cols(S)
         m = len(cols)
-        A = np.zeros((m, m))
-        for i, (ids, R) in enumerate(self._per_joint):
-            loc = [j for j, g in enumerate(ids) if g in pos]
-            if not loc:
-                continue
-            glob = [pos[ids[j]] for j in loc]
-            for f in range(self.folds):
-                A[np.ix_(glob, glob)] += self._gram[i][f][0][np.ix_(loc, loc)]
+        A = self._A_tot[:, cols][:, :, cols].sum(axis=0)
         J = c.joints_idx
         n = e.shape[0]
         sse = sum(np.sum((e[:, i] * self._w[i]) ** 2) for i in J)
@@ -637,24 +766,16 @@ class Diagnosis:
         """Other candidates whose response is nearly collinear with candidate k's on this log."""
         cands = self._cands
         c = cands[k]
-        if c.name == "payload":
+        if not self._single(k):
             return []
-        i = c.joints_idx[0]
-        ids, R = self._per_joint[i]
-        where = {g: j for j, g in enumerate(ids)}
-        x = R[:, [where[g] for g in c.cols]]
         out = []
         for k2, c2 in enumerate(cands):
-            if k2 == k or c2.joint != c.joint or c2.replaces is not None or k2 == c.replaces:
+            if (k2 == k or k2 in S or c2.joint != c.joint or c2.replaces is not None
+                    or k2 == c.replaces or not self._single(k2)):
                 continue
             if c.name == "stribeck_friction" and c2.name == "coulomb_friction":
                 continue
-            y = R[:, [where[g] for g in c2.cols]]
-            # largest |cos| between the column spaces (first principal angle)
-            qx, _ = np.linalg.qr(x)
-            qy, _ = np.linalg.qr(y)
-            cos = np.linalg.svd(qx.T @ qy, compute_uv=False).max()
-            if cos > self.collinearity and k2 not in S:
+            if self._cos(k, k2) > self.collinearity:
                 out.append(c2.name + f"@{c2.joint}")
         return out
 

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 __all__ = ["Effect", "ViscousFriction", "CoulombFriction", "StribeckFriction", "Armature",
-           "Payload", "TorqueBias", "ActuatorGain", "EFFECTS", "register_effect",
+           "Payload", "TorqueBias", "ActuatorGain", "LinkInertia", "EFFECTS", "register_effect",
            "make_effect", "EffectError"]
 
 #: Velocity scale of the smooth sign used by Coulomb and Stribeck friction [rad/s].
@@ -291,7 +291,7 @@ class Payload(Effect):
         return cls.body_terms(dyn, theta, [0.0] * 6)
 
     @staticmethod
-    def body_terms(dyn, theta, inertia_origin):
+    def body_terms(dyn, theta, inertia_origin, joint_id=None):
         """Momentum and force of a body on the last link, linear in its dynamic parameters.
 
         ``theta = (m, m cx, m cy, m cz)``; ``inertia_origin`` the 6 entries of the
@@ -300,7 +300,7 @@ class Payload(Effect):
         ``V = -g . (m p + R m c)``.
         """
         m, h = theta[0], ca.vertcat(*theta[1:4])
-        j = dyn.robot.model.njoints - 1
+        j = dyn.robot.model.njoints - 1 if joint_id is None else joint_id
         v, w, R, p = dyn._v[j], dyn._w[j], dyn._R[j], dyn._p[j]
         a = inertia_origin
         Io = ca.vertcat(ca.horzcat(a[0], a[1], a[2]), ca.horzcat(a[1], a[3], a[4]),
@@ -317,6 +317,45 @@ class Payload(Effect):
         return cls(mass=m, com=com)
 
 
+class LinkInertia(Effect):
+    """A correction of the inertial parameters of the body moved by a joint.
+
+    The 10 standard dynamic parameters of the body (all links rigidly attached
+    to ``joint``), expressed in the joint's frame, change by
+
+    Parameters
+    ----------
+    mass : float, kg
+    first_moment : (3,) sequence, kg m
+        Change of ``mass * com``.
+    inertia : (6,) sequence, kg m²
+        Change of the rotational inertia about the joint frame's origin
+        (``ixx, ixy, ixz, iyy, iyz, izz``).
+
+    Only some combinations (the base parameters) are identifiable from joint
+    torques; the diagnosis reports what the log determines.
+    """
+
+    name = "link_inertia"
+    param_names = ("mass", "first_moment", "inertia")
+    units = {"mass": "kg", "first_moment": "kg m", "inertia": "kg m^2"}
+    defaults = {"first_moment": [0.0] * 3, "inertia": [0.0] * 6}
+    linear_names = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+    def to_linear(self, values):
+        return [values["mass"], *values["first_moment"], *values["inertia"]]
+
+    @classmethod
+    def linear_terms(cls, dyn, joint, theta):
+        j = dyn.robot.joint_index(joint) + 1
+        return Payload.body_terms(dyn, theta[:4], theta[4:10], joint_id=j)
+
+    @classmethod
+    def from_linear(cls, joint, theta, **fixed):
+        th = [float(x) for x in theta]
+        return cls(joint, mass=th[0], first_moment=th[1:4], inertia=th[4:10])
+
+
 def _sym3(a):
     ixx, ixy, ixz, iyy, iyz, izz = (float(x) for x in a)
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
@@ -324,7 +363,7 @@ def _sym3(a):
 
 #: Effect classes by their interface name.
 EFFECTS = {cls.name: cls for cls in (ViscousFriction, CoulombFriction, StribeckFriction,
-                                     Armature, Payload, TorqueBias, ActuatorGain)}
+                                     Armature, Payload, TorqueBias, ActuatorGain, LinkInertia)}
 
 
 def register_effect(name, param_names, force=None, momentum=None, units=None):
