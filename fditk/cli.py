@@ -13,6 +13,8 @@ EPILOG = """examples:
   fditk robots
   fditk residual log.csv --robot panda --gain 50 --out r.csv --json summary.json
   fditk residual log.csv --robot my_arm.urdf --out r.csv --report report/
+  fditk diagnose log.csv --robot panda --report report/ --json diagnosis.json
+  fditk diagnose log.csv --model report/model.toml
   fditk codegen --robot ur5 --out ur5_residual/
 """
 
@@ -119,6 +121,94 @@ def cmd_residual(args):
     _write_json(args.json, summary)
 
 
+def _load_model_or_robot(args, log_path):
+    """The robot of ``--robot`` or ``--model`` (plus ``--add``), locked to the log's joints."""
+    from .io import log_joints
+    from .modelfile import load_model, parse_effect_spec
+    from .robots import lock_missing
+
+    if bool(args.robot) == bool(getattr(args, "model", None)):
+        raise UserError("give exactly one of --robot NAME|URDF and --model model.toml")
+    if args.robot:
+        robot, _ = _robot_for_log(args.robot, log_path)
+        source = args.robot
+    else:
+        robot = load_model(args.model)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            robot = lock_missing(robot, log_joints(log_path), where=f"log {log_path}")
+        for w in caught:
+            print(f"note: {w.message}")
+        source = robot.source
+    added = [parse_effect_spec(spec, robot) for spec in (getattr(args, "add", None) or [])]
+    if added:
+        robot = robot.with_effects(*added)
+    return robot, source
+
+
+def cmd_diagnose(args):
+    from tqdm import tqdm
+
+    from .diagnosis import DEFAULT_CANDIDATES, Diagnosis
+    from .io import check_output_path, read_robot_log
+    from .modelfile import model_toml, save_model
+    from .residuals import MomentumResidual
+
+    robot, source = _load_model_or_robot(args, args.log)
+    if args.save_model:
+        check_output_path(args.save_model, [args.log, getattr(args, "model", None)], args.force)
+    log = read_robot_log(args.log, robot.joint_names)
+    cands = list(DEFAULT_CANDIDATES)
+    if args.effects:
+        cands = [c.strip() for c in args.effects.split(",") if c.strip()]
+    if args.links and "link_inertia" not in cands:
+        cands.append("link_inertia")
+    diag = Diagnosis(robot, gain=args.gain, candidates=cands)
+    with tqdm(total=4, desc="diagnose", disable=None, leave=False) as bar:
+        def progress(k, tot, text):
+            bar.set_postfix_str(text)
+            bar.update(1)
+        diag.fit(log, progress=progress)
+    nominal = None
+    if robot.effects:
+        from .robots import Robot
+        bare = Robot(robot.model, robot.name, robot.source, robot.locked, (),
+                     robot.link_inertias)
+        nominal = MomentumResidual(bare, args.gain, method=diag.method).run(
+            log.t, log.q, log.dq, log.tau)
+    print(diag.summary())
+    out = diag.to_dict()
+    if nominal is not None:
+        out["residual_rms_nominal"] = {j: float(v) for j, v in zip(
+            robot.joint_names, np.sqrt(np.mean(nominal**2, axis=0)))}
+    improved = diag.improved_robot()
+    header = (f"written by: fditk diagnose {Path(args.log).name}; residual RMS after [N m]: "
+              + ", ".join(f"{j}={v:.4g}" for j, v in out["residual_rms_after"].items()))
+    text = model_toml(improved, source, header)
+    if args.save_model:
+        save_model(improved, args.save_model, source, header, force=True)
+        out["model_file"] = str(args.save_model)
+        print(f"model with the effects found written to {args.save_model}")
+    if args.report:
+        from .diagnosis_report import write_report
+
+        rep_dir = Path(args.report)
+        rep_dir.mkdir(parents=True, exist_ok=True)
+        model_path = rep_dir / "model.toml"
+        model_path.write_text(text)
+        rerun = f"fditk diagnose {args.log} --model {model_path}"
+        cmd = "fditk diagnose " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["diagnose"] \
+            else None
+        path, extra = write_report(diag, rep_dir, nominal_residual=nominal, command=cmd,
+                                   model_text=text, rerun_command=rerun)
+        out["report"] = str(path)
+        out["suggested_model"] = str(model_path)
+        out["large_residual"] = extra["large_residual"]
+        print(f"report written to {path}; suggested model {model_path}")
+        print(f"re-run with it:  {rerun}")
+    _write_json(args.json, out)
+
+
 def cmd_codegen(args):
     from .codegen import generate_sources
     from .residuals import MomentumResidual
@@ -209,6 +299,39 @@ def build_parser():
     sp.set_defaults(func=cmd_residual)
 
     sp = sub.add_parser(
+        "diagnose", help="name the physical effects the model lacks, add them, show the gain",
+        description="Compare the model with a log: the momentum residual per joint, where it "
+                    "is large, how it depends on velocity, position and torque; fit a library "
+                    "of named physical effects to it (viscous/Coulomb/Stribeck friction, "
+                    "armature, payload, torque bias, actuator gain; link inertias with "
+                    "--links), keep the significant ones and report the error before and "
+                    "after adding them. The report folder gets PNGs, report.html and a model "
+                    "file to re-run with.",
+        epilog="examples:\n  fditk diagnose log.csv --robot panda --report rep/ --json d.json\n"
+               "  fditk diagnose log.csv --model rep/model.toml      # re-run with the effects\n"
+               "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.add_argument("log", help="log CSV file")
+    sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
+    sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. the "
+                    "one a previous diagnosis wrote")
+    sp.add_argument("--add", action="append", metavar="EFFECT@JOINT[=VALUE]",
+                    help="add an effect to the model before diagnosing (repeatable), e.g. "
+                    "coulomb_friction@panda_joint1=0.5 or payload=1.2")
+    sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
+                    "(default 50)")
+    sp.add_argument("--effects", metavar="LIST", help="comma-separated candidate effects "
+                    "(default: all but link_inertia)")
+    sp.add_argument("--links", action="store_true", help="also try corrections of the link "
+                    "inertial parameters (for URDFs whose inertias are CAD guesses)")
+    sp.add_argument("--report", metavar="DIR", help="write PNGs, report.html and model.toml")
+    sp.add_argument("--save-model", metavar="TOML", help="write the model with the effects "
+                    "found here")
+    sp.add_argument("--force", action="store_true", help="replace an existing --save-model file")
+    common(sp)
+    sp.set_defaults(func=cmd_diagnose)
+
+    sp = sub.add_parser(
         "codegen", help="write C sources of a robot's residual generator",
         description="Write the CasADi-generated C code of the momentum residual, a driver "
                     "with an online and a batch API (fditk_residual.h) and a tiny example.")
@@ -222,7 +345,9 @@ def build_parser():
 
 
 def main(argv=None):
+    from .effects import EffectError
     from .io import LogFormatError
+    from .modelfile import ModelFileError
     from .robots import RobotModelError
 
     parser = build_parser()
@@ -232,7 +357,8 @@ def main(argv=None):
         return 0
     try:
         args.func(args)
-    except (UserError, LogFormatError, RobotModelError, FileExistsError, ValueError) as exc:
+    except (UserError, LogFormatError, RobotModelError, ModelFileError, EffectError,
+            FileExistsError, ValueError) as exc:
         print(f"fditk {args.command}: error: {exc}", file=sys.stderr)
         return 2
     return 0

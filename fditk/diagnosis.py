@@ -658,6 +658,7 @@ class Diagnosis:
         S = self._S
         cands = self._cands
         self._vs = {}
+        changed = False
         for k in S:
             c = cands[k]
             if c.name != "stribeck_friction":
@@ -665,22 +666,33 @@ class Diagnosis:
             i = c.joints_idx[0]
             others = [s for s in S if s != k]
 
-            def sse_for(logvs, c=c, i=i, others=others):
+            def columns(logvs, c=c, i=i):
                 cc = _Candidate(c.name, c.joint, c.cls, 2, [i], {"vs": float(np.exp(logvs))})
                 f = self._regressor_function(dyn, [cc])
-                out = f.map(len(t))(q.T, dq.T, tau.T)
-                P, A, H = (np.array(o).reshape(self.robot_.nv, len(t), 2)[i] for o in out)
-                R = self._lowpass(t, scan_columns(t, P, A, H, np.full(2, self.K_[i]),
-                                                  self.method))
+                P, A, H = _eval_batch(f, [q, dq, tau], [(self.robot_.nv, 2)] * 3)
+                return self._lowpass(t, scan_columns(t, P[:, i], A[:, i], H[:, i],
+                                                     np.full(2, self.K_[i]), self.method))
+
+            def sse_for(logvs, i=i, others=others):
+                R = columns(logvs)
                 e = self._current_residual(others)[:, i]
                 th, *_ = np.linalg.lstsq(R, -e, rcond=None)
                 return float(np.sum((e + R @ th) ** 2)), th
             g = np.log(_STRIBECK_GRID)
-            b = int(np.argmin(np.abs(g - np.log(c.fixed["vs"]))))
+            b = int(np.argmin([sse_for(x)[0] for x in g]))     # best on the whole log
             lo, hi = g[max(b - 1, 0)], g[min(b + 1, len(g) - 1)]
             res = minimize_scalar(lambda x: sse_for(x)[0], bounds=(lo, hi), method="bounded",
                                   options={"xatol": 0.01})
             self._vs[k] = float(np.exp(res.x))
+            # the responses at the refined vs replace the grid's, so every estimate uses it
+            ids, R = self._per_joint[i]
+            where = {g: j for j, g in enumerate(ids)}
+            R[:, [where[g] for g in c.cols]] = columns(res.x)
+            c.fixed = {"vs": self._vs[k]}
+            changed = True
+        if changed:
+            self._grams(self._per_joint, self._rf, self.folds)
+            self._cos_cache = {}
 
     def _finish(self, gen):
         robot = self.robot_

@@ -68,10 +68,12 @@ def fourier_trajectory(robot, t, *, rng=0, amplitude=0.6, base_hz=0.12, harmonic
             ddq[:, i] *= scale
         q[:, i] += centre
         if j in monotonic:
-            vmin = 0.2 * speed
+            T = t[-1, 0] - t[0, 0]
+            v = min(speed, 0.6 * (hi - lo) / T) if np.isfinite(hi - lo) and T > 0 else speed
+            vmin = 0.2 * v
             # a monotonic ramp with a velocity ripple that never changes sign
-            ripple = 0.8 * speed * np.sin(w[0] * t[:, 0] * 2)
-            dq[:, i] = speed + ripple
+            ripple = 0.7 * v * np.sin(w[0] * t[:, 0] * 2)
+            dq[:, i] = v + ripple
             dq[:, i] = np.maximum(dq[:, i], vmin)
             q[:, i] = lo + 0.1 * (hi - lo) + np.concatenate(
                 [[0.0], np.cumsum(0.5 * (dq[1:, i] + dq[:-1, i]) * np.diff(t[:, 0]))])
@@ -98,7 +100,7 @@ def inverse_dynamics(robot, q, dq, ddq):
 
 def hidden_effect_log(robot, effects=(), *, duration=10.0, rate=1000.0, rng=0,
                       noise_q=2e-5, noise_dq=1e-3, nonuniform=False, monotonic=(),
-                      amplitude=0.6, bandwidth=15.0, substeps=1, tau_ext=None):
+                      amplitude=0.6, bandwidth=30.0, substeps=1, tau_ext=None):
     """Simulate a log of ``robot`` whose plant has ``effects`` that the model lacks.
 
     Parameters
@@ -118,7 +120,8 @@ def hidden_effect_log(robot, effects=(), *, duration=10.0, rate=1000.0, rng=0,
         Joints that never reverse (see :func:`fourier_trajectory`).
     amplitude : float, rad
     bandwidth : float, rad/s
-        PD bandwidth: ``kp = bandwidth² M_ii``, ``kd = 2 bandwidth M_ii`` at the start.
+        PD bandwidth: ``kp = bandwidth² m_i``, ``kd = 2 bandwidth m_i`` with ``m_i`` the
+        smallest effective inertia ``1 / (M^-1)_ii`` of the joint along the reference.
     tau_ext : (n, nv) array, optional
         External joint torque (faults, collisions).
 
@@ -141,8 +144,12 @@ def hidden_effect_log(robot, effects=(), *, duration=10.0, rate=1000.0, rng=0,
     ff = inverse_dynamics(robot, q, dq, ddq)
     from fditk.dynamics import SymbolicDynamics
 
-    M0 = np.array(SymbolicDynamics(robot).function("M")(q[0]))
-    mii = np.maximum(np.diag(M0), 1e-3)
+    # gains per joint from the smallest effective inertia 1 / (M^-1)_ii along the reference,
+    # so that the sampled PD loop stays well inside its stability limit on every joint
+    fM = SymbolicDynamics(robot).function("M")
+    minv = np.max([np.diag(np.linalg.inv(np.array(fM(qk)))) for qk in q[::max(1, n // 50)]],
+                  axis=0)
+    mii = 1.0 / minv
     plant = robot.with_effects(*effects)
     return fditk.simulate(plant, t, q0=q[0], dq0=dq[0], q_ref=q, dq_ref=dq, tau_ff=ff,
                           kp=bandwidth**2 * mii, kd=2 * bandwidth * mii, tau_ext=tau_ext,

@@ -1,0 +1,292 @@
+"""Hidden-effect tests: simulate with an effect the model lacks, check the diagnosis names it,
+estimates it and that the error falls; nominal and non-exciting logs; the real Panda."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fditk
+from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis, scan_columns
+from fditk.io import RobotLog, read_robot_log
+from fditk.models.excitation import hidden_effect_log
+
+from conftest import shared_file
+
+ROBOTS = ["planar_2r", "ur5", "panda"]
+
+
+def _gain_joint(robot):
+    # a joint whose torque varies enough that a gain is not a bias (see test_gain_vs_bias)
+    return robot.joint_names[3] if robot.name == "ur5" else robot.joint_names[1]
+
+
+CASES = {
+    "viscous_friction": (lambda r: fditk.ViscousFriction(r.joint_names[1], fv=2.0), {"fv": 2.0}),
+    "coulomb_friction": (lambda r: fditk.CoulombFriction(r.joint_names[0], fc=1.0), {"fc": 1.0}),
+    "stribeck_friction": (lambda r: fditk.StribeckFriction(r.joint_names[1], fc=1.0, fs=2.0,
+                                                           vs=0.1),
+                          {"fc": 1.0, "fs": 2.0, "vs": 0.1}),
+    "armature": (lambda r: fditk.Armature(r.joint_names[1], inertia=1.0), {"inertia": 1.0}),
+    "payload": (lambda r: fditk.Payload(mass=2.0, com=[0.05, 0.0, 0.08]), {"mass": 2.0}),
+    "torque_bias": (lambda r: fditk.TorqueBias(r.joint_names[0], bias=1.5), {"bias": 1.5}),
+    "actuator_gain": (lambda r: fditk.ActuatorGain(_gain_joint(r), gain=0.8), {"gain": 0.8}),
+}
+
+
+def _log(sim, robot):
+    return RobotLog(sim.t, sim.q, sim.dq, sim.tau, robot.joint_names)
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {n: fditk.load_robot(n) for n in ROBOTS}
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+@pytest.mark.parametrize("effect_name", list(CASES))
+def test_hidden_effect_is_named_estimated_and_removed(robots, robot_name, effect_name):
+    robot = robots[robot_name]
+    make, truth = CASES[effect_name]
+    hidden = make(robot)
+    sim = hidden_effect_log(robot, [hidden], duration=10.0, amplitude=0.8, noise_dq=3e-4,
+                            nonuniform=effect_name == "torque_bias", rng=1)
+    d = Diagnosis(robot).fit(_log(sim, robot))
+    names = [(f.effect.name, f.effect.joint) for f in d.fitted_]
+    assert names == [(hidden.name, hidden.joint)], d.summary()
+    f = d.fitted_[0]
+    assert f.significant and f.explained_fraction > 0.5
+    for par, val in truth.items():
+        assert f.effect.values[par] == pytest.approx(val, rel=0.2), d.summary()
+    i = robot.joint_index(hidden.joint) if hidden.per_joint else int(np.argmax(d.rms_before_))
+    assert d.rms_after_[i] <= 0.2 * d.rms_before_[i], d.summary()
+    # nothing else gets worse
+    assert np.all(d.rms_after_ <= d.rms_before_ * (1 + 1e-9))
+
+
+@pytest.mark.parametrize("robot_name", ["ur5", "panda"])
+def test_two_effects_at_once(robots, robot_name):
+    robot = robots[robot_name]
+    j = robot.joint_names
+    hidden = [fditk.ViscousFriction(j[2], fv=3.0), fditk.CoulombFriction(j[1], fc=2.0)]
+    sim = hidden_effect_log(robot, hidden, duration=10.0, noise_dq=5e-4, rng=2)
+    d = Diagnosis(robot).fit(_log(sim, robot))
+    found = {(f.effect.name, f.effect.joint): f for f in d.fitted_}
+    assert set(found) == {(h.name, h.joint) for h in hidden}, d.summary()
+    assert found[("viscous_friction", j[2])].effect.values["fv"] == pytest.approx(3.0, rel=0.2)
+    assert found[("coulomb_friction", j[1])].effect.values["fc"] == pytest.approx(2.0, rel=0.2)
+    for k in (1, 2):
+        assert d.rms_after_[k] <= 0.2 * d.rms_before_[k]
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_nominal_log_has_no_significant_effect(robots, robot_name):
+    robot = robots[robot_name]
+    sim = hidden_effect_log(robot, [], duration=10.0, rng=3, nonuniform=True)
+    d = Diagnosis(robot).fit(_log(sim, robot))
+    assert d.fitted_ == [], d.summary()
+    assert any("no significant effect" in n for n in d.notes_)
+    assert d.to_dict()["effects"] == []
+    np.testing.assert_allclose(d.rms_after_, d.rms_before_)
+
+
+@pytest.mark.parametrize("robot_name", ROBOTS)
+def test_joint_that_never_reverses_is_reported(robots, robot_name):
+    """Coulomb friction on a joint that never reverses: it says it cannot tell it from a bias."""
+    robot = robots[robot_name]
+    j0 = robot.joint_names[0]
+    sim = hidden_effect_log(robot, [fditk.CoulombFriction(j0, fc=1.0)], duration=10.0,
+                            monotonic=[j0], rng=4)
+    assert np.all(sim.dq[:, 0] > 0)
+    d = Diagnosis(robot).fit(_log(sim, robot))
+    on_j0 = [f for f in d.fitted_ if f.effect.joint == j0]
+    assert len(on_j0) == 1
+    f = on_j0[0]
+    # never a confident wrong name: either not identifiable with the alternative named ...
+    assert not f.identifiable
+    assert {f.effect.name} | {c.split("@")[0] for c in f.confused_with} >= {"coulomb_friction",
+                                                                            "torque_bias"}
+    assert any(j0 in n and "never reverses" in n for n in d.notes_)
+    assert any("cannot tell" in n for n in d.notes_)
+    # ... and the error still falls (either explanation fits this log)
+    assert d.rms_after_[0] < 0.2 * d.rms_before_[0]
+
+
+def test_gain_vs_bias_confusion_when_torque_is_constant(robots):
+    """UR5 shoulder lift carries a nearly constant gravity torque: a gain looks like a bias."""
+    robot = robots["ur5"]
+    j1 = robot.joint_names[1]
+    sim = hidden_effect_log(robot, [fditk.ActuatorGain(j1, gain=0.8)], duration=10.0, rng=1,
+                            noise_dq=5e-4)
+    d = Diagnosis(robot).fit(_log(sim, robot))
+    (f,) = [f for f in d.fitted_ if f.effect.joint == j1]
+    assert not f.identifiable
+    names = {f.effect.name} | {c.split("@")[0] for c in f.confused_with}
+    assert {"actuator_gain", "torque_bias"} <= names
+
+
+def test_scan_columns_matches_the_generator(robots):
+    """The regressor responses are exactly what the residual generator does to a column."""
+    robot = robots["ur5"]
+    rng = np.random.default_rng(0)
+    n = 2000
+    t = np.cumsum(rng.uniform(5e-4, 1.5e-3, n))
+    P, A = rng.normal(size=(n, 3)).cumsum(0) * 0.01, rng.normal(size=(n, 3))
+    from fditk.residuals import scan
+    for method in ("euler", "trapezoid"):
+        K = np.array([20.0, 50.0, 80.0])
+        np.testing.assert_allclose(scan_columns(t, P, A, 0.3 * A, K, method),
+                                   scan(t, P, A, K, method, None, 0.3 * A), atol=1e-10)
+
+
+def _fditk(*args):
+    return subprocess.run([sys.executable, "-m", "fditk.cli", *map(str, args)],
+                          capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def hidden_log(tmp_path_factory, robots):
+    robot = robots["ur5"]
+    j = robot.joint_names
+    sim = hidden_effect_log(robot, [fditk.ViscousFriction(j[2], fv=3.0)], duration=8.0, rng=5)
+    path = tmp_path_factory.mktemp("logs") / "ur5_hidden.csv"
+    sim.save(path)
+    return path
+
+
+def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
+    js, rep = tmp_path / "d.json", tmp_path / "rep"
+    p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--report", rep, "--json", js)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(js.read_text())
+    for key in ("robot", "joints", "samples", "duration_s", "residual_rms", "effects",
+                "residual_rms_after"):
+        assert key in d
+    assert d["robot"] == "ur5" and d["samples"] == 8001 and d["duration_s"] == pytest.approx(8.0)
+    (e,) = d["effects"]
+    assert e["effect"] == "viscous_friction" and e["joints"] == ["elbow_joint"]
+    assert e["parameters"]["fv"] == pytest.approx(3.0, rel=0.05) and e["significant"] is True
+    assert 0 < e["explained_fraction"] <= 1
+    assert d["residual_rms_after"]["elbow_joint"] < 0.2 * d["residual_rms"]["elbow_joint"]
+    for f in ("report.html", "residuals.png", "binned.png", "xcorr.png", "model.toml"):
+        assert (rep / f).is_file(), f
+    html = (rep / "report.html").read_text()
+    assert "viscous_friction" in html and "data:image/png;base64," in html
+    # re-run with the model the diagnosis wrote: the error is what it promised, nothing left
+    js2 = tmp_path / "d2.json"
+    p = _fditk("diagnose", hidden_log, "--model", rep / "model.toml", "--json", js2)
+    assert p.returncode == 0, p.stderr
+    d2 = json.loads(js2.read_text())
+    assert d2["effects"] == []
+    for jn, v in d["residual_rms_after"].items():
+        assert d2["residual_rms"][jn] == pytest.approx(v, rel=1e-9)
+    assert d2["residual_rms_nominal"]["elbow_joint"] == pytest.approx(
+        d["residual_rms"]["elbow_joint"], rel=1e-9)
+
+
+def test_cli_add_effect(tmp_path, hidden_log):
+    js = tmp_path / "d.json"
+    p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", "viscous_friction@elbow_joint=3",
+               "--json", js)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(js.read_text())
+    assert d["residual_rms"]["elbow_joint"] < 0.2 * d["residual_rms_nominal"]["elbow_joint"]
+    assert d["effects"] == []
+    for spec, msg in (("nonsense@elbow_joint=1", "unknown effect"),
+                      ("viscous_friction@nojoint=1", "no joint 'nojoint'"),
+                      ("viscous_friction=1", "needs a joint"),
+                      ("viscous_friction@elbow_joint=abc", "not a number")):
+        p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", spec)
+        assert p.returncode == 2 and msg in p.stderr, (spec, p.stderr)
+    p = _fditk("diagnose", hidden_log)
+    assert p.returncode == 2 and "--robot" in p.stderr
+
+
+def test_model_file_errors(tmp_path, hidden_log):
+    from fditk.modelfile import ModelFileError, load_model
+
+    def bad(text, match):
+        f = tmp_path / "m.toml"
+        f.write_text(text)
+        with pytest.raises(ModelFileError, match=match):
+            load_model(f)
+        p = _fditk("diagnose", hidden_log, "--model", f)
+        assert p.returncode == 2 and "m.toml" in p.stderr
+
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "warp_drive"\njoint = "elbow_joint"\n',
+        "unknown effect 'warp_drive'")
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "viscous_friction"\njoint = "knee"\nfv = 1\n',
+        "no active joint 'knee'")
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "viscous_friction"\n'
+        'joint = "elbow_joint"\nfv = "lots"\n', "must be a finite number")
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "viscous_friction"\n'
+        'joint = "elbow_joint"\nfc = 1\n', "unknown parameter")
+    bad('[robot]\nsource = "nobot"\n', "neither a known robot name")
+    bad('robot = 3\n', "needs a \\[robot\\] table")
+    bad('[robot\n', "not valid TOML")
+
+
+def test_model_round_trip(tmp_path, robots):
+    from fditk.modelfile import load_model, save_model
+
+    robot = robots["ur5"].with_effects(
+        fditk.ViscousFriction("elbow_joint", fv=1.234567890123),
+        fditk.Payload(mass=0.7, com=[0.01, 0.02, 0.03]),
+        fditk.StribeckFriction("wrist_1_joint", fc=0.3, fs=0.5, vs=0.07))
+    path = save_model(robot, tmp_path / "m.toml")
+    with pytest.raises(FileExistsError, match="--force"):
+        save_model(robot, path)
+    back = load_model(path)
+    assert [repr(e) for e in back.effects] == [repr(e) for e in robot.effects]
+    sim = hidden_effect_log(robots["ur5"], [], duration=1.0, rng=0)
+    r1 = fditk.MomentumResidual(robot).run(sim.t, sim.q, sim.dq, sim.tau)
+    r2 = fditk.MomentumResidual(back).run(sim.t, sim.q, sim.dq, sim.tau)
+    np.testing.assert_allclose(r1, r2, atol=1e-12)
+
+
+def test_register_effect(robots):
+    import casadi as ca
+
+    try:
+        fditk.register_effect("test_ripple", ["a"],
+                              force=lambda qi, dqi, ti, q, dq, p: p[0] * ca.sin(6 * qi))
+        robot = robots["planar_2r"]
+        hidden = fditk.make_effect("test_ripple", "joint1", a=0.8)
+        sim = hidden_effect_log(robot, [hidden], duration=8.0, rng=6)
+        d = Diagnosis(robot, candidates=list(DEFAULT_CANDIDATES) + ["test_ripple"]).fit(
+            _log(sim, robot))
+        assert [(f.effect.name, f.effect.joint) for f in d.fitted_] == [("test_ripple", "joint1")]
+        assert d.fitted_[0].effect.values["a"] == pytest.approx(0.8, rel=0.05)
+    finally:
+        fditk.EFFECTS.pop("test_ripple", None)
+    with pytest.raises(fditk.EffectError, match="exists already"):
+        fditk.register_effect("viscous_friction", ["x"], force=lambda *a: 0)
+
+
+# Gaz et al. 2019, friction sigmoid amplitude phi1 per joint [N m] (README of the data set)
+PHI1 = [0.546, 0.872, 0.641, 1.279, 0.839, 0.303, 0.565]
+
+
+def test_real_panda_friction(tmp_path):
+    path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
+    js = tmp_path / "panda.json"
+    p = _fditk("diagnose", path, "--robot", "panda", "--links", "--json", js)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(js.read_text())
+    fric = {e["joints"][0]: e for e in d["effects"]
+            if e["effect"] in ("coulomb_friction", "stribeck_friction") and e["significant"]}
+    # joint friction is significant on most joints ...
+    assert len(fric) >= 5, d["effects"]
+    # ... with a Coulomb level in the range of the identified sigmoid amplitude (the sigmoid
+    # spans phi1 from full negative to full positive speed, so fc is about phi1 / 2)
+    for k, phi in enumerate(PHI1):
+        j = f"panda_joint{k + 1}"
+        if j in fric:
+            fc = fric[j]["parameters"]["fc"]
+            assert 0.2 * phi <= fc <= 1.2 * phi, (j, fc, phi)
+    before = np.array(list(d["residual_rms"].values()))
+    after = np.array(list(d["residual_rms_after"].values()))
+    # the error falls by a large factor overall and on every joint
+    assert np.linalg.norm(after) < 0.35 * np.linalg.norm(before)
+    assert np.all(after < 0.7 * before)
