@@ -277,8 +277,11 @@ class Diagnosis:
         Level of the one-sided t-test, over the held-out blocks, that the effect
         lowers the held-out error in general rather than in one block.
     min_fraction : float
-        Smallest share of its joints' residual energy an effect must explain: the
-        guard against effects that are statistically detectable but immaterial.
+        Smallest share of its joints' residual energy an effect must explain.
+    min_effect : float
+        Smallest RMS change of the residual an effect must make, relative to the
+        residual's measurement noise on its joints: the guard against effects that are
+        statistically detectable but immaterial (e.g. on a log already explained).
     collinearity : float
         |cosine| between two effects' responses above which they are not told apart.
 
@@ -290,8 +293,8 @@ class Diagnosis:
     """
 
     def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=10,
-                 alpha=0.01, consistency=0.05, min_fraction=0.01, collinearity=0.98,
-                 max_effects=None, verbose=False):
+                 alpha=0.01, consistency=0.05, min_fraction=0.01, min_effect=0.2,
+                 collinearity=0.98, max_effects=None, verbose=False):
         self.robot = robot
         self.gain = gain
         self.method = method
@@ -300,6 +303,7 @@ class Diagnosis:
         self.alpha = alpha
         self.consistency = consistency
         self.min_fraction = min_fraction
+        self.min_effect = min_effect
         self.collinearity = collinearity
         self.max_effects = max_effects
         self.verbose = verbose
@@ -477,6 +481,8 @@ class Diagnosis:
         self._cands = self._build_candidates(robot)
         self._per_joint = self._responses(dyn, self._cands, t, q, dq, tau, self.K_)
         self._rf = self._lowpass(t, r)
+        # measurement-noise RMS of the residual (its out-of-band part), weighted like the fit
+        self._noise_w = np.sqrt(np.mean((r - self._rf) ** 2, axis=0)) * self._w
         self._per_joint = [(ids, self._lowpass(t, R)) for ids, R in self._per_joint]
         _, self._edges = self._grams(self._per_joint, self._rf, self.folds)
         self._cos_cache = {}
@@ -549,7 +555,10 @@ class Diagnosis:
                 p_val = _heldout_test(cur_cvf[:, J].sum(axis=1) - cvf[:, J].sum(axis=1))
                 p_f = self._f_test(cur_tr[J].sum(), tr[J].sum(), extra, trial, J)
                 frac = (cur_tr[J].sum() - tr[J].sum()) / max(self._sse_nominal[J].sum(), 1e-300)
-                ok = p_f < alpha and p_val < self.consistency and frac >= self.min_fraction
+                rms_gain = np.sqrt(max(cur_tr[J].sum() - tr[J].sum(), 0.0)
+                                   / (self.log_.n_samples * len(J)))
+                ok = (p_f < alpha and p_val < self.consistency and frac >= self.min_fraction
+                      and rms_gain >= self.min_effect * self._noise_w[J].mean())
                 self.trace_.append({"candidate": c.label, "cv_gain": float(gain_cv),
                                     "p_value": float(p_val), "p_value_f": float(p_f),
                                     "fraction": float(frac), "accepted": bool(ok)})
@@ -693,6 +702,45 @@ class Diagnosis:
         if changed:
             self._grams(self._per_joint, self._rf, self.folds)
             self._cos_cache = {}
+        self._refine_payload(dyn, t, q, dq, tau)
+
+    def _refine_payload(self, dyn, t, q, dq, tau, iterations=5):
+        """Add a point-mass payload's own rotational inertia to its fit (fixed point).
+
+        The payload's linear coordinates (m, m c) leave out the rotational inertia of
+        the point mass about the link origin, ``(|h|² I - h h^T) / m``; its response is
+        linear in those 6 entries, so each iteration moves it to the target side and
+        refits.
+        """
+        S = self._S
+        ks = [k for k in S if self._cands[k].name == "payload"]
+        if not ks:
+            return
+        k = ks[0]
+        nv = self.robot_.nv
+        I6 = ca.SX.sym("I6", 6)
+        pe, fe = Payload.body_terms(dyn, [0.0, 0.0, 0.0, 0.0], [I6[i] for i in range(6)])
+        f = ca.Function("rot", [dyn.q, dyn.dq, dyn.tau],
+                        [ca.densify(ca.jacobian(pe, I6)), ca.densify(ca.jacobian(fe, I6)),
+                         ca.densify(ca.substitute(ca.jacobian(fe, I6), dyn.tau,
+                                                  ca.SX.zeros(nv)))])
+        P, A, H = _eval_batch(f, [q, dq, tau], [(nv, 6)] * 3)
+        Rrot = np.stack([self._lowpass(t, scan_columns(t, P[:, i], A[:, i], H[:, i],
+                                                       np.full(6, self.K_[i]), self.method))
+                         for i in range(nv)], axis=1)            # (n, nv, 6)
+        rf0 = self._rf.copy()
+        for _ in range(iterations):
+            cols = self._cols(S)
+            th = self._fit(cols, range(self.folds))
+            c = self._cands[k]
+            pos = {g: i for i, g in enumerate(cols)}
+            m, h = th[pos[c.cols[0]]], th[[pos[g] for g in c.cols[1:]]]
+            if abs(m) < 1e-9:
+                break
+            Io = (h @ h * np.eye(3) - np.outer(h, h)) / m
+            i6 = np.array([Io[0, 0], Io[0, 1], Io[0, 2], Io[1, 1], Io[1, 2], Io[2, 2]])
+            self._rf = rf0 + Rrot @ i6
+            self._grams(self._per_joint, self._rf, self.folds)
 
     def _finish(self, gen):
         robot = self.robot_
@@ -744,8 +792,29 @@ class Diagnosis:
         if not results:
             self.notes_.insert(0, "no significant effect is missing: the residual is "
                                "consistent with noise for every candidate effect")
+        self._remaining_note()
         # candidates that were not significant, best single-add first (for the report)
         self.rejected_ = self._rejected(S)
+
+    def _remaining_note(self):
+        """Say where a large in-band residual remains, far above the measurement noise."""
+        t, r = self.log_.t, self.residual_after_
+        lp = self._lowpass(t, r)
+        fs = (len(t) - 1) / (t[-1] - t[0])
+        fc = float(np.min(self.K_)) / (2 * np.pi)
+        noise = np.sqrt(np.mean((r - lp) ** 2, axis=0)) * np.sqrt(min(1.0, fc / (0.5 * fs)))
+        band = np.sqrt(np.mean(lp**2, axis=0))
+        before = np.sqrt(np.mean(self._lowpass(t, self.residual_) ** 2, axis=0))
+        bad = [j for j, b, nz, b0 in zip(self.joints, band, noise, before)
+               if b > 3 * nz and b > 0.05 * b0 and b > 1e-9]
+        self.unexplained_ = bad
+        if bad:
+            hint = ("" if "link_inertia" in (self.candidates or ()) else
+                    "; if the URDF's link inertias are CAD guesses, try the link inertial "
+                    "corrections (--links)")
+            self.notes_.append(f"a residual well above the measurement noise remains on "
+                               f"{', '.join(bad)}: the model still lacks something there that "
+                               f"no candidate effect describes{hint}")
 
     def _std(self, k, c, S, th, pos, e):
         cols = self._cols(S)
@@ -861,6 +930,8 @@ def _fmt_param(k, v, s):
     if isinstance(v, list):
         vals = ", ".join(f"{x:.3g}" for x in v)
         return f"{k}=[{vals}]"
+    if s is not None and (not np.isfinite(s) or s > 1e3 * max(abs(v), 1e-6)):
+        return f"{k}=(not determined by this log)"
     if s is not None and np.isfinite(s):
         return f"{k}={v:.4g}±{s:.2g}"
     return f"{k}={v:.4g}"

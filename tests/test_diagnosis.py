@@ -87,6 +87,7 @@ def test_nominal_log_has_no_significant_effect(robots, robot_name):
     d = Diagnosis(robot).fit(_log(sim, robot))
     assert d.fitted_ == [], d.summary()
     assert any("no significant effect" in n for n in d.notes_)
+    assert d.unexplained_ == []
     assert d.to_dict()["effects"] == []
     np.testing.assert_allclose(d.rms_after_, d.rms_before_)
 

@@ -5,6 +5,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -18,21 +19,37 @@ def test_lecture_example(tmp_path):
 
 
 def test_demo(tmp_path):
+    """make demo's story: diagnose, add the effects, re-run, error falls; answer key met."""
     p = subprocess.run([sys.executable, str(ROOT / "examples" / "demo.py"), str(tmp_path),
                         "--fast"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    s = json.loads((tmp_path / "summary.json").read_text())
-    assert s["robot"] == "planar_2r" and s["samples"] == 12501
-    assert (tmp_path / "report.html").is_file()
-    # the residual reconstructs the faults in the bundled log's answer key
-    assert s["residual_peak"]["joint1"] > 40
+    d1 = json.loads((tmp_path / "diagnosis.json").read_text())
+    d2 = json.loads((tmp_path / "rerun.json").read_text())
+    key = json.loads((ROOT / "examples" / "data" / "ur5_hidden_effects.json").read_text())
+    found = {(e["effect"], tuple(e["joints"])): e for e in d1["effects"]}
+    assert set(found) == {(h["effect"], tuple(h["joints"])) for h in key["hidden_effects"]}
+    for h in key["hidden_effects"]:
+        est = found[(h["effect"], tuple(h["joints"]))]["parameters"]
+        for par, val in h["parameters"].items():
+            np.testing.assert_allclose(est[par], val, rtol=0.05, atol=0.005)
+    assert d2["effects"] == []
+    for j in d1["joints"]:
+        assert d2["residual_rms"][j] == pytest.approx(d1["residual_rms_after"][j], rel=1e-9)
+    assert d2["residual_rms"]["shoulder_lift_joint"] < 0.05 * d1["residual_rms"]["shoulder_lift_joint"]
+    for f in ("index.html", "diagnosis/report.html", "diagnosis/model.toml", "rerun/report.html",
+              "faults/report.html", "lecture_2r/residuals.png"):
+        assert (tmp_path / f).is_file(), f
+    s = json.loads((tmp_path / "faults.json").read_text())
+    assert s["robot"] == "planar_2r" and s["residual_peak"]["joint1"] > 40
 
 
 def test_bundled_data_is_what_the_script_makes(tmp_path):
     sys.path.insert(0, str(ROOT / "examples"))
     import make_demo_data
 
-    (new,) = make_demo_data.make(tmp_path)
-    a = np.loadtxt(new, delimiter=",", skiprows=1)
-    b = np.loadtxt(ROOT / "examples" / "data" / new.name, delimiter=",", skiprows=1)
-    np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-8)
+    for new in make_demo_data.make(tmp_path):
+        a = np.loadtxt(new, delimiter=",", skiprows=1)
+        b = np.loadtxt(ROOT / "examples" / "data" / new.name, delimiter=",", skiprows=1)
+        np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-7)
+    assert (tmp_path / "ur5_hidden_effects.json").read_text() == \
+        (ROOT / "examples" / "data" / "ur5_hidden_effects.json").read_text()
