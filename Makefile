@@ -20,6 +20,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_residual.py
+	$(PY) benchmarks/bench_diagnosis.py
 
 clean:
 	rm -rf out examples/out .pytest_cache

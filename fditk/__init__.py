@@ -11,9 +11,12 @@ Quick start::
 from .codegen import CodegenError
 from .dynamics import SymbolicDynamics
 from .effects import (EFFECTS, ActuatorGain, Armature, CoulombFriction, Effect, EffectError,
-                      Payload, StribeckFriction, TorqueBias, ViscousFriction, make_effect,
+                      LinkInertia, Payload, StribeckFriction, TorqueBias, ViscousFriction,
+                      make_effect,
                       register_effect)
+from .diagnosis import Diagnosis, FittedEffect
 from .io import LogFormatError, RobotLog, read_robot_log, write_csv
+from .modelfile import ModelFileError, load_model, save_model
 from .residuals import MomentumResidual, OnlineResidual, ResidualResult, scan
 from .robots import ROBOTS, Robot, RobotModelError, load_robot, lock_missing
 from .simulate import SimulationResult, simulate
@@ -23,6 +26,7 @@ __version__ = "0.1.0"
 __all__ = [
     "ActuatorGain", "Armature", "CodegenError", "CoulombFriction", "EFFECTS", "Effect",
     "EffectError", "Payload", "StribeckFriction", "make_effect", "register_effect",
+    "Diagnosis", "FittedEffect", "ModelFileError", "load_model", "save_model", "LinkInertia",
     "LogFormatError", "MomentumResidual", "OnlineResidual", "ROBOTS", "ResidualResult", "Robot",
     "RobotLog", "RobotModelError", "SimulationResult", "SymbolicDynamics", "TorqueBias",
     "ViscousFriction", "load_robot", "lock_missing", "read_robot_log", "scan", "simulate",
