@@ -25,6 +25,22 @@ import fditk  # noqa: E402
 from fditk.models import planar_2r  # noqa: E402
 
 
+def _two_panels(path, t, series, title):
+    """One panel per joint; ``series`` = [(array (n, 2), style, colour, label), ...]."""
+    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    for i, ax in enumerate(axes):
+        for arr, style, color, label in series:
+            ax.plot(t, arr[:, i], style, color=color, lw=2 if color else 1.2,
+                    label=f"{label} (joint {i + 1})")
+        ax.set_ylabel("[N m]")
+        ax.legend(loc="upper left", fontsize="small")
+        ax.grid(True, alpha=0.3)
+    axes[0].set_title(title)
+    axes[-1].set_xlabel("t [s]")
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+
+
 def main(out="examples/out/lecture_2r", fast=False):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -37,43 +53,17 @@ def main(out="examples/out/lecture_2r", fast=False):
     sim.save(out / "planar_2r_faults.csv")
     r = gen.run(sim.t, sim.q, sim.dq, sim.tau)
 
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    for i, ax in enumerate(axes):
-        ax.plot(sim.t, sim.tau[:, i], label=f"commanded tau{i + 1}")
-        ax.plot(sim.t, sim.tau_applied[:, i], "--", label=f"actual tau{i + 1}")
-        ax.set_ylabel("[N m]")
-        ax.legend(loc="upper left", fontsize="small")
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title("Faults on both actuators (total): joint 1 in [15, 20] s, joint 2 in [12, 18] s")
-    axes[-1].set_xlabel("t [s]")
-    fig.savefig(out / "torques.png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    for i, ax in enumerate(axes):
-        ax.plot(sim.t, sim.tau_fault[:, i], color="0.6", lw=2, label="actual - commanded torque")
-        ax.plot(sim.t, r[:, i], label=f"residual r{i + 1}")
-        ax.set_ylabel("[N m]")
-        ax.legend(loc="upper left", fontsize="small")
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title("Residuals, K = diag(50, 50): they reconstruct the missing torques")
-    axes[-1].set_xlabel("t [s]")
-    fig.savefig(out / "residuals.png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
-
+    _two_panels(out / "torques.png", sim.t,
+                [(sim.tau, "-", None, "commanded tau"), (sim.tau_applied, "--", None, "actual tau")],
+                "Faults on both actuators (total): joint 1 in [15, 20] s, joint 2 in [12, 18] s")
+    _two_panels(out / "residuals.png", sim.t,
+                [(sim.tau_fault, "-", "0.6", "actual - commanded torque"), (r, "-", None, "r")],
+                "Residuals, K = diag(50, 50): they reconstruct the missing torques")
     sim2 = planar_2r.lecture_fault_scenario("total", duration=duration, dt=dt, faulty=(1,),
                                             torque_noise=[0.5, 0.0])
     r2 = gen.run(sim2.t, sim2.q, sim2.dq, sim2.tau)
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    for i, ax in enumerate(axes):
-        ax.plot(sim2.t, r2[:, i], label=f"residual r{i + 1}")
-        ax.set_ylabel("[N m]")
-        ax.legend(loc="upper left", fontsize="small")
-        ax.grid(True, alpha=0.3)
-    axes[0].set_title("Total fault on joint 2 in [12, 18] s, noise on channel 1: decoupling")
-    axes[-1].set_xlabel("t [s]")
-    fig.savefig(out / "decoupling.png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    _two_panels(out / "decoupling.png", sim2.t, [(r2, "-", None, "r")],
+                "Total fault on joint 2 in [12, 18] s, noise on channel 1: decoupling")
 
     on1 = (sim.t >= 15) & (sim.t < 20)
     print(f"wrote {out}/torques.png, residuals.png, decoupling.png, planar_2r_faults.csv")

@@ -14,7 +14,6 @@ import os
 import shutil
 import subprocess
 import tempfile
-import warnings
 from importlib import resources
 from pathlib import Path
 

@@ -26,15 +26,13 @@ an effect.  RMS values are always reported on the unfiltered residual.
 """
 from __future__ import annotations
 
-import math
-import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
 from .dynamics import SymbolicDynamics
-from .effects import EFFECTS, V_SCALE, CoulombFriction, Effect, Payload, StribeckFriction
+from .effects import EFFECTS, V_SCALE, Effect, Payload, StribeckFriction
 from .io import RobotLog
 from .residuals import MomentumResidual
 from .robots import Robot
@@ -522,7 +520,6 @@ class Diagnosis:
 
     def _select(self):
         cands = self._cands
-        nv = self.robot_.nv
         alpha = self.alpha
         S = []
         cur_cvf, cur_tr, _ = self._scores_folds(S)

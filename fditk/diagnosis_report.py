@@ -175,11 +175,11 @@ def write_report(diag, folder, *, nominal_residual=None, command=None, model_tex
     before = nominal_residual if nominal_residual is not None else diag.residual_
     wins = large_windows(log.t, diag.residual_, joints)
     rep.heading("Where the model fails")
-    rep.figure(plot_residuals(log.t, diag.residual_, diag.residual_after_, joints,
-                              windows=wins,
-                              label_before="this model" if nominal_residual is not None
-                              else "nominal model"), "residuals",
-               "residual per joint, before and after adding the effects found")
+    rep.figure(plot_residuals(log.t, before, diag.residual_after_, joints, windows=wins,
+                              label_after="this model with the effects found"
+                              if nominal_residual is not None else "with the effects found"),
+               "residuals", "residual per joint: the nominal model (red) and the model with "
+               "every effect added (blue)")
     if wins:
         rep.table(["joint", "from [s]", "to [s]", "peak [N m]"],
                   [[w["joint"], w["start_s"], w["end_s"], w["peak"]] for w in wins],

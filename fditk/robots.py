@@ -13,7 +13,6 @@ import hashlib
 import importlib.metadata
 import os
 import re
-import tempfile
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -407,7 +406,6 @@ def load_robot(name_or_urdf, *, lock=None, keep=None, verbose=False) -> Robot:
     >>> robot.joint_names[:2]
     ['panda_joint1', 'panda_joint2']
     """
-    import pinocchio as pin
 
     key = str(name_or_urdf)
     if key in ROBOTS:

@@ -9,7 +9,7 @@ import pytest
 
 import fditk
 from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis, scan_columns
-from fditk.io import RobotLog, read_robot_log
+from fditk.io import RobotLog
 from fditk.models.excitation import hidden_effect_log
 
 from conftest import shared_file
@@ -127,9 +127,8 @@ def test_gain_vs_bias_confusion_when_torque_is_constant(robots):
     assert {"actuator_gain", "torque_bias"} <= names
 
 
-def test_scan_columns_matches_the_generator(robots):
+def test_scan_columns_matches_the_generator():
     """The regressor responses are exactly what the residual generator does to a column."""
-    robot = robots["ur5"]
     rng = np.random.default_rng(0)
     n = 2000
     t = np.cumsum(rng.uniform(5e-4, 1.5e-3, n))

@@ -1,5 +1,4 @@
 """Momentum residual: generated C, CasADi VM and a Pinocchio/NumPy reference agree."""
-import warnings
 
 import numpy as np
 import pytest

@@ -1,7 +1,6 @@
 import re
 
 import numpy as np
-import pinocchio as pin
 import pytest
 
 import fditk
