@@ -95,7 +95,8 @@ def _per_sample(x, n, nv, name):
 
 
 def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau_ff=None,
-             kp=0.0, kd=0.0, scale=None, tau_add=None, tau_ext=None, substeps=2,
+             kp=0.0, kd=0.0, scale=None, tau_add=None, tau_ext=None, saturation=None,
+             contact_frame=None, contact_force=None, contact_point=None, substeps=2,
              noise_q=0.0, noise_dq=0.0, rng=None) -> SimulationResult:
     """Simulate ``robot`` (its rigid bodies *and* effects) on the time grid ``t``.
 
@@ -117,6 +118,15 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
         Torque added by the actuators (bias faults), N m.
     tau_ext : (n, nv) array, optional
         External joint torque (collision, disturbance), N m.
+    saturation : (n, nv) array, optional
+        Actuator torque limit [N m]: the applied torque is clipped to ±saturation
+        (``inf`` where the actuator is healthy).
+    contact_frame : str, optional
+        Frame (link) where ``contact_force`` acts (at its origin).
+    contact_force : (n, 3) array, optional
+        Force on ``contact_frame`` in world axes [N]; adds ``J^T F`` to the joints.
+    contact_point : (3,) array, optional
+        Where the force acts, in the frame's axes [m] (default its origin).
     substeps : int
         RK4 steps per sample step.
     noise_q, noise_dq : float
@@ -133,25 +143,44 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
     scale = _per_sample(np.ones(nv) if scale is None else scale, n, nv, "scale")
     tau_add = _per_sample(tau_add, n, nv, "tau_add")
     tau_ext = _per_sample(tau_ext, n, nv, "tau_ext")
+    sat = _per_sample(np.full(nv, np.inf) if saturation is None else saturation, n, nv,
+                      "saturation")
+    sat = np.where(np.isfinite(sat), sat, 1e300)
+    if (contact_frame is None) != (contact_force is None):
+        raise ValueError("contact_frame and contact_force go together")
+    Fc = np.zeros((n, 3)) if contact_force is None else np.asarray(contact_force, float)
+    if Fc.shape != (n, 3):
+        raise ValueError(f"contact_force must have shape ({n}, 3), got {Fc.shape}")
     kp = np.broadcast_to(np.asarray(kp, float), (nv,))
     kd = np.broadcast_to(np.asarray(kd, float), (nv,))
     q0 = q_ref[0] if q0 is None else np.asarray(q0, float)
     dq0 = dq_ref[0] if dq0 is None else np.asarray(dq0, float)
 
     dyn = SymbolicDynamics(robot)
-    qr, dqr, ff, sc, ta, te = (ca.SX.sym(nm, nv) for nm in ("qr", "dqr", "ff", "sc", "ta", "te"))
-    ins = [qr, dqr, ff, sc, ta, te]
+    qr, dqr, ff, sc, ta, te, sa = (ca.SX.sym(nm, nv)
+                                   for nm in ("qr", "dqr", "ff", "sc", "ta", "te", "sa"))
+    fc = ca.SX.sym("fc", 3)
+    ins = [qr, dqr, ff, sc, ta, te, sa, fc]
     h = ca.SX.sym("h")
     tau_cmd = ff + ca.DM(kp) * (qr - dyn.q) + ca.DM(kd) * (dqr - dyn.dq)
-    ctrl = ca.Function("ctrl", [dyn.q, dyn.dq, *ins], [tau_cmd, sc * tau_cmd + ta])
+    tau_app = ca.fmin(ca.fmax(sc * tau_cmd, -sa), sa) + ta
+    ctrl = ca.Function("ctrl", [dyn.q, dyn.dq, *ins], [tau_cmd, tau_app])
     u_app = ca.SX.sym("u_app", nv)          # applied torque, held over the step
-    ddq = forward_dynamics(dyn, u_app, te)
-    f = ca.Function("f", [dyn.q, dyn.dq, u_app, te], [ca.vertcat(dyn.dq, ddq)])
+    if contact_frame is not None:
+        vo, wo = dyn.frame_velocity(contact_frame)
+        Rf, _ = dyn.frame_pose(contact_frame)
+        pt = ca.DM(np.zeros(3) if contact_point is None else np.asarray(contact_point, float))
+        Jc = ca.jacobian(vo + ca.cross(wo, Rf @ pt), dyn.dq)
+        ext = te + Jc.T @ fc                # the contact force acts on the moving state
+    else:
+        ext = te
+    ddq = forward_dynamics(dyn, u_app, ext)
+    f = ca.Function("f", [dyn.q, dyn.dq, u_app, te, fc], [ca.vertcat(dyn.dq, ddq)])
     x = ca.SX.sym("x", 2 * nv)
     tc, tap = ctrl(x[:nv], x[nv:], *ins)
 
     def rhs(xx):
-        return f(xx[:nv], xx[nv:], tap, te)
+        return f(xx[:nv], xx[nv:], tap, te, fc)
 
     hs = h / substeps
     xk = x
@@ -164,14 +193,14 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
     step = ca.Function("step", [x, h, *ins], [xk, ca.vertcat(tc, tap)])
     sim = step.mapaccum("sim", n - 1, [0], [0])
     H = np.diff(t)[None, :]
-    cols = [a[:-1].T for a in (q_ref, dq_ref, tau_ff, scale, tau_add, tau_ext)]
+    cols = [a[:-1].T for a in (q_ref, dq_ref, tau_ff, scale, tau_add, tau_ext, sat, Fc)]
     X, TT = sim(np.concatenate([q0, dq0]), H, *cols)
     X = np.hstack([np.concatenate([q0, dq0])[:, None], np.array(X)]).T
     TT = np.array(TT).T
     # torques at the last sample
     tc_last, tap_last = ctrl(X[-1, :nv], X[-1, nv:], *(a[-1] for a in
                                                       (q_ref, dq_ref, tau_ff, scale, tau_add,
-                                                       tau_ext)))
+                                                       tau_ext, sat, Fc)))
     tau = np.vstack([TT[:, :nv], np.array(tc_last).T])
     tau_applied = np.vstack([TT[:, nv:], np.array(tap_last).T])
     q_true, dq_true = X[:, :nv], X[:, nv:]
@@ -181,5 +210,11 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
     rng = np.random.default_rng(rng)
     q = q_true + noise_q * rng.standard_normal(q_true.shape) if noise_q else q_true.copy()
     dq = dq_true + noise_dq * rng.standard_normal(dq_true.shape) if noise_dq else dq_true.copy()
-    return SimulationResult(t, q, dq, tau, tau_applied, tau_applied - tau + tau_ext,
+    tau_contact = np.zeros((n, nv))
+    if contact_frame is not None:
+        fJ = ca.Function("J", [dyn.q], [Jc.T]).map(n)
+        JT = np.array(fJ(q_true.T)).reshape(nv, n, 3)
+        tau_contact = np.einsum("ikj,kj->ki", JT, Fc)
+    return SimulationResult(t, q, dq, tau, tau_applied,
+                            tau_applied - tau + tau_ext + tau_contact,
                             q_true, dq_true, robot.joint_names)
