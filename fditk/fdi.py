@@ -153,7 +153,7 @@ def hysteresis(t, above, t_set=0.0, t_reset=0.0):
             if above[k]:
                 if run_start is None:
                     run_start = k
-                if t[k] - t[run_start] >= t_set:
+                if t[k] - t[run_start] >= t_set - 1e-9:
                     on = True
                     onsets.append((run_start, k))
                     run_start = None
@@ -163,7 +163,7 @@ def hysteresis(t, above, t_set=0.0, t_reset=0.0):
             if not above[k]:
                 if run_start is None:
                     run_start = k
-                if t[k] - t[run_start] >= t_reset:
+                if t[k] - t[run_start] >= t_reset - 1e-9:
                     on = False
                     run_start = None
             else:
@@ -204,12 +204,13 @@ class Event:
     force: list | None = None
     fit: float | None = None
     level: str = "contact"
+    peak_time: float | None = None
 
     def to_dict(self):
         return {"start": self.start, "end": self.end, "detected": self.detected,
                 "kind": self.kind, "joints": self.joints, "link": self.link,
                 "peak": self.peak, "force": self.force, "fit_error": self.fit,
-                "level": self.level}
+                "level": self.level, "peak_time": self.peak_time}
 
 
 def contact_point(robot: Robot, link: str):
@@ -337,6 +338,8 @@ class FaultDetector:
             if self.thresholds.collision:
                 c = self.thresholds.collision
                 ev.level = "collision" if any(abs(peak[j]) > c[j] for j in peak) else "contact"
+            kpk = seg.start + int(np.argmax(np.linalg.norm(r[seg] / thr, axis=1)))
+            ev.peak_time = float(t[kpk])
             if len(idx) > 1 and q is not None:
                 self._isolate_collision(ev, idx, r[seg], q[seg])
             events.append(ev)
@@ -365,8 +368,10 @@ class FaultDetector:
             if err < 1.0:
                 break
         link, F, err = best
-        ev.fit = float(np.linalg.norm(rk - np.array(self._jacobian_fn(link)(q[k])).T @ F / thr)
-                       / max(np.linalg.norm(rk), 1e-12))
+        J = np.array(self._jacobian_fn(link)(q[k]))
+        # the force: plain least squares on the torques (the weighting served the test)
+        F, *_ = np.linalg.lstsq(J.T, r[k], rcond=None)
+        ev.fit = float(np.linalg.norm(r[k] - J.T @ F) / max(np.linalg.norm(r[k]), 1e-12))
         if err < 1.0:
             ev.kind = "collision"
             ev.link = link
