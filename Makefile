@@ -21,6 +21,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/bench_residual.py
 	$(PY) benchmarks/bench_diagnosis.py
+	$(PY) benchmarks/bench_fdi.py
 
 clean:
 	rm -rf out examples/out .pytest_cache

@@ -301,6 +301,35 @@ def cmd_detect(args):
     _write_json(args.json, out)
 
 
+def cmd_isolability(args):
+    from .isolation import isolation_matrix, robot_signatures, structural_analysis
+    from .robots import load_robot
+
+    robot = load_robot(args.robot)
+    axes = tuple("xyz".index(a) for a in args.ft_axes.split(",")) if args.ft_sensor else ()
+    names, sig = robot_signatures(robot, args.ft_sensor, axes or (0, 2))
+    sa = structural_analysis(sig)
+    w = max(len(f) for f in sig)
+    print(f"signature table (1: the residual responds), robot {robot.name}")
+    print(" " * w + "  " + " ".join(names))
+    for f, s in sig.items():
+        print(f"{f:{w}s}  " + " ".join(f"{x:^{len(n)}d}" for x, n in zip(s, names)))
+    print()
+    for f in sig:
+        same = [g for g in sig if g != f and not sa["isolability"][f][g]]
+        status = ("not detectable" if not sa["detectable"][f] else
+                  "isolable" if sa["isolable"][f] else "not isolable from " + ", ".join(same))
+        print(f"{f:{w}s}  {status}")
+    print(f"\nall faults isolable even when concurrent: {sa['concurrent_isolable']}")
+    m = isolation_matrix(sig)
+    out = {"residuals": names, "signatures": {f: list(s) for f, s in sig.items()},
+           "detectable": sa["detectable"], "isolable": sa["isolable"],
+           "concurrent_isolable": sa["concurrent_isolable"],
+           "isolation_matrix": {"".join(map(str, k)): v for k, v in m.items()
+                                if v not in ("NA",)}}
+    _write_json(args.json, out)
+
+
 def cmd_codegen(args):
     from .codegen import generate_sources
     from .residuals import MomentumResidual
@@ -456,6 +485,19 @@ def build_parser():
     sp.add_argument("--report", metavar="DIR", help="write PNG and report.html here")
     common(sp)
     sp.set_defaults(func=cmd_detect)
+
+    sp = sub.add_parser(
+        "isolability", help="which faults the residuals can detect and isolate",
+        description="Structural analysis (after fditspec/fdisspec): the signature table of "
+                    "actuator faults, collisions on each link and (with --ft-sensor) F/T sensor "
+                    "faults on the momentum residual and the F/T adjoint residual, which faults "
+                    "are detectable and isolable, and the isolation matrix for non-concurrent "
+                    "faults.")
+    sp.add_argument("--robot", required=True, metavar="NAME|URDF")
+    sp.add_argument("--ft-sensor", metavar="FRAME", help="frame of a force sensor")
+    sp.add_argument("--ft-axes", default="x,z", help="measured world force axes (default x,z)")
+    common(sp)
+    sp.set_defaults(func=cmd_isolability)
 
     sp = sub.add_parser(
         "codegen", help="write C sources of a robot's residual generator",

@@ -144,3 +144,53 @@ class IsolationLogic:
             if k0 is None and k < len(t):
                 k0 = k
         return labels, segments
+
+
+def robot_signatures(robot, ft_frame=None, ft_axes=(0, 2), n_states=5, rng=0):
+    """Signatures of actuator faults, collisions on each link and F/T-sensor faults.
+
+    Residuals: the momentum residual ``r_M`` (one per joint) and, with ``ft_frame``, the
+    adjoint residual ``r_F`` (one per sensor axis).  Computed from the generators' gains at
+    random generic states (collision force at the link's centre of mass).
+    """
+    from .fdi import FaultDetector, Thresholds, body_frame_of_joint
+
+    gen = np.random.default_rng(rng)
+    joints = robot.joint_names
+    nv = robot.nv
+    states = [robot.random_state(gen)[0] for _ in range(n_states)]
+    det = FaultDetector(robot, Thresholds({j: 1.0 for j in joints}, "unit"))
+    ft = None
+    if ft_frame is not None:
+        from .ftsensor import ForceSensorResidual
+        ft = ForceSensorResidual(robot, ft_frame, ft_axes)
+    names = [f"r_M[{j}]" for j in joints]
+    if ft is not None:
+        names += [f"r_F[{'xyz'[a]}]" for a in ft_axes]
+
+    def with_ft(vM, q, vF=None):
+        if ft is None:
+            return vM
+        if vF is None:
+            J = np.array(ft.J(q))
+            A = np.linalg.det(J.T) * np.linalg.inv(J.T) if abs(np.linalg.det(J)) > 1e-12 \
+                else np.zeros((nv, nv))
+            vF = A @ vM
+        return np.concatenate([vM, vF])
+
+    gains = {}
+    for i, j in enumerate(joints):
+        gains[f"actuator@{j}"] = (lambda q, i=i: with_ft(np.eye(nv)[i], q))
+    F = gen.normal(size=3)
+    for j in joints:
+        link = body_frame_of_joint(robot, j)
+        fn = det._jacobian_fn(link)
+        gains[f"collision@{link}"] = (lambda q, fn=fn: with_ft(np.array(fn(q)).T @ F, q))
+    if ft is not None:
+        for k, a in enumerate(ft_axes):
+            def g(q, k=k):
+                J = np.array(ft.J(q))
+                e = np.eye(len(ft_axes))[k]
+                return np.concatenate([J.T @ e, np.linalg.det(J) * e])
+            gains[f"sensor@{'xyz'[a]}"] = g
+    return names, signatures_from_gains(gains, states)

@@ -63,7 +63,6 @@ def fault_log(robot, faults=(), *, duration=10.0, rate=1000.0, rng=0, noise_q=2e
             point = np.asarray(f.get("point", contact_point(robot, link)), float)
             force = np.zeros((n, 3)) if force is None else force
             force[on] = np.asarray(f["value"], float)
-            from fditk.fdi import body_frame_of_joint
             fid = robot.model.getFrameId(link)
             pj = robot.model.frames[fid].parentJoint
             sup = [int(x) - 1 for x in robot.model.supports[pj] if int(x) > 0]

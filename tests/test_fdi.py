@@ -322,3 +322,35 @@ def test_cli_detect(tmp_path, setup):
     assert p.returncode == 2 and "--nominal-until" in p.stderr
     p = _fditk("detect", log, "--robot", "ur5", "--nominal-until", -1)
     assert p.returncode == 2 and "samples" in p.stderr
+
+
+def test_cli_isolability(tmp_path):
+    js = tmp_path / "iso.json"
+    p = _fditk("isolability", "--robot", "planar_2r", "--ft-sensor", "tip", "--json", js)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(js.read_text())
+    sig = {k: tuple(v) for k, v in d["signatures"].items()}
+    # the lecture's table is the actuator and sensor rows
+    assert sig["actuator@joint1"] == LECTURE_2R_SIGNATURES["f_tau1"]
+    assert sig["actuator@joint2"] == LECTURE_2R_SIGNATURES["f_tau2"]
+    assert sig["sensor@x"] == LECTURE_2R_SIGNATURES["f_Fx"]
+    assert sig["sensor@z"] == LECTURE_2R_SIGNATURES["f_Fy"]
+    # a contact on link 1 torques joint 1 only: it looks like an actuator fault on joint 1
+    assert d["isolable"]["actuator@joint1"] is False and d["isolable"]["collision@link2"] is True
+    assert "actuator@joint1" in p.stdout and "not isolable from collision@link1" in p.stdout
+
+
+def test_two_threshold_levels(setup):
+    robot, gen, _, nom = setup["ur5"]
+    j = robot.joint_names
+    r = gen.run(nom.t, nom.q, nom.dq, nom.tau)
+    thr = calibrate_thresholds(nom.t, r, j, collision_factor=4.0)
+    assert thr.collision["elbow_joint"] == pytest.approx(4.0 * thr.values["elbow_joint"])
+    small = 3.0 * thr.values["elbow_joint"] * 0.9
+    big = 6.0 * thr.values["elbow_joint"]
+    faults = [{"type": "bias", "joint": j[2], "start": 1.0, "end": 1.5, "value": small},
+              {"type": "bias", "joint": j[2], "start": 2.5, "end": 3.0, "value": big}]
+    sim, _ = fault_log(robot, faults, duration=3.5, rng=100)
+    events = FaultDetector(robot, thr).detect(sim.t, gen.run(sim.t, sim.q, sim.dq, sim.tau),
+                                              sim.q)
+    assert [e.level for e in events] == ["contact", "collision"]
