@@ -395,6 +395,14 @@ def build_parser():
     def common(sp):
         sp.add_argument("--json", metavar="PATH", help="write the machine-readable result here")
 
+    def model_args(sp):
+        sp.add_argument("log", help="log CSV file")
+        sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
+        sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. "
+                        "the one a diagnosis wrote")
+        sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
+                        "(default 50)")
+
     sp = sub.add_parser("robots", help="list the robots known by short name")
     common(sp)
     sp.set_defaults(func=cmd_robots)
@@ -432,15 +440,10 @@ def build_parser():
                "  fditk diagnose log.csv --model rep/model.toml      # re-run with the effects\n"
                "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    sp.add_argument("log", help="log CSV file")
-    sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
-    sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. the "
-                    "one a previous diagnosis wrote")
+    model_args(sp)
     sp.add_argument("--add", action="append", metavar="EFFECT@JOINT[=VALUE]",
                     help="add an effect to the model before diagnosing (repeatable), e.g. "
                     "coulomb_friction@panda_joint1=0.5 or payload=1.2")
-    sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
-                    "(default 50)")
     sp.add_argument("--effects", metavar="LIST", help="comma-separated candidate effects "
                     "(default: all but link_inertia)")
     sp.add_argument("--links", action="store_true", help="also try corrections of the link "
@@ -462,13 +465,10 @@ def build_parser():
         epilog="examples:\n  fditk detect log.csv --robot panda --nominal-until 5 --json ev.json\n"
                "  fditk detect log.csv --model model.toml --nominal ok.csv --report rep/",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    sp.add_argument("log", help="log CSV file")
-    sp.add_argument("--robot", metavar="NAME|URDF")
-    sp.add_argument("--model", metavar="TOML", help="model file (robot + effects)")
+    model_args(sp)
     sp.add_argument("--nominal-until", type=float, metavar="S",
                     help="the log is fault-free up to this time [s]: thresholds from there")
     sp.add_argument("--nominal", metavar="FILE", help="a fault-free log for the thresholds")
-    sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s (default 50)")
     sp.add_argument("--t-set", type=float, default=0.02, help="seconds above threshold before a "
                     "fault is declared (default 0.02)")
     sp.add_argument("--t-reset", type=float, default=0.03, help="seconds below threshold before "
