@@ -63,10 +63,12 @@ def cmd_robots(args):
 
 
 def cmd_residual(args):
-    from .io import check_output_path, read_robot_log, write_csv
+    from .io import check_output_path, log_joints, read_robot_log, write_csv
     from .residuals import MomentumResidual
 
-    robot, unknown = _robot_for_log(args.robot, args.log)
+    robot, _ = _load_model_or_robot(args, args.log)
+    unknown = [j for j in log_joints(args.log) if j not in robot.joint_names
+               and j not in robot.locked]
     log = read_robot_log(args.log, robot.joint_names)
     if unknown:
         print(f"note: log joints {unknown} are not in robot {robot.name!r}; ignored")
@@ -153,11 +155,13 @@ def cmd_diagnose(args):
     from .io import check_output_path, read_robot_log
     from .modelfile import model_toml, save_model
     from .residuals import MomentumResidual
+    from .robots import Robot
 
-    robot, source = _load_model_or_robot(args, args.log)
+    logs_in = list(args.logs)
+    robot, source = _load_model_or_robot(args, logs_in[0])
     if args.save_model:
-        check_output_path(args.save_model, [args.log, getattr(args, "model", None)], args.force)
-    log = read_robot_log(args.log, robot.joint_names)
+        check_output_path(args.save_model, logs_in + [getattr(args, "model", None)], args.force)
+    logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
     cands = list(DEFAULT_CANDIDATES)
     if args.effects:
         cands = [c.strip() for c in args.effects.split(",") if c.strip()]
@@ -168,21 +172,37 @@ def cmd_diagnose(args):
         def progress(k, tot, text):
             bar.set_postfix_str(text)
             bar.update(1)
-        diag.fit(log, progress=progress)
+        diag.fit(logs, progress=progress)
+    bare = Robot(robot.model, robot.name, robot.source, robot.locked, (), robot.link_inertias)
     nominal = None
     if robot.effects:
-        from .robots import Robot
-        bare = Robot(robot.model, robot.name, robot.source, robot.locked, (),
-                     robot.link_inertias)
-        nominal = MomentumResidual(bare, args.gain, method=diag.method).run(
-            log.t, log.q, log.dq, log.tau)
+        gen0 = MomentumResidual(bare, args.gain, method=diag.method)
+        nominal = np.concatenate([gen0.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs])
     print(diag.summary())
     out = diag.to_dict()
+    if len(logs) > 1:
+        out["logs"] = logs_in
     if nominal is not None:
         out["residual_rms_nominal"] = {j: float(v) for j, v in zip(
             robot.joint_names, np.sqrt(np.mean(nominal**2, axis=0)))}
     improved = diag.improved_robot()
-    header = (f"written by: fditk diagnose {Path(args.log).name}; residual RMS after [N m]: "
+    if args.validate:
+        vlog = read_robot_log(args.validate, robot.joint_names)
+        rv = {}
+        for key, model in (("nominal", bare), ("model", robot), ("improved", improved)):
+            res = MomentumResidual(model, args.gain, method=diag.method).run(
+                vlog.t, vlog.q, vlog.dq, vlog.tau)
+            rv[key] = {j: float(v) for j, v in zip(robot.joint_names,
+                                                   np.sqrt(np.mean(res**2, axis=0)))}
+        out["validation"] = {"log": str(args.validate), "residual_rms_nominal": rv["nominal"],
+                             "residual_rms_model": rv["model"],
+                             "residual_rms_after": rv["improved"]}
+        print(f"validation on {args.validate} (not used for fitting), residual RMS [N m]:")
+        print(f"{'joint':28s} {'nominal':>9s} {'with effects found':>19s}")
+        for j in robot.joint_names:
+            print(f"{j:28s} {rv['nominal'][j]:9.4f} {rv['improved'][j]:19.4f}")
+    names = ", ".join(Path(p).name for p in logs_in)
+    header = (f"written by: fditk diagnose {names}; residual RMS after [N m]: "
               + ", ".join(f"{j}={v:.4g}" for j, v in out["residual_rms_after"].items()))
     text = model_toml(improved, source, header)
     if args.save_model:
@@ -196,7 +216,7 @@ def cmd_diagnose(args):
         rep_dir.mkdir(parents=True, exist_ok=True)
         model_path = rep_dir / "model.toml"
         model_path.write_text(text)
-        rerun = f"fditk diagnose {args.log} --model {model_path}"
+        rerun = f"fditk diagnose {' '.join(logs_in)} --model {model_path}"
         cmd = "fditk diagnose " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["diagnose"] \
             else None
         path, extra = write_report(diag, rep_dir, nominal_residual=nominal, command=cmd,
@@ -230,6 +250,7 @@ def cmd_detect(args):
         where = f"{args.log} up to t = {args.nominal_until} s"
     else:
         nlog = read_robot_log(args.nominal, robot.joint_names)
+        t_nom = None
         t_nom, r_nom = nlog.t, gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
         where = str(args.nominal)
     with warnings.catch_warnings(record=True) as caught:
@@ -238,15 +259,34 @@ def cmd_detect(args):
                                    margin=args.margin, collision_factor=args.collision_factor)
     for w in caught:
         print(f"WARNING: {w.message}")
+    thr_nominal = None
+    if robot.effects:
+        # what the model's effects bought: thresholds of the bare URDF model on the same data
+        from .robots import Robot
+        bare = Robot(robot.model, robot.name, robot.source, robot.locked, (),
+                     robot.link_inertias)
+        gen0 = MomentumResidual(bare, args.gain, method=args.method)
+        if args.nominal_until is not None:
+            r0 = gen0.run(log.t, log.q, log.dq, log.tau)[log.t <= args.nominal_until]
+        else:
+            r0 = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
+        thr_nominal = calibrate_thresholds(t_nom, r0, robot.joint_names, rule=args.rule,
+                                           margin=args.margin, warn=False)
     det = FaultDetector(robot, thr, t_set=args.t_set, t_reset=args.t_reset)
     events = det.detect(log.t, r, log.q)
     if args.nominal_until is not None:
         events = [e for e in events if e.start > args.nominal_until]
     print(f"robot {robot.name}: {log.n_samples} samples, {log.duration:.3f} s; thresholds from "
           f"{where} ({thr.rule}); T_set {args.t_set} s, T_reset {args.t_reset} s")
-    print(f"{'joint':28s} {'threshold [N m]':>16s}")
-    for j in robot.joint_names:
-        print(f"{j:28s} {thr.values[j]:16.4g}")
+    if thr_nominal is None:
+        print(f"{'joint':28s} {'threshold [N m]':>16s}")
+        for j in robot.joint_names:
+            print(f"{j:28s} {thr.values[j]:16.4g}")
+    else:
+        print(f"{'joint':28s} {'threshold [N m]':>16s} {'nominal model':>14s} {'lowered by':>11s}")
+        for j in robot.joint_names:
+            a, b = thr.values[j], thr_nominal.values[j]
+            print(f"{j:28s} {a:16.4g} {b:14.4g} {100 * (1 - a / b):10.1f}%")
     if not events:
         print("no fault or collision detected")
     for e in events:
@@ -258,6 +298,7 @@ def cmd_detect(args):
            "threshold_rule": thr.rule, "thresholds_from": where,
            "collision_thresholds": thr.collision,
            "suspicious_nominal": thr.suspicious,
+           "thresholds_nominal_model": thr_nominal.values if thr_nominal else None,
            "t_set": args.t_set, "t_reset": args.t_reset, "gain": args.gain,
            "method": args.method, "joints": robot.joint_names}
     if args.report:
@@ -274,6 +315,13 @@ def cmd_detect(args):
             rep.text("WARNING: the fault-free data does not look fault-free: " +
                      "; ".join(f"{s['joint']} in [{s['start']:.2f}, {s['end']:.2f}] s"
                                for s in thr.suspicious[:5]))
+        if thr_nominal is not None:
+            rep.table(["joint", "threshold, this model [N m]", "threshold, nominal model [N m]",
+                       "lowered by"],
+                      [[j, thr.values[j], thr_nominal.values[j],
+                        f"{100 * (1 - thr.values[j] / thr_nominal.values[j]):.1f} %"]
+                       for j in robot.joint_names],
+                      "what the model's effects bought: thresholds on the same fault-free data")
         rep.table(["start [s]", "end [s]", "kind", "joints", "link", "force [N]"],
                   [[e.start, e.end, e.kind, ", ".join(e.joints), e.link or "",
                     "" if e.force is None else "[" + ", ".join(f"{x:.3g}" for x in e.force) + "]"]
@@ -336,7 +384,13 @@ def cmd_codegen(args):
 
     from .robots import load_robot
 
-    robot = load_robot(args.robot)
+    if bool(args.robot) == bool(args.model):
+        raise UserError("give exactly one of --robot NAME|URDF and --model model.toml")
+    if args.model:
+        from .modelfile import load_model
+        robot = load_model(args.model)
+    else:
+        robot = load_robot(args.robot)
     out = Path(args.out)
     if out.exists() and any(out.iterdir()) and not args.force:
         raise UserError(f"{out} exists and is not empty; pass --force to write into it or "
@@ -395,8 +449,12 @@ def build_parser():
     def common(sp):
         sp.add_argument("--json", metavar="PATH", help="write the machine-readable result here")
 
-    def model_args(sp):
-        sp.add_argument("log", help="log CSV file")
+    def model_args(sp, many=False):
+        if many:
+            sp.add_argument("logs", nargs="+", metavar="LOG", help="log CSV file(s); several "
+                            "logs of the same robot are fitted together")
+        else:
+            sp.add_argument("log", help="log CSV file")
         sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
         sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. "
                         "the one a diagnosis wrote")
@@ -414,11 +472,7 @@ def build_parser():
                     "joint torque the model lacks (N m).",
         epilog="example:\n  fditk residual log.csv --robot panda --out r.csv --json s.json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    sp.add_argument("log", help="log CSV file")
-    sp.add_argument("--robot", required=True, metavar="NAME|URDF",
-                    help="robot short name (see `fditk robots`) or URDF path")
-    sp.add_argument("--gain", type=float, default=50.0, help="observer gain K in 1/s "
-                    "(default 50)")
+    model_args(sp)
     sp.add_argument("--method", choices=["euler", "trapezoid"], default="euler",
                     help="discretization (default euler)")
     sp.add_argument("--out", metavar="CSV", help="write t, r_<joint> columns here")
@@ -440,7 +494,9 @@ def build_parser():
                "  fditk diagnose log.csv --model rep/model.toml      # re-run with the effects\n"
                "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    model_args(sp)
+    model_args(sp, many=True)
+    sp.add_argument("--validate", metavar="LOG", help="a held-out log: report the residual RMS "
+                    "per joint on it with the nominal model and with the effects found")
     sp.add_argument("--add", action="append", metavar="EFFECT@JOINT[=VALUE]",
                     help="add an effect to the model before diagnosing (repeatable), e.g. "
                     "coulomb_friction@panda_joint1=0.5 or payload=1.2")
@@ -503,7 +559,8 @@ def build_parser():
         "codegen", help="write C sources of a robot's residual generator",
         description="Write the CasADi-generated C code of the momentum residual, a driver "
                     "with an online and a batch API (fditk_residual.h) and a tiny example.")
-    sp.add_argument("--robot", required=True, metavar="NAME|URDF")
+    sp.add_argument("--robot", metavar="NAME|URDF")
+    sp.add_argument("--model", metavar="TOML", help="model file (robot + effects)")
     sp.add_argument("--out", required=True, metavar="DIR")
     sp.add_argument("--gain", type=float, default=50.0, help="gain used in example.c")
     sp.add_argument("--force", action="store_true", help="write into a non-empty folder")

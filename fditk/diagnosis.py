@@ -134,8 +134,9 @@ def _solve(A, b):
 def _heldout_test(d):
     """One-sided p-value that held-out SSE improvements ``d`` (one per fold) are positive.
 
-    A t-test over the contiguous blocks: blocks of a few seconds are close to
-    independent even when samples are not, which a sample-level test cannot assume.
+    The smaller of a t-test and a sign test over the contiguous blocks: blocks of a
+    few seconds are close to independent even when samples are not, which a
+    sample-level test cannot assume.
     """
     from scipy import stats
 
@@ -145,9 +146,10 @@ def _heldout_test(d):
     m, sd = d.mean(), d.std(ddof=1)
     if m <= 0:
         return 1.0
-    if sd == 0:
-        return 0.0
-    return float(stats.t.sf(m / (sd / np.sqrt(d.size)), d.size - 1))
+    p_t = 0.0 if sd == 0 else float(stats.t.sf(m / (sd / np.sqrt(d.size)), d.size - 1))
+    # the sign test is robust to one block carrying most of the excitation (a swing-up)
+    p_sign = float(stats.binom.sf(int(np.sum(d > 0)) - 1, d.size, 0.5))
+    return min(p_t, p_sign)
 
 
 def _acf_time(x, max_lag=None):
@@ -317,9 +319,8 @@ class Diagnosis:
             cls = EFFECTS[name]
             if name == "stribeck_friction":
                 continue
-            if name == "link_inertia":      # the last body is the payload's
-                for i, j in enumerate(robot.joint_names[:-1] if "payload" in names
-                                      else robot.joint_names):
+            if name == "link_inertia":
+                for i, j in enumerate(robot.joint_names):
                     jid = robot.model.getJointId(j)
                     sup = [int(x) - 1 for x in robot.model.supports[jid] if int(x) > 0]
                     cands.append(_Candidate(name, j, cls, 10, sup))
@@ -441,13 +442,15 @@ class Diagnosis:
         return cv_f.sum(axis=0), tr, th
 
     # ------------------------------------------------------------------- fit
-    def fit(self, log: RobotLog, *, progress=None):
-        """Diagnose a log.
+    def fit(self, log, *, progress=None):
+        """Diagnose a log, or several logs of the same robot at once.
 
         Parameters
         ----------
-        log : RobotLog
-            With the robot's joints (``log.select(robot.joint_names)``).
+        log : RobotLog or sequence of RobotLog
+            With the robot's joints.  Several logs (different trajectories) share the
+            effects' parameters, which conditions them better; each log keeps its own
+            residual generator run (no motion is assumed between logs).
         progress : callable, optional
             ``progress(step, total, text)`` for progress bars.
 
@@ -458,17 +461,22 @@ class Diagnosis:
         robot = self.robot
         if not isinstance(robot, Robot):
             raise TypeError("robot must be a fditk Robot")
-        log = log.select(robot.joint_names)
+        logs = [log] if isinstance(log, RobotLog) else list(log)
+        if not logs:
+            raise ValueError("fit needs at least one log")
+        logs = [lg.select(robot.joint_names) for lg in logs]
         self.robot_ = robot
-        self.log_ = log
-        t, q, dq, tau = log.t, log.q, log.dq, log.tau
-        n, nv = q.shape
+        self.logs_ = logs
+        self.log_ = _concatenate(logs)
+        n = self.log_.n_samples
         if n < 10 * self.folds:
-            raise ValueError(f"log {log.path}: {n} samples are too few to diagnose "
+            raise ValueError(f"log {logs[0].path}: {n} samples are too few to diagnose "
                              f"(need at least {10 * self.folds})")
+        ends = np.cumsum([lg.n_samples for lg in logs])
+        self._splits = list(zip(np.concatenate([[0], ends[:-1]]), ends))
         gen = MomentumResidual(robot, self.gain, method=self.method)
         self.K_ = gen.K
-        r = gen.run(t, q, dq, tau)
+        r = self._per_log(lambda lg: gen.run(lg.t, lg.q, lg.dq, lg.tau))
         self.residual_ = r
         self.rms_before_ = np.sqrt(np.mean(r**2, axis=0))
         scale = np.maximum(self.rms_before_, 1e-6 * max(self.rms_before_.max(), 1e-12))
@@ -476,21 +484,35 @@ class Diagnosis:
         step = (lambda k, tot, txt: progress(k, tot, txt)) if progress else (lambda *a: None)
         step(1, 4, "regressors")
         dyn = SymbolicDynamics(robot)
+        self._dyn = dyn
         self._cands = self._build_candidates(robot)
-        self._per_joint = self._responses(dyn, self._cands, t, q, dq, tau, self.K_)
-        self._rf = self._lowpass(t, r)
+        parts = [self._responses(dyn, self._cands, lg.t, lg.q, lg.dq, lg.tau, self.K_)
+                 for lg in logs]
+        self._rf = self._lowpass_logs(r)
         # measurement-noise RMS of the residual (its out-of-band part), weighted like the fit
         self._noise_w = np.sqrt(np.mean((r - self._rf) ** 2, axis=0)) * self._w
-        self._per_joint = [(ids, self._lowpass(t, R)) for ids, R in self._per_joint]
+        self._per_joint = [
+            (parts[0][i][0], np.vstack([self._lowpass(lg.t, pj[i][1])
+                                        for lg, pj in zip(logs, parts)]))
+            for i in range(robot.nv)]
         _, self._edges = self._grams(self._per_joint, self._rf, self.folds)
         self._cos_cache = {}
         step(2, 4, "selection")
         self._select()
         step(3, 4, "refinement")
-        self._refine(dyn, t, q, dq, tau)
+        self._refine(dyn)
         step(4, 4, "re-run")
         self._finish(gen)
         return self
+
+    def _per_log(self, fn):
+        """``fn(log)`` for every log, stacked along time."""
+        return np.concatenate([fn(lg) for lg in self.logs_], axis=0)
+
+    def _lowpass_logs(self, x):
+        """:meth:`_lowpass` log by log of a time-stacked array."""
+        return np.concatenate([self._lowpass(lg.t, x[a:b])
+                               for lg, (a, b) in zip(self.logs_, self._splits)], axis=0)
 
     def _lowpass(self, t, x):
         """Zero-phase 4th-order Butterworth at K / 2 pi Hz (mean sample rate)."""
@@ -538,7 +560,9 @@ class Diagnosis:
                 if self._collinear_with(k, S):
                     continue
                 trial = [s for s in S if s != c.replaces] + [k]
-                cvf, tr, _ = self._scores_folds(trial)
+                cvf, tr, th = self._scores_folds(trial)
+                if not self._admissible(trial, th):
+                    continue
                 J = c.joints_idx
                 trials.append((cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial))
             trials.sort(key=lambda x: -x[0])
@@ -593,6 +617,23 @@ class Diagnosis:
             self.trace_.append(dict(self.trace_[-1], candidate=cands[best].label,
                                     preferred_over=c.label))
         return best
+
+    #: Friction parameters must oppose the motion.
+    NONNEGATIVE = {"viscous_friction": (0,), "coulomb_friction": (0,),
+                   "stribeck_friction": (0, 1)}
+
+    def _admissible(self, S, th):
+        """Physically admissible estimates: friction >= 0, a payload's centre of mass
+        within 2 m of the link (else it is a first-moment error, not a payload)."""
+        pos = {g: i for i, g in enumerate(self._cols(S))}
+        for k in S:
+            c = self._cands[k]
+            vals = th[[pos[g] for g in c.cols]]
+            if any(vals[i] < 0 for i in self.NONNEGATIVE.get(c.name, ())):
+                return False
+            if c.name == "payload" and np.linalg.norm(vals[1:4]) > 2.0 * abs(vals[0]):
+                return False
+        return True
 
     def _cos(self, k1, k2):
         """Largest |cosine| between two single-joint candidates' responses (cached)."""
@@ -657,7 +698,7 @@ class Diagnosis:
                 e[:, i] += R[:, loc] @ th[[pos[ids[k]] for k in loc]]
         return e
 
-    def _refine(self, dyn, t, q, dq, tau):
+    def _refine(self, dyn):
         """Refine Stribeck velocities (1-D search); estimates of the selected set."""
         from scipy.optimize import minimize_scalar
 
@@ -675,9 +716,13 @@ class Diagnosis:
             def columns(logvs, c=c, i=i):
                 cc = _Candidate(c.name, c.joint, c.cls, 2, [i], {"vs": float(np.exp(logvs))})
                 f = self._regressor_function(dyn, [cc])
-                P, A, H = _eval_batch(f, [q, dq, tau], [(self.robot_.nv, 2)] * 3)
-                return self._lowpass(t, scan_columns(t, P[:, i], A[:, i], H[:, i],
-                                                     np.full(2, self.K_[i]), self.method))
+
+                def one(lg):
+                    P, A, H = _eval_batch(f, [lg.q, lg.dq, lg.tau], [(self.robot_.nv, 2)] * 3)
+                    return self._lowpass(lg.t, scan_columns(lg.t, P[:, i], A[:, i], H[:, i],
+                                                            np.full(2, self.K_[i]),
+                                                            self.method))
+                return self._per_log(one)
 
             def sse_for(logvs, i=i, others=others):
                 R = columns(logvs)
@@ -699,9 +744,9 @@ class Diagnosis:
         if changed:
             self._grams(self._per_joint, self._rf, self.folds)
             self._cos_cache = {}
-        self._refine_payload(dyn, t, q, dq, tau)
+        self._refine_payload(dyn)
 
-    def _refine_payload(self, dyn, t, q, dq, tau, iterations=5):
+    def _refine_payload(self, dyn, iterations=5):
         """Add a point-mass payload's own rotational inertia to its fit (fixed point).
 
         The payload's linear coordinates (m, m c) leave out the rotational inertia of
@@ -721,10 +766,13 @@ class Diagnosis:
                         [ca.densify(ca.jacobian(pe, I6)), ca.densify(ca.jacobian(fe, I6)),
                          ca.densify(ca.substitute(ca.jacobian(fe, I6), dyn.tau,
                                                   ca.SX.zeros(nv)))])
-        P, A, H = _eval_batch(f, [q, dq, tau], [(nv, 6)] * 3)
-        Rrot = np.stack([self._lowpass(t, scan_columns(t, P[:, i], A[:, i], H[:, i],
-                                                       np.full(6, self.K_[i]), self.method))
-                         for i in range(nv)], axis=1)            # (n, nv, 6)
+        def one(lg):
+            P, A, H = _eval_batch(f, [lg.q, lg.dq, lg.tau], [(nv, 6)] * 3)
+            return np.stack([self._lowpass(lg.t, scan_columns(lg.t, P[:, i], A[:, i], H[:, i],
+                                                              np.full(6, self.K_[i]),
+                                                              self.method))
+                             for i in range(nv)], axis=1)        # (n, nv, 6)
+        Rrot = self._per_log(one)
         rf0 = self._rf.copy()
         for _ in range(iterations):
             cols = self._cols(S)
@@ -749,20 +797,23 @@ class Diagnosis:
         e = self._current_residual(S)
         # parameter covariance, autocorrelation-aware
         effects, fitted = [], []
+        self._projection_notes = []
         for k in S:
             c = cands[k]
             theta = th[[pos[g] for g in c.cols]]
             fixed = {}
             if c.name == "stribeck_friction":
                 fixed = {"vs": self._vs.get(k, c.fixed["vs"])}
+            if c.name == "link_inertia":
+                A = self._A_tot[:, c.cols][:, :, c.cols].sum(axis=0)
+                theta = self._consistent_link(c.joint, theta, A)
             eff = c.cls.from_linear(c.joint, theta, **fixed)
             effects.append(eff)
             fitted.append((k, c, eff, theta))
         self.effects_ = effects
         self.improved_ = robot.with_effects(*effects) if effects else robot
         gen2 = MomentumResidual(self.improved_, self.gain, method=self.method)
-        log = self.log_
-        self.residual_after_ = gen2.run(log.t, log.q, log.dq, log.tau)
+        self.residual_after_ = self._per_log(lambda lg: gen2.run(lg.t, lg.q, lg.dq, lg.tau))
         self.rms_after_ = np.sqrt(np.mean(self.residual_after_**2, axis=0))
         # evidence per effect: drop-one explained fraction, std, identifiability
         full_tr = self._scores(S)[1]
@@ -780,7 +831,7 @@ class Diagnosis:
                                         float(p)))
         results.sort(key=lambda f: -f.explained_fraction)
         self.fitted_ = results
-        self.notes_ = self._excitation_notes()
+        self.notes_ = self._excitation_notes() + self._projection_notes
         for f in results:
             if not f.identifiable:
                 self.notes_.append(f"{f.effect.label} explains the residual, but this log cannot "
@@ -796,12 +847,12 @@ class Diagnosis:
     def _remaining_note(self):
         """Say where a large in-band residual remains, far above the measurement noise."""
         t, r = self.log_.t, self.residual_after_
-        lp = self._lowpass(t, r)
+        lp = self._lowpass_logs(r)
         fs = (len(t) - 1) / (t[-1] - t[0])
         fc = float(np.min(self.K_)) / (2 * np.pi)
         noise = np.sqrt(np.mean((r - lp) ** 2, axis=0)) * np.sqrt(min(1.0, fc / (0.5 * fs)))
         band = np.sqrt(np.mean(lp**2, axis=0))
-        before = np.sqrt(np.mean(self._lowpass(t, self.residual_) ** 2, axis=0))
+        before = np.sqrt(np.mean(self._lowpass_logs(self.residual_) ** 2, axis=0))
         bad = [j for j, b, nz, b0 in zip(self.joints, band, noise, before)
                if b > 3 * nz and b > 0.05 * b0 and b > 1e-9]
         self.unexplained_ = bad
@@ -812,6 +863,80 @@ class Diagnosis:
             self.notes_.append(f"a residual well above the measurement noise remains on "
                                f"{', '.join(bad)}: the model still lacks something there that "
                                f"no candidate effect describes{hint}")
+
+    def _consistent_link(self, joint, theta, A):
+        """A physically consistent link-inertia correction with the same fit.
+
+        ``theta`` (10 linear coordinates) holds only what the log determines (the base
+        parameters; the rest is zero).  The corrected body (URDF + correction) must have a
+        positive-definite pseudo-inertia ``[[tr(I)/2 1 - I, m c], [(m c)^T, m]]``
+        (positive mass, inertia obeying the triangle inequality).  If it does not, a
+        consistent body is searched along the directions the log cannot see (the null
+        space of the responses, ``A`` their Gram matrix), which leaves the fit unchanged;
+        failing that, the body is projected (eigenvalues clipped) and a note says so.
+        """
+        from scipy.optimize import minimize
+
+        jid = self.robot_.model.getJointId(joint)
+        nom = self.robot_.model.inertias[jid]
+        m0 = float(nom.mass)
+        c0 = np.array(nom.lever)
+        I0 = np.array(nom.inertia) + m0 * (c0 @ c0 * np.eye(3) - np.outer(c0, c0))
+        base = np.concatenate([[m0], m0 * c0, [I0[0, 0], I0[0, 1], I0[0, 2], I0[1, 1],
+                                               I0[1, 2], I0[2, 2]]])
+        eps = 1e-6 * max(m0, 1e-3)
+
+        def pseudo(x):
+            m, h = x[0], x[1:4]
+            a = x[4:]
+            Io = np.array([[a[0], a[1], a[2]], [a[1], a[3], a[4]], [a[2], a[4], a[5]]])
+            P = np.zeros((4, 4))
+            P[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
+            P[:3, 3] = P[3, :3] = h
+            P[3, 3] = m
+            return P
+
+        def violation(x):
+            w = np.linalg.eigvalsh(pseudo(x))
+            return float(np.sum(np.minimum(w - eps, 0.0) ** 2))
+
+        total = base + theta
+        if violation(total) == 0.0:
+            return theta
+        w, V = np.linalg.eigh(A)
+        N = V[:, w < 1e-9 * max(w.max(), 1e-300)]
+        if N.shape[1]:
+            # lambda_min of the pseudo-inertia is concave along the null space: push it
+            # above a margin with the smallest move
+            target = 1e-3 * max(m0, 1e-3) * max(np.trace(I0), 1e-6)
+            sc = max(np.abs(base).max(), 1e-3)
+
+            def obj(z):
+                lam = np.linalg.eigvalsh(pseudo(total + N @ z)).min()
+                return 1e4 * max(0.0, target - lam) ** 2 / target**2 + 1e-6 * (z @ z) / sc**2
+
+            z = np.zeros(N.shape[1])
+            for _ in range(3):
+                z = minimize(obj, z, method="Powell",
+                             options={"xtol": 1e-12, "ftol": 1e-14, "maxiter": 40000}).x
+            cand = total + N @ z
+            if np.linalg.eigvalsh(pseudo(cand)).min() > 0:
+                self._projection_notes.append(
+                    f"link_inertia@{joint}: among the corrections this log cannot tell apart, "
+                    "the physically consistent one was chosen (positive mass, triangle "
+                    "inequality); only its base parameters are determined")
+                return cand - base
+        wP, VP = np.linalg.eigh(pseudo(total))
+        Pc = (VP * np.maximum(wP, eps)) @ VP.T
+        Sc = Pc[:3, :3]
+        Ic = np.trace(Sc) * np.eye(3) - Sc
+        proj = np.concatenate([[Pc[3, 3]], Pc[:3, 3], [Ic[0, 0], Ic[0, 1], Ic[0, 2], Ic[1, 1],
+                                                        Ic[1, 2], Ic[2, 2]]])
+        self._projection_notes.append(
+            f"link_inertia@{joint}: no physically consistent body fits this log exactly; the "
+            "estimate was projected to the nearest consistent one (the error after is larger "
+            "than the unconstrained fit)")
+        return proj - base
 
     def _std(self, k, c, S, th, pos, e):
         cols = self._cols(S)
@@ -921,6 +1046,20 @@ class Diagnosis:
         for jn, a, b in zip(self.joints, self.rms_before_, self.rms_after_):
             lines.append(f"{jn:28s} {a:11.4f} {b:10.4f}")
         return "\n".join(lines)
+
+
+def _concatenate(logs):
+    """One log of several (time shifted to continue; for plots and statistics only)."""
+    if len(logs) == 1:
+        return logs[0]
+    ts, off = [], 0.0
+    for lg in logs:
+        dt = np.median(np.diff(lg.t)) if lg.n_samples > 1 else 1e-3
+        ts.append(lg.t - lg.t[0] + off)
+        off = ts[-1][-1] + dt
+    cat = lambda name: np.concatenate([getattr(lg, name) for lg in logs], axis=0)  # noqa: E731
+    return RobotLog(np.concatenate(ts), cat("q"), cat("dq"), cat("tau"), list(logs[0].joints),
+                    {}, " + ".join(str(lg.path) for lg in logs))
 
 
 def _fmt_param(k, v, s):

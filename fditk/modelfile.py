@@ -127,11 +127,34 @@ def load_model(path) -> Robot:
             if not ok:
                 raise ModelFileError(f"{where} ({name}): parameter {k} = {v!r} must be a "
                                      "finite number (or a list of numbers)")
+        _check_signs(where, name, joint, entry)
         try:
             effects.append(make_effect(name, joint, **entry))
         except (EffectError, TypeError) as exc:
             raise ModelFileError(f"{where}: {exc}") from None
     return robot.with_effects(*effects) if effects else robot
+
+
+#: Parameters that must be >= 0 (friction opposes motion) or > 0 (scales, speeds).
+_NONNEG = {"fv", "fc", "fs"}
+_POSITIVE = {"vs", "v_scale", "gain"}
+
+
+def _check_signs(where, name, joint, entry):
+    for k, v in entry.items():
+        if isinstance(v, list):
+            continue
+        if k in _NONNEG and v < 0:
+            raise ModelFileError(
+                f"{where} ({name}@{joint}): {k} = {v} < 0, but friction must oppose the motion "
+                f"(tau_f = -{k} ...); use a non-negative value, and if a fit gave a negative one "
+                "check the sign convention of the log's torques (tau = commanded/applied)")
+        if k in _POSITIVE and v <= 0:
+            raise ModelFileError(f"{where} ({name}@{joint}): {k} = {v} must be > 0")
+        if name == "armature" and k == "inertia" and abs(v) > 100:
+            raise ModelFileError(f"{where} ({name}@{joint}): inertia = {v} kg m^2 is implausible; "
+                                 "the unit is kg m^2 (reflected rotor inertia, gear ratio "
+                                 "squared times rotor inertia)")
 
 
 def parse_effect_spec(spec: str, robot: Robot):
