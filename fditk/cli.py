@@ -378,6 +378,58 @@ def cmd_isolability(args):
     _write_json(args.json, out)
 
 
+def cmd_fmu_export(args):
+    from .fmu import export_robot_fmu
+    from .modelfile import load_model
+    from .robots import load_robot
+
+    if args.fmi != 3:
+        raise UserError("--fmi 2 (co-simulation) is not available yet; use --fmi 3 "
+                        "(model exchange), which fmpy and most tools read")
+    spec = args.model
+    robot = load_model(spec) if str(spec).endswith(".toml") else load_robot(spec)
+    path = export_robot_fmu(robot, args.out, contact_link=args.contact_link, force=args.force)
+    from fmpy.validation import validate_fmu
+
+    problems = validate_fmu(str(path))
+    print(f"FMU (FMI 3.0 model exchange) of {robot.name} written to {path}")
+    print("fmpy validation: " + ("no problems" if not problems else "; ".join(problems)))
+    _write_json(args.json, {"fmu": str(path), "robot": robot.name, "joints": robot.joint_names,
+                            "fmi_version": "3.0", "kind": "model exchange",
+                            "contact_link": args.contact_link, "validation": problems})
+
+
+def cmd_cosim(args):
+    from .cosim import cosimulate
+    from .io import check_output_path, write_csv
+
+    robot = None
+    if args.robot or args.model:
+        if args.model:
+            from .modelfile import load_model
+            robot = load_model(args.model)
+        else:
+            from .robots import load_robot
+            robot = load_robot(args.robot)
+    if args.out:
+        check_output_path(args.out, [args.fmu], args.force)
+    res = cosimulate(args.fmu, robot, duration=args.duration, dt=args.dt,
+                     controller=args.controller, faults=args.fault or [], gain=args.gain,
+                     noise_dq=args.noise_dq)
+    if args.out:
+        write_csv(args.out, res.columns())
+    rms = {j: float(np.sqrt(np.mean(res.r[:, i] ** 2))) for i, j in enumerate(res.joints)}
+    print(f"co-simulated {args.fmu} for {args.duration} s ({res.t.size} steps), controller "
+          f"{args.controller}, faults: {[f['kind'] + '@' + f['target'] for f in res.faults]}")
+    for j in res.joints:
+        print(f"  online residual RMS {j:24s} {rms[j]:.4f} N m")
+    if args.out:
+        print(f"log with online residuals written to {args.out}")
+    _write_json(args.json, {"fmu": str(args.fmu), "joints": res.joints, "samples": res.t.size,
+                            "duration_s": float(res.t[-1]), "faults": res.faults,
+                            "residual_rms": rms, "out": args.out})
+
+
 def cmd_codegen(args):
     from .codegen import generate_sources
     from .residuals import MomentumResidual
@@ -555,6 +607,43 @@ def build_parser():
     common(sp)
     sp.set_defaults(func=cmd_isolability)
 
+    sp = sub.add_parser("fmu", help="export robot plants as FMUs")
+    fsub = sp.add_subparsers(dest="fmu_command", metavar="SUBCOMMAND")
+    ep = fsub.add_parser(
+        "export", help="build an FMI 3.0 model-exchange FMU of a robot plant",
+        description="The plant: the robot's dynamics with its effects, inputs tau_<joint>, "
+                    "fault inputs scale_<joint> and bias_<joint>, and (with --contact-link) "
+                    "a contact force F_x..F_z at that link's centre of mass.")
+    ep.add_argument("model", metavar="MODEL", help="robot name, URDF path or model.toml")
+    ep.add_argument("--out", required=True, metavar="FMU")
+    ep.add_argument("--fmi", type=int, choices=[2, 3], default=3)
+    ep.add_argument("--contact-link", metavar="LINK", help="link that takes a contact force")
+    ep.add_argument("--force", action="store_true", help="replace an existing file")
+    common(ep)
+    ep.set_defaults(func=cmd_fmu_export)
+
+    sp = sub.add_parser(
+        "cosim", help="closed-loop co-simulation of an FMU plant with the online residual",
+        epilog='example:\n  fditk cosim plant.fmu --controller pd --duration 20 '
+               '--fault "actuator_loss@joint2:8.0-9.0:0.5" --out log.csv',
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.add_argument("fmu", help="FMI 3.0 model-exchange FMU")
+    sp.add_argument("--robot", metavar="NAME|URDF", help="controller/residual model (default: "
+                    "the one stored in an fditk FMU)")
+    sp.add_argument("--model", metavar="TOML")
+    sp.add_argument("--controller", choices=["pd", "computed_torque"], default="pd")
+    sp.add_argument("--duration", type=float, default=10.0)
+    sp.add_argument("--dt", type=float, default=1e-3)
+    sp.add_argument("--gain", type=float, default=50.0)
+    sp.add_argument("--fault", action="append", metavar="SPEC",
+                    help="KIND@TARGET:T0-T1[:VALUE] (actuator_loss, bias, collision); repeatable")
+    sp.add_argument("--noise-dq", type=float, default=0.0, metavar="SD",
+                    help="white noise on the measured velocities [rad/s]")
+    sp.add_argument("--out", metavar="CSV")
+    sp.add_argument("--force", action="store_true")
+    common(sp)
+    sp.set_defaults(func=cmd_cosim)
+
     sp = sub.add_parser(
         "codegen", help="write C sources of a robot's residual generator",
         description="Write the CasADi-generated C code of the momentum residual, a driver "
@@ -571,6 +660,7 @@ def build_parser():
 
 def main(argv=None):
     from .effects import EffectError
+    from .fmu import FMUError
     from .io import LogFormatError
     from .modelfile import ModelFileError
     from .robots import RobotModelError
@@ -578,11 +668,11 @@ def main(argv=None):
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
-        parser.print_help()
+        parser.parse_args([args.command, "--help"] if args.command else ["--help"])
         return 0
     try:
         args.func(args)
-    except (UserError, LogFormatError, RobotModelError, ModelFileError, EffectError,
+    except (UserError, LogFormatError, RobotModelError, ModelFileError, EffectError, FMUError,
             FileExistsError, ValueError) as exc:
         print(f"fditk {args.command}: error: {exc}", file=sys.stderr)
         return 2

@@ -53,3 +53,13 @@ def test_bundled_data_is_what_the_script_makes(tmp_path):
         np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-7)
     assert (tmp_path / "ur5_hidden_effects.json").read_text() == \
         (ROOT / "examples" / "data" / "ur5_hidden_effects.json").read_text()
+
+
+def test_fmu_cosim_example(tmp_path):
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / "fmu_cosim_2r.py"), str(tmp_path),
+                        "--fast"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "fmpy validation: no problems" in p.stdout
+    assert "actuator  joint2" in p.stdout and "collision joint1, joint2 on link2" in p.stdout
+    for f in ("planar_2r.fmu", "cosim.csv", "residuals.png"):
+        assert (tmp_path / f).stat().st_size > 1000

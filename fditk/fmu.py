@@ -1,0 +1,247 @@
+"""Robot plants as FMUs (FMI 3.0 model exchange through CasADi) and a stepping harness (fmpy).
+
+A plant is the robot's symbolic dynamics (rigid bodies plus its effects) with the
+actuator faults and a contact force as inputs:
+
+    inputs   tau_<joint>             commanded torque [N m]
+             scale_<joint>           actuator effectiveness (1 healthy, 0 lost), start 1
+             bias_<joint>            added actuator torque [N m], start 0
+             F_x, F_y, F_z           force on the contact link at its centre of mass,
+                                     world axes [N] (optional)
+    states   q_<joint>, dq_<joint>   (outputs as well)
+    outputs  tau_applied_<joint>
+
+The FMU is built from one CasADi ``DaeBuilder`` (``export_fmu``, ``compile_fmu``,
+``pack_fmu``); the C compiler gets fmpy's FMI 3 headers.  The export names helper
+variables ``__assign__der(x)__``, which are not legal under the "structured" naming
+convention; they are renamed ``assign_der_x`` in ``modelDescription.xml`` (the C code
+uses value references only), so ``fmpy.validation.validate_fmu`` passes.
+"""
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .dynamics import SymbolicDynamics
+from .robots import Robot
+from .simulate import forward_dynamics
+
+__all__ = ["FMUError", "robot_plant_dae", "export_robot_fmu", "FMUPlant"]
+
+
+class FMUError(RuntimeError):
+    """An FMU that cannot be built, read or run here (names the file and the problem)."""
+
+
+def _ident(s):
+    return re.sub(r"[^A-Za-z0-9_]", "_", s)
+
+
+def robot_plant_dae(robot: Robot, name=None, contact_link=None) -> ca.DaeBuilder:
+    """The robot plant as a CasADi ``DaeBuilder`` (see the module docstring for variables)."""
+    dyn = SymbolicDynamics(robot)
+    nv = robot.nv
+    te = ca.SX.sym("te", nv)
+    sc, bi, Fc = ca.SX.sym("sc", nv), ca.SX.sym("bi", nv), ca.SX.sym("Fc", 3)
+    tau_app = sc * dyn.tau + bi
+    ext = te
+    if contact_link is not None:
+        # the force acts at the link's centre of mass (as fditk.fdi assumes)
+        from .fdi import contact_point
+        vo, wo = dyn.frame_velocity(contact_link)
+        Rf, _ = dyn.frame_pose(contact_link)
+        pt = ca.DM(contact_point(robot, contact_link))
+        ext = te + ca.jacobian(vo + ca.cross(wo, Rf @ pt), dyn.dq).T @ Fc
+    ddq = forward_dynamics(dyn, tau_app, ext)
+    f = ca.Function("f", [dyn.q, dyn.dq, dyn.tau, sc, bi, te, Fc], [ddq, tau_app])
+    dae = ca.DaeBuilder(_ident(name or f"fditk_{robot.name}"))
+    J = [_ident(j) for j in robot.joint_names]
+    q = [dae.add(f"q_{j}", "output", {}) for j in J]
+    dq = [dae.add(f"dq_{j}", "output", {}) for j in J]
+    tau = [dae.add(f"tau_{j}", "input", {"start": 0.0}) for j in J]
+    scale = [dae.add(f"scale_{j}", "input", {"start": 1.0}) for j in J]
+    bias = [dae.add(f"bias_{j}", "input", {"start": 0.0}) for j in J]
+    F = [dae.add(f"F_{a}", "input", {"start": 0.0}) for a in "xyz"] if contact_link else \
+        [0.0, 0.0, 0.0]
+    acc, tapp = f(ca.vertcat(*q), ca.vertcat(*dq), ca.vertcat(*tau), ca.vertcat(*scale),
+                  ca.vertcat(*bias), ca.MX.zeros(nv), ca.vertcat(*F))
+    tout = [dae.add(f"tau_applied_{j}", "output", {}) for j in J]
+    for i in range(nv):
+        dae.eq(dae.der(q[i]), dq[i])
+        dae.eq(dae.der(dq[i]), acc[i])
+        dae.eq(tout[i], tapp[i])
+    return dae
+
+
+def _fmi3_include():
+    import fmpy
+
+    inc = Path(fmpy.__file__).parent / "c-code"
+    if not (inc / "fmi3Functions.h").is_file():
+        raise FMUError(f"fmpy's FMI 3 headers are missing in {inc}; reinstall fmpy")
+    return str(inc)
+
+
+def export_robot_fmu(robot: Robot, path, *, contact_link=None, force=False) -> Path:
+    """Build an FMI 3.0 model-exchange FMU of the robot plant at ``path``.
+
+    The fditk model (robot source and effects) travels inside the archive as
+    ``extra/org.fditk/model.toml``, so ``fditk cosim`` can build the controller and the
+    residual generator for it.
+    """
+    path = Path(path).resolve()
+    if path.exists() and not force:
+        raise FileExistsError(f"{path} exists; pass --force to replace it")
+    dae = robot_plant_dae(robot, path.stem, contact_link)
+    cwd = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="fditk-fmu-") as tmp:
+        try:
+            os.chdir(tmp)
+            files = dae.export_fmu({"no_warning": True})
+            try:
+                files = dae.compile_fmu(files, {"include_dirs": [_fmi3_include()]})
+            except RuntimeError as exc:
+                raise FMUError(f"compiling the FMU sources failed (is gcc installed?): {exc}") \
+                    from None
+            _fix_names("modelDescription.xml")
+            from .modelfile import model_toml
+            Path("fditk_model.toml").write_text(model_toml(robot, header=(
+                f"contact_link = {contact_link or ''}")))
+            files["fditk_model.toml"] = "extra/org.fditk/model.toml"
+            out = dae.pack_fmu(files, {})
+            path.parent.mkdir(parents=True, exist_ok=True)
+            shutil.move(os.path.join(tmp, out), path)
+        finally:
+            os.chdir(cwd)
+    return path
+
+
+def _fix_names(xml_path):
+    text = Path(xml_path).read_text()
+    text = re.sub(r'__assign__der\(([A-Za-z0-9_]+)\)__', r"assign_der_\1", text)
+    text = re.sub(r'__assign__([A-Za-z0-9_]+)__', r"assign_\1", text)
+    Path(xml_path).write_text(text)
+
+
+class FMUPlant:
+    """Step an FMI 3.0 model-exchange FMU (from fditk or another tool) with fixed-step RK4.
+
+    Parameters
+    ----------
+    path : path
+        The ``.fmu`` file.
+    """
+
+    def __init__(self, path):
+        import fmpy
+        from fmpy import read_model_description
+
+        path = Path(path)
+        if not path.is_file():
+            raise FMUError(f"{path}: no such FMU")
+        try:
+            md = read_model_description(str(path))
+        except Exception as exc:     # fmpy raises plain exceptions on bad archives
+            raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+        if md.fmiVersion != "3.0" or md.modelExchange is None:
+            raise FMUError(f"{path}: FMI {md.fmiVersion} "
+                           f"{'model exchange' if md.modelExchange else 'co-simulation'}; "
+                           "FMUPlant steps FMI 3.0 model-exchange FMUs")
+        plat = fmpy.platform_tuple
+        if not any(plat in p or "linux64" in p for p in fmpy.supported_platforms(str(path))):
+            raise FMUError(f"{path}: no binary for this platform ({plat}); rebuild it here "
+                           "with `fditk fmu export`")
+        self.path = path
+        self.md = md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.unzipdir = fmpy.extract(str(path))
+        from fmpy.fmi3 import FMU3Model
+        self.fmu = FMU3Model(guid=md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=md.modelExchange.modelIdentifier,
+                             instanceName="fditk")
+        self.fmu.instantiate()
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.fmu.enterContinuousTimeMode()
+        import ctypes
+
+        self.nx = md.numberOfContinuousStates
+        self._xb = np.zeros(self.nx)
+        self._db = np.zeros(self.nx)
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._xp = self._xb.ctypes.data_as(dp)
+        self._dp = self._db.ctypes.data_as(dp)
+        self.fmu.getContinuousStates(self._xp, self.nx)
+        self.x = self._xb.copy()
+        self.t = 0.0
+        # the state order: the variables whose derivatives the FMU declares
+        by_vr = {v.valueReference: v for v in md.modelVariables}
+        self.state_names = [v.derivative.name for v in md.derivatives] \
+            if md.derivatives and hasattr(md.derivatives[0], "derivative") else []
+        if not self.state_names:
+            self.state_names = [by_vr[d.variable.valueReference].derivative.name
+                                for d in md.derivatives]
+
+    def fditk_model(self):
+        """The fditk model stored in the FMU (None for FMUs fditk did not make)."""
+        p = Path(self.unzipdir) / "extra" / "org.fditk" / "model.toml"
+        if not p.is_file():
+            return None
+        from .modelfile import load_model
+        return load_model(p)
+
+    def ref(self, names):
+        missing = [n for n in names if n not in self.vr]
+        if missing:
+            raise FMUError(f"{self.path}: no variable(s) {missing}; it has "
+                           f"{sorted(self.vr)[:20]}...")
+        return [self.vr[n] for n in names]
+
+    def set(self, names, values):
+        self.fmu.setFloat64(self.ref(names), [float(v) for v in values])
+
+    def get(self, names):
+        return np.array(self.fmu.getFloat64(self.ref(names)))
+
+    def set_state(self, x):
+        self.x = np.asarray(x, float).copy()
+        self._put(self.x)
+
+    def _put(self, x):
+        self._xb[:] = x
+        self.fmu.setContinuousStates(self._xp, self.nx)
+
+    def _f(self, t, x):
+        self.fmu.setTime(t)
+        self._put(x)
+        self.fmu.getContinuousStateDerivatives(self._dp, self.nx)
+        return self._db.copy()
+
+    def step(self, h, substeps=2):
+        """Advance by ``h`` seconds, inputs held (zero-order hold), classic RK4."""
+        hs = h / substeps
+        x, t = self.x, self.t
+        for _ in range(substeps):
+            k1 = self._f(t, x)
+            k2 = self._f(t + hs / 2, x + hs / 2 * k1)
+            k3 = self._f(t + hs / 2, x + hs / 2 * k2)
+            k4 = self._f(t + hs, x + hs * k3)
+            x = x + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t += hs
+        self.x, self.t = x, t
+        self.fmu.setTime(t)
+        self._put(x)
+        return x
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)

@@ -1,0 +1,160 @@
+"""FMU plants: export (FMI 3.0 model exchange), validation, agreement with an independent
+simulation, closed-loop co-simulation with online residuals, and bad FMUs."""
+import json
+import subprocess
+import sys
+import zipfile
+
+import numpy as np
+import pytest
+
+import fditk
+from fditk.cosim import cosimulate, parse_fault
+from fditk.fdi import FaultDetector, calibrate_thresholds
+from fditk.fmu import FMUError, FMUPlant, export_robot_fmu
+
+
+@pytest.fixture(scope="module")
+def fmu_2r(tmp_path_factory):
+    robot = fditk.load_robot("planar_2r")
+    path = export_robot_fmu(robot, tmp_path_factory.mktemp("fmu") / "planar_2r.fmu",
+                            contact_link="link2")
+    return robot, path
+
+
+def test_export_validates_and_dumps(fmu_2r, capsys):
+    import fmpy
+    from fmpy.validation import validate_fmu
+
+    robot, path = fmu_2r
+    assert validate_fmu(str(path)) == []
+    md = fmpy.read_model_description(str(path))
+    assert md.fmiVersion == "3.0" and md.modelExchange is not None
+    names = {v.name for v in md.modelVariables}
+    for j in robot.joint_names:
+        assert {f"q_{j}", f"dq_{j}", f"tau_{j}", f"scale_{j}", f"bias_{j}",
+                f"tau_applied_{j}"} <= names
+    assert not any("(" in n and not n.startswith("der(") for n in names)
+    fmpy.dump(str(path))
+    assert "Model Exchange" in capsys.readouterr().out
+    with zipfile.ZipFile(path) as z:
+        assert "extra/org.fditk/model.toml" in z.namelist()
+        assert any(n.startswith("binaries/") and n.endswith(".so") for n in z.namelist())
+
+
+def test_fmu_agrees_with_pinocchio_simulation(fmu_2r):
+    """Same plant, same zero-order-hold torques: the FMU stepped with RK4 and Pinocchio's ABA
+    integrated by scipy (rtol 1e-10) agree to 1e-7 rad; the difference is RK4's step error."""
+    import pinocchio as pin
+    from scipy.integrate import solve_ivp
+
+    robot, path = fmu_2r
+    plant = FMUPlant(path)
+    try:
+        dt = 1e-3
+        t = np.arange(0, 1.0 + dt / 2, dt)
+        tau = np.column_stack([20 * np.sin(3 * t) + 5, 6 * np.cos(5 * t)])
+        x0 = np.array([-1.0, 0.5, 0.2, -0.1])         # q1, q2, dq1, dq2
+        names = plant.state_names
+        plant.set_state([x0[["q_joint1", "q_joint2", "dq_joint1", "dq_joint2"].index(n)]
+                         for n in names])
+        iq = [names.index("q_joint1"), names.index("q_joint2")]
+        X = [plant.x[iq].copy()]
+        for k in range(len(t) - 1):
+            plant.set(["tau_joint1", "tau_joint2"], tau[k])
+            plant.step(dt, substeps=4)
+            X.append(plant.x[iq].copy())
+        X = np.array(X)
+    finally:
+        plant.close()
+    m, d = robot.model, robot.model.createData()
+    q, v = x0[:2].copy(), x0[2:].copy()
+    Y = [q.copy()]
+    for k in range(len(t) - 1):
+        def f(_, y, k=k):
+            return np.concatenate([y[2:], pin.aba(m, d, y[:2], y[2:], tau[k])])
+        sol = solve_ivp(f, (t[k], t[k + 1]), np.concatenate([q, v]), rtol=1e-11, atol=1e-12)
+        q, v = sol.y[:2, -1], sol.y[2:, -1]
+        Y.append(q.copy())
+    assert np.abs(X - np.array(Y)).max() < 1e-7
+
+
+def test_closed_loop_fault_and_collision_detected_and_isolated(fmu_2r):
+    robot, path = fmu_2r
+    res = cosimulate(path, duration=4.0, noise_dq=2e-4, faults=[
+        "actuator_loss@joint2:1.5-2.0:0.5", "collision@link2:3.0-3.3:20,0,-15"])
+    # the online residual is the batch residual of the recorded log
+    r_batch = fditk.MomentumResidual(robot).run(res.t, res.q, res.dq, res.tau)
+    np.testing.assert_allclose(res.r, r_batch, atol=1e-9)
+    nominal = res.t < 1.4
+    thr = calibrate_thresholds(res.t[nominal], res.r[nominal], robot.joint_names)
+    events = FaultDetector(robot, thr).detect(res.t, res.r, res.q)
+    ev = [(e.kind, e.joints, e.link) for e in events]
+    assert ev[0] == ("actuator", ["joint2"], None) and 1.5 <= events[0].start < 1.55
+    coll = [e for e in events if e.kind == "collision"]
+    assert len(coll) == 1 and coll[0].link == "link2" and 3.0 <= coll[0].start < 3.05
+    F = np.array(coll[0].force)
+    assert np.linalg.norm(F[[0, 2]] - [20, -15]) < 0.15 * 25
+    # the residual reconstructs the lost torque (r opposite to the command)
+    m = (res.t > 1.6) & (res.t < 2.0)
+    lost = res.tau_applied[m, 1] - res.tau[m, 1]
+    assert np.corrcoef(res.r[m, 1], lost)[0, 1] > 0.95
+
+
+def test_bad_fmus_give_clear_errors(tmp_path, fmu_2r):
+    robot, path = fmu_2r
+    with pytest.raises(FMUError, match="no such FMU"):
+        FMUPlant(tmp_path / "nope.fmu")
+    junk = tmp_path / "junk.fmu"
+    junk.write_bytes(b"not a zip")
+    with pytest.raises(FMUError, match="not a readable FMU"):
+        FMUPlant(junk)
+    # no binary for this platform
+    nobin = tmp_path / "nobin.fmu"
+    with zipfile.ZipFile(path) as zin, zipfile.ZipFile(nobin, "w") as zout:
+        for item in zin.infolist():
+            if not item.filename.startswith("binaries/"):
+                zout.writestr(item, zin.read(item.filename))
+    with pytest.raises(FMUError, match="no binary for this platform"):
+        FMUPlant(nobin)
+    # FMI version mismatch
+    v2 = tmp_path / "v2.fmu"
+    with zipfile.ZipFile(path) as zin, zipfile.ZipFile(v2, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                data = data.replace(b'fmiVersion="3.0"', b'fmiVersion="2.0"')
+            zout.writestr(item, data)
+    with pytest.raises(FMUError, match="FMI 2.0|not a readable FMU"):
+        FMUPlant(v2)
+    # wrong variable names: a plant without the inputs fditk drives
+    plant = FMUPlant(path)
+    try:
+        with pytest.raises(FMUError, match="no variable"):
+            plant.set(["torque_joint1"], [1.0])
+    finally:
+        plant.close()
+    with pytest.raises(ValueError, match="expected KIND@TARGET"):
+        parse_fault("actuator_loss joint2")
+    with pytest.raises(ValueError, match="unknown joint"):
+        cosimulate(path, duration=0.1, faults=["bias@knee:0-1:1"])
+
+
+def test_cli_fmu_export_and_cosim(tmp_path):
+    fmu, js = tmp_path / "plant.fmu", tmp_path / "e.json"
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "export", "planar_2r",
+                        "--out", str(fmu), "--json", str(js)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert json.loads(js.read_text())["validation"] == [] and "no problems" in p.stdout
+    log, cj = tmp_path / "log.csv", tmp_path / "c.json"
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "cosim", str(fmu), "--duration", "2",
+                        "--fault", "actuator_loss@joint1:1.0-1.5:1.0", "--out", str(log),
+                        "--json", str(cj)], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(cj.read_text())
+    assert d["samples"] == 2001 and d["faults"][0]["kind"] == "actuator_loss"
+    lg = fditk.read_robot_log(log)
+    assert lg.joints == ["joint1", "joint2"] and "r_joint1" in lg.extra
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "cosim", str(fmu), "--fault",
+                        "collision@link2:1-2:1,2,3"], capture_output=True, text=True)
+    assert p.returncode == 2 and "contact-link" in p.stderr
