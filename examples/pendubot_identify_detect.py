@@ -9,6 +9,7 @@ differentiated encoder positions at ~500 Hz).
 ``python examples/pendubot_identify_detect.py [OUT] [--fast]``; needs ``../shared/data``.
 """
 import json
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -22,15 +23,15 @@ from fditk.metrics import score_detections
 from fditk.modelfile import load_model, save_model
 
 HERE = Path(__file__).resolve().parent
-DATA = HERE.parents[1] / "shared" / "data" / "dfki_pendubot"
+DATA = Path(os.environ.get("FDITK_SHARED", HERE.parents[1] / "shared")) / "data" / "dfki_pendubot"
 TRAIN, TEST = (1, 2, 3), (4, 5)
 GAIN = 5.0           # 1/s: the differentiated velocities are too noisy for K = 50
 
 
-def load_runs(robot, runs):
+def load_runs(robot, runs, data):
     out = []
     for k in runs:
-        log = fditk.read_robot_log(DATA / f"pendubot_perturbed_0{k}.csv", robot.joint_names)
+        log = fditk.read_robot_log(data / f"pendubot_perturbed_0{k}.csv", robot.joint_names)
         pert = np.column_stack([log.extra["pert_Joint1"], log.extra["pert_Joint2"]])
         out.append((log, pert))
     return out
@@ -80,22 +81,26 @@ def evaluate(robot, train, test, label):
                 robot.joint_names, np.mean(rms_err, axis=0))}}
 
 
-def main(out="examples/out/pendubot", fast=False):
-    """Identify, save, reload, detect; returns the two rows of the comparison."""
+def main(out="examples/out/pendubot", fast=False, data=None):
+    """Identify, save, reload, detect; returns the two rows of the comparison.
+
+    ``data``: the folder of the pendubot logs (default ``$FDITK_SHARED/data/dfki_pendubot``
+    or ``../shared/data/dfki_pendubot`` beside the repository)."""
+    data = Path(data) if data else DATA
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")     # the URDF's undeclared world link is repaired
-        nominal = fditk.load_robot(str(DATA / "pendubot.urdf"))
-    train = load_runs(nominal, TRAIN)
-    test = load_runs(nominal, TEST)
+        nominal = fditk.load_robot(str(data / "pendubot.urdf"))
+    train = load_runs(nominal, TRAIN, data)
+    test = load_runs(nominal, TEST, data)
     # identify on the training runs together (the short pulses are a small part of them)
     diag = Diagnosis(nominal, gain=GAIN,
                      candidates=DEFAULT_CANDIDATES + ("link_inertia",)).fit(
         [log for log, _ in train])
     print(diag.summary())
     model_path = out / "pendubot_model.toml"
-    save_model(diag.improved_robot(), model_path, source=str(DATA / "pendubot.urdf"),
+    save_model(diag.improved_robot(), model_path, source=str(data / "pendubot.urdf"),
                force=True)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

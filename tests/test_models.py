@@ -131,11 +131,11 @@ def test_link_inertia_corrections_are_physical(ur5_logs):
 
 
 def test_pendubot_identify_save_detect(tmp_path):
-    shared_file("dfki_pendubot", "pendubot_perturbed_01.csv")
+    data = shared_file("dfki_pendubot", "pendubot_perturbed_01.csv").parent
     sys.path.insert(0, str(ROOT / "examples"))
     import pendubot_identify_detect as ex
 
-    nominal, saved = ex.main(tmp_path)
+    nominal, saved = ex.main(tmp_path, data=data)
     assert nominal["pulses"] == saved["pulses"] == 6
     # the saved model explains the log far better: the residual left beside the pulses
     # and the thresholds it allows both fall
