@@ -383,19 +383,24 @@ def cmd_fmu_export(args):
     from .modelfile import load_model
     from .robots import load_robot
 
-    if args.fmi != 3:
-        raise UserError("--fmi 2 (co-simulation) is not available yet; use --fmi 3 "
-                        "(model exchange), which fmpy and most tools read")
     spec = args.model
     robot = load_model(spec) if str(spec).endswith(".toml") else load_robot(spec)
-    path = export_robot_fmu(robot, args.out, contact_link=args.contact_link, force=args.force)
+    if args.fmi == 2:
+        from .fmu2 import export_robot_fmu2
+        path = export_robot_fmu2(robot, args.out, contact_link=args.contact_link,
+                                 force=args.force)
+        kind, version = "co-simulation", "2.0"
+    else:
+        path = export_robot_fmu(robot, args.out, contact_link=args.contact_link,
+                                force=args.force)
+        kind, version = "model exchange", "3.0"
     from fmpy.validation import validate_fmu
 
     problems = validate_fmu(str(path))
-    print(f"FMU (FMI 3.0 model exchange) of {robot.name} written to {path}")
+    print(f"FMU (FMI {version} {kind}) of {robot.name} written to {path}")
     print("fmpy validation: " + ("no problems" if not problems else "; ".join(problems)))
     _write_json(args.json, {"fmu": str(path), "robot": robot.name, "joints": robot.joint_names,
-                            "fmi_version": "3.0", "kind": "model exchange",
+                            "fmi_version": version, "kind": kind,
                             "contact_link": args.contact_link, "validation": problems})
 
 
@@ -627,7 +632,7 @@ def build_parser():
         epilog='example:\n  fditk cosim plant.fmu --controller pd --duration 20 '
                '--fault "actuator_loss@joint2:8.0-9.0:0.5" --out log.csv',
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    sp.add_argument("fmu", help="FMI 3.0 model-exchange FMU")
+    sp.add_argument("fmu", help="FMI 3.0 model-exchange or FMI 2.0 co-simulation FMU")
     sp.add_argument("--robot", metavar="NAME|URDF", help="controller/residual model (default: "
                     "the one stored in an fditk FMU)")
     sp.add_argument("--model", metavar="TOML")

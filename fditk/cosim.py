@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fmu import FMUError, FMUPlant, _ident
+from .fmu import FMUError, _ident, open_plant
 
 __all__ = ["parse_fault", "cosimulate", "CosimResult"]
 
@@ -72,8 +72,9 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
     Parameters
     ----------
     fmu_path : path
-        An FMI 3.0 model-exchange FMU with inputs ``tau_<joint>`` (fditk's, or another
-        tool's with those names; ``scale_``/``bias_``/``F_x..z`` inputs enable faults).
+        An FMI 3.0 model-exchange FMU (fditk's) or an FMI 2.0 co-simulation FMU (another
+        tool's, e.g. pythonfmu) with inputs ``tau_<joint>`` and outputs ``q_<joint>``,
+        ``dq_<joint>``; ``scale_``/``bias_``/``F_x..z`` inputs enable the faults.
     robot : Robot, optional
         The controller's and residual's model (default: the model stored in the FMU).
     duration, dt : float, s
@@ -90,7 +91,7 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
     from .models.excitation import fourier_trajectory
     from .residuals import MomentumResidual
 
-    plant = FMUPlant(fmu_path)
+    plant = open_plant(fmu_path)
     try:
         if robot is None:
             robot = plant.fditk_model()
@@ -125,21 +126,11 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
                       axis=0)
         kp, kd = bandwidth**2 / minv, 2 * bandwidth / minv
         online = MomentumResidual(robot, gain, method="euler").online()
-        # initial state on the reference
-        names = plant.state_names
-        x0 = []
-        for nm in names:
-            kind, jn = nm.split("_", 1)
-            i = J.index(jn)
-            x0.append(q_r[0, i] if kind == "q" else dq_r[0, i])
-        plant.set_state(x0)
-        order_q = [names.index(f"q_{j}") for j in J]
-        order_dq = [names.index(f"dq_{j}") for j in J]
+        plant.set_initial(J, q_r[0], dq_r[0])        # model exchange: on the reference
         Q, DQ, TAU, TAP, R = (np.zeros((n, nv)) for _ in range(5))
         gen_noise = np.random.default_rng(rng)
         for k in range(n):
-            x = plant.x
-            qk, dqk = x[order_q], x[order_dq]
+            qk, dqk = plant.read(J)
             dqm = dqk + (noise_dq * gen_noise.standard_normal(nv) if noise_dq else 0.0)
             if controller == "computed_torque":
                 a = ddq_r[k] + kp * (q_r[k] - qk) + kd * (dq_r[k] - dqm)
@@ -161,9 +152,14 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
             plant.set([f"tau_{j}" for j in J], tau)
             if "scale_" + J[0] in plant.vr:
                 plant.set([f"scale_{j}" for j in J], scale)
+            elif np.any(scale != 1):
+                # no effectiveness input: a loss is applied as the equivalent bias
+                bias = bias + (scale - 1.0) * tau
+            if "bias_" + J[0] in plant.vr:
                 plant.set([f"bias_{j}" for j in J], bias)
-            elif np.any(scale != 1) or np.any(bias != 0):
-                raise FMUError(f"{fmu_path}: has no scale_/bias_ inputs for actuator faults")
+            elif np.any(bias != 0):
+                raise FMUError(f"{fmu_path}: has no bias_<joint> (or scale_<joint>) inputs "
+                               "for actuator faults")
             if "F_x" in plant.vr:
                 plant.set(["F_x", "F_y", "F_z"], F)
             R[k] = online.step(t[k], qk, dqm, tau)

@@ -32,7 +32,8 @@ from .dynamics import SymbolicDynamics
 from .robots import Robot
 from .simulate import forward_dynamics
 
-__all__ = ["FMUError", "robot_plant_dae", "export_robot_fmu", "FMUPlant"]
+__all__ = ["FMUError", "robot_plant_dae", "export_robot_fmu", "FMUPlant", "CoSimPlant",
+           "open_plant"]
 
 
 class FMUError(RuntimeError):
@@ -239,9 +240,118 @@ class FMUPlant:
         self._put(x)
         return x
 
+    def set_initial(self, joints, q0, dq0):
+        """Start the plant at ``q0, dq0`` (joint order ``joints``, identifier-safe names)."""
+        x = []
+        for nm in self.state_names:
+            kind, jn = nm.split("_", 1)
+            i = joints.index(jn)
+            x.append(q0[i] if kind == "q" else dq0[i])
+        self.set_state(x)
+
+    def read(self, joints):
+        """Current joint positions and velocities (order ``joints``)."""
+        idx_q = [self.state_names.index(f"q_{j}") for j in joints]
+        idx_dq = [self.state_names.index(f"dq_{j}") for j in joints]
+        return self.x[idx_q], self.x[idx_dq]
+
     def close(self):
         try:
             self.fmu.terminate()
             self.fmu.freeInstance()
         finally:
             shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+class CoSimPlant:
+    """A co-simulation FMU (FMI 2.0, e.g. one built with pythonfmu or another tool): inputs
+    set, ``doStep``, outputs ``q_<joint>``, ``dq_<joint>`` read back."""
+
+    def __init__(self, path):
+        import fmpy
+        from fmpy import read_model_description
+
+        path = Path(path)
+        if not path.is_file():
+            raise FMUError(f"{path}: no such FMU")
+        try:
+            md = read_model_description(str(path))
+        except Exception as exc:
+            raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+        if md.coSimulation is None:
+            raise FMUError(f"{path}: not a co-simulation FMU")
+        self._robot_file = None
+        if md.fmiVersion != "2.0":
+            raise FMUError(f"{path}: FMI {md.fmiVersion} co-simulation; CoSimPlant runs FMI 2.0 "
+                           "co-simulation FMUs (FMI 3.0: export model exchange)")
+        if not any("linux64" in p or fmpy.platform in p
+                   for p in fmpy.supported_platforms(str(path))):
+            raise FMUError(f"{path}: no binary for this platform ({fmpy.platform})")
+        from fmpy.fmi2 import FMU2Slave
+
+        self.path, self.md = path, md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.unzipdir = fmpy.extract(str(path))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName="fditk")
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.t = 0.0
+        self.state_names = None
+
+    ref = FMUPlant.ref
+
+    def set(self, names, values):
+        self.fmu.setReal(self.ref(names), [float(v) for v in values])
+
+    def get(self, names):
+        return np.array(self.fmu.getReal(self.ref(names)))
+
+    def fditk_model(self):
+        """The fditk model inside an FMU that fditk exported (None for other tools')."""
+        p = Path(self.unzipdir) / "resources" / "model.toml"
+        if not p.is_file():
+            return None
+        from .modelfile import load_model
+        return load_model(p)
+
+    def set_initial(self, joints, q0, dq0):
+        """Start where the FMU allows: fditk's FMI 2.0 plants take q_/dq_ start values."""
+        if self.md.generationTool and "PythonFMU" in self.md.generationTool and \
+                self.fditk_model() is not None:
+            self.set([f"q_{j}" for j in joints] + [f"dq_{j}" for j in joints],
+                     list(q0) + list(dq0))
+
+    def read(self, joints):
+        return (self.get([f"q_{j}" for j in joints]), self.get([f"dq_{j}" for j in joints]))
+
+    def step(self, h):
+        self.fmu.doStep(self.t, h)
+        self.t += h
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+def open_plant(path):
+    """:class:`FMUPlant` for model-exchange FMUs, :class:`CoSimPlant` for co-simulation ones."""
+    from fmpy import read_model_description
+
+    try:
+        md = read_model_description(str(path))
+    except FileNotFoundError:
+        raise FMUError(f"{path}: no such FMU") from None
+    except Exception as exc:
+        raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+    if md.modelExchange is not None and md.fmiVersion == "3.0":
+        return FMUPlant(path)
+    if md.coSimulation is not None:
+        return CoSimPlant(path)
+    return FMUPlant(path)           # raises the version/kind error

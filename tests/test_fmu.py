@@ -1,6 +1,7 @@
 """FMU plants: export (FMI 3.0 model exchange), validation, agreement with an independent
 simulation, closed-loop co-simulation with online residuals, and bad FMUs."""
 import json
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -158,3 +159,84 @@ def test_cli_fmu_export_and_cosim(tmp_path):
     p = subprocess.run([sys.executable, "-m", "fditk.cli", "cosim", str(fmu), "--fault",
                         "collision@link2:1-2:1,2,3"], capture_output=True, text=True)
     assert p.returncode == 2 and "contact-link" in p.stderr
+
+
+@pytest.fixture(scope="module")
+def pythonfmu_2r(tmp_path_factory):
+    """An FMI 2.0 co-simulation FMU that fditk did not make: the lecture's 2R robot written
+    by hand in closed form (M, c, g) and built with pythonfmu."""
+    from pythonfmu.builder import FmuBuilder
+
+    from pathlib import Path
+    script = Path(__file__).parent / "plants" / "lecture_2r_pythonfmu.py"
+    dest = tmp_path_factory.mktemp("pythonfmu")
+    src = dest / "Lecture2R.py"
+    shutil.copy(script, src)
+    return FmuBuilder.build_FMU(src, dest=dest)
+
+
+def test_third_party_fmi2_cosimulation_fmu(pythonfmu_2r):
+    import fmpy
+
+    md = fmpy.read_model_description(str(pythonfmu_2r))
+    assert md.fmiVersion == "2.0" and md.coSimulation is not None
+    robot = fditk.load_robot("planar_2r")
+    res = cosimulate(pythonfmu_2r, robot, duration=2.0, noise_dq=1e-4,
+                     faults=["bias@joint1:1.0-1.5:3.0"])
+    # the hand-written plant and fditk's URDF model agree: the residual is noise until the
+    # fault, then reconstructs it on joint 1 only
+    quiet = (res.t > 0.3) & (res.t < 0.95)
+    on = (res.t > 1.2) & (res.t < 1.5)
+    assert np.abs(res.r[quiet]).max() < 0.1
+    assert np.abs(res.r[on, 0] - 3.0).max() < 0.15
+    assert np.abs(res.r[on, 1]).max() < 0.1
+
+
+def test_casadi_reimports_the_fmu(fmu_2r):
+    """casadi.DaeBuilder(name, fmu folder) gives the same ODE as fditk's symbolic plant."""
+    import casadi as ca
+    import fmpy
+
+    from fditk.dynamics import SymbolicDynamics
+    from fditk.simulate import forward_dynamics
+
+    robot, path = fmu_2r
+    d = fmpy.extract(str(path))
+    try:
+        dae = ca.DaeBuilder("reimport", str(d), {})
+        assert dae.x() == ["q_joint1", "q_joint2", "dq_joint1", "dq_joint2"]
+        ode = dae.create("ode", ["x", "u"], ["ode"])
+        dyn = SymbolicDynamics(robot)
+        ref = ca.Function("ref", [dyn.q, dyn.dq, dyn.tau],
+                          [forward_dynamics(dyn, dyn.tau, ca.DM.zeros(2))])
+        rng = np.random.default_rng(0)
+        for _ in range(5):
+            q, dq, tau = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2) * 5
+            u = np.zeros(len(dae.u()))
+            names = dae.u()
+            u[names.index("tau_joint1")], u[names.index("tau_joint2")] = tau
+            u[names.index("scale_joint1")] = u[names.index("scale_joint2")] = 1.0
+            out = np.array(ode(np.concatenate([q, dq]), u)).ravel()
+            np.testing.assert_allclose(out[:2], dq, atol=1e-12)
+            np.testing.assert_allclose(out[2:], np.array(ref(q, dq, tau)).ravel(), atol=1e-9)
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_fmi2_cosimulation_export_runs_and_validates(tmp_path):
+    from fmpy.validation import validate_fmu
+
+    fmu, js = tmp_path / "cs.fmu", tmp_path / "e.json"
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "export", "planar_2r", "--fmi",
+                        "2", "--contact-link", "link2", "--out", str(fmu), "--json", str(js)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    d = json.loads(js.read_text())
+    assert d["fmi_version"] == "2.0" and d["kind"] == "co-simulation" and d["validation"] == []
+    assert validate_fmu(str(fmu)) == []
+    # the model travels inside: cosim needs no --robot, and a fault shows on its joint only
+    res = cosimulate(fmu, duration=2.0, noise_dq=1e-4, faults=["actuator_loss@joint2:1.0-1.5:0.5"])
+    on = (res.t > 1.2) & (res.t < 1.5)
+    lost = res.tau_applied[on, 1] - res.tau[on, 1]
+    assert np.abs(res.r[on, 1] - lost).max() < 0.05 * np.abs(lost).max() + 0.05
+    assert np.abs(res.r[(res.t > 0.2) & (res.t < 0.95)]).max() < 0.1
