@@ -7,7 +7,7 @@ class Lecture2R(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        m1, m2, l1, l2, d1, d2, I1, I2, g0 = 5.0, 3.0, 0.5, 0.4, 0.25, 0.2, 0.1042, 0.04, 9.81
+        m1, m2, l1, _l2, d1, d2, I1, I2, g0 = 5.0, 3.0, 0.5, 0.4, 0.25, 0.2, 0.1042, 0.04, 9.81
         self.a = (I1 + m1 * d1**2 + I2 + m2 * (l1**2 + d2**2), m2 * l1 * d2, I2 + m2 * d2**2,
                   g0 * (m1 * d1 + m2 * l1), g0 * m2 * d2)
         self.q_joint1, self.q_joint2, self.dq_joint1, self.dq_joint2 = -1.0, 0.5, 0.0, 0.0
