@@ -5,7 +5,8 @@ Fault specs (CLI ``--fault``): ``KIND@TARGET:T0-T1[:VALUE]`` with
 
 * ``actuator_loss@JOINT:8.0-9.0:0.5``: the actuator loses that fraction (1 = total);
 * ``bias@JOINT:2-3:1.5``: adds 1.5 N m;
-* ``collision@LINK:5-5.3:10,0,-5``: a force [N] on the FMU's contact link.
+* ``collision@LINK:5-5.3:10,0,-5``: a force [N] on the FMU's contact link;
+* ``sensor_bias@x:4-6:0.5``: the force sensor reads 0.5 N too much on x (y, z).
 """
 from __future__ import annotations
 
@@ -27,9 +28,11 @@ def parse_fault(spec: str) -> dict:
     except ValueError:
         raise ValueError(f"--fault {spec!r}: expected KIND@TARGET:T0-T1[:VALUE], e.g. "
                          "actuator_loss@joint2:8.0-9.0:0.5") from None
-    if kind not in ("actuator_loss", "bias", "collision"):
-        raise ValueError(f"--fault {spec!r}: unknown kind {kind!r}; use actuator_loss, bias or "
-                         "collision")
+    if kind not in ("actuator_loss", "bias", "collision", "sensor_bias"):
+        raise ValueError(f"--fault {spec!r}: unknown kind {kind!r}; use actuator_loss, bias, "
+                         "collision or sensor_bias")
+    if kind == "sensor_bias" and target not in ("x", "y", "z"):
+        raise ValueError(f"--fault {spec!r}: a sensor_bias targets a force axis x, y or z")
     if t1 <= t0:
         raise ValueError(f"--fault {spec!r}: the window {t0}-{t1} is empty")
     try:
@@ -55,6 +58,7 @@ class CosimResult:
     r: np.ndarray
     joints: list
     faults: list = field(default_factory=list)
+    F_meas: np.ndarray | None = None
 
     def columns(self):
         cols = {"t": self.t}
@@ -62,6 +66,9 @@ class CosimResult:
                           ("tau_applied", self.tau_applied), ("r", self.r)):
             for i, j in enumerate(self.joints):
                 cols[f"{kind}_{j}"] = arr[:, i]
+        if self.F_meas is not None:
+            for i, a in enumerate("xyz"):
+                cols[f"F_meas_{a}"] = self.F_meas[:, i]
         return cols
 
 
@@ -103,9 +110,9 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
         nv = robot.nv
         faults = [parse_fault(f) if isinstance(f, str) else dict(f) for f in faults]
         for f in faults:
-            if f["kind"] != "collision" and f["target"] not in joints:
+            if f["kind"] in ("actuator_loss", "bias") and f["target"] not in joints:
                 raise ValueError(f"fault on unknown joint {f['target']!r}; joints are {joints}")
-            if f["kind"] == "collision" and "F_x" not in plant.vr:
+            if f["kind"] in ("collision", "sensor_bias") and "F_x" not in plant.vr:
                 raise FMUError(f"{fmu_path}: has no contact force inputs F_x..F_z; export it "
                                "with --contact-link")
         t = np.arange(0.0, duration + dt / 2, dt)
@@ -128,6 +135,8 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
         online = MomentumResidual(robot, gain, method="euler").online()
         plant.set_initial(J, q_r[0], dq_r[0])        # model exchange: on the reference
         Q, DQ, TAU, TAP, R = (np.zeros((n, nv)) for _ in range(5))
+        has_ft = "F_meas_x" in plant.vr
+        FM = np.zeros((n, 3)) if has_ft else None
         gen_noise = np.random.default_rng(rng)
         for k in range(n):
             qk, dqk = plant.read(J)
@@ -140,13 +149,15 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
                     + kd * (dq_r[k] - dqm)
             else:
                 raise ValueError(f"controller must be 'pd' or 'computed_torque', got {controller!r}")
-            scale, bias, F = np.ones(nv), np.zeros(nv), np.zeros(3)
+            scale, bias, F, Fb = np.ones(nv), np.zeros(nv), np.zeros(3), np.zeros(3)
             for f in faults:
                 if f["start"] <= t[k] < f["end"]:
                     if f["kind"] == "actuator_loss":
                         scale[joints.index(f["target"])] = 1.0 - f["value"]
                     elif f["kind"] == "bias":
                         bias[joints.index(f["target"])] += f["value"]
+                    elif f["kind"] == "sensor_bias":
+                        Fb["xyz".index(f["target"])] += f["value"]
                     else:
                         F = np.asarray(f["value"], float)
             plant.set([f"tau_{j}" for j in J], tau)
@@ -162,12 +173,15 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
                                "for actuator faults")
             if "F_x" in plant.vr:
                 plant.set(["F_x", "F_y", "F_z"], F)
+            if has_ft:
+                plant.set(["Fbias_x", "Fbias_y", "Fbias_z"], Fb)
+                FM[k] = plant.get(["F_meas_x", "F_meas_y", "F_meas_z"])
             R[k] = online.step(t[k], qk, dqm, tau)
             Q[k], DQ[k], TAU[k] = qk, dqm, tau
             TAP[k] = plant.get([f"tau_applied_{j}" for j in J]) if f"tau_applied_{J[0]}" in \
                 plant.vr else scale * tau + bias
             if k + 1 < n:
                 plant.step(t[k + 1] - t[k])
-        return CosimResult(t, Q, DQ, TAU, TAP, R, joints, faults)
+        return CosimResult(t, Q, DQ, TAU, TAP, R, joints, faults, FM)
     finally:
         plant.close()

@@ -8,6 +8,8 @@ actuator faults and a contact force as inputs:
              bias_<joint>            added actuator torque [N m], start 0
              F_x, F_y, F_z           force on the contact link at its centre of mass,
                                      world axes [N] (optional)
+             Fbias_x, Fbias_y, Fbias_z  force-sensor fault: the sensor reads F + Fbias
+    outputs  F_meas_x, F_meas_y, F_meas_z  the force sensor at the contact link (optional)
     states   q_<joint>, dq_<joint>   (outputs as well)
     outputs  tau_applied_<joint>
 
@@ -70,6 +72,11 @@ def robot_plant_dae(robot: Robot, name=None, contact_link=None) -> ca.DaeBuilder
     bias = [dae.add(f"bias_{j}", "input", {"start": 0.0}) for j in J]
     F = [dae.add(f"F_{a}", "input", {"start": 0.0}) for a in "xyz"] if contact_link else \
         [0.0, 0.0, 0.0]
+    if contact_link:
+        Fb = [dae.add(f"Fbias_{a}", "input", {"start": 0.0}) for a in "xyz"]
+        Fm = [dae.add(f"F_meas_{a}", "output", {}) for a in "xyz"]
+        for a in range(3):
+            dae.eq(Fm[a], F[a] + Fb[a])
     acc, tapp = f(ca.vertcat(*q), ca.vertcat(*dq), ca.vertcat(*tau), ca.vertcat(*scale),
                   ca.vertcat(*bias), ca.MX.zeros(nv), ca.vertcat(*F))
     tout = [dae.add(f"tau_applied_{j}", "output", {}) for j in J]

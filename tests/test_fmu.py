@@ -240,3 +240,39 @@ def test_fmi2_cosimulation_export_runs_and_validates(tmp_path):
     lost = res.tau_applied[on, 1] - res.tau[on, 1]
     assert np.abs(res.r[on, 1] - lost).max() < 0.05 * np.abs(lost).max() + 0.05
     assert np.abs(res.r[(res.t > 0.2) & (res.t < 0.95)]).max() < 0.1
+
+
+def test_ft_sensor_output_and_sensor_fault_isolated(fmu_2r):
+    """The 2R FMU's 2D force sensor: a contact is seen by the sensor (no F/T residual), a
+    sensor bias shows on the adjoint residual's component alone, modulated by det J."""
+    from fditk.ftsensor import ForceSensorResidual
+
+    robot, path = fmu_2r
+    res = cosimulate(path, duration=3.0, noise_dq=1e-4, faults=[
+        "collision@link2:0.8-1.2:15,0,-10", "sensor_bias@x:2.0-2.6:3.0"])
+    assert res.F_meas is not None
+    assert np.allclose(res.F_meas[(res.t > 0.9) & (res.t < 1.1)], [15, 0, -10])
+    # the sensor is at link2's centre of mass, where the contact acts
+    from fditk.fdi import contact_point
+    assert np.allclose(contact_point(robot, "link2"), [0.2, 0, 0])
+    import pinocchio as pin
+
+    robot_pt = robot.copy()            # a sensor frame at that point
+    m = robot_pt.model
+    fid = m.getFrameId("link2")
+    f = m.frames[fid]
+    f.placement = pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0]))
+    m.addFrame(pin.Frame("ft_sensor", f.parentJoint, f.placement, pin.FrameType.OP_FRAME))
+    ft = ForceSensorResidual(robot_pt, "ft_sensor", axes=(0, 2), gain=50.0, method="trapezoid")
+    rM, rF = ft.run(res.t, res.q, res.dq, res.tau, res.F_meas[:, [0, 2]])
+    contact = (res.t > 0.9) & (res.t < 1.2)
+    bias = (res.t > 2.2) & (res.t < 2.6)
+    quiet = (res.t > 0.3) & (res.t < 0.75)
+    noise = np.abs(rF[quiet]).max(axis=0)
+    # a real contact, measured by the sensor: both residuals stay quiet
+    assert np.abs(rF[contact]).max() < 5 * noise.max() + 0.02
+    assert np.abs(rM[contact]).max() < 0.2
+    # a sensor bias of +3 N on x: the true force is 3 N less than measured, f_F = -3
+    det = np.array(ft.det.map(len(res.t))(res.q.T)).ravel()
+    np.testing.assert_allclose(rF[bias, 0], -3.0 * det[bias], atol=0.05 * 3 * np.abs(det).max())
+    assert np.abs(rF[bias, 1]).max() < 5 * noise[1] + 0.02
