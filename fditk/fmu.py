@@ -137,6 +137,18 @@ def _fix_names(xml_path):
     Path(xml_path).write_text(text)
 
 
+def _read_description(path: Path):
+    """The model description of an FMU file, or an FMUError that names the file."""
+    from fmpy import read_model_description
+
+    if not path.is_file():
+        raise FMUError(f"{path}: no such FMU")
+    try:
+        return read_model_description(str(path))
+    except Exception as exc:     # fmpy raises plain exceptions on bad archives
+        raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+
+
 class FMUPlant:
     """Step an FMI 3.0 model-exchange FMU (from fditk or another tool) with fixed-step RK4.
 
@@ -148,15 +160,9 @@ class FMUPlant:
 
     def __init__(self, path):
         import fmpy
-        from fmpy import read_model_description
 
         path = Path(path)
-        if not path.is_file():
-            raise FMUError(f"{path}: no such FMU")
-        try:
-            md = read_model_description(str(path))
-        except Exception as exc:     # fmpy raises plain exceptions on bad archives
-            raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+        md = _read_description(path)
         if md.fmiVersion != "3.0" or md.modelExchange is None:
             raise FMUError(f"{path}: FMI {md.fmiVersion} "
                            f"{'model exchange' if md.modelExchange else 'co-simulation'}; "
@@ -276,18 +282,11 @@ class CoSimPlant:
 
     def __init__(self, path):
         import fmpy
-        from fmpy import read_model_description
 
         path = Path(path)
-        if not path.is_file():
-            raise FMUError(f"{path}: no such FMU")
-        try:
-            md = read_model_description(str(path))
-        except Exception as exc:
-            raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+        md = _read_description(path)
         if md.coSimulation is None:
             raise FMUError(f"{path}: not a co-simulation FMU")
-        self._robot_file = None
         if md.fmiVersion != "2.0":
             raise FMUError(f"{path}: FMI {md.fmiVersion} co-simulation; CoSimPlant runs FMI 2.0 "
                            "co-simulation FMUs (FMI 3.0: export model exchange)")
@@ -339,24 +338,12 @@ class CoSimPlant:
         self.fmu.doStep(self.t, h)
         self.t += h
 
-    def close(self):
-        try:
-            self.fmu.terminate()
-            self.fmu.freeInstance()
-        finally:
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
+    close = FMUPlant.close
 
 
 def open_plant(path):
     """:class:`FMUPlant` for model-exchange FMUs, :class:`CoSimPlant` for co-simulation ones."""
-    from fmpy import read_model_description
-
-    try:
-        md = read_model_description(str(path))
-    except FileNotFoundError:
-        raise FMUError(f"{path}: no such FMU") from None
-    except Exception as exc:
-        raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+    md = _read_description(Path(path))
     if md.modelExchange is not None and md.fmiVersion == "3.0":
         return FMUPlant(path)
     if md.coSimulation is not None:
