@@ -155,7 +155,6 @@ def cmd_diagnose(args):
     from .io import check_output_path, read_robot_log
     from .modelfile import model_toml, save_model
     from .residuals import MomentumResidual
-    from .robots import Robot
 
     logs_in = list(args.logs)
     robot, source = _load_model_or_robot(args, logs_in[0])
@@ -173,7 +172,7 @@ def cmd_diagnose(args):
             bar.set_postfix_str(text)
             bar.update(1)
         diag.fit(logs, progress=progress)
-    bare = Robot(robot.model, robot.name, robot.source, robot.locked, (), robot.link_inertias)
+    bare = robot.without_effects()
     nominal = None
     if robot.effects:
         gen0 = MomentumResidual(bare, args.gain, method=diag.method)
@@ -250,7 +249,6 @@ def cmd_detect(args):
         where = f"{args.log} up to t = {args.nominal_until} s"
     else:
         nlog = read_robot_log(args.nominal, robot.joint_names)
-        t_nom = None
         t_nom, r_nom = nlog.t, gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
         where = str(args.nominal)
     with warnings.catch_warnings(record=True) as caught:
@@ -262,9 +260,7 @@ def cmd_detect(args):
     thr_nominal = None
     if robot.effects:
         # what the model's effects bought: thresholds of the bare URDF model on the same data
-        from .robots import Robot
-        bare = Robot(robot.model, robot.name, robot.source, robot.locked, (),
-                     robot.link_inertias)
+        bare = robot.without_effects()
         gen0 = MomentumResidual(bare, args.gain, method=args.method)
         if args.nominal_until is not None:
             r0 = gen0.run(log.t, log.q, log.dq, log.tau)[log.t <= args.nominal_until]

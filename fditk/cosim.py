@@ -95,7 +95,7 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
         Default: an exciting Fourier trajectory inside the joint limits.
     """
     from .dynamics import SymbolicDynamics
-    from .models.excitation import fourier_trajectory
+    from .models.excitation import effective_inertia, fourier_trajectory
     from .residuals import MomentumResidual
 
     plant = open_plant(fmu_path)
@@ -121,17 +121,9 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
             q_r, dq_r, ddq_r = fourier_trajectory(robot, t, rng=rng, amplitude=0.4)
         else:
             q_r, dq_r, ddq_r = reference
-        dyn = SymbolicDynamics(robot)
-        import casadi as ca
-        ddq_s = ca.SX.sym("ddq", nv)
-        p = dyn.momentum
-        h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(nv))
-        idyn = ca.Function("id", [dyn.q, dyn.dq, ddq_s],
-                           [ca.jacobian(p, dyn.dq) @ ddq_s + ca.jtimes(p, dyn.q, dyn.dq) - h])
-        fM = dyn.function("M")
-        minv = np.max([np.diag(np.linalg.inv(np.array(fM(qk)))) for qk in q_r[::max(1, n // 20)]],
-                      axis=0)
-        kp, kd = bandwidth**2 / minv, 2 * bandwidth / minv
+        idyn = SymbolicDynamics(robot).inverse_dynamics()
+        m_eff = effective_inertia(robot, q_r, samples=20)
+        kp, kd = bandwidth**2 * m_eff, 2 * bandwidth * m_eff
         online = MomentumResidual(robot, gain, method="euler").online()
         plant.set_initial(J, q_r[0], dq_r[0])        # model exchange: on the reference
         Q, DQ, TAU, TAP, R = (np.zeros((n, nv)) for _ in range(5))

@@ -225,6 +225,30 @@ class SymbolicDynamics:
         R = self._R[j]
         return R @ (self._v[j] + ca.cross(self._w[j], pf)), R @ self._w[j]
 
+    def point_jacobian(self, frame, point=None):
+        """Linear Jacobian (SX 3 x nv, world axes) of a point fixed in a frame.
+
+        ``point`` is given in the frame's axes [m] (default its origin); ``J^T F`` is the
+        joint torque of a world-axes force ``F`` acting there.
+        """
+        v, w = self.frame_velocity(frame)
+        if point is not None:
+            R, _ = self.frame_pose(frame)
+            v = v + ca.cross(w, R @ ca.DM(np.asarray(point, dtype=float)))
+        return ca.jacobian(v, self.dq)
+
+    def inverse_dynamics(self) -> ca.Function:
+        """``(q, dq, ddq) -> tau`` with the effects: ``tau = M_tot ddq + (dp/dq) dq - h``.
+
+        From ``dp/dt = tau + f(q, dq) - beta``; ``h`` is the drift at zero torque.
+        """
+        ddq = ca.SX.sym("ddq", self.nv)
+        p = self.momentum
+        h = ca.substitute(self.drift, self.tau, ca.SX.zeros(self.nv))
+        tau = ca.jacobian(p, self.dq) @ ddq + ca.jtimes(p, self.q, self.dq) - h
+        return ca.Function("inverse_dynamics", [self.q, self.dq, ddq], [tau],
+                           ["q", "dq", "ddq"], ["tau"])
+
     def frame_jacobian(self, frame, reference="LOCAL_WORLD_ALIGNED"):
         """Frame Jacobian (SX 6 x nv), rows ``[linear; angular]`` as in Pinocchio.
 

@@ -268,17 +268,8 @@ class FaultDetector:
     def _jacobian_fn(self, link):
         if link not in self._jac:
             dyn = SymbolicDynamics(self.robot)
-            fid = dyn._frame_id(link)
-            point = np.asarray(self.contact_points.get(link, contact_point(self.robot, link)),
-                               float)
-            f = self.robot.model.frames[fid]
-            j = f.parentJoint
-            R = dyn._R[j] @ ca.DM(np.array(f.placement.rotation))
-            # velocity of the contact point = v_origin + w x (R point)
-            v, w = dyn.frame_velocity(link)
-            vp = v + ca.cross(w, R @ ca.DM(point))
-            J = ca.jacobian(vp, dyn.dq)
-            self._jac[link] = ca.Function("Jc", [dyn.q], [J])
+            point = self.contact_points.get(link, contact_point(self.robot, link))
+            self._jac[link] = ca.Function("Jc", [dyn.q], [dyn.point_jacobian(link, point)])
         return self._jac[link]
 
     def detect(self, t, r, q=None):

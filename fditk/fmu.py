@@ -57,10 +57,8 @@ def robot_plant_dae(robot: Robot, name=None, contact_link=None) -> ca.DaeBuilder
     if contact_link is not None:
         # the force acts at the link's centre of mass (as fditk.fdi assumes)
         from .fdi import contact_point
-        vo, wo = dyn.frame_velocity(contact_link)
-        Rf, _ = dyn.frame_pose(contact_link)
-        pt = ca.DM(contact_point(robot, contact_link))
-        ext = te + ca.jacobian(vo + ca.cross(wo, Rf @ pt), dyn.dq).T @ Fc
+        Jc = dyn.point_jacobian(contact_link, contact_point(robot, contact_link))
+        ext = te + Jc.T @ Fc
     ddq = forward_dynamics(dyn, tau_app, ext)
     f = ca.Function("f", [dyn.q, dyn.dq, dyn.tau, sc, bi, te, Fc], [ddq, tau_app])
     dae = ca.DaeBuilder(_ident(name or f"fditk_{robot.name}"))

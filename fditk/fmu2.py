@@ -78,10 +78,7 @@ def plant_stepper(robot: Robot, contact_link=None, substeps=4):
     ext = ca.SX.zeros(nv)
     if contact_link:
         from .fdi import contact_point
-        vo, wo = dyn.frame_velocity(contact_link)
-        R, _ = dyn.frame_pose(contact_link)
-        ext = ca.jacobian(vo + ca.cross(wo, R @ ca.DM(contact_point(robot, contact_link))),
-                          dyn.dq).T @ Fc
+        ext = dyn.point_jacobian(contact_link, contact_point(robot, contact_link)).T @ Fc
     f = ca.Function("f", [dyn.q, dyn.dq, dyn.tau, sc, bi, Fc],
                     [ca.vertcat(dyn.dq, forward_dynamics(dyn, tau_app, ext))])
     x = ca.SX.sym("x", 2 * nv)

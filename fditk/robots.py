@@ -310,6 +310,12 @@ class Robot:
         new.effects = self.effects + tuple(effects)
         return new
 
+    def without_effects(self) -> "Robot":
+        """The same rigid-body model (locked joints, link inertias) with no effects."""
+        new = self.copy()
+        new.effects = ()
+        return new
+
     def set_armature(self, joint, inertia: float) -> None:
         """Set the reflected rotor inertia of a joint [kg m²] (enters M(q) on the diagonal)."""
         iv = self.model.joints[self.joint_index(joint) + 1].idx_v

@@ -167,10 +167,7 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
     ctrl = ca.Function("ctrl", [dyn.q, dyn.dq, *ins], [tau_cmd, tau_app])
     u_app = ca.SX.sym("u_app", nv)          # applied torque, held over the step
     if contact_frame is not None:
-        vo, wo = dyn.frame_velocity(contact_frame)
-        Rf, _ = dyn.frame_pose(contact_frame)
-        pt = ca.DM(np.zeros(3) if contact_point is None else np.asarray(contact_point, float))
-        Jc = ca.jacobian(vo + ca.cross(wo, Rf @ pt), dyn.dq)
+        Jc = dyn.point_jacobian(contact_frame, contact_point)
         ext = te + Jc.T @ fc                # the contact force acts on the moving state
     else:
         ext = te

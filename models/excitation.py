@@ -10,7 +10,6 @@ made non-uniform.
 """
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 
 __all__ = ["fourier_trajectory", "inverse_dynamics", "hidden_effect_log"]
@@ -89,13 +88,22 @@ def inverse_dynamics(robot, q, dq, ddq):
     """
     from fditk.dynamics import SymbolicDynamics
 
-    dyn = SymbolicDynamics(robot)
-    ddq_s = ca.SX.sym("ddq", robot.nv)
-    p = dyn.momentum
-    h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(robot.nv))
-    tau = ca.jacobian(p, dyn.dq) @ ddq_s + ca.jtimes(p, dyn.q, dyn.dq) - h
-    f = ca.Function("id", [dyn.q, dyn.dq, ddq_s], [tau]).map(len(q))
+    f = SymbolicDynamics(robot).inverse_dynamics().map(len(q))
     return np.array(f(np.asarray(q).T, np.asarray(dq).T, np.asarray(ddq).T)).T
+
+
+def effective_inertia(robot, q, samples=50):
+    """Smallest effective inertia ``1 / (M^-1)_ii`` of each joint along ``q`` (n, nv).
+
+    PD gains scaled by it keep a sampled loop well inside its stability limit on every
+    joint; ``samples`` configurations of ``q`` are checked.
+    """
+    from fditk.dynamics import SymbolicDynamics
+
+    fM = SymbolicDynamics(robot).function("M")
+    minv = np.max([np.diag(np.linalg.inv(np.array(fM(qk))))
+                   for qk in q[::max(1, len(q) // samples)]], axis=0)
+    return 1.0 / minv
 
 
 def hidden_effect_log(robot, effects=(), *, duration=10.0, rate=1000.0, rng=0,
@@ -142,14 +150,7 @@ def hidden_effect_log(robot, effects=(), *, duration=10.0, rate=1000.0, rng=0,
         t = np.arange(n) / rate
     q, dq, ddq = fourier_trajectory(robot, t, rng=gen, amplitude=amplitude, monotonic=monotonic)
     ff = inverse_dynamics(robot, q, dq, ddq)
-    from fditk.dynamics import SymbolicDynamics
-
-    # gains per joint from the smallest effective inertia 1 / (M^-1)_ii along the reference,
-    # so that the sampled PD loop stays well inside its stability limit on every joint
-    fM = SymbolicDynamics(robot).function("M")
-    minv = np.max([np.diag(np.linalg.inv(np.array(fM(qk)))) for qk in q[::max(1, n // 50)]],
-                  axis=0)
-    mii = 1.0 / minv
+    mii = effective_inertia(robot, q)
     plant = robot.with_effects(*effects)
     return fditk.simulate(plant, t, q0=q[0], dq0=dq[0], q_ref=q, dq_ref=dq, tau_ff=ff,
                           kp=bandwidth**2 * mii, kd=2 * bandwidth * mii, tau_ext=tau_ext,

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .excitation import fourier_trajectory, inverse_dynamics
+from .excitation import effective_inertia, fourier_trajectory, inverse_dynamics
 
 __all__ = ["fault_log", "FAULT_TYPES"]
 
@@ -31,7 +31,6 @@ def fault_log(robot, faults=(), *, duration=10.0, rate=1000.0, rng=0, noise_q=2e
     ``joints`` (the joint, or for a collision the joints it acts on) filled in.
     """
     import fditk
-    from fditk.dynamics import SymbolicDynamics
 
     gen = np.random.default_rng(rng)
     if t is None:
@@ -40,10 +39,7 @@ def fault_log(robot, faults=(), *, duration=10.0, rate=1000.0, rng=0, noise_q=2e
     n, nv = len(t), robot.nv
     q, dq, ddq = fourier_trajectory(robot, t, rng=gen, amplitude=amplitude)
     ff = inverse_dynamics(robot, q, dq, ddq)
-    fM = SymbolicDynamics(robot).function("M")
-    minv = np.max([np.diag(np.linalg.inv(np.array(fM(qk)))) for qk in q[::max(1, n // 50)]],
-                  axis=0)
-    mii = 1.0 / minv
+    mii = effective_inertia(robot, q)
     scale = np.ones((n, nv))
     tau_add = np.zeros((n, nv))
     sat = np.full((n, nv), np.inf)
