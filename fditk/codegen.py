@@ -19,7 +19,8 @@ from pathlib import Path
 
 import casadi as ca
 
-__all__ = ["CodegenError", "cache_dir", "compiler", "generate_sources", "build_library"]
+__all__ = ["CodegenError", "cache_dir", "compiler", "generate_sources", "build_library",
+           "compiled", "build_driver"]
 
 #: Compiler flags for the shared libraries.
 CFLAGS = ("-O3", "-shared", "-fPIC")
@@ -131,3 +132,92 @@ def build_library(functions, prefix: str, nv: int, *, verbose=False) -> Path:
         shutil.copyfile(tmp_so, part)
         os.replace(part, target)
         return target
+
+
+_EXTERNAL_WARNED = set()
+
+
+def compiled(functions, prefix: str, *, warn=True):
+    """``functions`` compiled to C and loaded with ``casadi.external`` (same names).
+
+    Returns a list of Functions in the same order; without a working compiler the
+    CasADi functions themselves (the virtual machine: same numbers, slower), with one
+    warning per prefix.
+    """
+    import warnings
+
+    functions = list(functions)
+    cc = compiler()
+    try:
+        if cc is None:
+            raise CodegenError("no C compiler found (set FDITK_CC or CC, or install gcc)")
+        with tempfile.TemporaryDirectory(prefix="fditk-cg-") as tmp:
+            base = prefix.rstrip("_") or "fditk_fn"
+            cg = ca.CodeGenerator(f"{base}.c")
+            for f in functions:
+                cg.add(f)
+            cwd = os.getcwd()
+            try:
+                os.chdir(tmp)
+                cg.generate()
+            finally:
+                os.chdir(cwd)
+            src = Path(tmp) / f"{base}.c"
+            h = hashlib.sha256(src.read_bytes())
+            h.update(" ".join((cc,) + CFLAGS).encode())
+            target = cache_dir() / f"{prefix}{h.hexdigest()[:20]}.so"
+            if not target.is_file():
+                target.parent.mkdir(parents=True, exist_ok=True)
+                tmp_so = Path(tmp) / "lib.so"
+                try:
+                    proc = subprocess.run([cc, *CFLAGS, "-o", str(tmp_so), str(src), "-lm"],
+                                          capture_output=True, text=True, timeout=900)
+                except (OSError, subprocess.TimeoutExpired) as exc:
+                    raise CodegenError(f"compiler {cc} could not run: {exc}") from exc
+                if proc.returncode != 0:
+                    raise CodegenError(f"compiling the generated C failed ({cc}):\n"
+                                       f"{proc.stderr[-2000:]}")
+                fd, part = tempfile.mkstemp(dir=target.parent, suffix=".part")
+                os.close(fd)
+                shutil.copyfile(tmp_so, part)
+                os.replace(part, target)
+        return [ca.external(f.name(), str(target)) for f in functions]
+    except CodegenError as exc:
+        if warn and prefix not in _EXTERNAL_WARNED:
+            _EXTERNAL_WARNED.add(prefix)
+            warnings.warn(f"{exc}; using the CasADi virtual machine (same numbers, slower)",
+                          RuntimeWarning, stacklevel=2)
+        return functions
+
+
+def build_driver(name: str) -> Path:
+    """Compile a hand-written kernel shipped in ``fditk/csrc`` (e.g. ``"fditk_rbf.c"``).
+
+    Cached like the generated code; raises :class:`CodegenError` without a compiler.
+    """
+    cc = compiler()
+    if cc is None:
+        raise CodegenError("no C compiler found (set FDITK_CC or CC, or install gcc)")
+    src = _driver_source(name)
+    h = hashlib.sha256(src.encode())
+    h.update(" ".join((cc,) + CFLAGS).encode())
+    target = cache_dir() / f"{Path(name).stem}_{h.hexdigest()[:20]}.so"
+    if target.is_file():
+        return target
+    target.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="fditk-cg-") as tmp:
+        c = Path(tmp) / name
+        c.write_text(src)
+        so = Path(tmp) / "lib.so"
+        try:
+            proc = subprocess.run([cc, *CFLAGS, "-o", str(so), str(c), "-lm"],
+                                  capture_output=True, text=True, timeout=300)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise CodegenError(f"compiler {cc} could not run: {exc}") from exc
+        if proc.returncode != 0:
+            raise CodegenError(f"compiling {name} failed ({cc}):\n{proc.stderr[-2000:]}")
+        fd, part = tempfile.mkstemp(dir=target.parent, suffix=".part")
+        os.close(fd)
+        shutil.copyfile(so, part)
+        os.replace(part, target)
+    return target

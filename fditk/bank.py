@@ -1,0 +1,841 @@
+"""A bank of learned RBF fault-isolation observers (Zhang et al., the soft-trunk paper).
+
+For any plant with measured outputs ``y`` and inputs ``u``:
+
+1. **learn** - for every fault mode ``k`` and each of its training logs, the adaptive
+   RBF identifier (eq. 6) gives constant weights (eq. 7); the local models of a mode
+   are merged by maximum neuron excitation (eq. 11) into one global model
+   ``dy/dt = f^k(y) + g^k(y) u``;
+2. **observe** - one observer per mode (eq. 12),
+   ``dybar^k/dt = -a (ybar^k - y) + W1^k' S(y) + W2^k' S(y) u``, and the FI signals
+   ``||e^k||_1(t) = 1/T int_{t-T}^t sum_i |e_i^k| / y_scale_i``, ``e^k = ybar^k - y``
+   (each output normalised by its training half-range so the sum has no units);
+3. **decide** - mode ``l`` is isolated when its FI signal alone is at or below its
+   threshold ``rho^l``; the decision holds from the time ``t0`` after which that stays
+   true (the paper's rule).  With a ``nominal`` mode in the bank, a fault is isolated
+   only while the nominal observer is above its threshold.
+
+Thresholds (documented rule): for every mode and each of its training logs the mode's
+model is merged again *without* that log and its observer run on it (leave-one-out,
+so the threshold sees unseen data, as in use); ``rho^k`` = ``threshold_margin`` x the
+largest FI signal over those runs after the first ``settle`` seconds of each log.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .rbf import RBFLattice, features_u, learn_batch, learn_local, merge
+
+__all__ = ["BankError", "IOLog", "read_io_log", "read_training_dir", "ObserverBank",
+           "IsolationResult", "fi_statistics"]
+
+
+class BankError(ValueError):
+    """Bad input to the observer bank (names the file, column or parameter)."""
+
+
+@dataclass
+class IOLog:
+    """An input/output log: ``t`` (n,), ``y`` (n, p), ``u`` (n, m), column names."""
+
+    t: np.ndarray
+    y: np.ndarray
+    u: np.ndarray
+    y_names: list
+    u_names: list
+    path: str = ""
+    extra: dict = field(default_factory=dict)
+
+
+def read_io_log(path, y_names=None, u_names=None) -> IOLog:
+    """Read a log with ``t``, ``y_<name>`` and ``u_<name>`` columns.
+
+    Other columns are kept in ``extra`` (unused).  With ``y_names``/``u_names`` given,
+    those columns are read in that order and a missing one is an error.
+    """
+    from .io import LogFormatError, _check_time, read_table
+
+    header, data = read_table(path)
+    if "t" not in header:
+        raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is {header}")
+    t = data[:, header.index("t")]
+    _check_time(path, t)
+    ys = [h[2:] for h in header if h.startswith("y_")]
+    us = [h[2:] for h in header if h.startswith("u_")]
+    if y_names is None:
+        y_names = ys
+    if u_names is None:
+        u_names = us
+    if not y_names:
+        raise LogFormatError(f"{path}: no output columns; expected y_<name> columns (and "
+                             "u_<name> inputs)")
+    if not u_names:
+        raise LogFormatError(f"{path}: no input columns; expected u_<name> columns")
+    for kind, names in (("y", y_names), ("u", u_names)):
+        missing = [f"{kind}_{n}" for n in names if f"{kind}_{n}" not in header]
+        if missing:
+            raise LogFormatError(f"{path}: column(s) {missing} missing; the bank was learned "
+                                 f"on {[f'{kind}_{n}' for n in names]}")
+    Y = data[:, [header.index(f"y_{n}") for n in y_names]]
+    U = data[:, [header.index(f"u_{n}") for n in u_names]]
+    used = {"t"} | {f"y_{n}" for n in y_names} | {f"u_{n}" for n in u_names}
+    extra = {h: data[:, i] for i, h in enumerate(header) if h not in used}
+    return IOLog(t, Y, U, list(y_names), list(u_names), str(path), extra)
+
+
+def read_training_dir(root) -> dict:
+    """``root/<mode>/*.csv`` -> ``{mode: [IOLog, ...]}`` with one column set throughout."""
+    root = Path(root)
+    if not root.is_dir():
+        raise BankError(f"{root}: no such folder; expected TRAIN_DIR/<mode>/*.csv")
+    dirs = sorted((d for d in root.iterdir() if d.is_dir()),
+                  key=lambda d: (d.name != "nominal", d.name))
+    if not dirs:
+        raise BankError(f"{root}: no mode folders; expected TRAIN_DIR/<mode>/*.csv, e.g. "
+                        f"{root}/nominal/run_00.csv")
+    out = {}
+    ref = None
+    for d in dirs:
+        files = sorted(d.glob("*.csv"))
+        if not files:
+            raise BankError(f"{d}: mode folder {d.name!r} holds no .csv logs; add its logs "
+                            "or remove the folder")
+        logs = []
+        for f in files:
+            lg = read_io_log(f)
+            if ref is None:
+                ref = lg
+            elif (lg.y_names, lg.u_names) != (ref.y_names, ref.u_names):
+                raise BankError(
+                    f"{f}: columns y={['y_' + n for n in lg.y_names]} "
+                    f"u={['u_' + n for n in lg.u_names]} differ from {ref.path}'s "
+                    f"y={['y_' + n for n in ref.y_names]} u={['u_' + n for n in ref.u_names]}; "
+                    "all training logs need the same outputs and inputs")
+            logs.append(lg)
+        out[d.name] = logs
+    return out
+
+
+def _observer_scan(t, Z, model, a):
+    """``zbar_{k+1} = phi_k zbar_k + (1 - phi_k) z_k + (1 - phi_k) / a model_k``, zbar_0 = z_0.
+
+    ``Z`` (n, p), ``model`` (n, K, p) -> (n, K, p).  Uniform steps use a linear filter.
+    """
+    n, K, p = model.shape
+    dt = np.diff(t)
+    phi = np.exp(-a * dt)
+    gain = (1 - phi) / a
+    drive = (1 - phi)[:, None, None] * Z[:-1, None, :] + gain[:, None, None] * model[:-1]
+    zb = np.empty((n, K, p))
+    zb[0] = Z[0]
+    if n > 1 and np.ptp(dt) <= 1e-9 * dt.mean():
+        from scipy.signal import lfilter
+        x = drive.reshape(n - 1, -1)
+        zi = (phi[0] * np.broadcast_to(Z[0], (K, p)).reshape(-1))[None, :]
+        zb[1:] = lfilter([1.0], [1.0, -phi[0]], x, axis=0, zi=zi)[0].reshape(n - 1, K, p)
+    else:
+        for k in range(n - 1):
+            zb[k + 1] = phi[k] * zb[k] + drive[k]
+    return zb
+
+
+def _moving_average(t, x, T):
+    """Trailing time average over ``T`` seconds of samples ``x`` (n, k), trapezoidal."""
+    dt = np.diff(t)
+    inc = 0.5 * (x[1:] + x[:-1]) * dt[:, None]
+    c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(inc, axis=0)])
+    j = np.searchsorted(t, t - T, side="left")
+    j = np.clip(j, 0, len(t) - 1)
+    span = t - t[j]
+    out = np.full_like(x, np.nan)
+    ok = span > 0
+    out[ok] = (c[ok] - c[j[ok]]) / span[ok, None]
+    valid = (t - t[0]) >= T - 1e-9
+    return out, valid
+
+
+@dataclass
+class IsolationResult:
+    """The bank's verdict on one log.
+
+    Attributes
+    ----------
+    t : (n,) array, s
+    modes : list of str
+    signals : (n, K) array
+        FI signals ``||e^k||_1`` (NaN before a full window).
+    thresholds : (K,) array
+    below : (n, K) bool
+    isolated : (n,) int
+        Index of the unique mode below its threshold, -1 when none is unique or the
+        window is not full yet.
+    decisions : list of dict
+        ``{"time": t, "mode": name or None}`` each time ``isolated`` changes.
+    """
+
+    t: np.ndarray
+    modes: list
+    signals: np.ndarray
+    thresholds: np.ndarray
+    below: np.ndarray
+    isolated: np.ndarray
+    decisions: list
+    path: str = ""
+
+    def isolated_mode(self):
+        """``(mode, t0)``: the mode isolated at the end of the log and since when."""
+        k = int(self.isolated[-1])
+        if k < 0:
+            return None, None
+        j = len(self.isolated) - 1
+        while j > 0 and self.isolated[j - 1] == k:
+            j -= 1
+        return self.modes[k], float(self.t[j])
+
+    def first_time(self, mode, after=-np.inf):
+        """First time ``mode`` is isolated at or after ``after`` (None if never)."""
+        k = self.modes.index(mode)
+        idx = np.flatnonzero((self.isolated == k) & (self.t >= after))
+        return float(self.t[idx[0]]) if idx.size else None
+
+    def to_json(self) -> dict:
+        mode, t0 = self.isolated_mode()
+        return {"modes": list(self.modes),
+                "thresholds": {m: float(r) for m, r in zip(self.modes, self.thresholds)},
+                "decisions": self.decisions,
+                "isolated": {"mode": mode, "since": t0},
+                "log": self.path}
+
+    def plot(self, axes=None, t_fault=None, true_mode=None):
+        """The FI signals with their thresholds, one panel per mode (the paper's Fig. 5)."""
+        import matplotlib.pyplot as plt
+
+        K = len(self.modes)
+        if axes is None:
+            fig, axes = plt.subplots(K, 1, figsize=(8, 1.6 * K + 0.6), sharex=True)
+        axes = np.atleast_1d(axes)
+        mode, t0 = self.isolated_mode()
+        artists = []
+        for k, ax in enumerate(axes):
+            artists += ax.plot(self.t, self.signals[:, k], lw=1.0, label=r"$\|e^k\|_1$")
+            artists.append(ax.axhline(self.thresholds[k], color="r", ls="--", lw=1.0,
+                                      label=r"threshold $\rho^k$"))
+            ax.set_ylabel(self.modes[k], rotation=0, ha="right", fontsize=8)
+            if t_fault is not None:
+                artists.append(ax.axvline(t_fault, color="k", ls=":", lw=1.0,
+                                          label=f"fault onset {t_fault:.2f} s"))
+            if t0 is not None:
+                artists.append(ax.axvline(t0, color="g", ls="-.", lw=1.0,
+                                          label=f"isolated {mode} at {t0:.2f} s"))
+            ax.set_yscale("log")
+        axes[0].legend(loc="upper right", fontsize=7, ncol=2)
+        title = "FI signals and thresholds"
+        if true_mode:
+            title += f" (true mode {true_mode})"
+        axes[0].set_title(title)
+        axes[-1].set_xlabel("t [s]")
+        return artists
+
+
+class ObserverBank:
+    """A bank of learned RBF FI observers (estimator API).
+
+    Parameters
+    ----------
+    n_centers : int or sequence of int, optional
+        Lattice centres per output (default: the largest count per dimension with at
+        most ``max_neurons`` neurons, between 3 and 9).
+    max_neurons : int
+        Neuron budget for the automatic lattice (default 300: 4 centres per output for
+        4 outputs).
+    width : float
+        Gaussian width as a multiple of the centre spacing (default 1).
+    region_margin : float
+        The lattice covers the training data's range widened by this fraction on each
+        side (default 0.1).
+    a : float, 1/s
+        Identifier and observer gain (default 5).
+    gamma : float or (float, float)
+        Learning rates ``Gamma_1`` (f) and ``Gamma_2`` (g), normalised units
+        (default 10).
+    sigma : float or (float, float)
+        sigma-modification (default 1e-3).
+    average_window : (float, float)
+        Fractions of each training log over which the weights are averaged (eq. 7;
+        default the second half, after the transient).
+    T : float, s
+        FI signal window (default 0.5).
+    merge_rule : {"excitation", "mean", "first"}
+        eq. (11) (default); the plain average; or one local model per mode (no merging).
+    threshold_margin : float
+        ``rho^k`` = margin x the largest leave-one-out FI signal (default 1.2).
+    settle : float, s
+        Start of each log left out of the thresholds (default ``T + 3/a``).
+    extrapolation : float
+        Largest share of samples of an isolated log allowed outside the learned
+        region before :meth:`isolate` refuses it (default 0.02).
+    learning : {"auto", "adaptive", "batch"}
+        ``"adaptive"``: the paper's identifier (6) and time averages (7).  ``"batch"``:
+        the constant weights by regularised least squares on the observer's own
+        equation (:func:`fditk.rbf.learn_batch`).  ``"auto"`` (default): adaptive, and
+        where its weights did not settle (median drift over the averaging window above
+        ``drift_tol``) the batch estimate, with a note in ``notes_``.
+    drift_tol : float
+        Largest median relative weight drift accepted as settled (default 0.1).
+    ridge : float
+        Ridge factor of the batch estimate (default 1e-3).
+    backend : {"auto", "c", "numpy"}
+        Identifier evaluation: generated C (default where a compiler exists) or the
+        CasADi virtual machine.
+    progress : bool
+        Progress bar while learning.
+    """
+
+    def __init__(self, *, n_centers=None, max_neurons=300, width=1.0, region_margin=0.1, a=5.0,
+                 gamma=10.0, sigma=1e-3, average_window=(0.5, 1.0), T=0.5,
+                 merge_rule="excitation", threshold_margin=1.2, settle=None,
+                 extrapolation=0.02, learning="auto", drift_tol=0.1, ridge=1e-3,
+                 backend="auto", progress=False):
+        self.n_centers = n_centers
+        self.max_neurons = max_neurons
+        self.width = width
+        self.region_margin = region_margin
+        self.a = a
+        self.gamma = gamma
+        self.sigma = sigma
+        self.average_window = average_window
+        self.T = T
+        self.merge_rule = merge_rule
+        self.threshold_margin = threshold_margin
+        self.settle = settle
+        self.extrapolation = extrapolation
+        self.learning = learning
+        self.drift_tol = drift_tol
+        self.ridge = ridge
+        self.backend = backend
+        self.progress = progress
+
+    # -- parameters ---------------------------------------------------------------------
+    def _check_params(self):
+        for name in ("a", "T", "threshold_margin", "width"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise BankError(f"ObserverBank: parameter {name}={v!r} must be positive")
+        if self.merge_rule not in ("excitation", "mean", "first"):
+            raise BankError(f"ObserverBank: merge_rule={self.merge_rule!r}; choose "
+                            "'excitation', 'mean' or 'first'")
+        w0, w1 = self.average_window
+        if not 0 <= w0 < w1 <= 1:
+            raise BankError(f"ObserverBank: average_window={self.average_window!r} must be "
+                            "fractions 0 <= t1 < t2 <= 1 of each log")
+        if self.learning not in ("auto", "adaptive", "batch"):
+            raise BankError(f"ObserverBank: learning={self.learning!r}; choose auto, adaptive "
+                            "or batch")
+        if self.backend not in ("auto", "c", "numpy"):
+            raise BankError(f"ObserverBank: backend={self.backend!r}; choose auto, c or numpy")
+
+    @staticmethod
+    def _pair(v):
+        v = np.atleast_1d(np.asarray(v, float))
+        return (float(v[0]), float(v[-1]))
+
+    @property
+    def settle_(self):
+        return self.T + 3.0 / self.a if self.settle is None else float(self.settle)
+
+    # -- fitting --------------------------------------------------------------------------
+    def fit(self, logs_by_mode) -> "ObserverBank":
+        """Learn one global model per mode and the thresholds.
+
+        Parameters
+        ----------
+        logs_by_mode : dict
+            ``{mode: [IOLog, ...]}`` (e.g. from :func:`read_training_dir`); every log
+            with the same ``y``/``u`` columns.
+
+        Returns
+        -------
+        self
+        """
+        self._check_params()
+        if not logs_by_mode:
+            raise BankError("ObserverBank.fit: no modes given")
+        ref = None
+        for mode, logs in logs_by_mode.items():
+            if not logs:
+                raise BankError(f"ObserverBank.fit: mode {mode!r} has no logs")
+            for lg in logs:
+                if ref is None:
+                    ref = lg
+                elif (lg.y_names, lg.u_names) != (ref.y_names, ref.u_names):
+                    raise BankError(f"{lg.path or 'a log'}: columns y={lg.y_names} "
+                                    f"u={lg.u_names} differ from {ref.path or 'the first log'}'s "
+                                    f"y={ref.y_names} u={ref.u_names}")
+        self.modes_ = list(logs_by_mode)
+        self.y_names_ = list(ref.y_names)
+        self.u_names_ = list(ref.u_names)
+        allY = np.vstack([lg.y for logs in logs_by_mode.values() for lg in logs])
+        allU = np.vstack([lg.u for logs in logs_by_mode.values() for lg in logs])
+        lo, hi = allY.min(0), allY.max(0)
+        span = np.where(hi > lo, hi - lo, 1.0)
+        self.y_center_ = 0.5 * (lo + hi)
+        self.y_scale_ = 0.5 * span
+        ulo, uhi = allU.min(0), allU.max(0)
+        # centred inputs: the same model class (f absorbs g u_center) with [1; v] far less
+        # collinear, so the identifier's weights settle
+        self.u_center_ = 0.5 * (ulo + uhi)
+        self.u_scale_ = np.where(uhi > ulo, 0.5 * (uhi - ulo), 1.0)
+        p = len(self.y_names_)
+        if self.n_centers is None:
+            n = int(np.clip(np.floor(self.max_neurons ** (1.0 / p) + 1e-9), 3, 9))
+            n = [n] * p
+        else:
+            n = list(np.broadcast_to(np.asarray(self.n_centers, int), (p,)))
+        ext = 1.0 + 2 * self.region_margin
+        self.lattice_ = RBFLattice(-ext * np.ones(p), ext * np.ones(p), n, self.width)
+        gamma, sigma = self._pair(self.gamma), self._pair(self.sigma)
+        total = sum(len(v) for v in logs_by_mode.values())
+        bar = _progress(total, "learning", self.progress)
+        done = [0]
+        self.local_models_ = {}
+        self.notes_ = []
+        self.learning_ = {}
+        self.adaptive_drift_ = {}
+        for mode, logs in logs_by_mode.items():
+            data = [(lg.t, self._z(lg.y), self._v(lg.u)) for lg in logs]
+
+            def prog(k, tot, base=done[0]):
+                bar(base + k)
+            how = "batch" if self.learning == "batch" else "adaptive"
+            if how == "adaptive":
+                models = learn_local(self.lattice_, data, a=self.a, gamma=gamma, sigma=sigma,
+                                     window=self.average_window, backend=self.backend,
+                                     progress=prog)
+                drift = float(np.nanmedian([lm.drift for lm in models]))
+                self.adaptive_drift_[mode] = drift
+                if self.learning == "auto" and not drift <= self.drift_tol:
+                    self.notes_.append(
+                        f"mode {mode!r}: the adaptive identifier's weights did not settle "
+                        f"(median drift {drift:.2f} over the averaging window > drift_tol "
+                        f"{self.drift_tol}); using the batch least-squares weights")
+                    how = "batch"
+            if how == "batch":
+                models = learn_batch(self.lattice_, data, a=self.a, ridge=self.ridge,
+                                     progress=prog if self.learning == "batch" else None)
+            for lm, lg in zip(models, logs):
+                lm.source = lg.path
+            self.local_models_[mode] = models
+            self.learning_[mode] = how
+            done[0] += len(logs)
+        bar(None)
+        self.weights_ = {}
+        for mode in self.modes_:
+            self.weights_[mode] = merge(self.local_models_[mode], rule=self.merge_rule)[0]
+        self._fit_thresholds(logs_by_mode)
+        self.drift_ = {m: [lm.drift for lm in v] for m, v in self.local_models_.items()}
+        return self
+
+    def _fit_thresholds(self, logs_by_mode):
+        thr = []
+        self.loo_peaks_ = {}
+        for mode in self.modes_:
+            models = self.local_models_[mode]
+            peaks = []
+            for j, lg in enumerate(logs_by_mode[mode]):
+                rest = models[:j] + models[j + 1:]
+                if rest:
+                    if self.merge_rule == "first":
+                        W = (rest[0] if j == 0 else models[0]).W
+                    else:
+                        W = merge(rest, rule=self.merge_rule)[0]
+                else:
+                    W = models[0].W
+                sig = self._signals(lg.t, lg.y, lg.u, [W])[0][:, 0]
+                keep = (lg.t - lg.t[0]) >= self.settle_
+                if not keep.any():
+                    raise BankError(f"{lg.path}: the log ({lg.t[-1] - lg.t[0]:.2f} s) is "
+                                    f"shorter than settle={self.settle_:.2f} s; use longer "
+                                    "training logs")
+                peaks.append(float(np.nanmax(sig[keep])))
+            self.loo_peaks_[mode] = peaks
+            thr.append(self.threshold_margin * max(peaks))
+        self.thresholds_ = np.array(thr)
+
+    # -- coordinates ----------------------------------------------------------------------
+    def _z(self, y):
+        return (np.asarray(y, float) - self.y_center_) / self.y_scale_
+
+    def _v(self, u):
+        return (np.asarray(u, float) - self.u_center_) / self.u_scale_
+
+    def _check_fitted(self):
+        if not hasattr(self, "weights_"):
+            raise BankError("ObserverBank: call fit() (or ObserverBank.load) first")
+
+    # -- observers ------------------------------------------------------------------------
+    def model_derivative(self, y, u, mode) -> np.ndarray:
+        """The learned ``f^k(y) + g^k(y) u`` of ``mode`` in physical units, ``(n, p)``."""
+        self._check_fitted()
+        Z, V = self._z(np.atleast_2d(y)), self._v(np.atleast_2d(u))
+        Phi = features_u(self.lattice_.features(Z), V)
+        return (Phi @ self.weights_[mode]) * self.y_scale_
+
+    def _signals(self, t, y, u, Ws):
+        """FI signals of observers with weights ``Ws`` on one log: ``(n, K)``, valid mask,
+        errors ``(n, K, p)`` (normalised)."""
+        t = np.asarray(t, float)
+        Z, V = self._z(y), self._v(u)
+        n, p = Z.shape
+        S = self.lattice_.features(Z)
+        m = V.shape[1]
+        N = S.shape[1]
+        Wst = np.stack(Ws)  # (K, nq, p)
+        K = Wst.shape[0]
+        # model = sum_j v_j S W_j  with W_j the rows of input j (j = 0 the f block)
+        Wr = Wst.reshape(K, 1 + m, N, p).transpose(2, 0, 1, 3).reshape(N, -1)
+        SW = (S @ Wr).reshape(n, K, 1 + m, p)
+        vv = np.hstack([np.ones((n, 1)), V])
+        model = np.einsum("nkjp,nj->nkp", SW, vv)
+        zb = _observer_scan(t, Z, model, self.a)
+        e = zb - Z[:, None, :]
+        l1 = np.abs(e).sum(axis=2)
+        sig, valid = _moving_average(t, l1, self.T)
+        sig[~valid] = np.nan
+        return sig, valid, e
+
+    def fi_signals(self, log: IOLog, modes=None):
+        """``(signals (n, K), valid (n,))`` of the bank's observers on ``log``."""
+        self._check_fitted()
+        modes = self.modes_ if modes is None else list(modes)
+        sig, valid, _ = self._signals(log.t, log.y, log.u, [self.weights_[m] for m in modes])
+        return sig, valid
+
+    def _check_log(self, log: IOLog):
+        if (list(log.y_names), list(log.u_names)) != (self.y_names_, self.u_names_):
+            raise BankError(f"{log.path or 'the log'}: columns y={log.y_names} u={log.u_names}"
+                            f" but the bank was learned on y={self.y_names_} u={self.u_names_}")
+        Z = self._z(log.y)
+        lim = 1.0 + 2 * self.region_margin
+        out = np.abs(Z) > lim
+        frac = out.mean(axis=0)
+        bad = np.flatnonzero(frac > self.extrapolation)
+        if bad.size:
+            i = bad[0]
+            lo = self.y_center_[i] - lim * self.y_scale_[i]
+            hi = self.y_center_[i] + lim * self.y_scale_[i]
+            raise BankError(
+                f"{log.path or 'the log'}: column 'y_{self.y_names_[i]}' leaves the learned "
+                f"region [{lo:.6g}, {hi:.6g}] in {100 * frac[i]:.1f} % of the samples (range "
+                f"{log.y[:, i].min():.6g} .. {log.y[:, i].max():.6g}); the models are not "
+                "valid there: learn with training logs that cover it, or raise "
+                "extrapolation (--extrapolation)")
+
+    def isolate(self, log: IOLog) -> IsolationResult:
+        """Run the bank on a log and apply the FI decision rule."""
+        self._check_fitted()
+        self._check_log(log)
+        sig, valid = self.fi_signals(log)
+        below = (sig <= self.thresholds_[None, :]) & valid[:, None]
+        count = below.sum(axis=1)
+        iso = np.where(count == 1, np.argmax(below, axis=1), -1)
+        iso[~valid] = -1
+        decisions = []
+        prev = object()
+        for k in np.flatnonzero(valid):
+            cur = int(iso[k])
+            if cur != prev:
+                decisions.append({"time": float(log.t[k]),
+                                  "mode": self.modes_[cur] if cur >= 0 else None})
+                prev = cur
+        return IsolationResult(np.asarray(log.t, float), list(self.modes_), sig,
+                               self.thresholds_.copy(), below, iso, decisions, log.path)
+
+    # -- symbolic / online ----------------------------------------------------------------
+    def casadi_step(self, modes=None):
+        """The bank's observers (12) over one sample interval as a CasADi function.
+
+        ``bank_step(zbar[p x K], y_prev[p], u_prev[m], dt, y[p]) -> (zbar_next[p x K],
+        l1[K])``: the observers are carried from the previous sample (held ``y_prev``,
+        ``u_prev``) over ``dt`` and compared with the new sample ``y``,
+        ``l1_k = sum_i |zbar_i^k - z_i|`` (normalised coordinates; ``dt = 0`` only
+        compares).  :class:`OnlineBank` code-generates it.
+        """
+        import casadi as ca
+
+        self._check_fitted()
+        modes = self.modes_ if modes is None else list(modes)
+        p, m, K = len(self.y_names_), len(self.u_names_), len(modes)
+        zb = ca.SX.sym("zbar", p, K)
+        yp = ca.SX.sym("y_prev", p)
+        up = ca.SX.sym("u_prev", m)
+        dt = ca.SX.sym("dt")
+        y = ca.SX.sym("y", p)
+        zp = (yp - ca.DM(self.y_center_)) / ca.DM(self.y_scale_)
+        z = (y - ca.DM(self.y_center_)) / ca.DM(self.y_scale_)
+        v = (up - ca.DM(self.u_center_)) / ca.DM(self.u_scale_)
+        Phi = ca.kron(ca.vertcat(1, v), self.lattice_.casadi(zp))
+        phi = ca.exp(-self.a * dt)
+        cols, l1 = [], []
+        for k, mode in enumerate(modes):
+            model = ca.mtimes(ca.DM(self.weights_[mode]).T, Phi)
+            col = phi * zb[:, k] + (1 - phi) * zp + (1 - phi) / self.a * model
+            cols.append(col)
+            l1.append(ca.sum1(ca.fabs(col - z)))
+        return ca.Function("fi_observer_bank_step", [zb, yp, up, dt, y],
+                           [ca.horzcat(*cols), ca.vertcat(*l1)],
+                           ["zbar", "y_prev", "u_prev", "dt", "y"], ["zbar_next", "l1"])
+
+    def online(self, backend="auto") -> "OnlineBank":
+        """A one-sample-at-a-time isolator (generated C where a compiler exists)."""
+        return OnlineBank(self, backend=backend)
+
+    # -- persistence ----------------------------------------------------------------------
+    def params(self) -> dict:
+        return {k: getattr(self, k) for k in (
+            "n_centers", "max_neurons", "width", "region_margin", "a", "gamma", "sigma",
+            "average_window", "T", "merge_rule", "threshold_margin", "settle",
+            "extrapolation", "learning", "drift_tol", "ridge")}
+
+    def summary(self) -> dict:
+        """What was learned (the JSON of ``fditk bank learn``)."""
+        self._check_fitted()
+        return {
+            "modes": list(self.modes_),
+            "thresholds": {m: float(r) for m, r in zip(self.modes_, self.thresholds_)},
+            "outputs": [f"y_{n}" for n in self.y_names_],
+            "inputs": [f"u_{n}" for n in self.u_names_],
+            "n_logs": {m: len(v) for m, v in self.local_models_.items()},
+            "lattice": {"centers_per_output": [int(k) for k in self.lattice_.n],
+                        "neurons": self.lattice_.n_neurons,
+                        "width": self.lattice_.width},
+            "region": {f"y_{n}": [float(self.y_center_[i] - self.y_scale_[i]),
+                                  float(self.y_center_[i] + self.y_scale_[i])]
+                       for i, n in enumerate(self.y_names_)},
+            "weight_drift": {m: [float(d) for d in v] for m, v in self.drift_.items()},
+            "learning": dict(self.learning_),
+            "adaptive_drift": {m: float(d) for m, d in self.adaptive_drift_.items()},
+            "notes": list(self.notes_),
+            "parameters": _jsonable(self.params()),
+        }
+
+    def save(self, path, force=False):
+        """Write the bank to an ``.npz`` file (no pickles)."""
+        self._check_fitted()
+        path = Path(path)
+        if path.exists() and not force:
+            raise FileExistsError(f"{path} exists; pass --force to replace it")
+        meta = {"format": "fditk-observer-bank-1", "modes": self.modes_,
+                "y_names": self.y_names_, "u_names": self.u_names_,
+                "params": _jsonable(self.params()),
+                "lattice": _jsonable(self.lattice_.to_dict()),
+                "drift": self.drift_, "loo_peaks": self.loo_peaks_,
+                "learning_used": self.learning_, "adaptive_drift": self.adaptive_drift_,
+                "notes": self.notes_,
+                "n_logs": {m: len(v) for m, v in self.local_models_.items()},
+                "sources": {m: [lm.source for lm in v] for m, v in self.local_models_.items()}}
+        arrays = {"y_center": self.y_center_, "y_scale": self.y_scale_,
+                  "u_scale": self.u_scale_, "u_center": self.u_center_, "thresholds": self.thresholds_}
+        for i, m in enumerate(self.modes_):
+            arrays[f"W_{i}"] = self.weights_[m]
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + ".part.npz")
+        np.savez_compressed(tmp, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8),
+                            **arrays)
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, path) -> "ObserverBank":
+        path = Path(path)
+        if not path.is_file():
+            raise BankError(f"{path}: no such file; make one with `fditk bank learn`")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                meta = json.loads(bytes(z["meta"]).decode())
+                arrays = {k: z[k] for k in z.files if k != "meta"}
+        except (OSError, ValueError, KeyError) as exc:
+            raise BankError(f"{path}: not an fditk observer bank ({exc})") from None
+        if meta.get("format") != "fditk-observer-bank-1":
+            raise BankError(f"{path}: not an fditk observer bank (format "
+                            f"{meta.get('format')!r})")
+        prm = meta["params"]
+        prm["average_window"] = tuple(prm["average_window"])
+        bank = cls(**prm)
+        bank.modes_ = meta["modes"]
+        bank.y_names_ = meta["y_names"]
+        bank.u_names_ = meta["u_names"]
+        bank.lattice_ = RBFLattice.from_dict(meta["lattice"])
+        bank.y_center_ = arrays["y_center"]
+        bank.y_scale_ = arrays["y_scale"]
+        bank.u_scale_ = arrays["u_scale"]
+        bank.u_center_ = arrays["u_center"]
+        bank.thresholds_ = arrays["thresholds"]
+        bank.weights_ = {m: arrays[f"W_{i}"] for i, m in enumerate(bank.modes_)}
+        bank.drift_ = meta["drift"]
+        bank.loo_peaks_ = meta["loo_peaks"]
+        bank.learning_ = meta["learning_used"]
+        bank.adaptive_drift_ = meta["adaptive_drift"]
+        bank.notes_ = meta["notes"]
+        bank.local_models_ = {m: [None] * k for m, k in meta["n_logs"].items()}
+        return bank
+
+
+class OnlineBank:
+    """Online FI: feed samples one by one, get the FI signals and the isolated mode.
+
+    Same numbers as :meth:`ObserverBank.isolate` on the whole log (the same trailing
+    trapezoidal window).  The step is the CasADi graph of
+    :meth:`ObserverBank.casadi_step`, compiled to C and called through
+    ``Function.buffer()``.
+
+    Examples
+    --------
+    >>> online = bank.online()
+    >>> for k in range(n):
+    ...     signals, mode = online.step(t[k], y[k], u[k])
+    """
+
+    def __init__(self, bank: ObserverBank, backend="auto"):
+        from .codegen import compiled
+
+        self.bank = bank
+        f = bank.casadi_step()
+        if backend != "vm":
+            f = compiled([f], "fditk_bank_", warn=True)[0]
+        self._f = f
+        p, m, K = len(bank.y_names_), len(bank.u_names_), len(bank.modes_)
+        # CasADi is column-major: a (p x K) matrix is this (K, p) C-ordered array
+        self._zb = np.zeros((K, p))
+        self._yp = np.zeros(p)
+        self._up = np.zeros(m)
+        self._dt = np.zeros(1)
+        self._y = np.zeros(p)
+        self._zb_next = np.zeros((K, p))
+        self._l1 = np.zeros(K)
+        self._buf, self._trigger = f.buffer()
+        for i, a in enumerate((self._zb, self._yp, self._up, self._dt, self._y)):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate((self._zb_next, self._l1)):
+            self._buf.set_res(i, memoryview(a))
+        self.reset()
+
+    def reset(self):
+        """Forget the past (the next sample starts the observers at the measurement)."""
+        self._t = None
+        self._t0 = None
+        self._ts = []
+        self._l1s = []
+        self._areas = []
+        self.mode = None
+
+    def step(self, t, y, u):
+        """Feed one sample; returns ``(signals (K,), mode or None)``."""
+        b = self.bank
+        t = float(t)
+        if self._t is not None and not t > self._t:
+            raise ValueError(f"online bank: t must increase, got {t} after {self._t}")
+        self._y[:] = y
+        if self._t is None:
+            self._zb[:] = ((self._y - b.y_center_) / b.y_scale_)[None, :]
+            self._yp[:] = y
+            self._up[:] = u
+            self._dt[0] = 0.0
+            self._t0 = t
+        else:
+            self._dt[0] = t - self._t
+        self._trigger()
+        self._zb[:] = self._zb_next
+        self._yp[:] = y
+        self._up[:] = u
+        l1 = self._l1.copy()
+        if self._ts:
+            self._areas.append(0.5 * (l1 + self._l1s[-1]) * (t - self._ts[-1]))
+        self._ts.append(t)
+        self._l1s.append(l1)
+        # keep the samples from the first one at or after t - T
+        while len(self._ts) > 1 and self._ts[0] < t - b.T:
+            self._ts.pop(0)
+            self._l1s.pop(0)
+            self._areas.pop(0)
+        self._t = t
+        span = self._ts[-1] - self._ts[0]
+        K = len(b.modes_)
+        if t - self._t0 < b.T - 1e-9 or span <= 0:
+            sig = np.full(K, np.nan)
+        else:
+            sig = np.sum(self._areas, axis=0) / span
+        below = np.isfinite(sig) & (sig <= b.thresholds_)
+        self.mode = b.modes_[int(np.argmax(below))] if below.sum() == 1 else None
+        return sig, self.mode
+
+
+def _jsonable(d):
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        elif isinstance(v, tuple):
+            v = list(v)
+        elif isinstance(v, (np.integer,)):
+            v = int(v)
+        elif isinstance(v, (np.floating,)):
+            v = float(v)
+        out[k] = v
+    return out
+
+
+def _progress(total, desc, enabled):
+    if not enabled:
+        return lambda k: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc=desc, unit="log", leave=False)
+
+    def update(k):
+        if k is None:
+            bar.close()
+        else:
+            bar.n = min(total, k)
+            bar.refresh()
+    return update
+
+
+def fi_statistics(results, true_mode, t_fault):
+    """FI outcome of test cases: rate, times and the failures.
+
+    A case is correctly isolated when ``true_mode`` is the mode isolated at the end of
+    the log, no other fault mode was isolated before (``nominal`` before the onset is
+    fine), and the isolation starts after the fault; the FI time is ``t0 - t_c`` with
+    ``t0`` the start of the final stretch.
+
+    Parameters
+    ----------
+    results : list of IsolationResult
+    true_mode : str
+    t_fault : list of float
+
+    Returns
+    -------
+    dict with ``n``, ``isolated``, ``early`` (a fault isolated before it happened),
+    ``times`` (list), ``mean``, ``max``, ``sd``.
+    """
+    times, early, ok = [], 0, 0
+    for res, tc in zip(results, t_fault):
+        pre = res.isolated[res.t < tc]
+        faults = [k for k, m in enumerate(res.modes) if m != "nominal"]
+        if np.isin(pre, faults).any():
+            early += 1
+            continue
+        mode, t0 = res.isolated_mode()
+        if mode == true_mode and t0 is not None and t0 >= tc:
+            ok += 1
+            times.append(t0 - tc)
+    times = np.array(times)
+    return {"n": len(results), "isolated": ok, "early": early, "times": times.tolist(),
+            "mean": float(times.mean()) if times.size else None,
+            "max": float(times.max()) if times.size else None,
+            "sd": float(times.std(ddof=1)) if times.size > 1 else None}
