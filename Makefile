@@ -22,6 +22,7 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_residual.py
 	$(PY) benchmarks/bench_diagnosis.py
 	$(PY) benchmarks/bench_fdi.py
+	$(PY) benchmarks/bench_bank.py
 
 clean:
 	rm -rf out examples/out .pytest_cache

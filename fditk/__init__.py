@@ -8,6 +8,7 @@ Quick start::
     gen = fditk.MomentumResidual(robot, gain=50.0)    # built once (generated C)
     r = gen.run(log.t, log.q, log.dq, log.tau)        # (n_samples, 7), N m
 """
+from .bank import BankError, IOLog, ObserverBank, read_io_log, read_training_dir
 from .codegen import CodegenError
 from .dynamics import SymbolicDynamics
 from .effects import (EFFECTS, ActuatorGain, Armature, CoulombFriction, Effect, EffectError,
@@ -24,6 +25,7 @@ from .simulate import SimulationResult, simulate
 __version__ = "0.1.0"
 
 __all__ = [
+    "BankError", "IOLog", "ObserverBank", "read_io_log", "read_training_dir",
     "ActuatorGain", "Armature", "CodegenError", "CoulombFriction", "EFFECTS", "Effect",
     "EffectError", "Payload", "StribeckFriction", "make_effect", "register_effect",
     "Diagnosis", "FittedEffect", "ModelFileError", "load_model", "save_model", "LinkInertia",

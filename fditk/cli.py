@@ -380,6 +380,24 @@ def cmd_fmu_export(args):
     from .robots import load_robot
 
     spec = args.model
+    if spec in ("soft_trunk", "soft_trunk_lagged"):
+        from .fmu import export_trunk_fmu
+        from .models.soft_trunk import TrunkParams, lagged_params
+        if args.fmi != 3:
+            raise UserError("the soft trunk plant is exported as FMI 3.0 model exchange only; "
+                            "drop --fmi 2")
+        par = lagged_params() if spec.endswith("lagged") else TrunkParams()
+        path = export_trunk_fmu(args.out, par, force=args.force)
+        from fmpy.validation import validate_fmu
+        problems = validate_fmu(str(path))
+        print(f"FMU (FMI 3.0 model exchange) of the {spec} plant written to {path}")
+        if par.dead_time:
+            print(f"note: the plant's {par.dead_time} s dead time is not in the FMU; delay "
+                  "the commands u_1..u_3 in the master")
+        print("fmpy validation: " + ("no problems" if not problems else "; ".join(problems)))
+        _write_json(args.json, {"fmu": str(path), "plant": spec, "fmi_version": "3.0",
+                                "kind": "model exchange", "validation": problems})
+        return
     robot = load_model(spec) if str(spec).endswith(".toml") else load_robot(spec)
     if args.fmi == 2:
         from .fmu2 import export_robot_fmu2
@@ -697,7 +715,8 @@ def build_parser():
         description="The plant: the robot's dynamics with its effects, inputs tau_<joint>, "
                     "fault inputs scale_<joint> and bias_<joint>, and (with --contact-link) "
                     "a contact force F_x..F_z at that link's centre of mass.")
-    ep.add_argument("model", metavar="MODEL", help="robot name, URDF path or model.toml")
+    ep.add_argument("model", metavar="MODEL", help="robot name, URDF path or model.toml; or "
+                    "soft_trunk / soft_trunk_lagged (the observer-bank plant)")
     ep.add_argument("--out", required=True, metavar="FMU")
     ep.add_argument("--fmi", type=int, choices=[2, 3], default=3)
     ep.add_argument("--contact-link", metavar="LINK", help="link that takes a contact force")

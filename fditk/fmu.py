@@ -34,8 +34,8 @@ from .dynamics import SymbolicDynamics
 from .robots import Robot
 from .simulate import forward_dynamics
 
-__all__ = ["FMUError", "robot_plant_dae", "export_robot_fmu", "FMUPlant", "CoSimPlant",
-           "open_plant"]
+__all__ = ["FMUError", "robot_plant_dae", "export_robot_fmu", "export_dae_fmu",
+           "export_trunk_fmu", "FMUPlant", "CoSimPlant", "open_plant"]
 
 
 class FMUError(RuntimeError):
@@ -101,10 +101,25 @@ def export_robot_fmu(robot: Robot, path, *, contact_link=None, force=False) -> P
     ``extra/org.fditk/model.toml``, so ``fditk cosim`` can build the controller and the
     residual generator for it.
     """
+    from .modelfile import model_toml
+
     path = Path(path).resolve()
     if path.exists() and not force:
         raise FileExistsError(f"{path} exists; pass --force to replace it")
     dae = robot_plant_dae(robot, path.stem, contact_link)
+    text = model_toml(robot, header=f"contact_link = {contact_link or ''}")
+    return export_dae_fmu(dae, path, extra={"model.toml": text}, force=force)
+
+
+def export_dae_fmu(dae: ca.DaeBuilder, path, *, extra=None, force=False) -> Path:
+    """Any CasADi ``DaeBuilder`` as an FMI 3.0 model-exchange FMU at ``path``.
+
+    ``extra`` maps file names to text stored under ``extra/org.fditk/`` in the archive.
+    Helper variable names are made legal for the structured naming convention.
+    """
+    path = Path(path).resolve()
+    if path.exists() and not force:
+        raise FileExistsError(f"{path} exists; pass --force to replace it")
     cwd = os.getcwd()
     with tempfile.TemporaryDirectory(prefix="fditk-fmu-") as tmp:
         try:
@@ -116,16 +131,30 @@ def export_robot_fmu(robot: Robot, path, *, contact_link=None, force=False) -> P
                 raise FMUError(f"compiling the FMU sources failed (is gcc installed?): {exc}") \
                     from None
             _fix_names("modelDescription.xml")
-            from .modelfile import model_toml
-            Path("fditk_model.toml").write_text(model_toml(robot, header=(
-                f"contact_link = {contact_link or ''}")))
-            files["fditk_model.toml"] = "extra/org.fditk/model.toml"
+            for name, text in (extra or {}).items():
+                local = "fditk_" + name
+                Path(local).write_text(text)
+                files[local] = f"extra/org.fditk/{name}"
             out = dae.pack_fmu(files, {})
             path.parent.mkdir(parents=True, exist_ok=True)
             shutil.move(os.path.join(tmp, out), path)
         finally:
             os.chdir(cwd)
     return path
+
+
+def export_trunk_fmu(path, params=None, *, force=False) -> Path:
+    """The soft trunk plant (:mod:`fditk.models.soft_trunk`) as an FMI 3.0 ME FMU."""
+    from dataclasses import asdict
+
+    from .models.soft_trunk import TrunkParams, trunk_plant_dae
+
+    par = params or TrunkParams()
+    path = Path(path).resolve()
+    text = "# fditk soft trunk parameters\n" + "".join(
+        f"{k} = {v!r}\n" for k, v in asdict(par).items())
+    return export_dae_fmu(trunk_plant_dae(par, _ident(path.stem)), path,
+                          extra={"soft_trunk.toml": text}, force=force)
 
 
 def _fix_names(xml_path):

@@ -34,7 +34,7 @@ simulation (:func:`simulate_trunk`, RK4 at 1 kHz, zero-order-hold inputs) and th
 """
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import casadi as ca
@@ -257,16 +257,15 @@ def trunk_plant_dae(params: TrunkParams = None, name="soft_trunk") -> ca.DaeBuil
 
     Inputs ``u_1..u_3`` (valve commands) and the fault inputs ``block_1..block_3``
     (1 = tube blocked), ``pump_gain`` (start 1), ``offset_x``, ``offset_z`` (marker
-    displacement [m]); outputs ``y_x, y_z, y_vx, y_vz`` (noise-free) and the chamber
-    pressures ``p_1..p_3`` [kPa].  A dead time is not part of the FMU (delay the
+    displacement [m]); states (also outputs) ``x, z, vx, vz`` and the chamber pressures
+    ``p_1..p_3`` [kPa]; outputs ``y_x, y_z, y_vx, y_vz`` (the marker, noise-free).  A dead time is not part of the FMU (delay the
     commands in the master).
     """
     par = params or TrunkParams()
     f = trunk_rhs(par)
     dae = ca.DaeBuilder(name)
-    names = ["px", "pz", "vx", "vz", "p_1", "p_2", "p_3"]
-    xs = [dae.add(nm, "output", {}) if nm.startswith("p_") else dae.add(nm, "output", {})
-          for nm in names]
+    names = ["x", "z", "vx", "vz", "p_1", "p_2", "p_3"]
+    xs = [dae.add(nm, "output", {}) for nm in names]
     us = [dae.add(f"u_{i}", "input", {"start": 0.0}) for i in INPUTS]
     bs = [dae.add(f"block_{i}", "input", {"start": 0.0}) for i in INPUTS]
     s = dae.add("pump_gain", "input", {"start": 1.0})
@@ -281,6 +280,3 @@ def trunk_plant_dae(params: TrunkParams = None, name="soft_trunk") -> ca.DaeBuil
         dae.eq(v, ex)
     return dae
 
-
-def params_dict(par: TrunkParams) -> dict:
-    return asdict(par)

@@ -63,3 +63,18 @@ def test_fmu_cosim_example(tmp_path):
     assert "actuator  joint2" in p.stdout and "collision joint1, joint2 on link2" in p.stdout
     for f in ("planar_2r.fmu", "cosim.csv", "residuals.png"):
         assert (tmp_path / f).stat().st_size > 1000
+
+
+def test_soft_trunk_example(tmp_path):
+    """Learn the bank, isolate one case per fault, co-simulate the trunk FMU online."""
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / "soft_trunk_fi.py"),
+                        str(tmp_path), "--fast"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    out = json.loads((tmp_path / "summary.json").read_text())
+    for mode, case in out["cases"].items():
+        assert case["isolated"] == mode and case["t0"] > case["t_c"], (mode, case)
+    cs = out["cosim"]
+    assert cs["validation"] == [] and cs["final_mode"] == "tube2_blocked"
+    assert cs["t_fault"] < cs["isolated_at"] < cs["t_fault"] + 3.0
+    for f in ("fig5_tube2_blocked.png", "cosim_fi.png", "cosim.csv", "bank.npz"):
+        assert (tmp_path / f).stat().st_size > 1000

@@ -276,3 +276,48 @@ def test_ft_sensor_output_and_sensor_fault_isolated(fmu_2r):
     det = np.array(ft.det.map(len(res.t))(res.q.T)).ravel()
     np.testing.assert_allclose(rF[bias, 0], -3.0 * det[bias], atol=0.05 * 3 * np.abs(det).max())
     assert np.abs(rF[bias, 1]).max() < 5 * noise[1] + 0.02
+
+
+def test_soft_trunk_fmu_agrees_with_direct_simulation(tmp_path):
+    """The trunk FMU (FMI 3.0 ME) and the direct CasADi simulation: same RHS, same RK4
+    (10 substeps, inputs held over each 10 ms sample) -> the same states to round-off,
+    through a tube-1 blockage that starts mid-run."""
+    from fmpy.validation import validate_fmu
+
+    from fditk.fmu import export_trunk_fmu
+    from fditk.models import soft_trunk as st
+
+    path = export_trunk_fmu(tmp_path / "trunk.fmu")
+    assert validate_fmu(str(path)) == []
+    t, u = st.excitation(6.0, 100.0, rng=3)
+    tc = 3.0
+    ref = st.simulate_trunk(t, u, mode="tube1_blocked", fault_time=tc, noise=False)
+    plant = FMUPlant(path)
+    try:
+        assert plant.state_names == ["x", "z", "vx", "vz", "p_1", "p_2", "p_3"]
+        plant.set_state(ref["state"][0])
+        X = [plant.x.copy()]
+        for k in range(len(t) - 1):
+            plant.set([f"u_{i}" for i in st.INPUTS], u[k])
+            plant.set(["block_1"], [1.0 if t[k] >= tc else 0.0])
+            X.append(plant.step(t[k + 1] - t[k], substeps=10).copy())
+        X = np.array(X)
+        np.testing.assert_allclose(X, ref["state"], rtol=1e-9, atol=1e-12)
+        assert X[-1, 4] < 1e-3 * X[0, 4]    # the blocked chamber bled down
+        plant.set(["offset_x"], [0.004])
+        assert plant.get(["y_x"])[0] == pytest.approx(X[-1, 0] + 0.004, abs=1e-12)
+    finally:
+        plant.close()
+
+
+def test_cli_exports_the_soft_trunk(tmp_path):
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "export", "soft_trunk",
+                        "--out", str(tmp_path / "t.fmu"), "--json", str(tmp_path / "t.json")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert json.loads((tmp_path / "t.json").read_text())["validation"] == []
+    with zipfile.ZipFile(tmp_path / "t.fmu") as z:
+        assert "extra/org.fditk/soft_trunk.toml" in z.namelist()
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "export", "soft_trunk",
+                        "--out", str(tmp_path / "t.fmu")], capture_output=True, text=True)
+    assert p.returncode == 2 and "exists" in p.stderr

@@ -1,0 +1,259 @@
+"""The RBF observer bank (soft-trunk paper): identifier, merging, FI decisions, Table I."""
+import json
+import subprocess
+import sys
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from fditk.bank import BankError, IOLog, ObserverBank, fi_statistics, read_training_dir
+from fditk.models import soft_trunk as st
+from fditk.rbf import RBFLattice, features_u, identifier_step, learn_batch, learn_local, merge
+
+
+
+def f_true(y):
+    return -y - 0.5 * y ** 3
+
+
+def g_true(y):
+    return 1.0 + 0.3 * np.cos(y)
+
+
+def scalar_plant(duration=200.0, dt=0.01, offset=0.0, amp=1.0):
+    """dy/dt = f(y) + g(y) u with u held over each step (RK4, 10 substeps)."""
+    t = np.arange(0.0, duration, dt)
+    u = offset + amp * (np.sin(0.7 * t) + 0.5 * np.sin(1.9 * t))
+    y = np.zeros_like(t)
+    h = dt / 10
+    for k in range(len(t) - 1):
+        x = y[k]
+        for _ in range(10):
+            k1 = f_true(x) + g_true(x) * u[k]
+            k2 = f_true(x + h / 2 * k1) + g_true(x + h / 2 * k1) * u[k]
+            k3 = f_true(x + h / 2 * k2) + g_true(x + h / 2 * k2) * u[k]
+            k4 = f_true(x + h * k3) + g_true(x + h * k3) * u[k]
+            x += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        y[k + 1] = x
+    return t, y[:, None], u[:, None]
+
+
+def test_identifier_backends_agree():
+    """Generated-C kernel, NumPy and the CasADi graph of eq. (6) give the same weights."""
+    rng = np.random.default_rng(0)
+    lat = RBFLattice([-1, -1], [1, 1], [3, 4], 1.0)
+    n = 300
+    t = np.cumsum(rng.uniform(0.005, 0.015, n))
+    Z = np.column_stack([np.sin(t * 3), np.cos(t * 2)]) + 0.01 * rng.standard_normal((n, 2))
+    V = rng.uniform(-1, 1, (n, 2))
+    kw = dict(a=4.0, gamma=(30.0, 10.0), sigma=(1e-2, 1e-3), window=(0.3, 1.0))
+    c = learn_local(lat, [(t, Z, V)], backend="c", **kw)[0]
+    npy = learn_local(lat, [(t, Z, V)], backend="numpy", **kw)[0]
+    np.testing.assert_allclose(c.W, npy.W, rtol=1e-10, atol=1e-12)
+    # the CasADi step, run sample by sample
+    step = identifier_step(lat, 2, 2, 4.0, (30.0, 10.0), (1e-2, 1e-3))
+    nq = lat.n_neurons * 3
+    state = np.concatenate([np.zeros(2 * nq * 2), Z[0]])
+    t1 = t[0] + 0.3 * (t[-1] - t[0])
+    for k in range(n - 1):
+        w = 1.0 if t[k + 1] > t1 else 0.0
+        state = np.asarray(step(state, Z[k], Z[k + 1], V[k], t[k + 1] - t[k], w)).ravel()
+    A = state[nq * 2:2 * nq * 2].reshape(2, nq).T
+    Tw = np.sum(np.diff(t)[t[1:] > t1])
+    np.testing.assert_allclose(A / Tw, c.W, rtol=1e-9, atol=1e-11)
+    assert np.isfinite(c.drift)
+
+
+def test_identifier_converges_on_known_plant():
+    """Adaptive identifier (6)-(7) on dy/dt = f(y) + g(y) u with f, g in closed form."""
+    t, Y, U = scalar_plant()
+    lat = RBFLattice([-1.5], [1.5], 11, 1.0)
+    lm = learn_local(lat, [(t, Y, U)], a=5.0, gamma=(10.0, 10.0), sigma=(1e-4, 1e-4))[0]
+    Phi = features_u(lat.features(Y), U)
+    d = f_true(Y[:, 0]) + g_true(Y[:, 0]) * U[:, 0]
+    rel = np.sqrt(np.mean((Phi @ lm.W[:, 0] - d) ** 2)) / d.std()
+    assert rel < 0.15, rel
+    W0 = np.zeros_like(lm.W)
+    assert np.sqrt(np.mean((Phi @ W0[:, 0] - d) ** 2)) / d.std() > 0.99
+    # the batch estimate recovers f and g themselves on the visited range
+    lb = learn_batch(lat, [(t, Y, U)], a=5.0, ridge=1e-8)[0]
+    yy = np.linspace(-0.9, 0.9, 41)[:, None]
+    S = lat.features(yy)
+    N = lat.n_neurons
+    np.testing.assert_allclose(S @ lb.W[:N, 0], f_true(yy[:, 0]), atol=0.03)
+    np.testing.assert_allclose(S @ lb.W[N:, 0], g_true(yy[:, 0]), atol=0.03)
+
+
+def test_merging_reproduces_the_global_function():
+    """Local models of three runs in different regions merge (eq. 11) into a global one."""
+    lat = RBFLattice([-2.0], [2.0], 13, 1.0)
+    logs = [scalar_plant(80.0, offset=o, amp=0.6) for o in (-1.6, 0.0, 1.6)]
+    local = learn_batch(lat, logs, a=5.0, ridge=1e-6)
+    W, rho = merge(local)
+    ranges = [(lg[1].min(), lg[1].max()) for lg in logs]
+    lo, hi = min(r[0] for r in ranges), max(r[1] for r in ranges)
+    assert lo < -1.2 and hi > 1.2
+    yy = np.linspace(lo, hi, 60)[:, None]
+    S = lat.features(yy)
+    N = lat.n_neurons
+    f_merged = S @ W[:N, 0]
+    err_merged = np.max(np.abs(f_merged - f_true(yy[:, 0])))
+    assert err_merged < 0.25 * np.ptp(f_true(yy[:, 0])) / 4, err_merged
+    for lm in local:  # each local model alone fails somewhere on the union
+        assert np.max(np.abs(S @ lm.W[:N, 0] - f_true(yy[:, 0]))) > 3 * err_merged
+    # eq. (11) itself: weights are excitation-weighted averages per neuron
+    num = sum(lm.rho[:, None] * lm.W[:N] for lm in local)
+    np.testing.assert_allclose(W[:N], num / rho[:, None], rtol=1e-12)
+    assert np.allclose(merge(local, rule="first")[0], local[0].W)
+
+
+def _iolog(cols, path=""):
+    return IOLog(cols["t"], np.column_stack([cols["y_" + n] for n in st.OUTPUTS]),
+                 np.column_stack([cols["u_" + n] for n in st.INPUTS]), list(st.OUTPUTS),
+                 list(st.INPUTS), path)
+
+
+@pytest.fixture(scope="module")
+def trunk_bank():
+    train = {m: [_iolog(st.trunk_log(m, seed=[3, k, j])) for j in range(8)]
+             for k, m in enumerate(st.MODES)}
+    return ObserverBank().fit(train)
+
+
+PAPER_MEAN_FI_TIME = {"tube1_blocked": 3.44, "tube2_blocked": 3.34, "pump_voltage": 4.78,
+                      "sensor_displaced": 1.28}
+
+
+def test_table_one_reduced(trunk_bank):
+    """The paper's Table I in a reduced form: 4 cases per fault mode."""
+    bank = trunk_bank
+    assert bank.modes_[0] == "nominal" and len(bank.modes_) == 5
+    for mode, paper in PAPER_MEAN_FI_TIME.items():
+        res, tcs = [], []
+        for s in range(4):
+            cols, tc = st.fault_case(mode, 500 + s)
+            res.append(bank.isolate(_iolog(cols)))
+            tcs.append(tc)
+        stats = fi_statistics(res, mode, tcs)
+        assert stats["early"] == 0, mode
+        assert stats["isolated"] == 4, (mode, [r.decisions for r in res])
+        assert stats["mean"] < paper, (mode, stats)
+        # before the fault the bank says "nominal"
+        for r, tc in zip(res, tcs):
+            pre = r.isolated[(r.t >= bank.T + 1.0) & (r.t < tc)]
+            assert np.mean(pre == 0) > 0.95
+
+
+def test_nominal_log_stays_nominal(trunk_bank):
+    res = trunk_bank.isolate(_iolog(st.trunk_log("nominal", duration=40.0, seed=77)))
+    assert res.isolated_mode()[0] == "nominal"
+    assert all(d["mode"] in ("nominal", None) for d in res.decisions)
+
+
+def test_online_bank_matches_batch(trunk_bank):
+    cols, tc = st.fault_case("tube2_blocked", 9, duration=25.0)
+    log = _iolog(cols)
+    res = trunk_bank.isolate(log)
+    online = trunk_bank.online()
+    sig = np.array([online.step(log.t[k], log.y[k], log.u[k])[0] for k in range(len(log.t))])
+    np.testing.assert_allclose(sig, res.signals, rtol=1e-9, atol=1e-12, equal_nan=True)
+    assert online.mode == res.isolated_mode()[0] == "tube2_blocked"
+
+
+def test_casadi_step_matches_model(trunk_bank):
+    b = trunk_bank
+    f = b.casadi_step()
+    y = np.array([0.005, 0.02, 0.05, -0.01])
+    u = np.array([0.4, 0.6, 0.5])
+    z = (y - b.y_center_) / b.y_scale_
+    zb = np.tile(z[:, None], (1, len(b.modes_)))
+    dt = 1e-6
+    zn, _ = f(zb, y, u, dt, y)
+    deriv = (np.asarray(zn) - zb) / dt * b.y_scale_[:, None]
+    for k, m in enumerate(b.modes_):
+        np.testing.assert_allclose(deriv[:, k], b.model_derivative(y, u, m)[0], rtol=1e-4,
+                                   atol=1e-8)
+    assert isinstance(f, ca.Function)
+
+
+def test_save_load_roundtrip(trunk_bank, tmp_path):
+    path = trunk_bank.save(tmp_path / "bank.npz")
+    with pytest.raises(FileExistsError, match="exists"):
+        trunk_bank.save(path)
+    again = ObserverBank.load(path)
+    log = _iolog(st.fault_case("pump_voltage", 4, duration=25.0)[0])
+    a, b = trunk_bank.isolate(log), again.isolate(log)
+    np.testing.assert_allclose(a.signals, b.signals, equal_nan=True)
+    assert a.decisions == b.decisions
+    (tmp_path / "junk.npz").write_bytes(b"not an npz")
+    with pytest.raises(BankError, match="not an fditk observer bank"):
+        ObserverBank.load(tmp_path / "junk.npz")
+
+
+def test_log_outside_learned_region(trunk_bank):
+    cols = st.trunk_log("nominal", duration=10.0, seed=5)
+    cols["y_x"] = cols["y_x"] + 0.2
+    with pytest.raises(BankError, match=r"'y_x' leaves the learned region"):
+        trunk_bank.isolate(_iolog(cols, "far.csv"))
+
+
+def test_wrong_columns_and_parameters(trunk_bank):
+    log = _iolog(st.trunk_log("nominal", duration=5.0, seed=5), "x.csv")
+    log.y_names = ["a", "b", "c", "d"]
+    with pytest.raises(BankError, match="bank was learned on"):
+        trunk_bank.isolate(log)
+    with pytest.raises(BankError, match="parameter a=-1"):
+        ObserverBank(a=-1).fit({"nominal": [log]})
+    with pytest.raises(BankError, match="mode 'x' has no logs"):
+        ObserverBank().fit({"x": []})
+
+
+def test_training_dir_errors(tmp_path):
+    st.write_training_set(tmp_path / "ok", 1, duration=6.0, modes=["nominal", "pump_voltage"])
+    logs = read_training_dir(tmp_path / "ok")
+    assert list(logs) == ["nominal", "pump_voltage"]
+    (tmp_path / "ok" / "tube9").mkdir()
+    with pytest.raises(BankError, match="'tube9' holds no .csv logs"):
+        read_training_dir(tmp_path / "ok")
+    (tmp_path / "ok" / "tube9").rmdir()
+    bad = tmp_path / "ok" / "pump_voltage" / "run_01.csv"
+    bad.write_text("t,y_x,u_1\n0,0,0\n0.01,0,0\n")
+    with pytest.raises(BankError, match="run_01.csv: columns .* differ from"):
+        read_training_dir(tmp_path / "ok")
+    with pytest.raises(BankError, match="no such folder"):
+        read_training_dir(tmp_path / "missing")
+
+
+def test_cli_learn_and_isolate(tmp_path):
+    train = st.write_training_set(tmp_path / "train", 3, duration=20.0)
+    cols, tc = st.fault_case("tube1_blocked", 21, duration=25.0, t_fault=(8.0, 12.0))
+    from fditk.io import write_csv
+    write_csv(tmp_path / "run.csv", {k: v for k, v in cols.items()
+                                     if k == "t" or k[:2] in ("y_", "u_")}, digits=10)
+    cmd = [sys.executable, "-m", "fditk.cli"]
+    p = subprocess.run(cmd + ["bank", "learn", str(train), "-o", str(tmp_path / "bank.npz"),
+                              "--json", str(tmp_path / "learn.json")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    learn = json.loads((tmp_path / "learn.json").read_text())
+    assert learn["modes"][0] == "nominal" and set(learn["thresholds"]) == set(learn["modes"])
+    p = subprocess.run(cmd + ["bank", "isolate", str(tmp_path / "bank.npz"),
+                              str(tmp_path / "run.csv"), "--report", str(tmp_path / "rep"),
+                              "--json", str(tmp_path / "iso.json")],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    out = json.loads((tmp_path / "iso.json").read_text())
+    assert out["modes"] == learn["modes"]
+    assert all(set(d) == {"time", "mode"} for d in out["decisions"])
+    assert out["decisions"][0]["mode"] == "nominal"
+    assert out["decisions"][-1]["mode"] == "tube1_blocked"
+    assert out["decisions"][-1]["time"] > tc
+    assert (tmp_path / "rep" / "report.html").is_file()
+    assert (tmp_path / "rep" / "fi_signals.png").is_file()
+    # an empty mode folder: clear message, exit code 2, nothing written
+    (train / "empty").mkdir()
+    p = subprocess.run(cmd + ["bank", "learn", str(train), "-o", str(tmp_path / "b2.npz")],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "'empty' holds no .csv logs" in p.stderr
+    assert not (tmp_path / "b2.npz").exists()
