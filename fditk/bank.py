@@ -144,18 +144,50 @@ def _observer_scan(t, Z, model, a):
 
 
 def _moving_average(t, x, T):
-    """Trailing time average over ``T`` seconds of samples ``x`` (n, k), trapezoidal."""
+    """``1/T int_{t-T}^t x`` for samples ``x`` (n, k) (trapezoidal integrand, the
+    integral interpolated at ``t - T``), and where it is valid: a full window after
+    the log's start with no gap longer than ``T/2`` inside it."""
     dt = np.diff(t)
     inc = 0.5 * (x[1:] + x[:-1]) * dt[:, None]
     c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(inc, axis=0)])
-    j = np.searchsorted(t, t - T, side="left")
-    j = np.clip(j, 0, len(t) - 1)
-    span = t - t[j]
-    out = np.full_like(x, np.nan)
-    ok = span > 0
-    out[ok] = (c[ok] - c[j[ok]]) / span[ok, None]
+    tq = t - T
+    c_at = np.column_stack([np.interp(tq, t, c[:, i]) for i in range(x.shape[1])])
+    out = (c - c_at) / T
     valid = (t - t[0]) >= T - 1e-9
+    big = np.flatnonzero(dt > T / 2)
+    if big.size:
+        ends = t[big + 1]
+        last_end = np.full(len(t), -np.inf)
+        k = np.searchsorted(ends, t, side="right") - 1
+        ok = k >= 0
+        last_end[ok] = ends[k[ok]]
+        valid &= ~(last_end > tq)
+    out[~valid] = np.nan
     return out, valid
+
+
+def _check_iolog(log, what):
+    """Shapes, finiteness and time order of an IOLog (``what`` names it in errors)."""
+    name = log.path or what
+    t = np.asarray(log.t, float)
+    y = np.asarray(log.y, float)
+    u = np.asarray(log.u, float)
+    if t.ndim != 1 or y.ndim != 2 or u.ndim != 2:
+        raise BankError(f"{name}: t must be 1-D and y, u 2-D (n_samples, n_signals); got "
+                        f"shapes {t.shape}, {y.shape}, {u.shape}")
+    if not (len(t) == len(y) == len(u)):
+        raise BankError(f"{name}: t, y and u have {len(t)}, {len(y)} and {len(u)} rows; they "
+                        "must be equal")
+    if len(t) < 3:
+        raise BankError(f"{name}: needs at least 3 samples, has {len(t)}")
+    for nm, arr in (("t", t), ("y", y), ("u", u)):
+        if not np.all(np.isfinite(arr)):
+            row = int(np.argwhere(~np.isfinite(arr))[0][0])
+            raise BankError(f"{name}: {nm} has a NaN or infinite value at row {row}")
+    if np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0)) + 1
+        raise BankError(f"{name}: t must be strictly increasing (row {k}: {t[k]} after "
+                        f"{t[k - 1]})")
 
 
 @dataclass
@@ -174,7 +206,8 @@ class IsolationResult:
         Index of the unique mode below its threshold, -1 when none is unique or the
         window is not full yet.
     decisions : list of dict
-        ``{"time": t, "mode": name or None}`` each time ``isolated`` changes.
+        ``{"time": t, "mode": name or None}`` each time ``isolated`` changes (the
+        online view: at each sample, the mode that alone is below its threshold).
     """
 
     t: np.ndarray
@@ -187,12 +220,22 @@ class IsolationResult:
     path: str = ""
 
     def isolated_mode(self):
-        """``(mode, t0)``: the mode isolated at the end of the log and since when."""
-        k = int(self.isolated[-1])
-        if k < 0:
+        """``(mode, t0)`` by the paper's rule at the end of the log: the one mode whose
+        FI signal stays at or below its threshold from ``t0`` to the end (other modes
+        may dip below for a while after ``t0``); ``(None, None)`` if none or several
+        are below at the end (with a nominal mode: a fault needs nominal above)."""
+        last = self.below[-1]
+        cand = list(np.flatnonzero(last))
+        if "nominal" in self.modes and len(cand) > 1:
+            k0 = self.modes.index("nominal")
+            if k0 in cand:
+                return None, None
+        if len(cand) != 1:
             return None, None
-        j = len(self.isolated) - 1
-        while j > 0 and self.isolated[j - 1] == k:
+        k = int(cand[0])
+        col = self.below[:, k]
+        j = len(col) - 1
+        while j > 0 and col[j - 1]:
             j -= 1
         return self.modes[k], float(self.t[j])
 
@@ -289,8 +332,8 @@ class ObserverBank:
     ridge : float
         Ridge factor of the batch estimate (default 1e-3).
     backend : {"auto", "c", "numpy"}
-        Identifier evaluation: generated C (default where a compiler exists) or the
-        CasADi virtual machine.
+        Identifier evaluation: the compiled kernel (default where a compiler exists) or
+        NumPy (same numbers).
     progress : bool
         Progress bar while learning.
     """
@@ -321,14 +364,22 @@ class ObserverBank:
 
     # -- parameters ---------------------------------------------------------------------
     def _check_params(self):
-        for name in ("a", "T", "threshold_margin", "width"):
-            v = getattr(self, name)
-            if not (np.isfinite(v) and v > 0):
-                raise BankError(f"ObserverBank: parameter {name}={v!r} must be positive")
+        for name in ("a", "T", "threshold_margin", "width", "gamma", "sigma", "ridge",
+                     "max_neurons"):
+            v = np.atleast_1d(np.asarray(getattr(self, name), float))
+            if v.size not in (1, 2) or not (np.all(np.isfinite(v)) and np.all(v > 0)):
+                raise BankError(f"ObserverBank: parameter {name}={getattr(self, name)!r} must "
+                                "be positive")
+        if not (np.isfinite(self.region_margin) and self.region_margin >= 0):
+            raise BankError(f"ObserverBank: region_margin={self.region_margin!r} must be >= 0")
+        aw = np.atleast_1d(np.asarray(self.average_window, float))
+        if aw.size != 2:
+            raise BankError(f"ObserverBank: average_window={self.average_window!r} must be "
+                            "two fractions (t1, t2)")
         if self.merge_rule not in ("excitation", "mean", "first"):
             raise BankError(f"ObserverBank: merge_rule={self.merge_rule!r}; choose "
                             "'excitation', 'mean' or 'first'")
-        w0, w1 = self.average_window
+        w0, w1 = aw
         if not 0 <= w0 < w1 <= 1:
             raise BankError(f"ObserverBank: average_window={self.average_window!r} must be "
                             "fractions 0 <= t1 < t2 <= 1 of each log")
@@ -368,6 +419,17 @@ class ObserverBank:
         for mode, logs in logs_by_mode.items():
             if not logs:
                 raise BankError(f"ObserverBank.fit: mode {mode!r} has no logs")
+            if len(logs) < 2:
+                raise BankError(f"ObserverBank.fit: mode {mode!r} has 1 training log; the "
+                                "thresholds are measured leave-one-out and need at least 2 "
+                                "logs per mode (record another run, or split the log)")
+            for j, lg in enumerate(logs):
+                _check_iolog(lg, f"mode {mode!r} log {j}")
+                med = float(np.median(np.diff(lg.t)))
+                if med > self.T / 2:
+                    raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: sample interval "
+                                    f"{med:.4g} s; the FI window T={self.T} s must span at "
+                                    "least 2 samples (raise T)")
             for lg in logs:
                 if ref is None:
                     ref = lg
@@ -381,7 +443,11 @@ class ObserverBank:
         allY = np.vstack([lg.y for logs in logs_by_mode.values() for lg in logs])
         allU = np.vstack([lg.u for logs in logs_by_mode.values() for lg in logs])
         lo, hi = allY.min(0), allY.max(0)
-        span = np.where(hi > lo, hi - lo, 1.0)
+        flat = np.flatnonzero(hi - lo <= 1e-12 * np.maximum(1.0, np.abs(hi)))
+        if flat.size:
+            raise BankError(f"output column 'y_{ref.y_names[flat[0]]}' is constant in every "
+                            "training log; it carries no dynamics: drop it")
+        span = hi - lo
         self.y_center_ = 0.5 * (lo + hi)
         self.y_scale_ = 0.5 * span
         ulo, uhi = allU.min(0), allU.max(0)
@@ -391,10 +457,18 @@ class ObserverBank:
         self.u_scale_ = np.where(uhi > ulo, 0.5 * (uhi - ulo), 1.0)
         p = len(self.y_names_)
         if self.n_centers is None:
-            n = int(np.clip(np.floor(self.max_neurons ** (1.0 / p) + 1e-9), 3, 9))
+            n = int(np.clip(np.floor(self.max_neurons ** (1.0 / p) + 1e-9), 2, 9))
+            if n ** p > max(self.max_neurons, 2 ** p) or (n == 2 and 2 ** p > 20000):
+                raise BankError(f"{p} outputs: even 2 centres per output make {2 ** p} "
+                                f"neurons (max_neurons={self.max_neurons}); choose fewer "
+                                "outputs or raise max_neurons")
             n = [n] * p
         else:
-            n = list(np.broadcast_to(np.asarray(self.n_centers, int), (p,)))
+            n = np.atleast_1d(np.asarray(self.n_centers, int))
+            if n.size not in (1, p) or np.any(n < 2):
+                raise BankError(f"ObserverBank: n_centers={self.n_centers!r} must be one "
+                                f"count >= 2 or {p} of them (one per output)")
+            n = list(np.broadcast_to(n, (p,)))
         ext = 1.0 + 2 * self.region_margin
         self.lattice_ = RBFLattice(-ext * np.ones(p), ext * np.ones(p), n, self.width)
         gamma, sigma = self._pair(self.gamma), self._pair(self.sigma)
@@ -457,10 +531,15 @@ class ObserverBank:
                 sig = self._signals(lg.t, lg.y, lg.u, [W])[0][:, 0]
                 keep = (lg.t - lg.t[0]) >= self.settle_
                 if not keep.any():
-                    raise BankError(f"{lg.path}: the log ({lg.t[-1] - lg.t[0]:.2f} s) is "
+                    raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: the log ({lg.t[-1] - lg.t[0]:.2f} s) is "
                                     f"shorter than settle={self.settle_:.2f} s; use longer "
                                     "training logs")
-                peaks.append(float(np.nanmax(sig[keep])))
+                ok = keep & np.isfinite(sig)
+                if not ok.any():
+                    raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
+                                    f"window (T={self.T} s) after settle; check the time "
+                                    "stamps for gaps")
+                peaks.append(float(np.max(sig[ok])))
             self.loo_peaks_[mode] = peaks
             thr.append(self.threshold_margin * max(peaks))
         self.thresholds_ = np.array(thr)
@@ -515,6 +594,7 @@ class ObserverBank:
         return sig, valid
 
     def _check_log(self, log: IOLog):
+        _check_iolog(log, "the log")
         if (list(log.y_names), list(log.u_names)) != (self.y_names_, self.u_names_):
             raise BankError(f"{log.path or 'the log'}: columns y={log.y_names} u={log.u_names}"
                             f" but the bank was learned on y={self.y_names_} u={self.u_names_}")
@@ -728,8 +808,9 @@ class OnlineBank:
         self._t = None
         self._t0 = None
         self._ts = []
-        self._l1s = []
-        self._areas = []
+        self._cs = []
+        self._l1_prev = None
+        self._big_end = -np.inf
         self.mode = None
 
     def step(self, t, y, u):
@@ -747,27 +828,38 @@ class OnlineBank:
             self._t0 = t
         else:
             self._dt[0] = t - self._t
+            if t - self._t > b.T / 2:
+                self._big_end = t
         self._trigger()
         self._zb[:] = self._zb_next
         self._yp[:] = y
         self._up[:] = u
         l1 = self._l1.copy()
-        if self._ts:
-            self._areas.append(0.5 * (l1 + self._l1s[-1]) * (t - self._ts[-1]))
+        c = np.zeros_like(l1) if not self._cs else \
+            self._cs[-1] + 0.5 * (l1 + self._l1_prev) * (t - self._t)
+        self._l1_prev = l1
         self._ts.append(t)
-        self._l1s.append(l1)
-        # keep the samples from the first one at or after t - T
-        while len(self._ts) > 1 and self._ts[0] < t - b.T:
+        self._cs.append(c)
+        tq = t - b.T
+        # keep the last sample at or before t - T (needed to interpolate there)
+        while len(self._ts) > 2 and self._ts[1] <= tq:
             self._ts.pop(0)
-            self._l1s.pop(0)
-            self._areas.pop(0)
+            self._cs.pop(0)
         self._t = t
-        span = self._ts[-1] - self._ts[0]
         K = len(b.modes_)
-        if t - self._t0 < b.T - 1e-9 or span <= 0:
+        if t - self._t0 < b.T - 1e-9 or self._big_end > tq:
             sig = np.full(K, np.nan)
         else:
-            sig = np.sum(self._areas, axis=0) / span
+            ts, cs = self._ts, self._cs
+            if tq <= ts[0]:
+                c_at = cs[0]
+            else:
+                j = 0
+                while j + 1 < len(ts) and ts[j + 1] < tq:
+                    j += 1
+                w = (tq - ts[j]) / (ts[j + 1] - ts[j])
+                c_at = cs[j] + w * (cs[j + 1] - cs[j])
+            sig = (c - c_at) / b.T
         below = np.isfinite(sig) & (sig <= b.thresholds_)
         self.mode = b.modes_[int(np.argmax(below))] if below.sum() == 1 else None
         return sig, self.mode

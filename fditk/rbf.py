@@ -11,9 +11,11 @@ matrix ``W`` of shape ``(N (1 + m), p)`` acting on ``Phi = [1; v] kron S(z)``.
 
 * :class:`RBFLattice` - centres, widths, features (NumPy and CasADi, separable).
 * :func:`learn_local` - the adaptive identifier (6) run over each log, with the
-  constant weights (7) as the time average over a window after the transient.  The
-  identifier is one CasADi graph (a ``fold`` over chunks of samples, ``map``-ped over
-  the logs), compiled to C where a compiler exists.
+  constant weights (7) as the time average over a window after the transient: a
+  hand-written C kernel (``fditk/csrc/fditk_rbf.c``, logs in parallel threads) or
+  NumPy; :func:`identifier_step` is the same step as a CasADi graph (the reference
+  the tests hold both to).
+* :func:`learn_batch` - constant weights by regularised least squares instead.
 * :func:`merge` - the maximum-excitation weighting (11) of local models.
 """
 from __future__ import annotations
@@ -282,7 +284,8 @@ def learn_local(lattice: RBFLattice, logs, *, a=2.0, gamma=(20.0, 20.0), sigma=(
     logs = list(logs)
     g = (float(gamma[0]), float(gamma[1]))
     gs = (float(sigma[0]), float(sigma[1]))
-    use_c = backend in ("auto", "c") and _kernel() is not None
+    p_out = np.asarray(logs[0][1]).shape[1] if logs else 0
+    use_c = backend in ("auto", "c") and p_out <= 64 and _kernel() is not None
     if backend == "c" and not use_c:
         raise RuntimeError("backend='c' but the RBF kernel could not be compiled")
     run = _identify_c if use_c else _identify_numpy
@@ -290,6 +293,8 @@ def learn_local(lattice: RBFLattice, logs, *, a=2.0, gamma=(20.0, 20.0), sigma=(
     def one(lg):
         t, Z, V = lg
         t = np.asarray(t, float)
+        if not (len(t) == len(Z) == len(V)):
+            raise ValueError(f"learn_local: t, Z, V have {len(t)}, {len(Z)}, {len(V)} rows")
         t1 = t[0] + window[0] * (t[-1] - t[0])
         t2 = t[0] + window[1] * (t[-1] - t[0])
         tm = 0.5 * (t1 + t2)

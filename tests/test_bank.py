@@ -74,8 +74,12 @@ def test_identifier_converges_on_known_plant():
     d = f_true(Y[:, 0]) + g_true(Y[:, 0]) * U[:, 0]
     rel = np.sqrt(np.mean((Phi @ lm.W[:, 0] - d) ** 2)) / d.std()
     assert rel < 0.15, rel
-    W0 = np.zeros_like(lm.W)
-    assert np.sqrt(np.mean((Phi @ W0[:, 0] - d) ** 2)) / d.std() > 0.99
+    # learning is what brought it there: half the log learns worse than all of it
+    half = len(t) // 8
+    lm_short = learn_local(lat, [(t[:half], Y[:half], U[:half])], a=5.0, gamma=(10.0, 10.0),
+                           sigma=(1e-4, 1e-4))[0]
+    rel_short = np.sqrt(np.mean((Phi @ lm_short.W[:, 0] - d) ** 2)) / d.std()
+    assert rel_short > 1.3 * rel, (rel_short, rel)
     # the batch estimate recovers f and g themselves on the visited range
     lb = learn_batch(lat, [(t, Y, U)], a=5.0, ridge=1e-8)[0]
     yy = np.linspace(-0.9, 0.9, 41)[:, None]
@@ -167,13 +171,18 @@ def test_casadi_step_matches_model(trunk_bank):
     y = np.array([0.005, 0.02, 0.05, -0.01])
     u = np.array([0.4, 0.6, 0.5])
     z = (y - b.y_center_) / b.y_scale_
-    zb = np.tile(z[:, None], (1, len(b.modes_)))
-    dt = 1e-6
-    zn, _ = f(zb, y, u, dt, y)
-    deriv = (np.asarray(zn) - zb) / dt * b.y_scale_[:, None]
+    rng = np.random.default_rng(1)
+    zb = z[:, None] + 0.1 * rng.standard_normal((4, len(b.modes_)))
+    dt = 0.013
+    y2 = y + 0.001
+    zn, l1 = f(zb, y, u, dt, y2)
+    phi = np.exp(-b.a * dt)
     for k, m in enumerate(b.modes_):
-        np.testing.assert_allclose(deriv[:, k], b.model_derivative(y, u, m)[0], rtol=1e-4,
-                                   atol=1e-8)
+        model = b.model_derivative(y, u, m)[0] / b.y_scale_
+        want = phi * zb[:, k] + (1 - phi) * z + (1 - phi) / b.a * model
+        np.testing.assert_allclose(np.asarray(zn)[:, k], want, rtol=1e-12, atol=1e-12)
+        z2 = (y2 - b.y_center_) / b.y_scale_
+        assert float(l1[k]) == pytest.approx(np.abs(want - z2).sum(), rel=1e-12)
     assert isinstance(f, ca.Function)
 
 
@@ -186,6 +195,7 @@ def test_save_load_roundtrip(trunk_bank, tmp_path):
     a, b = trunk_bank.isolate(log), again.isolate(log)
     np.testing.assert_allclose(a.signals, b.signals, equal_nan=True)
     assert a.decisions == b.decisions
+    assert again.summary()["thresholds"] == trunk_bank.summary()["thresholds"]
     (tmp_path / "junk.npz").write_bytes(b"not an npz")
     with pytest.raises(BankError, match="not an fditk observer bank"):
         ObserverBank.load(tmp_path / "junk.npz")
@@ -257,3 +267,62 @@ def test_cli_learn_and_isolate(tmp_path):
                        capture_output=True, text=True)
     assert p.returncode == 2 and "'empty' holds no .csv logs" in p.stderr
     assert not (tmp_path / "b2.npz").exists()
+
+
+def test_online_matches_batch_on_irregular_time_with_a_gap(trunk_bank):
+    cols = st.trunk_log("nominal", duration=12.0, seed=8)
+    log = _iolog(cols)
+    rng = np.random.default_rng(2)
+    keep = np.sort(np.r_[0, rng.choice(np.arange(1, len(log.t)), len(log.t) * 2 // 3,
+                                       replace=False)])
+    keep = keep[(log.t[keep] < 5.0) | (log.t[keep] > 6.0)]      # a 1 s gap
+    sub = IOLog(log.t[keep], log.y[keep], log.u[keep], log.y_names, log.u_names)
+    res = trunk_bank.isolate(sub)
+    gap = (sub.t >= 6.0) & (sub.t < 6.0 + trunk_bank.T)
+    assert np.all(np.isnan(res.signals[gap])) and np.all(res.isolated[gap] == -1)
+    online = trunk_bank.online()
+    sig = np.array([online.step(sub.t[k], sub.y[k], sub.u[k])[0] for k in range(len(sub.t))])
+    np.testing.assert_allclose(sig, res.signals, rtol=1e-9, atol=1e-12, equal_nan=True)
+
+
+def test_decision_rule_is_the_papers():
+    """Mode l isolated from t0 if it alone stays below from t0 on; brief dips of others
+    after t0 do not move t0 (the online decisions do show them)."""
+    from fditk.bank import IsolationResult
+    t = np.arange(0, 20, 0.01)
+    below = np.zeros((len(t), 3), bool)
+    below[:, 0] = t < 5.0                       # nominal until 5 s
+    below[:, 2] = t >= 6.0                      # fault 'b' from 6 s
+    below[(t >= 10.0) & (t < 10.2), 1] = True   # 'a' dips below for 0.2 s
+    iso = np.where(below.sum(1) == 1, np.argmax(below, 1), -1)
+    res = IsolationResult(t, ["nominal", "a", "b"], np.zeros((len(t), 3)), np.ones(3), below,
+                          iso, [])
+    assert res.isolated_mode() == ("b", 6.0)
+    below[-1, 0] = True                         # nominal also below at the end: no fault
+    assert res.isolated_mode() == (None, None)
+
+
+def test_bad_logs_and_settings_are_named():
+    good = [_iolog(st.trunk_log("nominal", duration=6.0, seed=s), f"n{s}.csv") for s in (1, 2)]
+    with pytest.raises(BankError, match="mode 'nominal' has 1 training log"):
+        ObserverBank().fit({"nominal": good[:1]})
+    bad = IOLog(good[0].t, good[0].y[:-5], good[0].u, good[0].y_names, good[0].u_names, "b.csv")
+    with pytest.raises(BankError, match=r"b.csv: t, y and u have \d+, \d+ and \d+ rows"):
+        ObserverBank().fit({"nominal": [good[0], bad]})
+    nan = IOLog(good[0].t, good[0].y.copy(), good[0].u, good[0].y_names, good[0].u_names,
+                "nan.csv")
+    nan.y[7, 1] = np.nan
+    with pytest.raises(BankError, match="nan.csv: y has a NaN or infinite value at row 7"):
+        ObserverBank().fit({"nominal": [good[0], nan]})
+    coarse = [IOLog(lg.t[::60], lg.y[::60], lg.u[::60], lg.y_names, lg.u_names, lg.path)
+              for lg in good]
+    with pytest.raises(BankError, match="n1.csv: sample interval 0.6 s; the FI window T=0.5"):
+        ObserverBank().fit({"nominal": coarse})
+    with pytest.raises(BankError, match="n_centers"):
+        ObserverBank(n_centers=[3, 3]).fit({"nominal": good})
+    with pytest.raises(BankError, match="gamma"):
+        ObserverBank(gamma=-5).fit({"nominal": good})
+    flat = [IOLog(lg.t, np.column_stack([lg.y, np.ones(len(lg.t))]), lg.u,
+                  lg.y_names + ["c"], lg.u_names, lg.path) for lg in good]
+    with pytest.raises(BankError, match="'y_c' is constant"):
+        ObserverBank().fit({"nominal": flat})
