@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .inputdyn import InputDynamics, OnlineInputFilter, estimate_input_dynamics
 from .rbf import RBFLattice, features_u, learn_batch, learn_local, merge
 
 __all__ = ["BankError", "IOLog", "read_io_log", "read_training_dir", "ObserverBank",
@@ -218,6 +219,7 @@ class IsolationResult:
     isolated: np.ndarray
     decisions: list
     path: str = ""
+    rule: object = None
 
     def isolated_mode(self):
         """``(mode, t0)`` by the paper's rule at the end of the log: the one mode whose
@@ -225,14 +227,16 @@ class IsolationResult:
         may dip below for a while after ``t0``); ``(None, None)`` if none or several
         are below at the end (with a nominal mode: a fault needs nominal above)."""
         last = self.below[-1]
-        cand = list(np.flatnonzero(last))
-        if "nominal" in self.modes and len(cand) > 1:
-            k0 = self.modes.index("nominal")
-            if k0 in cand:
+        rule = getattr(self, "rule", None)
+        if rule is not None:
+            k = int(rule(last[None, :])[0])
+            if k < 0:
                 return None, None
-        if len(cand) != 1:
-            return None, None
-        k = int(cand[0])
+        else:
+            cand = list(np.flatnonzero(last))
+            if len(cand) != 1:
+                return None, None
+            k = int(cand[0])
         col = self.below[:, k]
         j = len(col) - 1
         while j > 0 and col[j - 1]:
@@ -331,6 +335,26 @@ class ObserverBank:
         Largest median relative weight drift accepted as settled (default 0.1).
     ridge : float
         Ridge factor of the batch estimate (default 1e-3).
+    input_dynamics : "auto", "none", dict or InputDynamics
+        Dead time and lag of each input: ``"auto"`` (default) estimates them from the
+        training logs (:func:`fditk.inputdyn.estimate_input_dynamics`; kept only when
+        they clearly improve a held-out fit), ``"none"`` uses the commands as they
+        are, a dict ``{"delay": [...], "lag": [...]}`` [s] gives them.  The observers
+        then see ``u~ = lag(u(t - d))`` in place of ``u``.
+    sensor_faults : None, "offset", "scale" or a sequence of them
+        Sensor-fault hypotheses next to the learned modes (needs a ``nominal`` mode):
+        the nominal model explains the data once the outputs of a group are corrected
+        by unknown constants, an offset ``y_i = x_i + b_i`` or a scale
+        ``y_i = (1 + s_i) x_i``, estimated by least squares over each FI window
+        (linearised at 0 through the observer's sensitivity).  Named
+        ``offset(y_a,y_b)`` / ``scale(y_a)``; thresholds leave-one-out on the nominal
+        logs.
+    sensor_groups : None or sequence of sequences of output names
+        Channels that one sensor measures together (e.g. ``[["x", "z"]]`` for a
+        marker's position); default each output on its own.
+    threshold_rule : {"peak", "quantile"}
+        ``rho = threshold_margin x`` the largest leave-one-out FI signal (default), or
+        x its 99.9 % quantile over all leave-one-out samples (robust to single spikes).
     backend : {"auto", "c", "numpy"}
         Identifier evaluation: the compiled kernel (default where a compiler exists) or
         NumPy (same numbers).
@@ -342,7 +366,8 @@ class ObserverBank:
                  gamma=10.0, sigma=1e-3, average_window=(0.5, 1.0), T=0.5,
                  merge_rule="excitation", threshold_margin=1.2, settle=None,
                  extrapolation=0.02, learning="auto", drift_tol=0.1, ridge=1e-3,
-                 backend="auto", progress=False):
+                 input_dynamics="auto", sensor_faults=None, sensor_groups=None,
+                 threshold_rule="peak", backend="auto", progress=False):
         self.n_centers = n_centers
         self.max_neurons = max_neurons
         self.width = width
@@ -359,6 +384,10 @@ class ObserverBank:
         self.learning = learning
         self.drift_tol = drift_tol
         self.ridge = ridge
+        self.input_dynamics = input_dynamics
+        self.sensor_faults = sensor_faults
+        self.sensor_groups = sensor_groups
+        self.threshold_rule = threshold_rule
         self.backend = backend
         self.progress = progress
 
@@ -383,6 +412,9 @@ class ObserverBank:
         if not 0 <= w0 < w1 <= 1:
             raise BankError(f"ObserverBank: average_window={self.average_window!r} must be "
                             "fractions 0 <= t1 < t2 <= 1 of each log")
+        if self.threshold_rule not in ("peak", "quantile"):
+            raise BankError(f"ObserverBank: threshold_rule={self.threshold_rule!r}; choose "
+                            "peak or quantile")
         if self.learning not in ("auto", "adaptive", "batch"):
             raise BankError(f"ObserverBank: learning={self.learning!r}; choose auto, adaptive "
                             "or batch")
@@ -450,11 +482,13 @@ class ObserverBank:
         span = hi - lo
         self.y_center_ = 0.5 * (lo + hi)
         self.y_scale_ = 0.5 * span
+        m = len(self.u_names_)
         ulo, uhi = allU.min(0), allU.max(0)
         # centred inputs: the same model class (f absorbs g u_center) with [1; v] far less
         # collinear, so the identifier's weights settle
         self.u_center_ = 0.5 * (ulo + uhi)
         self.u_scale_ = np.where(uhi > ulo, 0.5 * (uhi - ulo), 1.0)
+        self.input_dynamics_ = self._input_dynamics(logs_by_mode, m)
         p = len(self.y_names_)
         if self.n_centers is None:
             n = int(np.clip(np.floor(self.max_neurons ** (1.0 / p) + 1e-9), 2, 9))
@@ -480,7 +514,7 @@ class ObserverBank:
         self.learning_ = {}
         self.adaptive_drift_ = {}
         for mode, logs in logs_by_mode.items():
-            data = [(lg.t, self._z(lg.y), self._v(lg.u)) for lg in logs]
+            data = [(lg.t, self._z(lg.y), self._v(self._u_eff(lg))) for lg in logs]
 
             def prog(k, tot, base=done[0]):
                 bar(base + k)
@@ -509,40 +543,201 @@ class ObserverBank:
         self.weights_ = {}
         for mode in self.modes_:
             self.weights_[mode] = merge(self.local_models_[mode], rule=self.merge_rule)[0]
+        self.hypotheses_ = self._make_hypotheses()
         self._fit_thresholds(logs_by_mode)
         self.drift_ = {m: [lm.drift for lm in v] for m, v in self.local_models_.items()}
         return self
 
+    def _make_hypotheses(self):
+        kinds = self.sensor_faults
+        if kinds is None or kinds == () or kinds == []:
+            return []
+        kinds = [kinds] if isinstance(kinds, str) else list(kinds)
+        for k in kinds:
+            if k not in ("offset", "scale"):
+                raise BankError(f"ObserverBank: sensor_faults={self.sensor_faults!r}; use "
+                                "'offset', 'scale' or both")
+        if "nominal" not in self.modes_:
+            raise BankError("ObserverBank: sensor_faults need a 'nominal' mode (the sensor "
+                            "hypotheses use the fault-free model)")
+        groups = self.sensor_groups
+        if groups is None:
+            groups = [[n] for n in self.y_names_]
+        hyps = []
+        for kind in kinds:
+            for g in groups:
+                g = [str(x)[2:] if str(x).startswith("y_") else str(x) for x in g]
+                bad = [x for x in g if x not in self.y_names_]
+                if bad or not g:
+                    raise BankError(f"ObserverBank: sensor group {g!r} names outputs {bad} "
+                                    f"that the logs do not have (outputs {self.y_names_})")
+                idx = [self.y_names_.index(x) for x in g]
+                hyps.append({"name": f"{kind}(" + ",".join(f"y_{x}" for x in g) + ")",
+                             "kind": kind, "channels": idx})
+        return hyps
+
+    def _threshold(self, sigs):
+        if self.threshold_rule == "quantile":
+            allv = np.concatenate([s_ for s_ in sigs])
+            return self.threshold_margin * float(np.quantile(allv, 0.999))
+        return self.threshold_margin * max(float(np.max(s_)) for s_ in sigs)
+
     def _fit_thresholds(self, logs_by_mode):
         thr = []
         self.loo_peaks_ = {}
+        hyp_sigs = [[] for _ in self.hypotheses_]
+        hyp_beta = [[] for _ in self.hypotheses_]
         for mode in self.modes_:
             models = self.local_models_[mode]
-            peaks = []
+            peaks, sigs = [], []
             for j, lg in enumerate(logs_by_mode[mode]):
                 rest = models[:j] + models[j + 1:]
-                if rest:
-                    if self.merge_rule == "first":
-                        W = (rest[0] if j == 0 else models[0]).W
-                    else:
-                        W = merge(rest, rule=self.merge_rule)[0]
+                if self.merge_rule == "first":
+                    W = (rest[0] if j == 0 else models[0]).W
                 else:
-                    W = models[0].W
-                sig = self._signals(lg.t, lg.y, lg.u, [W])[0][:, 0]
+                    W = merge(rest, rule=self.merge_rule)[0]
+                ue = self._u_eff(lg)
+                sig = self._signals(lg.t, lg.y, ue, [W])[0][:, 0]
                 keep = (lg.t - lg.t[0]) >= self.settle_
                 if not keep.any():
-                    raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: the log ({lg.t[-1] - lg.t[0]:.2f} s) is "
-                                    f"shorter than settle={self.settle_:.2f} s; use longer "
-                                    "training logs")
+                    raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: the log "
+                                    f"({lg.t[-1] - lg.t[0]:.2f} s) is shorter than "
+                                    f"settle={self.settle_:.2f} s; use longer training logs")
                 ok = keep & np.isfinite(sig)
                 if not ok.any():
                     raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
                                     f"window (T={self.T} s) after settle; check the time "
                                     "stamps for gaps")
                 peaks.append(float(np.max(sig[ok])))
+                sigs.append(sig[ok])
+                if mode == "nominal" and self.hypotheses_:
+                    hs, hb = self._hypothesis_signals(lg.t, lg.y, ue, W)
+                    for h in range(len(self.hypotheses_)):
+                        okh = keep & np.isfinite(hs[:, h])
+                        hyp_sigs[h].append(hs[okh, h])
+                        hyp_beta[h].append(hb[okh, h])
             self.loo_peaks_[mode] = peaks
-            thr.append(self.threshold_margin * max(peaks))
+            thr.append(self._threshold(sigs))
+        for h in range(len(self.hypotheses_)):
+            thr.append(self._threshold(hyp_sigs[h]))
         self.thresholds_ = np.array(thr)
+        # a sensor fault must also be larger than any correction fault-free data needs
+        self.correction_thresholds_ = np.array(
+            [self.threshold_margin * max(float(np.max(b)) for b in hyp_beta[h])
+             for h in range(len(self.hypotheses_))])
+
+    def _hypothesis_signals(self, t, y, u, W):
+        """FI signals of the sensor hypotheses on one log with nominal weights ``W``:
+        ``(n, H)``, and the size of the estimated correction (normalised), ``(n, H)``.
+        For each FI window the correction ``beta`` (offsets in output units, or
+        relative scales) minimises the squared observer error ``e0_k + J_k beta``
+        (``J`` the sensitivity of the error to the correction)."""
+        H = len(self.hypotheses_)
+        t = np.asarray(t, float)
+        Z, V = self._z(y), self._v(u)
+        n, p = Z.shape
+        lat = self.lattice_
+        S = lat.features(Z)
+        Phi = features_u(S, V)
+        model = Phi @ W
+        zb = _observer_scan(t, Z, model[:, None, :], self.a)[:, 0, :]
+        e0 = zb - Z
+        # the model's Jacobian in z: dS_i/dz_d = -2 (z_d - c_id) / eta_d^2 S_i
+        grid = lat.center_grid()
+        M = np.empty((n, p, p))
+        for d in range(p):
+            gd = -2.0 * (Z[:, d:d + 1] - grid[None, :, d]) / lat.eta[d] ** 2
+            M[:, :, d] = features_u(S * gd, V) @ W
+        dt = np.diff(t)
+        phi = np.exp(-self.a * dt)
+        gain = (1 - phi) / self.a
+        out = np.full((n, H), np.nan)
+        bnorm = np.full((n, H), np.nan)
+        tq = t - self.T
+        start = np.searchsorted(t, tq, side="left")
+        valid = (t - t[0]) >= self.T - 1e-9
+        big = np.flatnonzero(dt > self.T / 2)
+        if big.size:
+            ends = t[big + 1]
+            k = np.searchsorted(ends, t, side="right") - 1
+            last_end = np.where(k >= 0, ends[np.clip(k, 0, None)], -np.inf)
+            valid &= ~(last_end > tq)
+        wq = np.zeros(n)          # trapezoid weights of each sample's two half-intervals
+        wq[:-1] += 0.5 * dt
+        wq[1:] += 0.5 * dt
+        for h, hyp in enumerate(self.hypotheses_):
+            ch = hyp["channels"]
+            q = len(ch)
+            R = np.zeros((n, p, q))          # dz_true / d beta = -R
+            for c, i in enumerate(ch):
+                R[:, i, c] = (1.0 / self.y_scale_[i]) if hyp["kind"] == "offset" else \
+                    y[:, i] / self.y_scale_[i]
+            Sig = np.empty((n, p, q))
+            Sig[0] = -R[0]
+            for k in range(n - 1):
+                Sig[k + 1] = phi[k] * Sig[k] - (1 - phi[k]) * R[k] - gain[k] * (M[k] @ R[k])
+            J = Sig + R
+            # cumulative windowed normal equations (sample weights wq)
+            JJ = np.einsum("npq,npr->nqr", J, J) * wq[:, None, None]
+            Je = np.einsum("npq,np->nq", J, e0) * wq[:, None]
+            cJJ = np.concatenate([np.zeros((1, q, q)), np.cumsum(JJ, axis=0)])
+            cJe = np.concatenate([np.zeros((1, q)), np.cumsum(Je, axis=0)])
+            ks = np.flatnonzero(valid)
+            if not ks.size:
+                continue
+            j0 = start[ks]
+            A = cJJ[ks + 1] - cJJ[j0]
+            bvec = cJe[ks + 1] - cJe[j0]
+            A = A + 1e-9 * (np.trace(A, axis1=1, axis2=2)[:, None, None] / q + 1e-300) * \
+                np.eye(q)[None]
+            beta = -np.linalg.solve(A, bvec[:, :, None])[:, :, 0]        # (nk, q)
+            wb = np.array([1.0 / self.y_scale_[i] if hyp["kind"] == "offset" else 1.0
+                           for i in ch])
+            bnorm[ks, h] = np.linalg.norm(beta * wb[None, :], axis=1)
+            L = int(np.max(ks - j0)) + 1
+            off = np.arange(-L + 1, 1)
+            idx = ks[:, None] + off[None, :]                              # (nk, L)
+            inwin = idx >= j0[:, None]
+            idc = np.clip(idx, 0, None)
+            ek = e0[idc] + np.einsum("nlpq,nq->nlp", J[idc], beta)
+            l1 = np.abs(ek).sum(axis=2)
+            tw = t[idc]
+            seg = 0.5 * (l1[:, 1:] + l1[:, :-1]) * np.diff(tw, axis=1)
+            seg = np.where(inwin[:, 1:] & inwin[:, :-1], seg, 0.0)
+            span = t[ks] - t[j0]
+            with np.errstate(invalid="ignore", divide="ignore"):
+                out[ks, h] = np.where(span > 0, seg.sum(axis=1) / span, np.nan)
+        return out, bnorm
+
+    def _input_dynamics(self, logs_by_mode, m):
+        spec = self.input_dynamics
+        if isinstance(spec, InputDynamics):
+            return spec
+        if isinstance(spec, dict):
+            d = np.broadcast_to(np.asarray(spec.get("delay", 0.0), float), (m,)).copy()
+            g = np.broadcast_to(np.asarray(spec.get("lag", 0.0), float), (m,)).copy()
+            if np.any(d < 0) or np.any(g < 0):
+                raise BankError(f"ObserverBank: input_dynamics={spec!r}: delays and lags "
+                                "must be >= 0 s")
+            return InputDynamics(d, g)
+        if spec == "none":
+            return InputDynamics.none(m)
+        if spec != "auto":
+            raise BankError(f"ObserverBank: input_dynamics={spec!r}; choose 'auto', 'none' "
+                            "or {'delay': [...], 'lag': [...]}")
+        bar = _progress(1, "input dynamics", self.progress)
+        dyn = estimate_input_dynamics(
+            logs_by_mode, self._z, lambda u: (u - self.u_center_) / self.u_scale_,
+            progress=(lambda k, tot: bar(k / tot)) if self.progress else None)
+        bar(None)
+        return dyn
+
+    def _u_eff(self, log):
+        """The inputs the observers see: the commands through the input dynamics."""
+        dyn = getattr(self, "input_dynamics_", None)
+        if dyn is None or dyn.is_identity:
+            return log.u
+        return dyn.apply(log.t, log.u)
 
     # -- coordinates ----------------------------------------------------------------------
     def _z(self, y):
@@ -590,7 +785,8 @@ class ObserverBank:
         """``(signals (n, K), valid (n,))`` of the bank's observers on ``log``."""
         self._check_fitted()
         modes = self.modes_ if modes is None else list(modes)
-        sig, valid, _ = self._signals(log.t, log.y, log.u, [self.weights_[m] for m in modes])
+        sig, valid, _ = self._signals(log.t, log.y, self._u_eff(log),
+                                      [self.weights_[m] for m in modes])
         return sig, valid
 
     def _check_log(self, log: IOLog):
@@ -614,14 +810,39 @@ class ObserverBank:
                 "valid there: learn with training logs that cover it, or raise "
                 "extrapolation (--extrapolation)")
 
+    @property
+    def hypothesis_names_(self):
+        return [h["name"] for h in getattr(self, "hypotheses_", [])]
+
     def isolate(self, log: IOLog) -> IsolationResult:
-        """Run the bank on a log and apply the FI decision rule."""
+        """Run the bank on a log and apply the FI decision rule.
+
+        Decisions start after ``settle`` seconds (the start-up the thresholds leave
+        out).  At each sample: with a ``nominal`` mode, nominal is isolated when it alone of
+        the learned modes is below its threshold; a fault needs nominal above its
+        threshold, and among the fault candidates below theirs the learned modes come
+        first (fixed signatures; sensor hypotheses have free corrections), then the
+        sensor hypotheses of the smallest channel sets whose estimated correction is
+        larger than any the fault-free training logs needed (``correction_thresholds_``);
+        a unique candidate is isolated.
+        """
         self._check_fitted()
         self._check_log(log)
-        sig, valid = self.fi_signals(log)
+        ue = self._u_eff(log)
+        sig, valid, _ = self._signals(log.t, log.y, ue, [self.weights_[m] for m in self.modes_])
+        bsize = None
+        if self.hypotheses_:
+            hs, bsize = self._hypothesis_signals(log.t, log.y, ue, self.weights_["nominal"])
+            sig = np.hstack([sig, hs])
+            valid = valid & np.all(np.isfinite(sig), axis=1)
+        # the thresholds hold after the observers' start-up (``settle``), so do decisions
+        valid = valid & ((log.t - log.t[0]) >= self.settle_ - 1e-9)
+        names = self.modes_ + self.hypothesis_names_
         below = (sig <= self.thresholds_[None, :]) & valid[:, None]
-        count = below.sum(axis=1)
-        iso = np.where(count == 1, np.argmax(below, axis=1), -1)
+        if bsize is not None:
+            K = len(self.modes_)
+            below[:, K:] &= bsize > self.correction_thresholds_[None, :]
+        iso = self._decide(below)
         iso[~valid] = -1
         decisions = []
         prev = object()
@@ -629,10 +850,42 @@ class ObserverBank:
             cur = int(iso[k])
             if cur != prev:
                 decisions.append({"time": float(log.t[k]),
-                                  "mode": self.modes_[cur] if cur >= 0 else None})
+                                  "mode": names[cur] if cur >= 0 else None})
                 prev = cur
-        return IsolationResult(np.asarray(log.t, float), list(self.modes_), sig,
-                               self.thresholds_.copy(), below, iso, decisions, log.path)
+        res = IsolationResult(np.asarray(log.t, float), names, sig, self.thresholds_.copy(),
+                              below, iso, decisions, log.path)
+        res.rule = self._decide
+        return res
+
+    def _decide(self, below):
+        """Isolated index per row of ``below`` (n, K + H) by the rule of :meth:`isolate`."""
+        K = len(self.modes_)
+        below = np.atleast_2d(below)
+        n = below.shape[0]
+        iso = np.full(n, -1)
+        learned = below[:, :K]
+        hyp = below[:, K:]
+        if "nominal" not in self.modes_:
+            cnt = below.sum(axis=1)
+            iso = np.where(cnt == 1, np.argmax(below, axis=1), -1)
+            return iso
+        k0 = self.modes_.index("nominal")
+        faults = [k for k in range(K) if k != k0]
+        nom = learned[:, k0]
+        nf = learned[:, faults].sum(axis=1) if faults else np.zeros(n, int)
+        iso[nom & (nf == 0)] = k0
+        one = ~nom & (nf == 1)
+        if faults:
+            iso[one] = np.array(faults)[np.argmax(learned[one][:, faults], axis=1)]
+        rest = ~nom & (nf == 0) & hyp.any(axis=1) if hyp.shape[1] else np.zeros(n, bool)
+        if rest.any():
+            sets = [set(h["channels"]) for h in self.hypotheses_]
+            for k in np.flatnonzero(rest):
+                cand = list(np.flatnonzero(hyp[k]))
+                minimal = [c for c in cand if not any(sets[o] < sets[c] for o in cand if o != c)]
+                if len(minimal) == 1:
+                    iso[k] = K + minimal[0]
+        return iso
 
     # -- symbolic / online ----------------------------------------------------------------
     def casadi_step(self, modes=None):
@@ -678,14 +931,23 @@ class ObserverBank:
         return {k: getattr(self, k) for k in (
             "n_centers", "max_neurons", "width", "region_margin", "a", "gamma", "sigma",
             "average_window", "T", "merge_rule", "threshold_margin", "settle",
-            "extrapolation", "learning", "drift_tol", "ridge")}
+            "extrapolation", "learning", "drift_tol", "ridge", "sensor_faults",
+            "sensor_groups", "threshold_rule")} | {
+            "input_dynamics": self.input_dynamics if isinstance(self.input_dynamics, str)
+            else "given"}
 
     def summary(self) -> dict:
         """What was learned (the JSON of ``fditk bank learn``)."""
         self._check_fitted()
+        names = self.modes_ + self.hypothesis_names_
         return {
-            "modes": list(self.modes_),
-            "thresholds": {m: float(r) for m, r in zip(self.modes_, self.thresholds_)},
+            "modes": names,
+            "thresholds": {m: float(r) for m, r in zip(names, self.thresholds_)},
+            "sensor_hypotheses": [dict(h, channels=[f"y_{self.y_names_[i]}" for i in
+                                                    h["channels"]],
+                                       correction_threshold=float(c))
+                                  for h, c in zip(self.hypotheses_,
+                                                  self.correction_thresholds_)],
             "outputs": [f"y_{n}" for n in self.y_names_],
             "inputs": [f"u_{n}" for n in self.u_names_],
             "n_logs": {m: len(v) for m, v in self.local_models_.items()},
@@ -697,6 +959,10 @@ class ObserverBank:
                        for i, n in enumerate(self.y_names_)},
             "weight_drift": {m: [float(d) for d in v] for m, v in self.drift_.items()},
             "learning": dict(self.learning_),
+            "input_delays": {f"u_{n}": float(d) for n, d in
+                             zip(self.u_names_, self.input_dynamics_.delay)},
+            "input_lags": {f"u_{n}": float(g) for n, g in
+                           zip(self.u_names_, self.input_dynamics_.lag)},
             "adaptive_drift": {m: float(d) for m, d in self.adaptive_drift_.items()},
             "notes": list(self.notes_),
             "parameters": _jsonable(self.params()),
@@ -714,11 +980,15 @@ class ObserverBank:
                 "lattice": _jsonable(self.lattice_.to_dict()),
                 "drift": self.drift_, "loo_peaks": self.loo_peaks_,
                 "learning_used": self.learning_, "adaptive_drift": self.adaptive_drift_,
-                "notes": self.notes_,
+                "notes": self.notes_, "hypotheses": self.hypotheses_,
                 "n_logs": {m: len(v) for m, v in self.local_models_.items()},
                 "sources": {m: [lm.source for lm in v] for m, v in self.local_models_.items()}}
         arrays = {"y_center": self.y_center_, "y_scale": self.y_scale_,
-                  "u_scale": self.u_scale_, "u_center": self.u_center_, "thresholds": self.thresholds_}
+                  "u_scale": self.u_scale_, "u_center": self.u_center_,
+                  "input_delay": self.input_dynamics_.delay,
+                  "input_lag": self.input_dynamics_.lag,
+                  "correction_thresholds": getattr(self, "correction_thresholds_",
+                                                   np.zeros(0)), "thresholds": self.thresholds_}
         for i, m in enumerate(self.modes_):
             arrays[f"W_{i}"] = self.weights_[m]
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -744,6 +1014,8 @@ class ObserverBank:
                             f"{meta.get('format')!r})")
         prm = meta["params"]
         prm["average_window"] = tuple(prm["average_window"])
+        if prm.get("input_dynamics") == "given":
+            prm["input_dynamics"] = "none"
         bank = cls(**prm)
         bank.modes_ = meta["modes"]
         bank.y_names_ = meta["y_names"]
@@ -753,6 +1025,7 @@ class ObserverBank:
         bank.y_scale_ = arrays["y_scale"]
         bank.u_scale_ = arrays["u_scale"]
         bank.u_center_ = arrays["u_center"]
+        bank.input_dynamics_ = InputDynamics(arrays["input_delay"], arrays["input_lag"])
         bank.thresholds_ = arrays["thresholds"]
         bank.weights_ = {m: arrays[f"W_{i}"] for i, m in enumerate(bank.modes_)}
         bank.drift_ = meta["drift"]
@@ -760,6 +1033,8 @@ class ObserverBank:
         bank.learning_ = meta["learning_used"]
         bank.adaptive_drift_ = meta["adaptive_drift"]
         bank.notes_ = meta["notes"]
+        bank.hypotheses_ = meta.get("hypotheses", [])
+        bank.correction_thresholds_ = arrays.get("correction_thresholds", np.zeros(0))
         bank.local_models_ = {m: [None] * k for m, k in meta["n_logs"].items()}
         return bank
 
@@ -782,6 +1057,10 @@ class OnlineBank:
     def __init__(self, bank: ObserverBank, backend="auto"):
         from .codegen import compiled
 
+        if getattr(bank, "hypotheses_", []):
+            raise BankError("online bank: the sensor-fault hypotheses are evaluated by "
+                            "ObserverBank.isolate on a log; build the bank without "
+                            "sensor_faults for online stepping")
         self.bank = bank
         f = bank.casadi_step()
         if backend != "vm":
@@ -796,6 +1075,7 @@ class OnlineBank:
         self._y = np.zeros(p)
         self._zb_next = np.zeros((K, p))
         self._l1 = np.zeros(K)
+        self._inputs = OnlineInputFilter(bank.input_dynamics_)
         self._buf, self._trigger = f.buffer()
         for i, a in enumerate((self._zb, self._yp, self._up, self._dt, self._y)):
             self._buf.set_arg(i, memoryview(a))
@@ -812,6 +1092,8 @@ class OnlineBank:
         self._l1_prev = None
         self._big_end = -np.inf
         self.mode = None
+        if hasattr(self, "_inputs"):
+            self._inputs.reset()
 
     def step(self, t, y, u):
         """Feed one sample; returns ``(signals (K,), mode or None)``."""
@@ -820,6 +1102,7 @@ class OnlineBank:
         if self._t is not None and not t > self._t:
             raise ValueError(f"online bank: t must increase, got {t} after {self._t}")
         self._y[:] = y
+        u = self._inputs.step(t, u)
         if self._t is None:
             self._zb[:] = ((self._y - b.y_center_) / b.y_scale_)[None, :]
             self._yp[:] = y
@@ -861,7 +1144,8 @@ class OnlineBank:
                 c_at = cs[j] + w * (cs[j + 1] - cs[j])
             sig = (c - c_at) / b.T
         below = np.isfinite(sig) & (sig <= b.thresholds_)
-        self.mode = b.modes_[int(np.argmax(below))] if below.sum() == 1 else None
+        k = int(b._decide(below[None, :])[0]) if t - self._t0 >= b.settle_ - 1e-9 else -1
+        self.mode = b.modes_[k] if k >= 0 else None
         return sig, self.mode
 
 
@@ -907,7 +1191,8 @@ def fi_statistics(results, true_mode, t_fault):
     Parameters
     ----------
     results : list of IsolationResult
-    true_mode : str
+    true_mode : str or collection of str
+        The mode (or the modes) that count as correct.
     t_fault : list of float
 
     Returns
@@ -923,7 +1208,8 @@ def fi_statistics(results, true_mode, t_fault):
             early += 1
             continue
         mode, t0 = res.isolated_mode()
-        if mode == true_mode and t0 is not None and t0 >= tc:
+        ok_modes = {true_mode} if isinstance(true_mode, str) else set(true_mode)
+        if mode in ok_modes and t0 is not None and t0 >= tc:
             ok += 1
             times.append(t0 - tc)
     times = np.array(times)

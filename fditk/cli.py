@@ -528,8 +528,22 @@ def cmd_bank_learn(args):
             kw[name] = v
     if args.centers is not None:
         kw["n_centers"] = args.centers
+    if args.input_dynamics not in ("auto", "none"):
+        try:
+            d, lag = (float(x) for x in args.input_dynamics.split(","))
+        except ValueError:
+            raise UserError(f"--input-dynamics {args.input_dynamics!r}: give auto, none or "
+                            "DELAY,LAG in seconds (e.g. 0.5,0.4)") from None
+        kw["input_dynamics"] = {"delay": d, "lag": lag}
+    else:
+        kw["input_dynamics"] = args.input_dynamics
+    if args.sensor_faults:
+        kw["sensor_faults"] = [x.strip() for x in args.sensor_faults.split(",") if x.strip()]
+    if args.sensor_group:
+        kw["sensor_groups"] = [[x.strip() for x in g.split(",") if x.strip()]
+                               for g in args.sensor_group]
     bank = ObserverBank(learning=args.learning, merge_rule=args.merge, progress=True,
-                        **kw).fit(logs)
+                        threshold_rule=args.threshold_rule, **kw).fit(logs)
     bank.save(out, force=args.force)
     summ = bank.summary()
     for note in bank.notes_:
@@ -537,9 +551,14 @@ def cmd_bank_learn(args):
     print(f"lattice: {summ['lattice']['centers_per_output']} centres per output "
           f"({summ['lattice']['neurons']} neurons); learning: " +
           ", ".join(f"{m}={h}" for m, h in bank.learning_.items()))
-    print(f"{'mode':<20} {'logs':>5} {'threshold':>10}")
-    for m, r in zip(bank.modes_, bank.thresholds_):
-        print(f"{m:<20} {len(logs[m]):>5} {r:>10.4g}")
+    dyn = bank.input_dynamics_
+    print("input dynamics: " + ("none" if dyn.is_identity else ", ".join(
+        f"u_{n} delay {d:.3g} s lag {g:.3g} s" for n, d, g in
+        zip(bank.u_names_, dyn.delay, dyn.lag))))
+    print(f"{'mode':<22} {'logs':>5} {'threshold':>10}")
+    for m, r in zip(bank.modes_ + bank.hypothesis_names_, bank.thresholds_):
+        n = len(logs[m]) if m in logs else "-"
+        print(f"{m:<22} {n:>5} {r:>10.4g}")
     print(f"bank written to {out}")
     summ["bank"] = str(out)
     _write_json(args.json, summ)
@@ -774,6 +793,15 @@ def build_parser():
     lp.add_argument("--ridge", type=float, help="ridge factor of the batch estimate")
     lp.add_argument("--threshold-margin", type=float, help="threshold = margin x largest "
                     "leave-one-out FI signal (default 1.2)")
+    lp.add_argument("--threshold-rule", choices=["peak", "quantile"], default="peak",
+                    help="peak (default) or 99.9 %% quantile of the leave-one-out FI signals")
+    lp.add_argument("--input-dynamics", default="auto", metavar="auto|none|DELAY,LAG",
+                    help="actuator dead time and lag: estimate (default), none, or given [s]")
+    lp.add_argument("--sensor-faults", metavar="offset[,scale]",
+                    help="add sensor-fault hypotheses (constant offset / scale per sensor)")
+    lp.add_argument("--sensor-group", action="append", metavar="NAME,NAME",
+                    help="outputs one sensor measures together (repeatable; default each "
+                    "output alone), e.g. --sensor-group x,z")
     lp.add_argument("--force", action="store_true", help="replace an existing bank file")
     common(lp)
     lp.set_defaults(func=cmd_bank_learn)

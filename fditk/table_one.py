@@ -49,12 +49,16 @@ def fault_cases(n_cases=40, seed=10_000, params=None):
     return out
 
 
-def run_table(bank: ObserverBank, cases) -> dict:
-    """FI statistics per fault mode (see :func:`fditk.bank.fi_statistics`)."""
+def run_table(bank: ObserverBank, cases, accept=None) -> dict:
+    """FI statistics per fault mode (see :func:`fditk.bank.fi_statistics`).
+
+    ``accept`` maps a true mode to the names that count as correct (default: itself).
+    """
     table = {}
     for mode, items in cases.items():
         res = [bank.isolate(lg) for lg, _ in items]
-        table[mode] = fi_statistics(res, mode, [tc for _, tc in items])
+        ok = (accept or {}).get(mode, mode)
+        table[mode] = fi_statistics(res, ok, [tc for _, tc in items])
     return table
 
 

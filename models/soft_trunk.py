@@ -200,6 +200,10 @@ def simulate_trunk(t, u, *, mode="nominal", fault_time=None, params: TrunkParams
     return out
 
 
+#: Commands for the lagged plant: eight sines per chamber up to 1.5 Hz.
+RICH_EXCITATION = {"n_sines": 8, "f_lo": 0.05, "f_hi": 1.5}
+
+
 def excitation(duration=30.0, rate=100.0, rng=None, n_sines=3, f_lo=0.1, f_hi=0.8):
     """Valve commands for one run: per chamber 0.5 plus a random multisine in [0.1, 0.9].
 
@@ -218,10 +222,16 @@ def excitation(duration=30.0, rate=100.0, rng=None, n_sines=3, f_lo=0.1, f_hi=0.
 
 
 def trunk_log(mode="nominal", *, duration=30.0, rate=100.0, seed=0, fault_time=None,
-              params=None):
-    """One simulated run: excitation + simulation; columns as :func:`simulate_trunk`."""
+              params=None, excitation_kw=None):
+    """One simulated run: excitation + simulation; columns as :func:`simulate_trunk`.
+
+    ``excitation_kw`` goes to :func:`excitation` (default: :data:`RICH_EXCITATION` for a
+    plant with a dead time, whose identification needs more than three slow sines).
+    """
     gen = np.random.default_rng(seed)
-    t, u = excitation(duration, rate, gen)
+    if excitation_kw is None:
+        excitation_kw = RICH_EXCITATION if params is not None and params.dead_time > 0 else {}
+    t, u = excitation(duration, rate, gen, **excitation_kw)
     return simulate_trunk(t, u, mode=mode, fault_time=fault_time, params=params, rng=gen)
 
 
