@@ -11,9 +11,16 @@ For any plant with measured outputs ``y`` and inputs ``u``:
    ``||e^k||_1(t) = 1/T int_{t-T}^t sum_i |e_i^k| / y_scale_i``, ``e^k = ybar^k - y``
    (each output normalised by its training half-range so the sum has no units);
 3. **decide** - mode ``l`` is isolated when its FI signal alone is at or below its
-   threshold ``rho^l``; the decision holds from the time ``t0`` after which that stays
-   true (the paper's rule).  With a ``nominal`` mode in the bank, a fault is isolated
+   threshold ``rho^l``; for a whole log, from the time ``t0`` after which it stays
+   below (the paper's rule).  With a ``nominal`` mode in the bank, a fault is isolated
    only while the nominal observer is above its threshold.
+
+Beyond the paper (for real pneumatic plants): the inputs can pass through an
+estimated dead time and lag per input before the observers see them
+(:mod:`fditk.inputdyn`); the constant weights come from batch least squares where the
+adaptive weights do not settle; and sensor-fault hypotheses (an unknown offset or
+scale of a group of outputs, estimated per window, on the nominal model) sit beside
+the learned modes.
 
 Thresholds (documented rule): for every mode and each of its training logs the mode's
 model is merged again *without* that log and its observer run on it (leave-one-out,
@@ -922,6 +929,34 @@ class ObserverBank:
                            [ca.horzcat(*cols), ca.vertcat(*l1)],
                            ["zbar", "y_prev", "u_prev", "dt", "y"], ["zbar_next", "l1"])
 
+    def _generic_step(self):
+        """:meth:`casadi_step` with the weights and scalings as inputs (MX, so the C code
+        loops over them): one compiled library serves every bank of the same shapes."""
+        import casadi as ca
+
+        p, m, K = len(self.y_names_), len(self.u_names_), len(self.modes_)
+        nq = self.lattice_.n_neurons * (1 + m)
+        zb = ca.MX.sym("zbar", p, K)
+        yp = ca.MX.sym("y_prev", p)
+        up = ca.MX.sym("u_prev", m)
+        dt = ca.MX.sym("dt")
+        y = ca.MX.sym("y", p)
+        W = ca.MX.sym("W", nq, p * K)
+        sc = ca.MX.sym("scaling", 2 * p + 2 * m)
+        yc, ys = sc[:p], sc[p:2 * p]
+        uc, us = sc[2 * p:2 * p + m], sc[2 * p + m:]
+        zp = (yp - yc) / ys
+        z = (y - yc) / ys
+        v = (up - uc) / us
+        Phi = ca.kron(ca.vertcat(1, v), self.lattice_.casadi(zp))
+        model = ca.reshape(ca.mtimes(W.T, Phi), p, K)
+        phi = ca.exp(-self.a * dt)
+        zn = phi * zb + (1 - phi) * ca.repmat(zp, 1, K) + (1 - phi) / self.a * model
+        l1 = ca.sum1(ca.fabs(zn - ca.repmat(z, 1, K))).T
+        return ca.Function("fi_observer_bank_generic", [zb, yp, up, dt, y, W, sc], [zn, l1],
+                           ["zbar", "y_prev", "u_prev", "dt", "y", "W", "scaling"],
+                           ["zbar_next", "l1"])
+
     def online(self, backend="auto") -> "OnlineBank":
         """A one-sample-at-a-time isolator (generated C where a compiler exists)."""
         return OnlineBank(self, backend=backend)
@@ -1062,10 +1097,15 @@ class OnlineBank:
                             "ObserverBank.isolate on a log; build the bank without "
                             "sensor_faults for online stepping")
         self.bank = bank
-        f = bank.casadi_step()
+        f = bank._generic_step()
         if backend != "vm":
             f = compiled([f], "fditk_bank_", warn=True)[0]
         self._f = f
+        # weights of all modes side by side (column-major: W_k occupies columns k p..)
+        self._W = np.asfortranarray(np.hstack([bank.weights_[mm] for mm in bank.modes_]))
+        self._W_c = np.ascontiguousarray(self._W.T)   # CasADi reads column-major data
+        self._sc = np.concatenate([bank.y_center_, bank.y_scale_, bank.u_center_,
+                                   bank.u_scale_]).astype(float)
         p, m, K = len(bank.y_names_), len(bank.u_names_), len(bank.modes_)
         # CasADi is column-major: a (p x K) matrix is this (K, p) C-ordered array
         self._zb = np.zeros((K, p))
@@ -1077,7 +1117,8 @@ class OnlineBank:
         self._l1 = np.zeros(K)
         self._inputs = OnlineInputFilter(bank.input_dynamics_)
         self._buf, self._trigger = f.buffer()
-        for i, a in enumerate((self._zb, self._yp, self._up, self._dt, self._y)):
+        for i, a in enumerate((self._zb, self._yp, self._up, self._dt, self._y, self._W_c,
+                               self._sc)):
             self._buf.set_arg(i, memoryview(a))
         for i, a in enumerate((self._zb_next, self._l1)):
             self._buf.set_res(i, memoryview(a))

@@ -158,7 +158,7 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
     """
     from scipy.signal import butter, filtfilt
 
-    from .rbf import RBFLattice, features_u
+    from .rbf import RBFLattice
 
     if "nominal" in logs_by_mode:
         logs = list(logs_by_mode["nominal"])[:max_logs]
@@ -181,7 +181,8 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
     for lg in logs:
         Z = z_of(lg.y)
         Y = filtfilt(bb, aa, (Z[1:] - Z[:-1]) / np.diff(lg.t)[:, None], axis=0)
-        pre.append((lat.features(Z[:-1]), Y[pad:-pad:dec]))
+        S = lat.features(Z[:-1])
+        pre.append((S, Y[pad:-pad:dec], filtfilt(bb, aa, S, axis=0)[pad:-pad:dec]))
     cache = {}
 
     def filtered(i, j, d, tau):
@@ -194,9 +195,12 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
     def rss(delay, lag):
         """Misfit on the held-out half of the logs of the model fitted on the other."""
         G, r, test = 0.0, 0.0, []
-        for i, (S, Y) in enumerate(pre):
+        for i, (S, Y, Sf) in enumerate(pre):
             V = v_of(np.column_stack([filtered(i, j, delay[j], lag[j]) for j in range(m)]))
-            X = filtfilt(bb, aa, features_u(S, V[:-1]), axis=0)[pad:-pad:dec]
+            # [1; v] kron S, low-passed: the S block does not depend on the candidate
+            Xv = filtfilt(bb, aa, (V[:-1, :, None] * S[:, None, :]).reshape(len(S), -1),
+                          axis=0)[pad:-pad:dec]
+            X = np.hstack([Sf, Xv])
             if i % 2 == 0:
                 G = G + X.T @ X
                 r = r + X.T @ Y

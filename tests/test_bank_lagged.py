@@ -106,10 +106,10 @@ def test_online_bank_applies_the_input_dynamics(lagged_bank):
 
 
 @pytest.fixture(scope="module")
-def sensor_bank(lagged_logs):
+def sensor_bank(lagged_logs, lagged_bank):
     logs = {m: v for m, v in lagged_logs.items() if m != "sensor_displaced"}
-    return ObserverBank(sensor_faults="offset",
-                        sensor_groups=[["x", "z"], ["x"], ["z"]]).fit(logs)
+    return ObserverBank(sensor_faults="offset", sensor_groups=[["x", "z"], ["x"], ["z"]],
+                        input_dynamics=lagged_bank.input_dynamics_).fit(logs)
 
 
 def test_displaced_marker_isolated_as_a_sensor_offset(sensor_bank):
