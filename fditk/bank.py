@@ -359,6 +359,11 @@ class ObserverBank:
     sensor_groups : None or sequence of sequences of output names
         Channels that one sensor measures together (e.g. ``[["x", "z"]]`` for a
         marker's position); default each output on its own.
+    rbf_inputs : "auto" or sequence of output names
+        The outputs the RBF lattice reads (the model still predicts every output).
+        ``"auto"`` (default): all of them while a lattice of 3 centres each fits in
+        ``max_neurons``; beyond that a greedy forward selection by held-out fit
+        (:func:`fditk.rbf.select_inputs`), reported in ``notes_``.
     threshold_rule : {"peak", "quantile"}
         ``rho = threshold_margin x`` the largest leave-one-out FI signal (default), or
         x its 99.9 % quantile over all leave-one-out samples (robust to single spikes).
@@ -374,7 +379,7 @@ class ObserverBank:
                  merge_rule="excitation", threshold_margin=1.2, settle=None,
                  extrapolation=0.02, learning="auto", drift_tol=0.1, ridge=1e-3,
                  input_dynamics="auto", sensor_faults=None, sensor_groups=None,
-                 threshold_rule="peak", backend="auto", progress=False):
+                 threshold_rule="peak", rbf_inputs="auto", backend="auto", progress=False):
         self.n_centers = n_centers
         self.max_neurons = max_neurons
         self.width = width
@@ -395,6 +400,7 @@ class ObserverBank:
         self.sensor_faults = sensor_faults
         self.sensor_groups = sensor_groups
         self.threshold_rule = threshold_rule
+        self.rbf_inputs = rbf_inputs
         self.backend = backend
         self.progress = progress
 
@@ -495,29 +501,32 @@ class ObserverBank:
         # collinear, so the identifier's weights settle
         self.u_center_ = 0.5 * (ulo + uhi)
         self.u_scale_ = np.where(uhi > ulo, 0.5 * (uhi - ulo), 1.0)
-        self.input_dynamics_ = self._input_dynamics(logs_by_mode, m)
         p = len(self.y_names_)
+        self.notes_ = []
+        sel = self._rbf_inputs(logs_by_mode, p)
+        d = len(sel)
         if self.n_centers is None:
-            n = int(np.clip(np.floor(self.max_neurons ** (1.0 / p) + 1e-9), 2, 9))
-            if n ** p > max(self.max_neurons, 2 ** p) or (n == 2 and 2 ** p > 20000):
-                raise BankError(f"{p} outputs: even 2 centres per output make {2 ** p} "
+            n = int(np.clip(np.floor(self.max_neurons ** (1.0 / max(d, 1)) + 1e-9), 2, 9))
+            if n ** d > max(self.max_neurons, 2 ** d) or (n == 2 and 2 ** d > 20000):
+                raise BankError(f"{d} lattice inputs: even 2 centres each make {2 ** d} "
                                 f"neurons (max_neurons={self.max_neurons}); choose fewer "
-                                "outputs or raise max_neurons")
-            n = [n] * p
+                                "rbf_inputs or raise max_neurons")
+            n = [n] * d
         else:
             n = np.atleast_1d(np.asarray(self.n_centers, int))
-            if n.size not in (1, p) or np.any(n < 2):
+            if n.size not in (1, d) or np.any(n < 2):
                 raise BankError(f"ObserverBank: n_centers={self.n_centers!r} must be one "
-                                f"count >= 2 or {p} of them (one per output)")
-            n = list(np.broadcast_to(n, (p,)))
+                                f"count >= 2 or {d} of them (one per lattice input)")
+            n = list(np.broadcast_to(n, (d,)))
         ext = 1.0 + 2 * self.region_margin
-        self.lattice_ = RBFLattice(-ext * np.ones(p), ext * np.ones(p), n, self.width)
+        self.lattice_ = RBFLattice(-ext * np.ones(d), ext * np.ones(d), n, self.width,
+                                   inputs=sel)
+        self.input_dynamics_ = self._input_dynamics(logs_by_mode, m)
         gamma, sigma = self._pair(self.gamma), self._pair(self.sigma)
         total = sum(len(v) for v in logs_by_mode.values())
         bar = _progress(total, "learning", self.progress)
         done = [0]
         self.local_models_ = {}
-        self.notes_ = []
         self.learning_ = {}
         self.adaptive_drift_ = {}
         for mode, logs in logs_by_mode.items():
@@ -651,10 +660,10 @@ class ObserverBank:
         e0 = zb - Z
         # the model's Jacobian in z: dS_i/dz_d = -2 (z_d - c_id) / eta_d^2 S_i
         grid = lat.center_grid()
-        M = np.empty((n, p, p))
-        for d in range(p):
-            gd = -2.0 * (Z[:, d:d + 1] - grid[None, :, d]) / lat.eta[d] ** 2
-            M[:, :, d] = features_u(S * gd, V) @ W
+        M = np.zeros((n, p, p))
+        for d, i in enumerate(lat.inputs):
+            gd = -2.0 * (Z[:, i:i + 1] - grid[None, :, d]) / lat.eta[d] ** 2
+            M[:, :, i] = features_u(S * gd, V) @ W
         dt = np.diff(t)
         phi = np.exp(-self.a * dt)
         gain = (1 - phi) / self.a
@@ -716,6 +725,33 @@ class ObserverBank:
                 out[ks, h] = np.where(span > 0, seg.sum(axis=1) / span, np.nan)
         return out, bnorm
 
+    def _rbf_inputs(self, logs_by_mode, p):
+        """Indices of the outputs the lattice reads (``rbf_inputs``)."""
+        from .rbf import select_inputs
+
+        spec = self.rbf_inputs
+        if spec is None or spec == "auto":
+            max_dims = int(np.floor(np.log(max(self.max_neurons, 1)) / np.log(3) + 1e-9))
+            if p <= max_dims:
+                return list(range(p))
+            logs = logs_by_mode.get("nominal") or [lg for v in logs_by_mode.values()
+                                                   for lg in v]
+            chosen, hist = select_inputs(logs[:6], self._z, self._v, max_dims=max_dims)
+            if not chosen:
+                chosen = [int(np.argmax(self.y_scale_))]
+            self.notes_.append(
+                f"{p} outputs but a lattice of at least 3 centres on more than {max_dims} "
+                f"exceeds max_neurons={self.max_neurons}: the RBFs read "
+                f"{['y_' + self.y_names_[i] for i in chosen]} (chosen by held-out fit; "
+                "misfit " + " -> ".join(f"{h:.3g}" for h in hist) + ")")
+            return chosen
+        names = [str(x)[2:] if str(x).startswith("y_") else str(x) for x in spec]
+        bad = [x for x in names if x not in self.y_names_]
+        if bad or not names:
+            raise BankError(f"ObserverBank: rbf_inputs={spec!r} names outputs {bad} the logs "
+                            f"do not have (outputs {self.y_names_})")
+        return [self.y_names_.index(x) for x in names]
+
     def _input_dynamics(self, logs_by_mode, m):
         spec = self.input_dynamics
         if isinstance(spec, InputDynamics):
@@ -735,6 +771,7 @@ class ObserverBank:
         bar = _progress(1, "input dynamics", self.progress)
         dyn = estimate_input_dynamics(
             logs_by_mode, self._z, lambda u: (u - self.u_center_) / self.u_scale_,
+            inputs=list(self.lattice_.inputs),
             progress=(lambda k, tot: bar(k / tot)) if self.progress else None)
         bar(None)
         return dyn
@@ -967,7 +1004,7 @@ class ObserverBank:
             "n_centers", "max_neurons", "width", "region_margin", "a", "gamma", "sigma",
             "average_window", "T", "merge_rule", "threshold_margin", "settle",
             "extrapolation", "learning", "drift_tol", "ridge", "sensor_faults",
-            "sensor_groups", "threshold_rule")} | {
+            "sensor_groups", "threshold_rule", "rbf_inputs")} | {
             "input_dynamics": self.input_dynamics if isinstance(self.input_dynamics, str)
             else "given"}
 
@@ -986,7 +1023,8 @@ class ObserverBank:
             "outputs": [f"y_{n}" for n in self.y_names_],
             "inputs": [f"u_{n}" for n in self.u_names_],
             "n_logs": {m: len(v) for m, v in self.local_models_.items()},
-            "lattice": {"centers_per_output": [int(k) for k in self.lattice_.n],
+            "lattice": {"inputs": [f"y_{self.y_names_[i]}" for i in self.lattice_.inputs],
+                        "centers_per_output": [int(k) for k in self.lattice_.n],
                         "neurons": self.lattice_.n_neurons,
                         "width": self.lattice_.width},
             "region": {f"y_{n}": [float(self.y_center_[i] - self.y_scale_[i]),

@@ -132,7 +132,7 @@ class OnlineInputFilter:
 
 
 def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=1.0,
-                            n_centers=3, max_logs=4, bandwidth=2.0,
+                            n_centers=3, max_logs=4, bandwidth=2.0, inputs=None,
                             progress=None) -> InputDynamics:
     """Estimate a dead time and a lag per input from training logs.
 
@@ -150,6 +150,8 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
 
     Identifying a dead time needs commands with content over a range of frequencies
     (several sines, steps or noise): a few slow sines leave phase ambiguities.
+
+    ``inputs`` are the outputs the lattice reads (default all).
 
     Returns
     -------
@@ -169,9 +171,10 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
         return InputDynamics(np.zeros(logs[0].u.shape[1]), np.zeros(logs[0].u.shape[1]),
                              {"note": "one log: no held-out check, input dynamics not "
                               "estimated"})
-    p = logs[0].y.shape[1]
     m = logs[0].u.shape[1]
-    lat = RBFLattice(-1.2 * np.ones(p), 1.2 * np.ones(p), n_centers)
+    sel = list(range(logs[0].y.shape[1])) if inputs is None else list(inputs)
+    lat = RBFLattice(-1.2 * np.ones(len(sel)), 1.2 * np.ones(len(sel)), n_centers,
+                     inputs=sel)
     dt0 = float(np.median(np.diff(logs[0].t)))
     wn = min(0.9, 2 * bandwidth * dt0)
     bb, aa = butter(2, wn)

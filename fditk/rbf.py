@@ -23,7 +23,8 @@ from __future__ import annotations
 import numpy as np
 import casadi as ca
 
-__all__ = ["RBFLattice", "LocalModel", "learn_local", "merge", "excitation_levels",
+__all__ = ["RBFLattice", "LocalModel", "learn_local", "learn_batch", "merge", "select_inputs",
+           "excitation_levels",
            "identifier_step"]
 
 
@@ -38,9 +39,12 @@ class RBFLattice:
         Centres per dimension (at least 2).
     width : float
         Width ``eta_d`` as a multiple of the centre spacing (default 1).
+    inputs : sequence of int, optional
+        Which components of the (normalised) output vector the lattice reads, one per
+        lattice dimension (default the first ``len(lo)``, i.e. all of them).
     """
 
-    def __init__(self, lo, hi, n, width=1.0):
+    def __init__(self, lo, hi, n, width=1.0, inputs=None):
         lo = np.atleast_1d(np.asarray(lo, float))
         hi = np.atleast_1d(np.asarray(hi, float))
         n = np.broadcast_to(np.asarray(n, int), lo.shape).copy()
@@ -52,6 +56,9 @@ class RBFLattice:
         self.width = float(width)
         self.centers = [np.linspace(a, b, k) for a, b, k in zip(lo, hi, n)]
         self.eta = np.array([self.width * (c[1] - c[0]) for c in self.centers])
+        self.inputs = np.arange(len(lo)) if inputs is None else np.asarray(inputs, int)
+        if self.inputs.shape != lo.shape:
+            raise ValueError("RBF lattice: one input index per dimension")
 
     @property
     def dim(self) -> int:
@@ -71,7 +78,8 @@ class RBFLattice:
         Z = np.atleast_2d(np.asarray(Z, float))
         out = np.ones((Z.shape[0], 1))
         for d in range(self.dim):
-            s = np.exp(-((Z[:, d:d + 1] - self.centers[d][None, :]) / self.eta[d]) ** 2)
+            i = self.inputs[d]
+            s = np.exp(-((Z[:, i:i + 1] - self.centers[d][None, :]) / self.eta[d]) ** 2)
             out = (out[:, :, None] * s[:, None, :]).reshape(Z.shape[0], -1)
         return out
 
@@ -80,16 +88,17 @@ class RBFLattice:
         out = None
         for d in range(self.dim):
             c = ca.DM(self.centers[d])
-            s = ca.exp(-((z[d] - c) / self.eta[d]) ** 2)
+            s = ca.exp(-((z[int(self.inputs[d])] - c) / self.eta[d]) ** 2)
             out = s if out is None else ca.kron(out, s)
         return out
 
     def to_dict(self) -> dict:
-        return {"lo": self.lo, "hi": self.hi, "n": self.n, "width": self.width}
+        return {"lo": self.lo, "hi": self.hi, "n": self.n, "width": self.width,
+                "inputs": self.inputs}
 
     @classmethod
     def from_dict(cls, d) -> "RBFLattice":
-        return cls(d["lo"], d["hi"], d["n"], float(d["width"]))
+        return cls(d["lo"], d["hi"], d["n"], float(d["width"]), d.get("inputs"))
 
 
 def features_u(S, V) -> np.ndarray:
@@ -187,8 +196,8 @@ def _kernel():
             dp = ctypes.POINTER(ctypes.c_double)
             ip = ctypes.POINTER(ctypes.c_int)
             i, d = ctypes.c_int, ctypes.c_double
-            f.argtypes = [i, ip, dp, dp, i, i, d, d, d, d, d, i, dp, dp, dp, dp, dp, dp, dp, dp,
-                          dp, dp]
+            f.argtypes = [i, ip, ip, dp, dp, i, i, d, d, d, d, d, i, dp, dp, dp, dp, dp, dp, dp,
+                          dp, dp, dp]
             f.restype = ctypes.c_int
             _KERNEL["f"] = f
         except (CodegenError, OSError) as exc:
@@ -215,10 +224,12 @@ def _identify_c(lattice, t, Z, V, w, wh, a, g, gs):
     zhat = np.ascontiguousarray(Z[0], dtype=float).copy()
     work = np.zeros(lattice.n_neurons + int(lattice.n.max()))
     nc = np.ascontiguousarray(lattice.n, dtype=np.intc)
+    sel = np.ascontiguousarray(lattice.inputs, dtype=np.intc)
     cent = np.ascontiguousarray(np.concatenate(lattice.centers))
     eta = np.ascontiguousarray(lattice.eta, dtype=float)
     args = [np.ascontiguousarray(x, dtype=float) for x in (t, Z, V, w, wh)]
-    rc = f(lattice.dim, nc.ctypes.data_as(ctypes.POINTER(ctypes.c_int)), _ptr(cent), _ptr(eta),
+    ipt = ctypes.POINTER(ctypes.c_int)
+    rc = f(lattice.dim, nc.ctypes.data_as(ipt), sel.ctypes.data_as(ipt), _ptr(cent), _ptr(eta),
            p, m, a, g[0], g[1], g[0] * gs[0], g[1] * gs[1], len(t), *map(_ptr, args),
            _ptr(W), _ptr(A), _ptr(Ah), _ptr(zhat), _ptr(work))
     if rc != 0:
@@ -399,3 +410,65 @@ def learn_batch(lattice: RBFLattice, logs, *, a=2.0, ridge=1e-3, progress=None):
         if progress is not None:
             progress(k + 1, len(logs))
     return out
+
+
+def select_inputs(logs, z_of, v_of, *, max_dims, n_centers=3, min_gain=0.05, bandwidth=2.0):
+    """Choose which outputs feed the RBF lattice: greedy forward selection.
+
+    Starting from none (a model affine in the inputs), the output whose coarse lattice
+    (``n_centers`` per selected output) lowers the held-out misfit most is added, while
+    the misfit falls by more than ``min_gain`` and at most ``max_dims`` are chosen.
+    Misfit: the model ``dz/dt = W' ([1; v] kron S(z_sel))`` fitted on every other log
+    and scored on the rest, both sides low-passed at ``bandwidth`` Hz.
+
+    Parameters
+    ----------
+    logs : list of IOLog (at least 2)
+    z_of, v_of : callables (the bank's normalisation)
+    max_dims : int
+
+    Returns
+    -------
+    (list of int, list of float)
+        The chosen output indices in the order chosen, and the misfit after each step
+        (the first entry: no output).
+    """
+    from scipy.signal import butter, filtfilt
+
+    p = logs[0].y.shape[1]
+    dt0 = float(np.median(np.diff(logs[0].t)))
+    bb, aa = butter(2, min(0.9, 2 * bandwidth * dt0))
+    pad = int(round(1.0 / dt0))
+    dec = max(1, int(0.1 / (bandwidth * dt0)))
+    data = []
+    for lg in logs:
+        Z = z_of(lg.y)
+        V = v_of(lg.u)
+        Y = filtfilt(bb, aa, (Z[1:] - Z[:-1]) / np.diff(lg.t)[:, None], axis=0)[pad:-pad:dec]
+        data.append((Z[:-1], V[:-1], Y))
+
+    def misfit(sel):
+        if sel:
+            lat = RBFLattice(-1.2 * np.ones(len(sel)), 1.2 * np.ones(len(sel)), n_centers,
+                             inputs=sel)
+        G, r, test = 0.0, 0.0, []
+        for i, (Z, V, Y) in enumerate(data):
+            S = lat.features(Z) if sel else np.ones((len(Z), 1))
+            X = filtfilt(bb, aa, features_u(S, V), axis=0)[pad:-pad:dec]
+            if i % 2 == 0:
+                G = G + X.T @ X
+                r = r + X.T @ Y
+            else:
+                test.append((X, Y))
+        G = G + 1e-3 * np.trace(G) / G.shape[0] * np.eye(G.shape[0])
+        W = np.linalg.solve(G, r)
+        return float(sum(np.sum((Y - X @ W) ** 2) for X, Y in test))
+
+    chosen, history = [], [misfit([])]
+    while len(chosen) < min(max_dims, p):
+        best = min((misfit(chosen + [i]), i) for i in range(p) if i not in chosen)
+        if not best[0] < (1 - min_gain) * history[-1]:
+            break
+        chosen.append(best[1])
+        history.append(best[0])
+    return chosen, history

@@ -326,3 +326,55 @@ def test_bad_logs_and_settings_are_named():
                   lg.y_names + ["c"], lg.u_names, lg.path) for lg in good]
     with pytest.raises(BankError, match="'y_c' is constant"):
         ObserverBank().fit({"nominal": flat})
+
+
+def test_backends_agree_on_a_lattice_reading_some_outputs():
+    rng = np.random.default_rng(3)
+    n = 200
+    t = np.arange(n) * 0.01
+    Z = np.column_stack([np.sin(t * 3), np.cos(t * 2), np.sin(t * 5 + 1)])
+    V = rng.uniform(-1, 1, (n, 1))
+    lat = RBFLattice([-1, -1], [1, 1], [3, 4], inputs=[2, 0])
+    S = lat.features(Z)
+    ref = RBFLattice([-1, -1], [1, 1], [3, 4]).features(Z[:, [2, 0]])
+    np.testing.assert_allclose(S, ref, rtol=1e-14)
+    kw = dict(a=3.0, gamma=(20.0, 5.0), sigma=(1e-2, 1e-3))
+    c = learn_local(lat, [(t, Z, V)], backend="c", **kw)[0]
+    npy = learn_local(lat, [(t, Z, V)], backend="numpy", **kw)[0]
+    np.testing.assert_allclose(c.W, npy.W, rtol=1e-10, atol=1e-12)
+    z = ca.SX.sym("z", 3)
+    f = ca.Function("s", [z], [lat.casadi(z)])
+    np.testing.assert_allclose(np.asarray(f(Z[7])).ravel(), S[7], rtol=1e-13)
+
+
+def _with_irrelevant_outputs(lg, seed):
+    rng = np.random.default_rng(seed)
+    drift = np.cumsum(rng.standard_normal(len(lg.t))) * 1e-3
+    vib = 0.01 * np.sin(2 * np.pi * 3.7 * lg.t + seed) + 0.002 * rng.standard_normal(len(lg.t))
+    return IOLog(lg.t, np.column_stack([lg.y, drift, vib]), lg.u, lg.y_names + ["temp", "vib"],
+                 lg.u_names, lg.path)
+
+
+def test_rbf_inputs_chosen_from_the_data():
+    """Six outputs, two of them unrelated to the dynamics (a drifting temperature and a
+    vibration): the lattice (3 per input within 300 neurons: at most 5 inputs) reads the
+    trunk's four; a bank given those inputs isolates a fault."""
+    from fditk.rbf import select_inputs
+    logs = [_with_irrelevant_outputs(_iolog(st.trunk_log(seed=[9, j])), j) for j in range(4)]
+    Y = np.vstack([lg.y for lg in logs])
+    U = np.vstack([lg.u for lg in logs])
+    lo, hi, ul, uh = Y.min(0), Y.max(0), U.min(0), U.max(0)
+    chosen, hist = select_inputs(logs, lambda y: (y - (lo + hi) / 2) / ((hi - lo) / 2),
+                                 lambda u: (u - (ul + uh) / 2) / ((uh - ul) / 2), max_dims=5)
+    assert sorted(chosen) == [0, 1, 2, 3], (chosen, hist)
+    assert all(b < a for a, b in zip(hist, hist[1:]))
+    train = {m: [_with_irrelevant_outputs(_iolog(st.trunk_log(m, seed=[9, k, j])), 10 * k + j)
+                 for j in range(3)] for k, m in enumerate(["nominal", "pump_voltage"])}
+    bank = ObserverBank(rbf_inputs=["x", "z", "vx", "vz"], input_dynamics="none").fit(train)
+    assert list(bank.lattice_.inputs) == [0, 1, 2, 3]
+    assert bank.summary()["lattice"]["inputs"] == ["y_x", "y_z", "y_vx", "y_vz"]
+    cols, tc = st.fault_case("pump_voltage", 12)
+    res = bank.isolate(_with_irrelevant_outputs(_iolog(cols), 77))
+    assert res.isolated_mode()[0] == "pump_voltage"
+    with pytest.raises(BankError, match="rbf_inputs=\\['q'\\]"):
+        ObserverBank(rbf_inputs=["q"]).fit(train)

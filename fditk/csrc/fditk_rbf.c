@@ -2,7 +2,7 @@
  * running integrals for its time-averaged weights (eq. 7).
  *
  * Same numbers as fditk.rbf.identifier_step (the CasADi graph) and the NumPy path:
- *   S     = s_0 (x) s_1 (x) ... , s_d[j] = exp(-((z_d - c_dj) / eta_d)^2)
+ *   S     = s_0 (x) s_1 (x) ... , s_d[j] = exp(-((z_sel[d] - c_dj) / eta_d)^2)
  *   Phi   = [1; v] (x) S              (row r = j N + i of W belongs to input block j)
  *   zhat+ = phi zhat + (1 - phi) z + (1 - phi) / a W' Phi,   phi = exp(-a dt)
  *   W+    = (1 - dt Gamma sigma) W - dt Gamma Phi (zhat+ - z+)'
@@ -14,7 +14,8 @@
 #include <math.h>
 #include <string.h>
 
-int fditk_rbf_identify(int d, const int *nc, const double *centers, const double *eta,
+int fditk_rbf_identify(int d, const int *nc, const int *sel, const double *centers,
+                       const double *eta,
                        int p, int m, double a, double g1, double g2, double gs1, double gs2,
                        int n, const double *t, const double *Z, const double *V,
                        const double *w, const double *wh,
@@ -34,7 +35,7 @@ int fditk_rbf_identify(int d, const int *nc, const double *centers, const double
         off = 0;
         for (dd = 0; dd < d; ++dd) {
             for (j = 0; j < nc[dd]; ++j) {
-                double q = (z[dd] - centers[off + j]) / eta[dd];
+                double q = (z[sel[dd]] - centers[off + j]) / eta[dd];
                 s1[j] = exp(-q * q);
             }
             for (i = len - 1; i >= 0; --i) {
