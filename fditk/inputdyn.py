@@ -160,7 +160,7 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
     """
     from scipy.signal import butter, filtfilt
 
-    from .rbf import RBFLattice
+    from .rbf import RBFLattice, heldout_misfit
 
     if "nominal" in logs_by_mode:
         logs = list(logs_by_mode["nominal"])[:max_logs]
@@ -197,21 +197,14 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
 
     def rss(delay, lag):
         """Misfit on the held-out half of the logs of the model fitted on the other."""
-        G, r, test = 0.0, 0.0, []
+        blocks = []
         for i, (S, Y, Sf) in enumerate(pre):
             V = v_of(np.column_stack([filtered(i, j, delay[j], lag[j]) for j in range(m)]))
             # [1; v] kron S, low-passed: the S block does not depend on the candidate
             Xv = filtfilt(bb, aa, (V[:-1, :, None] * S[:, None, :]).reshape(len(S), -1),
                           axis=0)[pad:-pad:dec]
-            X = np.hstack([Sf, Xv])
-            if i % 2 == 0:
-                G = G + X.T @ X
-                r = r + X.T @ Y
-            else:
-                test.append((X, Y))
-        G = G + 1e-3 * np.trace(G) / G.shape[0] * np.eye(G.shape[0])
-        W = np.linalg.solve(G, r)
-        return float(sum(np.sum((Y - X @ W) ** 2) for X, Y in test))
+            blocks.append((np.hstack([Sf, Xv]), Y))
+        return heldout_misfit(blocks)
 
     grid_d = np.arange(0.0, max_delay + 1e-9, 0.1)
     grid_t = np.arange(0.0, max_lag + 1e-9, 0.2)

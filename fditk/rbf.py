@@ -451,18 +451,11 @@ def select_inputs(logs, z_of, v_of, *, max_dims, n_centers=3, min_gain=0.05, ban
         if sel:
             lat = RBFLattice(-1.2 * np.ones(len(sel)), 1.2 * np.ones(len(sel)), n_centers,
                              inputs=sel)
-        G, r, test = 0.0, 0.0, []
-        for i, (Z, V, Y) in enumerate(data):
+
+        def block(Z, V):
             S = lat.features(Z) if sel else np.ones((len(Z), 1))
-            X = filtfilt(bb, aa, features_u(S, V), axis=0)[pad:-pad:dec]
-            if i % 2 == 0:
-                G = G + X.T @ X
-                r = r + X.T @ Y
-            else:
-                test.append((X, Y))
-        G = G + 1e-3 * np.trace(G) / G.shape[0] * np.eye(G.shape[0])
-        W = np.linalg.solve(G, r)
-        return float(sum(np.sum((Y - X @ W) ** 2) for X, Y in test))
+            return filtfilt(bb, aa, features_u(S, V), axis=0)[pad:-pad:dec]
+        return heldout_misfit([(block(Z, V), Y) for Z, V, Y in data])
 
     chosen, history = [], [misfit([])]
     while len(chosen) < min(max_dims, p):
@@ -472,3 +465,17 @@ def select_inputs(logs, z_of, v_of, *, max_dims, n_centers=3, min_gain=0.05, ban
         chosen.append(best[1])
         history.append(best[0])
     return chosen, history
+
+
+def heldout_misfit(blocks, ridge=1e-3) -> float:
+    """Least squares fitted on every other ``(X, Y)`` block, squared misfit on the rest."""
+    G, r, test = 0.0, 0.0, []
+    for i, (X, Y) in enumerate(blocks):
+        if i % 2 == 0:
+            G = G + X.T @ X
+            r = r + X.T @ Y
+        else:
+            test.append((X, Y))
+    G = G + ridge * np.trace(G) / G.shape[0] * np.eye(G.shape[0])
+    W = np.linalg.solve(G, r)
+    return float(sum(np.sum((Y - X @ W) ** 2) for X, Y in test))
