@@ -364,9 +364,12 @@ class ObserverBank:
         ``"auto"`` (default): all of them while a lattice of 3 centres each fits in
         ``max_neurons``; beyond that a greedy forward selection by held-out fit
         (:func:`fditk.rbf.select_inputs`), reported in ``notes_``.
-    threshold_rule : {"peak", "quantile"}
-        ``rho = threshold_margin x`` the largest leave-one-out FI signal (default), or
-        x its 99.9 % quantile over all leave-one-out samples (robust to single spikes).
+    threshold_rule : {"peak", "quantile", "robust"}
+        ``rho = threshold_margin x`` the largest leave-one-out FI signal (default); x
+        its 99.9 % quantile over all leave-one-out samples; or (``"robust"``) x the
+        largest per-log peak after dropping logs whose peak is an outlier
+        (above median + 5 x 1.4826 MAD of the per-log peaks), so one glitching
+        training log does not lift the threshold.
     backend : {"auto", "c", "numpy"}
         Identifier evaluation: the compiled kernel (default where a compiler exists) or
         NumPy (same numbers).
@@ -425,9 +428,27 @@ class ObserverBank:
         if not 0 <= w0 < w1 <= 1:
             raise BankError(f"ObserverBank: average_window={self.average_window!r} must be "
                             "fractions 0 <= t1 < t2 <= 1 of each log")
-        if self.threshold_rule not in ("peak", "quantile"):
+        kinds = self.sensor_faults
+        kinds = [] if kinds is None else [kinds] if isinstance(kinds, str) else list(kinds)
+        bad = [k for k in kinds if k not in ("offset", "scale")]
+        if bad:
+            raise BankError(f"ObserverBank: sensor_faults={self.sensor_faults!r}: unknown "
+                            f"kind(s) {bad}; use 'offset', 'scale' or both "
+                            "(--sensor-faults offset,scale)")
+        if self.sensor_groups is not None:
+            if not kinds:
+                raise BankError("ObserverBank: sensor_groups given without sensor_faults; "
+                                "add sensor_faults='offset' (--sensor-faults offset)")
+            if isinstance(self.sensor_groups, str) or any(
+                    isinstance(g, str) for g in self.sensor_groups):
+                raise BankError(f"ObserverBank: sensor_groups={self.sensor_groups!r} must be "
+                                "a list of lists of output names, e.g. [['x', 'z']]")
+        if isinstance(self.rbf_inputs, (list, tuple)) and \
+                len(set(self.rbf_inputs)) != len(self.rbf_inputs):
+            raise BankError(f"ObserverBank: rbf_inputs={self.rbf_inputs!r} repeats an output")
+        if self.threshold_rule not in ("peak", "quantile", "robust"):
             raise BankError(f"ObserverBank: threshold_rule={self.threshold_rule!r}; choose "
-                            "peak or quantile")
+                            "peak, quantile or robust")
         if self.learning not in ("auto", "adaptive", "batch"):
             raise BankError(f"ObserverBank: learning={self.learning!r}; choose auto, adaptive "
                             "or batch")
@@ -593,6 +614,12 @@ class ObserverBank:
         return hyps
 
     def _threshold(self, sigs):
+        if self.threshold_rule == "robust":
+            peaks = np.array([float(np.max(s_)) for s_ in sigs])
+            med = float(np.median(peaks))
+            mad = 1.4826 * float(np.median(np.abs(peaks - med)))
+            keep = peaks <= med + 5.0 * max(mad, 0.05 * med)
+            return self.threshold_margin * float(np.max(peaks[keep]))
         if self.threshold_rule == "quantile":
             allv = np.concatenate([s_ for s_ in sigs])
             return self.threshold_margin * float(np.quantile(allv, 0.999))
@@ -663,7 +690,7 @@ class ObserverBank:
         M = np.zeros((n, p, p))
         for d, i in enumerate(lat.inputs):
             gd = -2.0 * (Z[:, i:i + 1] - grid[None, :, d]) / lat.eta[d] ** 2
-            M[:, :, i] = features_u(S * gd, V) @ W
+            M[:, :, i] += features_u(S * gd, V) @ W
         dt = np.diff(t)
         phi = np.exp(-self.a * dt)
         gain = (1 - phi) / self.a
@@ -712,17 +739,19 @@ class ObserverBank:
             bnorm[ks, h] = np.linalg.norm(beta * wb[None, :], axis=1)
             L = int(np.max(ks - j0)) + 1
             off = np.arange(-L + 1, 1)
-            idx = ks[:, None] + off[None, :]                              # (nk, L)
-            inwin = idx >= j0[:, None]
-            idc = np.clip(idx, 0, None)
-            ek = e0[idc] + np.einsum("nlpq,nq->nlp", J[idc], beta)
-            l1 = np.abs(ek).sum(axis=2)
-            tw = t[idc]
-            seg = 0.5 * (l1[:, 1:] + l1[:, :-1]) * np.diff(tw, axis=1)
-            seg = np.where(inwin[:, 1:] & inwin[:, :-1], seg, 0.0)
-            span = t[ks] - t[j0]
-            with np.errstate(invalid="ignore", divide="ignore"):
-                out[ks, h] = np.where(span > 0, seg.sum(axis=1) / span, np.nan)
+            for c0 in range(0, len(ks), 2000):      # bounded memory on long logs
+                kc, jc, bc = ks[c0:c0 + 2000], j0[c0:c0 + 2000], beta[c0:c0 + 2000]
+                idx = kc[:, None] + off[None, :]                          # (nk, L)
+                inwin = idx >= jc[:, None]
+                idc = np.clip(idx, 0, None)
+                ek = e0[idc] + np.einsum("nlpq,nq->nlp", J[idc], bc)
+                l1 = np.abs(ek).sum(axis=2)
+                tw = t[idc]
+                seg = 0.5 * (l1[:, 1:] + l1[:, :-1]) * np.diff(tw, axis=1)
+                seg = np.where(inwin[:, 1:] & inwin[:, :-1], seg, 0.0)
+                span = t[kc] - t[jc]
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    out[kc, h] = np.where(span > 0, seg.sum(axis=1) / span, np.nan)
         return out, bnorm
 
     def _rbf_inputs(self, logs_by_mode, p):
@@ -757,12 +786,21 @@ class ObserverBank:
         if isinstance(spec, InputDynamics):
             return spec
         if isinstance(spec, dict):
-            d = np.broadcast_to(np.asarray(spec.get("delay", 0.0), float), (m,)).copy()
-            g = np.broadcast_to(np.asarray(spec.get("lag", 0.0), float), (m,)).copy()
-            if np.any(d < 0) or np.any(g < 0):
-                raise BankError(f"ObserverBank: input_dynamics={spec!r}: delays and lags "
-                                "must be >= 0 s")
-            return InputDynamics(d, g)
+            extra = set(spec) - {"delay", "lag"}
+            if extra:
+                raise BankError(f"ObserverBank: input_dynamics has unknown key(s) "
+                                f"{sorted(extra)}; use 'delay' and 'lag' [s]")
+            out = []
+            for key in ("delay", "lag"):
+                v = np.atleast_1d(np.asarray(spec.get(key, 0.0), float))
+                if v.size not in (1, m):
+                    raise BankError(f"ObserverBank: input_dynamics[{key!r}] has {v.size} "
+                                    f"values; give one or {m} (one per input)")
+                if not (np.all(np.isfinite(v)) and np.all(v >= 0)):
+                    raise BankError(f"ObserverBank: input_dynamics[{key!r}]={v.tolist()}: "
+                                    "must be finite and >= 0 s")
+                out.append(np.broadcast_to(v, (m,)).copy())
+            return InputDynamics(*out)
         if spec == "none":
             return InputDynamics.none(m)
         if spec != "auto":
@@ -886,7 +924,9 @@ class ObserverBank:
         if bsize is not None:
             K = len(self.modes_)
             below[:, K:] &= bsize > self.correction_thresholds_[None, :]
-        iso = self._decide(below)
+        with np.errstate(invalid="ignore"):
+            ratio = sig / self.thresholds_[None, :]
+        iso = self._decide(below, ratio)
         iso[~valid] = -1
         decisions = []
         prev = object()
@@ -898,11 +938,13 @@ class ObserverBank:
                 prev = cur
         res = IsolationResult(np.asarray(log.t, float), names, sig, self.thresholds_.copy(),
                               below, iso, decisions, log.path)
-        res.rule = self._decide
+        res.rule = lambda rows: self._decide(rows, ratio[-1:] if len(rows) == 1 else None)
         return res
 
-    def _decide(self, below):
-        """Isolated index per row of ``below`` (n, K + H) by the rule of :meth:`isolate`."""
+    def _decide(self, below, ratio=None):
+        """Isolated index per row of ``below`` (n, K + H) by the rule of :meth:`isolate`;
+        ``ratio`` (signal / threshold, same shape) breaks ties between hypotheses on the
+        same channels (offset vs scale): the lower ratio wins."""
         K = len(self.modes_)
         below = np.atleast_2d(below)
         n = below.shape[0]
@@ -927,6 +969,9 @@ class ObserverBank:
             for k in np.flatnonzero(rest):
                 cand = list(np.flatnonzero(hyp[k]))
                 minimal = [c for c in cand if not any(sets[o] < sets[c] for o in cand if o != c)]
+                if len(minimal) > 1 and ratio is not None and \
+                        all(sets[c] == sets[minimal[0]] for c in minimal):
+                    minimal = [min(minimal, key=lambda c: ratio[k, K + c])]
                 if len(minimal) == 1:
                     iso[k] = K + minimal[0]
         return iso
@@ -1006,7 +1051,8 @@ class ObserverBank:
             "extrapolation", "learning", "drift_tol", "ridge", "sensor_faults",
             "sensor_groups", "threshold_rule", "rbf_inputs")} | {
             "input_dynamics": self.input_dynamics if isinstance(self.input_dynamics, str)
-            else "given"}
+            else self.input_dynamics.to_dict() if isinstance(self.input_dynamics, InputDynamics)
+            else dict(self.input_dynamics)}
 
     def summary(self) -> dict:
         """What was learned (the JSON of ``fditk bank learn``)."""
@@ -1087,8 +1133,6 @@ class ObserverBank:
                             f"{meta.get('format')!r})")
         prm = meta["params"]
         prm["average_window"] = tuple(prm["average_window"])
-        if prm.get("input_dynamics") == "given":
-            prm["input_dynamics"] = "none"
         bank = cls(**prm)
         bank.modes_ = meta["modes"]
         bank.y_names_ = meta["y_names"]
@@ -1098,7 +1142,9 @@ class ObserverBank:
         bank.y_scale_ = arrays["y_scale"]
         bank.u_scale_ = arrays["u_scale"]
         bank.u_center_ = arrays["u_center"]
-        bank.input_dynamics_ = InputDynamics(arrays["input_delay"], arrays["input_lag"])
+        m = len(meta["u_names"])
+        bank.input_dynamics_ = InputDynamics(arrays.get("input_delay", np.zeros(m)),
+                                             arrays.get("input_lag", np.zeros(m)))
         bank.thresholds_ = arrays["thresholds"]
         bank.weights_ = {m: arrays[f"W_{i}"] for i, m in enumerate(bank.modes_)}
         bank.drift_ = meta["drift"]

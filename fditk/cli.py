@@ -592,7 +592,7 @@ def cmd_bank_isolate(args):
         rep = Report(args.report, f"Fault isolation: {Path(args.log).name}")
         rep.text(f"Observer bank {args.bank}; modes {', '.join(bank.modes_)}; FI window "
                  f"T = {bank.T} s; observer gain a = {bank.a} 1/s.")
-        fig, axes = plt.subplots(len(bank.modes_), 1, figsize=(9, 1.5 * len(bank.modes_) + 1),
+        fig, axes = plt.subplots(len(res.modes), 1, figsize=(9, 1.5 * len(res.modes) + 1),
                                  sharex=True)
         res.plot(axes)
         rep.figure(fig, "fi_signals", "FI signals ||e^k||_1 with thresholds rho^k (red); a "
@@ -793,8 +793,9 @@ def build_parser():
     lp.add_argument("--ridge", type=float, help="ridge factor of the batch estimate")
     lp.add_argument("--threshold-margin", type=float, help="threshold = margin x largest "
                     "leave-one-out FI signal (default 1.2)")
-    lp.add_argument("--threshold-rule", choices=["peak", "quantile"], default="peak",
-                    help="peak (default) or 99.9 %% quantile of the leave-one-out FI signals")
+    lp.add_argument("--threshold-rule", choices=["peak", "quantile", "robust"],
+                    default="peak", help="peak (default), 99.9 %% quantile of the "
+                    "leave-one-out FI signals, or robust (per-log peaks without outlier logs)")
     lp.add_argument("--input-dynamics", default="auto", metavar="auto|none|DELAY,LAG",
                     help="actuator dead time and lag: estimate (default), none, or given [s]")
     lp.add_argument("--sensor-faults", metavar="offset[,scale]",

@@ -12,10 +12,10 @@ Filter (exact for a command held between samples)::
     u_d(t_k)  = u at the last sample with time <= t_k - d   (u_0 before the log)
     u~_{k+1}  = psi_k u~_k + (1 - psi_k) u_d(t_k),   psi_k = exp(-dt_k / tau),  u~_0 = u_d(t_0)
 
-Estimation: a linear proxy ``dz/dt ~ c + A z + B u~`` is fitted per mode (the input
-dynamics are shared by all modes, the coefficients are not) and ``(d, tau)`` of one
-input at a time is chosen on a coarse-then-fine grid to minimise the summed residual
-(partial regression: only the candidate's column changes), sweeping the inputs twice.
+Estimation (:func:`estimate_input_dynamics`): the held-out misfit of a coarse RBF
+model of the bank's own class, low-passed, over a grid of ``(d, tau)`` common to all
+inputs, refined, then per input.  A dead time that is a whole number of samples is
+applied as exactly that many samples (a 1e-9 s tolerance absorbs rounding).
 """
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ class InputDynamics:
 def _delayed(t, x, d):
     if d <= 0:
         return x
-    idx = np.searchsorted(t, t - d, side="right") - 1
+    idx = np.searchsorted(t, t - d + 1e-9, side="right") - 1
     return x[np.clip(idx, 0, None)]
 
 
@@ -107,12 +107,12 @@ class OnlineInputFilter:
             d = float(self.dyn.delay[j])
             # last stored sample with time <= t - d (the first one before the log)
             k = len(self._t) - 1
-            while k > 0 and self._t[k] > t - d:
+            while k > 0 and self._t[k] > t - d + 1e-9:
                 k -= 1
             ud[j] = self._u[k][j]
         # drop samples no input needs any more
         dmax = float(np.max(self.dyn.delay)) if m else 0.0
-        while len(self._t) > 2 and self._t[1] <= t - dmax:
+        while len(self._t) > 2 and self._t[1] <= t - dmax + 1e-9:
             self._t.pop(0)
             self._u.pop(0)
         if self._y is None:

@@ -31,6 +31,17 @@ def test_input_filter_closed_form_and_online():
     online = OnlineInputFilter(dyn)
     on = np.array([online.step(t[k], u[k])[0] for k in range(len(t))])
     np.testing.assert_allclose(on, out, rtol=1e-12, atol=1e-14)
+    # on the plant's own grid the filter is its chamber pressure / k_p (dead time a whole
+    # number of samples, lag exact for held commands; RK4 is the only difference)
+    tt, uu = st.excitation(20.0, 100.0, rng=5, **st.RICH_EXCITATION)
+    sim = st.simulate_trunk(tt, uu, params=LAGGED, noise=False)
+    filt = InputDynamics(np.full(3, LAGGED.dead_time), np.full(3, LAGGED.tau_p)).apply(tt, uu)
+    np.testing.assert_allclose(filt * LAGGED.k_p, sim["state"][:, 4:], atol=1e-7)
+    # different dynamics per input, online = offline
+    dyn3 = InputDynamics(np.array([0.5, 0.3, 0.13]), np.array([0.4, 0.0, 0.2]))
+    online = OnlineInputFilter(dyn3)
+    on3 = np.array([online.step(tt[k], uu[k]) for k in range(len(tt))])
+    np.testing.assert_allclose(on3, dyn3.apply(tt, uu), rtol=1e-12, atol=1e-14)
 
 
 def _norm(logs):
@@ -154,12 +165,41 @@ def test_decision_rule_needs_nominal_above(sensor_bank):
     assert K == 4
 
 
-def test_quantile_thresholds_are_not_above_peak(lagged_logs):
-    sub = {m: v[:3] for m, v in lagged_logs.items()}
+def test_robust_thresholds_resist_a_glitching_log(lagged_logs):
+    """A 0.2 s glitch in one nominal training log doubles the peak-rule threshold of the
+    nominal mode (and the pooled quantile's: the FI window spreads it over 0.7 s); the
+    robust rule drops that log's peak as an outlier (what remains is the glitch's effect
+    on the models the other logs are run through)."""
+    from fditk.bank import IOLog
+    sub = {m: v[:5] for m, v in lagged_logs.items() if m in ("nominal", "pump_voltage")}
+    lg = sub["nominal"][4]
+    y = lg.y.copy()
+    y[1500:1520, 0] += 0.02
+    spiky = dict(sub, nominal=sub["nominal"][:4] + [IOLog(lg.t, y, lg.u, lg.y_names,
+                                                           lg.u_names, "spiky.csv")])
     kw = dict(input_dynamics={"delay": 0.5, "lag": 0.4}, learning="batch")
-    peak = ObserverBank(**kw).fit(sub).thresholds_
-    q = ObserverBank(threshold_rule="quantile", **kw).fit(sub).thresholds_
-    assert np.all(q <= peak + 1e-12) and np.any(q < 0.99 * peak)
+    thr = {}
+    for rule in ("peak", "quantile", "robust"):
+        thr[rule] = [ObserverBank(threshold_rule=rule, **kw).fit(d).thresholds_[0]
+                     for d in (sub, spiky)]
+    assert thr["peak"][1] > 1.8 * thr["peak"][0]
+    assert thr["quantile"][1] > 1.5 * thr["quantile"][0]
+    assert thr["robust"][1] < 0.5 * thr["peak"][1]
+    assert thr["robust"][1] < 1.5 * thr["robust"][0]
+    assert thr["robust"][0] <= thr["peak"][0]
+
+
+def test_save_load_keeps_input_dynamics_and_hypotheses(sensor_bank, tmp_path):
+    again = ObserverBank.load(sensor_bank.save(tmp_path / "s.npz"))
+    np.testing.assert_array_equal(again.input_dynamics_.delay, sensor_bank.input_dynamics_.delay)
+    assert again.hypothesis_names_ == sensor_bank.hypothesis_names_
+    np.testing.assert_array_equal(again.correction_thresholds_,
+                                  sensor_bank.correction_thresholds_)
+    lg, tc = _cases("sensor_displaced", 1, seed=55)[0]
+    a, b = sensor_bank.isolate(lg), again.isolate(lg)
+    np.testing.assert_allclose(a.signals, b.signals, equal_nan=True)
+    assert a.decisions == b.decisions and a.isolated_mode() == b.isolated_mode()
+    assert again.summary()["input_delays"] == sensor_bank.summary()["input_delays"]
 
 
 def test_sensor_fault_errors(lagged_logs):
@@ -172,8 +212,21 @@ def test_sensor_fault_errors(lagged_logs):
     with pytest.raises(BankError, match="sensor_faults='drift'"):
         ObserverBank(sensor_faults="drift", input_dynamics="none").fit(
             {"nominal": lagged_logs["nominal"][:2]})
+    nom = {"nominal": lagged_logs["nominal"][:2]}
     with pytest.raises(BankError, match="input_dynamics"):
-        ObserverBank(input_dynamics={"delay": -1}).fit({"nominal": lagged_logs["nominal"][:2]})
+        ObserverBank(input_dynamics={"delay": -1}).fit(nom)
+    with pytest.raises(BankError, match=r"input_dynamics\['delay'\]=\[nan\]"):
+        ObserverBank(input_dynamics={"delay": float("nan")}).fit(nom)
+    with pytest.raises(BankError, match="has 2 values; give one or 3"):
+        ObserverBank(input_dynamics={"delay": [0.5, 0.4]}).fit(nom)
+    with pytest.raises(BankError, match="unknown key"):
+        ObserverBank(input_dynamics={"dead_time": 0.5}).fit(nom)
+    with pytest.raises(BankError, match="sensor_groups given without sensor_faults"):
+        ObserverBank(sensor_groups=[["x"]], input_dynamics="none").fit(nom)
+    with pytest.raises(BankError, match="list of lists"):
+        ObserverBank(sensor_faults="offset", sensor_groups=["vx", "vz"]).fit(nom)
+    with pytest.raises(BankError, match="repeats an output"):
+        ObserverBank(rbf_inputs=["x", "x"]).fit(nom)
 
 
 def test_cli_learn_reports_input_dynamics(tmp_path):
