@@ -65,13 +65,9 @@ def read_io_log(path, y_names=None, u_names=None) -> IOLog:
     Other columns are kept in ``extra`` (unused).  With ``y_names``/``u_names`` given,
     those columns are read in that order and a missing one is an error.
     """
-    from .io import LogFormatError, _check_time, read_table
+    from .io import LogFormatError, read_timed_table
 
-    header, data = read_table(path)
-    if "t" not in header:
-        raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is {header}")
-    t = data[:, header.index("t")]
-    _check_time(path, t)
+    header, data, t = read_timed_table(path)
     ys = [h[2:] for h in header if h.startswith("y_")]
     us = [h[2:] for h in header if h.startswith("u_")]
     if y_names is None:
@@ -93,6 +89,16 @@ def read_io_log(path, y_names=None, u_names=None) -> IOLog:
     used = {"t"} | {f"y_{n}" for n in y_names} | {f"u_{n}" for n in u_names}
     extra = {h: data[:, i] for i, h in enumerate(header) if h not in used}
     return IOLog(t, Y, U, list(y_names), list(u_names), str(path), extra)
+
+
+def _check_same_columns(lg, ref, what=""):
+    """All training logs need the outputs and inputs of the first one."""
+    if (lg.y_names, lg.u_names) != (ref.y_names, ref.u_names):
+        raise BankError(
+            f"{lg.path or what or 'a log'}: columns y={['y_' + n for n in lg.y_names]} "
+            f"u={['u_' + n for n in lg.u_names]} differ from {ref.path or 'the first log'}'s "
+            f"y={['y_' + n for n in ref.y_names]} u={['u_' + n for n in ref.u_names]}; "
+            "all training logs need the same outputs and inputs")
 
 
 def read_training_dir(root) -> dict:
@@ -117,12 +123,7 @@ def read_training_dir(root) -> dict:
             lg = read_io_log(f)
             if ref is None:
                 ref = lg
-            elif (lg.y_names, lg.u_names) != (ref.y_names, ref.u_names):
-                raise BankError(
-                    f"{f}: columns y={['y_' + n for n in lg.y_names]} "
-                    f"u={['u_' + n for n in lg.u_names]} differ from {ref.path}'s "
-                    f"y={['y_' + n for n in ref.y_names]} u={['u_' + n for n in ref.u_names]}; "
-                    "all training logs need the same outputs and inputs")
+            _check_same_columns(lg, ref)
             logs.append(lg)
         out[d.name] = logs
     return out
@@ -161,17 +162,21 @@ def _moving_average(t, x, T):
     tq = t - T
     c_at = np.column_stack([np.interp(tq, t, c[:, i]) for i in range(x.shape[1])])
     out = (c - c_at) / T
-    valid = (t - t[0]) >= T - 1e-9
-    big = np.flatnonzero(dt > T / 2)
-    if big.size:
-        ends = t[big + 1]
-        last_end = np.full(len(t), -np.inf)
-        k = np.searchsorted(ends, t, side="right") - 1
-        ok = k >= 0
-        last_end[ok] = ends[k[ok]]
-        valid &= ~(last_end > tq)
+    valid = _full_windows(t, T)
     out[~valid] = np.nan
     return out, valid
+
+
+def _full_windows(t, T):
+    """Samples whose window ``[t - T, t]`` lies in the log and holds no gap over ``T/2``."""
+    valid = (t - t[0]) >= T - 1e-9
+    big = np.flatnonzero(np.diff(t) > T / 2)
+    if big.size:
+        ends = t[big + 1]
+        k = np.searchsorted(ends, t, side="right") - 1
+        last_end = np.where(k >= 0, ends[np.clip(k, 0, None)], -np.inf)
+        valid &= ~(last_end > t - T)
+    return valid
 
 
 def _check_iolog(log, what):
@@ -249,12 +254,6 @@ class IsolationResult:
         while j > 0 and col[j - 1]:
             j -= 1
         return self.modes[k], float(self.t[j])
-
-    def first_time(self, mode, after=-np.inf):
-        """First time ``mode`` is isolated at or after ``after`` (None if never)."""
-        k = self.modes.index(mode)
-        idx = np.flatnonzero((self.isolated == k) & (self.t >= after))
-        return float(self.t[idx[0]]) if idx.size else None
 
     def to_json(self) -> dict:
         mode, t0 = self.isolated_mode()
@@ -496,13 +495,8 @@ class ObserverBank:
                     raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: sample interval "
                                     f"{med:.4g} s; the FI window T={self.T} s must span at "
                                     "least 2 samples (raise T)")
-            for lg in logs:
-                if ref is None:
-                    ref = lg
-                elif (lg.y_names, lg.u_names) != (ref.y_names, ref.u_names):
-                    raise BankError(f"{lg.path or 'a log'}: columns y={lg.y_names} "
-                                    f"u={lg.u_names} differ from {ref.path or 'the first log'}'s "
-                                    f"y={ref.y_names} u={ref.u_names}")
+                ref = lg if ref is None else ref
+                _check_same_columns(lg, ref, f"mode {mode!r} log {j}")
         self.modes_ = list(logs_by_mode)
         self.y_names_ = list(ref.y_names)
         self.u_names_ = list(ref.u_names)
@@ -589,11 +583,7 @@ class ObserverBank:
         kinds = self.sensor_faults
         if kinds is None or kinds == () or kinds == []:
             return []
-        kinds = [kinds] if isinstance(kinds, str) else list(kinds)
-        for k in kinds:
-            if k not in ("offset", "scale"):
-                raise BankError(f"ObserverBank: sensor_faults={self.sensor_faults!r}; use "
-                                "'offset', 'scale' or both")
+        kinds = [kinds] if isinstance(kinds, str) else list(kinds)   # checked in fit
         if "nominal" not in self.modes_:
             raise BankError("ObserverBank: sensor_faults need a 'nominal' mode (the sensor "
                             "hypotheses use the fault-free model)")
@@ -698,13 +688,7 @@ class ObserverBank:
         bnorm = np.full((n, H), np.nan)
         tq = t - self.T
         start = np.searchsorted(t, tq, side="left")
-        valid = (t - t[0]) >= self.T - 1e-9
-        big = np.flatnonzero(dt > self.T / 2)
-        if big.size:
-            ends = t[big + 1]
-            k = np.searchsorted(ends, t, side="right") - 1
-            last_end = np.where(k >= 0, ends[np.clip(k, 0, None)], -np.inf)
-            valid &= ~(last_end > tq)
+        valid = _full_windows(t, self.T)
         wq = np.zeros(n)          # trapezoid weights of each sample's two half-intervals
         wq[:-1] += 0.5 * dt
         wq[1:] += 0.5 * dt
@@ -990,33 +974,26 @@ class ObserverBank:
 
         self._check_fitted()
         modes = self.modes_ if modes is None else list(modes)
-        p, m, K = len(self.y_names_), len(self.u_names_), len(modes)
-        zb = ca.SX.sym("zbar", p, K)
-        yp = ca.SX.sym("y_prev", p)
-        up = ca.SX.sym("u_prev", m)
-        dt = ca.SX.sym("dt")
-        y = ca.SX.sym("y", p)
-        zp = (yp - ca.DM(self.y_center_)) / ca.DM(self.y_scale_)
-        z = (y - ca.DM(self.y_center_)) / ca.DM(self.y_scale_)
-        v = (up - ca.DM(self.u_center_)) / ca.DM(self.u_scale_)
-        Phi = ca.kron(ca.vertcat(1, v), self.lattice_.casadi(zp))
-        phi = ca.exp(-self.a * dt)
-        cols, l1 = [], []
-        for k, mode in enumerate(modes):
-            model = ca.mtimes(ca.DM(self.weights_[mode]).T, Phi)
-            col = phi * zb[:, k] + (1 - phi) * zp + (1 - phi) / self.a * model
-            cols.append(col)
-            l1.append(ca.sum1(ca.fabs(col - z)))
-        return ca.Function("fi_observer_bank_step", [zb, yp, up, dt, y],
-                           [ca.horzcat(*cols), ca.vertcat(*l1)],
+        g = self._generic_step(len(modes))
+        args = g.mx_in()[:5]
+        W = ca.DM(np.hstack([self.weights_[mm] for mm in modes]))
+        zn, l1 = g.call(args + [W, ca.DM(self._scaling())])
+        return ca.Function("fi_observer_bank_step", args, [zn, l1],
                            ["zbar", "y_prev", "u_prev", "dt", "y"], ["zbar_next", "l1"])
 
-    def _generic_step(self):
-        """:meth:`casadi_step` with the weights and scalings as inputs (MX, so the C code
-        loops over them): one compiled library serves every bank of the same shapes."""
+    def _scaling(self):
+        """The ``scaling`` input of :meth:`_generic_step`: y centre, y scale, u centre, u scale."""
+        return np.concatenate([self.y_center_, self.y_scale_, self.u_center_,
+                               self.u_scale_]).astype(float)
+
+    def _generic_step(self, K=None):
+        """The observers of ``K`` modes (default all) with the weights ``W`` (modes side by
+        side) and the scalings as inputs (MX, so the C code loops over them): one compiled
+        library serves every bank of the same shapes."""
         import casadi as ca
 
-        p, m, K = len(self.y_names_), len(self.u_names_), len(self.modes_)
+        p, m = len(self.y_names_), len(self.u_names_)
+        K = len(self.modes_) if K is None else K
         nq = self.lattice_.n_neurons * (1 + m)
         zb = ca.MX.sym("zbar", p, K)
         yp = ca.MX.sym("y_prev", p)
@@ -1188,8 +1165,7 @@ class OnlineBank:
         # weights of all modes side by side (column-major: W_k occupies columns k p..)
         self._W = np.asfortranarray(np.hstack([bank.weights_[mm] for mm in bank.modes_]))
         self._W_c = np.ascontiguousarray(self._W.T)   # CasADi reads column-major data
-        self._sc = np.concatenate([bank.y_center_, bank.y_scale_, bank.u_center_,
-                                   bank.u_scale_]).astype(float)
+        self._sc = bank._scaling()
         p, m, K = len(bank.y_names_), len(bank.u_names_), len(bank.modes_)
         # CasADi is column-major: a (p x K) matrix is this (K, p) C-ordered array
         self._zb = np.zeros((K, p))

@@ -176,6 +176,14 @@ def _read_description(path: Path):
         raise FMUError(f"{path}: not a readable FMU ({exc})") from None
 
 
+def _require_binary(path, plat, hint=""):
+    """An FMUError unless the FMU has a binary for ``plat`` (fmpy's platform name)."""
+    import fmpy
+
+    if not any(plat in p or "linux64" in p for p in fmpy.supported_platforms(str(path))):
+        raise FMUError(f"{path}: no binary for this platform ({plat}){hint}")
+
+
 class FMUPlant:
     """Step an FMI 3.0 model-exchange FMU (from fditk or another tool) with fixed-step RK4.
 
@@ -194,10 +202,7 @@ class FMUPlant:
             raise FMUError(f"{path}: FMI {md.fmiVersion} "
                            f"{'model exchange' if md.modelExchange else 'co-simulation'}; "
                            "FMUPlant steps FMI 3.0 model-exchange FMUs")
-        plat = fmpy.platform_tuple
-        if not any(plat in p or "linux64" in p for p in fmpy.supported_platforms(str(path))):
-            raise FMUError(f"{path}: no binary for this platform ({plat}); rebuild it here "
-                           "with `fditk fmu export`")
+        _require_binary(path, fmpy.platform_tuple, "; rebuild it here with `fditk fmu export`")
         self.path = path
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -317,9 +322,7 @@ class CoSimPlant:
         if md.fmiVersion != "2.0":
             raise FMUError(f"{path}: FMI {md.fmiVersion} co-simulation; CoSimPlant runs FMI 2.0 "
                            "co-simulation FMUs (FMI 3.0: export model exchange)")
-        if not any("linux64" in p or fmpy.platform in p
-                   for p in fmpy.supported_platforms(str(path))):
-            raise FMUError(f"{path}: no binary for this platform ({fmpy.platform})")
+        _require_binary(path, fmpy.platform)
         from fmpy.fmi2 import FMU2Slave
 
         self.path, self.md = path, md

@@ -128,6 +128,16 @@ def _check_time(path, t):
                              f"increasing, but t={float(t[k])!r} follows t={float(t[k - 1])!r}")
 
 
+def read_timed_table(path):
+    """``(header, data, t)`` of a log: :func:`read_table` plus a checked ``t`` column."""
+    header, data = read_table(path)
+    if "t" not in header:
+        raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is {header}")
+    t = data[:, header.index("t")]
+    _check_time(path, t)
+    return header, data, t
+
+
 def read_robot_log(path, joints=None) -> RobotLog:
     """Read a robot log ``t, q_<joint>, dq_<joint>, tau_<joint>[, other columns]``.
 
@@ -142,11 +152,7 @@ def read_robot_log(path, joints=None) -> RobotLog:
     -------
     RobotLog
     """
-    header, data = read_table(path)
-    if "t" not in header:
-        raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is {header}")
-    t = data[:, header.index("t")]
-    _check_time(path, t)
+    header, data, t = read_timed_table(path)
     found = [h[2:] for h in header if h.startswith("q_")]
     if joints is None:
         joints = found

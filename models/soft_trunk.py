@@ -35,6 +35,7 @@ simulation (:func:`simulate_trunk`, RK4 at 1 kHz, zero-order-hold inputs) and th
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import lru_cache
 from pathlib import Path
 
 import casadi as ca
@@ -118,7 +119,16 @@ def _rk4_log(par, dt, substeps):
     return ca.Function("step", [x, u, b, s], [xk])
 
 
-_STEP_CACHE: dict = {}
+@lru_cache(maxsize=32)
+def _log_function(par, dt, substeps, n, kind):
+    """The RK4 step over ``n`` samples: ``"mapaccum"`` (every state) or ``"fold"`` (last)."""
+    step = _step_function(par, dt, substeps)
+    return step.mapaccum(n) if kind == "mapaccum" else step.fold(n)
+
+
+@lru_cache(maxsize=8)
+def _step_function(par, dt, substeps):
+    return _rk4_log(par, dt, substeps)
 
 
 def simulate_trunk(t, u, *, mode="nominal", fault_time=None, params: TrunkParams = None,
@@ -155,13 +165,8 @@ def simulate_trunk(t, u, *, mode="nominal", fault_time=None, params: TrunkParams
     dt = float(t[1] - t[0])
     if np.max(np.abs(np.diff(t) - dt)) > 1e-9 * max(1.0, dt):
         raise ValueError("simulate_trunk needs a uniform time grid")
-    key = (par, round(dt, 12), substeps)
-    if key not in _STEP_CACHE:
-        _STEP_CACHE[key] = _rk4_log(par, dt, substeps).mapaccum(n)
-    F = _STEP_CACHE[key]
-    if F.size_in(1)[1] != n:
-        F = _rk4_log(par, dt, substeps).mapaccum(n)
-        _STEP_CACHE[key] = F
+    dt_key = round(dt, 12)
+    F = _log_function(par, dt_key, substeps, n, "mapaccum")
     spec = MODES[mode]
     active = np.ones(n, bool) if fault_time is None else t >= fault_time
     block = np.zeros((n, 3))
@@ -179,9 +184,7 @@ def simulate_trunk(t, u, *, mode="nominal", fault_time=None, params: TrunkParams
     x0 = np.zeros(7)
     x0[4:7] = (1 - block[0]) * gain[0] * par.k_p * ud[0]
     npre = int(np.ceil(3.0 / dt))
-    Fpre = _STEP_CACHE.get(("pre", key))
-    if Fpre is None:
-        Fpre = _STEP_CACHE[("pre", key)] = _rk4_log(par, dt, substeps).fold(npre)
+    Fpre = _log_function(par, dt_key, substeps, npre, "fold")
     x0 = np.asarray(Fpre(x0, np.tile(ud[:1].T, (1, npre)), np.tile(block[:1].T, (1, npre)),
                          np.full((1, npre), gain[0]))).ravel()
     X = np.asarray(F(x0, ud.T, block.T, gain[None, :])).T
