@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fditk.bank import ObserverBank
-from fditk.models import soft_trunk as st
-from fditk.table_one import fault_cases, format_table, run_table, training_logs
+from fditk.bank.core import ObserverBank
+from fditk_models import soft_trunk as st
+from fditk_models.table_one import fault_cases, format_table, run_table, training_logs
 
 
 def run_plant(name, cases, train, out):

@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 
 import fditk
-from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
+from fditk.diagnosis.core import DEFAULT_CANDIDATES, Diagnosis
 from fditk.io import RobotLog, read_robot_log
-from fditk.models.excitation import hidden_effect_log
+from fditk_models.excitation import hidden_effect_log
 
 
 def timed(robot, log, cands):

@@ -13,9 +13,10 @@ import time
 import numpy as np
 
 import fditk
-from fditk.fdi import FaultDetector, body_frame_of_joint, calibrate_thresholds
-from fditk.metrics import score_detections
-from fditk.models.faults import fault_log
+from fditk.fdi.detector import FaultDetector, calibrate_thresholds
+from fditk.model.contact import body_frame_of_joint
+from fditk.fdi.metrics import score_detections
+from fditk_models.faults import fault_log
 
 
 def main(cases=5):

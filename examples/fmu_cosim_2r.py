@@ -20,9 +20,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fditk  # noqa: E402
-from fditk.cosim import cosimulate  # noqa: E402
-from fditk.fdi import FaultDetector, calibrate_thresholds  # noqa: E402
-from fditk.fmu import export_robot_fmu  # noqa: E402
+from fditk.fmu.cosim import cosimulate  # noqa: E402
+from fditk.fdi.detector import FaultDetector, calibrate_thresholds  # noqa: E402
+from fditk.fmu.export import export_robot_fmu  # noqa: E402
 
 
 def main(out="examples/out/fmu_2r", fast=False):

@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import fditk  # noqa: E402
-from fditk.models import planar_2r  # noqa: E402
+from fditk_models import planar_2r  # noqa: E402
 
 
 def _two_panels(path, t, series, title):

@@ -17,8 +17,8 @@ import sys
 from pathlib import Path
 
 import fditk
-from fditk.models import planar_2r
-from fditk.models.excitation import hidden_effect_log
+from fditk_models import planar_2r
+from fditk_models.excitation import hidden_effect_log
 
 #: What the demo's UR5 plant has and its URDF lacks.
 HIDDEN = [fditk.ViscousFriction("elbow_joint", fv=1.5),

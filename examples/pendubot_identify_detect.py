@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 import fditk
-from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
-from fditk.fdi import FaultDetector, calibrate_thresholds
-from fditk.metrics import score_detections
-from fditk.modelfile import load_model, save_model
+from fditk.diagnosis.core import DEFAULT_CANDIDATES, Diagnosis
+from fditk.fdi.detector import FaultDetector, calibrate_thresholds
+from fditk.fdi.metrics import score_detections
+from fditk.model.modelfile import load_model, save_model
 
 HERE = Path(__file__).resolve().parent
 DATA = Path(os.environ.get("FDITK_SHARED", HERE.parents[1] / "shared")) / "data" / "dfki_pendubot"

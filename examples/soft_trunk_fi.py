@@ -21,9 +21,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fditk.bank import ObserverBank, read_io_log, read_training_dir  # noqa: E402
+from fditk.bank.core import ObserverBank, read_io_log, read_training_dir  # noqa: E402
 from fditk.io import write_csv  # noqa: E402
-from fditk.models import soft_trunk as st  # noqa: E402
+from fditk_models import soft_trunk as st  # noqa: E402
 
 
 def main(out="examples/out/soft_trunk", fast=False):
@@ -66,7 +66,8 @@ def cosim(bank, out, duration=30.0, t_fault=12.0, dt=0.01):
     """The trunk FMU stepped by fmpy with the bank online; tube 2 blocks at ``t_fault``."""
     from fmpy.validation import validate_fmu
 
-    from fditk.fmu import FMUPlant, export_trunk_fmu
+    from fditk.fmu.export import FMUPlant
+    from fditk_models.soft_trunk import export_fmu as export_trunk_fmu
 
     fmu = export_trunk_fmu(out / "soft_trunk.fmu", force=True)
     problems = validate_fmu(str(fmu))

@@ -1,5 +1,17 @@
 """fditk: model-based fault detection, isolation and model-discrepancy diagnosis of robots.
 
+The rooms (a log travels io -> model -> residuals -> diagnosis / fdi / bank -> result):
+
+* :mod:`fditk.io`: log readers and the one safe file writer;
+* :mod:`fditk.model`: robots, physical effects, CasADi dynamics, plants, model files,
+  simulation;
+* :mod:`fditk.residuals`: the generalized-momentum and F/T-sensor residual generators;
+* :mod:`fditk.codegen`: CasADi -> C -> cached shared libraries;
+* :mod:`fditk.diagnosis`: which physical effect the model lacks;
+* :mod:`fditk.fdi`: thresholds, detection and isolation of faults and collisions;
+* :mod:`fditk.bank`: the learned RBF observer bank of the soft-trunk paper;
+* :mod:`fditk.fmu`: FMU export and co-simulation.
+
 Quick start::
 
     import fditk
@@ -8,29 +20,88 @@ Quick start::
     gen = fditk.MomentumResidual(robot, gain=50.0)    # built once (generated C)
     r = gen.run(log.t, log.q, log.dq, log.tau)        # (n_samples, 7), N m
 """
-from .bank import BankError, IOLog, ObserverBank, read_io_log, read_training_dir
-from .codegen import CodegenError
-from .dynamics import SymbolicDynamics
-from .effects import (EFFECTS, ActuatorGain, Armature, CoulombFriction, Effect, EffectError,
-                      LinkInertia, Payload, StribeckFriction, TorqueBias, ViscousFriction,
-                      make_effect,
-                      register_effect)
-from .diagnosis import Diagnosis, FittedEffect
-from .io import LogFormatError, RobotLog, read_robot_log, write_csv
-from .modelfile import ModelFileError, load_model, save_model
-from .residuals import MomentumResidual, OnlineResidual, ResidualResult, scan
-from .robots import ROBOTS, Robot, RobotModelError, load_robot, lock_missing
-from .simulate import SimulationResult, simulate
+import logging as _logging
+
+from fditk.bank import (
+                        BankError,
+                        IOLog,
+                        IsolationResult,
+                        ObserverBank,
+                        read_io_log,
+                        read_training_dir,
+)
+from fditk.codegen import CodegenError
+from fditk.diagnosis import Diagnosis, FittedEffect
+from fditk.errors import FditkError, FditkWarning, NominalDataWarning
+from fditk.fdi import (
+                        Event,
+                        FaultDetector,
+                        IsolationLogic,
+                        Thresholds,
+                        calibrate_thresholds,
+                        isolation_matrix,
+                        structural_analysis,
+)
+from fditk.fmu import FMUError, cosimulate, export_robot_fmu
+from fditk.io import LogFormatError, RobotLog, read_robot_log, write_csv
+from fditk.model import (
+                        EFFECTS,
+                        ROBOTS,
+                        ActuatorGain,
+                        Armature,
+                        CoulombFriction,
+                        Effect,
+                        EffectError,
+                        LinkInertia,
+                        ModelFileError,
+                        Payload,
+                        Robot,
+                        RobotModelError,
+                        SimulationResult,
+                        StribeckFriction,
+                        SymbolicDynamics,
+                        TorqueBias,
+                        ViscousFriction,
+                        load_model,
+                        load_robot,
+                        lock_missing,
+                        make_effect,
+                        register_effect,
+                        save_model,
+                        simulate,
+)
+from fditk.residuals import (
+                        ForceSensorResidual,
+                        MomentumResidual,
+                        OnlineResidual,
+                        ResidualResult,
+                        scan,
+)
 
 __version__ = "0.1.0"
 
+_logging.getLogger("fditk").addHandler(_logging.NullHandler())
+
 __all__ = [
-    "BankError", "IOLog", "ObserverBank", "read_io_log", "read_training_dir",
-    "ActuatorGain", "Armature", "CodegenError", "CoulombFriction", "EFFECTS", "Effect",
-    "EffectError", "Payload", "StribeckFriction", "make_effect", "register_effect",
-    "Diagnosis", "FittedEffect", "ModelFileError", "load_model", "save_model", "LinkInertia",
-    "LogFormatError", "MomentumResidual", "OnlineResidual", "ROBOTS", "ResidualResult", "Robot",
-    "RobotLog", "RobotModelError", "SimulationResult", "SymbolicDynamics", "TorqueBias",
-    "ViscousFriction", "load_robot", "lock_missing", "read_robot_log", "scan", "simulate",
-    "write_csv",
+    # errors
+    "FditkError", "FditkWarning", "NominalDataWarning", "BankError", "CodegenError",
+    "EffectError", "FMUError", "LogFormatError", "ModelFileError", "RobotModelError",
+    # io
+    "RobotLog", "read_robot_log", "write_csv",
+    # model
+    "ROBOTS", "Robot", "load_robot", "lock_missing", "SymbolicDynamics", "EFFECTS", "Effect",
+    "ActuatorGain", "Armature", "CoulombFriction", "LinkInertia", "Payload",
+    "StribeckFriction", "TorqueBias", "ViscousFriction", "make_effect", "register_effect",
+    "load_model", "save_model", "SimulationResult", "simulate",
+    # residuals
+    "MomentumResidual", "OnlineResidual", "ResidualResult", "scan", "ForceSensorResidual",
+    # diagnosis
+    "Diagnosis", "FittedEffect",
+    # fdi
+    "Event", "FaultDetector", "IsolationLogic", "Thresholds", "calibrate_thresholds",
+    "isolation_matrix", "structural_analysis",
+    # bank
+    "IOLog", "IsolationResult", "ObserverBank", "read_io_log", "read_training_dir",
+    # fmu
+    "cosimulate", "export_robot_fmu",
 ]

@@ -3,8 +3,9 @@ from __future__ import annotations
 
 import base64
 import html
-import os
 from pathlib import Path
+
+from fditk.io.files import atomic_write
 
 __all__ = ["Report"]
 
@@ -66,9 +67,7 @@ class Report:
         page = (f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>"
                 f"{html.escape(self.title)}</title><style>{css}</style></head><body>"
                 f"<h1>{html.escape(self.title)}</h1>{''.join(self._parts)}</body></html>")
-        tmp = path.with_name(path.name + ".part")
-        tmp.write_text(page)
-        os.replace(tmp, path)
+        atomic_write(path, page)
         self.files.append(str(path))
         return path
 

@@ -55,7 +55,7 @@ def fault_log(robot, faults=(), *, duration=10.0, rate=1000.0, rng=0, noise_q=2e
             if link is not None and link != f["link"]:
                 raise ValueError("one collision link per scenario")
             link = f["link"]
-            from fditk.fdi import contact_point
+            from fditk.model.contact import contact_point
             point = np.asarray(f.get("point", contact_point(robot, link)), float)
             force = np.zeros((n, 3)) if force is None else force
             force[on] = np.asarray(f["value"], float)

@@ -140,8 +140,8 @@ def lecture_fault_scenario(kind="total", duration=25.0, dt=1e-3, bias=None, torq
     -------
     fditk.simulate.SimulationResult
     """
-    from fditk.robots import load_robot
-    from fditk.simulate import simulate
+    from fditk.model.robots import load_robot
+    from fditk.model.simulate import simulate
 
     robot = load_robot("planar_2r")
     t = np.arange(0.0, duration + dt / 2, dt)
@@ -170,3 +170,19 @@ def lecture_fault_scenario(kind="total", duration=25.0, dt=1e-3, bias=None, torq
 def _inverse_dynamics(q, dq, ddq):
     M, c, g = lecture_dynamics(q, dq)
     return M @ ddq + c + g
+
+
+class _RobotPlugin:
+    """Entry of the ``fditk.robots`` registry (see :mod:`fditk.plants`)."""
+
+    description = "the lecture's planar 2R robot under gravity (fditk_models)"
+    lock = ()
+
+    @property
+    def urdf(self):
+        from fditk_models import model_path
+
+        return model_path("planar_2r.urdf")
+
+
+ROBOT = _RobotPlugin()

@@ -293,3 +293,42 @@ def trunk_plant_dae(params: TrunkParams = None, name="soft_trunk") -> ca.DaeBuil
         dae.eq(v, ex)
     return dae
 
+
+def export_fmu(path, params=None, *, force=False):
+    """The soft trunk plant as an FMI 3.0 model-exchange FMU (parameters embedded as
+    ``extra/org.fditk/soft_trunk.toml``)."""
+    from dataclasses import asdict
+    from pathlib import Path
+
+    from fditk.fmu.export import _ident, export_dae_fmu
+
+    par = params or TrunkParams()
+    path = Path(path).resolve()
+    text = "# fditk soft trunk parameters\n" + "".join(
+        f"{k} = {v!r}\n" for k, v in asdict(par).items())
+    return export_dae_fmu(trunk_plant_dae(par, _ident(path.stem)), path,
+                          extra={"soft_trunk.toml": text}, force=force)
+
+
+class _FMUPlant:
+    """Entry of the ``fditk.fmu_plants`` registry (see :mod:`fditk.plants`)."""
+
+    def __init__(self, description, params):
+        self.description = description
+        self._params = params
+
+    @property
+    def notes(self):
+        par = self._params()
+        if par.dead_time:
+            return [f"the plant's {par.dead_time} s dead time is not in the FMU; delay the "
+                    "commands u_1..u_3 in the master"]
+        return []
+
+    def export(self, path, *, force=False):
+        return export_fmu(path, self._params(), force=force)
+
+
+FMU_PLANT = _FMUPlant("planar pneumatic soft trunk (three chambers, marker)", TrunkParams)
+FMU_PLANT_LAGGED = _FMUPlant("soft trunk with a 0.5 s input dead time and lagged chambers",
+                             lagged_params)

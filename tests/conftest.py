@@ -27,7 +27,7 @@ def shared_file(*parts):
 def pin_reference_residual(robot, t, q, dq, tau, K, method="euler"):
     """Residual from Pinocchio's numeric crba / Coriolis / gravity, sample by sample."""
     import pinocchio as pin
-    from fditk.residuals import scan
+    from fditk.residuals.recursion import scan
 
     m = robot.model
     d = m.createData()

@@ -7,9 +7,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fditk.bank import BankError, IOLog, ObserverBank, fi_statistics, read_training_dir
-from fditk.models import soft_trunk as st
-from fditk.rbf import RBFLattice, features_u, identifier_step, learn_batch, learn_local, merge
+from fditk.bank.core import BankError, IOLog, ObserverBank, fi_statistics, read_training_dir
+from fditk_models import soft_trunk as st
+from fditk.bank.rbf import RBFLattice, features_u, identifier_step, learn_batch, learn_local, merge
 
 
 
@@ -288,7 +288,7 @@ def test_online_matches_batch_on_irregular_time_with_a_gap(trunk_bank):
 def test_decision_rule_is_the_papers():
     """Mode l isolated from t0 if it alone stays below from t0 on; brief dips of others
     after t0 do not move t0 (the online decisions do show them)."""
-    from fditk.bank import IsolationResult
+    from fditk.bank.core import IsolationResult
     t = np.arange(0, 20, 0.01)
     below = np.zeros((len(t), 3), bool)
     below[:, 0] = t < 5.0                       # nominal until 5 s
@@ -359,7 +359,7 @@ def test_rbf_inputs_chosen_from_the_data():
     """Six outputs, two of them unrelated to the dynamics (a drifting temperature and a
     vibration): the lattice (3 per input within 300 neurons: at most 5 inputs) reads the
     trunk's four; a bank given those inputs isolates a fault."""
-    from fditk.rbf import select_inputs
+    from fditk.bank.rbf import select_inputs
     logs = [_with_irrelevant_outputs(_iolog(st.trunk_log(seed=[9, j])), j) for j in range(4)]
     Y = np.vstack([lg.y for lg in logs])
     U = np.vstack([lg.u for lg in logs])

@@ -6,10 +6,10 @@ import sys
 import numpy as np
 import pytest
 
-from fditk.bank import BankError, ObserverBank, fi_statistics
-from fditk.inputdyn import InputDynamics, OnlineInputFilter, estimate_input_dynamics
-from fditk.models import soft_trunk as st
-from fditk.table_one import trunk_iolog
+from fditk.bank.core import BankError, ObserverBank, fi_statistics
+from fditk.bank.inputdyn import InputDynamics, OnlineInputFilter, estimate_input_dynamics
+from fditk_models import soft_trunk as st
+from fditk_models.table_one import trunk_iolog
 
 LAGGED = st.lagged_params()
 
@@ -170,7 +170,7 @@ def test_robust_thresholds_resist_a_glitching_log(lagged_logs):
     nominal mode (and the pooled quantile's: the FI window spreads it over 0.7 s); the
     robust rule drops that log's peak as an outlier (what remains is the glitch's effect
     on the models the other logs are run through)."""
-    from fditk.bank import IOLog
+    from fditk.bank.core import IOLog
     sub = {m: v[:5] for m, v in lagged_logs.items() if m in ("nominal", "pump_voltage")}
     lg = sub["nominal"][4]
     y = lg.y.copy()

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import fditk
-import fditk.residuals as residuals
-from fditk.codegen import cache_dir
+import fditk.residuals.momentum as residuals
+from fditk.codegen.build import cache_dir
 
 from conftest import pin_reference_residual, random_log
 

@@ -8,9 +8,10 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis, scan_columns
+from fditk.diagnosis.core import DEFAULT_CANDIDATES, Diagnosis
+from fditk.residuals.recursion import scan_columns
 from fditk.io import RobotLog
-from fditk.models.excitation import hidden_effect_log
+from fditk_models.excitation import hidden_effect_log
 
 from conftest import shared_file
 
@@ -133,7 +134,7 @@ def test_scan_columns_matches_the_generator():
     n = 2000
     t = np.cumsum(rng.uniform(5e-4, 1.5e-3, n))
     P, A = rng.normal(size=(n, 3)).cumsum(0) * 0.01, rng.normal(size=(n, 3))
-    from fditk.residuals import scan
+    from fditk.residuals.recursion import scan
     for method in ("euler", "trapezoid"):
         K = np.array([20.0, 50.0, 80.0])
         np.testing.assert_allclose(scan_columns(t, P, A, 0.3 * A, K, method),
@@ -204,7 +205,7 @@ def test_cli_add_effect(tmp_path, hidden_log):
 
 
 def test_model_file_errors(tmp_path, hidden_log):
-    from fditk.modelfile import ModelFileError, load_model
+    from fditk.model.modelfile import ModelFileError, load_model
 
     def bad(text, match):
         f = tmp_path / "m.toml"
@@ -228,7 +229,7 @@ def test_model_file_errors(tmp_path, hidden_log):
 
 
 def test_model_round_trip(tmp_path, robots):
-    from fditk.modelfile import load_model, save_model
+    from fditk.model.modelfile import load_model, save_model
 
     robot = robots["ur5"].with_effects(
         fditk.ViscousFriction("elbow_joint", fv=1.234567890123),

@@ -5,7 +5,7 @@ import pinocchio as pin
 import pytest
 
 import fditk
-from fditk.dynamics import SymbolicDynamics
+from fditk.model.dynamics import SymbolicDynamics
 
 ROBOTS = sorted(fditk.ROBOTS)
 

@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.fdi import FaultDetector, NominalDataWarning, calibrate_thresholds, hysteresis
-from fditk.ftsensor import ForceSensorResidual
-from fditk.isolation import (LECTURE_2R_SIGNATURES, IsolationLogic, isolation_matrix,
+from fditk.fdi.detector import FaultDetector, NominalDataWarning, calibrate_thresholds, hysteresis
+from fditk.residuals.ftsensor import ForceSensorResidual
+from fditk.fdi.isolability import (LECTURE_2R_SIGNATURES, IsolationLogic, isolation_matrix,
                              signatures_from_gains, structural_analysis)
-from fditk.metrics import score_detections
-from fditk.models.faults import fault_log
+from fditk.fdi.metrics import score_detections
+from fditk_models.faults import fault_log
 
 ROBOTS = ["planar_2r", "ur5", "panda"]
 
@@ -189,7 +189,7 @@ def test_lecture_isolation_matrix():
 
 @pytest.fixture(scope="module")
 def lecture_ft():
-    from fditk.models.excitation import inverse_dynamics
+    from fditk_models.excitation import inverse_dynamics
 
     robot = fditk.load_robot("planar_2r")
     t = np.arange(0.0, 14.0, 1e-3)
@@ -215,7 +215,7 @@ def lecture_ft():
 
 def test_ft_residual_decoupled_and_modulated_by_sin_q2(lecture_ft):
     robot, ft, sim, rM, rF, fF = lecture_ft
-    from fditk.models.planar_2r import PARAMS
+    from fditk_models.planar_2r import PARAMS
 
     n = sim.t.size
     det = np.array(ft.det.map(n)(sim.q.T)).ravel()

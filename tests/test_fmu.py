@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.cosim import cosimulate, parse_fault
-from fditk.fdi import FaultDetector, calibrate_thresholds
-from fditk.fmu import FMUError, FMUPlant, export_robot_fmu
+from fditk.fmu.cosim import cosimulate, parse_fault
+from fditk.fdi.detector import FaultDetector, calibrate_thresholds
+from fditk.fmu.export import FMUError, FMUPlant, export_robot_fmu
 
 
 @pytest.fixture(scope="module")
@@ -197,8 +197,8 @@ def test_casadi_reimports_the_fmu(fmu_2r):
     import casadi as ca
     import fmpy
 
-    from fditk.dynamics import SymbolicDynamics
-    from fditk.simulate import forward_dynamics
+    from fditk.model.dynamics import SymbolicDynamics
+    from fditk.model.simulate import forward_dynamics
 
     robot, path = fmu_2r
     d = fmpy.extract(str(path))
@@ -245,7 +245,7 @@ def test_fmi2_cosimulation_export_runs_and_validates(tmp_path):
 def test_ft_sensor_output_and_sensor_fault_isolated(fmu_2r):
     """The 2R FMU's 2D force sensor: a contact is seen by the sensor (no F/T residual), a
     sensor bias shows on the adjoint residual's component alone, modulated by det J."""
-    from fditk.ftsensor import ForceSensorResidual
+    from fditk.residuals.ftsensor import ForceSensorResidual
 
     robot, path = fmu_2r
     res = cosimulate(path, duration=3.0, noise_dq=1e-4, faults=[
@@ -253,7 +253,7 @@ def test_ft_sensor_output_and_sensor_fault_isolated(fmu_2r):
     assert res.F_meas is not None
     assert np.allclose(res.F_meas[(res.t > 0.9) & (res.t < 1.1)], [15, 0, -10])
     # the sensor is at link2's centre of mass, where the contact acts
-    from fditk.fdi import contact_point
+    from fditk.model.contact import contact_point
     assert np.allclose(contact_point(robot, "link2"), [0.2, 0, 0])
     import pinocchio as pin
 
@@ -284,8 +284,8 @@ def test_soft_trunk_fmu_agrees_with_direct_simulation(tmp_path):
     through a tube-1 blockage that starts mid-run."""
     from fmpy.validation import validate_fmu
 
-    from fditk.fmu import export_trunk_fmu
-    from fditk.models import soft_trunk as st
+    from fditk_models.soft_trunk import export_fmu as export_trunk_fmu
+    from fditk_models import soft_trunk as st
 
     path = export_trunk_fmu(tmp_path / "trunk.fmu")
     assert validate_fmu(str(path)) == []

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.dynamics import SymbolicDynamics
-from fditk.models import planar_2r as P
+from fditk.model.dynamics import SymbolicDynamics
+from fditk_models import planar_2r as P
 
 K = 50.0
 

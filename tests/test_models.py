@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.modelfile import ModelFileError, load_model, save_model
-from fditk.models.excitation import hidden_effect_log
+from fditk.model.modelfile import ModelFileError, load_model, save_model
+from fditk_models.excitation import hidden_effect_log
 
 from conftest import shared_file
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.residuals import MomentumResidual
+from fditk.residuals.momentum import MomentumResidual
 
 from conftest import pin_reference_residual, random_log
 

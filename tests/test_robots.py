@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.dynamics import SymbolicDynamics
-from fditk.robots import lock_missing
+from fditk.model.dynamics import SymbolicDynamics
+from fditk.model.robots import lock_missing
 
 from conftest import shared_file
 
@@ -72,8 +72,8 @@ def test_set_armature_enters_mass_matrix():
 
 def test_set_link_inertia_matches_edited_urdf(tmp_path):
     """Editing a link equals loading a URDF whose <inertial> was edited (independent path)."""
-    from fditk.models import model_path
-    from fditk.models.planar_2r import PARAMS, urdf
+    from fditk_models import model_path
+    from fditk_models.planar_2r import PARAMS, urdf
 
     robot = fditk.load_robot("planar_2r")
     robot.set_link_inertia("link2", mass=4.5, com=[0.1, 0.0, 0.02])

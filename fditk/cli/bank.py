@@ -1,0 +1,173 @@
+"""``fditk bank learn`` and ``fditk bank isolate``."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from fditk.cli.common import (
+    UserError,
+    _write_json,
+)
+
+
+def cmd_bank_learn(args):
+    from fditk.bank.core import ObserverBank, read_training_dir
+    from fditk.io import check_output_path
+
+    out = check_output_path(args.out, force=args.force)
+    logs = read_training_dir(args.train_dir)
+    n = sum(len(v) for v in logs.values())
+    print(f"{n} training logs in {len(logs)} modes: " +
+          ", ".join(f"{m} ({len(v)})" for m, v in logs.items()))
+    if "nominal" not in logs:
+        print("note: no 'nominal' folder: the bank has no fault-free mode, so a fault is "
+              "isolated only by its own observer")
+    kw = {}
+    for name in ("a", "T", "gamma", "sigma", "threshold_margin", "max_neurons", "ridge"):
+        v = getattr(args, name)
+        if v is not None:
+            kw[name] = v
+    if args.centers is not None:
+        kw["n_centers"] = args.centers
+    if args.input_dynamics not in ("auto", "none"):
+        try:
+            d, lag = (float(x) for x in args.input_dynamics.split(","))
+        except ValueError:
+            raise UserError(f"--input-dynamics {args.input_dynamics!r}: give auto, none or "
+                            "DELAY,LAG in seconds (e.g. 0.5,0.4)") from None
+        kw["input_dynamics"] = {"delay": d, "lag": lag}
+    else:
+        kw["input_dynamics"] = args.input_dynamics
+    if args.sensor_faults:
+        kw["sensor_faults"] = [x.strip() for x in args.sensor_faults.split(",") if x.strip()]
+    if args.sensor_group:
+        kw["sensor_groups"] = [[x.strip() for x in g.split(",") if x.strip()]
+                               for g in args.sensor_group]
+    bank = ObserverBank(learning=args.learning, merge_rule=args.merge, progress=True,
+                        threshold_rule=args.threshold_rule, **kw).fit(logs)
+    bank.save(out, force=args.force)
+    summ = bank.summary()
+    for note in bank.notes_:
+        print(f"note: {note}")
+    print(f"lattice: {summ['lattice']['centers_per_output']} centres per output "
+          f"({summ['lattice']['neurons']} neurons); learning: " +
+          ", ".join(f"{m}={h}" for m, h in bank.learning_.items()))
+    dyn = bank.input_dynamics_
+    print("input dynamics: " + ("none" if dyn.is_identity else ", ".join(
+        f"u_{n} delay {d:.3g} s lag {g:.3g} s" for n, d, g in
+        zip(bank.u_names_, dyn.delay, dyn.lag))))
+    print(f"{'mode':<22} {'logs':>5} {'threshold':>10}")
+    for m, r in zip(bank.modes_ + bank.hypothesis_names_, bank.thresholds_):
+        n = len(logs[m]) if m in logs else "-"
+        print(f"{m:<22} {n:>5} {r:>10.4g}")
+    print(f"bank written to {out}")
+    summ["bank"] = str(out)
+    _write_json(args.json, summ)
+
+def cmd_bank_isolate(args):
+    from fditk.bank.core import ObserverBank, read_io_log
+
+    bank = ObserverBank.load(args.bank)
+    if args.extrapolation is not None:
+        bank.extrapolation = args.extrapolation
+    log = read_io_log(args.log, bank.y_names_, bank.u_names_)
+    if log.extra:
+        print(f"note: columns {sorted(log.extra)} ignored")
+    res = bank.isolate(log)
+    print(f"{'time [s]':>10}  isolated mode")
+    for d in res.decisions:
+        print(f"{d['time']:>10.3f}  {d['mode'] if d['mode'] is not None else '(none unique)'}")
+    mode, t0 = res.isolated_mode()
+    if mode is None:
+        print("at the end of the log no mode is isolated (none or several below threshold)")
+    else:
+        print(f"isolated: {mode} (from {t0:.3f} s to the end of the log)")
+    out = res.to_json()
+    if args.report:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from fditk.report import Report
+
+        rep = Report(args.report, f"Fault isolation: {Path(args.log).name}")
+        rep.text(f"Observer bank {args.bank}; modes {', '.join(bank.modes_)}; FI window "
+                 f"T = {bank.T} s; observer gain a = {bank.a} 1/s.")
+        fig, axes = plt.subplots(len(res.modes), 1, figsize=(9, 1.5 * len(res.modes) + 1),
+                                 sharex=True)
+        res.plot(axes)
+        rep.figure(fig, "fi_signals", "FI signals ||e^k||_1 with thresholds rho^k (red); a "
+                   "mode is isolated while it alone is below its threshold.")
+        rep.table(["time [s]", "isolated mode"],
+                  [(d["time"], d["mode"] or "(none unique)") for d in res.decisions],
+                  "Decisions (each change of the isolated mode)")
+        rep.table(["mode", "threshold", "min FI signal", "share of time below"],
+                  [(m, float(r), float(np.nanmin(res.signals[:, k])),
+                    float(np.mean(res.below[:, k]))) for k, (m, r) in
+                   enumerate(zip(res.modes, res.thresholds))], "Per mode")
+        page = rep.write()
+        print(f"report written to {page}")
+        out["report"] = str(page)
+    _write_json(args.json, out)
+
+
+def register(sub, common, model_args):
+    """Add this module's commands to the ``fditk`` parser."""
+    sp = sub.add_parser("bank", help="learned RBF observer bank for fault isolation")
+    bsub = sp.add_subparsers(dest="bank_command", metavar="SUBCOMMAND")
+    lp = bsub.add_parser(
+        "learn", help="learn one RBF model per fault mode and the FI thresholds",
+        description="TRAIN_DIR/<mode>/*.csv are logs (t, y_*, u_* columns) recorded in "
+                    "that mode; a folder named 'nominal' is the fault-free mode.  Each log "
+                    "gives a local RBF model of dy/dt = f(y) + g(y) u (adaptive identifier "
+                    "and time-averaged weights, or batch least squares where the adaptive "
+                    "weights do not settle); the local models of a mode are merged by "
+                    "maximum neuron excitation; thresholds come from leave-one-out runs.",
+        epilog="example:\n  fditk bank learn train/ -o bank.npz --json learn.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    lp.add_argument("train_dir", metavar="TRAIN_DIR")
+    lp.add_argument("-o", "--out", required=True, metavar="BANK.npz")
+    lp.add_argument("--learning", choices=["auto", "adaptive", "batch"], default="auto",
+                    help="auto (default): the paper's adaptive identifier, batch least squares "
+                    "where its weights do not settle")
+    lp.add_argument("--merge", choices=["excitation", "mean", "first"], default="excitation",
+                    help="merging of local models (default: maximum excitation, eq. 11)")
+    lp.add_argument("--a", type=float, help="observer gain a [1/s] (default 5)")
+    lp.add_argument("--T", type=float, help="FI signal window [s] (default 0.5)")
+    lp.add_argument("--gamma", type=float, help="adaptive learning rate (default 10)")
+    lp.add_argument("--sigma", type=float, help="sigma-modification (default 1e-3)")
+    lp.add_argument("--centers", type=int, help="RBF centres per output (default: automatic)")
+    lp.add_argument("--max-neurons", type=int, help="neuron budget of the automatic lattice")
+    lp.add_argument("--ridge", type=float, help="ridge factor of the batch estimate")
+    lp.add_argument("--threshold-margin", type=float, help="threshold = margin x largest "
+                    "leave-one-out FI signal (default 1.2)")
+    lp.add_argument("--threshold-rule", choices=["peak", "quantile", "robust"],
+                    default="peak", help="peak (default), 99.9 %% quantile of the "
+                    "leave-one-out FI signals, or robust (per-log peaks without outlier logs)")
+    lp.add_argument("--input-dynamics", default="auto", metavar="auto|none|DELAY,LAG",
+                    help="actuator dead time and lag: estimate (default), none, or given [s]")
+    lp.add_argument("--sensor-faults", metavar="offset[,scale]",
+                    help="add sensor-fault hypotheses (constant offset / scale per sensor)")
+    lp.add_argument("--sensor-group", action="append", metavar="NAME,NAME",
+                    help="outputs one sensor measures together (repeatable; default each "
+                    "output alone), e.g. --sensor-group x,z")
+    lp.add_argument("--force", action="store_true", help="replace an existing bank file")
+    common(lp)
+    lp.set_defaults(func=cmd_bank_learn)
+    ip = bsub.add_parser(
+        "isolate", help="run the observer bank on a log and isolate the fault",
+        description="FI signals of every mode's observer, and the decision rule: a mode is "
+                    "isolated while its FI signal alone is below its threshold.  The JSON "
+                    "lists one decision each time the isolated mode changes (mode null while "
+                    "none is unique).",
+        epilog="example:\n  fditk bank isolate bank.npz run.csv --report rep/ --json fi.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    ip.add_argument("bank", metavar="BANK.npz")
+    ip.add_argument("log", metavar="LOG.csv")
+    ip.add_argument("--report", metavar="DIR", help="write fi_signals.png and report.html")
+    ip.add_argument("--extrapolation", type=float, metavar="FRACTION",
+                    help="allowed share of samples outside the learned region (default 0.02)")
+    common(ip)
+    ip.set_defaults(func=cmd_bank_isolate)

@@ -1,0 +1,56 @@
+"""What every command shares: errors shown without traceback, JSON output, model loading."""
+from __future__ import annotations
+
+import json
+import warnings
+
+
+class UserError(Exception):
+    """An error in what the user asked for; printed without a traceback, exit code 2."""
+
+def _write_json(path, obj):
+    if path is None:
+        return
+    from fditk.io.files import atomic_write
+
+    atomic_write(path, json.dumps(obj, indent=2) + "\n")
+
+def _robot_for_log(spec, log_path):
+    from fditk.io import log_joints
+    from fditk.model.robots import load_robot, lock_missing
+
+    robot = load_robot(spec)
+    present = log_joints(log_path)
+    unknown = [j for j in present if j not in robot.joint_names and j not in robot.locked]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        robot = lock_missing(robot, present, where=f"log {log_path}")
+    for w in caught:
+        print(f"note: {w.message}")
+    if robot.locked:
+        print(f"note: locked joints {sorted(robot.locked)} (not in the model's active set)")
+    return robot, unknown
+
+def _load_model_or_robot(args, log_path):
+    """The robot of ``--robot`` or ``--model`` (plus ``--add``), locked to the log's joints."""
+    from fditk.io import log_joints
+    from fditk.model.modelfile import load_model, parse_effect_spec
+    from fditk.model.robots import lock_missing
+
+    if bool(args.robot) == bool(getattr(args, "model", None)):
+        raise UserError("give exactly one of --robot NAME|URDF and --model model.toml")
+    if args.robot:
+        robot, _ = _robot_for_log(args.robot, log_path)
+        source = args.robot
+    else:
+        robot = load_model(args.model)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            robot = lock_missing(robot, log_joints(log_path), where=f"log {log_path}")
+        for w in caught:
+            print(f"note: {w.message}")
+        source = robot.source
+    added = [parse_effect_spec(spec, robot) for spec in (getattr(args, "add", None) or [])]
+    if added:
+        robot = robot.with_effects(*added)
+    return robot, source

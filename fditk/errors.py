@@ -1,0 +1,56 @@
+"""The exceptions and warnings of fditk: one base, :class:`FditkError`.
+
+Errors about what the user gave (a file, a column, a parameter) also subclass
+:class:`ValueError`; errors of the machine (no compiler, an FMU that cannot run
+here) subclass :class:`RuntimeError`.  Each message names what was wrong and how
+to fix it.  The command line turns a :class:`FditkError` into exit code 2 and
+lets anything else surface as the bug it is.
+"""
+from __future__ import annotations
+
+__all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
+           "BankError", "FMUError", "CodegenError", "OutputExistsError", "NominalDataWarning", "FditkWarning"]
+
+
+class FditkError(Exception):
+    """Base of every error fditk raises on purpose."""
+
+
+class LogFormatError(FditkError, ValueError):
+    """A log file that cannot be read as the fditk log format."""
+
+
+class RobotModelError(FditkError, ValueError):
+    """A robot name, URDF file or joint/link name that cannot be used."""
+
+
+class EffectError(FditkError, ValueError):
+    """An unknown effect, parameter or joint in an effect specification."""
+
+
+class ModelFileError(FditkError, ValueError):
+    """A model file that cannot be used (names the file, the entry and the fix)."""
+
+
+class BankError(FditkError, ValueError):
+    """Bad input to the observer bank (names the file, column or parameter)."""
+
+
+class FMUError(FditkError, RuntimeError):
+    """An FMU that cannot be built, read or run here (names the file and the problem)."""
+
+
+class CodegenError(FditkError, RuntimeError):
+    """The C code could not be generated or compiled."""
+
+
+class OutputExistsError(FditkError, FileExistsError):
+    """An output path that may not be written (it exists, or it is one of the inputs)."""
+
+
+class FditkWarning(UserWarning):
+    """Base of fditk's warnings."""
+
+
+class NominalDataWarning(FditkWarning):
+    """The fault-free segment used for thresholds does not look fault-free."""

@@ -1,0 +1,179 @@
+"""Closed-loop co-simulation: an FMU plant stepped with fmpy, a Python controller, and the
+momentum residual running online at every step, on a fault schedule.
+
+Fault specs (CLI ``--fault``): ``KIND@TARGET:T0-T1[:VALUE]`` with
+
+* ``actuator_loss@JOINT:8.0-9.0:0.5``: the actuator loses that fraction (1 = total);
+* ``bias@JOINT:2-3:1.5``: adds 1.5 N m;
+* ``collision@LINK:5-5.3:10,0,-5``: a force [N] on the FMU's contact link;
+* ``sensor_bias@x:4-6:0.5``: the force sensor reads 0.5 N too much on x (y, z).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fditk.fmu.export import FMUError, _ident, open_plant
+
+__all__ = ["parse_fault", "cosimulate", "CosimResult"]
+
+
+def parse_fault(spec: str) -> dict:
+    """A fault dict from ``KIND@TARGET:T0-T1[:VALUE]`` (see the module docstring)."""
+    try:
+        head, window, *rest = spec.split(":")
+        kind, target = head.split("@")
+        t0, t1 = (float(x) for x in window.split("-"))
+    except ValueError:
+        raise ValueError(f"--fault {spec!r}: expected KIND@TARGET:T0-T1[:VALUE], e.g. "
+                         "actuator_loss@joint2:8.0-9.0:0.5") from None
+    if kind not in ("actuator_loss", "bias", "collision", "sensor_bias"):
+        raise ValueError(f"--fault {spec!r}: unknown kind {kind!r}; use actuator_loss, bias, "
+                         "collision or sensor_bias")
+    if kind == "sensor_bias" and target not in ("x", "y", "z"):
+        raise ValueError(f"--fault {spec!r}: a sensor_bias targets a force axis x, y or z")
+    if t1 <= t0:
+        raise ValueError(f"--fault {spec!r}: the window {t0}-{t1} is empty")
+    try:
+        vals = [float(x) for x in rest[0].split(",")] if rest else []
+    except ValueError:
+        raise ValueError(f"--fault {spec!r}: {rest[0]!r} is not a number") from None
+    if kind == "collision" and len(vals) != 3:
+        raise ValueError(f"--fault {spec!r}: a collision needs a force Fx,Fy,Fz [N]")
+    value = vals if kind == "collision" else (vals[0] if vals else (1.0 if kind ==
+                                                                   "actuator_loss" else 0.0))
+    return {"kind": kind, "target": target, "start": t0, "end": t1, "value": value}
+
+
+@dataclass
+class CosimResult:
+    """What a co-simulation recorded (the standard log plus the online residual)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    tau_applied: np.ndarray
+    r: np.ndarray
+    joints: list
+    faults: list = field(default_factory=list)
+    F_meas: np.ndarray | None = None
+
+    def columns(self):
+        cols = {"t": self.t}
+        for kind, arr in (("q", self.q), ("dq", self.dq), ("tau", self.tau),
+                          ("tau_applied", self.tau_applied), ("r", self.r)):
+            for i, j in enumerate(self.joints):
+                cols[f"{kind}_{j}"] = arr[:, i]
+        if self.F_meas is not None:
+            for i, a in enumerate("xyz"):
+                cols[f"F_meas_{a}"] = self.F_meas[:, i]
+        return cols
+
+
+def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd", faults=(),
+               gain=50.0, reference=None, rng=0, bandwidth=20.0, noise_dq=0.0):
+    """Run the FMU plant in closed loop with a controller and the online residual.
+
+    Parameters
+    ----------
+    fmu_path : path
+        An FMI 3.0 model-exchange FMU (fditk's) or an FMI 2.0 co-simulation FMU (another
+        tool's, e.g. pythonfmu) with inputs ``tau_<joint>`` and outputs ``q_<joint>``,
+        ``dq_<joint>``; ``scale_``/``bias_``/``F_x..z`` inputs enable the faults.
+    robot : Robot, optional
+        The controller's and residual's model (default: the model stored in the FMU).
+    duration, dt : float, s
+    controller : {"pd", "computed_torque"}
+        PD with gravity and feed-forward of the reference, or computed torque.
+    faults : sequence of dict or str
+        Fault specs (:func:`parse_fault`).
+    gain : float
+        Residual gain K [1/s].
+    reference : (q, dq, ddq) callables or arrays, optional
+        Default: an exciting Fourier trajectory inside the joint limits.
+    """
+    from fditk.model.dynamics import SymbolicDynamics
+    from fditk.model.trajectory import effective_inertia, fourier_trajectory
+    from fditk.residuals.momentum import MomentumResidual
+
+    plant = open_plant(fmu_path)
+    try:
+        if robot is None:
+            robot = plant.fditk_model()
+            if robot is None:
+                raise FMUError(f"{fmu_path}: not made by fditk; pass the robot model "
+                               "(--robot or --model)")
+        joints = robot.joint_names
+        J = [_ident(j) for j in joints]
+        nv = robot.nv
+        faults = [parse_fault(f) if isinstance(f, str) else dict(f) for f in faults]
+        for f in faults:
+            if f["kind"] in ("actuator_loss", "bias") and f["target"] not in joints:
+                raise ValueError(f"fault on unknown joint {f['target']!r}; joints are {joints}")
+            if f["kind"] in ("collision", "sensor_bias") and "F_x" not in plant.vr:
+                raise FMUError(f"{fmu_path}: has no contact force inputs F_x..F_z; export it "
+                               "with --contact-link")
+        t = np.arange(0.0, duration + dt / 2, dt)
+        n = t.size
+        if reference is None:
+            q_r, dq_r, ddq_r = fourier_trajectory(robot, t, rng=rng, amplitude=0.4)
+        else:
+            q_r, dq_r, ddq_r = reference
+        idyn = SymbolicDynamics(robot).inverse_dynamics()
+        m_eff = effective_inertia(robot, q_r, samples=20)
+        kp, kd = bandwidth**2 * m_eff, 2 * bandwidth * m_eff
+        online = MomentumResidual(robot, gain, method="euler").online()
+        plant.set_initial(J, q_r[0], dq_r[0])        # model exchange: on the reference
+        Q, DQ, TAU, TAP, R = (np.zeros((n, nv)) for _ in range(5))
+        has_ft = "F_meas_x" in plant.vr
+        FM = np.zeros((n, 3)) if has_ft else None
+        gen_noise = np.random.default_rng(rng)
+        for k in range(n):
+            qk, dqk = plant.read(J)
+            dqm = dqk + (noise_dq * gen_noise.standard_normal(nv) if noise_dq else 0.0)
+            if controller == "computed_torque":
+                a = ddq_r[k] + kp * (q_r[k] - qk) + kd * (dq_r[k] - dqm)
+                tau = np.array(idyn(qk, dqm, a)).ravel()
+            elif controller == "pd":
+                tau = np.array(idyn(q_r[k], dq_r[k], ddq_r[k])).ravel() + kp * (q_r[k] - qk) \
+                    + kd * (dq_r[k] - dqm)
+            else:
+                raise ValueError(f"controller must be 'pd' or 'computed_torque', got {controller!r}")
+            scale, bias, F, Fb = np.ones(nv), np.zeros(nv), np.zeros(3), np.zeros(3)
+            for f in faults:
+                if f["start"] <= t[k] < f["end"]:
+                    if f["kind"] == "actuator_loss":
+                        scale[joints.index(f["target"])] = 1.0 - f["value"]
+                    elif f["kind"] == "bias":
+                        bias[joints.index(f["target"])] += f["value"]
+                    elif f["kind"] == "sensor_bias":
+                        Fb["xyz".index(f["target"])] += f["value"]
+                    else:
+                        F = np.asarray(f["value"], float)
+            plant.set([f"tau_{j}" for j in J], tau)
+            if "scale_" + J[0] in plant.vr:
+                plant.set([f"scale_{j}" for j in J], scale)
+            elif np.any(scale != 1):
+                # no effectiveness input: a loss is applied as the equivalent bias
+                bias = bias + (scale - 1.0) * tau
+            if "bias_" + J[0] in plant.vr:
+                plant.set([f"bias_{j}" for j in J], bias)
+            elif np.any(bias != 0):
+                raise FMUError(f"{fmu_path}: has no bias_<joint> (or scale_<joint>) inputs "
+                               "for actuator faults")
+            if "F_x" in plant.vr:
+                plant.set(["F_x", "F_y", "F_z"], F)
+            if has_ft:
+                plant.set(["Fbias_x", "Fbias_y", "Fbias_z"], Fb)
+                FM[k] = plant.get(["F_meas_x", "F_meas_y", "F_meas_z"])
+            R[k] = online.step(t[k], qk, dqm, tau)
+            Q[k], DQ[k], TAU[k] = qk, dqm, tau
+            TAP[k] = plant.get([f"tau_applied_{j}" for j in J]) if f"tau_applied_{J[0]}" in \
+                plant.vr else scale * tau + bias
+            if k + 1 < n:
+                plant.step(t[k + 1] - t[k])
+        return CosimResult(t, Q, DQ, TAU, TAP, R, joints, faults, FM)
+    finally:
+        plant.close()

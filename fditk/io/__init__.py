@@ -1,0 +1,20 @@
+"""Reading logs and writing files: every log reader and the one safe file writer."""
+from fditk.io.files import (
+                           atomic_write,
+                           check_output_path,
+                           write_csv,
+                           write_json,
+                           write_text,
+)
+from fditk.io.logs import (
+                           LogFormatError,
+                           RobotLog,
+                           log_joints,
+                           read_robot_log,
+                           read_table,
+                           read_timed_table,
+)
+
+__all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read_robot_log",
+           "log_joints", "check_output_path", "atomic_write", "write_csv", "write_json",
+           "write_text"]

@@ -1,0 +1,204 @@
+"""Model files: a robot source plus the physical effects added to it, in TOML.
+
+Example (what ``fditk diagnose --save-model`` writes)::
+
+    # fditk model file
+    [robot]
+    source = "panda"            # example-robot-data name or URDF path
+    lock = []                   # joints locked in addition to the defaults
+
+    [[effects]]
+    effect = "viscous_friction"
+    joint = "panda_joint1"
+    fv = 0.31                   # N m s/rad
+
+    [[effects]]
+    effect = "payload"
+    mass = 1.2                  # kg
+    com = [0.0, 0.0, 0.08]      # m, last link's frame
+
+A relative URDF path is relative to the model file's folder.
+"""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from fditk.errors import ModelFileError
+from fditk.io.files import atomic_write
+from fditk.model.effects import EFFECTS, EffectError, make_effect
+from fditk.model.robots import ROBOTS, Robot, RobotModelError, load_robot
+
+__all__ = ["ModelFileError", "load_model", "save_model", "model_toml", "parse_effect_spec"]
+
+
+
+def model_toml(robot: Robot, source=None, header=None) -> str:
+    """TOML text of a robot's source, locked joints and effects."""
+    src = source or robot.source
+    lines = ["# fditk model file"]
+    if header:
+        lines += [f"# {h}" for h in header.splitlines()]
+    default_lock = set(ROBOTS[src].lock) if src in ROBOTS else set()
+    extra_lock = sorted(j for j in robot.locked if j not in default_lock)
+    lines += ["", "[robot]", f"source = {_toml_str(str(src))}",
+              f"lock = [{', '.join(_toml_str(j) for j in extra_lock)}]"]
+    for e in robot.effects:
+        lines += ["", "[[effects]]", f"effect = {_toml_str(e.name)}"]
+        if e.per_joint:
+            lines.append(f"joint = {_toml_str(e.joint)}")
+        for k, v in e.public_parameters().items():
+            unit = e.units.get(k, "")
+            com = f"  # {unit}" if unit else ""
+            lines.append(f"{k} = {_toml_val(v)}{com}")
+    return "\n".join(lines) + "\n"
+
+
+def save_model(robot: Robot, path, source=None, header=None, force=False) -> Path:
+    """Write ``robot`` (source + effects) as a model file."""
+    path = Path(path)
+    if path.exists() and not force:
+        raise FileExistsError(f"{path} exists; pass --force (force=True) to replace it")
+    return atomic_write(path, model_toml(robot, source, header))
+
+
+def load_model(path) -> Robot:
+    """Load a model file: the robot with its effects.
+
+    Raises
+    ------
+    ModelFileError
+        Bad TOML, unknown robot, effect, joint or parameter, or a non-numeric value.
+    """
+    import tomllib
+
+    path = Path(path)
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such model file")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelFileError(f"{path}: not valid TOML ({exc})") from None
+    rob = data.get("robot")
+    if not isinstance(rob, dict) or "source" not in rob:
+        raise ModelFileError(f"{path}: needs a [robot] table with source = \"<name or URDF>\"")
+    unknown = set(rob) - {"source", "lock"}
+    if unknown:
+        raise ModelFileError(f"{path}: [robot] has unknown key(s) {sorted(unknown)}; "
+                             "allowed: source, lock")
+    src = str(rob["source"])
+    if src not in ROBOTS and not os.path.isabs(src):
+        cand = path.parent / src
+        if cand.is_file():
+            src = str(cand)
+    try:
+        robot = load_robot(src, lock=list(rob.get("lock", [])))
+    except RobotModelError as exc:
+        raise ModelFileError(f"{path}: [robot] {exc}") from None
+    effects = []
+    for n, entry in enumerate(data.get("effects", []), start=1):
+        where = f"{path}: [[effects]] entry {n}"
+        if not isinstance(entry, dict) or "effect" not in entry:
+            raise ModelFileError(f"{where}: needs effect = \"<name>\"")
+        entry = dict(entry)
+        name = entry.pop("effect")
+        if name not in EFFECTS:
+            raise ModelFileError(f"{where}: unknown effect {name!r}; known effects are "
+                                 f"{sorted(EFFECTS)}")
+        cls = EFFECTS[name]
+        joint = entry.pop("joint", None)
+        if cls.per_joint and joint is None:
+            raise ModelFileError(f"{where} ({name}): needs joint = \"<joint name>\"")
+        if cls.per_joint and joint not in robot.joint_names:
+            raise ModelFileError(f"{where} ({name}): robot {robot.name!r} has no active joint "
+                                 f"{joint!r}; its joints are {robot.joint_names}")
+        for k, v in entry.items():
+            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+            ok = ok or (isinstance(v, list) and all(isinstance(x, (int, float)) and
+                                                    not isinstance(x, bool) for x in v))
+            if not ok:
+                raise ModelFileError(f"{where} ({name}): parameter {k} = {v!r} must be a "
+                                     "finite number (or a list of numbers)")
+        _check_signs(where, name, joint, entry)
+        try:
+            effects.append(make_effect(name, joint, **entry))
+        except (EffectError, TypeError) as exc:
+            raise ModelFileError(f"{where}: {exc}") from None
+    return robot.with_effects(*effects) if effects else robot
+
+
+#: Parameters that must be >= 0 (friction opposes motion) or > 0 (scales, speeds).
+_NONNEG = {"fv", "fc", "fs"}
+_POSITIVE = {"vs", "v_scale", "gain"}
+
+
+def _check_signs(where, name, joint, entry):
+    for k, v in entry.items():
+        if isinstance(v, list):
+            continue
+        if k in _NONNEG and v < 0:
+            raise ModelFileError(
+                f"{where} ({name}@{joint}): {k} = {v} < 0, but friction must oppose the motion "
+                f"(tau_f = -{k} ...); use a non-negative value, and if a fit gave a negative one "
+                "check the sign convention of the log's torques (tau = commanded/applied)")
+        if k in _POSITIVE and v <= 0:
+            raise ModelFileError(f"{where} ({name}@{joint}): {k} = {v} must be > 0")
+        if name == "armature" and k == "inertia" and abs(v) > 100:
+            raise ModelFileError(f"{where} ({name}@{joint}): inertia = {v} kg m^2 is implausible; "
+                                 "the unit is kg m^2 (reflected rotor inertia, gear ratio "
+                                 "squared times rotor inertia)")
+
+
+def parse_effect_spec(spec: str, robot: Robot):
+    """An effect from a CLI spec ``EFFECT@JOINT[=VALUE]`` or ``payload[=MASS]``.
+
+    The value sets the effect's main parameter (``fv``, ``fc``, ``inertia``, ``bias``,
+    ``gain``, ``mass``); without it the parameter's null value is used.
+    """
+    main = {"viscous_friction": "fv", "coulomb_friction": "fc", "stribeck_friction": "fc",
+            "armature": "inertia", "torque_bias": "bias", "actuator_gain": "gain",
+            "payload": "mass", "link_inertia": "mass"}
+    body, _, value = spec.partition("=")
+    name, _, joint = body.partition("@")
+    name, joint = name.strip(), joint.strip() or None
+    if name not in EFFECTS:
+        raise EffectError(f"--add {spec!r}: unknown effect {name!r}; known effects are "
+                          f"{sorted(EFFECTS)}")
+    cls = EFFECTS[name]
+    if cls.per_joint and joint is None:
+        raise EffectError(f"--add {spec!r}: {name} needs a joint, e.g. {name}@"
+                          f"{robot.joint_names[0]}=0.5")
+    if cls.per_joint and joint not in robot.joint_names:
+        raise EffectError(f"--add {spec!r}: robot {robot.name!r} has no joint {joint!r}; its "
+                          f"joints are {robot.joint_names}")
+    vals = {}
+    if value:
+        try:
+            vals[main.get(name, cls.param_names[0])] = float(value)
+        except ValueError:
+            raise EffectError(f"--add {spec!r}: {value!r} is not a number") from None
+    defaults_null = {"fv": 0.0, "fc": 0.0, "inertia": 0.0, "bias": 0.0, "gain": 1.0,
+                     "mass": 0.0}
+    for p in cls.param_names:
+        if p not in vals and p not in cls.defaults and p in defaults_null:
+            vals[p] = defaults_null[p]
+    if name == "stribeck_friction":
+        vals.setdefault("fs", vals.get("fc", 0.0))
+        vals.setdefault("vs", 0.1)
+    try:
+        return make_effect(name, joint, **vals)
+    except (EffectError, TypeError) as exc:
+        raise EffectError(f"--add {spec!r}: {exc}") from None
+
+
+def _toml_str(s):
+    return '"' + str(s).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _toml_val(v):
+    if isinstance(v, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_val(x) for x in v) + "]"
+    return repr(float(v))

@@ -1,0 +1,217 @@
+"""Simulation of a robot plant (rigid bodies plus effects) under joint-space control.
+
+Used to make logs with known faults and hidden effects.  The plant is the
+robot's symbolic dynamics with its effects; with momentum ``p(q, dq)`` linear
+in ``dq`` and ``dp/dt = a + tau_ext``,
+
+    M_tot(q) ddq = a(q, dq, tau_applied) + tau_ext - (dp/dq) dq,   M_tot = dp/d(dq).
+
+The controller is ``tau_cmd = tau_ff + Kp (q_ref - q) + Kd (dq_ref - dq)``,
+evaluated at each sample as a digital controller does; the actuators apply
+``tau_applied = scale * tau_cmd + tau_add``, held constant over the sample step
+(zero-order hold, as are ``tau_ext`` and the other inputs); the state is integrated
+with classic Runge-Kutta 4 (``substeps`` per step).  The whole run is one
+CasADi ``mapaccum`` call.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from fditk.model.dynamics import SymbolicDynamics
+from fditk.model.robots import Robot
+
+__all__ = ["SimulationResult", "simulate", "forward_dynamics"]
+
+
+def forward_dynamics(dyn: SymbolicDynamics, tau_applied, tau_ext):
+    """Joint accelerations (SX, nv) of the plant for applied and external torques."""
+    p = dyn.momentum
+    Mt = ca.jacobian(p, dyn.dq)
+    dpdq_dq = ca.jtimes(p, dyn.q, dyn.dq)
+    a = ca.substitute(dyn.drift, dyn.tau, tau_applied)
+    return ca.solve(Mt, a + tau_ext - dpdq_dq)
+
+
+@dataclass
+class SimulationResult:
+    """A simulated log.
+
+    Attributes
+    ----------
+    t : (n,) array, s
+    q, dq : (n, nv) arrays
+        Measured positions and velocities (with noise if asked).
+    tau : (n, nv) array, N m
+        Commanded torques (what a robot log records).
+    tau_applied : (n, nv) array, N m
+        Torques the actuators applied.
+    tau_fault : (n, nv) array, N m
+        ``tau_applied - tau + tau_ext``: what a residual on the nominal rigid-body
+        model (without the plant's effects) should reconstruct through ``K/(s+K)``.
+    q_true, dq_true : (n, nv) arrays
+        Noise-free state.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    tau: np.ndarray
+    tau_applied: np.ndarray
+    tau_fault: np.ndarray
+    q_true: np.ndarray
+    dq_true: np.ndarray
+    joints: list = field(default_factory=list)
+
+    def columns(self, extra=True) -> dict:
+        """Columns of the standard log format (plus ``tau_applied_*``, ``tau_fault_*``)."""
+        cols = {"t": self.t}
+        for kind, arr in (("q", self.q), ("dq", self.dq), ("tau", self.tau)):
+            for i, j in enumerate(self.joints):
+                cols[f"{kind}_{j}"] = arr[:, i]
+        if extra:
+            for kind, arr in (("tau_applied", self.tau_applied), ("tau_fault", self.tau_fault)):
+                for i, j in enumerate(self.joints):
+                    cols[f"{kind}_{j}"] = arr[:, i]
+        return cols
+
+    def save(self, path, extra=True, digits=17):
+        """Write the log CSV (``t, q_*, dq_*, tau_*`` and, with ``extra``, the truth)."""
+        from fditk.io import write_csv
+        return write_csv(path, self.columns(extra), digits)
+
+
+def _per_sample(x, n, nv, name):
+    if x is None:
+        return np.zeros((n, nv))
+    a = np.asarray(x, dtype=float)
+    if a.ndim == 1 and a.shape == (nv,):
+        a = np.broadcast_to(a, (n, nv))
+    if a.shape != (n, nv):
+        raise ValueError(f"{name} must have shape ({n}, {nv}) or ({nv},), got {a.shape}")
+    return np.ascontiguousarray(a)
+
+
+def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau_ff=None,
+             kp=0.0, kd=0.0, scale=None, tau_add=None, tau_ext=None, saturation=None,
+             contact_frame=None, contact_force=None, contact_point=None, substeps=2,
+             noise_q=0.0, noise_dq=0.0, rng=None) -> SimulationResult:
+    """Simulate ``robot`` (its rigid bodies *and* effects) on the time grid ``t``.
+
+    Parameters
+    ----------
+    robot : Robot
+        The plant; its effects are the physics the plant has.
+    t : (n,) array, s
+        Sample times (non-uniform allowed).
+    q0, dq0 : (nv,) arrays, optional
+        Initial state (default ``q_ref[0]``, ``dq_ref[0]`` or zero).
+    q_ref, dq_ref, tau_ff : (n, nv) arrays, optional
+        Reference and feed-forward torque of the PD controller.
+    kp, kd : float or (nv,) arrays
+        PD gains [N m/rad, N m s/rad].
+    scale : (n, nv) array, optional
+        Actuator effectiveness (1 nominal, 0 total fault, 0.5 partial).
+    tau_add : (n, nv) array, optional
+        Torque added by the actuators (bias faults), N m.
+    tau_ext : (n, nv) array, optional
+        External joint torque (collision, disturbance), N m.
+    saturation : (n, nv) array, optional
+        Actuator torque limit [N m]: the applied torque is clipped to ±saturation
+        (``inf`` where the actuator is healthy).
+    contact_frame : str, optional
+        Frame (link) where ``contact_force`` acts (at its origin).
+    contact_force : (n, 3) array, optional
+        Force on ``contact_frame`` in world axes [N]; adds ``J^T F`` to the joints.
+    contact_point : (3,) array, optional
+        Where the force acts, in the frame's axes [m] (default its origin).
+    substeps : int
+        RK4 steps per sample step.
+    noise_q, noise_dq : float
+        Standard deviation of white measurement noise on q [rad] and dq [rad/s].
+    rng : int or numpy Generator, optional
+    """
+    t = np.asarray(t, dtype=float).ravel()
+    n, nv = t.size, robot.nv
+    if n < 2 or np.any(np.diff(t) <= 0):
+        raise ValueError("t must have at least 2 strictly increasing samples")
+    q_ref = _per_sample(q_ref, n, nv, "q_ref")
+    dq_ref = _per_sample(dq_ref, n, nv, "dq_ref")
+    tau_ff = _per_sample(tau_ff, n, nv, "tau_ff")
+    scale = _per_sample(np.ones(nv) if scale is None else scale, n, nv, "scale")
+    tau_add = _per_sample(tau_add, n, nv, "tau_add")
+    tau_ext = _per_sample(tau_ext, n, nv, "tau_ext")
+    sat = _per_sample(np.full(nv, np.inf) if saturation is None else saturation, n, nv,
+                      "saturation")
+    sat = np.where(np.isfinite(sat), sat, 1e300)
+    if (contact_frame is None) != (contact_force is None):
+        raise ValueError("contact_frame and contact_force go together")
+    Fc = np.zeros((n, 3)) if contact_force is None else np.asarray(contact_force, float)
+    if Fc.shape != (n, 3):
+        raise ValueError(f"contact_force must have shape ({n}, 3), got {Fc.shape}")
+    kp = np.broadcast_to(np.asarray(kp, float), (nv,))
+    kd = np.broadcast_to(np.asarray(kd, float), (nv,))
+    q0 = q_ref[0] if q0 is None else np.asarray(q0, float)
+    dq0 = dq_ref[0] if dq0 is None else np.asarray(dq0, float)
+
+    dyn = SymbolicDynamics(robot)
+    qr, dqr, ff, sc, ta, te, sa = (ca.SX.sym(nm, nv)
+                                   for nm in ("qr", "dqr", "ff", "sc", "ta", "te", "sa"))
+    fc = ca.SX.sym("fc", 3)
+    ins = [qr, dqr, ff, sc, ta, te, sa, fc]
+    h = ca.SX.sym("h")
+    tau_cmd = ff + ca.DM(kp) * (qr - dyn.q) + ca.DM(kd) * (dqr - dyn.dq)
+    tau_app = ca.fmin(ca.fmax(sc * tau_cmd, -sa), sa) + ta
+    ctrl = ca.Function("ctrl", [dyn.q, dyn.dq, *ins], [tau_cmd, tau_app])
+    u_app = ca.SX.sym("u_app", nv)          # applied torque, held over the step
+    if contact_frame is not None:
+        Jc = dyn.point_jacobian(contact_frame, contact_point)
+        ext = te + Jc.T @ fc                # the contact force acts on the moving state
+    else:
+        ext = te
+    ddq = forward_dynamics(dyn, u_app, ext)
+    f = ca.Function("f", [dyn.q, dyn.dq, u_app, te, fc], [ca.vertcat(dyn.dq, ddq)])
+    x = ca.SX.sym("x", 2 * nv)
+    tc, tap = ctrl(x[:nv], x[nv:], *ins)
+
+    def rhs(xx):
+        return f(xx[:nv], xx[nv:], tap, te, fc)
+
+    hs = h / substeps
+    xk = x
+    for _ in range(substeps):
+        k1 = rhs(xk)
+        k2 = rhs(xk + hs / 2 * k1)
+        k3 = rhs(xk + hs / 2 * k2)
+        k4 = rhs(xk + hs * k3)
+        xk = xk + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    step = ca.Function("step", [x, h, *ins], [xk, ca.vertcat(tc, tap)])
+    sim = step.mapaccum("sim", n - 1, [0], [0])
+    H = np.diff(t)[None, :]
+    cols = [a[:-1].T for a in (q_ref, dq_ref, tau_ff, scale, tau_add, tau_ext, sat, Fc)]
+    X, TT = sim(np.concatenate([q0, dq0]), H, *cols)
+    X = np.hstack([np.concatenate([q0, dq0])[:, None], np.array(X)]).T
+    TT = np.array(TT).T
+    # torques at the last sample
+    tc_last, tap_last = ctrl(X[-1, :nv], X[-1, nv:], *(a[-1] for a in
+                                                      (q_ref, dq_ref, tau_ff, scale, tau_add,
+                                                       tau_ext, sat, Fc)))
+    tau = np.vstack([TT[:, :nv], np.array(tc_last).T])
+    tau_applied = np.vstack([TT[:, nv:], np.array(tap_last).T])
+    q_true, dq_true = X[:, :nv], X[:, nv:]
+    if not np.all(np.isfinite(X)):
+        raise RuntimeError("simulation diverged (non-finite state); lower the gains or the "
+                           "time step, or raise substeps")
+    rng = np.random.default_rng(rng)
+    q = q_true + noise_q * rng.standard_normal(q_true.shape) if noise_q else q_true.copy()
+    dq = dq_true + noise_dq * rng.standard_normal(dq_true.shape) if noise_dq else dq_true.copy()
+    tau_contact = np.zeros((n, nv))
+    if contact_frame is not None:
+        fJ = ca.Function("J", [dyn.q], [Jc.T]).map(n)
+        JT = np.array(fJ(q_true.T)).reshape(nv, n, 3)
+        tau_contact = np.einsum("ikj,kj->ki", JT, Fc)
+    return SimulationResult(t, q, dq, tau, tau_applied,
+                            tau_applied - tau + tau_ext + tau_contact,
+                            q_true, dq_true, robot.joint_names)

@@ -1,0 +1,116 @@
+"""Residuals for force/torque-sensor faults, built on the transposed-Jacobian adjoint.
+
+With a force sensor at a frame measuring ``F_m`` while the true force is
+``F = F_m + f_F`` (``f_F`` the sensor fault), the robot obeys
+``dp/dt = a(q, dq, tau) + J^T(q) (F_m + f_F)``.  Premultiplying by
+``A(q) = adj(J^T(q))`` (so that ``A J^T = det(J) I``, with no inverse and hence no
+singularity problem) gives, for ``p~ = A p``,
+
+    d p~/dt = dA/dt p + A (a + J^T F_m) + det(J) f_F,
+
+and the residual ``r_F = K (p~ - s)``, ``ds/dt = dA/dt p + A (a + J^T F_m) + r_F``
+obeys ``dr_F/dt = K (det(J) f_F - r_F)``: decoupled per force component,
+modulated by ``det J`` (``l1 l2 sin q2`` for the planar 2R robot).  (The lecture
+writes ``dr/dt = -K r + det(J) f_F``; this is the same filter with unit DC gain.)
+
+The momentum residual with the measured force in the model,
+``r_M -> tau_f + J^T f_F``, is the other half of the non-concurrent isolation scheme.
+"""
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from fditk.model.dynamics import SymbolicDynamics
+from fditk.model.robots import Robot
+from fditk.residuals.recursion import scan
+
+__all__ = ["ForceSensorResidual", "adjugate"]
+
+
+def adjugate(B):
+    """Symbolic adjugate of a square SX matrix (``adj(B) B = det(B) I``)."""
+    n = B.shape[0]
+    if n == 1:
+        return ca.SX.ones(1, 1)
+    C = ca.SX.zeros(n, n)
+    for i in range(n):
+        for j in range(n):
+            rows = [k for k in range(n) if k != i]
+            cols = [k for k in range(n) if k != j]
+            C[i, j] = (-1) ** (i + j) * ca.det(B[rows, cols])
+    return C.T
+
+
+class ForceSensorResidual:
+    """F/T-sensor fault residual ``r_F`` and force-aware momentum residual ``r_M``.
+
+    Parameters
+    ----------
+    robot : Robot
+    frame : str
+        Frame of the force sensor (its origin is where the force acts).
+    axes : sequence of int
+        Which world force components the sensor measures (0 = x, 1 = y, 2 = z); as
+        many as the robot has joints (square Jacobian).
+    gain : float or (nv,) array, 1/s
+    method : {"euler", "trapezoid"}
+    """
+
+    def __init__(self, robot: Robot, frame, axes=(0, 2), gain=50.0, method="euler"):
+        axes = list(axes)
+        if len(axes) != robot.nv:
+            raise ValueError(f"the F/T residual needs a square Jacobian: {len(axes)} force "
+                             f"axes for {robot.nv} joints")
+        self.robot = robot
+        self.frame = frame
+        self.axes = axes
+        self.method = method
+        self.K = np.broadcast_to(np.asarray(gain, float), (robot.nv,)).copy()
+        dyn = SymbolicDynamics(robot)
+        self.dynamics = dyn
+        v, _ = dyn.frame_velocity(frame)
+        J = ca.jacobian(v, dyn.dq)[axes, :]                   # (m, nv), world axes
+        Fm = ca.SX.sym("F", len(axes))
+        JT = J.T
+        A = adjugate(JT)
+        Adot = ca.jtimes(A, dyn.q, dyn.dq)
+        p = dyn.momentum
+        a = dyn.drift + JT @ Fm
+        h = ca.substitute(a, dyn.tau, ca.SX.zeros(robot.nv))
+        pt = A @ p
+        at = Adot @ p + A @ a
+        ht = Adot @ p + A @ h
+        self.J = ca.Function("J", [dyn.q], [J], ["q"], ["J"])
+        self.det = ca.Function("detJ", [dyn.q], [ca.det(J)], ["q"], ["det"])
+        self.ingredients = ca.Function(
+            "ft_ingredients", [dyn.q, dyn.dq, dyn.tau, Fm], [pt, at, ht, p, a, h],
+            ["q", "dq", "tau", "F"], ["p_tilde", "a_tilde", "h_tilde", "p", "a", "h"])
+
+    def run(self, t, q, dq, tau, F):
+        """Both residuals of a log.
+
+        Parameters
+        ----------
+        t : (n,) array, s
+        q, dq, tau : (n, nv) arrays
+        F : (n, m) array, N
+            Measured force components (``axes``), world axes.
+
+        Returns
+        -------
+        r_M : (n, nv) array, N m
+            Momentum residual with the measured force in the model: ``tau_f + J^T f_F``.
+        r_F : (n, m) array
+            Adjoint residual: ``det(J) f_F`` through ``K/(s+K)``, blind to nothing but
+            actuator faults through ``A tau_f``.
+        """
+        t = np.asarray(t, float)
+        n = len(t)
+        f = self.ingredients.map(n)
+        out = [np.array(o).T for o in f(np.asarray(q).T, np.asarray(dq).T, np.asarray(tau).T,
+                                        np.asarray(F, float).reshape(n, -1).T)]
+        pt, at, ht, p, a, h = out
+        rF = scan(t, pt, at, self.K, self.method, None, ht)
+        rM = scan(t, p, a, self.K, self.method, None, h)
+        return rM, rF
