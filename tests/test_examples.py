@@ -10,14 +10,52 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def assert_picture(path):
+    """A real PNG: decodes, has a plot's size and is not blank."""
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[0] >= 200 and img.shape[1] >= 300, (path, img.shape)
+    assert float(np.std(img[..., :3])) > 0.02, f"{path} looks blank"
+
+
+def assert_log(path, columns):
+    """A CSV log with the given columns (among others), strictly increasing t, finite values."""
+    header = path.read_text().split("\n", 1)[0].split(",")
+    assert set(columns) <= set(header), (path, header)
+    data = np.loadtxt(path, delimiter=",", skiprows=1)
+    assert data.shape[0] > 10 and np.all(np.isfinite(data))
+    assert np.all(np.diff(data[:, header.index("t")]) > 0)
+    return header, data
+
+
+def assert_fmu(path):
+    """An FMU: a zip holding a model description that fmpy reads, and a binary or sources."""
+    import zipfile
+
+    from fmpy import read_model_description
+
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+    assert "modelDescription.xml" in names
+    assert any(n.startswith("binaries/") or n.startswith("sources/") for n in names)
+    assert read_model_description(str(path)).modelVariables
+
+
 def test_lecture_example(tmp_path):
     p = subprocess.run([sys.executable, str(ROOT / "examples" / "lecture_2r_faults.py"),
                         str(tmp_path), "--fast"], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
-    for f in ("torques.png", "residuals.png", "decoupling.png", "planar_2r_faults.csv"):
-        assert (tmp_path / f).stat().st_size > 1000
+    for f in ("torques.png", "residuals.png", "decoupling.png"):
+        assert_picture(tmp_path / f)
+    header, data = assert_log(tmp_path / "planar_2r_faults.csv",
+                              ["t", "q_joint1", "q_joint2", "dq_joint1", "dq_joint2",
+                               "tau_joint1", "tau_joint2"])
+    t = data[:, header.index("t")]
+    assert t[-1] > 15.0        # covers both fault windows (joint 2 from 12 s, joint 1 from 15 s)
 
 
+@pytest.mark.slow
 def test_demo(tmp_path):
     """make demo's story: diagnose, add the effects, re-run, error falls; answer key met."""
     p = subprocess.run([sys.executable, str(ROOT / "examples" / "demo.py"), str(tmp_path),
@@ -61,10 +99,12 @@ def test_fmu_cosim_example(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "fmpy validation: no problems" in p.stdout
     assert "actuator  joint2" in p.stdout and "collision joint1, joint2 on link2" in p.stdout
-    for f in ("planar_2r.fmu", "cosim.csv", "residuals.png"):
-        assert (tmp_path / f).stat().st_size > 1000
+    assert_fmu(tmp_path / "planar_2r.fmu")
+    assert_log(tmp_path / "cosim.csv", ["t", "q_joint1", "dq_joint1", "tau_joint1"])
+    assert_picture(tmp_path / "residuals.png")
 
 
+@pytest.mark.slow
 def test_soft_trunk_example(tmp_path):
     """Learn the bank, isolate one case per fault, co-simulate the trunk FMU online."""
     p = subprocess.run([sys.executable, str(ROOT / "examples" / "soft_trunk_fi.py"),
@@ -76,5 +116,10 @@ def test_soft_trunk_example(tmp_path):
     cs = out["cosim"]
     assert cs["validation"] == [] and cs["final_mode"] == "tube2_blocked"
     assert cs["t_fault"] < cs["isolated_at"] < cs["t_fault"] + 3.0
-    for f in ("fig5_tube2_blocked.png", "cosim_fi.png", "cosim.csv", "bank.npz"):
-        assert (tmp_path / f).stat().st_size > 1000
+    for f in ("fig5_tube2_blocked.png", "cosim_fi.png"):
+        assert_picture(tmp_path / f)
+    assert_log(tmp_path / "cosim.csv", ["t"])
+    from fditk.bank import ObserverBank
+
+    bank = ObserverBank.load(tmp_path / "bank.npz")
+    assert "tube2_blocked" in bank.modes_
