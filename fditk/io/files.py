@@ -16,20 +16,122 @@ import numpy as np
 
 from fditk.errors import OutputExistsError
 
-__all__ = ["check_output_path", "atomic_write", "write_text", "write_json", "write_csv"]
+__all__ = ["plan_outputs", "check_output_path", "atomic_write", "write_text", "write_json", "write_csv"]
 
 
-def check_output_path(path, inputs=(), force=False) -> Path:
-    """Refuse to write over an input file, or over an existing file without ``force``."""
-    path = Path(path)
-    for src in inputs:
-        if src and os.path.exists(src) and path.exists() and os.path.samefile(src, path):
-            raise OutputExistsError(f"{path}: refusing to overwrite an input file; choose "
-                                  "another output path")
-    if path.exists() and not force:
-        raise OutputExistsError(f"{path} exists; pass force=True to replace it or choose another "
-                              "path")
-    return path
+def _same_file(a: Path, b: Path) -> bool:
+    """True when ``a`` and ``b`` name one file (after links, hard links included)."""
+    try:
+        if a.exists() and b.exists():
+            return os.path.samefile(a, b)
+    except OSError:
+        pass
+    return os.path.abspath(os.path.realpath(a)) == os.path.abspath(os.path.realpath(b))
+
+
+def plan_outputs(outputs: dict, inputs=(), *, force=False, folders=(),
+                 force_hint="force=True") -> dict:
+    """Check every output of a command before it computes anything.
+
+    The rule for every output: never one of the inputs (the same file after resolving
+    links, hard links included), never two outputs on one path, never replace an existing
+    file without ``force``, never replace anything that is not a regular file, and the
+    folder it goes to must be creatable and writable.
+
+    Parameters
+    ----------
+    outputs : dict name -> path or None
+        The outputs (``None``: not asked for); ``name`` is how errors call it (e.g.
+        ``"--json"``).
+    inputs : sequence of path
+        Every file the command reads.
+    force : bool
+        Replace existing output files (still never an input, a folder or a special file).
+    folders : sequence of str
+        The names in ``outputs`` that are folders (reports): such a path may exist as a
+        folder; a non-empty one is reused only with ``force``.
+    force_hint : str
+        How the caller says "force" in messages (the CLI passes ``"--force"``).
+
+    Returns
+    -------
+    dict name -> Path
+        The outputs asked for.
+
+    Raises
+    ------
+    OutputExistsError
+    """
+    planned = {}
+    ins = [Path(i) for i in inputs if i is not None]
+    for name, path in outputs.items():
+        if path is None:
+            continue
+        path = Path(path)
+        is_folder = name in folders
+        for src in ins:
+            if _same_file(path, src):
+                raise OutputExistsError(f"{name} {path}: that is an input of this command "
+                                        f"({src}); outputs never replace inputs: choose "
+                                        "another path")
+            if is_folder and path.is_dir() and src.exists() and _inside(src, path):
+                raise OutputExistsError(f"{name} {path}: the folder holds an input of this "
+                                        f"command ({src}), which the report could replace; "
+                                        "choose another folder")
+        for other, opath in planned.items():
+            if _same_file(path, opath):
+                raise OutputExistsError(f"{name} {path} and {other} {opath} name the same "
+                                        "file; give each output its own path")
+        if is_folder:
+            if path.exists() and not path.is_dir():
+                raise OutputExistsError(f"{name} {path}: exists and is not a folder; choose a "
+                                        "folder path for the report")
+            if path.is_dir() and any(path.iterdir()) and not force:
+                raise OutputExistsError(f"{name} {path}: the folder exists and is not empty; "
+                                        f"pass {force_hint} to write the report into it, or "
+                                        "choose another folder")
+        elif path.exists() or path.is_symlink():
+            if path.is_dir():
+                raise OutputExistsError(f"{name} {path}: is a folder; name a file")
+            if not path.is_file():
+                raise OutputExistsError(f"{name} {path}: is not a regular file (a FIFO, a "
+                                        "device or a broken link); fditk replaces only "
+                                        "regular files: choose another path")
+            if not force:
+                raise OutputExistsError(f"{name} {path} exists; pass {force_hint} to replace "
+                                        "it or choose another path")
+        _check_writable(name, path if is_folder else path.parent)
+        planned[name] = path
+    return planned
+
+
+def _inside(child: Path, folder: Path) -> bool:
+    try:
+        Path(os.path.realpath(child)).relative_to(os.path.realpath(folder))
+        return True
+    except ValueError:
+        return False
+
+
+def _check_writable(name, folder: Path):
+    """The nearest existing ancestor of ``folder`` must be a writable folder."""
+    f = Path(os.path.abspath(folder))
+    while not f.exists():
+        if f.is_symlink():
+            raise OutputExistsError(f"{name}: {f} is a broken link; fix or remove it")
+        f = f.parent
+    if not f.is_dir():
+        raise OutputExistsError(f"{name}: {f} is a file, so no folder can be made there; "
+                                "choose another path")
+    if not os.access(f, os.W_OK | os.X_OK):
+        raise OutputExistsError(f"{name}: the folder {f} is not writable (permission denied); "
+                                "choose another path")
+
+
+def check_output_path(path, inputs=(), force=False, *, name="output",
+                      force_hint="force=True") -> Path:
+    """:func:`plan_outputs` for one file output."""
+    return plan_outputs({name: path}, inputs, force=force, force_hint=force_hint)[name]
 
 
 def atomic_write(path, data, *, force=True) -> Path:

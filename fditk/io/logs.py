@@ -6,6 +6,7 @@ Time along axis 0; arrays ``(n_samples, n_joints)``.  Problems are reported as
 from __future__ import annotations
 
 import csv
+import gzip
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -14,7 +15,7 @@ import numpy as np
 from fditk.errors import LogFormatError
 
 __all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read_robot_log",
-           "log_joints"]
+           "log_joints", "check_robot_time"]
 
 
 
@@ -62,58 +63,138 @@ class RobotLog:
                         self.extra, self.path)
 
 
+_HEADER_HINT = "expected a CSV header (t, q_<joint>, dq_<joint>, tau_<joint>)"
+
+
+def _open_text(path: Path):
+    """Open a log as text: plain or gzip-compressed (by content), UTF-8 with or without a BOM.
+
+    Raises LogFormatError for a missing file, a directory, an empty or a binary file.
+    """
+    if path.is_dir():
+        raise LogFormatError(f"{path}: is a directory, not a log file; name a CSV file in it")
+    if not path.exists():
+        raise LogFormatError(f"{path}: no such file")
+    if not path.is_file():
+        raise LogFormatError(f"{path}: is not a regular file (a FIFO or a device?); fditk reads "
+                             "logs from regular files")
+    with open(path, "rb") as fh:
+        head = fh.read(4096)
+    if not head:
+        raise LogFormatError(f"{path}: empty file; {_HEADER_HINT}")
+    if head[:2] == b"\x1f\x8b":
+        try:
+            with gzip.open(path, "rb") as fh:
+                head = fh.read(4096)
+        except (OSError, EOFError) as exc:
+            raise LogFormatError(f"{path}: a damaged gzip file ({exc})") from None
+        if not head:
+            raise LogFormatError(f"{path}: empty file (inside gzip); {_HEADER_HINT}")
+        opener = gzip.open
+    else:
+        opener = open
+    if b"\x00" in head:
+        raise LogFormatError(f"{path}: a binary file, not a CSV text log; {_HEADER_HINT}")
+    try:
+        head.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        if exc.start < len(head) - 4:          # not just a character cut at the 4 KiB edge
+            raise LogFormatError(f"{path}: not UTF-8 text (byte {exc.start}); save the log "
+                                 "as UTF-8 CSV") from None
+    return opener(path, "rt", encoding="utf-8-sig", newline="")
+
+
 def read_table(path) -> tuple[list, np.ndarray]:
     """Read a numeric CSV with a header: ``(column names, (n, m) array)``.
+
+    Plain or gzip-compressed (``log.csv.gz``) files, UTF-8 with or without a byte-order
+    mark.
 
     Raises
     ------
     LogFormatError
-        Missing file, empty file, duplicate or empty column names, rows of the
-        wrong length, non-numeric or non-finite values (naming column and row).
+        Missing file, directory, empty or binary file, another separator than ``,``,
+        duplicate or empty column names, rows of the wrong length, non-numeric or
+        non-finite values (naming column and row).
     """
     path = Path(path)
-    if not path.is_file():
-        raise LogFormatError(f"{path}: no such file")
-    with open(path, newline="") as fh:
-        reader = csv.reader(fh)
+    with _open_text(path) as fh:
         try:
-            header = next(reader)
-        except StopIteration:
-            raise LogFormatError(f"{path}: the file is empty; expected a CSV header "
-                                 "(t, q_<joint>, dq_<joint>, tau_<joint>)") from None
-        header = [h.strip() for h in header]
-        if not header or all(not h for h in header):
-            raise LogFormatError(f"{path}: the header line is empty; expected a CSV header "
-                                 "(t, q_<joint>, dq_<joint>, tau_<joint>)")
-        if any(not h for h in header):
-            raise LogFormatError(f"{path}: empty column name in the header (column "
-                                 f"{[i + 1 for i, h in enumerate(header) if not h]})")
-        dup = sorted({h for h in header if header.count(h) > 1})
-        if dup:
-            raise LogFormatError(f"{path}: duplicate column(s) {dup} in the header")
-        rows = []
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) != len(header):
-                raise LogFormatError(f"{path}, line {lineno}: {len(row)} values but the header "
-                                     f"has {len(header)} columns")
-            try:
-                rows.append([float(c) for c in row])
-            except ValueError:
-                for c, name in zip(row, header):
-                    try:
-                        float(c)
-                    except ValueError:
-                        raise LogFormatError(f"{path}, line {lineno}, column {name!r}: "
-                                             f"{c!r} is not a number") from None
-    data = np.array(rows, dtype=float).reshape(-1, len(header))
+            text = fh.read()
+        except UnicodeDecodeError as exc:
+            raise LogFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                                 "save the log as UTF-8 CSV") from None
+        except (OSError, EOFError) as exc:
+            raise LogFormatError(f"{path}: cannot be read ({exc})") from None
+    lines = text.splitlines()
+    if not lines:
+        raise LogFormatError(f"{path}: empty file; {_HEADER_HINT}")
+    header = [h.strip() for h in next(csv.reader([lines[0]]))] if lines[0].strip() else []
+    if not header or all(not h for h in header):
+        raise LogFormatError(f"{path}: the header line is empty; {_HEADER_HINT}")
+    if len(header) == 1:
+        for sep, name in ((";", "';'"), ("\t", "tab"), ("|", "'|'")):
+            if sep in header[0]:
+                raise LogFormatError(f"{path}: the columns are separated by {name}; fditk reads "
+                                     "comma-separated files (header t,q_<joint>,...): convert "
+                                     "the separator to ','")
+    if any(not h for h in header):
+        raise LogFormatError(f"{path}: empty column name in the header (column "
+                             f"{[i + 1 for i, h in enumerate(header) if not h]})")
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise LogFormatError(f"{path}: duplicate column(s) {dup} in the header")
+    data = None
+    body = lines[1:]
+    try:
+        data = np.loadtxt(body, delimiter=",", ndmin=2, dtype=float, comments=None)
+    except ValueError:
+        data = None
+    if data is None or (data.size and data.shape[1] != len(header)):
+        data = _parse_rows(path, header, body)
+    data = data.reshape(-1, len(header))
     bad = ~np.isfinite(data)
     if bad.any():
         row, col = np.argwhere(bad)[0]
-        raise LogFormatError(f"{path}, line {row + 2}, column {header[col]!r}: value "
+        lineno = _line_of_row(body, row)
+        raise LogFormatError(f"{path}, line {lineno}, column {header[col]!r}: value "
                              f"{data[row, col]} (NaN or infinite); fill or drop that row")
     return header, data
+
+
+def _line_of_row(body, row):
+    """File line number (1-based, header = 1) of data row ``row`` (blank lines skipped)."""
+    k = -1
+    for i, line in enumerate(body):
+        if line.strip() and line.strip(", \t"):
+            k += 1
+            if k == row:
+                return i + 2
+    return row + 2
+
+
+def _parse_rows(path, header, body):
+    """Row-by-row parse that names the first bad line and column."""
+    rows = []
+    for lineno, row in enumerate(csv.reader(body), start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            hint = ""
+            if len(row) == 1 and ";" in row[0]:
+                hint = "; the values are separated by ';': convert the separator to ','"
+            raise LogFormatError(f"{path}, line {lineno}: {len(row)} values but the header "
+                                 f"has {len(header)} columns{hint}")
+        try:
+            rows.append([float(c) for c in row])
+        except ValueError:
+            for c, name in zip(row, header):
+                try:
+                    float(c)
+                except ValueError:
+                    raise LogFormatError(f"{path}, line {lineno}, column {name!r}: "
+                                         f"{c!r} is not a number") from None
+    return np.array(rows, dtype=float)
 
 
 def _check_time(path, t):
@@ -136,6 +217,36 @@ def read_timed_table(path):
     return header, data, t
 
 
+#: A robot log whose median sample interval is this long has its time in other units.
+MAX_ROBOT_STEP = 0.5
+#: A step this many times the median interval is a gap in the recording.
+GAP_FACTOR = 50.0
+
+
+def check_robot_time(path, t):
+    """Refuse robot-log times in the wrong unit or with gaps (the residual integrates over
+    every step: a gap or a millisecond clock ruins everything after it).
+
+    Raises
+    ------
+    LogFormatError
+        Median step >= :data:`MAX_ROBOT_STEP` s (time in milliseconds?), or a step more than
+        :data:`GAP_FACTOR` times the median (names the line; split the log there).
+    """
+    d = np.diff(t)
+    med = float(np.median(d))
+    if med >= MAX_ROBOT_STEP:
+        guess = " (the numbers look like milliseconds: divide t by 1000)" if med < 100 else ""
+        raise LogFormatError(f"{path}, column 't': the median sample interval is {med:g} s, "
+                             f"implausible for a robot log{guess}; t must be in seconds")
+    k = int(np.argmax(d))
+    if d[k] > GAP_FACTOR * med:
+        raise LogFormatError(f"{path}, line {k + 3}: a gap of {d[k]:g} s in the recording "
+                             f"(t={float(t[k]):g} s to {float(t[k + 1]):g} s; the median "
+                             f"interval is {med:g} s); split the log at that line and run "
+                             "each part on its own")
+
+
 def read_robot_log(path, joints=None) -> RobotLog:
     """Read a robot log ``t, q_<joint>, dq_<joint>, tau_<joint>[, other columns]``.
 
@@ -151,6 +262,7 @@ def read_robot_log(path, joints=None) -> RobotLog:
     RobotLog
     """
     header, data, t = read_timed_table(path)
+    check_robot_time(path, t)
     found = [h[2:] for h in header if h.startswith("q_")]
     if joints is None:
         joints = found
@@ -175,8 +287,6 @@ def read_robot_log(path, joints=None) -> RobotLog:
 def log_joints(path) -> list:
     """Joint names that have a ``q_<joint>`` column in a log's header."""
     path = Path(path)
-    if not path.is_file():
-        raise LogFormatError(f"{path}: no such file")
-    with open(path, newline="") as fh:
+    with _open_text(path) as fh:
         header = next(csv.reader(fh), [])
     return [h.strip()[2:] for h in header if h.strip().startswith("q_")]

@@ -1,0 +1,76 @@
+"""The rule for every output (fditk.io.files.plan_outputs) and the atomic writer."""
+import json
+import os
+
+import numpy as np
+import pytest
+
+from fditk.errors import OutputExistsError
+from fditk.io.files import atomic_write, plan_outputs, write_json
+
+
+def test_an_output_is_never_an_input_even_through_links(tmp_path):
+    log = tmp_path / "log.csv"
+    log.write_text("t\n0\n")
+    hard = tmp_path / "hard.csv"
+    os.link(log, hard)
+    soft = tmp_path / "soft.csv"
+    soft.symlink_to(log)
+    for out in (log, hard, soft, tmp_path / "." / "log.csv"):
+        with pytest.raises(OutputExistsError, match="input of this command"):
+            plan_outputs({"--json": out}, [log], force=True)
+    assert log.read_text() == "t\n0\n"
+
+
+def test_two_outputs_on_one_path(tmp_path):
+    with pytest.raises(OutputExistsError, match="name the same file"):
+        plan_outputs({"--out": tmp_path / "a.csv", "--json": tmp_path / "a.csv"}, [])
+
+
+def test_existing_file_needs_force_and_special_files_never(tmp_path):
+    f = tmp_path / "r.json"
+    f.write_text("{}")
+    with pytest.raises(OutputExistsError, match="pass --force"):
+        plan_outputs({"--json": f}, [], force_hint="--force")
+    assert plan_outputs({"--json": f}, [], force=True)["--json"] == f
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    with pytest.raises(OutputExistsError, match="not a regular file"):
+        plan_outputs({"--json": fifo}, [], force=True)
+    with pytest.raises(OutputExistsError, match="is a folder"):
+        plan_outputs({"--json": tmp_path}, [], force=True)
+    assert fifo.exists() and not fifo.is_file()
+
+
+def test_report_folders(tmp_path):
+    log = tmp_path / "data" / "log.csv"
+    log.parent.mkdir()
+    log.write_text("t\n0\n")
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("x")
+    with pytest.raises(OutputExistsError, match="not a folder"):
+        plan_outputs({"--report": a_file}, [log], folders=["--report"])
+    with pytest.raises(OutputExistsError, match="is a file, so no folder"):
+        plan_outputs({"--report": a_file / "rep"}, [log], folders=["--report"])
+    full = tmp_path / "rep"
+    full.mkdir()
+    (full / "report.html").write_text("old")
+    with pytest.raises(OutputExistsError, match="not empty"):
+        plan_outputs({"--report": full}, [log], folders=["--report"])
+    assert plan_outputs({"--report": full}, [log], folders=["--report"], force=True)
+    with pytest.raises(OutputExistsError, match="holds an input"):
+        plan_outputs({"--report": log.parent}, [log], folders=["--report"], force=True)
+    assert plan_outputs({"--report": tmp_path / "new" / "rep"}, [log], folders=["--report"])
+
+
+def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
+    f = tmp_path / "x.json"
+    write_json(f, {"a": 1})
+    with pytest.raises(ValueError):
+        write_json(f, {"a": float("nan")})          # strict JSON: no NaN
+    assert json.loads(f.read_text()) == {"a": 1}
+    assert [p.name for p in tmp_path.iterdir()] == ["x.json"]   # no temporary left behind
+    with pytest.raises(FileExistsError):
+        atomic_write(f, b"new", force=False)
+    atomic_write(f, np.arange(3).tobytes())
+    assert f.read_bytes() == np.arange(3).tobytes()
