@@ -66,11 +66,20 @@ def test_report_folders(tmp_path):
 def test_atomic_write_keeps_the_old_file_on_failure(tmp_path):
     f = tmp_path / "x.json"
     write_json(f, {"a": 1})
-    with pytest.raises(ValueError):
-        write_json(f, {"a": float("nan")})          # strict JSON: no NaN
+    with pytest.raises(TypeError):
+        write_json(f, {"a": object()})              # not serialisable: nothing written
     assert json.loads(f.read_text()) == {"a": 1}
     assert [p.name for p in tmp_path.iterdir()] == ["x.json"]   # no temporary left behind
     with pytest.raises(FileExistsError):
         atomic_write(f, b"new", force=False)
     atomic_write(f, np.arange(3).tobytes())
     assert f.read_bytes() == np.arange(3).tobytes()
+
+
+def test_json_is_strict():
+    from fditk.io.files import dumps_json
+
+    text = dumps_json({"rms": np.array([1.0, np.nan]), "peak": np.float32(np.inf),
+                       "n": np.int64(3), "ok": np.bool_(True)})
+    assert "NaN" not in text and "Infinity" not in text
+    assert json.loads(text) == {"rms": [1.0, None], "peak": None, "n": 3, "ok": True}

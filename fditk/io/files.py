@@ -16,7 +16,8 @@ import numpy as np
 
 from fditk.errors import OutputExistsError
 
-__all__ = ["plan_outputs", "check_output_path", "atomic_write", "write_text", "write_json", "write_csv"]
+__all__ = ["plan_outputs", "check_output_path", "atomic_write", "write_text", "write_json",
+           "write_csv", "jsonable", "dumps_json"]
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -169,9 +170,35 @@ def write_text(path, text: str, *, force=True) -> Path:
     return atomic_write(path, text, force=force)
 
 
+def jsonable(obj):
+    """``obj`` with NumPy scalars and arrays as plain numbers and lists, paths as strings, and
+    every non-finite number as ``None`` (JSON ``null``: a value that is not defined)."""
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if np.isfinite(v) else None
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def dumps_json(obj) -> str:
+    """Strict JSON text of ``obj`` (see :func:`jsonable`): never a bare NaN or Infinity."""
+    return json.dumps(jsonable(obj), indent=2, allow_nan=False) + "\n"
+
+
 def write_json(path, obj, *, force=True) -> Path:
-    """Strict JSON (no NaN or infinity: a non-finite number is an error) written atomically."""
-    return atomic_write(path, json.dumps(obj, indent=2, allow_nan=False) + "\n", force=force)
+    """Strict JSON (:func:`dumps_json`) written atomically."""
+    return atomic_write(path, dumps_json(obj), force=force)
 
 
 def write_csv(path, columns: dict, digits: int = 17, *, force=True) -> Path:
