@@ -1,11 +1,15 @@
-"""Residual generators: the generalized-momentum residual and the F/T-sensor adjoint residual."""
-from fditk.residuals.ftsensor import ForceSensorResidual, adjugate
-from fditk.residuals.momentum import (
-           MomentumResidual,
-           OnlineResidual,
-           ResidualResult,
-           scan,
-)
+"""Residual generators: the generalized-momentum residual and the F/T-sensor adjoint residual.
 
-__all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult", "scan", "scan_columns",
-           "ForceSensorResidual", "adjugate"]
+Both run the one residual recursion of :mod:`fditk.residuals.recursion` (Euler or
+trapezoid; default ``"trapezoid"``), batch or online, in generated C or the CasADi
+virtual machine.
+"""
+from fditk.residuals.ftsensor import ForceSensorResidual, adjugate
+from fditk.residuals.momentum import MomentumResidual
+from fditk.residuals.online import OnlineResidual
+from fditk.residuals.recursion import METHODS, scan, scan_columns, step_function, update
+from fditk.residuals.result import ResidualResult, residual_report
+
+__all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult", "residual_report", "scan",
+           "scan_columns", "update", "step_function", "METHODS", "ForceSensorResidual",
+           "adjugate"]

@@ -23,7 +23,8 @@ import numpy as np
 
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
-from fditk.residuals.recursion import scan
+from fditk.residuals._inputs import as_2d, as_gain, as_times, check_backend
+from fditk.residuals.recursion import scan, theta_of
 
 __all__ = ["ForceSensorResidual", "adjugate"]
 
@@ -45,6 +46,10 @@ def adjugate(B):
 class ForceSensorResidual:
     """F/T-sensor fault residual ``r_F`` and force-aware momentum residual ``r_M``.
 
+    Both are the residual recursion of :mod:`fditk.residuals.recursion` on their own
+    ingredients (``A p``, ``dA/dt p + A (a + J^T F_m)`` and its zero-torque part for
+    ``r_F``; ``p``, ``a + J^T F_m`` and its zero-torque part for ``r_M``).
+
     Parameters
     ----------
     robot : Robot
@@ -54,19 +59,28 @@ class ForceSensorResidual:
         Which world force components the sensor measures (0 = x, 1 = y, 2 = z); as
         many as the robot has joints (square Jacobian).
     gain : float or (nv,) array, 1/s
-    method : {"euler", "trapezoid"}
+        Diagonal of ``K`` (the same for ``r_M`` and ``r_F``).
+    method : {"trapezoid", "euler"}
+    backend : {"auto", "c", "casadi"}
+        How the ingredients are evaluated: generated C (``"c"``, error if it cannot be
+        built), the CasADi virtual machine (``"casadi"``) or C falling back to the virtual
+        machine with one warning (``"auto"``).  Compiled on the first :meth:`run`.
     """
 
-    def __init__(self, robot: Robot, frame, axes=(0, 2), gain=50.0, method="euler"):
+    def __init__(self, robot: Robot, frame, axes=(0, 2), gain=50.0, method="trapezoid", *,
+                 backend="auto"):
         axes = list(axes)
         if len(axes) != robot.nv:
             raise ValueError(f"the F/T residual needs a square Jacobian: {len(axes)} force "
                              f"axes for {robot.nv} joints")
+        theta_of(method)
         self.robot = robot
         self.frame = frame
         self.axes = axes
         self.method = method
-        self.K = np.broadcast_to(np.asarray(gain, float), (robot.nv,)).copy()
+        self.requested_backend = check_backend(backend)
+        self.backend = None          # "c" or "casadi" once run
+        self.K = as_gain(gain, robot.nv)
         dyn = SymbolicDynamics(robot)
         self.dynamics = dyn
         v, _ = dyn.frame_velocity(frame)
@@ -83,9 +97,31 @@ class ForceSensorResidual:
         ht = Adot @ p + A @ h
         self.J = ca.Function("J", [dyn.q], [J], ["q"], ["J"])
         self.det = ca.Function("detJ", [dyn.q], [ca.det(J)], ["q"], ["det"])
+        name = "".join(ch if ch.isalnum() else "_" for ch in f"{robot.name}_{frame}")
         self.ingredients = ca.Function(
-            "ft_ingredients", [dyn.q, dyn.dq, dyn.tau, Fm], [pt, at, ht, p, a, h],
-            ["q", "dq", "tau", "F"], ["p_tilde", "a_tilde", "h_tilde", "p", "a", "h"])
+            f"fditk_ft_{name}_ingredients", [dyn.q, dyn.dq, dyn.tau, Fm],
+            [pt, at, ht, p, a, h], ["q", "dq", "tau", "F"],
+            ["p_tilde", "a_tilde", "h_tilde", "p", "a", "h"])
+        self._evaluator = None
+
+    @property
+    def gain(self) -> np.ndarray:
+        """The diagonal of ``K``, 1/s (``(nv,)`` array)."""
+        return self.K
+
+    def _ingredients_fn(self):
+        if self._evaluator is None:
+            from fditk.codegen.build import compiled
+
+            f = self.ingredients
+            if self.requested_backend == "casadi":
+                self.backend = "casadi"
+            else:
+                (f,) = compiled([f], f.name().removesuffix("ingredients"),
+                                strict=self.requested_backend == "c")
+                self.backend = "casadi" if f is self.ingredients else "c"
+            self._evaluator = f
+        return self._evaluator
 
     def run(self, t, q, dq, tau, F):
         """Both residuals of a log.
@@ -105,12 +141,13 @@ class ForceSensorResidual:
             Adjoint residual: ``det(J) f_F`` through ``K/(s+K)``, blind to nothing but
             actuator faults through ``A tau_f``.
         """
-        t = np.asarray(t, float)
-        n = len(t)
-        f = self.ingredients.map(n)
-        out = [np.array(o).T for o in f(np.asarray(q).T, np.asarray(dq).T, np.asarray(tau).T,
-                                        np.asarray(F, float).reshape(n, -1).T)]
-        pt, at, ht, p, a, h = out
-        rF = scan(t, pt, at, self.K, self.method, None, ht)
-        rM = scan(t, p, a, self.K, self.method, None, h)
-        return rM, rF
+        t = as_times(t)
+        n, nv, m = len(t), self.robot.nv, len(self.axes)
+        q, dq, tau = (as_2d(x, name, n, nv) for x, name in ((q, "q"), (dq, "dq"), (tau, "tau")))
+        F = as_2d(np.asarray(F, float).reshape(n, -1), "F", n, m)
+        f = self._ingredients_fn().map(n)
+        pt, at, ht, p, a, h = (np.array(o).T for o in f(q.T, dq.T, tau.T, F.T))
+        # one run of the recursion on the stacked channels [r_F, r_M]
+        r = scan(t, np.hstack([pt, p]), np.hstack([at, a]), np.concatenate([self.K, self.K]),
+                 self.method, None, np.hstack([ht, h]))
+        return r[:, m:], r[:, :m]

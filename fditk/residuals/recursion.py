@@ -1,47 +1,182 @@
-"""The residual recursion on precomputed ingredients (NumPy): one sample at a time
-(:func:`scan`) and many columns at once (:func:`scan_columns`)."""
+r"""The residual recursion: one update, from which every form is made.
+
+The residual generators of fditk (momentum residual, F/T adjoint residual) all
+filter an unknown input ``w`` through ``K/(s + K)`` using a measured "momentum"
+``p`` with ``dp/dt = a + w``:
+
+    r = K (p - s),    ds/dt = a + r,    s(0) = p(0)   =>   dr/dt = K (w - r).
+
+Discrete form
+-------------
+Split the drift ``a = (a - h) + h`` into the commanded part ``a - h`` (the torque,
+held over a step as a zero-order hold, as a controller applies it) and the
+state-dependent part ``h``.  With ``dt_k = t_k - t_{k-1}`` (non-uniform allowed)
+and ``theta`` the weight of the new sample,
+
+    s_k = s_{k-1} + dt_k [ (a_{k-1} - h_{k-1})
+                           + (1 - theta) (h_{k-1} + r_{k-1}) + theta (h_k + r_k) ],
+    r_k = K (p_k - s_k),
+
+with ``theta = 0`` for ``method="euler"`` (explicit: ``s_k = s_{k-1} + dt_k
+(a_{k-1} + r_{k-1})``, error first order in ``dt``) and ``theta = 1/2`` for
+``method="trapezoid"`` (trapezoidal rule on ``h + r``, error second order).
+The implicit ``r_k`` is solved in closed form: carrying
+
+    u_k = a_k - theta h_k + (1 - theta) r_k,
+
+one step is (:func:`update`)
+
+    s_k = (s_{k-1} + dt_k [u_{k-1} + theta (h_k + K p_k)]) / (1 + theta dt_k K),
+    r_k = K (p_k - s_k),                                                      (U)
+
+started with ``s_0 = p_0`` (so ``r_0 = 0``) or a given ``s_0``; a step with
+``dt = 0`` leaves ``s`` unchanged, which is how a start is written.
+
+Forms of (U)
+------------
+* :func:`update` is (U) written once with arithmetic operators only, so it runs on
+  NumPy arrays and on CasADi SX alike.
+* :func:`step_function` builds from it the CasADi SX step
+  ``(q, dq, tau, s, u, dt, K, theta, started) -> (r, s_next, u_next)`` that the
+  online residual runs (CasADi virtual machine or generated C) and that the C batch
+  driver (``fditk/codegen/csrc/fditk_residual.c``) loops over.
+* :func:`scan` loops (U) over precomputed ``p, a, h`` in NumPy: the reference.
+* :func:`scan_columns` solves the same recursion vectorised over columns: eliminating
+  ``u`` and ``r`` from (U) leaves the scalar linear recursion ``s_k = alpha_k s_{k-1}
+  + beta_k`` with
+
+      alpha_k = (1 - (1 - theta) dt_k K) / (1 + theta dt_k K),
+      beta_k  = dt_k [a_{k-1} - theta h_{k-1} + theta h_k
+                      + K ((1 - theta) p_{k-1} + theta p_k)] / (1 + theta dt_k K),
+
+  solved in blocks with cumulative products.
+"""
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 
-__all__ = ["scan", "scan_columns"]
+__all__ = ["METHODS", "theta_of", "update", "step_function", "scan", "scan_columns"]
+
+#: The discretizations and their weight ``theta`` of the new sample.
+METHODS = {"euler": 0.0, "trapezoid": 0.5}
 
 
-def scan(t, p, a, K, method="euler", s0=None, h=None) -> np.ndarray:
-    """The residual recursion on precomputed ``p`` and ``a`` (NumPy reference).
+def theta_of(method: str) -> float:
+    """The weight ``theta`` of ``method`` (0 for ``"euler"``, 1/2 for ``"trapezoid"``).
+
+    Raises
+    ------
+    ValueError
+        For an unknown method.
+    """
+    try:
+        return METHODS[method]
+    except (KeyError, TypeError):
+        raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}") from None
+
+
+def update(s, u, p, a, h, dt, K, theta):
+    """One step (U) of the residual recursion (NumPy arrays or CasADi SX).
+
+    Parameters
+    ----------
+    s, u : (nv,) arrays
+        Integrator state ``s_{k-1}`` [N m s] and carried term ``u_{k-1}`` [N m].
+    p, a, h : (nv,) arrays
+        Momentum [N m s], drift [N m] and its state-dependent part at sample ``k``.
+    dt : float, s
+        ``t_k - t_{k-1}`` (0 to start from ``s``).
+    K : (nv,) array, 1/s
+    theta : float
+        0 (Euler) or 1/2 (trapezoid).
+
+    Returns
+    -------
+    r, s_next, u_next : (nv,) arrays
+        ``r_k`` [N m], ``s_k`` and ``u_k``.
+    """
+    s_next = (s + dt * (u + theta * (h + K * p))) / (1 + theta * dt * K)
+    r = K * (p - s_next)
+    u_next = a - theta * h + (1 - theta) * r
+    return r, s_next, u_next
+
+
+def step_function(name: str, q, dq, tau, p, a, h) -> ca.Function:
+    """The CasADi SX step of (U) for ingredients ``p, a, h`` given as expressions.
+
+    Parameters
+    ----------
+    name : str
+        Name of the Function (a C identifier: it is the generated C symbol).
+    q, dq, tau : SX column vectors
+        The symbols ``p``, ``a`` and ``h`` depend on (``tau`` may be any input vector,
+        e.g. the measured force).
+    p, a, h : SX (m,) expressions
+
+    Returns
+    -------
+    casadi.Function
+        ``(q, dq, tau, s, u, dt, K, theta, started) -> (r, s_next, u_next)``; with
+        ``started = 0`` the input ``s`` is replaced by ``p`` (the start ``r = 0``;
+        pass ``dt = 0``); a start from a given ``s_0`` is ``started = 1``, ``dt = 0``.
+    """
+    m = p.shape[0]
+    s = ca.SX.sym("s", m)
+    u = ca.SX.sym("u", m)
+    dt = ca.SX.sym("dt")
+    K = ca.SX.sym("K", m)
+    theta = ca.SX.sym("theta")
+    started = ca.SX.sym("started")
+    s_prev = ca.if_else(started > 0, s, p)
+    r, s_next, u_next = update(s_prev, u, p, a, h, dt, K, theta)
+    return ca.Function(name, [q, dq, tau, s, u, dt, K, theta, started], [r, s_next, u_next],
+                       ["q", "dq", "tau", "s", "u", "dt", "K", "theta", "started"],
+                       ["r", "s_next", "u_next"])
+
+
+def scan(t, p, a, K, method="trapezoid", s0=None, h=None) -> np.ndarray:
+    """The residual recursion (U) on precomputed ``p``, ``a``, ``h`` (NumPy reference).
 
     Parameters
     ----------
     t : (n,) array, s
     p, a : (n, nv) arrays
-        Momentum and drift (``dp/dt = a + tau_ext``).
+        Momentum [N m s] and drift [N m] (``dp/dt = a + tau_ext``).
     K : (nv,) array, 1/s
-    method : {"euler", "trapezoid"}
+    method : {"trapezoid", "euler"}
     s0 : (nv,) array, optional
+        Initial integrator state (default ``p_0``, so ``r_0 = 0``).
     h : (n, nv) array
-        State-dependent part of ``a`` (needed by ``"trapezoid"``).
+        State-dependent part of ``a`` (``a`` at zero torque); needed by ``"trapezoid"``.
 
     Returns
     -------
-    r : (n, nv) array
+    r : (n, nv) array, N m
     """
+    theta = theta_of(method)
+    p = np.asarray(p, float)
+    a = np.asarray(a, float)
     n, nv = p.shape
+    if h is None:
+        if theta:
+            raise ValueError("method='trapezoid' needs h (the drift at zero torque)")
+        h = np.zeros_like(p)
+    K = np.broadcast_to(np.asarray(K, float), (nv,))
     r = np.zeros((n, nv))
-    s = p[0].copy() if s0 is None else np.array(s0, dtype=float)
-    r[0] = K * (p[0] - s)
-    dt = np.diff(t)
-    for k in range(1, n):
-        if method == "trapezoid":
-            s = (s + dt[k - 1] * (a[k - 1] - 0.5 * h[k - 1] + 0.5 * h[k] + 0.5 * r[k - 1]
-                                  + 0.5 * K * p[k])) / (1.0 + 0.5 * dt[k - 1] * K)
-        else:
-            s = s + dt[k - 1] * (a[k - 1] + r[k - 1])
-        r[k] = K * (p[k] - s)
+    if n == 0:
+        return r
+    t = np.asarray(t, float)
+    s = p[0].copy() if s0 is None else np.array(s0, dtype=float).reshape(nv)
+    u = np.zeros(nv)
+    for k in range(n):
+        dt = t[k] - t[k - 1] if k else 0.0
+        r[k], s, u = update(s, u, p[k], a[k], h[k], dt, K, theta)
     return r
 
 
 def scan_columns(t, P, A, H, K, method="trapezoid", block=64):
-    """The residual generator's linear map on many columns at once.
+    """The recursion (U) on many columns at once (its linear form, see the module notes).
 
     Parameters
     ----------
@@ -49,32 +184,29 @@ def scan_columns(t, P, A, H, K, method="trapezoid", block=64):
     P, A, H : (n, m) arrays
         Momentum, drift and drift-at-zero-torque of each column.
     K : (m,) array
-        Gain of the joint each column belongs to.
-    method : {"euler", "trapezoid"}
+        Gain of the joint each column belongs to, 1/s.
+    method : {"trapezoid", "euler"}
+    block : int
+        Samples per cumulative-product block (bounds the dynamic range of the products).
 
     Returns
     -------
     R : (n, m) array
-        ``R[:, j]`` is the residual the generator returns for column ``j``.
-
-    Notes
-    -----
-    Both forms are first-order recursions ``s_k = a_k s_{k-1} + u_k``
-    (trapezoid: ``a_k = (1 - dt K/2) / (1 + dt K/2)``; Euler: ``a_k = 1 - dt K``),
-    solved in blocks with cumulative products, vectorised over columns and time.
+        ``R[:, j]`` is the residual the generator returns for column ``j`` (started
+        from ``s_0 = P_0``).
     """
+    theta = theta_of(method)
     P, A, H = (np.asarray(x, float) for x in (P, A, H))
     n, m = P.shape
     K = np.broadcast_to(np.asarray(K, float), (m,))
-    d = np.diff(t)[:, None]
-    if method == "trapezoid":
-        x = 0.5 * d * K
-        a = (1 - x) / (1 + x)
-        u = d * (A[:-1] - 0.5 * H[:-1] + 0.5 * H[1:] + 0.5 * K * (P[:-1] + P[1:])) / (1 + x)
-    else:
-        a = 1 - d * K
-        u = d * (A[:-1] + K * P[:-1])
+    d = np.diff(np.asarray(t, float))[:, None]
+    den = 1 + theta * d * K
+    a = (1 - (1 - theta) * d * K) / den
+    u = d * (A[:-1] - theta * H[:-1] + theta * H[1:]
+             + K * ((1 - theta) * P[:-1] + theta * P[1:])) / den
     s = np.empty((n, m))
+    if n == 0:
+        return s
     s[0] = P[0]
     if n > 1 and np.all(a > 0.05):
         prev = s[0]

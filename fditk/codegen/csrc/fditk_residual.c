@@ -1,16 +1,13 @@
 /* fditk generalized-momentum residual driver.
  *
- * Uses the CasADi-generated function FDITK_INGREDIENTS(q, dq, tau) -> (p, a, h),
- * with p the generalized momentum, a = tau + effect forces - beta(q, dq), so
- * that dp/dt = a + tau_ext, and h = a at tau = 0 (the state-dependent part).
- * The residual r estimates tau_ext:
- *
- *   euler (default):  r_k = K (p_k - s_k),  s_{k+1} = s_k + dt_k (a_k + r_k),  s_0 = p_0
- *   trapezoid:        s_{k+1} = s_k + dt_k ((a_k - h_k) + (h_k + h_{k+1})/2 + (r_k + r_{k+1})/2)
- *                     (torque held over the step as a zero-order hold, the rest trapezoidal)
- *
+ * Uses two CasADi-generated functions (names defined by fditk_config.h):
+ *   FDITK_INGREDIENTS(q, dq, tau) -> (p, a, h): momentum, drift (dp/dt = a + tau_ext)
+ *     and the drift at zero torque;
+ *   FDITK_STEP(q, dq, tau, s, u, dt, K, theta, started) -> (r, s_next, u_next): one step
+ *     of the residual recursion (fditk.residuals.recursion.update), the only place the
+ *     recursion is written; with started = 0 the residual starts at r = 0 (s = p).
+ * The online API calls FDITK_STEP once per sample; the batch API is that loop.
  * Arrays are row-major (n_samples, FDITK_NV); K is diagonal (FDITK_NV gains).
- * FDITK_INGREDIENTS, FDITK_NV and the *_work names are defined by the includer.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -18,7 +15,6 @@
 
 #define FDITK_CAT_(a, b) a##b
 #define FDITK_CAT(a, b) FDITK_CAT_(a, b)
-#define FDITK_WORK FDITK_CAT(FDITK_INGREDIENTS, _work)
 
 struct fditk_work {
   casadi_int sz_arg, sz_res, sz_iw, sz_w;
@@ -29,8 +25,14 @@ struct fditk_work {
 };
 
 static int fditk_work_init(struct fditk_work *wk) {
-  FDITK_WORK(&wk->sz_arg, &wk->sz_res, &wk->sz_iw, &wk->sz_w);
-  if (wk->sz_arg < 3) wk->sz_arg = 3;
+  casadi_int a2, r2, i2, w2;
+  FDITK_CAT(FDITK_INGREDIENTS, _work)(&wk->sz_arg, &wk->sz_res, &wk->sz_iw, &wk->sz_w);
+  FDITK_CAT(FDITK_STEP, _work)(&a2, &r2, &i2, &w2);
+  if (a2 > wk->sz_arg) wk->sz_arg = a2;
+  if (r2 > wk->sz_res) wk->sz_res = r2;
+  if (i2 > wk->sz_iw) wk->sz_iw = i2;
+  if (w2 > wk->sz_w) wk->sz_w = w2;
+  if (wk->sz_arg < 9) wk->sz_arg = 9;
   if (wk->sz_res < 3) wk->sz_res = 3;
   wk->arg = (const casadi_real **)malloc(sizeof(casadi_real *) * wk->sz_arg);
   wk->res = (casadi_real **)malloc(sizeof(casadi_real *) * wk->sz_res);
@@ -43,14 +45,6 @@ static void fditk_work_free(struct fditk_work *wk) {
   free(wk->arg); free(wk->res); free(wk->iw); free(wk->w);
 }
 
-static int fditk_eval(struct fditk_work *wk, const casadi_real *q, const casadi_real *dq,
-                      const casadi_real *tau, casadi_real *p, casadi_real *a,
-                      casadi_real *h) {
-  wk->arg[0] = q; wk->arg[1] = dq; wk->arg[2] = tau;
-  wk->res[0] = p; wk->res[1] = a; wk->res[2] = h;
-  return FDITK_INGREDIENTS(wk->arg, wk->res, wk->iw, wk->w, 0);
-}
-
 int fditk_ingredients_batch(const double *q, const double *dq, const double *tau, long n,
                             double *p, double *a, double *h) {
   struct fditk_work wk;
@@ -59,56 +53,33 @@ int fditk_ingredients_batch(const double *q, const double *dq, const double *tau
   if (fditk_work_init(&wk)) return -1;
   for (k = 0; k < n && !ret; ++k) {
     long o = k * FDITK_NV;
-    ret = fditk_eval(&wk, q + o, dq + o, tau + o, p + o, a + o, h + o);
+    wk.arg[0] = q + o; wk.arg[1] = dq + o; wk.arg[2] = tau + o;
+    wk.res[0] = p + o; wk.res[1] = a + o; wk.res[2] = h + o;
+    ret = FDITK_INGREDIENTS(wk.arg, wk.res, wk.iw, wk.w, 0);
   }
   fditk_work_free(&wk);
   return ret;
 }
 
-int fditk_residual_batch(const double *t, const double *q, const double *dq, const double *tau,
-                         long n, const double *K, int method, const double *s0, double *r) {
-  struct fditk_work wk;
-  double s[FDITK_NV], p[FDITK_NV], a[FDITK_NV], h[FDITK_NV];
-  double pn[FDITK_NV], an[FDITK_NV], hn[FDITK_NV];
-  long k;
-  int i, ret = 0;
-  if (n <= 0) return 0;
-  if (fditk_work_init(&wk)) return -1;
-  ret = fditk_eval(&wk, q, dq, tau, p, a, h);
-  for (i = 0; i < FDITK_NV; ++i) {
-    s[i] = s0 ? s0[i] : p[i];
-    r[i] = K[i] * (p[i] - s[i]);
-  }
-  for (k = 1; k < n && !ret; ++k) {
-    long o = k * FDITK_NV;
-    double dt = t[k] - t[k - 1];
-    ret = fditk_eval(&wk, q + o, dq + o, tau + o, pn, an, hn);
-    for (i = 0; i < FDITK_NV; ++i) {
-      double rp = r[o - FDITK_NV + i];
-      if (method == 1) {
-        s[i] = (s[i] + dt * (a[i] - 0.5 * h[i] + 0.5 * hn[i] + 0.5 * rp + 0.5 * K[i] * pn[i]))
-               / (1.0 + 0.5 * dt * K[i]);
-      } else {
-        s[i] += dt * (a[i] + rp);
-      }
-      r[o + i] = K[i] * (pn[i] - s[i]);
-      p[i] = pn[i];
-      a[i] = an[i];
-      h[i] = hn[i];
-    }
-  }
-  fditk_work_free(&wk);
-  return ret;
-}
-
-int fditk_residual_init(fditk_residual_state *st, const double *K) {
+int fditk_residual_init(fditk_residual_state *st, const double *K, int method) {
   struct fditk_work *wk;
   memset(st, 0, sizeof(*st));
+  if (method != FDITK_EULER && method != FDITK_TRAPEZOID) return -2;
   memcpy(st->K, K, sizeof(double) * FDITK_NV);
+  st->theta = method == FDITK_TRAPEZOID ? 0.5 : 0.0;
   wk = (struct fditk_work *)malloc(sizeof(struct fditk_work));
-  if (!wk || fditk_work_init(wk)) return -1;
+  if (!wk) return -1;
+  if (fditk_work_init(wk)) {
+    fditk_work_free(wk);
+    free(wk);
+    return -1;
+  }
   st->work = wk;
   return 0;
+}
+
+void fditk_residual_reset(fditk_residual_state *st) {
+  st->started = 0;
 }
 
 void fditk_residual_free(fditk_residual_state *st) {
@@ -121,18 +92,45 @@ void fditk_residual_free(fditk_residual_state *st) {
 
 int fditk_residual_step(fditk_residual_state *st, double t, const double *q, const double *dq,
                         const double *tau, double *r) {
-  double p[FDITK_NV], a[FDITK_NV], h[FDITK_NV];
-  int i, ret;
-  if (!st->work) return -1;
-  ret = fditk_eval((struct fditk_work *)st->work, q, dq, tau, p, a, h);
+  struct fditk_work *wk = (struct fditk_work *)st->work;
+  double s_next[FDITK_NV], u_next[FDITK_NV];
+  double dt = st->started ? t - st->t : 0.0;
+  double started = st->started ? 1.0 : 0.0;
+  int ret;
+  if (!wk) return -1;
+  wk->arg[0] = q; wk->arg[1] = dq; wk->arg[2] = tau;
+  wk->arg[3] = st->s; wk->arg[4] = st->u; wk->arg[5] = &dt;
+  wk->arg[6] = st->K; wk->arg[7] = &st->theta; wk->arg[8] = &started;
+  wk->res[0] = r; wk->res[1] = s_next; wk->res[2] = u_next;
+  ret = FDITK_STEP(wk->arg, wk->res, wk->iw, wk->w, 0);
   if (ret) return ret;
-  for (i = 0; i < FDITK_NV; ++i) {
-    if (!st->started) st->s[i] = p[i];
-    else st->s[i] += (t - st->t) * st->u[i];
-    r[i] = st->K[i] * (p[i] - st->s[i]);
-    st->u[i] = a[i] + r[i];
-  }
+  memcpy(st->s, s_next, sizeof(s_next));
+  memcpy(st->u, u_next, sizeof(u_next));
   st->t = t;
   st->started = 1;
   return 0;
+}
+
+int fditk_residual_batch(const double *t, const double *q, const double *dq, const double *tau,
+                         long n, const double *K, int method, const double *s0, double *r) {
+  fditk_residual_state st;
+  long k;
+  int ret;
+  if (n <= 0) return 0;
+  ret = fditk_residual_init(&st, K, method);
+  if (ret) {
+    fditk_residual_free(&st);
+    return ret;
+  }
+  if (s0) {            /* start from s0: a step of dt = 0 from s0 keeps it */
+    memcpy(st.s, s0, sizeof(st.s));
+    st.t = t[0];
+    st.started = 1;
+  }
+  for (k = 0; k < n && !ret; ++k) {
+    long o = k * FDITK_NV;
+    ret = fditk_residual_step(&st, t[k], q + o, dq + o, tau + o, r + o);
+  }
+  fditk_residual_free(&st);
+  return ret;
 }
