@@ -24,25 +24,48 @@ def shared_file(*parts):
     return p
 
 
-def pin_reference_residual(robot, t, q, dq, tau, K, method="euler"):
-    """Residual from Pinocchio's numeric crba / Coriolis / gravity, sample by sample."""
+def pin_reference_residual(robot, t, q, dq, tau, K, method="trapezoid"):
+    """Residual from Pinocchio's numeric crba / Coriolis / gravity, sample by sample.
+
+    The recursion is written here, from its definition and independently of fditk:
+    with ``p = M dq``, ``beta = g - C^T dq`` and ``dp/dt = tau - beta + tau_ext``,
+    ``r_k = K (p_k - s_k)``, ``s_0 = p_0`` and
+
+    * euler:     ``s_k = s_{k-1} + dt (tau_{k-1} - beta_{k-1} + r_{k-1})``;
+    * trapezoid: ``s_k = s_{k-1} + dt (tau_{k-1} - (beta_{k-1} + beta_k) / 2
+      + (r_{k-1} + r_k) / 2)`` (torque held over the step), solved for the implicit
+      ``r_k = K (p_k - s_k)``.
+    """
     import pinocchio as pin
-    from fditk.residuals.recursion import scan
 
     m = robot.model
     d = m.createData()
     qc = robot.configuration(q)
-    n = len(t)
-    p = np.empty((n, robot.nv))
-    a = np.empty((n, robot.nv))
-    for k in range(n):
+    K = np.broadcast_to(np.asarray(K, float), (robot.nv,))
+    r = np.zeros((len(t), robot.nv))
+    for k in range(len(t)):
         M = pin.crba(m, d, qc[k])
         M = np.triu(M) + np.triu(M, 1).T
         C = pin.computeCoriolisMatrix(m, d, qc[k], dq[k])
         g = pin.computeGeneralizedGravity(m, d, qc[k])
-        p[k] = M @ dq[k]
-        a[k] = tau[k] - (g - C.T @ dq[k])
-    return scan(t, p, a, np.broadcast_to(K, (robot.nv,)).astype(float), method, h=a - tau)
+        p = M @ dq[k]
+        beta = g - C.T @ dq[k]
+        if k == 0:
+            s = p.copy()
+        else:
+            dt = t[k] - t[k - 1]
+            if method == "euler":
+                s = s + dt * (tau[k - 1] - beta_prev + r[k - 1])
+            elif method == "trapezoid":
+                # s (1 + dt K / 2) = s_prev + dt (tau_prev - (beta_prev + beta) / 2
+                #                                 + r_prev / 2 + K p / 2)
+                s = (s + dt * (tau[k - 1] - 0.5 * (beta_prev + beta) + 0.5 * r[k - 1]
+                               + 0.5 * K * p)) / (1 + 0.5 * dt * K)
+            else:
+                raise ValueError(method)
+        r[k] = K * (p - s)
+        beta_prev = beta
+    return r
 
 
 def random_log(robot, n=400, seed=0):

@@ -65,16 +65,23 @@ def test_broken_compiler_falls_back(monkeypatch, tmp_path):
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
-def test_codegen_cli_sources_build_and_match(tmp_path):
+@pytest.mark.parametrize("method", ["trapezoid", "euler"])
+def test_codegen_cli_sources_build_and_match(tmp_path, method):
+    """The generated C online API (example.c) equals the Pinocchio reference for its method."""
     out = tmp_path / "src"
     js = tmp_path / "cg.json"
     cmd = [sys.executable, "-m", "fditk.cli", "codegen", "--robot", "ur5", "--out", str(out),
            "--gain", "40", "--json", str(js)]
+    if method == "euler":
+        cmd += ["--method", "euler"]
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
     import json
     info = json.loads(js.read_text())
     assert info["nv"] == 6 and os.path.isfile(info["files"]["example"])
+    assert info["method"] == method and info["gain"] == 40.0
+    code = {"trapezoid": "FDITK_TRAPEZOID", "euler": "FDITK_EULER"}[method]
+    assert f"fditk_residual_init(&st, K, {code})" in (out / "example.c").read_text()
     exe = tmp_path / "example"
     build = subprocess.run(["gcc", "-O2", "-o", str(exe), str(out / "example.c"),
                             str(out / "fditk_residual.c"), info["files"]["functions"],
@@ -87,7 +94,37 @@ def test_codegen_cli_sources_build_and_match(tmp_path):
     run = subprocess.run([str(exe)], input=lines, capture_output=True, text=True)
     assert run.returncode == 0
     r_c = np.loadtxt(run.stdout.splitlines())[:, 1:]
-    np.testing.assert_allclose(r_c, pin_reference_residual(robot, t, q, dq, tau, 40.0), atol=1e-9)
+    np.testing.assert_allclose(r_c, pin_reference_residual(robot, t, q, dq, tau, 40.0, method),
+                               atol=1e-9)
     # refuses to write into a non-empty folder without --force
     proc = subprocess.run(cmd, capture_output=True, text=True)
     assert proc.returncode == 2 and "--force" in proc.stderr
+    proc = subprocess.run(cmd + ["--force"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_library_writes_sources_without_chdir_or_print(tmp_path, monkeypatch, capsys, caplog):
+    """Code generation never changes the working directory and never prints; it logs."""
+    import logging
+
+    from fditk.errors import OutputExistsError
+    from fditk.residuals import write_residual_sources
+
+    def no_chdir(*a):
+        raise AssertionError("os.chdir called")
+
+    monkeypatch.setattr(os, "chdir", no_chdir)
+    monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "cache"))
+    robot = fditk.load_robot("planar_2r")
+    res = write_residual_sources(robot, tmp_path / "src", 25.0, "euler")
+    assert {"functions", "header", "driver", "driver_header", "config", "example"} <= set(res.files)
+    assert all(os.path.isfile(p) for p in res.files.values())
+    assert "FDITK_STEP fditk_planar_2r_step" in (tmp_path / "src" / "fditk_config.h").read_text()
+    assert "example.c" in res.summary() and res.to_dict()["method"] == "euler"
+    with pytest.raises(OutputExistsError, match="force=True"):
+        write_residual_sources(robot, tmp_path / "src")
+    with caplog.at_level(logging.DEBUG, logger="fditk"):
+        g = fditk.MomentumResidual(robot, backend="c")
+    assert g.backend == "c" and any("compiling" in r.getMessage() for r in caplog.records)
+    out = capsys.readouterr()
+    assert out.out == "" and out.err == ""

@@ -40,17 +40,50 @@ def test_matches_pinocchio(name):
         np.testing.assert_allclose(np.array(fJl(q)), J, atol=1e-10, rtol=0)
 
 
-def test_coriolis_identity():
-    """dM/dt = C + C^T (skew-symmetry of dM/dt - 2C), and C^T dq = dT/dq."""
-    robot = fditk.load_robot("ur5")
+DERIVED = ["ur5", "panda", "kinova", "planar_2r", "so101"]
+
+
+def _pin_M(robot, d, q):
+    M = pin.crba(robot.model, d, robot.configuration(q))
+    return np.triu(M) + np.triu(M, 1).T
+
+
+@pytest.mark.parametrize("name", DERIVED)
+def test_mass_matrix_rate_and_dT_dq_match_pinocchio(name):
+    """dM/dt along dq and dT/dq from fditk's graph against Pinocchio.
+
+    References: a central difference of Pinocchio's ``crba`` along ``dq``, Pinocchio's
+    ``computeCoriolisMatrix`` (``dM/dt = C + C^T`` in Pinocchio), a central difference
+    of ``computeKineticEnergy`` in ``q`` and the nonlinear effects of ``rnea``.
+    """
+    robot = fditk.load_robot(name)
     dyn = SymbolicDynamics(robot)
-    Md = ca.jtimes(dyn.mass_matrix, dyn.q, dyn.dq)
-    f = ca.Function("f", [dyn.q, dyn.dq], [Md - dyn.coriolis_matrix - dyn.coriolis_matrix.T,
-                                            dyn.coriolis_matrix.T @ dyn.dq - dyn.dT_dq])
-    q, dq = robot.random_state(3)
-    a, b = f(q, dq)
-    assert np.abs(np.array(a)).max() < 1e-10
-    assert np.abs(np.array(b)).max() < 1e-10
+    f = ca.Function("f", [dyn.q, dyn.dq],
+                    [ca.jtimes(dyn.mass_matrix, dyn.q, dyn.dq), dyn.dT_dq,
+                     dyn.coriolis_matrix @ dyn.dq + dyn.gravity])
+    m = robot.model
+    d = m.createData()
+    eps = 1e-6
+    for seed in range(3):
+        q, dq = robot.random_state(seed)
+        qc = robot.configuration(q)
+        Md, dTdq, nle = (np.array(x) for x in f(q, dq))
+        Md_fd = (_pin_M(robot, d, q + eps * dq) - _pin_M(robot, d, q - eps * dq)) / (2 * eps)
+        scale = max(1.0, np.abs(Md_fd).max())
+        np.testing.assert_allclose(Md, Md_fd, atol=1e-6 * scale, rtol=0)
+        C = pin.computeCoriolisMatrix(m, d, qc, dq)
+        np.testing.assert_allclose(Md, C + C.T, atol=1e-10, rtol=0)
+        dT_fd = np.empty(robot.nv)
+        for i in range(robot.nv):
+            e = np.zeros(robot.nv)
+            e[i] = eps
+            dT_fd[i] = (pin.computeKineticEnergy(m, d, robot.configuration(q + e), dq)
+                        - pin.computeKineticEnergy(m, d, robot.configuration(q - e), dq)) / (2 * eps)
+        np.testing.assert_allclose(dTdq.ravel(), dT_fd, atol=1e-6 * max(1.0, np.abs(dT_fd).max()),
+                                   rtol=0)
+        np.testing.assert_allclose(nle.ravel(), pin.rnea(m, d, qc, dq, np.zeros(robot.nv)),
+                                   atol=1e-10, rtol=0)
+        assert np.abs(Md).max() > 1e-3 and np.abs(dTdq).max() > 1e-6     # non-trivial states
 
 
 def test_continuous_joints_use_angles():
@@ -82,13 +115,17 @@ def test_prismatic_joint_kept_panda_fingers():
                                pin.computeGeneralizedGravity(m, d, q), atol=1e-10)
 
 
-def test_energy_is_consistent():
-    """T = 1/2 dq^T M dq, V matches Pinocchio's potential energy."""
-    robot = fditk.load_robot("xarm7")
+@pytest.mark.parametrize("name", ["xarm7", "ur5", "kinova", "planar_2r"])
+def test_energy_matches_pinocchio(name):
+    """T and V against Pinocchio's computeKineticEnergy / computePotentialEnergy."""
+    robot = fditk.load_robot(name)
     dyn = SymbolicDynamics(robot)
-    q, dq = robot.random_state(5)
-    T, V = dyn.function("energy")(q, dq)
-    M = np.array(dyn.function("M")(q))
-    assert float(T) == pytest.approx(0.5 * dq @ M @ dq, rel=1e-12)
+    fE = dyn.function("energy")
     d = robot.model.createData()
-    assert float(V) == pytest.approx(pin.computePotentialEnergy(robot.model, d, q), abs=1e-9)
+    for seed in range(3):
+        q, dq = robot.random_state(seed + 5)
+        qc = robot.configuration(q)
+        T, V = (float(x) for x in fE(q, dq))
+        assert T > 0
+        assert T == pytest.approx(pin.computeKineticEnergy(robot.model, d, qc, dq), rel=1e-12)
+        assert V == pytest.approx(pin.computePotentialEnergy(robot.model, d, qc), abs=1e-9)

@@ -8,8 +8,9 @@ from fditk.residuals.ftsensor import ForceSensorResidual, adjugate
 from fditk.residuals.momentum import MomentumResidual
 from fditk.residuals.online import OnlineResidual
 from fditk.residuals.recursion import METHODS, scan, scan_columns, step_function, update
+from fditk.residuals.csources import ResidualSources, write_residual_sources
 from fditk.residuals.result import ResidualResult, residual_report
 
 __all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult", "residual_report", "scan",
            "scan_columns", "update", "step_function", "METHODS", "ForceSensorResidual",
-           "adjugate"]
+           "adjugate", "ResidualSources", "write_residual_sources"]

@@ -64,6 +64,12 @@ class ResidualResult:
             return {j: 0.0 for j in self.joints}
         return {j: float(np.max(np.abs(self.r[:, i]))) for i, j in enumerate(self.joints)}
 
+    def columns(self) -> dict:
+        """``{"t": t, "r_<joint>": r[:, i], ...}``: the CSV columns of the residual."""
+        cols = {"t": self.t}
+        cols.update({f"r_{j}": self.r[:, i] for i, j in enumerate(self.joints)})
+        return cols
+
     def _gain_text(self) -> str:
         g = self.gain
         return f"{g[0]:g}" if np.all(g == g[0]) else "[" + ", ".join(f"{v:g}" for v in g) + "]"
