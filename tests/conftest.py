@@ -43,6 +43,7 @@ def pin_reference_residual(robot, t, q, dq, tau, K, method="trapezoid"):
     qc = robot.configuration(q)
     K = np.broadcast_to(np.asarray(K, float), (robot.nv,))
     r = np.zeros((len(t), robot.nv))
+    s = beta_prev = None
     for k in range(len(t)):
         M = pin.crba(m, d, qc[k])
         M = np.triu(M) + np.triu(M, 1).T

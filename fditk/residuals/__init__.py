@@ -4,11 +4,11 @@ Both run the one residual recursion of :mod:`fditk.residuals.recursion` (Euler o
 trapezoid; default ``"trapezoid"``), batch or online, in generated C or the CasADi
 virtual machine.
 """
+from fditk.residuals.csources import ResidualSources, write_residual_sources
 from fditk.residuals.ftsensor import ForceSensorResidual, adjugate
 from fditk.residuals.momentum import MomentumResidual
 from fditk.residuals.online import OnlineResidual
 from fditk.residuals.recursion import METHODS, scan, scan_columns, step_function, update
-from fditk.residuals.csources import ResidualSources, write_residual_sources
 from fditk.residuals.result import ResidualResult, residual_report
 
 __all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult", "residual_report", "scan",
