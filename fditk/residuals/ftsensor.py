@@ -29,7 +29,7 @@ from fditk.residuals.recursion import scan, theta_of
 __all__ = ["ForceSensorResidual", "adjugate"]
 
 
-def adjugate(B):
+def adjugate(B: ca.SX) -> ca.SX:
     """Symbolic adjugate of a square SX matrix (``adj(B) B = det(B) I``)."""
     n = B.shape[0]
     if n == 1:
@@ -67,8 +67,8 @@ class ForceSensorResidual:
         machine with one warning (``"auto"``).  Compiled on the first :meth:`run`.
     """
 
-    def __init__(self, robot: Robot, frame, axes=(0, 2), gain=50.0, method="trapezoid", *,
-                 backend="auto"):
+    def __init__(self, robot: Robot, frame: str, axes=(0, 2), gain=50.0,
+                 method: str = "trapezoid", *, backend: str = "auto"):
         axes = list(axes)
         if len(axes) != robot.nv:
             raise ValueError(f"the F/T residual needs a square Jacobian: {len(axes)} force "
@@ -123,7 +123,7 @@ class ForceSensorResidual:
             self._evaluator = f
         return self._evaluator
 
-    def run(self, t, q, dq, tau, F):
+    def run(self, t, q, dq, tau, F) -> tuple[np.ndarray, np.ndarray]:
         """Both residuals of a log.
 
         Parameters

@@ -76,7 +76,7 @@ def theta_of(method: str) -> float:
         raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}") from None
 
 
-def update(s, u, p, a, h, dt, K, theta):
+def update(s, u, p, a, h, dt, K, theta: float) -> tuple:
     """One step (U) of the residual recursion (NumPy arrays or CasADi SX).
 
     Parameters
@@ -135,7 +135,7 @@ def step_function(name: str, q, dq, tau, p, a, h) -> ca.Function:
                        ["r", "s_next", "u_next"])
 
 
-def scan(t, p, a, K, method="trapezoid", s0=None, h=None) -> np.ndarray:
+def scan(t, p, a, K, method: str = "trapezoid", s0=None, h=None) -> np.ndarray:
     """The residual recursion (U) on precomputed ``p``, ``a``, ``h`` (NumPy reference).
 
     Parameters
@@ -175,7 +175,7 @@ def scan(t, p, a, K, method="trapezoid", s0=None, h=None) -> np.ndarray:
     return r
 
 
-def scan_columns(t, P, A, H, K, method="trapezoid", block=64):
+def scan_columns(t, P, A, H, K, method: str = "trapezoid", block: int = 64) -> np.ndarray:
     """The recursion (U) on many columns at once (its linear form, see the module notes).
 
     Parameters

@@ -16,10 +16,10 @@ def _num(x):
 
 
 class ResidualResult:
-    """Residuals of a log, with what made them.
+    """Residuals of a log, with what made them (parameters are kept as attributes).
 
-    Parameters / attributes
-    -----------------------
+    Parameters
+    ----------
     t : (n,) array, s
     r : (n, nv) array, N m (N for prismatic joints)
     joints : list of str
@@ -32,7 +32,8 @@ class ResidualResult:
         What computed the residual.
     """
 
-    def __init__(self, t, r, joints, gain, method="trapezoid", *, robot=None, backend=None):
+    def __init__(self, t, r, joints, gain, method: str = "trapezoid", *,
+                 robot: str | None = None, backend: str | None = None):
         self.t = np.asarray(t, float)
         self.r = np.asarray(r, float)
         self.joints = list(joints)
@@ -100,7 +101,7 @@ class ResidualResult:
                 "residual_rms": {j: _num(v) for j, v in self.rms.items()},
                 "residual_peak": {j: _num(v) for j, v in self.peak.items()}}
 
-    def plot(self, ax=None, *, joints=None, **kwargs):
+    def plot(self, ax=None, *, joints=None, **kwargs) -> list:
         """Plot the residuals against time; returns the line artists.
 
         Parameters
