@@ -74,6 +74,35 @@ def test_online_equals_run(method, backend):
         online.step(-1.0, q[5], dq[5], tau[5])
 
 
+@pytest.mark.parametrize("method", ["trapezoid", "euler"])
+def test_step_is_the_same_in_numpy_casadi_and_c(method):
+    """One update: the NumPy form, the CasADi SX step (VM) and its generated C agree,
+    and a start (started = 0, dt = 0) gives r = 0."""
+    import casadi as ca
+
+    from fditk.residuals.recursion import METHODS, update
+
+    robot = fditk.load_robot("panda")
+    vm = MomentumResidual(robot, backend="casadi")
+    c = MomentumResidual(robot, backend="c")
+    f_vm, f_c = vm.step_function, ca.external(c.step_function.name(), str(c.library))
+    rng = np.random.default_rng(11)
+    theta = METHODS[method]
+    for _ in range(5):
+        q, dq = robot.random_state(rng)
+        tau, s, u, K = (rng.normal(size=7), rng.normal(size=7), rng.normal(size=7),
+                        rng.uniform(5, 80, 7))
+        dt = rng.uniform(1e-4, 5e-3)
+        p, a, h = (np.array(x).ravel() for x in vm.ingredients(q, dq, tau))
+        ref = update(s, u, p, a, h, dt, K, theta)
+        for f in (f_vm, f_c):
+            out = [np.array(x).ravel() for x in f(q, dq, tau, s, u, dt, K, theta, 1.0)]
+            for x, y in zip(out, ref):
+                np.testing.assert_allclose(x, y, rtol=1e-13, atol=1e-12)
+            r0 = np.array(f(q, dq, tau, s, u, 0.0, K, theta, 0.0)[0]).ravel()
+            assert np.all(r0 == 0.0)
+
+
 def test_euler_discrete_form_by_hand():
     """r_k = K (p_k - s_k), s_{k+1} = s_k + dt_k (tau_k - beta_k + r_k), s_0 = p_0."""
     robot = fditk.load_robot("planar_2r")
