@@ -3,11 +3,23 @@ from __future__ import annotations
 
 import base64
 import html
+import io
+import sys
 from pathlib import Path
 
 from fditk.io.files import atomic_write
 
-__all__ = ["Report"]
+__all__ = ["Report", "new_figure"]
+
+
+def new_figure(**kwargs):
+    """A matplotlib Figure outside pyplot: drawn without a GUI, whatever the backend.
+
+    Keyword arguments go to ``matplotlib.figure.Figure`` (e.g. ``figsize``).
+    """
+    from matplotlib.figure import Figure
+
+    return Figure(**kwargs)
 
 
 class Report:
@@ -43,22 +55,26 @@ class Report:
         self._parts.append(f"<table>{cap}<tr>{head}</tr>{body}</table>")
 
     def figure(self, fig, name, caption=None):
-        """Save a matplotlib figure as ``name.png`` and embed it."""
-        import matplotlib.pyplot as plt
+        """Save a matplotlib figure as ``name.png`` (atomically) and embed it.
 
-        self.folder.mkdir(parents=True, exist_ok=True)
-        path = self.folder / f"{name}.png"
-        fig.savefig(path, dpi=110, bbox_inches="tight")
-        plt.close(fig)
+        A pyplot figure is closed afterwards; prefer :func:`new_figure`, which needs no
+        backend.
+        """
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+        if "matplotlib.pyplot" in sys.modules:
+            sys.modules["matplotlib.pyplot"].close(fig)
+        png = buf.getvalue()
+        path = atomic_write(self.folder / f"{name}.png", png)
         self.files.append(str(path))
-        data = base64.b64encode(path.read_bytes()).decode()
+        data = base64.b64encode(png).decode()
         cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
         self._parts.append(f'<figure><img alt="{html.escape(name)}" '
                            f'src="data:image/png;base64,{data}"/>{cap}</figure>')
         return path
 
     def write(self) -> Path:
-        self.folder.mkdir(parents=True, exist_ok=True)
+        """Write ``report.html`` (atomically) and return its path."""
         path = self.folder / "report.html"
         css = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
                "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;"

@@ -2,10 +2,14 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
 from fditk.cli.common import UserError
+from fditk.errors import FditkError
+
+__all__ = ["build_parser", "main", "UserError"]
 
 EPILOG = """examples:
   fditk robots
@@ -46,14 +50,15 @@ def build_parser():
     return p
 
 
-def main(argv=None):
-    from fditk.bank.core import BankError
-    from fditk.fmu.export import FMUError
-    from fditk.io import LogFormatError
-    from fditk.model.effects import EffectError
-    from fditk.model.modelfile import ModelFileError
-    from fditk.model.robots import RobotModelError
+def main(argv=None) -> int:
+    """Run ``fditk``; returns the exit code.
 
+    An error fditk raises on purpose (:class:`fditk.errors.FditkError`: bad input, a file
+    that may not be overwritten, a machine that cannot build or run something) prints
+    ``fditk <command>: error: <message>`` and returns 2; anything else is a bug and
+    surfaces with its traceback.  Output piped into a program that stops reading
+    (``| head``) ends quietly with code 1.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -61,9 +66,14 @@ def main(argv=None):
         return 0
     try:
         args.func(args)
-    except (UserError, LogFormatError, RobotModelError, ModelFileError, EffectError, FMUError,
-            BankError, FileExistsError, ValueError) as exc:
+        sys.stdout.flush()
+    except FditkError as exc:
         print(f"fditk {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away: send what is still buffered nowhere (so that the flush at
+        # exit does not fail again) and exit 1 without a traceback (Python's recipe)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     return 0
-

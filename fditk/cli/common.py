@@ -1,19 +1,27 @@
-"""What every command shares: errors shown without traceback, JSON output, model loading."""
+"""What every command shares: the user-error class, JSON output, model loading."""
 from __future__ import annotations
 
-import json
 import warnings
 
+from fditk.errors import FditkError
 
-class UserError(Exception):
-    """An error in what the user asked for; printed without a traceback, exit code 2."""
+
+class UserError(FditkError, ValueError):
+    """An error in what the user asked for on the command line (speaks of flags).
+
+    Like every :class:`~fditk.errors.FditkError`, ``fditk`` prints it without a
+    traceback and exits with code 2.
+    """
+
 
 def _write_json(path, obj):
+    """Write a command's result as strict JSON (nothing when ``path`` is None)."""
     if path is None:
         return
-    from fditk.io.files import atomic_write
+    from fditk.io.files import write_json
 
-    atomic_write(path, json.dumps(obj, indent=2) + "\n")
+    write_json(path, obj)
+
 
 def _robot_for_log(spec, log_path):
     from fditk.io import log_joints
@@ -30,6 +38,7 @@ def _robot_for_log(spec, log_path):
     if robot.locked:
         print(f"note: locked joints {sorted(robot.locked)} (not in the model's active set)")
     return robot, unknown
+
 
 def _load_model_or_robot(args, log_path):
     """The robot of ``--robot`` or ``--model`` (plus ``--add``), locked to the log's joints."""

@@ -1,21 +1,42 @@
-"""Fault detection and isolation: thresholds, the detector, structural isolability, metrics."""
+"""Fault detection and isolation on momentum residuals.
+
+Rooms: :mod:`~fditk.fdi.thresholds` (thresholds from fault-free data, ``T_set`` /
+``T_reset`` filtering), :mod:`~fditk.fdi.detector` (events and their classification),
+:mod:`~fditk.fdi.result` (:class:`DetectionResult`, :class:`IsolabilityResult`),
+:mod:`~fditk.fdi.pipeline` (:func:`detect_log`, :func:`isolability_analysis`: one call per
+question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolability`,
+:mod:`~fditk.fdi.metrics` (scoring against a known fault schedule).
+
+"Isolation" means three different things here:
+
+1. **Structural isolability** (:mod:`fditk.fdi.isolability`: :func:`structural_analysis`,
+   :func:`isolation_matrix`): which faults the residuals at hand can tell apart *at all*,
+   from the residual-fault signature table, before any data is seen.
+2. **Isolation logic** (:class:`IsolationLogic`): mapping the binary pattern of
+   thresholded residuals, sample by sample, through the isolation matrix to a fault
+   (non-concurrent faults).
+3. **Classification** (:class:`FaultDetector`): naming an event on the momentum residual
+   an actuator fault (one joint) or a collision on a link (several joints that the link's
+   contact Jacobian explains), with the contact force.
+"""
 from fditk.errors import NominalDataWarning
-from fditk.fdi.detector import (
-                                   Event,
-                                   FaultDetector,
-                                   Thresholds,
-                                   calibrate_thresholds,
-                                   hysteresis,
-)
+from fditk.fdi.detector import Event, FaultDetector
 from fditk.fdi.isolability import (
                                    LECTURE_2R_SIGNATURES,
                                    IsolationLogic,
                                    isolation_matrix,
+                                   robot_signatures,
                                    signatures_from_gains,
                                    structural_analysis,
 )
 from fditk.fdi.metrics import score_detections
+from fditk.fdi.pipeline import detect_log, isolability_analysis
+from fditk.fdi.report import detection_report
+from fditk.fdi.result import DetectionResult, IsolabilityResult
+from fditk.fdi.thresholds import DetectionError, Thresholds, calibrate_thresholds, hysteresis
 
 __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hysteresis",
-           "NominalDataWarning", "LECTURE_2R_SIGNATURES", "IsolationLogic", "isolation_matrix",
-           "signatures_from_gains", "structural_analysis", "score_detections"]
+           "NominalDataWarning", "DetectionError", "LECTURE_2R_SIGNATURES", "IsolationLogic",
+           "isolation_matrix", "robot_signatures", "signatures_from_gains",
+           "structural_analysis", "score_detections", "detect_log", "isolability_analysis",
+           "detection_report", "DetectionResult", "IsolabilityResult"]

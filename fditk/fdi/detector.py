@@ -1,17 +1,11 @@
-"""Fault detection and isolation on momentum residuals: thresholds, T_set/T_reset filtering,
-events, and isolation of actuator faults from collisions (with the contact link and force).
+"""Fault detection on momentum residuals: events from thresholded, dynamically filtered
+residuals, and the classification of each event as an actuator fault or a collision (with
+the contact link and force).
 
-Rules (all overridable):
-
-* **Thresholds** per residual from fault-free data: ``margin`` times the peak of
-  ``|r|`` (``rule="peak"``, default ``margin=1.5``), or ``margin`` times a quantile
-  (``rule="quantile"``, ``q=0.999``).  Optional second level (``collision_factor``)
-  as libfranka's contact / collision pair.
-* **Dynamic filtering** (De Luca's third Pendubot experiment): a residual must stay
-  above its threshold for ``t_set`` before a fault is declared, and below it for
-  ``t_reset`` before it is cleared.
 * **Events**: joints whose detections start within ``group_window`` of each other
-  form one event.  One joint: an actuator fault on it (the residual is decoupled).
+  form one event (thresholds and the ``T_set`` / ``T_reset`` filtering: see
+  :mod:`fditk.fdi.thresholds`).
+* **Classification**: one joint: an actuator fault on it (the residual is decoupled).
   Several joints at once: a collision, on the link of the deepest joint involved
   when that link's Jacobian explains the residual (``r ≈ J_c^T F_c``); the force
   is estimated at the assumed contact point (the link's centre of mass by default:
@@ -22,152 +16,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import casadi as ca
 import numpy as np
 
 from fditk.errors import NominalDataWarning
-from fditk.model.contact import body_frame_of_joint, contact_point
-from fditk.model.dynamics import SymbolicDynamics
+from fditk.fdi.thresholds import Thresholds, calibrate_thresholds, hysteresis
+from fditk.model.contact import body_frame_of_joint, contact_jacobian
 
-__all__ = ["Thresholds", "calibrate_thresholds", "NominalDataWarning", "hysteresis",
-           "Event", "FaultDetector"]
-
-
-
-@dataclass
-class Thresholds:
-    """Per-joint thresholds [N m] and how they were obtained.
-
-    Attributes
-    ----------
-    values : dict joint -> float
-    rule : str
-    collision : dict joint -> float or None
-        Second (collision) level, if any.
-    suspicious : list of dict
-        Stretches of the nominal data that look like faults (see calibrate_thresholds).
-    """
-
-    values: dict
-    rule: str
-    collision: dict | None = None
-    suspicious: list = field(default_factory=list)
-
-    def array(self, joints):
-        return np.array([self.values[j] for j in joints])
-
-
-def calibrate_thresholds(t, r, joints, *, rule="peak", margin=1.5, q=0.999, floor=1e-6,
-                         collision_factor=None, blocks=20, z_limit=8.0, warn=True):
-    """Thresholds from a fault-free residual, and a check that it is fault-free.
-
-    Parameters
-    ----------
-    t : (n,) array, s
-    r : (n, nv) array, N m
-        Residual of fault-free data.
-    joints : list of str
-    rule : {"peak", "quantile"}
-        ``margin * max|r|`` or ``margin * quantile(|r|, q)``.
-    margin : float
-    floor : float
-        Smallest threshold [N m].
-    collision_factor : float, optional
-        Second level = factor * first level.
-    blocks, z_limit : int, float
-        The data is cut into ``blocks`` stretches; a stretch whose mean residual is more
-        than ``z_limit`` robust standard deviations from the median of the stretch means
-        is reported as suspicious (a fault in the "nominal" data) and warned about.
-
-    Returns
-    -------
-    Thresholds
-    """
-    r = np.asarray(r, float)
-    if r.ndim != 2 or r.shape[1] != len(joints):
-        raise ValueError(f"r must be (n, {len(joints)}), got {r.shape}")
-    if r.shape[0] < 10:
-        raise ValueError(f"need at least 10 fault-free samples to set thresholds, got {r.shape[0]}")
-    a = np.abs(r)
-    if rule == "peak":
-        thr = margin * a.max(axis=0)
-    elif rule == "quantile":
-        thr = margin * np.quantile(a, q, axis=0)
-    else:
-        raise ValueError(f"rule must be 'peak' or 'quantile', got {rule!r}")
-    thr = np.maximum(thr, floor)
-    suspicious = []
-    edges = np.linspace(0, r.shape[0], blocks + 1).astype(int)
-    for i, j in enumerate(joints):
-        means = np.array([r[edges[b]:edges[b + 1], i].mean() for b in range(blocks)])
-        med = np.median(means)
-        mad = 1.4826 * np.median(np.abs(means - med))
-        spread = max(mad, 0.05 * np.std(r[:, i]), 1e-12)
-        z = np.abs(means - med) / spread
-        for b in np.flatnonzero(z > z_limit):
-            suspicious.append({"joint": j, "start": float(t[edges[b]]),
-                               "end": float(t[edges[b + 1] - 1]), "mean": float(means[b]),
-                               "z": float(z[b])})
-    if suspicious and warn:
-        import warnings
-        s = suspicious[0]
-        warnings.warn(f"the fault-free data does not look fault-free: on {s['joint']} the residual "
-                      f"averages {s['mean']:.3g} N m in [{s['start']:.3f}, {s['end']:.3f}] s, "
-                      f"{s['z']:.0f} robust SDs from the rest ({len(suspicious)} such stretches); "
-                      "thresholds set on it would hide that fault: choose a fault-free segment "
-                      "(--nominal-until) or log (--nominal)", NominalDataWarning, stacklevel=2)
-    values = {j: float(v) for j, v in zip(joints, thr)}
-    coll = ({j: float(v * collision_factor) for j, v in zip(joints, thr)}
-            if collision_factor else None)
-    return Thresholds(values, f"{rule}, margin {margin}" + (f", q {q}" if rule == "quantile" else ""),
-                      coll, suspicious)
-
-
-def hysteresis(t, above, t_set=0.0, t_reset=0.0):
-    """Dynamic filtering of a boolean exceedance signal.
-
-    Parameters
-    ----------
-    t : (n,) array, s
-    above : (n,) bool array
-        ``|r| > threshold``.
-    t_set, t_reset : float, s
-        Time the signal must stay above (below) before the fault is declared (cleared).
-
-    Returns
-    -------
-    state : (n,) bool array
-        True while a fault is declared.
-    onsets : list of (k_start, k_declared)
-        Sample where the exceedance began and where the fault was declared.
-    """
-    n = len(t)
-    state = np.zeros(n, bool)
-    onsets = []
-    on = False
-    run_start = None      # start of the current run of the opposite condition
-    for k in range(n):
-        if not on:
-            if above[k]:
-                if run_start is None:
-                    run_start = k
-                if t[k] - t[run_start] >= t_set - 1e-9:
-                    on = True
-                    onsets.append((run_start, k))
-                    run_start = None
-            else:
-                run_start = None
-        else:
-            if not above[k]:
-                if run_start is None:
-                    run_start = k
-                if t[k] - t[run_start] >= t_reset - 1e-9:
-                    on = False
-                    run_start = None
-            else:
-                run_start = None
-        state[k] = on
-    return state, onsets
+# Thresholds, calibrate_thresholds, hysteresis and NominalDataWarning stay importable from
+# here (fditk.fdi.detector) for existing code; their home is fditk.fdi.thresholds.
+__all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hysteresis",
+           "NominalDataWarning"]
 
 
 @dataclass
@@ -187,9 +45,14 @@ class Event:
     peak : dict joint -> float
         Signed residual of largest magnitude during the event, N m.
     force : list of float or None
-        Estimated contact force at the link origin, world axes [N] (collisions).
+        Estimated contact force at the assumed contact point, world axes [N] (collisions).
+    fit : float or None
+        Relative misfit ``|r - J^T F| / |r|`` of the collision fit at the peak (several
+        joints only).
     level : str
         ``"contact"`` or ``"collision"`` (with two threshold levels).
+    peak_time : float or None, s
+        When the residual, in threshold units, peaked.
     """
 
     start: float
@@ -204,7 +67,8 @@ class Event:
     level: str = "contact"
     peak_time: float | None = None
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
+        """The event as JSON (``fit`` is written as ``fit_error``)."""
         return {"start": self.start, "end": self.end, "detected": self.detected,
                 "kind": self.kind, "joints": self.joints, "link": self.link,
                 "peak": self.peak, "force": self.force, "fit_error": self.fit,
@@ -212,7 +76,11 @@ class Event:
 
 
 class FaultDetector:
-    """Detect and isolate faults and collisions on a robot's momentum residual.
+    """Detect faults and collisions on a robot's momentum residual and classify them.
+
+    Classification (not structural isolability, see :mod:`fditk.fdi.isolability`): an
+    event on one joint is an actuator fault; one on several joints that a link's contact
+    Jacobian explains is a collision on that link, with the force.
 
     Parameters
     ----------
@@ -241,13 +109,12 @@ class FaultDetector:
         self._jac = {}
 
     def _jacobian_fn(self, link):
+        """The contact Jacobian of ``link`` at its assumed contact point (cached)."""
         if link not in self._jac:
-            dyn = SymbolicDynamics(self.robot)
-            point = self.contact_points.get(link, contact_point(self.robot, link))
-            self._jac[link] = ca.Function("Jc", [dyn.q], [dyn.point_jacobian(link, point)])
+            self._jac[link] = contact_jacobian(self.robot, link, self.contact_points.get(link))
         return self._jac[link]
 
-    def detect(self, t, r, q=None):
+    def detect(self, t, r, q=None) -> list[Event]:
         """Events of a residual.
 
         Parameters
@@ -307,13 +174,13 @@ class FaultDetector:
             kpk = seg.start + int(np.argmax(np.linalg.norm(r[seg] / thr, axis=1)))
             ev.peak_time = float(t[kpk])
             if len(idx) > 1 and q is not None:
-                self._isolate_collision(ev, idx, r[seg], q[seg])
+                self._classify_collision(ev, idx, r[seg], q[seg])
             events.append(ev)
         events.sort(key=lambda e: e.start)
         return events
 
-    def _isolate_collision(self, ev, idx, r, q):
-        """Name the contact link: from the deepest joint involved outwards, the first link
+    def _classify_collision(self, ev, idx, r, q):
+        """Classify a several-joint event as a collision and name the contact link: from the deepest joint involved outwards, the first link
         whose Jacobian explains the whole residual vector at its peak to within the
         thresholds (``|r - J^T F| < threshold`` on every joint, F fitted in threshold units)."""
         joints = self.robot.joint_names

@@ -1,4 +1,5 @@
-"""Isolation logic for non-concurrent faults, from a residual-fault incidence table.
+"""Structural isolability and isolation logic for non-concurrent faults, from a
+residual-fault incidence (signature) table.
 
 With more candidate faults than a residual set can isolate when faults may occur
 together (at most n for an n-dof robot), assuming non-concurrency (one fault at a
@@ -22,10 +23,10 @@ import itertools
 
 import numpy as np
 
-from fditk.fdi.detector import hysteresis
+from fditk.fdi.thresholds import DetectionError, hysteresis
 
 __all__ = ["isolation_matrix", "IsolationLogic", "structural_analysis",
-           "signatures_from_gains", "LECTURE_2R_SIGNATURES"]
+           "signatures_from_gains", "robot_signatures", "LECTURE_2R_SIGNATURES"]
 
 #: The lecture's 2R table: residuals (r11, r12, r21, r22) = (momentum r_M, adjoint r_F).
 LECTURE_2R_SIGNATURES = {
@@ -41,7 +42,7 @@ def isolation_matrix(signatures: dict) -> dict:
     sig = {f: tuple(int(bool(x)) for x in s) for f, s in signatures.items()}
     m = len(next(iter(sig.values())))
     if any(len(s) != m for s in sig.values()):
-        raise ValueError("every signature needs one entry per residual")
+        raise DetectionError("every signature needs one entry per residual")
     single = {}
     for f, s in sig.items():
         single.setdefault(s, []).append(f)
@@ -151,33 +152,49 @@ def robot_signatures(robot, ft_frame=None, ft_axes=(0, 2), n_states=5, rng=0):
 
     Residuals: the momentum residual ``r_M`` (one per joint) and, with ``ft_frame``, the
     adjoint residual ``r_F`` (one per sensor axis).  Computed from the generators' gains at
-    random generic states (collision force at the link's centre of mass).
+    random generic states: an actuator fault ``e_i`` gives ``(e_i, adj(J^T) e_i)``, a
+    collision force ``F`` on a link (at its centre of mass) ``(J_c^T F, adj(J^T) J_c^T F)``,
+    a sensor fault ``e_k`` ``(J^T e_k, det(J) e_k)``.
+
+    Parameters
+    ----------
+    robot : Robot
+    ft_frame : str, optional
+        Frame of a force sensor.
+    ft_axes : sequence of int
+        Measured world force axes (0 = x, 1 = y, 2 = z), one per joint.
+    n_states : int
+        Number of random states.
+    rng : int or numpy Generator
+
+    Returns
+    -------
+    names : list of str
+        Residual names, ``r_M[joint]`` then ``r_F[axis]``.
+    signatures : dict fault -> tuple of 0/1
     """
-    from fditk.fdi.detector import FaultDetector, Thresholds
-    from fditk.model.contact import body_frame_of_joint
+    import casadi as ca
+
+    from fditk.model.contact import body_frame_of_joint, contact_jacobian
+    from fditk.residuals.ftsensor import ForceSensorResidual, adjugate
 
     gen = np.random.default_rng(rng)
     joints = robot.joint_names
     nv = robot.nv
     states = [robot.random_state(gen)[0] for _ in range(n_states)]
-    det = FaultDetector(robot, Thresholds({j: 1.0 for j in joints}, "unit"))
-    ft = None
+    ft = adj = None
     if ft_frame is not None:
-        from fditk.residuals.ftsensor import ForceSensorResidual
         ft = ForceSensorResidual(robot, ft_frame, ft_axes)
+        qs = ca.SX.sym("q", nv)
+        adj = ca.Function("adjJT", [qs], [adjugate(ft.J(qs).T)], ["q"], ["adj"])
     names = [f"r_M[{j}]" for j in joints]
     if ft is not None:
         names += [f"r_F[{'xyz'[a]}]" for a in ft_axes]
 
-    def with_ft(vM, q, vF=None):
+    def with_ft(vM, q):
         if ft is None:
             return vM
-        if vF is None:
-            J = np.array(ft.J(q))
-            A = np.linalg.det(J.T) * np.linalg.inv(J.T) if abs(np.linalg.det(J)) > 1e-12 \
-                else np.zeros((nv, nv))
-            vF = A @ vM
-        return np.concatenate([vM, vF])
+        return np.concatenate([vM, np.array(adj(q)) @ vM])
 
     gains = {}
     for i, j in enumerate(joints):
@@ -185,7 +202,7 @@ def robot_signatures(robot, ft_frame=None, ft_axes=(0, 2), n_states=5, rng=0):
     F = gen.normal(size=3)
     for j in joints:
         link = body_frame_of_joint(robot, j)
-        fn = det._jacobian_fn(link)
+        fn = contact_jacobian(robot, link)
         gains[f"collision@{link}"] = (lambda q, fn=fn: with_ft(np.array(fn(q)).T @ F, q))
     if ft is not None:
         for k, a in enumerate(ft_axes):

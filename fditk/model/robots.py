@@ -11,6 +11,7 @@ from __future__ import annotations
 import copy
 import hashlib
 import importlib.metadata
+import logging
 import os
 import re
 import warnings
@@ -23,6 +24,8 @@ from fditk.errors import RobotModelError
 from fditk.plants import registered_robots, robot_plugin
 
 __all__ = ["ROBOTS", "Robot", "RobotModelError", "load_robot", "robots_dir"]
+
+_log = logging.getLogger("fditk")
 
 
 
@@ -398,7 +401,8 @@ def load_robot(name_or_urdf, *, lock=None, keep=None, verbose=False) -> Robot:
     keep : sequence of str, optional
         Default-locked joints to keep active (e.g. ``keep=["panda_finger_joint1"]``).
     verbose : bool
-        Print which joints were locked.
+        Log which joints were locked on the ``"fditk"`` logger at INFO level (at DEBUG
+        level otherwise).
 
     Returns
     -------
@@ -459,8 +463,8 @@ def _reduce(full, name, source, to_lock, verbose=False, locked_values=None) -> R
     if to_lock:
         ids = [full.getJointId(j) for j in to_lock]
         model = _reduced_model(full, ids, q_ref)
-        if verbose:
-            print(f"{name}: locked {', '.join(to_lock)} at their neutral values")
+        _log.log(logging.INFO if verbose else logging.DEBUG,
+                 "%s: locked %s at their neutral values", name, ", ".join(to_lock))
     else:
         model = full
     return Robot(model, name, source, locked)

@@ -1,0 +1,136 @@
+"""One call per question: detection on a log (:func:`detect_log`) and the structural
+isolability of a robot's residuals (:func:`isolability_analysis`)."""
+from __future__ import annotations
+
+import warnings
+
+from fditk.errors import NominalDataWarning
+from fditk.fdi.detector import FaultDetector
+from fditk.fdi.isolability import isolation_matrix, robot_signatures, structural_analysis
+from fditk.fdi.result import DetectionResult, IsolabilityResult
+from fditk.fdi.thresholds import DetectionError, calibrate_thresholds, suspicious_message
+
+__all__ = ["detect_log", "isolability_analysis"]
+
+
+def _as_log(log, robot):
+    from fditk.io import RobotLog, read_robot_log
+
+    if isinstance(log, RobotLog):
+        return log if log.joints == robot.joint_names else log.select(robot.joint_names)
+    return read_robot_log(log, robot.joint_names)
+
+
+def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, method="trapezoid",
+               t_set=0.02, t_reset=0.03, rule="peak", margin=1.5,
+               collision_factor=None) -> DetectionResult:
+    """Thresholds from fault-free data, then the events of a log.
+
+    The residual of ``robot`` (with its effects) runs on the log; thresholds come from
+    its fault-free start (``nominal_until``) or from a separate fault-free log
+    (``nominal``).  When the model has effects, the thresholds the bare model would
+    need on the same data are computed too (what the effects bought).  Events that
+    start inside the nominal segment are dropped.
+
+    Parameters
+    ----------
+    robot : Robot
+    log : RobotLog or path
+        The log to monitor (``t, q, dq, tau`` of the robot's joints).
+    nominal : RobotLog or path, optional
+        A fault-free log for the thresholds.
+    nominal_until : float, s, optional
+        The log is fault-free up to this time.  Give exactly one of ``nominal`` and
+        ``nominal_until``.
+    gain : float or (nv,) array, 1/s
+        Residual gain ``K``.
+    method : {"trapezoid", "euler"}
+        Residual discretization.
+    t_set, t_reset : float, s
+        Dynamic filtering times.
+    rule : {"peak", "quantile"}
+    margin : float
+    collision_factor : float, optional
+        Second (collision) threshold level = factor x the first.
+
+    Returns
+    -------
+    DetectionResult
+
+    Raises
+    ------
+    DetectionError
+        Neither or both of ``nominal`` / ``nominal_until``, or fewer than 10 samples
+        before ``nominal_until``.
+
+    Warns
+    -----
+    NominalDataWarning
+        The nominal data does not look fault-free (also in ``thresholds.suspicious``).
+    """
+    from fditk.residuals.momentum import MomentumResidual
+
+    if (nominal_until is None) == (nominal is None):
+        raise DetectionError("give exactly one of nominal_until (seconds: a fault-free start "
+                             "of the log) and nominal (a fault-free log) for the thresholds")
+    log = _as_log(log, robot)
+    name = str(log.path) or "the log"
+    gen = MomentumResidual(robot, gain, method=method)
+    r = gen.run(log.t, log.q, log.dq, log.tau)
+    bare = robot.without_effects() if robot.effects else None
+    gen0 = MomentumResidual(bare, gain, method=method) if bare is not None else None
+    if nominal_until is not None:
+        m = log.t <= nominal_until
+        if m.sum() < 10:
+            raise DetectionError(f"nominal_until={nominal_until}: only {int(m.sum())} samples "
+                                 f"of {name} lie before it (the log starts at "
+                                 f"t={log.t[0]:.3f} s); need at least 10")
+        t_nom, r_nom = log.t[m], r[m]
+        where = f"{name} up to t = {nominal_until} s"
+        r0 = gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None else None
+        nom = {"log": None, "until": float(nominal_until), "samples": int(m.sum())}
+    else:
+        nlog = _as_log(nominal, robot)
+        t_nom, r_nom = nlog.t, gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
+        where = str(nlog.path) or "the nominal log"
+        r0 = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
+        nom = {"log": str(nlog.path), "until": None, "samples": nlog.n_samples}
+    with warnings.catch_warnings():
+        # warned once, from here, with the caller's stack level
+        warnings.simplefilter("ignore", NominalDataWarning)
+        thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names, rule=rule, margin=margin,
+                                   collision_factor=collision_factor)
+    if thr.suspicious:
+        warnings.warn(suspicious_message(thr.suspicious), NominalDataWarning, stacklevel=2)
+    thr0 = (calibrate_thresholds(t_nom, r0, robot.joint_names, rule=rule, margin=margin,
+                                 warn=False) if r0 is not None else None)
+    det = FaultDetector(robot, thr, t_set=t_set, t_reset=t_reset)
+    events = det.detect(log.t, r, log.q)
+    if nominal_until is not None:
+        events = [e for e in events if e.start > nominal_until]
+    return DetectionResult(robot.name, list(robot.joint_names), events, thr, thr0, where, nom,
+                           gain, method, t_set, t_reset, log.t, r, str(log.path))
+
+
+def isolability_analysis(robot, ft_frame=None, ft_axes=(0, 2)) -> IsolabilityResult:
+    """Signature table, detectability, isolability and isolation matrix of a robot's faults.
+
+    Faults: actuator faults, collisions on each link and (with ``ft_frame``) F/T-sensor
+    faults; residuals: the momentum residual and, with a sensor, the adjoint residual
+    ``r_F`` (see :func:`fditk.fdi.isolability.robot_signatures`).
+
+    Parameters
+    ----------
+    robot : Robot
+    ft_frame : str, optional
+        Frame of a force sensor.
+    ft_axes : sequence of int
+        Measured world force axes (0 = x, 1 = y, 2 = z), one per joint.
+
+    Returns
+    -------
+    IsolabilityResult
+    """
+    names, sig = robot_signatures(robot, ft_frame, tuple(ft_axes))
+    return IsolabilityResult(robot.name, names, sig, structural_analysis(sig),
+                             isolation_matrix(sig))

@@ -1,0 +1,54 @@
+"""The HTML report of a detection: thresholds, events and the residual figure."""
+from __future__ import annotations
+
+from pathlib import Path
+
+from fditk.fdi.result import DetectionResult
+from fditk.report import Report, new_figure
+
+__all__ = ["detection_report"]
+
+
+def detection_report(result: DetectionResult, folder, title: str | None = None) -> Path:
+    """Write ``folder/detection.png`` and ``folder/report.html`` for a detection.
+
+    Everything shown comes from ``result`` (nothing is recomputed).
+
+    Parameters
+    ----------
+    result : DetectionResult
+    folder : path
+        Created if needed; the files fditk writes there are replaced.
+    title : str, optional
+        Default ``"Fault detection: <log file> on <robot>"``.
+
+    Returns
+    -------
+    Path
+        The HTML page.
+    """
+    thr = result.thresholds
+    rep = Report(folder, title or f"Fault detection: {Path(result.log).name or 'log'} on "
+                                  f"{result.robot}")
+    gain = result.to_dict()["gain"]
+    rep.text(f"Thresholds from {result.thresholds_from} ({thr.rule}); T_set = {result.t_set} s, "
+             f"T_reset = {result.t_reset} s; K = {gain} 1/s; residual {result.method}.")
+    if thr.suspicious:
+        rep.text("WARNING: the fault-free data does not look fault-free: " +
+                 "; ".join(f"{s['joint']} in [{s['start']:.2f}, {s['end']:.2f}] s"
+                           for s in thr.suspicious[:5]))
+    if result.thresholds_nominal is not None:
+        rep.table(["joint", "threshold, this model [N m]", "threshold, nominal model [N m]",
+                   "lowered by"],
+                  [[j, a, b, f"{pct:.1f} %"] for j, a, b, pct in result.threshold_rows()],
+                  "what the model's effects bought: thresholds on the same fault-free data")
+    rep.table(["start [s]", "end [s]", "kind", "joints", "link", "force [N]"],
+              [[e.start, e.end, e.kind, ", ".join(e.joints), e.link or "",
+                "" if e.force is None else "[" + ", ".join(f"{x:.3g}" for x in e.force) + "]"]
+               for e in result.events], "events")
+    nv = len(result.joints)
+    fig = new_figure(figsize=(10, 1.7 * nv + 1))
+    axes = fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
+    result.plot(list(axes))
+    rep.figure(fig, "detection", "residuals with thresholds and events")
+    return rep.write()

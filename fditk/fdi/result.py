@@ -1,0 +1,253 @@
+"""The result of fault detection on a log: events, thresholds and what they are made of."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fditk.fdi.detector import Event
+from fditk.fdi.thresholds import DetectionError, Thresholds, suspicious_message
+
+__all__ = ["DetectionResult", "IsolabilityResult", "EVENT_COLORS"]
+
+#: Colour of each event kind in plots.
+EVENT_COLORS = {"actuator": "tab:red", "collision": "tab:purple", "sensor": "tab:green",
+                "unknown": "0.5"}
+
+
+def _json_gain(gain):
+    g = np.asarray(gain, float)
+    return float(g) if g.ndim == 0 else [float(x) for x in g]
+
+
+def _gain_text(gain):
+    g = _json_gain(gain)
+    return f"{g:g}" if isinstance(g, float) else "[" + ", ".join(f"{x:g}" for x in g) + "]"
+
+
+@dataclass
+class DetectionResult:
+    """Events found on a log, with the thresholds and the residual they came from.
+
+    Attributes
+    ----------
+    robot : str
+        Name of the robot model.
+    joints : list of str
+        The ``nv`` joints, column order of ``r``.
+    events : list of Event
+        Events after the nominal segment, by start time.
+    thresholds : Thresholds
+        Thresholds [N m] of the model (with its effects) on the nominal data.
+    thresholds_nominal : Thresholds or None
+        Thresholds of the bare model (without effects) on the same data; None when the
+        model has no effects.
+    thresholds_from : str
+        Where the nominal data came from, in words.
+    nominal : dict
+        ``log`` (path of a separate fault-free log, or None), ``until`` (the log is
+        fault-free up to this time [s], or None) and ``samples`` (how many samples).
+    gain : float or (nv,) array, 1/s
+        Residual gain ``K``.
+    method : {"euler", "trapezoid"}
+        Residual discretization.
+    t_set, t_reset : float, s
+        Dynamic filtering times.
+    t : (n,) array, s
+    r : (n, nv) array, N m
+        The residual of the whole log (the model with its effects).
+    log : str
+        Path of the log.
+    """
+
+    robot: str
+    joints: list
+    events: list
+    thresholds: Thresholds
+    thresholds_nominal: Thresholds | None
+    thresholds_from: str
+    nominal: dict
+    gain: float
+    method: str
+    t_set: float
+    t_reset: float
+    t: np.ndarray = field(repr=False)
+    r: np.ndarray = field(repr=False)
+    log: str = ""
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def duration(self) -> float:
+        """Length of the log, s."""
+        return float(self.t[-1] - self.t[0]) if self.t.size else 0.0
+
+    def to_dict(self) -> dict:
+        """The JSON of ``fditk detect`` (strict: no NaN)."""
+        thr, nom = self.thresholds, self.thresholds_nominal
+        return {"thresholds": dict(thr.values),
+                "events": [e.to_dict() for e in self.events],
+                "threshold_rule": thr.rule, "thresholds_from": self.thresholds_from,
+                "collision_thresholds": thr.collision,
+                "suspicious_nominal": list(thr.suspicious),
+                "thresholds_nominal_model": dict(nom.values) if nom else None,
+                "t_set": self.t_set, "t_reset": self.t_reset, "gain": _json_gain(self.gain),
+                "method": self.method, "joints": list(self.joints),
+                # added with the result object
+                "robot": self.robot, "log": self.log, "samples": self.n_samples,
+                "duration": self.duration,
+                "nominal": {**self.nominal, "rule": thr.kind, "margin": thr.margin, "q": thr.q,
+                            "floor": thr.floor, "collision_factor": thr.collision_factor}}
+
+    def threshold_rows(self) -> list:
+        """``[joint, threshold, bare-model threshold or None, lowered by % or None]`` rows."""
+        rows = []
+        for j in self.joints:
+            a = self.thresholds.values[j]
+            b = self.thresholds_nominal.values[j] if self.thresholds_nominal else None
+            rows.append([j, a, b, None if b is None else 100 * (1 - a / b)])
+        return rows
+
+    def summary(self) -> str:
+        """What ``fditk detect`` prints: thresholds and one line per event."""
+        thr = self.thresholds
+        lines = []
+        if thr.suspicious:
+            lines.append(f"WARNING: {suspicious_message(thr.suspicious)}")
+        lines.append(f"robot {self.robot}: {self.n_samples} samples, {self.duration:.3f} s; "
+                     f"thresholds from {self.thresholds_from} ({thr.rule}); T_set {self.t_set} s, "
+                     f"T_reset {self.t_reset} s; residual {self.method}, K = {_gain_text(self.gain)} "
+                     "1/s")
+        if self.thresholds_nominal is None:
+            lines.append(f"{'joint':28s} {'threshold [N m]':>16s}")
+            lines += [f"{j:28s} {a:16.4g}" for j, a, _, _ in self.threshold_rows()]
+        else:
+            lines.append(f"{'joint':28s} {'threshold [N m]':>16s} {'nominal model':>14s} "
+                         f"{'lowered by':>11s}")
+            lines += [f"{j:28s} {a:16.4g} {b:14.4g} {pct:10.1f}%"
+                      for j, a, b, pct in self.threshold_rows()]
+        if not self.events:
+            lines.append("no fault or collision detected")
+        for e in self.events:
+            lines.append(event_line(e))
+        return "\n".join(lines)
+
+    def plot(self, ax=None) -> list:
+        """Residuals with their thresholds (dashed) and the events as shaded spans.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes or sequence of ``nv`` Axes, optional
+            One axes per joint (default: a new figure with ``nv`` stacked axes), or a
+            single axes for all joints.
+
+        Returns
+        -------
+        list of matplotlib artists
+            The residual lines, the threshold lines and the event spans.
+        """
+        nv = len(self.joints)
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            _, grid = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True,
+                                   squeeze=False)
+            axes = list(grid[:, 0])
+        else:
+            axes = list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
+            if len(axes) not in (1, nv):
+                raise DetectionError(f"ax must be one Axes or {nv} (one per joint), got "
+                                     f"{len(axes)}")
+        artists = []
+        for i, j in enumerate(self.joints):
+            a = axes[i] if len(axes) == nv else axes[0]
+            (line,) = a.plot(self.t, self.r[:, i], lw=0.7, label=f"r[{j}]")
+            artists.append(line)
+            for sgn in (1, -1):
+                artists.append(a.axhline(sgn * self.thresholds.values[j], ls="--", lw=0.7,
+                                         color="k" if len(axes) == nv else line.get_color()))
+            if len(axes) == nv:
+                a.set_ylabel(f"{j}\n[N m]", fontsize="small")
+        for e in self.events:
+            for i, j in enumerate(self.joints):
+                if j in e.joints and (len(axes) == nv or j == e.joints[0]):
+                    a = axes[i] if len(axes) == nv else axes[0]
+                    artists.append(a.axvspan(e.start, e.end, color=EVENT_COLORS[e.kind],
+                                             alpha=0.25))
+        for a in axes:
+            a.grid(True, alpha=0.3)
+        if len(axes) == 1:
+            axes[0].set_ylabel("residual [N m]")
+            axes[0].legend(loc="best", fontsize="small")
+        axes[0].set_title("residuals, thresholds (dashed) and events (red: actuator, "
+                          "purple: collision)")
+        axes[-1].set_xlabel("t [s]")
+        return artists
+
+
+def event_line(e: Event) -> str:
+    """One line of text for an event."""
+    extra = (f" on {e.link}, force ~ [{', '.join(f'{x:.3g}' for x in e.force)}] N"
+             if e.kind == "collision" else "")
+    return f"{e.start:9.3f}-{e.end:9.3f} s  {e.kind:9s} joints {', '.join(e.joints)}{extra}"
+
+
+@dataclass
+class IsolabilityResult:
+    """Which faults a robot's residuals can detect and isolate (structural analysis).
+
+    Attributes
+    ----------
+    robot : str
+    residuals : list of str
+        Residual names.
+    signatures : dict fault -> tuple of 0/1
+        1 where the residual responds to the fault.
+    analysis : dict
+        :func:`fditk.fdi.isolability.structural_analysis` of the signatures.
+    matrix : dict pattern -> str
+        :func:`fditk.fdi.isolability.isolation_matrix` of the signatures.
+    """
+
+    robot: str
+    residuals: list
+    signatures: dict
+    analysis: dict
+    matrix: dict
+
+    def not_isolable_from(self, fault: str) -> list:
+        """The other faults with the same signature as ``fault``."""
+        pair = self.analysis["isolability"][fault]
+        return [g for g in self.signatures if g != fault and not pair[g]]
+
+    def to_dict(self) -> dict:
+        """The JSON of ``fditk isolability``."""
+        sa = self.analysis
+        return {"residuals": list(self.residuals),
+                "signatures": {f: list(s) for f, s in self.signatures.items()},
+                "detectable": sa["detectable"], "isolable": sa["isolable"],
+                "concurrent_isolable": sa["concurrent_isolable"],
+                "isolation_matrix": {"".join(map(str, k)): v for k, v in self.matrix.items()
+                                     if v != "NA"},
+                # added with the result object
+                "robot": self.robot,
+                "not_isolable_from": {f: self.not_isolable_from(f) for f in self.signatures}}
+
+    def summary(self) -> str:
+        """What ``fditk isolability`` prints: the signature table and each fault's status."""
+        sig, names, sa = self.signatures, self.residuals, self.analysis
+        w = max(len(f) for f in sig)
+        lines = [f"signature table (1: the residual responds), robot {self.robot}",
+                 " " * w + "  " + " ".join(names)]
+        for f, s in sig.items():
+            lines.append(f"{f:{w}s}  " + " ".join(f"{x:^{len(n)}d}" for x, n in zip(s, names)))
+        lines.append("")
+        for f in sig:
+            status = ("not detectable" if not sa["detectable"][f] else
+                      "isolable" if sa["isolable"][f] else
+                      "not isolable from " + ", ".join(self.not_isolable_from(f)))
+            lines.append(f"{f:{w}s}  {status}")
+        lines.append(f"\nall faults isolable even when concurrent: {sa['concurrent_isolable']}")
+        return "\n".join(lines)
