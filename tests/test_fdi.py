@@ -9,11 +9,16 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.fdi.detector import FaultDetector, NominalDataWarning, calibrate_thresholds, hysteresis
-from fditk.residuals.ftsensor import ForceSensorResidual
+from fditk.errors import FditkError, NominalDataWarning
+from fditk.fdi import (DetectionError, DetectionResult, detect_log, detection_report,
+                       isolability_analysis)
+from fditk.fdi.detector import FaultDetector
 from fditk.fdi.isolability import (LECTURE_2R_SIGNATURES, IsolationLogic, isolation_matrix,
-                             signatures_from_gains, structural_analysis)
+                                   signatures_from_gains, structural_analysis)
 from fditk.fdi.metrics import score_detections
+from fditk.fdi.thresholds import calibrate_thresholds, hysteresis
+from fditk.model.contact import contact_jacobian, contact_point
+from fditk.residuals.ftsensor import ForceSensorResidual
 from fditk_models.faults import fault_log
 
 ROBOTS = ["planar_2r", "ur5", "panda"]
@@ -95,10 +100,9 @@ def test_collisions_named_with_link_and_force(setup, name):
         # part the joint torques determine (J^T F) within 10 %, all of it where J is
         # well conditioned
         robot, _, thr, _ = setup[name]
-        det = FaultDetector(robot, thr)
         est = np.array(ev["force"])
         k = np.searchsorted(sim.t, ev["peak_time"])
-        J = np.array(det._jacobian_fn(link)(sim.q_true[k]))
+        J = np.array(contact_jacobian(robot, link)(sim.q_true[k]))
         assert np.linalg.norm(J.T @ (est - F)) < 0.1 * np.linalg.norm(J.T @ F), (link, est)
         sv = np.linalg.svd(J, compute_uv=False)
         if name != "planar_2r" and sv[-1] > 0.2 * sv[0]:
@@ -290,15 +294,34 @@ def _fditk(*args):
                           capture_output=True, text=True)
 
 
-def test_cli_detect(tmp_path, setup):
+@pytest.fixture(scope="module")
+def ur5_fault_log(setup, tmp_path_factory):
+    """A UR5 log, fault-free up to 4 s, then an elbow bias and a collision on the forearm."""
     robot, _, _, _ = setup["ur5"]
     j = robot.joint_names
     faults = [{"type": "bias", "joint": j[2], "start": 4.0, "end": 5.0, "value": 3.0},
               {"type": "collision", "link": "forearm_link", "start": 6.0, "end": 6.3,
                "value": [20.0, 10.0, -15.0]}]
     sim, _ = fault_log(robot, faults, duration=8.0, rng=1)
-    log = tmp_path / "log.csv"
+    log = tmp_path_factory.mktemp("ur5") / "log.csv"
     sim.save(log)
+    return robot, sim, log
+
+
+@pytest.fixture(scope="module")
+def ur5_detection(ur5_fault_log):
+    robot, sim, log = ur5_fault_log
+    return detect_log(robot, str(log), nominal_until=3.5)
+
+
+EXPECTED_EVENTS = [("actuator", ["elbow_joint"], None),
+                   ("collision", ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"],
+                    "forearm_link")]
+
+
+def test_cli_detect(tmp_path, ur5_fault_log, ur5_detection):
+    robot, _, log = ur5_fault_log
+    j = robot.joint_names
     js, rep = tmp_path / "ev.json", tmp_path / "rep"
     p = _fditk("detect", log, "--robot", "ur5", "--nominal-until", 3.5, "--json", js,
                "--report", rep)
@@ -306,22 +329,148 @@ def test_cli_detect(tmp_path, setup):
     d = json.loads(js.read_text())
     assert set(d["thresholds"]) == set(j)
     kinds = [(e["kind"], e["joints"], e["link"]) for e in d["events"]]
-    assert kinds == [("actuator", ["elbow_joint"], None),
-                     ("collision", ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint"],
-                      "forearm_link")]
+    assert kinds == EXPECTED_EVENTS
     for e in d["events"]:
         assert {"start", "end", "kind", "joints", "link", "peak"} <= set(e)
         assert set(e["peak"]) == set(e["joints"])
     assert (rep / "report.html").is_file() and (rep / "detection.png").is_file()
+    assert "forearm_link" in (rep / "report.html").read_text()
+    # the JSON is the library result's to_dict, plus where the report went
+    assert d.pop("report") == str(rep / "report.html")
+    assert d == json.loads(json.dumps(ur5_detection.to_dict()))
+    assert d["method"] == "trapezoid" and d["gain"] == 50.0
+    # and it prints the result's summary
+    assert ur5_detection.summary() in p.stdout
     # thresholds from a segment with a fault in it: a warning, in text and JSON
     p = _fditk("detect", log, "--robot", "ur5", "--nominal-until", 5.5, "--json", js)
     assert p.returncode == 0 and "does not look fault-free" in p.stdout
+    assert "Traceback" not in p.stderr
     assert json.loads(js.read_text())["suspicious_nominal"]
     # bad input
     p = _fditk("detect", log, "--robot", "ur5")
     assert p.returncode == 2 and "--nominal-until" in p.stderr
     p = _fditk("detect", log, "--robot", "ur5", "--nominal-until", -1)
-    assert p.returncode == 2 and "samples" in p.stderr
+    assert p.returncode == 2 and "samples" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_detection_result_summary_and_dict(ur5_fault_log, ur5_detection):
+    robot, sim, _ = ur5_fault_log
+    res = ur5_detection
+    assert isinstance(res, DetectionResult)
+    assert [(e.kind, e.joints, e.link) for e in res.events] == EXPECTED_EVENTS
+    text = res.summary()
+    lines = text.splitlines()
+    ev_lines = [ln for ln in lines if " joints " in ln]
+    assert len(ev_lines) == 2
+    assert "actuator" in ev_lines[0] and "elbow_joint" in ev_lines[0]
+    assert "collision" in ev_lines[1] and "on forearm_link" in ev_lines[1]
+    assert "trapezoid" in lines[0] and "T_set 0.02 s" in lines[0]
+    d = res.to_dict()
+    json.dumps(d, allow_nan=False)                      # strict JSON
+    # what the thresholds are made of: the log's first 3.5 s (3501 samples at 1 ms)
+    assert d["nominal"] == {"log": None, "until": 3.5, "samples": int(np.sum(sim.t <= 3.5)),
+                            "rule": "peak", "margin": 1.5, "q": None, "floor": 1e-6,
+                            "collision_factor": None}
+    assert d["nominal"]["samples"] == 3501
+    assert d["thresholds_nominal_model"] is None        # the UR5 model has no effects
+    # no event inside the nominal segment; events ordered in time
+    assert all(e.start > 3.5 for e in res.events)
+    assert [e.start for e in res.events] == sorted(e.start for e in res.events)
+
+
+def test_detection_result_plot(ur5_detection):
+    from matplotlib.figure import Figure
+
+    res = ur5_detection
+    nv = len(res.joints)
+    axes = list(Figure().subplots(nv, 1, squeeze=False)[:, 0])
+    artists = res.plot(axes)
+    lines = [a for a in artists if getattr(a, "get_linestyle", lambda: "")() == "-"]
+    assert len(lines) == nv
+    for i, ln in enumerate(lines):
+        np.testing.assert_array_equal(ln.get_ydata(), res.r[:, i])
+    dashed = [a for a in artists if getattr(a, "get_linestyle", lambda: "")() == "--"]
+    assert len(dashed) == 2 * nv
+    assert sorted(abs(float(a.get_ydata()[0])) for a in dashed[:2]) == \
+        [res.thresholds.values[res.joints[0]]] * 2
+    spans = [a for a in artists if a not in lines and a not in dashed]
+    # one span per joint of each event: 1 (actuator) + 3 (collision)
+    assert len(spans) == sum(len(e.joints) for e in res.events) == 4
+    # the span's extent in data coordinates (a Rectangle or a Polygon, by matplotlib version)
+    box = spans[-1].get_path().get_extents(spans[-1].get_patch_transform())
+    x0, x1 = box.x0, box.x1
+    assert (x0, x1) == pytest.approx((res.events[-1].start, res.events[-1].end))
+    # all joints on one axes: one span per event
+    ax = Figure().subplots()
+    artists = res.plot(ax)
+    assert len(artists) == 3 * nv + len(res.events)
+    with pytest.raises(DetectionError, match="one per joint"):
+        res.plot(axes[:2])
+
+
+def test_detect_log_errors_and_bare_model(tmp_path, setup):
+    robot, _, _, nom = setup["planar_2r"]
+    with pytest.raises(DetectionError, match="exactly one of nominal_until .* and nominal"):
+        detect_log(robot, nom)
+    with pytest.raises(DetectionError, match="exactly one of"):
+        detect_log(robot, nom, nominal=nom, nominal_until=1.0)
+    with pytest.raises(DetectionError, match=r"nominal_until=-1: only 0 samples") as exc:
+        detect_log(robot, nom, nominal_until=-1)
+    assert isinstance(exc.value, FditkError) and isinstance(exc.value, ValueError)
+    with pytest.raises(DetectionError, match="rule must be 'peak' or 'quantile'"):
+        calibrate_thresholds(nom.t, np.zeros((nom.t.size, 2)), robot.joint_names, rule="max")
+    with pytest.raises(DetectionError, match="margin must be > 0"):
+        calibrate_thresholds(nom.t, np.zeros((nom.t.size, 2)), robot.joint_names, margin=0)
+    # a model with an effect the data lacks: the bare model's thresholds are the ones a
+    # detection with the bare robot sets on the same data
+    from fditk.model.effects import CoulombFriction
+
+    nom_path = tmp_path / "nom.csv"
+    nom.save(nom_path)
+    rich = robot.with_effects(CoulombFriction("joint2", fc=0.4))
+    with pytest.warns(NominalDataWarning, match="joint2") as rec:
+        # the friction the data lacks shows in the residual as a fault would
+        res = detect_log(rich, nom, nominal=nom_path, rule="quantile", collision_factor=3.0)
+    assert rec[0].filename == __file__                  # warned at the caller
+    bare = detect_log(robot, nom, nominal=nom_path, rule="quantile")
+    assert res.thresholds_nominal.values == bare.thresholds.values
+    assert res.thresholds.values["joint2"] > bare.thresholds.values["joint2"]
+    d = res.to_dict()
+    assert d["thresholds_nominal_model"] == bare.thresholds.values
+    assert d["nominal"]["log"] == str(nom_path) and d["nominal"]["until"] is None
+    assert d["nominal"]["q"] == 0.999 and d["collision_thresholds"]["joint1"] == \
+        pytest.approx(3.0 * d["thresholds"]["joint1"])
+    assert "nominal model" in res.summary() and "lowered by" in res.summary()
+    html = detection_report(res, tmp_path / "rep").read_text()
+    assert "what the model&#x27;s effects bought" in html and "data:image/png" in html
+
+
+def test_contact_jacobian_matches_pinocchio():
+    """J_c of a point on a link against Pinocchio's numeric frame Jacobian."""
+    import pinocchio as pin
+
+    from fditk.errors import RobotModelError
+
+    for name, link in (("ur5", "forearm_link"), ("panda", "panda_link4")):
+        robot = fditk.load_robot(name)
+        m = robot.model
+        data = m.createData()
+        fid = m.getFrameId(link)
+        rng = np.random.default_rng(3)
+        p_com = contact_point(robot, link)
+        assert np.linalg.norm(p_com) > 0              # the centre of mass, not the origin
+        for point in (None, np.array([0.05, -0.02, 0.1])):
+            fn = contact_jacobian(robot, link, point)
+            p = p_com if point is None else point
+            for _ in range(3):
+                q = robot.random_state(rng)[0]
+                qp = robot.configuration(q)
+                J6 = pin.computeFrameJacobian(m, data, qp, fid, pin.LOCAL_WORLD_ALIGNED)
+                R = data.oMf[fid].rotation
+                ref = J6[:3] - pin.skew(R @ p) @ J6[3:]
+                np.testing.assert_allclose(np.array(fn(q)), ref, atol=1e-10)
+    with pytest.raises(RobotModelError, match="no link 'nosuch'"):
+        contact_jacobian(robot, "nosuch")
 
 
 def test_cli_isolability(tmp_path):
@@ -338,6 +487,21 @@ def test_cli_isolability(tmp_path):
     # a contact on link 1 torques joint 1 only: it looks like an actuator fault on joint 1
     assert d["isolable"]["actuator@joint1"] is False and d["isolable"]["collision@link2"] is True
     assert "actuator@joint1" in p.stdout and "not isolable from collision@link1" in p.stdout
+    # the JSON and the text are the library result's
+    res = isolability_analysis(fditk.load_robot("planar_2r"), "tip", (0, 2))
+    assert d == json.loads(json.dumps(res.to_dict()))
+    assert res.summary() in p.stdout
+    assert d["not_isolable_from"]["actuator@joint1"] == ["collision@link1"]
+    with pytest.raises(DetectionError, match=r"ft_axes=\(0,\).*one world force axis"):
+        isolability_analysis(fditk.load_robot("planar_2r"), "tip", (0,))
+
+
+def test_fdi_all_names_exist():
+    import fditk.fdi
+
+    for name in fditk.fdi.__all__:
+        assert hasattr(fditk.fdi, name), name
+    assert len(set(fditk.fdi.__all__)) == len(fditk.fdi.__all__)
 
 
 def test_two_threshold_levels(setup):

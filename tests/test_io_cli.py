@@ -99,6 +99,69 @@ def test_cli_errors_name_the_problem(tmp_path):
     assert p.returncode == 0 and "--robot" in p.stdout
 
 
+def test_main_exit_codes(tmp_path, capsys, monkeypatch):
+    """A FditkError exits 2 with ``fditk <cmd>: error: <msg>``; a bug surfaces as itself."""
+    import fditk.cli.detect as detect_cmd
+    from fditk.cli import UserError, main
+    from fditk.errors import FditkError, OutputExistsError
+
+    robot = fditk.load_robot("planar_2r")
+    log = tmp_path / "log.csv"
+    _write_log(log, robot)
+    # a library error (DetectionError: no sample before nominal_until)
+    assert main(["detect", str(log), "--robot", "planar_2r", "--nominal-until", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("fditk detect: error: nominal_until=-1.0: only 0 samples")
+    # the CLI's own error and an OutputExistsError (a FileExistsError too) the same way
+    assert issubclass(UserError, FditkError) and issubclass(UserError, ValueError)
+    assert main(["detect", str(log), "--robot", "planar_2r"]) == 2
+    assert "error: give exactly one of --nominal-until" in capsys.readouterr().err
+
+    def refuse(args):
+        raise OutputExistsError("x.json exists; pass force=True")
+
+    monkeypatch.setattr(detect_cmd, "cmd_isolability", refuse)
+    assert main(["isolability", "--robot", "planar_2r"]) == 2
+    assert capsys.readouterr().err == "fditk isolability: error: x.json exists; pass force=True\n"
+    # a bug, even a plain ValueError, is not turned into a user error
+    for exc in (ZeroDivisionError("division by zero"), ValueError("a bug")):
+        def bug(args, exc=exc):
+            raise exc
+        monkeypatch.setattr(detect_cmd, "cmd_isolability", bug)
+        with pytest.raises(type(exc)):
+            main(["isolability", "--robot", "planar_2r"])
+
+
+_PATCHED_MAIN = """
+import sys
+import fditk.cli.detect as d
+from fditk.cli import main
+def bug(args):
+    1 / 0
+def chatty(args):
+    for k in range(200000):
+        print("line", k)
+d.cmd_isolability = {func}
+sys.exit(main(["isolability", "--robot", "planar_2r"]))
+"""
+
+
+def test_main_bug_traceback_and_broken_pipe():
+    p = subprocess.run([sys.executable, "-c", _PATCHED_MAIN.format(func="bug")],
+                       capture_output=True, text=True)
+    assert p.returncode == 1 and "Traceback" in p.stderr and "ZeroDivisionError" in p.stderr
+    assert "fditk isolability: error" not in p.stderr
+    # output piped into a reader that stops (| head -1): no traceback, no noise
+    proc = subprocess.Popen([sys.executable, "-c", _PATCHED_MAIN.format(func="chatty")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "line 0\n"
+    proc.stdout.close()
+    err = proc.stderr.read()
+    proc.stderr.close()
+    assert proc.wait(timeout=60) == 1
+    assert err == ""
+
+
 def test_cli_locks_joints_missing_from_log(tmp_path):
     robot = fditk.load_robot("ur5", lock=["wrist_3_joint"])
     log = tmp_path / "log.csv"

@@ -102,3 +102,19 @@ def test_with_effects_copies():
     with pytest.raises(TypeError, match="unknown parameter"):
         fditk.ViscousFriction("elbow_joint", fc=1.0)
     assert robot.fingerprint() != r2.fingerprint()
+
+
+def test_load_robot_logs_locked_joints(caplog, capsys):
+    """``verbose`` logs the locked joints on the "fditk" logger (INFO), never prints."""
+    import logging
+
+    with caplog.at_level(logging.INFO, logger="fditk"):
+        fditk.load_robot("panda", verbose=True)
+    msgs = [r.getMessage() for r in caplog.records if r.name == "fditk"]
+    assert any("panda: locked panda_finger_joint1, panda_finger_joint2" in m for m in msgs)
+    assert all(r.levelno == logging.INFO for r in caplog.records if "locked" in r.getMessage())
+    caplog.clear()
+    with caplog.at_level(logging.INFO, logger="fditk"):
+        fditk.load_robot("panda")
+    assert not [r for r in caplog.records if "locked" in r.getMessage()]
+    assert capsys.readouterr().out == ""

@@ -21,6 +21,17 @@ EPILOG = """examples:
 """
 
 
+def _positive_float(text):
+    """argparse type of ``--gain``: a positive, finite number."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (x > 0 and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"gain must be positive and finite (1/s), got {text}")
+    return x
+
+
 def build_parser():
     p = argparse.ArgumentParser(
         prog="fditk",
@@ -41,8 +52,8 @@ def build_parser():
         sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
         sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. "
                         "the one a diagnosis wrote")
-        sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
-                        "(default 50)")
+        sp.add_argument("--gain", type=_positive_float, default=50.0,
+                        help="residual gain K in 1/s (default 50)")
 
 
     for module in (residual, diagnose, detect, fmu, bank, codegen):

@@ -14,11 +14,27 @@ __all__ = ["detect_log", "isolability_analysis"]
 
 
 def _as_log(log, robot):
+    """A log with ``t, q, dq, tau`` in the robot's joint order (read from a path if given)."""
+    import os
+
     from fditk.io import RobotLog, read_robot_log
 
+    if isinstance(log, (str, os.PathLike)):
+        return read_robot_log(log, robot.joint_names)
     if isinstance(log, RobotLog):
         return log if log.joints == robot.joint_names else log.select(robot.joint_names)
-    return read_robot_log(log, robot.joint_names)
+    if not all(hasattr(log, a) for a in ("t", "q", "dq", "tau")):
+        raise DetectionError(f"a log must be a path, a RobotLog or have t, q, dq, tau "
+                             f"(e.g. a SimulationResult); got {type(log).__name__}")
+    if list(getattr(log, "joints", robot.joint_names)) != robot.joint_names:
+        raise DetectionError(f"the log's joints {log.joints} are not the robot's "
+                             f"{robot.joint_names}; read it with read_robot_log(path, "
+                             "robot.joint_names)")
+    return log
+
+
+def _name(log, default):
+    return str(getattr(log, "path", "") or "") or default
 
 
 def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, method="trapezoid",
@@ -35,9 +51,9 @@ def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, metho
     Parameters
     ----------
     robot : Robot
-    log : RobotLog or path
+    log : path, RobotLog or SimulationResult
         The log to monitor (``t, q, dq, tau`` of the robot's joints).
-    nominal : RobotLog or path, optional
+    nominal : path, RobotLog or SimulationResult, optional
         A fault-free log for the thresholds.
     nominal_until : float, s, optional
         The log is fault-free up to this time.  Give exactly one of ``nominal`` and
@@ -74,7 +90,7 @@ def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, metho
         raise DetectionError("give exactly one of nominal_until (seconds: a fault-free start "
                              "of the log) and nominal (a fault-free log) for the thresholds")
     log = _as_log(log, robot)
-    name = str(log.path) or "the log"
+    name = _name(log, "the log")
     gen = MomentumResidual(robot, gain, method=method)
     r = gen.run(log.t, log.q, log.dq, log.tau)
     bare = robot.without_effects() if robot.effects else None
@@ -92,9 +108,9 @@ def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, metho
     else:
         nlog = _as_log(nominal, robot)
         t_nom, r_nom = nlog.t, gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
-        where = str(nlog.path) or "the nominal log"
+        where = _name(nlog, "the nominal log")
         r0 = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
-        nom = {"log": str(nlog.path), "until": None, "samples": nlog.n_samples}
+        nom = {"log": _name(nlog, None), "until": None, "samples": int(nlog.t.shape[0])}
     with warnings.catch_warnings():
         # warned once, from here, with the caller's stack level
         warnings.simplefilter("ignore", NominalDataWarning)
@@ -109,7 +125,7 @@ def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, metho
     if nominal_until is not None:
         events = [e for e in events if e.start > nominal_until]
     return DetectionResult(robot.name, list(robot.joint_names), events, thr, thr0, where, nom,
-                           gain, method, t_set, t_reset, log.t, r, str(log.path))
+                           gain, method, t_set, t_reset, log.t, r, _name(log, ""))
 
 
 def isolability_analysis(robot, ft_frame=None, ft_axes=(0, 2)) -> IsolabilityResult:
