@@ -109,7 +109,8 @@ def test_collisions_named_with_link_and_force(setup, name):
             assert np.linalg.norm(est - F) < 0.15 * np.linalg.norm(F), (link, est)
 
 
-@pytest.mark.parametrize("name", ROBOTS)
+@pytest.mark.parametrize("name", ["planar_2r", "ur5",
+                                  pytest.param("panda", marks=pytest.mark.slow)])
 def test_no_false_alarm_in_a_minute_of_nominal_data(setup, name):
     robot, gen, thr, _ = setup[name]
     sim, _ = fault_log(robot, [], duration=60.0, rng=300)

@@ -122,7 +122,8 @@ def test_main_exit_codes(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(detect_cmd, "cmd_isolability", refuse)
     assert main(["isolability", "--robot", "planar_2r"]) == 2
-    assert capsys.readouterr().err == "fditk isolability: error: x.json exists; pass force=True\n"
+    # the CLI speaks of its flag
+    assert capsys.readouterr().err == "fditk isolability: error: x.json exists; pass --force\n"
     # a bug, even a plain ValueError, is not turned into a user error
     for exc in (ZeroDivisionError("division by zero"), ValueError("a bug")):
         def bug(args, exc=exc):

@@ -7,7 +7,7 @@ import sys
 
 from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
 from fditk.cli.common import UserError
-from fditk.errors import FditkError
+from fditk.errors import FditkError, OutputExistsError
 
 __all__ = ["build_parser", "main", "UserError"]
 
@@ -61,6 +61,15 @@ def build_parser():
     return p
 
 
+def _flag_words(exc: FditkError) -> str:
+    """The library's message, with the parameters the command line sets spelled as flags."""
+    msg = str(exc)
+    if isinstance(exc, OutputExistsError):
+        # only commands with a --force flag ever call the writer with force=False
+        msg = msg.replace("pass force=True", "pass --force")
+    return msg
+
+
 def main(argv=None) -> int:
     """Run ``fditk``; returns the exit code.
 
@@ -79,7 +88,7 @@ def main(argv=None) -> int:
         args.func(args)
         sys.stdout.flush()
     except FditkError as exc:
-        print(f"fditk {args.command}: error: {exc}", file=sys.stderr)
+        print(f"fditk {args.command}: error: {_flag_words(exc)}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # the reader went away: send what is still buffered nowhere (so that the flush at
