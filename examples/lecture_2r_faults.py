@@ -15,19 +15,17 @@ a shorter horizon (used by the test suite).
 import sys
 from pathlib import Path
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-import fditk  # noqa: E402
-from fditk_models import planar_2r  # noqa: E402
+import fditk
+from fditk.report import new_figure, save_figure
+from fditk_models import planar_2r
 
 
 def _two_panels(path, t, series, title):
     """One panel per joint; ``series`` = [(array (n, 2), style, colour, label), ...]."""
-    fig, axes = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    fig = new_figure(figsize=(9, 5.5))          # no pyplot: no backend, no window
+    axes = fig.subplots(2, 1, sharex=True)
     for i, ax in enumerate(axes):
         for arr, style, color, label in series:
             ax.plot(t, arr[:, i], style, color=color, lw=2 if color else 1.2,
@@ -37,8 +35,7 @@ def _two_panels(path, t, series, title):
         ax.grid(True, alpha=0.3)
     axes[0].set_title(title)
     axes[-1].set_xlabel("t [s]")
-    fig.savefig(path, dpi=110, bbox_inches="tight")
-    plt.close(fig)
+    save_figure(fig, path)
 
 
 def main(out="examples/out/lecture_2r", fast=False):

@@ -8,7 +8,6 @@ differentiated encoder positions at ~500 Hz).
 
 ``python examples/pendubot_identify_detect.py [OUT] [--fast]``; needs ``../shared/data``.
 """
-import json
 import os
 import sys
 import warnings
@@ -17,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 import fditk
-from fditk.diagnosis.core import DEFAULT_CANDIDATES, Diagnosis
-from fditk.fdi.detector import FaultDetector, calibrate_thresholds
-from fditk.fdi.metrics import score_detections
+from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
+from fditk.fdi import FaultDetector, calibrate_thresholds, score_detections
+from fditk.io.files import write_json
 from fditk.model.modelfile import load_model, save_model
 
 HERE = Path(__file__).resolve().parent
@@ -116,8 +115,8 @@ def main(out="examples/out/pendubot", fast=False, data=None):
         e = list(r["residual_minus_pulse_rms"].values())
         print(f"{r['model']:14s} {r['pulses']:6d} {r['detected']:8d} {r['isolated']:8d} {d:>9s} "
               f"{r['false_alarms']:9d} {th[0]:7.3f} {th[1]:7.3f} {e[0]:11.3f} {e[1]:6.3f}")
-    (out / "pendubot.json").write_text(json.dumps({"train_runs": TRAIN, "test_runs": TEST,
-                                                   "gain": GAIN, "results": rows}, indent=2))
+    write_json(out / "pendubot.json", {"train_runs": TRAIN, "test_runs": TEST, "gain": GAIN,
+                                       "results": rows})
     print("What limits it: even with the link inertias corrected, the residual left by the "
           "model during the swing-up (|r - pert| above, with peaks of several N m) is larger "
           "than the 0.2-0.5 N m pulses, so thresholds that keep false alarms away stay above "

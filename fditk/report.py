@@ -9,7 +9,7 @@ from pathlib import Path
 
 from fditk.io.files import atomic_write
 
-__all__ = ["Report", "new_figure"]
+__all__ = ["Report", "new_figure", "save_figure"]
 
 
 def new_figure(**kwargs):
@@ -20,6 +20,20 @@ def new_figure(**kwargs):
     from matplotlib.figure import Figure
 
     return Figure(**kwargs)
+
+
+def save_figure(fig, path, *, dpi=110) -> Path:
+    """Write a matplotlib figure as PNG, atomically; a pyplot figure is closed afterwards.
+
+    Returns
+    -------
+    Path
+    """
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close(fig)
+    return atomic_write(path, buf.getvalue())
 
 
 class Report:
@@ -60,12 +74,8 @@ class Report:
         A pyplot figure is closed afterwards; prefer :func:`new_figure`, which needs no
         backend.
         """
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-        if "matplotlib.pyplot" in sys.modules:
-            sys.modules["matplotlib.pyplot"].close(fig)
-        png = buf.getvalue()
-        path = atomic_write(self.folder / f"{name}.png", png)
+        path = save_figure(fig, self.folder / f"{name}.png")
+        png = path.read_bytes()
         self.files.append(str(path))
         data = base64.b64encode(png).decode()
         cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
