@@ -13,9 +13,8 @@ import time
 import numpy as np
 
 import fditk
-from fditk.fdi.detector import FaultDetector, calibrate_thresholds
+from fditk.fdi import FaultDetector, calibrate_thresholds, score_detections
 from fditk.model.contact import body_frame_of_joint
-from fditk.fdi.metrics import score_detections
 from fditk_models.faults import fault_log
 
 
