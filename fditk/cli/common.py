@@ -14,13 +14,28 @@ class UserError(FditkError, ValueError):
     """
 
 
-def _write_json(path, obj):
-    """Write a command's result as strict JSON (nothing when ``path`` is None)."""
+def write_result_json(path, obj):
+    """Write a command's ``to_dict()`` as strict JSON (nothing when ``path`` is None)."""
     if path is None:
         return
     from fditk.io.files import write_json
 
     write_json(path, obj)
+
+
+def _write_json(path, obj):
+    """Old lenient writer (NaN allowed) of the commands not yet on strict ``to_dict()``.
+
+    Kept so that their JSON does not start failing on a NaN; each command moves to
+    :func:`write_result_json` once its result is strict, then this goes.
+    """
+    if path is None:
+        return
+    import json
+
+    from fditk.io.files import atomic_write
+
+    atomic_write(path, json.dumps(obj, indent=2) + "\n")
 
 
 def _robot_for_log(spec, log_path):

@@ -4,11 +4,7 @@ from __future__ import annotations
 import argparse
 import warnings
 
-from fditk.cli.common import (
-    UserError,
-    _load_model_or_robot,
-    _write_json,
-)
+from fditk.cli.common import UserError, _load_model_or_robot, write_result_json
 
 
 def cmd_detect(args):
@@ -31,7 +27,7 @@ def cmd_detect(args):
     if args.report:
         out["report"] = str(detection_report(res, args.report))
         print(f"report written to {out['report']}")
-    _write_json(args.json, out)
+    write_result_json(args.json, out)
 
 
 def cmd_isolability(args):
@@ -46,7 +42,7 @@ def cmd_isolability(args):
                         "by commas, e.g. x,z") from None
     res = isolability_analysis(robot, args.ft_sensor, axes or (0, 2))
     print(res.summary())
-    _write_json(args.json, res.to_dict())
+    write_result_json(args.json, res.to_dict())
 
 
 def register(sub, common, model_args):

@@ -21,6 +21,7 @@ import numpy as np
 from fditk.errors import NominalDataWarning
 from fditk.fdi.thresholds import Thresholds, calibrate_thresholds, hysteresis
 from fditk.model.contact import body_frame_of_joint, contact_jacobian
+from fditk.model.robots import Robot
 
 # Thresholds, calibrate_thresholds, hysteresis and NominalDataWarning stay importable from
 # here (fditk.fdi.detector) for existing code; their home is fditk.fdi.thresholds.
@@ -97,8 +98,9 @@ class FaultDetector:
         else its origin).
     """
 
-    def __init__(self, robot, thresholds, *, t_set=0.02, t_reset=0.03, group_window=0.1,
-                 collision_fit=0.3, contact_points=None):
+    def __init__(self, robot: Robot, thresholds: Thresholds, *, t_set: float = 0.02,
+                 t_reset: float = 0.03, group_window: float = 0.1, collision_fit: float = 0.3,
+                 contact_points: dict | None = None):
         self.robot = robot
         self.thresholds = thresholds
         self.t_set = t_set
@@ -114,7 +116,7 @@ class FaultDetector:
             self._jac[link] = contact_jacobian(self.robot, link, self.contact_points.get(link))
         return self._jac[link]
 
-    def detect(self, t, r, q=None) -> list[Event]:
+    def detect(self, t: np.ndarray, r: np.ndarray, q: np.ndarray | None = None) -> list[Event]:
         """Events of a residual.
 
         Parameters

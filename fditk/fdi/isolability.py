@@ -147,7 +147,8 @@ class IsolationLogic:
         return labels, segments
 
 
-def robot_signatures(robot, ft_frame=None, ft_axes=(0, 2), n_states=5, rng=0):
+def robot_signatures(robot, ft_frame: str | None = None, ft_axes=(0, 2), n_states: int = 5,
+                     rng=0) -> tuple[list, dict]:
     """Signatures of actuator faults, collisions on each link and F/T-sensor faults.
 
     Residuals: the momentum residual ``r_M`` (one per joint) and, with ``ft_frame``, the

@@ -6,9 +6,18 @@ import warnings
 
 from fditk.errors import NominalDataWarning
 from fditk.fdi.detector import FaultDetector
-from fditk.fdi.isolability import isolation_matrix, robot_signatures, structural_analysis
+from fditk.fdi.isolability import (
+    isolation_matrix,
+    robot_signatures,
+    structural_analysis,
+)
 from fditk.fdi.result import DetectionResult, IsolabilityResult
-from fditk.fdi.thresholds import DetectionError, calibrate_thresholds, suspicious_message
+from fditk.fdi.thresholds import (
+    DetectionError,
+    calibrate_thresholds,
+    suspicious_message,
+)
+from fditk.model.robots import Robot
 
 __all__ = ["detect_log", "isolability_analysis"]
 
@@ -37,9 +46,10 @@ def _name(log, default):
     return str(getattr(log, "path", "") or "") or default
 
 
-def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, method="trapezoid",
-               t_set=0.02, t_reset=0.03, rule="peak", margin=1.5,
-               collision_factor=None) -> DetectionResult:
+def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None = None,
+               gain=50.0, method: str = "trapezoid", t_set: float = 0.02,
+               t_reset: float = 0.03, rule: str = "peak", margin: float = 1.5,
+               collision_factor: float | None = None) -> DetectionResult:
     """Thresholds from fault-free data, then the events of a log.
 
     The residual of ``robot`` (with its effects) runs on the log; thresholds come from
@@ -128,7 +138,8 @@ def detect_log(robot, log, *, nominal=None, nominal_until=None, gain=50.0, metho
                            gain, method, t_set, t_reset, log.t, r, _name(log, ""))
 
 
-def isolability_analysis(robot, ft_frame=None, ft_axes=(0, 2)) -> IsolabilityResult:
+def isolability_analysis(robot: Robot, ft_frame: str | None = None,
+                         ft_axes=(0, 2)) -> IsolabilityResult:
     """Signature table, detectability, isolability and isolation matrix of a robot's faults.
 
     Faults: actuator faults, collisions on each link and (with ``ft_frame``) F/T-sensor

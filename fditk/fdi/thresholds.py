@@ -83,9 +83,10 @@ def suspicious_message(suspicious: list) -> str:
             "for the thresholds")
 
 
-def calibrate_thresholds(t, r, joints, *, rule="peak", margin=1.5, q=0.999, floor=1e-6,
-                         collision_factor=None, blocks=20, z_limit=8.0,
-                         warn=True) -> Thresholds:
+def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: str = "peak",
+                         margin: float = 1.5, q: float = 0.999, floor: float = 1e-6,
+                         collision_factor: float | None = None, blocks: int = 20,
+                         z_limit: float = 8.0, warn: bool = True) -> Thresholds:
     """Thresholds from a fault-free residual, and a check that it is fault-free.
 
     Parameters
@@ -162,7 +163,8 @@ def calibrate_thresholds(t, r, joints, *, rule="peak", margin=1.5, q=0.999, floo
                       else float(collision_factor), n_samples=int(r.shape[0]))
 
 
-def hysteresis(t, above, t_set=0.0, t_reset=0.0):
+def hysteresis(t: np.ndarray, above: np.ndarray, t_set: float = 0.0,
+               t_reset: float = 0.0) -> tuple[np.ndarray, list]:
     """Dynamic filtering of a boolean exceedance signal.
 
     Parameters
