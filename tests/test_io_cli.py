@@ -111,19 +111,21 @@ def test_main_exit_codes(tmp_path, capsys, monkeypatch):
     # a library error (DetectionError: no sample before nominal_until)
     assert main(["detect", str(log), "--robot", "planar_2r", "--nominal-until", "-1"]) == 2
     err = capsys.readouterr().err
-    assert err.startswith("fditk detect: error: nominal_until=-1.0: only 0 samples")
+    # ... with the library's parameter spelled as the command's flag
+    assert err.startswith("fditk detect: error: --nominal-until -1.0: only 0 samples")
     # the CLI's own error and an OutputExistsError (a FileExistsError too) the same way
     assert issubclass(UserError, FditkError) and issubclass(UserError, ValueError)
     assert main(["detect", str(log), "--robot", "planar_2r"]) == 2
     assert "error: give exactly one of --nominal-until" in capsys.readouterr().err
 
     def refuse(args):
-        raise OutputExistsError("x.json exists; pass force=True")
+        raise OutputExistsError("x.json exists; pass force=True to replace it")
 
     monkeypatch.setattr(detect_cmd, "cmd_isolability", refuse)
     assert main(["isolability", "--robot", "planar_2r"]) == 2
-    # the CLI speaks of its flag
-    assert capsys.readouterr().err == "fditk isolability: error: x.json exists; pass --force\n"
+    # (isolability has no --force flag: the parameter stays as the library said it)
+    assert capsys.readouterr().err == \
+        "fditk isolability: error: x.json exists; pass force=True to replace it\n"
     # a bug, even a plain ValueError, is not turned into a user error
     for exc in (ZeroDivisionError("division by zero"), ValueError("a bug")):
         def bug(args, exc=exc):
@@ -131,6 +133,21 @@ def test_main_exit_codes(tmp_path, capsys, monkeypatch):
         monkeypatch.setattr(detect_cmd, "cmd_isolability", bug)
         with pytest.raises(type(exc)):
             main(["isolability", "--robot", "planar_2r"])
+
+
+def test_library_parameters_spelled_as_flags():
+    from fditk.cli import _flag_words, _flags_of, build_parser
+
+    flags = _flags_of(build_parser(), "residual")
+    assert flags["force"] == "--force" and flags["gain"] == "--gain"
+    assert "nominal_until" not in flags
+    assert _flags_of(build_parser(), "bank")["force"] == "--force"      # a sub-command's
+    assert _flag_words("out.csv exists; pass force=True to replace it", flags) == \
+        "out.csv exists; pass --force to replace it"
+    assert _flag_words("nominal_until=-1.0: only 0 samples", {"nominal_until": "--nominal-until"}) \
+        == "--nominal-until -1.0: only 0 samples"
+    # names the command has no flag for are left as they are
+    assert _flag_words("ft_axes=(0,): one axis per joint", flags) == "ft_axes=(0,): one axis per joint"
 
 
 _PATCHED_MAIN = """

@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import sys
 
 from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
 from fditk.cli.common import UserError
-from fditk.errors import FditkError, OutputExistsError
+from fditk.errors import FditkError
 
 __all__ = ["build_parser", "main", "UserError"]
 
@@ -61,13 +62,38 @@ def build_parser():
     return p
 
 
-def _flag_words(exc: FditkError) -> str:
-    """The library's message, with the parameters the command line sets spelled as flags."""
-    msg = str(exc)
-    if isinstance(exc, OutputExistsError):
-        # only commands with a --force flag ever call the writer with force=False
-        msg = msg.replace("pass force=True", "pass --force")
-    return msg
+def _flags_of(parser, command) -> dict:
+    """``{parameter name: flag}`` of a command's options (``nominal_until: --nominal-until``),
+    its sub-commands' included."""
+    def collect(p):
+        out = {}
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for child in a.choices.values():
+                    out.update(collect(child))
+            elif a.option_strings and a.option_strings[-1].startswith("--"):
+                out[a.dest] = a.option_strings[-1]
+        return out
+
+    for action in parser._subparsers._group_actions:          # the COMMAND sub-parsers
+        if command in action.choices:
+            return collect(action.choices[command])
+    return {}
+
+
+def _flag_words(message: str, flags: dict) -> str:
+    """The library's message with the parameters the command line sets spelled as flags.
+
+    ``nominal_until=-1.0`` becomes ``--nominal-until -1.0`` and ``force=True``
+    ``--force``, for the options the command has; the rest of the message is kept.
+    """
+    def flag(m):
+        name, value = m.group(1), m.group(2)
+        if name not in flags:
+            return m.group(0)
+        return flags[name] if value == "True" else f"{flags[name]} {value}"
+
+    return re.sub(r"\b([a-z][a-z0-9_]*)=(True\b|[^\s,;:)]+)", flag, message)
 
 
 def main(argv=None) -> int:
@@ -88,7 +114,8 @@ def main(argv=None) -> int:
         args.func(args)
         sys.stdout.flush()
     except FditkError as exc:
-        print(f"fditk {args.command}: error: {_flag_words(exc)}", file=sys.stderr)
+        msg = _flag_words(str(exc), _flags_of(parser, args.command))
+        print(f"fditk {args.command}: error: {msg}", file=sys.stderr)
         return 2
     except BrokenPipeError:
         # the reader went away: send what is still buffered nowhere (so that the flush at
