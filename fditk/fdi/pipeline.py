@@ -121,12 +121,9 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         where = _name(nlog, "the nominal log")
         r0 = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
         nom = {"log": _name(nlog, None), "until": None, "samples": int(nlog.t.shape[0])}
-    with warnings.catch_warnings():
-        # warned once, from here, with the caller's stack level
-        warnings.simplefilter("ignore", NominalDataWarning)
-        thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names, rule=rule, margin=margin,
-                                   collision_factor=collision_factor)
-    if thr.suspicious:
+    thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names, rule=rule, margin=margin,
+                               collision_factor=collision_factor, warn=False)
+    if thr.suspicious:                  # warned here, to point at the caller's line
         warnings.warn(suspicious_message(thr.suspicious), NominalDataWarning, stacklevel=2)
     thr0 = (calibrate_thresholds(t_nom, r0, robot.joint_names, rule=rule, margin=margin,
                                  warn=False) if r0 is not None else None)
