@@ -109,7 +109,7 @@ def test_collisions_named_with_link_and_force(setup, name):
             assert np.linalg.norm(est - F) < 0.15 * np.linalg.norm(F), (link, est)
 
 
-@pytest.mark.parametrize("name", ["planar_2r", "ur5",
+@pytest.mark.parametrize("name", ["planar_2r", pytest.param("ur5", marks=pytest.mark.slow),
                                   pytest.param("panda", marks=pytest.mark.slow)])
 def test_no_false_alarm_in_a_minute_of_nominal_data(setup, name):
     robot, gen, thr, _ = setup[name]
@@ -347,9 +347,7 @@ def test_cli_detect(tmp_path, ur5_fault_log, ur5_detection):
     assert p.returncode == 0 and "does not look fault-free" in p.stdout
     assert "Traceback" not in p.stderr
     assert json.loads(js.read_text())["suspicious_nominal"]
-    # bad input
-    p = _fditk("detect", log, "--robot", "ur5")
-    assert p.returncode == 2 and "--nominal-until" in p.stderr
+    # bad input (more in test_io_cli.py::test_main_exit_codes)
     p = _fditk("detect", log, "--robot", "ur5", "--nominal-until", -1)
     assert p.returncode == 2 and "samples" in p.stderr and "Traceback" not in p.stderr
 
