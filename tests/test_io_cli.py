@@ -63,14 +63,16 @@ def test_cli_residual_matches_api(tmp_path):
     log = tmp_path / "log.csv"
     t, q, dq, tau = _write_log(log, robot)
     out, js, rep = tmp_path / "r.csv", tmp_path / "s.json", tmp_path / "rep"
-    proc = _fditk("residual", log, "--robot", "planar_2r", "--gain", 30, "--out", out,
-                  "--json", js, "--report", rep)
+    # the method explicit: the comparison holds whatever the default
+    proc = _fditk("residual", log, "--robot", "planar_2r", "--gain", 30, "--method", "trapezoid",
+                  "--out", out, "--json", js, "--report", rep)
     assert proc.returncode == 0, proc.stderr
     assert "temperature" in proc.stdout        # ignored columns are named
     s = json.loads(js.read_text())
     assert s["joints"] == ["joint1", "joint2"] and s["samples"] == 200
     data = np.loadtxt(out, delimiter=",", skiprows=1)
-    ref = pin_reference_residual(robot, t, q, dq, tau, 30.0)
+    ref = pin_reference_residual(robot, t, q, dq, tau, 30.0, method="trapezoid")
+    assert s["method"] == "trapezoid"
     np.testing.assert_allclose(data[:, 1:], ref, atol=1e-9)
     assert s["residual_rms"]["joint2"] == pytest.approx(np.sqrt(np.mean(ref[:, 1] ** 2)))
     html = (rep / "report.html").read_text()
@@ -195,14 +197,14 @@ def test_real_panda_log(tmp_path):
     """Real Panda log: the CLI, generated C and Pinocchio agree; the model explains most torque."""
     path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
     js = tmp_path / "s.json"
-    p = _fditk("residual", path, "--robot", "panda", "--json", js)
+    p = _fditk("residual", path, "--robot", "panda", "--method", "trapezoid", "--json", js)
     assert p.returncode == 0, p.stderr
     s = json.loads(js.read_text())
     assert s["samples"] == 20544 and s["backend"] == "c"
     robot = fditk.load_robot("panda")
     log = read_robot_log(path, robot.joint_names)
-    r = fditk.MomentumResidual(robot).run(log.t, log.q, log.dq, log.tau)
-    ref = pin_reference_residual(robot, log.t, log.q, log.dq, log.tau, 50.0)
+    r = fditk.MomentumResidual(robot, method="trapezoid").run(log.t, log.q, log.dq, log.tau)
+    ref = pin_reference_residual(robot, log.t, log.q, log.dq, log.tau, 50.0, method="trapezoid")
     np.testing.assert_allclose(r, ref, atol=1e-9)
     for i, j in enumerate(robot.joint_names):
         assert s["residual_rms"][j] == pytest.approx(np.sqrt(np.mean(r[:, i] ** 2)), rel=1e-9)

@@ -37,7 +37,8 @@ def _zoh_first_order(t, u, k):
 @pytest.mark.parametrize("kind", ["total", "partial"])
 def test_residual_reproduces_fault_through_first_order_filter(robot, kind):
     sim = P.lecture_fault_scenario(kind)
-    gen = fditk.MomentumResidual(robot, K)
+    # the documented Euler form, whatever the default: its known error is checked below
+    gen = fditk.MomentumResidual(robot, K, method="euler")
     r = gen.run(sim.t, sim.q, sim.dq, sim.tau)
     for i in range(2):
         tf = sim.tau_fault[:, i]
@@ -60,11 +61,12 @@ def test_residual_reproduces_fault_through_first_order_filter(robot, kind):
     assert np.corrcoef(r[on1, 0], sim.tau[on1, 0])[0, 1] < -0.9
 
 
-def test_bias_fault_step_closed_form(robot):
-    """A constant bias F from t0 gives r = F (1 - exp(-K (t - t0)))."""
+@pytest.mark.parametrize("method", ["euler", "trapezoid"])
+def test_bias_fault_step_closed_form(robot, method):
+    """A constant bias F from t0 gives r = F (1 - exp(-K (t - t0))), with either method."""
     F = np.array([3.0, -2.0])
     sim = P.lecture_fault_scenario(bias=F, duration=21.0)
-    r = fditk.MomentumResidual(robot, K).run(sim.t, sim.q, sim.dq, sim.tau)
+    r = fditk.MomentumResidual(robot, K, method=method).run(sim.t, sim.q, sim.dq, sim.tau)
     for i, (t0, t1) in enumerate([(15.0, 20.0), (12.0, 18.0)]):
         m = (sim.t >= t0) & (sim.t < t1)
         expect = F[i] * (1 - np.exp(-K * (sim.t[m] - t0)))
