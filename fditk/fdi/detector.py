@@ -92,7 +92,10 @@ class FaultDetector:
     group_window : float, s
         Detections starting within this time form one event.
     collision_fit : float
-        Largest relative error ``|r - J^T F| / |r|`` for a collision on a link.
+        Stored but not used (kept so that existing calls work): a several-joint event is a
+        collision on a link when ``|r - J^T F|`` is below the threshold on every joint
+        (see ``_classify_collision``); the relative error ``|r - J^T F| / |r|`` is
+        reported as ``Event.fit``.
     contact_points : dict link -> (3,) array, optional
         Assumed contact point in the link frame (default the link's centre of mass,
         else its origin).
