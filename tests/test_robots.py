@@ -118,3 +118,17 @@ def test_load_robot_logs_locked_joints(caplog, capsys):
         fditk.load_robot("panda")
     assert not [r for r in caplog.records if "locked" in r.getMessage()]
     assert capsys.readouterr().out == ""
+
+
+def test_configuration_checks_columns():
+    robot = fditk.load_robot("kinova")                  # continuous joints: nq > nv
+    q = np.linspace(-1, 1, robot.nv)
+    c = robot.configuration(q)
+    assert c.shape == (robot.model.nq,) and robot.model.nq > robot.nv
+    # the continuous joints as (cos q, sin q), the others as q: Pinocchio's own reading
+    import pinocchio as pin
+
+    dq_back = pin.difference(robot.model, pin.neutral(robot.model), c)
+    np.testing.assert_allclose(dq_back, q, atol=1e-12)
+    with pytest.raises(fditk.RobotModelError, match=r"q has 2 columns, robot 'kinova' has 6"):
+        robot.configuration(np.zeros((4, 2)))

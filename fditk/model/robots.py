@@ -255,11 +255,17 @@ class Robot:
         -------
         (nq,) or (n, nq) array
             Continuous joints become ``(cos q, sin q)``.
+
+        Raises
+        ------
+        RobotModelError
+            ``q`` has not one column per joint (a ValueError too).
         """
         q = np.asarray(q, dtype=float)
-        if q.shape[-1] != self.nv:
-            raise ValueError(f"q has {q.shape[-1]} columns, robot {self.name!r} has "
-                             f"{self.nv} joints")
+        if q.ndim == 0 or q.shape[-1] != self.nv:
+            raise RobotModelError(f"q has {q.shape[-1] if q.ndim else 0} columns, robot "
+                                  f"{self.name!r} has {self.nv} joints "
+                                  f"({', '.join(self.joint_names)})")
         if self.nq == self.nv:
             return q.copy()
         cols = []
