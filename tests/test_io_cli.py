@@ -63,14 +63,16 @@ def test_cli_residual_matches_api(tmp_path):
     log = tmp_path / "log.csv"
     t, q, dq, tau = _write_log(log, robot)
     out, js, rep = tmp_path / "r.csv", tmp_path / "s.json", tmp_path / "rep"
-    proc = _fditk("residual", log, "--robot", "planar_2r", "--gain", 30, "--out", out,
-                  "--json", js, "--report", rep)
+    # the method explicit: the comparison holds whatever the default
+    proc = _fditk("residual", log, "--robot", "planar_2r", "--gain", 30, "--method", "trapezoid",
+                  "--out", out, "--json", js, "--report", rep)
     assert proc.returncode == 0, proc.stderr
     assert "temperature" in proc.stdout        # ignored columns are named
     s = json.loads(js.read_text())
     assert s["joints"] == ["joint1", "joint2"] and s["samples"] == 200
     data = np.loadtxt(out, delimiter=",", skiprows=1)
-    ref = pin_reference_residual(robot, t, q, dq, tau, 30.0)
+    ref = pin_reference_residual(robot, t, q, dq, tau, 30.0, method="trapezoid")
+    assert s["method"] == "trapezoid"
     np.testing.assert_allclose(data[:, 1:], ref, atol=1e-9)
     assert s["residual_rms"]["joint2"] == pytest.approx(np.sqrt(np.mean(ref[:, 1] ** 2)))
     html = (rep / "report.html").read_text()
@@ -99,6 +101,87 @@ def test_cli_errors_name_the_problem(tmp_path):
     assert p.returncode == 0 and "--robot" in p.stdout
 
 
+def test_main_exit_codes(tmp_path, capsys, monkeypatch):
+    """A FditkError exits 2 with ``fditk <cmd>: error: <msg>``; a bug surfaces as itself."""
+    import fditk.cli.detect as detect_cmd
+    from fditk.cli import UserError, main
+    from fditk.errors import FditkError, OutputExistsError
+
+    robot = fditk.load_robot("planar_2r")
+    log = tmp_path / "log.csv"
+    _write_log(log, robot)
+    # a library error (DetectionError: no sample before nominal_until)
+    assert main(["detect", str(log), "--robot", "planar_2r", "--nominal-until", "-1"]) == 2
+    err = capsys.readouterr().err
+    # ... with the library's parameter spelled as the command's flag
+    assert err.startswith("fditk detect: error: --nominal-until -1.0: only 0 samples")
+    # the CLI's own error and an OutputExistsError (a FileExistsError too) the same way
+    assert issubclass(UserError, FditkError) and issubclass(UserError, ValueError)
+    assert main(["detect", str(log), "--robot", "planar_2r"]) == 2
+    assert "error: give exactly one of --nominal-until" in capsys.readouterr().err
+
+    def refuse(args):
+        raise OutputExistsError("x.json exists; pass force=True to replace it")
+
+    monkeypatch.setattr(detect_cmd, "cmd_isolability", refuse)
+    assert main(["isolability", "--robot", "planar_2r"]) == 2
+    # (isolability has no --force flag: the parameter stays as the library said it)
+    assert capsys.readouterr().err == \
+        "fditk isolability: error: x.json exists; pass force=True to replace it\n"
+    # a bug, even a plain ValueError, is not turned into a user error
+    for exc in (ZeroDivisionError("division by zero"), ValueError("a bug")):
+        def bug(args, exc=exc):
+            raise exc
+        monkeypatch.setattr(detect_cmd, "cmd_isolability", bug)
+        with pytest.raises(type(exc)):
+            main(["isolability", "--robot", "planar_2r"])
+
+
+def test_library_parameters_spelled_as_flags():
+    from fditk.cli import _flag_words, _flags_of, build_parser
+
+    flags = _flags_of(build_parser(), "residual")
+    assert flags["force"] == "--force" and flags["gain"] == "--gain"
+    assert "nominal_until" not in flags
+    assert _flags_of(build_parser(), "bank")["force"] == "--force"      # a sub-command's
+    assert _flag_words("out.csv exists; pass force=True to replace it", flags) == \
+        "out.csv exists; pass --force to replace it"
+    assert _flag_words("nominal_until=-1.0: only 0 samples", {"nominal_until": "--nominal-until"}) \
+        == "--nominal-until -1.0: only 0 samples"
+    # names the command has no flag for are left as they are
+    assert _flag_words("ft_axes=(0,): one axis per joint", flags) == "ft_axes=(0,): one axis per joint"
+
+
+_PATCHED_MAIN = """
+import sys
+import fditk.cli.detect as d
+from fditk.cli import main
+def bug(args):
+    1 / 0
+def chatty(args):
+    for k in range(200000):
+        print("line", k)
+d.cmd_isolability = {func}
+sys.exit(main(["isolability", "--robot", "planar_2r"]))
+"""
+
+
+def test_main_bug_traceback_and_broken_pipe():
+    p = subprocess.run([sys.executable, "-c", _PATCHED_MAIN.format(func="bug")],
+                       capture_output=True, text=True)
+    assert p.returncode == 1 and "Traceback" in p.stderr and "ZeroDivisionError" in p.stderr
+    assert "fditk isolability: error" not in p.stderr
+    # output piped into a reader that stops (| head -1): no traceback, no noise
+    proc = subprocess.Popen([sys.executable, "-c", _PATCHED_MAIN.format(func="chatty")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout.readline() == "line 0\n"
+    proc.stdout.close()
+    err = proc.stderr.read()
+    proc.stderr.close()
+    assert proc.wait(timeout=60) == 1
+    assert err == ""
+
+
 def test_cli_locks_joints_missing_from_log(tmp_path):
     robot = fditk.load_robot("ur5", lock=["wrist_3_joint"])
     log = tmp_path / "log.csv"
@@ -114,14 +197,14 @@ def test_real_panda_log(tmp_path):
     """Real Panda log: the CLI, generated C and Pinocchio agree; the model explains most torque."""
     path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
     js = tmp_path / "s.json"
-    p = _fditk("residual", path, "--robot", "panda", "--json", js)
+    p = _fditk("residual", path, "--robot", "panda", "--method", "trapezoid", "--json", js)
     assert p.returncode == 0, p.stderr
     s = json.loads(js.read_text())
     assert s["samples"] == 20544 and s["backend"] == "c"
     robot = fditk.load_robot("panda")
     log = read_robot_log(path, robot.joint_names)
-    r = fditk.MomentumResidual(robot).run(log.t, log.q, log.dq, log.tau)
-    ref = pin_reference_residual(robot, log.t, log.q, log.dq, log.tau, 50.0)
+    r = fditk.MomentumResidual(robot, method="trapezoid").run(log.t, log.q, log.dq, log.tau)
+    ref = pin_reference_residual(robot, log.t, log.q, log.dq, log.tau, 50.0, method="trapezoid")
     np.testing.assert_allclose(r, ref, atol=1e-9)
     for i, j in enumerate(robot.joint_names):
         assert s["residual_rms"][j] == pytest.approx(np.sqrt(np.mean(r[:, i] ** 2)), rel=1e-9)

@@ -2,10 +2,15 @@
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import sys
 
 from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
 from fditk.cli.common import UserError
+from fditk.errors import FditkError
+
+__all__ = ["build_parser", "main", "UserError"]
 
 EPILOG = """examples:
   fditk robots
@@ -15,6 +20,17 @@ EPILOG = """examples:
   fditk diagnose log.csv --model report/model.toml
   fditk codegen --robot ur5 --out ur5_residual/
 """
+
+
+def _positive_float(text):
+    """argparse type of ``--gain``: a positive, finite number."""
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (x > 0 and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"gain must be positive and finite (1/s), got {text}")
+    return x
 
 
 def build_parser():
@@ -37,8 +53,8 @@ def build_parser():
         sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
         sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. "
                         "the one a diagnosis wrote")
-        sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
-                        "(default 50)")
+        sp.add_argument("--gain", type=_positive_float, default=50.0,
+                        help="residual gain K in 1/s (default 50)")
 
 
     for module in (residual, diagnose, detect, fmu, bank, codegen):
@@ -46,14 +62,49 @@ def build_parser():
     return p
 
 
-def main(argv=None):
-    from fditk.bank.core import BankError
-    from fditk.fmu.export import FMUError
-    from fditk.io import LogFormatError
-    from fditk.model.effects import EffectError
-    from fditk.model.modelfile import ModelFileError
-    from fditk.model.robots import RobotModelError
+def _flags_of(parser, command) -> dict:
+    """``{parameter name: flag}`` of a command's options (``nominal_until: --nominal-until``),
+    its sub-commands' included."""
+    def collect(p):
+        out = {}
+        for a in p._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for child in a.choices.values():
+                    out.update(collect(child))
+            elif a.option_strings and a.option_strings[-1].startswith("--"):
+                out[a.dest] = a.option_strings[-1]
+        return out
 
+    for action in parser._subparsers._group_actions:          # the COMMAND sub-parsers
+        if command in action.choices:
+            return collect(action.choices[command])
+    return {}
+
+
+def _flag_words(message: str, flags: dict) -> str:
+    """The library's message with the parameters the command line sets spelled as flags.
+
+    ``nominal_until=-1.0`` becomes ``--nominal-until -1.0`` and ``force=True``
+    ``--force``, for the options the command has; the rest of the message is kept.
+    """
+    def flag(m):
+        name, value = m.group(1), m.group(2)
+        if name not in flags:
+            return m.group(0)
+        return flags[name] if value == "True" else f"{flags[name]} {value}"
+
+    return re.sub(r"\b([a-z][a-z0-9_]*)=(True\b|[^\s,;:)]+)", flag, message)
+
+
+def main(argv=None) -> int:
+    """Run ``fditk``; returns the exit code.
+
+    An error fditk raises on purpose (:class:`fditk.errors.FditkError`: bad input, a file
+    that may not be overwritten, a machine that cannot build or run something) prints
+    ``fditk <command>: error: <message>`` and returns 2; anything else is a bug and
+    surfaces with its traceback.  Output piped into a program that stops reading
+    (``| head``) ends quietly with code 1.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
@@ -61,9 +112,15 @@ def main(argv=None):
         return 0
     try:
         args.func(args)
-    except (UserError, LogFormatError, RobotModelError, ModelFileError, EffectError, FMUError,
-            BankError, FileExistsError, ValueError) as exc:
-        print(f"fditk {args.command}: error: {exc}", file=sys.stderr)
+        sys.stdout.flush()
+    except FditkError as exc:
+        msg = _flag_words(str(exc), _flags_of(parser, args.command))
+        print(f"fditk {args.command}: error: {msg}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # the reader went away: send what is still buffered nowhere (so that the flush at
+        # exit does not fail again) and exit 1 without a traceback (Python's recipe)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 1
     return 0
-
