@@ -9,7 +9,8 @@ lets anything else surface as the bug it is.
 from __future__ import annotations
 
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
-           "BankError", "FMUError", "CodegenError", "OutputExistsError", "NominalDataWarning", "FditkWarning"]
+           "BankError", "DetectionError", "FMUError", "CodegenError", "OutputExistsError",
+           "NominalDataWarning", "FditkWarning"]
 
 
 class FditkError(Exception):
@@ -34,6 +35,10 @@ class ModelFileError(FditkError, ValueError):
 
 class BankError(FditkError, ValueError):
     """Bad input to the observer bank (names the file, column or parameter)."""
+
+
+class DetectionError(FditkError, ValueError):
+    """Bad input to fault detection (names the parameter and how to fix it)."""
 
 
 class FMUError(FditkError, RuntimeError):

@@ -17,14 +17,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fditk.errors import FditkError, NominalDataWarning
+from fditk.errors import DetectionError, NominalDataWarning
 
 __all__ = ["Thresholds", "calibrate_thresholds", "hysteresis", "DetectionError",
            "NominalDataWarning"]
 
 
-class DetectionError(FditkError, ValueError):
-    """Bad input to fault detection (names the parameter and how to fix it)."""
 
 
 @dataclass
