@@ -41,6 +41,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from fditk.model.plant import rk4
+
 __all__ = ["TrunkParams", "MODES", "FAULT_NUMBER", "trunk_rhs", "simulate_trunk",
            "excitation", "trunk_log", "write_training_set", "fault_case", "lagged_params",
            "trunk_plant_dae", "OUTPUTS", "INPUTS"]
@@ -105,18 +107,13 @@ def trunk_rhs(par: TrunkParams = TrunkParams()) -> ca.Function:
 
 
 def _rk4_log(par, dt, substeps):
+    """The sample step ``step(x, u, b, s) -> x_next``: :func:`fditk.model.plant.rk4` over
+    ``dt`` with the inputs held (the FMU is stepped with the same integrator)."""
     f = trunk_rhs(par)
     x = ca.SX.sym("x", 7)
     u, b, s = ca.SX.sym("u", 3), ca.SX.sym("b", 3), ca.SX.sym("s")
-    h = dt / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = f(xk, u, b, s)
-        k2 = f(xk + h / 2 * k1, u, b, s)
-        k3 = f(xk + h / 2 * k2, u, b, s)
-        k4 = f(xk + h * k3, u, b, s)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function("step", [x, u, b, s], [xk])
+    xk = rk4(lambda _t, xx: f(xx, u, b, s), x, dt, substeps)
+    return ca.Function("step", [x, u, b, s], [xk], ["x", "u", "block", "gain"], ["x_next"])
 
 
 @lru_cache(maxsize=32)
@@ -271,8 +268,8 @@ def trunk_plant_dae(params: TrunkParams = None, name="soft_trunk") -> ca.DaeBuil
     Inputs ``u_1..u_3`` (valve commands) and the fault inputs ``block_1..block_3``
     (1 = tube blocked), ``pump_gain`` (start 1), ``offset_x``, ``offset_z`` (marker
     displacement [m]); states (also outputs) ``x, z, vx, vz`` and the chamber pressures
-    ``p_1..p_3`` [kPa]; outputs ``y_x, y_z, y_vx, y_vz`` (the marker, noise-free).  A dead time is not part of the FMU (delay the
-    commands in the master).
+    ``p_1..p_3`` [kPa]; outputs ``y_x, y_z, y_vx, y_vz`` (the marker, noise-free).  A dead
+    time is not part of the FMU (delay the commands in the master).
     """
     par = params or TrunkParams()
     f = trunk_rhs(par)
@@ -294,11 +291,13 @@ def trunk_plant_dae(params: TrunkParams = None, name="soft_trunk") -> ca.DaeBuil
     return dae
 
 
-def export_fmu(path, params=None, *, force=False):
-    """The soft trunk plant as an FMI 3.0 model-exchange FMU (parameters embedded as
-    ``extra/org.fditk/soft_trunk.toml``)."""
+def export_fmu(path, params: TrunkParams = None, *, force: bool = False) -> Path:
+    """The soft trunk plant (:func:`trunk_plant_dae`) as an FMI 3.0 model-exchange FMU.
+
+    The parameters travel inside as ``extra/org.fditk/soft_trunk.toml``; an existing
+    ``path`` raises :class:`fditk.errors.OutputExistsError` unless ``force``.
+    """
     from dataclasses import asdict
-    from pathlib import Path
 
     from fditk.fmu.export import _ident, export_dae_fmu
 
@@ -306,7 +305,7 @@ def export_fmu(path, params=None, *, force=False):
     path = Path(path).resolve()
     text = "# fditk soft trunk parameters\n" + "".join(
         f"{k} = {v!r}\n" for k, v in asdict(par).items())
-    return export_dae_fmu(trunk_plant_dae(par, _ident(path.stem)), path,
+    return export_dae_fmu(trunk_plant_dae, path, args=(par, _ident(path.stem)),
                           extra={"soft_trunk.toml": text}, force=force)
 
 

@@ -1,18 +1,20 @@
 """FMI 2.0 co-simulation export of a robot plant, through pythonfmu.
 
 The FMU carries the fditk model file and a small pythonfmu slave that rebuilds the
-plant with fditk at instantiation and steps it with RK4 (zero-order-hold inputs).  It
+plant with fditk at instantiation (:func:`fditk.model.plant.robot_plant`) and steps it
+with :func:`fditk.model.plant.rk4` (zero-order-hold inputs), as the direct simulation does.  It
 runs wherever Python with fditk (and pythonfmu) is installed: the price of FMI 2.0
 co-simulation without writing a C solver; the FMI 3.0 model-exchange export
 (:func:`fditk.fmu.export_robot_fmu`) is self-contained C.
 """
 from __future__ import annotations
 
-import shutil
 import tempfile
 from pathlib import Path
 
-from fditk.fmu.export import FMUError, _ident
+from fditk.errors import FMUError
+from fditk.fmu.export import _ident
+from fditk.io.files import atomic_write, check_output_path
 from fditk.model.robots import Robot
 
 __all__ = ["export_robot_fmu2"]
@@ -63,54 +65,67 @@ class {cls}(Fmi2Slave):
 '''
 
 
-def plant_stepper(robot: Robot, contact_link=None, substeps=4):
-    """``step(x, tau, scale, bias, F, h) -> (x_next, tau_applied)`` of the plant (RK4)."""
-    import casadi as ca
+def plant_stepper(robot: Robot, contact_link: str | None = None, substeps: int = 4):
+    """The plant's sample step for NumPy callers (the FMI 2.0 slave).
+
+    :func:`fditk.model.plant.robot_plant` discretized with
+    :func:`fditk.model.plant.discretize` (RK4, ``substeps`` per step, inputs held).
+
+    Returns
+    -------
+    step : callable
+        ``step(x, tau, scale, bias, F, h) -> (x_next, tau_applied)`` with ``x = (q, dq)``
+        (2 nv), ``tau, scale, bias`` (nv), ``F`` (3, N, world axes), ``h`` [s]; 1-D arrays.
+    joints : list of str
+        Identifier-safe joint names (the FMU's variable suffixes).
+    """
     import numpy as np
 
-    from fditk.model.dynamics import SymbolicDynamics
-    from fditk.model.simulate import forward_dynamics
+    from fditk.model.plant import discretize, robot_plant
 
-    dyn = SymbolicDynamics(robot)
     nv = robot.nv
-    sc, bi, Fc, h = ca.SX.sym("sc", nv), ca.SX.sym("bi", nv), ca.SX.sym("F", 3), ca.SX.sym("h")
-    tau_app = sc * dyn.tau + bi
-    ext = ca.SX.zeros(nv)
-    if contact_link:
-        from fditk.model.contact import contact_point
-        ext = dyn.point_jacobian(contact_link, contact_point(robot, contact_link)).T @ Fc
-    f = ca.Function("f", [dyn.q, dyn.dq, dyn.tau, sc, bi, Fc],
-                    [ca.vertcat(dyn.dq, forward_dynamics(dyn, tau_app, ext))])
-    x = ca.SX.sym("x", 2 * nv)
-    args = [dyn.tau, sc, bi, Fc]
-    xk = x
-    hs = h / substeps
-    for _ in range(substeps):
-        k1 = f(xk[:nv], xk[nv:], *args)
-        k2 = f((xk + hs / 2 * k1)[:nv], (xk + hs / 2 * k1)[nv:], *args)
-        k3 = f((xk + hs / 2 * k2)[:nv], (xk + hs / 2 * k2)[nv:], *args)
-        k4 = f((xk + hs * k3)[:nv], (xk + hs * k3)[nv:], *args)
-        xk = xk + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    step = ca.Function("step", [x, dyn.tau, sc, bi, Fc, h], [xk, tau_app])
+    step = discretize(robot_plant(robot, contact_link=contact_link), substeps)
+    limit, tau_ext = np.full(nv, np.inf), np.zeros(nv)
 
     def run(x0, tau, scale, bias, F, dt):
-        xn, tap = step(x0, tau, scale, bias, F, dt)
+        xn, tap = step(x0, tau, scale, bias, limit, tau_ext, F, dt)
         return np.array(xn).ravel(), np.array(tap).ravel()
 
     return run, [_ident(j) for j in robot.joint_names]
 
 
-def export_robot_fmu2(robot: Robot, path, *, contact_link=None, force=False) -> Path:
-    """Build an FMI 2.0 co-simulation FMU of the robot plant (needs pythonfmu)."""
+def export_robot_fmu2(robot: Robot, path, *, contact_link: str | None = None,
+                      force: bool = False) -> Path:
+    """Build an FMI 2.0 co-simulation FMU of the robot plant (needs pythonfmu).
+
+    Parameters
+    ----------
+    robot : Robot
+    path : path-like
+        The ``.fmu`` file; its stem names the slave class.
+    contact_link : str, optional
+        Link that takes the contact force ``F_x..F_z`` (at its centre of mass).
+    force : bool
+        Replace an existing file (else :class:`fditk.errors.OutputExistsError`).
+
+    Returns
+    -------
+    Path
+        The FMU written.  It runs where Python with fditk and pythonfmu is installed.
+
+    Raises
+    ------
+    FMUError
+        pythonfmu is not installed (``pip install fditk[fmi2]``).
+    """
     try:
         from pythonfmu.builder import FmuBuilder
     except ImportError:
-        raise FMUError("FMI 2.0 export needs pythonfmu: pip install pythonfmu") from None
+        raise FMUError("FMI 2.0 co-simulation export needs pythonfmu: "
+                       "pip install fditk[fmi2]") from None
     from fditk.model.modelfile import model_toml
 
-    path = Path(path).resolve()
-    if path.exists() and not force:
-        raise FileExistsError(f"{path} exists; pass --force to replace it")
+    path = check_output_path(Path(path).resolve(), force=force)
     cls = "".join(part.capitalize() for part in _ident(path.stem).split("_")) or "Plant"
     with tempfile.TemporaryDirectory(prefix="fditk-fmu2-") as tmp:
         tmp = Path(tmp)
@@ -119,6 +134,5 @@ def export_robot_fmu2(robot: Robot, path, *, contact_link=None, force=False) -> 
         model = tmp / "model.toml"
         model.write_text(model_toml(robot))
         built = FmuBuilder.build_FMU(script, dest=tmp, project_files={model})
-        path.parent.mkdir(parents=True, exist_ok=True)
-        shutil.move(str(built), path)
+        atomic_write(path, Path(built).read_bytes(), force=force)
     return path

@@ -10,8 +10,9 @@ The controller is ``tau_cmd = tau_ff + Kp (q_ref - q) + Kd (dq_ref - dq)``,
 evaluated at each sample as a digital controller does; the actuators apply
 ``tau_applied = scale * tau_cmd + tau_add``, held constant over the sample step
 (zero-order hold, as are ``tau_ext`` and the other inputs); the state is integrated
-with classic Runge-Kutta 4 (``substeps`` per step).  The whole run is one
-CasADi ``mapaccum`` call.
+with classic Runge-Kutta 4 (``substeps`` per step).  The plant and the integrator are
+:func:`fditk.model.plant.robot_plant` and :func:`fditk.model.plant.rk4`, as in the FMU
+exports.  The whole run is one CasADi ``mapaccum`` call.
 """
 from __future__ import annotations
 
@@ -20,19 +21,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from fditk.model.contact import contact_point as default_contact_point
 from fditk.model.dynamics import SymbolicDynamics
+from fditk.model.plant import forward_dynamics, rk4, robot_plant
 from fditk.model.robots import Robot
 
 __all__ = ["SimulationResult", "simulate", "forward_dynamics"]
-
-
-def forward_dynamics(dyn: SymbolicDynamics, tau_applied, tau_ext):
-    """Joint accelerations (SX, nv) of the plant for applied and external torques."""
-    p = dyn.momentum
-    Mt = ca.jacobian(p, dyn.dq)
-    dpdq_dq = ca.jtimes(p, dyn.q, dyn.dq)
-    a = ca.substitute(dyn.drift, dyn.tau, tau_applied)
-    return ca.solve(Mt, a + tau_ext - dpdq_dq)
 
 
 @dataclass
@@ -122,13 +116,16 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
         Actuator torque limit [N m]: the applied torque is clipped to ±saturation
         (``inf`` where the actuator is healthy).
     contact_frame : str, optional
-        Frame (link) where ``contact_force`` acts (at its origin).
+        Frame (link) where ``contact_force`` acts.
     contact_force : (n, 3) array, optional
         Force on ``contact_frame`` in world axes [N]; adds ``J^T F`` to the joints.
     contact_point : (3,) array, optional
-        Where the force acts, in the frame's axes [m] (default its origin).
+        Where the force acts, in the frame's axes [m].  Default: the link's centre of
+        mass (:func:`fditk.model.contact.contact_point`), as in the FMU plants and the
+        collision isolation of :mod:`fditk.fdi` (this default used to be the frame's
+        origin; pass ``contact_point=[0, 0, 0]`` for that).
     substeps : int
-        RK4 steps per sample step.
+        RK4 steps per sample step (:func:`fditk.model.plant.rk4`).
     noise_q, noise_dq : float
         Standard deviation of white measurement noise on q [rad] and dq [rad/s].
     rng : int or numpy Generator, optional
@@ -156,37 +153,22 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
     q0 = q_ref[0] if q0 is None else np.asarray(q0, float)
     dq0 = dq_ref[0] if dq0 is None else np.asarray(dq0, float)
 
+    if contact_frame is not None and contact_point is None:
+        contact_point = default_contact_point(robot, contact_frame)
     dyn = SymbolicDynamics(robot)
+    plant = robot_plant(robot, contact_link=contact_frame, contact_point=contact_point,
+                        dyn=dyn)
     qr, dqr, ff, sc, ta, te, sa = (ca.SX.sym(nm, nv)
                                    for nm in ("qr", "dqr", "ff", "sc", "ta", "te", "sa"))
     fc = ca.SX.sym("fc", 3)
     ins = [qr, dqr, ff, sc, ta, te, sa, fc]
     h = ca.SX.sym("h")
-    tau_cmd = ff + ca.DM(kp) * (qr - dyn.q) + ca.DM(kd) * (dqr - dyn.dq)
-    tau_app = ca.fmin(ca.fmax(sc * tau_cmd, -sa), sa) + ta
-    ctrl = ca.Function("ctrl", [dyn.q, dyn.dq, *ins], [tau_cmd, tau_app])
-    u_app = ca.SX.sym("u_app", nv)          # applied torque, held over the step
-    if contact_frame is not None:
-        Jc = dyn.point_jacobian(contact_frame, contact_point)
-        ext = te + Jc.T @ fc                # the contact force acts on the moving state
-    else:
-        ext = te
-    ddq = forward_dynamics(dyn, u_app, ext)
-    f = ca.Function("f", [dyn.q, dyn.dq, u_app, te, fc], [ca.vertcat(dyn.dq, ddq)])
     x = ca.SX.sym("x", 2 * nv)
-    tc, tap = ctrl(x[:nv], x[nv:], *ins)
-
-    def rhs(xx):
-        return f(xx[:nv], xx[nv:], tap, te, fc)
-
-    hs = h / substeps
-    xk = x
-    for _ in range(substeps):
-        k1 = rhs(xk)
-        k2 = rhs(xk + hs / 2 * k1)
-        k3 = rhs(xk + hs / 2 * k2)
-        k4 = rhs(xk + hs * k3)
-        xk = xk + hs / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    tc = ff + ca.DM(kp) * (qr - x[:nv]) + ca.DM(kd) * (dqr - x[nv:])
+    tap = plant(x, tc, sc, ta, sa, te, fc)[1]
+    ctrl = ca.Function("ctrl", [x, *ins], [tc, tap])
+    # the command is sampled at the step's start and held (zero-order hold)
+    xk = rk4(lambda _t, xx: plant(xx, tc, sc, ta, sa, te, fc)[0], x, h, substeps)
     step = ca.Function("step", [x, h, *ins], [xk, ca.vertcat(tc, tap)])
     sim = step.mapaccum("sim", n - 1, [0], [0])
     H = np.diff(t)[None, :]
@@ -195,9 +177,8 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
     X = np.hstack([np.concatenate([q0, dq0])[:, None], np.array(X)]).T
     TT = np.array(TT).T
     # torques at the last sample
-    tc_last, tap_last = ctrl(X[-1, :nv], X[-1, nv:], *(a[-1] for a in
-                                                      (q_ref, dq_ref, tau_ff, scale, tau_add,
-                                                       tau_ext, sat, Fc)))
+    tc_last, tap_last = ctrl(X[-1], *(a[-1] for a in (q_ref, dq_ref, tau_ff, scale, tau_add,
+                                                      tau_ext, sat, Fc)))
     tau = np.vstack([TT[:, :nv], np.array(tc_last).T])
     tau_applied = np.vstack([TT[:, nv:], np.array(tap_last).T])
     q_true, dq_true = X[:, :nv], X[:, nv:]
@@ -209,6 +190,7 @@ def simulate(robot: Robot, t, *, q0=None, dq0=None, q_ref=None, dq_ref=None, tau
     dq = dq_true + noise_dq * rng.standard_normal(dq_true.shape) if noise_dq else dq_true.copy()
     tau_contact = np.zeros((n, nv))
     if contact_frame is not None:
+        Jc = dyn.point_jacobian(contact_frame, contact_point)
         fJ = ca.Function("J", [dyn.q], [Jc.T]).map(n)
         JT = np.array(fJ(q_true.T)).reshape(nv, n, 3)
         tau_contact = np.einsum("ikj,kj->ki", JT, Fc)

@@ -1,0 +1,239 @@
+"""Stepping FMUs from Python with fmpy: model exchange with fditk's RK4, co-simulation with
+the FMU's own ``doStep``.
+
+:class:`FMUPlant` runs FMI 3.0 model-exchange FMUs (fditk's or another tool's): inputs set,
+the continuous states integrated with :func:`fditk.model.plant.rk4` (the integrator of
+:func:`fditk.model.simulate.simulate`, inputs held over the step).  :class:`CoSimPlant` runs
+FMI 2.0 co-simulation FMUs.  :func:`open_plant` picks one by the FMU's kind.
+"""
+from __future__ import annotations
+
+import ctypes
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from fditk.errors import FMUError
+from fditk.model.plant import rk4
+
+__all__ = ["FMUPlant", "CoSimPlant", "open_plant"]
+
+
+def _read_description(path: Path):
+    """The model description of an FMU file, or an FMUError that names the file."""
+    from fmpy import read_model_description
+
+    if not path.is_file():
+        raise FMUError(f"{path}: no such FMU")
+    try:
+        return read_model_description(str(path))
+    except Exception as exc:     # fmpy raises plain exceptions on bad archives
+        raise FMUError(f"{path}: not a readable FMU ({exc})") from None
+
+
+def _require_binary(path, plat, hint=""):
+    """An FMUError unless the FMU has a binary for ``plat`` (fmpy's platform name)."""
+    import fmpy
+
+    if not any(plat in p or "linux64" in p for p in fmpy.supported_platforms(str(path))):
+        raise FMUError(f"{path}: no binary for this platform ({plat}){hint}")
+
+
+class FMUPlant:
+    """Step an FMI 3.0 model-exchange FMU (from fditk or another tool) with fixed-step RK4.
+
+    Parameters
+    ----------
+    path : path
+        The ``.fmu`` file.
+    """
+
+    def __init__(self, path):
+        import fmpy
+
+        path = Path(path)
+        md = _read_description(path)
+        if md.fmiVersion != "3.0" or md.modelExchange is None:
+            raise FMUError(f"{path}: FMI {md.fmiVersion} "
+                           f"{'model exchange' if md.modelExchange else 'co-simulation'}; "
+                           "FMUPlant steps FMI 3.0 model-exchange FMUs")
+        _require_binary(path, fmpy.platform_tuple, "; rebuild it here with `fditk fmu export`")
+        self.path = path
+        self.md = md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.unzipdir = fmpy.extract(str(path))
+        from fmpy.fmi3 import FMU3Model
+        self.fmu = FMU3Model(guid=md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=md.modelExchange.modelIdentifier,
+                             instanceName="fditk")
+        self.fmu.instantiate()
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.fmu.enterContinuousTimeMode()
+        self.nx = md.numberOfContinuousStates
+        self._xb = np.zeros(self.nx)
+        self._db = np.zeros(self.nx)
+        dp = ctypes.POINTER(ctypes.c_double)
+        self._xp = self._xb.ctypes.data_as(dp)
+        self._dp = self._db.ctypes.data_as(dp)
+        self.fmu.getContinuousStates(self._xp, self.nx)
+        self.x = self._xb.copy()
+        self.t = 0.0
+        # the state order: the variables whose derivatives the FMU declares
+        by_vr = {v.valueReference: v for v in md.modelVariables}
+        self.state_names = [v.derivative.name for v in md.derivatives] \
+            if md.derivatives and hasattr(md.derivatives[0], "derivative") else []
+        if not self.state_names:
+            self.state_names = [by_vr[d.variable.valueReference].derivative.name
+                                for d in md.derivatives]
+
+    def fditk_model(self):
+        """The fditk model stored in the FMU (None for FMUs fditk did not make)."""
+        p = Path(self.unzipdir) / "extra" / "org.fditk" / "model.toml"
+        if not p.is_file():
+            return None
+        from fditk.model.modelfile import load_model
+        return load_model(p)
+
+    def ref(self, names):
+        missing = [n for n in names if n not in self.vr]
+        if missing:
+            raise FMUError(f"{self.path}: no variable(s) {missing}; it has "
+                           f"{sorted(self.vr)[:20]}...")
+        return [self.vr[n] for n in names]
+
+    def set(self, names, values):
+        self.fmu.setFloat64(self.ref(names), [float(v) for v in values])
+
+    def get(self, names):
+        return np.array(self.fmu.getFloat64(self.ref(names)))
+
+    def set_state(self, x):
+        self.x = np.asarray(x, float).copy()
+        self._put(self.x)
+
+    def _put(self, x):
+        self._xb[:] = x
+        self.fmu.setContinuousStates(self._xp, self.nx)
+
+    def _f(self, t, x):
+        self.fmu.setTime(t)
+        self._put(x)
+        self.fmu.getContinuousStateDerivatives(self._dp, self.nx)
+        return self._db.copy()
+
+    def step(self, h, substeps=2):
+        """Advance by ``h`` seconds, inputs held (zero-order hold), classic RK4.
+
+        Parameters
+        ----------
+        h : float, s
+        substeps : int
+            RK4 steps of ``h / substeps`` (:func:`fditk.model.plant.rk4`).
+
+        Returns
+        -------
+        x : (nx,) array
+            The continuous states at the new time (order :attr:`state_names`).
+        """
+        x = rk4(self._f, self.x, h, substeps, t=self.t)
+        self.x, self.t = x, self.t + h
+        self.fmu.setTime(self.t)
+        self._put(x)
+        return x
+
+    def set_initial(self, joints, q0, dq0):
+        """Start the plant at ``q0, dq0`` (joint order ``joints``, identifier-safe names)."""
+        x = []
+        for nm in self.state_names:
+            kind, jn = nm.split("_", 1)
+            i = joints.index(jn)
+            x.append(q0[i] if kind == "q" else dq0[i])
+        self.set_state(x)
+
+    def read(self, joints):
+        """Current joint positions and velocities (order ``joints``)."""
+        idx_q = [self.state_names.index(f"q_{j}") for j in joints]
+        idx_dq = [self.state_names.index(f"dq_{j}") for j in joints]
+        return self.x[idx_q], self.x[idx_dq]
+
+    def close(self):
+        try:
+            self.fmu.terminate()
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+
+class CoSimPlant:
+    """A co-simulation FMU (FMI 2.0, e.g. one built with pythonfmu or another tool): inputs
+    set, ``doStep``, outputs ``q_<joint>``, ``dq_<joint>`` read back."""
+
+    def __init__(self, path):
+        import fmpy
+
+        path = Path(path)
+        md = _read_description(path)
+        if md.coSimulation is None:
+            raise FMUError(f"{path}: not a co-simulation FMU")
+        if md.fmiVersion != "2.0":
+            raise FMUError(f"{path}: FMI {md.fmiVersion} co-simulation; CoSimPlant runs FMI 2.0 "
+                           "co-simulation FMUs (FMI 3.0: export model exchange)")
+        _require_binary(path, fmpy.platform)
+        from fmpy.fmi2 import FMU2Slave
+
+        self.path, self.md = path, md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.unzipdir = fmpy.extract(str(path))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName="fditk")
+        self.fmu.instantiate()
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.fmu.exitInitializationMode()
+        self.t = 0.0
+        self.state_names = None
+
+    ref = FMUPlant.ref
+
+    def set(self, names, values):
+        self.fmu.setReal(self.ref(names), [float(v) for v in values])
+
+    def get(self, names):
+        return np.array(self.fmu.getReal(self.ref(names)))
+
+    def fditk_model(self):
+        """The fditk model inside an FMU that fditk exported (None for other tools')."""
+        p = Path(self.unzipdir) / "resources" / "model.toml"
+        if not p.is_file():
+            return None
+        from fditk.model.modelfile import load_model
+        return load_model(p)
+
+    def set_initial(self, joints, q0, dq0):
+        """Start where the FMU allows: fditk's FMI 2.0 plants take q_/dq_ start values."""
+        if self.md.generationTool and "PythonFMU" in self.md.generationTool and \
+                self.fditk_model() is not None:
+            self.set([f"q_{j}" for j in joints] + [f"dq_{j}" for j in joints],
+                     list(q0) + list(dq0))
+
+    def read(self, joints):
+        return (self.get([f"q_{j}" for j in joints]), self.get([f"dq_{j}" for j in joints]))
+
+    def step(self, h):
+        self.fmu.doStep(self.t, h)
+        self.t += h
+
+    close = FMUPlant.close
+
+
+def open_plant(path):
+    """:class:`FMUPlant` for model-exchange FMUs, :class:`CoSimPlant` for co-simulation ones."""
+    md = _read_description(Path(path))
+    if md.modelExchange is not None and md.fmiVersion == "3.0":
+        return FMUPlant(path)
+    if md.coSimulation is not None:
+        return CoSimPlant(path)
+    return FMUPlant(path)           # raises the version/kind error
