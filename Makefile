@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast bench clean
+.PHONY: demo test test-fast bench fmus clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -26,6 +26,9 @@ bench: $(STAMP)
 	$(PY) benchmarks/bench_diagnosis.py
 	$(PY) benchmarks/bench_fdi.py
 	$(PY) benchmarks/bench_bank.py
+
+fmus: $(STAMP)
+	$(PY) fmu/export_all.py fmu/build --force
 
 clean:
 	rm -rf out examples/out .pytest_cache

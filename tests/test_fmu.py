@@ -84,8 +84,10 @@ def test_closed_loop_fault_and_collision_detected_and_isolated(fmu_2r):
     robot, path = fmu_2r
     res = cosimulate(path, duration=4.0, noise_dq=2e-4, faults=[
         "actuator_loss@joint2:1.5-2.0:0.5", "collision@link2:3.0-3.3:20,0,-15"])
-    # the online residual is the batch residual of the recorded log
-    r_batch = fditk.MomentumResidual(robot).run(res.t, res.q, res.dq, res.tau)
+    # the online residual is the batch residual of the recorded log (trapezoid by default)
+    assert res.method == "trapezoid"
+    r_batch = fditk.MomentumResidual(robot, method="trapezoid").run(res.t, res.q, res.dq,
+                                                                   res.tau)
     np.testing.assert_allclose(res.r, r_batch, atol=1e-9)
     nominal = res.t < 1.4
     thr = calibrate_thresholds(res.t[nominal], res.r[nominal], robot.joint_names)
@@ -141,6 +143,7 @@ def test_bad_fmus_give_clear_errors(tmp_path, fmu_2r):
         cosimulate(path, duration=0.1, faults=["bias@knee:0-1:1"])
 
 
+@pytest.mark.slow
 def test_cli_fmu_export_and_cosim(tmp_path):
     fmu, js = tmp_path / "plant.fmu", tmp_path / "e.json"
     p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "export", "planar_2r",
@@ -154,11 +157,12 @@ def test_cli_fmu_export_and_cosim(tmp_path):
     assert p.returncode == 0, p.stderr
     d = json.loads(cj.read_text())
     assert d["samples"] == 2001 and d["faults"][0]["kind"] == "actuator_loss"
+    assert d["method"] == "trapezoid" and "residual trapezoid" in p.stdout
     lg = fditk.read_robot_log(log)
     assert lg.joints == ["joint1", "joint2"] and "r_joint1" in lg.extra
     p = subprocess.run([sys.executable, "-m", "fditk.cli", "cosim", str(fmu), "--fault",
                         "collision@link2:1-2:1,2,3"], capture_output=True, text=True)
-    assert p.returncode == 2 and "contact-link" in p.stderr
+    assert p.returncode == 2 and "contact link" in p.stderr
 
 
 @pytest.fixture(scope="module")
@@ -193,22 +197,18 @@ def test_third_party_fmi2_cosimulation_fmu(pythonfmu_2r):
 
 
 def test_casadi_reimports_the_fmu(fmu_2r):
-    """casadi.DaeBuilder(name, fmu folder) gives the same ODE as fditk's symbolic plant."""
+    """casadi.DaeBuilder(name, fmu folder) gives the ODE of Pinocchio's ABA."""
     import casadi as ca
     import fmpy
-
-    from fditk.model.dynamics import SymbolicDynamics
-    from fditk.model.simulate import forward_dynamics
+    import pinocchio as pin
 
     robot, path = fmu_2r
+    m, data = robot.model, robot.model.createData()
     d = fmpy.extract(str(path))
     try:
         dae = ca.DaeBuilder("reimport", str(d), {})
         assert dae.x() == ["q_joint1", "q_joint2", "dq_joint1", "dq_joint2"]
         ode = dae.create("ode", ["x", "u"], ["ode"])
-        dyn = SymbolicDynamics(robot)
-        ref = ca.Function("ref", [dyn.q, dyn.dq, dyn.tau],
-                          [forward_dynamics(dyn, dyn.tau, ca.DM.zeros(2))])
         rng = np.random.default_rng(0)
         for _ in range(5):
             q, dq, tau = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2) * 5
@@ -218,7 +218,7 @@ def test_casadi_reimports_the_fmu(fmu_2r):
             u[names.index("scale_joint1")] = u[names.index("scale_joint2")] = 1.0
             out = np.array(ode(np.concatenate([q, dq]), u)).ravel()
             np.testing.assert_allclose(out[:2], dq, atol=1e-12)
-            np.testing.assert_allclose(out[2:], np.array(ref(q, dq, tau)).ravel(), atol=1e-9)
+            np.testing.assert_allclose(out[2:], pin.aba(m, data, q, dq, tau), atol=1e-9)
     finally:
         shutil.rmtree(d, ignore_errors=True)
 
@@ -321,3 +321,144 @@ def test_cli_exports_the_soft_trunk(tmp_path):
     p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "export", "soft_trunk",
                         "--out", str(tmp_path / "t.fmu")], capture_output=True, text=True)
     assert p.returncode == 2 and "exists" in p.stderr
+
+
+def test_rk4_is_the_fourth_order_taylor_step_for_numpy_and_casadi():
+    """On dx/dt = -a x one RK4 step of h multiplies x by 1 + z + z²/2 + z³/6 + z⁴/24,
+    z = -a h (closed form); NumPy and CasADi callers get the same numbers."""
+    import casadi as ca
+
+    from fditk.model.plant import rk4
+
+    a, h, x0, n = 3.0, 0.05, np.array([1.0, -2.0]), 3
+    z = -a * h / n
+    expect = x0 * (1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24) ** n
+    x_np = rk4(lambda t, x: -a * x, x0, h, substeps=n)
+    xs, hs = ca.SX.sym("x", 2), ca.SX.sym("h")
+    step = ca.Function("step", [xs, hs], [rk4(lambda t, x: -a * x, xs, hs, substeps=n)])
+    np.testing.assert_allclose(x_np, expect, rtol=1e-15)
+    np.testing.assert_allclose(np.array(step(x0, h)).ravel(), x_np, rtol=1e-15)
+    # time-varying right-hand side: the stages see t, t + h/2, t + h (dx/dt = t: exact)
+    assert rk4(lambda t, x: t, 0.0, 0.4, substeps=2, t=1.0) == pytest.approx(
+        (1.4**2 - 1.0) / 2, rel=1e-14)
+    with pytest.raises(ValueError, match="substeps must be a positive integer"):
+        rk4(lambda t, x: x, x0, h, substeps=0)
+
+
+def test_robot_plant_is_pinocchio_aba_with_faults_and_contact():
+    """The one plant: ddq = ABA(q, dq, clip(scale tau) + bias + J_com^T F), with J_com the
+    world-axes Jacobian of link2's centre of mass, computed by Pinocchio."""
+    import pinocchio as pin
+
+    from fditk.model.plant import robot_plant
+
+    robot = fditk.load_robot("planar_2r")
+    plant = robot_plant(robot, contact_link="link2")
+    ref = robot.copy()
+    m = ref.model
+    f = m.frames[m.getFrameId("link2")]
+    com = np.array(m.inertias[f.parentJoint].lever)
+    fid = m.addFrame(pin.Frame("com2", f.parentJoint, f.placement * pin.SE3(np.eye(3), com),
+                               pin.FrameType.OP_FRAME))
+    d = m.createData()
+    rng = np.random.default_rng(4)
+    for _ in range(4):
+        q, dq, tau = rng.normal(size=2), rng.normal(size=2), 10 * rng.normal(size=2)
+        sc, bi, F = rng.uniform(0, 1, 2), rng.normal(size=2), 20 * rng.normal(size=3)
+        lim = np.array([np.inf, 2.0])
+        dx, tap = (np.array(v).ravel() for v in plant(np.r_[q, dq], tau, sc, bi, lim,
+                                                        np.zeros(2), F))
+        applied = np.clip(sc * tau, -lim, lim) + bi
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        J = pin.getFrameJacobian(m, d, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        np.testing.assert_allclose(tap, applied, atol=1e-14)
+        np.testing.assert_allclose(dx[:2], dq, atol=0)
+        np.testing.assert_allclose(dx[2:], pin.aba(m, d, q, dq, applied + J.T @ F), atol=1e-9)
+
+
+def test_simulate_contact_defaults_to_the_centre_of_mass():
+    """simulate's contact point defaults to the link's centre of mass: the contact torque
+    in tau_fault is J_com(q)^T F (Pinocchio), not the frame origin's."""
+    import pinocchio as pin
+
+    robot = fditk.load_robot("planar_2r")
+    t = np.arange(0, 0.2, 1e-3)
+    F = np.tile([5.0, 0.0, -8.0], (t.size, 1))
+    kw = dict(q0=[-1.0, 0.4], contact_frame="link2", contact_force=F)
+    sim = fditk.simulate(robot, t, **kw)
+    origin = fditk.simulate(robot, t, contact_point=[0, 0, 0], **kw)
+    assert np.abs(sim.q_true - origin.q_true).max() > 1e-4
+    m = robot.model
+    f = m.frames[m.getFrameId("link2")]
+    lever = np.array(m.inertias[f.parentJoint].lever)
+    d = m.createData()
+    for k in (0, t.size - 1):
+        q = sim.q_true[k]
+        pin.computeJointJacobians(m, d, q)
+        pin.updateFramePlacements(m, d)
+        Jf = pin.getFrameJacobian(m, d, m.getFrameId("link2"), pin.LOCAL_WORLD_ALIGNED)
+        R = d.oMf[m.getFrameId("link2")].rotation
+        Jcom = Jf[:3] - pin.skew(R @ lever) @ Jf[3:]
+        np.testing.assert_allclose(sim.tau_fault[k], Jcom.T @ F[k], atol=1e-10)
+
+
+def test_export_errors_name_the_fix(tmp_path, fmu_2r, monkeypatch):
+    from fditk.errors import OutputExistsError
+    from fditk.fmu.export import export_dae_fmu, robot_plant_dae
+    from fditk.fmu.fmi2 import export_robot_fmu2
+
+    robot, path = fmu_2r
+    with pytest.raises(OutputExistsError, match="force=True"):
+        export_robot_fmu(robot, path)
+    with pytest.raises(TypeError, match="not a DaeBuilder"):
+        export_dae_fmu(robot_plant_dae(robot), tmp_path / "x.fmu")
+    monkeypatch.setitem(sys.modules, "pythonfmu", None)
+    monkeypatch.setitem(sys.modules, "pythonfmu.builder", None)
+    with pytest.raises(FMUError, match=r"pip install fditk\[fmi2\]"):
+        export_robot_fmu2(robot, tmp_path / "cs.fmu")
+
+
+def test_cosim_residual_method_is_the_generators(fmu_2r):
+    """method="euler" runs the Euler generator online: the batch Euler residual of the
+    recorded log, and not the trapezoid one."""
+    robot, path = fmu_2r
+    res = cosimulate(path, duration=0.6, method="euler", faults=["bias@joint1:0.3-0.6:2.0"])
+    assert res.method == "euler" and res.to_dict()["method"] == "euler"
+    log = (res.t, res.q, res.dq, res.tau)
+    np.testing.assert_allclose(res.r, fditk.MomentumResidual(robot, method="euler").run(*log),
+                               atol=1e-9)
+    trap = fditk.MomentumResidual(robot, method="trapezoid").run(*log)
+    assert np.abs(res.r - trap).max() > 1e-6
+    with pytest.raises(ValueError, match="method must be"):
+        cosimulate(path, duration=0.1, method="rk4")
+
+
+@pytest.mark.slow
+def test_export_all_script_exports_and_validates_every_plant(tmp_path):
+    """fmu/export_all.py (``make fmus``): every registered plant, each fmpy-valid, and the
+    working directory untouched."""
+    import os
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    before = sorted(os.listdir(tmp_path))
+    p = subprocess.run([sys.executable, str(root / "fmu" / "export_all.py"),
+                        str(tmp_path / "build")], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert p.returncode == 0, p.stdout + p.stderr
+    assert sorted(os.listdir(tmp_path)) == sorted(before + ["build"])
+    names = {"planar_2r.fmu", "planar_2r_contact.fmu", "planar_2r_cs.fmu", "soft_trunk.fmu",
+             "soft_trunk_lagged.fmu"}
+    assert {f.name for f in (tmp_path / "build").iterdir()} == names
+    for n in names:
+        assert f"{n} " in p.stdout
+    assert "5 FMUs" in p.stdout and "all valid" in p.stdout and "dead time" in p.stdout
+    import fmpy
+
+    md = fmpy.read_model_description(str(tmp_path / "build" / "planar_2r_contact.fmu"))
+    assert {"F_x", "F_meas_z"} <= {v.name for v in md.modelVariables}
+    # a second run without --force refuses to replace them
+    p = subprocess.run([sys.executable, str(root / "fmu" / "export_all.py"),
+                        str(tmp_path / "build")], capture_output=True, text=True)
+    assert p.returncode != 0 and "exists" in p.stderr

@@ -14,7 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fditk.fmu.export import FMUError, _ident, open_plant
+from fditk.errors import FMUError
+from fditk.fmu.export import _ident
+from fditk.fmu.stepping import open_plant
 
 __all__ = ["parse_fault", "cosimulate", "CosimResult"]
 
@@ -26,21 +28,21 @@ def parse_fault(spec: str) -> dict:
         kind, target = head.split("@")
         t0, t1 = (float(x) for x in window.split("-"))
     except ValueError:
-        raise ValueError(f"--fault {spec!r}: expected KIND@TARGET:T0-T1[:VALUE], e.g. "
+        raise ValueError(f"fault {spec!r}: expected KIND@TARGET:T0-T1[:VALUE], e.g. "
                          "actuator_loss@joint2:8.0-9.0:0.5") from None
     if kind not in ("actuator_loss", "bias", "collision", "sensor_bias"):
-        raise ValueError(f"--fault {spec!r}: unknown kind {kind!r}; use actuator_loss, bias, "
+        raise ValueError(f"fault {spec!r}: unknown kind {kind!r}; use actuator_loss, bias, "
                          "collision or sensor_bias")
     if kind == "sensor_bias" and target not in ("x", "y", "z"):
-        raise ValueError(f"--fault {spec!r}: a sensor_bias targets a force axis x, y or z")
+        raise ValueError(f"fault {spec!r}: a sensor_bias targets a force axis x, y or z")
     if t1 <= t0:
-        raise ValueError(f"--fault {spec!r}: the window {t0}-{t1} is empty")
+        raise ValueError(f"fault {spec!r}: the window {t0}-{t1} is empty")
     try:
         vals = [float(x) for x in rest[0].split(",")] if rest else []
     except ValueError:
-        raise ValueError(f"--fault {spec!r}: {rest[0]!r} is not a number") from None
+        raise ValueError(f"fault {spec!r}: {rest[0]!r} is not a number") from None
     if kind == "collision" and len(vals) != 3:
-        raise ValueError(f"--fault {spec!r}: a collision needs a force Fx,Fy,Fz [N]")
+        raise ValueError(f"fault {spec!r}: a collision needs a force Fx,Fy,Fz [N]")
     value = vals if kind == "collision" else (vals[0] if vals else (1.0 if kind ==
                                                                    "actuator_loss" else 0.0))
     return {"kind": kind, "target": target, "start": t0, "end": t1, "value": value}
@@ -48,7 +50,32 @@ def parse_fault(spec: str) -> dict:
 
 @dataclass
 class CosimResult:
-    """What a co-simulation recorded (the standard log plus the online residual)."""
+    """What a co-simulation recorded: the standard log plus the online residual.
+
+    Attributes
+    ----------
+    t : (n,) array, s
+    q, dq : (n, nv) arrays, rad, rad/s
+        Measured joint positions and velocities (``dq`` with the measurement noise).
+    tau : (n, nv) array, N m
+        Commanded torques.
+    tau_applied : (n, nv) array, N m
+        Torques the faulty actuators applied.
+    r : (n, nv) array, N m
+        The online momentum residual.
+    joints : list of str
+    faults : list of dict
+        The fault schedule (:func:`parse_fault` dicts).
+    F_meas : (n, 3) array, N, optional
+        The FMU's force sensor, if it has one.
+    fmu : str
+        The FMU co-simulated.
+    controller : str
+    method : str
+        The residual's discretization (``"euler"`` or ``"trapezoid"``).
+    gain : float, 1/s
+        The residual gain ``K``.
+    """
 
     t: np.ndarray
     q: np.ndarray
@@ -59,8 +86,14 @@ class CosimResult:
     joints: list
     faults: list = field(default_factory=list)
     F_meas: np.ndarray | None = None
+    fmu: str = ""
+    controller: str = "pd"
+    method: str = "trapezoid"
+    gain: float = 50.0
 
-    def columns(self):
+    def columns(self) -> dict:
+        """Columns of the standard log (``t, q_*, dq_*, tau_*``) plus ``tau_applied_*``,
+        ``r_*`` and ``F_meas_*``."""
         cols = {"t": self.t}
         for kind, arr in (("q", self.q), ("dq", self.dq), ("tau", self.tau),
                           ("tau_applied", self.tau_applied), ("r", self.r)):
@@ -71,9 +104,51 @@ class CosimResult:
                 cols[f"F_meas_{a}"] = self.F_meas[:, i]
         return cols
 
+    def residual_rms(self) -> dict:
+        """RMS of the online residual per joint [N m]."""
+        return {j: float(np.sqrt(np.mean(self.r[:, i] ** 2)))
+                for i, j in enumerate(self.joints)}
+
+    def summary(self) -> str:
+        """The text ``fditk cosim`` prints."""
+        duration = float(self.t[-1] - self.t[0])
+        lines = [f"co-simulated {self.fmu} for {duration:g} s ({self.t.size} steps), "
+                 f"controller {self.controller}, residual {self.method}, faults: "
+                 f"{[f['kind'] + '@' + f['target'] for f in self.faults]}"]
+        for j, v in self.residual_rms().items():
+            lines.append(f"  online residual RMS {j:24s} {v:.4f} N m")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """The JSON of ``fditk cosim`` (strict: finite numbers only)."""
+        return {"fmu": str(self.fmu), "joints": list(self.joints), "samples": int(self.t.size),
+                "duration_s": float(self.t[-1]), "faults": self.faults,
+                "residual_rms": self.residual_rms(), "method": self.method,
+                "gain": np.asarray(self.gain, float).tolist(), "controller": self.controller}
+
+    def plot(self, ax=None):
+        """The online residual and ``tau_applied - tau`` per joint; returns the lines."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(len(self.joints), 1, sharex=True, squeeze=False)
+            ax = ax[:, 0]
+        axes = np.atleast_1d(ax)
+        if axes.size == 1 and len(self.joints) > 1:
+            axes = np.repeat(axes, len(self.joints))
+        lines = []
+        for i, (a, j) in enumerate(zip(axes, self.joints)):
+            lines += a.plot(self.t, self.tau_applied[:, i] - self.tau[:, i], color="0.6", lw=2,
+                            label=f"applied - commanded {j}")
+            lines += a.plot(self.t, self.r[:, i], label=f"online residual {j}")
+            a.set_ylabel("[N m]")
+        axes[-1].set_xlabel("t [s]")
+        return lines
+
 
 def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd", faults=(),
-               gain=50.0, reference=None, rng=0, bandwidth=20.0, noise_dq=0.0):
+               gain=50.0, reference=None, rng=0, bandwidth=20.0, noise_dq=0.0,
+               method="trapezoid", substeps=2) -> CosimResult:
     """Run the FMU plant in closed loop with a controller and the online residual.
 
     Parameters
@@ -91,13 +166,33 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
         Fault specs (:func:`parse_fault`).
     gain : float
         Residual gain K [1/s].
-    reference : (q, dq, ddq) callables or arrays, optional
-        Default: an exciting Fourier trajectory inside the joint limits.
+    reference : (q, dq, ddq) arrays, optional
+        Each ``(n, nv)`` on the time grid [rad, rad/s, rad/s²].  Default: an exciting
+        Fourier trajectory inside the joint limits.
+    rng : int
+        Seed of the default reference and of the measurement noise.
+    bandwidth : float, rad/s
+        Controller bandwidth: ``kp = bandwidth² m_i``, ``kd = 2 bandwidth m_i``.
+    noise_dq : float, rad/s
+        Standard deviation of white noise on the measured velocities.
+    method : {"trapezoid", "euler"}
+        Discretization of the residual generator
+        (:class:`fditk.residuals.momentum.MomentumResidual`).
+    substeps : int
+        RK4 steps per sample of a model-exchange FMU (:meth:`FMUPlant.step`).
+
+    Returns
+    -------
+    CosimResult
     """
     from fditk.model.dynamics import SymbolicDynamics
     from fditk.model.trajectory import effective_inertia, fourier_trajectory
     from fditk.residuals.momentum import MomentumResidual
 
+    if controller not in ("pd", "computed_torque"):
+        raise ValueError(f"controller must be 'pd' or 'computed_torque', got {controller!r}")
+    if method not in ("trapezoid", "euler"):
+        raise ValueError(f"method must be 'trapezoid' or 'euler', got {method!r}")
     plant = open_plant(fmu_path)
     try:
         if robot is None:
@@ -114,7 +209,7 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
                 raise ValueError(f"fault on unknown joint {f['target']!r}; joints are {joints}")
             if f["kind"] in ("collision", "sensor_bias") and "F_x" not in plant.vr:
                 raise FMUError(f"{fmu_path}: has no contact force inputs F_x..F_z; export it "
-                               "with --contact-link")
+                               "with a contact link (contact_link=...)")
         t = np.arange(0.0, duration + dt / 2, dt)
         n = t.size
         if reference is None:
@@ -124,7 +219,7 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
         idyn = SymbolicDynamics(robot).inverse_dynamics()
         m_eff = effective_inertia(robot, q_r, samples=20)
         kp, kd = bandwidth**2 * m_eff, 2 * bandwidth * m_eff
-        online = MomentumResidual(robot, gain, method="euler").online()
+        online = MomentumResidual(robot, gain, method=method).online()
         plant.set_initial(J, q_r[0], dq_r[0])        # model exchange: on the reference
         Q, DQ, TAU, TAP, R = (np.zeros((n, nv)) for _ in range(5))
         has_ft = "F_meas_x" in plant.vr
@@ -136,11 +231,9 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
             if controller == "computed_torque":
                 a = ddq_r[k] + kp * (q_r[k] - qk) + kd * (dq_r[k] - dqm)
                 tau = np.array(idyn(qk, dqm, a)).ravel()
-            elif controller == "pd":
+            else:
                 tau = np.array(idyn(q_r[k], dq_r[k], ddq_r[k])).ravel() + kp * (q_r[k] - qk) \
                     + kd * (dq_r[k] - dqm)
-            else:
-                raise ValueError(f"controller must be 'pd' or 'computed_torque', got {controller!r}")
             scale, bias, F, Fb = np.ones(nv), np.zeros(nv), np.zeros(3), np.zeros(3)
             for f in faults:
                 if f["start"] <= t[k] < f["end"]:
@@ -173,7 +266,8 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
             TAP[k] = plant.get([f"tau_applied_{j}" for j in J]) if f"tau_applied_{J[0]}" in \
                 plant.vr else scale * tau + bias
             if k + 1 < n:
-                plant.step(t[k + 1] - t[k])
-        return CosimResult(t, Q, DQ, TAU, TAP, R, joints, faults, FM)
+                plant.step(t[k + 1] - t[k], substeps)
+        return CosimResult(t, Q, DQ, TAU, TAP, R, joints, faults, FM, fmu=str(fmu_path),
+                           controller=controller, method=method, gain=gain)
     finally:
         plant.close()

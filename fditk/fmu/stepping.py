@@ -222,7 +222,8 @@ class CoSimPlant:
     def read(self, joints):
         return (self.get([f"q_{j}" for j in joints]), self.get([f"dq_{j}" for j in joints]))
 
-    def step(self, h):
+    def step(self, h, substeps=None):
+        """Advance by ``h`` seconds with the FMU's own solver (``substeps`` is ignored)."""
         self.fmu.doStep(self.t, h)
         self.t += h
 

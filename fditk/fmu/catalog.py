@@ -1,0 +1,187 @@
+"""Export a named plant as a validated FMU, and every registered plant at once.
+
+:func:`export_plant` is what ``fditk fmu export`` runs: a registered FMU plant (entry
+point group ``fditk.fmu_plants``, e.g. ``soft_trunk``) or a robot (name, URDF or model
+file) exported as FMI 3.0 model exchange (or, for robots, FMI 2.0 co-simulation), then
+checked with ``fmpy.validation.validate_fmu``.  :func:`export_all` exports every plant
+the installed plant packages register (``fditk.robots`` and ``fditk.fmu_plants``, see
+:mod:`fditk.plants`): what ``make fmus`` runs through ``fmu/export_all.py``.
+"""
+from __future__ import annotations
+
+import importlib.util
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from fditk.errors import FMUError
+
+__all__ = ["FMUExport", "export_plant", "export_all"]
+
+log = logging.getLogger("fditk")
+
+
+@dataclass
+class FMUExport:
+    """One exported FMU and what fmpy's validation said about it.
+
+    Attributes
+    ----------
+    path : Path
+    name : str
+        The plant or robot name.
+    fmi_version : {"3.0", "2.0"}
+    kind : {"model exchange", "co-simulation"}
+    validation : list of str
+        fmpy's problems (empty: valid).
+    joints : list of str, optional
+        A robot plant's joints (None for a registered FMU plant).
+    contact_link : str, optional
+    notes : list of str
+        What a master must know (e.g. a dead time the FMU does not hold).
+    """
+
+    path: Path
+    name: str
+    fmi_version: str
+    kind: str
+    validation: list = field(default_factory=list)
+    joints: list | None = None
+    contact_link: str | None = None
+    notes: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        """True if fmpy found no problem."""
+        return not self.validation
+
+    def summary(self) -> str:
+        """The text ``fditk fmu export`` prints."""
+        what = f"{self.name}" if self.joints is not None else f"the {self.name} plant"
+        lines = [f"FMU (FMI {self.fmi_version} {self.kind}) of {what} written to {self.path}",
+                 "fmpy validation: " + ("no problems" if self.ok
+                                        else "; ".join(self.validation))]
+        lines += [f"note: {n}" for n in self.notes]
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict:
+        """The JSON of ``fditk fmu export``."""
+        d = {"fmu": str(self.path)}
+        if self.joints is None:
+            d["plant"] = self.name
+        else:
+            d.update(robot=self.name, joints=list(self.joints))
+        d.update(fmi_version=self.fmi_version, kind=self.kind)
+        if self.joints is not None:
+            d["contact_link"] = self.contact_link
+        d.update(validation=list(self.validation), notes=list(self.notes))
+        return d
+
+
+def _validate(path: Path) -> list:
+    from fmpy.validation import validate_fmu
+
+    return list(validate_fmu(str(path)))
+
+
+def export_plant(spec, out, *, fmi: int = 3, contact_link: str | None = None,
+                 force: bool = False) -> FMUExport:
+    """Export a plant as an FMU at ``out`` and validate it with fmpy.
+
+    Parameters
+    ----------
+    spec : str or Robot
+        A registered FMU plant (``fditk.fmu_plants``, e.g. ``"soft_trunk"``), a robot
+        name or URDF path, a model file (``.toml``), or a :class:`fditk.model.robots.Robot`.
+    out : path-like
+        The ``.fmu`` file.
+    fmi : {3, 2}
+        FMI 3.0 model exchange (self-contained C) or FMI 2.0 co-simulation (pythonfmu;
+        robots only).
+    contact_link : str, optional
+        Robots: the link that takes a contact force (at its centre of mass).
+    force : bool
+        Replace an existing file.
+
+    Returns
+    -------
+    FMUExport
+    """
+    from fditk.model.robots import Robot
+    from fditk.plants import fmu_plant
+
+    if fmi not in (2, 3):
+        raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
+    plant = None if isinstance(spec, Robot) else fmu_plant(str(spec))
+    if plant is not None:
+        if fmi != 3:
+            raise FMUError(f"the {spec} plant is exported as FMI 3.0 model exchange only "
+                           "(fmi=3)")
+        if contact_link is not None:
+            raise FMUError(f"the {spec} plant takes no contact link")
+        path = plant.export(out, force=force)
+        return FMUExport(Path(path), str(spec), "3.0", "model exchange", _validate(path),
+                         notes=list(plant.notes))
+    if isinstance(spec, Robot):
+        robot = spec
+    elif str(spec).endswith(".toml"):
+        from fditk.model.modelfile import load_model
+        robot = load_model(spec)
+    else:
+        from fditk.model.robots import load_robot
+        robot = load_robot(spec)
+    if fmi == 2:
+        from fditk.fmu.fmi2 import export_robot_fmu2
+        path = export_robot_fmu2(robot, out, contact_link=contact_link, force=force)
+        version, kind = "2.0", "co-simulation"
+    else:
+        from fditk.fmu.export import export_robot_fmu
+        path = export_robot_fmu(robot, out, contact_link=contact_link, force=force)
+        version, kind = "3.0", "model exchange"
+    return FMUExport(Path(path), robot.name, version, kind, _validate(path),
+                     joints=list(robot.joint_names), contact_link=contact_link)
+
+
+def export_all(out_dir, *, force: bool = False, fmi2: bool | None = None) -> list:
+    """Export every registered plant into ``out_dir`` and validate each.
+
+    For each robot of ``fditk.robots``: ``<name>.fmu`` (FMI 3.0 model exchange),
+    ``<name>_contact.fmu`` (the same with a contact force and force sensor on the link
+    the last joint moves) and, with ``fmi2``, ``<name>_cs.fmu`` (FMI 2.0 co-simulation).
+    For each plant of ``fditk.fmu_plants``: ``<name>.fmu``.
+
+    Parameters
+    ----------
+    out_dir : path-like
+    force : bool
+        Replace existing files.
+    fmi2 : bool, optional
+        Also the FMI 2.0 co-simulation exports (default: if pythonfmu is installed).
+
+    Returns
+    -------
+    list of FMUExport
+        In export order; check ``.ok`` (or ``.validation``) of each.
+    """
+    from fditk.model.contact import body_frame_of_joint
+    from fditk.model.robots import load_robot
+    from fditk.plants import registered_fmu_plants, registered_robots
+
+    out_dir = Path(out_dir)
+    if fmi2 is None:
+        fmi2 = importlib.util.find_spec("pythonfmu") is not None
+    done = []
+    for name in sorted(registered_robots()):
+        robot = load_robot(name)
+        link = body_frame_of_joint(robot, robot.joint_names[-1])
+        jobs = [(f"{name}.fmu", 3, None), (f"{name}_contact.fmu", 3, link)]
+        if fmi2:
+            jobs.append((f"{name}_cs.fmu", 2, None))
+        for fname, version, cl in jobs:
+            done.append(export_plant(robot, out_dir / fname, fmi=version, contact_link=cl,
+                                     force=force))
+            log.info("exported %s", done[-1].path)
+    for name in sorted(registered_fmu_plants()):
+        done.append(export_plant(name, out_dir / f"{name}.fmu", force=force))
+        log.info("exported %s", done[-1].path)
+    return done

@@ -1,0 +1,49 @@
+"""Export every plant of the installed plant packages as an FMU and validate each with fmpy.
+
+The robots of entry point group ``fditk.robots`` (``fditk_models``: the lecture's planar
+2R) become ``<name>.fmu`` (FMI 3.0 model exchange), ``<name>_contact.fmu`` (with a contact
+force and force sensor on the last link) and, if pythonfmu is installed,
+``<name>_cs.fmu`` (FMI 2.0 co-simulation); the FMU plants of ``fditk.fmu_plants``
+(``soft_trunk``, ``soft_trunk_lagged``) become ``<name>.fmu``.  Prints one table row per
+FMU; the exit code is 1 if fmpy found a problem in any of them.
+
+``python fmu/export_all.py [OUT] [--force] [--no-fmi2]``  (``make fmus``: OUT = fmu/build)
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fditk.fmu.catalog import export_all
+
+
+def main(out="fmu/build", force=False, fmi2=None) -> int:
+    """Export and validate every plant into ``out``; print the table; return the exit code."""
+    results = export_all(Path(out), force=force, fmi2=fmi2)
+    rows = [("FMU", "FMI", "kind", "plant", "fmpy validation")]
+    for r in results:
+        plant = r.name + (f" (contact {r.contact_link})" if r.contact_link else "")
+        rows.append((r.path.name, r.fmi_version, r.kind, plant,
+                     "ok" if r.ok else "; ".join(r.validation)))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+    for k, row in enumerate(rows):
+        print("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())
+        if k == 0:
+            print("  ".join("-" * w for w in widths))
+    for r in results:
+        for note in r.notes:
+            print(f"note ({r.path.name}): {note}")
+    bad = [r for r in results if not r.ok]
+    print(f"{len(results)} FMUs in {out}: " + ("all valid" if not bad else
+                                               f"{len(bad)} with problems"))
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("out", nargs="?", default="fmu/build", help="output folder")
+    ap.add_argument("--force", action="store_true", help="replace existing FMUs")
+    ap.add_argument("--no-fmi2", action="store_true", help="skip the FMI 2.0 exports")
+    a = ap.parse_args()
+    sys.exit(main(a.out, a.force, False if a.no_fmi2 else None))
