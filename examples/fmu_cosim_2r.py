@@ -6,7 +6,8 @@ exchange, validated with fmpy), ``cosim.csv`` (the standard log plus the online
 residuals), ``residuals.png``.
 
 Scenario: a PD controller tracks an exciting trajectory; joint 2's actuator loses 50 %
-of its torque in [1.5, 2.0] s and a 25 N contact pushes link 2 in [3.0, 3.3] s.
+of its torque in [1.5, 2.0] s and a 25 N contact pushes link 2 in [3.0, 3.3] s.  The
+online residual is the trapezoid generator (``method="trapezoid"``, the default).
 
 ``python examples/fmu_cosim_2r.py [OUT] [--fast]``
 """
@@ -36,8 +37,10 @@ def main(out="examples/out/fmu_2r", fast=False):
     fmpy.dump(str(fmu))
     problems = validate_fmu(str(fmu))
     print("fmpy validation:", "no problems" if not problems else problems)
-    res = cosimulate(fmu, duration=3.6 if fast else 4.0, noise_dq=2e-4, faults=[
-        "actuator_loss@joint2:1.5-2.0:0.5", "collision@link2:3.0-3.3:20,0,-15"])
+    res = cosimulate(fmu, duration=3.6 if fast else 4.0, noise_dq=2e-4, method="trapezoid",
+                     faults=["actuator_loss@joint2:1.5-2.0:0.5",
+                             "collision@link2:3.0-3.3:20,0,-15"])
+    print(res.summary())
     fditk.write_csv(out / "cosim.csv", res.columns())
     nominal = res.t < 1.4
     thr = calibrate_thresholds(res.t[nominal], res.r[nominal], robot.joint_names)

@@ -34,6 +34,7 @@ def ur5_logs(tmp_path_factory):
     return robot, hidden, paths
 
 
+@pytest.mark.slow
 def test_multi_log_identification_with_validation(tmp_path, ur5_logs):
     robot, hidden, (a, b, c) = ur5_logs
     js, model = tmp_path / "d.json", tmp_path / "m.toml"
@@ -111,7 +112,7 @@ def test_model_file_sign_and_unit_errors(tmp_path):
     bad('effect = "armature"\njoint = "elbow_joint"\ninertia = 5000\n', "implausible")
 
 
-def test_link_inertia_corrections_are_physical(ur5_logs):
+def test_link_inertia_corrections_are_physical():
     """A hidden link mass error is found as a link correction whose body is physical."""
     robot = fditk.load_robot("planar_2r")
     plant = robot.copy()
@@ -148,6 +149,7 @@ def test_pendubot_identify_save_detect(tmp_path):
         "saved model"
 
 
+@pytest.mark.slow
 def test_real_panda_saved_model_reproduces_diagnosis(tmp_path):
     path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
     js, model = tmp_path / "d.json", tmp_path / "panda.toml"
@@ -161,3 +163,33 @@ def test_real_panda_saved_model_reproduces_diagnosis(tmp_path):
     r = json.loads(js2.read_text())["residual_rms"]
     for j, v in d["residual_rms_after"].items():
         assert r[j] == pytest.approx(v, rel=1e-12), j
+
+
+def test_shipped_2r_urdf_is_the_lectures_robot():
+    """models/planar_2r.urdf, read by Pinocchio's own URDF parser, has the lecture's masses,
+    lengths, centres of mass and inertias (PARAMS), and its gravity torque is the lecture's
+    closed form g(q)."""
+    import pinocchio as pin
+
+    from fditk_models import model_path
+    from fditk_models.planar_2r import PARAMS, lecture_dynamics
+
+    P = PARAMS
+    m = pin.buildModelFromUrdf(model_path("planar_2r.urdf"))
+    assert [m.names[i] for i in (1, 2)] == ["joint1", "joint2"]
+    for jid, (mass, d, inertia) in ((1, (P["m1"], P["d1"], P["I1"])),
+                                    (2, (P["m2"], P["d2"], P["I2"]))):
+        Y = m.inertias[jid]
+        assert Y.mass == pytest.approx(mass, rel=1e-12)
+        np.testing.assert_allclose(Y.lever, [d, 0.0, 0.0], atol=1e-12)
+        assert Y.inertia[1, 1] == pytest.approx(inertia, rel=1e-12)     # about the -y axis
+    np.testing.assert_allclose(m.jointPlacements[2].translation, [P["l1"], 0, 0], atol=1e-12)
+    tip = m.frames[m.getFrameId("tip")]
+    np.testing.assert_allclose(tip.placement.translation, [P["l2"], 0, 0], atol=1e-12)
+    d = m.createData()
+    for q in ([0.0, 0.0], [-1.2, 0.7], [2.5, -0.4]):
+        q = np.array(q)
+        _, _, g = lecture_dynamics(q, np.zeros(2))
+        np.testing.assert_allclose(pin.computeGeneralizedGravity(m, d, q), g, atol=1e-9)
+    with pytest.raises(FileNotFoundError, match="no file 'nope.urdf'"):
+        model_path("nope.urdf")
