@@ -55,8 +55,8 @@ def fault_log(robot, faults=(), *, duration=10.0, rate=1000.0, rng=0, noise_q=2e
             if link is not None and link != f["link"]:
                 raise ValueError("one collision link per scenario")
             link = f["link"]
-            from fditk.model.contact import contact_point
-            point = np.asarray(f.get("point", contact_point(robot, link)), float)
+            # default None: simulate's default, the link's centre of mass
+            point = None if f.get("point") is None else np.asarray(f["point"], float)
             force = np.zeros((n, 3)) if force is None else force
             force[on] = np.asarray(f["value"], float)
             fid = robot.model.getFrameId(link)
@@ -82,5 +82,6 @@ def fault_log(robot, faults=(), *, duration=10.0, rate=1000.0, rng=0, noise_q=2e
     sim = fditk.simulate(robot, t, q0=q[0], dq0=dq[0], q_ref=q, dq_ref=dq, tau_ff=ff,
                          kp=bandwidth**2 * mii, kd=2 * bandwidth * mii, scale=scale,
                          tau_add=tau_add, saturation=sat, contact_frame=link,
-                         contact_force=force, contact_point=point, noise_q=noise_q, noise_dq=noise_dq, rng=gen)
+                         contact_force=force, contact_point=point, noise_q=noise_q,
+                         noise_dq=noise_dq, rng=gen)
     return sim, schedule

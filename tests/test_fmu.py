@@ -411,6 +411,10 @@ def test_export_errors_name_the_fix(tmp_path, fmu_2r, monkeypatch):
     robot, path = fmu_2r
     with pytest.raises(OutputExistsError, match="force=True"):
         export_robot_fmu(robot, path)
+    # an error of the plant builder (run in the build process) surfaces as itself
+    with pytest.raises(fditk.RobotModelError, match="no frame 'nolink'"):
+        export_robot_fmu(robot, tmp_path / "bad.fmu", contact_link="nolink")
+    assert not (tmp_path / "bad.fmu").exists()
     with pytest.raises(TypeError, match="not a DaeBuilder"):
         export_dae_fmu(robot_plant_dae(robot), tmp_path / "x.fmu")
     monkeypatch.setitem(sys.modules, "pythonfmu", None)

@@ -5,7 +5,8 @@ working directory; :func:`fditk.fmu.export.export_dae_fmu` starts this module as
 process with its working directory set to a temporary build folder, so the caller's
 working directory never changes.  ``JOB`` is a pickle of ``{"build", "args", "kwargs",
 "include_dirs"}``; the result (``{"files": {local: archive path}}`` or ``{"error": ...}``)
-is written to ``fditk_result.json`` next to it.
+is written to ``fditk_result.json`` next to it, and an exception of the builder is pickled
+to ``fditk_exception.pkl`` for the parent to raise.
 """
 from __future__ import annotations
 
@@ -19,7 +20,15 @@ def main(job: str) -> int:
     job = Path(job)
     result = job.with_name("fditk_result.json")
     spec = pickle.loads(job.read_bytes())
-    dae = spec["build"](*spec["args"], **spec["kwargs"])
+    try:
+        dae = spec["build"](*spec["args"], **spec["kwargs"])
+    except Exception as exc:          # the parent raises it as if it had built the plant
+        try:
+            data = pickle.dumps(exc)
+        except Exception:
+            data = pickle.dumps(RuntimeError(f"{type(exc).__name__}: {exc}"))
+        job.with_name("fditk_exception.pkl").write_bytes(data)
+        return 1
     files = dae.export_fmu({"no_warning": True})
     try:
         files = dae.compile_fmu(files, {"include_dirs": spec["include_dirs"]})

@@ -206,6 +206,9 @@ def _export_in(tmp: Path, build, args, kwargs) -> dict:
     proc = subprocess.run([sys.executable, "-m", "fditk.fmu._build", job.name], cwd=tmp,
                           env=env, capture_output=True, text=True)
     result = tmp / "fditk_result.json"
+    raised = tmp / "fditk_exception.pkl"
+    if raised.is_file():
+        raise pickle.loads(raised.read_bytes())
     if not result.is_file():
         raise FMUError("the FMU build process failed: "
                        + (proc.stderr.strip().splitlines() or ["no output"])[-1])

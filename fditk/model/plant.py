@@ -23,7 +23,6 @@ from __future__ import annotations
 from typing import Callable
 
 import casadi as ca
-import numpy as np
 
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
@@ -166,12 +165,3 @@ def discretize(f: ca.Function, substeps: int = 1, name: str = "step") -> ca.Func
     return ca.Function(name, [*args, h], [x_next, *outs[1:]],
                        [*f.name_in(), "h"], ["x_next", *f.name_out()[1:]])
 
-
-def as_numpy(step: ca.Function) -> Callable:
-    """Wrap a CasADi function to take and return 1-D NumPy arrays (one tuple if several)."""
-    def run(*args):
-        out = step(*args)
-        if isinstance(out, (list, tuple)):
-            return tuple(np.array(o).ravel() for o in out)
-        return np.array(out).ravel()
-    return run
