@@ -4,8 +4,9 @@ The robots of entry point group ``fditk.robots`` (``fditk_models``: the lecture'
 2R) become ``<name>.fmu`` (FMI 3.0 model exchange), ``<name>_contact.fmu`` (with a contact
 force and force sensor on the last link) and, if pythonfmu is installed,
 ``<name>_cs.fmu`` (FMI 2.0 co-simulation); the FMU plants of ``fditk.fmu_plants``
-(``soft_trunk``, ``soft_trunk_lagged``) become ``<name>.fmu``.  Prints one table row per
-FMU; the exit code is 1 if fmpy found a problem in any of them.
+(``soft_trunk``, ``soft_trunk_lagged``) become ``<name>.fmu``.  Each is checked with
+``fmpy.validation.validate_fmu`` and instantiated and stepped here for 20 ms.  Prints one
+table row per FMU; the exit code is 1 if any of them has a problem.
 
 ``python fmu/export_all.py [OUT] [--force] [--no-fmi2]``  (``make fmus``: OUT = fmu/build)
 """
@@ -19,13 +20,14 @@ from fditk.fmu.catalog import export_all
 
 
 def main(out="fmu/build", force=False, fmi2=None) -> int:
-    """Export and validate every plant into ``out``; print the table; return the exit code."""
+    """Export, validate and briefly run every plant into ``out``; print the table; return
+    the exit code (1 if any FMU has a problem)."""
     results = export_all(Path(out), force=force, fmi2=fmi2)
-    rows = [("FMU", "FMI", "kind", "plant", "fmpy validation")]
+    rows = [("FMU", "FMI", "kind", "plant", "fmpy validation", "runs here")]
     for r in results:
         plant = r.name + (f" (contact {r.contact_link})" if r.contact_link else "")
         rows.append((r.path.name, r.fmi_version, r.kind, plant,
-                     "ok" if r.ok else "; ".join(r.validation)))
+                     "; ".join(r.validation) or "ok", r.runs or "not tried"))
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     for k, row in enumerate(rows):
         print("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip())

@@ -466,3 +466,26 @@ def test_export_all_script_exports_and_validates_every_plant(tmp_path):
     p = subprocess.run([sys.executable, str(root / "fmu" / "export_all.py"),
                         str(tmp_path / "build")], capture_output=True, text=True)
     assert p.returncode != 0 and "exists" in p.stderr
+
+
+def test_export_all_script_exits_nonzero_on_a_problem(tmp_path, monkeypatch, capsys):
+    """A validation problem or an FMU that does not run here: listed, and exit code 1."""
+    import importlib.util
+    from pathlib import Path
+
+    from fditk.fmu.catalog import FMUExport
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("export_all", root / "fmu" / "export_all.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    good = FMUExport(tmp_path / "a.fmu", "a", "3.0", "model exchange", runs="ok")
+    bad = FMUExport(tmp_path / "b.fmu", "b", "3.0", "model exchange",
+                    ["Variable 'x' has no start value"], runs="ok")
+    broken = FMUExport(tmp_path / "c.fmu", "c", "2.0", "co-simulation", runs="no binary")
+    monkeypatch.setattr(mod, "export_all", lambda out, **kw: [good, bad, broken])
+    assert mod.main(tmp_path) == 1
+    out = capsys.readouterr().out
+    assert "has no start value" in out and "no binary" in out and "2 with problems" in out
+    monkeypatch.setattr(mod, "export_all", lambda out, **kw: [good])
+    assert mod.main(tmp_path) == 0

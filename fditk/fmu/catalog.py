@@ -16,7 +16,7 @@ from pathlib import Path
 
 from fditk.errors import FMUError
 
-__all__ = ["FMUExport", "export_plant", "export_all"]
+__all__ = ["FMUExport", "export_plant", "export_all", "run_check"]
 
 log = logging.getLogger("fditk")
 
@@ -39,6 +39,9 @@ class FMUExport:
     contact_link : str, optional
     notes : list of str
         What a master must know (e.g. a dead time the FMU does not hold).
+    runs : str, optional
+        Result of a short run here (:func:`export_all`): ``"ok"`` or what went wrong;
+        None if not tried.
     """
 
     path: Path
@@ -49,11 +52,12 @@ class FMUExport:
     joints: list | None = None
     contact_link: str | None = None
     notes: list = field(default_factory=list)
+    runs: str | None = None
 
     @property
     def ok(self) -> bool:
-        """True if fmpy found no problem."""
-        return not self.validation
+        """True if fmpy found no problem (and the short run, if tried, went through)."""
+        return not self.validation and self.runs in (None, "ok")
 
     def summary(self) -> str:
         """The text ``fditk fmu export`` prints."""
@@ -75,7 +79,34 @@ class FMUExport:
         if self.joints is not None:
             d["contact_link"] = self.contact_link
         d.update(validation=list(self.validation), notes=list(self.notes))
+        if self.runs is not None:
+            d["runs"] = self.runs
         return d
+
+
+def run_check(path, steps: int = 20, h: float = 1e-3) -> str:
+    """Instantiate the FMU here and step it ``steps`` times by ``h`` [s] at its start values.
+
+    Returns ``"ok"`` or what went wrong (an FMUError's message, non-finite states).
+    """
+    import numpy as np
+
+    from fditk.fmu.stepping import FMUPlant, open_plant
+
+    try:
+        plant = open_plant(path)
+    except FMUError as exc:
+        return str(exc)
+    try:
+        for _ in range(steps):
+            plant.step(h)
+        if isinstance(plant, FMUPlant) and not np.all(np.isfinite(plant.x)):
+            return "non-finite states after a short run"
+    except Exception as exc:         # an FMU's own failure, reported in the table
+        return f"{type(exc).__name__}: {exc}"
+    finally:
+        plant.close()
+    return "ok"
 
 
 def _validate(path: Path) -> list:
@@ -142,8 +173,9 @@ def export_plant(spec, out, *, fmi: int = 3, contact_link: str | None = None,
                      joints=list(robot.joint_names), contact_link=contact_link)
 
 
-def export_all(out_dir, *, force: bool = False, fmi2: bool | None = None) -> list:
-    """Export every registered plant into ``out_dir`` and validate each.
+def export_all(out_dir, *, force: bool = False, fmi2: bool | None = None,
+               run: bool = True) -> list:
+    """Export every registered plant into ``out_dir``, validate each and run it briefly.
 
     For each robot of ``fditk.robots``: ``<name>.fmu`` (FMI 3.0 model exchange),
     ``<name>_contact.fmu`` (the same with a contact force and force sensor on the link
@@ -157,6 +189,8 @@ def export_all(out_dir, *, force: bool = False, fmi2: bool | None = None) -> lis
         Replace existing files.
     fmi2 : bool, optional
         Also the FMI 2.0 co-simulation exports (default: if pythonfmu is installed).
+    run : bool
+        Also instantiate and step each FMU here (:func:`run_check`).
 
     Returns
     -------
@@ -180,8 +214,10 @@ def export_all(out_dir, *, force: bool = False, fmi2: bool | None = None) -> lis
         for fname, version, cl in jobs:
             done.append(export_plant(robot, out_dir / fname, fmi=version, contact_link=cl,
                                      force=force))
-            log.info("exported %s", done[-1].path)
     for name in sorted(registered_fmu_plants()):
         done.append(export_plant(name, out_dir / f"{name}.fmu", force=force))
-        log.info("exported %s", done[-1].path)
+    for res in done:
+        if run:
+            res.runs = run_check(res.path)
+        log.info("exported %s (%s)", res.path, "valid" if res.ok else "PROBLEMS")
     return done
