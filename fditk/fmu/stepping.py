@@ -58,7 +58,7 @@ class FMUPlant:
             raise FMUError(f"{path}: FMI {md.fmiVersion} "
                            f"{'model exchange' if md.modelExchange else 'co-simulation'}; "
                            "FMUPlant steps FMI 3.0 model-exchange FMUs")
-        _require_binary(path, fmpy.platform_tuple, "; rebuild it here with `fditk fmu export`")
+        _require_binary(path, fmpy.platform_tuple, "; rebuild it on this platform (fditk.fmu.export_robot_fmu)")
         self.path = path
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
@@ -97,6 +97,7 @@ class FMUPlant:
         return load_model(p)
 
     def ref(self, names):
+        """Value references of the variables ``names`` (an FMUError names missing ones)."""
         missing = [n for n in names if n not in self.vr]
         if missing:
             raise FMUError(f"{self.path}: no variable(s) {missing}; it has "
@@ -104,12 +105,15 @@ class FMUPlant:
         return [self.vr[n] for n in names]
 
     def set(self, names, values):
+        """Set real variables (inputs) by name; they hold until set again."""
         self.fmu.setFloat64(self.ref(names), [float(v) for v in values])
 
     def get(self, names):
+        """Real variables by name at the current state, as an array."""
         return np.array(self.fmu.getFloat64(self.ref(names)))
 
     def set_state(self, x):
+        """Set the continuous states (order :attr:`state_names`)."""
         self.x = np.asarray(x, float).copy()
         self._put(self.x)
 
@@ -159,11 +163,18 @@ class FMUPlant:
         return self.x[idx_q], self.x[idx_dq]
 
     def close(self):
+        """Terminate and free the FMU instance and remove its unzipped folder."""
         try:
             self.fmu.terminate()
             self.fmu.freeInstance()
         finally:
             shutil.rmtree(self.unzipdir, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
 
 
 class CoSimPlant:
@@ -199,9 +210,11 @@ class CoSimPlant:
     ref = FMUPlant.ref
 
     def set(self, names, values):
+        """Set real variables (inputs) by name."""
         self.fmu.setReal(self.ref(names), [float(v) for v in values])
 
     def get(self, names):
+        """Real variables by name, as an array."""
         return np.array(self.fmu.getReal(self.ref(names)))
 
     def fditk_model(self):
@@ -220,6 +233,7 @@ class CoSimPlant:
                      list(q0) + list(dq0))
 
     def read(self, joints):
+        """Current outputs ``q_<joint>``, ``dq_<joint>`` (order ``joints``)."""
         return (self.get([f"q_{j}" for j in joints]), self.get([f"dq_{j}" for j in joints]))
 
     def step(self, h, substeps=None):
@@ -228,6 +242,8 @@ class CoSimPlant:
         self.t += h
 
     close = FMUPlant.close
+    __enter__ = FMUPlant.__enter__
+    __exit__ = FMUPlant.__exit__
 
 
 def open_plant(path):

@@ -10,12 +10,14 @@ from __future__ import annotations
 import numpy as np
 
 from fditk.model.dynamics import SymbolicDynamics
+from fditk.model.robots import Robot
 
 __all__ = ["fourier_trajectory", "inverse_dynamics", "effective_inertia"]
 
 
-def fourier_trajectory(robot, t, *, rng=0, amplitude=0.6, base_hz=0.12, harmonics=4,
-                       monotonic=(), speed=0.5):
+def fourier_trajectory(robot: Robot, t, *, rng=0, amplitude: float = 0.6,
+                       base_hz: float = 0.12, harmonics: int = 4, monotonic=(),
+                       speed: float = 0.5) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A smooth exciting reference ``q, dq, ddq`` (each ``(n, nv)``) inside the joint limits.
 
     Parameters
@@ -25,13 +27,18 @@ def fourier_trajectory(robot, t, *, rng=0, amplitude=0.6, base_hz=0.12, harmonic
     rng : int or Generator
     amplitude : float, rad
         Peak excursion of each joint about its centre.
-    base_hz : float
+    base_hz : float, Hz
         Fundamental frequency; harmonics ``1..harmonics`` of it are used.
+    harmonics : int
     monotonic : sequence of str
         Joints that move one way only (``dq >= speed * 0.2 > 0``): a joint that never
         reverses, to test what such a log can and cannot tell.
     speed : float, rad/s
         Mean velocity of the monotonic joints.
+
+    Returns
+    -------
+    q, dq, ddq : (n, nv) arrays, rad, rad/s, rad/s²
     """
     rng = np.random.default_rng(rng)
     t = np.asarray(t, float)[:, None]
@@ -80,8 +87,9 @@ def fourier_trajectory(robot, t, *, rng=0, amplitude=0.6, base_hz=0.12, harmonic
     return q, dq, ddq
 
 
-def inverse_dynamics(robot, q, dq, ddq):
-    """Joint torques ``(n, nv)`` that the robot (with its effects) needs for ``q, dq, ddq``.
+def inverse_dynamics(robot: Robot, q, dq, ddq) -> np.ndarray:
+    """Joint torques ``(n, nv)`` [N m] that the robot (with its effects) needs for
+    ``q, dq, ddq`` (each ``(n, nv)``).
 
     From ``dp/dt = tau + f(q, dq) - beta``:  ``tau = M_tot ddq + (dp/dq) dq - h(q, dq)``.
     """
@@ -89,8 +97,9 @@ def inverse_dynamics(robot, q, dq, ddq):
     return np.array(f(np.asarray(q).T, np.asarray(dq).T, np.asarray(ddq).T)).T
 
 
-def effective_inertia(robot, q, samples=50):
-    """Smallest effective inertia ``1 / (M^-1)_ii`` of each joint along ``q`` (n, nv).
+def effective_inertia(robot: Robot, q, samples: int = 50) -> np.ndarray:
+    """Smallest effective inertia ``1 / (M^-1)_ii`` [kg m²] of each joint along ``q``
+    (n, nv); returns an ``(nv,)`` array.
 
     PD gains scaled by it keep a sampled loop well inside its stability limit on every
     joint; ``samples`` configurations of ``q`` are checked.
