@@ -48,6 +48,31 @@ def parse_fault(spec: str) -> dict:
     return {"kind": kind, "target": target, "start": t0, "end": t1, "value": value}
 
 
+def fault_inputs(faults, t: float, joints: list) -> tuple:
+    """The plant's fault inputs at time ``t`` [s] under the schedule ``faults``.
+
+    Returns
+    -------
+    scale, bias : (nv,) arrays
+        Actuator effectiveness and added torque [N m].
+    F, Fbias : (3,) arrays, N
+        Contact force (world axes) and force-sensor bias.
+    """
+    nv = len(joints)
+    scale, bias, F, Fb = np.ones(nv), np.zeros(nv), np.zeros(3), np.zeros(3)
+    for f in faults:
+        if f["start"] <= t < f["end"]:
+            if f["kind"] == "actuator_loss":
+                scale[joints.index(f["target"])] = 1.0 - f["value"]
+            elif f["kind"] == "bias":
+                bias[joints.index(f["target"])] += f["value"]
+            elif f["kind"] == "sensor_bias":
+                Fb["xyz".index(f["target"])] += f["value"]
+            else:
+                F = np.asarray(f["value"], float)
+    return scale, bias, F, Fb
+
+
 @dataclass
 class CosimResult:
     """What a co-simulation recorded: the standard log plus the online residual.
@@ -234,17 +259,7 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
             else:
                 tau = np.array(idyn(q_r[k], dq_r[k], ddq_r[k])).ravel() + kp * (q_r[k] - qk) \
                     + kd * (dq_r[k] - dqm)
-            scale, bias, F, Fb = np.ones(nv), np.zeros(nv), np.zeros(3), np.zeros(3)
-            for f in faults:
-                if f["start"] <= t[k] < f["end"]:
-                    if f["kind"] == "actuator_loss":
-                        scale[joints.index(f["target"])] = 1.0 - f["value"]
-                    elif f["kind"] == "bias":
-                        bias[joints.index(f["target"])] += f["value"]
-                    elif f["kind"] == "sensor_bias":
-                        Fb["xyz".index(f["target"])] += f["value"]
-                    else:
-                        F = np.asarray(f["value"], float)
+            scale, bias, F, Fb = fault_inputs(faults, t[k], joints)
             plant.set([f"tau_{j}" for j in J], tau)
             if "scale_" + J[0] in plant.vr:
                 plant.set([f"scale_{j}" for j in J], scale)
