@@ -320,7 +320,7 @@ def test_cli_exports_the_soft_trunk(tmp_path):
         assert "extra/org.fditk/soft_trunk.toml" in z.namelist()
     p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "export", "soft_trunk",
                         "--out", str(tmp_path / "t.fmu")], capture_output=True, text=True)
-    assert p.returncode == 2 and "exists" in p.stderr
+    assert p.returncode == 2 and "exists; pass --force" in p.stderr
 
 
 def test_rk4_is_the_fourth_order_taylor_step_for_numpy_and_casadi():

@@ -13,10 +13,25 @@ def _write_json(path, obj):
         write_json(path, obj)
 
 
+def _check_out(out, force, inputs=()):
+    """The output rule of fditk.io.files.check_output_path, told in flags."""
+    from fditk.errors import OutputExistsError
+    from fditk.io.files import check_output_path
+
+    try:
+        check_output_path(out, inputs, force)
+    except OutputExistsError as exc:
+        if "input" in str(exc):
+            raise UserError(f"{out}: refusing to overwrite an input file; choose another "
+                            "--out") from None
+        raise UserError(f"{out} exists; pass --force to replace it") from None
+
+
 def cmd_fmu_export(args):
     from fditk.fmu.catalog import export_plant
     from fditk.plants import fmu_plant
 
+    _check_out(args.out, args.force)
     if fmu_plant(args.model) is not None:
         if args.fmi != 3:
             raise UserError(f"the {args.model} plant is exported as FMI 3.0 model exchange "
@@ -31,7 +46,7 @@ def cmd_fmu_export(args):
 
 def cmd_cosim(args):
     from fditk.fmu.cosim import cosimulate
-    from fditk.io import check_output_path, write_csv
+    from fditk.io import write_csv
 
     robot = None
     if args.model:
@@ -41,7 +56,7 @@ def cmd_cosim(args):
         from fditk.model.robots import load_robot
         robot = load_robot(args.robot)
     if args.out:
-        check_output_path(args.out, [args.fmu], args.force)
+        _check_out(args.out, args.force, [args.fmu])
     res = cosimulate(args.fmu, robot, duration=args.duration, dt=args.dt,
                      controller=args.controller, faults=args.fault or [], gain=args.gain,
                      noise_dq=args.noise_dq, method=args.method)
