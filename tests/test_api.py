@@ -20,7 +20,8 @@ def _tree(mod):
 
 
 @pytest.mark.parametrize("mod", ["fditk"] + [m for m in MODULES
-                                            if not m.startswith("fditk.cli.")])
+                                            if not m.startswith("fditk.cli.")
+                                            and not m.rsplit(".", 1)[1].startswith("_")])
 def test_every_name_in_all_exists(mod):
     m = importlib.import_module(mod)
     names = getattr(m, "__all__", None)

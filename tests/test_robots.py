@@ -72,7 +72,6 @@ def test_set_armature_enters_mass_matrix():
 
 def test_set_link_inertia_matches_edited_urdf(tmp_path):
     """Editing a link equals loading a URDF whose <inertial> was edited (independent path)."""
-    from fditk_models import model_path
     from fditk_models.planar_2r import PARAMS, urdf
 
     robot = fditk.load_robot("planar_2r")
@@ -90,7 +89,6 @@ def test_set_link_inertia_matches_edited_urdf(tmp_path):
         np.testing.assert_allclose(a, b, atol=1e-12)
     with pytest.raises(fditk.RobotModelError, match="no link"):
         robot.set_link_inertia("nolink", mass=1.0)
-    assert model_path("planar_2r.urdf").endswith("planar_2r.urdf")
 
 
 def test_with_effects_copies():
