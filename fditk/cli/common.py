@@ -23,19 +23,8 @@ def write_result_json(path, obj):
     write_json(path, obj)
 
 
-def _write_json(path, obj):
-    """Old lenient writer (NaN allowed) of the commands not yet on strict ``to_dict()``.
-
-    Kept so that their JSON does not start failing on a NaN; each command moves to
-    :func:`write_result_json` once its result is strict, then this goes.
-    """
-    if path is None:
-        return
-    import json
-
-    from fditk.io.files import atomic_write
-
-    atomic_write(path, json.dumps(obj, indent=2) + "\n")
+#: Every command writes strict JSON (non-finite numbers as null) through one writer.
+_write_json = write_result_json
 
 
 def _robot_for_log(spec, log_path):

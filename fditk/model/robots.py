@@ -10,136 +10,22 @@ from __future__ import annotations
 
 import copy
 import hashlib
-import importlib.metadata
 import logging
 import os
-import re
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from fditk.errors import RobotModelError
+from fditk.model.catalog import ROBOTS, robots_dir
+from fditk.model.urdf import _JOINT_KINDS, _build_pin_model, _urdf_link_inertias
 from fditk.plants import registered_robots, robot_plugin
 
 __all__ = ["ROBOTS", "Robot", "RobotModelError", "load_robot", "robots_dir"]
 
 _log = logging.getLogger("fditk")
 
-
-
-@dataclass(frozen=True)
-class _RobotEntry:
-    path: str                 # relative to example-robot-data's robots folder
-    lock: tuple = ()          # joints locked by default (grippers, fingers)
-    description: str = ""
-
-
-#: Short names of the fixed-base arms shipped by example-robot-data.
-ROBOTS: dict[str, _RobotEntry] = {
-    "panda": _RobotEntry("panda_description/urdf/panda.urdf",
-                         ("panda_finger_joint1", "panda_finger_joint2"),
-                         "Franka Emika Panda, 7-joint arm (fingers locked)"),
-    "ur3": _RobotEntry("ur_description/urdf/ur3_robot.urdf", (), "Universal Robots UR3"),
-    "ur5": _RobotEntry("ur_description/urdf/ur5_robot.urdf", (), "Universal Robots UR5"),
-    "ur10": _RobotEntry("ur_description/urdf/ur10_robot.urdf", (), "Universal Robots UR10"),
-    "xarm7": _RobotEntry("xarm_description/urdf/xarm7.urdf", (), "UFactory xArm 7"),
-    "z1": _RobotEntry("z1_description/urdf/z1.urdf", ("jointGripper",),
-                      "Unitree Z1, 6-joint arm (gripper locked)"),
-    "so100": _RobotEntry("so_arm_description/urdf/so100.urdf", ("gripper",),
-                         "SO-100 arm, 5 joints (gripper locked)"),
-    "so101": _RobotEntry("so_arm_description/urdf/so101.urdf", ("gripper",),
-                         "SO-101 arm, 5 joints (gripper locked)"),
-    "kinova": _RobotEntry("kinova_description/robots/kinova.urdf", (),
-                          "Kinova Jaco 2 (j2s6s200), continuous joints"),
-    "double_pendulum": _RobotEntry("double_pendulum_description/urdf/double_pendulum.urdf", (),
-                                   "double pendulum, 2 revolute joints"),
-    "double_pendulum_continuous": _RobotEntry(
-        "double_pendulum_description/urdf/double_pendulum_continuous.urdf", (),
-        "double pendulum, 2 continuous joints"),
-    "finger_edu": _RobotEntry("finger_edu_description/robots/finger_edu.urdf", (),
-                              "TriFinger finger (edu), 3 joints"),
-    "asr_twodof": _RobotEntry("asr_twodof_description/urdf/TwoDofs.urdf", (),
-                              "ASR planar two-DoF arm"),
-    "talos_left_arm": _RobotEntry("talos_data/robots/talos_left_arm.urdf",
-                                  ("gripper_left_joint",), "TALOS left arm (gripper locked)"),
-}
-
-
-def robots_dir() -> Path:
-    """Folder holding example-robot-data's URDFs (``.../example-robot-data/robots``)."""
-    try:
-        dist = importlib.metadata.distribution("example-robot-data")
-    except importlib.metadata.PackageNotFoundError as exc:  # pragma: no cover - install issue
-        raise RobotModelError(
-            "example-robot-data is not installed: `pip install example-robot-data`, "
-            "or pass a URDF path instead of a robot name") from exc
-    return Path(dist.locate_file("cmeel.prefix/share/example-robot-data/robots"))
-
-
-_JOINT_KINDS = {
-    "JointModelRX": "revolute", "JointModelRY": "revolute", "JointModelRZ": "revolute",
-    "JointModelRevoluteUnaligned": "revolute",
-    "JointModelRUBX": "continuous", "JointModelRUBY": "continuous", "JointModelRUBZ": "continuous",
-    "JointModelRevoluteUnboundedUnaligned": "continuous",
-    "JointModelPX": "prismatic", "JointModelPY": "prismatic", "JointModelPZ": "prismatic",
-    "JointModelPrismaticUnaligned": "prismatic",
-}
-
-
-def _repair_world_link(text: str) -> tuple[str, bool]:
-    """Declare a ``<link name="world"/>`` that joints name as parent but the file never declares."""
-    if re.search(r'<parent\s+link\s*=\s*"world"', text) and not re.search(
-            r'<link\s+name\s*=\s*"world"', text):
-        text = re.sub(r"(<robot[^>]*>)", r'\1\n  <link name="world"/>', text, count=1)
-        return text, True
-    return text, False
-
-
-def _urdf_link_inertias(text: str) -> dict:
-    """``{link: pinocchio.Inertia in the link frame}`` parsed from URDF text."""
-    import xml.etree.ElementTree as ET
-
-    import pinocchio as pin
-
-    out = {}
-    try:
-        root = ET.fromstring(text)
-    except ET.ParseError:
-        return out
-    for link in root.iter("link"):
-        iner = link.find("inertial")
-        if iner is None:
-            continue
-        org = iner.find("origin")
-        xyz = [float(v) for v in (org.get("xyz", "0 0 0") if org is not None else "0 0 0").split()]
-        rpy = [float(v) for v in (org.get("rpy", "0 0 0") if org is not None else "0 0 0").split()]
-        m_el, i_el = iner.find("mass"), iner.find("inertia")
-        mass = float(m_el.get("value", 0.0)) if m_el is not None else 0.0
-        g = (lambda k: float(i_el.get(k, 0.0))) if i_el is not None else (lambda k: 0.0)
-        I = np.array([[g("ixx"), g("ixy"), g("ixz")], [g("ixy"), g("iyy"), g("iyz")],
-                      [g("ixz"), g("iyz"), g("izz")]])
-        R = pin.rpy.rpyToMatrix(*rpy)
-        out[link.get("name")] = pin.Inertia(mass, np.array(xyz), R @ I @ R.T)
-    return out
-
-
-def _build_pin_model(urdf: Path):
-    import pinocchio as pin
-
-    text = urdf.read_text()
-    text, repaired = _repair_world_link(text)
-    if repaired:
-        warnings.warn(f"{urdf}: a joint names parent link 'world' that is never declared; "
-                      "fditk declared it (the base is fixed to the world)", stacklevel=3)
-    try:
-        if repaired:
-            return pin.buildModelFromXML(text), text
-        return pin.buildModelFromUrdf(str(urdf)), text
-    except Exception as exc:  # pinocchio raises plain RuntimeError/ValueError
-        raise RobotModelError(f"{urdf}: Pinocchio could not parse this URDF ({exc}); "
-                              "check that it is valid URDF") from exc
 
 
 class Robot:

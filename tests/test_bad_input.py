@@ -1,0 +1,141 @@
+"""Bad input: every case gets a clear error naming the file, column or parameter, and no
+input file changes (issue "nothing lost, nothing silent"). API-level cases here; the
+command-line cases run the ``fditk`` command in a subprocess."""
+import gzip
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fditk
+from fditk.errors import LogFormatError, RobotModelError
+from fditk_models import model_path
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "examples" / "data"
+LOG = DATA / "planar_2r_faults.csv"
+
+
+def digest(paths):
+    return {str(p): hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in paths}
+
+
+def fditk_cli(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "fditk.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd)
+
+
+# ------------------------------------------------------------------ URDF bodies
+def _edited_urdf(tmp_path, old, new):
+    text = Path(model_path("planar_2r.urdf")).read_text()
+    assert old in text
+    f = tmp_path / "arm.urdf"
+    f.write_text(text.replace(old, new, 1))
+    return f
+
+
+@pytest.mark.parametrize("old, new, match", [
+    ('<mass value="3.0"/>', '<mass value="-3"/>', r"link 'link2' has mass -3\.0.*>= 0 kg"),
+    ('iyy="0.04"', 'iyy="nan"', r"link 'link2' has a non-finite"),
+    ('iyy="0.1042"', 'iyy="-0.5"', r"link 'link1'.*negative principal moment"),
+    ('ixx="0.0001" ixy="0" ixz="0" iyy="0.04" iyz="0" izz="0.04"',
+     'ixx="0.0001" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.04"',
+     r"link 'link2'.*triangle inequality"),
+    ('<mass value="5.0"/>', '<mass value="five"/>', r"link 'link1'.*cannot be read"),
+])
+def test_impossible_bodies_are_refused_naming_the_link(tmp_path, old, new, match):
+    f = _edited_urdf(tmp_path, old, new)
+    before = digest([f])
+    with pytest.raises(RobotModelError, match=match):
+        fditk.load_robot(str(f))
+    p = fditk_cli("residual", LOG, "--robot", f)
+    assert p.returncode == 2 and "link" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert digest([f]) == before
+
+
+# ------------------------------------------------------------------ log formats
+def _write(tmp_path, name, data: bytes):
+    f = tmp_path / name
+    f.write_bytes(data)
+    return f
+
+
+def test_gzip_and_bom_read_like_plain_csv(tmp_path):
+    plain = fditk.read_robot_log(LOG)
+    gz = _write(tmp_path, "log.csv.gz", gzip.compress(LOG.read_bytes()))
+    bom = _write(tmp_path, "bom.csv", b"\xef\xbb\xbf" + LOG.read_bytes())
+    odd = _write(tmp_path, "noext", gzip.compress(LOG.read_bytes()))   # gzip by content
+    for f in (gz, bom, odd):
+        log = fditk.read_robot_log(f)
+        assert log.joints == plain.joints
+        np.testing.assert_array_equal(log.q, plain.q)
+        np.testing.assert_array_equal(log.t, plain.t)
+
+
+@pytest.mark.parametrize("name, data, match", [
+    ("semi.csv", b"t;q_joint1;dq_joint1;tau_joint1\n0;0;0;0\n", r"separated by ';'"),
+    ("tab.csv", b"t\tq_joint1\tdq_joint1\n0\t0\t0\n", r"separated by tab"),
+    ("empty.csv", b"", r"empty file"),
+    ("bin.csv", bytes(range(256)) * 4, r"binary file"),
+    ("latin.csv", "t,q_joint1\n0,\xe9\n".encode("latin-1"), r"not UTF-8"),
+    ("badgz.csv.gz", b"\x1f\x8b\x08\x00garbage", r"damaged gzip|cannot be read"),
+])
+def test_unreadable_files_are_named(tmp_path, name, data, match):
+    f = _write(tmp_path, name, data)
+    with pytest.raises(LogFormatError, match=match) as exc:
+        fditk.read_robot_log(f)
+    assert str(f) in str(exc.value)
+
+
+def test_directory_and_missing_file(tmp_path):
+    with pytest.raises(LogFormatError, match="is a directory"):
+        fditk.read_robot_log(tmp_path)
+    with pytest.raises(LogFormatError, match="no such file"):
+        fditk.read_robot_log(tmp_path / "nope.csv")
+
+
+# ------------------------------------------------------------------ time and units
+def _log_columns(**change):
+    log = fditk.read_robot_log(LOG)
+    cols = {"t": log.t}
+    for i, j in enumerate(log.joints):
+        cols[f"q_{j}"], cols[f"dq_{j}"], cols[f"tau_{j}"] = log.q[:, i], log.dq[:, i], log.tau[:, i]
+    cols.update(change)
+    return cols
+
+
+def test_time_in_milliseconds_is_refused(tmp_path):
+    cols = _log_columns()
+    cols["t"] = cols["t"] * 1000.0
+    f = fditk.write_csv(tmp_path / "ms.csv", cols)
+    with pytest.raises(LogFormatError, match=r"column 't'.*median sample interval is 2 s.*"
+                                             r"milliseconds"):
+        fditk.read_robot_log(f)
+
+
+def test_a_gap_is_refused_with_its_line(tmp_path):
+    cols = _log_columns()
+    t = cols["t"].copy()
+    t[5000:] += 1000.0
+    cols["t"] = t
+    f = fditk.write_csv(tmp_path / "gap.csv", cols)
+    with pytest.raises(LogFormatError, match=r"line 5002: a gap of 1000 s.*split the log"):
+        fditk.read_robot_log(f)
+
+
+def test_degrees_are_recognised():
+    from fditk.model.checks import check_positions
+
+    robot = fditk.load_robot("panda")
+    panda = ROOT.parent / "shared" / "data" / "panda_gaz2019" / "panda_exciting_traj1.csv"
+    if not panda.is_file():
+        pytest.skip("../shared is absent")
+    log = fditk.read_robot_log(panda, robot.joint_names)
+    check_positions(robot, log)                      # the real log is in radians
+    log.q = np.rad2deg(log.q)
+    with pytest.raises(LogFormatError, match=r"q_panda_joint\d.*outside the joint limits.*"
+                                             r"looks like it holds degrees"):
+        check_positions(robot, log)
