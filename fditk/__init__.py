@@ -22,61 +22,24 @@ Quick start::
 """
 import logging as _logging
 
-from fditk.bank import (
-                        BankError,
-                        IOLog,
-                        IsolationResult,
-                        ObserverBank,
-                        read_io_log,
-                        read_training_dir,
-)
+from fditk.bank import (BankError, IOLog, IsolationResult, ObserverBank, read_io_log,
+                        read_training_dir)
 from fditk.codegen import CodegenError
 from fditk.diagnosis import Diagnosis, FittedEffect
-from fditk.errors import FditkError, FditkWarning, NominalDataWarning
-from fditk.fdi import (
-                        Event,
-                        FaultDetector,
-                        IsolationLogic,
-                        Thresholds,
-                        calibrate_thresholds,
-                        isolation_matrix,
-                        structural_analysis,
-)
-from fditk.fmu import FMUError, cosimulate, export_robot_fmu
-from fditk.io import LogFormatError, RobotLog, read_robot_log, write_csv
-from fditk.model import (
-                        EFFECTS,
-                        ROBOTS,
-                        ActuatorGain,
-                        Armature,
-                        CoulombFriction,
-                        Effect,
-                        EffectError,
-                        LinkInertia,
-                        ModelFileError,
-                        Payload,
-                        Robot,
-                        RobotModelError,
-                        SimulationResult,
-                        StribeckFriction,
-                        SymbolicDynamics,
-                        TorqueBias,
-                        ViscousFriction,
-                        load_model,
-                        load_robot,
-                        lock_missing,
-                        make_effect,
-                        register_effect,
-                        save_model,
-                        simulate,
-)
-from fditk.residuals import (
-                        ForceSensorResidual,
-                        MomentumResidual,
-                        OnlineResidual,
-                        ResidualResult,
-                        scan,
-)
+from fditk.errors import (DetectionError, FditkError, FditkWarning, NominalDataWarning,
+                          OutputExistsError)
+from fditk.fdi import (DetectionResult, Event, FaultDetector, IsolationLogic, Thresholds,
+                       calibrate_thresholds, detect_log, isolability_analysis, isolation_matrix,
+                       structural_analysis)
+from fditk.fmu import FMUError, cosimulate, export_plant, export_robot_fmu
+from fditk.io import LogFormatError, RobotLog, read_robot_log, write_csv, write_json
+from fditk.model import (EFFECTS, ROBOTS, ActuatorGain, Armature, CoulombFriction, Effect,
+                         EffectError, LinkInertia, ModelFileError, Payload, Robot,
+                         RobotModelError, SimulationResult, StribeckFriction, SymbolicDynamics,
+                         TorqueBias, ViscousFriction, load_model, load_robot, lock_missing,
+                         make_effect, register_effect, save_model, simulate)
+from fditk.residuals import (ForceSensorResidual, MomentumResidual, OnlineResidual,
+                             ResidualResult, scan, scan_columns)
 
 __version__ = "0.1.0"
 
@@ -85,23 +48,26 @@ _logging.getLogger("fditk").addHandler(_logging.NullHandler())
 __all__ = [
     # errors
     "FditkError", "FditkWarning", "NominalDataWarning", "BankError", "CodegenError",
-    "EffectError", "FMUError", "LogFormatError", "ModelFileError", "RobotModelError",
+    "DetectionError", "EffectError", "FMUError", "LogFormatError", "ModelFileError",
+    "OutputExistsError", "RobotModelError",
     # io
-    "RobotLog", "read_robot_log", "write_csv",
+    "RobotLog", "read_robot_log", "write_csv", "write_json",
     # model
     "ROBOTS", "Robot", "load_robot", "lock_missing", "SymbolicDynamics", "EFFECTS", "Effect",
     "ActuatorGain", "Armature", "CoulombFriction", "LinkInertia", "Payload",
     "StribeckFriction", "TorqueBias", "ViscousFriction", "make_effect", "register_effect",
     "load_model", "save_model", "SimulationResult", "simulate",
     # residuals
-    "MomentumResidual", "OnlineResidual", "ResidualResult", "scan", "ForceSensorResidual",
+    "MomentumResidual", "OnlineResidual", "ResidualResult", "scan", "scan_columns",
+    "ForceSensorResidual",
     # diagnosis
     "Diagnosis", "FittedEffect",
     # fdi
-    "Event", "FaultDetector", "IsolationLogic", "Thresholds", "calibrate_thresholds",
-    "isolation_matrix", "structural_analysis",
+    "DetectionResult", "Event", "FaultDetector", "IsolationLogic", "Thresholds",
+    "calibrate_thresholds", "detect_log", "isolability_analysis", "isolation_matrix",
+    "structural_analysis",
     # bank
     "IOLog", "IsolationResult", "ObserverBank", "read_io_log", "read_training_dir",
     # fmu
-    "cosimulate", "export_robot_fmu",
+    "cosimulate", "export_plant", "export_robot_fmu",
 ]
