@@ -113,6 +113,20 @@ class SymbolicDynamics:
         self.V = V
         self._cache = {}
 
+    def joint_frame_state(self, j: int):
+        """Kinematics of joint ``j``'s frame (Pinocchio joint id, 0 = universe), as SX.
+
+        Returns
+        -------
+        v, w : casadi.SX (3, 1)
+            Linear [m/s] and angular [rad/s] velocity of the frame, in the frame.
+        R : casadi.SX (3, 3)
+            Rotation of the frame in the world.
+        p : casadi.SX (3, 1)
+            Position of the frame origin in the world [m].
+        """
+        return self._v[j], self._w[j], self._R[j], self._p[j]
+
     def _motion_subspace(self, j):
         import pinocchio as pin
 

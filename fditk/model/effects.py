@@ -10,23 +10,32 @@ Each effect is linear in a few *linear coordinates* (``linear_names``), from
 which the diagnosis builds its regressors by differentiation; ``from_linear``
 turns fitted coordinates back into the effect's interface parameters.
 
-Interface names (used by the CLI, JSON and model files):
+Every effect class carries its own rules (as scikit-learn estimators declare
+``_parameter_constraints``): ``parameters`` (unit, :class:`Domain`, default,
+null value of each), ``main_parameter`` (what a diagnosis reports as the size and
+``--add EFFECT@JOINT=VALUE`` sets), ``std_from_linear`` (how its uncertainty is
+reported), ``confusions`` (what it can be mistaken for, and when), ``priority``,
+``acts_on`` and ``refines``.  The diagnosis, the model-file loader and
+:func:`register_effect` read these; nobody keeps a second table.
 
 ==================  =====================  ============================================
 effect              parameters             meaning
 ==================  =====================  ============================================
-viscous_friction    fv [N m s/rad]         tau_f = -fv dq
-coulomb_friction    fc [N m]               tau_f = -fc tanh(dq / v_scale), v_scale 0.01 rad/s
-stribeck_friction   fc, fs [N m], vs       tau_f = -(fc + (fs - fc) exp(-(dq/vs)^2)) tanh(dq/v_scale)
-armature            inertia [kg m^2]       reflected rotor inertia, p += inertia dq
+viscous_friction    fv [N m s/rad] >= 0    tau_f = -fv dq
+coulomb_friction    fc [N m] >= 0          tau_f = -fc tanh(dq / v_scale), v_scale 0.01 rad/s
+stribeck_friction   fs >= fc >= 0, vs > 0  tau_f = -(fc + (fs - fc) exp(-(dq/vs)^2)) tanh(dq/v_scale)
+armature            inertia [kg m^2]       reflected rotor inertia, p += inertia dq (0..100)
 payload             mass [kg], com [m]     point-mass payload at com in the last link's frame
 torque_bias         bias [N m]             tau_applied = tau_cmd + bias
-actuator_gain       gain [-]               tau_applied = gain tau_cmd
+actuator_gain       gain [-] in (0, 10]    tau_applied = gain tau_cmd
 ==================  =====================  ============================================
 
-Users can add their own per-joint effect with :func:`register_effect`.
+Users can add their own effect class with :func:`register_effect`.
 """
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -35,18 +44,139 @@ from fditk.errors import EffectError
 
 __all__ = ["Effect", "ViscousFriction", "CoulombFriction", "StribeckFriction", "Armature",
            "Payload", "TorqueBias", "ActuatorGain", "LinkInertia", "EFFECTS", "register_effect",
-           "make_effect", "EffectError"]
+           "make_effect", "EffectError", "Domain", "Param", "Confusion", "NEVER_REVERSES",
+           "STEADY_TORQUE"]
 
 #: Velocity scale of the smooth sign used by Coulomb and Stribeck friction [rad/s].
 V_SCALE = 0.01
 
+#: Conditions of a log under which two effects look alike (see :class:`Confusion`).
+NEVER_REVERSES = "the joint never reverses"
+STEADY_TORQUE = "the joint's torque hardly varies (e.g. a steady gravity load)"
+
+_FRICTION = ("friction must oppose the motion (tau_f = -{k} ...); use a non-negative value, "
+             "and if a fit gave a negative one check the sign convention of the log's torques "
+             "(tau = commanded/applied)")
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The valid values of a parameter (each element of a vector parameter).
+
+    Parameters
+    ----------
+    low, high : float
+        Bounds (``-inf``/``inf``: none).
+    low_open : bool
+        ``low`` itself is excluded (``> low`` rather than ``>= low``).
+    why : str
+        Why values below ``low`` are wrong (``{k}`` is replaced by the parameter name).
+    why_high : str
+        Why values above ``high`` are implausible.
+    fit : bool
+        The diagnosis rejects estimates of this linear coordinate below ``low`` (today
+        only friction levels; every other domain is checked on loading).
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    why: str = ""
+    why_high: str = ""
+    fit: bool = False
+
+    def __str__(self) -> str:
+        lo = "(" if self.low_open or self.low == -math.inf else "["
+        hi = ")" if self.high == math.inf else "]"
+        return f"{lo}{self.low:g}, {self.high:g}{hi}"
+
+    def contains(self, v: float) -> bool:
+        above = v > self.low if self.low_open else v >= self.low
+        return bool(math.isfinite(v) and above and v <= self.high)
+
+    def problem(self, k: str, v: float) -> str | None:
+        """None if ``v`` is valid, else a message naming ``k``, ``v`` and the valid range."""
+        if self.contains(v):
+            return None
+        if not math.isfinite(v):
+            return f"{k} = {v} must be finite (valid range {self})"
+        if v > self.high:
+            why = f"; {self.why_high}" if self.why_high else ""
+            return f"{k} = {v:g} is implausible (valid range {self}){why}"
+        if self.low_open:
+            return f"{k} = {v:g} must be > {self.low:g} (valid range {self})"
+        why = f", but {self.why.format(k=k)}" if self.why else ""
+        return f"{k} = {v:g} < {self.low:g}{why} (valid range {self})"
+
+
+ANY = Domain()
+
+
+@dataclass(frozen=True)
+class Param:
+    """One interface parameter of an effect.
+
+    Parameters
+    ----------
+    unit : str
+    domain : Domain
+    default : float or list, optional
+        Used when a model file or constructor leaves the parameter out (None: required).
+    null : float or list, optional
+        The value meaning "no effect" (what ``--add EFFECT@JOINT`` without a value uses).
+    size : int
+        1 for a number, else the length of the vector.
+    """
+
+    unit: str
+    domain: Domain = ANY
+    default: object = None
+    null: object = None
+    size: int = 1
+
+
+@dataclass(frozen=True)
+class Confusion:
+    """Another effect this one looks like on some logs.
+
+    Parameters
+    ----------
+    other : str
+        The other effect's name.
+    when : str
+        The log condition under which their responses coincide.
+    fix : str
+        How to excite the joint to tell them apart.
+    """
+
+    other: str
+    when: str
+    fix: str
 
 
 class Effect:
     """Base class of a physical effect.
 
-    Subclasses set ``name``, ``param_names``, ``units`` and ``linear_names`` and
-    implement :meth:`terms`, :meth:`linear_terms` and :meth:`from_linear`.
+    Subclasses set ``name``, ``parameters`` (name -> :class:`Param`),
+    ``main_parameter`` and ``linear_names``, and implement :meth:`linear_terms`
+    (and :meth:`from_linear` / :meth:`to_linear` when the linear coordinates are not
+    the parameters themselves).  ``param_names``, ``units`` and ``defaults`` are
+    derived from ``parameters``.
+
+    Class attributes read by the diagnosis
+    --------------------------------------
+    title : str
+        The effect in words ("Coulomb friction").
+    confusions : tuple of Confusion
+    priority : int
+        When two effects fit a joint equally and the log cannot tell them apart, the
+        lower priority (the more common physical explanation) is named.
+    acts_on : {"joint", "supports", "robot"}
+        The residual it changes: its joint, the joints supporting its body, or all.
+    refines : str or None
+        An effect it upgrades (Stribeck refines Coulomb); never reported as a confusion.
+    grid : dict
+        Non-linear parameters held fixed during the fit, with the values tried.
 
     Parameters
     ----------
@@ -57,11 +187,26 @@ class Effect:
     """
 
     name = "effect"
+    title = "an effect"
+    parameters: dict = {}
+    main_parameter: str | None = None
+    linear_names: tuple = ()
+    per_joint = True
+    acts_on = "joint"
+    confusions: tuple = ()
+    priority = 100
+    refines: str | None = None
+    grid: dict = {}
+    # derived from ``parameters`` (kept as attributes for readers of the old interface)
     param_names: tuple = ()
     units: dict = {}
     defaults: dict = {}
-    linear_names: tuple = ()
-    per_joint = True
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls.param_names = tuple(cls.parameters)
+        cls.units = {k: p.unit for k, p in cls.parameters.items()}
+        cls.defaults = {k: p.default for k, p in cls.parameters.items() if p.default is not None}
 
     def __init__(self, joint=None, **values):
         unknown = set(values) - set(self.param_names)
@@ -71,7 +216,8 @@ class Effect:
         if self.per_joint and joint is None:
             raise TypeError(f"{self.name} needs a joint")
         self.joint = joint
-        self.values = dict(self.defaults)
+        self.values = {k: (list(v) if isinstance(v, (list, tuple)) else v)
+                       for k, v in self.defaults.items()}
         for k, v in values.items():
             self.values[k] = v if isinstance(v, (list, tuple, np.ndarray)) else float(v)
         missing = [p for p in self.param_names if p not in self.values]
@@ -91,6 +237,30 @@ class Effect:
         if self.per_joint:
             robot.joint_index(self.joint)
 
+    def problems(self) -> list:
+        """What is wrong with the values (sizes and :class:`Domain` of each), as messages."""
+        out = []
+        for k, p in self.parameters.items():
+            v = self.values[k]
+            vec = np.asarray(v, float).reshape(-1)
+            if (p.size > 1) != isinstance(v, (list, tuple, np.ndarray)) or vec.size != p.size:
+                shape = "a number" if p.size == 1 else f"a list of {p.size} numbers"
+                out.append(f"{k} must be {shape} [{p.unit}]")
+                continue
+            for x in vec:
+                msg = p.domain.problem(k, float(x))
+                if msg:
+                    out.append(msg)
+                    break
+        return out
+
+    def validate(self):
+        """Raise :class:`EffectError` if a value is outside its parameter's domain."""
+        bad = self.problems()
+        if bad:
+            raise EffectError(f"{self.label}: " + "; ".join(bad))
+        return self
+
     def terms(self, dyn, values):
         """``(p_extra, f_extra)`` as SX (nv, 1) for :class:`~fditk.dynamics.SymbolicDynamics`."""
         return self.linear_terms(dyn, self.joint, self.to_linear(values))
@@ -101,7 +271,7 @@ class Effect:
         return [values[k] for k in self.linear_names]
 
     @classmethod
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         """``(p_extra, f_extra)`` for linear coordinates ``theta`` (SX or floats)."""
         raise NotImplementedError
 
@@ -109,6 +279,29 @@ class Effect:
     def from_linear(cls, joint, theta, **fixed):
         """An instance from fitted linear coordinates."""
         return cls(joint, **dict(zip(cls.linear_names, map(float, theta))), **fixed)
+
+    @classmethod
+    def from_main(cls, joint, value=None):
+        """An instance with the main parameter at ``value`` (else its null), others null."""
+        vals = {k: p.null for k, p in cls.parameters.items()
+                if p.null is not None and p.default is None}
+        if value is not None:
+            vals[cls.main_parameter or cls.param_names[0]] = float(value)
+        return cls(joint, **vals)
+
+    @classmethod
+    def admissible_linear(cls, theta) -> bool:
+        """Whether fitted linear coordinates are physical enough to keep (``Domain.fit``)."""
+        for nm, v in zip(cls.linear_names, theta):
+            p = cls.parameters.get(nm)
+            if p is not None and p.domain.fit and v < p.domain.low:
+                return False
+        return True
+
+    @classmethod
+    def std_from_linear(cls, theta, sd) -> dict:
+        """One standard deviation per reported parameter from those of the linear ones."""
+        return {nm: float(s) for nm, s in zip(cls.linear_names, sd)}
 
     def public_parameters(self) -> dict:
         """Parameters for JSON and model files (numbers, or lists for vectors)."""
@@ -138,23 +331,35 @@ class ViscousFriction(Effect):
     """Viscous friction ``tau_f = -fv * dq`` (``fv`` in N m s/rad)."""
 
     name = "viscous_friction"
-    param_names = ("fv",)
-    units = {"fv": "N m s/rad"}
+    title = "viscous friction"
+    parameters = {"fv": Param("N m s/rad", Domain(0.0, why=_FRICTION, fit=True), null=0.0)}
+    main_parameter = "fv"
     linear_names = ("fv",)
+    priority = 1
 
     @classmethod
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         return ca.SX.zeros(dyn.nv), _unit(dyn, joint, -theta[0] * dyn.dq[_idx(dyn, joint)])
+
+
+_VSCALE = Param("rad/s", Domain(0.0, low_open=True), default=V_SCALE)
+_REVERSE = "reverse the joint"
+_VARY = "vary the joint's load (torque) more"
 
 
 class CoulombFriction(Effect):
     """Coulomb friction ``tau_f = -fc * tanh(dq / v_scale)`` (``fc`` N m, ``v_scale`` rad/s)."""
 
     name = "coulomb_friction"
-    param_names = ("fc", "v_scale")
-    units = {"fc": "N m", "v_scale": "rad/s"}
-    defaults = {"v_scale": V_SCALE}
+    title = "Coulomb friction"
+    parameters = {"fc": Param("N m", Domain(0.0, why=_FRICTION, fit=True), null=0.0),
+                  "v_scale": _VSCALE}
+    main_parameter = "fc"
     linear_names = ("fc",)
+    priority = 0
+    confusions = (Confusion("torque_bias", NEVER_REVERSES, _REVERSE),
+                  Confusion("actuator_gain", NEVER_REVERSES + " and " + STEADY_TORQUE,
+                            _REVERSE))
 
     def terms(self, dyn, values):
         i = _idx(dyn, self.joint)
@@ -170,15 +375,34 @@ class CoulombFriction(Effect):
 class StribeckFriction(Effect):
     """Stribeck friction ``-(fc + (fs - fc) exp(-(dq/vs)^2)) tanh(dq / v_scale)``.
 
-    ``fc`` Coulomb level [N m], ``fs`` static (breakaway) level [N m], ``vs``
-    Stribeck velocity [rad/s]; linear in (fc, fs) for a given ``vs``.
+    ``fc`` Coulomb level [N m], ``fs`` static (breakaway) level [N m], ``fs >= fc >= 0``;
+    ``vs`` Stribeck velocity [rad/s]; linear in (fc, fs) for a given ``vs``.
     """
 
     name = "stribeck_friction"
-    param_names = ("fc", "fs", "vs", "v_scale")
-    units = {"fc": "N m", "fs": "N m", "vs": "rad/s", "v_scale": "rad/s"}
-    defaults = {"v_scale": V_SCALE}
+    title = "Stribeck friction"
+    parameters = {"fc": Param("N m", Domain(0.0, why=_FRICTION, fit=True), null=0.0),
+                  "fs": Param("N m", Domain(0.0, why=_FRICTION, fit=True)),
+                  "vs": Param("rad/s", Domain(0.0, low_open=True), null=0.1),
+                  "v_scale": _VSCALE}
+    main_parameter = "fc"
     linear_names = ("fc", "fs")
+    priority = 2
+    refines = "coulomb_friction"
+    grid = {"vs": tuple(float(x) for x in np.geomspace(0.02, 1.0, 9))}
+
+    def problems(self):
+        out = super().problems()
+        fc, fs = self.values["fc"], self.values["fs"]
+        if not out and fs < fc:
+            out.append(f"fs = {fs:g} < fc = {fc:g}, but the static (breakaway) level fs must "
+                       "be at least the Coulomb level fc (valid range fs >= fc)")
+        return out
+
+    @classmethod
+    def from_main(cls, joint, value=None):
+        fc = 0.0 if value is None else float(value)
+        return cls(joint, fc=fc, fs=fc, vs=cls.parameters["vs"].null)
 
     def terms(self, dyn, values):
         return self.linear_terms(dyn, self.joint, [values["fc"], values["fs"]], values["vs"],
@@ -196,12 +420,17 @@ class Armature(Effect):
     """Reflected rotor inertia ``inertia`` [kg m²]: adds ``inertia * dq`` to the momentum."""
 
     name = "armature"
-    param_names = ("inertia",)
-    units = {"inertia": "kg m^2"}
+    title = "armature (rotor inertia)"
+    parameters = {"inertia": Param("kg m^2", Domain(
+        0.0, 100.0, why="a reflected rotor inertia is not negative",
+        why_high="the unit is kg m^2 (reflected rotor inertia, gear ratio squared times rotor "
+                 "inertia)"), null=0.0)}
+    main_parameter = "inertia"
     linear_names = ("inertia",)
+    priority = 4
 
     @classmethod
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         return _unit(dyn, joint, theta[0] * dyn.dq[_idx(dyn, joint)]), ca.SX.zeros(dyn.nv)
 
 
@@ -209,34 +438,48 @@ class TorqueBias(Effect):
     """Constant torque offset: ``tau_applied = tau_cmd + bias`` (N m)."""
 
     name = "torque_bias"
-    param_names = ("bias",)
-    units = {"bias": "N m"}
+    title = "a torque bias"
+    parameters = {"bias": Param("N m", null=0.0)}
+    main_parameter = "bias"
     linear_names = ("bias",)
+    priority = 3
+    confusions = (Confusion("coulomb_friction", NEVER_REVERSES, _REVERSE),
+                  Confusion("actuator_gain", STEADY_TORQUE, _VARY))
 
     @classmethod
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         return ca.SX.zeros(dyn.nv), _unit(dyn, joint, theta[0] + 0 * dyn.q[0])
 
 
 class ActuatorGain(Effect):
-    """Torque gain error: ``tau_applied = gain * tau_cmd`` (1 = nominal)."""
+    """Torque gain error: ``tau_applied = gain * tau_cmd`` (1 = nominal, within (0, 10])."""
 
     name = "actuator_gain"
-    param_names = ("gain",)
-    units = {"gain": "-"}
-    defaults = {"gain": 1.0}
+    title = "an actuator gain error"
+    parameters = {"gain": Param("-", Domain(
+        0.0, 10.0, low_open=True, why_high="gain is applied over commanded torque (1 = nominal)"),
+        default=1.0, null=1.0)}
+    main_parameter = "gain"
     linear_names = ("gain_error",)
+    priority = 5
+    confusions = (Confusion("torque_bias", STEADY_TORQUE, _VARY),
+                  Confusion("coulomb_friction", NEVER_REVERSES + " and " + STEADY_TORQUE,
+                            _VARY))
 
     def to_linear(self, values):
         return [values["gain"] - 1.0]
 
     @classmethod
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         return ca.SX.zeros(dyn.nv), _unit(dyn, joint, theta[0] * dyn.tau[_idx(dyn, joint)])
 
     @classmethod
     def from_linear(cls, joint, theta, **fixed):
         return cls(joint, gain=1.0 + float(theta[0]))
+
+    @classmethod
+    def std_from_linear(cls, theta, sd):
+        return {"gain": float(sd[0])}
 
 
 class Payload(Effect):
@@ -247,17 +490,23 @@ class Payload(Effect):
     mass : float, kg
         Negative when the model carries more than the robot.
     com : (3,) sequence, m
-        Centre of mass in the last link's (last joint's) frame.
+        Centre of mass in the last link's (last joint's) frame, each coordinate within 2 m.
     inertia : (6,) sequence, kg m², optional
         ``ixx, ixy, ixz, iyy, iyz, izz`` about the centre of mass, default 0.
     """
 
     name = "payload"
-    param_names = ("mass", "com", "inertia")
-    units = {"mass": "kg", "com": "m", "inertia": "kg m^2"}
-    defaults = {"com": [0.0, 0.0, 0.0], "inertia": [0.0] * 6}
+    title = "a payload"
+    parameters = {"mass": Param("kg", null=0.0),
+                  "com": Param("m", Domain(-2.0, 2.0, why="a payload sits on the link",
+                                           why_high="a payload sits on the link"),
+                               default=[0.0, 0.0, 0.0], size=3),
+                  "inertia": Param("kg m^2", default=[0.0] * 6, size=6)}
+    main_parameter = "mass"
     linear_names = ("mass", "mx", "my", "mz")
     per_joint = False
+    acts_on = "robot"
+    priority = 6
 
     def __init__(self, joint=None, **values):
         super().__init__(None, **values)
@@ -273,6 +522,17 @@ class Payload(Effect):
         m = values["mass"]
         return [m] + [m * c for c in values["com"]]
 
+    @classmethod
+    def admissible_linear(cls, theta):
+        """A centre of mass within 2 m of the link (else it is a first-moment error)."""
+        return bool(np.linalg.norm(np.asarray(theta[1:4], float)) <= 2.0 * abs(theta[0]))
+
+    @classmethod
+    def std_from_linear(cls, theta, sd):
+        m = float(theta[0])
+        return {"mass": float(sd[0]),
+                "com": [float(s / abs(m)) if abs(m) > 1e-9 else float("inf") for s in sd[1:4]]}
+
     def origin_inertia(self) -> list:
         """Inertia about the link frame's origin, ``ixx, ixy, ixz, iyy, iyz, izz`` (kg m²)."""
         m = self.values["mass"]
@@ -285,7 +545,7 @@ class Payload(Effect):
         return self.body_terms(dyn, self.to_linear(values), self.origin_inertia())
 
     @classmethod
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         """Terms linear in (m, m c); the rotational inertia about the origin left at 0."""
         return cls.body_terms(dyn, theta, [0.0] * 6)
 
@@ -300,7 +560,7 @@ class Payload(Effect):
         """
         m, h = theta[0], ca.vertcat(*theta[1:4])
         j = dyn.robot.model.njoints - 1 if joint_id is None else joint_id
-        v, w, R, p = dyn._v[j], dyn._w[j], dyn._R[j], dyn._p[j]
+        v, w, R, p = dyn.joint_frame_state(j)
         a = inertia_origin
         Io = ca.vertcat(ca.horzcat(a[0], a[1], a[2]), ca.horzcat(a[1], a[3], a[4]),
                         ca.horzcat(a[2], a[4], a[5]))
@@ -336,16 +596,20 @@ class LinkInertia(Effect):
     """
 
     name = "link_inertia"
-    param_names = ("mass", "first_moment", "inertia")
-    units = {"mass": "kg", "first_moment": "kg m", "inertia": "kg m^2"}
-    defaults = {"first_moment": [0.0] * 3, "inertia": [0.0] * 6}
+    title = "a link inertia error"
+    parameters = {"mass": Param("kg", null=0.0),
+                  "first_moment": Param("kg m", default=[0.0] * 3, size=3),
+                  "inertia": Param("kg m^2", default=[0.0] * 6, size=6)}
+    main_parameter = "mass"
     linear_names = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+    acts_on = "supports"
+    priority = 7
 
     def to_linear(self, values):
         return [values["mass"], *values["first_moment"], *values["inertia"]]
 
     @classmethod
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         j = dyn.robot.joint_index(joint) + 1
         return Payload.body_terms(dyn, theta[:4], theta[4:10], joint_id=j)
 
@@ -365,46 +629,112 @@ EFFECTS = {cls.name: cls for cls in (ViscousFriction, CoulombFriction, StribeckF
                                      Armature, Payload, TorqueBias, ActuatorGain, LinkInertia)}
 
 
-def register_effect(name, param_names, force=None, momentum=None, units=None):
-    """Register a user-defined per-joint effect, linear in its parameters.
+def register_effect(effect, param_names=None, force=None, momentum=None, units=None, *,
+                    domains=None, main_parameter=None):
+    """Register a user-defined effect: a declared :class:`Effect` subclass, or a per-joint
+    effect linear in its parameters built from callables.
+
+    A class declares what the built-in effects declare: ``name`` (the interface
+    name, unique), ``parameters`` (name -> :class:`Param` with unit, :class:`Domain`
+    and null value), ``main_parameter`` (one of them: the size a diagnosis reports,
+    what ``--add NAME@JOINT=VALUE`` sets), ``linear_names`` and the classmethod
+    ``linear_terms(dyn, joint, theta)`` returning ``(p_extra, f_extra)`` (SX, nv).
+    Optional: ``title``, ``confusions``, ``priority``, ``acts_on``, ``from_linear`` /
+    ``to_linear`` (when the linear coordinates are not the parameters),
+    ``std_from_linear``.  The diagnosis fits it, model files save it and loading
+    checks its values against the domains.
 
     Parameters
     ----------
-    name : str
-        Interface name (e.g. ``"position_ripple"``).
+    effect : type or str
+        An :class:`Effect` subclass, or the interface name of an effect built from
+        ``force`` / ``momentum`` (e.g. ``"position_ripple"``).
     param_names : sequence of str
+        With a name: the parameters (also its linear coordinates).
     force : callable, optional
         ``force(q_i, dq_i, tau_i, q, dq, params) -> SX`` scalar generalized force on
         the joint (``params`` a list of SX/float in ``param_names`` order).
     momentum : callable, optional
         Same signature, a momentum term (e.g. a rotor inertia).
     units : dict, optional
+        Unit of each parameter.
+    domains : dict, optional
+        :class:`Domain` of each parameter (default: any finite value).
+    main_parameter : str, optional
+        Default: the first parameter.
 
     Returns
     -------
     type
-        The new :class:`Effect` subclass (also in :data:`EFFECTS`).
+        The registered :class:`Effect` subclass (also in :data:`EFFECTS`).
 
     Examples
     --------
-    >>> register_effect("ripple", ["a"], force=lambda qi, dqi, ti, q, dq, p: p[0] * ca.sin(6 * qi))
+    >>> class Ripple(Effect):
+    ...     name = "ripple"
+    ...     parameters = {"a": Param("N m", Domain(0.0, 5.0), null=0.0)}
+    ...     main_parameter = "a"
+    ...     linear_names = ("a",)
+    ...     @classmethod
+    ...     def linear_terms(cls, dyn, joint, theta, **fixed):
+    ...         i = dyn.robot.joint_index(joint)
+    ...         f = ca.SX.zeros(dyn.nv)
+    ...         f[i] = theta[0] * ca.sin(6 * dyn.q[i])
+    ...         return ca.SX.zeros(dyn.nv), f
+    >>> register_effect(Ripple)
+    >>> register_effect("ripple2", ["a"], force=lambda qi, dqi, ti, q, dq, p: p[0] * ca.sin(6 * qi))
     """
+    if isinstance(effect, type):
+        return _register_class(effect)
+    name = effect
     if name in EFFECTS:
         raise EffectError(f"an effect named {name!r} exists already")
     if force is None and momentum is None:
         raise EffectError("register_effect needs force=, momentum= or both")
+    units, domains = dict(units or {}), dict(domains or {})
 
-    def linear_terms(cls, dyn, joint, theta):
+    def linear_terms(cls, dyn, joint, theta, **fixed):
         i = _idx(dyn, joint)
         args = (dyn.q[i], dyn.dq[i], dyn.tau[i], dyn.q, dyn.dq, list(theta))
         pe = _unit(dyn, joint, momentum(*args)) if momentum else ca.SX.zeros(dyn.nv)
         fe = _unit(dyn, joint, force(*args)) if force else ca.SX.zeros(dyn.nv)
         return pe, fe
 
+    params = {k: Param(units.get(k, ""), domains.get(k, ANY), null=0.0) for k in param_names}
     cls = type(name, (Effect,), {
-        "name": name, "param_names": tuple(param_names), "linear_names": tuple(param_names),
-        "units": dict(units or {}), "linear_terms": classmethod(linear_terms)})
-    EFFECTS[name] = cls
+        "name": name, "title": name, "parameters": params, "linear_names": tuple(param_names),
+        "main_parameter": main_parameter or tuple(param_names)[0],
+        "linear_terms": classmethod(linear_terms)})
+    return _register_class(cls)
+
+
+def _register_class(cls):
+    """Check an effect class's declarations, then add it to :data:`EFFECTS`."""
+    where = f"register_effect({cls.__name__})"
+    if not issubclass(cls, Effect) or cls is Effect:
+        raise EffectError(f"{where}: an effect class must subclass fditk.Effect")
+    if not isinstance(cls.name, str) or not cls.name.isidentifier() or cls.name == "effect":
+        raise EffectError(f"{where}: name must be an identifier (the interface name), got "
+                          f"{cls.name!r}")
+    if cls.name in EFFECTS:
+        raise EffectError(f"an effect named {cls.name!r} exists already")
+    if not cls.parameters or not all(isinstance(p, Param) for p in cls.parameters.values()):
+        raise EffectError(f"{where}: parameters must map each parameter name to a Param(unit, "
+                          "Domain(...), null=...)")
+    if cls.main_parameter not in cls.parameters:
+        raise EffectError(f"{where}: main_parameter must be one of {list(cls.parameters)}, got "
+                          f"{cls.main_parameter!r}")
+    if not cls.linear_names:
+        raise EffectError(f"{where}: linear_names must name the linear coordinates")
+    if getattr(cls.linear_terms, "__func__", None) is Effect.linear_terms.__func__:
+        raise EffectError(f"{where}: implement the classmethod linear_terms(dyn, joint, theta)")
+    if cls.acts_on not in ("joint", "supports", "robot") or \
+            (cls.acts_on == "robot") == bool(cls.per_joint):
+        raise EffectError(f"{where}: acts_on must be 'joint' or 'supports' (per_joint = True) "
+                          f"or 'robot' (per_joint = False), got {cls.acts_on!r}")
+    if not all(isinstance(c, Confusion) for c in cls.confusions):
+        raise EffectError(f"{where}: confusions must be Confusion(other, when, fix) entries")
+    EFFECTS[cls.name] = cls
     return cls
 
 

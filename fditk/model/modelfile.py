@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from fditk.errors import ModelFileError
-from fditk.io.files import atomic_write
+from fditk.io.files import check_output_path, write_text
 from fditk.model.effects import EFFECTS, EffectError, make_effect
 from fditk.model.robots import ROBOTS, Robot, RobotModelError, load_robot
 
@@ -58,11 +58,15 @@ def model_toml(robot: Robot, source=None, header=None) -> str:
 
 
 def save_model(robot: Robot, path, source=None, header=None, force=False) -> Path:
-    """Write ``robot`` (source + effects) as a model file."""
-    path = Path(path)
-    if path.exists() and not force:
-        raise FileExistsError(f"{path} exists; pass --force (force=True) to replace it")
-    return atomic_write(path, model_toml(robot, source, header))
+    """Write ``robot`` (source + effects) as a model file.
+
+    Raises
+    ------
+    OutputExistsError
+        ``path`` exists and ``force`` is False.
+    """
+    check_output_path(path, (), force)
+    return write_text(path, model_toml(robot, source, header))
 
 
 def load_model(path) -> Robot:
@@ -122,76 +126,57 @@ def load_model(path) -> Robot:
             if not ok:
                 raise ModelFileError(f"{where} ({name}): parameter {k} = {v!r} must be a "
                                      "finite number (or a list of numbers)")
-        _check_signs(where, name, joint, entry)
         try:
-            effects.append(make_effect(name, joint, **entry))
+            effect = make_effect(name, joint, **entry)
         except (EffectError, TypeError) as exc:
             raise ModelFileError(f"{where}: {exc}") from None
+        bad = effect.problems()
+        if bad:
+            raise ModelFileError(f"{where} ({effect.label}): " + "; ".join(bad))
+        effects.append(effect)
     return robot.with_effects(*effects) if effects else robot
-
-
-#: Parameters that must be >= 0 (friction opposes motion) or > 0 (scales, speeds).
-_NONNEG = {"fv", "fc", "fs"}
-_POSITIVE = {"vs", "v_scale", "gain"}
-
-
-def _check_signs(where, name, joint, entry):
-    for k, v in entry.items():
-        if isinstance(v, list):
-            continue
-        if k in _NONNEG and v < 0:
-            raise ModelFileError(
-                f"{where} ({name}@{joint}): {k} = {v} < 0, but friction must oppose the motion "
-                f"(tau_f = -{k} ...); use a non-negative value, and if a fit gave a negative one "
-                "check the sign convention of the log's torques (tau = commanded/applied)")
-        if k in _POSITIVE and v <= 0:
-            raise ModelFileError(f"{where} ({name}@{joint}): {k} = {v} must be > 0")
-        if name == "armature" and k == "inertia" and abs(v) > 100:
-            raise ModelFileError(f"{where} ({name}@{joint}): inertia = {v} kg m^2 is implausible; "
-                                 "the unit is kg m^2 (reflected rotor inertia, gear ratio "
-                                 "squared times rotor inertia)")
 
 
 def parse_effect_spec(spec: str, robot: Robot):
     """An effect from a CLI spec ``EFFECT@JOINT[=VALUE]`` or ``payload[=MASS]``.
 
-    The value sets the effect's main parameter (``fv``, ``fc``, ``inertia``, ``bias``,
-    ``gain``, ``mass``); without it the parameter's null value is used.
+    The value sets the effect's declared ``main_parameter`` (``fv``, ``fc``,
+    ``inertia``, ``bias``, ``gain``, ``mass``, ...); the other parameters take their
+    declared null values (without a value, the main one too).  The values are checked
+    against the parameters' domains.
+
+    Raises
+    ------
+    EffectError
+        Unknown effect or joint, a value that is not a number or outside its domain.
     """
-    main = {"viscous_friction": "fv", "coulomb_friction": "fc", "stribeck_friction": "fc",
-            "armature": "inertia", "torque_bias": "bias", "actuator_gain": "gain",
-            "payload": "mass", "link_inertia": "mass"}
     body, _, value = spec.partition("=")
     name, _, joint = body.partition("@")
     name, joint = name.strip(), joint.strip() or None
     if name not in EFFECTS:
-        raise EffectError(f"--add {spec!r}: unknown effect {name!r}; known effects are "
+        raise EffectError(f"effect spec {spec!r}: unknown effect {name!r}; known effects are "
                           f"{sorted(EFFECTS)}")
     cls = EFFECTS[name]
     if cls.per_joint and joint is None:
-        raise EffectError(f"--add {spec!r}: {name} needs a joint, e.g. {name}@"
+        raise EffectError(f"effect spec {spec!r}: {name} needs a joint, e.g. {name}@"
                           f"{robot.joint_names[0]}=0.5")
     if cls.per_joint and joint not in robot.joint_names:
-        raise EffectError(f"--add {spec!r}: robot {robot.name!r} has no joint {joint!r}; its "
+        raise EffectError(f"effect spec {spec!r}: robot {robot.name!r} has no joint {joint!r}; its "
                           f"joints are {robot.joint_names}")
-    vals = {}
+    number = None
     if value:
         try:
-            vals[main.get(name, cls.param_names[0])] = float(value)
+            number = float(value)
         except ValueError:
-            raise EffectError(f"--add {spec!r}: {value!r} is not a number") from None
-    defaults_null = {"fv": 0.0, "fc": 0.0, "inertia": 0.0, "bias": 0.0, "gain": 1.0,
-                     "mass": 0.0}
-    for p in cls.param_names:
-        if p not in vals and p not in cls.defaults and p in defaults_null:
-            vals[p] = defaults_null[p]
-    if name == "stribeck_friction":
-        vals.setdefault("fs", vals.get("fc", 0.0))
-        vals.setdefault("vs", 0.1)
+            raise EffectError(f"effect spec {spec!r}: {value!r} is not a number") from None
     try:
-        return make_effect(name, joint, **vals)
+        effect = cls.from_main(joint, number)
     except (EffectError, TypeError) as exc:
-        raise EffectError(f"--add {spec!r}: {exc}") from None
+        raise EffectError(f"effect spec {spec!r}: {exc}") from None
+    bad = effect.problems()
+    if bad:
+        raise EffectError(f"effect spec {spec!r}: " + "; ".join(bad))
+    return effect
 
 
 def _toml_str(s):
