@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import fditk
-from fditk.diagnosis.core import DEFAULT_CANDIDATES, Diagnosis
+from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
 from fditk.io import RobotLog, read_robot_log
 from fditk_models.excitation import hidden_effect_log
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.diagnosis.core import DEFAULT_CANDIDATES, Diagnosis
+from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
 from fditk.residuals.recursion import scan_columns
 from fditk.io import RobotLog
 from fditk_models.excitation import hidden_effect_log

@@ -1,46 +1,33 @@
-"""Figures and the HTML report of a diagnosis (compute in :mod:`fditk.diagnosis`, plot here)."""
+"""Figures and the HTML report of a diagnosis, drawn from a :class:`DiagnosisResult` only
+(the report computes nothing the result does not hold).  The caller picks the
+matplotlib backend."""
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 
-from fditk.diagnosis.core import binned, cross_correlation
+from fditk.io.files import write_text
 
-__all__ = ["large_windows", "plot_residuals", "plot_binned", "plot_xcorr", "plot_effects",
-           "write_report"]
-
-
-def large_windows(t, r, joints, factor=2.0, min_len=0.05, top=3):
-    """Time windows where ``|r|`` exceeds ``factor`` times its RMS, largest peaks first."""
-    out = []
-    for i, j in enumerate(joints):
-        x = np.abs(r[:, i])
-        thr = factor * np.sqrt(np.mean(x**2))
-        if thr == 0:
-            continue
-        on = x > thr
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
-        wins = []
-        for a, b in zip(edges[::2], edges[1::2]):
-            if t[b - 1] - t[a] >= min_len:
-                wins.append({"joint": j, "start_s": float(t[a]), "end_s": float(t[b - 1]),
-                             "peak": float(r[a:b, i][np.argmax(x[a:b])])})
-        wins.sort(key=lambda w: -abs(w["peak"]))
-        out += wins[:top]
-    return out
+__all__ = ["plot_residuals", "plot_binned", "plot_xcorr", "plot_effects", "write_report"]
 
 
-def plot_residuals(t, before, after, joints, label_before="nominal model",
-                   label_after="with the effects found", windows=()):
+def plot_residuals(result):
+    """Residual per joint: the nominal model (or the model) and with the effects found."""
     import matplotlib.pyplot as plt
 
+    joints = result.joints
+    t = result.before.t
+    before = result.nominal.r if result.nominal is not None else result.before.r
+    label_after = ("this model with the effects found" if result.nominal is not None
+                   else "with the effects found")
     nv = len(joints)
     fig, axes = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True, squeeze=False)
     for i, j in enumerate(joints):
         ax = axes[i, 0]
-        ax.plot(t, before[:, i], lw=0.7, color="tab:red", label=label_before)
-        if after is not None:
-            ax.plot(t, after[:, i], lw=0.7, color="tab:blue", label=label_after)
-        for w in windows:
+        ax.plot(t, before[:, i], lw=0.7, color="tab:red", label="nominal model")
+        ax.plot(t, result.after.r[:, i], lw=0.7, color="tab:blue", label=label_after)
+        for w in result.large_residual:
             if w["joint"] == j:
                 ax.axvspan(w["start_s"], w["end_s"], color="orange", alpha=0.2)
         ax.set_ylabel(f"{j}\n[N m]", fontsize="small")
@@ -53,20 +40,24 @@ def plot_residuals(t, before, after, joints, label_before="nominal model",
     return fig
 
 
-def plot_binned(log, before, after, joints):
-    """Residual against dq, q and tau per joint (binned means ± SD)."""
+def plot_binned(result):
+    """Residual against dq, q and tau per joint (binned means ± SD, from the result)."""
     import matplotlib.pyplot as plt
 
+    joints = result.joints
+    bins = result.diagnostics["binned"]
     nv = len(joints)
     fig, axes = plt.subplots(nv, 3, figsize=(11, 1.9 * nv + 1), squeeze=False)
     for i, j in enumerate(joints):
-        for col, (x, name) in enumerate(((log.dq[:, i], "dq [rad/s]"), (log.q[:, i], "q [rad]"),
-                                         (log.tau[:, i], "tau [N m]"))):
+        for col, (sig, name) in enumerate((("dq", "dq [rad/s]"), ("q", "q [rad]"),
+                                           ("tau", "tau [N m]"))):
             ax = axes[i, col]
-            for r, colr, lab in ((before, "tab:red", "nominal"), (after, "tab:blue", "after")):
-                if r is None:
+            for key, colr, lab in (("before", "tab:red", "nominal"), ("after", "tab:blue",
+                                                                      "after")):
+                cms = bins[j][sig][key]
+                if cms is None:
                     continue
-                c, m, s = binned(x, r[:, i])
+                c, m, s = cms
                 ax.errorbar(c, m, yerr=s, fmt="o-", ms=2.5, lw=0.8, color=colr, label=lab,
                             capsize=0, alpha=0.85)
             ax.axhline(0, color="0.5", lw=0.5)
@@ -84,26 +75,20 @@ def plot_binned(log, before, after, joints):
     return fig
 
 
-def plot_xcorr(log, r, joints, max_lag_s=0.5):
+def plot_xcorr(result):
     """Cross-correlation of the residual with dq, sign(dq), q and tau, with 99 % bounds."""
     import matplotlib.pyplot as plt
 
+    joints = result.joints
+    d = result.diagnostics
+    lags = d["xcorr_lags_s"]
+    bound = d["xcorr_bound"]
     nv = len(joints)
-    n = log.n_samples
-    dt = log.duration / max(n - 1, 1)
-    L = max(1, int(max_lag_s / dt))
-    stride = max(1, L // 50)
     fig, axes = plt.subplots(nv, 1, figsize=(9, 1.6 * nv + 1), sharex=True, squeeze=False)
-    bound = 2.576 / np.sqrt(n)
-    out = {}
     for i, j in enumerate(joints):
         ax = axes[i, 0]
-        out[j] = {}
-        for x, name in ((log.dq[:, i], "dq"), (np.sign(log.dq[:, i]), "sign(dq)"),
-                        (log.q[:, i], "q"), (log.tau[:, i], "tau")):
-            lags, c = cross_correlation(r[:, i], x, L)
-            ax.plot(lags[::stride] * dt, c[::stride], lw=0.9, label=name)
-            out[j][name] = float(c[L])
+        for name, c in d["xcorr"][j].items():
+            ax.plot(lags, c, lw=0.9, label=name)
         ax.axhspan(-bound, bound, color="0.8", alpha=0.6, label="99 % bounds (white)")
         ax.set_ylabel(j, fontsize="small")
         ax.set_ylim(-1, 1)
@@ -112,16 +97,18 @@ def plot_xcorr(log, r, joints, max_lag_s=0.5):
     axes[0, 0].set_title("cross-correlation of the residual with the signals (lag [s])")
     axes[-1, 0].set_xlabel("lag [s]")
     fig.tight_layout()
-    return fig, out
+    return fig
 
 
-def plot_effects(diag):
+def plot_effects(result):
+    """Share of its joints' residual each effect found explains."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 0.4 * max(len(diag.fitted_), 1) + 1.2))
-    labels = [f.effect.label for f in diag.fitted_]
-    vals = [100 * f.explained_fraction for f in diag.fitted_]
-    colors = ["tab:green" if f.identifiable else "tab:orange" for f in diag.fitted_]
+    fitted = result.effects
+    fig, ax = plt.subplots(figsize=(8, 0.4 * max(len(fitted), 1) + 1.2))
+    labels = [f.effect.label for f in fitted]
+    vals = [100 * f.explained_fraction for f in fitted]
+    colors = ["tab:green" if f.identifiable else "tab:orange" for f in fitted]
     ax.barh(labels[::-1], vals[::-1], color=colors[::-1])
     ax.set_xlabel("explained share of its joints' residual [%] (orange: not identifiable)")
     ax.set_xlim(0, 100)
@@ -130,27 +117,44 @@ def plot_effects(diag):
     return fig
 
 
-def write_report(diag, folder, *, nominal_residual=None, command=None, model_text=None,
-                 rerun_command=None):
-    """Write PNGs and ``report.html`` for a fitted :class:`~fditk.diagnosis.Diagnosis`."""
-    import matplotlib
-    matplotlib.use("Agg")
+def write_report(result, folder, *, command=None):
+    """Write ``model.toml``, PNGs and ``report.html`` of a diagnosis into ``folder``.
 
+    Parameters
+    ----------
+    result : DiagnosisResult
+        From :func:`~fditk.diagnosis.diagnose_logs` (``diagnostics`` and ``model_text``
+        filled in).
+    folder : path-like
+        Created if missing; its files are replaced.
+    command : str, optional
+        The command line that made it, shown at the top.
+
+    Returns
+    -------
+    Path
+        ``report.html``.  ``result.outputs`` gets ``report``, ``suggested_model`` and
+        ``rerun_command``.
+    """
     from fditk.report import Report
 
-    log = diag.log_
-    joints = diag.joints
-    rep = Report(folder, f"Model vs measurement: {diag.robot_.name}")
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    model_path = folder / "model.toml"
+    write_text(model_path, result.model_text)
+    rerun = f"fditk diagnose {' '.join(result.logs)} --model {model_path}"
+    joints = result.joints
+    rep = Report(folder, f"Model vs measurement: {result.robot}")
     if command:
         rep.preformatted(command)
-    rep.text(f"{log.n_samples} samples over {log.duration:.2f} s. The momentum residual is the "
-             "joint torque the model cannot explain; the diagnosis fits a library of named "
-             "physical effects to it and keeps those that lower the error on held-out "
+    rep.text(f"{result.samples} samples over {result.duration_s:.2f} s. The momentum residual "
+             "is the joint torque the model cannot explain; the diagnosis fits a library of "
+             "named physical effects to it and keeps those that lower the error on held-out "
              "stretches of the log and pass the significance tests.")
     rep.heading("Verdict")
-    if diag.fitted_:
+    if result.effects:
         rows = []
-        for f in diag.fitted_:
+        for f in result.effects:
             pars = "; ".join(f"{k} = {_fmt(v)}" + (f" ± {_fmt(f.std[k])}" if k in f.std and
                                                       not isinstance(v, list) else "")
                              for k, v in f.effect.public_parameters().items()
@@ -160,49 +164,44 @@ def write_report(diag, folder, *, nominal_residual=None, command=None, model_tex
                          "yes" if f.identifiable else "no: or " + ", ".join(f.confused_with)])
         rep.table(["effect", "joints", "estimate", "explains", "identifiable"], rows,
                   "significant missing effects, most explanatory first")
-    for note in diag.notes_:
+    for note in result.notes:
         rep.text("Note: " + note)
     rep.heading("Error per joint")
     hdr = ["joint"]
     cols = []
-    if nominal_residual is not None:
+    if result.nominal is not None:
         hdr.append("nominal RMS [N m]")
-        cols.append(np.sqrt(np.mean(nominal_residual**2, axis=0)))
+        cols.append([result.nominal.rms[j] for j in joints])
     hdr += ["this model RMS [N m]", "with effects found RMS [N m]", "after / before"]
-    cols += [diag.rms_before_, diag.rms_after_, diag.rms_after_ / np.maximum(diag.rms_before_,
-                                                                           1e-300)]
+    cols += [result.rms_before, result.rms_after,
+             result.rms_after / np.maximum(result.rms_before, 1e-300)]
     rep.table(hdr, [[j] + [float(c[i]) for c in cols] for i, j in enumerate(joints)])
-    before = nominal_residual if nominal_residual is not None else diag.residual_
-    wins = large_windows(log.t, diag.residual_, joints)
+    wins = result.large_residual
     rep.heading("Where the model fails")
-    rep.figure(plot_residuals(log.t, before, diag.residual_after_, joints, windows=wins,
-                              label_after="this model with the effects found"
-                              if nominal_residual is not None else "with the effects found"),
-               "residuals", "residual per joint: the nominal model (red) and the model with "
-               "every effect added (blue)")
+    rep.figure(plot_residuals(result), "residuals", "residual per joint: the nominal model "
+               "(red) and the model with every effect added (blue)")
     if wins:
         rep.table(["joint", "from [s]", "to [s]", "peak [N m]"],
                   [[w["joint"], w["start_s"], w["end_s"], w["peak"]] for w in wins],
                   "stretches where the residual exceeds twice its RMS")
-    rep.figure(plot_binned(log, diag.residual_, diag.residual_after_, joints), "binned",
+    rep.figure(plot_binned(result), "binned",
                "how the residual depends on velocity, position and torque")
-    fig, xc = plot_xcorr(log, diag.residual_, joints)
-    rep.figure(fig, "xcorr", "cross-correlation of the residual with the signals, with the 99 % "
-               "bounds of a white residual")
-    if diag.fitted_:
-        rep.figure(plot_effects(diag), "effects", "share of the residual each effect explains")
-    if diag.rejected_:
+    rep.figure(plot_xcorr(result), "xcorr", "cross-correlation of the residual with the "
+               "signals, with the 99 % bounds of a white residual")
+    if result.effects:
+        rep.figure(plot_effects(result), "effects", "share of the residual each effect explains")
+    if result.rejected:
         rep.table(["candidate (not significant)", "would explain"],
-                  [[lab, f"{100 * fr:.2f} %"] for lab, fr in diag.rejected_[:10]],
+                  [[lab, f"{100 * fr:.2f} %"] for lab, fr in result.rejected[:10]],
                   "best candidates that did not pass")
-    if model_text:
-        rep.heading("Suggested model file")
-        rep.preformatted(model_text)
-    if rerun_command:
-        rep.text("Re-run with it:")
-        rep.preformatted(rerun_command)
+    rep.heading("Suggested model file")
+    rep.preformatted(result.model_text)
+    rep.text("Re-run with it:")
+    rep.preformatted(rerun)
     path = rep.write()
-    return path, {"large_residual": wins, "xcorr_lag0": xc}
+    result.outputs.update({"report": str(path), "suggested_model": str(model_path)})
+    result.rerun_command = rerun
+    return path
 
 
 def _fmt(v):

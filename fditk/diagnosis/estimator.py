@@ -1,0 +1,248 @@
+"""Model-discrepancy diagnosis: which physical effect does the model lack, and how large is it?
+
+Acceleration-free: every candidate effect is linear in its coordinates
+``theta``, so its contribution to the momentum residual is the residual
+generator run on the effect's regressor (:mod:`~fditk.diagnosis.regressors`).
+With ``G`` those responses (one column per coordinate), the model with the
+effects added has the residual
+
+    r(theta) = r_nominal + G theta,
+
+and the diagnosis looks for the few effects whose ``theta`` make it small.
+Selection is greedy and grouped (an effect instance is a group of columns),
+scored on held-out contiguous blocks of the log (:mod:`~fditk.diagnosis.estimation`,
+:mod:`~fditk.diagnosis.selection`).  Effects whose responses are nearly collinear on
+this log (a joint that never reverses cannot tell Coulomb friction from a bias) are
+reported as not identifiable, with what they are confused with.
+
+Residual and responses are low-pass filtered (zero-phase Butterworth, cut-off
+``K / 2 pi`` Hz, the residual's own bandwidth) before fitting: above it they hold
+only measurement noise, and the same velocity noise enters both the residual
+(``p = M dq``) and some responses (armature), which would otherwise be fitted as
+an effect.  RMS values are always reported on the unfiltered residual.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fditk.diagnosis import notes as _notes
+from fditk.diagnosis.estimation import FitProblem
+from fditk.diagnosis.refine import consistent_link, refine_grid, refine_payload
+from fditk.diagnosis.regressors import build_candidates, responses
+from fditk.diagnosis.result import DiagnosisResult, FittedEffect
+from fditk.diagnosis.selection import (SelectionRules, accepted_p_value, confusions,
+                                       fitted_theta, rejected, select)
+from fditk.diagnosis.signals import concatenate_logs, large_windows, lowpass
+from fditk.diagnosis.statistics import explained_fraction, parameter_std
+from fditk.io import RobotLog
+from fditk.model.dynamics import SymbolicDynamics
+from fditk.model.effects import LinkInertia
+from fditk.model.robots import Robot
+from fditk.residuals.momentum import MomentumResidual, ResidualResult
+
+__all__ = ["Diagnosis", "DEFAULT_CANDIDATES"]
+
+#: Effects tried by default (stribeck_friction is tried as an upgrade of a found Coulomb).
+DEFAULT_CANDIDATES = ("viscous_friction", "coulomb_friction", "stribeck_friction", "armature",
+                      "payload", "torque_bias", "actuator_gain")
+
+
+class Diagnosis:
+    """Fit a library of named physical effects to a log's momentum residual.
+
+    Parameters
+    ----------
+    robot : Robot
+        The user's model (with any effects it already has).
+    gain : float
+        Residual gain K [1/s].
+    method : {"trapezoid", "euler"}
+        Residual discretization; the default keeps the generator's own
+        discretization error from looking like a missing effect.
+    candidates : sequence of str, optional
+        Effect names to try (default :data:`DEFAULT_CANDIDATES`).
+    folds : int
+        Contiguous blocks for cross-validation.
+    alpha : float
+        Significance level of the F-test for adding an effect, with the effective
+        sample size taken from the residual's autocorrelation.
+    consistency : float
+        Level of the one-sided test, over the held-out blocks, that the effect
+        lowers the held-out error in general rather than in one block.
+    min_fraction : float
+        Smallest share of its joints' residual energy an effect must explain.
+    min_effect : float
+        Smallest RMS change of the residual an effect must make, relative to the
+        residual's measurement noise on its joints.
+    collinearity : float
+        |cosine| between two effects' responses above which they are not told apart.
+    max_effects : int, optional
+        At most this many effects.
+
+    Attributes
+    ----------
+    result_ : DiagnosisResult
+    fitted_ : list of FittedEffect
+    effects_ : list of Effect
+    improved_ : Robot
+    residual_, residual_after_ : (n, nv) arrays, N m
+    rms_before_, rms_after_ : (nv,) arrays, N m
+    notes_, unexplained_, rejected_, trace_ : lists
+    K_ : (nv,) array, 1/s
+
+    Examples
+    --------
+    >>> d = Diagnosis(robot).fit(log)
+    >>> print(d.summary())
+    >>> better = d.improved_robot()
+    """
+
+    def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=10,
+                 alpha=0.01, consistency=0.05, min_fraction=0.01, min_effect=0.2,
+                 collinearity=0.98, max_effects=None):
+        self.robot = robot
+        self.gain = gain
+        self.method = method
+        self.candidates = candidates
+        self.folds = folds
+        self.alpha = alpha
+        self.consistency = consistency
+        self.min_fraction = min_fraction
+        self.min_effect = min_effect
+        self.collinearity = collinearity
+        self.max_effects = max_effects
+
+    def fit(self, log, *, progress=None):
+        """Diagnose a log, or several logs of the same robot at once.
+
+        Parameters
+        ----------
+        log : RobotLog or sequence of RobotLog
+            With the robot's joints.  Several logs (different trajectories) share the
+            effects' parameters, which conditions them better; each log keeps its own
+            residual generator run (no motion is assumed between logs).
+        progress : callable, optional
+            ``progress(step, total, text)`` for progress bars.
+
+        Returns
+        -------
+        self
+        """
+        robot = self.robot
+        if not isinstance(robot, Robot):
+            raise TypeError("robot must be a fditk Robot")
+        logs = [log] if isinstance(log, RobotLog) else list(log)
+        if not logs:
+            raise ValueError("fit needs at least one log")
+        logs = [lg.select(robot.joint_names) for lg in logs]
+        cat = concatenate_logs(logs)
+        if cat.n_samples < 10 * self.folds:
+            raise ValueError(f"log {logs[0].path}: {cat.n_samples} samples are too few to "
+                             f"diagnose (need at least {10 * self.folds})")
+        ends = np.cumsum([lg.n_samples for lg in logs])
+        splits = list(zip(np.concatenate([[0], ends[:-1]]), ends))
+        step = progress or (lambda *a: None)
+        gen = MomentumResidual(robot, self.gain, method=self.method)
+        K = gen.K
+        r = np.concatenate([gen.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
+
+        def lp(x):
+            return np.concatenate([lowpass(lg.t, x[a:b], K) for lg, (a, b) in zip(logs, splits)])
+
+        rms = np.sqrt(np.mean(r**2, axis=0))
+        w = 1.0 / np.maximum(rms, 1e-6 * max(rms.max(), 1e-12))
+        step(1, 4, "regressors")
+        dyn = SymbolicDynamics(robot)
+        names = list(DEFAULT_CANDIDATES if self.candidates is None else self.candidates)
+        cands = build_candidates(robot, names)
+        parts = [responses(dyn, cands, lg, K, self.method) for lg in logs]
+        rf = lp(r)
+        noise_w = np.sqrt(np.mean((r - rf) ** 2, axis=0)) * w   # out-of-band RMS, weighted
+        per_joint = [(parts[0][i][0], np.vstack([lowpass(lg.t, pj[i][1], K)
+                                                 for lg, pj in zip(logs, parts)]))
+                     for i in range(robot.nv)]
+        problem = FitProblem(cands, per_joint, rf, w, self.folds)
+        step(2, 4, "selection")
+        rules = SelectionRules(self.alpha, self.consistency, self.min_fraction,
+                               self.min_effect, self.collinearity, self.max_effects)
+        S, sse_nominal, self.trace_ = select(problem, rules, noise_w)
+        step(3, 4, "refinement")
+        refine_grid(problem, dyn, logs, S, K, self.method)
+        refine_payload(problem, dyn, logs, S, K, self.method)
+        step(4, 4, "re-run")
+        fitted, proj_notes = self._estimates(problem, S, sse_nominal)
+        effects = [f.effect for f in fitted]
+        improved = robot.with_effects(*effects) if effects else robot
+        gen2 = MomentumResidual(improved, self.gain, method=self.method)
+        r2 = np.concatenate([gen2.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
+        fitted.sort(key=lambda f: -f.explained_fraction)
+        notes = _notes.excitation_notes(cat, robot.joint_names, names) + proj_notes
+        notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
+        if not fitted:
+            notes.insert(0, "no significant effect is missing: the residual is "
+                         "consistent with noise for every candidate effect")
+        bad = _notes.remaining_residual(cat.t, logs, splits, r, r2, robot.joint_names, K)
+        if bad:
+            hint = ("" if "link_inertia" in names else
+                    "; if the URDF's link inertias are CAD guesses, try the link inertial "
+                    "corrections (--links)")
+            notes.append(f"a residual well above the measurement noise remains on "
+                         f"{', '.join(bad)}: the model still lacks something there that "
+                         f"no candidate effect describes{hint}")
+        joints = robot.joint_names
+        self.robot_, self.logs_, self.log_, self.K_ = robot, logs, cat, K
+        self.residual_, self.residual_after_ = r, r2
+        self.rms_before_ = rms
+        self.rms_after_ = np.sqrt(np.mean(r2**2, axis=0))
+        self.fitted_, self.effects_, self.improved_ = fitted, effects, improved
+        self.notes_, self.unexplained_ = notes, bad
+        self.rejected_ = rejected(problem, S, sse_nominal)
+        self.result_ = DiagnosisResult(
+            robot=robot.name, joints=list(joints), samples=int(cat.n_samples),
+            duration_s=float(cat.duration), gain=float(np.asarray(self.gain).ravel()[0]),
+            method=self.method, before=ResidualResult(cat.t, r, joints, self.gain),
+            after=ResidualResult(cat.t, r2, joints, self.gain), effects=fitted, notes=notes,
+            rejected=self.rejected_, unexplained=bad, improved_robot=improved,
+            large_residual=large_windows(cat.t, r, joints),
+            logs=[str(lg.path) for lg in logs])
+        return self
+
+    def _estimates(self, problem, S, sse_nominal):
+        """The effects at their estimates, with their evidence; notes of projections."""
+        theta = fitted_theta(problem, S)
+        e = problem.current_residual(S)
+        full_tr = problem.scores(S)[1]
+        fitted, proj_notes = [], []
+        for k in S:
+            c = problem.cands[k]
+            th = theta[k]
+            if issubclass(c.cls, LinkInertia):
+                th, note = consistent_link(self.robot, c.joint, th, problem.gram(c.cols))
+                if note:
+                    proj_notes.append(note)
+            eff = c.cls.from_linear(c.joint, th, **c.fixed)
+            rest = [s for s in S if s != k]       # drop-one (a Stribeck drops to nothing)
+            frac = explained_fraction(problem.scores(rest)[1], full_tr, sse_nominal,
+                                      c.joints_idx)
+            confused = confusions(problem, k, S, self.collinearity)
+            fitted.append(FittedEffect(eff, parameter_std(problem, k, S, e), frac, True,
+                                       not confused, confused,
+                                       float(accepted_p_value(self.trace_, c.label))))
+        return fitted, proj_notes
+
+    # ---------------------------------------------------------------- output
+    @property
+    def joints(self):
+        return self.robot_.joint_names
+
+    def to_dict(self) -> dict:
+        """The diagnosis in the JSON layout of ``fditk diagnose``."""
+        return self.result_.to_dict()
+
+    def improved_robot(self) -> Robot:
+        """The robot with every significant effect added at its estimate."""
+        return self.improved_
+
+    def summary(self) -> str:
+        """Human-readable summary."""
+        return self.result_.summary()

@@ -1,0 +1,228 @@
+"""The result of a diagnosis: effects found with their evidence, the residual before and
+after, notes, and what the report shows."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fditk.model.effects import Effect
+
+__all__ = ["FittedEffect", "DiagnosisResult"]
+
+
+def _finite(x):
+    """JSON-safe: a non-finite number becomes None (lists element-wise)."""
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+@dataclass
+class FittedEffect:
+    """One effect of a diagnosis, with its estimate and evidence.
+
+    Attributes
+    ----------
+    effect : fditk.effects.Effect
+        The effect at its estimated parameters.
+    std : dict
+        One standard deviation of each fitted parameter (autocorrelation-aware).
+    explained_fraction : float
+        Share of the residual energy of the effect's joints (all joints for a
+        payload) that the effect explains, given the other significant effects.
+    significant : bool
+    identifiable : bool
+        False when the log cannot tell it from the effects in ``confused_with``.
+    confused_with : list of str
+        Labels (``effect@joint``) of the look-alike effects.
+    p_value : float
+        Held-out consistency p-value with which it was accepted.
+    """
+
+    effect: Effect
+    std: dict
+    explained_fraction: float
+    significant: bool
+    identifiable: bool = True
+    confused_with: list = field(default_factory=list)
+    p_value: float = float("nan")
+
+    @property
+    def size(self):
+        """The value of the effect's main parameter (what it is reported by)."""
+        return self.effect.values[self.effect.main_parameter or self.effect.param_names[0]]
+
+    def to_dict(self) -> dict:
+        return {"effect": self.effect.name, "joints": self.effect.joints,
+                "parameters": self.effect.public_parameters(),
+                "std": {k: _finite(v) for k, v in self.std.items()},
+                "explained_fraction": float(self.explained_fraction),
+                "significant": bool(self.significant), "identifiable": bool(self.identifiable),
+                "confused_with": list(self.confused_with),
+                "p_value": _finite(self.p_value),
+                "main_parameter": self.effect.main_parameter}
+
+
+def _rms(r):
+    return np.sqrt(np.mean(np.asarray(r, float) ** 2, axis=0))
+
+
+@dataclass
+class DiagnosisResult:
+    """What :func:`~fditk.diagnosis.diagnose_logs` (or :class:`Diagnosis`) found.
+
+    Attributes
+    ----------
+    robot : str
+    joints : list of str
+    samples : int
+    duration_s : float, s
+    gain : float, 1/s
+    method : str
+        Residual discretization (``"trapezoid"`` or ``"euler"``).
+    before, after : ResidualResult
+        Residual of the model, and of the model with the effects found (N m), on the
+        logs joined end to end.
+    effects : list of FittedEffect
+        Significant effects, most explanatory first.
+    notes : list of str
+    rejected : list of (str, float)
+        Candidates not significant and the share each would explain, best first.
+    unexplained : list of str
+        Joints where a residual well above the noise remains.
+    improved_robot : Robot
+        The model with every effect found added.
+    nominal : ResidualResult or None
+        Residual of the model without its own effects (when it has some).
+    large_residual : list of dict
+        Stretches where the model's residual exceeds twice its RMS.
+    diagnostics : dict
+        Binned means and cross-correlations of the residual (what the report plots).
+    model_text : str
+        The model file of ``improved_robot``.
+    logs : list of str
+    validation : dict or None
+        Residual RMS per joint on a held-out log: ``nominal``, ``model``, ``improved``.
+    outputs : dict
+        Files written from it (``model_file``, ``report``, ``suggested_model``).
+    rerun_command : str or None
+        The command re-running the diagnosis with the suggested model (set by the report).
+    """
+
+    robot: str
+    joints: list
+    samples: int
+    duration_s: float
+    gain: float
+    method: str
+    before: object
+    after: object
+    effects: list
+    notes: list
+    rejected: list
+    unexplained: list
+    improved_robot: object
+    nominal: object = None
+    large_residual: list = field(default_factory=list)
+    diagnostics: dict = field(default_factory=dict)
+    model_text: str = ""
+    logs: list = field(default_factory=list)
+    validation: dict | None = None
+    outputs: dict = field(default_factory=dict)
+    rerun_command: str | None = None
+
+    @property
+    def rms_before(self) -> np.ndarray:
+        """(nv,) residual RMS of the model per joint, N m."""
+        return np.array([self.before.rms[j] for j in self.joints])
+
+    @property
+    def rms_after(self) -> np.ndarray:
+        """(nv,) residual RMS with the effects found, N m."""
+        return np.array([self.after.rms[j] for j in self.joints])
+
+    def to_dict(self) -> dict:
+        """The JSON of ``fditk diagnose`` (strict: no NaN)."""
+        out = {
+            "robot": self.robot,
+            "joints": list(self.joints),
+            "samples": int(self.samples),
+            "duration_s": float(self.duration_s),
+            "residual_rms": self.before.rms,
+            "effects": [f.to_dict() for f in self.effects],
+            "residual_rms_after": self.after.rms,
+            "notes": list(self.notes),
+            "not_significant": [{"candidate": lab, "explained_fraction": float(fr)}
+                                for lab, fr in self.rejected[:10]],
+            "gain": float(self.gain),
+            "method": self.method,
+        }
+        if len(self.logs) > 1:
+            out["logs"] = list(self.logs)
+        if self.nominal is not None:
+            out["residual_rms_nominal"] = self.nominal.rms
+        if self.validation is not None:
+            v = self.validation
+            out["validation"] = {"log": v["log"], "residual_rms_nominal": v["nominal"],
+                                 "residual_rms_model": v["model"],
+                                 "residual_rms_after": v["improved"]}
+        out.update(self.outputs)
+        out["large_residual"] = list(self.large_residual)
+        return out
+
+    def summary(self) -> str:
+        """The text ``fditk diagnose`` prints."""
+        lines = [f"robot {self.robot}: {self.samples} samples, {self.duration_s:.2f} s"]
+        if self.effects:
+            lines.append("missing effects, most explanatory first:")
+            for f in self.effects:
+                pars = ", ".join(_fmt_param(k, v, f.std.get(k))
+                                 for k, v in f.effect.public_parameters().items()
+                                 if k != "v_scale" and not (k == "inertia" and
+                                                            f.effect.name == "payload"))
+                flag = "" if f.identifiable else "  (NOT identifiable: or " + \
+                    ", ".join(f.confused_with) + ")"
+                lines.append(f"  {f.effect.label:40s} {pars:40s} explains "
+                             f"{100 * f.explained_fraction:5.1f} %{flag}")
+        for note in self.notes:
+            lines.append(f"note: {note}")
+        lines.append(f"{'joint':28s} {'RMS before':>11s} {'RMS after':>10s}  [N m]")
+        for jn, a, b in zip(self.joints, self.rms_before, self.rms_after):
+            lines.append(f"{jn:28s} {a:11.4f} {b:10.4f}")
+        if self.validation is not None:
+            v = self.validation
+            lines.append(f"validation on {v['log']} (not used for fitting), residual RMS [N m]:")
+            lines.append(f"{'joint':28s} {'nominal':>9s} {'with effects found':>19s}")
+            for j in self.joints:
+                lines.append(f"{j:28s} {v['nominal'][j]:9.4f} {v['improved'][j]:19.4f}")
+        return "\n".join(lines)
+
+    def plot(self, ax=None):
+        """Residual RMS per joint before and after adding the effects; returns the bars."""
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(8, 3.5))
+        x = np.arange(len(self.joints))
+        bars = [ax.bar(x - 0.2, self.rms_before, 0.4, color="tab:red", label="model"),
+                ax.bar(x + 0.2, self.rms_after, 0.4, color="tab:blue",
+                       label="with the effects found")]
+        ax.set_xticks(x, self.joints, rotation=30, ha="right", fontsize="small")
+        ax.set_ylabel("residual RMS [N m]")
+        ax.legend(fontsize="small")
+        ax.grid(True, axis="y", alpha=0.3)
+        return bars
+
+
+def _fmt_param(k, v, s):
+    if isinstance(v, list):
+        vals = ", ".join(f"{x:.3g}" for x in v)
+        return f"{k}=[{vals}]"
+    if s is not None and (not np.isfinite(s) or s > 1e3 * max(abs(v), 1e-6)):
+        return f"{k}=(not determined by this log)"
+    if s is not None and np.isfinite(s):
+        return f"{k}={v:.4g}±{s:.2g}"
+    return f"{k}={v:.4g}"

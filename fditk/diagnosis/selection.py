@@ -1,0 +1,197 @@
+"""Greedy, grouped selection of the effects a log's residual needs.
+
+An effect is kept only when (i) it lowers the held-out error consistently across
+the blocks, (ii) an F-test with the effective sample size finds it significant,
+(iii) it explains a minimum share of its joints' residual and (iv) it changes the
+residual by a material amount relative to the measurement noise.  The rules of
+each effect (physical admissibility of an estimate, which effect it refines, its
+priority among look-alikes) are read from the effect class.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from fditk.diagnosis.statistics import explained_fraction, f_test, heldout_test, rms_change
+
+__all__ = ["SelectionRules", "select", "confusions", "rejected"]
+
+logger = logging.getLogger("fditk")
+
+
+@dataclass(frozen=True)
+class SelectionRules:
+    """The thresholds of :func:`select` (see :class:`~fditk.diagnosis.Diagnosis`)."""
+
+    alpha: float = 0.01
+    consistency: float = 0.05
+    min_fraction: float = 0.01
+    min_effect: float = 0.2
+    collinearity: float = 0.98
+    max_effects: int | None = None
+
+
+def admissible(problem, S, th) -> bool:
+    """Every estimate of the set is physically admissible (the effect class decides)."""
+    pos = {g: i for i, g in enumerate(problem.cols(S))}
+    for k in S:
+        c = problem.cands[k]
+        if not c.cls.admissible_linear(th[[pos[g] for g in c.cols]]):
+            return False
+    return True
+
+
+def _comparable(c, c2) -> bool:
+    """Two single-joint candidates on one joint where one does not refine the other."""
+    return (c.single and c2.single and c.joint == c2.joint
+            and c.cls.refines != c2.name and c2.cls.refines != c.name)
+
+
+def collinear_with(problem, k, S, collinearity) -> bool:
+    """True if candidate k cannot be told from an already selected effect on its joint."""
+    c = problem.cands[k]
+    for s in S:
+        c2 = problem.cands[s]
+        if s == c.replaces or c2.replaces == k or not _comparable(c, c2):
+            continue
+        if c.cls.refines or c2.cls.refines:
+            continue
+        if problem.cos(k, s) > collinearity:
+            return True
+    return False
+
+
+def confusions(problem, k, S, collinearity) -> list:
+    """Labels of other candidates nearly collinear with candidate k's response on this log."""
+    cands = problem.cands
+    c = cands[k]
+    if not c.single:
+        return []
+    out = []
+    for k2, c2 in enumerate(cands):
+        if (k2 == k or k2 in S or c2.replaces is not None or k2 == c.replaces
+                or not _comparable(c, c2)):
+            continue
+        if problem.cos(k, k2) > collinearity:
+            out.append(c2.name + f"@{c2.joint}")
+    return out
+
+
+def _prefer(problem, k, gain_cv, trials, S, trace, collinearity):
+    """Among look-alikes that explain as much, the effect of lowest declared priority."""
+    cands = problem.cands
+    c = cands[k]
+    if len(c.joints_idx) != 1 or c.replaces is not None:
+        return k
+    confused = set(confusions(problem, k, S, collinearity))
+    best, best_rank = k, c.cls.priority
+    for g, k2, *_ in trials:
+        c2 = cands[k2]
+        if (c2.name + f"@{c2.joint}") in confused and g >= 0.95 * gain_cv and \
+                c2.cls.priority < best_rank:
+            best, best_rank = k2, c2.cls.priority
+    if best != k:
+        trace.append(dict(trace[-1], candidate=cands[best].label, preferred_over=c.label))
+    return best
+
+
+def select(problem, rules: SelectionRules, noise_w):
+    """Greedy forward selection.
+
+    Parameters
+    ----------
+    problem : FitProblem
+    rules : SelectionRules
+    noise_w : (nv,) array
+        Weighted measurement-noise RMS of the residual per joint.
+
+    Returns
+    -------
+    S : list of int
+        Selected candidate ids.
+    sse_nominal : (nv,) array
+        Train SSE per joint with no effect.
+    trace : list of dict
+        Every test made (candidate, cv_gain, p-values, fraction, accepted).
+    """
+    cands = problem.cands
+    S = []
+    cur_cvf, cur_tr, _ = problem.scores_folds(S)
+    sse_nominal = cur_tr
+    trace = []
+    limit = rules.max_effects or len(cands)
+    while len(S) < limit:
+        trials = []
+        for k, c in enumerate(cands):
+            if k in S:
+                continue
+            if c.replaces is not None and c.replaces not in S:
+                continue
+            if c.replaces is None and any(cands[s].replaces == k for s in S):
+                continue
+            if c.single and collinear_with(problem, k, S, rules.collinearity):
+                continue
+            trial = [s for s in S if s != c.replaces] + [k]
+            cvf, tr, th = problem.scores_folds(trial)
+            if not admissible(problem, trial, th):
+                continue
+            J = c.joints_idx
+            trials.append((cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial))
+        trials.sort(key=lambda x: -x[0])
+        accepted = None
+        for gain_cv, k, cvf, tr, trial in trials[:8]:
+            if gain_cv <= 0:
+                break
+            c = cands[k]
+            J = c.joints_idx
+            extra = c.ncols - (cands[c.replaces].ncols if c.replaces is not None else 0)
+            p_val = heldout_test(cur_cvf[:, J].sum(axis=1) - cvf[:, J].sum(axis=1))
+            p_f = f_test(problem, cur_tr[J].sum(), tr[J].sum(), extra, trial, J)
+            frac = explained_fraction(cur_tr, tr, sse_nominal, J)
+            gain_rms = rms_change(cur_tr, tr, problem.n_samples, J)
+            ok = (p_f < rules.alpha and p_val < rules.consistency and frac >= rules.min_fraction
+                  and gain_rms >= rules.min_effect * noise_w[J].mean())
+            trace.append({"candidate": c.label, "cv_gain": float(gain_cv),
+                          "p_value": float(p_val), "p_value_f": float(p_f),
+                          "fraction": float(frac), "accepted": bool(ok)})
+            logger.debug("diagnosis trial %s", trace[-1])
+            if ok:
+                accepted = _prefer(problem, k, gain_cv, trials, S, trace, rules.collinearity)
+                break
+        if accepted is None:
+            break
+        S = [s for s in S if s != cands[accepted].replaces] + [accepted]
+        cur_cvf, cur_tr, _ = problem.scores_folds(S)
+    return S, sse_nominal, trace
+
+
+def rejected(problem, S, sse_nominal) -> list:
+    """Candidates not selected, with the share each would explain added alone, best first."""
+    cands = problem.cands
+    cur_tr = problem.scores(S)[1]
+    out = []
+    for k, c in enumerate(cands):
+        if k in S or c.replaces is not None:
+            continue
+        if any(cands[s].replaces == k for s in S):
+            continue
+        tr = problem.scores(S + [k])[1]
+        out.append((c.label, explained_fraction(cur_tr, tr, sse_nominal, c.joints_idx)))
+    out.sort(key=lambda x: -x[1])
+    return out
+
+
+def fitted_theta(problem, S):
+    """Fitted linear coordinates of each selected candidate: ``{k: (ncols,) array}``."""
+    cols = problem.cols(S)
+    th = problem.fit(cols)
+    pos = {g: i for i, g in enumerate(cols)}
+    return {k: th[[pos[g] for g in problem.cands[k].cols]] for k in S}
+
+
+def accepted_p_value(trace, label) -> float:
+    """The held-out p-value with which ``label`` was last accepted (NaN if never)."""
+    return next((tr["p_value"] for tr in reversed(trace)
+                 if tr["candidate"] == label and tr["accepted"]), np.nan)

@@ -1,0 +1,188 @@
+"""Signal helpers of the diagnosis: low-pass, autocorrelation time, binned means,
+cross-correlation, the stretches where a residual is large, and joining logs.
+
+Time runs along axis 0 everywhere: ``(n_samples, n_joints)``.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fditk.io import RobotLog
+
+__all__ = ["lowpass", "acf_time", "cross_correlation", "binned", "large_windows",
+           "concatenate_logs", "residual_diagnostics"]
+
+
+def lowpass(t, x, K):
+    """Zero-phase 4th-order Butterworth at ``min(K) / 2 pi`` Hz (mean sample rate).
+
+    Parameters
+    ----------
+    t : (n,) array, s
+    x : (n, ...) array
+    K : float or (nv,) array, 1/s
+        Residual gains; the cut-off is the residual's own bandwidth.
+
+    Returns
+    -------
+    (n, ...) array
+        ``x`` itself when the cut-off is above 0.45 times the sample rate.
+    """
+    from scipy.signal import butter, sosfiltfilt
+
+    fs = (len(t) - 1) / (t[-1] - t[0])
+    fc = float(np.min(K)) / (2 * np.pi)
+    if fc >= 0.45 * fs:
+        return x
+    sos = butter(4, fc, fs=fs, output="sos")
+    return sosfiltfilt(sos, x, axis=0)
+
+
+def acf_time(x, max_lag=None) -> float:
+    """Integrated autocorrelation time (samples) with Geyer's initial positive sequence.
+
+    Parameters
+    ----------
+    x : (n,) array
+    max_lag : int, optional
+        Default ``n // 4``.
+
+    Returns
+    -------
+    float
+        ``1 + 2 sum_k rho_k`` over the initial positive lags, at most ``n / 20``.
+    """
+    x = np.asarray(x, float) - np.mean(x)
+    n = x.size
+    if n < 4 or not np.any(x):
+        return 1.0
+    f = np.fft.rfft(x, 2 * n)
+    acf = np.fft.irfft(f * np.conj(f))[:n]
+    acf /= acf[0]
+    max_lag = n // 4 if max_lag is None else max_lag
+    tau = 1.0
+    for k in range(1, max_lag):
+        if acf[k] <= 0.0:
+            break
+        tau += 2 * acf[k]
+    return float(min(tau, n / 20.0))
+
+
+def cross_correlation(r, x, max_lag):
+    """Normalised cross-correlation ``corr(r[k], x[k - lag])`` for lags ``-max_lag..max_lag``.
+
+    Returns
+    -------
+    lags : (2 max_lag + 1,) int array, samples
+    c : (2 max_lag + 1,) array, in [-1, 1]
+    """
+    r = np.asarray(r, float) - np.mean(r)
+    x = np.asarray(x, float) - np.mean(x)
+    den = np.sqrt(np.sum(r * r) * np.sum(x * x))
+    lags = np.arange(-max_lag, max_lag + 1)
+    if den == 0:
+        return lags, np.zeros(lags.size)
+    out = np.array([np.sum(r[max(l, 0):r.size + min(l, 0)] * x[max(-l, 0):x.size - max(l, 0)])
+                    for l in lags]) / den
+    return lags, out
+
+
+def binned(x, y, bins=20):
+    """Mean and standard deviation of ``y`` in equal-count bins of ``x``.
+
+    Returns
+    -------
+    centres, means, stds : (m,) arrays, ``m <= bins`` (bins with fewer than 3 samples dropped)
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
+    centres, means, stds = [], [], []
+    for b in range(max(len(edges) - 1, 1)):
+        m = idx == b
+        if m.sum() < 3:
+            continue
+        centres.append(float(np.mean(x[m])))
+        means.append(float(np.mean(y[m])))
+        stds.append(float(np.std(y[m])))
+    return np.array(centres), np.array(means), np.array(stds)
+
+
+def large_windows(t, r, joints, factor=2.0, min_len=0.05, top=3) -> list:
+    """Time windows where ``|r|`` exceeds ``factor`` times its RMS, largest peaks first.
+
+    Returns
+    -------
+    list of dict
+        ``{"joint", "start_s", "end_s", "peak"}`` (peak in N m), at most ``top`` per joint.
+    """
+    out = []
+    for i, j in enumerate(joints):
+        x = np.abs(r[:, i])
+        thr = factor * np.sqrt(np.mean(x**2))
+        if thr == 0:
+            continue
+        on = x > thr
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+        wins = []
+        for a, b in zip(edges[::2], edges[1::2]):
+            if t[b - 1] - t[a] >= min_len:
+                wins.append({"joint": j, "start_s": float(t[a]), "end_s": float(t[b - 1]),
+                             "peak": float(r[a:b, i][np.argmax(x[a:b])])})
+        wins.sort(key=lambda w: -abs(w["peak"]))
+        out += wins[:top]
+    return out
+
+
+def concatenate_logs(logs):
+    """One log of several (time shifted to continue; for plots and statistics only)."""
+    if len(logs) == 1:
+        return logs[0]
+    ts, off = [], 0.0
+    for lg in logs:
+        dt = np.median(np.diff(lg.t)) if lg.n_samples > 1 else 1e-3
+        ts.append(lg.t - lg.t[0] + off)
+        off = ts[-1][-1] + dt
+    cat = lambda name: np.concatenate([getattr(lg, name) for lg in logs], axis=0)  # noqa: E731
+    return RobotLog(np.concatenate(ts), cat("q"), cat("dq"), cat("tau"), list(logs[0].joints),
+                    {}, " + ".join(str(lg.path) for lg in logs))
+
+
+def residual_diagnostics(log, before, after, joints, max_lag_s=0.5) -> dict:
+    """What the report shows of how a residual depends on the signals.
+
+    Parameters
+    ----------
+    log : RobotLog
+    before, after : (n, nv) arrays, N m
+        Residual of the model and with the effects found (``after`` may be None).
+    joints : list of str
+
+    Returns
+    -------
+    dict
+        ``binned[joint][signal] = {"before": (c, m, s), "after": (c, m, s) or None}`` for
+        the signals ``dq``, ``q``, ``tau``; ``xcorr[joint][signal] = c`` (lags in
+        ``xcorr_lags_s``) for ``dq``, ``sign(dq)``, ``q``, ``tau``; ``xcorr_bound`` (the
+        99 % bound of a white residual) and ``xcorr_lag0[joint][signal]``.
+    """
+    n = log.n_samples
+    dt = log.duration / max(n - 1, 1)
+    L = max(1, int(max_lag_s / dt))
+    stride = max(1, L // 50)
+    bins, xc, lag0 = {}, {}, {}
+    lags_s = None
+    for i, j in enumerate(joints):
+        bins[j] = {name: {"before": binned(x, before[:, i]),
+                          "after": None if after is None else binned(x, after[:, i])}
+                   for x, name in ((log.dq[:, i], "dq"), (log.q[:, i], "q"),
+                                   (log.tau[:, i], "tau"))}
+        xc[j], lag0[j] = {}, {}
+        for x, name in ((log.dq[:, i], "dq"), (np.sign(log.dq[:, i]), "sign(dq)"),
+                        (log.q[:, i], "q"), (log.tau[:, i], "tau")):
+            lags, c = cross_correlation(before[:, i], x, L)
+            xc[j][name] = c[::stride]
+            lag0[j][name] = float(c[L])
+            lags_s = lags[::stride] * dt
+    return {"binned": bins, "xcorr": xc, "xcorr_lags_s": lags_s,
+            "xcorr_bound": 2.576 / np.sqrt(n), "xcorr_lag0": lag0}
