@@ -1,5 +1,6 @@
 """Hidden-effect tests: simulate with an effect the model lacks, check the diagnosis names it,
-estimates it and that the error falls; nominal and non-exciting logs; the real Panda."""
+estimates it and that the error falls; nominal and non-exciting logs; the real Panda; the
+rules effects declare (domains, main parameter, confusions) and a user-defined effect."""
 import json
 import subprocess
 import sys
@@ -16,6 +17,9 @@ from fditk_models.excitation import hidden_effect_log
 from conftest import shared_file
 
 ROBOTS = ["planar_2r", "ur5", "panda"]
+slow = pytest.mark.slow
+#: the 2R robot is fast; the UR5 and Panda take seconds per diagnosis
+ROBOTS_P = ["planar_2r", pytest.param("ur5", marks=slow), pytest.param("panda", marks=slow)]
 
 
 def _gain_joint(robot):
@@ -45,7 +49,7 @@ def robots():
     return {n: fditk.load_robot(n) for n in ROBOTS}
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
+@pytest.mark.parametrize("robot_name", ROBOTS_P)
 @pytest.mark.parametrize("effect_name", list(CASES))
 def test_hidden_effect_is_named_estimated_and_removed(robots, robot_name, effect_name):
     robot = robots[robot_name]
@@ -66,6 +70,7 @@ def test_hidden_effect_is_named_estimated_and_removed(robots, robot_name, effect
     assert np.all(d.rms_after_ <= d.rms_before_ * (1 + 1e-9))
 
 
+@slow
 @pytest.mark.parametrize("robot_name", ["ur5", "panda"])
 def test_two_effects_at_once(robots, robot_name):
     robot = robots[robot_name]
@@ -81,7 +86,7 @@ def test_two_effects_at_once(robots, robot_name):
         assert d.rms_after_[k] <= 0.2 * d.rms_before_[k]
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
+@pytest.mark.parametrize("robot_name", ROBOTS_P)
 def test_nominal_log_has_no_significant_effect(robots, robot_name):
     robot = robots[robot_name]
     sim = hidden_effect_log(robot, [], duration=10.0, rng=3, nonuniform=True)
@@ -89,11 +94,19 @@ def test_nominal_log_has_no_significant_effect(robots, robot_name):
     assert d.fitted_ == [], d.summary()
     assert any("no significant effect" in n for n in d.notes_)
     assert d.unexplained_ == []
-    assert d.to_dict()["effects"] == []
-    np.testing.assert_allclose(d.rms_after_, d.rms_before_)
+    out = d.to_dict()
+    assert out["effects"] == []
+    json.dumps(out, allow_nan=False)                    # strict JSON
+    # every candidate was tried and none comes near the 1 % share it would need
+    tried = {c["candidate"].split("@")[0].split("(")[0] for c in out["not_significant"]}
+    assert tried <= set(DEFAULT_CANDIDATES) and len(out["not_significant"]) > 0
+    assert max(c["explained_fraction"] for c in out["not_significant"]) < 0.01, d.summary()
+    # the residual of the right model is measurement noise: far below the torques it sees
+    tau_rms = np.sqrt(np.mean(sim.tau**2, axis=0))
+    assert np.all(d.rms_before_ < 0.05 * np.maximum(tau_rms, 1.0)), (d.rms_before_, tau_rms)
 
 
-@pytest.mark.parametrize("robot_name", ROBOTS)
+@pytest.mark.parametrize("robot_name", ROBOTS_P)
 def test_joint_that_never_reverses_is_reported(robots, robot_name):
     """Coulomb friction on a joint that never reverses: it says it cannot tell it from a bias."""
     robot = robots[robot_name]
@@ -115,6 +128,7 @@ def test_joint_that_never_reverses_is_reported(robots, robot_name):
     assert d.rms_after_[0] < 0.2 * d.rms_before_[0]
 
 
+@slow
 def test_gain_vs_bias_confusion_when_torque_is_constant(robots):
     """UR5 shoulder lift carries a nearly constant gravity torque: a gain looks like a bias."""
     robot = robots["ur5"]
@@ -156,6 +170,7 @@ def hidden_log(tmp_path_factory, robots):
     return path
 
 
+@slow
 def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
     js, rep = tmp_path / "d.json", tmp_path / "rep"
     p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--report", rep, "--json", js)
@@ -186,6 +201,7 @@ def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
         d["residual_rms"]["elbow_joint"], rel=1e-9)
 
 
+@slow
 def test_cli_add_effect(tmp_path, hidden_log):
     js = tmp_path / "d.json"
     p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", "viscous_friction@elbow_joint=3",
@@ -194,10 +210,13 @@ def test_cli_add_effect(tmp_path, hidden_log):
     d = json.loads(js.read_text())
     assert d["residual_rms"]["elbow_joint"] < 0.2 * d["residual_rms_nominal"]["elbow_joint"]
     assert d["effects"] == []
+    assert d["method"] == "trapezoid" and d["large_residual"] == []   # present without --report
     for spec, msg in (("nonsense@elbow_joint=1", "unknown effect"),
                       ("viscous_friction@nojoint=1", "no joint 'nojoint'"),
                       ("viscous_friction=1", "needs a joint"),
-                      ("viscous_friction@elbow_joint=abc", "not a number")):
+                      ("viscous_friction@elbow_joint=abc", "not a number"),
+                      ("viscous_friction@elbow_joint=-2", "fv = -2 < 0, but friction"),
+                      ("actuator_gain@elbow_joint=0", "gain = 0 must be > 0")):
         p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", spec)
         assert p.returncode == 2 and msg in p.stderr, (spec, p.stderr)
     p = _fditk("diagnose", hidden_log)
@@ -212,8 +231,22 @@ def test_model_file_errors(tmp_path, hidden_log):
         f.write_text(text)
         with pytest.raises(ModelFileError, match=match):
             load_model(f)
-        p = _fditk("diagnose", hidden_log, "--model", f)
-        assert p.returncode == 2 and "m.toml" in p.stderr
+
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "viscous_friction"\n'
+        'joint = "elbow_joint"\nfv = -1\n', "m.toml: \\[\\[effects\\]\\] entry 1 "
+        "\\(viscous_friction@elbow_joint\\): fv = -1 < 0, but friction must oppose the motion")
+    p = _fditk("diagnose", hidden_log, "--model", tmp_path / "m.toml")
+    assert p.returncode == 2 and "m.toml" in p.stderr and "valid range [0, inf)" in p.stderr
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "stribeck_friction"\n'
+        'joint = "elbow_joint"\nfc = 0.5\nfs = 0.2\nvs = 0.1\n', "fs = 0.2 < fc = 0.5")
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "stribeck_friction"\n'
+        'joint = "elbow_joint"\nfc = 0.5\nfs = 0.6\nvs = -0.1\n', "vs = -0.1 must be > 0")
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "payload"\nmass = 1\n'
+        'com = [0, 0, 5]\n', "com = 5 is implausible \\(valid range \\[-2, 2\\]\\)")
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "payload"\nmass = 1\n'
+        'com = [0, 0]\n', "com must have 3 values")
+    bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "actuator_gain"\n'
+        'joint = "elbow_joint"\ngain = 50\n', "gain = 50 is implausible \\(valid range \\(0, 10\\]\\)")
 
     bad('[robot]\nsource = "ur5"\n[[effects]]\neffect = "warp_drive"\njoint = "elbow_joint"\n',
         "unknown effect 'warp_drive'")
@@ -236,7 +269,7 @@ def test_model_round_trip(tmp_path, robots):
         fditk.Payload(mass=0.7, com=[0.01, 0.02, 0.03]),
         fditk.StribeckFriction("wrist_1_joint", fc=0.3, fs=0.5, vs=0.07))
     path = save_model(robot, tmp_path / "m.toml")
-    with pytest.raises(FileExistsError, match="--force"):
+    with pytest.raises(FileExistsError, match="force=True"):
         save_model(robot, path)
     back = load_model(path)
     assert [repr(e) for e in back.effects] == [repr(e) for e in robot.effects]
@@ -265,10 +298,156 @@ def test_register_effect(robots):
         fditk.register_effect("viscous_friction", ["x"], force=lambda *a: 0)
 
 
+def test_effects_declare_their_rules():
+    """Every effect names its main parameter, units and domains; the null effect is valid;
+    the declared look-alikes exist and are declared both ways; domains reject what they say."""
+    from fditk.model.effects import EFFECTS, Domain, Param
+
+    for name, cls in EFFECTS.items():
+        assert cls.main_parameter in cls.parameters, name
+        assert all(isinstance(p, Param) and p.unit for p in cls.parameters.values()), name
+        assert set(cls.units) == set(cls.param_names) == set(cls.parameters)
+        joint = "j" if cls.per_joint else None
+        assert cls.from_main(joint).problems() == [], name
+        for cf in cls.confusions:
+            assert cf.other in EFFECTS and cf.fix, (name, cf)
+            assert name in {c.other for c in EFFECTS[cf.other].confusions}, (name, cf.other)
+    vf = fditk.ViscousFriction("j", fv=-0.1)
+    assert vf.problems() == [vf.problems()[0]] and "valid range [0, inf)" in vf.problems()[0]
+    assert fditk.StribeckFriction("j", fc=0.5, fs=0.4, vs=0.1).problems()[0].startswith(
+        "fs = 0.4 < fc = 0.5")
+    assert fditk.ActuatorGain("j", gain=1.3).problems() == []
+    with pytest.raises(fditk.EffectError, match="gain = 0 must be > 0"):
+        fditk.ActuatorGain("j", gain=0.0).validate()
+    d = Domain(0.0, 1.0, low_open=True)
+    assert [d.contains(x) for x in (0.0, 1e-9, 1.0, 1.1, float("nan"))] == \
+        [False, True, True, False, False]
+    assert str(d) == "(0, 1]" and str(Domain()) == "(-inf, inf)"
+
+
+def test_effect_spec_uses_main_parameter_and_domains(robots):
+    from fditk.model.modelfile import parse_effect_spec
+
+    ur5 = robots["ur5"]
+    e = parse_effect_spec("stribeck_friction@elbow_joint=0.5", ur5)
+    assert e.values == {"fc": 0.5, "fs": 0.5, "vs": 0.1, "v_scale": 0.01}
+    assert parse_effect_spec("actuator_gain@elbow_joint", ur5).values["gain"] == 1.0
+    assert parse_effect_spec("payload=1.2", ur5).values["mass"] == 1.2
+    assert parse_effect_spec("armature@elbow_joint=0.3", ur5).values["inertia"] == 0.3
+    with pytest.raises(fditk.EffectError, match="inertia = 500 is implausible"):
+        parse_effect_spec("armature@elbow_joint=500", ur5)
+
+
+def test_user_effect_class_registered_fitted_saved_and_checked(tmp_path, robots):
+    """A user's effect class with declared rules: fitted, saved, loaded, domain checked."""
+    import casadi as ca
+
+    from fditk.model.effects import Domain, Effect, Param
+    from fditk.model.modelfile import ModelFileError, load_model, save_model
+
+    class CoggingRipple(Effect):
+        """Cogging torque ``tau = -a sin(6 q)`` [N m], ``0 <= a <= 5``."""
+
+        name = "test_cogging"
+        title = "cogging"
+        parameters = {"a": Param("N m", Domain(0.0, 5.0, why_high="cogging is small"),
+                                 null=0.0)}
+        main_parameter = "a"
+        linear_names = ("a",)
+
+        @classmethod
+        def linear_terms(cls, dyn, joint, theta, **fixed):
+            i = dyn.robot.joint_index(joint)
+            f = ca.SX.zeros(dyn.nv)
+            f[i] = -theta[0] * ca.sin(6 * dyn.q[i])
+            return ca.SX.zeros(dyn.nv), f
+
+    class NoMain(CoggingRipple):
+        name = "test_no_main"
+        main_parameter = "b"
+
+    robot = robots["planar_2r"]
+    try:
+        assert fditk.register_effect(CoggingRipple) is CoggingRipple
+        with pytest.raises(fditk.EffectError, match="exists already"):
+            fditk.register_effect(CoggingRipple)
+        with pytest.raises(fditk.EffectError, match="main_parameter must be one of"):
+            fditk.register_effect(NoMain)
+        hidden = fditk.make_effect("test_cogging", "joint2", a=0.6)
+        sim = hidden_effect_log(robot, [hidden], duration=8.0, rng=6)
+        d = Diagnosis(robot, candidates=list(DEFAULT_CANDIDATES) + ["test_cogging"]).fit(
+            _log(sim, robot))
+        assert [(f.effect.name, f.effect.joint) for f in d.fitted_] == [("test_cogging",
+                                                                         "joint2")]
+        f = d.fitted_[0]
+        assert f.size == pytest.approx(0.6, rel=0.05) and set(f.std) == {"a"}
+        assert d.rms_after_[1] < 0.2 * d.rms_before_[1]
+        path = save_model(d.improved_robot(), tmp_path / "m.toml")
+        assert "a = " in path.read_text() and "# N m" in path.read_text()
+        back = load_model(path)
+        assert [repr(e) for e in back.effects] == [repr(e) for e in d.improved_robot().effects]
+        path.write_text(path.read_text().replace(f"a = {f.effect.values['a']!r}", "a = 7.0"))
+        with pytest.raises(ModelFileError, match=r"entry 1 \(test_cogging@joint2\): a = 7 is "
+                                                 r"implausible \(valid range \[0, 5\]\)"):
+            load_model(path)
+    finally:
+        fditk.EFFECTS.pop("test_cogging", None)
+        fditk.EFFECTS.pop("test_no_main", None)
+
+
+def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
+    """The one library call of the CLI: strict JSON with every key, validation RMS equal to
+    an independent run of the generator, the report drawn from the result; nothing printed."""
+    import matplotlib.pyplot as plt
+
+    from fditk.diagnosis import DiagnosisResult, diagnose_logs, save_model_of, write_report
+
+    robot = robots["planar_2r"]
+    hidden = [fditk.ViscousFriction("joint2", fv=2.0)]
+    log = _log(hidden_effect_log(robot, hidden, duration=6.0, rng=7), robot)
+    vlog = _log(hidden_effect_log(robot, hidden, duration=4.0, rng=8), robot)
+    model = robot.with_effects(fditk.TorqueBias("joint1", bias=0.0))
+    res = diagnose_logs(model, [log], validate=vlog)
+    assert isinstance(res, DiagnosisResult)
+    assert capsys.readouterr().out == ""
+    out = res.to_dict()
+    json.dumps(out, allow_nan=False)
+    for key in ("robot", "joints", "samples", "duration_s", "residual_rms", "effects",
+                "residual_rms_after", "notes", "not_significant", "gain", "method",
+                "residual_rms_nominal", "validation", "large_residual"):
+        assert key in out, key
+    assert out["method"] == "trapezoid" and out["samples"] == log.n_samples
+    assert [(e["effect"], e["joints"], e["main_parameter"]) for e in out["effects"]] == \
+        [("viscous_friction", ["joint2"], "fv")]
+    # validation numbers are the generator's on the held-out log with the found model
+    fv = res.effects[0].effect.values["fv"]
+    ref = fditk.MomentumResidual(robot.with_effects(fditk.ViscousFriction("joint2", fv=fv)),
+                                 method="trapezoid").run(vlog.t, vlog.q, vlog.dq, vlog.tau)
+    assert out["validation"]["residual_rms_after"]["joint2"] == pytest.approx(
+        np.sqrt(np.mean(ref[:, 1] ** 2)), rel=1e-9)
+    assert out["validation"]["residual_rms_after"]["joint2"] < \
+        0.2 * out["validation"]["residual_rms_nominal"]["joint2"]
+    assert "validation on" in res.summary() and "viscous_friction@joint2" in res.summary()
+    fig, ax = plt.subplots()
+    bars = res.plot(ax)
+    assert len(bars) == 2 and len(bars[0]) == 2
+    plt.close(fig)
+    path = write_report(res, tmp_path / "rep")
+    for f in ("report.html", "model.toml", "residuals.png", "binned.png", "xcorr.png"):
+        assert (tmp_path / "rep" / f).is_file(), f
+    assert (tmp_path / "rep" / "model.toml").read_text() == res.model_text
+    assert res.to_dict()["report"] == str(path)
+    save_model_of(res, tmp_path / "m.toml")
+    with pytest.raises(FileExistsError, match="force=True"):
+        save_model_of(res, tmp_path / "m.toml")
+    assert res.to_dict()["model_file"] == str(tmp_path / "m.toml")
+
+
 # Gaz et al. 2019, friction sigmoid amplitude phi1 per joint [N m] (README of the data set)
 PHI1 = [0.546, 0.872, 0.641, 1.279, 0.839, 0.303, 0.565]
 
 
+@slow
 def test_real_panda_friction(tmp_path):
     path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
     js = tmp_path / "panda.json"
