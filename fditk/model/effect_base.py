@@ -1,0 +1,295 @@
+"""The base of physical effects: :class:`Effect` and the rules it declares
+(:class:`Param`, :class:`Domain`, :class:`Confusion`).
+
+Every effect class carries its own rules, as scikit-learn estimators declare
+``_parameter_constraints``: its parameters with unit, domain and null value, its
+main parameter, how its uncertainty is reported and what it can be confused with.
+The concrete effects and the registry are in :mod:`fditk.model.effects`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from fditk.errors import EffectError
+
+__all__ = ["Effect", "Domain", "Param", "Confusion", "ANY", "V_SCALE", "NEVER_REVERSES",
+           "STEADY_TORQUE"]
+
+#: Velocity scale of the smooth sign used by Coulomb and Stribeck friction [rad/s].
+V_SCALE = 0.01
+
+#: Conditions of a log under which two effects look alike (see :class:`Confusion`).
+NEVER_REVERSES = "the joint never reverses"
+STEADY_TORQUE = "the joint's torque hardly varies (e.g. a steady gravity load)"
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The valid values of a parameter (each element of a vector parameter).
+
+    Parameters
+    ----------
+    low, high : float
+        Bounds (``-inf``/``inf``: none).
+    low_open : bool
+        ``low`` itself is excluded (``> low`` rather than ``>= low``).
+    why : str
+        Why values below ``low`` are wrong (``{k}`` is replaced by the parameter name).
+    why_high : str
+        Why values above ``high`` are implausible.
+    fit : bool
+        The diagnosis rejects estimates of this linear coordinate below ``low`` (today
+        only friction levels; every other domain is checked on loading).
+    """
+
+    low: float = -math.inf
+    high: float = math.inf
+    low_open: bool = False
+    why: str = ""
+    why_high: str = ""
+    fit: bool = False
+
+    def __str__(self) -> str:
+        lo = "(" if self.low_open or self.low == -math.inf else "["
+        hi = ")" if self.high == math.inf else "]"
+        return f"{lo}{self.low:g}, {self.high:g}{hi}"
+
+    def contains(self, v: float) -> bool:
+        above = v > self.low if self.low_open else v >= self.low
+        return bool(math.isfinite(v) and above and v <= self.high)
+
+    def problem(self, k: str, v: float) -> str | None:
+        """None if ``v`` is valid, else a message naming ``k``, ``v`` and the valid range."""
+        if self.contains(v):
+            return None
+        if not math.isfinite(v):
+            return f"{k} = {v} must be finite (valid range {self})"
+        if v > self.high:
+            why = f"; {self.why_high}" if self.why_high else ""
+            return f"{k} = {v:g} is implausible (valid range {self}){why}"
+        if self.low_open:
+            return f"{k} = {v:g} must be > {self.low:g} (valid range {self})"
+        why = f", but {self.why.format(k=k)}" if self.why else ""
+        return f"{k} = {v:g} < {self.low:g}{why} (valid range {self})"
+
+
+ANY = Domain()
+
+
+@dataclass(frozen=True)
+class Param:
+    """One interface parameter of an effect.
+
+    Parameters
+    ----------
+    unit : str
+    domain : Domain
+    default : float or list, optional
+        Used when a model file or constructor leaves the parameter out (None: required).
+    null : float or list, optional
+        The value meaning "no effect" (what ``--add EFFECT@JOINT`` without a value uses).
+    size : int
+        1 for a number, else the length of the vector.
+    """
+
+    unit: str
+    domain: Domain = ANY
+    default: object = None
+    null: object = None
+    size: int = 1
+
+
+@dataclass(frozen=True)
+class Confusion:
+    """Another effect this one looks like on some logs.
+
+    Parameters
+    ----------
+    other : str
+        The other effect's name.
+    when : str
+        The log condition under which their responses coincide.
+    fix : str
+        How to excite the joint to tell them apart.
+    """
+
+    other: str
+    when: str
+    fix: str
+
+
+class Effect:
+    """Base class of a physical effect.
+
+    Subclasses set ``name``, ``parameters`` (name -> :class:`Param`),
+    ``main_parameter`` and ``linear_names``, and implement :meth:`linear_terms`
+    (and :meth:`from_linear` / :meth:`to_linear` when the linear coordinates are not
+    the parameters themselves).  ``param_names``, ``units`` and ``defaults`` are
+    derived from ``parameters``.
+
+    Class attributes read by the diagnosis
+    --------------------------------------
+    title : str
+        The effect in words ("Coulomb friction").
+    confusions : tuple of Confusion
+    priority : int
+        When two effects fit a joint equally and the log cannot tell them apart, the
+        lower priority (the more common physical explanation) is named.
+    acts_on : {"joint", "supports", "robot"}
+        The residual it changes: its joint, the joints supporting its body, or all.
+    refines : str or None
+        An effect it upgrades (Stribeck refines Coulomb); never reported as a confusion.
+    grid : dict
+        Non-linear parameters held fixed during the fit, with the values tried.
+
+    Parameters
+    ----------
+    joint : str or None
+        Joint name as in the URDF (None for whole-robot effects such as payload).
+    **values : float
+        Parameter values, by the names in ``param_names``.
+    """
+
+    name = "effect"
+    title = "an effect"
+    parameters: dict = {}
+    main_parameter: str | None = None
+    linear_names: tuple = ()
+    per_joint = True
+    acts_on = "joint"
+    confusions: tuple = ()
+    priority = 100
+    refines: str | None = None
+    grid: dict = {}
+    # derived from ``parameters`` (kept as attributes for readers of the old interface)
+    param_names: tuple = ()
+    units: dict = {}
+    defaults: dict = {}
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls.param_names = tuple(cls.parameters)
+        cls.units = {k: p.unit for k, p in cls.parameters.items()}
+        cls.defaults = {k: p.default for k, p in cls.parameters.items() if p.default is not None}
+
+    def __init__(self, joint=None, **values):
+        unknown = set(values) - set(self.param_names)
+        if unknown:
+            raise TypeError(f"{self.name}: unknown parameter(s) {sorted(unknown)}; "
+                            f"parameters are {list(self.param_names)}")
+        if self.per_joint and joint is None:
+            raise TypeError(f"{self.name} needs a joint")
+        self.joint = joint
+        self.values = {k: (list(v) if isinstance(v, (list, tuple)) else v)
+                       for k, v in self.defaults.items()}
+        for k, v in values.items():
+            self.values[k] = v if isinstance(v, (list, tuple, np.ndarray)) else float(v)
+        missing = [p for p in self.param_names if p not in self.values]
+        if missing:
+            raise TypeError(f"{self.name}@{joint}: missing parameter(s) {missing}")
+
+    @property
+    def label(self) -> str:
+        return f"{self.name}@{self.joint}" if self.per_joint else self.name
+
+    @property
+    def joints(self) -> list:
+        return [self.joint] if self.per_joint else []
+
+    def check(self, robot):
+        """Raise a clear error if the effect does not fit the robot."""
+        if self.per_joint:
+            robot.joint_index(self.joint)
+
+    def problems(self) -> list:
+        """What is wrong with the values (sizes and :class:`Domain` of each), as messages."""
+        out = []
+        for k, p in self.parameters.items():
+            v = self.values[k]
+            vec = np.asarray(v, float).reshape(-1)
+            if (p.size > 1) != isinstance(v, (list, tuple, np.ndarray)) or vec.size != p.size:
+                shape = "a number" if p.size == 1 else f"a list of {p.size} numbers"
+                out.append(f"{k} must be {shape} [{p.unit}]")
+                continue
+            for x in vec:
+                msg = p.domain.problem(k, float(x))
+                if msg:
+                    out.append(msg)
+                    break
+        return out
+
+    def validate(self):
+        """Raise :class:`EffectError` if a value is outside its parameter's domain."""
+        bad = self.problems()
+        if bad:
+            raise EffectError(f"{self.label}: " + "; ".join(bad))
+        return self
+
+    def terms(self, dyn, values):
+        """``(p_extra, f_extra)`` as SX (nv, 1) for :class:`~fditk.dynamics.SymbolicDynamics`."""
+        return self.linear_terms(dyn, self.joint, self.to_linear(values))
+
+    # -- linear parametrization (used by the diagnosis)
+    def to_linear(self, values) -> list:
+        """Linear coordinates of the given interface values."""
+        return [values[k] for k in self.linear_names]
+
+    @classmethod
+    def linear_terms(cls, dyn, joint, theta, **fixed):
+        """``(p_extra, f_extra)`` for linear coordinates ``theta`` (SX or floats)."""
+        raise NotImplementedError
+
+    @classmethod
+    def from_linear(cls, joint, theta, **fixed):
+        """An instance from fitted linear coordinates."""
+        return cls(joint, **dict(zip(cls.linear_names, map(float, theta))), **fixed)
+
+    @classmethod
+    def from_main(cls, joint, value=None):
+        """An instance with the main parameter at ``value`` (else its null), others null."""
+        vals = {k: p.null for k, p in cls.parameters.items()
+                if p.null is not None and p.default is None}
+        if value is not None:
+            vals[cls.main_parameter or cls.param_names[0]] = float(value)
+        return cls(joint, **vals)
+
+    @classmethod
+    def admissible_linear(cls, theta) -> bool:
+        """Whether fitted linear coordinates are physical enough to keep (``Domain.fit``)."""
+        for nm, v in zip(cls.linear_names, theta):
+            p = cls.parameters.get(nm)
+            if p is not None and p.domain.fit and v < p.domain.low:
+                return False
+        return True
+
+    @classmethod
+    def std_from_linear(cls, theta, sd) -> dict:
+        """One standard deviation per reported parameter from those of the linear ones."""
+        return {nm: float(s) for nm, s in zip(cls.linear_names, sd)}
+
+    def public_parameters(self) -> dict:
+        """Parameters for JSON and model files (numbers, or lists for vectors)."""
+        out = {}
+        for k in self.param_names:
+            v = self.values[k]
+            out[k] = [float(x) for x in v] if isinstance(v, (list, tuple, np.ndarray)) else float(v)
+        return out
+
+    def __repr__(self):
+        vals = ", ".join(f"{k}={v!r}" for k, v in self.public_parameters().items())
+        j = f"{self.joint!r}, " if self.per_joint else ""
+        return f"{type(self).__name__}({j}{vals})"
+
+
+def _unit(dyn, joint, expr):
+    e = ca.SX.zeros(dyn.nv)
+    e[dyn.robot.joint_index(joint)] = expr
+    return e
+
+
+def _idx(dyn, joint):
+    return dyn.robot.joint_index(joint)
