@@ -14,11 +14,13 @@ learn which physical effects are missing, add them and watch the error fall.
 """
 import html
 import json
+import os
 import sys
 from pathlib import Path
 
+os.environ.setdefault("MPLBACKEND", "Agg")     # the demo writes files; it opens no window
 
-from fditk.cli import main as fditk_main
+from fditk.cli import main as fditk_main  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 

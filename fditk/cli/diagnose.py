@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from fditk.cli.common import _load_model_or_robot
@@ -37,6 +38,7 @@ def cmd_diagnose(args):
         save_model_of(result, args.save_model, force=True)
         print(f"model with the effects found written to {args.save_model}")
     if args.report:
+        os.environ.setdefault("MPLBACKEND", "Agg")     # files only: no window
         cmd = "fditk diagnose " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["diagnose"] \
             else None
         path = write_report(result, args.report, command=cmd)

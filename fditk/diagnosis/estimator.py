@@ -185,7 +185,7 @@ class Diagnosis:
         if bad:
             hint = ("" if "link_inertia" in names else
                     "; if the URDF's link inertias are CAD guesses, try the link inertial "
-                    "corrections (--links)")
+                    "corrections (links=True, the link_inertia candidate)")
             notes.append(f"a residual well above the measurement noise remains on "
                          f"{', '.join(bad)}: the model still lacks something there that "
                          f"no candidate effect describes{hint}")

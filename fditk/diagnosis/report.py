@@ -157,8 +157,7 @@ def write_report(result, folder, *, command=None):
         for f in result.effects:
             pars = "; ".join(f"{k} = {_fmt(v)}" + (f" ± {_fmt(f.std[k])}" if k in f.std and
                                                       not isinstance(v, list) else "")
-                             for k, v in f.effect.public_parameters().items()
-                             if k != "v_scale")
+                             for k, v in f.effect.reported_parameters().items())
             rows.append([f.effect.name, ", ".join(f.effect.joints) or "(robot)", pars,
                          f"{100 * f.explained_fraction:.1f} %",
                          "yes" if f.identifiable else "no: or " + ", ".join(f.confused_with)])

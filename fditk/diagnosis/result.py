@@ -180,9 +180,7 @@ class DiagnosisResult:
             lines.append("missing effects, most explanatory first:")
             for f in self.effects:
                 pars = ", ".join(_fmt_param(k, v, f.std.get(k))
-                                 for k, v in f.effect.public_parameters().items()
-                                 if k != "v_scale" and not (k == "inertia" and
-                                                            f.effect.name == "payload"))
+                                 for k, v in f.effect.reported_parameters().items())
                 flag = "" if f.identifiable else "  (NOT identifiable: or " + \
                     ", ".join(f.confused_with) + ")"
                 lines.append(f"  {f.effect.label:40s} {pars:40s} explains "

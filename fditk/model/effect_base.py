@@ -94,6 +94,9 @@ class Param:
         The value meaning "no effect" (what ``--add EFFECT@JOINT`` without a value uses).
     size : int
         1 for a number, else the length of the vector.
+    reported : bool
+        Shown in a diagnosis's summary and report (False for fixed settings such as
+        a smoothing scale, which a fit never changes).
     """
 
     unit: str
@@ -101,6 +104,7 @@ class Param:
     default: object = None
     null: object = None
     size: int = 1
+    reported: bool = True
 
 
 @dataclass(frozen=True)
@@ -172,6 +176,11 @@ class Effect:
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
+        if "parameters" not in cls.__dict__ and "param_names" in cls.__dict__:
+            # an old-style class (param_names, units, defaults): any finite value is valid
+            units, defaults = cls.__dict__.get("units", {}), cls.__dict__.get("defaults", {})
+            cls.parameters = {k: Param(units.get(k, ""), default=defaults.get(k))
+                              for k in cls.__dict__["param_names"]}
         cls.param_names = tuple(cls.parameters)
         cls.units = {k: p.unit for k, p in cls.parameters.items()}
         cls.defaults = {k: p.default for k, p in cls.parameters.items() if p.default is not None}
@@ -270,6 +279,11 @@ class Effect:
     def std_from_linear(cls, theta, sd) -> dict:
         """One standard deviation per reported parameter from those of the linear ones."""
         return {nm: float(s) for nm, s in zip(cls.linear_names, sd)}
+
+    def reported_parameters(self) -> dict:
+        """:meth:`public_parameters` a diagnosis shows (``Param.reported``)."""
+        return {k: v for k, v in self.public_parameters().items()
+                if self.parameters[k].reported}
 
     def public_parameters(self) -> dict:
         """Parameters for JSON and model files (numbers, or lists for vectors)."""

@@ -66,7 +66,7 @@ class ViscousFriction(Effect):
         return ca.SX.zeros(dyn.nv), _unit(dyn, joint, -theta[0] * dyn.dq[_idx(dyn, joint)])
 
 
-_VSCALE = Param("rad/s", Domain(0.0, low_open=True), default=V_SCALE)
+_VSCALE = Param("rad/s", Domain(0.0, low_open=True), default=V_SCALE, reported=False)
 _REVERSE = "reverse the joint"
 _VARY = "vary the joint's load (torque) more"
 
@@ -225,7 +225,7 @@ class Payload(Effect):
                   "com": Param("m", Domain(-2.0, 2.0, why="a payload sits on the link",
                                            why_high="a payload sits on the link"),
                                default=[0.0, 0.0, 0.0], size=3),
-                  "inertia": Param("kg m^2", default=[0.0] * 6, size=6)}
+                  "inertia": Param("kg m^2", default=[0.0] * 6, size=6, reported=False)}
     main_parameter = "mass"
     linear_names = ("mass", "mx", "my", "mz")
     per_joint = False
