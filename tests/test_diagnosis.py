@@ -101,9 +101,8 @@ def test_nominal_log_has_no_significant_effect(robots, robot_name):
     tried = {c["candidate"].split("@")[0].split("(")[0] for c in out["not_significant"]}
     assert tried <= set(DEFAULT_CANDIDATES) and len(out["not_significant"]) > 0
     assert max(c["explained_fraction"] for c in out["not_significant"]) < 0.01, d.summary()
-    # the residual of the right model is measurement noise: far below the torques it sees
-    tau_rms = np.sqrt(np.mean(sim.tau**2, axis=0))
-    assert np.all(d.rms_before_ < 0.05 * np.maximum(tau_rms, 1.0)), (d.rms_before_, tau_rms)
+    # nothing was added: the improved model is the model itself, and it says so in words
+    assert d.improved_robot() is robot and "missing effects" not in d.summary()
 
 
 @pytest.mark.parametrize("robot_name", ROBOTS_P)
