@@ -9,10 +9,11 @@ default candidates, with link inertial corrections, and the real Panda log when
 import time
 from pathlib import Path
 
+from fditk_models.excitation import hidden_effect_log
+
 import fditk
 from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
 from fditk.io import RobotLog, read_robot_log
-from fditk_models.excitation import hidden_effect_log
 
 
 def timed(robot, log, cands):

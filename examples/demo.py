@@ -20,7 +20,7 @@ from pathlib import Path
 
 os.environ.setdefault("MPLBACKEND", "Agg")     # the demo writes files; it opens no window
 
-from fditk.cli import main as fditk_main  # noqa: E402
+from fditk.cli import main as fditk_main
 
 HERE = Path(__file__).resolve().parent
 

@@ -7,14 +7,13 @@ import sys
 
 import numpy as np
 import pytest
+from conftest import shared_file
+from fditk_models.excitation import hidden_effect_log
 
 import fditk
 from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
-from fditk.residuals.recursion import scan_columns
 from fditk.io import RobotLog
-from fditk_models.excitation import hidden_effect_log
-
-from conftest import shared_file
+from fditk.residuals.recursion import scan_columns
 
 ROBOTS = ["planar_2r", "ur5", "panda"]
 slow = pytest.mark.slow
@@ -399,7 +398,12 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
     an independent run of the generator, the report drawn from the result; nothing printed."""
     import matplotlib.pyplot as plt
 
-    from fditk.diagnosis import DiagnosisResult, diagnose_logs, save_model_of, write_report
+    from fditk.diagnosis import (
+        DiagnosisResult,
+        diagnose_logs,
+        save_model_of,
+        write_report,
+    )
 
     robot = robots["planar_2r"]
     hidden = [fditk.ViscousFriction("joint2", fv=2.0)]

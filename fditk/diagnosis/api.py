@@ -2,14 +2,18 @@
 the model file of the improved robot; and writing what it found."""
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
 from fditk.diagnosis.estimator import DEFAULT_CANDIDATES, Diagnosis
+from fditk.diagnosis.result import DiagnosisResult
 from fditk.diagnosis.signals import residual_diagnostics
+from fditk.io import RobotLog
 from fditk.io.files import check_output_path, write_text
 from fditk.model.modelfile import model_toml
+from fditk.model.robots import Robot
 from fditk.residuals.momentum import MomentumResidual, ResidualResult
 
 __all__ = ["diagnose_logs", "save_model_of"]
@@ -21,8 +25,11 @@ def _residual(robot, logs, gain, method, t):
     return ResidualResult(t, r, robot.joint_names, gain)
 
 
-def diagnose_logs(robot, logs, *, gain=50.0, method="trapezoid", candidates=None, links=False,
-                  validate=None, source=None, progress=None, **options):
+def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: float = 50.0,
+                  method: str = "trapezoid", candidates: Sequence[str] | None = None,
+                  links: bool = False, validate: RobotLog | None = None,
+                  source: str | None = None, progress: Callable | None = None,
+                  **options) -> DiagnosisResult:
     """Diagnose one or several logs of ``robot``: the effects it lacks and the error after.
 
     Parameters
@@ -55,8 +62,6 @@ def diagnose_logs(robot, logs, *, gain=50.0, method="trapezoid", candidates=None
         With ``nominal`` (when the model has effects), ``validation``, ``diagnostics``
         (what the report plots) and ``model_text`` filled in.
     """
-    from fditk.io import RobotLog
-
     logs = [logs] if isinstance(logs, RobotLog) else list(logs)
     cands = list(DEFAULT_CANDIDATES if candidates is None else candidates)
     if links and "link_inertia" not in cands:
@@ -82,7 +87,7 @@ def diagnose_logs(robot, logs, *, gain=50.0, method="trapezoid", candidates=None
     return res
 
 
-def save_model_of(result, path, *, force=False, inputs=()):
+def save_model_of(result: DiagnosisResult, path, *, force: bool = False, inputs=()) -> Path:
     """Write ``result.model_text`` (the model with the effects found) to ``path``.
 
     Raises

@@ -30,8 +30,14 @@ from fditk.diagnosis.estimation import FitProblem
 from fditk.diagnosis.refine import consistent_link, refine_grid, refine_payload
 from fditk.diagnosis.regressors import build_candidates, responses
 from fditk.diagnosis.result import DiagnosisResult, FittedEffect
-from fditk.diagnosis.selection import (SelectionRules, accepted_p_value, confusions,
-                                       fitted_theta, rejected, select)
+from fditk.diagnosis.selection import (
+    SelectionRules,
+    accepted_p_value,
+    confusions,
+    fitted_theta,
+    rejected,
+    select,
+)
 from fditk.diagnosis.signals import concatenate_logs, large_windows, lowpass
 from fditk.diagnosis.statistics import explained_fraction, parameter_std
 from fditk.io import RobotLog
@@ -112,7 +118,7 @@ class Diagnosis:
         self.collinearity = collinearity
         self.max_effects = max_effects
 
-    def fit(self, log, *, progress=None):
+    def fit(self, log, *, progress=None) -> Diagnosis:
         """Diagnose a log, or several logs of the same robot at once.
 
         Parameters

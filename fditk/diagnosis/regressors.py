@@ -139,7 +139,7 @@ def responses(dyn, cands, log, K, method):
     for c in cands:
         c.cols = list(range(k, k + c.ncols))
         k += c.ncols
-    n, nv = log.q.shape
+    nv = log.q.shape[1]
     Pi, Phi, Phh = eval_batch(f, [log.q, log.dq, log.tau], [(nv, ncol)] * 3)
     ids = [np.array([g for c in cands if i in c.joints_idx for g in c.cols], dtype=int)
            for i in range(nv)]

@@ -117,7 +117,7 @@ def plot_effects(result):
     return fig
 
 
-def write_report(result, folder, *, command=None):
+def write_report(result, folder, *, command: str | None = None) -> Path:
     """Write ``model.toml``, PNGs and ``report.html`` of a diagnosis into ``folder``.
 
     Parameters

@@ -14,7 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fditk.diagnosis.statistics import explained_fraction, f_test, heldout_test, rms_change
+from fditk.diagnosis.statistics import (
+    explained_fraction,
+    f_test,
+    heldout_test,
+    rms_change,
+)
 
 __all__ = ["SelectionRules", "select", "confusions", "rejected"]
 

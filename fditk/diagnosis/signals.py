@@ -143,7 +143,7 @@ def concatenate_logs(logs):
         dt = np.median(np.diff(lg.t)) if lg.n_samples > 1 else 1e-3
         ts.append(lg.t - lg.t[0] + off)
         off = ts[-1][-1] + dt
-    cat = lambda name: np.concatenate([getattr(lg, name) for lg in logs], axis=0)  # noqa: E731
+    cat = lambda name: np.concatenate([getattr(lg, name) for lg in logs], axis=0)
     return RobotLog(np.concatenate(ts), cat("q"), cat("dq"), cat("tau"), list(logs[0].joints),
                     {}, " + ".join(str(lg.path) for lg in logs))
 

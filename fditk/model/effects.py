@@ -38,8 +38,18 @@ import casadi as ca
 import numpy as np
 
 from fditk.errors import EffectError
-from fditk.model.effect_base import (ANY, NEVER_REVERSES, STEADY_TORQUE, V_SCALE, Confusion,
-                                     Domain, Effect, Param, _idx, _unit)
+from fditk.model.effect_base import (
+    ANY,
+    NEVER_REVERSES,
+    STEADY_TORQUE,
+    V_SCALE,
+    Confusion,
+    Domain,
+    Effect,
+    Param,
+    _idx,
+    _unit,
+)
 
 __all__ = ["Effect", "ViscousFriction", "CoulombFriction", "StribeckFriction", "Armature",
            "Payload", "TorqueBias", "ActuatorGain", "LinkInertia", "EFFECTS", "register_effect",
