@@ -14,9 +14,11 @@ learn which physical effects are missing, add them and watch the error fall.
 """
 import html
 import json
+import os
 import sys
 from pathlib import Path
 
+os.environ.setdefault("MPLBACKEND", "Agg")     # the demo writes files; it opens no window
 
 from fditk.cli import main as fditk_main
 
