@@ -25,7 +25,7 @@ import logging as _logging
 from fditk.bank import (BankError, IOLog, IsolationResult, ObserverBank, read_io_log,
                         read_training_dir)
 from fditk.codegen import CodegenError
-from fditk.diagnosis import Diagnosis, FittedEffect
+from fditk.diagnosis import Diagnosis, DiagnosisResult, FittedEffect, diagnose_logs
 from fditk.errors import (DetectionError, FditkError, FditkWarning, NominalDataWarning,
                           OutputExistsError)
 from fditk.fdi import (DetectionResult, Event, FaultDetector, IsolationLogic, Thresholds,
@@ -61,7 +61,7 @@ __all__ = [
     "MomentumResidual", "OnlineResidual", "ResidualResult", "scan", "scan_columns",
     "ForceSensorResidual",
     # diagnosis
-    "Diagnosis", "FittedEffect",
+    "Diagnosis", "DiagnosisResult", "FittedEffect", "diagnose_logs",
     # fdi
     "DetectionResult", "Event", "FaultDetector", "IsolationLogic", "Thresholds",
     "calibrate_thresholds", "detect_log", "isolability_analysis", "isolation_matrix",
