@@ -63,7 +63,14 @@ def _load_model_or_robot(args, log_path):
         for w in caught:
             print(f"note: {w.message}")
         source = robot.source
-    added = [parse_effect_spec(spec, robot) for spec in (getattr(args, "add", None) or [])]
+    from fditk.errors import EffectError
+
+    added = []
+    for spec in getattr(args, "add", None) or []:
+        try:
+            added.append(parse_effect_spec(spec, robot))
+        except EffectError as exc:
+            raise EffectError(f"--add: {exc}") from None
     if added:
         robot = robot.with_effects(*added)
     return robot, source
