@@ -9,7 +9,8 @@ lets anything else surface as the bug it is.
 from __future__ import annotations
 
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
-           "BankError", "FMUError", "CodegenError", "OutputExistsError", "NominalDataWarning", "FditkWarning"]
+           "BankError", "FMUError", "CodegenError", "ResidualInputError", "OutputExistsError",
+           "NominalDataWarning", "FditkWarning"]
 
 
 class FditkError(Exception):
@@ -42,6 +43,12 @@ class FMUError(FditkError, RuntimeError):
 
 class CodegenError(FditkError, RuntimeError):
     """The C code could not be generated or compiled."""
+
+
+class ResidualInputError(FditkError, ValueError):
+    """Input a residual generator cannot take: a log array with the wrong shape or a
+    non-finite value, times not increasing, a gain the discrete recursion cannot take at
+    the log's sampling, or values so large that the residual overflows."""
 
 
 class OutputExistsError(FditkError, FileExistsError):

@@ -21,9 +21,18 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from fditk.errors import ResidualInputError
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
-from fditk.residuals._inputs import as_2d, as_gain, as_times, check_backend
+from fditk.residuals._inputs import (
+    as_2d,
+    as_gain,
+    as_times,
+    check_backend,
+    check_gain_step,
+    first_nonfinite,
+    overflow_error,
+)
 from fditk.residuals.recursion import scan, theta_of
 
 __all__ = ["ForceSensorResidual", "adjugate"]
@@ -71,8 +80,9 @@ class ForceSensorResidual:
                  method: str = "trapezoid", *, backend: str = "auto"):
         axes = list(axes)
         if len(axes) != robot.nv:
-            raise ValueError(f"the F/T residual needs a square Jacobian: {len(axes)} force "
-                             f"axes for {robot.nv} joints")
+            raise ResidualInputError(f"the F/T residual needs a square Jacobian: {len(axes)} "
+                                     f"force axes for {robot.nv} joints; pass axes with "
+                                     f"{robot.nv} entries")
         theta_of(method)
         self.robot = robot
         self.frame = frame
@@ -140,14 +150,26 @@ class ForceSensorResidual:
         r_F : (n, m) array
             Adjoint residual: ``det(J) f_F`` through ``K/(s+K)``, blind to nothing but
             actuator faults through ``A tau_f``.
+
+        Raises
+        ------
+        ResidualInputError
+            Naming the array, sample and column of a bad input, or the largest usable gain.
         """
         t = as_times(t)
         n, nv, m = len(t), self.robot.nv, len(self.axes)
         q, dq, tau = (as_2d(x, name, n, nv) for x, name in ((q, "q"), (dq, "dq"), (tau, "tau")))
-        F = as_2d(np.asarray(F, float).reshape(n, -1), "F", n, m)
+        F = as_2d(F, "F", n, m)
+        check_gain_step(self.K, t)
+        if n == 0:
+            return np.zeros((0, nv)), np.zeros((0, m))
         f = self._ingredients_fn().map(n)
         pt, at, ht, p, a, h = (np.array(o).T for o in f(q.T, dq.T, tau.T, F.T))
-        # one run of the recursion on the stacked channels [r_F, r_M]
-        r = scan(t, np.hstack([pt, p]), np.hstack([at, a]), np.concatenate([self.K, self.K]),
-                 self.method, None, np.hstack([ht, h]))
+        P, A, H = np.hstack([pt, p]), np.hstack([at, a]), np.hstack([ht, h])
+        with np.errstate(over="ignore", invalid="ignore"):
+            # one run of the recursion on the stacked channels [r_F, r_M]
+            r = scan(t, P, A, np.concatenate([self.K, self.K]), self.method, None, H)
+        k = first_nonfinite(P, A, H, r)
+        if k is not None:
+            raise overflow_error(k, t, q=q, dq=dq, tau=tau, F=F)
         return r[:, m:], r[:, :m]

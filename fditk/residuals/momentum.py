@@ -30,7 +30,16 @@ from fditk.codegen.build import build_library
 from fditk.errors import CodegenError
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
-from fditk.residuals._inputs import as_2d, as_gain, as_times, check_backend
+from fditk.residuals._inputs import (
+    as_2d,
+    as_gain,
+    as_state,
+    as_times,
+    check_backend,
+    check_gain_step,
+    first_nonfinite,
+    overflow_error,
+)
 from fditk.residuals.online import OnlineResidual
 from fditk.residuals.recursion import METHODS, scan, step_function, theta_of
 from fditk.residuals.result import ResidualResult
@@ -39,6 +48,11 @@ __all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult"]
 
 #: method -> the C driver's method code (FDITK_EULER, FDITK_TRAPEZOID).
 _C_METHODS = {"euler": 0, "trapezoid": 1}
+#: The C driver's return codes (fditk_residual.h).
+_C_CODES = {-1: "FDITK_ERR_MEMORY", -2: "FDITK_ERR_METHOD", -3: "FDITK_ERR_NONFINITE",
+            -4: "FDITK_ERR_TIME", -5: "FDITK_ERR_GAIN_STEP", -6: "FDITK_ERR_OVERFLOW",
+            -7: "FDITK_ERR_GAIN"}
+_C_OVERFLOW = -6
 _warned_fallback = False
 
 
@@ -147,10 +161,13 @@ class MomentumResidual:
 
     # -------------------------------------------------------------- running
     def _check(self, t, q, dq, tau):
+        """The one check of a log for :meth:`run` (shapes, finiteness, gain vs sampling)."""
         t = as_times(t)
         n = t.shape[0]
-        return (t, as_2d(q, "q", n, self.nv), as_2d(dq, "dq", n, self.nv),
-                as_2d(tau, "tau", n, self.nv))
+        out = (t, as_2d(q, "q", n, self.nv), as_2d(dq, "dq", n, self.nv),
+               as_2d(tau, "tau", n, self.nv))
+        check_gain_step(self.K, t)
+        return out
 
     def ingredients_batch(self, q, dq, tau):
         """Momentum ``p`` [N m s], drift ``a`` [N m] and its zero-torque part ``h`` per sample.
@@ -163,8 +180,8 @@ class MomentumResidual:
         -------
         p, a, h : (n, nv) arrays
         """
-        n = np.asarray(q).shape[0]
-        q = as_2d(q, "q", n, self.nv)
+        q = as_2d(q, "q", None, self.nv)
+        n = q.shape[0]
         dq = as_2d(dq, "dq", n, self.nv)
         tau = as_2d(tau, "tau", n, self.nv)
         if self._lib is not None:
@@ -194,6 +211,16 @@ class MomentumResidual:
         Returns
         -------
         r : (n, nv) array, N m
+            Always finite.
+
+        Raises
+        ------
+        ResidualInputError
+            A ``ValueError`` naming the problem: an array of the wrong shape or with a
+            non-finite value (array, sample and column), ``t`` not strictly increasing, a
+            gain the discrete recursion cannot take at this log's sampling
+            (``max(K) * max(dt) >= 2``; the message gives the largest usable gain), or
+            inputs so large that the residual overflows (the first such sample).
         """
         t, q, dq, tau = self._check(t, q, dq, tau)
         n = t.shape[0]
@@ -201,18 +228,27 @@ class MomentumResidual:
         if n == 0:
             return r
         if s0 is not None:
-            s0 = as_2d(np.reshape(s0, (1, -1)), "s0", 1, self.nv)[0]
+            s0 = as_state(s0, self.nv)
         if self._lib is not None:
             dp = ctypes.POINTER(ctypes.c_double)
             ptr = (lambda a: a.ctypes.data_as(dp))
             ret = self._lib.fditk_residual_batch(
                 ptr(t), ptr(q), ptr(dq), ptr(tau), n, ptr(self.K), _C_METHODS[self.method],
                 ptr(s0) if s0 is not None else None, ptr(r))
+            if ret == _C_OVERFLOW:
+                raise overflow_error(first_nonfinite(r) or 0, t, q=q, dq=dq, tau=tau)
             if ret:
-                raise CodegenError(f"the generated residual failed (code {ret})")
+                raise CodegenError(f"the generated residual failed (code {ret}, "
+                                   f"{_C_CODES.get(ret, 'CasADi')}) on inputs Python had "
+                                   "checked: please report this")
             return r
         p, a, h = self.ingredients_batch(q, dq, tau)
-        return scan(t, p, a, self.K, self.method, s0, h)
+        with np.errstate(over="ignore", invalid="ignore"):
+            r = scan(t, p, a, self.K, self.method, s0, h)
+        k = first_nonfinite(p, a, h, r)
+        if k is not None:
+            raise overflow_error(k, t, q=q, dq=dq, tau=tau)
+        return r
 
     def residual(self, t, q, dq, tau, **kwargs) -> ResidualResult:
         """Like :meth:`run`, returning a :class:`ResidualResult` (summary, JSON, plot)."""

@@ -56,6 +56,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from fditk.errors import ResidualInputError
+
 __all__ = ["METHODS", "theta_of", "update", "step_function", "scan", "scan_columns"]
 
 #: The discretizations and their weight ``theta`` of the new sample.
@@ -67,13 +69,14 @@ def theta_of(method: str) -> float:
 
     Raises
     ------
-    ValueError
-        For an unknown method.
+    ResidualInputError
+        For an unknown method (a ``ValueError``).
     """
     try:
         return METHODS[method]
     except (KeyError, TypeError):
-        raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}") from None
+        raise ResidualInputError(f"method must be one of {list(METHODS)}, got "
+                                 f"{method!r}") from None
 
 
 def update(s, u, p, a, h, dt, K, theta: float) -> tuple:
@@ -160,7 +163,8 @@ def scan(t, p, a, K, method: str = "trapezoid", s0=None, h=None) -> np.ndarray:
     n, nv = p.shape
     if h is None:
         if theta:
-            raise ValueError("method='trapezoid' needs h (the drift at zero torque)")
+            raise ResidualInputError("method='trapezoid' needs h (the drift at zero torque); "
+                                     "pass h or method='euler'")
         h = np.zeros_like(p)
     K = np.broadcast_to(np.asarray(K, float), (nv,))
     r = np.zeros((n, nv))

@@ -9,6 +9,7 @@
  * The online API calls FDITK_STEP once per sample; the batch API is that loop.
  * Arrays are row-major (n_samples, FDITK_NV); K is diagonal (FDITK_NV gains).
  */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fditk_residual.h"
@@ -63,23 +64,36 @@ int fditk_ingredients_batch(const double *q, const double *dq, const double *tau
 
 int fditk_residual_init(fditk_residual_state *st, const double *K, int method) {
   struct fditk_work *wk;
+  int i;
   memset(st, 0, sizeof(*st));
-  if (method != FDITK_EULER && method != FDITK_TRAPEZOID) return -2;
+  if (method != FDITK_EULER && method != FDITK_TRAPEZOID) return FDITK_ERR_METHOD;
+  for (i = 0; i < FDITK_NV; ++i)
+    if (!(isfinite(K[i]) && K[i] > 0)) return FDITK_ERR_GAIN;
   memcpy(st->K, K, sizeof(double) * FDITK_NV);
   st->theta = method == FDITK_TRAPEZOID ? 0.5 : 0.0;
   wk = (struct fditk_work *)malloc(sizeof(struct fditk_work));
-  if (!wk) return -1;
+  if (!wk) return FDITK_ERR_MEMORY;
   if (fditk_work_init(wk)) {
     fditk_work_free(wk);
     free(wk);
-    return -1;
+    return FDITK_ERR_MEMORY;
   }
   st->work = wk;
-  return 0;
+  return FDITK_OK;
 }
 
 void fditk_residual_reset(fditk_residual_state *st) {
   st->started = 0;
+}
+
+int fditk_residual_start(fditk_residual_state *st, const double *s0) {
+  int i;
+  for (i = 0; i < FDITK_NV; ++i)
+    if (!isfinite(s0[i])) return FDITK_ERR_NONFINITE;
+  memcpy(st->s, s0, sizeof(st->s));
+  memset(st->u, 0, sizeof(st->u));
+  st->started = 2;
+  return FDITK_OK;
 }
 
 void fditk_residual_free(fditk_residual_state *st) {
@@ -93,22 +107,39 @@ void fditk_residual_free(fditk_residual_state *st) {
 int fditk_residual_step(fditk_residual_state *st, double t, const double *q, const double *dq,
                         const double *tau, double *r) {
   struct fditk_work *wk = (struct fditk_work *)st->work;
-  double s_next[FDITK_NV], u_next[FDITK_NV];
-  double dt = st->started ? t - st->t : 0.0;
-  double started = st->started ? 1.0 : 0.0;
-  int ret;
-  if (!wk) return -1;
+  double r_new[FDITK_NV], s_next[FDITK_NV], u_next[FDITK_NV];
+  double dt = 0.0, started = st->started ? 1.0 : 0.0, kmax = 0.0;
+  int i, ret;
+  if (!wk) return FDITK_ERR_MEMORY;
+  /* refuse a bad sample before anything changes */
+  if (!isfinite(t)) return FDITK_ERR_NONFINITE;
+  for (i = 0; i < FDITK_NV; ++i)
+    if (!(isfinite(q[i]) && isfinite(dq[i]) && isfinite(tau[i]))) return FDITK_ERR_NONFINITE;
+  if (st->started == 1) {
+    if (!(t > st->t)) return FDITK_ERR_TIME;
+    dt = t - st->t;
+    for (i = 0; i < FDITK_NV; ++i)
+      if (st->K[i] > kmax) kmax = st->K[i];
+    if (kmax * dt >= 2.0) return FDITK_ERR_GAIN_STEP;
+  }
   wk->arg[0] = q; wk->arg[1] = dq; wk->arg[2] = tau;
   wk->arg[3] = st->s; wk->arg[4] = st->u; wk->arg[5] = &dt;
   wk->arg[6] = st->K; wk->arg[7] = &st->theta; wk->arg[8] = &started;
-  wk->res[0] = r; wk->res[1] = s_next; wk->res[2] = u_next;
+  wk->res[0] = r_new; wk->res[1] = s_next; wk->res[2] = u_next;
   ret = FDITK_STEP(wk->arg, wk->res, wk->iw, wk->w, 0);
   if (ret) return ret;
+  for (i = 0; i < FDITK_NV; ++i) {
+    if (!(isfinite(r_new[i]) && isfinite(s_next[i]) && isfinite(u_next[i]))) {
+      for (i = 0; i < FDITK_NV; ++i) r[i] = NAN;
+      return FDITK_ERR_OVERFLOW;
+    }
+  }
+  memcpy(r, r_new, sizeof(r_new));
   memcpy(st->s, s_next, sizeof(s_next));
   memcpy(st->u, u_next, sizeof(u_next));
   st->t = t;
   st->started = 1;
-  return 0;
+  return FDITK_OK;
 }
 
 int fditk_residual_batch(const double *t, const double *q, const double *dq, const double *tau,
@@ -116,17 +147,9 @@ int fditk_residual_batch(const double *t, const double *q, const double *dq, con
   fditk_residual_state st;
   long k;
   int ret;
-  if (n <= 0) return 0;
+  if (n <= 0) return FDITK_OK;
   ret = fditk_residual_init(&st, K, method);
-  if (ret) {
-    fditk_residual_free(&st);
-    return ret;
-  }
-  if (s0) {            /* start from s0: a step of dt = 0 from s0 keeps it */
-    memcpy(st.s, s0, sizeof(st.s));
-    st.t = t[0];
-    st.started = 1;
-  }
+  if (!ret && s0) ret = fditk_residual_start(&st, s0);   /* a step of dt = 0 keeps s0 */
   for (k = 0; k < n && !ret; ++k) {
     long o = k * FDITK_NV;
     ret = fditk_residual_step(&st, t[k], q + o, dq + o, tau + o, r + o);
