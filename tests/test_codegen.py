@@ -128,3 +128,83 @@ def test_library_writes_sources_without_chdir_or_print(tmp_path, monkeypatch, ca
     assert g.backend == "c" and any("compiling" in r.getMessage() for r in caplog.records)
     out = capsys.readouterr()
     assert out.out == "" and out.err == ""
+
+
+_RUN_FROM_CACHE = """
+import logging, sys
+import numpy as np
+import fditk
+logging.basicConfig(level=logging.WARNING, stream=sys.stderr, format="%(levelname)s %(message)s")
+d = np.load(sys.argv[1])
+gen = fditk.MomentumResidual(fditk.load_robot("planar_2r"), 20.0, backend="c")
+np.save(sys.argv[2], gen.run(d["t"], d["q"], d["dq"], d["tau"]))
+print(gen.library)
+"""
+
+
+def test_truncated_cached_library_is_rebuilt_not_a_crash(tmp_path):
+    """A .so cut to a third in the cache: the next run (a subprocess, so that a crash
+    cannot take pytest down) rebuilds it with a warning and gives the same numbers."""
+    env = dict(os.environ, FDITK_CACHE_DIR=str(tmp_path / "cache"))
+    robot = fditk.load_robot("planar_2r")
+    t, q, dq, tau = random_log(robot, 200, seed=3)
+    np.savez(tmp_path / "log.npz", t=t, q=q, dq=dq, tau=tau)
+    script = tmp_path / "run.py"
+    script.write_text(_RUN_FROM_CACHE)
+
+    def run(name):
+        proc = subprocess.run([sys.executable, str(script), str(tmp_path / "log.npz"),
+                               str(tmp_path / name)], capture_output=True, text=True, env=env)
+        assert proc.returncode == 0, (proc.returncode, proc.stderr)
+        return proc, np.load(tmp_path / name)
+
+    first, r1 = run("r1.npy")
+    assert "damaged" not in first.stderr
+    np.testing.assert_allclose(r1, pin_reference_residual(robot, t, q, dq, tau, 20.0), atol=1e-9)
+    so = __import__("pathlib").Path(first.stdout.strip())
+    assert so.parent == tmp_path / "cache" and so.with_name(so.name + ".sha256").is_file()
+    data = so.read_bytes()
+    so.write_bytes(data[:len(data) // 3])          # in place: same inode, a third of it
+    second, r2 = run("r2.npy")
+    assert f"WARNING cached library {so} was damaged; rebuilt" in second.stderr
+    np.testing.assert_array_equal(r2, r1)
+    assert so.stat().st_size == len(data)
+    third, r3 = run("r3.npy")                       # repaired: no note any more
+    assert "damaged" not in third.stderr
+    np.testing.assert_array_equal(r3, r1)
+
+
+def test_cached_library_checked_against_its_sidecar(tmp_path, monkeypatch, caplog):
+    """Same size but other bytes, or no sidecar: rebuilt (and noted); intact: reused."""
+    import logging
+
+    from fditk.codegen.build import build_library
+
+    monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "c"))
+    gen = fditk.MomentumResidual(fditk.load_robot("planar_2r"), backend="casadi")
+    fns = [gen.ingredients, gen.step_function]
+    so = build_library(fns, gen.prefix, 2)
+    side = so.with_name(so.name + ".sha256")
+    good = so.read_bytes()
+    digest, size = side.read_text().split()
+    assert int(size) == len(good) and len(digest) == 64
+    stamp = so.stat().st_mtime_ns
+    with caplog.at_level(logging.WARNING, logger="fditk"):
+        assert build_library(fns, gen.prefix, 2) == so
+    assert so.stat().st_mtime_ns == stamp and not caplog.records
+    for damage in ("flip", "no sidecar", "bad sidecar"):
+        if damage == "flip":
+            so.write_bytes(good[:-1] + bytes([good[-1] ^ 0xFF]))
+        elif damage == "no sidecar":
+            side.unlink()
+        else:
+            side.write_text("not a checksum")
+        caplog.clear()
+        with caplog.at_level(logging.WARNING, logger="fditk"):
+            assert build_library(fns, gen.prefix, 2) == so
+        assert [r.levelname for r in caplog.records] == ["WARNING"], damage
+        assert "was damaged; rebuilt" in caplog.records[0].getMessage()
+        assert side.read_text().split()[1] == str(so.stat().st_size)
+    # and the rebuilt library runs
+    g = fditk.MomentumResidual(fditk.load_robot("planar_2r"), backend="c")
+    assert g.library == so

@@ -71,13 +71,40 @@ def _write_generated(functions, filename, outdir, options=None) -> Path:
         raise CodegenError(f"CasADi could not write {filename} into {outdir}: {exc}") from exc
 
 
+def _sidecar(target: Path) -> Path:
+    """The checksum file next to a cached library: ``<name>.so.sha256``."""
+    return target.with_name(target.name + ".sha256")
+
+
+def _digest(data: bytes) -> str:
+    return f"{hashlib.sha256(data).hexdigest()} {len(data)}\n"
+
+
+def _intact(target: Path) -> bool:
+    """True when ``target`` matches its sidecar (size and sha256); False if either is off.
+
+    A library truncated or overwritten in the cache would crash the process that loads
+    it (SIGBUS) instead of raising, so nothing is loaded without this check.
+    """
+    try:
+        expected = _sidecar(target).read_text().split()
+        if len(expected) != 2 or int(expected[1]) != target.stat().st_size:
+            return False
+        return hashlib.sha256(target.read_bytes()).hexdigest() == expected[0]
+    except (OSError, ValueError):
+        return False
+
+
 def _cached_build(cc, stem, sources, *, hashed=None, include=None, what="the generated C",
                   timeout=900, verbose=False) -> Path:
-    """Compile ``sources`` into ``cache_dir()/<stem><hash>.so`` unless it is there.
+    """Compile ``sources`` into ``cache_dir()/<stem><hash>.so`` unless it is there intact.
 
     The hash covers the files in ``hashed`` (default ``sources``) and the compiler with
     its flags; the library is published atomically, so concurrent builders never see a
-    half-written one.
+    half-written one, and its size and sha256 go into a sidecar ``<name>.so.sha256``
+    (written atomically after it).  A cached library is used only when it matches its
+    sidecar; a damaged one (or one without a sidecar) is rebuilt with a warning-level
+    log note, so a truncated cache file never crashes the process.
     """
     h = hashlib.sha256()
     for p in hashed or sources:
@@ -85,7 +112,9 @@ def _cached_build(cc, stem, sources, *, hashed=None, include=None, what="the gen
     h.update(" ".join((cc,) + CFLAGS).encode())
     target = cache_dir() / f"{stem}{h.hexdigest()[:20]}.so"
     if target.is_file():
-        return target
+        if _intact(target):
+            return target
+        log.warning("cached library %s was damaged; rebuilt", target)
     target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="fditk-cc-") as tmp:
         tmp_so = Path(tmp) / "lib.so"
@@ -100,7 +129,9 @@ def _cached_build(cc, stem, sources, *, hashed=None, include=None, what="the gen
             raise CodegenError(f"compiler {cc} could not run: {exc}") from exc
         if proc.returncode != 0:
             raise CodegenError(f"compiling {what} failed ({cc}):\n{proc.stderr[-2000:]}")
-        atomic_write(target, tmp_so.read_bytes())
+        data = tmp_so.read_bytes()
+        atomic_write(target, data)
+        atomic_write(_sidecar(target), _digest(data).encode())
     return target
 
 
