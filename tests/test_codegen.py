@@ -91,8 +91,13 @@ def test_codegen_cli_sources_build_and_match(tmp_path, method):
     t, q, dq, tau = random_log(robot, 120, seed=4)
     lines = "\n".join(" ".join(f"{v:.17g}" for v in np.concatenate([[t[k]], q[k], dq[k], tau[k]]))
                       for k in range(len(t)))
+    # a sample with a NaN between samples 60 and 61: refused, reported, skipped
+    bad = " ".join(["%.17g" % (0.5 * (t[60] + t[61]))] + ["nan"] * (3 * robot.nv))
+    rows = lines.split("\n")
+    lines = "\n".join(rows[:61] + [bad] + rows[61:])
     run = subprocess.run([str(exe)], input=lines, capture_output=True, text=True)
     assert run.returncode == 0
+    assert "sample refused (code -3)" in run.stderr
     r_c = np.loadtxt(run.stdout.splitlines())[:, 1:]
     np.testing.assert_allclose(r_c, pin_reference_residual(robot, t, q, dq, tau, 40.0, method),
                                atol=1e-9)

@@ -3,7 +3,10 @@
 The C sources are generated from the SX graphs, hashed together with the
 compiler and its flags, and compiled once into the user cache folder
 (``$FDITK_CACHE_DIR``, else ``$XDG_CACHE_HOME/fditk``, else ``~/.cache/fditk``);
-a changed model gives a different source and hence a rebuild.  Without a
+a changed model gives a different source and hence a rebuild.  Each library has a
+sidecar ``<name>.so.sha256`` (its sha256 and size); a cached library that does not
+match it (truncated, overwritten, or without a sidecar) is rebuilt with a warning-level
+log note instead of being loaded, which would crash the process.  Without a
 working compiler everything falls back to the CasADi virtual machine with one
 warning and the same numbers.
 """

@@ -70,8 +70,10 @@ def as_gain(gain, nv) -> np.ndarray:
     except (TypeError, ValueError):
         raise ResidualInputError(f"gain must be a positive number or {nv} of them (1/s), "
                                  f"got {gain!r}") from None
-    if not np.all(np.isfinite(K)) or np.any(K <= 0):
-        raise ResidualInputError(f"gain must be positive and finite (1/s), got {gain!r}")
+    bad = np.flatnonzero(~(np.isfinite(K) & (K > 0)))
+    if bad.size:
+        where = f" (column {int(bad[0])} is {K[bad[0]]})" if np.ndim(gain) else ""
+        raise ResidualInputError(f"gain must be positive and finite (1/s), got {gain!r}{where}")
     return K
 
 

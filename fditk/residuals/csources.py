@@ -69,7 +69,8 @@ def write_residual_sources(robot, folder, gain: float = 50.0, method: str = "tra
     The sources hold the CasADi-generated ingredients and recursion step and the driver
     ``fditk_residual.c`` with its online (``fditk_residual_init/step``) and batch API
     (``fditk_residual.h``).  ``example.c`` reads lines ``t q dq tau`` from stdin and
-    prints ``t r`` per sample.
+    prints ``t r`` per sample (a refused sample, e.g. one with a NaN, is reported on stderr
+    and skipped; the return codes are documented in ``fditk_residual.h``).
 
     Parameters
     ----------
@@ -122,7 +123,7 @@ _EXAMPLE_C = """/* fditk example: online momentum residual for robot {robot} ({m
 int main(void) {{
   double K[FDITK_NV], q[FDITK_NV], dq[FDITK_NV], tau[FDITK_NV], r[FDITK_NV], t;
   fditk_residual_state st;
-  int i, ok;
+  int i, ok, code;
   for (i = 0; i < FDITK_NV; ++i) K[i] = {gain!r};
   /* the method: FDITK_TRAPEZOID (default of fditk) or FDITK_EULER */
   if (fditk_residual_init(&st, K, {code})) return 1;
@@ -132,7 +133,11 @@ int main(void) {{
     for (i = 0; ok && i < FDITK_NV; ++i) ok = scanf("%lf", &dq[i]) == 1;
     for (i = 0; ok && i < FDITK_NV; ++i) ok = scanf("%lf", &tau[i]) == 1;
     if (!ok) break;
-    if (fditk_residual_step(&st, t, q, dq, tau, r)) return 2;
+    code = fditk_residual_step(&st, t, q, dq, tau, r);
+    if (code) {{          /* refused (fditk_residual.h): the state is unchanged, go on */
+      fprintf(stderr, "t=%g: sample refused (code %d)\\n", t, code);
+      continue;
+    }}
     printf("%.17g", t);
     for (i = 0; i < FDITK_NV; ++i) printf(" %.17g", r[i]);
     printf("\\n");
