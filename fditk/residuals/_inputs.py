@@ -137,6 +137,36 @@ def check_gain_step(K, t) -> None:
             kmax, float(d[k]), f"this log's largest sample interval (t[{k + 1}] - t[{k}])"))
 
 
+def check_log(t, K, nv, **arrays) -> tuple:
+    """The one check of a log before a residual run.
+
+    Parameters
+    ----------
+    t : (n,) array, s
+        Finite, strictly increasing.
+    K : (nv,) array, 1/s
+        Checked gains (:func:`as_gain`); ``max(K) * max(dt) < 2`` is required.
+    nv : int
+        Columns of every array.
+    **arrays : (n, nv) arrays
+        By name (``q``, ``dq``, ``tau``, ...), all finite.
+
+    Returns
+    -------
+    tuple
+        ``t`` and the arrays (in the order given) as contiguous float arrays.
+
+    Raises
+    ------
+    ResidualInputError
+    """
+    t = as_times(t)
+    n = t.shape[0]
+    out = [as_2d(x, name, n, nv) for name, x in arrays.items()]
+    check_gain_step(K, t)
+    return (t, *out)
+
+
 def check_backend(backend) -> str:
     if backend not in BACKENDS:
         raise ResidualInputError(f"backend must be one of {list(BACKENDS)}, got {backend!r}")

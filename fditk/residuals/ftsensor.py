@@ -25,11 +25,9 @@ from fditk.errors import ResidualInputError
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
 from fditk.residuals._inputs import (
-    as_2d,
     as_gain,
-    as_times,
     check_backend,
-    check_gain_step,
+    check_log,
     first_nonfinite,
     overflow_error,
 )
@@ -156,11 +154,9 @@ class ForceSensorResidual:
         ResidualInputError
             Naming the array, sample and column of a bad input, or the largest usable gain.
         """
-        t = as_times(t)
-        n, nv, m = len(t), self.robot.nv, len(self.axes)
-        q, dq, tau = (as_2d(x, name, n, nv) for x, name in ((q, "q"), (dq, "dq"), (tau, "tau")))
-        F = as_2d(F, "F", n, m)
-        check_gain_step(self.K, t)
+        nv, m = self.robot.nv, len(self.axes)          # m == nv: a square Jacobian
+        t, q, dq, tau, F = check_log(t, self.K, nv, q=q, dq=dq, tau=tau, F=F)
+        n = t.shape[0]
         if n == 0:
             return np.zeros((0, nv)), np.zeros((0, m))
         f = self._ingredients_fn().map(n)

@@ -34,9 +34,8 @@ from fditk.residuals._inputs import (
     as_2d,
     as_gain,
     as_state,
-    as_times,
     check_backend,
-    check_gain_step,
+    check_log,
     first_nonfinite,
     overflow_error,
 )
@@ -162,12 +161,7 @@ class MomentumResidual:
     # -------------------------------------------------------------- running
     def _check(self, t, q, dq, tau):
         """The one check of a log for :meth:`run` (shapes, finiteness, gain vs sampling)."""
-        t = as_times(t)
-        n = t.shape[0]
-        out = (t, as_2d(q, "q", n, self.nv), as_2d(dq, "dq", n, self.nv),
-               as_2d(tau, "tau", n, self.nv))
-        check_gain_step(self.K, t)
-        return out
+        return check_log(t, self.K, self.nv, q=q, dq=dq, tau=tau)
 
     def ingredients_batch(self, q, dq, tau):
         """Momentum ``p`` [N m s], drift ``a`` [N m] and its zero-torque part ``h`` per sample.
