@@ -84,7 +84,8 @@ def test_gain_check_takes_the_largest_sample_interval():
     gen = MomentumResidual(robot, np.linspace(10.0, 250.0, 6))
     with pytest.raises(ResidualInputError,
                        match=r"gain 250 1/s .*largest sample interval \(t\[60\] - t\[59\]\) "
-                             r"\(0\.012 s\): K dt = 3 >= 2.*largest usable gain for this sampling is 166 1/s"):
+                             r"\(0\.012 s\): K dt = 3 >= 2.*"
+                             r"largest usable gain for this sampling is 166 1/s"):
         gen.run(t, q, dq, tau)
     assert np.all(np.isfinite(gen.run(t[:60], q[:60], dq[:60], tau[:60])))
 

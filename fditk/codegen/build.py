@@ -44,7 +44,7 @@ def cache_dir() -> Path:
 
 
 def compiler() -> str | None:
-    """The C compiler to use: ``$FDITK_CC``, else ``$CC``, else ``gcc``/``cc`` on PATH (None if none)."""
+    """The C compiler: ``$FDITK_CC``, else ``$CC``, else ``gcc``/``cc`` on PATH (None if none)."""
     cc = os.environ.get("FDITK_CC") or os.environ.get("CC")
     if cc:
         return shutil.which(cc) or (cc if os.path.isfile(cc) else None)
