@@ -103,6 +103,12 @@ def test_force_sensor_residual_checks_the_same():
         ft.run(t, q, dq, tau, F)
     with pytest.raises(ResidualInputError, match="square Jacobian"):
         ForceSensorResidual(robot, robot.model.frames[-1].name, axes=(0,))
+    for axes in ((0, 3), (2, 2)):
+        with pytest.raises(ResidualInputError, match=r"axes must be distinct .* got \["):
+            ForceSensorResidual(robot, robot.model.frames[-1].name, axes=axes)
+    for cls in (MomentumResidual, lambda r: ForceSensorResidual(r, "tool")):
+        with pytest.raises(fditk.RobotModelError, match="robot must be a fditk Robot .*'panda'"):
+            cls("panda")
 
 
 # ------------------------------------------------------------------ batch inputs

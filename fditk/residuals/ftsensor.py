@@ -21,7 +21,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from fditk.errors import ResidualInputError
+from fditk.errors import ResidualInputError, RobotModelError
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
 from fditk.residuals._inputs import (
@@ -76,7 +76,13 @@ class ForceSensorResidual:
 
     def __init__(self, robot: Robot, frame: str, axes=(0, 2), gain=50.0,
                  method: str = "trapezoid", *, backend: str = "auto"):
+        if not isinstance(robot, Robot):
+            raise RobotModelError(f"robot must be a fditk Robot (see fditk.load_robot), got "
+                                  f"{robot!r}")
         axes = list(axes)
+        if any(a not in (0, 1, 2) for a in axes) or len(set(axes)) != len(axes):
+            raise ResidualInputError(f"axes must be distinct world force components 0 (x), "
+                                     f"1 (y), 2 (z), got {axes}")
         if len(axes) != robot.nv:
             raise ResidualInputError(f"the F/T residual needs a square Jacobian: {len(axes)} "
                                      f"force axes for {robot.nv} joints; pass axes with "

@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from fditk.codegen.build import build_library
-from fditk.errors import CodegenError
+from fditk.errors import CodegenError, RobotModelError
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
 from fditk.residuals._inputs import (
@@ -98,7 +98,8 @@ class MomentumResidual:
     def __init__(self, robot: Robot, gain=50.0, *, method: str = "trapezoid",
                  backend: str = "auto"):
         if not isinstance(robot, Robot):
-            raise TypeError(f"robot must be a fditk Robot (see fditk.load_robot), got {robot!r}")
+            raise RobotModelError(f"robot must be a fditk Robot (see fditk.load_robot), got "
+                                  f"{robot!r}")
         theta_of(method)
         check_backend(backend)
         self.robot = robot
