@@ -194,6 +194,7 @@ def _bad_samples(robot, t, q, dq, tau, k):
         ((tm, q[k], dq[k], 0.5), r"tau must have .* shape \(\)", None),
         ((tm, q[k], dq[k][:, None], tau[k]), rf"dq must have {nv} values .*\({nv}, 1\)", None),
         (("soon", q[k], dq[k], tau[k]), "t must be a number", None),
+        ((tm, ["a"] * nv, dq[k], tau[k]), rf"q, dq and tau must be {nv} numbers", None),
         ((t[k] + 0.07, q[k], dq[k], tau[k]),     # K dt = 40 * 0.07 = 2.8; 2 / 0.07 = 28.57
          r"gain 40 1/s is too large for the step from t=.* to t=.*: K dt = 2.8 >= 2.*"
          r"largest usable gain for this sampling is 28.5 1/s", -5),
@@ -223,7 +224,7 @@ def test_online_refuses_a_bad_sample_and_carries_on(method, backend):
                 np.testing.assert_array_equal(online.state, state)
                 np.testing.assert_array_equal(online.r, out[-1])   # last result kept
                 refused += 1
-    assert refused == 3 * 13
+    assert refused == 3 * 14
     out = np.array(out)
     assert np.all(np.isfinite(out))
     np.testing.assert_allclose(out, pin_reference_residual(robot, t, q, dq, tau, 40.0, method),

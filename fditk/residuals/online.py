@@ -101,13 +101,16 @@ class OnlineResidual:
             self._s[:] = s0
             self._started[0] = 1.0
 
-    def _refuse(self, t, q, dq, tau) -> ResidualInputError:
+    def _refuse(self, t, q, dq, tau, converted=True) -> ResidualInputError:
         """The error for a sample that did not fit, was not finite or overflowed (slow path)."""
         for name, x in zip(_NAMES[1:], (q, dq, tau)):
             shape = np.shape(x)
             if shape != (self.nv,):
                 return ResidualInputError(f"online residual: {name} must have {self.nv} "
                                           f"values (one per joint), got shape {shape}")
+        if not converted:
+            return ResidualInputError(f"online residual: q, dq and tau must be {self.nv} "
+                                      f"numbers each, got {q!r}, {dq!r}, {tau!r}")
         for name, x in zip(_NAMES[1:], (self._q, self._dq, self._tau)):
             bad = np.flatnonzero(~np.isfinite(x))
             if bad.size:
@@ -156,7 +159,7 @@ class OnlineResidual:
             if not isinstance(t, float):
                 raise ResidualInputError(f"online residual: t must be a number (s), got "
                                          f"{t!r}") from None
-            raise self._refuse(t, q, dq, tau) from None
+            raise self._refuse(t, q, dq, tau, converted=False) from None
         if not math.isfinite(t):
             raise ResidualInputError(f"online residual: t is not finite ({t}); the sample was "
                                      "refused and the state kept")
