@@ -27,7 +27,7 @@ from fditk.bank import (BankError, IOLog, IsolationResult, ObserverBank, read_io
 from fditk.codegen import CodegenError
 from fditk.diagnosis import Diagnosis, DiagnosisResult, FittedEffect, diagnose_logs
 from fditk.errors import (DetectionError, FditkError, FditkWarning, NominalDataWarning,
-                          OutputExistsError)
+                          OutputExistsError, ResidualInputError)
 from fditk.fdi import (DetectionResult, Event, FaultDetector, IsolationLogic, Thresholds,
                        calibrate_thresholds, detect_log, isolability_analysis, isolation_matrix,
                        structural_analysis)
@@ -49,7 +49,7 @@ __all__ = [
     # errors
     "FditkError", "FditkWarning", "NominalDataWarning", "BankError", "CodegenError",
     "DetectionError", "EffectError", "FMUError", "LogFormatError", "ModelFileError",
-    "OutputExistsError", "RobotModelError",
+    "OutputExistsError", "ResidualInputError", "RobotModelError",
     # io
     "RobotLog", "read_robot_log", "write_csv", "write_json",
     # model

@@ -17,7 +17,7 @@ def test_an_output_is_never_an_input_even_through_links(tmp_path):
     soft = tmp_path / "soft.csv"
     soft.symlink_to(log)
     for out in (log, hard, soft, tmp_path / "." / "log.csv"):
-        with pytest.raises(OutputExistsError, match="input of this command"):
+        with pytest.raises(OutputExistsError, match="input file of this command"):
             plan_outputs({"--json": out}, [log], force=True)
     assert log.read_text() == "t\n0\n"
 
@@ -58,7 +58,7 @@ def test_report_folders(tmp_path):
     with pytest.raises(OutputExistsError, match="not empty"):
         plan_outputs({"--report": full}, [log], folders=["--report"])
     assert plan_outputs({"--report": full}, [log], folders=["--report"], force=True)
-    with pytest.raises(OutputExistsError, match="holds an input"):
+    with pytest.raises(OutputExistsError, match="holds an input file"):
         plan_outputs({"--report": log.parent}, [log], folders=["--report"], force=True)
     assert plan_outputs({"--report": tmp_path / "new" / "rep"}, [log], folders=["--report"])
 

@@ -72,11 +72,11 @@ def plan_outputs(outputs: dict, inputs=(), *, force=False, folders=(),
         is_folder = name in folders
         for src in ins:
             if _same_file(path, src):
-                raise OutputExistsError(f"{name} {path}: that is an input of this command "
+                raise OutputExistsError(f"{name} {path}: that is an input file of this command "
                                         f"({src}); outputs never replace inputs: choose "
                                         "another path")
             if is_folder and path.is_dir() and src.exists() and _inside(src, path):
-                raise OutputExistsError(f"{name} {path}: the folder holds an input of this "
+                raise OutputExistsError(f"{name} {path}: the folder holds an input file of this "
                                         f"command ({src}), which the report could replace; "
                                         "choose another folder")
         for other, opath in planned.items():
