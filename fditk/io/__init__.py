@@ -6,6 +6,13 @@ from fditk.io.files import (
                            write_json,
                            write_text,
 )
+from fditk.io.iolog import (
+                           IOLog,
+                           check_io_log,
+                           check_same_columns,
+                           read_io_log,
+                           read_training_dir,
+)
 from fditk.io.logs import (
                            LogFormatError,
                            RobotLog,
@@ -17,4 +24,5 @@ from fditk.io.logs import (
 
 __all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read_robot_log",
            "log_joints", "check_output_path", "atomic_write", "write_csv", "write_json",
-           "write_text"]
+           "write_text", "IOLog", "read_io_log", "read_training_dir", "check_io_log",
+           "check_same_columns"]

@@ -1,0 +1,118 @@
+"""Saving and loading an observer bank: one ``.npz`` file (arrays plus JSON metadata,
+no pickles), format ``fditk-observer-bank-1``."""
+from __future__ import annotations
+
+import io
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from fditk.bank.inputdyn import InputDynamics
+from fditk.bank.rbf import RBFLattice
+from fditk.errors import BankError
+from fditk.io.files import atomic_write, check_output_path
+
+__all__ = ["FORMAT", "save_bank", "load_bank", "jsonable"]
+
+FORMAT = "fditk-observer-bank-1"
+
+
+def jsonable(d: dict) -> dict:
+    """``d`` with arrays as lists, tuples as lists, NumPy scalars as Python numbers."""
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, np.ndarray):
+            v = v.tolist()
+        elif isinstance(v, tuple):
+            v = list(v)
+        elif isinstance(v, (np.integer,)):
+            v = int(v)
+        elif isinstance(v, (np.floating,)):
+            v = float(v)
+        out[k] = v
+    return out
+
+
+def strict(obj):
+    """``obj`` with every non-finite float as None (strict JSON)."""
+    if isinstance(obj, dict):
+        return {k: strict(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [strict(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def save_bank(bank, path, force=False) -> Path:
+    """Write a fitted bank to ``path`` (``.npz``); an existing file needs ``force=True``."""
+    path = check_output_path(path, force=force)
+    meta = {"format": FORMAT, "modes": bank.modes_,
+            "y_names": bank.y_names_, "u_names": bank.u_names_,
+            "params": jsonable(bank.params()),
+            "lattice": jsonable(bank.lattice_.to_dict()),
+            "drift": bank.drift_, "loo_peaks": bank.loo_peaks_,
+            "learning_used": bank.learning_, "adaptive_drift": bank.adaptive_drift_,
+            "notes": bank.notes_, "hypotheses": bank.hypotheses_,
+            "n_logs": {m: len(v) for m, v in bank.local_models_.items()},
+            "sources": {m: [lm.source if lm is not None else "" for lm in v]
+                        for m, v in bank.local_models_.items()}}
+    arrays = {"y_center": bank.y_center_, "y_scale": bank.y_scale_,
+              "u_scale": bank.u_scale_, "u_center": bank.u_center_,
+              "input_delay": bank.input_dynamics_.delay,
+              "input_lag": bank.input_dynamics_.lag,
+              "correction_thresholds": bank.correction_thresholds_,
+              "thresholds": bank.thresholds_}
+    for i, m in enumerate(bank.modes_):
+        arrays[f"W_{i}"] = bank.weights_[m]
+    buf = io.BytesIO()
+    np.savez_compressed(buf, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8),
+                        **arrays)
+    return atomic_write(path, buf.getvalue())
+
+
+def load_bank(cls, path):
+    """The bank saved at ``path`` (also files written before ``observer_gain`` was
+    named, whose parameters call it ``a``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise BankError(f"{path}: no such file; make one with ObserverBank.save "
+                        "(fditk bank learn)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            meta = json.loads(bytes(z["meta"]).decode())
+            arrays = {k: z[k] for k in z.files if k != "meta"}
+    except (OSError, ValueError, KeyError) as exc:
+        raise BankError(f"{path}: not an fditk observer bank ({exc})") from None
+    if meta.get("format") != FORMAT:
+        raise BankError(f"{path}: not an fditk observer bank (format "
+                        f"{meta.get('format')!r})")
+    prm = dict(meta["params"])
+    if "a" in prm:
+        prm.setdefault("observer_gain", prm.pop("a"))
+    prm["average_window"] = tuple(prm["average_window"])
+    bank = cls(**prm)
+    bank.modes_ = meta["modes"]
+    bank.y_names_ = meta["y_names"]
+    bank.u_names_ = meta["u_names"]
+    bank.lattice_ = RBFLattice.from_dict(meta["lattice"])
+    bank.y_center_ = arrays["y_center"]
+    bank.y_scale_ = arrays["y_scale"]
+    bank.u_scale_ = arrays["u_scale"]
+    bank.u_center_ = arrays["u_center"]
+    m = len(meta["u_names"])
+    bank.input_dynamics_ = InputDynamics(arrays.get("input_delay", np.zeros(m)),
+                                         arrays.get("input_lag", np.zeros(m)))
+    bank.thresholds_ = arrays["thresholds"]
+    bank.weights_ = {m: arrays[f"W_{i}"] for i, m in enumerate(bank.modes_)}
+    bank.drift_ = meta["drift"]
+    bank.loo_peaks_ = meta["loo_peaks"]
+    bank.learning_ = meta["learning_used"]
+    bank.adaptive_drift_ = meta["adaptive_drift"]
+    bank.notes_ = meta["notes"]
+    bank.hypotheses_ = meta.get("hypotheses", [])
+    bank.correction_thresholds_ = arrays.get("correction_thresholds", np.zeros(0))
+    bank.local_models_ = {m: [None] * k for m, k in meta["n_logs"].items()}
+    return bank

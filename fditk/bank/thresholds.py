@@ -1,0 +1,106 @@
+"""FI thresholds from leave-one-out runs (documented rule).
+
+For every mode and each of its training logs, the mode's model is merged again
+*without* that log and its observer run on it (so the threshold sees unseen data, as in
+use); after the first ``settle`` seconds of each log:
+
+* ``"peak"``: ``rho = threshold_margin x`` the largest FI signal over those runs;
+* ``"quantile"``: ``x`` its 99.9 % quantile over all leave-one-out samples;
+* ``"robust"``: ``x`` the largest per-log peak after dropping logs whose peak is an
+  outlier (above median + 5 x 1.4826 MAD of the per-log peaks).
+
+Sensor hypotheses get theirs on the nominal logs, and a correction threshold: ``margin
+x`` the largest correction fault-free data needed.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fditk.bank.rbf import merge
+from fditk.errors import BankError
+
+__all__ = ["RULES", "threshold", "leave_one_out_thresholds"]
+
+RULES = ("peak", "quantile", "robust")
+
+
+def threshold(signals, rule="peak", margin=1.2) -> float:
+    """The threshold of FI signals ``signals`` (list of 1-D arrays, one per log) by
+    ``rule`` (see the module), times ``margin``."""
+    if rule == "robust":
+        peaks = np.array([float(np.max(s_)) for s_ in signals])
+        med = float(np.median(peaks))
+        mad = 1.4826 * float(np.median(np.abs(peaks - med)))
+        keep = peaks <= med + 5.0 * max(mad, 0.05 * med)
+        return margin * float(np.max(peaks[keep]))
+    if rule == "quantile":
+        allv = np.concatenate([s_ for s_ in signals])
+        return margin * float(np.quantile(allv, 0.999))
+    return margin * max(float(np.max(s_)) for s_ in signals)
+
+
+def _held_out_weights(models, j, merge_rule):
+    rest = models[:j] + models[j + 1:]
+    if merge_rule == "first":
+        return (rest[0] if j == 0 else models[0]).W
+    return merge(rest, rule=merge_rule)[0]
+
+
+def leave_one_out_thresholds(bank, logs_by_mode):
+    """Thresholds of a bank whose local models are learned (``bank.local_models_``).
+
+    Parameters
+    ----------
+    bank : ObserverBank
+        Uses its public fitted attributes and :meth:`ObserverBank.observer_signals`,
+        :meth:`ObserverBank.hypothesis_signals`, :meth:`ObserverBank.effective_inputs`.
+    logs_by_mode : dict
+        ``{mode: [IOLog, ...]}`` the bank was fitted on.
+
+    Returns
+    -------
+    thresholds : (K + H,) array
+        Learned modes, then hypotheses.
+    correction_thresholds : (H,) array
+    loo_peaks : dict
+        ``{mode: [peak per log]}``.
+    """
+    hyps = bank.hypotheses_
+    rule, margin = bank.threshold_rule, bank.threshold_margin
+    thr = []
+    loo_peaks = {}
+    hyp_sigs = [[] for _ in hyps]
+    hyp_beta = [[] for _ in hyps]
+    for mode in bank.modes_:
+        models = bank.local_models_[mode]
+        peaks, sigs = [], []
+        for j, lg in enumerate(logs_by_mode[mode]):
+            W = _held_out_weights(models, j, bank.merge_rule)
+            ue = bank.effective_inputs(lg)
+            sig = bank.observer_signals(lg.t, lg.y, ue, [W])[0][:, 0]
+            keep = (lg.t - lg.t[0]) >= bank.settle_
+            if not keep.any():
+                raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: the log "
+                                f"({lg.t[-1] - lg.t[0]:.2f} s) is shorter than "
+                                f"settle={bank.settle_:.2f} s; use longer training logs")
+            ok = keep & np.isfinite(sig)
+            if not ok.any():
+                raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
+                                f"window (T={bank.T} s) after settle; check the time "
+                                "stamps for gaps")
+            peaks.append(float(np.max(sig[ok])))
+            sigs.append(sig[ok])
+            if mode == "nominal" and hyps:
+                hs, hb = bank.hypothesis_signals(lg.t, lg.y, ue, W)
+                for h in range(len(hyps)):
+                    okh = keep & np.isfinite(hs[:, h])
+                    hyp_sigs[h].append(hs[okh, h])
+                    hyp_beta[h].append(hb[okh, h])
+        loo_peaks[mode] = peaks
+        thr.append(threshold(sigs, rule, margin))
+    for h in range(len(hyps)):
+        thr.append(threshold(hyp_sigs[h], rule, margin))
+    # a sensor fault must also be larger than any correction fault-free data needs
+    corr = np.array([margin * max(float(np.max(b)) for b in hyp_beta[h])
+                     for h in range(len(hyps))])
+    return np.array(thr), corr, loo_peaks
