@@ -17,13 +17,13 @@ the marker fault must be isolated as ``offset(y_x,y_z)``).  Then the speed: lear
 [--out DIR]``
 """
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from fditk.bank.core import ObserverBank
+from fditk.bank import ObserverBank
+from fditk.io import write_json
 from fditk_models import soft_trunk as st
 from fditk_models.table_one import fault_cases, format_table, run_table, training_logs
 
@@ -70,7 +70,7 @@ def run_plant(name, cases, train, out):
     if out:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
-        (out / f"table_one_{name}.json").write_text(json.dumps(results, indent=2))
+        write_json(out / f"table_one_{name}.json", results)
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt

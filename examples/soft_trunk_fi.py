@@ -11,7 +11,6 @@
 
 ``python examples/soft_trunk_fi.py [OUT] [--fast]``  (fast: 5 training logs per mode)
 """
-import json
 import sys
 from pathlib import Path
 
@@ -21,8 +20,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from fditk.bank.core import ObserverBank, read_io_log, read_training_dir  # noqa: E402
-from fditk.io import write_csv  # noqa: E402
+from fditk.bank import ObserverBank, read_io_log, read_training_dir  # noqa: E402
+from fditk.io import write_csv, write_json  # noqa: E402
 from fditk_models import soft_trunk as st  # noqa: E402
 
 
@@ -57,7 +56,7 @@ def main(out="examples/out/soft_trunk", fast=False):
         summary["cases"][mode] = {"t_c": tc, "isolated": iso, "t0": t0,
                                   "decisions": res.decisions}
     summary["cosim"] = cosim(bank, out, duration=20.0 if fast else 30.0)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    write_json(out / "summary.json", summary)
     print(f"\nwritten to {out}")
     return summary
 

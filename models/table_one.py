@@ -10,7 +10,8 @@ import numpy as np
 
 from fditk.bank import IOLog, ObserverBank, fi_statistics
 
-__all__ = ["PAPER_TABLE", "trunk_iolog", "training_logs", "run_table", "format_table", "fault_cases"]
+__all__ = ["PAPER_TABLE", "trunk_iolog", "training_logs", "run_table", "format_table",
+           "fault_cases"]
 
 #: The paper's Table I: mode -> (FI rate, mean, max, SD) [s].
 PAPER_TABLE = {"tube1_blocked": ("40 / 40", 3.44, 4.88, 0.52),
@@ -20,6 +21,8 @@ PAPER_TABLE = {"tube1_blocked": ("40 / 40", 3.44, 4.88, 0.52),
 
 
 def trunk_iolog(cols, path="") -> IOLog:
+    """The trunk's columns ``{"t", "y_<output>", "u_<input>", ...}`` as an :class:`IOLog`
+    (outputs and inputs in the trunk's order; other columns dropped)."""
     from fditk_models import soft_trunk as st
 
     return IOLog(cols["t"], np.column_stack([cols["y_" + n] for n in st.OUTPUTS]),
@@ -28,6 +31,8 @@ def trunk_iolog(cols, path="") -> IOLog:
 
 
 def training_logs(n_per_mode=20, duration=30.0, seed=0, params=None) -> dict:
+    """``{mode: [IOLog, ...]}``: ``n_per_mode`` simulated logs of ``duration`` s per mode
+    (nominal and the four faults), seeded by ``(seed, mode index, log index)``."""
     from fditk_models import soft_trunk as st
 
     return {m: [trunk_iolog(st.trunk_log(m, duration=duration, seed=[seed, k, j],
@@ -35,8 +40,9 @@ def training_logs(n_per_mode=20, duration=30.0, seed=0, params=None) -> dict:
             for k, m in enumerate(st.MODES)}
 
 
-def fault_cases(n_cases=40, seed=10_000, params=None):
-    """``{mode: [(IOLog, t_c), ...]}`` for the four fault modes."""
+def fault_cases(n_cases=40, seed=10_000, params=None) -> dict:
+    """``{mode: [(IOLog, t_c [s]), ...]}``: ``n_cases`` test cases for each of the four
+    fault modes (a nominal stretch, then the fault from ``t_c``)."""
     from fditk_models import soft_trunk as st
 
     out = {}
@@ -63,6 +69,7 @@ def run_table(bank: ObserverBank, cases, accept=None) -> dict:
 
 
 def format_table(table, title="") -> str:
+    """The table of :func:`run_table` next to the paper's numbers, as text."""
     from fditk_models import soft_trunk as st
 
     lines = [title] if title else []

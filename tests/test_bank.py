@@ -7,10 +7,10 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from fditk.bank.core import BankError, IOLog, ObserverBank, fi_statistics, read_training_dir
+from fditk.bank import BankError, IOLog, ObserverBank, fi_statistics, read_training_dir
+from fditk.bank.identifier import identifier_step, learn_batch, learn_local
+from fditk.bank.rbf import RBFLattice, features_u, merge
 from fditk_models import soft_trunk as st
-from fditk.bank.rbf import RBFLattice, features_u, identifier_step, learn_batch, learn_local, merge
-
 
 
 def f_true(y):
@@ -129,6 +129,7 @@ PAPER_MEAN_FI_TIME = {"tube1_blocked": 3.44, "tube2_blocked": 3.34, "pump_voltag
                       "sensor_displaced": 1.28}
 
 
+@pytest.mark.slow
 def test_table_one_reduced(trunk_bank):
     """The paper's Table I in a reduced form: 4 cases per fault mode."""
     bank = trunk_bank
@@ -149,12 +150,14 @@ def test_table_one_reduced(trunk_bank):
             assert np.mean(pre == 0) > 0.95
 
 
+@pytest.mark.slow
 def test_nominal_log_stays_nominal(trunk_bank):
     res = trunk_bank.isolate(_iolog(st.trunk_log("nominal", duration=40.0, seed=77)))
     assert res.isolated_mode()[0] == "nominal"
     assert all(d["mode"] in ("nominal", None) for d in res.decisions)
 
 
+@pytest.mark.slow
 def test_online_bank_matches_batch(trunk_bank):
     cols, tc = st.fault_case("tube2_blocked", 9, duration=25.0)
     log = _iolog(cols)
@@ -165,6 +168,7 @@ def test_online_bank_matches_batch(trunk_bank):
     assert online.mode == res.isolated_mode()[0] == "tube2_blocked"
 
 
+@pytest.mark.slow
 def test_casadi_step_matches_model(trunk_bank):
     b = trunk_bank
     f = b.casadi_step()
@@ -176,16 +180,17 @@ def test_casadi_step_matches_model(trunk_bank):
     dt = 0.013
     y2 = y + 0.001
     zn, l1 = f(zb, y, u, dt, y2)
-    phi = np.exp(-b.a * dt)
+    phi = np.exp(-b.observer_gain * dt)
     for k, m in enumerate(b.modes_):
         model = b.model_derivative(y, u, m)[0] / b.y_scale_
-        want = phi * zb[:, k] + (1 - phi) * z + (1 - phi) / b.a * model
+        want = phi * zb[:, k] + (1 - phi) * z + (1 - phi) / b.observer_gain * model
         np.testing.assert_allclose(np.asarray(zn)[:, k], want, rtol=1e-12, atol=1e-12)
         z2 = (y2 - b.y_center_) / b.y_scale_
         assert float(l1[k]) == pytest.approx(np.abs(want - z2).sum(), rel=1e-12)
     assert isinstance(f, ca.Function)
 
 
+@pytest.mark.slow
 def test_save_load_roundtrip(trunk_bank, tmp_path):
     path = trunk_bank.save(tmp_path / "bank.npz")
     with pytest.raises(FileExistsError, match="exists"):
@@ -195,12 +200,13 @@ def test_save_load_roundtrip(trunk_bank, tmp_path):
     a, b = trunk_bank.isolate(log), again.isolate(log)
     np.testing.assert_allclose(a.signals, b.signals, equal_nan=True)
     assert a.decisions == b.decisions
-    assert again.summary()["thresholds"] == trunk_bank.summary()["thresholds"]
+    assert again.to_dict()["thresholds"] == trunk_bank.to_dict()["thresholds"]
     (tmp_path / "junk.npz").write_bytes(b"not an npz")
     with pytest.raises(BankError, match="not an fditk observer bank"):
         ObserverBank.load(tmp_path / "junk.npz")
 
 
+@pytest.mark.slow
 def test_log_outside_learned_region(trunk_bank):
     cols = st.trunk_log("nominal", duration=10.0, seed=5)
     cols["y_x"] = cols["y_x"] + 0.2
@@ -208,13 +214,14 @@ def test_log_outside_learned_region(trunk_bank):
         trunk_bank.isolate(_iolog(cols, "far.csv"))
 
 
+@pytest.mark.slow
 def test_wrong_columns_and_parameters(trunk_bank):
     log = _iolog(st.trunk_log("nominal", duration=5.0, seed=5), "x.csv")
     log.y_names = ["a", "b", "c", "d"]
     with pytest.raises(BankError, match="bank was learned on"):
         trunk_bank.isolate(log)
-    with pytest.raises(BankError, match="parameter a=-1"):
-        ObserverBank(a=-1).fit({"nominal": [log]})
+    with pytest.raises(BankError, match="parameter observer_gain=-1"):
+        ObserverBank(observer_gain=-1).fit({"nominal": [log]})
     with pytest.raises(BankError, match="mode 'x' has no logs"):
         ObserverBank().fit({"x": []})
 
@@ -235,6 +242,7 @@ def test_training_dir_errors(tmp_path):
         read_training_dir(tmp_path / "missing")
 
 
+@pytest.mark.slow
 def test_cli_learn_and_isolate(tmp_path):
     train = st.write_training_set(tmp_path / "train", 3, duration=20.0)
     cols, tc = st.fault_case("tube1_blocked", 21, duration=25.0, t_fault=(8.0, 12.0))
@@ -269,6 +277,7 @@ def test_cli_learn_and_isolate(tmp_path):
     assert not (tmp_path / "b2.npz").exists()
 
 
+@pytest.mark.slow
 def test_online_matches_batch_on_irregular_time_with_a_gap(trunk_bank):
     cols = st.trunk_log("nominal", duration=12.0, seed=8)
     log = _iolog(cols)
@@ -288,7 +297,7 @@ def test_online_matches_batch_on_irregular_time_with_a_gap(trunk_bank):
 def test_decision_rule_is_the_papers():
     """Mode l isolated from t0 if it alone stays below from t0 on; brief dips of others
     after t0 do not move t0 (the online decisions do show them)."""
-    from fditk.bank.core import IsolationResult
+    from fditk.bank import IsolationResult
     t = np.arange(0, 20, 0.01)
     below = np.zeros((len(t), 3), bool)
     below[:, 0] = t < 5.0                       # nominal until 5 s
@@ -355,11 +364,12 @@ def _with_irrelevant_outputs(lg, seed):
                  lg.u_names, lg.path)
 
 
+@pytest.mark.slow
 def test_rbf_inputs_chosen_from_the_data():
     """Six outputs, two of them unrelated to the dynamics (a drifting temperature and a
     vibration): the lattice (3 per input within 300 neurons: at most 5 inputs) reads the
     trunk's four; a bank given those inputs isolates a fault."""
-    from fditk.bank.rbf import select_inputs
+    from fditk.bank.selection import select_inputs
     logs = [_with_irrelevant_outputs(_iolog(st.trunk_log(seed=[9, j])), j) for j in range(4)]
     Y = np.vstack([lg.y for lg in logs])
     U = np.vstack([lg.u for lg in logs])
@@ -372,9 +382,134 @@ def test_rbf_inputs_chosen_from_the_data():
                  for j in range(3)] for k, m in enumerate(["nominal", "pump_voltage"])}
     bank = ObserverBank(rbf_inputs=["x", "z", "vx", "vz"], input_dynamics="none").fit(train)
     assert list(bank.lattice_.inputs) == [0, 1, 2, 3]
-    assert bank.summary()["lattice"]["inputs"] == ["y_x", "y_z", "y_vx", "y_vz"]
+    assert bank.to_dict()["lattice"]["inputs"] == ["y_x", "y_z", "y_vx", "y_vz"]
     cols, tc = st.fault_case("pump_voltage", 12)
     res = bank.isolate(_with_irrelevant_outputs(_iolog(cols), 77))
     assert res.isolated_mode()[0] == "pump_voltage"
     with pytest.raises(BankError, match="rbf_inputs=\\['q'\\]"):
         ObserverBank(rbf_inputs=["q"]).fit(train)
+
+
+# -- the bank's rooms: result objects, names, persistence, online API (fast) ---------------
+@pytest.fixture(scope="module")
+def small_bank():
+    train = {m: [_iolog(st.trunk_log(m, duration=8.0, seed=[2, k, j]), f"{m}_{j}.csv")
+                 for j in range(2)] for k, m in enumerate(["nominal", "pump_voltage"])}
+    return ObserverBank(n_centers=3, input_dynamics="none", learning="batch").fit(train)
+
+
+@pytest.fixture(scope="module")
+def small_case(small_bank):
+    return _iolog(st.fault_case("pump_voltage", 3, duration=16.0)[0], "case.csv")
+
+
+LEARN_KEYS = {"modes", "thresholds", "sensor_hypotheses", "outputs", "inputs", "n_logs",
+              "lattice", "region", "weight_drift", "learning", "input_delays", "input_lags",
+              "adaptive_drift", "notes", "parameters"}
+
+
+def test_bank_and_result_share_method_names(small_bank, small_case, capsys):
+    """``summary()`` is the printed text, ``to_dict()`` strict JSON with the CLI's layout;
+    the library prints nothing."""
+    b = small_bank
+    d = b.to_dict()
+    assert LEARN_KEYS <= set(d)
+    json.dumps(d, allow_nan=False)
+    assert d["parameters"]["observer_gain"] == d["parameters"]["a"] == 5.0
+    assert d["n_logs"] == {"nominal": 2, "pump_voltage": 2}
+    text = b.summary()
+    rows = {ln.split()[0]: ln.split()[1:] for ln in text.splitlines()[-2:]}
+    assert rows == {m: ["2", f"{r:.4g}"] for m, r in zip(b.modes_, b.thresholds_)}
+    assert "input dynamics: none" in text and "(81 neurons)" in text
+    res = b.isolate(small_case)
+    rd = res.to_dict()
+    assert set(rd) == {"modes", "thresholds", "decisions", "isolated", "log"}
+    json.dumps(rd, allow_nan=False)
+    assert rd["log"] == "case.csv" and rd["decisions"] == res.decisions
+    lines = res.summary().splitlines()
+    assert len(lines) == len(res.decisions) + 2
+    mode, t0 = res.isolated_mode()
+    assert lines[-1] == (f"isolated: {mode} (from {t0:.3f} s to the end of the log)"
+                         if mode else "at the end of the log no mode is isolated (none or "
+                         "several below threshold)")
+    with pytest.warns(DeprecationWarning, match="to_dict"):
+        assert res.to_json() == rd
+    assert capsys.readouterr().out == ""
+
+
+def test_observer_gain_name_and_deprecated_a(small_bank):
+    with pytest.warns(DeprecationWarning, match="observer_gain"):
+        old = ObserverBank(a=3.0)
+    assert old.observer_gain == 3.0
+    assert old.settle_ == pytest.approx(0.5 + 3.0 / 3.0)          # T + 3 / a
+    with pytest.warns(DeprecationWarning, match="observer_gain"):
+        assert small_bank.a == small_bank.observer_gain == 5.0
+    assert "a" not in small_bank.params() and small_bank.params()["observer_gain"] == 5.0
+    from fditk.cli import build_parser
+    for flag in ("--a", "--observer-gain"):
+        args = build_parser().parse_args(["bank", "learn", "train", "-o", "b.npz", flag, "2.5"])
+        assert args.observer_gain == 2.5
+
+
+def test_old_bank_files_load_and_loaded_banks_save(small_bank, small_case, tmp_path):
+    """A file whose parameters name the gain ``a`` (before ``observer_gain``) loads
+    without a warning; a loaded bank can be saved again."""
+    import warnings
+
+    path = small_bank.save(tmp_path / "b.npz")
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    meta = json.loads(bytes(arrays.pop("meta")).decode())
+    meta["params"]["a"] = meta["params"].pop("observer_gain")
+    np.savez(tmp_path / "old.npz", meta=np.frombuffer(json.dumps(meta).encode(), np.uint8),
+             **arrays)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        old = ObserverBank.load(tmp_path / "old.npz")
+    assert old.observer_gain == 5.0
+    again = ObserverBank.load(old.save(tmp_path / "again.npz"))
+    a, b = small_bank.isolate(small_case), again.isolate(small_case)
+    np.testing.assert_array_equal(a.signals, b.signals)
+    assert a.decisions == b.decisions
+    with pytest.raises(FileExistsError, match="force=True"):
+        old.save(tmp_path / "again.npz")
+
+
+def test_online_bank_uses_public_api_and_matches(small_bank, small_case):
+    import inspect
+    import re
+
+    from fditk.bank import online
+
+    assert not re.search(r"\b(bank|b)\._", inspect.getsource(online))
+    on = small_bank.online(backend="vm")
+    lg = small_case
+    sig = np.array([on.step(lg.t[k], lg.y[k], lg.u[k])[0] for k in range(len(lg.t))])
+    res = small_bank.isolate(lg)
+    np.testing.assert_allclose(sig, res.signals, rtol=1e-9, atol=1e-12, equal_nan=True)
+    assert on.mode == res.isolated_mode()[0]
+    with pytest.raises(BankError, match="t must increase"):
+        on.step(lg.t[-1], lg.y[-1], lg.u[-1])
+
+
+def test_isolation_report_draws_the_result(small_bank, small_case, tmp_path):
+    from fditk.bank import isolation_report
+
+    res = small_bank.isolate(small_case)
+    page = isolation_report(res, tmp_path / "rep", description=small_bank.describe("b.npz"))
+    html = page.read_text()
+    assert page.name == "report.html" and (tmp_path / "rep" / "fi_signals.png").is_file()
+    assert "Fault isolation: case.csv" in html and "Observer bank b.npz" in html
+    for m, r, lo, share in res.mode_table():
+        assert f"<td>{m}</td>" in html
+        assert lo == pytest.approx(np.nanmin(res.signals[:, res.modes.index(m)]))
+        assert 0.0 <= share <= 1.0
+
+
+def test_public_names():
+    import fditk.bank
+    import fditk.io
+
+    assert all(hasattr(fditk.bank, n) for n in fditk.bank.__all__)
+    for n in ("IOLog", "read_io_log", "read_training_dir"):
+        assert getattr(fditk.bank, n) is getattr(fditk.io, n)

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from fditk.bank.core import BankError, ObserverBank, fi_statistics
+from fditk.bank import BankError, ObserverBank, fi_statistics
 from fditk.bank.inputdyn import InputDynamics, OnlineInputFilter, estimate_input_dynamics
 from fditk_models import soft_trunk as st
 from fditk_models.table_one import trunk_iolog
@@ -52,6 +52,7 @@ def _norm(logs):
             lambda u: (u - (ul + uh) / 2) / ((uh - ul) / 2))
 
 
+@pytest.mark.slow
 def test_input_dynamics_estimated_on_the_lagged_plant_and_not_on_the_plain_one():
     lag = {"nominal": [trunk_iolog(st.trunk_log(params=LAGGED, seed=[4, j]))
                        for j in range(4)]}
@@ -82,6 +83,7 @@ def _cases(mode, n, seed=700):
     return out
 
 
+@pytest.mark.slow
 def test_lagged_table_one_reduced(lagged_bank):
     """Input dynamics estimated, batch weights where the adaptive ones drift: every fault
     isolated, none before it happens, faster than the paper's mean FI times."""
@@ -99,6 +101,7 @@ def test_lagged_table_one_reduced(lagged_bank):
         assert stats["mean"] < mean
 
 
+@pytest.mark.slow
 def test_without_input_dynamics_the_lagged_plant_fails(lagged_logs):
     """The paper's model class with the raw commands cannot represent the lagged plant."""
     bank = ObserverBank(input_dynamics="none", learning="batch").fit(lagged_logs)
@@ -108,6 +111,7 @@ def test_without_input_dynamics_the_lagged_plant_fails(lagged_logs):
     assert stats["isolated"] <= 1
 
 
+@pytest.mark.slow
 def test_online_bank_applies_the_input_dynamics(lagged_bank):
     lg, tc = _cases("pump_voltage", 1, seed=900)[0]
     res = lagged_bank.isolate(lg)
@@ -123,17 +127,19 @@ def sensor_bank(lagged_logs, lagged_bank):
                         input_dynamics=lagged_bank.input_dynamics_).fit(logs)
 
 
+@pytest.mark.slow
 def test_displaced_marker_isolated_as_a_sensor_offset(sensor_bank):
     """No marker-fault logs in training: the displaced marker is isolated as an offset of
     the marker's two channels, not as an actuator fault."""
     bank = sensor_bank
-    assert "offset(y_x,y_z)" in bank.summary()["modes"]
+    assert "offset(y_x,y_z)" in bank.to_dict()["modes"]
     cases = _cases("sensor_displaced", 3)
     stats = fi_statistics([bank.isolate(lg) for lg, _ in cases], "offset(y_x,y_z)",
                           [tc for _, tc in cases])
     assert stats["early"] == 0 and stats["isolated"] == 3, stats
 
 
+@pytest.mark.slow
 def test_single_channel_offset_and_dynamics_faults(sensor_bank):
     """A 5 mm offset on y_z alone is offset(y_z) (the smallest group that explains it);
     a blocked tube is still the blocked tube."""
@@ -146,6 +152,7 @@ def test_single_channel_offset_and_dynamics_faults(sensor_bank):
     assert sensor_bank.isolate(lg).isolated_mode()[0] == "tube1_blocked"
 
 
+@pytest.mark.slow
 def test_decision_rule_needs_nominal_above(sensor_bank):
     b = sensor_bank
     K = len(b.modes_)
@@ -153,24 +160,25 @@ def test_decision_rule_needs_nominal_above(sensor_bank):
     row = np.zeros(len(names), bool)
     row[names.index("offset(y_x)")] = True
     row[names.index("offset(y_x,y_z)")] = True
-    assert names[b._decide(row[None])[0]] == "offset(y_x)"      # the smaller group
+    assert names[b.decide(row[None])[0]] == "offset(y_x)"      # the smaller group
     row[0] = True                                                # nominal below too
-    assert b._decide(row[None])[0] == 0                          # -> nominal
+    assert b.decide(row[None])[0] == 0                          # -> nominal
     row[:] = False
     row[names.index("tube2_blocked")] = True
     row[names.index("offset(y_z)")] = True                       # learned mode first
-    assert names[b._decide(row[None])[0]] == "tube2_blocked"
+    assert names[b.decide(row[None])[0]] == "tube2_blocked"
     row[names.index("pump_voltage")] = True
-    assert b._decide(row[None])[0] == -1                         # two learned: none
+    assert b.decide(row[None])[0] == -1                         # two learned: none
     assert K == 4
 
 
+@pytest.mark.slow
 def test_robust_thresholds_resist_a_glitching_log(lagged_logs):
     """A 0.2 s glitch in one nominal training log doubles the peak-rule threshold of the
     nominal mode (and the pooled quantile's: the FI window spreads it over 0.7 s); the
     robust rule drops that log's peak as an outlier (what remains is the glitch's effect
     on the models the other logs are run through)."""
-    from fditk.bank.core import IOLog
+    from fditk.bank import IOLog
     sub = {m: v[:5] for m, v in lagged_logs.items() if m in ("nominal", "pump_voltage")}
     lg = sub["nominal"][4]
     y = lg.y.copy()
@@ -189,6 +197,7 @@ def test_robust_thresholds_resist_a_glitching_log(lagged_logs):
     assert thr["robust"][0] <= thr["peak"][0]
 
 
+@pytest.mark.slow
 def test_save_load_keeps_input_dynamics_and_hypotheses(sensor_bank, tmp_path):
     again = ObserverBank.load(sensor_bank.save(tmp_path / "s.npz"))
     np.testing.assert_array_equal(again.input_dynamics_.delay, sensor_bank.input_dynamics_.delay)
@@ -199,9 +208,10 @@ def test_save_load_keeps_input_dynamics_and_hypotheses(sensor_bank, tmp_path):
     a, b = sensor_bank.isolate(lg), again.isolate(lg)
     np.testing.assert_allclose(a.signals, b.signals, equal_nan=True)
     assert a.decisions == b.decisions and a.isolated_mode() == b.isolated_mode()
-    assert again.summary()["input_delays"] == sensor_bank.summary()["input_delays"]
+    assert again.to_dict()["input_delays"] == sensor_bank.to_dict()["input_delays"]
 
 
+@pytest.mark.slow
 def test_sensor_fault_errors(lagged_logs):
     with pytest.raises(BankError, match="need a 'nominal' mode"):
         ObserverBank(sensor_faults="offset", input_dynamics="none").fit(
@@ -229,6 +239,7 @@ def test_sensor_fault_errors(lagged_logs):
         ObserverBank(rbf_inputs=["x", "x"]).fit(nom)
 
 
+@pytest.mark.slow
 def test_cli_learn_reports_input_dynamics(tmp_path):
     train = st.write_training_set(tmp_path / "train", 2, duration=20.0, params=LAGGED,
                                   modes=["nominal", "pump_voltage"])

@@ -3,7 +3,9 @@ and the decision rule.
 
 Rooms: :mod:`~fditk.bank.core` (:class:`ObserverBank`, the estimator),
 :mod:`~fditk.bank.learning` (local models, lattice, input dynamics),
-:mod:`~fditk.bank.rbf` (the RBF identifier and eq. 11 merging),
+:mod:`~fditk.bank.rbf` (the RBF lattice and eq. 11 merging),
+:mod:`~fditk.bank.identifier` (the adaptive identifier, eq. 6-7, and batch least squares),
+:mod:`~fditk.bank.selection` (which outputs the lattice reads),
 :mod:`~fditk.bank.inputdyn` (dead time and lag of the inputs),
 :mod:`~fditk.bank.observers` (eq. 12 and FI signals), :mod:`~fditk.bank.thresholds`
 (leave-one-out), :mod:`~fditk.bank.hypotheses` (sensor offsets and scales),

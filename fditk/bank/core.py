@@ -34,8 +34,8 @@ from fditk.bank import learning as _learn
 from fditk.bank.decision import decide, isolate_log
 from fditk.bank.hypotheses import hypothesis_signals, make_hypotheses
 from fditk.bank.inputdyn import InputDynamics
-from fditk.bank.observers import fi_signals as _fi_signals
 from fditk.bank.observers import bank_step
+from fditk.bank.observers import fi_signals as _fi_signals
 from fditk.bank.params import PARAMS, check_params
 from fditk.bank.rbf import features_u, merge
 from fditk.bank.result import IsolationResult, fi_statistics
@@ -91,7 +91,7 @@ A bank of learned RBF FI observers (estimator API).
     learning : {"auto", "adaptive", "batch"}
         ``"adaptive"``: the paper's identifier (6) and time averages (7).  ``"batch"``:
         the constant weights by regularised least squares on the observer's own
-        equation (:func:`fditk.bank.rbf.learn_batch`).  ``"auto"`` (default): adaptive, and
+        equation (:func:`fditk.bank.identifier.learn_batch`).  ``"auto"`` (default): adaptive, and
         where its weights did not settle (median drift over the averaging window above
         ``drift_tol``) the batch estimate, with a note in ``notes_``.
     drift_tol : float
@@ -100,7 +100,7 @@ A bank of learned RBF FI observers (estimator API).
         Ridge factor of the batch estimate (default 1e-3).
     input_dynamics : "auto", "none", dict or InputDynamics
         Dead time and lag of each input: ``"auto"`` (default) estimates them from the
-        training logs (:func:`fditk.inputdyn.estimate_input_dynamics`; kept only when
+        training logs (:func:`fditk.bank.inputdyn.estimate_input_dynamics`; kept only when
         they clearly improve a held-out fit), ``"none"`` uses the commands as they
         are, a dict ``{"delay": [...], "lag": [...]}`` [s] gives them.  The observers
         then see ``u~ = lag(u(t - d))`` in place of ``u``.
@@ -119,7 +119,7 @@ A bank of learned RBF FI observers (estimator API).
         The outputs the RBF lattice reads (the model still predicts every output).
         ``"auto"`` (default): all of them while a lattice of 3 centres each fits in
         ``max_neurons``; beyond that a greedy forward selection by held-out fit
-        (:func:`fditk.bank.rbf.select_inputs`), reported in ``notes_``.
+        (:func:`fditk.bank.selection.select_inputs`), reported in ``notes_``.
     threshold_rule : {"peak", "quantile", "robust"}
         ``rho = threshold_margin x`` the largest leave-one-out FI signal (default); x
         its 99.9 % quantile over all leave-one-out samples; or (``"robust"``) x the
@@ -374,9 +374,10 @@ A bank of learned RBF FI observers (estimator API).
         self._check_fitted()
         return bank_summary(self)
 
-    def describe(self) -> str:
-        """One sentence on the bank (modes, window, observer gain) for reports."""
-        return (f"Observer bank; modes {', '.join(self.modes_)}; FI window T = {self.T} s; "
+    def describe(self, source="") -> str:
+        """One sentence on the bank (``source``, modes, window, observer gain) for reports."""
+        name = f"Observer bank {source}" if source else "Observer bank"
+        return (f"{name}; modes {', '.join(self.modes_)}; FI window T = {self.T} s; "
                 f"observer gain a = {self.observer_gain} 1/s.")
 
     def save(self, path, force=False):

@@ -160,7 +160,8 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
     """
     from scipy.signal import butter, filtfilt
 
-    from fditk.bank.rbf import RBFLattice, heldout_misfit
+    from fditk.bank.rbf import RBFLattice
+    from fditk.bank.selection import heldout_misfit
 
     if "nominal" in logs_by_mode:
         logs = list(logs_by_mode["nominal"])[:max_logs]

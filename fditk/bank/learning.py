@@ -11,8 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from fditk.bank.identifier import learn_batch, learn_local
 from fditk.bank.inputdyn import InputDynamics, estimate_input_dynamics
-from fditk.bank.rbf import RBFLattice, learn_batch, learn_local, select_inputs
+from fditk.bank.rbf import RBFLattice
+from fditk.bank.selection import select_inputs
 from fditk.errors import BankError
 from fditk.io.iolog import check_io_log, check_same_columns
 

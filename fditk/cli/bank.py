@@ -1,31 +1,18 @@
-"""``fditk bank learn`` and ``fditk bank isolate``."""
+"""``fditk bank learn`` and ``fditk bank isolate``: parse, call the bank, print its
+``summary()``, write its ``to_dict()``."""
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-import numpy as np
-
-from fditk.cli.common import (
-    UserError,
-    _write_json,
-)
+from fditk.cli.common import UserError
 
 
-def cmd_bank_learn(args):
-    from fditk.bank.core import ObserverBank, read_training_dir
-    from fditk.io import check_output_path
-
-    out = check_output_path(args.out, force=args.force)
-    logs = read_training_dir(args.train_dir)
-    n = sum(len(v) for v in logs.values())
-    print(f"{n} training logs in {len(logs)} modes: " +
-          ", ".join(f"{m} ({len(v)})" for m, v in logs.items()))
-    if "nominal" not in logs:
-        print("note: no 'nominal' folder: the bank has no fault-free mode, so a fault is "
-              "isolated only by its own observer")
+def _learn_options(args) -> dict:
+    """The ObserverBank keywords given on the command line."""
     kw = {}
-    for name in ("a", "T", "gamma", "sigma", "threshold_margin", "max_neurons", "ridge"):
+    for name in ("observer_gain", "T", "gamma", "sigma", "threshold_margin", "max_neurons",
+                 "ridge"):
         v = getattr(args, name)
         if v is not None:
             kw[name] = v
@@ -45,29 +32,33 @@ def cmd_bank_learn(args):
     if args.sensor_group:
         kw["sensor_groups"] = [[x.strip() for x in g.split(",") if x.strip()]
                                for g in args.sensor_group]
+    return kw
+
+
+def cmd_bank_learn(args):
+    from fditk.bank import ObserverBank, read_training_dir
+    from fditk.io import check_output_path, write_json
+
+    out = check_output_path(args.out, force=args.force)
+    kw = _learn_options(args)
+    logs = read_training_dir(args.train_dir)
+    print(f"{sum(len(v) for v in logs.values())} training logs in {len(logs)} modes: " +
+          ", ".join(f"{m} ({len(v)})" for m, v in logs.items()))
+    if "nominal" not in logs:
+        print("note: no 'nominal' folder: the bank has no fault-free mode, so a fault is "
+              "isolated only by its own observer")
     bank = ObserverBank(learning=args.learning, merge_rule=args.merge, progress=True,
                         threshold_rule=args.threshold_rule, **kw).fit(logs)
     bank.save(out, force=args.force)
-    summ = bank.summary()
-    for note in bank.notes_:
-        print(f"note: {note}")
-    print(f"lattice: {summ['lattice']['centers_per_output']} centres per output "
-          f"({summ['lattice']['neurons']} neurons); learning: " +
-          ", ".join(f"{m}={h}" for m, h in bank.learning_.items()))
-    dyn = bank.input_dynamics_
-    print("input dynamics: " + ("none" if dyn.is_identity else ", ".join(
-        f"u_{n} delay {d:.3g} s lag {g:.3g} s" for n, d, g in
-        zip(bank.u_names_, dyn.delay, dyn.lag))))
-    print(f"{'mode':<22} {'logs':>5} {'threshold':>10}")
-    for m, r in zip(bank.modes_ + bank.hypothesis_names_, bank.thresholds_):
-        n = len(logs[m]) if m in logs else "-"
-        print(f"{m:<22} {n:>5} {r:>10.4g}")
+    print(bank.summary())
     print(f"bank written to {out}")
-    summ["bank"] = str(out)
-    _write_json(args.json, summ)
+    if args.json:
+        write_json(args.json, bank.to_dict() | {"bank": str(out)})
+
 
 def cmd_bank_isolate(args):
-    from fditk.bank.core import ObserverBank, read_io_log
+    from fditk.bank import ObserverBank, isolation_report, read_io_log
+    from fditk.io import write_json
 
     bank = ObserverBank.load(args.bank)
     if args.extrapolation is not None:
@@ -76,41 +67,15 @@ def cmd_bank_isolate(args):
     if log.extra:
         print(f"note: columns {sorted(log.extra)} ignored")
     res = bank.isolate(log)
-    print(f"{'time [s]':>10}  isolated mode")
-    for d in res.decisions:
-        print(f"{d['time']:>10.3f}  {d['mode'] if d['mode'] is not None else '(none unique)'}")
-    mode, t0 = res.isolated_mode()
-    if mode is None:
-        print("at the end of the log no mode is isolated (none or several below threshold)")
-    else:
-        print(f"isolated: {mode} (from {t0:.3f} s to the end of the log)")
-    out = res.to_json()
+    print(res.summary())
+    out = res.to_dict()
     if args.report:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        from fditk.report import Report
-
-        rep = Report(args.report, f"Fault isolation: {Path(args.log).name}")
-        rep.text(f"Observer bank {args.bank}; modes {', '.join(bank.modes_)}; FI window "
-                 f"T = {bank.T} s; observer gain a = {bank.a} 1/s.")
-        fig, axes = plt.subplots(len(res.modes), 1, figsize=(9, 1.5 * len(res.modes) + 1),
-                                 sharex=True)
-        res.plot(axes)
-        rep.figure(fig, "fi_signals", "FI signals ||e^k||_1 with thresholds rho^k (red); a "
-                   "mode is isolated while it alone is below its threshold.")
-        rep.table(["time [s]", "isolated mode"],
-                  [(d["time"], d["mode"] or "(none unique)") for d in res.decisions],
-                  "Decisions (each change of the isolated mode)")
-        rep.table(["mode", "threshold", "min FI signal", "share of time below"],
-                  [(m, float(r), float(np.nanmin(res.signals[:, k])),
-                    float(np.mean(res.below[:, k]))) for k, (m, r) in
-                   enumerate(zip(res.modes, res.thresholds))], "Per mode")
-        page = rep.write()
+        page = isolation_report(res, args.report, f"Fault isolation: {Path(args.log).name}",
+                                bank.describe(args.bank))
         print(f"report written to {page}")
         out["report"] = str(page)
-    _write_json(args.json, out)
+    if args.json:
+        write_json(args.json, out)
 
 
 def register(sub, common, model_args):
@@ -134,7 +99,9 @@ def register(sub, common, model_args):
                     "where its weights do not settle")
     lp.add_argument("--merge", choices=["excitation", "mean", "first"], default="excitation",
                     help="merging of local models (default: maximum excitation, eq. 11)")
-    lp.add_argument("--a", type=float, help="observer gain a [1/s] (default 5)")
+    lp.add_argument("--observer-gain", "--a", dest="observer_gain", type=float,
+                    metavar="A", help="observer gain a [1/s] of the identifier and the FI "
+                    "observers (default 5)")
     lp.add_argument("--T", type=float, help="FI signal window [s] (default 0.5)")
     lp.add_argument("--gamma", type=float, help="adaptive learning rate (default 10)")
     lp.add_argument("--sigma", type=float, help="sigma-modification (default 1e-3)")
