@@ -160,15 +160,15 @@ def test_decision_rule_needs_nominal_above(sensor_bank):
     row = np.zeros(len(names), bool)
     row[names.index("offset(y_x)")] = True
     row[names.index("offset(y_x,y_z)")] = True
-    assert names[b.decide(row[None])[0]] == "offset(y_x)"      # the smaller group
+    assert names[b.decide(row[None])[0]] == "offset(y_x)"       # the smaller group
     row[0] = True                                                # nominal below too
-    assert b.decide(row[None])[0] == 0                          # -> nominal
+    assert b.decide(row[None])[0] == 0                           # -> nominal
     row[:] = False
     row[names.index("tube2_blocked")] = True
     row[names.index("offset(y_z)")] = True                       # learned mode first
     assert names[b.decide(row[None])[0]] == "tube2_blocked"
     row[names.index("pump_voltage")] = True
-    assert b.decide(row[None])[0] == -1                         # two learned: none
+    assert b.decide(row[None])[0] == -1                          # two learned: none
     assert K == 4
 
 
