@@ -513,3 +513,18 @@ def test_public_names():
     assert all(hasattr(fditk.bank, n) for n in fditk.bank.__all__)
     for n in ("IOLog", "read_io_log", "read_training_dir"):
         assert getattr(fditk.bank, n) is getattr(fditk.io, n)
+
+
+def test_cli_module_is_thin():
+    """No numerics and no matplotlib in the bank's CLI module; no prints in the library."""
+    import inspect
+    import pathlib
+    import re
+
+    import fditk.bank
+    import fditk.cli.bank
+
+    src = inspect.getsource(fditk.cli.bank)
+    assert not re.search(r"\bimport (numpy|matplotlib)|\bnp\.", src)
+    for f in pathlib.Path(fditk.bank.__file__).parent.glob("*.py"):
+        assert not re.search(r"\bprint\(", f.read_text()), f.name
