@@ -233,6 +233,9 @@ A bank of learned RBF FI observers (estimator API).
         self.modes_ = list(logs_by_mode)
         self.y_names_ = list(ref.y_names)
         self.u_names_ = list(ref.u_names)
+        # sensor hypotheses checked before the (long) learning
+        self.hypotheses_ = make_hypotheses(self.sensor_faults, self.sensor_groups,
+                                           self.modes_, self.y_names_)
         (self.y_center_, self.y_scale_, self.u_center_,
          self.u_scale_) = _learn.normalisation(logs_by_mode, self.y_names_)
         sel, note = _learn.choose_rbf_inputs(self, logs_by_mode)
@@ -245,8 +248,6 @@ A bank of learned RBF FI observers (estimator API).
         self.notes_ += notes
         self.weights_ = {mode: merge(self.local_models_[mode], rule=self.merge_rule)[0]
                          for mode in self.modes_}
-        self.hypotheses_ = make_hypotheses(self.sensor_faults, self.sensor_groups,
-                                           self.modes_, self.y_names_)
         (self.thresholds_, self.correction_thresholds_,
          self.loo_peaks_) = leave_one_out_thresholds(self, logs_by_mode)
         self.drift_ = {m: [lm.drift for lm in v] for m, v in self.local_models_.items()}
