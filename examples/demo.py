@@ -40,12 +40,12 @@ def main(out="out/demo", fast=False):
 
     print("== 1. compare and diagnose (the model: example-robot-data's UR5 URDF)")
     run(["diagnose", log, "--robot", "ur5", "--report", out / "diagnosis",
-         "--json", out / "diagnosis.json"])
+         "--json", out / "diagnosis.json", "--force"])
     d1 = json.loads((out / "diagnosis.json").read_text())
 
     print("\n== 2. add the effects found (the model file it wrote) and re-run")
     run(["diagnose", log, "--model", out / "diagnosis" / "model.toml",
-         "--report", out / "rerun", "--json", out / "rerun.json"])
+         "--report", out / "rerun", "--json", out / "rerun.json", "--force"])
     d2 = json.loads((out / "rerun.json").read_text())
 
     print("\n== 3. the answer key of the simulated plant vs what the diagnosis found")

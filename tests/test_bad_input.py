@@ -139,3 +139,71 @@ def test_degrees_are_recognised():
     with pytest.raises(LogFormatError, match=r"q_panda_joint\d.*outside the joint limits.*"
                                              r"looks like it holds degrees"):
         check_positions(robot, log)
+
+
+# ------------------------------------------------------------------ outputs
+def _copy_log(tmp_path, name="v.csv"):
+    f = tmp_path / name
+    f.write_bytes(LOG.read_bytes())
+    return f
+
+
+@pytest.mark.parametrize("args", [
+    ["residual", "{log}", "--robot", "planar_2r", "--json", "{log}"],
+    ["residual", "{log}", "--robot", "planar_2r", "--json", "{log}", "--force"],
+    ["residual", "{log}", "--robot", "planar_2r", "--out", "{link}", "--force"],
+    ["residual", "{log}", "--robot", "planar_2r", "--out", "{hard}", "--force"],
+    ["detect", "{log}", "--robot", "planar_2r", "--nominal", "{log}", "--json", "{log}",
+     "--force"],
+    ["diagnose", "{log}", "--robot", "planar_2r", "--save-model", "{log}", "--force"],
+    ["bank", "isolate", "{log}", "{log}", "--json", "{log}", "--force"],
+    ["bank", "learn", "{tmp}", "-o", "{log}", "--force"],
+])
+def test_an_output_never_replaces_an_input(tmp_path, args):
+    log = _copy_log(tmp_path)
+    (tmp_path / "link.csv").symlink_to(log)
+    import os
+    os.link(log, tmp_path / "hard.csv")
+    before = digest([log])
+    subs = {"{log}": str(log), "{link}": str(tmp_path / "link.csv"),
+            "{hard}": str(tmp_path / "hard.csv"), "{tmp}": str(tmp_path)}
+    p = fditk_cli(*[subs.get(a, a) for a in args])
+    assert p.returncode == 2, p.stderr
+    assert "input file" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert digest([log]) == before
+
+
+def test_outputs_are_checked_before_the_computation(tmp_path):
+    log = _copy_log(tmp_path)
+    a_file = tmp_path / "file.txt"
+    a_file.write_text("keep")
+    cases = [
+        (["--out", tmp_path / "same.csv", "--json", tmp_path / "same.csv"], "name the same file"),
+        (["--report", a_file / "rep"], "is a file, so no folder"),
+        (["--report", a_file], "not a folder"),
+        (["--json", a_file], "exists; pass --force"),
+    ]
+    for extra, match in cases:
+        p = fditk_cli("residual", log, "--robot", "planar_2r", *extra)
+        assert p.returncode == 2 and match in p.stderr and "Traceback" not in p.stderr, \
+            (extra, p.stderr)
+        assert not (tmp_path / "same.csv").exists()
+    assert a_file.read_text() == "keep"
+    fifo = tmp_path / "fifo"
+    import os
+    os.mkfifo(fifo)
+    p = fditk_cli("residual", log, "--robot", "planar_2r", "--json", fifo, "--force")
+    assert p.returncode == 2 and "not a regular file" in p.stderr
+    assert not fifo.is_file()
+
+
+def test_every_command_has_force_and_keeps_existing_json(tmp_path):
+    log = _copy_log(tmp_path)
+    js = tmp_path / "d.json"
+    js.write_text("{}")
+    p = fditk_cli("detect", log, "--robot", "planar_2r", "--nominal-until", "10",
+                  "--json", js)
+    assert p.returncode == 2 and "--force" in p.stderr and js.read_text() == "{}"
+    p = fditk_cli("isolability", "--robot", "planar_2r", "--json", js, "--force")
+    assert p.returncode == 0, p.stderr
+    assert "isolation_matrix" in js.read_text()

@@ -7,7 +7,7 @@ import re
 import sys
 
 from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
-from fditk.cli.common import UserError
+from fditk.cli.common import UserError, plan_command_outputs
 from fditk.errors import FditkError
 
 __all__ = ["build_parser", "main", "UserError"]
@@ -43,6 +43,9 @@ def build_parser():
 
     def common(sp):
         sp.add_argument("--json", metavar="PATH", help="write the machine-readable result here")
+        if "--force" not in sp._option_string_actions:
+            sp.add_argument("--force", action="store_true",
+                            help="replace existing output files (never an input)")
 
     def model_args(sp, many=False):
         if many:
@@ -111,6 +114,7 @@ def main(argv=None) -> int:
         parser.parse_args([args.command, "--help"] if args.command else ["--help"])
         return 0
     try:
+        plan_command_outputs(args)
         args.func(args)
         sys.stdout.flush()
     except FditkError as exc:

@@ -27,6 +27,44 @@ def write_result_json(path, obj):
 _write_json = write_result_json
 
 
+#: Arguments that name outputs, as ``dest: flag``.
+OUTPUTS = {"json": "--json", "out": "--out", "report": "--report", "save_model": "--save-model"}
+#: Arguments that may name input files or folders.
+INPUTS = ("log", "logs", "model", "nominal", "validate", "bank", "fmu", "train_dir", "robot")
+#: Per command: the outputs that are folders (a report folder everywhere).
+FOLDERS = {"codegen": ("out",)}
+
+
+def _input_files(args):
+    from pathlib import Path
+
+    files = []
+    for dest in INPUTS:
+        value = getattr(args, dest, None)
+        for v in value if isinstance(value, (list, tuple)) else [value]:
+            if v is None:
+                continue
+            p = Path(str(v))
+            if p.is_dir():
+                files += [f for f in p.rglob("*") if f.is_file()]
+            elif p.exists():
+                files.append(p)
+    return files
+
+
+def plan_command_outputs(args) -> dict:
+    """Apply the output rule (:func:`fditk.io.files.plan_outputs`) to a parsed command line,
+    before the command computes anything: no output is an input, no two outputs share a
+    path, nothing is replaced without ``--force``, nothing but a regular file is replaced,
+    and every output folder is writable."""
+    from fditk.io.files import plan_outputs
+
+    folders = set(FOLDERS.get(args.command, ())) | {"report"}
+    outputs = {OUTPUTS[d]: getattr(args, d) for d in OUTPUTS if getattr(args, d, None)}
+    return plan_outputs(outputs, _input_files(args), force=bool(getattr(args, "force", False)),
+                        folders=[OUTPUTS[d] for d in folders], force_hint="--force")
+
+
 def _robot_for_log(spec, log_path):
     from fditk.io import log_joints
     from fditk.model.robots import load_robot, lock_missing
