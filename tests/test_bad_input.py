@@ -207,3 +207,14 @@ def test_every_command_has_force_and_keeps_existing_json(tmp_path):
     p = fditk_cli("isolability", "--robot", "planar_2r", "--json", js, "--force")
     assert p.returncode == 0, p.stderr
     assert "isolation_matrix" in js.read_text()
+
+
+def test_residual_of_a_log_in_degrees_is_refused(tmp_path):
+    cols = _log_columns()
+    for j in ("joint1", "joint2"):
+        cols[f"q_{j}"] = np.rad2deg(cols[f"q_{j}"]) + 400.0      # well outside +-6.3 rad
+    f = fditk.write_csv(tmp_path / "deg.csv", cols)
+    before = digest([f])
+    p = fditk_cli("residual", f, "--robot", "planar_2r", "--json", tmp_path / "r.json")
+    assert p.returncode == 2 and "outside the joint limits" in p.stderr, p.stderr
+    assert not (tmp_path / "r.json").exists() and digest([f]) == before

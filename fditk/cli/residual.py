@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fditk.cli.common import UserError, _load_model_or_robot
+from fditk.cli.common import _load_model_or_robot
 from fditk.io.files import write_json
 
 
@@ -25,24 +25,21 @@ def cmd_robots(args):
 
 
 def cmd_residual(args):
-    from fditk.io import check_output_path, log_joints, read_robot_log, write_csv
+    from fditk.io import log_joints, read_robot_log, write_csv
+    from fditk.model.checks import check_positions
     from fditk.residuals import MomentumResidual, residual_report
 
     robot, _ = _load_model_or_robot(args, args.log)
     unknown = [j for j in log_joints(args.log) if j not in robot.joint_names
                and j not in robot.locked]
     log = read_robot_log(args.log, robot.joint_names)
+    check_positions(robot, log)
     if unknown:
         print(f"note: log joints {unknown} are not in robot {robot.name!r}; ignored")
     ignored = [c for c in log.extra if not any(c == f"{k}_{j}" for k in ("q", "dq", "tau")
                                                for j in unknown)]
     if ignored:
         print(f"note: columns {ignored} were ignored")
-    if args.out:
-        check_output_path(args.out, [args.log], force=True)       # never over the input
-        if not args.force and Path(args.out).exists():
-            raise UserError(f"{args.out} exists; pass --force to replace it or choose another "
-                            "path")
     gen = MomentumResidual(robot, args.gain, method=args.method)
     res = gen.residual(log.t, log.q, log.dq, log.tau)
     if args.out:
