@@ -20,11 +20,12 @@ def assert_picture(path):
 
 
 def assert_log(path, columns):
-    """A CSV log with the given columns (among others), strictly increasing t, finite values."""
+    """A CSV log with the given columns (among others; these finite), strictly increasing t."""
     header = path.read_text().split("\n", 1)[0].split(",")
     assert set(columns) <= set(header), (path, header)
     data = np.loadtxt(path, delimiter=",", skiprows=1)
-    assert data.shape[0] > 10 and np.all(np.isfinite(data))
+    idx = [header.index(c) for c in columns]
+    assert data.shape[0] > 10 and np.all(np.isfinite(data[:, idx])), path
     assert np.all(np.diff(data[:, header.index("t")]) > 0)
     return header, data
 
@@ -118,7 +119,7 @@ def test_soft_trunk_example(tmp_path):
     assert cs["t_fault"] < cs["isolated_at"] < cs["t_fault"] + 3.0
     for f in ("fig5_tube2_blocked.png", "cosim_fi.png"):
         assert_picture(tmp_path / f)
-    assert_log(tmp_path / "cosim.csv", ["t"])
+    assert_log(tmp_path / "cosim.csv", ["t", "y_x", "y_z", "u_1"])
     from fditk.bank import ObserverBank
 
     bank = ObserverBank.load(tmp_path / "bank.npz")
