@@ -125,9 +125,9 @@ def test_main_exit_codes(tmp_path, capsys, monkeypatch):
 
     monkeypatch.setattr(detect_cmd, "cmd_isolability", refuse)
     assert main(["isolability", "--robot", "planar_2r"]) == 2
-    # (isolability has no --force flag: the parameter stays as the library said it)
+    # (every command has --force: the library's parameter is spelled as the flag)
     assert capsys.readouterr().err == \
-        "fditk isolability: error: x.json exists; pass force=True to replace it\n"
+        "fditk isolability: error: x.json exists; pass --force to replace it\n"
     # a bug, even a plain ValueError, is not turned into a user error
     for exc in (ZeroDivisionError("division by zero"), ValueError("a bug")):
         def bug(args, exc=exc):
