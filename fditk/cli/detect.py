@@ -21,7 +21,8 @@ def cmd_detect(args):
         res = detect_log(robot, args.log, nominal=args.nominal, nominal_until=args.nominal_until,
                          gain=args.gain, method=args.method, t_set=args.t_set,
                          t_reset=args.t_reset, rule=args.rule, margin=args.margin,
-                         collision_factor=args.collision_factor)
+                         collision_factor=args.collision_factor, q=args.q,
+                         resolution=args.resolution)
     print(res.summary())
     out = res.to_dict()
     if args.report:
@@ -66,11 +67,17 @@ def register(sub, common, model_args):
     sp.add_argument("--t-reset", type=float, default=0.03, help="seconds below threshold before "
                     "it is cleared (default 0.03)")
     sp.add_argument("--rule", choices=["peak", "quantile"], default="peak",
-                    help="threshold rule: margin x peak (default) or margin x 99.9 %% quantile "
+                    help="threshold rule: margin x peak (default) or margin x the --q quantile "
                     "of |r| on the fault-free data")
-    sp.add_argument("--margin", type=float, default=1.5, help="threshold margin (default 1.5)")
+    sp.add_argument("--q", type=float, default=0.999, help="quantile of --rule quantile, "
+                    "0 < q < 1 (default 0.999)")
+    sp.add_argument("--resolution", type=float, default=1e-3, metavar="R",
+                    help="thresholds are at least R x each joint's peak fault-free torque, a "
+                    "real actuator's torque resolution, which also covers the residual's own "
+                    "discretisation error (default 1e-3; 0: no such floor)")
+    sp.add_argument("--margin", type=float, default=1.5, help="threshold margin, > 0 (default 1.5)")
     sp.add_argument("--collision-factor", type=float, metavar="F",
-                    help="second level (collision) = F x the first (contact) level")
+                    help="second level (collision) = F x the first (contact) level, F >= 1")
     sp.add_argument("--method", choices=["euler", "trapezoid"], default="trapezoid",
                     help="residual discretization (default trapezoid: its error does not "
                     "grow with fast motion)")

@@ -19,7 +19,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fditk.errors import NominalDataWarning
-from fditk.fdi.thresholds import Thresholds, calibrate_thresholds, hysteresis
+from fditk.fdi.thresholds import (
+    Thresholds,
+    calibrate_thresholds,
+    check_filter_times,
+    check_number,
+    hysteresis,
+)
 from fditk.model.contact import body_frame_of_joint, contact_jacobian
 from fditk.model.robots import Robot
 
@@ -99,6 +105,11 @@ class FaultDetector:
     contact_points : dict link -> (3,) array, optional
         Assumed contact point in the link frame (default the link's centre of mass,
         else its origin).
+
+    Raises
+    ------
+    DetectionError
+        ``t_set``, ``t_reset`` or ``group_window`` not a finite number >= 0.
     """
 
     def __init__(self, robot: Robot, thresholds: Thresholds, *, t_set: float = 0.02,
@@ -106,9 +117,9 @@ class FaultDetector:
                  contact_points: dict | None = None):
         self.robot = robot
         self.thresholds = thresholds
-        self.t_set = t_set
-        self.t_reset = t_reset
-        self.group_window = group_window
+        self.t_set, self.t_reset = check_filter_times(t_set, t_reset)
+        self.group_window = check_number("group_window", group_window, low=0.0, example=0.1,
+                                         what="s: detections this close form one event")
         self.collision_fit = collision_fit
         self.contact_points = contact_points or {}
         self._jac = {}

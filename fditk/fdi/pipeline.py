@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import warnings
 
+import numpy as np
+
 from fditk.errors import NominalDataWarning
 from fditk.fdi.detector import FaultDetector
 from fditk.fdi.isolability import (
@@ -13,8 +15,14 @@ from fditk.fdi.isolability import (
 )
 from fditk.fdi.result import DetectionResult, IsolabilityResult
 from fditk.fdi.thresholds import (
+    CALIBRATION_TIME_CONSTANTS,
+    STARTUP_TIME_CONSTANTS,
+    TORQUE_RESOLUTION,
     DetectionError,
     calibrate_thresholds,
+    check_filter_times,
+    check_number,
+    nominal_requirements,
     suspicious_message,
 )
 from fditk.model.robots import Robot
@@ -22,23 +30,29 @@ from fditk.model.robots import Robot
 __all__ = ["detect_log", "isolability_analysis"]
 
 
-def _as_log(log, robot):
-    """A log with ``t, q, dq, tau`` in the robot's joint order (read from a path if given)."""
+def _as_log(log, robot, what="log"):
+    """A log with ``t, q, dq, tau`` in the robot's joint order (read from a path if given),
+    its positions checked against the joint limits."""
     import os
 
     from fditk.io import RobotLog, read_robot_log
+    from fditk.model.checks import check_positions
 
     if isinstance(log, (str, os.PathLike)):
-        return read_robot_log(log, robot.joint_names)
-    if isinstance(log, RobotLog):
-        return log if log.joints == robot.joint_names else log.select(robot.joint_names)
-    if not all(hasattr(log, a) for a in ("t", "q", "dq", "tau")):
-        raise DetectionError(f"a log must be a path, a RobotLog or have t, q, dq, tau "
+        log = read_robot_log(log, robot.joint_names)
+    elif isinstance(log, RobotLog):
+        log = log if log.joints == robot.joint_names else log.select(robot.joint_names)
+    elif not all(hasattr(log, a) for a in ("t", "q", "dq", "tau")):
+        raise DetectionError(f"{what} must be a path, a RobotLog or have t, q, dq, tau "
                              f"(e.g. a SimulationResult); got {type(log).__name__}")
-    if list(getattr(log, "joints", robot.joint_names)) != robot.joint_names:
-        raise DetectionError(f"the log's joints {log.joints} are not the robot's "
+    elif list(getattr(log, "joints", robot.joint_names)) != robot.joint_names:
+        raise DetectionError(f"the {what}'s joints {log.joints} are not the robot's "
                              f"{robot.joint_names}; read it with read_robot_log(path, "
                              "robot.joint_names)")
+    if isinstance(log, RobotLog):
+        check_positions(robot, log)
+    if len(log.t) == 0:
+        raise DetectionError(f"{what} {_name(log, '')} holds no samples".replace("  ", " "))
     return log
 
 
@@ -46,10 +60,15 @@ def _name(log, default):
     return str(getattr(log, "path", "") or "") or default
 
 
+def _span(t) -> str:
+    return f"[{t[0]:.6g}, {t[-1]:.6g}] s"
+
+
 def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None = None,
                gain=50.0, method: str = "trapezoid", t_set: float = 0.02,
                t_reset: float = 0.03, rule: str = "peak", margin: float = 1.5,
-               collision_factor: float | None = None) -> DetectionResult:
+               collision_factor: float | None = None, q: float = 0.999,
+               resolution: float = TORQUE_RESOLUTION) -> DetectionResult:
     """Thresholds from fault-free data, then the events of a log.
 
     The residual of ``robot`` (with its effects) runs on the log; thresholds come from
@@ -57,6 +76,12 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     (``nominal``).  When the model has effects, the thresholds the bare model would
     need on the same data are computed too (what the effects bought).  Events that
     start inside the nominal segment are dropped.
+
+    The nominal data (rules in :mod:`fditk.fdi.thresholds`): its first ``5/min(K)`` s
+    are the observer's start-up and left out; after them it must span at least
+    ``10/min(K)`` s and hold 40 samples.  Each threshold is at least
+    ``resolution * max|tau_j|`` of the nominal data (a real actuator's torque
+    resolution), which also covers the residual's own discretisation error.
 
     Parameters
     ----------
@@ -66,18 +91,23 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     nominal : path, RobotLog or SimulationResult, optional
         A fault-free log for the thresholds.
     nominal_until : float, s, optional
-        The log is fault-free up to this time.  Give exactly one of ``nominal`` and
-        ``nominal_until``.
+        The log is fault-free up to this time, which must lie inside the log (before
+        its last sample).  Give exactly one of ``nominal`` and ``nominal_until``.
     gain : float or (nv,) array, 1/s
         Residual gain ``K``.
     method : {"trapezoid", "euler"}
         Residual discretization.
     t_set, t_reset : float, s
-        Dynamic filtering times.
+        Dynamic filtering times, finite, >= 0.
     rule : {"peak", "quantile"}
     margin : float
+        Finite, > 0.
     collision_factor : float, optional
-        Second (collision) threshold level = factor x the first.
+        Second (collision) threshold level = factor x the first; finite, >= 1.
+    q : float
+        Quantile for ``rule="quantile"``, ``0 < q < 1``.
+    resolution : float
+        Relative actuator torque resolution for the thresholds' floor (default 1e-3).
 
     Returns
     -------
@@ -86,8 +116,12 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     Raises
     ------
     DetectionError
-        Neither or both of ``nominal`` / ``nominal_until``, or fewer than 10 samples
-        before ``nominal_until``.
+        Neither or both of ``nominal`` / ``nominal_until``; ``nominal_until`` not a
+        number, past the log's end or leaving too little fault-free data to calibrate
+        (the message gives the log's span and what would work); a parameter outside its
+        range (the message gives the range).
+    LogFormatError
+        Positions outside the joint limits (e.g. degrees), and any problem reading a log.
 
     Warns
     -----
@@ -99,34 +133,93 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if (nominal_until is None) == (nominal is None):
         raise DetectionError("give exactly one of nominal_until (seconds: a fault-free start "
                              "of the log) and nominal (a fault-free log) for the thresholds")
+    # every parameter before any computation
+    t_set, t_reset = check_filter_times(t_set, t_reset)
+    if rule not in ("peak", "quantile"):
+        raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
+    check_number("margin", margin, low=0.0, low_open=True, example=1.5,
+                 what="the factor on the fault-free residual")
+    if rule == "quantile":
+        check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True, example=0.999,
+                     what="the quantile of |r|; for q=1 use the peak rule")
+    if collision_factor is not None:
+        check_number("collision_factor", collision_factor, low=1.0, example=3.0,
+                     what="the collision level in multiples of the contact level, which it "
+                          "cannot lie below")
+    check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
+                 example=TORQUE_RESOLUTION, what="the actuators' relative torque resolution")
+    shown = nominal_until                 # as given, for messages
+    if nominal_until is not None:
+        nominal_until = check_number("nominal_until", nominal_until, example=5.0,
+                                     what="s: the log is fault-free up to this time")
+    gen = MomentumResidual(robot, gain, method=method)
+    need = nominal_requirements(gen.K)
     log = _as_log(log, robot)
     name = _name(log, "the log")
-    gen = MomentumResidual(robot, gain, method=method)
+    if nominal_until is not None:
+        t = log.t
+        least = t[0] + need["startup"] + need["span"]
+        if len(t) > need["samples"]:
+            least = max(least, t[min(len(t) - 1, int(np.searchsorted(
+                t, t[0] + need["startup"] - 1e-12)) + need["samples"] - 1)])
+        fix = (f"give nominal_until={least:.6g} or more, up to the first fault (it must end "
+               f"before the log's last sample, {t[-1]:.6g} s), or a separate fault-free log "
+               "(nominal=FILE)")
+        if least >= t[-1]:
+            least_log = need["startup"] + need["span"]
+            fix = (f"the log is too short to hold fault-free data and a fault: give a "
+                   f"separate fault-free log (nominal=FILE) of at least {least_log:.3g} s")
+        if nominal_until >= t[-1]:
+            raise DetectionError(
+                f"nominal_until={shown} lies at or past the end of {name}, which "
+                f"spans {_span(t)}: the thresholds would be set on the whole log, faults "
+                f"included, and nothing would be left to monitor; {fix}")
+        m = t <= nominal_until
+        after = int(np.sum(m & (t >= t[0] + need["startup"] - 1e-12)))
+        if nominal_until < least - 1e-9:
+            raise DetectionError(
+                f"nominal_until={shown}: only {int(m.sum())} samples of {name} lie "
+                f"before it ({_span(t)} in all), {after} after the observer's start-up "
+                f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
+                f"out); too short to calibrate: the thresholds need at least "
+                f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
+                f"{need['samples']} samples of fault-free data after it; {fix}")
+    else:
+        nlog = _as_log(nominal, robot, "nominal log")
+        tn = nlog.t
+        after = tn[tn >= tn[0] + need["startup"] - 1e-12]
+        if (after.size < need["samples"] or after.size == 0
+                or after[-1] - after[0] < need["span"] - 1e-9):
+            raise DetectionError(
+                f"nominal: the fault-free log {_name(nlog, '')} spans {_span(tn)} "
+                f"({tn.size} samples), {after.size} samples after the observer's start-up "
+                f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
+                f"out); too short to calibrate: the thresholds need at least "
+                f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
+                f"{need['samples']} samples after it; give a fault-free log of at least "
+                f"{need['startup'] + need['span']:.3g} s")
     r = gen.run(log.t, log.q, log.dq, log.tau)
     bare = robot.without_effects() if robot.effects else None
     gen0 = MomentumResidual(bare, gain, method=method) if bare is not None else None
     if nominal_until is not None:
         m = log.t <= nominal_until
-        if m.sum() < 10:
-            raise DetectionError(f"nominal_until={nominal_until}: only {int(m.sum())} samples "
-                                 f"of {name} lie before it (the log starts at "
-                                 f"t={log.t[0]:.3f} s); need at least 10")
-        t_nom, r_nom = log.t[m], r[m]
-        where = f"{name} up to t = {nominal_until} s"
+        t_nom, r_nom, tau_nom = log.t[m], r[m], log.tau[m]
+        where = f"{name} up to t = {nominal_until:g} s"
         r0 = gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None else None
         nom = {"log": None, "until": float(nominal_until), "samples": int(m.sum())}
     else:
-        nlog = _as_log(nominal, robot)
-        t_nom, r_nom = nlog.t, gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
+        t_nom, r_nom, tau_nom = nlog.t, gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau), nlog.tau
         where = _name(nlog, "the nominal log")
         r0 = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
         nom = {"log": _name(nlog, None), "until": None, "samples": int(nlog.t.shape[0])}
-    thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names, rule=rule, margin=margin,
-                               collision_factor=collision_factor, warn=False)
+    opts = dict(rule=rule, margin=margin, q=q, warn=False, tau=tau_nom,
+                resolution=resolution, gain=gen.K)
+    thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names,
+                               collision_factor=collision_factor, **opts)
     if thr.suspicious:                  # warned here, to point at the caller's line
         warnings.warn(suspicious_message(thr.suspicious), NominalDataWarning, stacklevel=2)
-    thr0 = (calibrate_thresholds(t_nom, r0, robot.joint_names, rule=rule, margin=margin,
-                                 warn=False) if r0 is not None else None)
+    thr0 = (calibrate_thresholds(t_nom, r0, robot.joint_names, **opts)
+            if r0 is not None else None)
     det = FaultDetector(robot, thr, t_set=t_set, t_reset=t_reset)
     events = det.detect(log.t, r, log.q)
     if nominal_until is not None:

@@ -93,13 +93,15 @@ class DetectionResult:
                 "collision_thresholds": thr.collision,
                 "suspicious_nominal": list(thr.suspicious),
                 "thresholds_nominal_model": dict(nom.values) if nom else None,
+                "thresholds_made_of": thr.made_of(),
                 "t_set": self.t_set, "t_reset": self.t_reset, "gain": _json_gain(self.gain),
                 "method": self.method, "joints": list(self.joints),
                 # added with the result object
                 "robot": self.robot, "log": self.log, "samples": self.n_samples,
                 "duration": self.duration,
                 "nominal": {**self.nominal, "rule": thr.kind, "margin": thr.margin, "q": thr.q,
-                            "floor": thr.floor, "collision_factor": thr.collision_factor}}
+                            "floor": thr.floor, "resolution": thr.resolution,
+                            "startup": thr.startup, "collision_factor": thr.collision_factor}}
 
     def threshold_rows(self) -> list:
         """``[joint, threshold, bare-model threshold or None, lowered by % or None]`` rows."""
@@ -120,14 +122,22 @@ class DetectionResult:
                      f"thresholds from {self.thresholds_from} ({thr.rule}); T_set {self.t_set} s, "
                      f"T_reset {self.t_reset} s; residual {self.method}, K = {_gain_text(self.gain)} "
                      "1/s")
-        if self.thresholds_nominal is None:
-            lines.append(f"{'joint':28s} {'threshold [N m]':>16s}")
-            lines += [f"{j:28s} {a:16.4g}" for j, a, _, _ in self.threshold_rows()]
-        else:
-            lines.append(f"{'joint':28s} {'threshold [N m]':>16s} {'nominal model':>14s} "
-                         f"{'lowered by':>11s}")
-            lines += [f"{j:28s} {a:16.4g} {b:14.4g} {pct:10.1f}%"
-                      for j, a, b, pct in self.threshold_rows()]
+        parts = thr.made_of()
+        head = (f"{'joint':28s} {'threshold [N m]':>16s} {'from data':>10s} {'floor':>10s} "
+                f"{'set by':>6s}")
+        if self.thresholds_nominal is not None:
+            head += f" {'nominal model':>14s} {'lowered by':>11s}"
+        lines.append(head)
+        for j, a, b, pct in self.threshold_rows():
+            p = parts[j]
+            row = (f"{j:28s} {a:16.4g} {_num(p['from_data']):>10s} {_num(p['floor']):>10s} "
+                   f"{p['set_by']:>6s}")
+            if b is not None:
+                row += f" {b:14.4g} {pct:10.1f}%"
+            lines.append(row)
+        floored = [j for j in self.joints if parts[j]["set_by"] == "floor"]
+        if floored:
+            lines.append(f"floor on {', '.join(floored)}: {parts[floored[0]]['why']}")
         if not self.events:
             lines.append("no fault or collision detected")
         for e in self.events:
@@ -185,6 +195,10 @@ class DetectionResult:
                           "purple: collision)")
         axes[-1].set_xlabel("t [s]")
         return artists
+
+
+def _num(x) -> str:
+    return "-" if x is None else f"{x:.4g}"
 
 
 def event_line(e: Event) -> str:

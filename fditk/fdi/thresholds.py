@@ -4,14 +4,41 @@ Rules (all overridable):
 
 * **Thresholds** per residual from fault-free data: ``margin`` times the peak of
   ``|r|`` (``rule="peak"``, default ``margin=1.5``), or ``margin`` times a quantile
-  (``rule="quantile"``, ``q=0.999``), never below ``floor``.  Optional second level
-  (``collision_factor``) as libfranka's contact / collision pair.
+  (``rule="quantile"``, ``q=0.999``), never below a **floor** (see below).  Optional
+  second level (``collision_factor``) as libfranka's contact / collision pair.
+* **Floor**: ``max(floor, resolution * max|tau_j|)`` per joint, ``max|tau_j|`` the peak
+  commanded torque of the joint in the fault-free data and ``resolution = 1e-3``.  The
+  resolution of a real actuator's torque (current sensing and the drive's current loop,
+  joint torque sensors, cogging and friction ripple) is no better than about 0.1 % of its
+  range, and its range is at least the torque it is seen to use, so a threshold below
+  ``1e-3 * max|tau_j|`` asks for torque differences no actuator resolves: it detects
+  nothing real, only numerics.  The numerics it covers are the residual's own
+  discretisation error, which the fault-free data under-states as soon as a fault changes
+  the motion (trapezoid rule: local error ``dt^3/12 * d2(beta)/dt2`` on the integral of
+  ``beta = tau + C^T dq - g``; filtered by ``K/(s + K)`` that is about
+  ``dt^2/12 * |d2(beta)/dt2|`` on ``r``, 1e-4 N m on the lecture's 2R example at
+  ``dt = 2 ms`` once a joint has lost its torque, against 5e-6 N m while fault-free), and
+  the round-off of the recursion.  On noisy data the noise sets the thresholds and the
+  floor does not apply; it does on noise-free simulations.  ``floor`` (1e-6 N m) is the
+  absolute floor when no torques are given.
+* **Observer start-up**: the residual starts at zero (``s0 = p0``) and rises towards the
+  fault-free level with time constant ``1/K``.  The first ``5/min(K)`` seconds of the
+  nominal data (the rise, 99.3 % settled) are excluded from the thresholds and from the
+  fault-free check (a rise is not a fault).  On a monitored log the start-up is never
+  detected as a fault without one: ``K/(s + K)`` has a positive impulse response of unit
+  area, so from a zero start ``|r|`` never exceeds the peak of what it filters, which the
+  fault-free level (hence the thresholds) already bounds.
+* **Enough nominal data**: after the start-up the nominal data must span at least
+  ``10/min(K)`` seconds (ten residual time constants: a residual sees a disturbance only
+  after a few of them) and hold at least ``2 * blocks`` (40) samples (the fault-free check
+  compares ``blocks`` stretches).
 * **Dynamic filtering** (De Luca's third Pendubot experiment): a residual must stay
   above its threshold for ``t_set`` before a fault is declared, and below it for
   ``t_reset`` before it is cleared.
 """
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import dataclass, field
 
@@ -20,9 +47,84 @@ import numpy as np
 from fditk.errors import DetectionError, NominalDataWarning
 
 __all__ = ["Thresholds", "calibrate_thresholds", "hysteresis", "DetectionError",
-           "NominalDataWarning"]
+           "NominalDataWarning", "check_number", "check_filter_times", "nominal_requirements",
+           "STARTUP_TIME_CONSTANTS", "CALIBRATION_TIME_CONSTANTS", "TORQUE_RESOLUTION"]
+
+#: Observer start-up excluded from the nominal data, in residual time constants ``1/K``.
+STARTUP_TIME_CONSTANTS = 5.0
+#: Least nominal data after the start-up, in residual time constants ``1/K``.
+CALIBRATION_TIME_CONSTANTS = 10.0
+#: Relative torque resolution of a real actuator (of the torque it is seen to use).
+TORQUE_RESOLUTION = 1e-3
 
 
+def check_number(name: str, value, *, low=None, high=None, low_open=False, high_open=False,
+                 what: str = "", example=None) -> float:
+    """``value`` as a float, or a :class:`DetectionError` naming ``name=value`` and the range.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name (the CLI spells ``name=value`` as its flag).
+    value : number
+    low, high : float, optional
+        Bounds; ``low_open`` / ``high_open`` exclude them.
+    what : str
+        What the parameter is, for the message.
+    example : optional
+        A valid value, for the message.
+    """
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        x = None
+    lo = "" if low is None else f"{'>' if low_open else '>='} {low:g}"
+    hi = "" if high is None else f"{'<' if high_open else '<='} {high:g}"
+    rng = " and ".join(s for s in (lo, hi) if s)
+    ok = x is not None and math.isfinite(x)
+    if ok and low is not None:
+        ok = x > low if low_open else x >= low
+    if ok and high is not None:
+        ok = x < high if high_open else x <= high
+    if not ok:
+        raise DetectionError(
+            f"{name}={value}: must be a finite number{' ' + rng if rng else ''}"
+            + (f" ({what})" if what else "")
+            + (f"; e.g. {name}={example}" if example is not None else ""))
+    return x
+
+
+def check_filter_times(t_set, t_reset) -> tuple[float, float]:
+    """``t_set``, ``t_reset`` as floats (finite, >= 0 s) or a :class:`DetectionError`."""
+    return (check_number("t_set", t_set, low=0.0, example=0.02,
+                         what="seconds above the threshold before a fault is declared"),
+            check_number("t_reset", t_reset, low=0.0, example=0.03,
+                         what="seconds below the threshold before it is cleared"))
+
+
+def _kmin(gain) -> float | None:
+    if gain is None:
+        return None
+    g = np.atleast_1d(np.asarray(gain, float))
+    if g.size == 0 or not np.all(np.isfinite(g)) or not np.all(g > 0):
+        raise DetectionError(f"gain={gain}: must be positive and finite (1/s)")
+    return float(g.min())
+
+
+def nominal_requirements(gain, blocks: int = 20) -> dict:
+    """What the nominal data must hold, for a residual gain ``K`` [1/s].
+
+    Returns
+    -------
+    dict
+        ``startup`` (s excluded at the start, ``5/min(K)``; 0 without a gain),
+        ``span`` (least seconds after the start-up, ``10/min(K)``; 0 without a gain) and
+        ``samples`` (least samples after the start-up, ``2 * blocks``).
+    """
+    k = _kmin(gain)
+    return {"startup": STARTUP_TIME_CONSTANTS / k if k else 0.0,
+            "span": CALIBRATION_TIME_CONSTANTS / k if k else 0.0,
+            "samples": 2 * int(blocks)}
 
 
 @dataclass
@@ -32,7 +134,7 @@ class Thresholds:
     Attributes
     ----------
     values : dict joint -> float
-        First (contact) level, N m.
+        First (contact) level, N m: ``max(from_data, floors)``.
     rule : str
         Human-readable rule, e.g. ``"peak, margin 1.5"``.
     collision : dict joint -> float or None
@@ -42,10 +144,21 @@ class Thresholds:
     kind : {"peak", "quantile"} or None
         The rule's name.
     margin, q, floor : float or None
-        The rule's margin, quantile (``rule="quantile"`` only) and smallest threshold [N m].
+        The rule's margin, quantile (``rule="quantile"`` only) and absolute smallest
+        threshold [N m].
     collision_factor : float or None
     n_samples : int or None
-        Number of fault-free samples the thresholds were set on.
+        Number of fault-free samples the thresholds were set on (after the start-up).
+    from_data : dict joint -> float or None
+        ``margin`` times the peak (quantile) of ``|r|``, N m, before the floor.
+    floors : dict joint -> float or None
+        The floor of each joint, N m: ``max(floor, resolution * torque_scale)``.
+    torque_scale : dict joint -> float or None
+        Peak ``|tau|`` of the joint in the nominal data, N m (None without torques).
+    resolution : float or None
+        Relative actuator torque resolution the floor assumes.
+    startup : float or None
+        Seconds of observer start-up excluded at the start of the nominal data.
     """
 
     values: dict
@@ -58,17 +171,54 @@ class Thresholds:
     floor: float | None = None
     collision_factor: float | None = None
     n_samples: int | None = None
+    from_data: dict | None = None
+    floors: dict | None = None
+    torque_scale: dict | None = None
+    resolution: float | None = None
+    startup: float | None = None
 
     def array(self, joints) -> np.ndarray:
         """``(len(joints),)`` array of the thresholds of ``joints``, N m."""
         return np.array([self.values[j] for j in joints])
 
+    def made_of(self) -> dict:
+        """Per joint, what the threshold is made of.
+
+        Returns
+        -------
+        dict joint -> dict
+            ``threshold``, ``from_data`` (margin x peak or quantile of ``|r|``),
+            ``floor``, ``torque_scale``, ``set_by`` (``"data"`` or ``"floor"``) and
+            ``why`` (in words).
+        """
+        out = {}
+        for j, v in self.values.items():
+            d = (self.from_data or {}).get(j)
+            f = (self.floors or {}).get(j)
+            s = (self.torque_scale or {}).get(j)
+            by = "floor" if (f is not None and d is not None and f > d) else "data"
+            if by == "data":
+                why = (f"{self.kind or 'rule'} of |r| on the fault-free data x margin "
+                       f"{self.margin:g}" if self.margin is not None else "given")
+            elif s is not None and self.resolution and f > (self.floor or 0.0):
+                why = (f"margin x the fault-free residual, {d:.3g} N m, lies below "
+                       f"{self.resolution:g} x the joint's peak torque {s:.3g} N m (a real "
+                       "actuator's torque resolution): below it only the residual's own "
+                       "discretisation and round-off error would be detected")
+            else:
+                why = f"absolute floor {self.floor:g} N m"
+            out[j] = {"threshold": float(v), "from_data": d, "floor": f, "torque_scale": s,
+                      "set_by": by, "why": why}
+        return out
+
     def to_dict(self) -> dict:
         """The thresholds and what they are made of (strict JSON)."""
         return {"values": dict(self.values), "rule": self.kind, "margin": self.margin,
-                "q": self.q, "floor": self.floor, "collision_factor": self.collision_factor,
+                "q": self.q, "floor": self.floor, "resolution": self.resolution,
+                "startup": self.startup, "collision_factor": self.collision_factor,
                 "collision": None if self.collision is None else dict(self.collision),
-                "n_samples": self.n_samples, "suspicious": list(self.suspicious)}
+                "n_samples": self.n_samples, "suspicious": list(self.suspicious),
+                "made_of": self.made_of()}
 
 
 def suspicious_message(suspicious: list) -> str:
@@ -84,7 +234,8 @@ def suspicious_message(suspicious: list) -> str:
 def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: str = "peak",
                          margin: float = 1.5, q: float = 0.999, floor: float = 1e-6,
                          collision_factor: float | None = None, blocks: int = 20,
-                         z_limit: float = 8.0, warn: bool = True) -> Thresholds:
+                         z_limit: float = 8.0, warn: bool = True, tau=None,
+                         resolution: float = TORQUE_RESOLUTION, gain=None) -> Thresholds:
     """Thresholds from a fault-free residual, and a check that it is fault-free.
 
     Parameters
@@ -97,19 +248,29 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     rule : {"peak", "quantile"}
         ``margin * max|r|`` or ``margin * quantile(|r|, q)``.
     margin : float
-        Factor > 0 on the peak (quantile).
+        Finite factor > 0 on the peak (quantile).
     q : float
-        Quantile in (0, 1] for ``rule="quantile"``.
+        Quantile, ``0 < q < 1``, for ``rule="quantile"`` (``q = 1`` is ``rule="peak"``).
     floor : float
-        Smallest threshold [N m].
+        Absolute smallest threshold [N m], finite, >= 0.
     collision_factor : float, optional
-        Second level = factor * first level.
+        Second level = factor * first level; finite, >= 1 (a collision level is not
+        below the contact level).
     blocks, z_limit : int, float
         The data is cut into ``blocks`` stretches; a stretch whose mean residual is more
         than ``z_limit`` robust standard deviations from the median of the stretch means
         is reported as suspicious (a fault in the "nominal" data) and warned about.
     warn : bool
         Issue a :class:`~fditk.errors.NominalDataWarning` for suspicious stretches.
+    tau : (n, nv) array, N m, optional
+        Commanded torques of the same samples: the floor of joint ``j`` is
+        ``max(floor, resolution * max|tau_j|)`` (module docstring: why).
+    resolution : float
+        Relative torque resolution of a real actuator, ``0 <= resolution < 1`` (default
+        1e-3); 0 keeps only ``floor``.
+    gain : float or (nv,) array, 1/s, optional
+        The residual's gain ``K``: the first ``5/min(K)`` s (observer start-up) are left
+        out and at least ``10/min(K)`` s must remain.
 
     Returns
     -------
@@ -118,32 +279,71 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     Raises
     ------
     DetectionError
-        ``r`` of the wrong shape, fewer than 10 samples, an unknown ``rule`` or a
-        non-positive ``margin``.
+        ``r`` (``tau``) of the wrong shape or not finite, too little data after the
+        start-up (fewer than ``2 * blocks`` samples or ``10/min(K)`` s), an unknown
+        ``rule``, or a parameter outside its range (the message gives it).
     """
     r = np.asarray(r, float)
+    t = np.asarray(t, float)
     if r.ndim != 2 or r.shape[1] != len(joints):
         raise DetectionError(f"r must be (n, {len(joints)}), got {r.shape}")
-    if r.shape[0] < 10:
-        raise DetectionError(f"need at least 10 fault-free samples to set thresholds, got "
-                             f"{r.shape[0]}")
-    if not margin > 0:
-        raise DetectionError(f"margin must be > 0, got {margin}")
-    a = np.abs(r)
-    if rule == "peak":
-        thr = margin * a.max(axis=0)
-    elif rule == "quantile":
-        thr = margin * np.quantile(a, q, axis=0)
-    else:
+    if t.shape != (r.shape[0],):
+        raise DetectionError(f"t must be ({r.shape[0]},) like r's rows, got {t.shape}")
+    if rule not in ("peak", "quantile"):
         raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
-    thr = np.maximum(thr, floor)
+    margin = check_number("margin", margin, low=0.0, low_open=True, example=1.5,
+                          what="the factor on the fault-free residual")
+    if rule == "quantile":
+        q = check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True,
+                         example=0.999, what="the quantile of |r|; for q=1 use the peak rule")
+    floor = check_number("floor", floor, low=0.0, example=1e-6, what="N m")
+    resolution = check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
+                              example=TORQUE_RESOLUTION,
+                              what="the actuators' relative torque resolution")
+    if collision_factor is not None:
+        collision_factor = check_number(
+            "collision_factor", collision_factor, low=1.0, example=3.0,
+            what="the collision level in multiples of the contact level, which it cannot "
+                 "lie below")
+    blocks = int(blocks)
+    if blocks < 2:
+        raise DetectionError(f"blocks={blocks}: must be an integer >= 2")
+    z_limit = check_number("z_limit", z_limit, low=0.0, low_open=True, example=8.0)
+    if not np.all(np.isfinite(r)):
+        raise DetectionError("the fault-free residual r holds non-finite values (sample "
+                             f"{int(np.argwhere(~np.isfinite(r))[0, 0])})")
+    if tau is not None:
+        tau = np.asarray(tau, float)
+        if tau.shape != r.shape:
+            raise DetectionError(f"tau must have r's shape {r.shape}, got {tau.shape}")
+        if not np.all(np.isfinite(tau)):
+            raise DetectionError("the fault-free torques tau hold non-finite values")
+    need = nominal_requirements(gain, blocks)
+    keep = t >= t[0] + need["startup"] - 1e-12 if t.size else np.zeros(0, bool)
+    n_keep = int(keep.sum())
+    span = float(t[keep][-1] - t[keep][0]) if n_keep else 0.0
+    if n_keep < need["samples"] or span < need["span"] - 1e-9:
+        raise DetectionError(
+            f"too little fault-free data to set thresholds: {n_keep} samples spanning "
+            f"{span:.3g} s after the observer's start-up ({need['startup']:.3g} s = "
+            f"{STARTUP_TIME_CONSTANTS:g}/K, left out); need at least {need['samples']} "
+            f"samples and {need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K): give "
+            "a longer fault-free segment or log")
+    t, r = t[keep], r[keep]
+    a = np.abs(r)
+    data = margin * (a.max(axis=0) if rule == "peak" else np.quantile(a, q, axis=0))
+    scale = None if tau is None else np.abs(tau[keep]).max(axis=0)
+    floors = (np.full(len(joints), floor) if scale is None
+              else np.maximum(floor, resolution * scale))
+    thr = np.maximum(data, floors)
     suspicious = []
     edges = np.linspace(0, r.shape[0], blocks + 1).astype(int)
     for i, j in enumerate(joints):
         means = np.array([r[edges[b]:edges[b + 1], i].mean() for b in range(blocks)])
         med = np.median(means)
         mad = 1.4826 * np.median(np.abs(means - med))
-        spread = max(mad, 0.05 * np.std(r[:, i]), 1e-12)
+        # a spread below the floor is numerics, not a fault
+        spread = max(mad, 0.05 * np.std(r[:, i]), floors[i] / z_limit, 1e-12)
         z = np.abs(means - med) / spread
         for b in np.flatnonzero(z > z_limit):
             suspicious.append({"joint": j, "start": float(t[edges[b]]),
@@ -154,11 +354,16 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     values = {j: float(v) for j, v in zip(joints, thr)}
     coll = ({j: float(v * collision_factor) for j, v in zip(joints, thr)}
             if collision_factor else None)
-    text = f"{rule}, margin {margin}" + (f", q {q}" if rule == "quantile" else "")
+    text = f"{rule}, margin {margin:g}" + (f", q {q:g}" if rule == "quantile" else "")
     return Thresholds(values, text, coll, suspicious, kind=rule, margin=float(margin),
                       q=float(q) if rule == "quantile" else None, floor=float(floor),
-                      collision_factor=None if collision_factor is None
-                      else float(collision_factor), n_samples=int(r.shape[0]))
+                      collision_factor=collision_factor, n_samples=int(r.shape[0]),
+                      from_data={j: float(v) for j, v in zip(joints, data)},
+                      floors={j: float(v) for j, v in zip(joints, floors)},
+                      torque_scale=None if scale is None
+                      else {j: float(v) for j, v in zip(joints, scale)},
+                      resolution=None if scale is None else float(resolution),
+                      startup=float(need["startup"]))
 
 
 def hysteresis(t: np.ndarray, above: np.ndarray, t_set: float = 0.0,
@@ -179,7 +384,13 @@ def hysteresis(t: np.ndarray, above: np.ndarray, t_set: float = 0.0,
         True while a fault is declared.
     onsets : list of (k_start, k_declared)
         Sample where the exceedance began and where the fault was declared.
+
+    Raises
+    ------
+    DetectionError
+        ``t_set`` or ``t_reset`` not a finite number >= 0.
     """
+    t_set, t_reset = check_filter_times(t_set, t_reset)
     n = len(t)
     state = np.zeros(n, bool)
     onsets = []
