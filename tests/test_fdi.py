@@ -369,8 +369,17 @@ def test_detection_result_summary_and_dict(ur5_fault_log, ur5_detection):
     # what the thresholds are made of: the log's first 3.5 s (3501 samples at 1 ms)
     assert d["nominal"] == {"log": None, "until": 3.5, "samples": int(np.sum(sim.t <= 3.5)),
                             "rule": "peak", "margin": 1.5, "q": None, "floor": 1e-6,
-                            "collision_factor": None}
+                            "resolution": 1e-3, "startup": 0.1, "collision_factor": None}
     assert d["nominal"]["samples"] == 3501
+    # on noisy data the noise sets every threshold, not the actuator-resolution floor
+    parts = d["thresholds_made_of"]
+    assert {p["set_by"] for p in parts.values()} == {"data"}
+    for j, p in parts.items():
+        assert p["threshold"] == d["thresholds"][j] == p["from_data"] > p["floor"]
+        # 1e-3 x the joint's peak torque after the observer's start-up (5/K = 0.1 s)
+        m = (sim.t >= 0.1) & (sim.t <= 3.5)
+        i = robot.joint_names.index(j)
+        assert p["floor"] == pytest.approx(max(1e-6, 1e-3 * np.abs(sim.tau[m, i]).max()))
     assert d["thresholds_nominal_model"] is None        # the UR5 model has no effects
     # no event inside the nominal segment; events ordered in time
     assert all(e.start > 3.5 for e in res.events)
@@ -418,7 +427,7 @@ def test_detect_log_errors_and_bare_model(tmp_path, setup):
     assert isinstance(exc.value, FditkError) and isinstance(exc.value, ValueError)
     with pytest.raises(DetectionError, match="rule must be 'peak' or 'quantile'"):
         calibrate_thresholds(nom.t, np.zeros((nom.t.size, 2)), robot.joint_names, rule="max")
-    with pytest.raises(DetectionError, match="margin must be > 0"):
+    with pytest.raises(DetectionError, match="margin=0: must be a finite number > 0"):
         calibrate_thresholds(nom.t, np.zeros((nom.t.size, 2)), robot.joint_names, margin=0)
     # a model with an effect the data lacks: the bare model's thresholds are the ones a
     # detection with the bare robot sets on the same data

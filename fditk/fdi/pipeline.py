@@ -139,9 +139,9 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
     check_number("margin", margin, low=0.0, low_open=True, example=1.5,
                  what="the factor on the fault-free residual")
-    if rule == "quantile":
-        check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True, example=0.999,
-                     what="the quantile of |r|; for q=1 use the peak rule")
+    # q is checked whatever the rule: no NaN anywhere
+    check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True, example=0.999,
+                 what="the quantile of |r|; for q=1 use the peak rule")
     if collision_factor is not None:
         check_number("collision_factor", collision_factor, low=1.0, example=3.0,
                      what="the collision level in multiples of the contact level, which it "
@@ -191,7 +191,7 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         if (after.size < need["samples"] or after.size == 0
                 or after[-1] - after[0] < need["span"] - 1e-9):
             raise DetectionError(
-                f"nominal: the fault-free log {_name(nlog, '')} spans {_span(tn)} "
+                f"nominal={_name(nlog, 'the nominal log')}: the fault-free log spans {_span(tn)} "
                 f"({tn.size} samples), {after.size} samples after the observer's start-up "
                 f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
                 f"out); too short to calibrate: the thresholds need at least "

@@ -12,7 +12,10 @@ Rules (all overridable):
   joint torque sensors, cogging and friction ripple) is no better than about 0.1 % of its
   range, and its range is at least the torque it is seen to use, so a threshold below
   ``1e-3 * max|tau_j|`` asks for torque differences no actuator resolves: it detects
-  nothing real, only numerics.  The numerics it covers are the residual's own
+  nothing real, only numerics.  (The URDF's effort limit is not the scale: it is often a
+  catalogue maximum far above the torques used, 200 N m on the lecture's 2R robot whose
+  second joint uses 6 N m, and a floor on it would cost real sensitivity.)  The numerics it
+  covers are the residual's own
   discretisation error, which the fault-free data under-states as soon as a fault changes
   the motion (trapezoid rule: local error ``dt^3/12 * d2(beta)/dt2`` on the integral of
   ``beta = tau + C^T dq - g``; filtered by ``K/(s + K)`` that is about
@@ -250,7 +253,8 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     margin : float
         Finite factor > 0 on the peak (quantile).
     q : float
-        Quantile, ``0 < q < 1``, for ``rule="quantile"`` (``q = 1`` is ``rule="peak"``).
+        Quantile, ``0 < q < 1``, for ``rule="quantile"`` (``q = 1`` is ``rule="peak"``);
+        checked whatever the rule.
     floor : float
         Absolute smallest threshold [N m], finite, >= 0.
     collision_factor : float, optional
@@ -293,9 +297,9 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
         raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
     margin = check_number("margin", margin, low=0.0, low_open=True, example=1.5,
                           what="the factor on the fault-free residual")
-    if rule == "quantile":
-        q = check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True,
-                         example=0.999, what="the quantile of |r|; for q=1 use the peak rule")
+    # q is checked whatever the rule: no NaN anywhere
+    q = check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True,
+                     example=0.999, what="the quantile of |r|; for q=1 use the peak rule")
     floor = check_number("floor", floor, low=0.0, example=1e-6, what="N m")
     resolution = check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
                               example=TORQUE_RESOLUTION,
