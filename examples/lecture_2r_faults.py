@@ -7,7 +7,11 @@ Writes into OUT (default ``examples/out/lecture_2r``):
 * ``residuals.png``: the residuals r1, r2 next to the actual missing torque;
 * ``decoupling.png``: second simulation, total fault on joint 2 only plus noise on
   the first channel: r1 sees its noise only, r2 the fault only;
-* ``planar_2r_faults.csv``: the first simulation as a standard log.
+* ``planar_2r_faults.csv``: the first simulation as a standard log;
+* ``detection.png``: ``fditk.detect_log`` on it, thresholds from its fault-free first
+  10 s: exactly the two actuator faults, joint 2 at 12 s and joint 1 at 15 s (noise-free
+  data: the thresholds' floor, the actuators' torque resolution, covers the residual's
+  own discretisation error once a fault changes the motion).
 
 Run ``python examples/lecture_2r_faults.py [OUT] [--fast]``; ``--fast`` simulates
 a shorter horizon (used by the test suite).
@@ -62,12 +66,20 @@ def main(out="examples/out/lecture_2r", fast=False):
     _two_panels(out / "decoupling.png", sim2.t, [(r2, "-", None, "r")],
                 "Total fault on joint 2 in [12, 18] s, noise on channel 1: decoupling")
 
+    det = fditk.detect_log(robot, out / "planar_2r_faults.csv", nominal_until=10.0)
+    fig = new_figure(figsize=(9, 4.5))
+    det.plot(list(fig.subplots(2, 1, sharex=True)))
+    save_figure(fig, out / "detection.png")
+    print(det.summary())
+
     on1 = (sim.t >= 15) & (sim.t < 20)
-    print(f"wrote {out}/torques.png, residuals.png, decoupling.png, planar_2r_faults.csv")
+    print(f"wrote {out}/torques.png, residuals.png, decoupling.png, detection.png, "
+          "planar_2r_faults.csv")
     print(f"joint 1 fault window: max |r1 - missing torque| after 0.1 s settling = "
           f"{np.abs(r[on1 & (sim.t > 15.1), 0] - sim.tau_fault[on1 & (sim.t > 15.1), 0]).max():.3f}"
           f" N m of {np.abs(sim.tau_fault[on1, 0]).max():.2f} N m")
-    return {"t": sim.t, "r": r, "tau_fault": sim.tau_fault, "r_decoupling": r2}
+    return {"t": sim.t, "r": r, "tau_fault": sim.tau_fault, "r_decoupling": r2,
+            "detection": det}
 
 
 if __name__ == "__main__":
