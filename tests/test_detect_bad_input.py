@@ -18,6 +18,7 @@ import subprocess
 import sys
 import warnings
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -133,8 +134,12 @@ def test_cli_lecture_example(tmp_path):
     shutil.copy(LECTURE_LOG, log)
     before = _sha([log, LECTURE_LOG])
     js = tmp_path / "ev.json"
-    p = _fditk("detect", log, "--robot", "planar_2r", "--nominal-until", 10, "--json", js)
+    rep = tmp_path / "rep"
+    p = _fditk("detect", log, "--robot", "planar_2r", "--nominal-until", 10, "--json", js,
+               "--report", rep)
     assert p.returncode == 0, p.stderr
+    html = (rep / "report.html").read_text()
+    assert "what the thresholds are made of" in html and "torque resolution" in html
     d = json.loads(js.read_text())
     assert [(e["kind"], e["joints"], e["link"]) for e in d["events"]] == \
         [("actuator", ["joint2"], None), ("actuator", ["joint1"], None)]
@@ -269,6 +274,11 @@ def test_lower_level_pieces_refuse_too(robot, lecture):
         FaultDetector(robot, thr, group_window=float("nan"))
     with pytest.raises(DetectionError, match="t_reset=nan"):
         hysteresis(t, np.zeros(t.size, bool), 0.0, float("nan"))
+    for bad in (float("nan"), 0.0, -1.0):
+        with pytest.raises(DetectionError, match="every threshold must be a finite number > 0"):
+            FaultDetector(robot, fditk.fdi.Thresholds({"joint1": 1.0, "joint2": bad}, "given"))
+    with pytest.raises(DetectionError, match=r"no value for joint\(s\) \['joint2'\]"):
+        FaultDetector(robot, fditk.fdi.Thresholds({"joint1": 1.0}, "given"))
     # the boundaries themselves are valid
     FaultDetector(robot, thr, t_set=0.0, t_reset=0.0)
     calibrate_thresholds(t, r, robot.joint_names, collision_factor=1.0, resolution=0.0)
@@ -278,6 +288,13 @@ def test_a_log_in_degrees_is_refused(robot, tmp_path):
     log = _cut(tmp_path / "deg.csv", 0.0, 14.0, scale_q=180 / np.pi)
     with pytest.raises(LogFormatError, match="looks like it holds degrees"):
         detect_log(robot, str(log), nominal_until=10)
+    # any log object, not only a file
+    rl = read_robot_log(log, robot.joint_names)
+    sim = SimpleNamespace(t=rl.t, q=rl.q, dq=rl.dq, tau=rl.tau)
+    with pytest.raises(LogFormatError, match="column 'q_joint1'.*degrees"):
+        detect_log(robot, sim, nominal_until=10)
+    with pytest.raises(LogFormatError, match="degrees"):
+        detect_log(robot, _cut(tmp_path / "ok.csv", 0.0, 14.0), nominal=sim)
 
 
 # --------------------------------------------------------------------------- CLI

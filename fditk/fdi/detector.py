@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fditk.errors import NominalDataWarning
+from fditk.errors import DetectionError, NominalDataWarning
 from fditk.fdi.thresholds import (
     Thresholds,
     calibrate_thresholds,
@@ -109,13 +109,26 @@ class FaultDetector:
     Raises
     ------
     DetectionError
-        ``t_set``, ``t_reset`` or ``group_window`` not a finite number >= 0.
+        ``t_set``, ``t_reset`` or ``group_window`` not a finite number >= 0; a threshold
+        missing, not finite or not > 0.
     """
 
     def __init__(self, robot: Robot, thresholds: Thresholds, *, t_set: float = 0.02,
                  t_reset: float = 0.03, group_window: float = 0.1, collision_fit: float = 0.3,
                  contact_points: dict | None = None):
         self.robot = robot
+        if not isinstance(thresholds, Thresholds):
+            raise DetectionError(f"thresholds must be a Thresholds (calibrate_thresholds), got "
+                                 f"{type(thresholds).__name__}")
+        missing = [j for j in robot.joint_names if j not in thresholds.values]
+        if missing:
+            raise DetectionError(f"thresholds has no value for joint(s) {missing} of "
+                                 f"{robot.name!r}")
+        bad = {j: v for j, v in thresholds.values.items()
+               if not (np.isfinite(v) and v > 0)}
+        if bad:
+            raise DetectionError(f"thresholds {bad}: every threshold must be a finite number "
+                                 "> 0 N m (set them with calibrate_thresholds)")
         self.thresholds = thresholds
         self.t_set, self.t_reset = check_filter_times(t_set, t_reset)
         self.group_window = check_number("group_window", group_window, low=0.0, example=0.1,
@@ -196,7 +209,8 @@ class FaultDetector:
         return events
 
     def _classify_collision(self, ev, idx, r, q):
-        """Classify a several-joint event as a collision and name the contact link: from the deepest joint involved outwards, the first link
+        """Classify a several-joint event as a collision and name the contact link: from the
+        deepest joint involved outwards, the first link
         whose Jacobian explains the whole residual vector at its peak to within the
         thresholds (``|r - J^T F| < threshold`` on every joint, F fitted in threshold units)."""
         joints = self.robot.joint_names

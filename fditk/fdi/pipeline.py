@@ -3,6 +3,7 @@ isolability of a robot's residuals (:func:`isolability_analysis`)."""
 from __future__ import annotations
 
 import warnings
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -49,8 +50,9 @@ def _as_log(log, robot, what="log"):
         raise DetectionError(f"the {what}'s joints {log.joints} are not the robot's "
                              f"{robot.joint_names}; read it with read_robot_log(path, "
                              "robot.joint_names)")
-    if isinstance(log, RobotLog):
-        check_positions(robot, log)
+    # degrees, or another unit, in any log: the same check as for a file
+    check_positions(robot, log if isinstance(log, RobotLog) else SimpleNamespace(
+        joints=robot.joint_names, q=np.asarray(log.q, float), path=_name(log, what)))
     if len(log.t) == 0:
         raise DetectionError(f"{what} {_name(log, '')} holds no samples".replace("  ", " "))
     return log

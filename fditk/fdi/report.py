@@ -42,6 +42,10 @@ def detection_report(result: DetectionResult, folder, title: str | None = None) 
                    "lowered by"],
                   [[j, a, b, f"{pct:.1f} %"] for j, a, b, pct in result.threshold_rows()],
                   "what the model's effects bought: thresholds on the same fault-free data")
+    made = thr.made_of()
+    rep.table(["joint", "threshold [N m]", "from data [N m]", "floor [N m]", "set by", "why"],
+              [[j, m["threshold"], m["from_data"], m["floor"], m["set_by"], m["why"]]
+               for j, m in made.items()], "what the thresholds are made of")
     rep.table(["start [s]", "end [s]", "kind", "joints", "link", "force [N]"],
               [[e.start, e.end, e.kind, ", ".join(e.joints), e.link or "",
                 "" if e.force is None else "[" + ", ".join(f"{x:.3g}" for x in e.force) + "]"]
