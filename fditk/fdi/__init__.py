@@ -1,7 +1,8 @@
 """Fault detection and isolation on momentum residuals.
 
-Rooms: :mod:`~fditk.fdi.thresholds` (thresholds from fault-free data, ``T_set`` /
-``T_reset`` filtering), :mod:`~fditk.fdi.detector` (events and their classification),
+Rooms: :mod:`~fditk.fdi.thresholds` (thresholds from fault-free data, with the observer's
+start-up left out and a floor at the actuators' torque resolution; ``T_set`` / ``T_reset``
+filtering; the valid range of every parameter), :mod:`~fditk.fdi.detector` (events and their classification),
 :mod:`~fditk.fdi.result` (:class:`DetectionResult`, :class:`IsolabilityResult`),
 :mod:`~fditk.fdi.pipeline` (:func:`detect_log`, :func:`isolability_analysis`: one call per
 question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolability`,

@@ -193,7 +193,7 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         if (after.size < need["samples"] or after.size == 0
                 or after[-1] - after[0] < need["span"] - 1e-9):
             raise DetectionError(
-                f"nominal={_name(nlog, 'the nominal log')}: the fault-free log spans {_span(tn)} "
+                f"nominal={_name(nlog, '<log object>')}: the fault-free log spans {_span(tn)} "
                 f"({tn.size} samples), {after.size} samples after the observer's start-up "
                 f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
                 f"out); too short to calibrate: the thresholds need at least "
