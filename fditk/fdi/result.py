@@ -120,8 +120,8 @@ class DetectionResult:
             lines.append(f"WARNING: {suspicious_message(thr.suspicious)}")
         lines.append(f"robot {self.robot}: {self.n_samples} samples, {self.duration:.3f} s; "
                      f"thresholds from {self.thresholds_from} ({thr.rule}); T_set {self.t_set} s, "
-                     f"T_reset {self.t_reset} s; residual {self.method}, K = {_gain_text(self.gain)} "
-                     "1/s")
+                     f"T_reset {self.t_reset} s; residual {self.method}, "
+                     f"K = {_gain_text(self.gain)} 1/s")
         parts = thr.made_of()
         head = (f"{'joint':28s} {'threshold [N m]':>16s} {'from data':>10s} {'floor':>10s} "
                 f"{'set by':>6s}")
