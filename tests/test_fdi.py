@@ -343,7 +343,7 @@ def test_cli_detect(tmp_path, ur5_fault_log, ur5_detection):
     # and it prints the result's summary
     assert ur5_detection.summary() in p.stdout
     # thresholds from a segment with a fault in it: a warning, in text and JSON
-    p = _fditk("detect", log, "--robot", "ur5", "--nominal-until", 5.5, "--json", js)
+    p = _fditk("detect", log, "--robot", "ur5", "--nominal-until", 5.5, "--json", js, "--force")
     assert p.returncode == 0 and "does not look fault-free" in p.stdout
     assert "Traceback" not in p.stderr
     assert json.loads(js.read_text())["suspicious_nominal"]
