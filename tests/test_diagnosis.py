@@ -297,8 +297,9 @@ def test_register_effect(robots):
 
 
 def test_effects_declare_their_rules():
-    """Every effect names its main parameter, units and domains; the null effect is valid;
-    the declared look-alikes exist and are declared both ways; domains reject what they say."""
+    """Every effect names its main parameter, units and domains; the null effect is valid
+    (but for a payload, whose mass must be > 0); the declared look-alikes exist and are
+    declared both ways; domains reject what they say, already in the constructor."""
     from fditk.model.effects import EFFECTS, Domain, Param
 
     for name, cls in EFFECTS.items():
@@ -306,17 +307,26 @@ def test_effects_declare_their_rules():
         assert all(isinstance(p, Param) and p.unit for p in cls.parameters.values()), name
         assert set(cls.units) == set(cls.param_names) == set(cls.parameters)
         joint = "j" if cls.per_joint else None
-        assert cls.from_main(joint).problems() == [], name
+        if name == "payload":
+            with pytest.raises(fditk.EffectError, match="mass = 0 must be > 0"):
+                cls.from_main(joint)
+        else:
+            assert cls.from_main(joint).problems() == [], name
         for cf in cls.confusions:
             assert cf.other in EFFECTS and cf.fix, (name, cf)
             assert name in {c.other for c in EFFECTS[cf.other].confusions}, (name, cf.other)
-    vf = fditk.ViscousFriction("j", fv=-0.1)
-    assert vf.problems() == [vf.problems()[0]] and "valid range [0, inf)" in vf.problems()[0]
-    assert fditk.StribeckFriction("j", fc=0.5, fs=0.4, vs=0.1).problems()[0].startswith(
-        "fs = 0.4 < fc = 0.5")
+    with pytest.raises(fditk.EffectError, match=r"fv = -0.1 < 0, .*valid range \[0, inf\)"):
+        fditk.ViscousFriction("j", fv=-0.1)
+    with pytest.raises(fditk.EffectError, match="fs = 0.4 < fc = 0.5"):
+        fditk.StribeckFriction("j", fc=0.5, fs=0.4, vs=0.1)
     assert fditk.ActuatorGain("j", gain=1.3).problems() == []
     with pytest.raises(fditk.EffectError, match="gain = 0 must be > 0"):
-        fditk.ActuatorGain("j", gain=0.0).validate()
+        fditk.ActuatorGain("j", gain=0.0)
+    vf = fditk.ViscousFriction("j", fv=0.1)
+    vf.values["fv"] = -0.1                      # changed after construction: still caught
+    assert len(vf.problems()) == 1 and "valid range [0, inf)" in vf.problems()[0]
+    with pytest.raises(fditk.EffectError, match="fv = -0.1 < 0"):
+        vf.validate()
     d = Domain(0.0, 1.0, low_open=True)
     assert [d.contains(x) for x in (0.0, 1e-9, 1.0, 1.1, float("nan"))] == \
         [False, True, True, False, False]

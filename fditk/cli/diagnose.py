@@ -20,7 +20,7 @@ def cmd_diagnose(args):
     if args.save_model:
         check_output_path(args.save_model, logs_in + [getattr(args, "model", None)], args.force)
     logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
-    vlog = read_robot_log(args.validate, robot.joint_names) if args.validate else None
+    vlog = read_robot_log(args.validate) if args.validate else None
     cands = None
     if args.effects:
         cands = [c.strip() for c in args.effects.split(",") if c.strip()]

@@ -8,10 +8,12 @@ from pathlib import Path
 import numpy as np
 
 from fditk.diagnosis.estimator import DEFAULT_CANDIDATES, Diagnosis
+from fditk.diagnosis.excitation import DiagnosisError
 from fditk.diagnosis.result import DiagnosisResult
 from fditk.diagnosis.signals import residual_diagnostics
 from fditk.io import RobotLog
 from fditk.io.files import check_output_path, write_text
+from fditk.model.checks import check_positions
 from fditk.model.modelfile import model_toml
 from fditk.model.robots import Robot
 from fditk.residuals.momentum import MomentumResidual, ResidualResult
@@ -47,8 +49,8 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: fl
     links : bool
         Also try link inertial corrections (``link_inertia``).
     validate : RobotLog, optional
-        A held-out log: the residual RMS on it with the bare model, the model and
-        the improved model (not used for fitting).
+        A held-out log of the same robot and joints as ``logs``: the residual RMS on it
+        with the bare model, the model and the improved model (not used for fitting).
     source : str, optional
         Robot source written in the model file (default the robot's own).
     progress : callable, optional
@@ -60,9 +62,21 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: fl
     -------
     DiagnosisResult
         With ``nominal`` (when the model has effects), ``validation``, ``diagnostics``
-        (what the report plots) and ``model_text`` filled in.
+        (what the report plots) and ``model_text`` filled in.  Effects the logs do not
+        excite are listed in ``unexcited`` and fits outside a parameter's domain in
+        ``outside_domain``; neither is an effect, nor in ``model_text``.
+
+    Raises
+    ------
+    DiagnosisError
+        No joint moves, or every torque is zero (nothing can be claimed), or ``validate``
+        is a log of other joints.
+    LogFormatError
+        A log whose positions lie outside the joint limits (e.g. in degrees).
     """
     logs = [logs] if isinstance(logs, RobotLog) else list(logs)
+    if validate is not None:
+        _check_validation_log(robot, logs, validate)
     cands = list(DEFAULT_CANDIDATES if candidates is None else candidates)
     if links and "link_inertia" not in cands:
         cands.append("link_inertia")
@@ -87,6 +101,24 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: fl
     return res
 
 
+def _check_validation_log(robot, logs, validate):
+    """Refuse a validation log of another robot or other joints than the logs fitted."""
+    if not isinstance(validate, RobotLog):
+        raise DiagnosisError(f"validate={validate!r} must be a RobotLog (read_robot_log)")
+    missing = [j for j in robot.joint_names if j not in validate.joints]
+    fitted = [set(lg.joints) for lg in logs if isinstance(lg, RobotLog)]
+    other = fitted and set(validate.joints) != fitted[0] and \
+        set(validate.joints) - set(robot.joint_names) - set(robot.locked)
+    if missing or other:
+        what = (f"lacks the joints {missing}" if missing else
+                f"has joints {sorted(other)} that the logs fitted do not have")
+        raise DiagnosisError(
+            f"validate={validate.path}: the validation log {what}; robot {robot.name!r} "
+            f"has {robot.joint_names} (the logs fitted: {sorted(fitted[0]) if fitted else []}): "
+            "validate with a log of the same robot and joints")
+    check_positions(robot, validate.select(robot.joint_names))
+
+
 def save_model_of(result: DiagnosisResult, path, *, force: bool = False, inputs=()) -> Path:
     """Write ``result.model_text`` (the model with the effects found) to ``path``.
 
@@ -94,7 +126,11 @@ def save_model_of(result: DiagnosisResult, path, *, force: bool = False, inputs=
     ------
     OutputExistsError
         ``path`` exists and ``force`` is False, or it is one of ``inputs``.
+    EffectError
+        The improved robot has an effect outside its domain (nothing is written).
     """
+    if getattr(result.improved_robot, "effects", None):
+        model_toml(result.improved_robot)          # raises on an effect outside its domain
     check_output_path(path, inputs, force)
     write_text(path, result.model_text)
     result.outputs["model_file"] = str(path)

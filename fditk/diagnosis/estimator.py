@@ -27,6 +27,12 @@ import numpy as np
 
 from fditk.diagnosis import notes as _notes
 from fditk.diagnosis.estimation import FitProblem
+from fditk.diagnosis.excitation import (
+    check_excited,
+    joint_excitation,
+    unexcited_notes,
+    unexcited_reason,
+)
 from fditk.diagnosis.refine import consistent_link, refine_grid, refine_payload
 from fditk.diagnosis.regressors import build_candidates, responses
 from fditk.diagnosis.result import DiagnosisResult, FittedEffect
@@ -41,6 +47,7 @@ from fditk.diagnosis.selection import (
 from fditk.diagnosis.signals import concatenate_logs, large_windows, lowpass
 from fditk.diagnosis.statistics import explained_fraction, parameter_std
 from fditk.io import RobotLog
+from fditk.model.checks import check_positions
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.effects import LinkInertia
 from fditk.model.robots import Robot
@@ -141,10 +148,14 @@ class Diagnosis:
         if not logs:
             raise ValueError("fit needs at least one log")
         logs = [lg.select(robot.joint_names) for lg in logs]
+        for lg in logs:
+            check_positions(robot, lg)
         cat = concatenate_logs(logs)
         if cat.n_samples < 10 * self.folds:
             raise ValueError(f"log {logs[0].path}: {cat.n_samples} samples are too few to "
                              f"diagnose (need at least {10 * self.folds})")
+        exc = joint_excitation(logs, robot.joint_names)
+        check_excited(exc, " + ".join(str(lg.path) for lg in logs))
         ends = np.cumsum([lg.n_samples for lg in logs])
         splits = list(zip(np.concatenate([[0], ends[:-1]]), ends))
         step = progress or (lambda *a: None)
@@ -161,7 +172,10 @@ class Diagnosis:
         dyn = SymbolicDynamics(robot)
         names = list(DEFAULT_CANDIDATES if self.candidates is None else self.candidates)
         cands = build_candidates(robot, names)
+        for c in cands:
+            c.unexcited = unexcited_reason(c, exc)
         parts = [responses(dyn, cands, lg, K, self.method) for lg in logs]
+        _zero_regressors(cands, parts)
         rf = lp(r)
         noise_w = np.sqrt(np.mean((r - rf) ** 2, axis=0)) * w   # out-of-band RMS, weighted
         per_joint = [(parts[0][i][0], np.vstack([lowpass(lg.t, pj[i][1], K)
@@ -171,23 +185,36 @@ class Diagnosis:
         step(2, 4, "selection")
         rules = SelectionRules(self.alpha, self.consistency, self.min_fraction,
                                self.min_effect, self.collinearity, self.max_effects)
-        S, sse_nominal, self.trace_ = select(problem, rules, noise_w)
+        S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w)
         step(3, 4, "refinement")
         refine_grid(problem, dyn, logs, S, K, self.method)
         refine_payload(problem, dyn, logs, S, K, self.method)
         step(4, 4, "re-run")
+        S, late = _within_domains(problem, S)
+        outside = late + outside
+        for o in outside:
+            fix = _notes.model_correction(robot, o)
+            if fix:
+                o["model_correction"] = fix
         fitted, proj_notes = self._estimates(problem, S, sse_nominal)
         effects = [f.effect for f in fitted]
         improved = robot.with_effects(*effects) if effects else robot
         gen2 = MomentumResidual(improved, self.gain, method=self.method)
         r2 = np.concatenate([gen2.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
         fitted.sort(key=lambda f: -f.explained_fraction)
-        notes = _notes.excitation_notes(cat, robot.joint_names, names) + proj_notes
+        unexcited = [{"effect": c.name, "joint": c.joint, "reason": c.unexcited}
+                     for c in cands if c.unexcited and c.replaces is None]
+        notes = (unexcited_notes(unexcited) + _notes.excitation_notes(exc, names)
+                 + [_notes.outside_domain_note(o) for o in outside] + proj_notes)
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
         if not fitted:
-            notes.insert(0, "no significant effect is missing: the residual is "
-                         "consistent with noise for every candidate effect")
+            which = "the log excites" if unexcited else "candidate"
+            notes.insert(len(unexcited_notes(unexcited)),
+                         f"no significant effect is missing: the residual is consistent with "
+                         f"noise for every {which} effect" if not outside else
+                         "no physically valid effect explains the residual")
         bad = _notes.remaining_residual(cat.t, logs, splits, r, r2, robot.joint_names, K)
+        bad = [j for j, e in zip(robot.joint_names, exc) if j in bad and not e.torque_zero]
         if bad:
             hint = ("" if "link_inertia" in names else
                     "; if the URDF's link inertias are CAD guesses, try the link inertial "
@@ -210,7 +237,8 @@ class Diagnosis:
             after=ResidualResult(cat.t, r2, joints, self.gain), effects=fitted, notes=notes,
             rejected=self.rejected_, unexplained=bad, improved_robot=improved,
             large_residual=large_windows(cat.t, r, joints),
-            logs=[str(lg.path) for lg in logs])
+            logs=[str(lg.path) for lg in logs], unexcited=unexcited,
+            outside_domain=outside, excitation={e.joint: e.to_dict() for e in exc})
         return self
 
     def _estimates(self, problem, S, sse_nominal):
@@ -231,6 +259,7 @@ class Diagnosis:
             frac = explained_fraction(problem.scores(rest)[1], full_tr, sse_nominal,
                                       c.joints_idx)
             confused = confusions(problem, k, S, self.collinearity)
+            frac = float(np.clip(frac, 0.0, 1.0)) if np.isfinite(frac) else 0.0
             fitted.append(FittedEffect(eff, parameter_std(problem, k, S, e), frac, True,
                                        not confused, confused,
                                        float(accepted_p_value(self.trace_, c.label))))
@@ -252,3 +281,38 @@ class Diagnosis:
     def summary(self) -> str:
         """Human-readable summary."""
         return self.result_.summary()
+
+
+def _zero_regressors(cands, parts):
+    """Mark candidates whose responses are zero on every log (nothing excites them)."""
+    for c in cands:
+        if c.unexcited:
+            continue
+        peak = 0.0
+        for part in parts:
+            for i in c.joints_idx:
+                ids, R = part[i]
+                loc = np.isin(ids, c.cols)
+                if loc.any():
+                    peak = max(peak, float(np.max(np.abs(R[:, loc]))))
+        if not peak > 1e-12:
+            c.unexcited = "its regressor is zero throughout this log"
+
+
+def _within_domains(problem, S):
+    """Drop from ``S`` the effects whose final estimate (after refinement) lies outside a
+    parameter's domain; return the rest and those findings."""
+    from fditk.diagnosis.selection import domain_problem
+
+    out = []
+    while S:
+        th = problem.fit(problem.cols(S))
+        msgs = [(k, domain_problem(problem, S, th, k)) for k in S]
+        bad = [(k, m) for k, m in msgs if m]
+        if not bad:
+            break
+        k, msg = bad[0]
+        out.append({"candidate": problem.cands[k].label, "problem": msg,
+                    "explained_fraction": None})
+        S = [s for s in S if s != k]
+    return S, out

@@ -6,9 +6,10 @@ from __future__ import annotations
 import numpy as np
 
 from fditk.diagnosis.signals import lowpass
-from fditk.model.effects import EFFECTS, NEVER_REVERSES, V_SCALE
+from fditk.model.effects import EFFECTS, NEVER_REVERSES
 
-__all__ = ["excitation_notes", "identifiability_note", "remaining_residual"]
+__all__ = ["excitation_notes", "outside_domain_note", "model_correction", "identifiability_note",
+           "remaining_residual"]
 
 
 def _never_reverses_pairs(candidates):
@@ -23,23 +24,59 @@ def _never_reverses_pairs(candidates):
     return out
 
 
-def excitation_notes(log, joints, candidates) -> list:
-    """Joints that do not move, or never reverse (and what that leaves undetermined)."""
+def excitation_notes(exc, candidates) -> list:
+    """Joints that move but never reverse (and what that leaves undetermined).
+
+    Joints that do not move, or whose torque is zero, are the unexcited notes'
+    (:func:`~fditk.diagnosis.excitation.unexcited_notes`).
+
+    Parameters
+    ----------
+    exc : list of JointExcitation
+    candidates : list of str
+    """
     notes = []
-    dq = log.dq
     pairs = _never_reverses_pairs(candidates)
-    for i, j in enumerate(joints):
-        pos = np.mean(dq[:, i] > 3 * V_SCALE)
-        neg = np.mean(dq[:, i] < -3 * V_SCALE)
-        if np.ptp(log.q[:, i]) < 1e-3 and np.abs(dq[:, i]).max() < 3 * V_SCALE:
-            notes.append(f"joint {j} does not move in this log: its friction, inertia and "
-                         "gain cannot be identified")
-        elif min(pos, neg) < 0.01:
-            way = "positive" if pos > neg else "negative"
+    for e in exc:
+        if e.moves and not e.reverses and not e.torque_zero:
             alike = "; ".join(f"{_title(a)} cannot be told from {_title(b)} on it"
                               for a, b in pairs) or "its friction is poorly determined"
-            notes.append(f"joint {j} never reverses (velocity {way} throughout): {alike}")
+            notes.append(f"joint {e.joint} never reverses (its velocity keeps one sign): "
+                         f"{alike}")
     return notes
+
+
+def outside_domain_note(finding) -> str:
+    """A fit that would need a parameter outside its domain: a finding, not an effect."""
+    share = finding.get("explained_fraction")
+    share = "" if share is None else f"; it would explain {100 * share:.1f} %"
+    own = finding.get("model_correction")
+    fix = "" if not own else (
+        f"; the model's own {own['effect']} is too large: with {own['parameter']} = "
+        f"{own['value']:.4g} instead of {own['model_value']:.4g} it fits (correct the model)")
+    return (f"a fit of {finding['candidate']} needs a value outside its domain "
+            f"({finding['problem']}): not a physical effect, neither reported as one nor "
+            f"saved{share}{fix}")
+
+
+def model_correction(robot, finding):
+    """When the model already has the effect of an out-of-domain finding on that joint, the
+    corrected value of the model's own effect (if valid), else None."""
+    name, _, joint = finding["candidate"].partition("@")
+    joint = joint.split("(")[0] or None
+    theta = finding.get("theta")
+    cls = EFFECTS.get(name)
+    if cls is None or theta is None or len(cls.linear_names) != 1 or \
+            cls.main_parameter != cls.linear_names[0]:
+        return None
+    for e in robot.effects:
+        if e.name == name and e.joint == joint:
+            total = e.to_linear(e.values)[0] + theta[0]
+            if cls.linear_problem(joint, [total]) is None:
+                return {"effect": e.label, "parameter": cls.main_parameter,
+                        "model_value": float(e.values[cls.main_parameter]),
+                        "value": float(total)}
+    return None
 
 
 def _title(name):

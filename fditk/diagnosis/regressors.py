@@ -61,6 +61,7 @@ class Candidate:
     fixed: dict = field(default_factory=dict)   # non-linear parameters held fixed (vs)
     replaces: int | None = None                 # candidate id it refines (stribeck)
     cols: list = field(default_factory=list)     # global column ids
+    unexcited: str | None = None                 # why the log does not excite it
 
     @property
     def label(self) -> str:

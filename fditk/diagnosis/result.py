@@ -12,6 +12,12 @@ from fditk.model.effects import Effect
 __all__ = ["FittedEffect", "DiagnosisResult"]
 
 
+def _share(x):
+    """A share in [0, 1] (None if undefined)."""
+    x = _finite(x)
+    return None if x is None else min(max(x, 0.0), 1.0)
+
+
 def _finite(x):
     """JSON-safe: a non-finite number becomes None (lists element-wise)."""
     if isinstance(x, (list, tuple)):
@@ -59,7 +65,7 @@ class FittedEffect:
         return {"effect": self.effect.name, "joints": self.effect.joints,
                 "parameters": self.effect.public_parameters(),
                 "std": {k: _finite(v) for k, v in self.std.items()},
-                "explained_fraction": float(self.explained_fraction),
+                "explained_fraction": _share(self.explained_fraction),
                 "significant": bool(self.significant), "identifiable": bool(self.identifiable),
                 "confused_with": list(self.confused_with),
                 "p_value": _finite(self.p_value),
@@ -110,6 +116,15 @@ class DiagnosisResult:
         Files written from it (``model_file``, ``report``, ``suggested_model``).
     rerun_command : str or None
         The command re-running the diagnosis with the suggested model (set by the report).
+    unexcited : list of dict
+        Candidate effects the log does not excite (``{"effect", "joint", "reason"}``):
+        nothing is claimed about them.
+    outside_domain : list of dict
+        Fits that would need a parameter outside its domain (``{"candidate", "problem",
+        "explained_fraction"}``): findings, never effects.
+    excitation : dict
+        Per joint what the log shows: ``moves``, ``reverses``, ``torque_zero``,
+        ``torque_varies``.
     """
 
     robot: str
@@ -133,6 +148,9 @@ class DiagnosisResult:
     validation: dict | None = None
     outputs: dict = field(default_factory=dict)
     rerun_command: str | None = None
+    unexcited: list = field(default_factory=list)
+    outside_domain: list = field(default_factory=list)
+    excitation: dict = field(default_factory=dict)
 
     @property
     def rms_before(self) -> np.ndarray:
@@ -155,8 +173,13 @@ class DiagnosisResult:
             "effects": [f.to_dict() for f in self.effects],
             "residual_rms_after": self.after.rms,
             "notes": list(self.notes),
-            "not_significant": [{"candidate": lab, "explained_fraction": float(fr)}
+            "not_significant": [{"candidate": lab, "explained_fraction": _share(fr)}
                                 for lab, fr in self.rejected[:10]],
+            "unexcited": [dict(u) for u in self.unexcited],
+            "outside_domain": [{k: (_share(v) if k == "explained_fraction" and v is not None
+                                    else v) for k, v in o.items() if k != "theta"}
+                               for o in self.outside_domain],
+            "excitation": {j: dict(e) for j, e in self.excitation.items()},
             "gain": float(self.gain),
             "method": self.method,
         }

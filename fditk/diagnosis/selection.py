@@ -38,14 +38,25 @@ class SelectionRules:
     max_effects: int | None = None
 
 
-def admissible(problem, S, th) -> bool:
-    """Every estimate of the set is physically admissible (the effect class decides)."""
+def domain_problem(problem, S, th, k) -> str | None:
+    """Why candidate k's estimate in the set S (fit ``th``) is not a valid effect, or None."""
     pos = {g: i for i, g in enumerate(problem.cols(S))}
+    c = problem.cands[k]
+    x = th[[pos[g] for g in c.cols]]
+    msg = c.cls.linear_problem(c.joint, x, **c.fixed)
+    if msg is None and not c.cls.admissible_linear(x):
+        msg = f"{c.label}: the estimate is not physical ({c.cls.title} far from its link)"
+    return msg
+
+
+def admissible(problem, S, th) -> str | None:
+    """None if every estimate of the set is a valid effect (its parameters within their
+    domains, the effect class decides), else the first problem."""
     for k in S:
-        c = problem.cands[k]
-        if not c.cls.admissible_linear(th[[pos[g] for g in c.cols]]):
-            return False
-    return True
+        msg = domain_problem(problem, S, th, k)
+        if msg:
+            return msg
+    return None
 
 
 def _comparable(c, c2) -> bool:
@@ -77,7 +88,7 @@ def confusions(problem, k, S, collinearity) -> list:
     out = []
     for k2, c2 in enumerate(cands):
         if (k2 == k or k2 in S or c2.replaces is not None or k2 == c.replaces
-                or not _comparable(c, c2)):
+                or c2.unexcited or not _comparable(c, c2)):
             continue
         if problem.cos(k, k2) > collinearity:
             out.append(c2.name + f"@{c2.joint}")
@@ -120,6 +131,12 @@ def select(problem, rules: SelectionRules, noise_w):
         Train SSE per joint with no effect.
     trace : list of dict
         Every test made (candidate, cv_gain, p-values, fraction, accepted).
+    outside : list of dict
+        Candidates that would pass every test, and fit better than what was accepted,
+        but whose estimate lies outside a parameter's domain (``{"candidate", "problem",
+        "explained_fraction", "theta"}``, ``theta`` its linear coordinates): findings,
+        not effects.  Candidates the log does not excite (``unexcited``) are never
+        tried.
     """
     cands = problem.cands
     S = []
@@ -127,10 +144,11 @@ def select(problem, rules: SelectionRules, noise_w):
     sse_nominal = cur_tr
     trace = []
     limit = rules.max_effects or len(cands)
+    outside = []
     while len(S) < limit:
-        trials = []
+        trials, bad = [], []
         for k, c in enumerate(cands):
-            if k in S:
+            if k in S or c.unexcited:
                 continue
             if c.replaces is not None and c.replaces not in S:
                 continue
@@ -140,15 +158,17 @@ def select(problem, rules: SelectionRules, noise_w):
                 continue
             trial = [s for s in S if s != c.replaces] + [k]
             cvf, tr, th = problem.scores_folds(trial)
-            if not admissible(problem, trial, th):
-                continue
             J = c.joints_idx
-            trials.append((cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial))
+            item = (cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial)
+            msg = domain_problem(problem, trial, th, k)
+            if msg is None and admissible(problem, trial, th) is None:
+                trials.append(item)
+            elif msg is not None:
+                pos = {g: i for i, g in enumerate(problem.cols(trial))}
+                bad.append(item + (msg, [float(th[pos[g]]) for g in c.cols]))
         trials.sort(key=lambda x: -x[0])
-        accepted = None
-        for gain_cv, k, cvf, tr, trial in trials[:8]:
-            if gain_cv <= 0:
-                break
+
+        def passes(gain_cv, k, cvf, tr, trial):
             c = cands[k]
             J = c.joints_idx
             extra = c.ncols - (cands[c.replaces].ncols if c.replaces is not None else 0)
@@ -158,18 +178,38 @@ def select(problem, rules: SelectionRules, noise_w):
             gain_rms = rms_change(cur_tr, tr, problem.n_samples, J)
             ok = (p_f < rules.alpha and p_val < rules.consistency and frac >= rules.min_fraction
                   and gain_rms >= rules.min_effect * noise_w[J].mean())
+            return ok, p_val, p_f, frac
+
+        accepted, best = None, 0.0
+        for gain_cv, k, cvf, tr, trial in trials[:8]:
+            if gain_cv <= 0:
+                break
+            c = cands[k]
+            ok, p_val, p_f, frac = passes(gain_cv, k, cvf, tr, trial)
             trace.append({"candidate": c.label, "cv_gain": float(gain_cv),
                           "p_value": float(p_val), "p_value_f": float(p_f),
                           "fraction": float(frac), "accepted": bool(ok)})
             logger.debug("diagnosis trial %s", trace[-1])
             if ok:
                 accepted = _prefer(problem, k, gain_cv, trials, S, trace, rules.collinearity)
+                best = gain_cv
                 break
+        # fits better than what was accepted (or than nothing) that need a value outside a
+        # domain: findings, not effects
+        bad.sort(key=lambda x: -x[0])
+        for gain_cv, k, cvf, tr, trial, msg, theta in bad[:8]:
+            label = cands[k].label
+            if gain_cv > best and passes(gain_cv, k, cvf, tr, trial)[0]:
+                frac = explained_fraction(cur_tr, tr, sse_nominal, cands[k].joints_idx)
+                outside = [o for o in outside if o["candidate"] != label]
+                outside.append({"candidate": label, "problem": msg,
+                                "explained_fraction": float(np.clip(frac, 0.0, 1.0)),
+                                "theta": theta})
         if accepted is None:
             break
         S = [s for s in S if s != cands[accepted].replaces] + [accepted]
         cur_cvf, cur_tr, _ = problem.scores_folds(S)
-    return S, sse_nominal, trace
+    return S, sse_nominal, trace, outside
 
 
 def rejected(problem, S, sse_nominal) -> list:
@@ -178,12 +218,13 @@ def rejected(problem, S, sse_nominal) -> list:
     cur_tr = problem.scores(S)[1]
     out = []
     for k, c in enumerate(cands):
-        if k in S or c.replaces is not None:
+        if k in S or c.replaces is not None or c.unexcited:
             continue
         if any(cands[s].replaces == k for s in S):
             continue
         tr = problem.scores(S + [k])[1]
-        out.append((c.label, explained_fraction(cur_tr, tr, sse_nominal, c.joints_idx)))
+        frac = explained_fraction(cur_tr, tr, sse_nominal, c.joints_idx)
+        out.append((c.label, float(np.clip(frac, 0.0, 1.0)) if np.isfinite(frac) else 0.0))
     out.sort(key=lambda x: -x[1])
     return out
 

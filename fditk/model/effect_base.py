@@ -17,7 +17,7 @@ import numpy as np
 from fditk.errors import EffectError
 
 __all__ = ["Effect", "Domain", "Param", "Confusion", "ANY", "V_SCALE", "NEVER_REVERSES",
-           "STEADY_TORQUE"]
+           "STEADY_TORQUE", "MOVES", "TORQUE_VARIES"]
 
 #: Velocity scale of the smooth sign used by Coulomb and Stribeck friction [rad/s].
 V_SCALE = 0.01
@@ -25,6 +25,11 @@ V_SCALE = 0.01
 #: Conditions of a log under which two effects look alike (see :class:`Confusion`).
 NEVER_REVERSES = "the joint never reverses"
 STEADY_TORQUE = "the joint's torque hardly varies (e.g. a steady gravity load)"
+
+#: What a log must show for an effect to be excited (see ``Effect.excited_by``): a joint it
+#: acts on moves, or the torque of its joint varies.
+MOVES = "moves"
+TORQUE_VARIES = "torque_varies"
 
 
 @dataclass(frozen=True)
@@ -42,8 +47,8 @@ class Domain:
     why_high : str
         Why values above ``high`` are implausible.
     fit : bool
-        The diagnosis rejects estimates of this linear coordinate below ``low`` (today
-        only friction levels; every other domain is checked on loading).
+        Kept for old effect classes; the diagnosis now refuses every estimate outside
+        any parameter's domain (an effect cannot be constructed outside it).
     """
 
     low: float = -math.inf
@@ -72,7 +77,8 @@ class Domain:
             why = f"; {self.why_high}" if self.why_high else ""
             return f"{k} = {v:g} is implausible (valid range {self}){why}"
         if self.low_open:
-            return f"{k} = {v:g} must be > {self.low:g} (valid range {self})"
+            why = f": {self.why.format(k=k)}" if self.why else ""
+            return f"{k} = {v:g} must be > {self.low:g} (valid range {self}){why}"
         why = f", but {self.why.format(k=k)}" if self.why else ""
         return f"{k} = {v:g} < {self.low:g}{why} (valid range {self})"
 
@@ -149,6 +155,9 @@ class Effect:
         An effect it upgrades (Stribeck refines Coulomb); never reported as a confusion.
     grid : dict
         Non-linear parameters held fixed during the fit, with the values tried.
+    excited_by : tuple of {MOVES, TORQUE_VARIES}
+        What a log must show on the effect's joints for the diagnosis to fit it (besides a
+        measured torque on each of them); otherwise nothing is claimed about it.
 
     Parameters
     ----------
@@ -156,6 +165,12 @@ class Effect:
         Joint name as in the URDF (None for whole-robot effects such as payload).
     **values : float
         Parameter values, by the names in ``param_names``.
+
+    Raises
+    ------
+    EffectError
+        A value outside its parameter's :class:`Domain` (every way a model is given,
+        the constructor, ``--add``, model files and ``Robot.with_effects``, enforces them).
     """
 
     name = "effect"
@@ -169,6 +184,7 @@ class Effect:
     priority = 100
     refines: str | None = None
     grid: dict = {}
+    excited_by: tuple = (MOVES,)
     # derived from ``parameters`` (kept as attributes for readers of the old interface)
     param_names: tuple = ()
     units: dict = {}
@@ -200,6 +216,7 @@ class Effect:
         missing = [p for p in self.param_names if p not in self.values]
         if missing:
             raise TypeError(f"{self.name}@{joint}: missing parameter(s) {missing}")
+        self.validate()
 
     @property
     def label(self) -> str:
@@ -210,9 +227,11 @@ class Effect:
         return [self.joint] if self.per_joint else []
 
     def check(self, robot):
-        """Raise a clear error if the effect does not fit the robot."""
+        """Raise a clear error if the effect does not fit the robot or a value is outside
+        its parameter's domain (:meth:`validate`; what ``Robot.with_effects`` calls)."""
         if self.per_joint:
             robot.joint_index(self.joint)
+        self.validate()
 
     def problems(self) -> list:
         """What is wrong with the values (sizes and :class:`Domain` of each), as messages."""
@@ -268,12 +287,24 @@ class Effect:
 
     @classmethod
     def admissible_linear(cls, theta) -> bool:
-        """Whether fitted linear coordinates are physical enough to keep (``Domain.fit``)."""
-        for nm, v in zip(cls.linear_names, theta):
-            p = cls.parameters.get(nm)
-            if p is not None and p.domain.fit and v < p.domain.low:
-                return False
+        """Whether fitted linear coordinates are plausible beyond the domains (e.g. a
+        payload's centre of mass near its link); the domains are :meth:`linear_problem`'s."""
         return True
+
+    @classmethod
+    def linear_problem(cls, joint, theta, **fixed) -> str | None:
+        """None if fitted linear coordinates give a valid effect, else why not (the domain
+        message of the parameter outside its domain)."""
+        try:
+            cls.from_linear(joint, theta, **fixed)
+        except EffectError as exc:
+            msg = str(exc)
+            for label in (f"{cls.name}@{joint}: ", f"{cls.name}: "):
+                msg = msg[len(label):] if msg.startswith(label) else msg
+            return msg
+        except (TypeError, ValueError, ZeroDivisionError) as exc:
+            return f"{cls.name}: {exc}"
+        return None
 
     @classmethod
     def std_from_linear(cls, theta, sd) -> dict:

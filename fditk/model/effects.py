@@ -25,7 +25,7 @@ viscous_friction    fv [N m s/rad] >= 0    tau_f = -fv dq
 coulomb_friction    fc [N m] >= 0          tau_f = -fc tanh(dq / v_scale), v_scale 0.01 rad/s
 stribeck_friction   fs >= fc >= 0, vs > 0  tau_f = -(fc + (fs - fc) exp(-(dq/vs)^2)) tanh(dq/v_scale)
 armature            inertia [kg m^2]       reflected rotor inertia, p += inertia dq (0..100)
-payload             mass [kg], com [m]     point-mass payload at com in the last link's frame
+payload             mass [kg] > 0, com [m] point-mass payload at com in the last link's frame
 torque_bias         bias [N m]             tau_applied = tau_cmd + bias
 actuator_gain       gain [-] in (0, 10]    tau_applied = gain tau_cmd
 ==================  =====================  ============================================
@@ -40,7 +40,9 @@ import numpy as np
 from fditk.errors import EffectError
 from fditk.model.effect_base import (
     ANY,
+    MOVES,
     NEVER_REVERSES,
+    TORQUE_VARIES,
     STEADY_TORQUE,
     V_SCALE,
     Confusion,
@@ -54,7 +56,7 @@ from fditk.model.effect_base import (
 __all__ = ["Effect", "ViscousFriction", "CoulombFriction", "StribeckFriction", "Armature",
            "Payload", "TorqueBias", "ActuatorGain", "LinkInertia", "EFFECTS", "register_effect",
            "make_effect", "EffectError", "Domain", "Param", "Confusion", "NEVER_REVERSES",
-           "STEADY_TORQUE", "V_SCALE"]
+           "STEADY_TORQUE", "V_SCALE", "MOVES", "TORQUE_VARIES"]
 
 _FRICTION = ("friction must oppose the motion (tau_f = -{k} ...); use a non-negative value, "
              "and if a fit gave a negative one check the sign convention of the log's torques "
@@ -177,6 +179,7 @@ class TorqueBias(Effect):
     main_parameter = "bias"
     linear_names = ("bias",)
     priority = 3
+    excited_by = ()
     confusions = (Confusion("coulomb_friction", NEVER_REVERSES, _REVERSE),
                   Confusion("actuator_gain", STEADY_TORQUE, _VARY))
 
@@ -196,6 +199,7 @@ class ActuatorGain(Effect):
     main_parameter = "gain"
     linear_names = ("gain_error",)
     priority = 5
+    excited_by = (TORQUE_VARIES,)
     confusions = (Confusion("torque_bias", STEADY_TORQUE, _VARY),
                   Confusion("coulomb_friction", NEVER_REVERSES + " and " + STEADY_TORQUE,
                             _VARY))
@@ -222,7 +226,8 @@ class Payload(Effect):
     Parameters
     ----------
     mass : float, kg
-        Negative when the model carries more than the robot.
+        Positive (a model that carries more than the robot needs lighter links, not a
+        negative payload: try the link inertial corrections).
     com : (3,) sequence, m
         Centre of mass in the last link's (last joint's) frame, each coordinate within 2 m.
     inertia : (6,) sequence, kg m², optional
@@ -231,7 +236,9 @@ class Payload(Effect):
 
     name = "payload"
     title = "a payload"
-    parameters = {"mass": Param("kg", null=0.0),
+    parameters = {"mass": Param("kg", Domain(
+        0.0, low_open=True, why="a payload has a positive mass (give it, e.g. payload=1.2); a "
+        "model heavier than the robot needs lighter links, not a negative payload"), null=0.0),
                   "com": Param("m", Domain(-2.0, 2.0, why="a payload sits on the link",
                                            why_high="a payload sits on the link"),
                                default=[0.0, 0.0, 0.0], size=3),
@@ -243,14 +250,17 @@ class Payload(Effect):
     priority = 6
 
     def __init__(self, joint=None, **values):
+        for k, size, what in (("com", 3, "[x, y, z] m"),
+                              ("inertia", 6, "ixx, ixy, ixz, iyy, iyz, izz")):
+            if k in values:
+                v = np.asarray(values[k], float).reshape(-1)
+                if v.size != size:
+                    raise EffectError(f"payload: {k} must have {size} values {what}, got "
+                                      f"{v.size}")
+                values[k] = [float(x) for x in v]
         super().__init__(None, **values)
-        com = np.asarray(self.values["com"], float).reshape(-1)
-        iner = np.asarray(self.values["inertia"], float).reshape(-1)
-        if com.size != 3:
-            raise EffectError(f"payload: com must have 3 values [x, y, z] m, got {com.size}")
-        if iner.size != 6:
-            raise EffectError("payload: inertia must have 6 values ixx, ixy, ixz, iyy, iyz, izz")
-        self.values["com"], self.values["inertia"] = list(com), list(iner)
+        self.values["com"] = [float(x) for x in self.values["com"]]
+        self.values["inertia"] = [float(x) for x in self.values["inertia"]]
 
     def to_linear(self, values):
         m = values["mass"]

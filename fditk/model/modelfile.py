@@ -37,7 +37,18 @@ __all__ = ["ModelFileError", "load_model", "save_model", "model_toml", "parse_ef
 
 
 def model_toml(robot: Robot, source=None, header=None) -> str:
-    """TOML text of a robot's source, locked joints and effects."""
+    """TOML text of a robot's source, locked joints and effects.
+
+    Raises
+    ------
+    EffectError
+        An effect with a value outside its parameter's domain (a model file never holds
+        one: loading it would refuse it).
+    """
+    for e in robot.effects:
+        bad = e.problems()
+        if bad:
+            raise EffectError(f"cannot write a model file with {e.label}: " + "; ".join(bad))
     src = source or robot.source
     lines = ["# fditk model file"]
     if header:
@@ -64,9 +75,12 @@ def save_model(robot: Robot, path, source=None, header=None, force=False) -> Pat
     ------
     OutputExistsError
         ``path`` exists and ``force`` is False.
+    EffectError
+        An effect with a value outside its domain (nothing is written).
     """
+    text = model_toml(robot, source, header)
     check_output_path(path, (), force)
-    return write_text(path, model_toml(robot, source, header))
+    return write_text(path, text)
 
 
 def load_model(path) -> Robot:
@@ -126,13 +140,14 @@ def load_model(path) -> Robot:
             if not ok:
                 raise ModelFileError(f"{where} ({name}): parameter {k} = {v!r} must be a "
                                      "finite number (or a list of numbers)")
+        label = f"{name}@{joint}" if cls.per_joint else name
         try:
             effect = make_effect(name, joint, **entry)
         except (EffectError, TypeError) as exc:
-            raise ModelFileError(f"{where}: {exc}") from None
-        bad = effect.problems()
-        if bad:
-            raise ModelFileError(f"{where} ({effect.label}): " + "; ".join(bad))
+            msg = str(exc)          # a value outside its domain: "<label>: <problem>"
+            if msg.startswith(f"{label}: "):
+                raise ModelFileError(f"{where} ({label}): {msg[len(label) + 2:]}") from None
+            raise ModelFileError(f"{where}: {msg}") from None
         effects.append(effect)
     return robot.with_effects(*effects) if effects else robot
 
