@@ -326,3 +326,29 @@ def test_cli_unexcited_and_outside_domain_are_reported_not_saved(tmp_path, logs)
     assert "needs a value outside its domain" in p.stdout
     robot = _valid_model_file(out)
     assert [(e.name, e.values["fv"]) for e in robot.effects] == [("viscous_friction", 3.0)]
+
+
+def test_options_outside_their_ranges(logs, r2):
+    good = _read(logs["good"], r2)
+    for kw, match in ((dict(folds=1), r"folds=1 is outside its range \(an integer >= 3\)"),
+                      (dict(alpha=1.5), r"alpha=1.5 is outside its range \(0, 1\)"),
+                      (dict(alpha=float("nan")), r"alpha=nan is outside"),
+                      (dict(collinearity=0), r"collinearity=0 is outside its range \(0, 1\]"),
+                      (dict(max_effects=0), r"max_effects=0 is outside"),
+                      (dict(method="rk4"), "method='rk4' is not one of"),
+                      (dict(candidates=[]), r"candidates=\[\] names no effect")):
+        with pytest.raises(DiagnosisError, match=match):
+            diagnose_logs(r2, good, **kw)
+    with pytest.raises(DiagnosisError, match="is not a RobotLog"):
+        diagnose_logs(r2, [good, "log.csv"])
+
+
+def test_no_candidate_excited_says_so(logs, r2):
+    """Only an actuator gain is tried, on a log whose joint-2 torque is steady and whose
+    joint-1 torque is zero: nothing is claimed, and it does not say "consistent with noise"."""
+    lg = _read(logs["steady_tau_joint2"], r2)
+    lg = RobotLog(lg.t, lg.q, lg.dq, lg.tau * [0.0, 1.0], lg.joints, path=lg.path)
+    res = diagnose_logs(r2, lg, candidates=["actuator_gain"])
+    assert res.effects == [] and len(res.unexcited) == 2
+    assert any("excites none of the candidate effects" in n for n in res.notes)
+    assert not any("consistent with noise" in n for n in res.notes)

@@ -5,7 +5,7 @@ import argparse
 import os
 import sys
 
-from fditk.cli.common import _load_model_or_robot
+from fditk.cli.common import UserError, _load_model_or_robot
 
 
 def cmd_diagnose(args):
@@ -22,8 +22,11 @@ def cmd_diagnose(args):
     logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
     vlog = read_robot_log(args.validate) if args.validate else None
     cands = None
-    if args.effects:
+    if args.effects is not None:
         cands = [c.strip() for c in args.effects.split(",") if c.strip()]
+        if not cands:
+            raise UserError(f"--effects {args.effects!r} names no effect: give a comma-separated "
+                            "list such as viscous_friction,payload (or leave --effects out)")
     with tqdm(total=4, desc="diagnose", disable=None, leave=False) as bar:
         def progress(k, tot, text):
             bar.set_postfix_str(text)

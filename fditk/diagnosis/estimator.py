@@ -28,6 +28,7 @@ import numpy as np
 from fditk.diagnosis import notes as _notes
 from fditk.diagnosis.estimation import FitProblem
 from fditk.diagnosis.excitation import (
+    DiagnosisError,
     check_excited,
     joint_excitation,
     unexcited_notes,
@@ -49,7 +50,7 @@ from fditk.diagnosis.statistics import explained_fraction, parameter_std
 from fditk.io import RobotLog
 from fditk.model.checks import check_positions
 from fditk.model.dynamics import SymbolicDynamics
-from fditk.model.effects import LinkInertia
+from fditk.model.effects import EFFECTS, LinkInertia
 from fditk.model.robots import Robot
 from fditk.residuals.momentum import MomentumResidual, ResidualResult
 
@@ -144,16 +145,22 @@ class Diagnosis:
         robot = self.robot
         if not isinstance(robot, Robot):
             raise TypeError("robot must be a fditk Robot")
+        self._check_options()
         logs = [log] if isinstance(log, RobotLog) else list(log)
         if not logs:
-            raise ValueError("fit needs at least one log")
+            raise DiagnosisError("fit needs at least one log")
+        bad = [lg for lg in logs if not isinstance(lg, RobotLog)]
+        if bad:
+            raise DiagnosisError(f"log={bad[0]!r} is not a RobotLog (read it with "
+                                 "fditk.read_robot_log)")
         logs = [lg.select(robot.joint_names) for lg in logs]
         for lg in logs:
             check_positions(robot, lg)
         cat = concatenate_logs(logs)
         if cat.n_samples < 10 * self.folds:
-            raise ValueError(f"log {logs[0].path}: {cat.n_samples} samples are too few to "
-                             f"diagnose (need at least {10 * self.folds})")
+            raise DiagnosisError(f"log {logs[0].path}: {cat.n_samples} samples are too few to "
+                                 f"diagnose with folds={self.folds} (need at least "
+                                 f"{10 * self.folds}): record a longer log")
         exc = joint_excitation(logs, robot.joint_names)
         check_excited(exc, " + ".join(str(lg.path) for lg in logs))
         ends = np.cumsum([lg.n_samples for lg in logs])
@@ -209,10 +216,15 @@ class Diagnosis:
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
         if not fitted:
             which = "the log excites" if unexcited else "candidate"
-            notes.insert(len(unexcited_notes(unexcited)),
-                         f"no significant effect is missing: the residual is consistent with "
-                         f"noise for every {which} effect" if not outside else
-                         "no physically valid effect explains the residual")
+            if all(c.unexcited for c in cands):
+                text = ("the log excites none of the candidate effects: nothing can be "
+                        "claimed about any of them")
+            elif outside:
+                text = "no physically valid effect explains the residual"
+            else:
+                text = (f"no significant effect is missing: the residual is consistent with "
+                        f"noise for every {which} effect")
+            notes.insert(len(unexcited_notes(unexcited)), text)
         bad = _notes.remaining_residual(cat.t, logs, splits, r, r2, robot.joint_names, K)
         bad = [j for j, e in zip(robot.joint_names, exc) if j in bad and not e.torque_zero]
         if bad:
@@ -240,6 +252,31 @@ class Diagnosis:
             logs=[str(lg.path) for lg in logs], unexcited=unexcited,
             outside_domain=outside, excitation={e.joint: e.to_dict() for e in exc})
         return self
+
+    def _check_options(self):
+        """Refuse options outside their ranges (naming the parameter, value and range)."""
+        def num(name, ok, rng):
+            v = getattr(self, name)
+            good = isinstance(v, (int, float, np.integer, np.floating)) and \
+                not isinstance(v, bool) and np.isfinite(v) and ok(v)
+            if not good:
+                raise DiagnosisError(f"{name}={v!r} is outside its range {rng}")
+
+        num("folds", lambda v: float(v).is_integer() and v >= 3, "(an integer >= 3)")
+        num("alpha", lambda v: 0 < v < 1, "(0, 1)")
+        num("consistency", lambda v: 0 < v < 1, "(0, 1)")
+        num("min_fraction", lambda v: 0 <= v < 1, "[0, 1)")
+        num("min_effect", lambda v: v >= 0, "[0, inf)")
+        num("collinearity", lambda v: 0 < v <= 1, "(0, 1]")
+        if self.max_effects is not None:
+            num("max_effects", lambda v: float(v).is_integer() and v >= 1,
+                "(an integer >= 1, or None)")
+        if self.method not in ("trapezoid", "euler"):
+            raise DiagnosisError(f"method={self.method!r} is not one of 'trapezoid', 'euler'")
+        self.folds = int(self.folds)
+        if self.candidates is not None and not list(self.candidates):
+            raise DiagnosisError("candidates=[] names no effect to try: give at least one of "
+                                 f"{sorted(EFFECTS)} (or None for the default)")
 
     def _estimates(self, problem, S, sse_nominal):
         """The effects at their estimates, with their evidence; notes of projections."""

@@ -3,8 +3,8 @@ carries a varying torque, and per candidate effect whether the log excites it.
 
 A joint *moves* when its position or velocity varies beyond its own measurement noise
 (and beyond a floor: 1e-3 rad, ``3 V_SCALE`` rad/s); its torque is *zero* when the
-column stays within its noise of 0 (a missing or dead sensor); it *varies* when it
-changes beyond its noise.  The noise of a signal is estimated from its second
+column stays within 1e-6 N m of 0 (a missing or dead sensor: a column of noise about zero
+is a small torque, not a missing one); it *varies* when it changes beyond its noise.  The noise of a signal is estimated from its second
 differences (robust MAD): a smooth motion hardly changes them, white noise of standard
 deviation ``sigma`` gives them ``sigma sqrt(6)``.
 
@@ -66,7 +66,7 @@ class JointExcitation:
     reverses : bool
         The velocity takes both signs (each on at least 1 % of the samples).
     torque_zero : bool
-        The torque column stays within its noise of zero (a missing or dead sensor).
+        The torque column is zero throughout (within 1e-6: a missing or dead sensor).
     torque_varies : bool
         The torque changes beyond its noise.
     """
@@ -104,8 +104,7 @@ def joint_excitation(logs, joints) -> list:
     for lg in logs:
         moves |= _varies(lg.q, Q_FLOOR) | _varies(lg.dq, DQ_FLOOR)
         varies |= _varies(lg.tau, TAU_FLOOR)
-        tau_noise = signal_noise(lg.tau)
-        zero &= np.max(np.abs(lg.tau), axis=0) <= 8 * tau_noise + TAU_FLOOR
+        zero &= np.max(np.abs(lg.tau), axis=0) <= TAU_FLOOR
         pos += np.sum(lg.dq > 3 * V_SCALE, axis=0)
         neg += np.sum(lg.dq < -3 * V_SCALE, axis=0)
         n += lg.n_samples
