@@ -149,8 +149,8 @@ def test_a_regressor_that_is_zero_is_unexcited(logs, r2):
     import casadi as ca
 
     try:
-        fditk.register_effect("fast_drag", ["a"], force=lambda qi, dqi, ti, q, dq, p: p[0] * ca.fmax(
-            ca.fabs(dqi) - 5.0, 0))
+        fditk.register_effect("fast_drag", ["a"], force=lambda qi, dqi, ti, q, dq, p:
+                              p[0] * ca.fmax(ca.fabs(dqi) - 5.0, 0))
         res = diagnose_logs(r2, _read(logs["good"], r2),
                             candidates=["viscous_friction", "fast_drag"])
         un = {(u["effect"], u["joint"]): u["reason"] for u in res.unexcited}

@@ -102,7 +102,19 @@ class Diagnosis:
     residual_, residual_after_ : (n, nv) arrays, N m
     rms_before_, rms_after_ : (nv,) arrays, N m
     notes_, unexplained_, rejected_, trace_ : lists
+    unexcited_ : list of dict
+        Candidates the log does not excite (``{"effect", "joint", "reason"}``), decided
+        before fitting (:mod:`~fditk.diagnosis.excitation`): nothing is claimed about them.
+    outside_domain_ : list of dict
+        Fits that would need a parameter outside its domain: findings, never effects.
+    excitation_ : list of JointExcitation
     K_ : (nv,) array, 1/s
+
+    Raises
+    ------
+    DiagnosisError
+        (from :meth:`fit`) options outside their ranges, no joint that moves, or no
+        measured torque: nothing can be claimed.
 
     Examples
     --------
@@ -241,6 +253,7 @@ class Diagnosis:
         self.rms_after_ = np.sqrt(np.mean(r2**2, axis=0))
         self.fitted_, self.effects_, self.improved_ = fitted, effects, improved
         self.notes_, self.unexplained_ = notes, bad
+        self.unexcited_, self.outside_domain_, self.excitation_ = unexcited, outside, exc
         self.rejected_ = rejected(problem, S, sse_nominal)
         self.result_ = DiagnosisResult(
             robot=robot.name, joints=list(joints), samples=int(cat.n_samples),

@@ -4,9 +4,10 @@ carries a varying torque, and per candidate effect whether the log excites it.
 A joint *moves* when its position or velocity varies beyond its own measurement noise
 (and beyond a floor: 1e-3 rad, ``3 V_SCALE`` rad/s); its torque is *zero* when the
 column stays within 1e-6 N m of 0 (a missing or dead sensor: a column of noise about zero
-is a small torque, not a missing one); it *varies* when it changes beyond its noise.  The noise of a signal is estimated from its second
-differences (robust MAD): a smooth motion hardly changes them, white noise of standard
-deviation ``sigma`` gives them ``sigma sqrt(6)``.
+is a small torque, not a missing one); it *varies* when it changes beyond its noise.
+The noise of a signal is estimated from its second differences (robust MAD): a smooth
+motion hardly changes them, white noise of standard deviation ``sigma`` gives them
+``sigma sqrt(6)``.
 
 An effect is excited when its declared conditions (:attr:`Effect.excited_by
 <fditk.model.effect_base.Effect.excited_by>`) hold on its joints, and every joint it
