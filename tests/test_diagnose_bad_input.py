@@ -352,3 +352,15 @@ def test_no_candidate_excited_says_so(logs, r2):
     assert res.effects == [] and len(res.unexcited) == 2
     assert any("excites none of the candidate effects" in n for n in res.notes)
     assert not any("consistent with noise" in n for n in res.notes)
+
+
+def test_a_model_effect_the_log_does_not_show_is_named(logs, r2):
+    """The model has an armature (1 kg m²) the robot lacks: the fit would need -1, and the
+    finding says the model's own armature is not there."""
+    robot = r2.with_effects(fditk.Armature("joint1", inertia=1.0))
+    res = diagnose_logs(robot, _read(logs["good"], r2))
+    (o,) = [o for o in res.outside_domain if o["candidate"] == "armature@joint1"]
+    assert o["model_correction"] == {"effect": "armature@joint1", "parameter": "inertia",
+                                     "model_value": 1.0, "value": None}
+    assert any("the log shows no armature@joint1 (inertia = 1 in the model): remove it" in n
+               for n in res.notes)

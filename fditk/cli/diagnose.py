@@ -61,7 +61,12 @@ def register(sub, common, model_args):
                     "armature, payload, torque bias, actuator gain; link inertias with "
                     "--links), keep the significant ones and report the error before and "
                     "after adding them. The report folder gets PNGs, report.html and a model "
-                    "file to re-run with.",
+                    "file to re-run with. Nothing is claimed from data that cannot show it: "
+                    "effects the log does not excite (a joint at rest, a zero or steady "
+                    "torque) are listed as 'unexcited' and fits that would need a value "
+                    "outside an effect's domain (a negative friction) as 'outside_domain'; "
+                    "neither is reported as an effect or saved. A log in which no joint "
+                    "moves or every torque is zero is refused (exit 2).",
         epilog="examples:\n  fditk diagnose log.csv --robot panda --report rep/ --json d.json\n"
                "  fditk diagnose log.csv --model rep/model.toml      # re-run with the effects\n"
                "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7",

@@ -51,31 +51,57 @@ def outside_domain_note(finding) -> str:
     share = finding.get("explained_fraction")
     share = "" if share is None else f"; it would explain {100 * share:.1f} %"
     own = finding.get("model_correction")
-    fix = "" if not own else (
-        f"; the model's own {own['effect']} is too large: with {own['parameter']} = "
-        f"{own['value']:.4g} instead of {own['model_value']:.4g} it fits (correct the model)")
+    if not own:
+        fix = ""
+    elif own["value"] is None:
+        fix = (f"; the log shows no {own['effect']} ({own['parameter']} = "
+               f"{own['model_value']:.4g} in the model): remove it from the model")
+    else:
+        fix = (f"; the model's own {own['effect']} is too large: with {own['parameter']} = "
+               f"{own['value']:.4g} instead of {own['model_value']:.4g} it fits (correct the "
+               "model)")
     return (f"a fit of {finding['candidate']} needs a value outside its domain "
             f"({finding['problem']}): not a physical effect, neither reported as one nor "
             f"saved{share}{fix}")
 
 
 def model_correction(robot, finding):
-    """When the model already has the effect of an out-of-domain finding on that joint, the
-    corrected value of the model's own effect (if valid), else None."""
+    """When the model already has the effect of an out-of-domain finding (same joint), what
+    the log says of the model's own effect: its corrected main parameter (if valid), or
+    that the effect is not there at all (the correction cancels it).
+
+    Returns
+    -------
+    dict or None
+        ``{"effect", "parameter", "model_value", "value"}`` (``value`` None: remove it).
+    """
     name, _, joint = finding["candidate"].partition("@")
     joint = joint.split("(")[0] or None
     theta = finding.get("theta")
     cls = EFFECTS.get(name)
-    if cls is None or theta is None or len(cls.linear_names) != 1 or \
-            cls.main_parameter != cls.linear_names[0]:
+    if cls is None or theta is None:
         return None
+    main = cls.main_parameter or cls.param_names[0]
     for e in robot.effects:
-        if e.name == name and e.joint == joint:
-            total = e.to_linear(e.values)[0] + theta[0]
-            if cls.linear_problem(joint, [total]) is None:
-                return {"effect": e.label, "parameter": cls.main_parameter,
-                        "model_value": float(e.values[cls.main_parameter]),
-                        "value": float(total)}
+        if e.name != name or e.joint != joint:
+            continue
+        try:
+            own = np.asarray(e.to_linear(e.values), float)
+        except (KeyError, TypeError, ValueError):
+            return None
+        if own.size != len(theta) or main not in cls.linear_names:
+            return None
+        total = own + np.asarray(theta, float)
+        k = cls.linear_names.index(main)
+        model_value = float(e.values[main])
+        if abs(total[k]) <= 0.05 * abs(own[k]):
+            value = None       # the log cancels the model's own effect (linear null is 0)
+        elif cls.linear_problem(joint, total) is None:
+            value = float(cls.from_linear(joint, total).values[main])
+        else:
+            return None
+        return {"effect": e.label, "parameter": main, "model_value": model_value,
+                "value": value}
     return None
 
 
