@@ -41,6 +41,7 @@ from fditk.diagnosis.selection import (
     SelectionRules,
     accepted_p_value,
     confusions,
+    domain_problem,
     fitted_theta,
     rejected,
     select,
@@ -352,8 +353,6 @@ def _zero_regressors(cands, parts):
 def _within_domains(problem, S):
     """Drop from ``S`` the effects whose final estimate (after refinement) lies outside a
     parameter's domain; return the rest and those findings."""
-    from fditk.diagnosis.selection import domain_problem
-
     out = []
     while S:
         th = problem.fit(problem.cols(S))

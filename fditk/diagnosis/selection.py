@@ -3,7 +3,10 @@
 An effect is kept only when (i) it lowers the held-out error consistently across
 the blocks, (ii) an F-test with the effective sample size finds it significant,
 (iii) it explains a minimum share of its joints' residual and (iv) it changes the
-residual by a material amount relative to the measurement noise.  The rules of
+residual by a material amount relative to the measurement noise, and its estimate lies
+within every parameter's domain; a fit that passes (i)-(iv) but needs a value outside a
+domain is a finding (``outside``), never an effect.  Candidates the log does not excite
+(``Candidate.unexcited``) are never tried.  The rules of
 each effect (physical admissibility of an estimate, which effect it refines, its
 priority among look-alikes) are read from the effect class.
 """
@@ -21,7 +24,7 @@ from fditk.diagnosis.statistics import (
     rms_change,
 )
 
-__all__ = ["SelectionRules", "select", "confusions", "rejected"]
+__all__ = ["SelectionRules", "select", "confusions", "rejected", "domain_problem", "admissible"]
 
 logger = logging.getLogger("fditk")
 
