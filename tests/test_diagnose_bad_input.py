@@ -284,6 +284,9 @@ def test_cli_refuses_what_cannot_be_diagnosed(tmp_path, logs):
     p = _fditk("diagnose", logs["good"], "--robot", "planar_2r", "--validate", logs["degrees"],
                inputs=[logs["good"], logs["degrees"]])
     _refused(p, "degrees")
+    p = _fditk("diagnose", logs["good"], "--robot", "planar_2r", "--effects", ",",
+               inputs=[logs["good"]])
+    _refused(p, "--effects ',' names no effect")
 
 
 @pytest.mark.slow
@@ -315,6 +318,16 @@ def test_cli_unexcited_and_outside_domain_are_reported_not_saved(tmp_path, logs)
     robot = _valid_model_file(out)
     assert all("joint1" not in e.joints and e.name != "payload" for e in robot.effects)
     out.unlink()
+    # joint1 at rest: its friction and armature are unexcited, said in the JSON
+    p = _fditk("diagnose", logs["rest_joint1"], "--robot", "planar_2r", "--json", js, "--force",
+               inputs=[logs["rest_joint1"]])
+    assert p.returncode == 0, p.stderr
+    d = json.loads(js.read_text())
+    assert {("viscous_friction", "joint1"), ("armature", "joint1")} <= {
+        (u["effect"], u["joint"]) for u in d["unexcited"]}
+    assert d["excitation"]["joint1"]["moves"] is False
+    assert not any(f["effect"] in ("viscous_friction", "armature") and f["joints"] == ["joint1"]
+                   for f in d["effects"])
     # the model has too much friction on joint2: the fit would need fv < 0
     p = _fditk("diagnose", logs["good"], "--robot", "planar_2r", "--add",
                "viscous_friction@joint2=3", "--save-model", out, "--json", js, "--force",
