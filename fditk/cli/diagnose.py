@@ -5,7 +5,7 @@ import argparse
 import os
 import sys
 
-from fditk.cli.common import _load_model_or_robot
+from fditk.cli.common import UserError, _load_model_or_robot
 
 
 def cmd_diagnose(args):
@@ -20,10 +20,13 @@ def cmd_diagnose(args):
     if args.save_model:
         check_output_path(args.save_model, logs_in + [getattr(args, "model", None)], args.force)
     logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
-    vlog = read_robot_log(args.validate, robot.joint_names) if args.validate else None
+    vlog = read_robot_log(args.validate) if args.validate else None
     cands = None
-    if args.effects:
+    if args.effects is not None:
         cands = [c.strip() for c in args.effects.split(",") if c.strip()]
+        if not cands:
+            raise UserError(f"--effects {args.effects!r} names no effect: give a comma-separated "
+                            "list such as viscous_friction,payload (or leave --effects out)")
     with tqdm(total=4, desc="diagnose", disable=None, leave=False) as bar:
         def progress(k, tot, text):
             bar.set_postfix_str(text)
@@ -58,7 +61,12 @@ def register(sub, common, model_args):
                     "armature, payload, torque bias, actuator gain; link inertias with "
                     "--links), keep the significant ones and report the error before and "
                     "after adding them. The report folder gets PNGs, report.html and a model "
-                    "file to re-run with.",
+                    "file to re-run with. Nothing is claimed from data that cannot show it: "
+                    "effects the log does not excite (a joint at rest, a zero or steady "
+                    "torque) are listed as 'unexcited' and fits that would need a value "
+                    "outside an effect's domain (a negative friction) as 'outside_domain'; "
+                    "neither is reported as an effect or saved. A log in which no joint "
+                    "moves or every torque is zero is refused (exit 2).",
         epilog="examples:\n  fditk diagnose log.csv --robot panda --report rep/ --json d.json\n"
                "  fditk diagnose log.csv --model rep/model.toml      # re-run with the effects\n"
                "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7",
