@@ -26,8 +26,8 @@ from fditk.bank import (BankError, IOLog, IsolationResult, ObserverBank, read_io
                         read_training_dir)
 from fditk.codegen import CodegenError
 from fditk.diagnosis import Diagnosis, DiagnosisResult, FittedEffect, diagnose_logs
-from fditk.errors import (DetectionError, FditkError, FditkWarning, NominalDataWarning,
-                          OutputExistsError, ResidualInputError)
+from fditk.errors import (DetectionError, DiagnosisError, FditkError, FditkWarning,
+                          NominalDataWarning, OutputExistsError, ResidualInputError)
 from fditk.fdi import (DetectionResult, Event, FaultDetector, IsolationLogic, Thresholds,
                        calibrate_thresholds, detect_log, isolability_analysis, isolation_matrix,
                        structural_analysis)
@@ -48,8 +48,8 @@ _logging.getLogger("fditk").addHandler(_logging.NullHandler())
 __all__ = [
     # errors
     "FditkError", "FditkWarning", "NominalDataWarning", "BankError", "CodegenError",
-    "DetectionError", "EffectError", "FMUError", "LogFormatError", "ModelFileError",
-    "OutputExistsError", "ResidualInputError", "RobotModelError",
+    "DetectionError", "DiagnosisError", "EffectError", "FMUError", "LogFormatError",
+    "ModelFileError", "OutputExistsError", "ResidualInputError", "RobotModelError",
     # io
     "RobotLog", "read_robot_log", "write_csv", "write_json",
     # model

@@ -9,8 +9,8 @@ lets anything else surface as the bug it is.
 from __future__ import annotations
 
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
-           "BankError", "DetectionError", "FMUError", "CodegenError", "ResidualInputError",
-           "OutputExistsError", "NominalDataWarning", "FditkWarning"]
+           "BankError", "DetectionError", "DiagnosisError", "FMUError", "CodegenError",
+           "ResidualInputError", "OutputExistsError", "NominalDataWarning", "FditkWarning"]
 
 
 class FditkError(Exception):
@@ -35,6 +35,11 @@ class ModelFileError(FditkError, ValueError):
 
 class BankError(FditkError, ValueError):
     """Bad input to the observer bank (names the file, column or parameter)."""
+
+
+class DiagnosisError(FditkError, ValueError):
+    """A log or option the diagnosis cannot use (a log that shows nothing, a validation log
+    of other joints, an option out of range)."""
 
 
 class DetectionError(FditkError, ValueError):

@@ -20,7 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from fditk.errors import FditkError
+from fditk.errors import DiagnosisError
 from fditk.model.effect_base import MOVES, TORQUE_VARIES, V_SCALE
 
 __all__ = ["DiagnosisError", "JointExcitation", "joint_excitation", "check_excited",
@@ -36,9 +36,6 @@ DQ_FLOOR = 3 * V_SCALE
 TAU_FLOOR = 1e-6
 
 
-class DiagnosisError(FditkError, ValueError):
-    """A log from which a diagnosis cannot claim anything (no joint moves, or no torque is
-    measured), or a validation log that does not belong to the robot."""
 
 
 def signal_noise(x) -> np.ndarray:
