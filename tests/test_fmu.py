@@ -434,7 +434,7 @@ def test_cosim_residual_method_is_the_generators(fmu_2r):
                                atol=1e-9)
     trap = fditk.MomentumResidual(robot, method="trapezoid").run(*log)
     assert np.abs(res.r - trap).max() > 1e-6
-    with pytest.raises(ValueError, match="method must be"):
+    with pytest.raises(ValueError, match="method='rk4'; choose 'trapezoid' or 'euler'"):
         cosimulate(path, duration=0.1, method="rk4")
 
 

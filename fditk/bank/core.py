@@ -238,8 +238,10 @@ A bank of learned RBF FI observers (estimator API).
                                            self.modes_, self.y_names_)
         (self.y_center_, self.y_scale_, self.u_center_,
          self.u_scale_) = _learn.normalisation(logs_by_mode, self.y_names_)
+        self.y_resolution_, excitation_notes = _learn.check_excitation(
+            logs_by_mode, self.y_names_, self.u_names_)
         sel, note = _learn.choose_rbf_inputs(self, logs_by_mode)
-        self.notes_ = [note] if note else []
+        self.notes_ = excitation_notes + ([note] if note else [])
         self.lattice_ = _learn.make_lattice(sel, self.n_centers, self.max_neurons, self.width,
                                             self.region_margin)
         self.input_dynamics_ = _learn.resolve_input_dynamics(self, logs_by_mode)

@@ -100,6 +100,9 @@ def isolate_log(bank, log):
     from fditk.errors import BankError
     from fditk.io.iolog import check_io_log
 
+    from fditk.bank.params import check_extrapolation
+
+    check_extrapolation(bank.extrapolation)
     check_io_log(log, "the log")
     if (list(log.y_names), list(log.u_names)) != (bank.y_names_, bank.u_names_):
         raise BankError(f"{log.path or 'the log'}: columns y={log.y_names} u={log.u_names}"

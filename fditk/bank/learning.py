@@ -18,7 +18,8 @@ from fditk.bank.selection import select_inputs
 from fditk.errors import BankError
 from fditk.io.iolog import check_io_log, check_same_columns
 
-__all__ = ["check_training_logs", "normalisation", "choose_rbf_inputs", "make_lattice",
+__all__ = ["check_training_logs", "normalisation", "output_resolution", "check_excitation",
+           "choose_rbf_inputs", "make_lattice",
            "resolve_input_dynamics", "learn_modes", "check_in_region", "progress_bar"]
 
 
@@ -62,6 +63,87 @@ def normalisation(logs_by_mode, y_names):
     # collinear, so the identifier's weights settle
     return (0.5 * (lo + hi), 0.5 * (hi - lo), 0.5 * (ulo + uhi),
             np.where(uhi > ulo, 0.5 * (uhi - ulo), 1.0))
+
+
+#: Relative precision below which a recorded value is not resolved: 1e-9 of the largest
+#: magnitude of the column (a 30-bit sensor; finer than any real one, and coarser than
+#: the rounding of logs written with 10 significant digits).
+RELATIVE_RESOLUTION = 1e-9
+
+
+def output_resolution(logs) -> np.ndarray:
+    """The measurement resolution of every output over ``logs`` (IOLogs), ``(p,)``.
+
+    ``res_i = max(q_i, 1e-9 max |y_i|)``: ``q_i`` is the smallest nonzero change between
+    consecutive samples (a quantised sensor's step; tiny for unquantised data), and
+    :data:`RELATIVE_RESOLUTION` of the column's magnitude bounds it below (the precision
+    at which the values are recorded).  Differences smaller than ``res_i`` are not
+    measurements.
+    """
+    Y = [np.asarray(lg.y, float) for lg in logs]
+    mag = np.max([np.max(np.abs(y), axis=0) for y in Y], axis=0)
+    q = np.full(mag.shape, np.inf)
+    for y in Y:
+        d = np.abs(np.diff(y, axis=0))
+        d[d == 0] = np.inf
+        q = np.minimum(q, d.min(axis=0))
+    q[~np.isfinite(q)] = 0.0
+    return np.maximum(q, RELATIVE_RESOLUTION * np.maximum(mag, np.finfo(float).tiny))
+
+
+def check_excitation(logs_by_mode, y_names, u_names):
+    """Refuse training data that cannot teach the bank anything; name what is unexcited.
+
+    * A mode none of whose training logs has an output that varies by more than one
+      resolution step (:func:`output_resolution`) is refused: its observer would track a
+      constant exactly, its leave-one-out FI signal would be rounding error (a threshold
+      of ~1e-15) and any measured motion would "isolate" against it.
+    * An input that does not move in any training log is refused: the bank cannot learn
+      how it acts (``g``), so its models would be wrong as soon as it moves.
+    * An input that does not move in the logs of one mode gives a note: that mode's
+      model holds only at that input's value.
+
+    Returns
+    -------
+    res : (p,) array
+        The outputs' resolution over all training logs.
+    notes : list of str
+
+    Raises
+    ------
+    BankError
+    """
+    every = [lg for logs in logs_by_mode.values() for lg in logs]
+    res = output_resolution(every)
+    for mode, logs in logs_by_mode.items():
+        ranges = np.array([np.ptp(np.asarray(lg.y, float), axis=0) for lg in logs])
+        if not np.any(ranges > res):
+            worst = np.max(ranges, axis=0)
+            raise BankError(
+                f"ObserverBank.fit: mode {mode!r}: no output varies in any of its "
+                f"{len(logs)} training logs (largest ranges " +
+                ", ".join(f"y_{n} {r:.3g}" for n, r in zip(y_names, worst)) +
+                " <= their resolution " + ", ".join(f"{r:.3g}" for r in res) +
+                "); a bank learns a mode from its dynamics, and constant outputs give it "
+                "none (its threshold would be rounding error): record training runs in "
+                "which the outputs move, or drop the mode's folder")
+    allU = np.vstack([np.asarray(lg.u, float) for lg in every])
+    ulo, uhi = allU.min(0), allU.max(0)
+    flat = np.flatnonzero(uhi - ulo <= RELATIVE_RESOLUTION * np.maximum(1.0, np.abs(uhi)))
+    if flat.size:
+        j = flat[0]
+        raise BankError(f"ObserverBank.fit: input column 'u_{u_names[j]}' does not move "
+                        f"in any training log (always {uhi[j]:.6g}); the bank cannot learn "
+                        "how it acts on the outputs: record training runs that excite it, "
+                        "or drop the column")
+    notes = []
+    for mode, logs in logs_by_mode.items():
+        U = np.vstack([np.asarray(lg.u, float) for lg in logs])
+        for j in np.flatnonzero(np.ptp(U, axis=0) <= RELATIVE_RESOLUTION *
+                                np.maximum(1.0, np.abs(U).max(axis=0))):
+            notes.append(f"mode {mode!r}: input 'u_{u_names[j]}' does not move in its "
+                         f"training logs (always {U[0, j]:.6g}); its model holds only there")
+    return res, notes
 
 
 def choose_rbf_inputs(bank, logs_by_mode):

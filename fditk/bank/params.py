@@ -7,7 +7,7 @@ from fditk.bank.hypotheses import KINDS, sensor_kinds
 from fditk.bank.thresholds import RULES
 from fditk.errors import BankError
 
-__all__ = ["PARAMS", "check_params"]
+__all__ = ["PARAMS", "check_params", "check_extrapolation"]
 
 #: Parameters an ObserverBank saves and reports (``input_dynamics`` apart).
 PARAMS = ("n_centers", "max_neurons", "width", "region_margin", "observer_gain", "gamma",
@@ -16,16 +16,78 @@ PARAMS = ("n_centers", "max_neurons", "width", "region_margin", "observer_gain",
           "threshold_rule", "rbf_inputs")
 
 
+#: Positive, finite parameters and what they are (for the messages).
+_POSITIVE = {"observer_gain": "observer gain a [1/s]", "T": "FI signal window [s]",
+             "width": "Gaussian width (x centre spacing)", "gamma": "learning rate(s)",
+             "sigma": "sigma-modification(s)", "ridge": "ridge factor",
+             "drift_tol": "largest settled weight drift"}
+
+
+def _real(name, value):
+    """``value`` as a float array, or a BankError naming ``name``."""
+    try:
+        return np.atleast_1d(np.asarray(value, float))
+    except (TypeError, ValueError):
+        raise BankError(f"ObserverBank: parameter {name}={value!r} is not a number") from None
+
+
+def _is_count(v) -> bool:
+    return not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, np.integer))
+
+
+def check_extrapolation(value) -> float:
+    """``extrapolation`` as a float in ``[0, 1]`` (a share of samples), else BankError."""
+    v = _real("extrapolation", value)
+    if v.size != 1 or not (np.isfinite(v[0]) and 0 <= v[0] <= 1):
+        raise BankError(f"ObserverBank: parameter extrapolation={value!r} must be a share "
+                        "of samples in [0, 1] (default 0.02: at most 2 % of the samples "
+                        "outside the learned region)")
+    return float(v[0])
+
+
 def check_params(bank) -> None:
-    """Raise :class:`BankError` naming the first bad parameter of ``bank``."""
-    for name in ("observer_gain", "T", "threshold_margin", "width", "gamma", "sigma", "ridge",
-                 "max_neurons"):
-        v = np.atleast_1d(np.asarray(getattr(bank, name), float))
-        if v.size not in (1, 2) or not (np.all(np.isfinite(v)) and np.all(v > 0)):
+    """Raise :class:`BankError` naming the first bad parameter of ``bank``, its value and
+    the valid range.
+
+    Ranges: ``observer_gain``, ``T``, ``width``, ``ridge``, ``drift_tol`` finite and > 0;
+    ``gamma``, ``sigma`` one or two such numbers; ``threshold_margin`` finite and >= 1
+    (below 1 the threshold lies under the fault-free training signals, so the bank would
+    alarm on its own training data); ``max_neurons`` an integer >= 2; ``n_centers`` None
+    or integer(s) >= 2; ``region_margin`` finite and >= 0; ``extrapolation`` in
+    ``[0, 1]``; ``settle`` None or finite and >= 0 [s].
+    """
+    for name, what in _POSITIVE.items():
+        v = _real(name, getattr(bank, name))
+        n_ok = (1, 2) if name in ("gamma", "sigma") else (1,)
+        if v.size not in n_ok or not (np.all(np.isfinite(v)) and np.all(v > 0)):
             raise BankError(f"ObserverBank: parameter {name}={getattr(bank, name)!r} must "
-                            "be positive")
-    if not (np.isfinite(bank.region_margin) and bank.region_margin >= 0):
-        raise BankError(f"ObserverBank: region_margin={bank.region_margin!r} must be >= 0")
+                            f"be {'one or two' if len(n_ok) == 2 else 'a'} finite, positive "
+                            f"number{'s' if len(n_ok) == 2 else ''} ({what})")
+    m = _real("threshold_margin", bank.threshold_margin)
+    if m.size != 1 or not (np.isfinite(m[0]) and m[0] >= 1):
+        raise BankError(f"ObserverBank: parameter threshold_margin={bank.threshold_margin!r} "
+                        "must be finite and >= 1 (the threshold is the margin times the "
+                        "largest fault-free leave-one-out FI signal; below 1 the bank "
+                        "alarms on fault-free data; default 1.2)")
+    if not _is_count(bank.max_neurons) or bank.max_neurons < 2:
+        raise BankError(f"ObserverBank: parameter max_neurons={bank.max_neurons!r} must be "
+                        "an integer >= 2 (the neuron budget of the automatic lattice; "
+                        "default 300)")
+    if bank.n_centers is not None:
+        nc = np.atleast_1d(np.asarray(bank.n_centers, dtype=object))
+        if nc.size == 0 or not all(_is_count(c) and c >= 2 for c in nc):
+            raise BankError(f"ObserverBank: parameter n_centers={bank.n_centers!r} must be "
+                            "an integer >= 2 (centres per lattice input) or one per input")
+    check_extrapolation(bank.extrapolation)
+    if bank.settle is not None:
+        st = _real("settle", bank.settle)
+        if st.size != 1 or not (np.isfinite(st[0]) and st[0] >= 0):
+            raise BankError(f"ObserverBank: parameter settle={bank.settle!r} must be None "
+                            "(T + 3 / observer_gain) or a finite time >= 0 s")
+    rm = _real("region_margin", bank.region_margin)
+    if rm.size != 1 or not (np.isfinite(rm[0]) and rm[0] >= 0):
+        raise BankError(f"ObserverBank: parameter region_margin={bank.region_margin!r} must "
+                        "be finite and >= 0 (a fraction of the training range)")
     aw = np.atleast_1d(np.asarray(bank.average_window, float))
     if aw.size != 2:
         raise BankError(f"ObserverBank: average_window={bank.average_window!r} must be "

@@ -65,6 +65,8 @@ def save_bank(bank, path, force=False) -> Path:
               "input_lag": bank.input_dynamics_.lag,
               "correction_thresholds": bank.correction_thresholds_,
               "thresholds": bank.thresholds_}
+    if getattr(bank, "y_resolution_", None) is not None:
+        arrays["y_resolution"] = bank.y_resolution_
     for i, m in enumerate(bank.modes_):
         arrays[f"W_{i}"] = bank.weights_[m]
     buf = io.BytesIO()
@@ -106,6 +108,8 @@ def load_bank(cls, path):
     bank.input_dynamics_ = InputDynamics(arrays.get("input_delay", np.zeros(m)),
                                          arrays.get("input_lag", np.zeros(m)))
     bank.thresholds_ = arrays["thresholds"]
+    if "y_resolution" in arrays:
+        bank.y_resolution_ = arrays["y_resolution"]
     bank.weights_ = {m: arrays[f"W_{i}"] for i, m in enumerate(bank.modes_)}
     bank.drift_ = meta["drift"]
     bank.loo_peaks_ = meta["loo_peaks"]

@@ -11,6 +11,12 @@ use); after the first ``settle`` seconds of each log:
 
 Sensor hypotheses get theirs on the nominal logs, and a correction threshold: ``margin
 x`` the largest correction fault-free data needed.
+
+Every threshold is at least ``threshold_margin x`` the **resolution floor**
+``sum_i res_i / y_scale_i``: the FI signal of an observer that is off by one resolution
+step (:func:`fditk.bank.learning.output_resolution`) on every output.  An FI signal below
+it is a difference the measurements cannot show, so a threshold below it (noise-free or
+barely moving training data) would be rounding error, and any real log would leave it.
 """
 from __future__ import annotations
 
@@ -19,7 +25,7 @@ import numpy as np
 from fditk.bank.rbf import merge
 from fditk.errors import BankError
 
-__all__ = ["RULES", "threshold", "leave_one_out_thresholds"]
+__all__ = ["RULES", "threshold", "resolution_floor", "leave_one_out_thresholds"]
 
 RULES = ("peak", "quantile", "robust")
 
@@ -37,6 +43,15 @@ def threshold(signals, rule="peak", margin=1.2) -> float:
         allv = np.concatenate([s_ for s_ in signals])
         return margin * float(np.quantile(allv, 0.999))
     return margin * max(float(np.max(s_)) for s_ in signals)
+
+
+def resolution_floor(bank) -> float:
+    """``sum_i res_i / y_scale_i``: the FI signal (normalised, no units) of an error of one
+    resolution step on every output (0 when the resolution is unknown)."""
+    res = getattr(bank, "y_resolution_", None)
+    if res is None:
+        return 0.0
+    return float(np.sum(np.asarray(res, float) / np.asarray(bank.y_scale_, float)))
 
 
 def _held_out_weights(models, j, merge_rule):
@@ -103,4 +118,5 @@ def leave_one_out_thresholds(bank, logs_by_mode):
     # a sensor fault must also be larger than any correction fault-free data needs
     corr = np.array([margin * max(float(np.max(b)) for b in hyp_beta[h])
                      for h in range(len(hyps))])
-    return np.array(thr), corr, loo_peaks
+    floor = margin * resolution_floor(bank)
+    return np.maximum(np.array(thr), floor), corr, loo_peaks

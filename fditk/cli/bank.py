@@ -6,6 +6,22 @@ import argparse
 from pathlib import Path
 
 from fditk.cli.common import UserError
+from fditk.errors import BankError
+
+#: Library parameter spellings the generic ``name=value`` -> ``--name value`` mapping of
+#: the CLI does not reach (a capital, or a flag named differently).
+_FLAGS = {r"\bT=": "--T ", r"\bn_centers=": "--centers ",
+          r"\bobserver_gain=": "--observer-gain "}
+
+
+def _in_flags(exc: BankError) -> BankError:
+    """The bank's message with its parameters spelled as this command's flags."""
+    import re
+
+    msg = str(exc)
+    for pat, flag in _FLAGS.items():
+        msg = re.sub(pat, flag, msg)
+    return BankError(msg)
 
 
 def _learn_options(args) -> dict:
@@ -41,14 +57,24 @@ def cmd_bank_learn(args):
 
     out = check_output_path(args.out, force=args.force)
     kw = _learn_options(args)
+    bank = ObserverBank(learning=args.learning, merge_rule=args.merge, progress=True,
+                        threshold_rule=args.threshold_rule, **kw)
+    try:
+        from fditk.bank.params import check_params
+
+        check_params(bank)                  # before reading the training logs
+    except BankError as exc:
+        raise _in_flags(exc) from None
     logs = read_training_dir(args.train_dir)
     print(f"{sum(len(v) for v in logs.values())} training logs in {len(logs)} modes: " +
           ", ".join(f"{m} ({len(v)})" for m, v in logs.items()))
     if "nominal" not in logs:
         print("note: no 'nominal' folder: the bank has no fault-free mode, so a fault is "
               "isolated only by its own observer")
-    bank = ObserverBank(learning=args.learning, merge_rule=args.merge, progress=True,
-                        threshold_rule=args.threshold_rule, **kw).fit(logs)
+    try:
+        bank.fit(logs)
+    except BankError as exc:
+        raise _in_flags(exc) from None
     bank.save(out, force=args.force)
     print(bank.summary())
     print(f"bank written to {out}")
@@ -60,6 +86,10 @@ def cmd_bank_isolate(args):
     from fditk.bank import ObserverBank, isolation_report, read_io_log
     from fditk.io import write_json
 
+    from fditk.bank.params import check_extrapolation
+
+    if args.extrapolation is not None:
+        check_extrapolation(args.extrapolation)         # before loading anything
     bank = ObserverBank.load(args.bank)
     if args.extrapolation is not None:
         bank.extrapolation = args.extrapolation
@@ -99,7 +129,7 @@ def register(sub, common, model_args):
                     "where its weights do not settle")
     lp.add_argument("--merge", choices=["excitation", "mean", "first"], default="excitation",
                     help="merging of local models (default: maximum excitation, eq. 11)")
-    lp.add_argument("--observer-gain", "--a", dest="observer_gain", type=float,
+    lp.add_argument("--a", "--observer-gain", dest="observer_gain", type=float,
                     metavar="A", help="observer gain a [1/s] of the identifier and the FI "
                     "observers (default 5)")
     lp.add_argument("--T", type=float, help="FI signal window [s] (default 0.5)")

@@ -57,9 +57,15 @@ def cmd_cosim(args):
         robot = load_robot(args.robot)
     if args.out:
         _check_out(args.out, args.force, [args.fmu])
-    res = cosimulate(args.fmu, robot, duration=args.duration, dt=args.dt,
-                     controller=args.controller, faults=args.fault or [], gain=args.gain,
-                     noise_dq=args.noise_dq, method=args.method)
+    from fditk.errors import EffectError
+
+    try:
+        res = cosimulate(args.fmu, robot, duration=args.duration, dt=args.dt,
+                         controller=args.controller, faults=args.fault or [], gain=args.gain,
+                         noise_dq=args.noise_dq, method=args.method,
+                         substeps=args.substeps)
+    except EffectError as exc:
+        raise EffectError(f"--fault: {exc}") from None
     if args.out:
         write_csv(args.out, res.columns(), force=args.force)
     print(res.summary())
@@ -117,6 +123,8 @@ def register(sub, common, model_args):
     sp.add_argument("--dt", type=float, default=1e-3, help="sample step in s (default 0.001)")
     sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
                     "(default 50)")
+    sp.add_argument("--substeps", type=int, default=2, metavar="N",
+                    help="RK4 steps per sample of a model-exchange FMU (default 2)")
     sp.add_argument("--method", choices=["trapezoid", "euler"], default="trapezoid",
                     help="residual discretization (default trapezoid)")
     sp.add_argument("--fault", action="append", metavar="SPEC",

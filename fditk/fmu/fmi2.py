@@ -132,7 +132,7 @@ def export_robot_fmu2(robot: Robot, path, *, contact_link: str | None = None,
         script = tmp / f"{cls}.py"
         script.write_text(_SLAVE.format(cls=cls, contact=contact_link))
         model = tmp / "model.toml"
-        model.write_text(model_toml(robot))
+        model.write_text(model_toml(robot, header=f"contact_link = {contact_link or ''}"))
         built = FmuBuilder.build_FMU(script, dest=tmp, project_files={model})
         atomic_write(path, Path(built).read_bytes(), force=force)
     return path

@@ -40,6 +40,18 @@ def _require_binary(path, plat, hint=""):
         raise FMUError(f"{path}: no binary for this platform ({plat}){hint}")
 
 
+def _recorded_contact_link(path: Path):
+    """The ``# contact_link = NAME`` line fditk's export writes into the FMU's model file
+    (None if absent or empty)."""
+    if not path.is_file():
+        return None
+    for line in path.read_text().splitlines():
+        key, _, value = line.lstrip("# ").partition("=")
+        if key.strip() == "contact_link":
+            return value.strip() or None
+    return None
+
+
 class FMUPlant:
     """Step an FMI 3.0 model-exchange FMU (from fditk or another tool) with fixed-step RK4.
 
@@ -90,11 +102,19 @@ class FMUPlant:
 
     def fditk_model(self):
         """The fditk model stored in the FMU (None for FMUs fditk did not make)."""
-        p = Path(self.unzipdir) / "extra" / "org.fditk" / "model.toml"
+        p = self._model_toml()
         if not p.is_file():
             return None
         from fditk.model.modelfile import load_model
         return load_model(p)
+
+    def contact_link(self):
+        """The link that takes the FMU's contact force ``F_x..F_z``, as recorded by fditk's
+        export (None when the FMU does not record it)."""
+        return _recorded_contact_link(self._model_toml())
+
+    def _model_toml(self):
+        return Path(self.unzipdir) / "extra" / "org.fditk" / "model.toml"
 
     def ref(self, names):
         """Value references of the variables ``names`` (an FMUError names missing ones)."""
@@ -217,9 +237,14 @@ class CoSimPlant:
         """Real variables by name, as an array."""
         return np.array(self.fmu.getReal(self.ref(names)))
 
+    def _model_toml(self):
+        return Path(self.unzipdir) / "resources" / "model.toml"
+
+    contact_link = FMUPlant.contact_link
+
     def fditk_model(self):
         """The fditk model inside an FMU that fditk exported (None for other tools')."""
-        p = Path(self.unzipdir) / "resources" / "model.toml"
+        p = self._model_toml()
         if not p.is_file():
             return None
         from fditk.model.modelfile import load_model
