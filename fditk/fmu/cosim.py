@@ -330,8 +330,8 @@ def check_faults(faults, duration, joints, *, has_force_input, contact_link, lin
         name = f"fault {spec!r}" if spec else f"fault {f['kind']}@{f['target']}"
         if f["kind"] in ("actuator_loss", "bias") and f["target"] not in joints:
             hint = " (a link takes a collision)" if f["target"] in links else ""
-            raise EffectError(f"{name}: unknown joint {f['target']!r}{hint}; an {f['kind']} "
-                              f"targets one of the joints {list(joints)}")
+            raise EffectError(f"{name}: unknown joint {f['target']!r}{hint}; an actuator "
+                              f"fault targets one of the joints {list(joints)}")
         if f["kind"] in ("collision", "sensor_bias") and not has_force_input:
             raise FMUError(f"{fmu}: has no contact force inputs F_x..F_z for {name}; export "
                            "it with a contact link (contact_link=...)")
