@@ -86,6 +86,9 @@ COSIM_CASES = [
      r"window 3-4 s starts at or after the end of the run \(duration=2 s\): the fault would "
      r"never act"),
     ({"faults": ["bias@joint2:nan-1:1"]}, EffectError, r"window nan-1\.0 is not finite"),
+    ({"faults": ["bias@joint2:1.0002-1.0004:1"]}, EffectError,
+     r"window 1\.0002-1\.0004 s holds no sample time \(dt=0\.001 s\), so the fault would "
+     "never act"),
     ({"faults": ["bias@joint2:0.5-1"]}, EffectError,
      r"a bias needs its value \[N m\], e\.g\. bias@joint2:0\.5-1:1\.5"),
     ({"faults": ["sensor_bias@x:0.5-1"]}, EffectError, r"a sensor_bias needs its value \[N\]"),
@@ -121,7 +124,6 @@ def test_cosim_refuses_bad_parameters(fmu_2r, kw, exc, match):
     assert digest([path]) == before
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("kw, exc, match", COSIM_CASES)
 def test_cli_cosim_refuses_bad_parameters(fmu_2r, tmp_path, kw, exc, match):
     _, path = fmu_2r
@@ -276,7 +278,6 @@ def train_dir(tmp_path_factory):
     return root
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name, value, match", [
     c for c in BANK_PARAMS if c[0] in LEARN_FLAGS and not (
         c[0] in ("n_centers", "max_neurons") and not float(c[1]).is_integer())])

@@ -405,6 +405,24 @@ def fault_inputs(faults, t: float, joints: list) -> tuple:
     return scale, bias, F, Fb
 
 
+def _check_reference(reference, n, nv):
+    """``(q, dq, ddq)`` as ``(n, nv)`` finite arrays, else a ResidualInputError."""
+    try:
+        q, dq, ddq = (np.asarray(a, float) for a in reference)
+    except (TypeError, ValueError):
+        raise ResidualInputError("reference must be three arrays (q, dq, ddq) of shape "
+                                 f"(n_samples, n_joints) = ({n}, {nv})") from None
+    for name, a in (("q", q), ("dq", dq), ("ddq", ddq)):
+        if a.shape != (n, nv):
+            raise ResidualInputError(f"reference {name} has shape {a.shape}; the time grid "
+                                     f"(duration / dt + 1 samples) needs ({n}, {nv})")
+        if not np.all(np.isfinite(a)):
+            row = int(np.argwhere(~np.isfinite(a))[0][0])
+            raise ResidualInputError(f"reference {name} has a NaN or infinite value at row "
+                                     f"{row}")
+    return q, dq, ddq
+
+
 def _diverged(tk, joints, q, dq, dt, substeps, faults, cause=None):
     """The error of a run whose plant state or online residual left the finite numbers."""
     bad = [f"{k}_{j}" for k, arr in (("q", q), ("dq", dq)) for j, v in zip(joints, arr)
@@ -592,10 +610,16 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
                               fmu=fmu_path)
         t = np.arange(0.0, duration + dt / 2, dt)
         n = t.size
+        for f in faults:
+            if not np.any((t >= f["start"]) & (t < f["end"])):
+                raise EffectError(
+                    f"fault {f['kind']}@{f['target']}: the window {f['start']:g}-{f['end']:g}"
+                    f" s holds no sample time (dt={dt:g} s), so the fault would never act; "
+                    "widen the window to at least one sample step, or lower dt")
         if reference is None:
             q_r, dq_r, ddq_r = fourier_trajectory(robot, t, rng=rng, amplitude=0.4)
         else:
-            q_r, dq_r, ddq_r = reference
+            q_r, dq_r, ddq_r = _check_reference(reference, n, nv)
         idyn = SymbolicDynamics(robot).inverse_dynamics()
         m_eff = effective_inertia(robot, q_r, samples=20)
         kp, kd = bandwidth**2 * m_eff, 2 * bandwidth * m_eff
