@@ -14,7 +14,8 @@ import pytest
 import fditk
 from fditk.bank import BankError, IOLog, ObserverBank
 from fditk.errors import EffectError, FditkError, ResidualInputError, RobotModelError
-from fditk.fmu.cosim import check_loop_step, cosimulate, parse_fault
+from fditk.fmu.checks import check_loop_step
+from fditk.fmu.cosim import cosimulate, parse_fault
 from fditk.fmu.export import export_robot_fmu
 from fditk_models import soft_trunk as st
 

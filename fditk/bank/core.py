@@ -147,6 +147,11 @@ A bank of learned RBF FI observers (estimator API).
     thresholds_ : (K + H,) array
     correction_thresholds_ : (H,) array
     hypotheses_ : list of dict
+    y_resolution_ : (p,) array
+        The outputs' measurement resolution over the training logs
+        (:func:`fditk.bank.learning.output_resolution`): no threshold lies below
+        ``threshold_margin x sum_i y_resolution_i / y_scale_i``
+        (:mod:`~fditk.bank.thresholds`).
     local_models_, learning_, adaptive_drift_, drift_, loo_peaks_, notes_
     """
 
@@ -227,6 +232,13 @@ A bank of learned RBF FI observers (estimator API).
         Returns
         -------
         self
+
+        Raises
+        ------
+        BankError
+            A parameter out of its range (:func:`fditk.bank.params.check_params`), a bad
+            training log, a mode none of whose logs moves an output, or an input that
+            never moves (:func:`fditk.bank.learning.check_excitation`).
         """
         check_params(self)
         ref = _learn.check_training_logs(logs_by_mode, self.T)
