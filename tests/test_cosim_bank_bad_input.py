@@ -395,3 +395,14 @@ def test_threshold_floor_is_the_outputs_resolution(small_bank):
         bank.y_resolution_ = res
     thr, _, _ = leave_one_out_thresholds(bank, train)
     np.testing.assert_allclose(thr, bank.thresholds_)
+
+
+def test_input_dynamics_must_be_finite_and_not_negative(tmp_path, train_dir):
+    with pytest.raises(BankError, match=r"input_dynamics\['delay'\]=\[nan\]: must be finite "
+                       "and >= 0 s"):
+        ObserverBank(input_dynamics={"delay": float("nan"), "lag": 0.1}).fit(_train())
+    before = digest(files_under(train_dir))
+    p = fditk_cli("bank", "learn", train_dir, "-o", tmp_path / "b.npz", "--input-dynamics",
+                  "0.2,-1")
+    refused(p, r"input_dynamics\['lag'\]=\[-1\.0\]: must be finite and >= 0 s")
+    assert not (tmp_path / "b.npz").exists() and digest(files_under(train_dir)) == before
