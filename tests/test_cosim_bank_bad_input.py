@@ -406,3 +406,22 @@ def test_input_dynamics_must_be_finite_and_not_negative(tmp_path, train_dir):
                   "0.2,-1")
     refused(p, r"input_dynamics\['lag'\]=\[-1\.0\]: must be finite and >= 0 s")
     assert not (tmp_path / "b.npz").exists() and digest(files_under(train_dir)) == before
+
+
+def test_a_millisecond_clock_is_named(small_bank, tmp_path):
+    """The trunk is sampled at 100 Hz: in milliseconds the median step reads 10 s, longer
+    than the FI window T = 0.5 s can span."""
+    bank, train, root = small_bank
+    ms = [IOLog(1000 * lg.t, lg.y, lg.u, lg.y_names, lg.u_names, f"ms{j}.csv")
+          for j, lg in enumerate(train["nominal"])]
+    match = r"ms0.csv: sample interval 10 s; the FI window T=0.5 s must span at least 2 " \
+            r"samples .*if t is in milliseconds, divide it by 1000"
+    with pytest.raises(BankError, match=match):
+        ObserverBank().fit({"nominal": ms, "pump_voltage": train["pump_voltage"]})
+    with pytest.raises(BankError, match=match):
+        bank.isolate(ms[0])
+    _csv(tmp_path / "ms0.csv", ms[0])
+    before = digest([root / "bank.npz", tmp_path / "ms0.csv"])
+    p = fditk_cli("bank", "isolate", root / "bank.npz", tmp_path / "ms0.csv")
+    refused(p, r"sample interval 10 s.*divide it by 1000")
+    assert digest([root / "bank.npz", tmp_path / "ms0.csv"]) == before

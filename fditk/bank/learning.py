@@ -18,9 +18,22 @@ from fditk.bank.selection import select_inputs
 from fditk.errors import BankError
 from fditk.io.iolog import check_io_log, check_same_columns
 
-__all__ = ["check_training_logs", "normalisation", "output_resolution", "check_excitation",
+__all__ = ["check_sampling", "check_training_logs", "normalisation", "output_resolution", "check_excitation",
            "choose_rbf_inputs", "make_lattice",
            "resolve_input_dynamics", "learn_modes", "check_in_region", "progress_bar"]
+
+
+def check_sampling(log, T, what="the log") -> None:
+    """Refuse a log whose median sample interval exceeds ``T / 2`` [s]: the FI window
+    ``T`` must span at least 2 samples.  A median step of a second or more on a plant the
+    bank observes usually means a clock in milliseconds, and the message says so."""
+    med = float(np.median(np.diff(log.t)))
+    if med > T / 2:
+        hint = (" (a median step of a second or more: if t is in milliseconds, divide it "
+                "by 1000)") if med >= 1.0 else ""
+        raise BankError(f"{log.path or what}: sample interval {med:.4g} s; the FI window "
+                        f"T={T} s must span at least 2 samples (raise T, or record faster)"
+                        + hint)
 
 
 def check_training_logs(logs_by_mode, T):
@@ -38,11 +51,7 @@ def check_training_logs(logs_by_mode, T):
                             "logs per mode (record another run, or split the log)")
         for j, lg in enumerate(logs):
             check_io_log(lg, f"mode {mode!r} log {j}")
-            med = float(np.median(np.diff(lg.t)))
-            if med > T / 2:
-                raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: sample interval "
-                                f"{med:.4g} s; the FI window T={T} s must span at "
-                                "least 2 samples (raise T)")
+            check_sampling(lg, T, f"mode {mode!r} log {j}")
             ref = lg if ref is None else ref
             check_same_columns(lg, ref, f"mode {mode!r} log {j}")
     return ref
