@@ -425,3 +425,34 @@ def test_a_millisecond_clock_is_named(small_bank, tmp_path):
     p = fditk_cli("bank", "isolate", root / "bank.npz", tmp_path / "ms0.csv")
     refused(p, r"sample interval 10 s.*divide it by 1000")
     assert digest([root / "bank.npz", tmp_path / "ms0.csv"]) == before
+
+
+def test_online_bank_refuses_a_bad_sample_and_keeps_its_state(small_bank):
+    """A NaN sample is refused before anything changes: the signals after it are those of
+    the whole-log isolation of the log without that sample (not NaN forever)."""
+    bank, _, _ = small_bank
+    log = _trunk("nominal", [9, 8], duration=4.0)
+    k = 150
+    online = bank.online(backend="vm")
+    sig = []
+    for i in range(len(log.t)):
+        y = log.y[i].copy()
+        if i == k:
+            y[1] = np.nan
+            with pytest.raises(BankError, match=r"sample at t=1\.5 s has a NaN or infinite "
+                               r"value in \['y_z'\]; refused, the observers keep their state"):
+                online.step(log.t[i], y, log.u[i])
+            continue
+        sig.append(online.step(log.t[i], y, log.u[i])[0])
+    keep = np.arange(len(log.t)) != k
+    ref = bank.isolate(IOLog(log.t[keep], log.y[keep], log.u[keep], log.y_names,
+                             log.u_names)).signals
+    assert np.isfinite(sig[-1]).all()
+    np.testing.assert_allclose(np.array(sig), ref, rtol=1e-9, atol=1e-12, equal_nan=True)
+    for t, y, u, match in [(5.0, log.y[0][:2], log.u[0], r"y has 2 values at t=5 s; the "
+                            r"bank takes 4"),
+                           (float("inf"), log.y[0], log.u[0], "t=inf is not finite"),
+                           (5.0, log.y[0], ["a", 1, 2], "is not numbers")]:
+        with pytest.raises(BankError, match=match):
+            online.step(t, y, u)
+    assert online.step(log.t[-1] + 0.01, log.y[-1], log.u[-1])[0].shape == (2,)

@@ -93,6 +93,31 @@ class OnlineBank:
             c_at = cs[j] + w * (cs[j + 1] - cs[j])
         return (c - c_at) / T
 
+    def _checked(self, t, y, u):
+        """``(t, y, u)`` as a float and arrays of the bank's sizes, or a BankError."""
+        b = self.bank
+        try:
+            t = float(t)
+            y = np.asarray(y, float).reshape(-1)
+            u = np.asarray(u, float).reshape(-1)
+        except (TypeError, ValueError):
+            raise BankError(f"online bank: the sample (t={t!r}, y={y!r}, u={u!r}) is not "
+                            "numbers; refused, the observers keep their state") from None
+        for name, arr, names in (("y", y, b.y_names_), ("u", u, b.u_names_)):
+            if arr.size != len(names):
+                raise BankError(f"online bank: {name} has {arr.size} values at t={t:g} s; "
+                                f"the bank takes {len(names)} ({[name + '_' + n for n in names]})")
+        if not np.isfinite(t):
+            raise BankError(f"online bank: t={t} is not finite; refused, the observers keep "
+                            "their state")
+        for name, arr, names in (("y", y, b.y_names_), ("u", u, b.u_names_)):
+            bad = [f"{name}_{n}" for n, v in zip(names, arr) if not np.isfinite(v)]
+            if bad:
+                raise BankError(f"online bank: the sample at t={t:g} s has a NaN or infinite "
+                                f"value in {bad}; refused, the observers keep their state "
+                                "(skip it and feed the next sample)")
+        return t, y, u
+
     def step(self, t, y, u):
         """Feed one sample.
 
@@ -111,9 +136,17 @@ class OnlineBank:
             FI signals (NaN before a full window).
         mode : str or None
             The isolated mode (also in ``self.mode``).
+
+        Raises
+        ------
+        BankError
+            A sample that cannot be used: ``y`` or ``u`` of the wrong length or not
+            numbers, a NaN or infinite value, or ``t`` not after the previous sample's.
+            It is refused *before* any state changes (observers, window, input filter):
+            the next valid sample continues as if the refused one had not been fed.
         """
         b = self.bank
-        t = float(t)
+        t, y, u = self._checked(t, y, u)
         if self._t is not None and not t > self._t:
             raise BankError(f"online bank: t must increase, got {t} after {self._t}")
         self._y[:] = y
