@@ -456,3 +456,25 @@ def test_online_bank_refuses_a_bad_sample_and_keeps_its_state(small_bank):
         with pytest.raises(BankError, match=match):
             online.step(t, y, u)
     assert online.step(log.t[-1] + 0.01, log.y[-1], log.u[-1])[0].shape == (2,)
+
+
+def test_a_bank_file_with_refused_values_does_not_load(small_bank, tmp_path):
+    import copy
+
+    bank, _, root = small_bank
+    bad = copy.copy(bank)
+    bad.threshold_margin = 0.5
+    bad.save(tmp_path / "margin.npz")
+    with pytest.raises(BankError, match=r"margin.npz: .*threshold_margin=0\.5 must be finite "
+                       r"and >= 1.*learn the bank again"):
+        ObserverBank.load(tmp_path / "margin.npz")
+    bad = copy.copy(bank)
+    bad.thresholds_ = np.array([np.nan, 1.0])
+    bad.save(tmp_path / "nan.npz")
+    with pytest.raises(BankError, match=r"nan.npz: thresholds \[nan, 1\.0\] are not one "
+                       "finite, positive value per mode"):
+        ObserverBank.load(tmp_path / "nan.npz")
+    before = digest([tmp_path / "nan.npz", root / "run.csv"])
+    p = fditk_cli("bank", "isolate", tmp_path / "nan.npz", root / "run.csv")
+    refused(p, r"thresholds \[nan, 1\.0\] are not one finite")
+    assert digest([tmp_path / "nan.npz", root / "run.csv"]) == before

@@ -119,4 +119,16 @@ def load_bank(cls, path):
     bank.hypotheses_ = meta.get("hypotheses", [])
     bank.correction_thresholds_ = arrays.get("correction_thresholds", np.zeros(0))
     bank.local_models_ = {m: [None] * k for m, k in meta["n_logs"].items()}
+    from fditk.bank.params import check_params
+
+    try:
+        check_params(bank)
+    except BankError as exc:
+        raise BankError(f"{path}: {exc}; the file holds parameters fditk refuses: learn "
+                        "the bank again (fditk bank learn)") from None
+    thr = np.asarray(bank.thresholds_, float)
+    if thr.shape != (len(bank.modes_) + len(bank.hypotheses_),) or \
+            not np.all(np.isfinite(thr) & (thr > 0)):
+        raise BankError(f"{path}: thresholds {thr.tolist()} are not one finite, positive "
+                        "value per mode; learn the bank again (fditk bank learn)")
     return bank
