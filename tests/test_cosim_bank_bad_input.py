@@ -478,3 +478,15 @@ def test_a_bank_file_with_refused_values_does_not_load(small_bank, tmp_path):
     p = fditk_cli("bank", "isolate", tmp_path / "nan.npz", root / "run.csv")
     refused(p, r"thresholds \[nan, 1\.0\] are not one finite")
     assert digest([tmp_path / "nan.npz", root / "run.csv"]) == before
+
+
+def test_cli_cosim_takes_one_model(fmu_2r, tmp_path):
+    _, path = fmu_2r
+    model = tmp_path / "m.toml"
+    from fditk.model.modelfile import model_toml
+
+    model.write_text(model_toml(fditk.load_robot("planar_2r")))
+    before = digest([path, model])
+    p = fditk_cli("cosim", path, "--robot", "planar_2r", "--model", model, "--duration", "1")
+    refused(p, "give at most one of --robot NAME|URDF and --model model.toml")
+    assert digest([path, model]) == before

@@ -49,6 +49,9 @@ def cmd_cosim(args):
     from fditk.io import write_csv
 
     robot = None
+    if args.model and args.robot:
+        raise UserError("give at most one of --robot NAME|URDF and --model model.toml (the "
+                        "controller's model; neither: the model stored in an fditk FMU)")
     if args.model:
         from fditk.model.modelfile import load_model
         robot = load_model(args.model)
