@@ -490,3 +490,11 @@ def test_cli_cosim_takes_one_model(fmu_2r, tmp_path):
     p = fditk_cli("cosim", path, "--robot", "planar_2r", "--model", model, "--duration", "1")
     refused(p, "give at most one of --robot NAME|URDF and --model model.toml")
     assert digest([path, model]) == before
+
+
+def test_one_fault_given_alone_is_one_fault(fmu_2r):
+    from fditk.fmu.faults import check_faults
+
+    got = check_faults("bias@joint1:0.1-0.2:1", 1.0, ["joint1", "joint2"],
+                       has_force_input=True, contact_link="link2", links=["link1", "link2"])
+    assert got == [{"kind": "bias", "target": "joint1", "start": 0.1, "end": 0.2, "value": 1.0}]

@@ -139,6 +139,8 @@ def check_faults(faults, duration, joints, *, has_force_input, contact_link, lin
     FMUError
         The FMU has no contact force inputs.
     """
+    if isinstance(faults, (str, dict)):
+        faults = [faults]                   # one fault given alone
     out = []
     for f in faults:
         spec = f if isinstance(f, str) else None
