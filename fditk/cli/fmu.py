@@ -122,8 +122,10 @@ def register(sub, common, model_args):
     sp.add_argument("--controller", choices=["pd", "computed_torque"], default="pd",
                     help="PD with inverse-dynamics feed-forward of the reference (default), "
                     "or computed torque")
-    sp.add_argument("--duration", type=float, default=10.0, help="seconds (default 10)")
-    sp.add_argument("--dt", type=float, default=1e-3, help="sample step in s (default 0.001)")
+    sp.add_argument("--duration", type=float, default=10.0, help="seconds, > 0 (default 10)")
+    sp.add_argument("--dt", type=float, default=1e-3, help="sample step in s (default 0.001): at most "
+                    "--duration, below 2 / --gain (the residual's recursion) and below "
+                    "0.05 s (the sampled PD loop, bandwidth 20 rad/s)")
     sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
                     "(default 50)")
     sp.add_argument("--substeps", type=int, default=2, metavar="N",
@@ -133,7 +135,8 @@ def register(sub, common, model_args):
     sp.add_argument("--fault", action="append", metavar="SPEC",
                     help="KIND@TARGET:T0-T1[:VALUE] with KIND actuator_loss (fraction lost), "
                     "bias (N m), collision (Fx,Fy,Fz in N on the contact link) or "
-                    "sensor_bias (N on axis x, y or z); repeatable")
+                    "sensor_bias (N on axis x, y or z); the window within 0..--duration; "
+                    "repeatable")
     sp.add_argument("--noise-dq", type=float, default=0.0, metavar="SD",
                     help="white noise on the measured velocities [rad/s]")
     sp.add_argument("--out", metavar="CSV", help="write the log with the online residuals")
