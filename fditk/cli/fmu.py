@@ -124,8 +124,9 @@ def register(sub, common, model_args):
                     "or computed torque")
     sp.add_argument("--duration", type=float, default=10.0, help="seconds, > 0 (default 10)")
     sp.add_argument("--dt", type=float, default=1e-3,
-                    help="sample step in s (default 0.001): at most --duration, below 2 / --gain (the residual's recursion) and below "
-                    "0.05 s (the sampled PD loop, bandwidth 20 rad/s)")
+                    help="sample step in s (default 0.001): at most --duration, below "
+                    "2 / --gain (the residual's recursion) and below 0.05 s (the sampled "
+                    "PD loop, bandwidth 20 rad/s)")
     sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
                     "(default 50)")
     sp.add_argument("--substeps", type=int, default=2, metavar="N",
