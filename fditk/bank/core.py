@@ -147,6 +147,11 @@ A bank of learned RBF FI observers (estimator API).
     thresholds_ : (K + H,) array
     correction_thresholds_ : (H,) array
     hypotheses_ : list of dict
+    y_resolution_ : (p,) array
+        The outputs' measurement resolution over the training logs
+        (:func:`fditk.bank.learning.output_resolution`): no threshold lies below
+        ``threshold_margin x sum_i y_resolution_i / y_scale_i``
+        (:mod:`~fditk.bank.thresholds`).
     local_models_, learning_, adaptive_drift_, drift_, loo_peaks_, notes_
     """
 
@@ -227,6 +232,13 @@ A bank of learned RBF FI observers (estimator API).
         Returns
         -------
         self
+
+        Raises
+        ------
+        BankError
+            A parameter out of its range (:func:`fditk.bank.params.check_params`), a bad
+            training log, a mode none of whose logs moves an output, or an input that
+            never moves (:func:`fditk.bank.learning.check_excitation`).
         """
         check_params(self)
         ref = _learn.check_training_logs(logs_by_mode, self.T)
@@ -238,8 +250,10 @@ A bank of learned RBF FI observers (estimator API).
                                            self.modes_, self.y_names_)
         (self.y_center_, self.y_scale_, self.u_center_,
          self.u_scale_) = _learn.normalisation(logs_by_mode, self.y_names_)
+        self.y_resolution_, excitation_notes = _learn.check_excitation(
+            logs_by_mode, self.y_names_, self.u_names_)
         sel, note = _learn.choose_rbf_inputs(self, logs_by_mode)
-        self.notes_ = [note] if note else []
+        self.notes_ = excitation_notes + ([note] if note else [])
         self.lattice_ = _learn.make_lattice(sel, self.n_centers, self.max_neurons, self.width,
                                             self.region_margin)
         self.input_dynamics_ = _learn.resolve_input_dynamics(self, logs_by_mode)

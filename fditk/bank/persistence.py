@@ -65,6 +65,8 @@ def save_bank(bank, path, force=False) -> Path:
               "input_lag": bank.input_dynamics_.lag,
               "correction_thresholds": bank.correction_thresholds_,
               "thresholds": bank.thresholds_}
+    if getattr(bank, "y_resolution_", None) is not None:
+        arrays["y_resolution"] = bank.y_resolution_
     for i, m in enumerate(bank.modes_):
         arrays[f"W_{i}"] = bank.weights_[m]
     buf = io.BytesIO()
@@ -106,6 +108,8 @@ def load_bank(cls, path):
     bank.input_dynamics_ = InputDynamics(arrays.get("input_delay", np.zeros(m)),
                                          arrays.get("input_lag", np.zeros(m)))
     bank.thresholds_ = arrays["thresholds"]
+    if "y_resolution" in arrays:
+        bank.y_resolution_ = arrays["y_resolution"]
     bank.weights_ = {m: arrays[f"W_{i}"] for i, m in enumerate(bank.modes_)}
     bank.drift_ = meta["drift"]
     bank.loo_peaks_ = meta["loo_peaks"]
@@ -115,4 +119,16 @@ def load_bank(cls, path):
     bank.hypotheses_ = meta.get("hypotheses", [])
     bank.correction_thresholds_ = arrays.get("correction_thresholds", np.zeros(0))
     bank.local_models_ = {m: [None] * k for m, k in meta["n_logs"].items()}
+    from fditk.bank.params import check_params
+
+    try:
+        check_params(bank)
+    except BankError as exc:
+        raise BankError(f"{path}: {exc}; the file holds parameters fditk refuses: learn "
+                        "the bank again (fditk bank learn)") from None
+    thr = np.asarray(bank.thresholds_, float)
+    if thr.shape != (len(bank.modes_) + len(bank.hypotheses_),) or \
+            not np.all(np.isfinite(thr) & (thr > 0)):
+        raise BankError(f"{path}: thresholds {thr.tolist()} are not one finite, positive "
+                        "value per mode; learn the bank again (fditk bank learn)")
     return bank

@@ -49,6 +49,9 @@ def cmd_cosim(args):
     from fditk.io import write_csv
 
     robot = None
+    if args.model and args.robot:
+        raise UserError("give at most one of --robot NAME|URDF and --model model.toml (the "
+                        "controller's model; neither: the model stored in an fditk FMU)")
     if args.model:
         from fditk.model.modelfile import load_model
         robot = load_model(args.model)
@@ -57,9 +60,15 @@ def cmd_cosim(args):
         robot = load_robot(args.robot)
     if args.out:
         _check_out(args.out, args.force, [args.fmu])
-    res = cosimulate(args.fmu, robot, duration=args.duration, dt=args.dt,
-                     controller=args.controller, faults=args.fault or [], gain=args.gain,
-                     noise_dq=args.noise_dq, method=args.method)
+    from fditk.errors import EffectError
+
+    try:
+        res = cosimulate(args.fmu, robot, duration=args.duration, dt=args.dt,
+                         controller=args.controller, faults=args.fault or [], gain=args.gain,
+                         noise_dq=args.noise_dq, method=args.method,
+                         substeps=args.substeps)
+    except EffectError as exc:
+        raise EffectError(f"--fault: {exc}") from None
     if args.out:
         write_csv(args.out, res.columns(), force=args.force)
     print(res.summary())
@@ -113,16 +122,22 @@ def register(sub, common, model_args):
     sp.add_argument("--controller", choices=["pd", "computed_torque"], default="pd",
                     help="PD with inverse-dynamics feed-forward of the reference (default), "
                     "or computed torque")
-    sp.add_argument("--duration", type=float, default=10.0, help="seconds (default 10)")
-    sp.add_argument("--dt", type=float, default=1e-3, help="sample step in s (default 0.001)")
+    sp.add_argument("--duration", type=float, default=10.0, help="seconds, > 0 (default 10)")
+    sp.add_argument("--dt", type=float, default=1e-3,
+                    help="sample step in s (default 0.001): at most --duration, below "
+                    "2 / --gain (the residual's recursion) and below 0.05 s (the sampled "
+                    "PD loop, bandwidth 20 rad/s)")
     sp.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
                     "(default 50)")
+    sp.add_argument("--substeps", type=int, default=2, metavar="N",
+                    help="RK4 steps per sample of a model-exchange FMU (default 2)")
     sp.add_argument("--method", choices=["trapezoid", "euler"], default="trapezoid",
                     help="residual discretization (default trapezoid)")
     sp.add_argument("--fault", action="append", metavar="SPEC",
                     help="KIND@TARGET:T0-T1[:VALUE] with KIND actuator_loss (fraction lost), "
                     "bias (N m), collision (Fx,Fy,Fz in N on the contact link) or "
-                    "sensor_bias (N on axis x, y or z); repeatable")
+                    "sensor_bias (N on axis x, y or z); the window within 0..--duration; "
+                    "repeatable")
     sp.add_argument("--noise-dq", type=float, default=0.0, metavar="SD",
                     help="white noise on the measured velocities [rad/s]")
     sp.add_argument("--out", metavar="CSV", help="write the log with the online residuals")

@@ -1,12 +1,14 @@
 """Closed-loop co-simulation: an FMU plant stepped with fmpy, a Python controller, and the
 momentum residual running online at every step, on a fault schedule.
 
-Fault specs (CLI ``--fault``): ``KIND@TARGET:T0-T1[:VALUE]`` with
+Fault specs (CLI ``--fault``): ``KIND@TARGET:T0-T1[:VALUE]`` (:mod:`fditk.fmu.faults`) with
 
 * ``actuator_loss@JOINT:8.0-9.0:0.5``: the actuator loses that fraction (1 = total);
 * ``bias@JOINT:2-3:1.5``: adds 1.5 N m;
 * ``collision@LINK:5-5.3:10,0,-5``: a force [N] on the FMU's contact link;
 * ``sensor_bias@x:4-6:0.5``: the force sensor reads 0.5 N too much on x (y, z).
+
+The parameters are checked before the run (:mod:`fditk.fmu.checks`).
 """
 from __future__ import annotations
 
@@ -14,63 +16,29 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fditk.errors import FMUError
+from fditk.errors import EffectError, FMUError, ResidualInputError
+from fditk.fmu.checks import (check_loop_step, check_plant_step, check_reference,
+                              check_robot_matches, check_run)
 from fditk.fmu.export import _ident
+from fditk.fmu.faults import check_fault, check_faults, fault_inputs, parse_fault
 from fditk.fmu.stepping import open_plant
 
-__all__ = ["parse_fault", "cosimulate", "CosimResult"]
+__all__ = ["parse_fault", "check_fault", "check_faults", "check_run", "cosimulate",
+           "CosimResult"]
 
 
-def parse_fault(spec: str) -> dict:
-    """A fault dict from ``KIND@TARGET:T0-T1[:VALUE]`` (see the module docstring)."""
-    try:
-        head, window, *rest = spec.split(":")
-        kind, target = head.split("@")
-        t0, t1 = (float(x) for x in window.split("-"))
-    except ValueError:
-        raise ValueError(f"fault {spec!r}: expected KIND@TARGET:T0-T1[:VALUE], e.g. "
-                         "actuator_loss@joint2:8.0-9.0:0.5") from None
-    if kind not in ("actuator_loss", "bias", "collision", "sensor_bias"):
-        raise ValueError(f"fault {spec!r}: unknown kind {kind!r}; use actuator_loss, bias, "
-                         "collision or sensor_bias")
-    if kind == "sensor_bias" and target not in ("x", "y", "z"):
-        raise ValueError(f"fault {spec!r}: a sensor_bias targets a force axis x, y or z")
-    if t1 <= t0:
-        raise ValueError(f"fault {spec!r}: the window {t0}-{t1} is empty")
-    try:
-        vals = [float(x) for x in rest[0].split(",")] if rest else []
-    except ValueError:
-        raise ValueError(f"fault {spec!r}: {rest[0]!r} is not a number") from None
-    if kind == "collision" and len(vals) != 3:
-        raise ValueError(f"fault {spec!r}: a collision needs a force Fx,Fy,Fz [N]")
-    value = vals if kind == "collision" else (vals[0] if vals else (1.0 if kind ==
-                                                                   "actuator_loss" else 0.0))
-    return {"kind": kind, "target": target, "start": t0, "end": t1, "value": value}
-
-
-def fault_inputs(faults, t: float, joints: list) -> tuple:
-    """The plant's fault inputs at time ``t`` [s] under the schedule ``faults``.
-
-    Returns
-    -------
-    scale, bias : (nv,) arrays
-        Actuator effectiveness and added torque [N m].
-    F, Fbias : (3,) arrays, N
-        Contact force (world axes) and force-sensor bias.
-    """
-    nv = len(joints)
-    scale, bias, F, Fb = np.ones(nv), np.zeros(nv), np.zeros(3), np.zeros(3)
-    for f in faults:
-        if f["start"] <= t < f["end"]:
-            if f["kind"] == "actuator_loss":
-                scale[joints.index(f["target"])] = 1.0 - f["value"]
-            elif f["kind"] == "bias":
-                bias[joints.index(f["target"])] += f["value"]
-            elif f["kind"] == "sensor_bias":
-                Fb["xyz".index(f["target"])] += f["value"]
-            else:
-                F = np.asarray(f["value"], float)
-    return scale, bias, F, Fb
+def _diverged(tk, joints, q, dq, dt, substeps, faults, cause=None):
+    """The error of a run whose plant state or online residual left the finite numbers."""
+    bad = [f"{k}_{j}" for k, arr in (("q", q), ("dq", dq)) for j, v in zip(joints, arr)
+           if not np.isfinite(v) or abs(v) > 1e150]
+    what = f"the plant state {bad} is not finite" if bad else \
+        f"the online residual refused the sample ({cause})"
+    active = [f"{f['kind']}@{f['target']}" for f in faults if f["start"] <= tk < f["end"]]
+    return ResidualInputError(
+        f"the co-simulation diverged at t = {tk:.6g} s: {what}; lower the sample step "
+        f"(now dt={dt:g} s) or raise the RK4 steps per sample (now substeps={substeps}), "
+        "and check the model and the size of the faults"
+        + (f" (active then: {active})" if active else ""))
 
 
 @dataclass
@@ -209,15 +177,27 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
     Returns
     -------
     CosimResult
+
+    Raises
+    ------
+    ResidualInputError
+        A parameter out of range (:func:`check_run`), a ``dt`` the sampled controller
+        or the plant's RK4 cannot take (:func:`check_loop_step`,
+        :func:`check_plant_step`), or a run that diverges (the time and what to change).
+    EffectError
+        A fault that cannot act as given (:func:`parse_fault`, :func:`check_faults`).
+    RobotModelError
+        A model whose joints the FMU does not have.
+    FMUError
+        An FMU that cannot be read or run here.
     """
     from fditk.model.dynamics import SymbolicDynamics
     from fditk.model.trajectory import effective_inertia, fourier_trajectory
     from fditk.residuals.momentum import MomentumResidual
 
-    if controller not in ("pd", "computed_torque"):
-        raise ValueError(f"controller must be 'pd' or 'computed_torque', got {controller!r}")
-    if method not in ("trapezoid", "euler"):
-        raise ValueError(f"method must be 'trapezoid' or 'euler', got {method!r}")
+    check_run(duration, dt, gain, bandwidth=bandwidth, noise_dq=noise_dq, substeps=substeps,
+              controller=controller, method=method)
+    duration, dt = float(duration), float(dt)
     plant = open_plant(fmu_path)
     try:
         if robot is None:
@@ -228,30 +208,40 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
         joints = robot.joint_names
         J = [_ident(j) for j in joints]
         nv = robot.nv
-        faults = [parse_fault(f) if isinstance(f, str) else dict(f) for f in faults]
-        for f in faults:
-            if f["kind"] in ("actuator_loss", "bias") and f["target"] not in joints:
-                raise ValueError(f"fault on unknown joint {f['target']!r}; joints are {joints}")
-            if f["kind"] in ("collision", "sensor_bias") and "F_x" not in plant.vr:
-                raise FMUError(f"{fmu_path}: has no contact force inputs F_x..F_z; export it "
-                               "with a contact link (contact_link=...)")
+        check_robot_matches(plant, robot, joints, fmu_path)
+        faults = check_faults(faults, duration, joints, has_force_input="F_x" in plant.vr,
+                              contact_link=plant.contact_link(), links=robot.link_names(),
+                              fmu=fmu_path)
         t = np.arange(0.0, duration + dt / 2, dt)
         n = t.size
+        for f in faults:
+            if not np.any((t >= f["start"]) & (t < f["end"])):
+                raise EffectError(
+                    f"fault {f['kind']}@{f['target']}: the window {f['start']:g}-{f['end']:g}"
+                    f" s holds no sample time (dt={dt:g} s), so the fault would never act; "
+                    "widen the window to at least one sample step, or lower dt")
         if reference is None:
             q_r, dq_r, ddq_r = fourier_trajectory(robot, t, rng=rng, amplitude=0.4)
         else:
-            q_r, dq_r, ddq_r = reference
+            q_r, dq_r, ddq_r = check_reference(reference, n, nv)
         idyn = SymbolicDynamics(robot).inverse_dynamics()
         m_eff = effective_inertia(robot, q_r, samples=20)
         kp, kd = bandwidth**2 * m_eff, 2 * bandwidth * m_eff
+        # the loop per joint in accelerations: PD torques over the smallest effective
+        # inertia, computed torque's gains as they are
+        check_loop_step(dt, kp / m_eff if controller == "pd" else kp,
+                        kd / m_eff if controller == "pd" else kd, controller, bandwidth)
         online = MomentumResidual(robot, gain, method=method).online()
         plant.set_initial(J, q_r[0], dq_r[0])        # model exchange: on the reference
+        check_plant_step(plant, dt, substeps)
         Q, DQ, TAU, TAP, R = (np.zeros((n, nv)) for _ in range(5))
         has_ft = "F_meas_x" in plant.vr
         FM = np.zeros((n, 3)) if has_ft else None
         gen_noise = np.random.default_rng(rng)
         for k in range(n):
             qk, dqk = plant.read(J)
+            if not (np.all(np.isfinite(qk)) and np.all(np.isfinite(dqk))):
+                raise _diverged(t[k], joints, qk, dqk, dt, substeps, faults)
             dqm = dqk + (noise_dq * gen_noise.standard_normal(nv) if noise_dq else 0.0)
             if controller == "computed_torque":
                 a = ddq_r[k] + kp * (q_r[k] - qk) + kd * (dq_r[k] - dqm)
@@ -276,7 +266,10 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
             if has_ft:
                 plant.set(["Fbias_x", "Fbias_y", "Fbias_z"], Fb)
                 FM[k] = plant.get(["F_meas_x", "F_meas_y", "F_meas_z"])
-            R[k] = online.step(t[k], qk, dqm, tau)
+            try:
+                R[k] = online.step(t[k], qk, dqm, tau)
+            except ResidualInputError as exc:
+                raise _diverged(t[k], joints, qk, dqk, dt, substeps, faults, exc) from None
             Q[k], DQ[k], TAU[k] = qk, dqm, tau
             TAP[k] = plant.get([f"tau_applied_{j}" for j in J]) if f"tau_applied_{J[0]}" in \
                 plant.vr else scale * tau + bias
