@@ -27,7 +27,8 @@ from fditk.bank import (BankError, IOLog, IsolationResult, ObserverBank, read_io
 from fditk.codegen import CodegenError
 from fditk.diagnosis import Diagnosis, DiagnosisResult, FittedEffect, diagnose_logs
 from fditk.errors import (DetectionError, DiagnosisError, FditkError, FditkWarning,
-                          NominalDataWarning, OutputExistsError, ResidualInputError)
+                          NominalDataWarning, OutputExistsError, ResidualInputError,
+                          SimulationError)
 from fditk.fdi import (DetectionResult, Event, FaultDetector, IsolationLogic, Thresholds,
                        calibrate_thresholds, detect_log, isolability_analysis, isolation_matrix,
                        structural_analysis)
@@ -50,6 +51,7 @@ __all__ = [
     "FditkError", "FditkWarning", "NominalDataWarning", "BankError", "CodegenError",
     "DetectionError", "DiagnosisError", "EffectError", "FMUError", "LogFormatError",
     "ModelFileError", "OutputExistsError", "ResidualInputError", "RobotModelError",
+    "SimulationError",
     # io
     "RobotLog", "read_robot_log", "write_csv", "write_json",
     # model

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
            "BankError", "DetectionError", "DiagnosisError", "FMUError", "CodegenError",
-           "ResidualInputError", "OutputExistsError", "NominalDataWarning", "FditkWarning"]
+           "ResidualInputError", "SimulationError", "OutputExistsError", "NominalDataWarning",
+           "FditkWarning"]
 
 
 class FditkError(Exception):
@@ -44,6 +45,11 @@ class DiagnosisError(FditkError, ValueError):
 
 class DetectionError(FditkError, ValueError):
     """Bad input to fault detection (names the parameter and how to fix it)."""
+
+
+class SimulationError(FditkError, ValueError):
+    """A simulation or co-simulation that cannot run as asked: a time grid, step, controller
+    or fault the plant, its integrator or the residual cannot take, or a run that diverges."""
 
 
 class FMUError(FditkError, RuntimeError):

@@ -13,7 +13,7 @@ import pytest
 
 import fditk
 from fditk.bank import BankError, IOLog, ObserverBank
-from fditk.errors import EffectError, FditkError, ResidualInputError, RobotModelError
+from fditk.errors import EffectError, FditkError, RobotModelError, SimulationError
 from fditk.fmu.checks import check_loop_step
 from fditk.fmu.cosim import cosimulate, parse_fault
 from fditk.fmu.export import export_robot_fmu
@@ -62,21 +62,21 @@ def in_flags(pattern):
 
 # (keywords of cosimulate, error, message); duration 2 s unless given
 COSIM_CASES = [
-    ({"dt": 0}, ResidualInputError, r"dt=0 s: the sample step must be finite and positive"),
-    ({"dt": float("nan")}, ResidualInputError, r"dt=nan s: the sample step must be finite"),
-    ({"dt": 5, "duration": 10}, ResidualInputError,
+    ({"dt": 0}, SimulationError, r"dt=0 s: the sample step must be finite and positive"),
+    ({"dt": float("nan")}, SimulationError, r"dt=nan s: the sample step must be finite"),
+    ({"dt": 5, "duration": 10}, SimulationError,
      r"dt=5 s is too long for the sampled pd controller \(bandwidth=20 rad/s\).*"
      r"bandwidth x dt >= 1.*give dt < 0\.05 s"),
-    ({"dt": 0.045}, ResidualInputError,
+    ({"dt": 0.045}, SimulationError,
      r"gain=50 1/s with dt=0\.045 s: K dt = 2\.25 >= 2.*lower dt below 0\.04 s, or lower "
      r"the gain to at most 44\.4 1/s"),
-    ({"duration": -1}, ResidualInputError, r"duration=-1 s: the co-simulation needs a finite, "
+    ({"duration": -1}, SimulationError, r"duration=-1 s: the co-simulation needs a finite, "
      r"positive duration"),
-    ({"duration": 0.5, "dt": 1}, ResidualInputError,
+    ({"duration": 0.5, "dt": 1}, SimulationError,
      r"dt=1 s is longer than duration=0\.5 s.*give dt <= duration"),
-    ({"gain": float("nan")}, ResidualInputError, r"gain=nan 1/s: .*finite and positive"),
-    ({"noise_dq": -1}, ResidualInputError, r"noise_dq=-1 rad/s: .*finite and >= 0"),
-    ({"substeps": 0}, ResidualInputError, r"substeps=0: give an integer >= 1"),
+    ({"gain": float("nan")}, SimulationError, r"gain=nan 1/s: .*finite and positive"),
+    ({"noise_dq": -1}, SimulationError, r"noise_dq=-1 rad/s: .*finite and >= 0"),
+    ({"substeps": 0}, SimulationError, r"substeps=0: give an integer >= 1"),
     ({"faults": ["collision@link9:0.5-1:1,2,3"]}, EffectError,
      r"contact forces on 'link2' only, not on 'link9'; write collision@link2"),
     ({"faults": ["collision@joint2:0.5-1:1,2,3"]}, EffectError,
@@ -97,7 +97,7 @@ COSIM_CASES = [
      r"lost fraction 1\.5 is outside \(0, 1\]"),
     ({"faults": ["bias@knee:0.5-1:1"]}, EffectError,
      r"unknown joint 'knee'; an actuator fault targets one of the joints \['joint1', 'joint2'\]"),
-    ({"faults": ["bias@joint2:0.5-1:1e300"]}, ResidualInputError,
+    ({"faults": ["bias@joint2:0.5-1:1e300"]}, SimulationError,
      r"diverged at t = 0\.50\d* s: the plant state .* is not finite; lower the sample step "
      r"\(now dt=0\.001 s\) or raise the RK4 steps per sample \(now substeps=2\).*"
      r"active then: \['bias@joint2'\]"),
@@ -170,7 +170,7 @@ def test_sampled_loop_limit_is_the_closed_form():
     reaches -1 exactly at w h = 1."""
     w = 20.0
     check_loop_step(0.99 / w, w**2, 2 * w, "pd", w)
-    with pytest.raises(ResidualInputError, match=r"dt=0\.0505 s is too long.*give dt < "
+    with pytest.raises(SimulationError, match=r"dt=0\.0505 s is too long.*give dt < "
                        r"0\.0499 s"):
         check_loop_step(1.01 / w, w**2, 2 * w, "pd", w)
     h = 1.0 / w
@@ -187,7 +187,7 @@ def test_cosim_refuses_an_rk4_step_the_plant_cannot_take(tmp_path):
     robot = robot.with_effects(parse_effect_spec("viscous_friction@joint2=50", robot))
     path = export_robot_fmu(robot, tmp_path / "friction.fmu")
     before = digest([path])
-    with pytest.raises(ResidualInputError, match=r"dt=0\.02 s with substeps=1: an RK4 step of "
+    with pytest.raises(SimulationError, match=r"dt=0\.02 s with substeps=1: an RK4 step of "
                        r"0\.02 s is outside the stability region.*raise substeps to at least "
                        r"[5-7]"):
         cosimulate(path, duration=0.2, dt=0.02, substeps=1)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fditk.errors import ResidualInputError, RobotModelError
+from fditk.errors import RobotModelError, SimulationError
 from fditk.fmu.export import _ident
 
 __all__ = ["MAX_SAMPLES", "check_run", "check_loop_step", "largest_loop_step", "rk4_stable",
@@ -18,7 +18,7 @@ __all__ = ["MAX_SAMPLES", "check_run", "check_loop_step", "largest_loop_step", "
 MAX_SAMPLES = 10_000_000
 
 
-def _number(name, value, err=ResidualInputError):
+def _number(name, value, err=SimulationError):
     try:
         return float(value)
     except (TypeError, ValueError):
@@ -39,59 +39,59 @@ def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
 
     Raises
     ------
-    ResidualInputError
+    SimulationError
         Naming the parameter, its value, the valid range and what to change.
     """
     from fditk.residuals._inputs import KDT_LIMIT, largest_gain
 
     if controller not in ("pd", "computed_torque"):
-        raise ResidualInputError(f"controller={controller!r}; choose 'pd' or "
+        raise SimulationError(f"controller={controller!r}; choose 'pd' or "
                                  "'computed_torque'")
     if method not in ("trapezoid", "euler"):
-        raise ResidualInputError(f"method={method!r}; choose 'trapezoid' or 'euler'")
+        raise SimulationError(f"method={method!r}; choose 'trapezoid' or 'euler'")
     duration, dt = _number("duration", duration), _number("dt", dt)
     if not (np.isfinite(duration) and duration > 0):
-        raise ResidualInputError(f"duration={duration:g} s: the co-simulation needs a finite, "
+        raise SimulationError(f"duration={duration:g} s: the co-simulation needs a finite, "
                                  "positive duration, e.g. duration=10")
     if not (np.isfinite(dt) and dt > 0):
-        raise ResidualInputError(f"dt={dt:g} s: the sample step must be finite and positive "
+        raise SimulationError(f"dt={dt:g} s: the sample step must be finite and positive "
                                  "(e.g. dt=0.001)")
     if dt > duration:
-        raise ResidualInputError(f"dt={dt:g} s is longer than duration={duration:g} s: the "
+        raise SimulationError(f"dt={dt:g} s is longer than duration={duration:g} s: the "
                                  "run would hold one sample; give dt <= duration (typically "
                                  "dt=0.001)")
     n = int(np.floor(duration / dt + 0.5)) + 1
     if n > MAX_SAMPLES:
-        raise ResidualInputError(f"duration={duration:g} s at dt={dt:g} s makes {n} samples, "
+        raise SimulationError(f"duration={duration:g} s at dt={dt:g} s makes {n} samples, "
                                  f"more than {MAX_SAMPLES}; shorten the duration or raise dt")
     bandwidth = _number("bandwidth", bandwidth)
     if not (np.isfinite(bandwidth) and bandwidth > 0):
-        raise ResidualInputError(f"bandwidth={bandwidth:g} rad/s must be finite and positive")
+        raise SimulationError(f"bandwidth={bandwidth:g} rad/s must be finite and positive")
     if controller == "pd" and bandwidth * dt >= 1.0:
         # the PD loop over the smallest effective inertia is q'' = -w² q - 2 w dq, held over
         # a sample: stable exactly while w dt < 1 (check_loop_step)
-        raise ResidualInputError(
+        raise SimulationError(
             f"dt={dt:g} s is too long for the sampled pd controller (bandwidth={bandwidth:g} "
             f"rad/s): with its command held over a sample the closed loop is unstable for "
             f"bandwidth x dt >= 1 and the plant diverges; give dt < {1.0 / bandwidth:.3g} s "
             "(typically dt=0.001)")
     gain = _number("gain", gain)
     if not (np.isfinite(gain) and gain > 0):
-        raise ResidualInputError(f"gain={gain:g} 1/s: the residual gain must be finite and "
+        raise SimulationError(f"gain={gain:g} 1/s: the residual gain must be finite and "
                                  "positive (default 50)")
     if gain * dt >= KDT_LIMIT:
-        raise ResidualInputError(
+        raise SimulationError(
             f"gain={gain:g} 1/s with dt={dt:g} s: K dt = {gain * dt:.3g} >= 2, where the "
             "residual's discrete recursion diverges (euler) or oscillates (trapezoid); lower "
             f"dt below {KDT_LIMIT / gain:.3g} s, or lower the gain to at most "
             f"{largest_gain(dt):g} 1/s (a residual filters well below 2 / dt)")
     noise_dq = _number("noise_dq", noise_dq)
     if not (np.isfinite(noise_dq) and noise_dq >= 0):
-        raise ResidualInputError(f"noise_dq={noise_dq:g} rad/s: the velocity noise's standard "
+        raise SimulationError(f"noise_dq={noise_dq:g} rad/s: the velocity noise's standard "
                                  "deviation must be finite and >= 0")
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or \
             substeps < 1:
-        raise ResidualInputError(f"substeps={substeps!r}: give an integer >= 1 (RK4 steps "
+        raise SimulationError(f"substeps={substeps!r}: give an integer >= 1 (RK4 steps "
                                  "per sample)")
 
 
@@ -128,13 +128,13 @@ def check_loop_step(dt, kp, kd, controller, bandwidth) -> None:
 
     Raises
     ------
-    ResidualInputError
+    SimulationError
         Naming ``dt``, the controller, ``bandwidth`` and the largest usable ``dt``.
     """
     if _loop_stable(dt, kp, kd):
         return
     hmax = largest_loop_step(kp, kd, dt)
-    raise ResidualInputError(
+    raise SimulationError(
         f"dt={dt:g} s is too long for the sampled {controller} controller "
         f"(bandwidth={bandwidth:g} rad/s): its command, held over a sample, makes the closed "
         f"loop unstable and the plant diverges; give dt < {hmax:g} s (for the default PD "
@@ -159,7 +159,7 @@ def check_plant_step(plant, dt, substeps) -> None:
 
     Raises
     ------
-    ResidualInputError
+    SimulationError
         Naming ``dt``, ``substeps`` and the largest usable step.
     """
     if not hasattr(plant, "_f") or plant.nx == 0:
@@ -183,7 +183,7 @@ def check_plant_step(plant, dt, substeps) -> None:
     if lam.size == 0 or np.all(rk4_stable(lam * h)):
         return
     fast = float(np.max(np.abs(lam)))
-    raise ResidualInputError(
+    raise SimulationError(
         f"dt={dt:g} s with substeps={substeps}: an RK4 step of {h:g} s is outside the "
         f"stability region for the plant's fastest damped mode (|lambda| = {fast:.4g} 1/s; "
         f"RK4 needs |lambda| h <= 2.78 on the real axis); lower dt below "
@@ -212,18 +212,18 @@ def check_robot_matches(plant, robot, joints, fmu) -> None:
 
 
 def check_reference(reference, n, nv):
-    """``(q, dq, ddq)`` as ``(n, nv)`` finite arrays, else a ResidualInputError."""
+    """``(q, dq, ddq)`` as ``(n, nv)`` finite arrays, else a SimulationError."""
     try:
         q, dq, ddq = (np.asarray(a, float) for a in reference)
     except (TypeError, ValueError):
-        raise ResidualInputError("reference must be three arrays (q, dq, ddq) of shape "
+        raise SimulationError("reference must be three arrays (q, dq, ddq) of shape "
                                  f"(n_samples, n_joints) = ({n}, {nv})") from None
     for name, a in (("q", q), ("dq", dq), ("ddq", ddq)):
         if a.shape != (n, nv):
-            raise ResidualInputError(f"reference {name} has shape {a.shape}; the time grid "
+            raise SimulationError(f"reference {name} has shape {a.shape}; the time grid "
                                      f"(duration / dt + 1 samples) needs ({n}, {nv})")
         if not np.all(np.isfinite(a)):
             row = int(np.argwhere(~np.isfinite(a))[0][0])
-            raise ResidualInputError(f"reference {name} has a NaN or infinite value at row "
+            raise SimulationError(f"reference {name} has a NaN or infinite value at row "
                                      f"{row}")
     return q, dq, ddq

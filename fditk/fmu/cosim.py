@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fditk.errors import EffectError, FMUError, ResidualInputError
+from fditk.errors import EffectError, FMUError, ResidualInputError, SimulationError
 from fditk.fmu.checks import (check_loop_step, check_plant_step, check_reference,
                               check_robot_matches, check_run)
 from fditk.fmu.export import _ident
@@ -34,7 +34,7 @@ def _diverged(tk, joints, q, dq, dt, substeps, faults, cause=None):
     what = f"the plant state {bad} is not finite" if bad else \
         f"the online residual refused the sample ({cause})"
     active = [f"{f['kind']}@{f['target']}" for f in faults if f["start"] <= tk < f["end"]]
-    return ResidualInputError(
+    return SimulationError(
         f"the co-simulation diverged at t = {tk:.6g} s: {what}; lower the sample step "
         f"(now dt={dt:g} s) or raise the RK4 steps per sample (now substeps={substeps}), "
         "and check the model and the size of the faults"
@@ -180,7 +180,7 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
 
     Raises
     ------
-    ResidualInputError
+    SimulationError
         A parameter out of range (:func:`check_run`), a ``dt`` the sampled controller
         or the plant's RK4 cannot take (:func:`check_loop_step`,
         :func:`check_plant_step`), or a run that diverges (the time and what to change).
