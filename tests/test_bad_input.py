@@ -218,3 +218,66 @@ def test_residual_of_a_log_in_degrees_is_refused(tmp_path):
     p = fditk_cli("residual", f, "--robot", "planar_2r", "--json", tmp_path / "r.json")
     assert p.returncode == 2 and "outside the joint limits" in p.stderr, p.stderr
     assert not (tmp_path / "r.json").exists() and digest([f]) == before
+
+
+@pytest.mark.parametrize("command", ["residual", "diagnose", "detect"])
+@pytest.mark.parametrize("make, match", [
+    ("ms", r"median sample interval is 2 s.*milliseconds"),
+    ("gap", r"line 5002: a gap of 1000 s"),
+    ("semicolon", r"separated by ';'"),
+    ("empty", r"empty file"),
+    ("binary", r"binary file"),
+    ("folder", r"is a directory"),
+])
+def test_the_commands_refuse_unusable_logs(tmp_path, command, make, match):
+    cols = _log_columns()
+    if make == "ms":
+        cols["t"] = cols["t"] * 1000.0
+        f = fditk.write_csv(tmp_path / "log.csv", cols)
+    elif make == "gap":
+        cols["t"] = np.where(np.arange(cols["t"].size) >= 5000, cols["t"] + 1000.0, cols["t"])
+        f = fditk.write_csv(tmp_path / "log.csv", cols)
+    elif make == "semicolon":
+        f = _write(tmp_path, "log.csv", LOG.read_bytes().replace(b",", b";"))
+    elif make == "empty":
+        f = _write(tmp_path, "log.csv", b"")
+    elif make == "binary":
+        f = _write(tmp_path, "log.csv", bytes(range(256)) * 8)
+    else:
+        f = tmp_path / "logs"
+        f.mkdir()
+    before = digest([f]) if f.is_file() else {}
+    extra = ["--nominal-until", "5"] if command == "detect" else []
+    p = fditk_cli(command, f, "--robot", "planar_2r", *extra, "--json", tmp_path / "o.json")
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert "Traceback" not in p.stderr and str(f) in p.stderr, p.stderr
+    import re
+    assert re.search(match, p.stderr), p.stderr
+    assert not (tmp_path / "o.json").exists()
+    if before:
+        assert digest([f]) == before
+
+
+def test_gzip_log_through_the_command_line(tmp_path):
+    gz = _write(tmp_path, "log.csv.gz", gzip.compress(LOG.read_bytes()))
+    p = fditk_cli("residual", gz, "--robot", "planar_2r", "--json", tmp_path / "gz.json")
+    q = fditk_cli("residual", LOG, "--robot", "planar_2r", "--json", tmp_path / "plain.json")
+    assert p.returncode == 0 and q.returncode == 0, p.stderr + q.stderr
+    import json
+    a = json.loads((tmp_path / "gz.json").read_text())
+    b = json.loads((tmp_path / "plain.json").read_text())
+    assert a["residual_rms"] == b["residual_rms"] and a["samples"] == b["samples"]
+
+
+def test_an_unwritable_folder_is_named_before_the_computation(tmp_path, monkeypatch):
+    """(As root every folder is writable, so the permission answer is simulated.)"""
+    import os
+
+    from fditk.errors import OutputExistsError
+    from fditk.io.files import plan_outputs
+
+    real = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if str(p) == str(tmp_path)
+                        else real(p, mode))
+    with pytest.raises(OutputExistsError, match=r"--json: the folder .* is not writable"):
+        plan_outputs({"--json": tmp_path / "sub" / "x.json"}, [])

@@ -104,6 +104,20 @@ def _open_text(path: Path):
     return opener(path, "rt", encoding="utf-8-sig", newline="")
 
 
+def _parse_header(path, line):
+    """The column names of a header line; a clear error for another separator than ','."""
+    header = [h.strip() for h in next(csv.reader([line]))] if line.strip() else []
+    if not header or all(not h for h in header):
+        raise LogFormatError(f"{path}: the header line is empty; {_HEADER_HINT}")
+    if len(header) == 1:
+        for sep, name in ((";", "';'"), ("\t", "tab"), ("|", "'|'")):
+            if sep in header[0]:
+                raise LogFormatError(f"{path}: the columns are separated by {name}; fditk reads "
+                                     "comma-separated files (header t,q_<joint>,...): convert "
+                                     "the separator to ','")
+    return header
+
+
 def read_table(path) -> tuple[list, np.ndarray]:
     """Read a numeric CSV with a header: ``(column names, (n, m) array)``.
 
@@ -129,15 +143,7 @@ def read_table(path) -> tuple[list, np.ndarray]:
     lines = text.splitlines()
     if not lines:
         raise LogFormatError(f"{path}: empty file; {_HEADER_HINT}")
-    header = [h.strip() for h in next(csv.reader([lines[0]]))] if lines[0].strip() else []
-    if not header or all(not h for h in header):
-        raise LogFormatError(f"{path}: the header line is empty; {_HEADER_HINT}")
-    if len(header) == 1:
-        for sep, name in ((";", "';'"), ("\t", "tab"), ("|", "'|'")):
-            if sep in header[0]:
-                raise LogFormatError(f"{path}: the columns are separated by {name}; fditk reads "
-                                     "comma-separated files (header t,q_<joint>,...): convert "
-                                     "the separator to ','")
+    header = _parse_header(path, lines[0])
     if any(not h for h in header):
         raise LogFormatError(f"{path}: empty column name in the header (column "
                              f"{[i + 1 for i, h in enumerate(header) if not h]})")
@@ -288,5 +294,10 @@ def log_joints(path) -> list:
     """Joint names that have a ``q_<joint>`` column in a log's header."""
     path = Path(path)
     with _open_text(path) as fh:
-        header = next(csv.reader(fh), [])
-    return [h.strip()[2:] for h in header if h.strip().startswith("q_")]
+        try:
+            line = fh.readline()
+        except UnicodeDecodeError as exc:
+            raise LogFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                                 "save the log as UTF-8 CSV") from None
+    header = _parse_header(path, line)
+    return [h[2:] for h in header if h.startswith("q_")]
