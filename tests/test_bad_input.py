@@ -1,6 +1,16 @@
 """Bad input: every case gets a clear error naming the file, column or parameter, and no
-input file changes (issue "nothing lost, nothing silent"). API-level cases here; the
-command-line cases run the ``fditk`` command in a subprocess."""
+input file changes (issue "nothing lost, nothing silent").
+
+Here: outputs (never an input, never two on one path, never replaced without --force,
+never a special file, folders checked first), log formats, time units, gaps, degrees and
+URDF bodies, through the API and the ``fditk`` command in a subprocess. Each room keeps
+its own cases beside it: ``test_residual_bad_input.py`` (gains, non-finite samples, the
+online residual, damaged cached libraries in ``test_codegen.py``),
+``test_detect_bad_input.py`` (nominal windows, detection parameters, the lecture
+example's exact events), ``test_diagnose_bad_input.py`` (unexcited logs, effect domains
+however a model is given), ``test_cosim_bank_bad_input.py`` (co-simulation steps, windows
+and faults; bank parameters and unexcited modes), ``test_outputs.py`` (the output rule
+and the atomic, strict-JSON writer)."""
 import gzip
 import hashlib
 import subprocess
