@@ -150,7 +150,7 @@ def test_cli_lecture_example(tmp_path):
         assert made["set_by"] == "floor" and made["threshold"] == d["thresholds"][j]
         assert "torque resolution" in made["why"] and "discretisation" in made["why"]
     assert d["nominal"]["resolution"] == 1e-3 and d["nominal"]["startup"] == pytest.approx(0.1)
-    assert "set by" in p.stdout and "floor on joint1, joint2" in p.stdout
+    assert "set by" in p.stdout and "floor on joint1: " in p.stdout and "floor on joint2: " in p.stdout
     assert "collision" not in p.stdout
     assert _sha([log, LECTURE_LOG]) == before
 

@@ -136,8 +136,8 @@ class DetectionResult:
                 row += f" {b:14.4g} {pct:10.1f}%"
             lines.append(row)
         floored = [j for j in self.joints if parts[j]["set_by"] == "floor"]
-        if floored:
-            lines.append(f"floor on {', '.join(floored)}: {parts[floored[0]]['why']}")
+        for j in floored:
+            lines.append(f"floor on {j}: {parts[j]['why']}")
         if not self.events:
             lines.append("no fault or collision detected")
         for e in self.events:
