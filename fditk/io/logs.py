@@ -104,6 +104,18 @@ def _open_text(path: Path):
     return opener(path, "rt", encoding="utf-8-sig", newline="")
 
 
+def _read_text(path: Path, first_line=False) -> str:
+    """The whole text of a log (or its first line), decoded; LogFormatError on failure."""
+    with _open_text(path) as fh:
+        try:
+            return fh.readline() if first_line else fh.read()
+        except UnicodeDecodeError as exc:
+            raise LogFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
+                                 "save the log as UTF-8 CSV") from None
+        except (OSError, EOFError) as exc:
+            raise LogFormatError(f"{path}: cannot be read ({exc})") from None
+
+
 def _parse_header(path, line):
     """The column names of a header line; a clear error for another separator than ','."""
     header = [h.strip() for h in next(csv.reader([line]))] if line.strip() else []
@@ -132,14 +144,7 @@ def read_table(path) -> tuple[list, np.ndarray]:
         non-finite values (naming column and row).
     """
     path = Path(path)
-    with _open_text(path) as fh:
-        try:
-            text = fh.read()
-        except UnicodeDecodeError as exc:
-            raise LogFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
-                                 "save the log as UTF-8 CSV") from None
-        except (OSError, EOFError) as exc:
-            raise LogFormatError(f"{path}: cannot be read ({exc})") from None
+    text = _read_text(path)
     lines = text.splitlines()
     if not lines:
         raise LogFormatError(f"{path}: empty file; {_HEADER_HINT}")
@@ -293,11 +298,5 @@ def read_robot_log(path, joints=None) -> RobotLog:
 def log_joints(path) -> list:
     """Joint names that have a ``q_<joint>`` column in a log's header."""
     path = Path(path)
-    with _open_text(path) as fh:
-        try:
-            line = fh.readline()
-        except UnicodeDecodeError as exc:
-            raise LogFormatError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); "
-                                 "save the log as UTF-8 CSV") from None
-    header = _parse_header(path, line)
+    header = _parse_header(path, _read_text(path, first_line=True))
     return [h[2:] for h in header if h.startswith("q_")]
