@@ -96,3 +96,14 @@ def test_registered_plants_are_found():
 
 def test_typed_package():
     assert (PKG / "py.typed").is_file()
+
+
+@pytest.mark.parametrize("mod", [m for m in MODULES if m.startswith("fditk.cli")])
+def test_the_command_line_does_no_numerics_or_plotting(mod):
+    path, tree = _tree(mod)
+    for node in ast.walk(tree):
+        names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                 else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+        for name in names:
+            assert not name.split(".")[0] in ("numpy", "matplotlib", "scipy"), \
+                f"{path}:{node.lineno} imports {name}: compute in the library, print its result"
