@@ -203,8 +203,8 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
         if robot is None:
             robot = plant.fditk_model()
             if robot is None:
-                raise FMUError(f"{fmu_path}: not made by fditk; pass the robot model "
-                               "(--robot or --model)")
+                raise FMUError(f"{fmu_path}: not made by fditk, so it holds no robot model; "
+                               "give the robot model it simulates (robot=ROBOT)")
         joints = robot.joint_names
         J = [_ident(j) for j in joints]
         nv = robot.nv
