@@ -53,9 +53,9 @@ def _learn_options(args) -> dict:
 
 def cmd_bank_learn(args):
     from fditk.bank import ObserverBank, read_training_dir
-    from fditk.io import check_output_path, write_json
+    from fditk.io import write_json
 
-    out = check_output_path(args.out, force=args.force)
+    out = Path(args.out)                    # checked by the CLI's output plan
     kw = _learn_options(args)
     bank = ObserverBank(learning=args.learning, merge_rule=args.merge, progress=True,
                         threshold_rule=args.threshold_rule, **kw)

@@ -23,10 +23,6 @@ def write_result_json(path, obj):
     write_json(path, obj)
 
 
-#: Every command writes strict JSON (non-finite numbers as null) through one writer.
-_write_json = write_result_json
-
-
 #: Arguments that name outputs, as ``dest: flag``.
 OUTPUTS = {"json": "--json", "out": "--out", "report": "--report", "save_model": "--save-model"}
 #: Arguments that may name input files or folders.

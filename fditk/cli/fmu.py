@@ -3,35 +3,13 @@ from __future__ import annotations
 
 import argparse
 
-from fditk.cli.common import UserError
-
-
-def _write_json(path, obj):
-    if path is not None:
-        from fditk.io.files import write_json
-
-        write_json(path, obj)
-
-
-def _check_out(out, force, inputs=()):
-    """The output rule of fditk.io.files.check_output_path, told in flags."""
-    from fditk.errors import OutputExistsError
-    from fditk.io.files import check_output_path
-
-    try:
-        check_output_path(out, inputs, force)
-    except OutputExistsError as exc:
-        if "input" in str(exc):
-            raise UserError(f"{out}: refusing to overwrite an input file; choose another "
-                            "--out") from None
-        raise UserError(f"{out} exists; pass --force to replace it") from None
+from fditk.cli.common import UserError, write_result_json
 
 
 def cmd_fmu_export(args):
     from fditk.fmu.catalog import export_plant
     from fditk.plants import fmu_plant
 
-    _check_out(args.out, args.force)
     if fmu_plant(args.model) is not None:
         if args.fmi != 3:
             raise UserError(f"the {args.model} plant is exported as FMI 3.0 model exchange "
@@ -41,7 +19,7 @@ def cmd_fmu_export(args):
     res = export_plant(args.model, args.out, fmi=args.fmi, contact_link=args.contact_link,
                        force=args.force)
     print(res.summary())
-    _write_json(args.json, res.to_dict())
+    write_result_json(args.json, res.to_dict())
 
 
 def cmd_cosim(args):
@@ -58,8 +36,6 @@ def cmd_cosim(args):
     elif args.robot:
         from fditk.model.robots import load_robot
         robot = load_robot(args.robot)
-    if args.out:
-        _check_out(args.out, args.force, [args.fmu])
     from fditk.errors import EffectError
 
     try:
@@ -74,7 +50,7 @@ def cmd_cosim(args):
     print(res.summary())
     if args.out:
         print(f"log with online residuals written to {args.out}")
-    _write_json(args.json, {**res.to_dict(), "out": args.out})
+    write_result_json(args.json, {**res.to_dict(), "out": args.out})
 
 
 def register(sub, common, model_args):
