@@ -79,3 +79,15 @@ def random_log(robot, n=400, seed=0):
     dq = 0.5 * w * np.cos(w * t[:, None]) + 0.01 * rng.standard_normal((n, robot.nv))
     tau = rng.normal(size=(n, robot.nv))
     return t, q, dq, tau
+
+
+@pytest.fixture(scope="module")
+def fmu_2r(tmp_path_factory):
+    """The lecture's 2R robot and its FMI 3.0 model-exchange FMU with a contact link."""
+    import fditk
+    from fditk.fmu.export import export_robot_fmu
+
+    robot = fditk.load_robot("planar_2r")
+    path = export_robot_fmu(robot, tmp_path_factory.mktemp("fmu") / "planar_2r.fmu",
+                            contact_link="link2")
+    return robot, path

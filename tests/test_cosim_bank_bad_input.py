@@ -41,14 +41,6 @@ def refused(p, pattern):
 
 
 # ------------------------------------------------------------------ co-simulation
-@pytest.fixture(scope="module")
-def fmu_2r(tmp_path_factory):
-    robot = fditk.load_robot("planar_2r")
-    path = export_robot_fmu(robot, tmp_path_factory.mktemp("fmu") / "planar_2r.fmu",
-                            contact_link="link2")
-    return robot, path
-
-
 #: The cosim flags of the library's parameters.
 FLAGS = {"dt": "--dt", "duration": "--duration", "gain": "--gain", "noise_dq": "--noise-dq",
          "substeps": "--substeps"}

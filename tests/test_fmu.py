@@ -15,14 +15,6 @@ from fditk.fdi.detector import FaultDetector, calibrate_thresholds
 from fditk.fmu.export import FMUError, FMUPlant, export_robot_fmu
 
 
-@pytest.fixture(scope="module")
-def fmu_2r(tmp_path_factory):
-    robot = fditk.load_robot("planar_2r")
-    path = export_robot_fmu(robot, tmp_path_factory.mktemp("fmu") / "planar_2r.fmu",
-                            contact_link="link2")
-    return robot, path
-
-
 def test_export_validates_and_dumps(fmu_2r, capsys):
     import fmpy
     from fmpy.validation import validate_fmu
