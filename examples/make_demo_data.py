@@ -10,10 +10,11 @@
   URDF lacks; the answer key is in ``ur5_hidden_effects.json`` (read it only after
   running the diagnosis).
 
-``python examples/make_demo_data.py [OUTDIR]``
+``python examples/make_demo_data.py [OUTDIR] [--force]`` (default OUTDIR: ``examples/data``;
+existing files are replaced only with ``--force``).
 """
+import argparse
 import json
-import sys
 from pathlib import Path
 
 import fditk
@@ -28,8 +29,14 @@ HIDDEN = [fditk.ViscousFriction("elbow_joint", fv=1.5),
 HERE = Path(__file__).resolve().parent
 
 
-def make(outdir=HERE / "data"):
+NAMES = ("planar_2r_faults.csv", "ur5_hidden_effects.csv", "ur5_hidden_effects.json")
+
+
+def make(outdir=HERE / "data", force=False):
+    """Write the three demo files into ``outdir``; refuses to replace any without ``force``."""
+    from fditk.io.files import plan_outputs, write_text
     outdir = Path(outdir)
+    plan_outputs({name: outdir / name for name in NAMES}, force=force, force_hint="--force")
     outdir.mkdir(parents=True, exist_ok=True)
     sim = planar_2r.lecture_fault_scenario("total", duration=25.0, dt=2e-3)
     path = sim.save(outdir / "planar_2r_faults.csv", digits=10)
@@ -38,12 +45,27 @@ def make(outdir=HERE / "data"):
                              noise_q=2e-5, noise_dq=1e-3, rng=7)
     path2 = sim2.save(outdir / "ur5_hidden_effects.csv", extra=False, digits=9)
     key = outdir / "ur5_hidden_effects.json"
-    key.write_text(json.dumps({"robot": "ur5", "hidden_effects": [
+    write_text(key, json.dumps({"robot": "ur5", "hidden_effects": [
         {"effect": e.name, "joints": e.joints, "parameters": e.public_parameters()}
         for e in HIDDEN], "noise": {"q_rad": 2e-5, "dq_rad_s": 1e-3}}, indent=2) + "\n")
-    return [path, path2]
+    return [path, path2, key]
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description="Regenerate fditk's bundled demo logs "
+                                 "(deterministic).")
+    ap.add_argument("outdir", nargs="?", default=str(HERE / "data"),
+                    help="folder for the logs (default: examples/data next to this script)")
+    ap.add_argument("--force", action="store_true", help="replace existing files")
+    args = ap.parse_args(argv)
+    from fditk.errors import FditkError
+    try:
+        paths = make(args.outdir, force=args.force)
+    except FditkError as e:
+        ap.exit(2, f"make_demo_data.py: error: {e}\n")
+    for p in paths:
+        print(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
 
 
 if __name__ == "__main__":
-    for p in make(*sys.argv[1:2]):
-        print(f"wrote {p} ({p.stat().st_size / 1e6:.2f} MB)")
+    main()

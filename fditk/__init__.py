@@ -34,8 +34,8 @@ from fditk.fdi import (DetectionResult, Event, FaultDetector, IsolationLogic, Th
                        structural_analysis)
 from fditk.fmu import FMUError, cosimulate, export_plant, export_robot_fmu
 from fditk.io import LogFormatError, RobotLog, read_robot_log, write_csv, write_json
-from fditk.model import (EFFECTS, ROBOTS, ActuatorGain, Armature, CoulombFriction, Effect,
-                         EffectError, LinkInertia, ModelFileError, Payload, Robot,
+from fditk.model import (EFFECTS, ROBOTS, ActuatorGain, Armature, CoulombFriction, Domain,
+                         Effect, EffectError, Param, LinkInertia, ModelFileError, Payload, Robot,
                          RobotModelError, SimulationResult, StribeckFriction, SymbolicDynamics,
                          TorqueBias, ViscousFriction, load_model, load_robot, lock_missing,
                          make_effect, register_effect, save_model, simulate)
@@ -56,7 +56,7 @@ __all__ = [
     "RobotLog", "read_robot_log", "write_csv", "write_json",
     # model
     "ROBOTS", "Robot", "load_robot", "lock_missing", "SymbolicDynamics", "EFFECTS", "Effect",
-    "ActuatorGain", "Armature", "CoulombFriction", "LinkInertia", "Payload",
+    "Domain", "Param", "ActuatorGain", "Armature", "CoulombFriction", "LinkInertia", "Payload",
     "StribeckFriction", "TorqueBias", "ViscousFriction", "make_effect", "register_effect",
     "load_model", "save_model", "SimulationResult", "simulate",
     # residuals

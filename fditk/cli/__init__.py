@@ -9,6 +9,7 @@ import sys
 from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
 from fditk.cli.common import UserError, plan_command_outputs
 from fditk.errors import FditkError
+from fditk.plants import load_effect_plugins
 
 __all__ = ["build_parser", "main", "UserError"]
 
@@ -39,6 +40,10 @@ def build_parser():
         description="Model-based fault detection, isolation and model-discrepancy diagnosis "
                     "of robots.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--plugin", action="append", default=[], metavar="MODULE|FILE.py",
+                   help="import a module (or .py file) that registers your own effects "
+                        "before the command runs, so model files naming them load; "
+                        "repeatable (packages can use the 'fditk.effects' entry point)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
     def common(sp):
@@ -114,6 +119,7 @@ def main(argv=None) -> int:
         parser.parse_args([args.command, "--help"] if args.command else ["--help"])
         return 0
     try:
+        load_effect_plugins(args.plugin)
         plan_command_outputs(args)
         args.func(args)
         sys.stdout.flush()
