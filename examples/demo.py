@@ -21,6 +21,7 @@ from pathlib import Path
 os.environ.setdefault("MPLBACKEND", "Agg")     # the demo writes files; it opens no window
 
 from fditk.cli import main as fditk_main
+from fditk.io.files import write_text
 
 HERE = Path(__file__).resolve().parent
 
@@ -75,15 +76,18 @@ def main(out="out/demo", fast=False):
     lecture_2r_faults.main(out / "lecture_2r", fast=fast)
 
     index = out / "index.html"
+    lecture = "".join(f"<li><a href='lecture_2r/{png.name}'>{html.escape(png.stem)}</a></li>"
+                      for png in sorted((out / "lecture_2r").glob("*.png")))
     body = "".join(f"<tr><td>{html.escape(a)}</td><td>{html.escape(b)}</td><td>{p}</td>"
                    f"<td>{_s(v)}</td><td>{_s(e)}</td></tr>" for a, b, p, v, e in rows)
-    index.write_text(
+    write_text(index,
         "<!DOCTYPE html><html><head><meta charset='utf-8'><title>fditk demo</title></head>"
         "<body style='font-family:sans-serif;max-width:900px;margin:2em auto'>"
         "<h1>fditk demo</h1><ol>"
         "<li><a href='diagnosis/report.html'>Diagnosis</a> of a UR5 log against its URDF</li>"
         "<li><a href='rerun/report.html'>Re-run</a> with the model file it suggested</li>"
         "<li><a href='faults/report.html'>Actuator faults</a> of the lecture's 2R robot</li>"
+        f"<li>The lecture's 2R plots: <ul>{lecture}</ul></li>"
         "</ol><h2>Answer key vs found</h2><table border=1 cellpadding=4><tr><th>effect</th>"
         f"<th>joint</th><th>parameter</th><th>true</th><th>found</th></tr>{body}</table>"
         "</body></html>")
