@@ -2,21 +2,23 @@
 
 :func:`export_plant` is what ``fditk fmu export`` runs: a registered FMU plant (entry
 point group ``fditk.fmu_plants``, e.g. ``soft_trunk``) or a robot (name, URDF or model
-file) exported as FMI 3.0 model exchange (or, for robots, FMI 2.0 co-simulation), then
-checked with ``fmpy.validation.validate_fmu``.  :func:`export_all` exports every plant
-the installed plant packages register (``fditk.robots`` and ``fditk.fmu_plants``, see
-:mod:`fditk.plants`): what ``make fmus`` runs through ``fmu/export_all.py``.
+file) exported as one of the three kinds (:data:`fditk.fmu.cgen.KINDS`: FMI 3.0 model
+exchange, FMI 3.0 co-simulation, FMI 2.0 co-simulation), then checked with
+``fmpy.validation.validate_fmu``.  :func:`export_all` exports every plant the installed
+plant packages register (``fditk.robots`` and ``fditk.fmu_plants``, see
+:mod:`fditk.plants`) in every kind: what ``make fmus`` runs through ``fmu/export_all.py``.
+A registered plant's ``export(path)`` is called within :func:`fditk.fmu.export.fmu_kind`,
+so any plant built through :func:`fditk.fmu.export.export_dae_fmu` comes in every kind.
 """
 from __future__ import annotations
 
-import importlib.util
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from fditk.errors import FMUError
 
-__all__ = ["FMUExport", "export_plant", "export_all", "run_check"]
+__all__ = ["FMUExport", "export_plant", "export_all", "run_check", "SUFFIX"]
 
 log = logging.getLogger("fditk")
 
@@ -115,8 +117,12 @@ def _validate(path: Path) -> list:
     return list(validate_fmu(str(path)))
 
 
-def export_plant(spec, out, *, fmi: int = 3, contact_link: str | None = None,
-                 force: bool = False) -> FMUExport:
+#: file name suffix of each kind in :func:`export_all`
+SUFFIX = {"me3": "", "cs3": "_cs3", "cs2": "_cs2"}
+
+
+def export_plant(spec, out, *, kind: str = "me3", fmi: int | None = None,
+                 contact_link: str | None = None, force: bool = False) -> FMUExport:
     """Export a plant as an FMU at ``out`` and validate it with fmpy.
 
     Parameters
@@ -126,9 +132,11 @@ def export_plant(spec, out, *, fmi: int = 3, contact_link: str | None = None,
         name or URDF path, a model file (``.toml``), or a :class:`fditk.model.robots.Robot`.
     out : path-like
         The ``.fmu`` file.
-    fmi : {3, 2}
-        FMI 3.0 model exchange (self-contained C) or FMI 2.0 co-simulation (pythonfmu;
-        robots only).
+    kind : {"me3", "cs3", "cs2"}
+        FMI 3.0 model exchange (default), FMI 3.0 co-simulation, FMI 2.0 co-simulation;
+        all self-contained C.
+    fmi : {3, 2}, optional
+        Older spelling: ``fmi=2`` is ``kind="cs2"``.
     contact_link : str, optional
         Robots: the link that takes a contact force (at its centre of mass).
     force : bool
@@ -138,20 +146,26 @@ def export_plant(spec, out, *, fmi: int = 3, contact_link: str | None = None,
     -------
     FMUExport
     """
+    from fditk.fmu.cgen import KINDS
+    from fditk.fmu.export import fmu_kind
     from fditk.model.robots import Robot
     from fditk.plants import fmu_plant
 
-    if fmi not in (2, 3):
-        raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
+    if fmi is not None:
+        if fmi not in (2, 3):
+            raise ValueError(f"fmi must be 2 or 3, got {fmi!r}")
+        if fmi == 2:
+            kind = "cs2"
+    if kind not in KINDS:
+        raise ValueError(f"kind={kind!r}; choose one of {sorted(KINDS)}")
+    version, interface = KINDS[kind]
     plant = None if isinstance(spec, Robot) else fmu_plant(str(spec))
     if plant is not None:
-        if fmi != 3:
-            raise FMUError(f"the {spec} plant is exported as FMI 3.0 model exchange only "
-                           "(fmi=3)")
         if contact_link is not None:
             raise FMUError(f"the {spec} plant takes no contact link")
-        path = plant.export(out, force=force)
-        return FMUExport(Path(path), str(spec), "3.0", "model exchange", _validate(path),
+        with fmu_kind(kind):
+            path = plant.export(out, force=force)
+        return FMUExport(Path(path), str(spec), version, interface, _validate(path),
                          notes=list(plant.notes))
     if isinstance(spec, Robot):
         robot = spec
@@ -161,34 +175,29 @@ def export_plant(spec, out, *, fmi: int = 3, contact_link: str | None = None,
     else:
         from fditk.model.robots import load_robot
         robot = load_robot(spec)
-    if fmi == 2:
-        from fditk.fmu.fmi2 import export_robot_fmu2
-        path = export_robot_fmu2(robot, out, contact_link=contact_link, force=force)
-        version, kind = "2.0", "co-simulation"
-    else:
-        from fditk.fmu.export import export_robot_fmu
-        path = export_robot_fmu(robot, out, contact_link=contact_link, force=force)
-        version, kind = "3.0", "model exchange"
-    return FMUExport(Path(path), robot.name, version, kind, _validate(path),
+    from fditk.fmu.export import export_robot_fmu
+    path = export_robot_fmu(robot, out, contact_link=contact_link, kind=kind, force=force)
+    return FMUExport(Path(path), robot.name, version, interface, _validate(path),
                      joints=list(robot.joint_names), contact_link=contact_link)
 
 
-def export_all(out_dir, *, force: bool = False, fmi2: bool | None = None,
+def export_all(out_dir, *, force: bool = False, kinds=("me3", "cs3", "cs2"),
                run: bool = True) -> list:
-    """Export every registered plant into ``out_dir``, validate each and run it briefly.
+    """Export every registered plant into ``out_dir`` in every kind, validate each and run
+    it briefly.
 
-    For each robot of ``fditk.robots``: ``<name>.fmu`` (FMI 3.0 model exchange),
-    ``<name>_contact.fmu`` (the same with a contact force and force sensor on the link
-    the last joint moves) and, with ``fmi2``, ``<name>_cs.fmu`` (FMI 2.0 co-simulation).
-    For each plant of ``fditk.fmu_plants``: ``<name>.fmu``.
+    For each robot of ``fditk.robots``: ``<name><suffix>.fmu`` and
+    ``<name>_contact<suffix>.fmu`` (the same with a contact force and force sensor on the
+    link the last joint moves); for each plant of ``fditk.fmu_plants``:
+    ``<name><suffix>.fmu``; the suffix is :data:`SUFFIX` of the kind (``""`` for FMI 3.0
+    model exchange, ``_cs3``, ``_cs2``).
 
     Parameters
     ----------
     out_dir : path-like
     force : bool
         Replace existing files.
-    fmi2 : bool, optional
-        Also the FMI 2.0 co-simulation exports (default: if pythonfmu is installed).
+    kinds : sequence of {"me3", "cs3", "cs2"}
     run : bool
         Also instantiate and step each FMU here (:func:`run_check`).
 
@@ -202,20 +211,18 @@ def export_all(out_dir, *, force: bool = False, fmi2: bool | None = None,
     from fditk.plants import registered_fmu_plants, registered_robots
 
     out_dir = Path(out_dir)
-    if fmi2 is None:
-        fmi2 = importlib.util.find_spec("pythonfmu") is not None
     done = []
     for name in sorted(registered_robots()):
         robot = load_robot(name)
         link = body_frame_of_joint(robot, robot.joint_names[-1])
-        jobs = [(f"{name}.fmu", 3, None), (f"{name}_contact.fmu", 3, link)]
-        if fmi2:
-            jobs.append((f"{name}_cs.fmu", 2, None))
-        for fname, version, cl in jobs:
-            done.append(export_plant(robot, out_dir / fname, fmi=version, contact_link=cl,
-                                     force=force))
+        for kind in kinds:
+            for stem, cl in ((name, None), (f"{name}_contact", link)):
+                done.append(export_plant(robot, out_dir / f"{stem}{SUFFIX[kind]}.fmu",
+                                         kind=kind, contact_link=cl, force=force))
     for name in sorted(registered_fmu_plants()):
-        done.append(export_plant(name, out_dir / f"{name}.fmu", force=force))
+        for kind in kinds:
+            done.append(export_plant(name, out_dir / f"{name}{SUFFIX[kind]}.fmu", kind=kind,
+                                     force=force))
     for res in done:
         if run:
             res.runs = run_check(res.path)

@@ -4,7 +4,7 @@ the FMU's own ``doStep``.
 :class:`FMUPlant` runs FMI 3.0 model-exchange FMUs (fditk's or another tool's): inputs set,
 the continuous states integrated with :func:`fditk.model.plant.rk4` (the integrator of
 :func:`fditk.model.simulate.simulate`, inputs held over the step).  :class:`CoSimPlant` runs
-FMI 2.0 co-simulation FMUs.  :func:`open_plant` picks one by the FMU's kind.
+FMI 2.0 and 3.0 co-simulation FMUs (fditk's RK4 in C, or another tool's solver).  :func:`open_plant` picks one by the FMU's kind.
 """
 from __future__ import annotations
 
@@ -40,6 +40,13 @@ def _require_binary(path, plat, hint=""):
         raise FMUError(f"{path}: no binary for this platform ({plat}){hint}")
 
 
+def _fditk_file(unzipdir, name) -> Path:
+    """Where fditk stores ``name`` in an unzipped FMU: ``extra/org.fditk/`` (FMI 3.0) or
+    ``resources/`` (FMI 2.0)."""
+    p = Path(unzipdir) / "extra" / "org.fditk" / name
+    return p if p.is_file() else Path(unzipdir) / "resources" / name
+
+
 def _recorded_contact_link(path: Path):
     """The ``# contact_link = NAME`` line fditk's export writes into the FMU's model file
     (None if absent or empty)."""
@@ -66,6 +73,7 @@ class FMUPlant:
 
         path = Path(path)
         md = _read_description(path)
+        self.unzipdir = None
         if md.fmiVersion != "3.0" or md.modelExchange is None:
             raise FMUError(f"{path}: FMI {md.fmiVersion} "
                            f"{'model exchange' if md.modelExchange else 'co-simulation'}; "
@@ -114,7 +122,18 @@ class FMUPlant:
         return _recorded_contact_link(self._model_toml())
 
     def _model_toml(self):
-        return Path(self.unzipdir) / "extra" / "org.fditk" / "model.toml"
+        return _fditk_file(self.unzipdir, "model.toml")
+
+    def fditk_plant_file(self):
+        """The text of the plant file a plant package stored in the FMU (e.g. the soft
+        trunk's ``soft_trunk.toml``) as ``(name, text)``, or None."""
+        for where in (Path(self.unzipdir) / "extra" / "org.fditk",
+                      Path(self.unzipdir) / "resources"):
+            if where.is_dir():
+                for p in sorted(where.glob("*.toml")):
+                    if p.name != "model.toml":
+                        return p.name, p.read_text()
+        return None
 
     def ref(self, names):
         """Value references of the variables ``names`` (an FMUError names missing ones)."""
@@ -198,8 +217,9 @@ class FMUPlant:
 
 
 class CoSimPlant:
-    """A co-simulation FMU (FMI 2.0, e.g. one built with pythonfmu or another tool): inputs
-    set, ``doStep``, outputs ``q_<joint>``, ``dq_<joint>`` read back."""
+    """A co-simulation FMU (FMI 2.0 or 3.0; fditk's own, or another tool's such as a
+    pythonfmu slave): inputs set, ``doStep``, outputs ``q_<joint>``, ``dq_<joint>`` read
+    back."""
 
     def __init__(self, path):
         import fmpy
@@ -208,22 +228,29 @@ class CoSimPlant:
         md = _read_description(path)
         if md.coSimulation is None:
             raise FMUError(f"{path}: not a co-simulation FMU")
-        if md.fmiVersion != "2.0":
-            raise FMUError(f"{path}: FMI {md.fmiVersion} co-simulation; CoSimPlant runs FMI 2.0 "
-                           "co-simulation FMUs (FMI 3.0: export model exchange)")
-        _require_binary(path, fmpy.platform)
-        from fmpy.fmi2 import FMU2Slave
-
+        if md.fmiVersion not in ("2.0", "3.0"):
+            raise FMUError(f"{path}: FMI {md.fmiVersion} co-simulation; CoSimPlant runs FMI "
+                           "2.0 and 3.0 co-simulation FMUs")
         self.path, self.md = path, md
+        self.fmi3 = md.fmiVersion == "3.0"
+        _require_binary(path, fmpy.platform_tuple if self.fmi3 else fmpy.platform)
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.unzipdir = fmpy.extract(str(path))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName="fditk")
-        self.fmu.instantiate()
-        self.fmu.setupExperiment(startTime=0.0)
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
+        kw = dict(guid=md.guid, unzipDirectory=self.unzipdir,
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fditk")
+        if self.fmi3:
+            from fmpy.fmi3 import FMU3Slave
+            self.fmu = FMU3Slave(**kw)
+            self.fmu.instantiate()
+            self.fmu.enterInitializationMode(startTime=0.0)
+            self.fmu.exitInitializationMode()
+        else:
+            from fmpy.fmi2 import FMU2Slave
+            self.fmu = FMU2Slave(**kw)
+            self.fmu.instantiate()
+            self.fmu.setupExperiment(startTime=0.0)
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
         self.t = 0.0
         self.state_names = None
 
@@ -231,29 +258,30 @@ class CoSimPlant:
 
     def set(self, names, values):
         """Set real variables (inputs) by name."""
-        self.fmu.setReal(self.ref(names), [float(v) for v in values])
+        values = [float(v) for v in values]
+        if self.fmi3:
+            self.fmu.setFloat64(self.ref(names), values)
+        else:
+            self.fmu.setReal(self.ref(names), values)
 
     def get(self, names):
         """Real variables by name, as an array."""
+        if self.fmi3:
+            return np.array(self.fmu.getFloat64(self.ref(names)))
         return np.array(self.fmu.getReal(self.ref(names)))
 
     def _model_toml(self):
-        return Path(self.unzipdir) / "resources" / "model.toml"
+        return _fditk_file(self.unzipdir, "model.toml")
 
     contact_link = FMUPlant.contact_link
-
-    def fditk_model(self):
-        """The fditk model inside an FMU that fditk exported (None for other tools')."""
-        p = self._model_toml()
-        if not p.is_file():
-            return None
-        from fditk.model.modelfile import load_model
-        return load_model(p)
+    fditk_model = FMUPlant.fditk_model
+    fditk_plant_file = FMUPlant.fditk_plant_file
 
     def set_initial(self, joints, q0, dq0):
-        """Start where the FMU allows: fditk's FMI 2.0 plants take q_/dq_ start values."""
-        if self.md.generationTool and "PythonFMU" in self.md.generationTool and \
-                self.fditk_model() is not None:
+        """Start where the FMU allows: fditk's co-simulation FMUs (and its former
+        pythonfmu slaves) take ``q_``/``dq_`` values at any time."""
+        gen = self.md.generationTool or ""
+        if (gen == "fditk" or "PythonFMU" in gen) and self.fditk_model() is not None:
             self.set([f"q_{j}" for j in joints] + [f"dq_{j}" for j in joints],
                      list(q0) + list(dq0))
 
@@ -262,7 +290,8 @@ class CoSimPlant:
         return (self.get([f"q_{j}" for j in joints]), self.get([f"dq_{j}" for j in joints]))
 
     def step(self, h, substeps=None):
-        """Advance by ``h`` seconds with the FMU's own solver (``substeps`` is ignored)."""
+        """Advance by ``h`` seconds with the FMU's own solver (``substeps`` is ignored:
+        fditk's co-simulation FMUs take their RK4 step from their ``rk4_step``)."""
         self.fmu.doStep(self.t, h)
         self.t += h
 
