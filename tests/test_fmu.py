@@ -398,21 +398,22 @@ def test_simulate_contact_defaults_to_the_centre_of_mass():
 def test_export_errors_name_the_fix(tmp_path, fmu_2r, monkeypatch):
     from fditk.errors import OutputExistsError
     from fditk.fmu.export import export_dae_fmu, robot_plant_dae
-    from fditk.fmu.fmi2 import export_robot_fmu2
 
     robot, path = fmu_2r
     with pytest.raises(OutputExistsError, match="force=True"):
         export_robot_fmu(robot, path)
-    # an error of the plant builder (run in the build process) surfaces as itself
+    # an error of the plant builder surfaces as itself
     with pytest.raises(fditk.RobotModelError, match="no frame 'nolink'"):
         export_robot_fmu(robot, tmp_path / "bad.fmu", contact_link="nolink")
     assert not (tmp_path / "bad.fmu").exists()
     with pytest.raises(TypeError, match="not a DaeBuilder"):
         export_dae_fmu(robot_plant_dae(robot), tmp_path / "x.fmu")
-    monkeypatch.setitem(sys.modules, "pythonfmu", None)
-    monkeypatch.setitem(sys.modules, "pythonfmu.builder", None)
-    with pytest.raises(FMUError, match=r"pip install fditk\[fmi2\]"):
-        export_robot_fmu2(robot, tmp_path / "cs.fmu")
+    with pytest.raises(ValueError, match="kind='cs4'; choose one of"):
+        export_robot_fmu(robot, tmp_path / "k.fmu", kind="cs4")
+    monkeypatch.setattr("shutil.which", lambda name: None)
+    with pytest.raises(FMUError, match="no C compiler .* install gcc"):
+        export_robot_fmu(robot, tmp_path / "nocc.fmu")
+    assert not (tmp_path / "nocc.fmu").exists()
 
 
 def test_cosim_residual_method_is_the_generators(fmu_2r):
@@ -444,12 +445,13 @@ def test_export_all_script_exports_and_validates_every_plant(tmp_path):
                        cwd=tmp_path)
     assert p.returncode == 0, p.stdout + p.stderr
     assert sorted(os.listdir(tmp_path)) == sorted(before + ["build"])
-    names = {"planar_2r.fmu", "planar_2r_contact.fmu", "planar_2r_cs.fmu", "soft_trunk.fmu",
-             "soft_trunk_lagged.fmu"}
+    names = {f"{stem}{suffix}.fmu" for stem in ("planar_2r", "planar_2r_contact", "soft_trunk",
+                                                "soft_trunk_lagged")
+             for suffix in ("", "_cs3", "_cs2")}
     assert {f.name for f in (tmp_path / "build").iterdir()} == names
     for n in names:
         assert f"{n} " in p.stdout
-    assert "5 FMUs" in p.stdout and "all valid" in p.stdout and "dead time" in p.stdout
+    assert "12 FMUs" in p.stdout and "all valid" in p.stdout and "dead time" in p.stdout
     import fmpy
 
     md = fmpy.read_model_description(str(tmp_path / "build" / "planar_2r_contact.fmu"))

@@ -75,6 +75,7 @@ class FMULayout:
     variables: list = field(default_factory=list)
     f: ca.Function | None = None
     y_vr: list = field(default_factory=list)
+    deps: dict = field(default_factory=dict)   # vr -> value references it depends on
     nx: int = 0
     nu: int = 0
     np: int = 0
@@ -162,6 +163,20 @@ def fmu_layout(dae: ca.DaeBuilder, ident: str, *, rk4_step: float = 1e-3,
     outs = [n for n in ys if n not in state_vr]
     out_vr = {n: add(n, "output", **info(n)).vr for n in outs}
     lay.y_vr = [state_vr.get(n, out_vr.get(n)) for n in ys]
+    # which knowns (states, inputs, parameters) each derivative and output depends on
+    known = [[state_vr[n] for n in xs], [v.vr for v in lay.of_kind("input")],
+             [v.vr for v in lay.of_kind("parameter")]]
+    ders = [v.vr for v in lay.of_kind("derivative")]
+    for i_out, targets in ((0, ders), (1, lay.y_vr)):
+        for i_in, vrs in enumerate(known):
+            if not vrs or not targets:
+                continue
+            sp = f.sparsity_jac(i_in, i_out)
+            rows, cols = sp.get_triplet()
+            for r, c in zip(rows, cols):
+                lay.deps.setdefault(targets[r], set()).add(vrs[c])
+    for vr in state_vr.values():          # a state output is the state itself
+        lay.deps[vr] = {vr}
     add("rk4_step", "step", start=float(rk4_step), unit="s", min=0.0,
         description="co-simulation: largest RK4 step; a longer communication step is "
                     "split into equal substeps")
@@ -333,18 +348,29 @@ def model_description(lay: FMULayout, kind: str, guid: str, *, model_name: str,
     outputs = [v for v in vars_ if v.kind in ("state", "output")]
     ders = [v for v in vars_ if v.kind == "derivative"]
     initial = [v for v in vars_ if v.kind in ("output", "derivative")]
+    kinds = {v.vr: v.kind for v in vars_}
+
+    def dep(v, initial_unknown=False):
+        allowed = ("state", "input") + (("parameter", "step") if initial_unknown else ())
+        ds = sorted(d for d in lay.deps.get(v.vr, ()) if kinds.get(d) in allowed)
+        if fmi == "2.0":
+            ds = sorted(index[d] for d in ds)
+        return f' dependencies="{" ".join(map(str, ds))}"'
+
     if fmi == "2.0":
         out.append('    <Outputs>')
-        out += [f'      <Unknown index="{index[v.vr]}"/>' for v in outputs]
+        out += [f'      <Unknown index="{index[v.vr]}"{dep(v)}/>' for v in outputs]
         out.append('    </Outputs>')
         if initial:
             out.append('    <InitialUnknowns>')
-            out += [f'      <Unknown index="{index[v.vr]}"/>' for v in initial]
+            out += [f'      <Unknown index="{index[v.vr]}"{dep(v, True)}/>' for v in initial]
             out.append('    </InitialUnknowns>')
     else:
-        out += [f'    <Output valueReference="{v.vr}"/>' for v in outputs]
-        out += [f'    <ContinuousStateDerivative valueReference="{v.vr}"/>' for v in ders]
-        out += [f'    <InitialUnknown valueReference="{v.vr}"/>' for v in initial]
+        out += [f'    <Output valueReference="{v.vr}"{dep(v)}/>' for v in outputs]
+        out += [f'    <ContinuousStateDerivative valueReference="{v.vr}"{dep(v)}/>'
+                for v in ders]
+        out += [f'    <InitialUnknown valueReference="{v.vr}"{dep(v, True)}/>'
+                for v in initial]
     out.append('  </ModelStructure>')
     out.append('</fmiModelDescription>')
     return "\n".join(out) + "\n"
