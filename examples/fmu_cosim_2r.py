@@ -2,7 +2,7 @@
 with fmpy, and plot the online residuals.
 
 Writes into OUT (default ``examples/out/fmu_2r``): ``planar_2r.fmu`` (FMI 3.0 model
-exchange, validated with fmpy), ``cosim.csv`` (the standard log plus the online
+exchange in C, validated with fmpy; its variables summarised in one line), ``cosim.csv`` (the standard log plus the online
 residuals), ``residuals.png``.
 
 Scenario: a PD controller tracks an exciting trajectory; joint 2's actuator loses 50 %
@@ -27,16 +27,23 @@ from fditk.fmu.export import export_robot_fmu  # noqa: E402
 
 
 def main(out="examples/out/fmu_2r", fast=False):
-    import fmpy
+    from fmpy import read_model_description
     from fmpy.validation import validate_fmu
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     robot = fditk.load_robot("planar_2r")
     fmu = export_robot_fmu(robot, out / "planar_2r.fmu", contact_link="link2", force=True)
-    fmpy.dump(str(fmu))
     problems = validate_fmu(str(fmu))
     print("fmpy validation:", "no problems" if not problems else problems)
+    md = read_model_description(str(fmu))
+    kinds = {}
+    for v in md.modelVariables:
+        kinds.setdefault(v.causality, []).append(v.name)
+    print(f"FMU {fmu.name}: FMI {md.fmiVersion} model exchange, "
+          f"{md.numberOfContinuousStates} states, "
+          + ", ".join(f"{len(kinds[c])} {c}s" for c in ("input", "output", "parameter")
+                      if c in kinds))
     res = cosimulate(fmu, duration=3.6 if fast else 4.0, noise_dq=2e-4, method="trapezoid",
                      faults=["actuator_loss@joint2:1.5-2.0:0.5",
                              "collision@link2:3.0-3.3:20,0,-15"])
