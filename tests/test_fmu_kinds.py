@@ -106,6 +106,7 @@ def test_parameters_units_and_start_values_declared(fmus_2r):
         assert fv.causality == "parameter" and fv.variability == "tunable"
         assert float(fv.start) == 0.3 and fv.unit == "N m s/rad"
         assert v["payload_mass"].unit == "kg" and float(v["payload_mass"].start) == 0.0
+        assert v["link_mass_joint2"].unit == "kg" and float(v["link_mass_joint2"].min) == 0.0
         for j in robot.joint_names:
             assert v[f"q_{j}"].initial == "exact" and v[f"q_{j}"].unit == "rad"
             assert v[f"dq_{j}"].initial == "exact" and v[f"dq_{j}"].unit == "rad/s"
@@ -277,18 +278,52 @@ def test_cli_cosim_runs_the_soft_trunk_fmu(tmp_path):
     assert 1e-3 < d["output_range"]["y_z"][1] < 0.2
 
 
-@pytest.mark.slow
-def test_fmu_help_names_every_kind():
-    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fmu", "--help"],
-                       capture_output=True, text=True)
-    assert p.returncode == 0
+def test_fmu_and_cosim_help_name_every_kind_and_explain_every_option():
+    import argparse
+
+    from fditk.cli import build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    fmu_help = sub.choices["fmu"].format_help()
     for s in ("FMI 3.0 model exchange", "FMI 3.0 co-simulation", "FMI 2.0 co-simulation"):
-        assert s in p.stdout
-    for cmd in (["fmu", "export"], ["cosim"]):
-        p = subprocess.run([sys.executable, "-m", "fditk.cli", *cmd, "--help"],
-                           capture_output=True, text=True)
-        import re
-        opts = re.findall(r"^  (--[a-z-]+)", p.stdout, re.M)
-        assert opts
-        for line in p.stdout.split("options:")[1].split("\n  -")[1:]:
-            assert len(line.split(None, 1)) > 1 or "\n" in line, line
+        assert s in fmu_help
+    fsub = next(a for a in sub.choices["fmu"]._actions
+                if isinstance(a, argparse._SubParsersAction))
+    for cmd in (fsub.choices["export"], sub.choices["cosim"]):
+        for action in cmd._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help and len(action.help) > 10, (cmd.prog, action.dest)
+    kind = next(a for a in fsub.choices["export"]._actions if a.dest == "kind")
+    assert set(kind.choices) == {"me3", "cs3", "cs2"}
+
+
+def test_link_mass_parameter_is_pinocchio_with_that_link_scaled(fmus_2r):
+    """link_mass_joint2 = 1.5 x its URDF mass: the FMU's derivatives are Pinocchio's ABA of
+    the model whose link-2 inertia (mass, first moment, rotational inertia) is scaled 1.5x."""
+    import pinocchio as pin
+
+    from fditk.fmu.stepping import FMUPlant
+
+    robot, fmus = fmus_2r
+    m = robot.model.copy()
+    I = pin.Inertia(m.inertias[2])          # a copy: inertias[2] is a reference
+    m.inertias[2] = pin.Inertia(1.5 * I.mass, I.lever, 1.5 * I.inertia)
+    d = m.createData()
+    plant = FMUPlant(fmus["me3"])
+    try:
+        assert abs(plant.get(["link_mass_joint2"])[0] - I.mass) < 1e-12
+        plant.set(["link_mass_joint2"], [1.5 * I.mass])
+        rng = np.random.default_rng(3)
+        names = plant.state_names
+        for _ in range(5):
+            q, dq, tau = rng.normal(size=2), rng.normal(size=2), 3 * rng.normal(size=2)
+            x = dict(zip(["q_joint1", "q_joint2", "dq_joint1", "dq_joint2"], [*q, *dq]))
+            plant.set(["tau_joint1", "tau_joint2"], tau)
+            f = plant._f(0.0, np.array([x[n] for n in names]))
+            ddq = [f[names.index("dq_joint1")], f[names.index("dq_joint2")]]
+            ref = pin.aba(m, d, q, dq, tau - np.array([0.3 * dq[0], 0.0]))
+            np.testing.assert_allclose(ddq, ref, rtol=1e-9, atol=1e-9)
+    finally:
+        plant.close()

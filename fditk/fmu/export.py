@@ -15,6 +15,8 @@ and the physical parameters as tunable FMU parameters:
                                        (e.g. viscous_friction_joint1_fv [N m s/rad])
                payload_mass [kg], payload_com_x/y/z [m]  a point payload on the last
                                        link (mass 0: none), the robot's own if it has one
+               link_mass_<joint> [kg]  mass of the link the joint moves (its first
+                                       moment and inertia scale with it)
                rk4_step [s]            co-simulation: largest RK4 step
     states     q_<joint>, dq_<joint>   (outputs as well; start values settable)
     outputs    tau_applied_<joint>, F_meas_x..z (contact FMUs: the force sensor)
@@ -37,6 +39,7 @@ from pathlib import Path
 from typing import Callable
 
 import casadi as ca
+import numpy as np
 
 from fditk.errors import FMUError
 from fditk.io.files import atomic_write, check_output_path
@@ -135,6 +138,24 @@ class _TunableDynamics(SymbolicDynamics):
                                 None))
             com.append(s)
         self._pay = (m, com)
+        # link masses: each moving body's mass, its first moment and inertia scaled with it
+        self._links = []
+        model = robot.model
+        for j in range(1, model.njoints):
+            I = model.inertias[j]
+            m0 = float(I.mass)
+            if m0 <= 0:
+                continue
+            jn = _ident(robot.joint_names[j - 1]) if j - 1 < len(robot.joint_names) else str(j)
+            s = ca.SX.sym(f"link_mass_{jn}")
+            self.params.append((f"link_mass_{jn}", s, m0, "kg",
+                                f"mass of the link {jn} moves (its first moment and inertia "
+                                "scale with it)", 0.0))
+            c = np.array(I.lever, float)
+            Io = np.array(I.inertia, float) + m0 * (c @ c * np.eye(3) - np.outer(c, c))
+            theta = [m0, *(m0 * c), Io[0, 0], Io[0, 1], Io[0, 2], Io[1, 1], Io[1, 2],
+                     Io[2, 2]]
+            self._links.append((j, s / m0 - 1.0, theta))
 
     def effect_terms(self, effects=None, params=None):
         if effects is not None or params is not None:
@@ -150,7 +171,12 @@ class _TunableDynamics(SymbolicDynamics):
         Io = Ic + m * (ca.dot(c, c) * ca.SX.eye(3) - c @ c.T)
         io = [Io[0, 0], Io[0, 1], Io[0, 2], Io[1, 1], Io[1, 2], Io[2, 2]]
         dp, df = Payload.body_terms(self, [m, *(m * c[i] for i in range(3))], io)
-        return p + dp, f + df
+        p, f = p + dp, f + df
+        for j, ds, theta in self._links:
+            dp, df = Payload.body_terms(self, [ds * x for x in theta[:4]],
+                                        [ds * x for x in theta[4:]], joint_id=j)
+            p, f = p + dp, f + df
+        return p, f
 
 
 def robot_plant_dae(robot: Robot, name: str | None = None,
