@@ -225,6 +225,7 @@ def test_fmi2_cosimulation_export_runs_and_validates(tmp_path):
     assert p.returncode == 0, p.stderr
     d = json.loads(js.read_text())
     assert d["fmi_version"] == "2.0" and d["kind"] == "co-simulation" and d["validation"] == []
+    assert d["fmu_kind"] == "cs2"
     assert validate_fmu(str(fmu)) == []
     # the model travels inside: cosim needs no --robot, and a fault shows on its joint only
     res = cosimulate(fmu, duration=2.0, noise_dq=1e-4, faults=["actuator_loss@joint2:1.0-1.5:0.5"])

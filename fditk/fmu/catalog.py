@@ -44,6 +44,8 @@ class FMUExport:
     runs : str, optional
         Result of a short run here (:func:`export_all`): ``"ok"`` or what went wrong;
         None if not tried.
+    fmu_kind : {"me3", "cs3", "cs2"}, optional
+        The kind's short name (``fditk fmu export --kind``).
     """
 
     path: Path
@@ -55,6 +57,7 @@ class FMUExport:
     contact_link: str | None = None
     notes: list = field(default_factory=list)
     runs: str | None = None
+    fmu_kind: str | None = None
 
     @property
     def ok(self) -> bool:
@@ -78,6 +81,8 @@ class FMUExport:
         else:
             d.update(robot=self.name, joints=list(self.joints))
         d.update(fmi_version=self.fmi_version, kind=self.kind)
+        if self.fmu_kind is not None:
+            d["fmu_kind"] = self.fmu_kind
         if self.joints is not None:
             d["contact_link"] = self.contact_link
         d.update(validation=list(self.validation), notes=list(self.notes))
@@ -166,7 +171,7 @@ def export_plant(spec, out, *, kind: str = "me3", fmi: int | None = None,
         with fmu_kind(kind):
             path = plant.export(out, force=force)
         return FMUExport(Path(path), str(spec), version, interface, _validate(path),
-                         notes=list(plant.notes))
+                         notes=list(plant.notes), fmu_kind=kind)
     if isinstance(spec, Robot):
         robot = spec
     elif str(spec).endswith(".toml"):
@@ -178,7 +183,8 @@ def export_plant(spec, out, *, kind: str = "me3", fmi: int | None = None,
     from fditk.fmu.export import export_robot_fmu
     path = export_robot_fmu(robot, out, contact_link=contact_link, kind=kind, force=force)
     return FMUExport(Path(path), robot.name, version, interface, _validate(path),
-                     joints=list(robot.joint_names), contact_link=contact_link)
+                     joints=list(robot.joint_names), contact_link=contact_link,
+                     fmu_kind=kind)
 
 
 def export_all(out_dir, *, force: bool = False, kinds=("me3", "cs3", "cs2"),
