@@ -31,7 +31,7 @@ HERE = Path(__file__).resolve().parent
 def make(outdir=HERE / "data"):
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    sim = planar_2r.lecture_fault_scenario("total", duration=25.0, dt=2e-3)
+    sim = planar_2r.lecture_fault_scenario("total", duration=25.0, dt=2e-3, loop="pd")
     path = sim.save(outdir / "planar_2r_faults.csv", digits=10)
     ur5 = fditk.load_robot("ur5")
     sim2 = hidden_effect_log(ur5, HIDDEN, duration=10.0, rate=1000.0, nonuniform=True,

@@ -131,12 +131,23 @@ if __name__ == "__main__":  # regenerate planar_2r.urdf
     pathlib.Path(__file__).with_name("planar_2r.urdf").write_text(urdf(**PARAMS))
 
 
-def reference_trajectory(t):
-    """Smooth joint reference (rad, rad/s, rad/s²) used by the lecture scenarios."""
+def reference_trajectory(t, about="raised"):
+    """Smooth joint reference (rad, rad/s, rad/s²) used by the lecture scenarios.
+
+    ``about="hanging"``: a sinusoid about the stable hanging configuration
+    ``q = (-pi/2, 0)`` (amplitudes 0.4 and 0.5 rad), whose feed-forward alone keeps a
+    healthy arm on it (the open-loop scenario); ``about="raised"``: about
+    ``q = (-pi/2 + 0.4, 0.5)`` (amplitudes 0.6 and 0.8 rad), where an open-loop arm
+    drifts away in seconds (the PD scenario).
+    """
     t = np.asarray(t, float)[:, None]
     w = np.array([[0.5, 0.8]]) * 2 * np.pi / 4
-    amp = np.array([[0.6, 0.8]])
-    off = np.array([[-np.pi / 2 + 0.4, 0.5]])
+    if about == "hanging":
+        amp, off = np.array([[0.4, 0.5]]), np.array([[-np.pi / 2, 0.0]])
+    elif about == "raised":
+        amp, off = np.array([[0.6, 0.8]]), np.array([[-np.pi / 2 + 0.4, 0.5]])
+    else:
+        raise ValueError(f"about must be 'hanging' or 'raised', got {about!r}")
     q = off + amp * np.sin(w * t)
     dq = amp * w * np.cos(w * t)
     ddq = -amp * w**2 * np.sin(w * t)
@@ -144,15 +155,24 @@ def reference_trajectory(t):
 
 
 def lecture_fault_scenario(kind="total", duration=25.0, dt=1e-3, bias=None, torque_noise=None,
-                           rng=0, kp=20.0, kd=5.0, faulty=(0, 1)):
+                           rng=0, kp=None, kd=None, faulty=(0, 1), loop="open"):
     """Simulate the lecture's actuator-fault scenario on the planar 2R robot.
 
     Joint 1 is faulted for t in [15, 20] s and joint 2 for t in [12, 18] s
-    (concurrent in [15, 18] s).  As in the lecture the torques are commanded in
-    open loop: the inverse-dynamics feed-forward of a smooth reference about the
-    hanging configuration, so a faulty arm swings away from the reference
-    while the commanded torques carry on; a weak PD correction (``kp``, ``kd``)
-    keeps the healthy arm near the reference.
+    (concurrent in [15, 18] s).
+
+    ``loop="open"`` (default) is the lecture's: the torques are commanded in open loop,
+    the inverse-dynamics feed-forward of a smooth motion about the hanging
+    configuration (:func:`reference_trajectory` ``about="hanging"``), with no feedback,
+    so a fault changes the motion and never the command; the lecture's own torque
+    profiles are in a figure the text lacks, so the profile is ours.  ``loop="pd"`` is
+    the earlier scenario (the bundled ``examples/data/planar_2r_faults.csv``): the
+    feed-forward of a motion about a raised configuration plus a PD correction
+    (``kp = 20``, ``kd = 5`` unless given), needed there because that motion is not
+    stable in open loop (a frictionless arm driven by its feed-forward alone leaves it
+    within seconds); its commanded torques react to a fault, so they are not the
+    lecture's.  The residual does not care (the lecture: any input, open loop or
+    feedback).
 
     Parameters
     ----------
@@ -165,10 +185,11 @@ def lecture_fault_scenario(kind="total", duration=25.0, dt=1e-3, bias=None, torq
         Standard deviation of white noise added to the applied torque of each
         channel [N m] (the lecture's "disturbance on the first channel").
     rng : int
-    kp, kd : float
-        PD correction gains [N m/rad, N m s/rad].
+    kp, kd : float, optional
+        PD correction gains [N m/rad, N m s/rad] of ``loop="pd"`` (default 20, 5).
     faulty : sequence of int
         Which actuators (0-based) get their fault; the others stay healthy.
+    loop : {"open", "pd"}
 
     Returns
     -------
@@ -177,9 +198,21 @@ def lecture_fault_scenario(kind="total", duration=25.0, dt=1e-3, bias=None, torq
     from fditk.model.robots import load_robot
     from fditk.model.simulate import simulate
 
+    if loop == "open":
+        if kp is not None or kd is not None:
+            raise ValueError("kp and kd are the PD gains of loop='pd'; the open-loop "
+                             "scenario has no feedback")
+        kp = kd = 0.0
+        about = "hanging"
+    elif loop == "pd":
+        kp = 20.0 if kp is None else kp
+        kd = 5.0 if kd is None else kd
+        about = "raised"
+    else:
+        raise ValueError(f"loop must be 'open' (the lecture's) or 'pd', got {loop!r}")
     robot = load_robot("planar_2r")
     t = np.arange(0.0, duration + dt / 2, dt)
-    q, dq, ddq = reference_trajectory(t)
+    q, dq, ddq = reference_trajectory(t, about)
     ff = np.array([_inverse_dynamics(qk, dqk, ak) for qk, dqk, ak in zip(q, dq, ddq)])
     windows = [(15.0, 20.0), (12.0, 18.0)]
     on = np.stack([(t >= a) & (t < b) & (i in faulty) for i, (a, b) in enumerate(windows)],

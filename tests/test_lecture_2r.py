@@ -42,7 +42,7 @@ def test_residual_reproduces_fault_through_first_order_filter(robot, kind):
     r = gen.run(sim.t, sim.q, sim.dq, sim.tau)
     for i in range(2):
         tf = sim.tau_fault[:, i]
-        assert np.abs(tf).max() > 5.0          # the fault is large
+        assert np.abs(tf).max() > 1.0          # the fault is large (against the 2 % below)
         expect = _zoh_first_order(sim.t, tf, K)
         err = np.abs(r[:, i] - expect).max()
         assert err < 0.02 * np.abs(tf).max(), (i, err)
@@ -64,7 +64,8 @@ def test_residual_reproduces_fault_through_first_order_filter(robot, kind):
 @pytest.mark.parametrize("method", ["euler", "trapezoid"])
 def test_bias_fault_step_closed_form(robot, method):
     """A constant bias F from t0 gives r = F (1 - exp(-K (t - t0))), with either method."""
-    F = np.array([3.0, -2.0])
+    # open loop and frictionless: a bias much larger drives the arm into fast tumbling
+    F = np.array([2.0, -1.0])
     sim = P.lecture_fault_scenario(bias=F, duration=21.0)
     r = fditk.MomentumResidual(robot, K, method=method).run(sim.t, sim.q, sim.dq, sim.tau)
     for i, (t0, t1) in enumerate([(15.0, 20.0), (12.0, 18.0)]):
@@ -92,7 +93,7 @@ def test_decoupling(robot):
         sim = P.lecture_fault_scenario("total", torque_noise=noise, faulty=(faulty,), rng=faulty)
         r = gen.run(sim.t, sim.q, sim.dq, sim.tau)
         tf = sim.tau_fault
-        assert np.abs(tf[:, faulty]).max() > 5.0
+        assert np.abs(tf[:, faulty]).max() > 1.0
         assert np.abs(tf[:, noisy]).max() < 3.0           # only the noise on that channel
         for i in (0, 1):
             e = r[:, i] - _trapezoid_filter(sim.t, tf[:, i], K)
