@@ -235,6 +235,25 @@ def ft_residual(robot=None, gain=K, adjugate=False, **kw):
                                      expressed_in="sensor", premultiplier=pre, **kw)
 
 
+#: The third experiment's detection settings (slide): thresholds on the filtered
+#: residuals [N m] of joints 1 and 2, and the times they must be exceeded (undershot) [s].
+THRESHOLDS = (9e-3, 2e-3)
+T_SET, T_RESET = 0.02, 0.03
+PWM_NOISE = 0.03   #: N m, our level of the third experiment's PWM torque noise
+FILTER_TIME = 0.05  #: s, time constant of the residual filter of the third experiment
+
+
+def low_pass(t, x, time_constant=FILTER_TIME):
+    """Causal first-order filter ``1/(1 + T s)`` of ``x`` ``(n, ...)`` (exact for a signal
+    held over each sample); the third experiment's "dynamic filtering" of residuals."""
+    x = np.asarray(x, float)
+    y = np.zeros_like(x)
+    for k in range(1, x.shape[0]):
+        a = 1.0 - np.exp(-(t[k] - t[k - 1]) / time_constant)
+        y[k] = y[k - 1] + a * (x[k - 1] - y[k - 1])
+    return y
+
+
 if __name__ == "__main__":  # regenerate pendubot.urdf
     import pathlib
 
