@@ -36,6 +36,12 @@ the first actuator, by these or any residuals of the joint dynamics.  Use
 :func:`fditk.fdi.signatures_from_gains` with ``self.J`` to get the table of a given
 sensor.
 
+Discretisation: as for the momentum residual (:mod:`fditk.residuals.recursion`), the
+torque is held over each sample; its part ``A(q) tau`` of ``d p~/dt`` is integrated over
+the step with ``A`` by the trapezoidal rule, ``dt (A_k + A_{k+1}) / 2 tau_k``
+(``method="trapezoid"``; holding ``A_k tau_k`` instead leaves an error first order in
+``dt``).  The measured force, a sampled signal, is integrated by the trapezoidal rule.
+
 The momentum residual with the measured force in the model,
 ``r_M -> tau_f + J^T f_F``, is the other half of the non-concurrent isolation scheme.
 """
@@ -253,6 +259,15 @@ class ForceSensorResidual:
             return np.zeros((0, nv)), np.zeros((0, m))
         f = self._ingredients_fn().map(n)
         pt, at, ht, p, a, h = (np.array(o).T for o in f(q.T, dq.T, tau.T, F.T))
+        if self.method == "trapezoid" and n > 1:
+            # the torque is held over each step while A(q) moves: its part of d p~/dt is
+            # int A(q) dt tau_k = dt (A_k + A_{k+1}) / 2 tau_k (else an error first order
+            # in dt, dt dA/dt tau / 2); A_{k+1} tau_k from the ingredients at the next state
+            nxt = self._ingredients_fn().map(n - 1)(q[1:].T, dq[1:].T, tau[:-1].T, F[1:].T)
+            held_next = np.array(nxt[1]).T - np.array(nxt[2]).T
+            held = at - ht
+            held[:-1] = 0.5 * (held[:-1] + held_next)
+            at = ht + held
         P, A, H = np.hstack([pt, p]), np.hstack([at, a]), np.hstack([ht, h])
         with np.errstate(over="ignore", invalid="ignore"):
             # one run of the recursion on the stacked channels [r_F, r_M]
