@@ -102,3 +102,22 @@ def test_decoupling(robot):
         window = (sim.t > 12.5) & (sim.t < 18)
         c = np.corrcoef(r[window, noisy], tf[window, faulty])[0, 1]
         assert abs(c) < 0.1
+
+
+def test_lecture_scenario_is_open_loop():
+    """The default scenario is the lecture's: the commanded torques are the same whatever
+    the faults do (no feedback), and the feed-forward alone keeps a healthy arm on its
+    motion; ``loop="pd"`` (the bundled demo log's) reacts to a fault."""
+    kw = dict(duration=13.0, dt=2e-3)
+    healthy = P.lecture_fault_scenario("none", **kw)
+    faulty = P.lecture_fault_scenario("total", **kw)
+    np.testing.assert_array_equal(faulty.tau, healthy.tau)
+    assert np.abs(faulty.tau_fault).max() > 1.0
+    q_ref, _, _ = P.reference_trajectory(healthy.t, "hanging")
+    assert np.abs(healthy.q - q_ref).max() < 5e-3                 # rad, over 13 s
+    assert np.abs(faulty.q - q_ref).max() > 0.1                   # the fault moves the arm
+    pd_h = P.lecture_fault_scenario("none", loop="pd", **kw)
+    pd_f = P.lecture_fault_scenario("total", loop="pd", **kw)
+    assert np.abs(pd_f.tau - pd_h.tau).max() > 1.0                # feedback answers
+    with pytest.raises(ValueError, match="no feedback"):
+        P.lecture_fault_scenario(kp=5.0)

@@ -19,7 +19,7 @@ K = 50.0
 DT = 1e-3
 F_WORLD = np.array([1.5, 0.0, -2.0])        # N, a steady push on the tip (world axes)
 BIAS_X, BIAS_Z = 0.8, -0.6                  # N, sensor-frame biases (f_F = F_true - F_read)
-WX, WZ = (2.0, 4.0), (5.0, 7.0)             # s
+WX, WZ = (1.5, 3.0), (4.0, 5.5)             # s
 
 
 @pytest.fixture(scope="module")
@@ -35,7 +35,7 @@ def arm():
     model = pin.buildModelFromUrdf(model_path("planar_2r.urdf"))
     data = model.createData()
     tip = model.getFrameId("tip")
-    t = np.arange(0.0, 8.0 + DT / 2, DT)
+    t = np.arange(0.0, 6.0 + DT / 2, DT)
     qr = np.column_stack([-1.0 + 0.4 * np.sin(0.7 * t), 1.0 + np.pi / 8 * np.sin(1.3 * t)])
     dqr = np.column_stack([0.28 * np.cos(0.7 * t), 1.3 * np.pi / 8 * np.cos(1.3 * t)])
 
@@ -135,7 +135,7 @@ def test_sensor_frame_bias_on_a_moving_arm_isolated_to_its_axis(robot, arm):
     # the momentum residual sees J_s^T f_F (sensor-frame Jacobian)
     J = np.array(ft_s.J.map(t.size)(q.T)).reshape(2, t.size, 2).transpose(1, 0, 2)
     pred = np.einsum("kij,ki->kj", J, fF[:, ax])
-    m = ((t > 2.2) & (t < 4)) | ((t > 5.2) & (t < 7))
+    m = ((t > WX[0] + 0.2) & (t < WX[1])) | ((t > WZ[0] + 0.2) & (t < WZ[1]))
     np.testing.assert_allclose(rM[m], pred[m], atol=0.02 * np.abs(pred[m]).max())
 
 

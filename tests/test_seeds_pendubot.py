@@ -85,7 +85,7 @@ def test_experiment_1_bias_on_tau1_and_the_missing_joint2_motor(residual):
     np.testing.assert_allclose(r[both], np.tile([0.1, -0.05], (both.sum(), 1)), atol=1e-4)
 
 
-@pytest.mark.parametrize("loss", [0.5, 0.1])
+@pytest.mark.parametrize("loss", [0.5, pytest.param(0.1, marks=pytest.mark.slow)])
 def test_experiment_2_power_loss_gain_and_decoupling(residual, loss):
     e = P.experiment_2(loss=loss)
     t = e.t
@@ -120,6 +120,7 @@ def test_experiment_3_filtered_residuals_detect_with_the_slide_thresholds(residu
         assert not state[t > b + 0.3].any()                    # reset to normal operation
 
 
+@pytest.mark.slow
 def test_ft_variant_diag_s2_1_inverse_transpose(robot):
     e = P.ft_experiment()
     t = e.t
@@ -190,3 +191,34 @@ def test_ft_premultiplier_that_does_not_decouple_is_refused(robot):
                                   premultiplier=lambda q, J: ca.SX.eye(3))
     with pytest.raises(ResidualInputError, match="premultiplier must be a callable"):
         fditk.ForceSensorResidual(robot, "tip", premultiplier="diag")
+
+
+@pytest.mark.slow
+def test_lecture_pendubot_example(tmp_path):
+    """The example runs, writes its figures and report, and its table is the slides'."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    p = subprocess.run([sys.executable, str(root / "examples" / "lecture_pendubot.py"),
+                        str(tmp_path), "--fast"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    for f in ("experiment1.png", "experiment2.png", "experiment3.png", "ft_sensor.png"):
+        assert (tmp_path / f).stat().st_size > 20_000, f
+    html = (tmp_path / "report.html").read_text()
+    assert html.count("data:image/png;base64,") == 4
+    sys.path.insert(0, str(root / "examples"))
+    try:
+        import lecture_pendubot
+    finally:
+        sys.path.pop(0)
+    rows = lecture_pendubot.main(tmp_path / "again")["rows"]
+    gains = [r for r in rows if r[4] != ""]
+    assert len(gains) == 8 and len(rows) == 10
+    for exp, fault, window, of, slide, measured, err, other, coupling in gains:
+        assert measured == pytest.approx(slide, rel=0.03), (exp, fault)
+        assert float(coupling) < 0.01 * abs(slide), (exp, fault, other)   # decoupled
+    detections = [r for r in rows if r[4] == ""]
+    for r, start in zip(detections, (1.7, 1.9)):
+        assert start + 0.02 <= float(r[5]) < start + 0.06          # filtered, T_set 0.02 s
