@@ -3,7 +3,9 @@
 Writes into OUT (default ``examples/out/lecture_2r``):
 
 * ``torques.png``: commanded and actual torques (joint 1 faulted in [15, 20] s,
-  joint 2 in [12, 18] s; total faults);
+  joint 2 in [12, 18] s; total faults), commanded in open loop as in the lecture: the
+  feed-forward of a motion about the hanging arm, with no feedback, so the faults change
+  the motion and never the command (``planar_2r.lecture_fault_scenario``);
 * ``residuals.png``: the residuals r1, r2 next to the actual missing torque;
 * ``decoupling.png``: second simulation, total fault on joint 2 only plus noise on
   the first channel: r1 sees its noise only, r2 the fault only;
