@@ -9,8 +9,9 @@ only, integrated with Pinocchio's ABA) runs
 2. PID regulation of joint 1 at 30°; 50 % loss of motor 1's power in [1.7, 2] s; joint 2
    (no motor) asked for 0.05 N m in [1.9, 2.4] s;
 3. the same with a 10 % loss and noisy PWM torque on motor 1; the residuals filtered
-   (first order, 0.05 s) and thresholded at 9e-3 / 2e-3 N m with T_set = 0.02 s and
-   T_reset = 0.03 s;
+   (first order, 0.02 s): a fault is declared once a filtered residual stays above
+   9e-3 N m for T_set = 0.02 s and cleared once it stays below 2e-3 N m for
+   T_reset = 0.03 s (the raw residual's noise would never let joint 1 clear);
 4. the F/T variant: no sensor and no contact, emulated bias faults on the force
    measures (-1 N on F_x in [1.8, 5.5] s, 0.05 N on F_y in [1, 4] s, end-effector frame),
    residual with ``diag{s2, 1} J^-T`` in place of the adjoint.
@@ -34,7 +35,6 @@ from pathlib import Path
 import numpy as np
 
 import fditk
-from fditk.fdi import hysteresis
 from fditk.report import Report, new_figure
 from fditk_models import pendubot as P
 
@@ -48,8 +48,9 @@ def _figure(run, r, title, labels=("r1", "r2"), filtered=None, thresholds=None):
         axes[2].plot(run.t, r[:, i], style, label=labels[i])
         if filtered is not None:
             axes[3].plot(run.t, filtered[:, i], style, label=f"filtered {labels[i]}")
-            axes[3].axhline(thresholds[i], color=f"C{i}", lw=0.8, ls=":")
-            axes[3].axhline(-thresholds[i], color=f"C{i}", lw=0.8, ls=":")
+            for level in thresholds:
+                axes[3].axhline(level, color="0.4", lw=0.8, ls=":")
+                axes[3].axhline(-level, color="0.4", lw=0.8, ls=":")
     for ax, unit in zip(axes, ["[N m]", "[deg]", "[N m]", "[N m]"]):
         ax.set_ylabel(unit)
         ax.legend(loc="upper left", fontsize="small")
@@ -133,21 +134,21 @@ def main(out="examples/out/lecture_pendubot", fast=False):   # noqa: ARG001 (see
             report.figure(_figure(e, r, title), "experiment2")
             continue
         filt = P.low_pass(e.t, r)
-        det = {}
-        for kind, x in (("raw", r), ("filtered", filt)):
-            for i in range(2):
-                _, onsets = hysteresis(e.t, np.abs(x[:, i]) > P.THRESHOLDS[i], P.T_SET,
-                                       P.T_RESET)
-                det[kind, i] = [float(e.t[k]) for _, k in onsets]
+
+        def spans(x):
+            return "; ".join(f"{a:.3f}-{'on' if b is None else f'{b:.3f}'}"
+                             for a, b in P.two_level_detection(e.t, x)) or "none"
+
         for i, w in ((0, w1), (1, w2)):
-            rows.append([3, f"detection, |filtered r{i + 1}| > {P.THRESHOLDS[i]:g} N m",
-                         f"[{w[0]:g}, {w[1]:g}]", "declared at [s]", "",
-                         ", ".join(f"{x:.3f}" for x in det["filtered", i]) or "none", "",
-                         "raw r: declared at",
-                         ", ".join(f"{x:.3f}" for x in det["raw", i]) or "none"])
+            rows.append([3, f"detection on r{i + 1}", f"[{w[0]:g}, {w[1]:g}]",
+                         "filtered: declared-cleared [s]", "", spans(filt[:, i]), "",
+                         "raw r", spans(r[:, i])])
         report.heading("3. The same, 10 % power loss, noisy PWM: filtered residuals")
-        report.figure(_figure(e, r, title, filtered=filt, thresholds=P.THRESHOLDS),
-                      "experiment3")
+        report.text(f"Set level {P.SET_LEVEL:g} N m for T_set = {P.T_SET:g} s, reset level "
+                    f"{P.RESET_LEVEL:g} N m for T_reset = {P.T_RESET:g} s; filter time "
+                    f"constant {P.FILTER_TIME:g} s; PWM noise {P.PWM_NOISE:g} N m (sd).")
+        report.figure(_figure(e, r, title, filtered=filt,
+                              thresholds=(P.SET_LEVEL, P.RESET_LEVEL)), "experiment3")
 
     # 4. F/T sensor variant, diag{s2, 1} J^-T
     ft = P.ft_experiment()

@@ -235,12 +235,45 @@ def ft_residual(robot=None, gain=K, adjugate=False, **kw):
                                      expressed_in="sensor", premultiplier=pre, **kw)
 
 
-#: The third experiment's detection settings (slide): thresholds on the filtered
-#: residuals [N m] of joints 1 and 2, and the times they must be exceeded (undershot) [s].
-THRESHOLDS = (9e-3, 2e-3)
+#: The third experiment's detection (slide): the filtered residual must stay above the set
+#: level for T_SET to declare a fault and below the reset level for T_RESET to clear it
+#: [N m, N m, s, s].  The slide's "above [below] r_1,thres = 9e-3 [r_2,thres = 2e-3] for
+#: T_set [T_reset]" read as one set and one reset level for every residual (the bracketed
+#: words are the reset counterparts of the others), not as one level per joint.
+SET_LEVEL, RESET_LEVEL = 9e-3, 2e-3
 T_SET, T_RESET = 0.02, 0.03
-PWM_NOISE = 0.03   #: N m, our level of the third experiment's PWM torque noise
-FILTER_TIME = 0.05  #: s, time constant of the residual filter of the third experiment
+PWM_NOISE = 0.02    #: N m, our level of the third experiment's PWM torque noise
+FILTER_TIME = 0.02  #: s, time constant of the residual filter of the third experiment
+
+
+def two_level_detection(t, x, set_level=SET_LEVEL, reset_level=RESET_LEVEL, t_set=T_SET,
+                        t_reset=T_RESET):
+    """Faults declared and cleared on one residual with two levels and two times.
+
+    A fault is declared once ``|x|`` has stayed above ``set_level`` for ``t_set`` and
+    cleared once it has stayed below ``reset_level`` for ``t_reset``.
+
+    Returns
+    -------
+    list of (float, float or None)
+        Time each fault was declared and cleared (None: still on at the end), s.
+    """
+    out, on, run, start = [], False, None, None
+    for k in range(len(t)):
+        cond = abs(x[k]) < reset_level if on else abs(x[k]) > set_level
+        if not cond:
+            run = None
+            continue
+        run = k if run is None else run
+        if t[k] - t[run] >= (t_reset if on else t_set) - 1e-9:
+            if on:
+                out.append((float(t[start]), float(t[k])))
+            else:
+                start = k
+            on, run = not on, None
+    if on:
+        out.append((float(t[start]), None))
+    return out
 
 
 def low_pass(t, x, time_constant=FILTER_TIME):

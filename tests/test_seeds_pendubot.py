@@ -12,7 +12,6 @@ import pytest
 
 import fditk
 from fditk.errors import ResidualInputError
-from fditk.fdi import hysteresis
 from fditk_models import pendubot as P
 from fditk_models import planar_2r
 
@@ -102,22 +101,36 @@ def test_experiment_2_power_loss_gain_and_decoupling(residual, loss):
     np.testing.assert_allclose(r[:, 1], -0.05 * step_response(t, 1.9, 2.4), atol=2e-5)
 
 
-def test_experiment_3_filtered_residuals_detect_with_the_slide_thresholds(residual):
+def test_experiment_3_filtered_residuals_detect_and_reset_with_the_slide_levels(residual):
     e = P.experiment_2(loss=0.1, pwm_noise=P.PWM_NOISE, rng=0)
     t = e.t
     r = residual.run(t, e.q, e.dq, e.tau)
     # the noisy PWM torque is reconstructed too: r1 is K/(s+K) of all of applied - commanded
     np.testing.assert_allclose(r[:, 0], zoh_filter(t, e.tau_fault[:, 0]), atol=2e-4)
-    assert np.abs(r[t < 1.7, 0]).max() > 0.5 * P.THRESHOLDS[0]   # the noise is not small
+    assert np.abs(r[t < 1.7, 0]).max() > 2 * P.RESET_LEVEL          # the noise is not small
+    assert (P.SET_LEVEL, P.RESET_LEVEL, P.T_SET, P.T_RESET) == (9e-3, 2e-3, 0.02, 0.03)
     f = P.low_pass(t, r)
-    assert P.THRESHOLDS == (9e-3, 2e-3) and (P.T_SET, P.T_RESET) == (0.02, 0.03)
     for i, (a, b) in enumerate([(1.7, 2.0), (1.9, 2.4)]):
-        state, onsets = hysteresis(t, np.abs(f[:, i]) > P.THRESHOLDS[i], P.T_SET, P.T_RESET)
-        assert len(onsets) == 1, (i, [(t[x], t[y]) for x, y in onsets])   # no false alarm
-        declared = t[onsets[0][1]]
+        spans = P.two_level_detection(t, f[:, i])
+        assert len(spans) == 1, (i, spans)                       # no false alarm
+        declared, cleared = spans[0]
         assert a + P.T_SET <= declared < a + 0.06, (i, declared)
-        assert state[(t > a + 0.07) & (t < b)].all()
-        assert not state[t > b + 0.3].any()                    # reset to normal operation
+        # cleared once the filtered residual has decayed below the reset level for T_reset
+        assert cleared is not None and b + P.T_RESET < cleared < b + 0.3, (i, cleared)
+    # unfiltered, the PWM noise keeps r1 above the reset level: the fault never clears
+    assert P.two_level_detection(t, r[:, 0])[-1][1] is None
+
+
+def test_two_level_detection_closed_form():
+    """On a clean first-order step the times are the closed form's crossings."""
+    t = np.arange(0.0, 2.0, 1e-3)
+    x = 0.05 * step_response(t, 0.5, 1.0)
+    (declared, cleared), = P.two_level_detection(t, x, 9e-3, 2e-3, 0.02, 0.03)
+    t_up = 0.5 - np.log(1 - 9e-3 / 0.05) / K                     # crosses 9e-3 rising
+    x1 = 0.05 * (1 - np.exp(-K * 0.5))
+    t_down = 1.0 + np.log(x1 / 2e-3) / K                         # crosses 2e-3 falling
+    assert declared == pytest.approx(t_up + 0.02, abs=2e-3)
+    assert cleared == pytest.approx(t_down + 0.03, abs=2e-3)
 
 
 @pytest.mark.slow
@@ -221,4 +234,7 @@ def test_lecture_pendubot_example(tmp_path):
         assert float(coupling) < 0.01 * abs(slide), (exp, fault, other)   # decoupled
     detections = [r for r in rows if r[4] == ""]
     for r, start in zip(detections, (1.7, 1.9)):
-        assert start + 0.02 <= float(r[5]) < start + 0.06          # filtered, T_set 0.02 s
+        declared, cleared = r[5].split("-")
+        assert start + 0.02 <= float(declared) < start + 0.06       # filtered, T_set 0.02 s
+        assert cleared != "on"
+    assert detections[0][8].endswith("-on")                       # raw r1 never clears
