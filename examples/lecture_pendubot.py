@@ -75,10 +75,10 @@ def _response(t, r, u, window, gain, other, other_fault, held=True):
     """The slide's closed form on one fault window.
 
     ``u`` is the fault's shape (per unit of ``gain``): the residual should be
-    ``gain * K/(s+K) u`` (:func:`_first_order`).  Returns the least-squares gain of ``r`` on ``K/(s+K) u`` over
-    the window and 0.2 s after it, the largest deviation from the slide's closed form
-    there, and the largest deviation of the other residual from its own fault's
-    closed form ``K/(s+K) other_fault`` (the coupling; 0 when decoupled).
+    ``gain * K/(s+K) u`` (:func:`_first_order`).  Returns the least-squares gain of
+    ``r`` on ``K/(s+K) u`` over the window and 0.2 s after it, the largest deviation from
+    the slide's closed form there, and the largest deviation of the other residual from
+    its own fault's closed form ``K/(s+K) other_fault`` (the coupling; 0 when decoupled).
     """
     m = (t >= window[0]) & (t < window[1] + 0.2)
     y = _first_order(t, u, held)
