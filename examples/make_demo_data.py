@@ -50,7 +50,7 @@ def make(outdir=HERE / "data", force=False, more=False):
     names = NAMES + (MORE if more else ())
     plan_outputs({name: outdir / name for name in names}, force=force, force_hint="--force")
     outdir.mkdir(parents=True, exist_ok=True)
-    sim = planar_2r.lecture_fault_scenario("total", duration=25.0, dt=2e-3)
+    sim = planar_2r.lecture_fault_scenario("total", duration=25.0, dt=2e-3, loop="pd")
     path = sim.save(outdir / "planar_2r_faults.csv", digits=10)
     ur5 = fditk.load_robot("ur5")
     sim2 = hidden_effect_log(ur5, HIDDEN, duration=10.0, rate=1000.0, nonuniform=True,
