@@ -26,7 +26,8 @@ def write_result_json(path, obj):
 #: Arguments that name outputs, as ``dest: flag``.
 OUTPUTS = {"json": "--json", "out": "--out", "report": "--report", "save_model": "--save-model"}
 #: Arguments that may name input files or folders.
-INPUTS = ("log", "logs", "model", "nominal", "validate", "bank", "fmu", "train_dir", "robot")
+INPUTS = ("log", "logs", "model", "nominal", "validate", "bank", "fmu", "train_dir", "robot",
+          "diagnosis")
 #: Per command: the outputs that are folders (a report folder everywhere).
 FOLDERS = {"codegen": ("out",)}
 

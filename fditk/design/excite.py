@@ -1,0 +1,603 @@
+"""Excitation design: the Fourier-series motion that makes given effects identifiable.
+
+The trajectory of every joint is a Fourier series (:mod:`fditk.design.fourier`); its
+coefficients ``x`` are optimised with CasADi ``nlpsol`` (Ipopt) to maximise
+
+    J(x) = log det Fn(x) + sum_pairs w_p log det(I - rho_p(x)²)
+
+where ``Fn`` is the information matrix of the effects' momentum-residual regressors
+(:mod:`fditk.design.criterion`) sampled along the motion, normalised by its diagonal at
+the starting motion, and ``rho_p`` the canonical correlations of each confounded pair of
+effects (``log(1 - cos²)`` for two single-column effects: the pair the diagnosis could not
+tell apart gets the weight ``w_p``).  Subject to, on every collocation sample, the joint
+position, velocity and (through the model's inverse dynamics) effort limits of the URDF
+shrunk by ``margin``, and rest at both ends (``dq = ddq = 0`` at ``t = 0`` and
+``t = T``).  The starting motion is a plain multi-sine of the same limits (equal
+harmonic amplitudes, Schroeder phases, filling each joint's range), which is also what
+the design is compared with.
+"""
+from __future__ import annotations
+
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from fditk.design.criterion import EffectSpec, InformationModel, logdet_spd, parse_effects
+from fditk.design.fourier import FourierTrajectory, fourier_basis
+from fditk.errors import FditkError
+from fditk.model.effects import EFFECTS, NEVER_REVERSES
+
+__all__ = ["ExcitationError", "ExcitationResult", "design_excitation", "effects_from_diagnosis",
+           "joint_limits"]
+
+logger = logging.getLogger("fditk")
+
+#: Weight of a pair the diagnosis reported as confounded; of a pair the effects declare.
+CONFOUNDED_WEIGHT = 10.0
+DECLARED_WEIGHT = 1.0
+_EPS = 1e-8
+
+
+class ExcitationError(FditkError, ValueError):
+    """An excitation design that cannot be made as asked (an option out of its range,
+    limits no motion satisfies, a diagnosis file without effects)."""
+
+
+def joint_limits(robot, margin: float) -> dict:
+    """The limits a designed motion keeps, per joint, shrunk by ``margin``.
+
+    Positions keep ``margin`` of the range off each end (a joint without position limits,
+    or a continuous one, is held within ``[-pi, pi]``); velocity and effort limits are
+    multiplied by ``1 - margin`` (a URDF value of 0 or none means no limit).
+
+    Returns
+    -------
+    dict
+        ``{"lower", "upper", "velocity", "effort"}`` each an ``(nv,)`` array [rad, rad/s,
+        N m] (``inf``: none).
+    """
+    lo, hi, vel, eff = [], [], [], []
+    for j, lim in robot.limits.items():
+        a, b = lim["lower"], lim["upper"]
+        if not (np.isfinite(a) and np.isfinite(b) and b > a):
+            a, b = -np.pi, np.pi
+        a, b = max(a, -np.pi), min(b, np.pi) if b > -np.pi else b
+        if b <= a:
+            a, b = lim["lower"], lim["upper"]
+        span = b - a
+        lo.append(a + margin * span)
+        hi.append(b - margin * span)
+        v, e = lim["velocity"], lim["effort"]
+        vel.append((1 - margin) * v if np.isfinite(v) and v > 0 else np.inf)
+        eff.append((1 - margin) * e if np.isfinite(e) and e > 0 else np.inf)
+    return {k: np.array(v, float) for k, v in
+            (("lower", lo), ("upper", hi), ("velocity", vel), ("effort", eff))}
+
+
+def effects_from_diagnosis(data: dict, robot) -> tuple:
+    """The effects and confounded pairs a diagnosis JSON (``fditk diagnose --json``) names.
+
+    Every effect found is designed for, with every effect it is ``confused_with``; a pair
+    of them is confounded.  A joint that moves but never reverses (``excitation``) makes
+    the declared never-reverses confusions of those effects on it confounded too.
+
+    Returns
+    -------
+    effects : list of EffectSpec
+    confounded : list of (EffectSpec, EffectSpec)
+    """
+    if not isinstance(data, dict) or "effects" not in data:
+        raise ExcitationError("the diagnosis file has no 'effects' list: give the JSON that "
+                              "`fditk diagnose --json` writes")
+    if data.get("robot") not in (None, robot.name):
+        logger.info("diagnosis of robot %r used for %r", data.get("robot"), robot.name)
+    effects, pairs = [], []
+
+    def spec(label):
+        s = EffectSpec.parse(label, robot)
+        if s not in effects:
+            effects.append(s)
+        return s
+
+    for e in data["effects"]:
+        joints = e.get("joints") or []
+        label = f"{e['effect']}@{joints[0]}" if joints else e["effect"]
+        s = spec(label)
+        for other in e.get("confused_with", []):
+            o = spec(other)
+            if (s, o) not in pairs and (o, s) not in pairs:
+                pairs.append((s, o))
+    exc = data.get("excitation", {})
+    for s in list(effects):
+        if s.joint is None:
+            continue
+        ej = exc.get(s.joint, {})
+        if not (ej.get("moves") and not ej.get("reverses")):
+            continue
+        for cf in EFFECTS[s.name].confusions:
+            if NEVER_REVERSES in cf.when:
+                o = spec(f"{cf.other}@{s.joint}")
+                if (s, o) not in pairs and (o, s) not in pairs:
+                    pairs.append((s, o))
+    if not effects:
+        raise ExcitationError("the diagnosis found no effect to excite (its 'effects' list is "
+                              "empty): give the effects with --effects instead")
+    return effects, pairs
+
+
+@dataclass
+class ExcitationResult:
+    """A designed excitation and how it compares with a plain multi-sine.
+
+    Attributes
+    ----------
+    robot : str
+    joints : list of str
+    effects : list of str
+        Effect labels designed for.
+    pairs : list of dict
+        ``{"effects": [a, b], "weight"}``: pairs weighted in the criterion.
+    trajectory, baseline : FourierTrajectory
+        The design and the plain multi-sine of the same limits.
+    criterion, baseline_criterion : dict
+        :meth:`InformationModel.metrics` of each on the output samples, with
+        ``objective`` (the optimised ``J``).
+    t : (n,) array, s
+    q, dq, ddq, tau : (n, nv) arrays
+        The designed motion on the output grid and the model's torque for it [N m].
+    limits : dict
+        The limits kept (:func:`joint_limits`) and ``utilisation`` (largest share of each
+        raw URDF limit used, per joint).
+    regressors : (m, nv, k) array
+        Effect torques per unit of their coordinates at ``t_regressors`` (for plots).
+    t_regressors : (m,) array, s
+    columns : list of str
+        Label of each regressor column.
+    solver : dict
+        Ipopt's status, iterations and time.
+    """
+
+    robot: str
+    joints: list
+    effects: list
+    pairs: list
+    trajectory: FourierTrajectory
+    baseline: FourierTrajectory
+    criterion: dict
+    baseline_criterion: dict
+    t: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    ddq: np.ndarray
+    tau: np.ndarray
+    limits: dict
+    regressors: np.ndarray
+    t_regressors: np.ndarray
+    columns: list
+    baseline_regressors: np.ndarray | None = None
+    solver: dict = field(default_factory=dict)
+    outputs: dict = field(default_factory=dict)
+
+    def log_columns(self) -> dict:
+        """Columns of ``traj.csv``: ``t, q_<joint>, dq_<joint>, ddq_<joint>``."""
+        cols = {"t": self.t}
+        for kind, arr in (("q", self.q), ("dq", self.dq), ("ddq", self.ddq)):
+            for i, j in enumerate(self.joints):
+                cols[f"{kind}_{j}"] = arr[:, i]
+        return cols
+
+    def save(self, path, *, force=True):
+        """Write ``traj.csv`` (``t, q_*, dq_*, ddq_*``)."""
+        from fditk.io.files import write_csv
+
+        return write_csv(path, self.log_columns(), 12, force=force)
+
+    def to_dict(self) -> dict:
+        def lim(a):
+            return [None if not np.isfinite(x) else float(x) for x in a]
+
+        return {
+            "robot": self.robot, "joints": list(self.joints), "effects": list(self.effects),
+            "pairs": [dict(p) for p in self.pairs],
+            "duration_s": float(self.trajectory.duration),
+            "samples": int(len(self.t)),
+            "criterion": self.criterion, "baseline_criterion": self.baseline_criterion,
+            "improvement": {
+                "log_det_correlation": self.criterion["log_det_correlation"]
+                - self.baseline_criterion["log_det_correlation"],
+                "condition_number_ratio": self.baseline_criterion["condition_number"]
+                / self.criterion["condition_number"]},
+            "trajectory": self.trajectory.to_dict(), "baseline": self.baseline.to_dict(),
+            "limits": {"lower": lim(self.limits["lower"]), "upper": lim(self.limits["upper"]),
+                       "velocity": lim(self.limits["velocity"]),
+                       "effort": lim(self.limits["effort"]), "margin": self.limits["margin"],
+                       "utilisation": self.limits["utilisation"]},
+            "solver": dict(self.solver), **self.outputs}
+
+    def summary(self) -> str:
+        c, b = self.criterion, self.baseline_criterion
+        lines = [f"robot {self.robot}: excitation of {', '.join(self.effects)} over "
+                 f"{self.trajectory.duration:g} s ({self.trajectory.harmonics} harmonics of "
+                 f"{self.trajectory.base_frequency:g} Hz), solver {self.solver.get('status')}"
+                 f" in {self.solver.get('iterations')} iterations",
+                 f"{'criterion':44s} {'multi-sine':>11s} {'designed':>11s}",
+                 f"{'log det (correlation of regressors)':44s} {b['log_det_correlation']:11.3f} "
+                 f"{c['log_det_correlation']:11.3f}",
+                 f"{'condition number':44s} {b['condition_number']:11.4g} "
+                 f"{c['condition_number']:11.4g}"]
+        for pb, pc in zip(b["pairs"], c["pairs"]):
+            name = "cos " + " / ".join(pc["effects"])
+            lines.append(f"{name:44s} {pb['cosine']:11.4f} {pc['cosine']:11.4f}")
+        lines.append("largest share of each URDF limit used (position, velocity, effort):")
+        for j in self.joints:
+            u = self.limits["utilisation"][j]
+            lines.append(f"  {j:28s} " + "  ".join(
+                "-" if u[k] is None else f"{100 * u[k]:5.1f} %" for k in
+                ("position", "velocity", "effort")))
+        return "\n".join(lines)
+
+    def plot_trajectory(self, axes=None):
+        """q, dq and tau of the design over time (one axis each); returns the lines."""
+        if axes is None:
+            import matplotlib.pyplot as plt
+            _, axes = plt.subplots(3, 1, figsize=(9, 7), sharex=True)
+        lines = []
+        for ax, arr, lab in zip(axes, (self.q, self.dq, self.tau),
+                                ("q [rad]", "dq [rad/s]", "tau (model) [N m]")):
+            for i, j in enumerate(self.joints):
+                lines += ax.plot(self.t, arr[:, i], lw=1, label=j)
+            ax.set_ylabel(lab)
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize="x-small", ncol=min(4, len(self.joints)))
+        axes[-1].set_xlabel("t [s]")
+        return lines
+
+    def plot_regressors(self, axes=None):
+        """Each effect's regressor on its joint (normalised), design vs multi-sine."""
+        n = len(self.columns)
+        if axes is None:
+            import matplotlib.pyplot as plt
+            _, axes = plt.subplots(n, 1, figsize=(9, 1.6 * n + 1), sharex=True, squeeze=False)
+            axes = axes[:, 0]
+        lines = []
+        for k, (ax, lab) in enumerate(zip(axes, self.columns)):
+            i = self._column_joint(k)
+            for Y, style, name in ((self.baseline_regressors, ":", "multi-sine"),
+                                   (self.regressors, "-", "designed")):
+                if Y is None:
+                    continue
+                y = Y[:, i, k]
+                s = np.max(np.abs(y)) or 1.0
+                lines += ax.plot(self.t_regressors, y / s, style, lw=1, label=name)
+            ax.set_ylabel(f"{lab}\n@{self.joints[i]}", fontsize="x-small")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(fontsize="x-small")
+        axes[-1].set_xlabel("t [s]")
+        return lines
+
+    def _column_joint(self, k):
+        Y = self.regressors
+        return int(np.argmax(np.sqrt(np.mean(Y[:, :, k] ** 2, axis=0))))
+
+
+def _check_options(duration, harmonics, base_frequency, margin, samples):
+    def bad(name, v, rng):
+        raise ExcitationError(f"{name}={v!r} is outside its range {rng}")
+
+    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
+        bad("duration", duration, "(0, inf) s: give the length of the motion in seconds")
+    if isinstance(harmonics, bool) or not float(harmonics).is_integer() or harmonics < 1:
+        bad("harmonics", harmonics, "(an integer >= 1)")
+    if not (math.isfinite(base_frequency) and base_frequency > 0):
+        bad("base_frequency", base_frequency, "(0, inf) Hz")
+    if not (math.isfinite(margin) and 0 <= margin < 0.5):
+        bad("margin", margin, "[0, 0.5): the share of each limit kept free")
+    if samples is not None and (not float(samples).is_integer() or samples < 20):
+        bad("samples", samples, "(an integer >= 20)")
+
+
+def _rest_rows(T, f0, H):
+    """Rows ``A`` with ``A c_i = 0`` meaning rest (dq = ddq = 0) at 0 and, unless the
+    duration is a whole number of periods (then it follows), at T."""
+    ends = [0.0]
+    periods = T * f0
+    if abs(periods - round(periods)) > 1e-9 * max(1.0, periods):
+        ends.append(T)
+    _, Bd, Ba = fourier_basis(np.array(ends), f0, H)
+    return np.vstack([Bd, Ba])
+
+
+def _baseline(robot, lim, T, f0, H, model, tk, Arest):
+    """A plain multi-sine filling each joint's limits (then shrunk until its torque fits)."""
+    nv = robot.nv
+    ell = np.arange(1, H + 1)
+    C = np.zeros((2 * H, nv))
+    P = np.eye(2 * H) - Arest.T @ np.linalg.pinv(Arest @ Arest.T) @ Arest
+    Bq, Bd, _ = fourier_basis(tk, f0, H)
+    for i in range(nv):
+        phi = -np.pi * ell * (ell - 1) / H + 2 * np.pi * i / max(nv, 1) / H
+        # equal position amplitude per harmonic: velocity coefficient ~ l w_f
+        c = np.concatenate([np.cos(phi), np.sin(phi)]) * np.tile(ell, 2)
+        C[:, i] = P @ c
+    exc_q = Bq @ C
+    s = np.ones(nv)
+    for i in range(nv):
+        span = np.ptp(exc_q[:, i]) or 1.0
+        s[i] = (lim["upper"][i] - lim["lower"][i]) / span
+        vpk = np.max(np.abs(Bd @ C[:, i])) or 1.0
+        s[i] = min(s[i], lim["velocity"][i] / vpk)
+    centre = 0.5 * (lim["upper"] + lim["lower"])
+
+    def traj(g):
+        Cg = C * (g * s)[None, :]
+        qe = Bq @ Cg
+        q0 = centre - 0.5 * (qe.max(axis=0) + qe.min(axis=0))
+        return q0, Cg
+
+    def fits(g):
+        q0, Cg = traj(g)
+        q, dq, ddq = (fourier_basis(tk, f0, H)[0] @ Cg + q0, Bd @ Cg,
+                      fourier_basis(tk, f0, H)[2] @ Cg)
+        _, tau = model.regressors(q, dq, ddq)
+        return bool(np.all(np.abs(tau) <= lim["effort"][None, :]))
+
+    g = 1.0
+    if not fits(g):
+        lo_g, hi_g = 0.0, 1.0
+        for _ in range(30):
+            mid = 0.5 * (lo_g + hi_g)
+            lo_g, hi_g = (mid, hi_g) if fits(mid) else (lo_g, mid)
+        g = lo_g
+    q0, Cg = traj(g)
+    x = np.concatenate([q0, Cg.T.ravel()])
+    return FourierTrajectory.from_vector(x, robot.joint_names, f0, T, H), g
+
+
+class _Progress(ca.Callback):
+    """Ipopt iteration callback calling ``progress(iteration, max_iter, text)``."""
+
+    def __init__(self, nx, ng, max_iter, progress):
+        ca.Callback.__init__(self)
+        self.nx_, self.ng_, self.max_iter, self.progress, self.k = nx, ng, max_iter, progress, 0
+        self.construct("excite_progress", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        n = ca.nlpsol_out(i)
+        if n == "f":
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx_)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng_)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.k += 1
+        self.progress(self.k, self.max_iter, f"J={-float(arg[1]):.4g}")
+        return [0]
+
+
+def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
+                      base_frequency: float = 0.1, margin: float = 0.1, confounded=(),
+                      samples: int | None = None, rate: float = 200.0, max_iter: int = 300,
+                      progress=None) -> ExcitationResult:
+    """Optimise a Fourier-series excitation that makes ``effects`` identifiable.
+
+    Parameters
+    ----------
+    robot : Robot
+        The model (its effects enter the inverse dynamics that checks the effort limits).
+    effects : str or sequence of str/EffectSpec
+        Effect labels in the diagnosis's vocabulary, e.g.
+        ``"coulomb_friction@panda_joint4,actuator_gain@panda_joint4,payload"``.
+    duration : float, s
+    harmonics : int
+        Harmonics ``H`` of the Fourier series of each joint.
+    base_frequency : float, Hz
+        Fundamental ``f0``; the highest frequency is ``H f0``.
+    margin : float
+        Share of every limit kept free (see :func:`joint_limits`).
+    confounded : sequence of (label, label)
+        Pairs a diagnosis could not tell apart: weighted most (``CONFOUNDED_WEIGHT``);
+        pairs of effects of one joint that the effects declare as look-alikes get
+        ``DECLARED_WEIGHT``.
+    samples : int, optional
+        Collocation samples of the criterion and the constraints (default ``20`` per
+        period of the highest harmonic, between 100 and 300).
+    rate : float, Hz
+        Sampling of the returned motion (what ``traj.csv`` holds).
+    max_iter : int
+        Ipopt iterations at most.
+    progress : callable, optional
+        ``progress(iteration, max_iter, text)``.
+
+    Returns
+    -------
+    ExcitationResult
+
+    Raises
+    ------
+    EffectError
+        An unknown effect, or one given without (or with) a joint it needs (or lacks).
+    RobotModelError
+        A joint the robot does not have.
+    ExcitationError
+        An option outside its range, or limits no motion at rest at both ends satisfies.
+    """
+    _check_options(duration, harmonics, base_frequency, margin, samples)
+    harmonics = int(harmonics)
+    if not (math.isfinite(rate) and rate > 2 * harmonics * base_frequency):
+        raise ExcitationError(f"rate={rate!r} must exceed twice the highest frequency "
+                              f"{harmonics * base_frequency:g} Hz")
+    T, f0, H, nv = float(duration), float(base_frequency), harmonics, robot.nv
+    specs = parse_effects(effects, robot)
+    conf = [tuple(EffectSpec.parse(x, robot) if not isinstance(x, EffectSpec) else x
+                  for x in p) for p in confounded]
+    for a, b in conf:
+        for s in (a, b):
+            if s not in specs:
+                specs.append(s)
+    model = InformationModel(robot, specs)
+    k = model.ncols
+    pairs = {}
+    for a, b in conf:
+        pairs[(specs.index(a), specs.index(b))] = CONFOUNDED_WEIGHT
+    for e1, s1 in enumerate(specs):
+        for e2, s2 in enumerate(specs):
+            if e2 <= e1 or s1.joint is None or s1.joint != s2.joint:
+                continue
+            declared = any(cf.other == s2.name for cf in EFFECTS[s1.name].confusions) or \
+                any(cf.other == s1.name for cf in EFFECTS[s2.name].confusions)
+            if declared and (e1, e2) not in pairs and (e2, e1) not in pairs:
+                pairs[(e1, e2)] = DECLARED_WEIGHT
+    lim = joint_limits(robot, margin)
+    if np.any(lim["upper"] <= lim["lower"]):
+        raise ExcitationError(f"margin={margin} leaves no range to move in")
+    N = int(samples) if samples is not None else int(np.clip(20 * H * f0 * T, 100, 300))
+    tk = np.linspace(0.0, T, N)
+    Arest = _rest_rows(T, f0, H)
+    base, gain = _baseline(robot, lim, T, f0, H, model, tk, Arest)
+    if gain < 1e-3:
+        raise ExcitationError(
+            "infeasible limits: even a small multi-sine about the centre of the joint ranges "
+            f"needs more torque than the effort limits {_fmt_lims(robot, lim['effort'])} N m "
+            f"allow (with margin={margin}); check the URDF's effort limits or lower --margin")
+    Gb = model.grams(*base.evaluate(tk))
+    Fb = Gb.sum(axis=0)
+    dscale = np.sqrt(np.maximum(np.diag(Fb), 1e-12 * max(np.max(np.diag(Fb)), 1e-300)))
+    # ------------------------------------------------------------------ the NLP
+    nx = nv + 2 * H * nv
+    x = ca.MX.sym("x", nx)
+    q0 = x[:nv]
+    Cm = ca.reshape(x[nv:], 2 * H, nv)
+    Bq, Bd, Ba = fourier_basis(tk, f0, H)
+    Q = ca.repmat(q0, 1, N) + (ca.DM(Bq) @ Cm).T
+    DQ = (ca.DM(Bd) @ Cm).T
+    DDQ = (ca.DM(Ba) @ Cm).T
+    fmap = model.sample.map("information", "serial", N, [], [0])
+    Gs, TAU = fmap(Q, DQ, DDQ)
+    Dinv = ca.DM(np.outer(1 / dscale, 1 / dscale))
+    blocks = [Gs[i * k:(i + 1) * k, :] * Dinv for i in range(nv)]
+    Fn = sum(blocks[1:], blocks[0]) / N
+    norm_b = Fb / np.outer(dscale, dscale) / N
+    eps = _EPS * max(1.0, float(np.max(np.diag(norm_b))))
+    J = logdet_spd(Fn + eps * ca.DM.eye(k))
+    pair_list = list(pairs.items())
+    for (e1, e2), wgt in pair_list:
+        scope = model.pair_scope(e1, e2)
+        Gp = sum(blocks[i] for i in scope) / N
+        a, b = model.columns[e1], model.columns[e2]
+        ab = a + b
+        J = J + wgt * (logdet_spd(Gp[ab, ab] + eps * ca.DM.eye(len(ab)))
+                       - logdet_spd(Gp[a, a] + eps * ca.DM.eye(len(a)))
+                       - logdet_spd(Gp[b, b] + eps * ca.DM.eye(len(b))))
+    g_parts = [ca.vec(Q), ca.vec(DQ), ca.vec(TAU), ca.vec(ca.DM(Arest) @ Cm)]
+    rep = np.repeat
+    lbg = np.concatenate([np.tile(lim["lower"], N), np.tile(-lim["velocity"], N),
+                          np.tile(-lim["effort"], N), np.zeros(Arest.shape[0] * nv)])
+    ubg = np.concatenate([np.tile(lim["upper"], N), np.tile(lim["velocity"], N),
+                          np.tile(lim["effort"], N), np.zeros(Arest.shape[0] * nv)])
+    del rep
+    g = ca.vertcat(*g_parts)
+    lbg = np.where(np.isfinite(lbg), lbg, -1e20)
+    ubg = np.where(np.isfinite(ubg), ubg, 1e20)
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": int(max_iter), "ipopt.hessian_approximation": "limited-memory",
+            "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 10,
+            "ipopt.constr_viol_tol": 1e-7, "expand": True}
+    if progress is not None:
+        cb = _Progress(nx, g.shape[0], max_iter, progress)
+        opts["iteration_callback"] = cb
+    solver = ca.nlpsol("excite", "ipopt", {"x": x, "f": -J, "g": g}, opts)
+    x_init = base.to_vector()
+    t0 = time.perf_counter()
+    sol = solver(x0=x_init, lbg=lbg, ubg=ubg)
+    stats = solver.stats()
+    elapsed = time.perf_counter() - t0
+    status = stats.get("return_status", "unknown")
+    xs = np.array(sol["x"]).ravel()
+    gv = np.array(sol["g"]).ravel()
+    viol = float(np.max(np.maximum(lbg - gv, 0) + np.maximum(gv - ubg, 0)))
+    scale_g = max(1.0, float(np.max(np.abs(gv))))
+    if not np.all(np.isfinite(xs)) or viol > 1e-5 * scale_g:
+        if "Infeasible" in status:
+            raise ExcitationError(
+                f"infeasible limits: no motion at rest at both ends keeps within the position, "
+                f"velocity and effort limits (with margin={margin}); Ipopt: {status}. Check the "
+                "URDF's limits (effort limits below the gravity torque?) or lower --margin")
+        logger.warning("excitation design: Ipopt ended with %s (constraint violation %.3g); "
+                       "the multi-sine is kept", status, viol)
+        xs = x_init
+        status = f"{status} (kept the multi-sine)"
+    design = FourierTrajectory.from_vector(xs, robot.joint_names, f0, T, H)
+    t_out = design.times(rate)
+    q, dq, ddq = design.evaluate(t_out)
+    Y, tau = model.regressors(q, dq, ddq)
+    pair_idx = [p for p, _ in pair_list]
+    crit = _criterion(model, Y, pair_idx, dscale, eps)
+    crit["objective"] = float(-np.array(sol["f"]).ravel()[0]) if "multi-sine" not in status \
+        else None
+    qb, dqb, ddqb = base.evaluate(t_out)
+    Yb, taub = model.regressors(qb, dqb, ddqb)
+    bcrit = _criterion(model, Yb, pair_idx, dscale, eps)
+    raw = robot.limits
+    util = {}
+    for i, j in enumerate(robot.joint_names):
+        lo, hi = raw[j]["lower"], raw[j]["upper"]
+        u_pos = None
+        if np.isfinite(lo) and np.isfinite(hi) and hi > lo:
+            c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+            u_pos = float(np.max(np.abs(q[:, i] - c)) / h)
+        v, e = raw[j]["velocity"], raw[j]["effort"]
+        util[j] = {"position": u_pos,
+                   "velocity": float(np.max(np.abs(dq[:, i])) / v) if v > 0 else None,
+                   "effort": float(np.max(np.abs(tau[:, i])) / e) if e > 0 else None}
+        over = [kk for kk, u in util[j].items() if u is not None and u > 1 + 1e-6]
+        if over:
+            raise ExcitationError(
+                f"the designed motion exceeds the {', '.join(over)} limit of {j} between the "
+                f"collocation samples: raise samples (now {N}) or margin (now {margin})")
+    step = max(1, len(t_out) // 2000)
+    labels = [f"{model.labels[e]}:{name}" if len(model.columns[e]) > 1 else model.labels[e]
+              for e, c in enumerate(model.candidates) for name in c.cls.linear_names]
+    return ExcitationResult(
+        robot=robot.name, joints=list(robot.joint_names), effects=list(model.labels),
+        pairs=[{"effects": [model.labels[a], model.labels[b]], "weight": w}
+               for (a, b), w in pair_list],
+        trajectory=design, baseline=base, criterion=crit, baseline_criterion=bcrit,
+        t=t_out, q=q, dq=dq, ddq=ddq, tau=tau,
+        limits={**lim, "margin": float(margin), "utilisation": util},
+        regressors=Y[::step], baseline_regressors=Yb[::step], t_regressors=t_out[::step],
+        columns=labels,
+        solver={"status": status, "iterations": int(stats.get("iter_count", 0)),
+                "seconds": float(elapsed), "collocation_samples": N,
+                "variables": int(nx), "constraints": int(g.shape[0])})
+
+
+def _criterion(model, Y, pairs, dscale, eps):
+    """Metrics of regressors ``Y (n, nv, k)`` on the output grid."""
+    G = np.einsum("nia,nib->iab", Y, Y)
+    out = model.metrics(G, pairs)
+    Fn = G.sum(axis=0) / np.outer(dscale, dscale) / len(Y)
+    out["log_det_normalised"] = float(np.linalg.slogdet(Fn + eps * np.eye(len(Fn)))[1])
+    return out
+
+
+def _fmt_lims(robot, arr):
+    return "{" + ", ".join(f"{j}: {v:g}" for j, v in zip(robot.joint_names, arr)) + "}"
