@@ -106,7 +106,8 @@ class InformationModel:
     ----------
     robot : Robot
         The model (its own effects included in the inverse dynamics).
-    effects : list of EffectSpec
+    effects : str or sequence of str/EffectSpec
+        Effect labels (see :func:`parse_effects`).
 
     Attributes
     ----------
@@ -119,7 +120,7 @@ class InformationModel:
 
     def __init__(self, robot, effects):
         self.robot = robot
-        self.effects = list(effects)
+        self.effects = parse_effects(effects, robot)
         dyn = SymbolicDynamics(robot)
         names = list(dict.fromkeys(e.name for e in self.effects))
         cands = [c for c in build_candidates(robot, names) if c.replaces is None]

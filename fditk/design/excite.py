@@ -179,6 +179,7 @@ class ExcitationResult:
     t_regressors: np.ndarray
     columns: list
     baseline_regressors: np.ndarray | None = None
+    notes: list = field(default_factory=list)
     solver: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
 
@@ -216,7 +217,7 @@ class ExcitationResult:
                        "velocity": lim(self.limits["velocity"]),
                        "effort": lim(self.limits["effort"]), "margin": self.limits["margin"],
                        "utilisation": self.limits["utilisation"]},
-            "solver": dict(self.solver), **self.outputs}
+            "notes": list(self.notes), "solver": dict(self.solver), **self.outputs}
 
     def summary(self) -> str:
         c, b = self.criterion, self.baseline_criterion
@@ -238,6 +239,7 @@ class ExcitationResult:
             lines.append(f"  {j:28s} " + "  ".join(
                 "-" if u[k] is None else f"{100 * u[k]:5.1f} %" for k in
                 ("position", "velocity", "effort")))
+        lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
     def plot_trajectory(self, axes=None):
@@ -573,6 +575,9 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
             raise ExcitationError(
                 f"the designed motion exceeds the {', '.join(over)} limit of {j} between the "
                 f"collocation samples: raise samples (now {N}) or margin (now {margin})")
+    notes = _pair_notes(model, Y, Yb)
+    for note in notes:
+        logger.info("excitation design: %s", note)
     step = max(1, len(t_out) // 2000)
     labels = [f"{model.labels[e]}:{name}" if len(model.columns[e]) > 1 else model.labels[e]
               for e, c in enumerate(model.candidates) for name in c.cls.linear_names]
@@ -584,7 +589,7 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
         t=t_out, q=q, dq=dq, ddq=ddq, tau=tau,
         limits={**lim, "margin": float(margin), "utilisation": util},
         regressors=Y[::step], baseline_regressors=Yb[::step], t_regressors=t_out[::step],
-        columns=labels,
+        columns=labels, notes=notes,
         solver={"status": status, "iterations": int(stats.get("iter_count", 0)),
                 "seconds": float(elapsed), "collocation_samples": N,
                 "variables": int(nx), "constraints": int(g.shape[0])})
@@ -596,6 +601,32 @@ def _criterion(model, Y, pairs, dscale, eps):
     out = model.metrics(G, pairs)
     Fn = G.sum(axis=0) / np.outer(dscale, dscale) / len(Y)
     out["log_det_normalised"] = float(np.linalg.slogdet(Fn + eps * np.eye(len(Fn)))[1])
+    return out
+
+
+#: Above this cosine the diagnosis does not tell two effects apart (its ``collinearity``).
+COLLINEAR = 0.98
+
+
+def _pair_notes(model, Y, Yb):
+    """Notes on pairs of effects the design cannot separate (their regressors proportional
+    for both motions), or leaves above the diagnosis's collinearity limit."""
+    G = np.einsum("nia,nib->iab", Y, Y)
+    Gb = np.einsum("nia,nib->iab", Yb, Yb)
+    out = []
+    n = len(model.labels)
+    for e1 in range(n):
+        for e2 in range(e1 + 1, n):
+            c, cb = model.cosine(G, e1, e2), model.cosine(Gb, e1, e2)
+            pair = f"{model.labels[e1]} and {model.labels[e2]}"
+            if c > 0.999 and cb > 0.999:
+                out.append(f"no motion tells {pair} apart: their regressors coincide (cosine "
+                           f"{c:.4f} for the design and {cb:.4f} for the multi-sine), so a "
+                           "diagnosis names one of them for both; drop one from the "
+                           "candidates (e.g. diagnose without --links)")
+            elif c > COLLINEAR:
+                out.append(f"{pair} stay nearly collinear (cosine {c:.3f} > {COLLINEAR}): "
+                           "lengthen the motion, add harmonics or lower --margin")
     return out
 
 

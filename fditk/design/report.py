@@ -49,6 +49,8 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
     if result.pairs:
         rep.text("Pairs weighted in the criterion: " + "; ".join(
             f"{' / '.join(p['effects'])} (weight {p['weight']:g})" for p in result.pairs))
+    for note in result.notes:
+        rep.text(f"Note: {note}")
     rep.heading("Limits")
     rows = []
     for j in result.joints:
