@@ -40,6 +40,8 @@ logger = logging.getLogger("fditk")
 CONFOUNDED_WEIGHT = 10.0
 DECLARED_WEIGHT = 1.0
 _EPS = 1e-8
+#: Expand the NLP to SX (faster, more memory) when the sampled graph is at most this large.
+EXPAND_LIMIT = 300_000
 
 
 class ExcitationError(FditkError, ValueError):
@@ -483,78 +485,31 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
     Gb = model.grams(*base.evaluate(tk))
     Fb = Gb.sum(axis=0)
     dscale = np.sqrt(np.maximum(np.diag(Fb), 1e-12 * max(np.max(np.diag(Fb)), 1e-300)))
-    # ------------------------------------------------------------------ the NLP
-    nx = nv + 2 * H * nv
-    x = ca.MX.sym("x", nx)
-    q0 = x[:nv]
-    Cm = ca.reshape(x[nv:], 2 * H, nv)
-    Bq, Bd, Ba = fourier_basis(tk, f0, H)
-    Q = ca.repmat(q0, 1, N) + (ca.DM(Bq) @ Cm).T
-    DQ = (ca.DM(Bd) @ Cm).T
-    DDQ = (ca.DM(Ba) @ Cm).T
-    fmap = model.sample.map("information", "serial", N, [], [0])
-    Gs, TAU = fmap(Q, DQ, DDQ)
-    Dinv = ca.DM(np.outer(1 / dscale, 1 / dscale))
-    blocks = [Gs[i * k:(i + 1) * k, :] * Dinv for i in range(nv)]
-    Fn = sum(blocks[1:], blocks[0]) / N
     norm_b = Fb / np.outer(dscale, dscale) / N
     eps = _EPS * max(1.0, float(np.max(np.diag(norm_b))))
-    J = logdet_spd(Fn + eps * ca.DM.eye(k))
     pair_list = list(pairs.items())
-    for (e1, e2), wgt in pair_list:
-        scope = model.pair_scope(e1, e2)
-        Gp = sum(blocks[i] for i in scope) / N
-        a, b = model.columns[e1], model.columns[e2]
-        ab = a + b
-        J = J + wgt * (logdet_spd(Gp[ab, ab] + eps * ca.DM.eye(len(ab)))
-                       - logdet_spd(Gp[a, a] + eps * ca.DM.eye(len(a)))
-                       - logdet_spd(Gp[b, b] + eps * ca.DM.eye(len(b))))
-    g_parts = [ca.vec(Q), ca.vec(DQ), ca.vec(TAU), ca.vec(ca.DM(Arest) @ Cm)]
-    rep = np.repeat
-    lbg = np.concatenate([np.tile(lim["lower"], N), np.tile(-lim["velocity"], N),
-                          np.tile(-lim["effort"], N), np.zeros(Arest.shape[0] * nv)])
-    ubg = np.concatenate([np.tile(lim["upper"], N), np.tile(lim["velocity"], N),
-                          np.tile(lim["effort"], N), np.zeros(Arest.shape[0] * nv)])
-    del rep
-    g = ca.vertcat(*g_parts)
-    lbg = np.where(np.isfinite(lbg), lbg, -1e20)
-    ubg = np.where(np.isfinite(ubg), ubg, 1e20)
-    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-            "ipopt.max_iter": int(max_iter), "ipopt.hessian_approximation": "limited-memory",
-            "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 10,
-            "ipopt.constr_viol_tol": 1e-7, "expand": True}
-    if progress is not None:
-        cb = _Progress(nx, g.shape[0], max_iter, progress)
-        opts["iteration_callback"] = cb
-    solver = ca.nlpsol("excite", "ipopt", {"x": x, "f": -J, "g": g}, opts)
     x_init = base.to_vector()
-    t0 = time.perf_counter()
-    sol = solver(x0=x_init, lbg=lbg, ubg=ubg)
-    stats = solver.stats()
-    elapsed = time.perf_counter() - t0
-    status = stats.get("return_status", "unknown")
-    xs = np.array(sol["x"]).ravel()
-    gv = np.array(sol["g"]).ravel()
-    viol = float(np.max(np.maximum(lbg - gv, 0) + np.maximum(gv - ubg, 0)))
-    scale_g = max(1.0, float(np.max(np.abs(gv))))
-    if not np.all(np.isfinite(xs)) or viol > 1e-5 * scale_g:
-        if "Infeasible" in status:
-            raise ExcitationError(
-                f"infeasible limits: no motion at rest at both ends keeps within the position, "
-                f"velocity and effort limits (with margin={margin}); Ipopt: {status}. Check the "
-                "URDF's limits (effort limits below the gravity torque?) or lower --margin")
-        logger.warning("excitation design: Ipopt ended with %s (constraint violation %.3g); "
-                       "the multi-sine is kept", status, viol)
-        xs = x_init
-        status = f"{status} (kept the multi-sine)"
-    design = FourierTrajectory.from_vector(xs, robot.joint_names, f0, T, H)
-    t_out = design.times(rate)
-    q, dq, ddq = design.evaluate(t_out)
-    Y, tau = model.regressors(q, dq, ddq)
+    seconds = iterations = 0
+    t_out = base.times(rate)
+    for _attempt in range(3):
+        xs, status, fval, stats = _solve(model, lim, np.linspace(0.0, T, N), f0, H, Arest,
+                                         dscale, eps, pair_list, x_init, max_iter, progress,
+                                         margin)
+        seconds += stats["seconds"]
+        iterations += stats["iterations"]
+        design = FourierTrajectory.from_vector(xs, robot.joint_names, f0, T, H)
+        q, dq, ddq = design.evaluate(t_out)
+        Y, tau = model.regressors(q, dq, ddq)
+        over = _overshoot(lim, q, dq, tau)
+        if not over or "multi-sine" in status:
+            break
+        logger.info("excitation design: %s between the %d collocation samples; again with %d",
+                    over, N, 2 * N)
+        N, x_init = 2 * N, xs
     pair_idx = [p for p, _ in pair_list]
     crit = _criterion(model, Y, pair_idx, dscale, eps)
-    crit["objective"] = float(-np.array(sol["f"]).ravel()[0]) if "multi-sine" not in status \
-        else None
+    crit["objective"] = fval
+    nx = len(xs)
     qb, dqb, ddqb = base.evaluate(t_out)
     Yb, taub = model.regressors(qb, dqb, ddqb)
     bcrit = _criterion(model, Yb, pair_idx, dscale, eps)
@@ -590,9 +545,87 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
         limits={**lim, "margin": float(margin), "utilisation": util},
         regressors=Y[::step], baseline_regressors=Yb[::step], t_regressors=t_out[::step],
         columns=labels, notes=notes,
-        solver={"status": status, "iterations": int(stats.get("iter_count", 0)),
-                "seconds": float(elapsed), "collocation_samples": N,
-                "variables": int(nx), "constraints": int(g.shape[0])})
+        solver={"status": status, "iterations": int(iterations),
+                "seconds": float(seconds), "collocation_samples": N,
+                "variables": int(nx), "constraints": int(stats["constraints"])})
+
+
+def _solve(model, lim, tk, f0, H, Arest, dscale, eps, pair_list, x_init, max_iter, progress,
+           margin):
+    """One Ipopt solve on the collocation samples ``tk``: ``(x, status, J, stats)``."""
+    nv, k, N = model.robot.nv, model.ncols, len(tk)
+    nx = nv + 2 * H * nv
+    x = ca.MX.sym("x", nx)
+    q0 = x[:nv]
+    Cm = ca.reshape(x[nv:], 2 * H, nv)
+    Bq, Bd, Ba = fourier_basis(tk, f0, H)
+    Q = ca.repmat(q0, 1, N) + (ca.DM(Bq) @ Cm).T
+    DQ = (ca.DM(Bd) @ Cm).T
+    DDQ = (ca.DM(Ba) @ Cm).T
+    fmap = model.sample.map("information", "serial", N, [], [0])
+    Gs, TAU = fmap(Q, DQ, DDQ)
+    Dinv = ca.DM(np.outer(1 / dscale, 1 / dscale))
+    blocks = [Gs[i * k:(i + 1) * k, :] * Dinv / N for i in range(nv)]
+    Fn = sum(blocks[1:], blocks[0])
+    J = logdet_spd(Fn + eps * ca.DM.eye(k))
+    for (e1, e2), wgt in pair_list:
+        Gp = sum(blocks[i] for i in model.pair_scope(e1, e2))
+        a, b = model.columns[e1], model.columns[e2]
+        ab = a + b
+        J = J + wgt * (logdet_spd(Gp[ab, ab] + eps * ca.DM.eye(len(ab)))
+                       - logdet_spd(Gp[a, a] + eps * ca.DM.eye(len(a)))
+                       - logdet_spd(Gp[b, b] + eps * ca.DM.eye(len(b))))
+    g = ca.vertcat(ca.vec(Q), ca.vec(DQ), ca.vec(TAU), ca.vec(ca.DM(Arest) @ Cm))
+    zeros = np.zeros(Arest.shape[0] * nv)
+    lbg = np.concatenate([np.tile(lim["lower"], N), np.tile(-lim["velocity"], N),
+                          np.tile(-lim["effort"], N), zeros])
+    ubg = np.concatenate([np.tile(lim["upper"], N), np.tile(lim["velocity"], N),
+                          np.tile(lim["effort"], N), zeros])
+    lbg = np.where(np.isfinite(lbg), lbg, -1e20)
+    ubg = np.where(np.isfinite(ubg), ubg, 1e20)
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            "ipopt.max_iter": int(max_iter), "ipopt.hessian_approximation": "limited-memory",
+            "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 10,
+            "ipopt.constr_viol_tol": 1e-7,
+            # SX is faster per iteration, but its memory grows with the samples: small only
+            "expand": model.sample.n_instructions() * N <= EXPAND_LIMIT}
+    if progress is not None:
+        opts["iteration_callback"] = _Progress(nx, g.shape[0], max_iter, progress)
+    solver = ca.nlpsol("excite", "ipopt", {"x": x, "f": -J, "g": g}, opts)
+    t0 = time.perf_counter()
+    sol = solver(x0=x_init, lbg=lbg, ubg=ubg)
+    elapsed = time.perf_counter() - t0
+    st = solver.stats()
+    status = st.get("return_status", "unknown")
+    xs = np.array(sol["x"]).ravel()
+    gv = np.array(sol["g"]).ravel()
+    viol = float(np.max(np.maximum(lbg - gv, 0) + np.maximum(gv - ubg, 0)))
+    fval = float(-np.array(sol["f"]).ravel()[0])
+    if not np.all(np.isfinite(xs)) or viol > 1e-5 * max(1.0, float(np.max(np.abs(gv)))):
+        if "Infeasible" in status:
+            raise ExcitationError(
+                f"infeasible limits: no motion at rest at both ends keeps within the position, "
+                f"velocity and effort limits (with margin={margin}); Ipopt: {status}. Check the "
+                "URDF's limits (effort limits below the gravity torque?) or lower --margin")
+        logger.warning("excitation design: Ipopt ended with %s (constraint violation %.3g); "
+                       "the multi-sine is kept", status, viol)
+        xs, status, fval = np.asarray(x_init, float), f"{status} (kept the multi-sine)", None
+    return xs, status, fval, {"seconds": elapsed, "iterations": int(st.get("iter_count", 0)),
+                              "constraints": int(g.shape[0])}
+
+
+def _overshoot(lim, q, dq, tau, tol=1e-3):
+    """What of the motion (``(n, nv)`` arrays) leaves the kept limits by more than ``tol`` of
+    each limit ('' if nothing)."""
+    span = np.where(np.isfinite(lim["upper"] - lim["lower"]), lim["upper"] - lim["lower"], 1.0)
+    bad = []
+    if np.any(q < lim["lower"] - tol * span) or np.any(q > lim["upper"] + tol * span):
+        bad.append("position")
+    if np.any(np.abs(dq) > lim["velocity"] * (1 + tol)):
+        bad.append("velocity")
+    if np.any(np.abs(tau) > lim["effort"] * (1 + tol)):
+        bad.append("effort")
+    return ", ".join(bad)
 
 
 def _criterion(model, Y, pairs, dscale, eps):
