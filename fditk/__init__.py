@@ -25,6 +25,7 @@ import logging as _logging
 from fditk.bank import (BankError, IOLog, IsolationResult, ObserverBank, read_io_log,
                         read_training_dir)
 from fditk.codegen import CodegenError
+from fditk.design import ExcitationError, ExcitationResult, design_excitation
 from fditk.diagnosis import Diagnosis, DiagnosisResult, FittedEffect, diagnose_logs
 from fditk.errors import (DetectionError, DiagnosisError, FditkError, FditkWarning,
                           NominalDataWarning, OutputExistsError, ResidualInputError,
@@ -64,6 +65,8 @@ __all__ = [
     "ForceSensorResidual",
     # diagnosis
     "Diagnosis", "DiagnosisResult", "FittedEffect", "diagnose_logs",
+    # design
+    "ExcitationError", "ExcitationResult", "design_excitation",
     # fdi
     "DetectionResult", "Event", "FaultDetector", "IsolationLogic", "Thresholds",
     "calibrate_thresholds", "detect_log", "isolability_analysis", "isolation_matrix",

@@ -242,13 +242,14 @@ def test_cli_loop_from_diagnosis(tmp_path, r2):
         for i, j in enumerate(log.joints):
             cols[f"{kind}_{j}"] = arr[:, i]
     write_csv(tmp_path / "user.csv", cols)
-    fd = [sys.executable, "-m", "fditk"]
+    fd = [sys.executable, "-m", "fditk.cli"]
     p = subprocess.run(fd + ["diagnose", str(tmp_path / "user.csv"), "--robot", "planar_2r",
                              "--json", str(tmp_path / "d.json")], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     cmd = fd + ["excite", "--robot", "planar_2r", "--from", str(tmp_path / "d.json"),
                 "--duration", "20", "--out", str(tmp_path / "traj.csv"), "--report",
-                str(tmp_path / "rep"), "--json", str(tmp_path / "e.json"), "--rate", "200"]
+                str(tmp_path / "rep"), "--json", str(tmp_path / "e.json"), "--rate", "200",
+                "--max-iter", "40"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "multi-sine" in p.stdout

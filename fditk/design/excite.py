@@ -277,7 +277,8 @@ class ExcitationResult:
                 y = Y[:, i, k]
                 s = np.max(np.abs(y)) or 1.0
                 lines += ax.plot(self.t_regressors, y / s, style, lw=1, label=name)
-            ax.set_ylabel(f"{lab}\n@{self.joints[i]}", fontsize="x-small")
+            name = lab.replace("@", "\n@") if "@" in lab else f"{lab}\n(on {self.joints[i]})"
+            ax.set_ylabel(name, fontsize="x-small")
             ax.grid(True, alpha=0.3)
         axes[0].legend(fontsize="x-small")
         axes[-1].set_xlabel("t [s]")
