@@ -115,7 +115,7 @@ def register(sub, common, model_args):
     sp.add_argument("--rate", type=_positive("rate"), default=1000.0,
                     help="sampling of traj.csv [Hz] (default 1000)")
     sp.add_argument("--samples", type=int, default=None, help="collocation samples of the "
-                    "optimisation (default 20 per period of the highest harmonic, 100..300)")
+                    "optimisation (default 12 per period of the highest harmonic, 80..240)")
     sp.add_argument("--max-iter", type=_harmonics, default=150, metavar="N",
                     help="Ipopt iterations at most (default 150)")
     sp.add_argument("--out", metavar="CSV", help="write the trajectory here")

@@ -137,8 +137,8 @@ class InformationModel:
         q, dq, tau = dyn.q, dyn.dq, dyn.tau
         ddq = ca.SX.sym("ddq", nv)
         Pi, Phi, _ = regressor_function(dyn, self.candidates)(q, dq, tau)
-        vPi = ca.vec(Pi)
-        dPi = ca.reshape(ca.jacobian(vPi, q) @ dq + ca.jacobian(vPi, dq) @ ddq, nv, k)
+        # d/dt Pi along the motion: one forward sweep (no full Jacobian of Pi)
+        dPi = ca.reshape(ca.jtimes(ca.vec(Pi), ca.vertcat(q, dq), ca.vertcat(dq, ddq)), nv, k)
         tau_id = dyn.inverse_dynamics()(q, dq, ddq)
         Y = ca.substitute(Phi, tau, tau_id) - dPi
         #: (q, dq, ddq) -> (Y, tau): effect torques per unit of theta [N m] and the torque
@@ -148,6 +148,12 @@ class InformationModel:
         #: (q, dq, ddq) -> (G, tau): per-joint Gram blocks (nv k x k) and the torque
         self.sample = ca.Function("information_sample", [q, dq, ddq], [grams, tau_id],
                                   ["q", "dq", "ddq"], ["G", "tau"])
+        #: (q, dq, ddq) -> G alone, and the inverse dynamics alone (the optimiser
+        #: differentiates each apart: the torque's Jacobian is then a small graph's)
+        self.information = ca.Function("information", [q, dq, ddq], [grams],
+                                       ["q", "dq", "ddq"], ["G"])
+        self.inverse_dynamics = ca.Function("inverse_dynamics", [q, dq, ddq], [tau_id],
+                                            ["q", "dq", "ddq"], ["tau"])
 
     # ------------------------------------------------------------------ numeric
     def grams(self, q, dq, ddq) -> np.ndarray:

@@ -423,8 +423,8 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
         pairs of effects of one joint that the effects declare as look-alikes get
         ``DECLARED_WEIGHT``.
     samples : int, optional
-        Collocation samples of the criterion and the constraints (default ``20`` per
-        period of the highest harmonic, between 100 and 300).
+        Collocation samples of the criterion and the constraints (default ``12`` per
+        period of the highest harmonic, between 80 and 240).
     rate : float, Hz
         Sampling of the returned motion (what ``traj.csv`` holds).
     max_iter : int
@@ -474,7 +474,7 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
     lim = joint_limits(robot, margin)
     if np.any(lim["upper"] <= lim["lower"]):
         raise ExcitationError(f"margin={margin} leaves no range to move in")
-    N = int(samples) if samples is not None else int(np.clip(20 * H * f0 * T, 100, 300))
+    N = int(samples) if samples is not None else int(np.clip(12 * H * f0 * T, 80, 240))
     tk = np.linspace(0.0, T, N)
     Arest = _rest_rows(T, f0, H)
     base, gain = _baseline(robot, lim, T, f0, H, model, tk, Arest)
@@ -563,8 +563,8 @@ def _solve(model, lim, tk, f0, H, Arest, dscale, eps, pair_list, x_init, max_ite
     Q = ca.repmat(q0, 1, N) + (ca.DM(Bq) @ Cm).T
     DQ = (ca.DM(Bd) @ Cm).T
     DDQ = (ca.DM(Ba) @ Cm).T
-    fmap = model.sample.map("information", "serial", N, [], [0])
-    Gs, TAU = fmap(Q, DQ, DDQ)
+    Gs = model.information.map("information", "serial", N, [], [0])(Q, DQ, DDQ)
+    TAU = model.inverse_dynamics.map(N)(Q, DQ, DDQ)
     Dinv = ca.DM(np.outer(1 / dscale, 1 / dscale))
     blocks = [Gs[i * k:(i + 1) * k, :] * Dinv / N for i in range(nv)]
     Fn = sum(blocks[1:], blocks[0])
@@ -589,7 +589,7 @@ def _solve(model, lim, tk, f0, H, Arest, dscale, eps, pair_list, x_init, max_ite
             "ipopt.tol": 1e-6, "ipopt.acceptable_tol": 1e-4, "ipopt.acceptable_iter": 10,
             "ipopt.constr_viol_tol": 1e-7,
             # SX is faster per iteration, but its memory grows with the samples: small only
-            "expand": model.sample.n_instructions() * N <= EXPAND_LIMIT}
+            "expand": model.information.n_instructions() * N <= EXPAND_LIMIT}
     if progress is not None:
         opts["iteration_callback"] = _Progress(nx, g.shape[0], max_iter, progress)
     solver = ca.nlpsol("excite", "ipopt", {"x": x, "f": -J, "g": g}, opts)
