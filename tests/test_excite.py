@@ -107,10 +107,11 @@ def test_design_keeps_limits_and_rest(r2, small_design):
     for i, j in enumerate(r2.joint_names):
         lo, hi = max(lim[j]["lower"], -np.pi), min(lim[j]["upper"], np.pi)
         span = hi - lo
-        assert res.q[:, i].min() >= lo + 0.1 * span - 1e-3
-        assert res.q[:, i].max() <= hi - 0.1 * span + 1e-3
-        assert np.abs(res.dq[:, i]).max() <= 0.9 * lim[j]["velocity"] * 1.01
-        assert np.abs(tau[:, i]).max() <= 0.9 * lim[j]["effort"] * 1.01
+        # within the kept limits (margin 0.1) up to 0.5 % of each between collocation samples
+        assert res.q[:, i].min() >= lo + 0.1 * span - 0.005 * 0.8 * span
+        assert res.q[:, i].max() <= hi - 0.1 * span + 0.005 * 0.8 * span
+        assert np.abs(res.dq[:, i]).max() <= 0.9 * lim[j]["velocity"] * 1.005
+        assert np.abs(tau[:, i]).max() <= 0.9 * lim[j]["effort"] * 1.005
     # the design beats the plain multi-sine it starts from
     b, c = res.baseline_criterion, res.criterion
     assert c["log_det_normalised"] > b["log_det_normalised"]

@@ -40,6 +40,8 @@ logger = logging.getLogger("fditk")
 CONFOUNDED_WEIGHT = 10.0
 DECLARED_WEIGHT = 1.0
 _EPS = 1e-8
+#: Share of a kept limit the motion may exceed between collocation samples.
+OVERSHOOT = 5e-3
 #: Expand the NLP to SX (faster, more memory) when the sampled graph is at most this large.
 EXPAND_LIMIT = 300_000
 
@@ -492,7 +494,7 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
     x_init = base.to_vector()
     seconds = iterations = 0
     t_out = base.times(rate)
-    for _attempt in range(3):
+    for attempt in range(1, 4):
         xs, status, fval, stats = _solve(model, lim, np.linspace(0.0, T, N), f0, H, Arest,
                                          dscale, eps, pair_list, x_init, max_iter, progress,
                                          margin)
@@ -547,7 +549,7 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
         regressors=Y[::step], baseline_regressors=Yb[::step], t_regressors=t_out[::step],
         columns=labels, notes=notes,
         solver={"status": status, "iterations": int(iterations),
-                "seconds": float(seconds), "collocation_samples": N,
+                "seconds": float(seconds), "collocation_samples": N, "solves": attempt,
                 "variables": int(nx), "constraints": int(stats["constraints"])})
 
 
@@ -555,6 +557,12 @@ def _solve(model, lim, tk, f0, H, Arest, dscale, eps, pair_list, x_init, max_ite
            margin):
     """One Ipopt solve on the collocation samples ``tk``: ``(x, status, J, stats)``."""
     nv, k, N = model.robot.nv, model.ncols, len(tk)
+    # a peak between two samples exceeds the samples by up to 1 / cos(pi f_max / f_s) - 1:
+    # keep the samples that much inside the limits
+    shrink = math.cos(min(math.pi * H * f0 * (tk[-1] - tk[0]) / (N - 1), 1.0))
+    centre, half = 0.5 * (lim["upper"] + lim["lower"]), 0.5 * (lim["upper"] - lim["lower"])
+    lim = {"lower": centre - shrink * half, "upper": centre + shrink * half,
+           "velocity": shrink * lim["velocity"], "effort": shrink * lim["effort"]}
     nx = nv + 2 * H * nv
     x = ca.MX.sym("x", nx)
     q0 = x[:nv]
@@ -615,7 +623,7 @@ def _solve(model, lim, tk, f0, H, Arest, dscale, eps, pair_list, x_init, max_ite
                               "constraints": int(g.shape[0])}
 
 
-def _overshoot(lim, q, dq, tau, tol=1e-3):
+def _overshoot(lim, q, dq, tau, tol=OVERSHOOT):
     """What of the motion (``(n, nv)`` arrays) leaves the kept limits by more than ``tol`` of
     each limit ('' if nothing)."""
     span = np.where(np.isfinite(lim["upper"] - lim["lower"]), lim["upper"] - lim["lower"], 1.0)
