@@ -112,6 +112,10 @@ CASES = [
     Case("viscous vs Coulomb, slow joint", "planar_2r",
          lambda r, t: slow_constant_speed(r, t, "joint2", 0.2, rng=4),
          {"viscous": {"joint2": 3.0}}, "viscous_friction@joint2", "fv", 3.0),
+    Case("Coulomb vs bias, UR5 joint that never reverses", "ur5",
+         lambda r, t: one_way(r, t, "shoulder_lift_joint", 0.3, rng=11),
+         {"coulomb": {"shoulder_lift_joint": 2.0}}, "coulomb_friction@shoulder_lift_joint",
+         "fc", 2.0),
     Case("payload mass vs last-link mass", "planar_2r",
          lambda r, t: _frozen_last(r, t), {"payload": (1.5, [0.05, 0.0, 0.0])},
          "payload", "mass", 1.5,
@@ -209,7 +213,7 @@ def main(argv=None):
                         if any(p == pc["effects"] or p[::-1] == pc["effects"]
                                for p in r["confounded"])) or "-"
         est = "not named" if r["estimate"] is None else f"{r['estimate']:.4g}"
-        err = "-" if r["error"] is None else f"{100 * r['error']:.1f} %"
+        err = "-" if r["error"] is None else f"{100 * r['error']:.2g} %"
         print(f"| {r['case']} | {', '.join(r['first']) or 'none'} | {cos} | "
               f"{', '.join(r['second']) or 'none'} | {case.parameter} {est} ({case.value:g}) | "
               f"{err} | {r['seconds']['excite']:.1f} | {'yes' if r['passed'] else 'NO'} |")

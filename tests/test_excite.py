@@ -211,7 +211,8 @@ def test_cli_bad_input(tmp_path, capsys):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("case", bench_excite.CASES[:2], ids=lambda c: c.name)
+@pytest.mark.parametrize("case", [c for c in bench_excite.CASES if c.robot == "planar_2r"
+                                  and c.candidates is None], ids=lambda c: c.name)
 def test_loop_names_the_hidden_effect(case):
     """The user's motion confounds the pair; the designed one names the hidden effect with its
     parameter within 10 %."""
@@ -268,3 +269,28 @@ def test_cli_loop_from_diagnosis(tmp_path, r2):
     p = subprocess.run(cmd[:-2] + ["--json", str(tmp_path / "d.json"), "--force"],
                        capture_output=True, text=True)                # an input is no output
     assert p.returncode == 2 and "d.json" in p.stderr
+
+
+@pytest.mark.slow
+def test_run_excitation_example(tmp_path):
+    """The README's "run the motion" step: a user's one-way log and a designed motion."""
+    ex = ROOT / "examples" / "run_excitation.py"
+    p = subprocess.run([sys.executable, str(ex), str(tmp_path / "user.csv"), "--one-way",
+                        "shoulder_lift_joint", "--fast"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    log = fditk.read_robot_log(tmp_path / "user.csv")
+    i = log.joints.index("shoulder_lift_joint")
+    assert np.all(log.dq[:, i] > 0.01) and log.duration == pytest.approx(4.0)
+    ur5 = fditk.load_robot("ur5")
+    des = design_excitation(ur5, "viscous_friction@elbow_joint", duration=4.0, harmonics=2,
+                            base_frequency=0.25, samples=40, max_iter=5, rate=200.0)
+    des.save(tmp_path / "traj.csv")
+    p = subprocess.run([sys.executable, str(ex), str(tmp_path / "run.csv"), "--trajectory",
+                        str(tmp_path / "traj.csv")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    run = fditk.read_robot_log(tmp_path / "run.csv", ur5.joint_names)
+    # the robot tracks the designed motion (PD + feed-forward of the nominal model, which
+    # lacks the hidden payload and friction: a few centiradians off at most)
+    q_ref = np.column_stack([np.interp(run.t, des.t, des.q[:, k]) for k in range(ur5.nv)])
+    assert np.abs(run.q - q_ref).max() < 0.1
+    assert np.sqrt(np.mean((run.q - q_ref) ** 2)) < 0.02
