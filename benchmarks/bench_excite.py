@@ -160,10 +160,10 @@ def run_case(case, *, duration=20.0, harmonics=5, max_iter=150):
     effects, confounded = effects_from_diagnosis(data, robot)
     if case.effect not in [e.label for e in effects]:
         effects.append(EffectSpec.parse(case.effect, robot))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     des = design_excitation(robot, effects, confounded=confounded, duration=duration,
                             harmonics=harmonics, rate=RATE, max_iter=max_iter, **case.design)
-    t_des = time.perf_counter() - t0
+    t_des, c_des = time.perf_counter() - t0, time.process_time() - c0
     log2 = rnea_log(robot, des.t, des.q, des.dq, des.ddq, case.hidden, rng=1, path="run.csv")
     t0 = time.perf_counter()
     d2 = diagnose_logs(robot, log2, candidates=case.candidates)
@@ -185,7 +185,8 @@ def run_case(case, *, duration=20.0, harmonics=5, max_iter=150):
             "estimate": est, "error": err,
             "passed": bool(err is not None and err <= 0.10 and named is not None
                            and named.identifiable),
-            "seconds": {"diagnose": t_d1, "excite": t_des, "diagnose_again": t_d2}}
+            "seconds": {"diagnose": t_d1, "excite": t_des, "excite_cpu": c_des,
+                        "diagnose_again": t_d2}}
 
 
 def _ucos(row, pair):
@@ -202,9 +203,9 @@ def main(argv=None):
                        max_iter=60 if fast else 150)
         rows.append(out)
     print("| case | 1st diagnosis (? = not identifiable) | cos of the pair: user's motion, "
-          "multi-sine -> designed | 2nd diagnosis | estimate (true) | error | excite [s] | "
-          "passed |")
-    print("|---|---|---|---|---|---|---|---|")
+          "multi-sine -> designed | log det (corr.): multi-sine -> designed | 2nd diagnosis | "
+          "estimate (true) | error | excite: wall / CPU [s], iterations | passed |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for case, r in zip(CASES, rows):
         des = r["design"]
         cos = "; ".join(f"{_ucos(r, pc['effects']):.3f}, "
@@ -214,9 +215,13 @@ def main(argv=None):
                                for p in r["confounded"])) or "-"
         est = "not named" if r["estimate"] is None else f"{r['estimate']:.4g}"
         err = "-" if r["error"] is None else f"{100 * r['error']:.2g} %"
-        print(f"| {r['case']} | {', '.join(r['first']) or 'none'} | {cos} | "
+        ld = (f"{des.baseline_criterion['log_det_correlation']:.2f} -> "
+              f"{des.criterion['log_det_correlation']:.2f}")
+        sec = r["seconds"]
+        print(f"| {r['case']} | {', '.join(r['first']) or 'none'} | {cos} | {ld} | "
               f"{', '.join(r['second']) or 'none'} | {case.parameter} {est} ({case.value:g}) | "
-              f"{err} | {r['seconds']['excite']:.1f} | {'yes' if r['passed'] else 'NO'} |")
+              f"{err} | {sec['excite']:.1f} / {sec['excite_cpu']:.1f}, "
+              f"{des.solver['iterations']} | {'yes' if r['passed'] else 'NO'} |")
     for r in rows:
         for note in r["design"].notes:
             print(f"{r['case']}: note: {note}")

@@ -69,9 +69,8 @@ def joint_limits(robot, margin: float) -> dict:
         a, b = lim["lower"], lim["upper"]
         if not (np.isfinite(a) and np.isfinite(b) and b > a):
             a, b = -np.pi, np.pi
-        a, b = max(a, -np.pi), min(b, np.pi) if b > -np.pi else b
-        if b <= a:
-            a, b = lim["lower"], lim["upper"]
+        elif max(a, -np.pi) < min(b, np.pi):          # keep a range within [-pi, pi]
+            a, b = max(a, -np.pi), min(b, np.pi)
         span = b - a
         lo.append(a + margin * span)
         hi.append(b - margin * span)
