@@ -18,6 +18,7 @@ EPILOG = """examples:
   fditk residual log.csv --robot my_arm.urdf --out r.csv --report report/
   fditk diagnose log.csv --robot panda --report report/ --json diagnosis.json
   fditk diagnose log.csv --model report/model.toml
+  fditk excite --robot ur5 --from diagnosis.json --duration 20 --out traj.csv --report ex/
   fditk codegen --robot ur5 --out ur5_residual/
 """
 
