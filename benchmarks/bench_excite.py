@@ -46,11 +46,9 @@ def rnea_log(robot, t, q, dq, ddq, hidden, *, rng=0, path="sim.csv"):
                                                     np.zeros((3, 3)))
     d = m.createData()
     # the torque held over [t_k, t_k+1] is the one of the step's midpoint
-    tm = np.concatenate([0.5 * (t[1:] + t[:-1]), [t[-1]]])
     qm = np.vstack([0.5 * (q[1:] + q[:-1]), q[-1:]])
     dqm = np.vstack([0.5 * (dq[1:] + dq[:-1]), dq[-1:]])
     ddqm = np.vstack([0.5 * (ddq[1:] + ddq[:-1]), ddq[-1:]])
-    del tm
     tau = np.array([pin.rnea(m, d, robot.configuration(qm[k:k + 1])[0], dqm[k], ddqm[k])
                     for k in range(len(t))])
     names = list(robot.joint_names)

@@ -3,7 +3,8 @@
 Modules: :mod:`~fditk.design.fourier` (periodic Fourier-series trajectories),
 :mod:`~fditk.design.criterion` (the effects' momentum-residual regressors along a motion
 and their information matrix), :mod:`~fditk.design.excite` (the optimisation,
-:func:`design_excitation`) and :mod:`~fditk.design.report` (PNG and HTML of a design).
+:func:`design_excitation`), :mod:`~fditk.design.result` (:class:`ExcitationResult`) and
+:mod:`~fditk.design.report` (PNG and HTML of a design).
 """
 from fditk.design.criterion import EffectSpec, InformationModel, parse_effects
 from fditk.design.excite import (
