@@ -6,7 +6,7 @@ import os
 import re
 import sys
 
-from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
+from fditk.cli import bank, codegen, detect, diagnose, excite, fmu, residual
 from fditk.cli.common import UserError, plan_command_outputs
 from fditk.errors import FditkError
 from fditk.plants import load_effect_plugins
@@ -19,6 +19,7 @@ EPILOG = """examples:
   fditk residual log.csv --robot my_arm.urdf --out r.csv --report report/
   fditk diagnose log.csv --robot panda --report report/ --json diagnosis.json
   fditk diagnose log.csv --model report/model.toml
+  fditk excite --robot ur5 --from diagnosis.json --duration 20 --out traj.csv --report ex/
   fditk codegen --robot ur5 --out ur5_residual/
 """
 
@@ -65,7 +66,7 @@ def build_parser():
                         help="residual gain K in 1/s (default 50)")
 
 
-    for module in (residual, diagnose, detect, fmu, bank, codegen):
+    for module in (residual, diagnose, detect, excite, fmu, bank, codegen):
         module.register(sub, common, model_args)
     return p
 
