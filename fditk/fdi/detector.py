@@ -60,6 +60,16 @@ class Event:
         ``"contact"`` or ``"collision"`` (with two threshold levels).
     peak_time : float or None, s
         When the residual, in threshold units, peaked.
+    candidates : list of dict or None
+        Collision candidates ranked by how well ``J_c^T F_c`` explains the residual:
+        ``{"link", "fit_error" (max misfit in threshold units), "explains"}``.
+    alternatives : list of str
+        Other links that explain the residual as well (the Jacobians cannot tell them
+        apart on this configuration).
+    force_sd : list of float or None
+        Spread (one standard deviation) of the force estimate, world axes [N].
+    via : {"threshold", "cusum"}
+        What declared the event first.
     """
 
     start: float
@@ -73,13 +83,27 @@ class Event:
     fit: float | None = None
     level: str = "contact"
     peak_time: float | None = None
+    candidates: list | None = None
+    alternatives: list = field(default_factory=list)
+    force_sd: list | None = None
+    via: str = "threshold"
+
+    @property
+    def link_text(self) -> str | None:
+        """The contact link in words: ``"link2"`` or ``"link2 or link3"``."""
+        if self.link is None:
+            return None
+        return " or ".join([self.link] + list(self.alternatives))
 
     def to_dict(self) -> dict:
         """The event as JSON (``fit`` is written as ``fit_error``)."""
         return {"start": self.start, "end": self.end, "detected": self.detected,
                 "kind": self.kind, "joints": self.joints, "link": self.link,
                 "peak": self.peak, "force": self.force, "fit_error": self.fit,
-                "level": self.level, "peak_time": self.peak_time}
+                "level": self.level, "peak_time": self.peak_time,
+                # added with issue 15
+                "candidates": self.candidates, "alternatives": list(self.alternatives),
+                "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via}
 
 
 class FaultDetector:
@@ -143,7 +167,37 @@ class FaultDetector:
             self._jac[link] = contact_jacobian(self.robot, link, self.contact_points.get(link))
         return self._jac[link]
 
-    def detect(self, t: np.ndarray, r: np.ndarray, q: np.ndarray | None = None) -> list[Event]:
+    def signals(self, t, r, dq=None, tau=None) -> dict:
+        """What the detector thresholds: ``r`` (spike-filtered as the thresholds were set),
+        the thresholds along the log ``thr`` ``(n, nv)`` [N m], the reset levels, the CUSUM
+        statistic ``g`` (or None) and the set / reset booleans."""
+        from fditk.fdi.adaptive import spike_filter
+
+        joints = self.robot.joint_names
+        T = self.thresholds
+        rr = spike_filter(np.asarray(r, float), T.spike_window)
+        thr = T.at(joints, t, dq, tau)
+        a = np.abs(rr)
+        above = a > thr
+        below = a < T.reset_levels(thr)
+        g = None
+        if T.cusum:
+            from fditk.fdi.sequential import cusum
+
+            x = rr / thr
+            x[t < t[0] + (T.startup or 0.0)] = 0.0
+            g = cusum(t, x, T.cusum["drift"])
+            h = np.array([T.cusum["h"][j] for j in joints])
+            above = above | (g > h)
+            below = below & (g <= h)
+        # the observer's start-up (5/K from a zero residual) is never a fault
+        start = t < t[0] + (T.startup or 0.0) if len(t) else np.zeros(0, bool)
+        above[start] = False
+        return {"r": rr, "thr": thr, "reset": T.reset_levels(thr), "g": g, "above": above,
+                "below": below}
+
+    def detect(self, t: np.ndarray, r: np.ndarray, q: np.ndarray | None = None,
+               dq: np.ndarray | None = None, tau: np.ndarray | None = None) -> list[Event]:
         """Events of a residual.
 
         Parameters
@@ -152,17 +206,22 @@ class FaultDetector:
         r : (n, nv) array, N m
         q : (n, nv) array, optional
             Joint positions (needed to name collision links and estimate forces).
+        dq, tau : (n, nv) arrays, optional
+            Velocities and torques (needed by adaptive thresholds).
 
         Returns
         -------
         list of Event
         """
         joints = self.robot.joint_names
+        sig = self.signals(t, r, dq, tau)
+        r, thr_t = sig["r"], sig["thr"]
         thr = self.thresholds.array(joints)
         n, nv = r.shape
         states, onsets = [], []
         for i in range(nv):
-            st, on = hysteresis(t, np.abs(r[:, i]) > thr[i], self.t_set, self.t_reset)
+            st, on = hysteresis(t, sig["above"][:, i], self.t_set, self.t_reset,
+                                below=sig["below"][:, i])
             states.append(st)
             onsets += [(a, d, i) for a, d in on]
         states = np.array(states).T                # (n, nv)
@@ -187,7 +246,7 @@ class FaultDetector:
                     break
             # back-date the end to when the residuals went below threshold
             kk = k_end
-            while kk > k0 and not (np.abs(r[kk - 1, idx]) > thr[idx]).any():
+            while kk > k0 and not (np.abs(r[kk - 1, idx]) > thr_t[kk - 1, idx]).any():
                 kk -= 1
             seg = slice(k0, max(k_end, k0 + 1))
             peak = {}
@@ -197,45 +256,89 @@ class FaultDetector:
             ev = Event(float(start), float(t[kk] if k_end < n - 1 else t[-1]), float(t[d]),
                        "actuator" if len(idx) == 1 else "unknown", [joints[i2] for i2 in idx],
                        peak=peak)
+            i0 = next(g for g in group if g[1] == d)
+            if not abs(r[d, i0[2]]) > thr_t[d, i0[2]]:
+                ev.via = "cusum"
             if self.thresholds.collision:
                 c = self.thresholds.collision
                 ev.level = "collision" if any(abs(peak[j]) > c[j] for j in peak) else "contact"
-            kpk = seg.start + int(np.argmax(np.linalg.norm(r[seg] / thr, axis=1)))
+            kpk = seg.start + int(np.argmax(np.linalg.norm(r[seg] / thr_t[seg], axis=1)))
             ev.peak_time = float(t[kpk])
             if len(idx) > 1 and q is not None:
-                self._classify_collision(ev, idx, r[seg], q[seg])
+                self._classify_collision(ev, idx, r[seg], q[seg], thr_t[seg])
             events.append(ev)
         events.sort(key=lambda e: e.start)
         return events
 
-    def _classify_collision(self, ev, idx, r, q):
-        """Classify a several-joint event as a collision and name the contact link: from the
-        deepest joint involved outwards, the first link
-        whose Jacobian explains the whole residual vector at its peak to within the
-        thresholds (``|r - J^T F| < threshold`` on every joint, F fitted in threshold units)."""
+    def _classify_collision(self, ev, idx, r, q, thr_t=None):
+        """Classify a several-joint event as a collision, name the contact link and rank
+        the candidates.
+
+        From the deepest joint involved outwards, the first link whose Jacobian explains the
+        whole residual vector at its peak to within the thresholds (``|r - J^T F| <
+        threshold`` on every joint, F fitted in threshold units) is the contact link.  Every
+        link from the deepest joint outwards is ranked by that misfit
+        (``Event.candidates``); the other links that also explain it are
+        ``Event.alternatives`` ("link 2 or link 3": on this configuration their Jacobians
+        cannot tell them apart).  The force is the least-squares ``F`` at the peak; its
+        spread ``Event.force_sd`` [N] the standard deviation of the per-sample estimates
+        over the event's samples above threshold, combined with the noise of ``r``
+        (``thresholds.noise``) propagated through ``(J J^T)^-1 J``.
+        """
         joints = self.robot.joint_names
-        thr = self.thresholds.array(joints)
+        thr_c = self.thresholds.array(joints)
+        if thr_t is None:
+            thr_t = np.broadcast_to(thr_c, r.shape)
         deepest = max(idx)
-        k = int(np.argmax(np.linalg.norm(r / thr, axis=1)))
+        z = np.linalg.norm(r / thr_t, axis=1)
+        k = int(np.argmax(z))
+        thr = thr_t[k]
         rk = r[k] / thr
         best = None
+        ranked = []
+        seen = set()
         for jj in range(deepest, self.robot.nv):
             link = body_frame_of_joint(self.robot, joints[jj])
+            if link in seen:
+                continue
+            seen.add(link)
             J = np.array(self._jacobian_fn(link)(q[k]))          # (3, nv)
             A = J.T / thr[:, None]
             F, *_ = np.linalg.lstsq(A, rk, rcond=None)
-            e = rk - A @ F
-            err = float(np.abs(e).max())
-            if best is None or err < best[2]:
+            err = float(np.abs(rk - A @ F).max())
+            ranked.append((link, err))
+            if best is None and err < 1.0:
                 best = (link, F, err)
-            if err < 1.0:
-                break
-        link, F, err = best
+        if best is None:
+            best = min(((lk, None, e) for lk, e in ranked), key=lambda x: x[2])
+        link, _, err = best
         J = np.array(self._jacobian_fn(link)(q[k]))
         # the force: plain least squares on the torques (the weighting served the test)
         F, *_ = np.linalg.lstsq(J.T, r[k], rcond=None)
         ev.fit = float(np.linalg.norm(r[k] - J.T @ F) / max(np.linalg.norm(r[k]), 1e-12))
+        ranked.sort(key=lambda x: x[1])
+        ev.candidates = [{"link": lk, "fit_error": e, "explains": e < 1.0} for lk, e in ranked]
         if err < 1.0:
             ev.kind = "collision"
             ev.link = link
             ev.force = [float(x) for x in F]
+            ev.alternatives = [lk for lk, e in ranked if e < 1.0 and lk != link]
+            ev.force_sd = self._force_spread(link, r, q, z)
+
+    def _force_spread(self, link, r, q, z):
+        """Standard deviation [N] of the force over the event (see _classify_collision)."""
+        fn = self._jacobian_fn(link)
+        ks = np.flatnonzero(z > 1.0)
+        if ks.size > 40:
+            ks = ks[np.linspace(0, ks.size - 1, 40).astype(int)]
+        Fs = []
+        noise = np.array([(self.thresholds.noise or {}).get(j, 0.0)
+                          for j in self.robot.joint_names])
+        var_noise = np.zeros(3)
+        for k in ks:
+            J = np.array(fn(q[k]))
+            P = np.linalg.pinv(J.T)                               # (3, nv)
+            Fs.append(P @ r[k])
+            var_noise = np.maximum(var_noise, (P ** 2) @ noise ** 2)
+        spread = np.std(Fs, axis=0) if len(Fs) > 1 else np.zeros(3)
+        return [float(x) for x in np.sqrt(spread ** 2 + var_noise)]

@@ -70,7 +70,10 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                gain=50.0, method: str = "trapezoid", t_set: float = 0.02,
                t_reset: float = 0.03, rule: str = "peak", margin: float = 1.5,
                collision_factor: float | None = None, q: float = 0.999,
-               resolution: float = TORQUE_RESOLUTION) -> DetectionResult:
+               resolution: float = TORQUE_RESOLUTION, filter_gain=None,
+               adaptive: bool = False, spike_window: int = 1,
+               reset_ratio: float | None = None, cusum: bool = False,
+               cusum_drift: float = 0.3, nominal_windows=None) -> DetectionResult:
     """Thresholds from fault-free data, then the events of a log.
 
     The residual of ``robot`` (with its effects) runs on the log; thresholds come from
@@ -90,8 +93,10 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     robot : Robot
     log : path, RobotLog or SimulationResult
         The log to monitor (``t, q, dq, tau`` of the robot's joints).
-    nominal : path, RobotLog or SimulationResult, optional
-        A fault-free log for the thresholds.
+    nominal : path, RobotLog or SimulationResult, or a list of them, optional
+        Fault-free log(s) for the thresholds: other runs of the same robot, other
+        trajectories too (the adaptive terms are what makes the thresholds transfer);
+        each one's observer start-up is left out.
     nominal_until : float, s, optional
         The log is fault-free up to this time, which must lie inside the log (before
         its last sample).  Give exactly one of ``nominal`` and ``nominal_until``.
@@ -110,6 +115,18 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         Quantile for ``rule="quantile"``, ``0 < q < 1``.
     resolution : float
         Relative actuator torque resolution for the thresholds' floor (default 1e-3).
+    filter_gain : float or (nv,) array, 1/s, optional
+        Second-order observer: the residual is low-passed by ``K2/(s + K2)``
+        (:class:`~fditk.residuals.filtered.FilteredMomentumResidual`) and the filtered
+        residual is thresholded (``DetectionResult.r``; the first stage is
+        ``DetectionResult.r_raw``).
+    adaptive, spike_window, reset_ratio, cusum, cusum_drift :
+        See :func:`~fditk.fdi.thresholds.calibrate_thresholds`: thresholds that follow
+        the model's error, robust to single-sample spikes, the two-level hysteresis and
+        the sequential (CUSUM) detector.
+    nominal_windows : list of list of (start, end), optional
+        Per nominal log, time windows [s] known to hold faults, left out of the
+        calibration (e.g. the known perturbations of a test campaign).
 
     Returns
     -------
@@ -154,8 +171,14 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if nominal_until is not None:
         nominal_until = check_number("nominal_until", nominal_until, example=5.0,
                                      what="s: the log is fault-free up to this time")
-    gen = MomentumResidual(robot, gain, method=method)
-    need = nominal_requirements(gen.K)
+    if filter_gain is not None:
+        from fditk.residuals.filtered import FilteredMomentumResidual
+
+        gen = FilteredMomentumResidual(robot, gain, filter_gain, method=method)
+    else:
+        gen = MomentumResidual(robot, gain, method=method)
+    bw = _bandwidth(gen)
+    need = nominal_requirements(bw)
     log = _as_log(log, robot)
     name = _name(log, "the log")
     if nominal_until is not None:
@@ -187,47 +210,95 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                 f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
                 f"{need['samples']} samples of fault-free data after it; {fix}")
     else:
-        nlog = _as_log(nominal, robot, "nominal log")
-        tn = nlog.t
-        after = tn[tn >= tn[0] + need["startup"] - 1e-12]
-        if (after.size < need["samples"] or after.size == 0
-                or after[-1] - after[0] < need["span"] - 1e-9):
-            raise DetectionError(
-                f"nominal={_name(nlog, '<log object>')}: the fault-free log spans {_span(tn)} "
-                f"({tn.size} samples), {after.size} samples after the observer's start-up "
-                f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
-                f"out); too short to calibrate: the thresholds need at least "
-                f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
-                f"{need['samples']} samples after it; give a fault-free log of at least "
-                f"{need['startup'] + need['span']:.3g} s")
-    r = gen.run(log.t, log.q, log.dq, log.tau)
+        many = isinstance(nominal, (list, tuple))
+        nlogs = [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
+        if not nlogs:
+            raise DetectionError("nominal: give at least one fault-free log")
+        for nlog in nlogs:
+            tn = nlog.t
+            after = tn[tn >= tn[0] + need["startup"] - 1e-12]
+            if (not many and (after.size < need["samples"] or after.size == 0
+                              or after[-1] - after[0] < need["span"] - 1e-9)) or after.size < 2:
+                raise DetectionError(
+                    f"nominal={_name(nlog, '<log object>')}: the fault-free log spans "
+                    f"{_span(tn)} ({tn.size} samples), {after.size} samples after the "
+                    f"observer's start-up (the first {need['startup']:.3g} s = "
+                    f"{STARTUP_TIME_CONSTANTS:g}/K, left out); too short to calibrate: the "
+                    f"thresholds need at least {need['span']:.3g} s "
+                    f"({CALIBRATION_TIME_CONSTANTS:g}/K) and {need['samples']} samples "
+                    f"after it; give a fault-free log of at least "
+                    f"{need['startup'] + need['span']:.3g} s")
+    r_raw = None
+    if filter_gain is not None:
+        r_raw = gen.residual.run(log.t, log.q, log.dq, log.tau)
+        r = gen.filter(np.asarray(log.t, float), r_raw)
+    else:
+        r = gen.run(log.t, log.q, log.dq, log.tau)
     bare = robot.without_effects() if robot.effects else None
-    gen0 = MomentumResidual(bare, gain, method=method) if bare is not None else None
+    gen0 = None
+    if bare is not None:
+        gen0 = (FilteredMomentumResidual(bare, gain, filter_gain, method=method)
+                if filter_gain is not None else MomentumResidual(bare, gain, method=method))
+    dq_nom = None
     if nominal_until is not None:
         m = log.t <= nominal_until
-        t_nom, r_nom, tau_nom = log.t[m], r[m], log.tau[m]
+        t_nom, r_nom, tau_nom, dq_nom = log.t[m], r[m], log.tau[m], log.dq[m]
+        runs = None
         where = f"{name} up to t = {nominal_until:g} s"
         r0 = gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None else None
         nom = {"log": None, "until": float(nominal_until), "samples": int(m.sum())}
     else:
-        t_nom, r_nom, tau_nom = nlog.t, gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau), nlog.tau
-        where = _name(nlog, "the nominal log")
-        r0 = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
-        nom = {"log": _name(nlog, None), "until": None, "samples": int(nlog.t.shape[0])}
+        parts = []
+        for u, nlog in enumerate(nlogs):
+            keep = np.ones(nlog.t.shape, bool)
+            for a, b in (nominal_windows[u] if nominal_windows else ()):
+                keep &= ~((nlog.t >= a) & (nlog.t <= b))
+            rn = gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
+            r0n = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
+            parts.append((nlog.t, rn, nlog.tau, nlog.dq, r0n, keep, u))
+        # runs split at left-out windows: each piece is its own run (its own start-up)
+        t_nom = np.concatenate([p[0][p[5]] for p in parts])
+        r_nom = np.vstack([p[1][p[5]] for p in parts])
+        tau_nom = np.vstack([p[2][p[5]] for p in parts])
+        dq_nom = np.vstack([p[3][p[5]] for p in parts])
+        r0 = np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None
+        runs = np.concatenate([p[6] * 100000 + np.cumsum(np.concatenate(
+            [[0], np.diff(p[5].astype(int)) > 0]))[p[5]] for p in parts])
+        names = [_name(x, "the nominal log") for x in nlogs]
+        where = ", ".join(names)
+        nom = {"log": names[0] if len(names) == 1 else names, "until": None,
+               "samples": int(sum(x.t.shape[0] for x in nlogs))}
     opts = dict(rule=rule, margin=margin, q=q, warn=False, tau=tau_nom,
-                resolution=resolution, gain=gen.K)
+                resolution=resolution, gain=bw, dq=dq_nom, adaptive=adaptive,
+                spike_window=spike_window, runs=runs)
     thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names,
-                               collision_factor=collision_factor, **opts)
+                               collision_factor=collision_factor, reset_ratio=reset_ratio,
+                               cusum=cusum, cusum_drift=cusum_drift, **opts)
     if thr.suspicious:                  # warned here, to point at the caller's line
         warnings.warn(suspicious_message(thr.suspicious), NominalDataWarning, stacklevel=2)
     thr0 = (calibrate_thresholds(t_nom, r0, robot.joint_names, **opts)
             if r0 is not None else None)
     det = FaultDetector(robot, thr, t_set=t_set, t_reset=t_reset)
-    events = det.detect(log.t, r, log.q)
+    events = det.detect(log.t, r, log.q, log.dq, log.tau)
     if nominal_until is not None:
         events = [e for e in events if e.start > nominal_until]
-    return DetectionResult(robot.name, list(robot.joint_names), events, thr, thr0, where, nom,
-                           gain, method, t_set, t_reset, log.t, r, _name(log, ""))
+    sig = det.signals(log.t, r, log.dq, log.tau)
+    res = DetectionResult(robot.name, list(robot.joint_names), events, thr, thr0, where, nom,
+                          gain, method, t_set, t_reset, log.t, r, _name(log, ""))
+    res.r_raw = r_raw
+    res.filter_gain = None if filter_gain is None else gen.K2
+    res.thr_t = sig["thr"]
+    res.cusum_g = sig["g"]
+    return res
+
+
+def _bandwidth(gen):
+    """The residual's bandwidth [1/s] for the start-up and calibration spans: ``K``, or for the
+    second-order observer the slower of ``K1``, ``K2`` halved (its rise is about twice as
+    long)."""
+    if hasattr(gen, "K2"):
+        return np.minimum(gen.K, gen.K2) / 2.0
+    return gen.K
 
 
 def isolability_analysis(robot: Robot, ft_frame: str | None = None,

@@ -9,7 +9,8 @@ from fditk.report import Report, new_figure
 __all__ = ["detection_report"]
 
 
-def detection_report(result: DetectionResult, folder, title: str | None = None) -> Path:
+def detection_report(result: DetectionResult, folder, title: str | None = None,
+                     faults=None) -> Path:
     """Write ``folder/detection.png`` and ``folder/report.html`` for a detection.
 
     Everything shown comes from ``result`` (nothing is recomputed).
@@ -21,6 +22,8 @@ def detection_report(result: DetectionResult, folder, title: str | None = None) 
         Created if needed; the files fditk writes there are replaced.
     title : str, optional
         Default ``"Fault detection: <log file> on <robot>"``.
+    faults : list of dict, optional
+        Known fault windows ``{"start", "end", "joints"?}`` drawn in the figure.
 
     Returns
     -------
@@ -46,13 +49,16 @@ def detection_report(result: DetectionResult, folder, title: str | None = None) 
     rep.table(["joint", "threshold [N m]", "from data [N m]", "floor [N m]", "set by", "why"],
               [[j, m["threshold"], m["from_data"], m["floor"], m["set_by"], m["why"]]
                for j, m in made.items()], "what the thresholds are made of")
-    rep.table(["start [s]", "end [s]", "kind", "joints", "link", "force [N]"],
-              [[e.start, e.end, e.kind, ", ".join(e.joints), e.link or "",
-                "" if e.force is None else "[" + ", ".join(f"{x:.3g}" for x in e.force) + "]"]
+    rep.table(["start [s]", "end [s]", "kind", "joints", "link", "force [N]", "force sd [N]",
+               "via"],
+              [[e.start, e.end, e.kind, ", ".join(e.joints), e.link_text or "",
+                "" if e.force is None else "[" + ", ".join(f"{x:.3g}" for x in e.force) + "]",
+                "" if not e.force_sd else "[" + ", ".join(f"{x:.2g}" for x in e.force_sd) + "]",
+                e.via]
                for e in result.events], "events")
     nv = len(result.joints)
     fig = new_figure(figsize=(10, 1.7 * nv + 1))
     axes = fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
-    result.plot(list(axes))
+    result.plot(list(axes), faults=faults)
     rep.figure(fig, "detection", "residuals with thresholds and events")
     return rep.write()

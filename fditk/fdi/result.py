@@ -58,6 +58,15 @@ class DetectionResult:
         The residual of the whole log (the model with its effects).
     log : str
         Path of the log.
+    r_raw : (n, nv) array or None
+        With the second-order observer: the first stage (the momentum residual); ``r`` is
+        then the filtered residual, the signal the thresholds apply to.
+    filter_gain : (nv,) array or None, 1/s
+        ``K2`` of the second-order observer.
+    thr_t : (n, nv) array or None, N m
+        The thresholds along the log (they vary with adaptive thresholds).
+    cusum_g : (n, nv) array or None
+        The CUSUM statistic [threshold-seconds], with the sequential detector.
     """
 
     robot: str
@@ -74,6 +83,10 @@ class DetectionResult:
     t: np.ndarray = field(repr=False)
     r: np.ndarray = field(repr=False)
     log: str = ""
+    r_raw: np.ndarray | None = field(default=None, repr=False)
+    filter_gain: np.ndarray | None = None
+    thr_t: np.ndarray | None = field(default=None, repr=False)
+    cusum_g: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_samples(self) -> int:
@@ -101,7 +114,16 @@ class DetectionResult:
                 "duration": self.duration,
                 "nominal": {**self.nominal, "rule": thr.kind, "margin": thr.margin, "q": thr.q,
                             "floor": thr.floor, "resolution": thr.resolution,
-                            "startup": thr.startup, "collision_factor": thr.collision_factor}}
+                            "startup": thr.startup, "collision_factor": thr.collision_factor},
+                # added with issue 15
+                "filter_gain": None if self.filter_gain is None else _json_gain(self.filter_gain),
+                "residual_filtered": self.filter_gain is not None,
+                "adaptive": thr.adaptive, "spike_window": thr.spike_window,
+                "reset_ratio": thr.reset_ratio,
+                "reset_levels": None if thr.reset_ratio is None else {
+                    j: thr.reset_ratio * v for j, v in thr.values.items()},
+                "cusum": thr.cusum, "noise": thr.noise,
+                "nominal_logs": self.nominal.get("log")}
 
     def threshold_rows(self) -> list:
         """``[joint, threshold, bare-model threshold or None, lowered by % or None]`` rows."""
@@ -121,7 +143,22 @@ class DetectionResult:
         lines.append(f"robot {self.robot}: {self.n_samples} samples, {self.duration:.3f} s; "
                      f"thresholds from {self.thresholds_from} ({thr.rule}); T_set {self.t_set} s, "
                      f"T_reset {self.t_reset} s; residual {self.method}, "
-                     f"K = {_gain_text(self.gain)} 1/s")
+                     f"K = {_gain_text(self.gain)} 1/s"
+                     + ("" if self.filter_gain is None else
+                        f", filtered by K2 = {_gain_text(self.filter_gain)} 1/s "
+                        "(second-order observer; the filtered residual is thresholded)"))
+        if thr.reset_ratio is not None:
+            lines.append(f"two-level hysteresis: a fault clears below {thr.reset_ratio:g} x "
+                         "the threshold (reset level)")
+        if thr.cusum:
+            lines.append(f"CUSUM on r/threshold, drift {thr.cusum['drift']:g}: alarm levels "
+                         + ", ".join(f"{j} {h:.3g}" for j, h in thr.cusum["h"].items())
+                         + " threshold-seconds")
+        if thr.adaptive:
+            for j, m in thr.made_of().items():
+                c = m["adaptive"]["coefficients"]
+                lines.append(f"adaptive threshold {j}: {thr.margin:g} x ({c[0]:.3g} N m + "
+                             f"{c[1]:.3g} |ddq| + {c[2]:.3g} |dq| + {c[3]:.3g} |tau|)")
         parts = thr.made_of()
         head = (f"{'joint':28s} {'threshold [N m]':>16s} {'from data':>10s} {'floor':>10s} "
                 f"{'set by':>6s}")
@@ -144,19 +181,24 @@ class DetectionResult:
             lines.append(event_line(e))
         return "\n".join(lines)
 
-    def plot(self, ax=None) -> list:
-        """Residuals with their thresholds (dashed) and the events as shaded spans.
+    def plot(self, ax=None, faults=None, title: str | None = None) -> list:
+        """Residuals with their thresholds (dashed; they move with adaptive thresholds), the
+        reset levels (dotted), known fault windows (hatched) and the events as spans.
 
         Parameters
         ----------
         ax : matplotlib Axes or sequence of ``nv`` Axes, optional
             One axes per joint (default: a new figure with ``nv`` stacked axes), or a
             single axes for all joints.
+        faults : list of dict, optional
+            Known fault windows ``{"start", "end", "joints"?}`` [s] (e.g. a schedule).
+        title : str, optional
+            Default: the log and robot.
 
         Returns
         -------
         list of matplotlib artists
-            The residual lines, the threshold lines and the event spans.
+            The residual lines, the threshold lines and the spans.
         """
         nv = len(self.joints)
         if ax is None:
@@ -171,15 +213,30 @@ class DetectionResult:
                 raise DetectionError(f"ax must be one Axes or {nv} (one per joint), got "
                                      f"{len(axes)}")
         artists = []
+        thr = self.thr_t
+        rr = self.thresholds.reset_ratio
         for i, j in enumerate(self.joints):
             a = axes[i] if len(axes) == nv else axes[0]
             (line,) = a.plot(self.t, self.r[:, i], lw=0.7, label=f"r[{j}]")
             artists.append(line)
+            col = "k" if len(axes) == nv else line.get_color()
             for sgn in (1, -1):
-                artists.append(a.axhline(sgn * self.thresholds.values[j], ls="--", lw=0.7,
-                                         color="k" if len(axes) == nv else line.get_color()))
+                if thr is not None:
+                    artists += a.plot(self.t, sgn * thr[:, i], ls="--", lw=0.7, color=col)
+                    if rr is not None:
+                        artists += a.plot(self.t, sgn * rr * thr[:, i], ls=":", lw=0.6,
+                                          color=col)
+                else:
+                    artists.append(a.axhline(sgn * self.thresholds.values[j], ls="--",
+                                             lw=0.7, color=col))
             if len(axes) == nv:
                 a.set_ylabel(f"{j}\n[N m]", fontsize="small")
+        for f in faults or ():
+            for i, j in enumerate(self.joints):
+                if j in f.get("joints", self.joints) and (len(axes) == nv or i == 0):
+                    a = axes[i] if len(axes) == nv else axes[0]
+                    artists.append(a.axvspan(f["start"], f["end"], facecolor="none",
+                                             edgecolor="tab:orange", hatch="///", lw=0.0))
         for e in self.events:
             for i, j in enumerate(self.joints):
                 if j in e.joints and (len(axes) == nv or j == e.joints[0]):
@@ -191,8 +248,16 @@ class DetectionResult:
         if len(axes) == 1:
             axes[0].set_ylabel("residual [N m]")
             axes[0].legend(loc="best", fontsize="small")
-        axes[0].set_title("residuals, thresholds (dashed) and events (red: actuator, "
-                          "purple: collision)")
+        from pathlib import Path as _P
+
+        head = title or (f"{_P(self.log).name or 'log'} on {self.robot}: "
+                         f"{len(self.events)} event(s)")
+        axes[0].set_title(head + "\nresidual" + (" (filtered)" if self.filter_gain is not None
+                                                 else "") + ", thresholds (dashed"
+                          + (", reset level dotted" if rr is not None else "") + "), events "
+                          "(red: actuator, purple: collision)"
+                          + (", known faults (orange hatch)" if faults else ""),
+                          fontsize="small")
         axes[-1].set_xlabel("t [s]")
         return artists
 
@@ -203,8 +268,13 @@ def _num(x) -> str:
 
 def event_line(e: Event) -> str:
     """One line of text for an event."""
-    extra = (f" on {e.link}, force ~ [{', '.join(f'{x:.3g}' for x in e.force)}] N"
-             if e.kind == "collision" else "")
+    extra = ""
+    if e.kind == "collision":
+        extra = f" on {e.link_text}, force ~ [{', '.join(f'{x:.3g}' for x in e.force)}] N"
+        if e.force_sd:
+            extra += f" +- [{', '.join(f'{x:.2g}' for x in e.force_sd)}] N"
+    if getattr(e, "via", "threshold") == "cusum":
+        extra += " (CUSUM)"
     return f"{e.start:9.3f}-{e.end:9.3f} s  {e.kind:9s} joints {', '.join(e.joints)}{extra}"
 
 

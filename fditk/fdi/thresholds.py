@@ -179,10 +179,45 @@ class Thresholds:
     torque_scale: dict | None = None
     resolution: float | None = None
     startup: float | None = None
+    adaptive: dict | None = None
+    feature_gain: list | None = None
+    spike_window: int = 1
+    reset_ratio: float | None = None
+    cusum: dict | None = None
+    noise: dict | None = None
 
     def array(self, joints) -> np.ndarray:
-        """``(len(joints),)`` array of the thresholds of ``joints``, N m."""
+        """``(len(joints),)`` array of the thresholds of ``joints``, N m (the constant part)."""
         return np.array([self.values[j] for j in joints])
+
+    def at(self, joints, t, dq=None, tau=None) -> np.ndarray:
+        """``(n, len(joints))`` thresholds [N m] along a log: the constant, plus the adaptive
+        terms (:mod:`fditk.fdi.adaptive`) when the thresholds have them.
+
+        Raises
+        ------
+        DetectionError
+            Adaptive thresholds without ``dq`` and ``tau``.
+        """
+        n = len(t)
+        base = np.broadcast_to(self.array(joints), (n, len(joints))).copy()
+        if not self.adaptive:
+            return base
+        if dq is None or tau is None:
+            raise DetectionError("adaptive thresholds need the log's dq and tau")
+        from fditk.fdi.adaptive import threshold_features
+
+        F = threshold_features(t, dq, tau, self.feature_gain)
+        for i, j in enumerate(joints):
+            c = np.asarray(self.adaptive[j]["coefficients"], float)
+            base[:, i] = np.maximum(self.margin * (c[0] + F[:, i, :] @ c[1:]),
+                                    (self.floors or {}).get(j) or 0.0)
+        return base
+
+    def reset_levels(self, thr: np.ndarray) -> np.ndarray:
+        """The reset level below which a declared fault starts to clear (two-level
+        hysteresis): ``reset_ratio`` x the set level, or the set level itself."""
+        return thr if self.reset_ratio is None else self.reset_ratio * thr
 
     def made_of(self) -> dict:
         """Per joint, what the threshold is made of.
@@ -212,6 +247,22 @@ class Thresholds:
                 why = f"absolute floor {self.floor:g} N m"
             out[j] = {"threshold": float(v), "from_data": d, "floor": f, "torque_scale": s,
                       "set_by": by, "why": why}
+            if self.spike_window > 1:
+                out[j]["why"] += (f"; |r| median-filtered over {self.spike_window} samples "
+                                  "first (single-sample spikes do not set it)")
+            if self.adaptive:
+                a = self.adaptive[j]
+                terms = " + ".join(f"{c:.3g} {name}" for c, name in
+                                   zip(a["coefficients"][1:], a["features"]) if c > 0)
+                out[j]["adaptive"] = a
+                out[j]["why"] += (f"; adaptive: margin {self.margin:g} x ({a['coefficients'][0]:.3g}"
+                                  + (f" + {terms}" if terms else "") + ") N m, the tightest "
+                                  "envelope of the nominal |r|, terms filtered by the "
+                                  "residual's K/(s+K)")
+            if self.reset_ratio is not None:
+                out[j]["reset_level"] = float(v) * self.reset_ratio
+            if self.cusum:
+                out[j]["cusum_h"] = self.cusum["h"][j]
         return out
 
     def to_dict(self) -> dict:
@@ -221,7 +272,11 @@ class Thresholds:
                 "startup": self.startup, "collision_factor": self.collision_factor,
                 "collision": None if self.collision is None else dict(self.collision),
                 "n_samples": self.n_samples, "suspicious": list(self.suspicious),
-                "made_of": self.made_of()}
+                "made_of": self.made_of(),
+                # added with issue 15
+                "adaptive": self.adaptive, "feature_gain": self.feature_gain,
+                "spike_window": self.spike_window, "reset_ratio": self.reset_ratio,
+                "cusum": self.cusum, "noise": self.noise}
 
 
 def suspicious_message(suspicious: list) -> str:
@@ -238,7 +293,10 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
                          margin: float = 1.5, q: float = 0.999, floor: float = 1e-6,
                          collision_factor: float | None = None, blocks: int = 20,
                          z_limit: float = 8.0, warn: bool = True, tau=None,
-                         resolution: float = TORQUE_RESOLUTION, gain=None) -> Thresholds:
+                         resolution: float = TORQUE_RESOLUTION, gain=None, dq=None,
+                         adaptive: bool = False, spike_window: int = 1,
+                         reset_ratio: float | None = None, runs=None, cusum: bool = False,
+                         cusum_drift: float = 0.3) -> Thresholds:
     """Thresholds from a fault-free residual, and a check that it is fault-free.
 
     Parameters
@@ -275,6 +333,27 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     gain : float or (nv,) array, 1/s, optional
         The residual's gain ``K``: the first ``5/min(K)`` s (observer start-up) are left
         out and at least ``10/min(K)`` s must remain.
+    dq : (n, nv) array, rad/s, optional
+        Velocities of the same samples (needed with ``adaptive``).
+    adaptive : bool
+        Thresholds that follow the model's error (:mod:`fditk.fdi.adaptive`): a constant
+        plus terms in the filtered ``|q̈|``, ``|q̇|``, ``|τ|``, the tightest envelope of the
+        nominal ``|r|``, times ``margin`` (``rule`` and ``q`` then do not apply).
+    spike_window : int
+        ``|r|`` is median-filtered over this many samples before the rule (odd, >= 1;
+        3 or 5 makes the thresholds robust to single-sample spikes).  The detector filters
+        the monitored residual the same way.
+    reset_ratio : float, optional
+        Two-level hysteresis: a declared fault clears (after ``t_reset``) only once
+        ``|r|`` is below ``reset_ratio`` x its threshold, ``0 < reset_ratio <= 1``
+        (e.g. 2e-3 / 9e-3 = 0.22 as in the lecture's slides).
+    runs : (n,) int array, optional
+        Which nominal run each sample comes from (several logs, concatenated): the
+        start-up is left out of each.
+    cusum : bool
+        Also set the alarm levels of the two-sided CUSUM (:mod:`fditk.fdi.sequential`).
+    cusum_drift : float
+        Its drift ``nu`` in threshold units.
 
     Returns
     -------
@@ -323,9 +402,36 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
         if not np.all(np.isfinite(tau)):
             raise DetectionError("the fault-free torques tau hold non-finite values")
     need = nominal_requirements(gain, blocks)
-    keep = t >= t[0] + need["startup"] - 1e-12 if t.size else np.zeros(0, bool)
+    spike_window = int(check_number("spike_window", spike_window, low=1, example=5,
+                                    what="samples of the median filter on |r|"))
+    if reset_ratio is not None:
+        reset_ratio = check_number("reset_ratio", reset_ratio, low=0.0, high=1.0,
+                                   low_open=True, example=0.22,
+                                   what="the reset level in multiples of the set level")
+    if adaptive and (dq is None or tau is None):
+        raise DetectionError("adaptive thresholds need the nominal data's dq and tau")
+    runs = np.zeros(t.shape, int) if runs is None else np.asarray(runs, int)
+    keep = np.zeros(t.shape, bool)
+    a_all = np.zeros_like(r)
+    F_all = None
+    if adaptive:
+        from fditk.fdi.adaptive import threshold_features
+
+        F_all = np.zeros(r.shape + (3,))
+    from fditk.fdi.adaptive import spike_filter
+
+    span = 0.0
+    for u in np.unique(runs):
+        m = runs == u
+        tu = t[m]
+        k = tu >= tu[0] + need["startup"] - 1e-12
+        keep[np.flatnonzero(m)[k]] = True
+        a_all[m] = spike_filter(np.abs(r[m]), spike_window)
+        if adaptive:
+            F_all[m] = threshold_features(tu, np.asarray(dq, float)[m], tau[m],
+                                          1.0 if gain is None else gain)
+        span += float(tu[k][-1] - tu[k][0]) if k.any() else 0.0
     n_keep = int(keep.sum())
-    span = float(t[keep][-1] - t[keep][0]) if n_keep else 0.0
     if n_keep < need["samples"] or span < need["span"] - 1e-9:
         raise DetectionError(
             f"too little fault-free data to set thresholds: {n_keep} samples spanning "
@@ -333,12 +439,23 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
             f"{STARTUP_TIME_CONSTANTS:g}/K, left out); need at least {need['samples']} "
             f"samples and {need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K): give "
             "a longer fault-free segment or log")
-    t, r = t[keep], r[keep]
-    a = np.abs(r)
+    t_full, r_full = t, r
+    t, r, a = t[keep], r[keep], a_all[keep]
     data = margin * (a.max(axis=0) if rule == "peak" else np.quantile(a, q, axis=0))
     scale = None if tau is None else np.abs(tau[keep]).max(axis=0)
     floors = (np.full(len(joints), floor) if scale is None
               else np.maximum(floor, resolution * scale))
+    coefs = None
+    if adaptive:
+        from fditk.fdi.adaptive import FEATURES, fit_envelope
+
+        F = F_all[keep]
+        coefs = {}
+        for i, j in enumerate(joints):
+            c = fit_envelope(a[:, i], F[:, i, :], floor=floors[i] / margin)
+            coefs[j] = {"coefficients": [float(x) for x in c], "features": list(FEATURES),
+                        "units": ["N m", "N m s^2/rad", "N m s/rad", "1"]}
+            data[i] = margin * c[0]
     thr = np.maximum(data, floors)
     suspicious = []
     edges = np.linspace(0, r.shape[0], blocks + 1).astype(int)
@@ -356,10 +473,14 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     if suspicious and warn:
         warnings.warn(suspicious_message(suspicious), NominalDataWarning, stacklevel=2)
     values = {j: float(v) for j, v in zip(joints, thr)}
+    gains = None if gain is None else [float(x) for x in np.broadcast_to(
+        np.asarray(gain, float), (len(joints),))]
+    noise = {j: float(1.4826 * np.median(np.abs(r[:, i] - np.median(r[:, i]))))
+             for i, j in enumerate(joints)}
     coll = ({j: float(v * collision_factor) for j, v in zip(joints, thr)}
             if collision_factor else None)
     text = f"{rule}, margin {margin:g}" + (f", q {q:g}" if rule == "quantile" else "")
-    return Thresholds(values, text, coll, suspicious, kind=rule, margin=float(margin),
+    out = Thresholds(values, text, coll, suspicious, kind=rule, margin=float(margin),
                       q=float(q) if rule == "quantile" else None, floor=float(floor),
                       collision_factor=collision_factor, n_samples=int(r.shape[0]),
                       from_data={j: float(v) for j, v in zip(joints, data)},
@@ -367,20 +488,48 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
                       torque_scale=None if scale is None
                       else {j: float(v) for j, v in zip(joints, scale)},
                       resolution=None if scale is None else float(resolution),
-                      startup=float(need["startup"]))
+                      startup=float(need["startup"]), adaptive=coefs,
+                      feature_gain=gains if adaptive else None, spike_window=spike_window,
+                      reset_ratio=reset_ratio, noise=noise)
+    if adaptive:
+        out.rule += ", adaptive"
+    if spike_window > 1:
+        out.rule += f", spikes filtered ({spike_window} samples)"
+    if cusum:
+        from fditk.fdi.sequential import calibrate_cusum
+
+        x = np.zeros_like(r_full)
+        for u in np.unique(runs):
+            m = runs == u
+            thr_u = out.at(joints, t_full[m], None if dq is None else np.asarray(dq)[m],
+                           None if tau is None else tau[m])
+            x[m] = spike_filter(r_full[m], spike_window) / thr_u
+        x[~keep] = 0.0
+        nu = cusum_drift
+        h = np.zeros(len(joints))
+        for u in np.unique(runs):
+            m = runs == u
+            h = np.maximum(h, calibrate_cusum(t_full[m], x[m], nu=nu))
+        out.cusum = {"drift": float(nu), "margin": 1.5,
+                     "h": {j: float(v) for j, v in zip(joints, h)}}
+    return out
 
 
 def hysteresis(t: np.ndarray, above: np.ndarray, t_set: float = 0.0,
-               t_reset: float = 0.0) -> tuple[np.ndarray, list]:
-    """Dynamic filtering of a boolean exceedance signal.
+               t_reset: float = 0.0, below: np.ndarray | None = None) -> tuple[np.ndarray, list]:
+    """Dynamic filtering of a boolean exceedance signal, with an optional second level.
 
     Parameters
     ----------
     t : (n,) array, s
     above : (n,) bool array
-        ``|r| > threshold``.
+        ``|r| > threshold`` (the set level).
     t_set, t_reset : float, s
-        Time the signal must stay above (below) before the fault is declared (cleared).
+        Time the signal must stay above the set level (below the reset level) before the
+        fault is declared (cleared).
+    below : (n,) bool array, optional
+        ``|r| < reset level`` (two-level hysteresis, the reset level below the set level);
+        default ``~above`` (one level).
 
     Returns
     -------
@@ -395,6 +544,8 @@ def hysteresis(t: np.ndarray, above: np.ndarray, t_set: float = 0.0,
         ``t_set`` or ``t_reset`` not a finite number >= 0.
     """
     t_set, t_reset = check_filter_times(t_set, t_reset)
+    if below is None:
+        below = ~np.asarray(above, bool)
     n = len(t)
     state = np.zeros(n, bool)
     onsets = []
@@ -412,7 +563,7 @@ def hysteresis(t: np.ndarray, above: np.ndarray, t_set: float = 0.0,
             else:
                 run_start = None
         else:
-            if not above[k]:
+            if below[k]:
                 if run_start is None:
                     run_start = k
                 if t[k] - t[run_start] >= t_reset - 1e-9:
