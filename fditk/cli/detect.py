@@ -15,16 +15,36 @@ def cmd_detect(args):
         raise UserError("give exactly one of --nominal-until SECONDS (a fault-free start of "
                         "the log) and --nominal FILE (a fault-free log) for the thresholds")
     robot, _ = _load_model_or_robot(args, args.log)
+    nominal = args.nominal
+    if nominal is not None and len(nominal) == 1:
+        nominal = nominal[0]
+    gain, filter_gain, design = args.gain, args.filter_gain, None
+    if args.design:
+        from fditk.fdi.design import design_observer
+        from fditk.fdi.pipeline import _as_log
+
+        if args.nominal is None:
+            raise UserError("--design chooses the observer on fault-free logs: give them with "
+                            "--nominal FILE [FILE ...]")
+        design = design_observer(robot, [_as_log(x, robot, "nominal log") for x in args.nominal],
+                                 duration=args.pulse, t_set=args.t_set, margin=args.margin,
+                                 spike_window=args.spike_window)
+        print(design.summary())
+        gain, filter_gain = design.gain, design.filter_gain
     with warnings.catch_warnings():
         # the summary says it (WARNING: ...), with the rest
         warnings.simplefilter("ignore", NominalDataWarning)
-        res = detect_log(robot, args.log, nominal=args.nominal, nominal_until=args.nominal_until,
-                         gain=args.gain, method=args.method, t_set=args.t_set,
+        res = detect_log(robot, args.log, nominal=nominal, nominal_until=args.nominal_until,
+                         gain=gain, method=args.method, t_set=args.t_set,
                          t_reset=args.t_reset, rule=args.rule, margin=args.margin,
                          collision_factor=args.collision_factor, q=args.q,
-                         resolution=args.resolution)
+                         resolution=args.resolution, filter_gain=filter_gain,
+                         adaptive=args.adaptive, spike_window=args.spike_window,
+                         reset_ratio=args.reset_ratio, cusum=args.cusum)
     print(res.summary())
     out = res.to_dict()
+    if design is not None:
+        out["design"] = design.to_dict()
     if args.report:
         out["report"] = str(detection_report(res, args.report))
         print(f"report written to {out['report']}")
@@ -56,12 +76,36 @@ def register(sub, common, model_args):
                     "an actuator fault; simultaneous residuals on several joints that a "
                     "link's Jacobian explains are a collision on that link (with the force).",
         epilog="examples:\n  fditk detect log.csv --robot panda --nominal-until 5 --json ev.json\n"
-               "  fditk detect log.csv --model model.toml --nominal ok.csv --report rep/",
+               "  fditk detect log.csv --model model.toml --nominal ok.csv --report rep/\n"
+               "  fditk detect run5.csv --robot R --nominal run3.csv run4.csv --adaptive "
+               "--spike-window 5 --filter-gain 10 --cusum",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     model_args(sp)
     sp.add_argument("--nominal-until", type=float, metavar="S",
                     help="the log is fault-free up to this time [s]: thresholds from there")
-    sp.add_argument("--nominal", metavar="FILE", help="a fault-free log for the thresholds")
+    sp.add_argument("--nominal", metavar="FILE", nargs="+",
+                    help="fault-free log(s) for the thresholds: other runs of the same robot, "
+                    "other trajectories too (with --adaptive the thresholds transfer)")
+    sp.add_argument("--filter-gain", type=float, metavar="K2",
+                    help="second-order observer: low-pass the residual by K2/(s+K2) [1/s] and "
+                    "threshold the filtered residual (rolls velocity noise off)")
+    sp.add_argument("--adaptive", action="store_true",
+                    help="thresholds that follow the model's error: a constant plus terms in "
+                    "|ddq|, |dq|, |tau|, fitted on the nominal data")
+    sp.add_argument("--spike-window", type=int, default=1, metavar="N",
+                    help="median-filter |r| over N samples (3 or 5: single-sample velocity "
+                    "spikes set no threshold and raise no alarm; default 1: off)")
+    sp.add_argument("--reset-ratio", type=float, metavar="F",
+                    help="two-level hysteresis: a fault clears only below F x the threshold, "
+                    "0 < F <= 1 (e.g. 0.22 for the slides' 9e-3 / 2e-3)")
+    sp.add_argument("--cusum", action="store_true",
+                    help="also run a two-sided CUSUM on r/threshold (catches faults below the "
+                    "threshold that last), its alarm level set on the nominal data")
+    sp.add_argument("--design", action="store_true",
+                    help="choose K (and K2) per joint on the --nominal logs to minimise the "
+                    "minimum detectable fault of a --pulse long pulse (overrides --gain)")
+    sp.add_argument("--pulse", type=float, default=0.3, metavar="S",
+                    help="length of the fault --design optimises for [s] (default 0.3)")
     sp.add_argument("--t-set", type=float, default=0.02, help="seconds above threshold before a "
                     "fault is declared (default 0.02)")
     sp.add_argument("--t-reset", type=float, default=0.03, help="seconds below threshold before "

@@ -256,14 +256,14 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
             rn = gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
             r0n = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
             parts.append((nlog.t, rn, nlog.tau, nlog.dq, r0n, keep, u))
-        # runs split at left-out windows: each piece is its own run (its own start-up)
         t_nom = np.concatenate([p[0][p[5]] for p in parts])
         r_nom = np.vstack([p[1][p[5]] for p in parts])
         tau_nom = np.vstack([p[2][p[5]] for p in parts])
         dq_nom = np.vstack([p[3][p[5]] for p in parts])
         r0 = np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None
-        runs = np.concatenate([p[6] * 100000 + np.cumsum(np.concatenate(
-            [[0], np.diff(p[5].astype(int)) > 0]))[p[5]] for p in parts])
+        # the start-up of each log is left out (after a left-out window the residual only
+        # decays from the fault, which the window's end margin covers)
+        runs = np.concatenate([np.full(int(p[5].sum()), p[6]) for p in parts])
         names = [_name(x, "the nominal log") for x in nlogs]
         where = ", ".join(names)
         nom = {"log": names[0] if len(names) == 1 else names, "until": None,

@@ -153,7 +153,7 @@ class OnlineFilteredResidual:
 
     def step(self, t, q, dq, tau) -> np.ndarray:
         """Feed one sample; returns ``r_f`` ``(nv,)`` [N m]."""
-        r = np.asarray(self._first.step(t, q, dq, tau), float).ravel()
+        r = np.array(self._first.step(t, q, dq, tau), float).ravel()    # a copy
         if self._rf is None:
             self._rf = r.copy()
         else:
