@@ -1,4 +1,4 @@
-"""Detection on the real DFKI pendubot runs 01-05 (answer key: the ``pert_*`` columns), each
+"""Detection on the real DFKI pendubot runs 01-05 and a simulated 6-joint arm (answer key: the ``pert_*`` columns), each
 design choice of :func:`fditk.detect_log` off and on.
 
 Each run is monitored with thresholds calibrated on the *other four* runs (other
@@ -7,7 +7,7 @@ identified parameters of the data README (``benchmarks/_pendubot.py``).  Printed
 pulses detected (of those > 0.05 N m), right joint, mean and max delay from the pulse's
 start, false alarms per minute of pulse-free time.
 
-``python benchmarks/bench_detect_real.py [--runs 1 2 3 4 5]``
+``python benchmarks/bench_detect_real.py [--runs 1 2 3 4 5] [--arm]``
 """
 import argparse
 import sys
@@ -84,7 +84,73 @@ def main(runs=P.RUNS):
     return out
 
 
+def imperfect_arm(name="ur5", error=0.15, friction=0.5):
+    """``(model, plant)``: the plant's links are ``1 + error`` heavier than the model's (mass,
+    first moment and inertia: a CAD model off by ``error``) and it has viscous friction
+    ``friction`` N m s/rad on every joint that the model lacks."""
+    import fditk
+    from fditk.model.effects import ViscousFriction
+    from fditk.model.effects_inertial import LinkInertia
+
+    model = fditk.load_robot(name)
+    effects = []
+    for j in model.joint_names:
+        body = model.model.inertias[model.model.getJointId(j)]
+        m, c = float(body.mass), np.array(body.lever)
+        Io = np.array(body.inertia) + m * (c @ c * np.eye(3) - np.outer(c, c))
+        effects.append(LinkInertia(j, mass=error * m, first_moment=list(error * m * c),
+                                   inertia=[error * Io[0, 0], error * Io[0, 1],
+                                            error * Io[0, 2], error * Io[1, 1],
+                                            error * Io[1, 2], error * Io[2, 2]]))
+        effects.append(ViscousFriction(j, fv=friction))
+    return model, model.with_effects(*effects)
+
+
+ARM_DESIGNS = {
+    "plain K=50": dict(gain=50.0),
+    "full design": dict(gain=20.0, spike_window=5, filter_gain=40.0, adaptive=True,
+                        reset_ratio=0.5, cusum=True),
+}
+
+
+def arm_table(force=40.0, seed=0):
+    """Collisions on each link of a simulated UR5 (Pinocchio aba, measurement noise of
+    ``fault_log``), the model's inertias 15 % off and its friction missing."""
+    from fditk.model.contact import body_frame_of_joint
+    from fditk_models.faults import fault_log
+
+    model, plant = imperfect_arm()
+    rng = np.random.default_rng(seed)
+    nominal, _ = fault_log(plant, [], duration=6.0, rate=500.0, rng=100, amplitude=0.4)
+    links = [body_frame_of_joint(model, j) for j in model.joint_names]
+    print(f"\nsimulated UR5 (6 joints): inertias +15 %, unmodelled viscous friction 0.5 N m s/rad, "
+          f"noise of fault_log; a {force:g} N collision (0.4 s) on each link")
+    print(f"{'design':14s} {'link':16s} {'detected':>8s} {'delay':>8s} {'named':>24s} "
+          f"{'false al.':>9s}")
+    for name, opts in ARM_DESIGNS.items():
+        for i, link in enumerate(links):
+            d = rng.normal(size=3)
+            f = {"type": "collision", "link": link, "start": 2.0, "end": 2.4,
+                 "value": force * d / np.linalg.norm(d)}
+            log, sched = fault_log(plant, [f], duration=4.0, rate=500.0, rng=200 + i,
+                                   amplitude=0.4)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                res = detect_log(model, log, nominal=nominal, margin=1.5, **opts)
+            s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
+            rec = s["faults"][0]
+            e = rec["event"]
+            named = "-" if e is None else (e["link_text"] or e["kind"])
+            delay = "-" if rec["delay"] is None else f"{1e3 * rec['delay']:.0f}ms"
+            print(f"{name:14s} {link:16s} {str(rec['detected']):>8s} {delay:>8s} "
+                  f"{named[:24]:>24s} {s['false_alarms']:9d}")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, nargs="+", default=list(P.RUNS))
-    main(tuple(ap.parse_args().runs))
+    ap.add_argument("--arm", action="store_true", help="also the simulated 6-joint arm")
+    a = ap.parse_args()
+    main(tuple(a.runs))
+    if a.arm:
+        arm_table()
