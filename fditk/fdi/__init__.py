@@ -6,7 +6,10 @@ filtering; the valid range of every parameter), :mod:`~fditk.fdi.detector` (even
 :mod:`~fditk.fdi.result` (:class:`DetectionResult`, :class:`IsolabilityResult`),
 :mod:`~fditk.fdi.pipeline` (:func:`detect_log`, :func:`isolability_analysis`: one call per
 question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolability`,
-:mod:`~fditk.fdi.metrics` (scoring against a known fault schedule).
+:mod:`~fditk.fdi.metrics` (scoring against a known fault schedule),
+:mod:`~fditk.fdi.design` (noise, observer bandwidth per joint, minimum detectable fault),
+:mod:`~fditk.fdi.adaptive` (thresholds that follow the model's error, spike filter),
+:mod:`~fditk.fdi.sequential` (CUSUM change detection).
 
 "Isolation" means three different things here:
 
@@ -21,6 +24,8 @@ question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolabil
    contact Jacobian explains), with the contact force.
 """
 from fditk.errors import NominalDataWarning
+from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
+from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
 from fditk.fdi.detector import Event, FaultDetector
 from fditk.fdi.isolability import (
                                    LECTURE_2R_SIGNATURES,
@@ -34,10 +39,15 @@ from fditk.fdi.metrics import score_detections
 from fditk.fdi.pipeline import detect_log, isolability_analysis
 from fditk.fdi.report import detection_report
 from fditk.fdi.result import DetectionResult, IsolabilityResult
+from fditk.fdi.sequential import calibrate_cusum, cusum, cusum_delay
 from fditk.fdi.thresholds import DetectionError, Thresholds, calibrate_thresholds, hysteresis
 
 __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hysteresis",
            "NominalDataWarning", "DetectionError", "LECTURE_2R_SIGNATURES", "IsolationLogic",
            "isolation_matrix", "robot_signatures", "signatures_from_gains",
            "structural_analysis", "score_detections", "detect_log", "isolability_analysis",
-           "detection_report", "DetectionResult", "IsolabilityResult"]
+           "detection_report", "DetectionResult", "IsolabilityResult",
+           # issue 15
+           "design_observer", "ObserverDesign", "estimate_noise", "minimum_detectable_fault",
+           "threshold_features", "fit_envelope", "spike_filter", "cusum", "calibrate_cusum",
+           "cusum_delay"]

@@ -7,6 +7,7 @@ virtual machine.  Input they cannot take raises :class:`ResidualInputError` (a
 """
 from fditk.errors import ResidualInputError
 from fditk.residuals.csources import ResidualSources, write_residual_sources
+from fditk.residuals.filtered import FilteredMomentumResidual, OnlineFilteredResidual
 from fditk.residuals.ftsensor import ForceSensorResidual, adjugate
 from fditk.residuals.momentum import MomentumResidual
 from fditk.residuals.online import OnlineResidual
@@ -15,4 +16,5 @@ from fditk.residuals.result import ResidualResult, residual_report
 
 __all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult", "residual_report", "scan",
            "scan_columns", "update", "step_function", "METHODS", "ForceSensorResidual",
-           "adjugate", "ResidualSources", "write_residual_sources", "ResidualInputError"]
+           "adjugate", "ResidualSources", "write_residual_sources", "ResidualInputError",
+           "FilteredMomentumResidual", "OnlineFilteredResidual"]
