@@ -6,7 +6,16 @@ perturbation itself ``pert_*`` (the answer key). The residual should reconstruct
 ``pert``; what else it holds is model error and velocity noise (the velocities are
 differentiated encoder positions at ~500 Hz).
 
-``python examples/pendubot_identify_detect.py [OUT] [--fast]``; needs ``../shared/data``.
+A third row runs the issue-15 detection design on the saved model through
+:func:`fditk.detect_log`: the second-order (filtered) observer, spike filter, thresholds that
+follow the model's error (adaptive), two-level hysteresis and CUSUM, thresholds set on the
+training runs with their perturbation windows left out.  What it shows: the plain rows catch
+almost none of the 0.2-0.5 N m pulses (their thresholds sit above them); the design row
+catches some, on the right joint, without false alarms; the goal of the issue (80 %) is not
+reached (see ``benchmarks/bench_detect_real.py``).
+
+``python examples/pendubot_identify_detect.py [OUT] [--fast]``; needs ``../shared/data``;
+``--fast`` leaves out the design row.
 """
 import os
 import sys
@@ -17,7 +26,7 @@ import numpy as np
 
 import fditk
 from fditk.diagnosis import DEFAULT_CANDIDATES, Diagnosis
-from fditk.fdi import FaultDetector, calibrate_thresholds, score_detections
+from fditk.fdi import FaultDetector, calibrate_thresholds, detect_log, score_detections
 from fditk.io.files import write_json
 from fditk.model.modelfile import load_model, save_model
 
@@ -80,6 +89,32 @@ def evaluate(robot, train, test, label):
                 robot.joint_names, np.mean(rms_err, axis=0))}}
 
 
+DESIGN = dict(gain=5.0, filter_gain=10.0, spike_window=5, adaptive=True, reset_ratio=0.5,
+              cusum=True, margin=1.2, t_set=0.02, t_reset=0.05)
+
+
+def evaluate_design(robot, train, test, label):
+    """The issue-15 design (``DESIGN``) through :func:`fditk.detect_log`."""
+    windows = [[(f["start"] - 0.05, f["end"] + 0.3) for f in schedule_of(
+        log.t, pert, robot.joint_names)] for log, pert in train]
+    scores = []
+    for log, pert in test:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = detect_log(robot, log, nominal=[lg for lg, _ in train],
+                             nominal_windows=windows, **DESIGN)
+        sched = schedule_of(log.t, pert, robot.joint_names)
+        scores.append(score_detections(res.events, sched, log.t[0], log.t[-1], grace=0.3))
+    n = sum(len(s["faults"]) for s in scores)
+    det_n = sum(len(s["faults"]) - s["missed"] for s in scores)
+    delays = [f["delay"] for s in scores for f in s["faults"] if f["delay"] is not None]
+    fa = sum(s["false_alarms"] for s in scores)
+    return {"model": label, "thresholds": res.thresholds.values, "pulses": n,
+            "detected": det_n, "isolated": sum(s["isolation_correct"] for s in scores),
+            "mean_delay_s": float(np.mean(delays)) if delays else None, "false_alarms": fa,
+            "design": {k: v for k, v in DESIGN.items()}}
+
+
 def main(out="examples/out/pendubot", fast=False, data=None):
     """Identify, save, reload, detect; returns the two rows of the comparison.
 
@@ -106,6 +141,7 @@ def main(out="examples/out/pendubot", fast=False, data=None):
         saved = load_model(model_path)
     rows = [evaluate(nominal, train, test, "nominal URDF"),
             evaluate(saved, train, test, "saved model")]
+    design = None if fast else evaluate_design(saved, train, test, "saved, design")
     print(f"\ntorque pulses on runs {TEST} (answer key pert_*), K = {GAIN} 1/s:")
     print(f"{'model':14s} {'pulses':>6s} {'detected':>8s} {'isolated':>8s} {'delay [s]':>9s} "
           f"{'false al.':>9s} {'thr J1':>7s} {'thr J2':>7s} {'|r-pert| J1':>11s} {'J2':>6s}")
@@ -115,8 +151,15 @@ def main(out="examples/out/pendubot", fast=False, data=None):
         e = list(r["residual_minus_pulse_rms"].values())
         print(f"{r['model']:14s} {r['pulses']:6d} {r['detected']:8d} {r['isolated']:8d} {d:>9s} "
               f"{r['false_alarms']:9d} {th[0]:7.3f} {th[1]:7.3f} {e[0]:11.3f} {e[1]:6.3f}")
+    if design is not None:
+        r = design
+        d = "-" if r["mean_delay_s"] is None else f"{r['mean_delay_s']:.3f}"
+        th = list(r["thresholds"].values())
+        print(f"{r['model']:14s} {r['pulses']:6d} {r['detected']:8d} {r['isolated']:8d} {d:>9s} "
+              f"{r['false_alarms']:9d} {th[0]:7.3f} {th[1]:7.3f}  (constant part; K2 = 10, "
+              "adaptive, CUSUM)")
     write_json(out / "pendubot.json", {"train_runs": TRAIN, "test_runs": TEST, "gain": GAIN,
-                                       "results": rows})
+                                       "results": rows, "design": design})
     print("What limits it: even with the link inertias corrected, the residual left by the "
           "model during the swing-up (|r - pert| above, with peaks of several N m) is larger "
           "than the 0.2-0.5 N m pulses, so thresholds that keep false alarms away stay above "
