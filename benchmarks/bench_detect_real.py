@@ -34,6 +34,9 @@ DESIGNS = {
                         reset_ratio=0.5),
     "+ CUSUM": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
                     reset_ratio=0.5, cusum=True),
+    # K, K2 chosen per run by design_observer on the other runs (0.25 s pulse, adaptive)
+    "designed K, K2 + all": dict(design=True, spike_window=5, adaptive=True,
+                                 reset_ratio=0.5, cusum=True),
 }
 
 
@@ -47,11 +50,20 @@ def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
     for k in runs:
         log, pert = data[k]
         others = [o for o in runs if o != k]
+        wins = [windows(*data[o], robot.joint_names) for o in others]
+        if opts.get("design"):
+            from fditk.fdi import design_observer
+
+            d = design_observer(robot, [data[o][0] for o in others], windows=wins,
+                                duration=0.25, t_set=t_set, margin=margin,
+                                gains=(2.0, 5.0, 10.0, 20.0), filter_gains=(5.0, 10.0, 20.0),
+                                adaptive=True)
+            opts = {**{x: v for x, v in opts.items() if x != "design"}, "gain": d.gain,
+                    "filter_gain": d.filter_gain}
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = detect_log(robot, log, nominal=[data[o][0] for o in others],
-                             nominal_windows=[windows(*data[o], robot.joint_names)
-                                              for o in others],
+                             nominal_windows=wins,
                              margin=margin, t_set=t_set, t_reset=t_reset, **opts)
         sched = P.schedule_of(log.t, pert, robot.joint_names)
         s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)

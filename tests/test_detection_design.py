@@ -211,3 +211,16 @@ def test_cli_several_nominal_logs_and_the_new_json_fields(arm_logs, tmp_path):
     assert len(js["nominal_logs"]) == 2
     assert "adaptive threshold" in proc.stdout and "CUSUM" in proc.stdout
     assert (rep / "detection.png").is_file()
+
+
+def test_design_refuses_observers_whose_start_up_the_logs_cannot_hold(r2):
+    from types import SimpleNamespace
+
+    from conftest import random_log
+
+    from fditk.errors import DetectionError
+
+    t, q, dq, tau = random_log(r2, n=200)           # ~0.25 s of data
+    log = SimpleNamespace(t=t, q=q, dq=dq, tau=tau)
+    with pytest.raises(DetectionError, match="start-up 5/K"):
+        design_observer(r2, [log], gains=(2.0,), filter_gains=(None,))

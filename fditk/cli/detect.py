@@ -28,7 +28,7 @@ def cmd_detect(args):
                             "--nominal FILE [FILE ...]")
         design = design_observer(robot, [_as_log(x, robot, "nominal log") for x in args.nominal],
                                  duration=args.pulse, t_set=args.t_set, margin=args.margin,
-                                 spike_window=args.spike_window)
+                                 spike_window=args.spike_window, adaptive=args.adaptive)
         print(design.summary())
         gain, filter_gain = design.gain, design.filter_gain
     with warnings.catch_warnings():

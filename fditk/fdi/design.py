@@ -28,7 +28,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fditk.fdi.adaptive import spike_filter
-from fditk.fdi.thresholds import STARTUP_TIME_CONSTANTS, DetectionError, check_number
+from fditk.fdi.thresholds import (
+    CALIBRATION_TIME_CONSTANTS,
+    STARTUP_TIME_CONSTANTS,
+    DetectionError,
+    check_number,
+)
 
 __all__ = ["estimate_noise", "step_rise", "design_observer", "ObserverDesign",
            "minimum_detectable_fault"]
@@ -114,6 +119,7 @@ class ObserverDesign:
     margin: float
     noise: dict
     candidates: list = field(default_factory=list, repr=False)
+    adaptive: bool = False
 
     def to_dict(self) -> dict:
         return {"joints": list(self.joints), "gain": [float(x) for x in self.gain],
@@ -123,6 +129,7 @@ class ObserverDesign:
                 "pulse_duration": self.duration, "t_set": self.t_set, "margin": self.margin,
                 "thresholds": dict(self.thresholds), "noise": self.noise,
                 "criterion": "minimise threshold / step_rise(duration - t_set) per joint",
+                "adaptive": self.adaptive,
                 "candidates": self.candidates}
 
     def summary(self) -> str:
@@ -140,7 +147,7 @@ class ObserverDesign:
 def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
                     margin: float = 1.2, gains=(2.0, 5.0, 10.0, 20.0, 50.0),
                     filter_gains=(None, 10.0, 20.0, 40.0), spike_window: int = 5,
-                    windows=None) -> ObserverDesign:
+                    windows=None, adaptive: bool = False) -> ObserverDesign:
     """Choose ``K`` (and ``K2``) per joint that minimise the minimum detectable fault.
 
     Parameters
@@ -153,12 +160,18 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
     margin : float
         On the nominal peak of the spike-filtered ``|r|``.
     gains, filter_gains : sequences, 1/s
-        Candidates for ``K`` and ``K2`` (None: first order).  One ``K2`` design is chosen
+        Candidates for ``K`` and ``K2`` (None: first order); a candidate whose start-up
+        (``5/K``, the residual is blind during it) exceeds a fifth of the shortest log, or
+        that leaves less than ``10/K`` s of data after it, is not considered.  One ``K2`` design is chosen
         for all joints (the second stage is optional per observer, not per joint); ``K``
         is chosen per joint.
     spike_window : int
     windows : list of list of (start, end), optional
         Per log, windows [s] holding known faults, left out.
+    adaptive : bool
+        The threshold of the criterion is the constant of the adaptive threshold
+        (:mod:`fditk.fdi.adaptive`, the threshold of the quiet phases) instead of the
+        nominal peak: the minimum detectable fault is then that of a fault in a quiet phase.
 
     Returns
     -------
@@ -175,13 +188,21 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
     joints = list(robot.joint_names)
     cands = []
     best_all = None
+    shortest = min(float(log.t[-1] - log.t[0]) for log in logs)
+    total = sum(float(log.t[-1] - log.t[0]) for log in logs)
     for K2 in filter_gains:
         per_k = []
         for K in gains:
+            bw = K if K2 is None else min(K, K2) / 2.0
+            startup = STARTUP_TIME_CONSTANTS / bw
+            # the start-up is blind: at most a fifth of the logs; and enough data after it
+            if (startup > 0.2 * shortest
+                    or total - len(logs) * startup < CALIBRATION_TIME_CONSTANTS / bw):
+                continue
             gen = (MomentumResidual(robot, K) if K2 is None
                    else FilteredMomentumResidual(robot, K, K2))
-            bw = K if K2 is None else min(K, K2) / 2.0
             peak = np.zeros(len(joints))
+            ys, Fs = [], []
             for u, log in enumerate(logs):
                 t = np.asarray(log.t, float)
                 r = spike_filter(np.abs(gen.run(t, log.q, log.dq, log.tau)), spike_window)
@@ -190,21 +211,39 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
                     keep &= ~((t >= a) & (t <= b))
                 if keep.any():
                     peak = np.maximum(peak, r[keep].max(axis=0))
+                    if adaptive:
+                        from fditk.fdi.adaptive import threshold_features
+
+                        ys.append(r[keep])
+                        Fs.append(threshold_features(t, log.dq, log.tau, bw)[keep])
+            if adaptive and ys:
+                from fditk.fdi.adaptive import fit_envelope
+
+                Y, F = np.vstack(ys), np.concatenate(Fs)
+                peak = np.array([fit_envelope(Y[:, i], F[:, i, :])[0]
+                                 for i in range(len(joints))])
             thr = margin * peak
             amin = minimum_detectable_fault(thr, duration, t_set, K, K2)
             per_k.append((K, thr, amin))
             cands.append({"gain": K, "filter_gain": K2,
                           "threshold": {j: float(x) for j, x in zip(joints, thr)},
                           "min_detectable": {j: float(x) for j, x in zip(joints, amin)}})
+        if not per_k:
+            continue
         # per joint the best K for this K2
         sel = [min(per_k, key=lambda c: c[2][i]) for i in range(len(joints))]
         score = float(np.sum([sel[i][2][i] for i in range(len(joints))]))
         if best_all is None or score < best_all[0]:
             best_all = (score, K2, sel)
+    if best_all is None:
+        raise DetectionError(
+            f"no candidate observer fits logs of {shortest:.3g} s: the start-up 5/K of each "
+            "must be at most a fifth of the shortest log and 10/K of data must remain; give "
+            "larger gains or longer fault-free logs")
     _, K2, sel = best_all
     gain = np.array([sel[i][0] for i in range(len(joints))], float)
     return ObserverDesign(
         joints, gain, None if K2 is None else np.full(len(joints), float(K2)),
         {j: float(sel[i][2][i]) for i, j in enumerate(joints)},
         {j: float(sel[i][1][i]) for i, j in enumerate(joints)}, duration, t_set, margin,
-        estimate_noise(logs, joints), cands)
+        estimate_noise(logs, joints), cands, bool(adaptive))
