@@ -34,6 +34,9 @@ DESIGNS = {
                         reset_ratio=0.5),
     "+ CUSUM": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
                     reset_ratio=0.5, cusum=True),
+    # the model's error learned on the other runs and taken off (fditk.fdi.compensation)
+    "+ model error learned": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
+                                  reset_ratio=0.5, cusum=True, compensate=True),
     # K, K2 chosen per run by design_observer on the other runs (0.25 s pulse, adaptive)
     "designed K, K2 + all": dict(design=True, spike_window=5, adaptive=True,
                                  reset_ratio=0.5, cusum=True),

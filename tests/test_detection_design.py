@@ -224,3 +224,27 @@ def test_design_refuses_observers_whose_start_up_the_logs_cannot_hold(r2):
     log = SimpleNamespace(t=t, q=q, dq=dq, tau=tau)
     with pytest.raises(DetectionError, match="start-up 5/K"):
         design_observer(r2, [log], gains=(2.0,), filter_gains=(None,))
+
+
+@pytest.mark.slow
+@pytest.mark.filterwarnings("ignore::fditk.errors.NominalDataWarning")
+def test_learned_model_error_transfers_to_another_trajectory(arm_logs):
+    """The model lacks the plant's friction: learned on one run, the error predicted on a
+    faster run (another trajectory) takes most of the residual away."""
+    from fditk.fdi.compensation import ModelErrorCompensator
+
+    robot, slow, fast, _, _ = arm_logs
+    gen = fditk.MomentumResidual(robot, 20.0)
+    comp = ModelErrorCompensator(robot, 20.0)
+    keep = slow.t > 0.25
+    comp.fit([(comp.regressors(slow.t, slow.q, slow.dq, slow.tau),
+               gen.run(slow.t, slow.q, slow.dq, slow.tau), keep)])
+    r = gen.run(fast.t, fast.q, fast.dq, fast.tau)
+    rc = r - comp.predict(comp.regressors(fast.t, fast.q, fast.dq, fast.tau))
+    m = fast.t > 0.25
+    # the velocity noise averaged out (5 1/s): what is left is the model's error
+    before = np.sqrt(np.mean(lowpass(fast.t, r, 5.0)[m] ** 2, axis=0))
+    after = np.sqrt(np.mean(lowpass(fast.t, rc, 5.0)[m] ** 2, axis=0))
+    assert np.all(after < 0.5 * before), (before, after)
+    res = detect_log(robot, fast, nominal=[slow], gain=20.0, compensate=True, margin=1.5)
+    assert res.to_dict()["compensated"] and res.model_error is not None

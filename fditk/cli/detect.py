@@ -40,7 +40,8 @@ def cmd_detect(args):
                          collision_factor=args.collision_factor, q=args.q,
                          resolution=args.resolution, filter_gain=filter_gain,
                          adaptive=args.adaptive, spike_window=args.spike_window,
-                         reset_ratio=args.reset_ratio, cusum=args.cusum)
+                         reset_ratio=args.reset_ratio, cusum=args.cusum,
+                         compensate=args.compensate)
     print(res.summary())
     out = res.to_dict()
     if design is not None:
@@ -101,6 +102,9 @@ def register(sub, common, model_args):
     sp.add_argument("--cusum", action="store_true",
                     help="also run a two-sided CUSUM on r/threshold (catches faults below the "
                     "threshold that last), its alarm level set on the nominal data")
+    sp.add_argument("--compensate", action="store_true",
+                    help="learn the model's systematic error (q̈, q̇, friction, τ, gravity "
+                    "terms of each joint) on the nominal data and take it off the residual")
     sp.add_argument("--design", action="store_true",
                     help="choose K (and K2) per joint on the --nominal logs to minimise the "
                     "minimum detectable fault of a --pulse long pulse (overrides --gain)")

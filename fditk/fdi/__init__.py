@@ -9,7 +9,8 @@ question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolabil
 :mod:`~fditk.fdi.metrics` (scoring against a known fault schedule),
 :mod:`~fditk.fdi.design` (noise, observer bandwidth per joint, minimum detectable fault),
 :mod:`~fditk.fdi.adaptive` (thresholds that follow the model's error, spike filter),
-:mod:`~fditk.fdi.sequential` (CUSUM change detection).
+:mod:`~fditk.fdi.sequential` (CUSUM change detection),
+:mod:`~fditk.fdi.compensation` (the model's error learned on nominal runs).
 
 "Isolation" means three different things here:
 
@@ -24,6 +25,7 @@ question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolabil
    contact Jacobian explains), with the contact force.
 """
 from fditk.errors import NominalDataWarning
+from fditk.fdi.compensation import ModelErrorCompensator
 from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
 from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
 from fditk.fdi.detector import Event, FaultDetector
@@ -50,4 +52,4 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            # issue 15
            "design_observer", "ObserverDesign", "estimate_noise", "minimum_detectable_fault",
            "threshold_features", "fit_envelope", "spike_filter", "cusum", "calibrate_cusum",
-           "cusum_delay"]
+           "cusum_delay", "ModelErrorCompensator"]

@@ -73,7 +73,8 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                resolution: float = TORQUE_RESOLUTION, filter_gain=None,
                adaptive: bool = False, spike_window: int = 1,
                reset_ratio: float | None = None, cusum: bool = False,
-               cusum_drift: float = 0.3, nominal_windows=None) -> DetectionResult:
+               cusum_drift: float = 0.3, nominal_windows=None,
+               compensate: bool = False) -> DetectionResult:
     """Thresholds from fault-free data, then the events of a log.
 
     The residual of ``robot`` (with its effects) runs on the log; thresholds come from
@@ -127,6 +128,10 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     nominal_windows : list of list of (start, end), optional
         Per nominal log, time windows [s] known to hold faults, left out of the
         calibration (e.g. the known perturbations of a test campaign).
+    compensate : bool
+        Learn the model's systematic error on the nominal data and take it off the
+        residual (:mod:`fditk.fdi.compensation`); the thresholds are set on the
+        cross-fitted nominal residual (each log predicted from the others).
 
     Returns
     -------
@@ -240,10 +245,23 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         gen0 = (FilteredMomentumResidual(bare, gain, filter_gain, method=method)
                 if filter_gain is not None else MomentumResidual(bare, gain, method=method))
     dq_nom = None
+    model_error = None
+    comp = None
     if nominal_until is not None:
         m = log.t <= nominal_until
         t_nom, r_nom, tau_nom, dq_nom = log.t[m], r[m], log.tau[m], log.dq[m]
         runs = None
+        if compensate:
+            from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
+
+            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None))
+            Phi = comp.regressors(log.t, log.q, log.dq, log.tau)
+            keep = log.t[m] >= log.t[0] + need["startup"] - 1e-12
+            part = (Phi[m], r[m], keep)
+            r_nom = cross_fitted(comp, [part])[0]
+            comp.fit([part])
+            model_error = comp.predict(Phi)
+            r = r - model_error
         where = f"{name} up to t = {nominal_until:g} s"
         r0 = gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None else None
         nom = {"log": None, "until": float(nominal_until), "samples": int(m.sum())}
@@ -261,6 +279,20 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         tau_nom = np.vstack([p[2][p[5]] for p in parts])
         dq_nom = np.vstack([p[3][p[5]] for p in parts])
         r0 = np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None
+        if compensate:
+            from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
+
+            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None))
+            cparts = []
+            for (tn, rn, _, _, _, keep, _), nlog in zip(parts, nlogs):
+                Phi = comp.regressors(nlog.t, nlog.q, nlog.dq, nlog.tau)
+                k2 = keep & (tn >= tn[0] + need["startup"] - 1e-12)
+                cparts.append((Phi, rn, k2))
+            rc = cross_fitted(comp, cparts)
+            r_nom = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
+            comp.fit(cparts)
+            model_error = comp.predict(comp.regressors(log.t, log.q, log.dq, log.tau))
+            r = r - model_error
         # the start-up of each log is left out (after a left-out window the residual only
         # decays from the fault, which the window's end margin covers)
         runs = np.concatenate([np.full(int(p[5].sum()), p[6]) for p in parts])
@@ -289,6 +321,8 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     res.filter_gain = None if filter_gain is None else gen.K2
     res.thr_t = sig["thr"]
     res.cusum_g = sig["g"]
+    res.model_error = model_error
+    res.compensation = None if comp is None else comp.theta_
     return res
 
 

@@ -67,6 +67,11 @@ class DetectionResult:
         The thresholds along the log (they vary with adaptive thresholds).
     cusum_g : (n, nv) array or None
         The CUSUM statistic [threshold-seconds], with the sequential detector.
+    model_error : (n, nv) array or None, N m
+        With ``compensate``: the model error predicted from the nominal runs and taken off
+        ``r`` (:mod:`fditk.fdi.compensation`).
+    compensation : (m, nv) array or None
+        Its coefficients (order of :mod:`fditk.fdi.compensation`'s Φ).
     """
 
     robot: str
@@ -87,6 +92,8 @@ class DetectionResult:
     filter_gain: np.ndarray | None = None
     thr_t: np.ndarray | None = field(default=None, repr=False)
     cusum_g: np.ndarray | None = field(default=None, repr=False)
+    model_error: np.ndarray | None = field(default=None, repr=False)
+    compensation: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_samples(self) -> int:
@@ -123,7 +130,11 @@ class DetectionResult:
                 "reset_levels": None if thr.reset_ratio is None else {
                     j: thr.reset_ratio * v for j, v in thr.values.items()},
                 "cusum": thr.cusum, "noise": thr.noise,
-                "nominal_logs": self.nominal.get("log")}
+                "nominal_logs": self.nominal.get("log"),
+                "compensated": self.model_error is not None,
+                "model_error_rms": None if self.model_error is None else {
+                    j: float(np.sqrt(np.mean(self.model_error[:, i] ** 2)))
+                    for i, j in enumerate(self.joints)}}
 
     def threshold_rows(self) -> list:
         """``[joint, threshold, bare-model threshold or None, lowered by % or None]`` rows."""
@@ -147,6 +158,11 @@ class DetectionResult:
                      + ("" if self.filter_gain is None else
                         f", filtered by K2 = {_gain_text(self.filter_gain)} 1/s "
                         "(second-order observer; the filtered residual is thresholded)"))
+        if self.model_error is not None:
+            lines.append("model error learned on the nominal data and taken off the residual "
+                         "(RMS " + ", ".join(
+                             f"{j} {np.sqrt(np.mean(self.model_error[:, i] ** 2)):.3g} N m"
+                             for i, j in enumerate(self.joints)) + ")")
         if thr.reset_ratio is not None:
             lines.append(f"two-level hysteresis: a fault clears below {thr.reset_ratio:g} x "
                          "the threshold (reset level)")
