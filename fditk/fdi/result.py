@@ -247,6 +247,13 @@ class DetectionResult:
                                              lw=0.7, color=col))
             if len(axes) == nv:
                 a.set_ylabel(f"{j}\n[N m]", fontsize="small")
+                lab = f"threshold {self.thresholds.values[j]:.3g} N m"
+                if self.thresholds.adaptive:
+                    lab += " at rest (adaptive)"
+                if rr is not None:
+                    lab += f", reset {rr:g} x"
+                artists.append(a.text(0.005, 0.97, lab, transform=a.transAxes, va="top",
+                                      fontsize="x-small"))
         for f in faults or ():
             for i, j in enumerate(self.joints):
                 if j in f.get("joints", self.joints) and (len(axes) == nv or i == 0):
