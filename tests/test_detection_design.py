@@ -248,3 +248,37 @@ def test_learned_model_error_transfers_to_another_trajectory(arm_logs):
     assert np.all(after < 0.5 * before), (before, after)
     res = detect_log(robot, fast, nominal=[slow], gain=20.0, compensate=True, margin=1.5)
     assert res.to_dict()["compensated"] and res.model_error is not None
+
+
+@pytest.mark.slow
+def test_detection_picture_has_title_thresholds_faults_and_events(r2, tmp_path):
+    """Issue 21: the detection figure shows its thresholds (moving with adaptive ones), the
+    reset level, the known fault windows and the events as spans."""
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Polygon, Rectangle
+
+    from fditk.fdi import detection_report
+    from fditk_models.faults import fault_log
+
+    sim, sched = fault_log(r2, [{"type": "bias", "joint": "joint1", "start": 2.0, "end": 2.5,
+                                 "value": 3.0}], duration=3.0, rate=500.0, rng=5)
+    res = detect_log(r2, sim, nominal_until=1.5, gain=50.0, adaptive=True, reset_ratio=0.5,
+                     spike_window=3)
+    assert [e.joints for e in res.events] == [["joint1"]]
+    assert 2.0 <= res.events[0].detected <= 2.1
+    fig, axes = plt.subplots(2, 1)
+    artists = res.plot(list(axes), faults=sched)
+    title = axes[0].get_title()
+    assert "1 event" in title and "reset level" in title and "known faults" in title
+    texts = [a.get_text() for a in artists if hasattr(a, "get_text")]
+    assert any("threshold" in x and "adaptive" in x for x in texts)
+    spans = [a for a in artists if isinstance(a, (Polygon, Rectangle))]
+    assert len(spans) == 2                   # the fault window and the event, on joint1
+    # dashed thresholds follow the log (one point per sample), dotted reset levels too
+    lines = [a for a in artists if hasattr(a, "get_linestyle") and hasattr(a, "get_xdata")]
+    assert sum(a.get_linestyle() == "--" and len(a.get_xdata()) == len(sim.t)
+               for a in lines) == 4
+    assert sum(a.get_linestyle() == ":" for a in lines) == 4
+    plt.close(fig)
+    html = detection_report(res, tmp_path / "rep", faults=sched).read_text()
+    assert "force sd" in html and (tmp_path / "rep" / "detection.png").is_file()

@@ -38,6 +38,17 @@ Rules (all overridable):
 * **Dynamic filtering** (De Luca's third Pendubot experiment): a residual must stay
   above its threshold for ``t_set`` before a fault is declared, and below it for
   ``t_reset`` before it is cleared.
+* **Two levels** (``reset_ratio``, the slides' 9e-3 set / 2e-3 reset): a declared fault
+  clears only below ``reset_ratio`` x the set level.
+* **Spikes** (``spike_window``): ``|r|`` is median-filtered over a few samples before the
+  rule, and the monitored residual alike, so a single-sample velocity spike neither sets a
+  threshold nor raises an alarm.
+* **Adaptive** (``adaptive``): a constant plus terms in the filtered ``|q̈|``, ``|q̇|``,
+  ``|τ|``, the tightest envelope of the nominal ``|r|`` (:mod:`fditk.fdi.adaptive`).
+* **Sequential** (``cusum``): a two-sided CUSUM on ``r / threshold`` beside the threshold
+  (:mod:`fditk.fdi.sequential`).
+* **Several nominal runs** (``runs``): the start-up is left out of each; on a monitored log
+  nothing is declared during its own start-up (a rise from zero is not a fault).
 """
 from __future__ import annotations
 
