@@ -169,9 +169,10 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
     windows : list of list of (start, end), optional
         Per log, windows [s] holding known faults, left out.
     adaptive : bool
-        The threshold of the criterion is the constant of the adaptive threshold
-        (:mod:`fditk.fdi.adaptive`, the threshold of the quiet phases) instead of the
-        nominal peak: the minimum detectable fault is then that of a fault in a quiet phase.
+        The threshold of the criterion is the adaptive threshold
+        (:mod:`fditk.fdi.adaptive`) at the median of the nominal states instead of the
+        nominal peak: the minimum detectable fault is then that of a fault in a typical
+        phase of the motion (half of the time the threshold is lower).
 
     Returns
     -------
@@ -183,6 +184,9 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
     duration = check_number("duration", duration, low=0.0, low_open=True, example=0.3)
     t_set = check_number("t_set", t_set, low=0.0, example=0.02)
     margin = check_number("margin", margin, low=0.0, low_open=True, example=1.2)
+    if duration <= t_set:
+        raise DetectionError(f"duration={duration:g}: a pulse must last longer than "
+                             f"t_set={t_set:g} s to be declared at all; give a longer pulse")
     if not logs:
         raise DetectionError("design_observer needs at least one fault-free log")
     joints = list(robot.joint_names)
@@ -220,8 +224,10 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
                 from fditk.fdi.adaptive import fit_envelope
 
                 Y, F = np.vstack(ys), np.concatenate(Fs)
-                peak = np.array([fit_envelope(Y[:, i], F[:, i, :])[0]
-                                 for i in range(len(joints))])
+                peak = np.zeros(len(joints))
+                for i in range(len(joints)):
+                    c = fit_envelope(Y[:, i], F[:, i, :])
+                    peak[i] = float(np.median(c[0] + F[:, i, :] @ c[1:]))
             thr = margin * peak
             amin = minimum_detectable_fault(thr, duration, t_set, K, K2)
             per_k.append((K, thr, amin))
