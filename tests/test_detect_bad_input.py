@@ -353,3 +353,19 @@ def test_cli_refuses_a_log_in_degrees(tmp_path):
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert "fditk detect: error:" in p.stderr and "degrees" in p.stderr
     assert _sha([log]) == before
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"reset_ratio": 0.0}, r"reset_ratio=0.0: must be a finite number > 0 and <= 1"),
+    ({"reset_ratio": 1.5}, r"reset_ratio=1.5"),
+    ({"spike_window": 0}, r"spike_window=0: must be a finite number >= 1"),
+    ({"adaptive": True}, r"adaptive thresholds need the nominal data's dq and tau"),
+    ({"cusum": True, "cusum_drift": 1.0}, r"cusum_drift=1.0: must be a finite number > 0 "
+                                          r"and < 1"),
+])
+def test_new_threshold_options_refused_with_their_range(kw, match):
+    """Issue 15's options outside their range: a DetectionError naming the parameter."""
+    t = np.arange(200) * 1e-2
+    r = np.random.default_rng(0).normal(0, 0.1, (200, 2))
+    with pytest.raises(DetectionError, match=match):
+        calibrate_thresholds(t, r, ["a", "b"], **kw)
