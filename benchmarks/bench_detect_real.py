@@ -26,7 +26,7 @@ GRACE = 0.3
 #: name -> detect_log options (each row adds one design choice to the one above).
 DESIGNS = {
     "plain K=50": dict(gain=50.0),
-    "K=5 (design)": dict(gain=5.0),
+    "K=5": dict(gain=5.0),
     "+ spike filter": dict(gain=5.0, spike_window=5),
     "+ 2nd-order K2=10": dict(gain=5.0, spike_window=5, filter_gain=10.0),
     "+ adaptive": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True),
