@@ -484,8 +484,9 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     if suspicious and warn:
         warnings.warn(suspicious_message(suspicious), NominalDataWarning, stacklevel=2)
     values = {j: float(v) for j, v in zip(joints, thr)}
-    gains = None if gain is None else [float(x) for x in np.broadcast_to(
-        np.asarray(gain, float), (len(joints),))]
+    # the adaptive terms are filtered by the residual's bandwidth (1/s without a gain)
+    gains = [float(x) for x in np.broadcast_to(np.asarray(1.0 if gain is None else gain,
+                                                          float), (len(joints),))]
     noise = {j: float(1.4826 * np.median(np.abs(r[:, i] - np.median(r[:, i]))))
              for i, j in enumerate(joints)}
     coll = ({j: float(v * collision_factor) for j, v in zip(joints, thr)}
