@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.fdi import FaultDetector, calibrate_thresholds, detect_log, hysteresis
+from fditk.fdi import detect_log, hysteresis
 from fditk.fdi.adaptive import fit_envelope, spike_filter
 from fditk.fdi.design import design_observer, estimate_noise, minimum_detectable_fault, step_rise
 from fditk.fdi.sequential import calibrate_cusum, cusum, cusum_delay
