@@ -91,9 +91,11 @@ def main(runs=P.RUNS):
     for name, opts in DESIGNS.items():
         r = evaluate(robot, runs, opts)
         out[name] = r
+        d1 = "-" if np.isnan(r["mean_delay"]) else f"{1e3 * r['mean_delay']:.0f}ms"
+        d2 = "-" if np.isnan(r["max_delay"]) else f"{1e3 * r['max_delay']:.0f}ms"
         print(f"{name:22s} {r['pulses']:6d} {r['detected']:4d} ({100 * r['detected'] / r['pulses']:3.0f}%)"
-              f" {r['isolated']:11d} {1e3 * r['mean_delay']:8.0f}ms {1e3 * r['max_delay']:7.0f}ms"
-              f" {r['false_alarms']:9d} {r['fa_per_min']:7.2f}")
+              f" {r['isolated']:11d} {d1:>10s} {d2:>9s} {r['false_alarms']:9d} "
+              f"{r['fa_per_min']:7.2f}")
     print(f"goal: >= 80 % of the pulses, delay <= 100 ms, <= 1 false alarm/min; "
           f"total time {time.perf_counter() - t0:.1f} s")
     return out
