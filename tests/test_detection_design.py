@@ -270,7 +270,7 @@ def test_detection_picture_has_title_thresholds_faults_and_events(r2, tmp_path):
     artists = res.plot(list(axes), faults=sched)
     title = axes[0].get_title()
     assert "1 event" in title and "reset level" in title and "known faults" in title
-    texts = [a.get_text() for a in artists if hasattr(a, "get_text")]
+    texts = [x.get_text() for x in axes[0].texts]
     assert any("threshold" in x and "adaptive" in x for x in texts)
     spans = [a for a in artists if isinstance(a, (Polygon, Rectangle))]
     assert len(spans) == 2                   # the fault window and the event, on joint1

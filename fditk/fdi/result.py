@@ -214,7 +214,8 @@ class DetectionResult:
         Returns
         -------
         list of matplotlib artists
-            The residual lines, the threshold lines and the spans.
+            The residual lines, the threshold lines and the spans (each joint's threshold
+            is also written on its axes).
         """
         nv = len(self.joints)
         if ax is None:
@@ -252,8 +253,8 @@ class DetectionResult:
                     lab += " at rest (adaptive)"
                 if rr is not None:
                     lab += f", reset {rr:g} x"
-                artists.append(a.text(0.005, 0.97, lab, transform=a.transAxes, va="top",
-                                      fontsize="x-small"))
+                a.text(0.005, 0.97, lab, transform=a.transAxes, va="top",
+                       fontsize="x-small")
         for f in faults or ():
             for i, j in enumerate(self.joints):
                 if j in f.get("joints", self.joints) and (len(axes) == nv or i == 0):
