@@ -1,0 +1,173 @@
+"""Detection on the real DFKI pendubot runs 01-05 and a simulated 6-joint arm (answer key: the ``pert_*`` columns), each
+design choice of :func:`fditk.detect_log` off and on.
+
+Each run is monitored with thresholds calibrated on the *other four* runs (other
+trajectories), their perturbation windows left out (``nominal_windows``).  Model: the
+identified parameters of the data README (``benchmarks/_pendubot.py``).  Printed per design:
+pulses detected (of those > 0.05 N m), right joint, mean and max delay from the pulse's
+start, false alarms per minute of pulse-free time.
+
+``python benchmarks/bench_detect_real.py [--runs 1 2 3 4 5] [--arm]``
+"""
+import argparse
+import sys
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _pendubot as P  # noqa: E402
+
+from fditk.fdi import detect_log, score_detections  # noqa: E402
+
+GRACE = 0.3
+#: name -> detect_log options (each row adds one design choice to the one above).
+DESIGNS = {
+    "plain K=50": dict(gain=50.0),
+    "K=5": dict(gain=5.0),
+    "+ spike filter": dict(gain=5.0, spike_window=5),
+    "+ 2nd-order K2=10": dict(gain=5.0, spike_window=5, filter_gain=10.0),
+    "+ adaptive": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True),
+    "+ two-level": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
+                        reset_ratio=0.5),
+    "+ CUSUM": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
+                    reset_ratio=0.5, cusum=True),
+    # the model's error learned on the other runs and taken off (fditk.fdi.compensation)
+    "+ model error learned": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
+                                  reset_ratio=0.5, cusum=True, compensate=True),
+    # K, K2 chosen per run by design_observer on the other runs (0.25 s pulse, adaptive)
+    "designed K, K2 + all": dict(design=True, spike_window=5, adaptive=True,
+                                 reset_ratio=0.5, cusum=True),
+}
+
+
+def windows(log, pert, joints):
+    return [(f["start"] - 0.05, f["end"] + GRACE) for f in P.schedule_of(log.t, pert, joints)]
+
+
+def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
+    data = {k: P.load_run(robot, k) for k in runs}
+    recs, fa, minutes, iso = [], 0, 0.0, 0
+    for k in runs:
+        log, pert = data[k]
+        others = [o for o in runs if o != k]
+        wins = [windows(*data[o], robot.joint_names) for o in others]
+        if opts.get("design"):
+            from fditk.fdi import design_observer
+
+            d = design_observer(robot, [data[o][0] for o in others], windows=wins,
+                                duration=0.25, t_set=t_set, margin=margin,
+                                gains=(2.0, 5.0, 10.0, 20.0), filter_gains=(5.0, 10.0, 20.0),
+                                adaptive=True)
+            opts = {**{x: v for x, v in opts.items() if x != "design"}, "gain": d.gain,
+                    "filter_gain": d.filter_gain}
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            res = detect_log(robot, log, nominal=[data[o][0] for o in others],
+                             nominal_windows=wins,
+                             margin=margin, t_set=t_set, t_reset=t_reset, **opts)
+        sched = P.schedule_of(log.t, pert, robot.joint_names)
+        s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
+        recs += s["faults"]
+        fa += s["false_alarms"]
+        minutes += s["nominal_hours"] * 60
+        iso += s["isolation_correct"]
+    d = [r["delay"] for r in recs if r["detected"]]
+    return {"pulses": len(recs), "detected": sum(r["detected"] for r in recs),
+            "isolated": iso, "mean_delay": float(np.mean(d)) if d else float("nan"),
+            "max_delay": float(np.max(d)) if d else float("nan"),
+            "false_alarms": fa, "fa_per_min": fa / minutes if minutes else float("nan")}
+
+
+def main(runs=P.RUNS):
+    t0 = time.perf_counter()
+    robot = P.identified_robot()
+    print(f"real pendubot runs {list(runs)}, leave-one-out nominal, identified model")
+    print(f"{'design':22s} {'pulses':>6s} {'detected':>9s} {'right joint':>11s} "
+          f"{'mean delay':>10s} {'max delay':>9s} {'false al.':>9s} {'FA/min':>7s}")
+    out = {}
+    for name, opts in DESIGNS.items():
+        r = evaluate(robot, runs, opts)
+        out[name] = r
+        d1 = "-" if np.isnan(r["mean_delay"]) else f"{1e3 * r['mean_delay']:.0f}ms"
+        d2 = "-" if np.isnan(r["max_delay"]) else f"{1e3 * r['max_delay']:.0f}ms"
+        print(f"{name:22s} {r['pulses']:6d} {r['detected']:4d} ({100 * r['detected'] / r['pulses']:3.0f}%)"
+              f" {r['isolated']:11d} {d1:>10s} {d2:>9s} {r['false_alarms']:9d} "
+              f"{r['fa_per_min']:7.2f}")
+    print(f"goal: >= 80 % of the pulses, delay <= 100 ms, <= 1 false alarm/min; "
+          f"total time {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+def imperfect_arm(name="ur5", error=0.15, friction=0.5):
+    """``(model, plant)``: the plant's links are ``1 + error`` heavier than the model's (mass,
+    first moment and inertia: a CAD model off by ``error``) and it has viscous friction
+    ``friction`` N m s/rad on every joint that the model lacks."""
+    import fditk
+    from fditk.model.effects import ViscousFriction
+    from fditk.model.effects_inertial import LinkInertia
+
+    model = fditk.load_robot(name)
+    effects = []
+    for j in model.joint_names:
+        body = model.model.inertias[model.model.getJointId(j)]
+        m, c = float(body.mass), np.array(body.lever)
+        Io = np.array(body.inertia) + m * (c @ c * np.eye(3) - np.outer(c, c))
+        effects.append(LinkInertia(j, mass=error * m, first_moment=list(error * m * c),
+                                   inertia=[error * Io[0, 0], error * Io[0, 1],
+                                            error * Io[0, 2], error * Io[1, 1],
+                                            error * Io[1, 2], error * Io[2, 2]]))
+        effects.append(ViscousFriction(j, fv=friction))
+    return model, model.with_effects(*effects)
+
+
+ARM_DESIGNS = {
+    "plain K=50": dict(gain=50.0),
+    "full design": dict(gain=20.0, spike_window=5, filter_gain=40.0, adaptive=True,
+                        reset_ratio=0.5, cusum=True),
+}
+
+
+def arm_table(force=40.0, seed=0):
+    """Collisions on each link of a simulated UR5 (Pinocchio aba, measurement noise of
+    ``fault_log``), the model's inertias 15 % off and its friction missing."""
+    from fditk.model.contact import body_frame_of_joint
+    from fditk_models.faults import fault_log
+
+    model, plant = imperfect_arm()
+    rng = np.random.default_rng(seed)
+    nominal, _ = fault_log(plant, [], duration=6.0, rate=500.0, rng=100, amplitude=0.4)
+    links = [body_frame_of_joint(model, j) for j in model.joint_names]
+    print(f"\nsimulated UR5 (6 joints): inertias +15 %, unmodelled viscous friction 0.5 N m s/rad, "
+          f"noise of fault_log; a {force:g} N collision (0.4 s) on each link")
+    print(f"{'design':14s} {'link':16s} {'detected':>8s} {'delay':>8s} {'named':>24s} "
+          f"{'false al.':>9s}")
+    for name, opts in ARM_DESIGNS.items():
+        for i, link in enumerate(links):
+            d = rng.normal(size=3)
+            f = {"type": "collision", "link": link, "start": 2.0, "end": 2.4,
+                 "value": force * d / np.linalg.norm(d)}
+            log, sched = fault_log(plant, [f], duration=4.0, rate=500.0, rng=200 + i,
+                                   amplitude=0.4)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                res = detect_log(model, log, nominal=nominal, margin=1.5, **opts)
+            s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
+            rec = s["faults"][0]
+            e = rec["event"]
+            named = "-" if e is None else (e["link_text"] or e["kind"])
+            delay = "-" if rec["delay"] is None else f"{1e3 * rec['delay']:.0f}ms"
+            print(f"{name:14s} {link:16s} {str(rec['detected']):>8s} {delay:>8s} "
+                  f"{named[:24]:>24s} {s['false_alarms']:9d}")
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--runs", type=int, nargs="+", default=list(P.RUNS))
+    ap.add_argument("--arm", action="store_true", help="also the simulated 6-joint arm")
+    a = ap.parse_args()
+    main(tuple(a.runs))
+    if a.arm:
+        arm_table()
