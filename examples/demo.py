@@ -7,8 +7,9 @@ learn which physical effects are missing, add them and watch the error fall.
 2. ``fditk diagnose ... --model OUT/diagnosis/model.toml --report OUT/rerun``: the
    re-run with the effects added; the error falls to the noise.
 3. The answer key (``ur5_hidden_effects.json``) against what was found.
-4. The lecture's actuator-fault example (planar 2R robot): ``fditk residual`` on
-   ``examples/data/planar_2r_faults.csv`` and the lecture's plots.
+4. The lecture's actuator-fault example (planar 2R robot): ``fditk detect`` on
+   ``examples/data/planar_2r_faults.csv`` (thresholds from its fault-free first 10 s; the
+   residuals with thresholds and the events) and the lecture's plots.
 
 ``python examples/demo.py [OUT] [--fast]``; open ``OUT/index.html``.
 """
@@ -67,8 +68,8 @@ def main(out="out/demo", fast=False):
         print(f"  {j:22s} {d1['residual_rms'][j]:8.4f} -> {d2['residual_rms'][j]:8.4f}")
 
     print("\n== 4. the lecture's actuator faults on the planar 2R robot")
-    run(["residual", data / "planar_2r_faults.csv", "--robot", "planar_2r", "--gain", "50",
-         "--out", out / "residuals.csv", "--report", out / "faults", "--json",
+    run(["detect", data / "planar_2r_faults.csv", "--robot", "planar_2r", "--gain", "50",
+         "--nominal-until", "10", "--report", out / "faults", "--json",
          out / "faults.json", "--force"])
     sys.path.insert(0, str(HERE))
     import lecture_2r_faults

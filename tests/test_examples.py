@@ -79,14 +79,19 @@ def test_demo(tmp_path):
               "faults/report.html", "lecture_2r/residuals.png"):
         assert (tmp_path / f).is_file(), f
     s = json.loads((tmp_path / "faults.json").read_text())
-    assert s["robot"] == "planar_2r" and s["residual_peak"]["joint1"] > 40
+    assert [(e["kind"], e["joints"]) for e in s["events"]] == \
+        [("actuator", ["joint2"]), ("actuator", ["joint1"])]
+    # the bundled log's faults: joint 2 in [12, 18] s, joint 1 in [15, 20] s
+    assert [round(e["start"]) for e in s["events"]] == [12, 15]
 
 
 def test_bundled_data_is_what_the_script_makes(tmp_path):
     sys.path.insert(0, str(ROOT / "examples"))
     import make_demo_data
 
-    for new in make_demo_data.make(tmp_path):
+    made = make_demo_data.make(tmp_path)
+    assert sorted(p.name for p in made) == sorted(make_demo_data.NAMES)
+    for new in (p for p in made if p.suffix == ".csv"):
         a = np.loadtxt(new, delimiter=",", skiprows=1)
         b = np.loadtxt(ROOT / "examples" / "data" / new.name, delimiter=",", skiprows=1)
         np.testing.assert_allclose(a, b, rtol=1e-7, atol=1e-7)
@@ -124,3 +129,15 @@ def test_soft_trunk_example(tmp_path):
 
     bank = ObserverBank.load(tmp_path / "bank.npz")
     assert "tube2_blocked" in bank.modes_
+
+
+def test_make_demo_data_help_and_refusal(tmp_path):
+    """``--help`` makes no folder; existing files are replaced only with ``--force``."""
+    script = str(ROOT / "examples" / "make_demo_data.py")
+    p = subprocess.run([sys.executable, script, "--help"], capture_output=True, text=True,
+                       cwd=tmp_path)
+    assert p.returncode == 0 and "--force" in p.stdout and not any(tmp_path.iterdir())
+    (tmp_path / "planar_2r_faults.csv").write_text("mine\n")
+    p = subprocess.run([sys.executable, script, str(tmp_path)], capture_output=True, text=True)
+    assert p.returncode == 2 and "--force" in p.stderr and "Traceback" not in p.stderr
+    assert (tmp_path / "planar_2r_faults.csv").read_text() == "mine\n"
