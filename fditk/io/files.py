@@ -16,8 +16,8 @@ import numpy as np
 
 from fditk.errors import OutputExistsError
 
-__all__ = ["plan_outputs", "check_output_path", "atomic_write", "write_text", "write_json",
-           "write_csv", "jsonable", "dumps_json"]
+__all__ = ["plan_outputs", "check_output_path", "atomic_write", "atomic_write_with", "write_text",
+           "write_json", "write_csv", "jsonable", "dumps_json"]
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -146,17 +146,27 @@ def atomic_write(path, data, *, force=True) -> Path:
         Replace an existing file (default); with ``False`` an existing file raises
         :class:`FileExistsError`.
     """
+    if isinstance(data, str):
+        data = data.encode("utf-8")
+
+    def fill(tmp):
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+    return atomic_write_with(path, fill, force=force)
+
+
+def atomic_write_with(path, fill, *, force=True) -> Path:
+    """Publish a file that ``fill(tmp_path)`` writes, atomically (see :func:`atomic_write`):
+    for writers that stream to a path of their own (pyarrow, gzip)."""
     path = Path(path)
     if path.exists() and not force:
         raise OutputExistsError(f"{path} exists; pass force=True to replace it or choose another "
                               "path")
-    if isinstance(data, str):
-        data = data.encode("utf-8")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        fill(tmp)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -202,10 +212,32 @@ def write_json(path, obj, *, force=True) -> Path:
 
 
 def write_csv(path, columns: dict, digits: int = 17, *, force=True) -> Path:
-    """Write equal-length 1-D arrays as CSV columns (``digits`` significant digits, default full)."""
+    """Write equal-length 1-D arrays as CSV columns, atomically; gzip-compressed when the
+    name ends in ``.gz``.
+
+    With full precision (``digits`` >= 17, the default) each number is written in its
+    shortest form that reads back to the same float (pyarrow's writer, streamed: millions
+    of rows per second); fewer ``digits`` rounds to that many significant digits (%g).
+    """
     names = list(columns)
-    data = np.column_stack([np.asarray(columns[k], dtype=float) for k in names])
-    buf = _io.StringIO()
-    np.savetxt(buf, data, delimiter=",", header=",".join(names), comments="",
-               fmt=f"%.{int(digits)}g")
-    return atomic_write(path, buf.getvalue(), force=force)
+    arrays = [np.ascontiguousarray(columns[k], dtype=float).reshape(-1) for k in names]
+    gz = str(path).endswith(".gz")
+    head = (",".join(names) + "\n").encode()
+
+    def fill(tmp):
+        import pyarrow as pa
+
+        with pa.output_stream(tmp, compression="gzip" if gz else None) as out:
+            out.write(head)
+            if int(digits) >= 17:
+                import pyarrow.csv as pacsv
+
+                table = pa.table(dict(zip(map(str, range(len(names))), arrays)))
+                pacsv.write_csv(table, out, pacsv.WriteOptions(include_header=False,
+                                                               batch_size=1 << 16))
+            elif arrays:
+                buf = _io.BytesIO()
+                np.savetxt(buf, np.column_stack(arrays), delimiter=",",
+                           fmt=f"%.{int(digits)}g")
+                out.write(buf.getvalue())
+    return atomic_write_with(path, fill, force=force)

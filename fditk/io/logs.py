@@ -1,7 +1,14 @@
-"""Log files: CSV with a header, ``t`` then ``q_<joint>``, ``dq_<joint>``, ``tau_<joint>``.
+"""Log files: ``t`` then ``q_<joint>``, ``dq_<joint>``, ``tau_<joint>`` columns.
+
+Formats, chosen by the file's suffix (:func:`log_format`): CSV with a header, plain or
+gzip-compressed (the default for any other suffix); Parquet (``.parquet``, ``.pq``) and
+Feather / Arrow IPC (``.feather``, ``.arrow``) with the same column names
+(:mod:`fditk.io.arrow`); ROS bags (``.bag``, ``.db3``, ``.mcap`` or a ROS 2 bag folder)
+with a ``sensor_msgs/JointState`` topic (:mod:`fditk.io.bags`).  Every format goes through
+the same checks (names, numbers, time strictly increasing, in seconds, without gaps).
 
 Time along axis 0; arrays ``(n_samples, n_joints)``.  Problems are reported as
-:class:`LogFormatError` naming the file, column and row.
+:class:`LogFormatError` naming the file, column and row (the line, in a CSV).
 """
 from __future__ import annotations
 
@@ -15,7 +22,23 @@ import numpy as np
 from fditk.errors import LogFormatError
 
 __all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read_robot_log",
-           "log_joints", "check_robot_time"]
+           "log_joints", "check_robot_time", "log_format", "LOG_SUFFIXES"]
+
+#: File suffixes of the log formats other than CSV (``log_format`` of each).
+LOG_SUFFIXES = {".parquet": "parquet", ".pq": "parquet", ".feather": "feather",
+                ".arrow": "feather", ".bag": "bag", ".db3": "bag", ".mcap": "bag"}
+
+
+def log_format(path) -> str:
+    """The format of a log by its name: ``"csv"``, ``"parquet"``, ``"feather"`` or ``"bag"``.
+
+    A folder with a ``metadata.yaml`` is a ROS 2 bag; any suffix not in
+    :data:`LOG_SUFFIXES` (``.csv``, ``.csv.gz``, ``.txt`` ...) is read as CSV.
+    """
+    path = Path(path)
+    if path.is_dir() and (path / "metadata.yaml").is_file():
+        return "bag"
+    return LOG_SUFFIXES.get(path.suffix.lower(), "csv")
 
 
 
@@ -33,6 +56,10 @@ class RobotLog:
     extra : dict
         Other columns by name (``(n,)`` arrays), unused unless a command asks.
     path : str
+    start_time : float or None, s
+        Wall-clock time of the first sample (Unix seconds, UTC) when the log records it
+        (a ROS bag's header stamps, a Parquet file's ``fditk.start_time``); ``t`` then
+        counts from it.
     """
 
     t: np.ndarray
@@ -42,6 +69,7 @@ class RobotLog:
     joints: list
     extra: dict = field(default_factory=dict)
     path: str = ""
+    start_time: float | None = None
 
     @property
     def n_samples(self) -> int:
@@ -60,17 +88,14 @@ class RobotLog:
                                      f"{j!r}; the log has joints {self.joints}")
             idx.append(self.joints.index(j))
         return RobotLog(self.t, self.q[:, idx], self.dq[:, idx], self.tau[:, idx], list(joints),
-                        self.extra, self.path)
+                        self.extra, self.path, self.start_time)
 
 
 _HEADER_HINT = "expected a CSV header (t, q_<joint>, dq_<joint>, tau_<joint>)"
 
 
-def _open_text(path: Path):
-    """Open a log as text: plain or gzip-compressed (by content), UTF-8 with or without a BOM.
-
-    Raises LogFormatError for a missing file, a directory, an empty or a binary file.
-    """
+def _check_file(path: Path):
+    """A log must be an existing regular file (LogFormatError otherwise)."""
     if path.is_dir():
         raise LogFormatError(f"{path}: is a directory, not a log file; name a CSV file in it")
     if not path.exists():
@@ -78,11 +103,21 @@ def _open_text(path: Path):
     if not path.is_file():
         raise LogFormatError(f"{path}: is not a regular file (a FIFO or a device?); fditk reads "
                              "logs from regular files")
+
+
+def _probe_text(path: Path) -> bool:
+    """Check that a log is text: plain or gzip-compressed (by content), UTF-8 with or
+    without a BOM; returns whether it is gzip-compressed.
+
+    Raises LogFormatError for a missing file, a directory, an empty or a binary file.
+    """
+    _check_file(path)
     with open(path, "rb") as fh:
         head = fh.read(4096)
     if not head:
         raise LogFormatError(f"{path}: empty file; {_HEADER_HINT}")
-    if head[:2] == b"\x1f\x8b":
+    gz = head[:2] == b"\x1f\x8b"
+    if gz:
         try:
             with gzip.open(path, "rb") as fh:
                 head = fh.read(4096)
@@ -90,9 +125,6 @@ def _open_text(path: Path):
             raise LogFormatError(f"{path}: a damaged gzip file ({exc})") from None
         if not head:
             raise LogFormatError(f"{path}: empty file (inside gzip); {_HEADER_HINT}")
-        opener = gzip.open
-    else:
-        opener = open
     if b"\x00" in head:
         raise LogFormatError(f"{path}: a binary file, not a CSV text log; {_HEADER_HINT}")
     try:
@@ -101,6 +133,12 @@ def _open_text(path: Path):
         if exc.start < len(head) - 4:          # not just a character cut at the 4 KiB edge
             raise LogFormatError(f"{path}: not UTF-8 text (byte {exc.start}); save the log "
                                  "as UTF-8 CSV") from None
+    return gz
+
+
+def _open_text(path: Path):
+    """Open a log as text (see :func:`_probe_text` for the checks)."""
+    opener = gzip.open if _probe_text(path) else open
     return opener(path, "rt", encoding="utf-8-sig", newline="")
 
 
@@ -130,11 +168,111 @@ def _parse_header(path, line):
     return header
 
 
-def read_table(path) -> tuple[list, np.ndarray]:
-    """Read a numeric CSV with a header: ``(column names, (n, m) array)``.
+def _check_names(path, header):
+    """Column names: none empty, none twice."""
+    if any(not h for h in header):
+        raise LogFormatError(f"{path}: empty column name in the header (column "
+                             f"{[i + 1 for i, h in enumerate(header) if not h]})")
+    dup = sorted({h for h in header if header.count(h) > 1})
+    if dup:
+        raise LogFormatError(f"{path}: duplicate column(s) {dup} in the header")
 
-    Plain or gzip-compressed (``log.csv.gz``) files, UTF-8 with or without a byte-order
-    mark.
+
+@dataclass
+class _Table:
+    """The numbers of a log in any format: names and one ``(n,)`` float array per column."""
+
+    path: Path
+    header: list
+    columns: list
+    fmt: str = "csv"
+    start_time: float | None = None
+
+    def where(self, k) -> str:
+        """How messages name data row ``k`` (0-based): a CSV's file line, else the row."""
+        return f"line {k + 2}" if self.fmt == "csv" else f"row {k + 1}"
+
+    def array(self) -> np.ndarray:
+        if not self.columns:
+            return np.empty((0, len(self.header)))
+        return np.column_stack(self.columns)
+
+
+def _load(path, topic=None) -> _Table:
+    """Read any log format into a :class:`_Table` (names checked, every value finite)."""
+    path = Path(path)
+    fmt = log_format(path)
+    if fmt == "bag":
+        from fditk.io.bags import read_bag_table
+
+        tab = read_bag_table(path, topic=topic)
+    elif topic is not None:
+        raise LogFormatError(f"{path}: a topic ({topic!r}) names a stream of a ROS bag, and "
+                             f"this is a {fmt} file; leave the topic out")
+    elif fmt in ("parquet", "feather"):
+        from fditk.io.arrow import read_arrow_table
+
+        tab = read_arrow_table(path, fmt)
+    else:
+        return _read_csv(path)
+    _check_names(path, tab.header)
+    for name, col in zip(tab.header, tab.columns):
+        bad = ~np.isfinite(col)
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise LogFormatError(f"{path}, {tab.where(k)}, column {name!r}: value {col[k]} "
+                                 "(NaN or infinite); fill or drop that row")
+    return tab
+
+
+def _read_csv(path: Path) -> _Table:
+    """A CSV log: the fast reader (pyarrow, one core) and, for any file it does not take
+    as it is, the careful reader that names the first bad line and column."""
+    gz = _probe_text(path)
+    header = _parse_header(path, _read_text(path, first_line=True))
+    _check_names(path, header)
+    cols = _read_csv_fast(path, header, gz) if len(header) > 1 else None
+    if cols is None:
+        header, data = _read_csv_careful(path)
+        cols = [data[:, i] for i in range(data.shape[1])]
+    return _Table(path, header, cols, "csv")
+
+
+def _read_csv_fast(path, header, gz):
+    """The columns of a well-formed numeric CSV through pyarrow's reader, or None when the
+    file is not (then the careful reader says what is wrong)."""
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+
+    read = pacsv.ReadOptions(column_names=header, skip_rows=1, use_threads=False,
+                             block_size=1 << 22)
+    convert = pacsv.ConvertOptions(column_types={h: pa.float64() for h in header},
+                                   null_values=[], strings_can_be_null=False,
+                                   quoted_strings_can_be_null=False)
+    try:
+        with pa.input_stream(str(path), compression="gzip" if gz else None) as fh:
+            table = pacsv.read_csv(fh, read_options=read, convert_options=convert,
+                                   parse_options=pacsv.ParseOptions(delimiter=","))
+    except (pa.ArrowException, OSError, EOFError, ValueError):
+        return None
+    cols = []
+    for _ in header:
+        # take a column out and drop it from the table: its memory goes as it is copied
+        c = table.column(0)
+        table = table.remove_column(0)
+        a = c.to_numpy() if c.num_chunks != 1 else c.chunk(0).to_numpy(zero_copy_only=False)
+        del c
+        if not np.isfinite(a).all():
+            return None
+        cols.append(np.asarray(a, dtype=float))
+    return cols
+
+
+def read_table(path) -> tuple[list, np.ndarray]:
+    """Read a numeric log table with a header: ``(column names, (n, m) array)``.
+
+    CSV plain or gzip-compressed (``log.csv.gz``), UTF-8 with or without a byte-order
+    mark; Parquet, Feather and ROS bags by their suffix (:func:`log_format`).
 
     Raises
     ------
@@ -143,18 +281,19 @@ def read_table(path) -> tuple[list, np.ndarray]:
         duplicate or empty column names, rows of the wrong length, non-numeric or
         non-finite values (naming column and row).
     """
+    tab = _load(path)
+    return tab.header, tab.array()
+
+
+def _read_csv_careful(path) -> tuple[list, np.ndarray]:
+    """The CSV reader that checks line by line (slow): names the first bad line."""
     path = Path(path)
     text = _read_text(path)
     lines = text.splitlines()
     if not lines:
         raise LogFormatError(f"{path}: empty file; {_HEADER_HINT}")
     header = _parse_header(path, lines[0])
-    if any(not h for h in header):
-        raise LogFormatError(f"{path}: empty column name in the header (column "
-                             f"{[i + 1 for i, h in enumerate(header) if not h]})")
-    dup = sorted({h for h in header if header.count(h) > 1})
-    if dup:
-        raise LogFormatError(f"{path}: duplicate column(s) {dup} in the header")
+    _check_names(path, header)
     data = None
     body = lines[1:]
     try:
@@ -208,24 +347,31 @@ def _parse_rows(path, header, body):
     return np.array(rows, dtype=float)
 
 
-def _check_time(path, t):
+def _check_time(path, t, where=None):
+    where = where or (lambda k: f"line {k + 2}")
     if t.size < 2:
         raise LogFormatError(f"{path}: needs at least 2 samples, has {t.size}")
     d = np.diff(t)
     if np.any(d <= 0):
         k = int(np.argmax(d <= 0)) + 1
-        raise LogFormatError(f"{path}, line {k + 2}, column 't': time must be strictly "
+        raise LogFormatError(f"{path}, {where(k)}, column 't': time must be strictly "
                              f"increasing, but t={float(t[k])!r} follows t={float(t[k - 1])!r}")
+
+
+def _timed(path, topic=None):
+    tab = _load(path, topic)
+    if "t" not in tab.header:
+        raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is "
+                             f"{tab.header}")
+    t = tab.columns[tab.header.index("t")]
+    _check_time(path, t, tab.where)
+    return tab, t
 
 
 def read_timed_table(path):
     """``(header, data, t)`` of a log: :func:`read_table` plus a checked ``t`` column."""
-    header, data = read_table(path)
-    if "t" not in header:
-        raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is {header}")
-    t = data[:, header.index("t")]
-    _check_time(path, t)
-    return header, data, t
+    tab, t = _timed(path)
+    return tab.header, tab.array(), t
 
 
 #: A robot log whose median sample interval is this long has its time in other units.
@@ -234,9 +380,11 @@ MAX_ROBOT_STEP = 0.5
 GAP_FACTOR = 50.0
 
 
-def check_robot_time(path, t):
+def check_robot_time(path, t, where=None):
     """Refuse robot-log times in the wrong unit or with gaps (the residual integrates over
     every step: a gap or a millisecond clock ruins everything after it).
+
+    ``where(k)`` names data row ``k`` in messages (default: the CSV file line).
 
     Raises
     ------
@@ -244,6 +392,7 @@ def check_robot_time(path, t):
         Median step >= :data:`MAX_ROBOT_STEP` s (time in milliseconds?), or a step more than
         :data:`GAP_FACTOR` times the median (names the line; split the log there).
     """
+    where = where or (lambda k: f"line {k + 2}")
     d = np.diff(t)
     med = float(np.median(d))
     if med >= MAX_ROBOT_STEP:
@@ -252,14 +401,17 @@ def check_robot_time(path, t):
                              f"implausible for a robot log{guess}; t must be in seconds")
     k = int(np.argmax(d))
     if d[k] > GAP_FACTOR * med:
-        raise LogFormatError(f"{path}, line {k + 3}: a gap of {d[k]:g} s in the recording "
+        raise LogFormatError(f"{path}, {where(k + 1)}: a gap of {d[k]:g} s in the recording "
                              f"(t={float(t[k]):g} s to {float(t[k + 1]):g} s; the median "
                              f"interval is {med:g} s); split the log at that line and run "
                              "each part on its own")
 
 
-def read_robot_log(path, joints=None) -> RobotLog:
+def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
     """Read a robot log ``t, q_<joint>, dq_<joint>, tau_<joint>[, other columns]``.
+
+    Any format :func:`log_format` knows: CSV (plain or gzip), Parquet, Feather, a ROS bag
+    (``sensor_msgs/JointState`` messages; time from their header stamps).
 
     Parameters
     ----------
@@ -267,13 +419,16 @@ def read_robot_log(path, joints=None) -> RobotLog:
     joints : sequence of str, optional
         Joint names to read, in this order; default: every ``q_<joint>`` column
         in file order.
+    topic : str, optional
+        The JointState topic of a ROS bag (default: its only one).
 
     Returns
     -------
     RobotLog
     """
-    header, data, t = read_timed_table(path)
-    check_robot_time(path, t)
+    tab, t = _timed(path, topic)
+    check_robot_time(path, t, tab.where)
+    header = tab.header
     found = [h[2:] for h in header if h.startswith("q_")]
     if joints is None:
         joints = found
@@ -289,14 +444,28 @@ def read_robot_log(path, joints=None) -> RobotLog:
                 raise LogFormatError(f"{path}: column {name!r} is missing (joint {j!r} needs "
                                      f"q_{j}, dq_{j} and tau_{j})")
             idx.append(header.index(name))
-        cols[kind] = np.ascontiguousarray(data[:, idx])
+        out = np.empty((t.shape[0], len(idx)))
+        for c, i in enumerate(idx):
+            out[:, c] = tab.columns[i]
+        cols[kind] = out
     used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints}
-    extra = {h: data[:, i] for i, h in enumerate(header) if h not in used}
-    return RobotLog(t, cols["q"], cols["dq"], cols["tau"], list(joints), extra, str(path))
+    extra = {h: tab.columns[i] for i, h in enumerate(header) if h not in used}
+    return RobotLog(np.ascontiguousarray(t), cols["q"], cols["dq"], cols["tau"], list(joints),
+                    extra, str(path), tab.start_time)
 
 
-def log_joints(path) -> list:
-    """Joint names that have a ``q_<joint>`` column in a log's header."""
+def log_joints(path, *, topic=None) -> list:
+    """Joint names that have a ``q_<joint>`` column in a log's header (any format)."""
     path = Path(path)
-    header = _parse_header(path, _read_text(path, first_line=True))
+    fmt = log_format(path)
+    if fmt == "csv":
+        header = _parse_header(path, _read_text(path, first_line=True))
+    elif fmt == "bag":
+        from fditk.io.bags import bag_joint_names
+
+        return bag_joint_names(path, topic=topic)
+    else:
+        from fditk.io.arrow import arrow_column_names
+
+        header = arrow_column_names(path, fmt)
     return [h[2:] for h in header if h.startswith("q_")]

@@ -1,0 +1,1 @@
+"""Fleets of logs on Dask."""

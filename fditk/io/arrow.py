@@ -1,0 +1,151 @@
+"""Parquet and Feather (Arrow IPC) logs through pyarrow: the CSV log's columns, one numeric
+column each (``t`` in seconds, or an Arrow timestamp), and the writer of every log format.
+
+A file may record when its first sample was taken in its schema metadata
+(``fditk.start_time``, Unix seconds); :func:`write_robot_log` writes it.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from fditk.errors import LogFormatError
+
+__all__ = ["read_arrow_table", "arrow_column_names", "write_robot_log", "START_TIME_KEY"]
+
+#: Schema-metadata key of the Unix time of the first sample.
+START_TIME_KEY = b"fditk.start_time"
+
+_NAMES = {"parquet": "Parquet", "feather": "Feather (Arrow IPC)"}
+
+
+def _check_path(path: Path):
+    from fditk.io.logs import _check_file
+
+    _check_file(path)
+
+
+def _read(path: Path, fmt: str, columns=None):
+    import pyarrow as pa
+
+    _check_path(path)
+    try:
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            return pq.read_table(path, columns=columns)
+        import pyarrow.feather as pf
+
+        return pf.read_table(path, columns=columns)
+    except (pa.ArrowException, OSError) as exc:
+        raise LogFormatError(f"{path}: not a readable {_NAMES[fmt]} file ({exc})") from None
+
+
+def arrow_column_names(path, fmt: str) -> list:
+    """The column names of a Parquet or Feather file, without reading its data."""
+    import pyarrow as pa
+
+    path = Path(path)
+    _check_path(path)
+    try:
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            return list(pq.read_schema(path).names)
+        import pyarrow.ipc as ipc
+
+        with pa.memory_map(str(path)) as src:
+            return list(ipc.open_file(src).schema.names)
+    except (pa.ArrowException, OSError) as exc:
+        raise LogFormatError(f"{path}: not a readable {_NAMES[fmt]} file ({exc})") from None
+
+
+def read_arrow_table(path, fmt: str):
+    """A Parquet or Feather log as a log table (names and float columns).
+
+    Integer, float and boolean columns become float64; an Arrow timestamp ``t`` becomes
+    seconds from its first value (and ``start_time`` that value).
+
+    Raises
+    ------
+    LogFormatError
+        Not such a file; a column that is not numeric, or holds a missing value (null).
+    """
+    import pyarrow as pa
+    import pyarrow.compute as pc
+
+    from fditk.io.logs import _Table
+
+    path = Path(path)
+    table = _read(path, fmt)
+    meta = table.schema.metadata or {}
+    start = None
+    if START_TIME_KEY in meta:
+        try:
+            start = float(meta[START_TIME_KEY])
+        except ValueError:
+            start = None
+    header = [str(n) for n in table.column_names]
+    cols = []
+    for name in header:
+        col = table.column(0)
+        table = table.remove_column(0)
+        typ = col.type
+        if col.null_count:
+            k = int(np.argmax(pc.is_null(col).to_numpy(zero_copy_only=False)))
+            raise LogFormatError(f"{path}, row {k + 1}, column {name!r}: a missing value "
+                                 "(null); fill or drop that row")
+        if pa.types.is_timestamp(typ) and name == "t":
+            ns = col.cast(pa.timestamp("ns")).cast(pa.int64()).to_numpy()
+            a = (ns - ns[0]) * 1e-9 if ns.size else ns.astype(float)
+            start = float(ns[0]) * 1e-9 if ns.size else start
+        elif pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_boolean(typ):
+            a = col.cast(pa.float64()).to_numpy()
+        else:
+            raise LogFormatError(f"{path}, column {name!r}: values of type {typ}, not numbers; "
+                                 "a log holds numbers only (time in seconds in 't')")
+        cols.append(np.asarray(a, dtype=float))
+    return _Table(path, header, cols, fmt, start)
+
+
+def write_robot_log(path, log, fmt: str | None = None, *, force=True) -> Path:
+    """Write a :class:`~fditk.io.RobotLog` as CSV (``.csv``, gzip for ``.csv.gz``), Parquet
+    or Feather (by the suffix, or ``fmt``), atomically.
+
+    Columns ``t, q_<joint>..., dq_<joint>..., tau_<joint>...`` then the log's other
+    columns; a Parquet or Feather file keeps ``start_time`` in its metadata.
+    """
+    from fditk.io.files import atomic_write_with, write_csv
+    from fditk.io.logs import log_format
+
+    path = Path(path)
+    fmt = fmt or log_format(path)
+    cols = {"t": log.t}
+    for kind, arr in (("q", log.q), ("dq", log.dq), ("tau", log.tau)):
+        for i, j in enumerate(log.joints):
+            cols[f"{kind}_{j}"] = arr[:, i]
+    for k, v in log.extra.items():
+        if k not in cols:
+            cols[k] = v
+    if fmt == "csv":
+        return write_csv(path, cols, force=force)
+    if fmt not in ("parquet", "feather"):
+        raise LogFormatError(f"{path}: fditk writes logs as .csv, .csv.gz, .parquet or "
+                             f".feather, not as a {fmt}; choose one of those suffixes")
+    import pyarrow as pa
+
+    meta = {START_TIME_KEY: repr(float(log.start_time)).encode()} \
+        if log.start_time is not None else None
+    table = pa.table({k: np.asarray(v, dtype=float) for k, v in cols.items()}, metadata=meta)
+
+    def fill(tmp):
+        if fmt == "parquet":
+            import pyarrow.parquet as pq
+
+            pq.write_table(table, tmp)
+        else:
+            import pyarrow.feather as pf
+
+            pf.write_feather(table, tmp)
+    return atomic_write_with(path, fill, force=force)
