@@ -6,7 +6,7 @@ import os
 import re
 import sys
 
-from fditk.cli import bank, codegen, detect, diagnose, fmu, residual
+from fditk.cli import bank, codegen, convert, detect, diagnose, fleet, fmu, residual
 from fditk.cli.common import UserError, plan_command_outputs
 from fditk.errors import FditkError
 
@@ -60,7 +60,7 @@ def build_parser():
                         help="residual gain K in 1/s (default 50)")
 
 
-    for module in (residual, diagnose, detect, fmu, bank, codegen):
+    for module in (residual, diagnose, detect, fmu, bank, codegen, convert, fleet):
         module.register(sub, common, model_args)
     return p
 

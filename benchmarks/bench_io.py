@@ -1,0 +1,119 @@
+"""Log reading and writing speed: rows/s and peak memory of ``read_robot_log`` on a generated
+2 M-row 6-joint log (CSV, gzip CSV, Parquet, Feather) and of ``write_csv`` of a residual.
+
+Each case runs in a fresh process (one core: pyarrow's threads off) so that its peak
+resident memory (``ru_maxrss``) is its own; memory is given as the peak growth over the
+process after imports, relative to the log's float64 array (n x 19 x 8 bytes).  The
+first row, ``csv (old)``, is the careful line-by-line reader (the one before pyarrow, still
+the fallback that names a bad line): the others' speed-ups over it are measured in the
+same run, which matters on a loaded machine.
+
+    python benchmarks/bench_io.py [--rows N]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+CASES = ["careful", "csv", "csv.gz", "parquet", "feather", "write_csv"]
+
+
+def _make(folder: Path, n: int):
+    import numpy as np
+
+    from fditk.io import RobotLog
+    from fditk.io.arrow import write_robot_log
+
+    rng = np.random.default_rng(0)
+    joints = [f"j{i}" for i in range(6)]
+    t = np.arange(n) * 1e-3
+    q = np.sin(t[:, None] * (1 + np.arange(6))) + 1e-4 * rng.standard_normal((n, 6))
+    dq = np.cos(t[:, None] * (1 + np.arange(6))) + 1e-3 * rng.standard_normal((n, 6))
+    tau = 10 * rng.standard_normal((n, 6))
+    # at the resolution robots record: encoders 1e-6 rad, velocities 1e-5 rad/s, torques
+    # 1e-3 N m (full 17-digit noise would make every number twice as long as a real log's)
+    log = RobotLog(t, q.round(6), dq.round(5), tau.round(3), joints)
+    for suffix in ("csv", "csv.gz", "parquet", "feather"):
+        write_robot_log(folder / f"log.{suffix}", log)
+    write_robot_log(folder / "small.parquet", RobotLog(t[:1000], q[:1000], dq[:1000],
+                                                      tau[:1000], joints))
+
+
+def _child(case: str, folder: Path):
+    import resource
+
+    import numpy as np
+
+    from fditk.io import read_robot_log, write_csv
+
+    import pyarrow as pa
+    pa.set_cpu_count(1)
+    pa.set_io_thread_count(1)
+    if case == "write_csv":
+        log = read_robot_log(folder / "log.parquet")
+        cols = {"t": log.t, **{f"r_{j}": log.tau[:, i] for i, j in enumerate(log.joints)}}
+        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        t0 = time.perf_counter()
+        write_csv(folder / "r.csv", cols)
+        dt = time.perf_counter() - t0
+        n, arr = log.n_samples, log.n_samples * 7 * 8
+    else:
+        read_robot_log(folder / "small.parquet")        # warm the imports
+        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+        t0 = time.perf_counter()
+        if case == "careful":
+            from fditk.io.logs import _read_csv_careful
+
+            header, data = _read_csv_careful(folder / "log.csv")
+            log = read_robot_log(folder / "small.parquet")
+            dt = time.perf_counter() - t0
+            n = data.shape[0]
+        else:
+            log = read_robot_log(folder / f"log.{case}")
+            dt = time.perf_counter() - t0
+            n = log.n_samples
+        arr = n * 19 * 8
+        assert np.isfinite(log.tau).all()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"case": case, "rows": n, "s": dt, "rows_per_s": n / dt,
+                      "peak_mb": (peak - base) / 1024, "array_mb": arr / 2**20,
+                      "peak_over_array": (peak - base) * 1024 / arr}))
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--rows", type=int, default=2_000_000)
+    ap.add_argument("--child", help=argparse.SUPPRESS)
+    ap.add_argument("--folder", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.child:
+        return _child(a.child, Path(a.folder))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        t0 = time.perf_counter()
+        _make(folder, a.rows)
+        print(f"generated a {a.rows}-row 6-joint log (19 columns) in 4 formats in "
+              f"{time.perf_counter() - t0:.1f} s; CSV {os.path.getsize(folder / 'log.csv') / 2**20:.0f} MB")
+        print(f"{'case':<12}{'rows':>10}{'time s':>9}{'M rows/s':>10}{'peak MB':>9}"
+              f"{'array MB':>10}{'peak/array':>11}")
+        old = None
+        for case in CASES:
+            out = subprocess.run([sys.executable, __file__, "--child", case, "--folder", tmp],
+                                 capture_output=True, text=True, check=True).stdout
+            r = json.loads(out.strip().splitlines()[-1])
+            name = {"write_csv": "write csv", "careful": "csv (old)"}.get(case, f"read {case}")
+            print(f"{name:<12}{r['rows']:>10}{r['s']:>9.2f}{r['rows_per_s'] / 1e6:>10.2f}"
+                  f"{r['peak_mb']:>9.0f}{r['array_mb']:>10.0f}{r['peak_over_array']:>11.2f}"
+                  + (f"  x{r['rows_per_s'] / old:.1f} vs old" if old else ""))
+            if case == "careful":
+                old = r["rows_per_s"]
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,106 @@
+"""``fditk fleet diagnose|detect``: many logs as Dask tasks, one table, the parameters' drift."""
+from __future__ import annotations
+
+import argparse
+import os
+
+from fditk.cli.common import UserError, write_result_json
+
+
+def _workers(text):
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"give at least 1 worker, got {n}")
+    return n
+
+
+def cmd_fleet(args):
+    from tqdm import tqdm
+
+    from fditk.fleet import check_fleet_out, run_fleet
+
+    if bool(args.robot) == bool(args.model):
+        raise UserError("give exactly one of --robot NAME|URDF and --model model.toml")
+    if args.scheduler and args.workers:
+        raise UserError("give --scheduler ADDRESS (an existing cluster) or --workers N (a "
+                        "cluster on this machine), not both")
+    check_fleet_out(args.out)
+    options = {"topic": args.topic}
+    if args.fleet_kind == "detect":
+        if (args.nominal_until is None) == (args.nominal is None):
+            raise UserError("give exactly one of --nominal-until SECONDS (each log is "
+                            "fault-free up to then) and --nominal FILE (a fault-free log)")
+        options.update(nominal_until=args.nominal_until, nominal=args.nominal,
+                       t_set=args.t_set, t_reset=args.t_reset, margin=args.margin)
+    with tqdm(total=len(args.logs), desc=f"fleet {args.fleet_kind}", unit="log",
+              disable=None) as bar:
+        def progress(done, total, path):
+            bar.set_postfix_str(os.path.basename(path))
+            bar.update(1)
+        res = run_fleet(args.fleet_kind, args.logs, robot=args.robot, model=args.model,
+                        gain=args.gain, scheduler=args.scheduler, workers=args.workers,
+                        progress=progress, **options)
+    if args.out:
+        res.write_parquet(args.out)
+        res.outputs["table"] = str(args.out)
+    if args.report:
+        os.environ.setdefault("MPLBACKEND", "Agg")     # files only: no window
+        res.outputs["report"] = str(res.write_report(args.report))
+    print(res.summary())
+    for k, v in res.outputs.items():
+        print(f"{k} written to {v}")
+    write_result_json(args.json, res.to_dict())
+    if len(res.failed) == len(res.rows):
+        from fditk.fleet import FleetError
+
+        raise FleetError(f"every log of the fleet failed (first: {res.rows[0]['path']}: "
+                         f"{res.rows[0]['error']})")
+
+
+def register(sub, common, model_args):
+    """Add this module's commands to the ``fditk`` parser."""
+    sp = sub.add_parser(
+        "fleet", help="diagnose or detect on many logs as Dask tasks; parameter drift",
+        description="Each log is a task on a Dask cluster: a LocalCluster on this machine "
+                    "(--workers N) or a running one (--scheduler tcp://host:8786). One row "
+                    "per log (time from the log or the file, effects with parameters and "
+                    "uncertainties, RMS before/after, events) in a Parquet table and the "
+                    "JSON; a log that fails is reported with its error and the rest go on. "
+                    "fleet diagnose trends every identified parameter over time and raises "
+                    "a drift alarm when one moved beyond its identification uncertainty "
+                    "(friction growing over weeks).")
+    kinds = sp.add_subparsers(dest="fleet_kind", metavar="KIND", required=True)
+    for kind, text in (("diagnose", "diagnose each log; trends and drift alarms"),
+                       ("detect", "detect faults and collisions in each log")):
+        k = kinds.add_parser(kind, help=text, description=text,
+                             epilog="examples:\n  fditk fleet diagnose logs/*.parquet --robot "
+                                    "ur5 --out fleet.parquet --report rep/ --json fleet.json\n"
+                                    "  fditk fleet detect logs/*.bag --model model.toml "
+                                    "--nominal-until 5 --scheduler tcp://10.0.0.5:8786",
+                             formatter_class=argparse.RawDescriptionHelpFormatter)
+        k.add_argument("logs", nargs="+", metavar="LOG", help="logs (CSV, Parquet, Feather, "
+                       "ROS bags), one task each")
+        k.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
+        k.add_argument("--model", metavar="TOML", help="model file (robot + effects)")
+        k.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
+                       "(default 50)")
+        k.add_argument("--topic", help="JointState topic of ROS bags (default: the only one)")
+        k.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, "
+                       "e.g. tcp://10.0.0.5:8786 (default: a LocalCluster here)")
+        k.add_argument("--workers", type=_workers, metavar="N", help="workers of the local "
+                       "cluster (default min(4, CPUs))")
+        k.add_argument("--out", metavar="PARQUET", help="the table, one row per log")
+        k.add_argument("--report", metavar="DIR", help="PNG per effect (drift) and report.html")
+        if kind == "detect":
+            k.add_argument("--nominal-until", type=float, metavar="S", help="each log is "
+                           "fault-free up to this time [s]: thresholds from there")
+            k.add_argument("--nominal", metavar="FILE", help="a fault-free log for the "
+                           "thresholds")
+            k.add_argument("--t-set", type=float, default=0.02, help="default 0.02 s")
+            k.add_argument("--t-reset", type=float, default=0.03, help="default 0.03 s")
+            k.add_argument("--margin", type=float, default=1.5, help="default 1.5")
+        common(k)
+        k.set_defaults(func=cmd_fleet)

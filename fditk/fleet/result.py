@@ -1,0 +1,176 @@
+"""The result of a fleet: one row per log, the parameters' drift, the alarms; JSON, Parquet
+table, text summary and report (PNG per effect + one HTML page)."""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["FleetResult", "ROW_KEYS"]
+
+#: The keys of a row (the JSON's ``logs`` entries, the Parquet table's columns).
+ROW_KEYS = ("path", "time", "robot", "samples", "effects", "residual_rms",
+            "residual_rms_after", "events", "error")
+#: Row values kept as JSON text in the Parquet table (nested, of varying shape).
+_NESTED = ("effects", "residual_rms", "residual_rms_after", "events")
+
+
+@dataclass
+class FleetResult:
+    """What :func:`~fditk.fleet.run_fleet` found.
+
+    Attributes
+    ----------
+    kind : {"diagnose", "detect"}
+    rows : list of dict
+        One per log, in the given order: ``path, time`` (ISO 8601, UTC), ``time_unix``
+        (s), ``robot, samples, effects`` (as in ``fditk diagnose``), ``residual_rms``,
+        ``residual_rms_after`` (N m per joint), ``events`` (as in ``fditk detect``),
+        ``error`` (None, or the log's error).
+    drift : list of DriftSeries
+    scheduler : str
+        The Dask scheduler's address (``"serial"`` without Dask).
+    workers : int
+    """
+
+    kind: str
+    rows: list
+    drift: list = field(default_factory=list)
+    scheduler: str = ""
+    workers: int = 0
+    source: str = ""
+    gain: float = 50.0
+    outputs: dict = field(default_factory=dict)
+
+    @property
+    def alarms(self) -> list:
+        return [s for s in self.drift if s.alarm]
+
+    @property
+    def failed(self) -> list:
+        return [r for r in self.rows if r["error"]]
+
+    def to_dict(self) -> dict:
+        """The fleet JSON (layout of issue 16; strict, no NaN)."""
+        from fditk.io.files import jsonable
+
+        return jsonable({"logs": [dict(r) for r in self.rows],
+                         "drift_alarms": [s.to_alarm() for s in self.alarms],
+                         "scheduler": self.scheduler, "workers": self.workers,
+                         "kind": self.kind, "drift": [s.to_dict() for s in self.drift],
+                         **self.outputs})
+
+    def to_arrow(self):
+        """The rows as a pyarrow Table: one row per log, nested values as JSON text."""
+        import pyarrow as pa
+
+        from fditk.io.files import jsonable
+
+        cols = {"path": pa.array([r["path"] for r in self.rows], pa.string()),
+                "time": pa.array([None if r.get("time_unix") is None else
+                                  int(round(r["time_unix"] * 1e6)) for r in self.rows],
+                                 pa.timestamp("us", tz="UTC")),
+                "time_unix": pa.array([r.get("time_unix") for r in self.rows], pa.float64()),
+                "robot": pa.array([r.get("robot") for r in self.rows], pa.string()),
+                "samples": pa.array([r.get("samples") for r in self.rows], pa.int64())}
+        for k in _NESTED:
+            cols[k] = pa.array([json.dumps(jsonable(r.get(k)), allow_nan=False)
+                                for r in self.rows], pa.string())
+        cols["error"] = pa.array([r.get("error") for r in self.rows], pa.string())
+        return pa.table(cols, metadata={b"fditk.fleet": json.dumps(
+            {"kind": self.kind, "scheduler": self.scheduler, "workers": self.workers,
+             "drift_alarms": jsonable([s.to_alarm() for s in self.alarms])}).encode()})
+
+    def write_parquet(self, path, *, force=True) -> Path:
+        """The table (:meth:`to_arrow`) as Parquet, atomically."""
+        import pyarrow.parquet as pq
+
+        from fditk.io.files import atomic_write_with
+
+        table = self.to_arrow()
+        return atomic_write_with(path, lambda tmp: pq.write_table(table, tmp), force=force)
+
+    @staticmethod
+    def read_rows(path) -> list:
+        """The rows of a fleet Parquet table, nested values decoded (as in the JSON)."""
+        import pyarrow.parquet as pq
+
+        rows = pq.read_table(path).to_pylist()
+        for r in rows:
+            for k in _NESTED:
+                r[k] = json.loads(r[k])
+            r["time"] = None if r["time"] is None else r["time"].isoformat()
+        return rows
+
+    def summary(self) -> str:
+        ok = len(self.rows) - len(self.failed)
+        lines = [f"fleet {self.kind}: {len(self.rows)} logs ({ok} done, {len(self.failed)} "
+                 f"failed) on {self.workers} worker(s), scheduler {self.scheduler}"]
+        for r in self.rows:
+            if r["error"]:
+                lines.append(f"  FAILED {r['path']}: {r['error']}")
+                continue
+            what = ", ".join(f"{e['effect']}@{','.join(e['joints'])}" if e.get("joints")
+                             else e["effect"] for e in r["effects"]) if self.kind == "diagnose" \
+                else f"{len(r['events'])} event(s)"
+            lines.append(f"  {r['time'][:19] if r['time'] else '?':19s}  {r['path']}: "
+                         f"{what or 'no effect found'}")
+        for s in self.drift:
+            if s.slope_per_day is None:
+                continue
+            flag = "DRIFT ALARM" if s.alarm else "steady"
+            lines.append(f"{flag}: {s.label} {s.parameter} {s.first:.4g} -> {s.last:.4g} "
+                         f"({s.slope_per_day:+.3g}/day +- {s.slope_se:.2g}, identification "
+                         f"sigma {s.typical_sigma:.2g}, {len(s.logs)} logs)")
+        if not self.drift and self.kind == "diagnose":
+            lines.append("no effect found in any log: nothing to trend")
+        return "\n".join(lines)
+
+    def plot_drift(self, series, ax=None):
+        """Plot one parameter over time: estimates +- sigma and the trend; returns artists."""
+        if ax is None:
+            from fditk.report import new_figure
+
+            ax = new_figure(figsize=(7, 3.2)).add_subplot()
+        days = (series.time_unix - series.time_unix.min()) / 86400.0
+        arts = [ax.errorbar(days, series.value, yerr=np.nan_to_num(series.sigma), fmt="o",
+                            capsize=3, label="identified +- 1 sigma")]
+        if series.slope_per_day is not None:
+            x = np.array([days.min(), days.max()])
+            arts += ax.plot(x, series.intercept + series.slope_per_day * x,
+                            "r-" if series.alarm else "k--",
+                            label=f"trend {series.slope_per_day:+.3g}/day")
+        ax.set_xlabel("days since the first log")
+        ax.set_ylabel(series.parameter)
+        ax.set_title(f"{series.label}: {series.parameter}"
+                     + ("  DRIFT ALARM" if series.alarm else ""))
+        ax.legend(loc="best", fontsize=8)
+        return arts
+
+    def write_report(self, folder) -> Path:
+        """PNG per effect (its parameters over time) and ``report.html`` in ``folder``."""
+        from fditk.report import Report, new_figure
+
+        rep = Report(folder, f"fditk fleet {self.kind}")
+        rep.preformatted(self.summary())
+        rows = [[r["time"] or "", r["path"], r.get("samples") or "",
+                 len(r["effects"]) if self.kind == "diagnose" else len(r["events"]),
+                 r["error"] or ""] for r in self.rows]
+        rep.table(["time (UTC)", "log", "samples",
+                   "effects" if self.kind == "diagnose" else "events", "error"], rows)
+        by_effect: dict = {}
+        for s in self.drift:
+            by_effect.setdefault(s.label, []).append(s)
+        if by_effect:
+            rep.heading("drift of the identified parameters")
+        for label, group in by_effect.items():
+            fig = new_figure(figsize=(7, 2.8 * len(group)))
+            for i, s in enumerate(group):
+                self.plot_drift(s, fig.add_subplot(len(group), 1, i + 1))
+            fig.tight_layout()
+            name = "drift_" + "".join(c if c.isalnum() else "_" for c in label)
+            rep.figure(fig, name, caption=f"{label}: each parameter per log with its "
+                       "identification uncertainty, and the weighted trend (red: drift alarm)")
+        return rep.write()

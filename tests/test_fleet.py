@@ -1,0 +1,207 @@
+"""Fleets on Dask: simulated fleets of the 2R robot (plant by Pinocchio's ``pin.aba``, a
+viscous friction the model lacks, logs weeks apart), the drift alarm when the friction grows
+and none when it is constant, failing logs reported, rows identical to serial runs, the
+JSON layout, the Parquet table with the same rows, the report; the drift statistics
+against closed-form cases."""
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fditk
+from fditk.fleet import DriftSeries, FleetError, FleetResult, drift_series, run_fleet
+from fditk.io import RobotLog
+from fditk.io.arrow import write_robot_log
+
+DAY = 86400.0
+T0 = 1.7e9                         # a Unix time (Nov 2023)
+
+
+def pin_plant_log(robot, fv, *, duration=2.5, dt=1e-3, seed=0, noise_dq=2e-4):
+    """The 2R robot as a plant integrated here (RK4 of ``pin.aba``) with a viscous friction
+    ``fv`` [N m s/rad] on joint2 that the model lacks, tracking a sinusoid (``pin.rnea``
+    feed-forward + PD); the log holds the commanded torque."""
+    import pinocchio as pin
+
+    m = robot.model
+    d = m.createData()
+    rng = np.random.default_rng(seed)
+    n = int(round(duration / dt)) + 1
+    t = np.arange(n) * dt
+    w = np.array([1.3, 2.1]) * (1 + 0.1 * rng.random(2))
+    A, ph = np.array([0.8, 1.0]), rng.random(2) * 6
+    b = np.array([0.0, fv])
+    q, v = A * np.sin(ph), A * w * np.cos(ph)
+    Q, V, T = [], [], []
+    for s in t:
+        qr, dqr = A * np.sin(w * s + ph), A * w * np.cos(w * s + ph)
+        tau = pin.rnea(m, d, q, v, -w ** 2 * qr) + 100 * (qr - q) + 20 * (dqr - v)
+        Q.append(q.copy())
+        V.append(v.copy())
+        T.append(tau.copy())
+
+        def f(q_, v_):
+            return v_, pin.aba(m, d, q_, v_, tau - b * v_)
+        k1 = f(q, v)
+        k2 = f(q + dt / 2 * k1[0], v + dt / 2 * k1[1])
+        k3 = f(q + dt / 2 * k2[0], v + dt / 2 * k2[1])
+        k4 = f(q + dt * k3[0], v + dt * k3[1])
+        q = q + dt / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        v = v + dt / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+    V = np.array(V) + noise_dq * rng.standard_normal((n, 2))
+    return RobotLog(t, np.array(Q), V, np.array(T), list(robot.joint_names))
+
+
+def _fleet(folder, frictions, days, fmt="parquet"):
+    """Logs of one robot ``days`` apart: Parquet with the start time in the file, CSV with
+    it as the file's modification time."""
+    robot = fditk.load_robot("planar_2r")
+    paths = []
+    for i, (fv, day) in enumerate(zip(frictions, days)):
+        log = pin_plant_log(robot, fv, seed=i)
+        log.start_time = T0 + day * DAY if fmt == "parquet" else None
+        p = write_robot_log(folder / f"log{i:02d}.{fmt}", log)
+        if fmt == "csv":
+            os.utime(p, (T0 + day * DAY, T0 + day * DAY))
+        paths.append(str(p))
+    return robot, paths
+
+
+def _rows(ts, vals, sig):
+    return [{"path": f"l{i}", "time_unix": T0 + t * DAY, "error": None,
+             "effects": [{"effect": "viscous_friction", "joints": ["j2"],
+                          "parameters": {"fv": v}, "std": {"fv": s}}]}
+            for i, (t, v, s) in enumerate(zip(ts, vals, sig))]
+
+
+def test_drift_trend_is_the_weighted_line_and_alarms_only_on_change():
+    days = np.array([0, 3, 7, 14, 21, 28.0])
+    # a friction growing 0.05 N m s/rad per day, identified to +-0.01: the line exactly
+    s = drift_series(_rows(days, 1.0 + 0.05 * days, [0.01] * 6))[0]
+    assert s.slope_per_day == pytest.approx(0.05, rel=1e-9)
+    assert (s.first, s.last) == (pytest.approx(1.0), pytest.approx(1.0 + 0.05 * 28))
+    assert s.alarm and s.to_alarm()["logs"] == [f"l{i}" for i in range(6)]
+    assert s.to_alarm()["sigma"] == pytest.approx(0.01)
+    # constant within its uncertainty: no alarm (values scattered by +-sigma)
+    rng = np.random.default_rng(1)
+    vals = 2.0 + 0.01 * rng.standard_normal(6)
+    s = drift_series(_rows(days, vals, [0.01] * 6))[0]
+    assert not s.alarm
+    # the slope is the weighted least-squares one (closed form, equal weights here)
+    x = days - days[0]
+    b = np.sum((x - x.mean()) * (vals - vals.mean())) / np.sum((x - x.mean()) ** 2)
+    assert s.slope_per_day == pytest.approx(b, rel=1e-9)
+    # a change smaller than the identification uncertainty is no alarm, however regular
+    s = drift_series(_rows(days, 2.0 + 1e-4 * days, [0.01] * 6))[0]
+    assert not s.alarm
+    # two logs: no trend, no alarm; rows that failed are left out
+    rows = _rows(days[:2], [1.0, 5.0], [0.01] * 2) + [{"path": "bad", "error": "x",
+                                                       "time_unix": T0, "effects": []}]
+    s = drift_series(rows)[0]
+    assert s.slope_per_day is None and not s.alarm and "a trend needs 3" in s.notes[0]
+
+
+def test_fleet_refuses_what_it_cannot_run(tmp_path):
+    with pytest.raises(FleetError, match="exactly one of robot"):
+        run_fleet("diagnose", ["a.csv"])
+    with pytest.raises(FleetError, match="no logs"):
+        run_fleet("diagnose", [], robot="planar_2r")
+    with pytest.raises(FleetError, match="kind='fit'"):
+        run_fleet("fit", ["a.csv"], robot="planar_2r")
+    with pytest.raises(FleetError, match="not both"):
+        run_fleet("diagnose", ["a.csv"], robot="planar_2r", scheduler="tcp://x:1", workers=2)
+    with pytest.raises(FleetError, match="nominal_until=SECONDS"):
+        run_fleet("detect", ["a.csv"], robot="planar_2r", workers=0)
+    # a log that does not exist is a row with its error, not a crash
+    res = run_fleet("diagnose", [tmp_path / "none.csv"], robot="planar_2r", workers=0)
+    assert res.rows[0]["error"].startswith("LogFormatError:") and "no such file" in \
+        res.rows[0]["error"]
+
+
+@pytest.mark.slow
+def test_fleet_growing_friction_raises_drift_alarm_on_local_dask(tmp_path):
+    """2 in-process Dask workers; friction 1.0 -> 2.0 over four weeks; one broken log."""
+    from fditk.diagnosis import diagnose_logs
+    from fditk.io import read_robot_log
+
+    days = [0, 7, 14, 21, 28]
+    robot, paths = _fleet(tmp_path, [1.0, 1.25, 1.5, 1.75, 2.0], days)
+    bad = tmp_path / "broken.csv"
+    bad.write_text("t,q_joint1,dq_joint1,tau_joint1\n0,0,0,0\n0.001,0,0,0\n0.0005,0,0,0\n")
+    logs = paths[:2] + [str(bad)] + paths[2:]
+    seen = []
+    res = run_fleet("diagnose", logs, robot="planar_2r", workers=2, processes=False,
+                    progress=lambda k, n, p: seen.append((k, n)))
+    assert res.workers == 2 and res.scheduler.startswith("inproc://")
+    assert seen[-1] == (6, 6)
+    out = res.to_dict()
+    json.dumps(out, allow_nan=False)
+    assert set(out) >= {"logs", "drift_alarms", "scheduler", "workers"}
+    assert [r["path"] for r in out["logs"]] == logs
+    for r in out["logs"]:
+        assert set(r) >= {"path", "time", "robot", "samples", "effects", "residual_rms",
+                          "residual_rms_after", "events", "error"}
+    broken = out["logs"][2]
+    assert broken["error"].startswith("LogFormatError:") and "strictly increasing" in \
+        broken["error"]
+    good = [r for r in out["logs"] if not r["error"]]
+    assert len(good) == 5 and good[0]["time"].startswith("2023-11-14")
+    # each row is what a serial diagnosis of that log gives
+    for i in (0, 4):
+        ref = diagnose_logs(robot, [read_robot_log(paths[i])]).to_dict()
+        assert good[i]["effects"] == ref["effects"]
+        assert good[i]["residual_rms_after"] == ref["residual_rms_after"]
+    fv = [r["effects"][0]["parameters"]["fv"] for r in good]
+    np.testing.assert_allclose(fv, [1.0, 1.25, 1.5, 1.75, 2.0], rtol=0.05)
+    [alarm] = out["drift_alarms"]
+    assert (alarm["effect"], alarm["joints"], alarm["parameter"]) == \
+        ("viscous_friction", ["joint2"], "fv")
+    assert alarm["slope_per_day"] == pytest.approx(1.0 / 28, rel=0.1)
+    assert alarm["last"] - alarm["first"] > 3 * alarm["sigma"] and len(alarm["logs"]) == 5
+    # the Parquet table holds the same rows
+    table = res.write_parquet(tmp_path / "fleet.parquet")
+    rows = FleetResult.read_rows(table)
+    assert len(rows) == 6
+    for a, b in zip(rows, out["logs"]):
+        for k in ("path", "robot", "samples", "effects", "residual_rms", "residual_rms_after",
+                  "events", "error"):
+            assert a[k] == b[k], k
+        assert (a["time"] is None) == (b["time"] is None)
+    rep = res.write_report(tmp_path / "rep")
+    html = rep.read_text()
+    assert "DRIFT ALARM" in html and "data:image/png;base64," in html
+    assert (tmp_path / "rep" / "drift_viscous_friction_joint2.png").is_file()
+
+
+@pytest.mark.slow
+def test_cli_fleet_constant_friction_no_alarm_on_process_cluster(tmp_path):
+    """The command line on a LocalCluster of 2 worker processes; CSV logs dated by their
+    files, a constant friction: no drift alarm; then fleet detect."""
+    _, paths = _fleet(tmp_path, [1.5] * 4, [0, 9, 18, 27], fmt="csv")
+    cmd = [sys.executable, "-m", "fditk", "fleet", "diagnose", *paths, "--robot", "planar_2r",
+           "--workers", "2", "--out", str(tmp_path / "f.parquet"), "--report",
+           str(tmp_path / "rep"), "--json", str(tmp_path / "f.json")]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    out = json.loads((tmp_path / "f.json").read_text())
+    assert out["workers"] == 2 and out["scheduler"].startswith("tcp://")
+    assert out["drift_alarms"] == []
+    assert all(not r["error"] for r in out["logs"]) and len(out["logs"]) == 4
+    assert out["logs"][1]["time"].startswith("2023-11-23")       # the file's date
+    fv = [r["effects"][0]["parameters"]["fv"] for r in out["logs"]]
+    np.testing.assert_allclose(fv, 1.5, rtol=0.05)
+    assert "steady: viscous_friction@joint2 fv" in p.stdout
+    assert (tmp_path / "rep" / "report.html").is_file()
+    # the table is not replaced without --force
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 2 and "exists; pass --force" in p.stderr
+    p = subprocess.run([sys.executable, "-m", "fditk", "fleet", "detect", *paths[:2],
+                        "--robot", "planar_2r", "--nominal-until", "1.5", "--workers", "2",
+                        "--json", str(tmp_path / "d.json")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    d = json.loads((tmp_path / "d.json").read_text())
+    assert [r["error"] for r in d["logs"]] == [None, None]
+    assert all(set(r["residual_rms"]) == {"joint1", "joint2"} for r in d["logs"])
