@@ -99,7 +99,8 @@ def main():
         t0 = time.perf_counter()
         _make(folder, a.rows)
         print(f"generated a {a.rows}-row 6-joint log (19 columns) in 4 formats in "
-              f"{time.perf_counter() - t0:.1f} s; CSV {os.path.getsize(folder / 'log.csv') / 2**20:.0f} MB")
+              f"{time.perf_counter() - t0:.1f} s; CSV {os.path.getsize(folder / 'log.csv') / 2**20:.0f} MB",
+              flush=True)
         print(f"{'case':<12}{'rows':>10}{'time s':>9}{'M rows/s':>10}{'peak MB':>9}"
               f"{'array MB':>10}{'peak/array':>11}")
         old = None
@@ -110,7 +111,7 @@ def main():
             name = {"write_csv": "write csv", "careful": "csv (old)"}.get(case, f"read {case}")
             print(f"{name:<12}{r['rows']:>10}{r['s']:>9.2f}{r['rows_per_s'] / 1e6:>10.2f}"
                   f"{r['peak_mb']:>9.0f}{r['array_mb']:>10.0f}{r['peak_over_array']:>11.2f}"
-                  + (f"  x{r['rows_per_s'] / old:.1f} vs old" if old else ""))
+                  + (f"  x{r['rows_per_s'] / old:.1f} vs old" if old else ""), flush=True)
             if case == "careful":
                 old = r["rows_per_s"]
 

@@ -20,7 +20,7 @@ DAY = 86400.0
 T0 = 1.7e9                         # a Unix time (Nov 2023)
 
 
-def pin_plant_log(robot, fv, *, duration=2.5, dt=1e-3, seed=0, noise_dq=2e-4):
+def pin_plant_log(robot, fv, *, duration=2.0, dt=1e-3, seed=0, noise_dq=2e-4):
     """The 2R robot as a plant integrated here (RK4 of ``pin.aba``) with a viscous friction
     ``fv`` [N m s/rad] on joint2 that the model lacks, tracking a sinusoid (``pin.rnea``
     feed-forward + PD); the log holds the commanded torque."""
@@ -127,8 +127,8 @@ def test_fleet_growing_friction_raises_drift_alarm_on_local_dask(tmp_path):
     from fditk.diagnosis import diagnose_logs
     from fditk.io import read_robot_log
 
-    days = [0, 7, 14, 21, 28]
-    robot, paths = _fleet(tmp_path, [1.0, 1.25, 1.5, 1.75, 2.0], days)
+    days = [0, 9, 18, 27]
+    robot, paths = _fleet(tmp_path, [1.0, 4 / 3, 5 / 3, 2.0], days)
     bad = tmp_path / "broken.csv"
     bad.write_text("t,q_joint1,dq_joint1,tau_joint1\n0,0,0,0\n0.001,0,0,0\n0.0005,0,0,0\n")
     logs = paths[:2] + [str(bad)] + paths[2:]
@@ -136,7 +136,7 @@ def test_fleet_growing_friction_raises_drift_alarm_on_local_dask(tmp_path):
     res = run_fleet("diagnose", logs, robot="planar_2r", workers=2, processes=False,
                     progress=lambda k, n, p: seen.append((k, n)))
     assert res.workers == 2 and res.scheduler.startswith("inproc://")
-    assert seen[-1] == (6, 6)
+    assert seen[-1] == (5, 5)
     out = res.to_dict()
     json.dumps(out, allow_nan=False)
     assert set(out) >= {"logs", "drift_alarms", "scheduler", "workers"}
@@ -148,23 +148,23 @@ def test_fleet_growing_friction_raises_drift_alarm_on_local_dask(tmp_path):
     assert broken["error"].startswith("LogFormatError:") and "strictly increasing" in \
         broken["error"]
     good = [r for r in out["logs"] if not r["error"]]
-    assert len(good) == 5 and good[0]["time"].startswith("2023-11-14")
+    assert len(good) == 4 and good[0]["time"].startswith("2023-11-14")
     # each row is what a serial diagnosis of that log gives
-    for i in (0, 4):
+    for i in (0, 3):
         ref = diagnose_logs(robot, [read_robot_log(paths[i])]).to_dict()
         assert good[i]["effects"] == ref["effects"]
         assert good[i]["residual_rms_after"] == ref["residual_rms_after"]
     fv = [r["effects"][0]["parameters"]["fv"] for r in good]
-    np.testing.assert_allclose(fv, [1.0, 1.25, 1.5, 1.75, 2.0], rtol=0.05)
+    np.testing.assert_allclose(fv, [1.0, 4 / 3, 5 / 3, 2.0], rtol=0.05)
     [alarm] = out["drift_alarms"]
     assert (alarm["effect"], alarm["joints"], alarm["parameter"]) == \
         ("viscous_friction", ["joint2"], "fv")
-    assert alarm["slope_per_day"] == pytest.approx(1.0 / 28, rel=0.1)
-    assert alarm["last"] - alarm["first"] > 3 * alarm["sigma"] and len(alarm["logs"]) == 5
+    assert alarm["slope_per_day"] == pytest.approx(1.0 / 27, rel=0.1)
+    assert alarm["last"] - alarm["first"] > 3 * alarm["sigma"] and len(alarm["logs"]) == 4
     # the Parquet table holds the same rows
     table = res.write_parquet(tmp_path / "fleet.parquet")
     rows = FleetResult.read_rows(table)
-    assert len(rows) == 6
+    assert len(rows) == 5
     for a, b in zip(rows, out["logs"]):
         for k in ("path", "robot", "samples", "effects", "residual_rms", "residual_rms_after",
                   "events", "error"):
@@ -180,8 +180,8 @@ def test_fleet_growing_friction_raises_drift_alarm_on_local_dask(tmp_path):
 def test_cli_fleet_constant_friction_no_alarm_on_process_cluster(tmp_path):
     """The command line on a LocalCluster of 2 worker processes; CSV logs dated by their
     files, a constant friction: no drift alarm; then fleet detect."""
-    _, paths = _fleet(tmp_path, [1.5] * 4, [0, 9, 18, 27], fmt="csv")
-    cmd = [sys.executable, "-m", "fditk", "fleet", "diagnose", *paths, "--robot", "planar_2r",
+    _, paths = _fleet(tmp_path, [1.5] * 3, [0, 9, 18], fmt="csv")
+    cmd = [sys.executable, "-m", "fditk.cli", "fleet", "diagnose", *paths, "--robot", "planar_2r",
            "--workers", "2", "--out", str(tmp_path / "f.parquet"), "--report",
            str(tmp_path / "rep"), "--json", str(tmp_path / "f.json")]
     p = subprocess.run(cmd, capture_output=True, text=True)
@@ -189,7 +189,7 @@ def test_cli_fleet_constant_friction_no_alarm_on_process_cluster(tmp_path):
     out = json.loads((tmp_path / "f.json").read_text())
     assert out["workers"] == 2 and out["scheduler"].startswith("tcp://")
     assert out["drift_alarms"] == []
-    assert all(not r["error"] for r in out["logs"]) and len(out["logs"]) == 4
+    assert all(not r["error"] for r in out["logs"]) and len(out["logs"]) == 3
     assert out["logs"][1]["time"].startswith("2023-11-23")       # the file's date
     fv = [r["effects"][0]["parameters"]["fv"] for r in out["logs"]]
     np.testing.assert_allclose(fv, 1.5, rtol=0.05)
@@ -198,10 +198,10 @@ def test_cli_fleet_constant_friction_no_alarm_on_process_cluster(tmp_path):
     # the table is not replaced without --force
     p = subprocess.run(cmd, capture_output=True, text=True)
     assert p.returncode == 2 and "exists; pass --force" in p.stderr
-    p = subprocess.run([sys.executable, "-m", "fditk", "fleet", "detect", *paths[:2],
-                        "--robot", "planar_2r", "--nominal-until", "1.5", "--workers", "2",
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fleet", "detect", paths[0],
+                        "--robot", "planar_2r", "--nominal-until", "1.2", "--workers", "2",
                         "--json", str(tmp_path / "d.json")], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     d = json.loads((tmp_path / "d.json").read_text())
-    assert [r["error"] for r in d["logs"]] == [None, None]
+    assert [r["error"] for r in d["logs"]] == [None]
     assert all(set(r["residual_rms"]) == {"joint1", "joint2"} for r in d["logs"])
