@@ -3,7 +3,9 @@
 
 Each case runs in a fresh process (one core: pyarrow's threads off) so that its peak
 resident memory (``ru_maxrss``) is its own; memory is given as the peak growth over the
-process after imports, relative to the log's float64 array (n x 19 x 8 bytes).  The
+process after imports, relative to the log's float64 array (n x 19 x 8 bytes); speed as
+wall-clock and as CPU time (rows per CPU second: what one core does, less disturbed by a
+loaded machine than the wall clock).  The
 first row, ``csv (old)``, is the careful line-by-line reader (the one before pyarrow, still
 the fallback that names a bad line): the others' speed-ups over it are measured in the
 same run, which matters on a loaded machine.
@@ -45,9 +47,18 @@ def _make(folder: Path, n: int):
                                                       tau[:1000], joints))
 
 
-def _child(case: str, folder: Path):
+def _hwm_kb() -> int:
+    """Peak resident memory of this process (VmHWM, kB; unlike ru_maxrss, not inherited
+    from the parent across exec)."""
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1])
     import resource
 
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+
+
+def _child(case: str, folder: Path):
     import numpy as np
 
     from fditk.io import read_robot_log, write_csv
@@ -58,30 +69,31 @@ def _child(case: str, folder: Path):
     if case == "write_csv":
         log = read_robot_log(folder / "log.parquet")
         cols = {"t": log.t, **{f"r_{j}": log.tau[:, i] for i, j in enumerate(log.joints)}}
-        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        t0 = time.perf_counter()
+        base = _hwm_kb()
+        t0, c0 = time.perf_counter(), time.process_time()
         write_csv(folder / "r.csv", cols)
-        dt = time.perf_counter() - t0
+        dt, cpu = time.perf_counter() - t0, time.process_time() - c0
         n, arr = log.n_samples, log.n_samples * 7 * 8
     else:
         read_robot_log(folder / "small.parquet")        # warm the imports
-        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        t0 = time.perf_counter()
+        base = _hwm_kb()
+        t0, c0 = time.perf_counter(), time.process_time()
         if case == "careful":
             from fditk.io.logs import _read_csv_careful
 
             header, data = _read_csv_careful(folder / "log.csv")
+            dt, cpu = time.perf_counter() - t0, time.process_time() - c0
             log = read_robot_log(folder / "small.parquet")
-            dt = time.perf_counter() - t0
             n = data.shape[0]
         else:
             log = read_robot_log(folder / f"log.{case}")
-            dt = time.perf_counter() - t0
+            dt, cpu = time.perf_counter() - t0, time.process_time() - c0
             n = log.n_samples
         arr = n * 19 * 8
         assert np.isfinite(log.tau).all()
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"case": case, "rows": n, "s": dt, "rows_per_s": n / dt,
+    peak = _hwm_kb()
+    print(json.dumps({"case": case, "rows": n, "s": dt, "rows_per_s": n / dt, "cpu_s": cpu,
+                      "rows_per_cpu_s": n / cpu,
                       "peak_mb": (peak - base) / 1024, "array_mb": arr / 2**20,
                       "peak_over_array": (peak - base) * 1024 / arr}))
 
@@ -101,8 +113,8 @@ def main():
         print(f"generated a {a.rows}-row 6-joint log (19 columns) in 4 formats in "
               f"{time.perf_counter() - t0:.1f} s; CSV {os.path.getsize(folder / 'log.csv') / 2**20:.0f} MB",
               flush=True)
-        print(f"{'case':<12}{'rows':>10}{'time s':>9}{'M rows/s':>10}{'peak MB':>9}"
-              f"{'array MB':>10}{'peak/array':>11}")
+        print(f"{'case':<12}{'rows':>10}{'time s':>9}{'M rows/s':>10}{'CPU s':>8}"
+              f"{'M rows/CPU s':>13}{'peak MB':>9}{'array MB':>10}{'peak/array':>11}")
         old = None
         for case in CASES:
             out = subprocess.run([sys.executable, __file__, "--child", case, "--folder", tmp],
@@ -110,10 +122,11 @@ def main():
             r = json.loads(out.strip().splitlines()[-1])
             name = {"write_csv": "write csv", "careful": "csv (old)"}.get(case, f"read {case}")
             print(f"{name:<12}{r['rows']:>10}{r['s']:>9.2f}{r['rows_per_s'] / 1e6:>10.2f}"
+                  f"{r['cpu_s']:>8.2f}{r['rows_per_cpu_s'] / 1e6:>13.2f}"
                   f"{r['peak_mb']:>9.0f}{r['array_mb']:>10.0f}{r['peak_over_array']:>11.2f}"
-                  + (f"  x{r['rows_per_s'] / old:.1f} vs old" if old else ""), flush=True)
+                  + (f"  x{r['rows_per_cpu_s'] / old:.1f} vs old" if old else ""), flush=True)
             if case == "careful":
-                old = r["rows_per_s"]
+                old = r["rows_per_cpu_s"]
 
 
 if __name__ == "__main__":

@@ -120,7 +120,11 @@ def write_robot_log(path, log, fmt: str | None = None, *, force=True) -> Path:
     from fditk.io.logs import log_format
 
     path = Path(path)
-    fmt = fmt or log_format(path)
+    if fmt is None:
+        name = path.name.lower()
+        fmt = "csv" if name.endswith((".csv", ".csv.gz")) else log_format(path)
+        if fmt == "csv" and not name.endswith((".csv", ".csv.gz")):
+            fmt = path.suffix or "file without a suffix"
     cols = {"t": log.t}
     for kind, arr in (("q", log.q), ("dq", log.dq), ("tau", log.tau)):
         for i, j in enumerate(log.joints):

@@ -1,0 +1,154 @@
+"""Log formats: Parquet and Feather read like the CSV (same columns, same checks, messages
+naming row and column), the fast CSV reader giving the careful reader's numbers and, on a
+bad file, its messages; write_csv exact and streamed (plain or gzip)."""
+import gzip
+
+import numpy as np
+import pytest
+
+from fditk.errors import LogFormatError
+from fditk.io import RobotLog, log_joints, read_robot_log, read_table, write_csv
+from fditk.io.arrow import write_robot_log
+from fditk.io.logs import _read_csv_careful, log_format
+
+
+def _log(n=500, seed=0):
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+    return RobotLog(t, rng.normal(size=(n, 2)), rng.normal(size=(n, 2)),
+                    rng.normal(size=(n, 2)), ["a", "b"], {"temp": rng.normal(size=n)})
+
+
+def _table(tmp_path, name, cols, fmt="parquet"):
+    import pyarrow as pa
+    import pyarrow.feather as pf
+    import pyarrow.parquet as pq
+
+    path = tmp_path / name
+    table = pa.table(cols)
+    pq.write_table(table, path) if fmt == "parquet" else pf.write_feather(table, path)
+    return path
+
+
+@pytest.mark.parametrize("suffix", ["parquet", "feather", "csv", "csv.gz"])
+def test_round_trip_every_format(tmp_path, suffix):
+    log = _log()
+    log.start_time = 1.7e9 + 0.25
+    path = write_robot_log(tmp_path / f"log.{suffix}", log)
+    back = read_robot_log(path)
+    assert back.joints == ["a", "b"] and list(back.extra) == ["temp"]
+    for k in ("t", "q", "dq", "tau"):
+        np.testing.assert_array_equal(getattr(back, k), getattr(log, k))   # exact: no rounding
+    np.testing.assert_array_equal(back.extra["temp"], log.extra["temp"])
+    assert back.start_time == (log.start_time if "csv" not in suffix else None)
+    assert log_joints(path) == ["a", "b"]
+    if suffix == "csv.gz":
+        assert path.read_bytes()[:2] == b"\x1f\x8b"
+    assert read_robot_log(path, ["b"]).q[:, 0].tolist() == log.q[:, 1].tolist()
+
+
+def test_arrow_types_and_timestamps(tmp_path):
+    import pyarrow as pa
+
+    n = 100
+    ts = pa.array(1_700_000_000_000_000 + np.arange(n) * 1000, pa.timestamp("us"))
+    path = _table(tmp_path, "ts.feather", {"t": ts, "q_a": np.arange(n, dtype=np.int32),
+                                           "dq_a": np.ones(n, bool), "tau_a": np.zeros(n)},
+                  fmt="feather")
+    log = read_robot_log(path)
+    np.testing.assert_allclose(log.t, np.arange(n) * 1e-3, atol=1e-12)
+    assert log.start_time == pytest.approx(1.7e9)
+    np.testing.assert_array_equal(log.q[:, 0], np.arange(n))
+    assert log_format(path) == "feather" and log_format(tmp_path / "x.csv.gz") == "csv"
+
+
+def test_arrow_logs_get_the_csv_checks(tmp_path):
+    t = np.arange(10) * 1e-3
+    z = np.zeros(10)
+
+    def bad(name, match, **cols):
+        base = {"t": t, "q_a": z, "dq_a": z, "tau_a": z}
+        base.update(cols)
+        path = _table(tmp_path, name, base)
+        with pytest.raises(LogFormatError, match=match):
+            read_robot_log(path)
+
+    import pyarrow as pa
+    bad("null.parquet", r"null.parquet, row 4, column 'q_a': a missing value \(null\)",
+        q_a=pa.array([0.0, 0, 0, None, 0, 0, 0, 0, 0, 0]))
+    bad("str.parquet", r"column 'tau_a': values of type string, not numbers",
+        tau_a=pa.array(["x"] * 10))
+    bad("nan.parquet", r"nan.parquet, row 3, column 'dq_a': value nan \(NaN or infinite\)",
+        dq_a=np.where(np.arange(10) == 2, np.nan, 0.0))
+    back = t.copy()
+    back[5] = back[3]
+    bad("back.parquet", r"back.parquet, row 6, column 't': time must be strictly increasing, "
+        r"but t=0.003 follows t=0.004", t=back)
+    bad("ms.parquet", r"median sample interval is 1 s.*t must be in seconds", t=t * 1000)
+    gap = t.copy()
+    gap[7:] += 5.0
+    bad("gap.parquet", r"gap.parquet, row 8: a gap of 5.001 s in the recording", t=gap)
+    path = _table(tmp_path, "not.parquet", {"x": z, "q_a": z, "dq_a": z, "tau_a": z})
+    with pytest.raises(LogFormatError, match=r"no column 't' \(time in seconds\)"):
+        read_robot_log(path)
+    with pytest.raises(LogFormatError, match=r"column 'dq_b' is missing"):
+        read_robot_log(_table(tmp_path, "b.parquet", {"t": t, "q_a": z, "dq_a": z,
+                                                              "tau_a": z, "q_b": z}))
+    (tmp_path / "junk.parquet").write_bytes(b"PAR1 not really")
+    with pytest.raises(LogFormatError, match="junk.parquet: not a readable Parquet file"):
+        read_robot_log(tmp_path / "junk.parquet")
+    with pytest.raises(LogFormatError, match="none.feather: no such file"):
+        read_robot_log(tmp_path / "none.feather")
+
+
+def test_fast_csv_reader_equals_the_careful_one(tmp_path):
+    log = _log(2000, seed=3)
+    path = write_robot_log(tmp_path / "log.csv", log)
+    text = path.read_text()
+    # a BOM, CRLF line ends, a blank line and numbers written by hand
+    lines = text.splitlines()
+    lines[5] = "0.004, 1 ,2e0,-3,4.5,.5,-.25,1E-3,7,8,9,10,11,12".replace(" ", "")
+    lines[5] = ",".join(lines[5].split(",")[:len(lines[0].split(","))])
+    odd = tmp_path / "odd.csv"
+    odd.write_bytes(("\ufeff" + "\r\n".join(lines[:10] + [""] + lines[10:]) + "\r\n")
+                    .encode())
+    gz = tmp_path / "odd.csv.gz"
+    gz.write_bytes(gzip.compress(odd.read_bytes()))
+    for p in (path, odd, gz):
+        h1, d1 = read_table(p)
+        h2, d2 = _read_csv_careful(p)
+        assert h1 == h2
+        np.testing.assert_array_equal(d1, d2)
+    np.testing.assert_array_equal(read_robot_log(path).q, log.q)
+
+
+@pytest.mark.parametrize("line, match", [
+    ("0.003,1,2,x,4,5,6,7", r"line 5, column 'dq_a': 'x' is not a number"),
+    ("0.003,1,2,3", r"line 5: 4 values but the header has 8 columns"),
+    ("0.003,1,2,nan,4,5,6,7", r"line 5, column 'dq_a': value nan \(NaN or infinite\)"),
+    ("0.003,1,2,,4,5,6,7", r"line 5, column 'dq_a': '' is not a number"),
+])
+def test_bad_csv_keeps_the_careful_messages(tmp_path, line, match):
+    rows = ["t,q_a,q_b,dq_a,dq_b,tau_a,tau_b,temp"] + \
+        [f"{k * 1e-3},1,2,3,4,5,6,7" for k in range(3)] + [line] + \
+        [f"{k * 1e-3},1,2,3,4,5,6,7" for k in range(4, 8)]
+    path = tmp_path / "bad.csv"
+    path.write_text("\n".join(rows) + "\n")
+    with pytest.raises(LogFormatError, match=match):
+        read_robot_log(path)
+
+
+def test_write_csv_exact_plain_and_gzip(tmp_path):
+    rng = np.random.default_rng(0)
+    cols = {"t": np.arange(1000) * 1e-3, "r_a": rng.normal(size=1000) * 1e-7,
+            "r_b": rng.normal(size=1000) * 1e5}
+    for name in ("r.csv", "r.csv.gz"):
+        path = write_csv(tmp_path / name, cols)
+        header, data = read_table(path)
+        assert header == ["t", "r_a", "r_b"]
+        for i, k in enumerate(header):
+            np.testing.assert_array_equal(data[:, i], cols[k])
+    first = (tmp_path / "r.csv").read_text().splitlines()[0]
+    assert first == "t,r_a,r_b"
+    path = write_csv(tmp_path / "r6.csv", cols, digits=6)
+    assert read_table(path)[1][1, 2] == float(f"{cols['r_b'][1]:.6g}")
