@@ -152,6 +152,7 @@ def test_wrench_stamped_as_ft_sensor(tmp_path):
         read_bag_wrench(write_bag(tmp_path / "none", n=5))
 
 
+@pytest.mark.slow
 def test_residual_command_reads_a_bag_as_the_csv(tmp_path):
     """`fditk residual` on a bag gives the numbers it gives on the same log as CSV."""
     import fditk

@@ -122,7 +122,8 @@ def drift_series(rows, k=DRIFT_K) -> list:
     ----------
     rows : list of dict
         Fleet rows (``time_unix``, ``effects`` as in ``fditk diagnose``); rows with an
-        error are left out.
+        error are left out, and parameters without an identification uncertainty
+        (``std``: fixed, not fitted).
     """
     groups: dict = {}
     for row in rows:
@@ -133,11 +134,12 @@ def drift_series(rows, k=DRIFT_K) -> list:
             for p, v in (e.get("parameters") or {}).items():
                 if not isinstance(v, (int, float)) or isinstance(v, bool) or v is None:
                     continue
-                key = (e["effect"], tuple(e.get("joints") or ()), p)
                 s = std.get(p)
+                if s is None:            # a fixed (not identified) parameter: no trend
+                    continue
+                key = (e["effect"], tuple(e.get("joints") or ()), p)
                 groups.setdefault(key, []).append(
-                    (row["time_unix"], float(v), float("nan") if s is None else float(s),
-                     row["path"]))
+                    (row["time_unix"], float(v), float(s), row["path"]))
     out = []
     for (eff, joints, p), pts in sorted(groups.items()):
         pts.sort()

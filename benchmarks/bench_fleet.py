@@ -1,0 +1,55 @@
+"""Fleet throughput: logs per second of ``fleet diagnose`` against the number of Dask workers
+(a LocalCluster of worker processes, one thread each), with the serial run (no Dask) as the
+reference, all measured in one run.  The fleet: simulated 2R-robot logs (the hidden-effect
+simulator, a viscous friction the model lacks), Parquet files.
+
+    python benchmarks/bench_fleet.py [--logs 8] [--duration 3] [--workers 1,2,4]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+import time
+from pathlib import Path
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--logs", type=int, default=8)
+    ap.add_argument("--duration", type=float, default=3.0, help="seconds per log")
+    ap.add_argument("--workers", default="1,2,4")
+    a = ap.parse_args()
+    import fditk
+    from fditk.fleet import run_fleet
+    from fditk.io import RobotLog
+    from fditk.io.arrow import write_robot_log
+    from fditk_models.excitation import hidden_effect_log
+
+    robot = fditk.load_robot("planar_2r")
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = []
+        for i in range(a.logs):
+            sim = hidden_effect_log(robot, [fditk.ViscousFriction("joint2", fv=1.0 + 0.1 * i)],
+                                    duration=a.duration, rng=i)
+            log = RobotLog(sim.t, sim.q, sim.dq, sim.tau, robot.joint_names,
+                           start_time=1.7e9 + i * 86400.0)
+            paths.append(write_robot_log(Path(tmp) / f"log{i}.parquet", log))
+        print(f"{a.logs} logs of {a.duration:g} s (1 kHz) of the 2R robot; {os.cpu_count()} "
+              "CPUs on this machine", flush=True)
+        print(f"{'workers':>8}{'time s':>9}{'logs/s':>9}{'vs serial':>11}{'alarms':>8}",
+              flush=True)
+        base = None
+        for w in [0] + [int(x) for x in a.workers.split(",")]:
+            t0 = time.perf_counter()
+            res = run_fleet("diagnose", paths, robot="planar_2r", workers=w)
+            dt = time.perf_counter() - t0
+            assert not res.failed, res.failed
+            rate = a.logs / dt
+            base = base or rate
+            print(f"{'serial' if w == 0 else w:>8}{dt:>9.2f}{rate:>9.2f}{rate / base:>11.2f}"
+                  f"{len(res.alarms):>8}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
