@@ -101,15 +101,22 @@ def _child(case: str, folder: Path):
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--rows", type=int, default=2_000_000)
+    ap.add_argument("--keep", metavar="DIR", help="generate the logs in DIR once and reuse them")
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--folder", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.child:
         return _child(a.child, Path(a.folder))
     with tempfile.TemporaryDirectory() as tmp:
+        if a.keep:
+            tmp = a.keep
         folder = Path(tmp)
         t0 = time.perf_counter()
-        _make(folder, a.rows)
+        stamp = folder / f"rows_{a.rows}"
+        if not stamp.exists():
+            folder.mkdir(parents=True, exist_ok=True)
+            _make(folder, a.rows)
+            stamp.touch()
         print(f"generated a {a.rows}-row 6-joint log (19 columns) in 4 formats in "
               f"{time.perf_counter() - t0:.1f} s; CSV {os.path.getsize(folder / 'log.csv') / 2**20:.0f} MB",
               flush=True)

@@ -92,6 +92,9 @@ def read_arrow_table(path, fmt: str):
         col = table.column(0)
         table = table.remove_column(0)
         typ = col.type
+        if pa.types.is_float64(typ) and not col.null_count:
+            cols.append(col)                 # kept in Arrow's memory until copied out
+            continue
         if col.null_count:
             k = int(np.argmax(pc.is_null(col).to_numpy(zero_copy_only=False)))
             raise LogFormatError(f"{path}, row {k + 1}, column {name!r}: a missing value "

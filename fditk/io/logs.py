@@ -192,10 +192,41 @@ class _Table:
         """How messages name data row ``k`` (0-based): a CSV's file line, else the row."""
         return f"line {k + 2}" if self.fmt == "csv" else f"row {k + 1}"
 
+    def column(self, i) -> np.ndarray:
+        """Column ``i`` as a float array (a pyarrow column is copied out of its chunks)."""
+        c = self.columns[i]
+        if isinstance(c, np.ndarray):
+            return c
+        return np.concatenate([ch.to_numpy(zero_copy_only=False) for ch in c.chunks]) \
+            if c.num_chunks else np.empty(0)
+
+    def fill(self, out, i):
+        """Copy column ``i`` into the 1-D view ``out`` (chunk by chunk: no copy between)."""
+        c = self.columns[i]
+        if isinstance(c, np.ndarray):
+            out[:] = c
+            return
+        k = 0
+        for ch in c.chunks:
+            out[k:k + len(ch)] = ch.to_numpy(zero_copy_only=False)
+            k += len(ch)
+
+    def release(self, i):
+        """Drop column ``i`` (its memory goes once copied where it is needed)."""
+        self.columns[i] = None
+
+    def all_finite(self, i) -> bool:
+        c = self.columns[i]
+        if isinstance(c, np.ndarray):
+            return bool(np.isfinite(c).all())
+        import pyarrow.compute as pc
+
+        return bool(pc.all(pc.is_finite(c)).as_py() is not False)
+
     def array(self) -> np.ndarray:
         if not self.columns:
             return np.empty((0, len(self.header)))
-        return np.column_stack(self.columns)
+        return np.column_stack([self.column(i) for i in range(len(self.header))])
 
 
 def _load(path, topic=None) -> _Table:
@@ -216,10 +247,10 @@ def _load(path, topic=None) -> _Table:
     else:
         return _read_csv(path)
     _check_names(path, tab.header)
-    for name, col in zip(tab.header, tab.columns):
-        bad = ~np.isfinite(col)
-        if bad.any():
-            k = int(np.argmax(bad))
+    for i, name in enumerate(tab.header):
+        if not tab.all_finite(i):
+            col = tab.column(i)
+            k = int(np.argmax(~np.isfinite(col)))
             raise LogFormatError(f"{path}, {tab.where(k)}, column {name!r}: value {col[k]} "
                                  "(NaN or infinite); fill or drop that row")
     return tab
@@ -255,16 +286,11 @@ def _read_csv_fast(path, header, gz):
                                    parse_options=pacsv.ParseOptions(delimiter=","))
     except (pa.ArrowException, OSError, EOFError, ValueError):
         return None
-    cols = []
-    for _ in header:
-        # take a column out and drop it from the table: its memory goes as it is copied
-        c = table.column(0)
-        table = table.remove_column(0)
-        a = c.to_numpy() if c.num_chunks != 1 else c.chunk(0).to_numpy(zero_copy_only=False)
-        del c
-        if not np.isfinite(a).all():
-            return None
-        cols.append(np.asarray(a, dtype=float))
+    cols = [table.column(i) for i in range(len(header))]
+    del table
+    tab = _Table(path, header, cols, "csv")
+    if not all(tab.all_finite(i) for i in range(len(header))):
+        return None                          # the careful reader names the line
     return cols
 
 
@@ -363,7 +389,7 @@ def _timed(path, topic=None):
     if "t" not in tab.header:
         raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is "
                              f"{tab.header}")
-    t = tab.columns[tab.header.index("t")]
+    t = tab.column(tab.header.index("t"))
     _check_time(path, t, tab.where)
     return tab, t
 
@@ -446,10 +472,13 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
             idx.append(header.index(name))
         out = np.empty((t.shape[0], len(idx)))
         for c, i in enumerate(idx):
-            out[:, c] = tab.columns[i]
+            tab.fill(out[:, c], i)
         cols[kind] = out
     used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints}
-    extra = {h: tab.columns[i] for i, h in enumerate(header) if h not in used}
+    for i, h in enumerate(header):
+        if h in used:
+            tab.release(i)
+    extra = {h: tab.column(i) for i, h in enumerate(header) if h not in used}
     return RobotLog(np.ascontiguousarray(t), cols["q"], cols["dq"], cols["tau"], list(joints),
                     extra, str(path), tab.start_time)
 
