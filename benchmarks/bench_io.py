@@ -117,9 +117,9 @@ def main():
             folder.mkdir(parents=True, exist_ok=True)
             _make(folder, a.rows)
             stamp.touch()
-        print(f"generated a {a.rows}-row 6-joint log (19 columns) in 4 formats in "
-              f"{time.perf_counter() - t0:.1f} s; CSV {os.path.getsize(folder / 'log.csv') / 2**20:.0f} MB",
-              flush=True)
+        size = os.path.getsize(folder / "log.csv") / 2**20
+        print(f"a {a.rows}-row 6-joint log (19 columns) in 4 formats, ready in "
+              f"{time.perf_counter() - t0:.1f} s; CSV {size:.0f} MB", flush=True)
         print(f"{'case':<12}{'rows':>10}{'time s':>9}{'M rows/s':>10}{'CPU s':>8}"
               f"{'M rows/CPU s':>13}{'peak MB':>9}{'array MB':>10}{'peak/array':>11}")
         old = None
