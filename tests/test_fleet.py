@@ -123,7 +123,8 @@ def test_fleet_refuses_what_it_cannot_run(tmp_path):
 
 @pytest.mark.slow
 def test_fleet_growing_friction_raises_drift_alarm_on_local_dask(tmp_path):
-    """2 in-process Dask workers; friction 1.0 -> 2.0 over four weeks; one broken log."""
+    """An existing cluster of 2 in-process Dask workers; friction 1.0 -> 2.0 over four
+    weeks; one broken log."""
     from fditk.diagnosis import diagnose_logs
     from fditk.io import read_robot_log
 
@@ -133,9 +134,15 @@ def test_fleet_growing_friction_raises_drift_alarm_on_local_dask(tmp_path):
     bad.write_text("t,q_joint1,dq_joint1,tau_joint1\n0,0,0,0\n0.001,0,0,0\n0.0005,0,0,0\n")
     logs = paths[:2] + [str(bad)] + paths[2:]
     seen = []
-    res = run_fleet("diagnose", logs, robot="planar_2r", workers=2, processes=False,
-                    progress=lambda k, n, p: seen.append((k, n)))
-    assert res.workers == 2 and res.scheduler.startswith("inproc://")
+    from distributed import LocalCluster
+
+    # an existing cluster, reached through its scheduler's address
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        res = run_fleet("diagnose", logs, robot="planar_2r",
+                        scheduler=cluster.scheduler_address,
+                        progress=lambda k, n, p: seen.append((k, n)))
+    assert res.workers == 2 and res.scheduler == cluster.scheduler_address
     assert seen[-1] == (5, 5)
     out = res.to_dict()
     json.dumps(out, allow_nan=False)
