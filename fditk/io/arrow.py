@@ -34,7 +34,8 @@ def _read(path: Path, fmt: str, columns=None):
         if fmt == "parquet":
             import pyarrow.parquet as pq
 
-            return pq.read_table(path, columns=columns)
+            # without pre-buffering: the file is not held whole beside its decoded columns
+            return pq.read_table(path, columns=columns, pre_buffer=False)
         import pyarrow.feather as pf
 
         return pf.read_table(path, columns=columns)
