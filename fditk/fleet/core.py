@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+import uuid
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -120,7 +121,9 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
         try:
             address = client.scheduler.address
             n_workers = len(client.scheduler_info().get("workers", {}))
-            futures = {client.submit(task, p, spec, pure=False, key=f"fditk-{kind}-{i}"): i
+            run = uuid.uuid4().hex[:12]          # keys unique on a shared scheduler
+            futures = {client.submit(task, p, spec, pure=False,
+                                     key=f"fditk-{kind}-{run}-{i}"): i
                        for i, p in enumerate(logs)}
             for done, fut in enumerate(as_completed(futures), start=1):
                 i = futures[fut]

@@ -60,10 +60,11 @@ def _robot(spec: dict, joints):
 
 
 def _read(path, spec):
-    from fditk.io import log_joints, read_robot_log
+    from fditk.io import log_format, log_joints, read_robot_log
 
-    robot = _robot(spec, log_joints(path, topic=spec.get("topic")))
-    return robot, read_robot_log(path, robot.joint_names, topic=spec.get("topic"))
+    topic = spec.get("topic") if log_format(path) == "bag" else None   # bags only
+    robot = _robot(spec, log_joints(path, topic=topic))
+    return robot, read_robot_log(path, robot.joint_names, topic=topic)
 
 
 def _failed(row, exc) -> dict:

@@ -64,7 +64,8 @@ def _connections(reader, path, msgtype, topic, what):
                                  if topics else f"{path}: the bag has no topics")
         if len(cands) > 1:
             raise LogFormatError(f"{path}: {len(cands)} {msgtype} topics ({', '.join(cands)}); "
-                                 "pick one with --topic")
+                                 "pick one with --topic (or make a log of one: fditk "
+                                 "convert BAG log.parquet --topic TOPIC)")
         topic = cands[0]
     elif topic not in topics:
         raise LogFormatError(f"{path}: no topic {topic!r}; its {msgtype} topics are "
