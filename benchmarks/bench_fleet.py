@@ -13,6 +13,11 @@ import tempfile
 import time
 from pathlib import Path
 
+# one thread for the serial run too, as Dask gives each worker (its pre-spawn environment):
+# the comparison is of processes, not of BLAS threads
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
 
 def main():
     ap = argparse.ArgumentParser()

@@ -58,3 +58,28 @@ def test_convert_refuses(tmp_path, capsys):
         assert main(argv) == 2, argv
         assert match in capsys.readouterr().err
     assert main(["convert", str(src), str(dst), "--force"]) == 0
+
+
+@pytest.mark.slow
+def test_detect_and_diagnose_read_every_format_alike(tmp_path, capsys):
+    """The commands read Parquet, Feather and gzip CSV as the CSV: the same JSON."""
+    from pathlib import Path
+
+    src = Path(__file__).resolve().parents[1] / "examples" / "data" / "planar_2r_faults.csv"
+    outs = {}
+    for suffix in ("csv", "feather", "parquet", "csv.gz"):
+        log = src if suffix == "csv" else tmp_path / f"faults.{suffix}"
+        if suffix != "csv":
+            assert main(["convert", str(src), str(log)]) == 0
+        j = tmp_path / f"{suffix}.json"
+        assert main(["detect", str(log), "--robot", "planar_2r", "--nominal-until", "10",
+                     "--json", str(j)]) == 0
+        d = json.loads(j.read_text())
+        assert d.pop("log") == str(log)
+        d["thresholds_from"] = d["thresholds_from"].replace(str(log), "LOG")
+        outs[suffix] = d
+    assert outs["csv"]["events"] and all(o == outs["csv"] for o in outs.values())
+    j = tmp_path / "diag.json"
+    assert main(["diagnose", str(tmp_path / "faults.parquet"), "--robot", "planar_2r",
+                 "--json", str(j)]) == 0
+    assert json.loads(j.read_text())["samples"] == outs["csv"]["samples"]
