@@ -8,7 +8,8 @@ wall-clock and as CPU time (rows per CPU second: what one core does, less distur
 loaded machine than the wall clock).  The
 first row, ``csv (old)``, is the careful line-by-line reader (the one before pyarrow, still
 the fallback that names a bad line): the others' speed-ups over it are measured in the
-same run, which matters on a loaded machine.
+same run, which matters on a loaded machine.  ``csv, cores`` lets pyarrow use every core
+(its default, which ``read_robot_log`` keeps); every other case runs on one.
 
     python benchmarks/bench_io.py [--rows N]
 """
@@ -23,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-CASES = ["careful", "csv", "csv.gz", "parquet", "feather", "write_csv"]
+CASES = ["careful", "csv", "csv-threads", "csv.gz", "parquet", "feather", "write_csv"]
 
 
 def _make(folder: Path, n: int):
@@ -64,8 +65,9 @@ def _child(case: str, folder: Path):
     from fditk.io import read_robot_log, write_csv
 
     import pyarrow as pa
-    pa.set_cpu_count(1)
-    pa.set_io_thread_count(1)
+    if case != "csv-threads":
+        pa.set_cpu_count(1)
+        pa.set_io_thread_count(1)
     if case == "write_csv":
         log = read_robot_log(folder / "log.parquet")
         cols = {"t": log.t, **{f"r_{j}": log.tau[:, i] for i, j in enumerate(log.joints)}}
@@ -86,7 +88,7 @@ def _child(case: str, folder: Path):
             log = read_robot_log(folder / "small.parquet")
             n = data.shape[0]
         else:
-            log = read_robot_log(folder / f"log.{case}")
+            log = read_robot_log(folder / f"log.{case.replace('-threads', '')}")
             dt, cpu = time.perf_counter() - t0, time.process_time() - c0
             n = log.n_samples
         arr = n * 19 * 8
@@ -127,7 +129,8 @@ def main():
             out = subprocess.run([sys.executable, __file__, "--child", case, "--folder", tmp],
                                  capture_output=True, text=True, check=True).stdout
             r = json.loads(out.strip().splitlines()[-1])
-            name = {"write_csv": "write csv", "careful": "csv (old)"}.get(case, f"read {case}")
+            name = {"write_csv": "write csv", "careful": "csv (old)",
+                    "csv-threads": "csv, cores"}.get(case, f"read {case}")
             print(f"{name:<12}{r['rows']:>10}{r['s']:>9.2f}{r['rows_per_s'] / 1e6:>10.2f}"
                   f"{r['cpu_s']:>8.2f}{r['rows_per_cpu_s'] / 1e6:>13.2f}"
                   f"{r['peak_mb']:>9.0f}{r['array_mb']:>10.0f}{r['peak_over_array']:>11.2f}"

@@ -275,7 +275,7 @@ def _read_csv_fast(path, header, gz):
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    read = pacsv.ReadOptions(column_names=header, skip_rows=1, use_threads=False,
+    read = pacsv.ReadOptions(column_names=header, skip_rows=1, use_threads=True,
                              block_size=1 << 22)
     convert = pacsv.ConvertOptions(column_types={h: pa.float64() for h in header},
                                    null_values=[], strings_can_be_null=False,
