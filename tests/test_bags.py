@@ -10,7 +10,7 @@ import pytest
 
 from fditk.errors import LogFormatError
 from fditk.io import log_joints, read_robot_log
-from fditk.io.bags import bag_topics, read_bag_wrench
+from fditk.io.bags import bag_topics, read_bag_wrench, wrench_on_log
 
 T0 = 1_700_000_000                     # Unix seconds of the first stamp
 JOINTS = ["joint1", "joint2"]
@@ -150,6 +150,12 @@ def test_wrench_stamped_as_ft_sensor(tmp_path):
     np.testing.assert_allclose(w.at([0.0105])[0], [10.5, 2, -1, 0.1, 0, 1.05])
     with pytest.raises(LogFormatError, match="no geometry_msgs/msg/WrenchStamped topic"):
         read_bag_wrench(write_bag(tmp_path / "none", n=5))
+    # on the samples of the JointState log of the same bag (one clock)
+    log = read_robot_log(path, JOINTS)
+    np.testing.assert_allclose(wrench_on_log(path, log)[:, 0], np.arange(50), atol=1e-9)
+    log.start_time = None
+    with pytest.raises(LogFormatError, match="has no start time"):
+        wrench_on_log(path, log)
 
 
 @pytest.mark.slow

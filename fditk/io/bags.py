@@ -17,7 +17,7 @@ import numpy as np
 from fditk.errors import LogFormatError
 
 __all__ = ["JOINT_STATE", "WRENCH", "bag_topics", "bag_joint_names", "read_bag_table",
-           "read_bag_wrench", "WrenchLog"]
+           "read_bag_wrench", "wrench_on_log", "WrenchLog"]
 
 log = logging.getLogger("fditk")
 
@@ -233,3 +233,27 @@ def read_bag_wrench(path, topic=None) -> WrenchLog:
         raise LogFormatError(f"{path}, topic {topic}, message {k + 1}: header stamps must "
                              f"strictly increase, but t={t[k]!r} follows t={t[k - 1]!r}")
     return WrenchLog(t, f, m, frame or "", start, topic, str(path))
+
+
+def wrench_on_log(path, log, topic=None) -> np.ndarray:
+    """The F/T sensor of a bag at the samples of a robot log read from the same bag (or any
+    log with a ``start_time`` on the same clock): ``(n, 6)`` array ``[Fx, Fy, Fz, Mx, My,
+    Mz]`` (N, N m), linearly interpolated.
+
+    Raises
+    ------
+    LogFormatError
+        The log has no ``start_time`` (its clock cannot be matched), or its samples lie
+        outside the sensor's recording.
+    """
+    w = read_bag_wrench(path, topic)
+    if log.start_time is None:
+        raise LogFormatError(f"{log.path}: the log has no start time, so its samples cannot "
+                             f"be matched with the F/T messages of {path}; read both from "
+                             "the bag (or a Parquet file converted from it)")
+    t = log.t + (log.start_time - w.start_time)
+    if t[0] < w.t[0] - 1e-9 or t[-1] > w.t[-1] + 1e-9:
+        raise LogFormatError(f"{path}, topic {w.topic}: the F/T messages span "
+                             f"{w.t[0]:g}..{w.t[-1]:g} s, the log {t[0]:g}..{t[-1]:g} s on "
+                             "the F/T clock; record both over the same time")
+    return w.at(t)
