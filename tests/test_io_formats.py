@@ -152,3 +152,23 @@ def test_write_csv_exact_plain_and_gzip(tmp_path):
     assert first == "t,r_a,r_b"
     path = write_csv(tmp_path / "r6.csv", cols, digits=6)
     assert read_table(path)[1][1, 2] == float(f"{cols['r_b'][1]:.6g}")
+
+
+@pytest.mark.parametrize("parts", [("panda_gaz2019", "panda_exciting_traj1.csv"),
+                                   ("dfki_pendubot", "pendubot_perturbed_02.csv")])
+def test_real_logs_fast_reader_and_every_format(tmp_path, parts):
+    """The real logs: the fast reader's numbers are the careful reader's, and a log written
+    as Parquet or Feather reads back bit for bit."""
+    from conftest import shared_file
+
+    src = shared_file(*parts)
+    h1, d1 = read_table(src)
+    h2, d2 = _read_csv_careful(src)
+    assert h1 == h2 and d1.shape[0] > 1000
+    np.testing.assert_array_equal(d1, d2)
+    log = read_robot_log(src)
+    for suffix in ("parquet", "feather"):
+        back = read_robot_log(write_robot_log(tmp_path / f"real.{suffix}", log))
+        assert back.joints == log.joints and list(back.extra) == list(log.extra)
+        for k in ("t", "q", "dq", "tau"):
+            np.testing.assert_array_equal(getattr(back, k), getattr(log, k))
