@@ -257,7 +257,7 @@ def _load(path, topic=None) -> _Table:
 
 
 def _read_csv(path: Path) -> _Table:
-    """A CSV log: the fast reader (pyarrow, one core) and, for any file it does not take
+    """A CSV log: the fast reader (pyarrow's) and, for any file it does not take
     as it is, the careful reader that names the first bad line and column."""
     gz = _probe_text(path)
     header = _parse_header(path, _read_text(path, first_line=True))
