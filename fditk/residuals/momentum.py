@@ -27,7 +27,7 @@ import casadi as ca
 import numpy as np
 
 from fditk.codegen.build import build_library
-from fditk.errors import CodegenError, RobotModelError
+from fditk.errors import CodegenError, ResidualInputError, RobotModelError
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.robots import Robot
 from fditk.residuals._inputs import (
@@ -52,7 +52,20 @@ _C_CODES = {-1: "FDITK_ERR_MEMORY", -2: "FDITK_ERR_METHOD", -3: "FDITK_ERR_NONFI
             -4: "FDITK_ERR_TIME", -5: "FDITK_ERR_GAIN_STEP", -6: "FDITK_ERR_OVERFLOW",
             -7: "FDITK_ERR_GAIN"}
 _C_OVERFLOW = -6
+#: Codes of an input the C driver refused (the Python check then names it).
+_C_INPUT = (-3, -4, -5)
+_F64 = np.dtype(np.float64)
 _warned_fallback = False
+
+
+def _as_threads(threads) -> int:
+    """``threads`` as the C driver's count (0: all cores)."""
+    if threads is None:
+        return 0
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ResidualInputError(f"threads must be a positive integer or None (all cores), "
+                                 f"got {threads!r}")
+    return int(threads)
 
 
 def _c_identifier(name: str) -> str:
@@ -75,6 +88,10 @@ class MomentumResidual:
         ``"c"``: generated C (error if it cannot be built); ``"casadi"``: CasADi
         virtual machine; ``"auto"``: C, falling back to the virtual machine with one
         warning.
+    threads : int, optional
+        Threads of :meth:`run` on the C backend (blocks of samples in parallel, then the
+        sequential scan); default all cores (OpenMP), 1 for this thread only.  The
+        numbers do not depend on it.
 
     Attributes
     ----------
@@ -96,12 +113,13 @@ class MomentumResidual:
     """
 
     def __init__(self, robot: Robot, gain=50.0, *, method: str = "trapezoid",
-                 backend: str = "auto"):
+                 backend: str = "auto", threads: int | None = None):
         if not isinstance(robot, Robot):
             raise RobotModelError(f"robot must be a fditk Robot (see fditk.load_robot), got "
                                   f"{robot!r}")
         theta_of(method)
         check_backend(backend)
+        self.threads = _as_threads(threads)
         self.robot = robot
         self.nv = robot.nv
         self.K = as_gain(gain, self.nv)
@@ -146,6 +164,13 @@ class MomentumResidual:
         so = build_library([self.ingredients, self.step_function], self.prefix, self.nv)
         lib = ctypes.CDLL(str(so))
         dp = ctypes.POINTER(ctypes.c_double)
+        vp = ctypes.c_void_p
+        lib.fditk_residual_run.argtypes = [vp, vp, vp, vp, ctypes.c_long, vp, ctypes.c_int, vp,
+                                           vp, ctypes.c_int, vp]
+        lib.fditk_residual_run.restype = ctypes.c_int
+        lib.fditk_residual_threads.restype = ctypes.c_int
+        self._where = ctypes.c_long(0)
+        self._where_ptr = ctypes.addressof(self._where)
         lib.fditk_residual_batch.argtypes = [dp, dp, dp, dp, ctypes.c_long, dp, ctypes.c_int,
                                              dp, dp]
         lib.fditk_residual_batch.restype = ctypes.c_int
@@ -217,25 +242,14 @@ class MomentumResidual:
             (``max(K) * max(dt) >= 2``; the message gives the largest usable gain), or
             inputs so large that the residual overflows (the first such sample).
         """
+        if s0 is not None:
+            s0 = as_state(s0, self.nv)
+        if self._lib is not None:
+            return self._run_c(t, q, dq, tau, s0)
         t, q, dq, tau = self._check(t, q, dq, tau)
         n = t.shape[0]
         r = np.zeros((n, self.nv))
         if n == 0:
-            return r
-        if s0 is not None:
-            s0 = as_state(s0, self.nv)
-        if self._lib is not None:
-            dp = ctypes.POINTER(ctypes.c_double)
-            ptr = (lambda a: a.ctypes.data_as(dp))
-            ret = self._lib.fditk_residual_batch(
-                ptr(t), ptr(q), ptr(dq), ptr(tau), n, ptr(self.K), _C_METHODS[self.method],
-                ptr(s0) if s0 is not None else None, ptr(r))
-            if ret == _C_OVERFLOW:
-                raise overflow_error(first_nonfinite(r) or 0, t, q=q, dq=dq, tau=tau)
-            if ret:
-                raise CodegenError(f"the generated residual failed (code {ret}, "
-                                   f"{_C_CODES.get(ret, 'CasADi')}) on inputs Python had "
-                                   "checked: please report this")
             return r
         p, a, h = self.ingredients_batch(q, dq, tau)
         with np.errstate(over="ignore", invalid="ignore"):
@@ -244,6 +258,45 @@ class MomentumResidual:
         if k is not None:
             raise overflow_error(k, t, q=q, dq=dq, tau=tau)
         return r
+
+    def _run_c(self, t, q, dq, tau, s0):
+        """:meth:`run` on the C backend: the arrays are checked once, by the C driver.
+
+        Float64 C-contiguous arrays of the right shapes go to the C driver as they are (no
+        copy); anything else is first checked and converted by :func:`check_log`.  A
+        sample the driver refuses (non-finite, time, gain step) is named by
+        :func:`check_log` with the same message as on the other backend.
+        """
+        nv = self.nv
+        fast = (type(t) is np.ndarray and t.dtype == _F64 and t.ndim == 1
+                and t.flags.c_contiguous)
+        if fast:
+            shape = (t.shape[0], nv)
+            for x in (q, dq, tau):
+                if not (type(x) is np.ndarray and x.dtype == _F64 and x.shape == shape
+                        and x.flags.c_contiguous):
+                    fast = False
+                    break
+        if not fast:
+            t, q, dq, tau = self._check(t, q, dq, tau)
+        n = t.shape[0]
+        r = np.empty((n, nv))
+        if n == 0:
+            return r
+        ret = self._lib.fditk_residual_run(
+            t.ctypes.data, q.ctypes.data, dq.ctypes.data, tau.ctypes.data, n,
+            self.K.ctypes.data, _C_METHODS[self.method],
+            s0.ctypes.data if s0 is not None else None, r.ctypes.data, self.threads,
+            self._where_ptr)
+        if ret == 0:
+            return r
+        if ret in _C_INPUT:
+            self._check(t, q, dq, tau)          # raises the message naming the sample
+        if ret == _C_OVERFLOW:
+            raise overflow_error(int(self._where.value), t, q=q, dq=dq, tau=tau)
+        raise CodegenError(f"the generated residual failed (code {ret}, "
+                           f"{_C_CODES.get(ret, 'CasADi')}) on inputs Python had checked: "
+                           "please report this")
 
     def residual(self, t, q, dq, tau, **kwargs) -> ResidualResult:
         """Like :meth:`run`, returning a :class:`ResidualResult` (summary, JSON, plot)."""

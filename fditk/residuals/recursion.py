@@ -40,6 +40,8 @@ Forms of (U)
   ``(q, dq, tau, s, u, dt, K, theta, started) -> (r, s_next, u_next)`` that the
   online residual runs (CasADi virtual machine or generated C) and that the C batch
   driver (``fditk/codegen/csrc/fditk_residual.c``) loops over.
+* :func:`update_function` is (U) alone as a CasADi SX function, which the batch
+  driver emits for its sequential scan after the ingredients of a block of samples.
 * :func:`scan` loops (U) over precomputed ``p, a, h`` in NumPy: the reference.
 * :func:`scan_columns` solves the same recursion vectorised over columns: eliminating
   ``u`` and ``r`` from (U) leaves the scalar linear recursion ``s_k = alpha_k s_{k-1}
@@ -58,7 +60,8 @@ import numpy as np
 
 from fditk.errors import ResidualInputError
 
-__all__ = ["METHODS", "theta_of", "update", "step_function", "scan", "scan_columns"]
+__all__ = ["METHODS", "theta_of", "update", "step_function", "update_function", "scan",
+           "scan_columns"]
 
 #: The discretizations and their weight ``theta`` of the new sample.
 METHODS = {"euler": 0.0, "trapezoid": 0.5}
@@ -135,6 +138,22 @@ def step_function(name: str, q, dq, tau, p, a, h) -> ca.Function:
     r, s_next, u_next = update(s_prev, u, p, a, h, dt, K, theta)
     return ca.Function(name, [q, dq, tau, s, u, dt, K, theta, started], [r, s_next, u_next],
                        ["q", "dq", "tau", "s", "u", "dt", "K", "theta", "started"],
+                       ["r", "s_next", "u_next"])
+
+
+def update_function(m: int, name: str = "fditk_update") -> ca.Function:
+    """The CasADi SX form of :func:`update` alone, for ``m`` channels.
+
+    ``(p, a, h, s, u, dt, K, theta) -> (r, s_next, u_next)``: what the C batch driver
+    emits (:mod:`fditk.codegen.simd`) for its sequential scan after the ingredients of
+    a block of samples; robot-independent.
+    """
+    p, a, h, s, u, K = (ca.SX.sym(x, m) for x in ("p", "a", "h", "s", "u", "K"))
+    dt = ca.SX.sym("dt")
+    theta = ca.SX.sym("theta")
+    r, s_next, u_next = update(s, u, p, a, h, dt, K, theta)
+    return ca.Function(name, [p, a, h, s, u, dt, K, theta], [r, s_next, u_next],
+                       ["p", "a", "h", "s", "u", "dt", "K", "theta"],
                        ["r", "s_next", "u_next"])
 
 

@@ -6,13 +6,21 @@
  *   FDITK_STEP(q, dq, tau, s, u, dt, K, theta, started) -> (r, s_next, u_next): one step
  *     of the residual recursion (fditk.residuals.recursion.update), the only place the
  *     recursion is written; with started = 0 the residual starts at r = 0 (s = p).
- * The online API calls FDITK_STEP once per sample; the batch API is that loop.
+ * The online API calls FDITK_STEP once per sample.  The batch API (fditk_residual_run)
+ * evaluates the same ingredients for blocks of FDITK_BLOCK samples at once, emitted by
+ * fditk (fditk_block.h, structure of arrays: the compiler vectorises across samples),
+ * blocks in parallel threads (OpenMP, when built with it), then runs the sequential
+ * scan of the recursion (fditk_update, emitted from the same update) over them.
  * Arrays are row-major (n_samples, FDITK_NV); K is diagonal (FDITK_NV gains).
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fditk_residual.h"
+#include "fditk_block.h"   /* emitted: FDITK_BLOCK, fditk_block_ingredients, fditk_update */
+#ifdef _OPENMP
+#include <omp.h>
+#endif
 
 #define FDITK_CAT_(a, b) a##b
 #define FDITK_CAT(a, b) FDITK_CAT_(a, b)
@@ -48,7 +56,7 @@ static void fditk_work_free(struct fditk_work *wk) {
 
 int fditk_ingredients_batch(const double *q, const double *dq, const double *tau, long n,
                             double *p, double *a, double *h) {
-  struct fditk_work wk;
+  struct fditk_work wk;  /* per sample: the reference the block path is tested against */
   long k;
   int ret = 0;
   if (fditk_work_init(&wk)) return -1;
@@ -139,6 +147,171 @@ int fditk_residual_step(fditk_residual_state *st, double t, const double *q, con
   memcpy(st->u, u_next, sizeof(u_next));
   st->t = t;
   st->started = 1;
+  return FDITK_OK;
+}
+
+#define FDITK_NIO (3 * FDITK_NV)   /* ingredients: inputs q, dq, tau; outputs p, a, h */
+#define FDITK_MIN_SEGMENT (16L * FDITK_BLOCK)   /* fewer samples per thread: one thread */
+
+/* Gather samples [k0, k0 + m) into structure of arrays x and check them: returns the
+ * code of the first refused sample (index in *where) or FDITK_OK. */
+static int fditk_gather(const double *t, const double *q, const double *dq,
+                        const double *tau, long k0, int m, double kmax, double *x,
+                        long *where) {
+  int i, j, bad = 0;
+  for (j = 0; j < m; ++j) {
+    const long k = k0 + j, o = k * FDITK_NV;
+    for (i = 0; i < FDITK_NV; ++i) {
+      x[i * FDITK_BLOCK + j] = q[o + i];
+      x[(FDITK_NV + i) * FDITK_BLOCK + j] = dq[o + i];
+      x[(2 * FDITK_NV + i) * FDITK_BLOCK + j] = tau[o + i];
+      bad |= !(isfinite(q[o + i]) && isfinite(dq[o + i]) && isfinite(tau[o + i]));
+    }
+    bad |= !isfinite(t[k]);
+    if (k > 0) bad |= !(t[k] > t[k - 1]) || kmax * (t[k] - t[k - 1]) >= 2.0;
+  }
+  if (!bad) return FDITK_OK;
+  for (j = 0; j < m; ++j) {          /* slow path: which sample and why */
+    const long k = k0 + j, o = k * FDITK_NV;
+    *where = k;
+    if (!isfinite(t[k])) return FDITK_ERR_NONFINITE;
+    for (i = 0; i < FDITK_NV; ++i)
+      if (!(isfinite(q[o + i]) && isfinite(dq[o + i]) && isfinite(tau[o + i])))
+        return FDITK_ERR_NONFINITE;
+    if (k > 0 && !(t[k] > t[k - 1])) return FDITK_ERR_TIME;
+    if (k > 0 && kmax * (t[k] - t[k - 1]) >= 2.0) return FDITK_ERR_GAIN_STEP;
+  }
+  return FDITK_OK;
+}
+
+/* The residual of samples [a, b): ingredients block by block (vectorised across the
+ * block's samples), each block scanned right after.  The scan starts at sample `start`
+ * (a or a - 1) from the state s0 (NULL: s = p, r = 0), with a step of dt = 0; rows are
+ * written from a on.  On return s_end holds the state s after sample b - 1. */
+static int fditk_segment(const double *t, const double *q, const double *dq,
+                         const double *tau, long start, long a, long b, const double *K,
+                         double kmax, double theta, const double *s0, double *r,
+                         double *s_end, long *where) {
+  double xb[FDITK_NIO * FDITK_BLOCK], yb[FDITK_NIO * FDITK_BLOCK];
+  double s[FDITK_NV], u[FDITK_NV], x[6 * FDITK_NV + 2], y[3 * FDITK_NV];
+  long k0, k;
+  int i, j, code;
+  memset(u, 0, sizeof(u));
+  for (k0 = start; k0 < b; k0 += FDITK_BLOCK) {
+    const int m = (int)(b - k0 < FDITK_BLOCK ? b - k0 : FDITK_BLOCK);
+    code = fditk_gather(t, q, dq, tau, k0, m, kmax, xb, where);
+    if (code) return code;
+    fditk_block_ingredients(xb, yb, m);
+    for (j = 0; j < m; ++j) {
+      k = k0 + j;
+      for (i = 0; i < 3 * FDITK_NV; ++i) x[i] = yb[i * FDITK_BLOCK + j];
+      if (k == start) {
+        for (i = 0; i < FDITK_NV; ++i) s[i] = s0 ? s0[i] : x[i];   /* s = p: r = 0 */
+        x[5 * FDITK_NV] = 0.0;
+      } else {
+        x[5 * FDITK_NV] = t[k] - t[k - 1];
+      }
+      memcpy(x + 3 * FDITK_NV, s, sizeof(s));
+      memcpy(x + 4 * FDITK_NV, u, sizeof(u));
+      memcpy(x + 5 * FDITK_NV + 1, K, sizeof(double) * FDITK_NV);
+      x[6 * FDITK_NV + 1] = theta;
+      fditk_update(x, y);
+      for (i = 0; i < 3 * FDITK_NV; ++i)
+        if (!isfinite(y[i])) {
+          if (k >= a)
+            for (i = 0; i < FDITK_NV; ++i) r[k * FDITK_NV + i] = NAN;
+          *where = k;
+          return FDITK_ERR_OVERFLOW;
+        }
+      if (k >= a) memcpy(r + k * FDITK_NV, y, sizeof(double) * FDITK_NV);
+      memcpy(s, y + FDITK_NV, sizeof(s));
+      memcpy(u, y + 2 * FDITK_NV, sizeof(u));
+    }
+  }
+  memcpy(s_end, s, sizeof(s));
+  return FDITK_OK;
+}
+
+int fditk_residual_threads(void) {
+#ifdef _OPENMP
+  return omp_get_max_threads();
+#else
+  return 1;
+#endif
+}
+
+/* Threads: the log is cut into one segment per thread.  Segment j > 0 is run from the
+ * sample before it with s = 0 (rows r0); the recursion is affine in s,
+ *   s_k = alpha_k s_{k-1} + beta_k,  alpha_k = (1 - (1 - theta) dt_k K) / (1 + theta dt_k K)
+ * (fditk.residuals.recursion, scan_columns), so the true rows are
+ *   r_k = r0_k - K phi_k S,  phi_k = alpha_a ... alpha_k,
+ * with S the true state at the end of the previous segment; phi decays geometrically and
+ * the correction stops once it is below 1e-20 (far under the rounding of r). */
+int fditk_residual_run(const double *t, const double *q, const double *dq, const double *tau,
+                       long n, const double *K, int method, const double *s0, double *r,
+                       int threads, long *where) {
+  double kmax = 0.0, theta, *send, *zero;
+  long where_local = 0, seg;
+  int i, j, nthreads, code = FDITK_OK;
+  if (!where) where = &where_local;
+  *where = 0;
+  if (n <= 0) return FDITK_OK;
+  if (method != FDITK_EULER && method != FDITK_TRAPEZOID) return FDITK_ERR_METHOD;
+  for (i = 0; i < FDITK_NV; ++i) {
+    if (!(isfinite(K[i]) && K[i] > 0)) return FDITK_ERR_GAIN;
+    if (K[i] > kmax) kmax = K[i];
+  }
+  if (s0)
+    for (i = 0; i < FDITK_NV; ++i)
+      if (!isfinite(s0[i])) return FDITK_ERR_NONFINITE;
+  theta = method == FDITK_TRAPEZOID ? 0.5 : 0.0;
+  nthreads = threads > 0 ? threads : fditk_residual_threads();
+  if (nthreads > n / FDITK_MIN_SEGMENT) nthreads = (int)(n / FDITK_MIN_SEGMENT);
+  if (nthreads <= 1) {
+    double s_end[FDITK_NV];
+    return fditk_segment(t, q, dq, tau, 0, 0, n, K, kmax, theta, s0, r, s_end, where);
+  }
+  seg = (n / nthreads + FDITK_BLOCK - 1) / FDITK_BLOCK * FDITK_BLOCK;
+  send = (double *)malloc(sizeof(double) * FDITK_NV * (nthreads + 1));
+  if (!send) return FDITK_ERR_MEMORY;
+  zero = send + FDITK_NV * nthreads;
+  memset(zero, 0, sizeof(double) * FDITK_NV);
+#pragma omp parallel for num_threads(nthreads) schedule(static, 1) reduction(|: code)
+  for (j = 0; j < nthreads; ++j) {
+    const long a = j * seg, b = j == nthreads - 1 ? n : (j + 1) * seg;
+    long w = 0;
+    if (j == 0)
+      code |= fditk_segment(t, q, dq, tau, 0, 0, b, K, kmax, theta, s0, r, send, &w) != 0;
+    else
+      code |= fditk_segment(t, q, dq, tau, a - 1, a, b, K, kmax, theta, zero, r,
+                            send + j * FDITK_NV, &w) != 0;
+  }
+  if (code) {           /* a refused sample: the one-thread run finds the first */
+    double s_end[FDITK_NV];
+    free(send);
+    return fditk_segment(t, q, dq, tau, 0, 0, n, K, kmax, theta, s0, r, s_end, where);
+  }
+  /* the corrections, segment after segment (cheap: phi decays) */
+  for (j = 1; j < nthreads; ++j) {
+    const long a = j * seg, b = j == nthreads - 1 ? n : (j + 1) * seg;
+    double S[FDITK_NV], phi[FDITK_NV], big = 1.0;
+    long k;
+    memcpy(S, send + (j - 1) * FDITK_NV, sizeof(S));   /* true state before a */
+    for (i = 0; i < FDITK_NV; ++i) phi[i] = 1.0;
+    for (k = a; k < b; ++k) {
+      const double dt = t[k] - t[k - 1];
+      big = 0.0;
+      for (i = 0; i < FDITK_NV; ++i) {
+        phi[i] *= (1.0 - (1.0 - theta) * dt * K[i]) / (1.0 + theta * dt * K[i]);
+        r[k * FDITK_NV + i] -= K[i] * phi[i] * S[i];
+        if (fabs(phi[i]) > big) big = fabs(phi[i]);
+      }
+      if (big < 1e-20) break;   /* S no longer matters: the state is s0_end */
+    }
+    if (k == b)                 /* still felt at the end: the true state s0_end + phi S */
+      for (i = 0; i < FDITK_NV; ++i) send[j * FDITK_NV + i] += phi[i] * S[i];
+  }
+  free(send);
   return FDITK_OK;
 }
 

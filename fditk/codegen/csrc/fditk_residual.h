@@ -50,12 +50,21 @@ void fditk_residual_free(fditk_residual_state *st);
 int fditk_residual_step(fditk_residual_state *st, double t, const double *q, const double *dq,
                         const double *tau, double *r);
 
-/* Whole log (the online step in a loop): row-major (n, FDITK_NV) arrays; method as above;
- * s0 (initial integrator state) may be NULL for s_0 = p_0.  Stops at the first refused
- * sample and returns its code (rows before it are written; on FDITK_ERR_OVERFLOW its row
- * of r is NaN). */
+/* Whole log: row-major (n, FDITK_NV) arrays; method as above; s0 (initial integrator
+ * state) may be NULL for s_0 = p_0.  The same numbers as the online step in a loop (to
+ * rounding), computed for blocks of samples at once: the ingredients of FDITK_BLOCK
+ * samples vectorised across samples, blocks in `threads` threads (0: all cores, with
+ * OpenMP; 1: this thread), then the sequential scan.  Stops at the first refused sample
+ * and returns its code with its index in *where (may be NULL): rows before it are
+ * written; on FDITK_ERR_OVERFLOW its row of r is NaN.  fditk_residual_threads gives the
+ * default count.  fditk_residual_batch is the online step in a loop (same arguments and
+ * codes, one sample at a time: the reference fditk_residual_run is tested against). */
+int fditk_residual_run(const double *t, const double *q, const double *dq, const double *tau,
+                       long n, const double *K, int method, const double *s0, double *r,
+                       int threads, long *where);
 int fditk_residual_batch(const double *t, const double *q, const double *dq, const double *tau,
                          long n, const double *K, int method, const double *s0, double *r);
+int fditk_residual_threads(void);
 /* Momentum p, drift a and its zero-torque part h of each sample. */
 int fditk_ingredients_batch(const double *q, const double *dq, const double *tau, long n,
                             double *p, double *a, double *h);
