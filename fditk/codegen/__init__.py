@@ -8,7 +8,8 @@ from fditk.codegen.build import (
                                  compiled,
                                  compiler,
                                  generate_sources,
+                                 python_step_module,
 )
 
 __all__ = ["CodegenError", "cache_dir", "compiler", "generate_sources", "build_library",
-           "compiled", "build_driver"]
+           "compiled", "build_driver", "python_step_module"]

@@ -27,7 +27,7 @@ from fditk.errors import CodegenError
 from fditk.io.files import atomic_write, write_text
 
 __all__ = ["CodegenError", "cache_dir", "compiler", "generate_sources", "build_library",
-           "compiled", "build_driver"]
+           "compiled", "build_driver", "python_step_module"]
 
 #: Compiler flags for the shared libraries.
 CFLAGS = ("-O3", "-shared", "-fPIC")
@@ -306,3 +306,43 @@ def build_driver(name: str) -> Path:
         c = Path(tmp) / name
         write_text(c, _driver_source(name))
         return _cached_build(cc, f"{Path(name).stem}_", [c], what=name, timeout=300)
+
+
+_PYSTEP = {}
+
+
+def python_step_module():
+    """The CPython extension ``fditk_pystep`` (``csrc/fditk_pystep.c``), built once per Python.
+
+    Its ``Stepper`` calls a generated library's ``fditk_residual_step`` from Python through
+    the buffer protocol, with no per-call allocation (the online residual's fast path).
+
+    Raises
+    ------
+    CodegenError
+        Without a compiler or Python's headers (callers keep the CasADi buffer path).
+    """
+    import importlib.machinery
+    import importlib.util
+    import sys
+    import sysconfig
+
+    if "module" in _PYSTEP:
+        return _PYSTEP["module"]
+    cc = _require_compiler()
+    include = sysconfig.get_paths().get("include")
+    if not include or not os.path.isfile(os.path.join(include, "Python.h")):
+        raise CodegenError("Python's headers (Python.h) are not installed: install the "
+                           "python3-dev package for the fast online step")
+    tag = f"{sys.implementation.cache_tag}{sysconfig.get_config_var('EXT_SUFFIX')}"
+    with tempfile.TemporaryDirectory(prefix="fditk-cg-") as tmp:
+        c = Path(tmp) / "fditk_pystep.c"
+        write_text(c, _driver_source("fditk_pystep.c") + f"/* {tag} {include} */\n")
+        so = _cached_build(cc, "fditk_pystep_", [c], what="fditk_pystep.c", timeout=300,
+                           flags=("-I", include))
+    loader = importlib.machinery.ExtensionFileLoader("fditk_pystep", str(so))
+    spec = importlib.util.spec_from_file_location("fditk_pystep", str(so), loader=loader)
+    module = importlib.util.module_from_spec(spec)
+    loader.exec_module(module)
+    _PYSTEP["module"] = module
+    return module

@@ -128,11 +128,14 @@ class MomentumResidual:
         self.prefix = f"fditk_{_c_identifier(robot.name)}_"
         dyn = self.dynamics
         h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(self.nv))
+        # common subexpressions merged (e.g. each sin(q_i) once): the same operations on
+        # the same values, a quarter fewer instructions
+        p, a, h = ca.cse([ca.densify(x) for x in (dyn.momentum, dyn.drift, h)])
         self.ingredients = ca.Function(
-            self.prefix + "ingredients", [dyn.q, dyn.dq, dyn.tau], [dyn.momentum, dyn.drift, h],
+            self.prefix + "ingredients", [dyn.q, dyn.dq, dyn.tau], [p, a, h],
             ["q", "dq", "tau"], ["p", "a", "h"])
         self.step_function = step_function(self.prefix + "step", dyn.q, dyn.dq, dyn.tau,
-                                           dyn.momentum, dyn.drift, h)
+                                           p, a, h)
         self._lib = None
         self._so = None
         self.backend = "casadi"

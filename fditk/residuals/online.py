@@ -1,14 +1,34 @@
-"""One-sample-at-a-time residual: the recursion's step run in a control loop."""
+"""One-sample-at-a-time residual: the recursion's step run in a control loop.
+
+On the C backend a step is one call of the generated library's ``fditk_residual_step``
+through a small CPython extension (:func:`fditk.codegen.python_step_module`): the
+arrays are read in place through the buffer protocol, the state lives in C and the C
+step checks the sample (finite, time increasing, ``max(K) dt < 2``, no overflow) before
+changing it, so nothing is allocated or copied per call (a few hundred nanoseconds).
+Anything the fast path does not take (a list, another dtype, a refused sample) goes to
+the Python code that converts it or raises the error naming the problem.  Without the
+extension (no compiler or no Python headers) and on the CasADi backend the step runs
+through a CasADi ``Function.buffer()``.
+"""
 from __future__ import annotations
 
+import ctypes
+import functools
+import logging
 import math
+import weakref
 
 import casadi as ca
 import numpy as np
 
-from fditk.errors import ResidualInputError
+from fditk.errors import CodegenError, ResidualInputError
 from fditk.residuals._inputs import KDT_LIMIT, as_state, gain_step_message
 from fditk.residuals.recursion import theta_of
+
+log = logging.getLogger("fditk")
+
+#: Codes of fditk_residual.h the fast path hands to Python (1: convert the arguments).
+_CONVERT, _NONFINITE, _TIME, _GAIN_STEP, _OVERFLOW = 1, -3, -4, -5, -6
 
 __all__ = ["OnlineResidual"]
 
@@ -47,6 +67,18 @@ class OnlineResidual:
         self.nv = nv
         self.generator = generator
         self.method = generator.method
+        self._K = np.array(generator.K, dtype=float)
+        self._kmax = float(np.max(self._K))
+        self.r = np.zeros(nv)
+        self._c = None
+        self._t = None
+        if generator.backend == "c":
+            try:
+                self._init_c()
+                return
+            except (CodegenError, OSError, AttributeError) as exc:
+                log.debug("online residual: no fast C step (%s); using the CasADi buffer", exc)
+                self._c = None
         f = generator.step_function
         if generator.backend == "c":
             f = ca.external(f.name(), str(generator.library))
@@ -61,21 +93,54 @@ class OnlineResidual:
         self._s = np.zeros(nv)
         self._u = np.zeros(nv)
         self._dt = np.zeros(1)
-        self._K = np.array(generator.K, dtype=float)
-        self._kmax = float(np.max(self._K))
         self._theta = np.array([theta_of(self.method)])
         self._started = np.zeros(1)
-        self.r = np.zeros(nv)
         for i, a in enumerate((self._q, self._dq, self._tau, self._s, self._u, self._dt,
                                self._K, self._theta, self._started)):
             self._buf.set_arg(i, memoryview(a))
         for i, a in enumerate((self._r_next, self._s_next, self._u_next)):
             self._buf.set_res(i, memoryview(a))
-        self._t = None
+
+    # ------------------------------------------------------------ C fast path
+    def _init_c(self):
+        """The state in C and ``self.step`` the extension's bound method (no Python frame)."""
+        from fditk.codegen.build import python_step_module
+
+        module = python_step_module()
+        lib = ctypes.CDLL(str(self.generator.library))
+        lib.fditk_residual_state_size.restype = ctypes.c_size_t
+        lib.fditk_residual_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_int]
+        lib.fditk_residual_reset.argtypes = [ctypes.c_void_p]
+        lib.fditk_residual_start.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+        lib.fditk_residual_free.argtypes = [ctypes.c_void_p]
+        lib.fditk_residual_info.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
+        st = ctypes.create_string_buffer(lib.fditk_residual_state_size())
+        code = lib.fditk_residual_init(st, self._K.ctypes.data,
+                                       1 if self.method == "trapezoid" else 0)
+        if code:
+            raise CodegenError(f"fditk_residual_init failed (code {code})")
+        weakref.finalize(self, lib.fditk_residual_free, st)
+        self._c = (lib, st)
+        step = ctypes.cast(lib.fditk_residual_step, ctypes.c_void_p).value
+        # the fallback holds the object weakly: no reference cycle through the extension
+        fallback = functools.partial(_c_fallback, weakref.ref(self))
+        self._stepper = module.Stepper(step, ctypes.addressof(st), self.nv, self.r, fallback,
+                                       self._c)
+        self.step = self._stepper.step
+
+    def _c_info(self):
+        """(started, previous time, state s) of the C state."""
+        lib, st = self._c
+        t_prev = ctypes.c_double(0.0)
+        s = np.zeros(self.nv)
+        started = lib.fditk_residual_info(st, ctypes.addressof(t_prev), s.ctypes.data)
+        return started, t_prev.value, s
 
     @property
     def state(self) -> np.ndarray:
         """The integrator state ``s`` after the last sample, N m s (a copy)."""
+        if self._c is not None:
+            return self._c_info()[2]
         return self._s.copy()
 
     def reset(self, s0=None):
@@ -93,6 +158,13 @@ class OnlineResidual:
         """
         if s0 is not None:
             s0 = as_state(s0, self.nv)
+        if self._c is not None:
+            lib, st = self._c
+            if s0 is None:
+                lib.fditk_residual_reset(st)
+            else:
+                lib.fditk_residual_start(st, s0.ctypes.data)
+            return
         self._t = None
         self._u[:] = 0.0
         if s0 is None:
@@ -186,3 +258,53 @@ class OnlineResidual:
         self._started[0] = 1.0
         self._t = t
         return self.r
+
+
+def _c_fallback(ref, code, t, q, dq, tau):
+    """What the C fast path hands back: convert the arguments, or name the refusal."""
+    self = ref()
+    nv = self.nv
+    if code == _CONVERT:
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ResidualInputError(f"online residual: t must be a number (s), got "
+                                     f"{t!r}") from None
+        arrays = []
+        for name, x in zip(_NAMES[1:], (q, dq, tau)):
+            shape = np.shape(x)
+            if shape != (nv,):
+                raise ResidualInputError(f"online residual: {name} must have {nv} values "
+                                         f"(one per joint), got shape {shape}")
+            try:
+                arrays.append(np.ascontiguousarray(x, dtype=float))
+            except (TypeError, ValueError):
+                raise ResidualInputError(f"online residual: q, dq and tau must be {nv} "
+                                         f"numbers each, got {q!r}, {dq!r}, {tau!r}") from None
+        return self._stepper.step(t, *arrays)
+    t = float(t)
+    if code == _NONFINITE:
+        if not math.isfinite(t):
+            raise ResidualInputError(f"online residual: t is not finite ({t}); the sample "
+                                     "was refused and the state kept")
+        for name, x in zip(_NAMES[1:], (q, dq, tau)):
+            x = np.asarray(x, dtype=float)
+            bad = np.flatnonzero(~np.isfinite(x))
+            if bad.size:
+                raise ResidualInputError(
+                    f"online residual: {name} has a non-finite value at column "
+                    f"{int(bad[0])} ({x[bad[0]]}) at t={t}; the sample was refused and the "
+                    "state kept: feed the next valid sample")
+    _, t_prev, _ = self._c_info()
+    if code == _TIME:
+        raise ResidualInputError(f"online residual: t must increase, got {t} after "
+                                 f"{t_prev}; the sample was refused")
+    if code == _GAIN_STEP:
+        raise ResidualInputError("online residual: " + gain_step_message(
+            self._kmax, t - t_prev, f"the step from t={t_prev} to t={t}"))
+    if code == _OVERFLOW:
+        big = max(float(np.max(np.abs(np.asarray(x, dtype=float)))) for x in (q, dq, tau))
+        raise ResidualInputError(
+            f"online residual: the residual overflowed at t={t} (largest input {big:.3g}); "
+            "the sample was refused and the state kept: check its values and units")
+    raise CodegenError(f"the generated online step failed (code {code}): please report this")

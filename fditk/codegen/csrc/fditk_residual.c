@@ -90,6 +90,14 @@ int fditk_residual_init(fditk_residual_state *st, const double *K, int method) {
   return FDITK_OK;
 }
 
+size_t fditk_residual_state_size(void) { return sizeof(fditk_residual_state); }
+
+int fditk_residual_info(const fditk_residual_state *st, double *t_prev, double *s) {
+  if (t_prev) *t_prev = st->t;
+  if (s) memcpy(s, st->s, sizeof(st->s));
+  return st->started;
+}
+
 void fditk_residual_reset(fditk_residual_state *st) {
   st->started = 0;
 }

@@ -6,6 +6,7 @@
  * theta = 0 for FDITK_EULER, 1/2 for FDITK_TRAPEZOID (fditk.residuals.recursion). */
 #ifndef FDITK_RESIDUAL_H
 #define FDITK_RESIDUAL_H
+#include <stddef.h>
 #include "fditk_config.h"
 
 #define FDITK_EULER 0
@@ -47,6 +48,10 @@ int fditk_residual_init(fditk_residual_state *st, const double *K, int method);
 void fditk_residual_reset(fditk_residual_state *st);
 int fditk_residual_start(fditk_residual_state *st, const double *s0);
 void fditk_residual_free(fditk_residual_state *st);
+/* For bindings that allocate the state themselves: its size; and what it holds (returns
+ * `started` as above, writes the previous sample's time and the state s if not NULL). */
+size_t fditk_residual_state_size(void);
+int fditk_residual_info(const fditk_residual_state *st, double *t_prev, double *s);
 int fditk_residual_step(fditk_residual_state *st, double t, const double *q, const double *dq,
                         const double *tau, double *r);
 
