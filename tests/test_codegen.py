@@ -1,5 +1,6 @@
 """Code generation: disk cache, rebuild on model change, fallback, user-facing C sources."""
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -98,6 +99,7 @@ def test_codegen_cli_sources_build_and_match(tmp_path, method):
     run = subprocess.run([str(exe)], input=lines, capture_output=True, text=True)
     assert run.returncode == 0
     assert "sample refused (code -3)" in run.stderr
+    assert re.search(r"step time: \d+ ns mean, \d+ ns max over 120 steps", run.stderr)
     r_c = np.loadtxt(run.stdout.splitlines())[:, 1:]
     np.testing.assert_allclose(r_c, pin_reference_residual(robot, t, q, dq, tau, 40.0, method),
                                atol=1e-9)

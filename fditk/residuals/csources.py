@@ -26,7 +26,8 @@ class ResidualSources:
     gain : float, 1/s
         Gain ``example.c`` uses.
     files : dict
-        Role -> path (``functions, header, driver, driver_header, config, example``).
+        Role -> path (``functions, header, driver, driver_header, config, block,
+        example``).
     """
 
     robot: str
@@ -41,11 +42,16 @@ class ResidualSources:
     def folder(self) -> Path:
         return Path(self.files["example"]).parent
 
-    def build_command(self) -> str:
-        """A gcc command line that builds ``example.c``."""
+    def build_command(self, fast: bool = False) -> str:
+        """A gcc command line that builds ``example.c`` (portable, or ``fast``: vectorised
+        batch with native instructions, glibc's vector math and OpenMP threads)."""
+        from fditk.codegen.build import FAST_FLAGS, FAST_LIBS
+
         out = self.folder
-        return (f"gcc -O2 -o example {out}/example.c {out}/fditk_residual.c "
-                f"{self.files['functions']} -I {out} -lm")
+        flags = " ".join(("-O3",) + FAST_FLAGS) if fast else "-O2"
+        libs = " ".join(FAST_LIBS + ("-lm",)) if fast else "-lm"
+        return (f"gcc {flags} -o example {out}/example.c {out}/fditk_residual.c "
+                f"{self.files['functions']} -I {out} {libs}")
 
     def summary(self) -> str:
         """The text the command line prints: the files and how to build the example."""
@@ -53,6 +59,7 @@ class ResidualSources:
                  f"{self.folder}/:"]
         lines += [f"  {Path(v).name:28s} {k}" for k, v in self.files.items()]
         lines.append(f"build the example:  {self.build_command()}")
+        lines.append(f"  (vectorised batch, threads: {self.build_command(fast=True)})")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
@@ -68,9 +75,11 @@ def write_residual_sources(robot, folder, gain: float = 50.0, method: str = "tra
 
     The sources hold the CasADi-generated ingredients and recursion step and the driver
     ``fditk_residual.c`` with its online (``fditk_residual_init/step``) and batch API
-    (``fditk_residual.h``).  ``example.c`` reads lines ``t q dq tau`` from stdin and
-    prints ``t r`` per sample (a refused sample, e.g. one with a NaN, is reported on stderr
-    and skipped; the return codes are documented in ``fditk_residual.h``).
+    (``fditk_residual_run``, blocks of samples vectorised and in threads; see
+    ``fditk_residual.h``, which documents every function and return code) and the block
+    code ``fditk_block.h``.  ``example.c`` reads lines ``t q dq tau`` from stdin, prints
+    ``t r`` per sample (a refused sample, e.g. one with a NaN, is reported on stderr and
+    skipped) and, at the end, the mean and largest step time on stderr.
 
     Parameters
     ----------
@@ -116,12 +125,23 @@ def write_residual_sources(robot, folder, gain: float = 50.0, method: str = "tra
 
 
 _EXAMPLE_C = """/* fditk example: online momentum residual for robot {robot} ({method}).
- * Reads lines "t q[{nv}] dq[{nv}] tau[{nv}]" from stdin, prints "t r[{nv}]". */
+ * Reads lines "t q[{nv}] dq[{nv}] tau[{nv}]" from stdin, prints "t r[{nv}]"; at the end
+ * prints the step time (mean and max of fditk_residual_step, ns) on stderr. */
+#define _POSIX_C_SOURCE 199309L
 #include <stdio.h>
+#include <time.h>
 #include "fditk_residual.h"
+
+static double now_ns(void) {{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return 1e9 * (double)ts.tv_sec + (double)ts.tv_nsec;
+}}
 
 int main(void) {{
   double K[FDITK_NV], q[FDITK_NV], dq[FDITK_NV], tau[FDITK_NV], r[FDITK_NV], t;
+  double t0, dt_ns, total_ns = 0.0, max_ns = 0.0;
+  long steps = 0;
   fditk_residual_state st;
   int i, ok, code;
   for (i = 0; i < FDITK_NV; ++i) K[i] = {gain!r};
@@ -133,15 +153,23 @@ int main(void) {{
     for (i = 0; ok && i < FDITK_NV; ++i) ok = scanf("%lf", &dq[i]) == 1;
     for (i = 0; ok && i < FDITK_NV; ++i) ok = scanf("%lf", &tau[i]) == 1;
     if (!ok) break;
-    code = fditk_residual_step(&st, t, q, dq, tau, r);
+    t0 = now_ns();
+    code = fditk_residual_step(&st, t, q, dq, tau, r);   /* the 1 kHz loop's call */
+    dt_ns = now_ns() - t0;
     if (code) {{          /* refused (fditk_residual.h): the state is unchanged, go on */
       fprintf(stderr, "t=%g: sample refused (code %d)\\n", t, code);
       continue;
     }}
+    total_ns += dt_ns;
+    if (dt_ns > max_ns) max_ns = dt_ns;
+    ++steps;
     printf("%.17g", t);
     for (i = 0; i < FDITK_NV; ++i) printf(" %.17g", r[i]);
     printf("\\n");
   }}
+  if (steps)
+    fprintf(stderr, "step time: %.0f ns mean, %.0f ns max over %ld steps\\n",
+            total_ns / steps, max_ns, steps);
   fditk_residual_free(&st);
   return 0;
 }}
