@@ -10,9 +10,11 @@ from fditk.residuals.csources import ResidualSources, write_residual_sources
 from fditk.residuals.ftsensor import ForceSensorResidual, adjugate
 from fditk.residuals.momentum import MomentumResidual
 from fditk.residuals.online import OnlineResidual
-from fditk.residuals.recursion import METHODS, scan, scan_columns, step_function, update
+from fditk.residuals.recursion import (METHODS, scan, scan_columns, step_function, update,
+                                       update_function)
 from fditk.residuals.result import ResidualResult, residual_report
 
 __all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult", "residual_report", "scan",
-           "scan_columns", "update", "step_function", "METHODS", "ForceSensorResidual",
-           "adjugate", "ResidualSources", "write_residual_sources", "ResidualInputError"]
+           "scan_columns", "update", "update_function", "step_function", "METHODS",
+           "ForceSensorResidual", "adjugate", "ResidualSources", "write_residual_sources",
+           "ResidualInputError"]

@@ -14,9 +14,15 @@ integrates ``h + r`` with the trapezoidal rule (error second order in the step);
 ``method="euler"`` is ``r_k = K (p_k - s_k)``, ``s_{k+1} = s_k + dt_k (a_k + r_k)``,
 ``s_0 = p_0`` (error first order, ``dt * d(beta)/dt / 2``).
 
-The generated C (``backend="c"``) runs the CasADi step of that update in a C loop;
-the CasADi virtual machine (``backend="casadi"``) evaluates the ingredients and runs
-the NumPy form of the same update.
+On the generated C (``backend="c"``) :meth:`MomentumResidual.run` evaluates the
+ingredients ``p, a, h`` for blocks of samples at once (code emitted from the SX graph
+in structure-of-arrays form, vectorised across samples; blocks of one log in parallel
+threads), then runs the update, emitted from the same
+:func:`~fditk.residuals.recursion.update`, as the sequential scan
+(``fditk/codegen/csrc/fditk_residual.c``); the arrays are checked once, by that C code,
+and not copied.  The online form runs the CasADi step of the update per sample.  The
+CasADi virtual machine (``backend="casadi"``) evaluates the ingredients and runs the
+NumPy form of the same update.
 """
 from __future__ import annotations
 
@@ -172,8 +178,6 @@ class MomentumResidual:
                                            vp, ctypes.c_int, vp]
         lib.fditk_residual_run.restype = ctypes.c_int
         lib.fditk_residual_threads.restype = ctypes.c_int
-        self._where = ctypes.c_long(0)
-        self._where_ptr = ctypes.addressof(self._where)
         lib.fditk_residual_batch.argtypes = [dp, dp, dp, dp, ctypes.c_long, dp, ctypes.c_int,
                                              dp, dp]
         lib.fditk_residual_batch.restype = ctypes.c_int
@@ -286,17 +290,18 @@ class MomentumResidual:
         r = np.empty((n, nv))
         if n == 0:
             return r
+        where = ctypes.c_long(0)      # per call: runs in other threads stay apart
         ret = self._lib.fditk_residual_run(
             t.ctypes.data, q.ctypes.data, dq.ctypes.data, tau.ctypes.data, n,
             self.K.ctypes.data, _C_METHODS[self.method],
             s0.ctypes.data if s0 is not None else None, r.ctypes.data, self.threads,
-            self._where_ptr)
+            ctypes.byref(where))
         if ret == 0:
             return r
         if ret in _C_INPUT:
             self._check(t, q, dq, tau)          # raises the message naming the sample
         if ret == _C_OVERFLOW:
-            raise overflow_error(int(self._where.value), t, q=q, dq=dq, tau=tau)
+            raise overflow_error(int(where.value), t, q=q, dq=dq, tau=tau)
         raise CodegenError(f"the generated residual failed (code {ret}, "
                            f"{_C_CODES.get(ret, 'CasADi')}) on inputs Python had checked: "
                            "please report this")
