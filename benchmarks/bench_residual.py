@@ -137,7 +137,7 @@ def write_data(path, t, q, dq, tau):
             fh.write(np.ascontiguousarray(a, dtype=float).tobytes())
 
 
-def main(n=1_000_000, repeat=3):
+def main(n=1_000_000, repeat=5):
     robot = fditk.load_robot("panda")
     nv = robot.nv
     rng = np.random.default_rng(0)
@@ -174,21 +174,21 @@ def main(n=1_000_000, repeat=3):
         data = Path(tmp) / "data.bin"
         write_data(data, t, q, dq, tau)
         exe, why = c_caller()
-        rate_c = None
+        rate_c = cpu_c = None
         if exe:
             out = subprocess.run([str(exe), str(one.library), str(data), str(K), "1",
                                   str(repeat)], capture_output=True, text=True)
             if out.returncode == 0:
-                rate_c = row("generated batch called from C, 1 thread", n,
-                             float(out.stdout))
+                wall, cpu = map(float, out.stdout.split())
+                rate_c = row("generated batch called from C, 1 thread", n, wall, cpu)
+                cpu_c = n / cpu
             else:
                 notes.append(f"C caller failed: {out.stderr.strip()}")
         else:
             notes.append(f"C caller not built: {why}")
         n_cpp = min(n, 200_000)
         exe, why = pinocchio_cpp()
-        rate_cpp = None
-        err_cpp = None
+        rate_cpp = cpu_cpp = err_cpp = None
         if exe:
             mbin = Path(tmp) / "model.bin"
             robot.model.saveToBinary(str(mbin))
@@ -198,7 +198,9 @@ def main(n=1_000_000, repeat=3):
             out = subprocess.run([str(exe), str(mbin), str(data2), str(rbin), str(K),
                                   str(repeat)], capture_output=True, text=True)
             if out.returncode == 0:
-                rate_cpp = row("Pinocchio C++ API loop, 1 thread", n_cpp, float(out.stdout))
+                wall, cpu = map(float, out.stdout.split())
+                rate_cpp = row("Pinocchio C++ API loop, 1 thread", n_cpp, wall, cpu)
+                cpu_cpp = n_cpp / cpu
                 r_cpp = np.fromfile(rbin).reshape(n_cpp, nv)
                 err_cpp = float(np.abs(r_cpp - r1[:n_cpp]).max())
             else:
@@ -247,17 +249,24 @@ def main(n=1_000_000, repeat=3):
     for name, m, wall, cpu in rows:
         cpu_rate = f"{m / cpu:12,.0f}" if cpu else f"{'':12s}"
         print(f"{name:50s} {m:9d} {wall:9.3f} {m / wall:12,.0f} {cpu_rate}")
-    print("ratios (rates of this run):")
+    cpu_1, cpu_loop, cpu_pin = n / c1, n / cl, n_pin / cp
+    print("ratios of this run (wall clock; CPU time, which other processes on the machine "
+          "inflate less):")
+    print(f"{'':44s} {'wall':>7s} {'CPU':>7s}")
+
+    def ratio(name, wall, cpu=None, note=""):
+        cpu = f"{cpu:7.2f}" if cpu is not None else f"{'':7s}"
+        print(f"  {name:42s} {wall:7.2f} {cpu}  {note}")
     if rate_c:
-        print(f"  C batch / Python run, 1 thread:           {rate_c / rate_1:5.2f}  "
+        ratio("C batch / Python run, 1 thread", rate_c / rate_1, cpu_c / cpu_1,
               "(goal <= 1.2: the Python API's overhead)")
-    print(f"  fditk run 1 thread / C step loop:         {rate_1 / rate_loop:5.1f}x  "
-          "(block code vs one sample at a time)")
-    print(f"  fditk all cores / 1 thread:               {rate_all / rate_1:5.2f}x")
+    ratio("fditk run 1 thread / C step loop", rate_1 / rate_loop, cpu_1 / cpu_loop,
+          "(blocks of samples vs one at a time)")
+    ratio("fditk all cores / 1 thread", rate_all / rate_1)
     if rate_cpp:
-        print(f"  fditk 1 thread / Pinocchio C++ API loop:  {rate_1 / rate_cpp:5.1f}x")
-        print(f"  fditk all cores / Pinocchio C++ API loop: {rate_all / rate_cpp:5.1f}x")
-    print(f"  fditk 1 thread / Pinocchio Python loop:   {rate_1 / rate_pin:5.0f}x")
+        ratio("fditk 1 thread / Pinocchio C++ API loop", rate_1 / rate_cpp, cpu_1 / cpu_cpp)
+        ratio("fditk all cores / Pinocchio C++ API loop", rate_all / rate_cpp)
+    ratio("fditk 1 thread / Pinocchio Python loop", rate_1 / rate_pin, cpu_1 / cpu_pin)
     print(f"online step: {wo / n_on * 1e6:.2f} us per call wall, {co / n_on * 1e6:.2f} us CPU "
           f"(goal <= 1 us; the CasADi buffer path: {wb / n_on * 1e6:.2f} us wall, "
           f"{cb / n_on * 1e6:.2f} us CPU)")
@@ -272,6 +281,6 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=1_000_000)
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
     main(args.samples, args.repeat)

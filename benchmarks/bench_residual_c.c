@@ -1,7 +1,8 @@
 /* fditk's generated batch residual called from C (the peer of MomentumResidual.run in
  * benchmarks/bench_residual.py).
  * Usage: bench_residual_c LIB.so DATA.bin K threads repeats
- *   DATA.bin as in bench_residual_pinocchio.cpp; prints the best time in seconds. */
+ *   DATA.bin as in bench_residual_pinocchio.cpp; prints the best wall time and the CPU
+ *   time of that run, in seconds. */
 #define _POSIX_C_SOURCE 199309L
 #include <dlfcn.h>
 #include <stdio.h>
@@ -20,7 +21,7 @@ static double now(void) {
 int main(int argc, char **argv) {
   long long n, nv;
   long where, i;
-  double *t, *q, *dq, *tau, *r, K[64], best = 1e300;
+  double *t, *q, *dq, *tau, *r, K[64], best = 1e300, best_cpu = 0.0;
   int rep, threads, repeats;
   void *lib;
   run_fn run;
@@ -42,13 +43,17 @@ int main(int argc, char **argv) {
   repeats = atoi(argv[5]);
   for (rep = 0; rep < repeats; ++rep) {
     double t0 = now(), el;
+    clock_t c0 = clock();
     /* like run(): the output allocated per call (np.empty), method trapezoid */
     double *rr = malloc(8 * n * nv);
     if (run(t, q, dq, tau, n, K, 1, NULL, rr, threads, &where)) return 1;
     el = now() - t0;
     free(rr);
-    if (el < best) best = el;
+    if (el < best) {
+      best = el;
+      best_cpu = (double)(clock() - c0) / CLOCKS_PER_SEC;
+    }
   }
-  printf("%.9f\n", best);
+  printf("%.9f %.9f\n", best, best_cpu);
   return 0;
 }

@@ -4,9 +4,11 @@
 // tests/conftest.py pin_reference_residual.
 // Usage: bench_residual_pinocchio MODEL.bin DATA.bin OUT.bin K repeats
 //   DATA.bin: int64 n, int64 nv, then t[n], q[n*nv], dq[n*nv], tau[n*nv] (float64, row-major)
-//   prints the best time over `repeats` runs in seconds; writes r[n*nv] to OUT.bin.
+//   prints the best wall time over `repeats` runs and the CPU time of that run, in seconds;
+//   writes r[n*nv] to OUT.bin.
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <fstream>
 #include <vector>
 
@@ -32,9 +34,10 @@ int main(int argc, char **argv) {
   const double K = std::atof(argv[4]);
   const int repeats = std::atoi(argv[5]);
   using Vec = Eigen::VectorXd;
-  double best = 1e300;
+  double best = 1e300, best_cpu = 0.0;
   for (int rep = 0; rep < repeats; ++rep) {
     auto t0 = std::chrono::steady_clock::now();
+    std::clock_t c0 = std::clock();
     Vec s(nv), beta_prev(nv), r_prev(nv);
     for (long long k = 0; k < n; ++k) {
       Eigen::Map<const Vec> qk(&q[k * nv], nv), dqk(&dq[k * nv], nv), tk(&tau[k * nv], nv);
@@ -59,10 +62,13 @@ int main(int argc, char **argv) {
       beta_prev = beta;
     }
     double el = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    if (el < best) best = el;
+    if (el < best) {
+      best = el;
+      best_cpu = double(std::clock() - c0) / CLOCKS_PER_SEC;
+    }
   }
   std::ofstream out(argv[3], std::ios::binary);
   out.write(reinterpret_cast<const char *>(r.data()), 8 * n * nv);
-  std::printf("%.9f\n", best);
+  std::printf("%.9f %.9f\n", best, best_cpu);
   return 0;
 }

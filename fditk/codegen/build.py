@@ -211,7 +211,8 @@ def block_header(ingredients, nv: int, block: int = BLOCK) -> str:
 
     Both are emitted from their SX graphs (:mod:`fditk.codegen.simd`):
     ``fditk_block_ingredients`` over ``block`` samples in structure-of-arrays layout,
-    ``fditk_update`` (:func:`fditk.residuals.recursion.update_function`) for one sample.
+    ``fditk_update1`` (:func:`fditk.residuals.recursion.update_function` of one joint:
+    the update is joint by joint) for one sample, which the scan loops over the joints.
     """
     from fditk.codegen.simd import SIMD_MATH, emit_block, emit_scalar
     from fditk.residuals.recursion import update_function
@@ -227,7 +228,8 @@ def block_header(ingredients, nv: int, block: int = BLOCK) -> str:
         "/* glibc's vector math (libmvec, link -lmvec) for the loop over samples */",
         simd, "#endif",
         emit_block(ingredients, "fditk_block_ingredients"),
-        emit_scalar(update_function(nv), "fditk_update"),
+        "/* the update of one joint (every joint's is the same, K_i its own) */",
+        emit_scalar(update_function(1), "fditk_update1"),
         "#endif", ""])
 
 

@@ -10,14 +10,14 @@
  * evaluates the same ingredients for blocks of FDITK_BLOCK samples at once, emitted by
  * fditk (fditk_block.h, structure of arrays: the compiler vectorises across samples),
  * blocks in parallel threads (OpenMP, when built with it), then runs the sequential
- * scan of the recursion (fditk_update, emitted from the same update) over them.
+ * scan of the recursion (fditk_update1, emitted from the same update) over them.
  * Arrays are row-major (n_samples, FDITK_NV); K is diagonal (FDITK_NV gains).
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include "fditk_residual.h"
-#include "fditk_block.h"   /* emitted: FDITK_BLOCK, fditk_block_ingredients, fditk_update */
+#include "fditk_block.h"   /* emitted: FDITK_BLOCK, fditk_block_ingredients, fditk_update1 */
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -167,17 +167,23 @@ static int fditk_gather(const double *t, const double *q, const double *dq,
                         const double *tau, long k0, int m, double kmax, double *x,
                         long *where) {
   int i, j, bad = 0;
+  double zero = 0.0;   /* x * 0 is 0 for a finite x, NaN otherwise: one test per block */
   for (j = 0; j < m; ++j) {
-    const long k = k0 + j, o = k * FDITK_NV;
+    const long o = (k0 + j) * FDITK_NV;
     for (i = 0; i < FDITK_NV; ++i) {
-      x[i * FDITK_BLOCK + j] = q[o + i];
-      x[(FDITK_NV + i) * FDITK_BLOCK + j] = dq[o + i];
-      x[(2 * FDITK_NV + i) * FDITK_BLOCK + j] = tau[o + i];
-      bad |= !(isfinite(q[o + i]) && isfinite(dq[o + i]) && isfinite(tau[o + i]));
+      const double a = q[o + i], b = dq[o + i], c = tau[o + i];
+      x[i * FDITK_BLOCK + j] = a;
+      x[(FDITK_NV + i) * FDITK_BLOCK + j] = b;
+      x[(2 * FDITK_NV + i) * FDITK_BLOCK + j] = c;
+      zero += (a * 0.0 + b * 0.0) + c * 0.0;
     }
-    bad |= !isfinite(t[k]);
-    if (k > 0) bad |= !(t[k] > t[k - 1]) || kmax * (t[k] - t[k - 1]) >= 2.0;
   }
+  for (j = 0; j < m; ++j) {
+    const long k = k0 + j;
+    zero += t[k] * 0.0;
+    if (k > 0) bad |= !(t[k] > t[k - 1]) | (kmax * (t[k] - t[k - 1]) >= 2.0);
+  }
+  bad |= zero != 0.0;
   if (!bad) return FDITK_OK;
   for (j = 0; j < m; ++j) {          /* slow path: which sample and why */
     const long k = k0 + j, o = k * FDITK_NV;
@@ -201,7 +207,7 @@ static int fditk_segment(const double *t, const double *q, const double *dq,
                          double kmax, double theta, const double *s0, double *r,
                          double *s_end, long *where) {
   double xb[FDITK_NIO * FDITK_BLOCK], yb[FDITK_NIO * FDITK_BLOCK];
-  double s[FDITK_NV], u[FDITK_NV], x[6 * FDITK_NV + 2], y[3 * FDITK_NV];
+  double s[FDITK_NV], u[FDITK_NV];
   long k0, k;
   int i, j, code;
   memset(u, 0, sizeof(u));
@@ -211,29 +217,38 @@ static int fditk_segment(const double *t, const double *q, const double *dq,
     if (code) return code;
     fditk_block_ingredients(xb, yb, m);
     for (j = 0; j < m; ++j) {
+      double dt, sum = 0.0, rk[FDITK_NV], sk[FDITK_NV], uk[FDITK_NV];
       k = k0 + j;
-      for (i = 0; i < 3 * FDITK_NV; ++i) x[i] = yb[i * FDITK_BLOCK + j];
       if (k == start) {
-        for (i = 0; i < FDITK_NV; ++i) s[i] = s0 ? s0[i] : x[i];   /* s = p: r = 0 */
-        x[5 * FDITK_NV] = 0.0;
+        for (i = 0; i < FDITK_NV; ++i) s[i] = s0 ? s0[i] : yb[i * FDITK_BLOCK + j];  /* s = p */
+        dt = 0.0;
       } else {
-        x[5 * FDITK_NV] = t[k] - t[k - 1];
+        dt = t[k] - t[k - 1];
       }
-      memcpy(x + 3 * FDITK_NV, s, sizeof(s));
-      memcpy(x + 4 * FDITK_NV, u, sizeof(u));
-      memcpy(x + 5 * FDITK_NV + 1, K, sizeof(double) * FDITK_NV);
-      x[6 * FDITK_NV + 1] = theta;
-      fditk_update(x, y);
-      for (i = 0; i < 3 * FDITK_NV; ++i)
-        if (!isfinite(y[i])) {
+      /* joints inside: their recursions are independent, so they run side by side */
+      for (i = 0; i < FDITK_NV; ++i) {
+        double x[8], y[3];
+        x[0] = yb[i * FDITK_BLOCK + j];                     /* p */
+        x[1] = yb[(FDITK_NV + i) * FDITK_BLOCK + j];        /* a */
+        x[2] = yb[(2 * FDITK_NV + i) * FDITK_BLOCK + j];    /* h */
+        x[3] = s[i]; x[4] = u[i]; x[5] = dt; x[6] = K[i]; x[7] = theta;
+        fditk_update1(x, y);
+        rk[i] = y[0]; sk[i] = y[1]; uk[i] = y[2];
+        sum += (y[0] + y[1]) + y[2];   /* not finite if any is (or if they overflow) */
+      }
+      if (!isfinite(sum)) {
+        for (i = 0; i < FDITK_NV; ++i)
+          if (!(isfinite(rk[i]) && isfinite(sk[i]) && isfinite(uk[i]))) break;
+        if (i < FDITK_NV) {
           if (k >= a)
             for (i = 0; i < FDITK_NV; ++i) r[k * FDITK_NV + i] = NAN;
           *where = k;
           return FDITK_ERR_OVERFLOW;
         }
-      if (k >= a) memcpy(r + k * FDITK_NV, y, sizeof(double) * FDITK_NV);
-      memcpy(s, y + FDITK_NV, sizeof(s));
-      memcpy(u, y + 2 * FDITK_NV, sizeof(u));
+      }
+      if (k >= a) memcpy(r + k * FDITK_NV, rk, sizeof(rk));
+      memcpy(s, sk, sizeof(s));
+      memcpy(u, uk, sizeof(u));
     }
   }
   memcpy(s_end, s, sizeof(s));
