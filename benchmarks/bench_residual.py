@@ -234,7 +234,7 @@ def main(n=1_000_000, repeat=5):
     err = max(float(np.abs(r1[:n_pin] - r_pin).max()), float(np.abs(ra - r1).max()),
               float(np.abs(r_loop - r1).max()))
     so = one.library.read_bytes()
-    build = ", ".join(x for x, y in (("OpenMP", b"GOMP_parallel"), ("libmvec", b"_ZGV"))
+    build = ", ".join(x for x, y in (("threads", b"pthread_create"), ("libmvec", b"_ZGV"))
                       if y in so) or "portable"
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
     print(f"momentum residual, robot panda ({nv} joints), K = {K} 1/s, trapezoid, "

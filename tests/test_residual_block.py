@@ -191,3 +191,29 @@ def test_no_python_headers_keeps_the_buffer_step(monkeypatch):
     assert online._c is None
     out = np.array([online.step(t[k], q[k], dq[k], tau[k]).copy() for k in range(len(t))])
     np.testing.assert_allclose(out, gen.run(t, q, dq, tau), atol=1e-12)
+
+
+_FORKED = {}
+
+
+def _child_run():
+    gen, t, q, dq, tau = _FORKED["args"]     # inherited through the fork
+    return gen.run(t, q, dq, tau)
+
+
+def test_threads_survive_a_fork():
+    """Threads live only during a call: a forked worker runs threaded too (an OpenMP pool
+    made before the fork would hang it)."""
+    import multiprocessing as mp
+
+    robot = fditk.load_robot("planar_2r")
+    t, q, dq, tau = random_log(robot, n=2 * 16 * 64 + 3, seed=14)
+    gen = MomentumResidual(robot, 30.0, backend="c", threads=2)
+    r = gen.run(t, q, dq, tau)
+    _FORKED["args"] = (gen, t, q, dq, tau)
+    try:
+        with mp.get_context("fork").Pool(1) as pool:
+            res = pool.apply_async(_child_run)
+            np.testing.assert_array_equal(res.get(timeout=60), r)
+    finally:
+        _FORKED.clear()

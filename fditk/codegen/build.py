@@ -32,11 +32,12 @@ __all__ = ["CodegenError", "cache_dir", "compiler", "generate_sources", "build_l
 #: Compiler flags for the shared libraries.
 CFLAGS = ("-O3", "-shared", "-fPIC")
 #: Extra flags of the residual library when the compiler takes them (checked at build
-#: time, else the portable build): native vector instructions, vector math of glibc
-#: (libmvec) and OpenMP threads over blocks of samples.  ``FDITK_SIMD=0`` forbids them.
-#: (``-fno-builtin-sin/cos`` keeps gcc from fusing them into a scalar ``sincos``.)
-FAST_FLAGS = ("-march=native", "-fopenmp", "-fno-builtin-sin", "-fno-builtin-cos",
-              "-DFDITK_SIMD_MATH")
+#: time, else the portable build): native vector instructions, OpenMP's ``simd`` pragmas
+#: only (no OpenMP runtime), glibc's vector math (libmvec) and POSIX threads over segments
+#: of a log (made and joined per call: safe across ``fork``).  ``FDITK_SIMD=0`` forbids
+#: them.  (``-fno-builtin-sin/cos`` keeps gcc from fusing them into a scalar ``sincos``.)
+FAST_FLAGS = ("-march=native", "-fopenmp-simd", "-fno-builtin-sin", "-fno-builtin-cos",
+              "-DFDITK_SIMD_MATH", "-DFDITK_THREADS", "-pthread")
 FAST_LIBS = ("-lmvec",)
 
 log = logging.getLogger("fditk")
@@ -240,7 +241,7 @@ def _fast_allowed() -> bool:
 def build_library(functions, prefix: str, nv: int, *, verbose=False) -> Path:
     """Generate, compile and cache a shared library; return its path.
 
-    Built with :data:`FAST_FLAGS` (native vector instructions, libmvec, OpenMP) when the
+    Built with :data:`FAST_FLAGS` (native vector instructions, libmvec, threads) when the
     compiler takes them, else with the portable :data:`CFLAGS` alone (a log note says
     so); both give the same numbers to rounding.  ``FDITK_SIMD=0`` forces the portable
     build.

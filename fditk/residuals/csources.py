@@ -44,7 +44,7 @@ class ResidualSources:
 
     def build_command(self, fast: bool = False) -> str:
         """A gcc command line that builds ``example.c`` (portable, or ``fast``: vectorised
-        batch with native instructions, glibc's vector math and OpenMP threads)."""
+        batch with native instructions, glibc's vector math and POSIX threads)."""
         from fditk.codegen.build import FAST_FLAGS, FAST_LIBS
 
         out = self.folder

@@ -96,7 +96,7 @@ class MomentumResidual:
         warning.
     threads : int, optional
         Threads of :meth:`run` on the C backend (blocks of samples in parallel, then the
-        sequential scan); default all cores (OpenMP), 1 for this thread only.  The
+        sequential scan); default the cores this process may use, 1 for this thread.  The
         numbers do not depend on it.
 
     Attributes

@@ -38,10 +38,11 @@ _NAMES = ("t", "q", "dq", "tau")
 class OnlineResidual:
     """One-sample-at-a-time residual for a control loop (same numbers as ``run``).
 
-    Runs the generator's step function (:func:`fditk.residuals.recursion.step_function`,
-    generated C on the C backend) through a CasADi ``Function.buffer()``, so a step
-    costs about a microsecond of Python overhead rather than a per-call conversion.
-    The method (``"trapezoid"`` or ``"euler"``) and gains are the generator's.
+    Runs the generator's step function (:func:`fditk.residuals.recursion.step_function`):
+    on the C backend the generated ``fditk_residual_step`` called through the extension
+    of :func:`fditk.codegen.python_step_module` (state in C, arrays read in place: well
+    under a microsecond per call), else through a CasADi ``Function.buffer()``.  The
+    method (``"trapezoid"`` or ``"euler"``) and gains are the generator's.
 
     A sample that cannot be used (a NaN or infinity, a wrong length, a time not after
     the previous one, a step ``dt`` with ``max(K) dt >= 2``, or values that overflow)

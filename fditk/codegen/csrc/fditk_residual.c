@@ -9,7 +9,8 @@
  * The online API calls FDITK_STEP once per sample.  The batch API (fditk_residual_run)
  * evaluates the same ingredients for blocks of FDITK_BLOCK samples at once, emitted by
  * fditk (fditk_block.h, structure of arrays: the compiler vectorises across samples),
- * blocks in parallel threads (OpenMP, when built with it), then runs the sequential
+ * one segment of the log per thread (POSIX threads, when built with FDITK_THREADS: made
+ * and joined in each call, so nothing outlives it and a fork is safe), then runs the sequential
  * scan of the recursion (fditk_update1, emitted from the same update) over them.
  * Arrays are row-major (n_samples, FDITK_NV); K is diagonal (FDITK_NV gains).
  */
@@ -18,8 +19,10 @@
 #include <string.h>
 #include "fditk_residual.h"
 #include "fditk_block.h"   /* emitted: FDITK_BLOCK, fditk_block_ingredients, fditk_update1 */
-#ifdef _OPENMP
-#include <omp.h>
+#ifdef FDITK_THREADS
+#include <pthread.h>
+#include <sched.h>
+#include <unistd.h>
 #endif
 
 #define FDITK_CAT_(a, b) a##b
@@ -256,11 +259,53 @@ static int fditk_segment(const double *t, const double *q, const double *dq,
 }
 
 int fditk_residual_threads(void) {
-#ifdef _OPENMP
-  return omp_get_max_threads();
+#ifdef FDITK_THREADS
+#ifdef CPU_COUNT
+  cpu_set_t set;
+  if (sched_getaffinity(0, sizeof(set), &set) == 0 && CPU_COUNT(&set) > 0)
+    return CPU_COUNT(&set);      /* the cores this process may use */
+#endif
+  {
+    long n = sysconf(_SC_NPROCESSORS_ONLN);
+    return n > 0 ? (int)n : 1;
+  }
 #else
   return 1;
 #endif
+}
+
+struct fditk_job {   /* one segment for one thread */
+  const double *t, *q, *dq, *tau, *K, *s0;
+  double *r, *s_end, kmax, theta;
+  long start, a, b, where;
+  int code;
+};
+
+static void *fditk_job_run(void *arg) {
+  struct fditk_job *j = (struct fditk_job *)arg;
+  j->code = fditk_segment(j->t, j->q, j->dq, j->tau, j->start, j->a, j->b, j->K, j->kmax,
+                          j->theta, j->s0, j->r, j->s_end, &j->where);
+  return NULL;
+}
+
+/* Jobs 1.. in new threads, job 0 in this one; all joined before returning.  Returns
+ * nonzero if a thread could not be made (its job is then run here). */
+static int fditk_spawn(struct fditk_job *jobs, int n) {
+#ifdef FDITK_THREADS
+  pthread_t tid[256];
+  int made[256], i;
+  if (n > 256) n = 256;
+  for (i = 1; i < n; ++i) made[i] = pthread_create(&tid[i], NULL, fditk_job_run, jobs + i) == 0;
+  fditk_job_run(jobs);
+  for (i = 1; i < n; ++i) {
+    if (made[i]) pthread_join(tid[i], NULL);
+    else fditk_job_run(jobs + i);
+  }
+#else
+  int i;
+  for (i = 0; i < n; ++i) fditk_job_run(jobs + i);
+#endif
+  return 0;
 }
 
 /* Threads: the log is cut into one segment per thread.  Segment j > 0 is run from the
@@ -274,6 +319,7 @@ int fditk_residual_run(const double *t, const double *q, const double *dq, const
                        long n, const double *K, int method, const double *s0, double *r,
                        int threads, long *where) {
   double kmax = 0.0, theta, *send, *zero;
+  struct fditk_job *jobs;
   long where_local = 0, seg;
   int i, j, nthreads, code = FDITK_OK;
   if (!where) where = &where_local;
@@ -289,6 +335,10 @@ int fditk_residual_run(const double *t, const double *q, const double *dq, const
       if (!isfinite(s0[i])) return FDITK_ERR_NONFINITE;
   theta = method == FDITK_TRAPEZOID ? 0.5 : 0.0;
   nthreads = threads > 0 ? threads : fditk_residual_threads();
+  if (nthreads > 256) nthreads = 256;
+#ifndef FDITK_THREADS
+  nthreads = 1;
+#endif
   if (nthreads > n / FDITK_MIN_SEGMENT) nthreads = (int)(n / FDITK_MIN_SEGMENT);
   if (nthreads <= 1) {
     double s_end[FDITK_NV];
@@ -296,19 +346,28 @@ int fditk_residual_run(const double *t, const double *q, const double *dq, const
   }
   seg = (n / nthreads + FDITK_BLOCK - 1) / FDITK_BLOCK * FDITK_BLOCK;
   send = (double *)malloc(sizeof(double) * FDITK_NV * (nthreads + 1));
-  if (!send) return FDITK_ERR_MEMORY;
+  jobs = (struct fditk_job *)malloc(sizeof(struct fditk_job) * nthreads);
+  if (!send || !jobs) {
+    free(send);
+    free(jobs);
+    return FDITK_ERR_MEMORY;
+  }
   zero = send + FDITK_NV * nthreads;
   memset(zero, 0, sizeof(double) * FDITK_NV);
-#pragma omp parallel for num_threads(nthreads) schedule(static, 1) reduction(|: code)
   for (j = 0; j < nthreads; ++j) {
-    const long a = j * seg, b = j == nthreads - 1 ? n : (j + 1) * seg;
-    long w = 0;
-    if (j == 0)
-      code |= fditk_segment(t, q, dq, tau, 0, 0, b, K, kmax, theta, s0, r, send, &w) != 0;
-    else
-      code |= fditk_segment(t, q, dq, tau, a - 1, a, b, K, kmax, theta, zero, r,
-                            send + j * FDITK_NV, &w) != 0;
+    struct fditk_job *jb = jobs + j;
+    jb->t = t; jb->q = q; jb->dq = dq; jb->tau = tau; jb->K = K; jb->r = r;
+    jb->kmax = kmax; jb->theta = theta; jb->s_end = send + j * FDITK_NV;
+    jb->a = j * seg;
+    jb->b = j == nthreads - 1 ? n : (j + 1) * seg;
+    jb->start = j ? jb->a - 1 : 0;      /* segment j > 0: from the sample before, s = 0 */
+    jb->s0 = j ? zero : s0;
+    jb->where = 0;
+    jb->code = FDITK_OK;
   }
+  code = fditk_spawn(jobs, nthreads);
+  for (j = 0; j < nthreads; ++j) code |= jobs[j].code != 0;
+  free(jobs);
   if (code) {           /* a refused sample: the one-thread run finds the first */
     double s_end[FDITK_NV];
     free(send);

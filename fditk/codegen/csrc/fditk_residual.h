@@ -58,8 +58,9 @@ int fditk_residual_step(fditk_residual_state *st, double t, const double *q, con
 /* Whole log: row-major (n, FDITK_NV) arrays; method as above; s0 (initial integrator
  * state) may be NULL for s_0 = p_0.  The same numbers as the online step in a loop (to
  * rounding), computed for blocks of samples at once: the ingredients of FDITK_BLOCK
- * samples vectorised across samples, blocks in `threads` threads (0: all cores, with
- * OpenMP; 1: this thread), then the sequential scan.  Stops at the first refused sample
+ * samples vectorised across samples, one segment of the log per thread (`threads`: 0 for
+ * the cores this process may use, 1 for this thread; threads exist only when built with
+ * -DFDITK_THREADS -pthread, and only during the call), then the sequential scan.  Stops at the first refused sample
  * and returns its code with its index in *where (may be NULL): rows before it are
  * written; on FDITK_ERR_OVERFLOW its row of r is NaN.  fditk_residual_threads gives the
  * default count.  fditk_residual_batch is the online step in a loop (same arguments and
