@@ -215,3 +215,67 @@ def test_cached_library_checked_against_its_sidecar(tmp_path, monkeypatch, caplo
     # and the rebuilt library runs
     g = fditk.MomentumResidual(fditk.load_robot("planar_2r"), backend="c")
     assert g.library == so
+
+
+_RUN_C = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include "fditk_residual.h"
+/* reads n, then n rows "t q dq tau"; prints the batch (2 threads) and the step loop */
+int main(void) {
+  long n, k, where = -1;
+  int i, code;
+  double K[FDITK_NV], *t, *q, *dq, *tau, *r1, *r2;
+  if (scanf("%ld", &n) != 1) return 1;
+  t = malloc(8 * n); q = malloc(8 * n * FDITK_NV); dq = malloc(8 * n * FDITK_NV);
+  tau = malloc(8 * n * FDITK_NV); r1 = malloc(8 * n * FDITK_NV); r2 = malloc(8 * n * FDITK_NV);
+  for (k = 0; k < n; ++k) {
+    if (scanf("%lf", &t[k]) != 1) return 1;
+    for (i = 0; i < FDITK_NV; ++i) if (scanf("%lf", &q[k * FDITK_NV + i]) != 1) return 1;
+    for (i = 0; i < FDITK_NV; ++i) if (scanf("%lf", &dq[k * FDITK_NV + i]) != 1) return 1;
+    for (i = 0; i < FDITK_NV; ++i) if (scanf("%lf", &tau[k * FDITK_NV + i]) != 1) return 1;
+  }
+  for (i = 0; i < FDITK_NV; ++i) K[i] = 40.0;
+  code = fditk_residual_run(t, q, dq, tau, n, K, FDITK_TRAPEZOID, NULL, r1, 2, &where);
+  if (code) return 10;
+  code = fditk_residual_batch(t, q, dq, tau, n, K, FDITK_TRAPEZOID, NULL, r2);
+  if (code) return 11;
+  for (k = 0; k < n * FDITK_NV; ++k) printf("%.17g %.17g\n", r1[k], r2[k]);
+  q[1500 * FDITK_NV + 2] = 0.0 / 0.0;
+  code = fditk_residual_run(t, q, dq, tau, n, K, FDITK_TRAPEZOID, NULL, r1, 2, &where);
+  fprintf(stderr, "refused: code %d at sample %ld\n", code, where);
+  return 0;
+}
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+def test_codegen_sources_vectorised_threaded_batch_from_c(tmp_path):
+    """The written sources built with the fast flags `fditk codegen` prints: the threaded
+    block batch called from C equals the step loop and Pinocchio, and names a NaN."""
+    from fditk.codegen.build import FAST_FLAGS, FAST_LIBS
+    from fditk.residuals import write_residual_sources
+
+    robot = fditk.load_robot("ur5")
+    src = write_residual_sources(robot, tmp_path / "src", 40.0)
+    assert "-march=native" in src.build_command(fast=True)
+    (tmp_path / "run.c").write_text(_RUN_C)
+    exe = tmp_path / "run"
+    build = subprocess.run(["gcc", "-O3", *FAST_FLAGS, "-o", str(exe), str(tmp_path / "run.c"),
+                            str(src.files["driver"]), str(src.files["functions"]),
+                            "-I", str(src.folder), *FAST_LIBS, "-lm"],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    n = 2 * 16 * 64 + 9
+    t, q, dq, tau = random_log(robot, n, seed=6)
+    text = f"{n}\n" + "\n".join(" ".join(f"{v:.17g}" for v in np.concatenate(
+        [[t[k]], q[k], dq[k], tau[k]])) for k in range(n))
+    run = subprocess.run([str(exe)], input=text, capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    out = np.loadtxt(run.stdout.splitlines()).reshape(n, robot.nv, 2)
+    scale = np.abs(out[..., 1]).max()
+    assert scale > 0.1 and np.abs(out[..., 0] - out[..., 1]).max() <= 1e-12 * scale
+    np.testing.assert_allclose(out[:300, :, 0], pin_reference_residual(
+        robot, t[:300], q[:300], dq[:300], tau[:300], 40.0), atol=1e-9)
+    assert "refused: code -3 at sample 1500" in run.stderr
