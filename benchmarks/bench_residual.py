@@ -6,8 +6,9 @@ cores; the same generated batch ``fditk_residual_run`` called from C
 loop (``fditk_residual_batch``, the batch path before the block code); the online step
 from Python (C step through the extension, and the CasADi buffer path it replaced);
 Pinocchio's Python API per sample; and, where g++ and the Pinocchio and Eigen headers
-are found, Pinocchio's C++ API per sample (``bench_residual_pinocchio.cpp``: crba +
-computeCoriolisMatrix + computeGeneralizedGravity, -O3 -march=native).
+are found, Pinocchio in C++ per sample (``bench_residual_pinocchio.cpp``, -O3
+-march=native): a fused O(n) loop (kinematics, joint axes, one backward pass for p and
+beta) and the API loop (crba + computeCoriolisMatrix + computeGeneralizedGravity).
 
 Rates are best of ``--repeat`` wall-clock runs; the single-thread rows also give the
 process CPU time, which a loaded machine does not inflate.  Ratios are of rates measured
@@ -174,7 +175,7 @@ def main(n=1_000_000, repeat=5):
         data = Path(tmp) / "data.bin"
         write_data(data, t, q, dq, tau)
         exe, why = c_caller()
-        rate_c = cpu_c = None
+        rate_c = cpu_c = rate_api = cpu_api = None
         if exe:
             out = subprocess.run([str(exe), str(one.library), str(data), str(K), "1",
                                   str(repeat)], capture_output=True, text=True)
@@ -195,18 +196,25 @@ def main(n=1_000_000, repeat=5):
             data2 = Path(tmp) / "data2.bin"
             write_data(data2, t[:n_cpp], q[:n_cpp], dq[:n_cpp], tau[:n_cpp])
             rbin = Path(tmp) / "r.bin"
-            out = subprocess.run([str(exe), str(mbin), str(data2), str(rbin), str(K),
-                                  str(repeat)], capture_output=True, text=True)
-            if out.returncode == 0:
+            for mode, label in (("fused", "Pinocchio C++ fused O(n) loop, 1 thread"),
+                                ("api", "Pinocchio C++ API loop (crba+Coriolis), 1 thread")):
+                out = subprocess.run([str(exe), str(mbin), str(data2), str(rbin), str(K),
+                                      str(repeat), mode], capture_output=True, text=True)
+                if out.returncode != 0:
+                    notes.append(f"Pinocchio C++ {mode} loop failed (code {out.returncode}): "
+                                 f"{out.stderr.strip()[-300:]}")
+                    continue
                 wall, cpu = map(float, out.stdout.split())
-                rate_cpp = row("Pinocchio C++ API loop, 1 thread", n_cpp, wall, cpu)
-                cpu_cpp = n_cpp / cpu
+                rate = row(label, n_cpp, wall, cpu)
                 r_cpp = np.fromfile(rbin).reshape(n_cpp, nv)
-                err_cpp = float(np.abs(r_cpp - r1[:n_cpp]).max())
-            else:
-                notes.append(f"Pinocchio C++ loop failed: {out.stderr.strip()[-300:]}")
+                err = float(np.abs(r_cpp - r1[:n_cpp]).max())
+                err_cpp = err if err_cpp is None else max(err_cpp, err)
+                if mode == "fused":
+                    rate_cpp, cpu_cpp = rate, n_cpp / cpu
+                else:
+                    rate_api, cpu_api = rate, n_cpp / cpu
         else:
-            notes.append(f"Pinocchio C++ loop not built: {why}")
+            notes.append(f"Pinocchio C++ loops not built: {why}")
 
     n_pin = min(n, 20_000)
     sl = slice(0, n_pin)
@@ -264,15 +272,19 @@ def main(n=1_000_000, repeat=5):
           "(blocks of samples vs one at a time)")
     ratio("fditk all cores / 1 thread", rate_all / rate_1)
     if rate_cpp:
-        ratio("fditk 1 thread / Pinocchio C++ API loop", rate_1 / rate_cpp, cpu_1 / cpu_cpp)
-        ratio("fditk all cores / Pinocchio C++ API loop", rate_all / rate_cpp)
+        ratio("fditk 1 thread / Pinocchio C++ fused loop", rate_1 / rate_cpp, cpu_1 / cpu_cpp,
+              "(goal >= 6)")
+        ratio("fditk all cores / Pinocchio C++ fused loop", rate_all / rate_cpp, None,
+              "(goal >= 10)")
+    if rate_api:
+        ratio("fditk 1 thread / Pinocchio C++ API loop", rate_1 / rate_api, cpu_1 / cpu_api)
     ratio("fditk 1 thread / Pinocchio Python loop", rate_1 / rate_pin, cpu_1 / cpu_pin)
     print(f"online step: {wo / n_on * 1e6:.2f} us per call wall, {co / n_on * 1e6:.2f} us CPU "
           f"(goal <= 1 us; the CasADi buffer path: {wb / n_on * 1e6:.2f} us wall, "
           f"{cb / n_on * 1e6:.2f} us CPU)")
     print(f"max |r - r_reference| = {err:.2e} N m (Pinocchio Python loop, all cores, C step "
           f"loop; max |r| = {float(np.abs(r1).max()):.0f} N m)"
-          + (f"; vs Pinocchio C++ {err_cpp:.2e}" if err_cpp is not None else ""))
+          + (f"; vs Pinocchio C++ loops {err_cpp:.2e}" if err_cpp is not None else ""))
     for note in notes:
         print("note:", note)
 
