@@ -60,11 +60,12 @@ int fditk_residual_step(fditk_residual_state *st, double t, const double *q, con
  * rounding), computed for blocks of samples at once: the ingredients of FDITK_BLOCK
  * samples vectorised across samples, one segment of the log per thread (`threads`: 0 for
  * the cores this process may use, 1 for this thread; threads exist only when built with
- * -DFDITK_THREADS -pthread, and only during the call), then the sequential scan.  Stops at the first refused sample
- * and returns its code with its index in *where (may be NULL): rows before it are
- * written; on FDITK_ERR_OVERFLOW its row of r is NaN.  fditk_residual_threads gives the
- * default count.  fditk_residual_batch is the online step in a loop (same arguments and
- * codes, one sample at a time: the reference fditk_residual_run is tested against). */
+ * -DFDITK_THREADS -pthread, and only during the call), then the sequential scan.
+ * Stops at the first refused sample and returns its code with its index in *where (may
+ * be NULL): rows before it are written; on FDITK_ERR_OVERFLOW its row of r is NaN.
+ * fditk_residual_threads gives the default count.  fditk_residual_batch is the online
+ * step in a loop (same arguments and codes, one sample at a time: the reference
+ * fditk_residual_run is tested against). */
 int fditk_residual_run(const double *t, const double *q, const double *dq, const double *tau,
                        long n, const double *K, int method, const double *s0, double *r,
                        int threads, long *where);
