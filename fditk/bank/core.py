@@ -161,7 +161,7 @@ A bank of learned RBF FI observers (estimator API).
                  extrapolation=0.02, learning="auto", drift_tol=0.1, ridge=1e-3,
                  input_dynamics="auto", sensor_faults=None, sensor_groups=None,
                  threshold_rule="peak", rbf_inputs="auto", backend="auto", progress=False,
-                 a=None):
+                 model_class="auto", fi_signal="sum", a=None):
         if a is not None:
             warnings.warn("ObserverBank(a=...) is deprecated; use observer_gain=...",
                           DeprecationWarning, stacklevel=2)
@@ -189,6 +189,8 @@ A bank of learned RBF FI observers (estimator API).
         self.rbf_inputs = rbf_inputs
         self.backend = backend
         self.progress = progress
+        self.model_class = model_class
+        self.fi_signal = fi_signal
 
     @property
     def a(self) -> float:
@@ -205,8 +207,19 @@ A bank of learned RBF FI observers (estimator API).
 
     @property
     def settle_(self) -> float:
-        """Start of each log [s] left out of thresholds and decisions."""
-        return self.T + 3.0 / self.observer_gain if self.settle is None else float(self.settle)
+        """Start of each log [s] left out of thresholds and decisions: ``T + 3 /
+        observer_gain`` for the RBF class, the input history's warm-up plus ``T`` for
+        the output-error class."""
+        if self.settle is not None:
+            return float(self.settle)
+        if getattr(self, "model_class_", "rbf") == "oe":
+            return self.oe_spec_.warmup + self.T_
+        return self.T_ + 3.0 / self.observer_gain
+
+    @property
+    def T_(self) -> float:
+        """The FI window used [s] (``T``)."""
+        return float(self.T)
 
     @property
     def hypothesis_names_(self) -> list:
@@ -252,8 +265,26 @@ A bank of learned RBF FI observers (estimator API).
          self.u_scale_) = _learn.normalisation(logs_by_mode, self.y_names_)
         self.y_resolution_, excitation_notes = _learn.check_excitation(
             logs_by_mode, self.y_names_, self.u_names_)
+        self.notes_ = list(excitation_notes)
+        cls = self.model_class
+        if cls == "auto":
+            from fditk.bank.selection_cv import choose_class
+
+            choose_class(self, logs_by_mode)
+        elif cls == "oe":
+            self._fit_oe(logs_by_mode)
+        else:
+            self._fit_rbf(logs_by_mode)
+        from fditk.bank.separability import separability
+
+        self.separability_ = separability(self, logs_by_mode)
+        self.notes_ += self.separability_["warnings"]
+        return self
+
+    def _fit_rbf(self, logs_by_mode):
+        self.model_class_ = "rbf"
         sel, note = _learn.choose_rbf_inputs(self, logs_by_mode)
-        self.notes_ = excitation_notes + ([note] if note else [])
+        self.notes_ += [note] if note else []
         self.lattice_ = _learn.make_lattice(sel, self.n_centers, self.max_neurons, self.width,
                                             self.region_margin)
         self.input_dynamics_ = _learn.resolve_input_dynamics(self, logs_by_mode)
@@ -262,10 +293,41 @@ A bank of learned RBF FI observers (estimator API).
         self.notes_ += notes
         self.weights_ = {mode: merge(self.local_models_[mode], rule=self.merge_rule)[0]
                          for mode in self.modes_}
+        self._finish(logs_by_mode)
+
+    def _fit_oe(self, logs_by_mode):
+        from fditk.bank import oe
+        from fditk.bank.rbf import LocalModel
+
+        self.model_class_ = "oe"
+        self.lattice_ = None
+        dyn = self.input_dynamics
+        # the features carry the input history: no separate dead time and lag unless given
+        self.input_dynamics_ = (InputDynamics.none(len(self.u_names_)) if dyn == "auto"
+                                else _learn.resolve_input_dynamics(self, logs_by_mode))
+        (self.oe_spec_, self.oe_scores_, self.oe_equations_, self.weights_,
+         self.error_scale_) = oe.fit_oe(self, logs_by_mode)
+        self.local_models_ = {m: [LocalModel(None, None, float("nan"), lg.path)
+                                  for lg in logs] for m, logs in logs_by_mode.items()}
+        self.learning_ = {m: "ridge" for m in self.modes_}
+        self.adaptive_drift_ = {}
+        self._finish(logs_by_mode)
+
+    def _finish(self, logs_by_mode):
         (self.thresholds_, self.correction_thresholds_,
          self.loo_peaks_) = leave_one_out_thresholds(self, logs_by_mode)
         self.drift_ = {m: [lm.drift for lm in v] for m, v in self.local_models_.items()}
-        return self
+
+    def held_out_weights(self, mode, j):
+        """The weights of ``mode`` learned without its training log ``j`` (for the
+        leave-one-out thresholds and the separability estimate)."""
+        if self.model_class_ == "oe":
+            from fditk.bank.oe import held_out_weights
+
+            return held_out_weights(self, mode, j)
+        from fditk.bank.thresholds import _held_out_weights
+
+        return _held_out_weights(self.local_models_[mode], j, self.merge_rule)
 
     def _check_fitted(self):
         if not hasattr(self, "weights_"):
@@ -307,9 +369,14 @@ A bank of learned RBF FI observers (estimator API).
     def observer_signals(self, t, y, u, weights):
         """FI signals of observers with ``weights`` (list of K arrays) on ``t`` (n,) [s],
         ``y`` (n, p), effective inputs ``u`` (n, m): ``(signals (n, K), valid (n,),
-        errors (n, K, p))`` (see :func:`fditk.bank.observers.fi_signals`)."""
+        errors (n, K, p))`` (see :func:`fditk.bank.observers.fi_signals`; for the
+        output-error class :func:`fditk.bank.oe.oe_signals`)."""
+        if getattr(self, "model_class_", "rbf") == "oe":
+            from fditk.bank.oe import oe_signals
+
+            return oe_signals(self, t, y, u, weights, self.T_)
         return _fi_signals(t, self.normalized_outputs(y), self.normalized_inputs(u),
-                           self.lattice_, weights, self.observer_gain, self.T)
+                           self.lattice_, weights, self.observer_gain, self.T_)
 
     def hypothesis_signals(self, t, y, u, W):
         """FI signals ``(n, H)`` and correction sizes ``(n, H)`` of the sensor hypotheses

@@ -23,10 +23,20 @@ def bank_to_dict(bank) -> dict:
         "outputs": [f"y_{n}" for n in yn],
         "inputs": [f"u_{n}" for n in bank.u_names_],
         "n_logs": {m: len(v) for m, v in bank.local_models_.items()},
-        "lattice": {"inputs": [f"y_{yn[i]}" for i in bank.lattice_.inputs],
-                    "centers_per_output": [int(k) for k in bank.lattice_.n],
-                    "neurons": bank.lattice_.n_neurons,
-                    "width": bank.lattice_.width},
+        "model_class": getattr(bank, "model_class_", "rbf"),
+        "lattice": None if bank.lattice_ is None else {
+            "inputs": [f"y_{yn[i]}" for i in bank.lattice_.inputs],
+            "centers_per_output": [int(k) for k in bank.lattice_.n],
+            "neurons": bank.lattice_.n_neurons, "width": bank.lattice_.width},
+        "output_error": None if getattr(bank, "oe_spec_", None) is None else {
+            "features": bank.oe_spec_.to_dict(),
+            "cross_validation": [{"features": d, "heldout_rms": r}
+                                 for d, r in getattr(bank, "oe_scores_", [])],
+            "error_scale": {f"y_{n}": float(v) for n, v in zip(yn, bank.error_scale_)}},
+        "model_selection": getattr(bank, "model_selection_", None),
+        "separability": getattr(bank, "separability_", None),
+        "fi_window": bank.T_,
+        "settle": bank.settle_,
         "region": {f"y_{n}": [float(bank.y_center_[i] - bank.y_scale_[i]),
                               float(bank.y_center_[i] + bank.y_scale_[i])]
                    for i, n in enumerate(yn)},
@@ -42,13 +52,45 @@ def bank_to_dict(bank) -> dict:
     })
 
 
+def learning_line(bank) -> str:
+    """One phrase: which learning was used for which modes, and why."""
+    used = dict(bank.learning_)
+    kinds = sorted(set(used.values()))
+    drift = getattr(bank, "adaptive_drift_", {}) or {}
+    if len(kinds) == 1:
+        head = f"{kinds[0]} for all {len(used)} modes"
+    else:
+        head = "; ".join(f"{k} for " + ", ".join(m for m, h in used.items() if h == k)
+                         for k in kinds)
+    if bank.learning == "auto" and "batch" in kinds and drift:
+        d = [drift[m] for m, h in used.items() if h == "batch" and m in drift]
+        head += (f" (the adaptive identifier's weights did not settle: median drift "
+                 f"{min(d):.2f}-{max(d):.2f} over the averaging window > drift_tol "
+                 f"{bank.drift_tol})")
+    elif bank.learning == "auto" and kinds == ["adaptive"]:
+        head += f" (its weights settled within drift_tol {bank.drift_tol})"
+    elif bank.learning != "auto":
+        head += f" (learning={bank.learning!r})"
+    return head
+
+
 def bank_summary(bank) -> str:
     """Notes, lattice, learning used, input dynamics and the mode/threshold table."""
     lines = [f"note: {note}" for note in bank.notes_]
     lat = bank.lattice_
-    lines.append(f"lattice: {[int(k) for k in lat.n]} centres per output "
-                 f"({lat.n_neurons} neurons); learning: " +
-                 ", ".join(f"{m}={h}" for m, h in bank.learning_.items()))
+    sel = getattr(bank, "model_selection_", None)
+    if sel:
+        lines.append(f"model class: {sel['chosen']} ({sel['why']})")
+    if lat is not None:
+        lines.append(f"lattice: {[int(k) for k in lat.n]} centres per output "
+                     f"({lat.n_neurons} neurons); learning: " +
+                     ", ".join(f"{m}={h}" for m, h in bank.learning_.items()))
+    else:
+        sp = bank.oe_spec_
+        lines.append(f"output-error predictor: input filter {sp.tau:g} s, delays 0..{sp.max_delay:g} s "
+                     f"every {sp.step:g} s, degree {sp.degree} (chosen by leave-one-log-out "
+                     "prediction error); ridge least squares per mode")
+    lines.append(f"FI window T = {bank.T_:g} s; decisions from {bank.settle_:.2f} s into a log")
     dyn = bank.input_dynamics_
     lines.append("input dynamics: " + ("none" if dyn.is_identity else ", ".join(
         f"u_{n} delay {d:.3g} s lag {g:.3g} s" for n, d, g in

@@ -230,12 +230,17 @@ def resolve_input_dynamics(bank, logs_by_mode) -> InputDynamics:
     if spec != "auto":
         raise BankError(f"ObserverBank: input_dynamics={spec!r}; choose 'auto', 'none' "
                         "or {'delay': [...], 'lag': [...]}")
-    bar = progress_bar(1, "input dynamics", bank.progress)
+    state = {}
+
+    def prog(k, tot):
+        if "bar" not in state:
+            state["bar"] = progress_bar(tot, "input dynamics", True, unit="fit")
+        state["bar"](k)
     dyn = estimate_input_dynamics(
         logs_by_mode, bank.normalized_outputs, bank.normalized_inputs,
-        inputs=list(bank.lattice_.inputs),
-        progress=(lambda k, tot: bar(k / tot)) if bank.progress else None)
-    bar(None)
+        inputs=list(bank.lattice_.inputs), progress=prog if bank.progress else None)
+    if "bar" in state:
+        state["bar"](None)
     return dyn
 
 
@@ -274,10 +279,6 @@ def learn_modes(bank, logs_by_mode):
             drift = float(np.nanmedian([lm.drift for lm in models]))
             adaptive_drift[mode] = drift
             if bank.learning == "auto" and not drift <= bank.drift_tol:
-                notes.append(
-                    f"mode {mode!r}: the adaptive identifier's weights did not settle "
-                    f"(median drift {drift:.2f} over the averaging window > drift_tol "
-                    f"{bank.drift_tol}); using the batch least-squares weights")
                 how = "batch"
         if how == "batch":
             models = learn_batch(bank.lattice_, data, a=a, ridge=bank.ridge,
@@ -288,6 +289,11 @@ def learn_modes(bank, logs_by_mode):
         learning[mode] = how
         done += len(logs)
     bar(None)
+    if bank.learning == "auto":
+        from fditk.bank.describe import learning_line
+
+        bank.learning_, bank.adaptive_drift_ = learning, adaptive_drift
+        notes.append("learning: " + learning_line(bank))
     return local_models, learning, adaptive_drift, notes
 
 
@@ -310,14 +316,14 @@ def check_in_region(bank, log) -> None:
             "extrapolation")
 
 
-def progress_bar(total, desc, enabled):
+def progress_bar(total, desc, enabled, unit="log"):
     """``update(k)`` for a tqdm bar of ``total`` steps when ``enabled`` (``update(None)``
     closes it); a no-op otherwise (the library shows progress only when asked)."""
     if not enabled:
         return lambda k: None
     from tqdm import tqdm
 
-    bar = tqdm(total=total, desc=desc, unit="log", leave=False)
+    bar = tqdm(total=total, desc=desc, unit=unit, leave=False)
 
     def update(k):
         if k is None:

@@ -87,10 +87,9 @@ def leave_one_out_thresholds(bank, logs_by_mode):
     hyp_sigs = [[] for _ in hyps]
     hyp_beta = [[] for _ in hyps]
     for mode in bank.modes_:
-        models = bank.local_models_[mode]
         peaks, sigs = [], []
         for j, lg in enumerate(logs_by_mode[mode]):
-            W = _held_out_weights(models, j, bank.merge_rule)
+            W = bank.held_out_weights(mode, j)
             ue = bank.effective_inputs(lg)
             sig = bank.observer_signals(lg.t, lg.y, ue, [W])[0][:, 0]
             keep = (lg.t - lg.t[0]) >= bank.settle_
