@@ -156,7 +156,7 @@ A bank of learned RBF FI observers (estimator API).
     """
 
     def __init__(self, *, n_centers=None, max_neurons=300, width=1.0, region_margin=0.1,
-                 observer_gain=5.0, gamma=10.0, sigma=1e-3, average_window=(0.5, 1.0), T=0.5,
+                 observer_gain=5.0, gamma=10.0, sigma=1e-3, average_window=(0.5, 1.0), T="auto",
                  merge_rule="excitation", threshold_margin=1.2, settle=None,
                  extrapolation=0.02, learning="auto", drift_tol=0.1, ridge=1e-3,
                  input_dynamics="auto", sensor_faults=None, sensor_groups=None,
@@ -218,7 +218,10 @@ A bank of learned RBF FI observers (estimator API).
 
     @property
     def T_(self) -> float:
-        """The FI window used [s] (``T``)."""
+        """The FI window used [s]: ``T``, or for ``T="auto"`` the one chosen on the
+        training logs (:mod:`fditk.bank.tuning`; 0.5 s before fitting)."""
+        if self.T == "auto":
+            return float(getattr(self, "fi_window_", 0.5))
         return float(self.T)
 
     @property
@@ -254,7 +257,7 @@ A bank of learned RBF FI observers (estimator API).
             never moves (:func:`fditk.bank.learning.check_excitation`).
         """
         check_params(self)
-        ref = _learn.check_training_logs(logs_by_mode, self.T)
+        ref = _learn.check_training_logs(logs_by_mode, 0.25 if self.T == "auto" else self.T)
         self.modes_ = list(logs_by_mode)
         self.y_names_ = list(ref.y_names)
         self.u_names_ = list(ref.u_names)
@@ -266,6 +269,7 @@ A bank of learned RBF FI observers (estimator API).
         self.y_resolution_, excitation_notes = _learn.check_excitation(
             logs_by_mode, self.y_names_, self.u_names_)
         self.notes_ = list(excitation_notes)
+        self.separability_ = self.model_selection_ = None
         cls = self.model_class
         if cls == "auto":
             from fditk.bank.selection_cv import choose_class
@@ -277,7 +281,8 @@ A bank of learned RBF FI observers (estimator API).
             self._fit_rbf(logs_by_mode)
         from fditk.bank.separability import separability
 
-        self.separability_ = separability(self, logs_by_mode)
+        if getattr(self, "separability_", None) is None or cls != "auto":
+            self.separability_ = separability(self, logs_by_mode)
         self.notes_ += self.separability_["warnings"]
         return self
 
@@ -314,8 +319,15 @@ A bank of learned RBF FI observers (estimator API).
         self._finish(logs_by_mode)
 
     def _finish(self, logs_by_mode):
-        (self.thresholds_, self.correction_thresholds_,
-         self.loo_peaks_) = leave_one_out_thresholds(self, logs_by_mode)
+        self.tuning_ = None
+        if self.T == "auto":
+            from fditk.bank.tuning import tune_window
+
+            self.tuning_ = {"T": tune_window(self, logs_by_mode)}
+        else:
+            self.fi_window_ = float(self.T)
+            (self.thresholds_, self.correction_thresholds_,
+             self.loo_peaks_) = leave_one_out_thresholds(self, logs_by_mode)
         self.drift_ = {m: [lm.drift for lm in v] for m, v in self.local_models_.items()}
 
     def held_out_weights(self, mode, j):
@@ -366,24 +378,45 @@ A bank of learned RBF FI observers (estimator API).
         Phi = features_u(self.lattice_.features(Z), V)
         return (Phi @ self.weights_[mode]) * self.y_scale_
 
-    def observer_signals(self, t, y, u, weights):
-        """FI signals of observers with ``weights`` (list of K arrays) on ``t`` (n,) [s],
-        ``y`` (n, p), effective inputs ``u`` (n, m): ``(signals (n, K), valid (n,),
-        errors (n, K, p))`` (see :func:`fditk.bank.observers.fi_signals`; for the
-        output-error class :func:`fditk.bank.oe.oe_signals`)."""
+    def observer_signals(self, t, y, u, weights, raw=False):
+        """FI signals of observers with ``weights`` (list of K arrays, the bank's modes
+        in order) on ``t`` (n,) [s], ``y`` (n, p), effective inputs ``u`` (n, m):
+        ``(signals (n, K), valid (n,), errors (n, K, p))`` (see
+        :func:`fditk.bank.observers.fi_signals`; for the output-error class
+        :func:`fditk.bank.oe.oe_signals`).
+
+        With ``fi_signal="component"`` (the paper's per-component signals) the signal of a
+        mode is ``max_i s_i^k / rho_i^k``, each output's own FI signal
+        ``1/T int |e_i^k|`` over its own threshold (so the mode's threshold is 1);
+        ``raw=True`` gives the per-output signals ``(n, K, p)`` instead (for the
+        thresholds)."""
         if getattr(self, "model_class_", "rbf") == "oe":
             from fditk.bank.oe import oe_signals
 
-            return oe_signals(self, t, y, u, weights, self.T_)
-        return _fi_signals(t, self.normalized_outputs(y), self.normalized_inputs(u),
-                           self.lattice_, weights, self.observer_gain, self.T_)
+            sig, valid, e = oe_signals(self, t, y, u, weights, self.T_)
+        else:
+            sig, valid, e = _fi_signals(t, self.normalized_outputs(y),
+                                        self.normalized_inputs(u), self.lattice_, weights,
+                                        self.observer_gain, self.T_)
+        if self.fi_signal != "component":
+            return sig, valid, e
+        from fditk.bank.observers import moving_average
+
+        n, K, p = e.shape
+        comp = moving_average(np.asarray(t, float), np.abs(e).reshape(n, -1), self.T_)[0]
+        comp = comp.reshape(n, K, p)
+        comp[~valid] = np.nan
+        if raw:
+            return comp, valid, e
+        thr = np.asarray(self.component_thresholds_, float)[:K]
+        return np.max(comp / thr[None], axis=2), valid, e
 
     def hypothesis_signals(self, t, y, u, W):
         """FI signals ``(n, H)`` and correction sizes ``(n, H)`` of the sensor hypotheses
         with nominal weights ``W`` (see :func:`fditk.bank.hypotheses.hypothesis_signals`)."""
         return hypothesis_signals(np.asarray(t, float), y, self.normalized_outputs(y),
                                   self.normalized_inputs(u), W, self.lattice_,
-                                  self.hypotheses_, self.y_scale_, self.observer_gain, self.T)
+                                  self.hypotheses_, self.y_scale_, self.observer_gain, self.T_)
 
     def fi_signals(self, log: IOLog, modes=None):
         """``(signals (n, K), valid (n,))`` of the bank's observers on ``log``."""
@@ -459,7 +492,7 @@ A bank of learned RBF FI observers (estimator API).
     def describe(self, source="") -> str:
         """One sentence on the bank (``source``, modes, window, observer gain) for reports."""
         name = f"Observer bank {source}" if source else "Observer bank"
-        return (f"{name}; modes {', '.join(self.modes_)}; FI window T = {self.T} s; "
+        return (f"{name}; modes {', '.join(self.modes_)}; FI window T = {self.T_:g} s; "
                 f"observer gain a = {self.observer_gain} 1/s.")
 
     def save(self, path, force=False):

@@ -107,7 +107,7 @@ def isolate_log(bank, log):
     if (list(log.y_names), list(log.u_names)) != (bank.y_names_, bank.u_names_):
         raise BankError(f"{log.path or 'the log'}: columns y={log.y_names} u={log.u_names}"
                         f" but the bank was learned on y={bank.y_names_} u={bank.u_names_}")
-    check_sampling(log, bank.T)
+    check_sampling(log, bank.T_)
     check_in_region(bank, log)
     ue = bank.effective_inputs(log)
     sig, valid, _ = bank.observer_signals(log.t, log.y, ue,

@@ -35,6 +35,7 @@ def bank_to_dict(bank) -> dict:
             "error_scale": {f"y_{n}": float(v) for n, v in zip(yn, bank.error_scale_)}},
         "model_selection": getattr(bank, "model_selection_", None),
         "separability": getattr(bank, "separability_", None),
+        "tuning": getattr(bank, "tuning_", None),
         "fi_window": bank.T_,
         "settle": bank.settle_,
         "region": {f"y_{n}": [float(bank.y_center_[i] - bank.y_scale_[i]),
@@ -90,7 +91,15 @@ def bank_summary(bank) -> str:
         lines.append(f"output-error predictor: input filter {sp.tau:g} s, delays 0..{sp.max_delay:g} s "
                      f"every {sp.step:g} s, degree {sp.degree} (chosen by leave-one-log-out "
                      "prediction error); ridge least squares per mode")
-    lines.append(f"FI window T = {bank.T_:g} s; decisions from {bank.settle_:.2f} s into a log")
+    tun = getattr(bank, "tuning_", None)
+    lines.append(f"FI window T = {bank.T_:g} s" + (f" (chosen: {tun['T']['why']})" if tun else "")
+                 + f"; decisions from {bank.settle_:.2f} s into a log")
+    sep = getattr(bank, "separability_", None)
+    if sep:
+        lines.append(f"separability on held-out training logs: worst mode isolated in "
+                     f"{100 * sep['correct']:.0f} % of its samples, smallest margin "
+                     f"{sep['min_margin']:.3g}x" if sep["min_margin"] is not None else
+                     "separability: one mode")
     dyn = bank.input_dynamics_
     lines.append("input dynamics: " + ("none" if dyn.is_identity else ", ".join(
         f"u_{n} delay {d:.3g} s lag {g:.3g} s" for n, d, g in

@@ -165,9 +165,15 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
 
     if "nominal" in logs_by_mode:
         logs = list(logs_by_mode["nominal"])[:max_logs]
+        group = [0] * len(logs)
     else:
-        per = max(1, max_logs // max(1, len(logs_by_mode)))
-        logs = [lg for v in logs_by_mode.values() for lg in list(v)[:per]]
+        # logs of different modes obey different models: each mode's logs are fitted and
+        # scored among themselves (pooling one log of each mode finds a spurious delay)
+        per = max(2, max_logs // max(1, len(logs_by_mode)))
+        logs, group = [], []
+        for g, v in enumerate(logs_by_mode.values()):
+            logs += list(v)[:per]
+            group += [g] * len(list(v)[:per])
     if len(logs) < 2:
         return InputDynamics(np.zeros(logs[0].u.shape[1]), np.zeros(logs[0].u.shape[1]),
                              {"note": "one log: no held-out check, input dynamics not "
@@ -205,7 +211,8 @@ def estimate_input_dynamics(logs_by_mode, z_of, v_of, *, max_delay=1.5, max_lag=
             Xv = filtfilt(bb, aa, (V[:-1, :, None] * S[:, None, :]).reshape(len(S), -1),
                           axis=0)[pad:-pad:dec]
             blocks.append((np.hstack([Sf, Xv]), Y))
-        return heldout_misfit(blocks)
+        return sum(heldout_misfit([b for b, g in zip(blocks, group) if g == k])
+                   for k in sorted(set(group)))
 
     grid_d = np.arange(0.0, max_delay + 1e-9, 0.1)
     grid_t = np.arange(0.0, max_lag + 1e-9, 0.2)

@@ -80,7 +80,7 @@ class OnlineBank:
 
     def _window_mean(self, t, c):
         """``(c(t) - c(t - T)) / T`` with ``c`` the running integral, interpolated."""
-        T = self.bank.T
+        T = self.bank.T_
         tq = t - T
         ts, cs = self._ts, self._cs
         if tq <= ts[0]:
@@ -159,7 +159,7 @@ class OnlineBank:
             self._t0 = t
         else:
             self._dt[0] = t - self._t
-            if t - self._t > b.T / 2:
+            if t - self._t > b.T_ / 2:
                 self._big_end = t
         self._trigger()
         self._zb[:] = self._zb_next
@@ -171,14 +171,14 @@ class OnlineBank:
         self._l1_prev = l1
         self._ts.append(t)
         self._cs.append(c)
-        tq = t - b.T
+        tq = t - b.T_
         # keep the last sample at or before t - T (needed to interpolate there)
         while len(self._ts) > 2 and self._ts[1] <= tq:
             self._ts.pop(0)
             self._cs.pop(0)
         self._t = t
         K = len(b.modes_)
-        if t - self._t0 < b.T - 1e-9 or self._big_end > tq:
+        if t - self._t0 < b.T_ - 1e-9 or self._big_end > tq:
             sig = np.full(K, np.nan)
         else:
             sig = self._window_mean(t, c)

@@ -13,11 +13,12 @@ __all__ = ["PARAMS", "check_params", "check_extrapolation"]
 PARAMS = ("n_centers", "max_neurons", "width", "region_margin", "observer_gain", "gamma",
           "sigma", "average_window", "T", "merge_rule", "threshold_margin", "settle",
           "extrapolation", "learning", "drift_tol", "ridge", "sensor_faults", "sensor_groups",
-          "threshold_rule", "rbf_inputs")
+          "threshold_rule", "rbf_inputs", "model_class", "fi_signal")
 
 
 #: Positive, finite parameters and what they are (for the messages).
-_POSITIVE = {"observer_gain": "observer gain a [1/s]", "T": "FI signal window [s]",
+_POSITIVE = {"observer_gain": "observer gain a [1/s]",
+             "T": "FI signal window [s], or 'auto' (chosen on the training logs)",
              "width": "Gaussian width (x centre spacing)", "gamma": "learning rate(s)",
              "sigma": "sigma-modification(s)", "ridge": "ridge factor",
              "drift_tol": "largest settled weight drift"}
@@ -57,6 +58,8 @@ def check_params(bank) -> None:
     ``[0, 1]``; ``settle`` None or finite and >= 0 [s].
     """
     for name, what in _POSITIVE.items():
+        if name == "T" and bank.T == "auto":
+            continue
         v = _real(name, getattr(bank, name))
         n_ok = (1, 2) if name in ("gamma", "sigma") else (1,)
         if v.size not in n_ok or not (np.all(np.isfinite(v)) and np.all(v > 0)):
@@ -122,5 +125,16 @@ def check_params(bank) -> None:
     if bank.learning not in ("auto", "adaptive", "batch"):
         raise BankError(f"ObserverBank: learning={bank.learning!r}; choose auto, adaptive "
                         "or batch")
+    if bank.model_class not in ("auto", "rbf", "oe"):
+        raise BankError(f"ObserverBank: model_class={bank.model_class!r}; choose auto (the "
+                        "training logs decide), rbf (the paper's dy/dt = f(y) + g(y) u) or oe "
+                        "(output-error predictor from the input history)")
+    if bank.fi_signal not in ("sum", "component"):
+        raise BankError(f"ObserverBank: fi_signal={bank.fi_signal!r}; choose sum (one signal "
+                        "per mode over the normalised outputs) or component (the paper's: one "
+                        "signal and threshold per output)")
+    if bank.model_class == "oe" and sensor_kinds(bank.sensor_faults):
+        raise BankError("ObserverBank: sensor_faults need model_class='rbf' (the hypotheses "
+                        "correct the RBF observer's state)")
     if bank.backend not in ("auto", "c", "numpy"):
         raise BankError(f"ObserverBank: backend={bank.backend!r}; choose auto, c or numpy")

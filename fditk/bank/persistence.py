@@ -52,7 +52,13 @@ def save_bank(bank, path, force=False) -> Path:
     meta = {"format": FORMAT, "modes": bank.modes_,
             "y_names": bank.y_names_, "u_names": bank.u_names_,
             "params": jsonable(bank.params()),
-            "lattice": jsonable(bank.lattice_.to_dict()),
+            "lattice": None if bank.lattice_ is None else jsonable(bank.lattice_.to_dict()),
+            "model_class": getattr(bank, "model_class_", "rbf"),
+            "oe_spec": None if getattr(bank, "oe_spec_", None) is None
+            else bank.oe_spec_.to_dict(),
+            "model_selection": getattr(bank, "model_selection_", None),
+            "separability": getattr(bank, "separability_", None),
+            "fi_window": bank.T_, "tuning": getattr(bank, "tuning_", None),
             "drift": bank.drift_, "loo_peaks": bank.loo_peaks_,
             "learning_used": bank.learning_, "adaptive_drift": bank.adaptive_drift_,
             "notes": bank.notes_, "hypotheses": bank.hypotheses_,
@@ -67,6 +73,10 @@ def save_bank(bank, path, force=False) -> Path:
               "thresholds": bank.thresholds_}
     if getattr(bank, "y_resolution_", None) is not None:
         arrays["y_resolution"] = bank.y_resolution_
+    if getattr(bank, "error_scale_", None) is not None:
+        arrays["error_scale"] = bank.error_scale_
+    if getattr(bank, "component_thresholds_", None) is not None:
+        arrays["component_thresholds"] = bank.component_thresholds_
     for i, m in enumerate(bank.modes_):
         arrays[f"W_{i}"] = bank.weights_[m]
     buf = io.BytesIO()
@@ -95,11 +105,26 @@ def load_bank(cls, path):
     if "a" in prm:
         prm.setdefault("observer_gain", prm.pop("a"))
     prm["average_window"] = tuple(prm["average_window"])
+    prm.setdefault("model_class", "rbf")
+    prm.setdefault("fi_signal", "sum")
     bank = cls(**prm)
     bank.modes_ = meta["modes"]
     bank.y_names_ = meta["y_names"]
     bank.u_names_ = meta["u_names"]
-    bank.lattice_ = RBFLattice.from_dict(meta["lattice"])
+    bank.lattice_ = None if meta["lattice"] is None else RBFLattice.from_dict(meta["lattice"])
+    bank.model_class_ = meta.get("model_class", "rbf")
+    if bank.model_class_ == "oe":
+        from fditk.bank.oe import OESpec
+
+        bank.oe_spec_ = OESpec(**meta["oe_spec"])
+        bank.error_scale_ = arrays["error_scale"]
+    if "component_thresholds" in arrays:
+        bank.component_thresholds_ = arrays["component_thresholds"]
+    bank.model_selection_ = meta.get("model_selection")
+    bank.separability_ = meta.get("separability")
+    bank.tuning_ = meta.get("tuning")
+    if "fi_window" in meta:
+        bank.fi_window_ = float(meta["fi_window"])
     bank.y_center_ = arrays["y_center"]
     bank.y_scale_ = arrays["y_scale"]
     bank.u_scale_ = arrays["u_scale"]

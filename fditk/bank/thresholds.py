@@ -86,6 +86,8 @@ def leave_one_out_thresholds(bank, logs_by_mode):
     loo_peaks = {}
     hyp_sigs = [[] for _ in hyps]
     hyp_beta = [[] for _ in hyps]
+    if bank.fi_signal == "component":
+        return component_thresholds(bank, logs_by_mode)
     for mode in bank.modes_:
         peaks, sigs = [], []
         for j, lg in enumerate(logs_by_mode[mode]):
@@ -100,7 +102,7 @@ def leave_one_out_thresholds(bank, logs_by_mode):
             ok = keep & np.isfinite(sig)
             if not ok.any():
                 raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
-                                f"window (T={bank.T} s) after settle; check the time "
+                                f"window (T={bank.T_} s) after settle; check the time "
                                 "stamps for gaps")
             peaks.append(float(np.max(sig[ok])))
             sigs.append(sig[ok])
@@ -119,3 +121,38 @@ def leave_one_out_thresholds(bank, logs_by_mode):
                      for h in range(len(hyps))])
     floor = margin * resolution_floor(bank)
     return np.maximum(np.array(thr), floor), corr, loo_peaks
+
+
+def component_thresholds(bank, logs_by_mode):
+    """``fi_signal="component"``: one threshold per mode and output (the paper's),
+    ``rho_i^k`` by the threshold rule on the leave-one-out per-output FI signals, at least
+    the margin times the output's resolution step; sets ``bank.component_thresholds_``
+    ``(K, p)`` and returns the mode thresholds (all 1: the signal is the largest
+    per-output ratio), no correction thresholds and the per-log peaks of that ratio."""
+    if bank.hypotheses_:
+        raise BankError("ObserverBank: sensor_faults need fi_signal='sum'")
+    rule, margin = bank.threshold_rule, bank.threshold_margin
+    K, p = len(bank.modes_), len(bank.y_names_)
+    comp = np.zeros((K, p))
+    per = {}
+    for k, mode in enumerate(bank.modes_):
+        sigs = []
+        for j, lg in enumerate(logs_by_mode[mode]):
+            W = bank.held_out_weights(mode, j)
+            c = bank.observer_signals(lg.t, lg.y, bank.effective_inputs(lg), [W],
+                                      raw=True)[0][:, 0, :]
+            ok = ((lg.t - lg.t[0]) >= bank.settle_) & np.all(np.isfinite(c), axis=1)
+            if not ok.any():
+                raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
+                                "window after settle; use longer training logs")
+            sigs.append(c[ok])
+        per[mode] = sigs
+        for i in range(p):
+            comp[k, i] = threshold([s_[:, i] for s_ in sigs], rule, margin)
+    res = getattr(bank, "y_resolution_", None)
+    if res is not None and getattr(bank, "model_class_", "rbf") == "rbf":
+        comp = np.maximum(comp, margin * np.asarray(res) / np.asarray(bank.y_scale_))
+    bank.component_thresholds_ = comp
+    peaks = {m: [float(np.max(s_ / comp[k])) for s_ in per[m]]
+             for k, m in enumerate(bank.modes_)}
+    return np.ones(K), np.zeros(0), peaks

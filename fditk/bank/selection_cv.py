@@ -1,0 +1,48 @@
+"""The model class chosen by the training data (``model_class="auto"``).
+
+Both classes are learned on the training logs, the paper's RBF form
+``dy/dt = f(y) + g(y) u`` (:mod:`~fditk.bank.rbf`) and the output-error predictor from
+the input history (:mod:`~fditk.bank.oe`, its filter, delays and degree chosen by
+leave-one-log-out prediction error), each with its leave-one-out thresholds; then each
+is scored by the separability estimate of :func:`fditk.bank.separability.separability`
+(held-out training logs of known mode run through the bank and the decision rule).
+The class whose worst mode is isolated on the largest share of its held-out samples
+wins; on a tie (to 1 %), the larger smallest margin between a mode's model and the
+others; on a tie of both, the paper's RBF form.
+"""
+from __future__ import annotations
+
+import copy
+
+__all__ = ["choose_class"]
+
+
+def _score(sep):
+    return (round(sep["correct"], 2), sep["min_margin"] or 0.0)
+
+
+def choose_class(bank, logs_by_mode):
+    """Fit ``bank`` (normalisation done) with the class its training logs favour; sets
+    the fitted attributes of the winner plus ``model_selection_`` and ``separability_``."""
+    from fditk.bank.separability import separability
+
+    cands = {}
+    for cls in ("rbf", "oe"):
+        b = copy.copy(bank)
+        b.notes_ = list(bank.notes_)
+        getattr(b, f"_fit_{cls}")(logs_by_mode)
+        b.separability_ = separability(b, logs_by_mode)
+        cands[cls] = b
+    best = max(cands, key=lambda c: _score(cands[c].separability_))
+    other = "oe" if best == "rbf" else "rbf"
+    sb, so = cands[best].separability_, cands[other].separability_
+    why = (f"held-out training logs isolated as their own mode: worst mode "
+           f"{100 * sb['correct']:.0f} % of the samples vs {100 * so['correct']:.0f} % "
+           f"with {other}; smallest margin {sb['min_margin']:.3g} vs {so['min_margin']:.3g}")
+    bank.__dict__.update({k: v for k, v in cands[best].__dict__.items() if k.endswith("_")})
+    bank.model_selection_ = {
+        "chosen": best, "why": why,
+        "candidates": {c: {"correct": b.separability_["correct"],
+                           "min_margin": b.separability_["min_margin"]}
+                       for c, b in cands.items()}}
+    return bank
