@@ -122,7 +122,7 @@ def _iolog(cols, path=""):
 def trunk_bank():
     train = {m: [_iolog(st.trunk_log(m, seed=[3, k, j])) for j in range(8)]
              for k, m in enumerate(st.MODES)}
-    return ObserverBank().fit(train)
+    return ObserverBank(model_class="rbf", T=0.5).fit(train)   # the paper's RBF form
 
 
 PAPER_MEAN_FI_TIME = {"tube1_blocked": 3.44, "tube2_blocked": 3.34, "pump_voltage": 4.78,
@@ -325,7 +325,7 @@ def test_bad_logs_and_settings_are_named():
         ObserverBank().fit({"nominal": [good[0], nan]})
     coarse = [IOLog(lg.t[::60], lg.y[::60], lg.u[::60], lg.y_names, lg.u_names, lg.path)
               for lg in good]
-    with pytest.raises(BankError, match="n1.csv: sample interval 0.6 s; the FI window T=0.5"):
+    with pytest.raises(BankError, match="n1.csv: sample interval 0.6 s; the FI window T=1.0"):
         ObserverBank().fit({"nominal": coarse})
     with pytest.raises(BankError, match="n_centers"):
         ObserverBank(n_centers=[3, 3]).fit({"nominal": good})
@@ -380,7 +380,8 @@ def test_rbf_inputs_chosen_from_the_data():
     assert all(b < a for a, b in zip(hist, hist[1:]))
     train = {m: [_with_irrelevant_outputs(_iolog(st.trunk_log(m, seed=[9, k, j])), 10 * k + j)
                  for j in range(3)] for k, m in enumerate(["nominal", "pump_voltage"])}
-    bank = ObserverBank(rbf_inputs=["x", "z", "vx", "vz"], input_dynamics="none").fit(train)
+    bank = ObserverBank(rbf_inputs=["x", "z", "vx", "vz"], input_dynamics="none",
+                        model_class="rbf", T=0.5).fit(train)
     assert list(bank.lattice_.inputs) == [0, 1, 2, 3]
     assert bank.to_dict()["lattice"]["inputs"] == ["y_x", "y_z", "y_vx", "y_vz"]
     cols, tc = st.fault_case("pump_voltage", 12)
@@ -395,7 +396,8 @@ def test_rbf_inputs_chosen_from_the_data():
 def small_bank():
     train = {m: [_iolog(st.trunk_log(m, duration=8.0, seed=[2, k, j]), f"{m}_{j}.csv")
                  for j in range(2)] for k, m in enumerate(["nominal", "pump_voltage"])}
-    return ObserverBank(n_centers=3, input_dynamics="none", learning="batch").fit(train)
+    return ObserverBank(n_centers=3, input_dynamics="none", learning="batch",
+                        model_class="rbf", T=0.5).fit(train)
 
 
 @pytest.fixture(scope="module")

@@ -72,7 +72,7 @@ def lagged_logs():
 
 @pytest.fixture(scope="module")
 def lagged_bank(lagged_logs):
-    return ObserverBank().fit(lagged_logs)
+    return ObserverBank(model_class="rbf", T=0.5).fit(lagged_logs)
 
 
 def _cases(mode, n, seed=700):
@@ -104,7 +104,8 @@ def test_lagged_table_one_reduced(lagged_bank):
 @pytest.mark.slow
 def test_without_input_dynamics_the_lagged_plant_fails(lagged_logs):
     """The paper's model class with the raw commands cannot represent the lagged plant."""
-    bank = ObserverBank(input_dynamics="none", learning="batch").fit(lagged_logs)
+    bank = ObserverBank(input_dynamics="none", learning="batch", model_class="rbf",
+                        T=0.5).fit(lagged_logs)
     cases = _cases("tube2_blocked", 3)
     stats = fi_statistics([bank.isolate(lg) for lg, _ in cases], "tube2_blocked",
                           [tc for _, tc in cases])
@@ -124,7 +125,7 @@ def test_online_bank_applies_the_input_dynamics(lagged_bank):
 def sensor_bank(lagged_logs, lagged_bank):
     logs = {m: v for m, v in lagged_logs.items() if m != "sensor_displaced"}
     return ObserverBank(sensor_faults="offset", sensor_groups=[["x", "z"], ["x"], ["z"]],
-                        input_dynamics=lagged_bank.input_dynamics_).fit(logs)
+                        input_dynamics=lagged_bank.input_dynamics_, T=0.5).fit(logs)
 
 
 @pytest.mark.slow
@@ -185,7 +186,8 @@ def test_robust_thresholds_resist_a_glitching_log(lagged_logs):
     y[1500:1520, 0] += 0.02
     spiky = dict(sub, nominal=sub["nominal"][:4] + [IOLog(lg.t, y, lg.u, lg.y_names,
                                                            lg.u_names, "spiky.csv")])
-    kw = dict(input_dynamics={"delay": 0.5, "lag": 0.4}, learning="batch")
+    kw = dict(input_dynamics={"delay": 0.5, "lag": 0.4}, learning="batch", model_class="rbf",
+              T=0.5)
     thr = {}
     for rule in ("peak", "quantile", "robust"):
         thr[rule] = [ObserverBank(threshold_rule=rule, **kw).fit(d).thresholds_[0]

@@ -257,7 +257,10 @@ A bank of learned RBF FI observers (estimator API).
             never moves (:func:`fditk.bank.learning.check_excitation`).
         """
         check_params(self)
-        ref = _learn.check_training_logs(logs_by_mode, 0.25 if self.T == "auto" else self.T)
+        from fditk.bank.tuning import T_GRID
+
+        ref = _learn.check_training_logs(logs_by_mode, max(T_GRID) if self.T == "auto"
+                                         else self.T)
         self.modes_ = list(logs_by_mode)
         self.y_names_ = list(ref.y_names)
         self.u_names_ = list(ref.u_names)
@@ -271,6 +274,8 @@ A bank of learned RBF FI observers (estimator API).
         self.notes_ = list(excitation_notes)
         self.separability_ = self.model_selection_ = None
         cls = self.model_class
+        if cls == "auto" and self.hypotheses_:
+            cls = "rbf"         # the sensor hypotheses correct the RBF observer's state
         if cls == "auto":
             from fditk.bank.selection_cv import choose_class
 

@@ -99,7 +99,7 @@ SPEC_GRID = tuple(OESpec(tau, step, D, deg) for tau in (0.1, 0.3) for step in (0
                   for D in (1.5, 2.5) for deg in (1, 2, 3))
 
 
-def choose_spec(data_by_mode, ridge=1e-3, grid=SPEC_GRID, max_logs=6, stride=4):
+def choose_spec(data_by_mode, ridge=1e-3, grid=SPEC_GRID, max_logs=4, stride=4):
     """The feature set with the least leave-one-log-out prediction error.
 
     Parameters
@@ -186,7 +186,8 @@ def oe_signals(bank, t, y, u, weights, T):
     t = np.asarray(t, float)
     Z = bank.normalized_outputs(y)
     Phi = features(bank.oe_spec_, t, bank.normalized_inputs(u))
-    e = np.stack([Phi @ W - Z for W in weights], axis=1) / bank.error_scale_
+    K, p = len(weights), Z.shape[1]
+    e = ((Phi @ np.hstack(weights)).reshape(len(t), K, p) - Z[:, None, :]) / bank.error_scale_
     sig, valid = moving_average(t, np.abs(e).mean(axis=2), T)
     valid &= (t - t[0]) >= bank.oe_spec_.warmup
     sig[~valid] = np.nan

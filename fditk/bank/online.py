@@ -36,6 +36,12 @@ class OnlineBank:
     def __init__(self, bank, backend="auto"):
         from fditk.codegen.build import compiled
 
+        if getattr(bank, "model_class_", "rbf") != "rbf" or bank.fi_signal != "sum":
+            raise BankError("online bank: only the RBF form with the summed FI signal runs "
+                            "one sample at a time (this bank: model_class "
+                            f"{getattr(bank, 'model_class_', 'rbf')!r}, fi_signal "
+                            f"{bank.fi_signal!r}); isolate whole logs with "
+                            "ObserverBank.isolate, or learn with model_class='rbf'")
         if bank.hypotheses_:
             raise BankError("online bank: the sensor-fault hypotheses are evaluated by "
                             "ObserverBank.isolate on a log; build the bank without "

@@ -8,7 +8,10 @@ is scored by the separability estimate of :func:`fditk.bank.separability.separab
 (held-out training logs of known mode run through the bank and the decision rule).
 The class whose worst mode is isolated on the largest share of its held-out samples
 wins; on a tie (to 1 %), the larger smallest margin between a mode's model and the
-others; on a tie of both, the paper's RBF form.
+others; on a tie of both, the paper's RBF form.  The output-error class is learned
+first (it is cheap); when it separates every pair of modes (no separability warning)
+and isolates every leave-logs-out run of :mod:`~fditk.bank.tuning`, the RBF form is not
+learned (nothing is left to gain on these data, and it costs far more on many outputs).
 """
 from __future__ import annotations
 
@@ -27,18 +30,31 @@ def choose_class(bank, logs_by_mode):
     from fditk.bank.separability import separability
 
     cands = {}
-    for cls in ("rbf", "oe"):
+    for cls in ("oe", "rbf"):
         b = copy.copy(bank)
         b.notes_ = list(bank.notes_)
         getattr(b, f"_fit_{cls}")(logs_by_mode)
         b.separability_ = separability(b, logs_by_mode)
         cands[cls] = b
-    best = max(cands, key=lambda c: _score(cands[c].separability_))
+        runs = (b.tuning_ or {}).get("T", {}).get("grid", [])
+        run_ok = all(r["correct"] == r["runs"] and not r["early"] for r in runs
+                     if r["T"] == b.T_)
+        if cls == "oe" and not b.separability_["warnings"] and run_ok:
+            break           # nothing left to gain on the held-out logs: the RBF form not tried
+    best = max(cands, key=lambda c: (_score(cands[c].separability_), c == "rbf"))
     other = "oe" if best == "rbf" else "rbf"
-    sb, so = cands[best].separability_, cands[other].separability_
-    why = (f"held-out training logs isolated as their own mode: worst mode "
-           f"{100 * sb['correct']:.0f} % of the samples vs {100 * so['correct']:.0f} % "
-           f"with {other}; smallest margin {sb['min_margin']:.3g} vs {so['min_margin']:.3g}")
+    sb = cands[best].separability_
+    if other in cands:
+        so = cands[other].separability_
+        why = (f"held-out training logs isolated as their own mode: worst mode "
+               f"{100 * sb['correct']:.0f} % of the samples vs {100 * so['correct']:.0f} % "
+               f"with {other}; smallest margin {sb['min_margin']:.3g} vs "
+               f"{so['min_margin']:.3g}")
+    else:
+        why = (f"it separates every pair of modes on the held-out training logs (worst "
+               f"mode {100 * sb['correct']:.0f} % of its samples, smallest margin "
+               f"{sb['min_margin']:.3g}x) and isolates every leave-logs-out run: the RBF "
+               "form was not tried")
     bank.__dict__.update({k: v for k, v in cands[best].__dict__.items() if k.endswith("_")})
     bank.model_selection_ = {
         "chosen": best, "why": why,

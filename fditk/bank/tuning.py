@@ -8,8 +8,11 @@ join.  Both modes' models are the ones learned *without* those logs (the others 
 saw them), so the runs are unseen data.  For every candidate window the thresholds
 are measured again (leave-one-out) and the runs isolated by the decision rule; the
 window that isolates the most runs correctly (the second mode at the end, no wrong
-fault before it) wins, ties broken by the shorter mean FI time after the join, then by
-the longer window (fewer false alarms on new data).
+fault before it) wins, ties broken by fewer early decisions, then by the shorter
+window (it answers a fault sooner by about half its length).  The FI times after the
+join are reported but not used: they measure the recovery from the jump between two
+unrelated logs (the input history of one, the outputs of the other), not the onset of
+a fault.
 """
 from __future__ import annotations
 
@@ -75,6 +78,8 @@ def tune_window(bank, logs_by_mode, grid=T_GRID, per_mode=4) -> dict:
     returns the table ``{"grid": [...], "chosen": T, "why": str}``."""
     from fditk.bank.thresholds import leave_one_out_thresholds
 
+    dt = max(float(np.median(np.diff(lg.t))) for v in logs_by_mode.values() for lg in v)
+    grid = [T for T in grid if T >= 2 * dt] or [max(grid)]   # a window spans >= 2 samples
     rows, best, state = [], None, None
     for T in grid:
         bank.fi_window_ = float(T)
@@ -85,7 +90,7 @@ def tune_window(bank, logs_by_mode, grid=T_GRID, per_mode=4) -> dict:
         mean = float(np.mean(r["times"])) if r["times"] else float("inf")
         rows.append({"T": float(T), "runs": r["runs"], "correct": r["correct"],
                      "early": r["early"], "mean_fi_time": mean if r["times"] else None})
-        key = (r["correct"], -round(mean, 2), T)
+        key = (r["correct"], -r["early"], -T)
         if best is None or key > best:
             best, state = key, (float(T), thr, comp)
     bank.fi_window_, thr, comp = state
