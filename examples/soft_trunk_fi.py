@@ -30,7 +30,8 @@ def main(out="examples/out/soft_trunk", fast=False):
     out.mkdir(parents=True, exist_ok=True)
     n_train = 5 if fast else 20
     train = st.write_training_set(out / "train", n_train, duration=30.0, seed=1)
-    bank = ObserverBank(progress=True).fit(read_training_dir(train))
+    # the online bank (generated C) runs the paper's RBF form: ask for it
+    bank = ObserverBank(model_class="rbf", progress=True).fit(read_training_dir(train))
     for note in bank.notes_:
         print("note:", note)
     bank.save(out / "bank.npz", force=True)

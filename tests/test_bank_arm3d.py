@@ -214,3 +214,41 @@ def test_papers_four_mode_setup_works_with_the_defaults():
         s = fi_statistics([fitted.isolate(lg) for lg, _ in items], mode,
                           [tc for _, tc in items])
         assert s["isolated"] == 2 and s["early"] == 0, (mode, s)
+
+
+@pytest.mark.slow
+def test_arm_fmu_agrees_with_direct_simulation(tmp_path):
+    """The arm exported through the ``fditk.fmu_plants`` registry (FMI 3.0 ME) and the
+    direct simulation: same right-hand side, same RK4 -> the same states to round-off,
+    through a segment-3 blockage mid-run (the dead time is the master's: commands are
+    fed delayed)."""
+    from fmpy.validation import validate_fmu
+
+    from fditk.fmu.export import FMUPlant
+    from fditk.plants import fmu_plant
+
+    entry = fmu_plant("soft_arm3d")
+    assert entry is not None and "dead time" in entry.notes[0]
+    path = entry.export(tmp_path / "arm.fmu")
+    assert validate_fmu(str(path)) == []
+    t, u = sa.excitation(4.0, 100.0, rng=3)
+    tc = 2.0
+    ref = sa.simulate_arm(t, u, mode="seg3_blocked", fault_time=tc, noise=False)
+    k_d = int(round(sa.ArmParams().dead_time * 100))
+    ud = np.vstack([np.repeat(u[:1], k_d, axis=0), u[:-k_d]])
+    plant = FMUPlant(path)
+    try:
+        plant.set_state(ref["state"][0])
+        X = [plant.x.copy()]
+        for k in range(len(t) - 1):
+            plant.set([f"u_{i}" for i in sa.INPUTS], ud[k])
+            plant.set(["block_3"], [1.0 if t[k] >= tc else 0.0])
+            X.append(plant.step(t[k + 1] - t[k], substeps=10).copy())
+        X = np.array(X)
+        np.testing.assert_allclose(X, ref["state"], rtol=1e-8, atol=1e-11)
+        plant.set(["offset_y"], [0.005])
+        y = plant.get([f"y_{n}" for n in sa.OUTPUTS])
+        np.testing.assert_allclose(y[:3], sa.arm_outputs()(X[-1], [0, 0.005, 0]).full().ravel()[:3],
+                                   atol=1e-12)
+    finally:
+        plant.close()

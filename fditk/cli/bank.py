@@ -27,11 +27,19 @@ def _in_flags(exc: BankError) -> BankError:
 def _learn_options(args) -> dict:
     """The ObserverBank keywords given on the command line."""
     kw = {}
-    for name in ("observer_gain", "T", "gamma", "sigma", "threshold_margin", "max_neurons",
+    for name in ("observer_gain", "gamma", "sigma", "threshold_margin", "max_neurons",
                  "ridge"):
         v = getattr(args, name)
         if v is not None:
             kw[name] = v
+    if args.T is not None and args.T != "auto":
+        try:
+            kw["T"] = float(args.T)
+        except ValueError:
+            raise UserError(f"--T {args.T!r}: give auto or a window in seconds "
+                            "(e.g. 0.5)") from None
+    kw["model_class"] = args.model_class
+    kw["fi_signal"] = args.fi_signal
     if args.centers is not None:
         kw["n_centers"] = args.centers
     if args.input_dynamics not in ("auto", "none"):
@@ -115,11 +123,14 @@ def register(sub, common, model_args):
     lp = bsub.add_parser(
         "learn", help="learn one RBF model per fault mode and the FI thresholds",
         description="TRAIN_DIR/<mode>/*.csv are logs (t, y_*, u_* columns) recorded in "
-                    "that mode; a folder named 'nominal' is the fault-free mode.  Each log "
-                    "gives a local RBF model of dy/dt = f(y) + g(y) u (adaptive identifier "
-                    "and time-averaged weights, or batch least squares where the adaptive "
-                    "weights do not settle); the local models of a mode are merged by "
-                    "maximum neuron excitation; thresholds come from leave-one-out runs.",
+                    "that mode; a folder named 'nominal' is the fault-free mode.  One model "
+                    "per mode, of the class the training logs separate best: the paper's "
+                    "RBF form dy/dt = f(y) + g(y) u (one local model per log, adaptive "
+                    "identifier or batch least squares, merged by maximum neuron "
+                    "excitation) or an output-error predictor from the input history; "
+                    "thresholds from leave-one-out runs, the FI window from leave-logs-out "
+                    "isolation runs, and a separability report (which pairs of modes the "
+                    "outputs cannot tell apart).",
         epilog="example:\n  fditk bank learn train/ -o bank.npz --json learn.json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     lp.add_argument("train_dir", metavar="TRAIN_DIR")
@@ -132,7 +143,16 @@ def register(sub, common, model_args):
     lp.add_argument("--a", "--observer-gain", dest="observer_gain", type=float,
                     metavar="A", help="observer gain a [1/s] of the identifier and the FI "
                     "observers (default 5)")
-    lp.add_argument("--T", type=float, help="FI signal window [s] (default 0.5)")
+    lp.add_argument("--T", metavar="auto|SECONDS", help="FI signal window [s] (default auto: "
+                    "chosen among 0.25, 0.5, 1 s by leave-logs-out isolation runs built "
+                    "from the training logs)")
+    lp.add_argument("--model-class", choices=["auto", "rbf", "oe"], default="auto",
+                    help="auto (default): chosen by the training logs' separability; rbf: "
+                    "the paper's dy/dt = f(y) + g(y) u; oe: output-error predictor from the "
+                    "input history (filtered, delayed inputs and their products)")
+    lp.add_argument("--fi-signal", choices=["sum", "component"], default="sum",
+                    help="sum (default): one FI signal per mode over the normalised outputs; "
+                    "component: the paper's per-output signals and thresholds")
     lp.add_argument("--gamma", type=float, help="adaptive learning rate (default 10)")
     lp.add_argument("--sigma", type=float, help="sigma-modification (default 1e-3)")
     lp.add_argument("--centers", type=int, help="RBF centres per output (default: automatic)")
