@@ -325,7 +325,7 @@ def test_bad_logs_and_settings_are_named():
         ObserverBank().fit({"nominal": [good[0], nan]})
     coarse = [IOLog(lg.t[::60], lg.y[::60], lg.u[::60], lg.y_names, lg.u_names, lg.path)
               for lg in good]
-    with pytest.raises(BankError, match="n1.csv: sample interval 0.6 s; the FI window T=1.0"):
+    with pytest.raises(BankError, match="n1.csv: sample interval 0.6 s; the FI window T=0.5"):
         ObserverBank().fit({"nominal": coarse})
     with pytest.raises(BankError, match="n_centers"):
         ObserverBank(n_centers=[3, 3]).fit({"nominal": good})

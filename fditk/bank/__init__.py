@@ -12,7 +12,11 @@ Rooms: :mod:`~fditk.bank.core` (:class:`ObserverBank`, the estimator),
 :mod:`~fditk.bank.decision` (the decision rule), :mod:`~fditk.bank.online`
 (:class:`OnlineBank`), :mod:`~fditk.bank.persistence` (``.npz``),
 :mod:`~fditk.bank.result` (:class:`IsolationResult`), :mod:`~fditk.bank.report`
-(PNG + HTML).  The IO-log readers live in :mod:`fditk.io.iolog`.
+(PNG + HTML), :mod:`~fditk.bank.oe` (the output-error model class),
+:mod:`~fditk.bank.selection_cv` (the class chosen by the training logs),
+:mod:`~fditk.bank.tuning` (the FI window by leave-logs-out isolation runs),
+:mod:`~fditk.bank.separability` (pairwise mode confusion on held-out training logs).
+The IO-log readers live in :mod:`fditk.io.iolog`.
 """
 from fditk.bank.core import ObserverBank
 from fditk.bank.online import OnlineBank

@@ -18,7 +18,11 @@ For any plant with measured outputs ``y`` and inputs ``u``:
    (the paper's rule).  With a ``nominal`` mode in the bank, a fault is isolated only
    while the nominal observer is above its threshold.
 
-Beyond the paper (for real pneumatic plants): the inputs can pass through an estimated
+Beyond the paper: the model class can be an output-error predictor from the input
+history (:mod:`~fditk.bank.oe`), chosen by the training logs (:mod:`~fditk.bank.selection_cv`)
+with the FI window (:mod:`~fditk.bank.tuning`), and a separability estimate
+(:mod:`~fditk.bank.separability`) says which modes the outputs cannot tell apart.
+For real pneumatic plants: the inputs can pass through an estimated
 dead time and lag per input before the observers see them (:mod:`~fditk.bank.inputdyn`);
 the constant weights come from batch least squares where the adaptive weights do not
 settle; and sensor-fault hypotheses (:mod:`~fditk.bank.hypotheses`) sit beside the
@@ -77,8 +81,10 @@ A bank of learned RBF FI observers (estimator API).
     average_window : (float, float)
         Fractions of each training log over which the weights are averaged (eq. 7;
         default the second half, after the transient).
-    T : float, s
-        FI signal window (default 0.5).
+    T : float or "auto", s
+        FI signal window.  ``"auto"`` (default): chosen among 0.25, 0.5 and 1 s by
+        leave-logs-out isolation runs built from the training logs
+        (:mod:`fditk.bank.tuning`; the smallest window that isolates the most runs).
     merge_rule : {"excitation", "mean", "first"}
         eq. (11) (default); the plain average; or one local model per mode (no merging).
     threshold_margin : float
@@ -131,6 +137,20 @@ A bank of learned RBF FI observers (estimator API).
         NumPy (same numbers).
     progress : bool
         A tqdm progress bar while learning (default False; the CLI sets it).
+    model_class : {"auto", "rbf", "oe"}
+        The learned model: ``"rbf"`` the paper's ``dy/dt = f(y) + g(y) u`` on an RBF
+        lattice; ``"oe"`` an output-error predictor of the outputs from the filtered,
+        delayed inputs and their products (:mod:`fditk.bank.oe`; its filter, delays and
+        degree chosen by leave-one-log-out prediction error); ``"auto"`` (default): the
+        class whose held-out training logs separate best
+        (:mod:`fditk.bank.selection_cv`), reported in ``model_selection_``.  Options of
+        the RBF form only (``sensor_faults``, ``n_centers``, a list of ``rbf_inputs``)
+        make ``"auto"`` the RBF form.
+    fi_signal : {"sum", "component"}
+        ``"sum"`` (default): one FI signal per mode, the (noise-)normalised output errors
+        summed, one threshold per mode; ``"component"``: the paper's per-output FI
+        signals ``1/T int |e_i|`` with one threshold per mode and output
+        (``component_thresholds_``), a mode below when every output is below its own.
     a : float, optional
         Deprecated name of ``observer_gain`` (DeprecationWarning).
 
@@ -152,6 +172,16 @@ A bank of learned RBF FI observers (estimator API).
         (:func:`fditk.bank.learning.output_resolution`): no threshold lies below
         ``threshold_margin x sum_i y_resolution_i / y_scale_i``
         (:mod:`~fditk.bank.thresholds`).
+    model_class_ : {"rbf", "oe"}
+    model_selection_ : dict or None
+        The candidates' separability scores and why one was chosen (``"auto"``).
+    separability_ : dict
+        The pairwise mode confusion estimate on held-out training logs
+        (:func:`fditk.bank.separability.separability`); its warnings are in ``notes_``.
+    tuning_ : dict or None
+        The FI window candidates' leave-logs-out isolation runs (``T="auto"``).
+    oe_spec_, error_scale_ : the output-error class's features and noise per output
+    component_thresholds_ : (K, p) array (``fi_signal="component"``)
     local_models_, learning_, adaptive_drift_, drift_, loo_peaks_, notes_
     """
 
@@ -257,10 +287,9 @@ A bank of learned RBF FI observers (estimator API).
             never moves (:func:`fditk.bank.learning.check_excitation`).
         """
         check_params(self)
-        from fditk.bank.tuning import T_GRID
-
-        ref = _learn.check_training_logs(logs_by_mode, max(T_GRID) if self.T == "auto"
-                                         else self.T)
+        # with T="auto" the logs must carry the pre-fit window (0.5 s); the tuning drops
+        # the candidates a log's sampling cannot span
+        ref = _learn.check_training_logs(logs_by_mode, self.T_)
         self.modes_ = list(logs_by_mode)
         self.y_names_ = list(ref.y_names)
         self.u_names_ = list(ref.u_names)
@@ -274,8 +303,14 @@ A bank of learned RBF FI observers (estimator API).
         self.notes_ = list(excitation_notes)
         self.separability_ = self.model_selection_ = None
         cls = self.model_class
-        if cls == "auto" and self.hypotheses_:
-            cls = "rbf"         # the sensor hypotheses correct the RBF observer's state
+        rbf_only = [name for name, given in (
+            ("sensor_faults", bool(self.hypotheses_)), ("n_centers", self.n_centers is not None),
+            ("rbf_inputs", self.rbf_inputs not in (None, "auto"))) if given]
+        if cls == "auto" and rbf_only:
+            # options of the RBF form only (the sensor hypotheses correct its state)
+            cls = "rbf"
+            self.notes_.append(f"model class: rbf ({', '.join(rbf_only)} given: options of "
+                               "the RBF form)")
         if cls == "auto":
             from fditk.bank.selection_cv import choose_class
 
@@ -497,7 +532,10 @@ A bank of learned RBF FI observers (estimator API).
     def describe(self, source="") -> str:
         """One sentence on the bank (``source``, modes, window, observer gain) for reports."""
         name = f"Observer bank {source}" if source else "Observer bank"
-        return (f"{name}; modes {', '.join(self.modes_)}; FI window T = {self.T_:g} s; "
+        cls = {"rbf": "RBF form dy/dt = f(y) + g(y) u",
+               "oe": "output-error predictor from the input history"}.get(
+            getattr(self, "model_class_", "rbf"), "")
+        return (f"{name}; {cls}; modes {', '.join(self.modes_)}; FI window T = {self.T_:g} s; "
                 f"observer gain a = {self.observer_gain} 1/s.")
 
     def save(self, path, force=False):

@@ -99,7 +99,7 @@ def bank_summary(bank) -> str:
         lines.append(f"separability on held-out training logs: worst mode isolated in "
                      f"{100 * sep['correct']:.0f} % of its samples, smallest margin "
                      f"{sep['min_margin']:.3g}x" if sep["min_margin"] is not None else
-                     "separability: one mode")
+                     "separability: one mode, nothing to separate")
     dyn = bank.input_dynamics_
     lines.append("input dynamics: " + ("none" if dyn.is_identity else ", ".join(
         f"u_{n} delay {d:.3g} s lag {g:.3g} s" for n, d, g in

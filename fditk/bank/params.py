@@ -18,7 +18,7 @@ PARAMS = ("n_centers", "max_neurons", "width", "region_margin", "observer_gain",
 
 #: Positive, finite parameters and what they are (for the messages).
 _POSITIVE = {"observer_gain": "observer gain a [1/s]",
-             "T": "FI signal window [s], or 'auto' (chosen on the training logs)",
+             "T": "FI signal window [s]",
              "width": "Gaussian width (x centre spacing)", "gamma": "learning rate(s)",
              "sigma": "sigma-modification(s)", "ridge": "ridge factor",
              "drift_tol": "largest settled weight drift"}
@@ -65,7 +65,8 @@ def check_params(bank) -> None:
         if v.size not in n_ok or not (np.all(np.isfinite(v)) and np.all(v > 0)):
             raise BankError(f"ObserverBank: parameter {name}={getattr(bank, name)!r} must "
                             f"be {'one or two' if len(n_ok) == 2 else 'a'} finite, positive "
-                            f"number{'s' if len(n_ok) == 2 else ''} ({what})")
+                            f"number{'s' if len(n_ok) == 2 else ''} ({what})" +
+                            ("; or 'auto', chosen on the training logs" if name == "T" else ""))
     m = _real("threshold_margin", bank.threshold_margin)
     if m.size != 1 or not (np.isfinite(m[0]) and m[0] >= 1):
         raise BankError(f"ObserverBank: parameter threshold_margin={bank.threshold_margin!r} "

@@ -20,6 +20,10 @@ import copy
 __all__ = ["choose_class"]
 
 
+def _fmt(m):
+    return "-" if m is None else f"{m:.3g}x"
+
+
 def _score(sep):
     return (round(sep["correct"], 2), sep["min_margin"] or 0.0)
 
@@ -48,12 +52,12 @@ def choose_class(bank, logs_by_mode):
         so = cands[other].separability_
         why = (f"held-out training logs isolated as their own mode: worst mode "
                f"{100 * sb['correct']:.0f} % of the samples vs {100 * so['correct']:.0f} % "
-               f"with {other}; smallest margin {sb['min_margin']:.3g} vs "
-               f"{so['min_margin']:.3g}")
+               f"with {other}; smallest margin {_fmt(sb['min_margin'])} vs "
+               f"{_fmt(so['min_margin'])}")
     else:
         why = (f"it separates every pair of modes on the held-out training logs (worst "
                f"mode {100 * sb['correct']:.0f} % of its samples, smallest margin "
-               f"{sb['min_margin']:.3g}x) and isolates every leave-logs-out run: the RBF "
+               f"{_fmt(sb['min_margin'])}) and isolates every leave-logs-out run: the RBF "
                "form was not tried")
     bank.__dict__.update({k: v for k, v in cands[best].__dict__.items() if k.endswith("_")})
     bank.model_selection_ = {
