@@ -98,8 +98,7 @@ def tune_window(bank, logs_by_mode, grid=T_GRID, per_mode=4) -> dict:
     if comp is not None:
         bank.component_thresholds_ = comp
     row = next(r for r in rows if r["T"] == bank.fi_window_)
-    why = (f"{row['correct']}/{row['runs']} leave-logs-out isolation runs correct, mean FI "
-           f"time {row['mean_fi_time'] if row['mean_fi_time'] is None else round(row['mean_fi_time'], 2)} s "
-           "after the join (" + ", ".join(
-               f"T={r['T']:g}: {r['correct']}/{r['runs']}" for r in rows) + ")")
+    why = (f"the shortest window with the most leave-logs-out isolation runs correct: "
+           + ", ".join(f"T={r['T']:g} s {r['correct']}/{r['runs']}" +
+                       (f" ({r['early']} early)" if r["early"] else "") for r in rows))
     return {"grid": rows, "chosen": bank.fi_window_, "why": why}
