@@ -301,6 +301,13 @@ A bank of learned RBF FI observers (estimator API).
         self.y_resolution_, excitation_notes = _learn.check_excitation(
             logs_by_mode, self.y_names_, self.u_names_)
         self.notes_ = list(excitation_notes)
+        if "nominal" not in logs_by_mode and len(logs_by_mode) > 1:
+            self.notes_.append(
+                "no 'nominal' mode (the paper's setup): a fault is isolated when its model "
+                "alone is below its threshold; fault-free stretches are explained by none of "
+                "the models, and a fault model close to fault-free behaviour (a small sensor "
+                "offset) can be isolated on them: a 'nominal' folder of fault-free logs gates "
+                "the decisions")
         self.separability_ = self.model_selection_ = None
         cls = self.model_class
         rbf_only = [name for name, given in (

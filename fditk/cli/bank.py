@@ -76,9 +76,6 @@ def cmd_bank_learn(args):
     logs = read_training_dir(args.train_dir)
     print(f"{sum(len(v) for v in logs.values())} training logs in {len(logs)} modes: " +
           ", ".join(f"{m} ({len(v)})" for m, v in logs.items()))
-    if "nominal" not in logs:
-        print("note: no 'nominal' folder: the bank has no fault-free mode, so a fault is "
-              "isolated only by its own observer")
     try:
         bank.fit(logs)
     except BankError as exc:
