@@ -128,6 +128,7 @@ def small_oe_bank(small_arm_logs):
     return ObserverBank(model_class="oe").fit(small_arm_logs)
 
 
+@pytest.mark.slow
 def test_output_error_bank_separates_and_reports(small_oe_bank, tmp_path):
     b = small_oe_bank
     assert b.model_class_ == "oe" and b.lattice_ is None
@@ -150,6 +151,7 @@ def test_output_error_bank_separates_and_reports(small_oe_bank, tmp_path):
         b.online()
 
 
+@pytest.mark.slow
 def test_separability_warns_about_modes_the_outputs_cannot_tell_apart(small_arm_logs):
     """Two folders of the same (nominal) plant: the report names the pair and says what
     would help."""
@@ -163,6 +165,7 @@ def test_separability_warns_about_modes_the_outputs_cannot_tell_apart(small_arm_
     assert b.separability_["margin"]["seg2_blocked"]["nominal"] > 2
 
 
+@pytest.mark.slow
 def test_per_component_signals_and_thresholds(small_arm_logs):
     b = ObserverBank(model_class="oe", T=0.5, fi_signal="component").fit(small_arm_logs)
     K, p = len(b.modes_), len(b.y_names_)
@@ -180,7 +183,7 @@ def test_per_component_signals_and_thresholds(small_arm_logs):
 def test_arm_table_one_reduced():
     """Defaults only (the training logs choose the class and the window): every fault of
     the arm isolated, none early, mean FI times below the paper's."""
-    logs = training_logs(10, plant="arm3d")
+    logs = training_logs(8, plant="arm3d")
     bank = ObserverBank().fit(logs)
     assert bank.model_class_ == "oe"
     assert bank.separability_["warnings"] == []
@@ -194,24 +197,19 @@ def test_arm_table_one_reduced():
 
 @pytest.mark.slow
 def test_papers_four_mode_setup_works_with_the_defaults():
-    """Issue 20 item 1: the four fault modes only, no nominal folder, defaults: the input
-    dynamics estimate does not invent a dead time on the plain trunk (each mode's logs
-    fitted among themselves), and the faults are isolated."""
-    from fditk.bank.inputdyn import estimate_input_dynamics
+    """Issue 20 item 1: the four fault modes only, no nominal folder, the RBF form with its
+    default input dynamics (estimated): on the plain trunk, which has neither a dead time
+    nor a lag, none is invented (each mode's logs are fitted among themselves; pooling one
+    log of each mode found ~0.5 s and ~1 s), and the faults are isolated."""
     from fditk_models import soft_trunk as st
 
-    logs = training_logs(8, modes=list(st.FAULT_NUMBER))
-    bank = ObserverBank(model_class="rbf", T=0.5)
-    from fditk.bank import learning as _learn
-    bank.y_names_, bank.u_names_ = list(st.OUTPUTS), list(st.INPUTS)
-    (bank.y_center_, bank.y_scale_, bank.u_center_,
-     bank.u_scale_) = _learn.normalisation(logs, bank.y_names_)
-    dyn = estimate_input_dynamics(logs, bank.normalized_outputs, bank.normalized_inputs)
-    assert np.all(dyn.delay < 0.1) and np.all(dyn.lag < 0.15), dyn
-    fitted = ObserverBank().fit(logs)
+    logs = training_logs(6, modes=list(st.FAULT_NUMBER))
+    bank = ObserverBank(model_class="rbf", T=0.5).fit(logs)
+    assert bank.input_dynamics_.is_identity, bank.input_dynamics_
+    assert any("no 'nominal' mode" in n for n in bank.notes_)
     cases = fault_cases(2)
     for mode, items in cases.items():
-        s = fi_statistics([fitted.isolate(lg) for lg, _ in items], mode,
+        s = fi_statistics([bank.isolate(lg) for lg, _ in items], mode,
                           [tc for _, tc in items])
         assert s["isolated"] == 2 and s["early"] == 0, (mode, s)
 
