@@ -251,11 +251,18 @@ def test_cli_learn_and_isolate(tmp_path):
                                      if k == "t" or k[:2] in ("y_", "u_")}, digits=10)
     cmd = [sys.executable, "-m", "fditk.cli"]
     p = subprocess.run(cmd + ["bank", "learn", str(train), "-o", str(tmp_path / "bank.npz"),
-                              "--json", str(tmp_path / "learn.json")],
+                              "--json", str(tmp_path / "learn.json"), "--model-class", "rbf"],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     learn = json.loads((tmp_path / "learn.json").read_text())
     assert learn["modes"][0] == "nominal" and set(learn["thresholds"]) == set(learn["modes"])
+    # the window chosen and the separability measured on the training logs
+    assert learn["model_class"] == "rbf" and learn["model_selection"] is None
+    assert {"confusion", "ambiguous", "margin", "warnings"} <= set(learn["separability"])
+    assert "separability on held-out training logs" in p.stdout
+    assert learn["tuning"]["T"]["chosen"] == learn["fi_window"] in (0.25, 0.5, 1.0)
+    # one line on the learning used, not one per mode (issue 21)
+    assert p.stdout.count("did not settle") <= 1 and p.stdout.count("note: learning") <= 1
     p = subprocess.run(cmd + ["bank", "isolate", str(tmp_path / "bank.npz"),
                               str(tmp_path / "run.csv"), "--report", str(tmp_path / "rep"),
                               "--json", str(tmp_path / "iso.json")],

@@ -185,7 +185,8 @@ def test_arm_table_one_reduced():
     the arm isolated, none early, mean FI times below the paper's."""
     logs = training_logs(8, plant="arm3d")
     bank = ObserverBank().fit(logs)
-    assert bank.model_class_ == "oe"
+    assert bank.model_class_ == "oe" and bank.model_selection_["chosen"] == "oe"
+    assert "the RBF form was not tried" in bank.model_selection_["why"]
     assert bank.separability_["warnings"] == []
     cases = fault_cases(3, plant="arm3d")
     for mode, items in cases.items():
