@@ -263,6 +263,9 @@ def test_cli_learn_and_isolate(tmp_path):
     assert learn["tuning"]["T"]["chosen"] == learn["fi_window"] in (0.25, 0.5, 1.0)
     # one line on the learning used, not one per mode (issue 21)
     assert p.stdout.count("did not settle") <= 1 and p.stdout.count("note: learning") <= 1
+    # progress bars count whole logs (and candidate fits), not fractions of "1 log"
+    import re
+    assert not re.search(r"\d\.\d+/1 ", p.stderr) and re.search(r"learning:.*\b15/15 ", p.stderr)
     p = subprocess.run(cmd + ["bank", "isolate", str(tmp_path / "bank.npz"),
                               str(tmp_path / "run.csv"), "--report", str(tmp_path / "rep"),
                               "--json", str(tmp_path / "iso.json")],
