@@ -122,7 +122,7 @@ def _iolog(cols, path=""):
 def trunk_bank():
     train = {m: [_iolog(st.trunk_log(m, seed=[3, k, j])) for j in range(8)]
              for k, m in enumerate(st.MODES)}
-    return ObserverBank().fit(train)
+    return ObserverBank(model_class="rbf", T=0.5).fit(train)   # the paper's RBF form
 
 
 PAPER_MEAN_FI_TIME = {"tube1_blocked": 3.44, "tube2_blocked": 3.34, "pump_voltage": 4.78,
@@ -251,11 +251,21 @@ def test_cli_learn_and_isolate(tmp_path):
                                      if k == "t" or k[:2] in ("y_", "u_")}, digits=10)
     cmd = [sys.executable, "-m", "fditk.cli"]
     p = subprocess.run(cmd + ["bank", "learn", str(train), "-o", str(tmp_path / "bank.npz"),
-                              "--json", str(tmp_path / "learn.json")],
+                              "--json", str(tmp_path / "learn.json"), "--model-class", "rbf"],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     learn = json.loads((tmp_path / "learn.json").read_text())
     assert learn["modes"][0] == "nominal" and set(learn["thresholds"]) == set(learn["modes"])
+    # the window chosen and the separability measured on the training logs
+    assert learn["model_class"] == "rbf" and learn["model_selection"] is None
+    assert {"confusion", "ambiguous", "margin", "warnings"} <= set(learn["separability"])
+    assert "separability on held-out training logs" in p.stdout
+    assert learn["tuning"]["T"]["chosen"] == learn["fi_window"] in (0.25, 0.5, 1.0)
+    # one line on the learning used, not one per mode (issue 21)
+    assert p.stdout.count("did not settle") <= 1 and p.stdout.count("note: learning") <= 1
+    # progress bars count whole logs (and candidate fits), not fractions of "1 log"
+    import re
+    assert not re.search(r"\d\.\d+/1 ", p.stderr) and re.search(r"learning:.*\b15/15 ", p.stderr)
     p = subprocess.run(cmd + ["bank", "isolate", str(tmp_path / "bank.npz"),
                               str(tmp_path / "run.csv"), "--report", str(tmp_path / "rep"),
                               "--json", str(tmp_path / "iso.json")],
@@ -380,7 +390,8 @@ def test_rbf_inputs_chosen_from_the_data():
     assert all(b < a for a, b in zip(hist, hist[1:]))
     train = {m: [_with_irrelevant_outputs(_iolog(st.trunk_log(m, seed=[9, k, j])), 10 * k + j)
                  for j in range(3)] for k, m in enumerate(["nominal", "pump_voltage"])}
-    bank = ObserverBank(rbf_inputs=["x", "z", "vx", "vz"], input_dynamics="none").fit(train)
+    bank = ObserverBank(rbf_inputs=["x", "z", "vx", "vz"], input_dynamics="none",
+                        model_class="rbf", T=0.5).fit(train)
     assert list(bank.lattice_.inputs) == [0, 1, 2, 3]
     assert bank.to_dict()["lattice"]["inputs"] == ["y_x", "y_z", "y_vx", "y_vz"]
     cols, tc = st.fault_case("pump_voltage", 12)
@@ -395,7 +406,8 @@ def test_rbf_inputs_chosen_from_the_data():
 def small_bank():
     train = {m: [_iolog(st.trunk_log(m, duration=8.0, seed=[2, k, j]), f"{m}_{j}.csv")
                  for j in range(2)] for k, m in enumerate(["nominal", "pump_voltage"])}
-    return ObserverBank(n_centers=3, input_dynamics="none", learning="batch").fit(train)
+    return ObserverBank(n_centers=3, input_dynamics="none", learning="batch",
+                        model_class="rbf", T=0.5).fit(train)
 
 
 @pytest.fixture(scope="module")

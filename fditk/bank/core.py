@@ -18,7 +18,11 @@ For any plant with measured outputs ``y`` and inputs ``u``:
    (the paper's rule).  With a ``nominal`` mode in the bank, a fault is isolated only
    while the nominal observer is above its threshold.
 
-Beyond the paper (for real pneumatic plants): the inputs can pass through an estimated
+Beyond the paper: the model class can be an output-error predictor from the input
+history (:mod:`~fditk.bank.oe`), chosen by the training logs (:mod:`~fditk.bank.selection_cv`)
+with the FI window (:mod:`~fditk.bank.tuning`), and a separability estimate
+(:mod:`~fditk.bank.separability`) says which modes the outputs cannot tell apart.
+For real pneumatic plants: the inputs can pass through an estimated
 dead time and lag per input before the observers see them (:mod:`~fditk.bank.inputdyn`);
 the constant weights come from batch least squares where the adaptive weights do not
 settle; and sensor-fault hypotheses (:mod:`~fditk.bank.hypotheses`) sit beside the
@@ -77,8 +81,10 @@ A bank of learned RBF FI observers (estimator API).
     average_window : (float, float)
         Fractions of each training log over which the weights are averaged (eq. 7;
         default the second half, after the transient).
-    T : float, s
-        FI signal window (default 0.5).
+    T : float or "auto", s
+        FI signal window.  ``"auto"`` (default): chosen among 0.25, 0.5 and 1 s by
+        leave-logs-out isolation runs built from the training logs
+        (:mod:`fditk.bank.tuning`; the smallest window that isolates the most runs).
     merge_rule : {"excitation", "mean", "first"}
         eq. (11) (default); the plain average; or one local model per mode (no merging).
     threshold_margin : float
@@ -131,6 +137,20 @@ A bank of learned RBF FI observers (estimator API).
         NumPy (same numbers).
     progress : bool
         A tqdm progress bar while learning (default False; the CLI sets it).
+    model_class : {"auto", "rbf", "oe"}
+        The learned model: ``"rbf"`` the paper's ``dy/dt = f(y) + g(y) u`` on an RBF
+        lattice; ``"oe"`` an output-error predictor of the outputs from the filtered,
+        delayed inputs and their products (:mod:`fditk.bank.oe`; its filter, delays and
+        degree chosen by leave-one-log-out prediction error); ``"auto"`` (default): the
+        class whose held-out training logs separate best
+        (:mod:`fditk.bank.selection_cv`), reported in ``model_selection_``.  Options of
+        the RBF form only (``sensor_faults``, ``n_centers``, a list of ``rbf_inputs``)
+        make ``"auto"`` the RBF form.
+    fi_signal : {"sum", "component"}
+        ``"sum"`` (default): one FI signal per mode, the (noise-)normalised output errors
+        summed, one threshold per mode; ``"component"``: the paper's per-output FI
+        signals ``1/T int |e_i|`` with one threshold per mode and output
+        (``component_thresholds_``), a mode below when every output is below its own.
     a : float, optional
         Deprecated name of ``observer_gain`` (DeprecationWarning).
 
@@ -152,16 +172,26 @@ A bank of learned RBF FI observers (estimator API).
         (:func:`fditk.bank.learning.output_resolution`): no threshold lies below
         ``threshold_margin x sum_i y_resolution_i / y_scale_i``
         (:mod:`~fditk.bank.thresholds`).
+    model_class_ : {"rbf", "oe"}
+    model_selection_ : dict or None
+        The candidates' separability scores and why one was chosen (``"auto"``).
+    separability_ : dict
+        The pairwise mode confusion estimate on held-out training logs
+        (:func:`fditk.bank.separability.separability`); its warnings are in ``notes_``.
+    tuning_ : dict or None
+        The FI window candidates' leave-logs-out isolation runs (``T="auto"``).
+    oe_spec_, error_scale_ : the output-error class's features and noise per output
+    component_thresholds_ : (K, p) array (``fi_signal="component"``)
     local_models_, learning_, adaptive_drift_, drift_, loo_peaks_, notes_
     """
 
     def __init__(self, *, n_centers=None, max_neurons=300, width=1.0, region_margin=0.1,
-                 observer_gain=5.0, gamma=10.0, sigma=1e-3, average_window=(0.5, 1.0), T=0.5,
+                 observer_gain=5.0, gamma=10.0, sigma=1e-3, average_window=(0.5, 1.0), T="auto",
                  merge_rule="excitation", threshold_margin=1.2, settle=None,
                  extrapolation=0.02, learning="auto", drift_tol=0.1, ridge=1e-3,
                  input_dynamics="auto", sensor_faults=None, sensor_groups=None,
                  threshold_rule="peak", rbf_inputs="auto", backend="auto", progress=False,
-                 a=None):
+                 model_class="auto", fi_signal="sum", a=None):
         if a is not None:
             warnings.warn("ObserverBank(a=...) is deprecated; use observer_gain=...",
                           DeprecationWarning, stacklevel=2)
@@ -189,6 +219,8 @@ A bank of learned RBF FI observers (estimator API).
         self.rbf_inputs = rbf_inputs
         self.backend = backend
         self.progress = progress
+        self.model_class = model_class
+        self.fi_signal = fi_signal
 
     @property
     def a(self) -> float:
@@ -205,8 +237,22 @@ A bank of learned RBF FI observers (estimator API).
 
     @property
     def settle_(self) -> float:
-        """Start of each log [s] left out of thresholds and decisions."""
-        return self.T + 3.0 / self.observer_gain if self.settle is None else float(self.settle)
+        """Start of each log [s] left out of thresholds and decisions: ``T + 3 /
+        observer_gain`` for the RBF class, the input history's warm-up plus ``T`` for
+        the output-error class."""
+        if self.settle is not None:
+            return float(self.settle)
+        if getattr(self, "model_class_", "rbf") == "oe":
+            return self.oe_spec_.warmup + self.T_
+        return self.T_ + 3.0 / self.observer_gain
+
+    @property
+    def T_(self) -> float:
+        """The FI window used [s]: ``T``, or for ``T="auto"`` the one chosen on the
+        training logs (:mod:`fditk.bank.tuning`; 0.5 s before fitting)."""
+        if self.T == "auto":
+            return float(getattr(self, "fi_window_", 0.5))
+        return float(self.T)
 
     @property
     def hypothesis_names_(self) -> list:
@@ -241,7 +287,9 @@ A bank of learned RBF FI observers (estimator API).
             never moves (:func:`fditk.bank.learning.check_excitation`).
         """
         check_params(self)
-        ref = _learn.check_training_logs(logs_by_mode, self.T)
+        # with T="auto" the logs must carry the pre-fit window (0.5 s); the tuning drops
+        # the candidates a log's sampling cannot span
+        ref = _learn.check_training_logs(logs_by_mode, self.T_)
         self.modes_ = list(logs_by_mode)
         self.y_names_ = list(ref.y_names)
         self.u_names_ = list(ref.u_names)
@@ -252,8 +300,43 @@ A bank of learned RBF FI observers (estimator API).
          self.u_scale_) = _learn.normalisation(logs_by_mode, self.y_names_)
         self.y_resolution_, excitation_notes = _learn.check_excitation(
             logs_by_mode, self.y_names_, self.u_names_)
+        self.notes_ = list(excitation_notes)
+        if "nominal" not in logs_by_mode and len(logs_by_mode) > 1:
+            self.notes_.append(
+                "no 'nominal' mode (the paper's setup): a fault is isolated when its model "
+                "alone is below its threshold; fault-free stretches are explained by none of "
+                "the models, and a fault model close to fault-free behaviour (a small sensor "
+                "offset) can be isolated on them: a 'nominal' folder of fault-free logs gates "
+                "the decisions")
+        self.separability_ = self.model_selection_ = None
+        cls = self.model_class
+        rbf_only = [name for name, given in (
+            ("sensor_faults", bool(self.hypotheses_)), ("n_centers", self.n_centers is not None),
+            ("rbf_inputs", self.rbf_inputs not in (None, "auto"))) if given]
+        if cls == "auto" and rbf_only:
+            # options of the RBF form only (the sensor hypotheses correct its state)
+            cls = "rbf"
+            self.notes_.append(f"model class: rbf ({', '.join(rbf_only)} given: options of "
+                               "the RBF form)")
+        if cls == "auto":
+            from fditk.bank.selection_cv import choose_class
+
+            choose_class(self, logs_by_mode)
+        elif cls == "oe":
+            self._fit_oe(logs_by_mode)
+        else:
+            self._fit_rbf(logs_by_mode)
+        from fditk.bank.separability import separability
+
+        if getattr(self, "separability_", None) is None or cls != "auto":
+            self.separability_ = separability(self, logs_by_mode)
+        self.notes_ += self.separability_["warnings"]
+        return self
+
+    def _fit_rbf(self, logs_by_mode):
+        self.model_class_ = "rbf"
         sel, note = _learn.choose_rbf_inputs(self, logs_by_mode)
-        self.notes_ = excitation_notes + ([note] if note else [])
+        self.notes_ += [note] if note else []
         self.lattice_ = _learn.make_lattice(sel, self.n_centers, self.max_neurons, self.width,
                                             self.region_margin)
         self.input_dynamics_ = _learn.resolve_input_dynamics(self, logs_by_mode)
@@ -262,10 +345,48 @@ A bank of learned RBF FI observers (estimator API).
         self.notes_ += notes
         self.weights_ = {mode: merge(self.local_models_[mode], rule=self.merge_rule)[0]
                          for mode in self.modes_}
-        (self.thresholds_, self.correction_thresholds_,
-         self.loo_peaks_) = leave_one_out_thresholds(self, logs_by_mode)
+        self._finish(logs_by_mode)
+
+    def _fit_oe(self, logs_by_mode):
+        from fditk.bank import oe
+        from fditk.bank.rbf import LocalModel
+
+        self.model_class_ = "oe"
+        self.lattice_ = None
+        dyn = self.input_dynamics
+        # the features carry the input history: no separate dead time and lag unless given
+        self.input_dynamics_ = (InputDynamics.none(len(self.u_names_)) if dyn == "auto"
+                                else _learn.resolve_input_dynamics(self, logs_by_mode))
+        (self.oe_spec_, self.oe_scores_, self.oe_equations_, self.weights_,
+         self.error_scale_) = oe.fit_oe(self, logs_by_mode)
+        self.local_models_ = {m: [LocalModel(None, None, float("nan"), lg.path)
+                                  for lg in logs] for m, logs in logs_by_mode.items()}
+        self.learning_ = {m: "ridge" for m in self.modes_}
+        self.adaptive_drift_ = {}
+        self._finish(logs_by_mode)
+
+    def _finish(self, logs_by_mode):
+        self.tuning_ = None
+        if self.T == "auto":
+            from fditk.bank.tuning import tune_window
+
+            self.tuning_ = {"T": tune_window(self, logs_by_mode)}
+        else:
+            self.fi_window_ = float(self.T)
+            (self.thresholds_, self.correction_thresholds_,
+             self.loo_peaks_) = leave_one_out_thresholds(self, logs_by_mode)
         self.drift_ = {m: [lm.drift for lm in v] for m, v in self.local_models_.items()}
-        return self
+
+    def held_out_weights(self, mode, j):
+        """The weights of ``mode`` learned without its training log ``j`` (for the
+        leave-one-out thresholds and the separability estimate)."""
+        if self.model_class_ == "oe":
+            from fditk.bank.oe import held_out_weights
+
+            return held_out_weights(self, mode, j)
+        from fditk.bank.thresholds import _held_out_weights
+
+        return _held_out_weights(self.local_models_[mode], j, self.merge_rule)
 
     def _check_fitted(self):
         if not hasattr(self, "weights_"):
@@ -304,19 +425,45 @@ A bank of learned RBF FI observers (estimator API).
         Phi = features_u(self.lattice_.features(Z), V)
         return (Phi @ self.weights_[mode]) * self.y_scale_
 
-    def observer_signals(self, t, y, u, weights):
-        """FI signals of observers with ``weights`` (list of K arrays) on ``t`` (n,) [s],
-        ``y`` (n, p), effective inputs ``u`` (n, m): ``(signals (n, K), valid (n,),
-        errors (n, K, p))`` (see :func:`fditk.bank.observers.fi_signals`)."""
-        return _fi_signals(t, self.normalized_outputs(y), self.normalized_inputs(u),
-                           self.lattice_, weights, self.observer_gain, self.T)
+    def observer_signals(self, t, y, u, weights, raw=False):
+        """FI signals of observers with ``weights`` (list of K arrays, the bank's modes
+        in order) on ``t`` (n,) [s], ``y`` (n, p), effective inputs ``u`` (n, m):
+        ``(signals (n, K), valid (n,), errors (n, K, p))`` (see
+        :func:`fditk.bank.observers.fi_signals`; for the output-error class
+        :func:`fditk.bank.oe.oe_signals`).
+
+        With ``fi_signal="component"`` (the paper's per-component signals) the signal of a
+        mode is ``max_i s_i^k / rho_i^k``, each output's own FI signal
+        ``1/T int |e_i^k|`` over its own threshold (so the mode's threshold is 1);
+        ``raw=True`` gives the per-output signals ``(n, K, p)`` instead (for the
+        thresholds)."""
+        if getattr(self, "model_class_", "rbf") == "oe":
+            from fditk.bank.oe import oe_signals
+
+            sig, valid, e = oe_signals(self, t, y, u, weights, self.T_)
+        else:
+            sig, valid, e = _fi_signals(t, self.normalized_outputs(y),
+                                        self.normalized_inputs(u), self.lattice_, weights,
+                                        self.observer_gain, self.T_)
+        if self.fi_signal != "component":
+            return sig, valid, e
+        from fditk.bank.observers import moving_average
+
+        n, K, p = e.shape
+        comp = moving_average(np.asarray(t, float), np.abs(e).reshape(n, -1), self.T_)[0]
+        comp = comp.reshape(n, K, p)
+        comp[~valid] = np.nan
+        if raw:
+            return comp, valid, e
+        thr = np.asarray(self.component_thresholds_, float)[:K]
+        return np.max(comp / thr[None], axis=2), valid, e
 
     def hypothesis_signals(self, t, y, u, W):
         """FI signals ``(n, H)`` and correction sizes ``(n, H)`` of the sensor hypotheses
         with nominal weights ``W`` (see :func:`fditk.bank.hypotheses.hypothesis_signals`)."""
         return hypothesis_signals(np.asarray(t, float), y, self.normalized_outputs(y),
                                   self.normalized_inputs(u), W, self.lattice_,
-                                  self.hypotheses_, self.y_scale_, self.observer_gain, self.T)
+                                  self.hypotheses_, self.y_scale_, self.observer_gain, self.T_)
 
     def fi_signals(self, log: IOLog, modes=None):
         """``(signals (n, K), valid (n,))`` of the bank's observers on ``log``."""
@@ -392,7 +539,10 @@ A bank of learned RBF FI observers (estimator API).
     def describe(self, source="") -> str:
         """One sentence on the bank (``source``, modes, window, observer gain) for reports."""
         name = f"Observer bank {source}" if source else "Observer bank"
-        return (f"{name}; modes {', '.join(self.modes_)}; FI window T = {self.T} s; "
+        cls = {"rbf": "RBF form dy/dt = f(y) + g(y) u",
+               "oe": "output-error predictor from the input history"}.get(
+            getattr(self, "model_class_", "rbf"), "")
+        return (f"{name}; {cls}; modes {', '.join(self.modes_)}; FI window T = {self.T_:g} s; "
                 f"observer gain a = {self.observer_gain} 1/s.")
 
     def save(self, path, force=False):
