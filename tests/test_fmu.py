@@ -447,12 +447,12 @@ def test_export_all_script_exports_and_validates_every_plant(tmp_path):
     assert p.returncode == 0, p.stdout + p.stderr
     assert sorted(os.listdir(tmp_path)) == sorted(before + ["build"])
     names = {f"{stem}{suffix}.fmu" for stem in ("planar_2r", "planar_2r_contact", "soft_trunk",
-                                                "soft_trunk_lagged")
+                                                "soft_trunk_lagged", "soft_arm3d")
              for suffix in ("", "_cs3", "_cs2")}
     assert {f.name for f in (tmp_path / "build").iterdir()} == names
     for n in names:
         assert f"{n} " in p.stdout
-    assert "12 FMUs" in p.stdout and "all valid" in p.stdout and "dead time" in p.stdout
+    assert "15 FMUs" in p.stdout and "all valid" in p.stdout and "dead time" in p.stdout
     import fmpy
 
     md = fmpy.read_model_description(str(tmp_path / "build" / "planar_2r_contact.fmu"))
