@@ -89,12 +89,15 @@ def lagged_params(**over) -> TrunkParams:
     return replace(TrunkParams(dead_time=0.5, tau_p=0.4), **over)
 
 
-def trunk_rhs(par: TrunkParams = TrunkParams()) -> ca.Function:
-    """``rhs(x[7], u[3], block[3], gain) -> dx[7]``, x = (x, z, vx, vz, p1, p2, p3)."""
-    x = ca.SX.sym("x", 7)
-    u = ca.SX.sym("u", 3)
-    b = ca.SX.sym("block", 3)
-    s = ca.SX.sym("gain")
+#: Units of the parameters that enter the dynamics (the FMU's tunable parameters).
+DYNAMIC_UNITS = {"m": "kg", "k_x": "N/m", "l_x": "m", "c_x": "N.s/m", "k_z": "N/m",
+                 "c_z": "N.s/m", "kappa": "1/m", "l_z": "m", "G_b": "N/kPa", "G_z": "N/kPa",
+                 "k_p": "kPa", "tau_p": "s", "tau_leak": "s"}
+
+
+def trunk_dx(par, x, u, b, s):
+    """The right-hand side as an expression: ``par`` holds floats or CasADi symbols (the
+    FMU's tunable parameters), ``x`` (7), ``u`` (3), ``b`` (3), ``s`` as in :func:`trunk_rhs`."""
     px, pz, vx, vz = x[0], x[1], x[2], x[3]
     p = x[4:7]
     dp = (1 - b) * (s * par.k_p * u - p) / par.tau_p - b * p / par.tau_leak
@@ -102,7 +105,16 @@ def trunk_rhs(par: TrunkParams = TrunkParams()) -> ca.Function:
     Fz = par.G_z * (p[0] + p[1] + p[2])
     ax = (-par.k_x * (1 + (px / par.l_x) ** 2) * px - par.c_x * vx + Fx) / par.m
     az = (-par.k_z * (pz + par.kappa * px ** 2) - par.c_z * vz + Fz) / par.m
-    return ca.Function("trunk_rhs", [x, u, b, s], [ca.vertcat(vx, vz, ax, az, dp)],
+    return ca.vertcat(vx, vz, ax, az, dp)
+
+
+def trunk_rhs(par: TrunkParams = TrunkParams()) -> ca.Function:
+    """``rhs(x[7], u[3], block[3], gain) -> dx[7]``, x = (x, z, vx, vz, p1, p2, p3)."""
+    x = ca.SX.sym("x", 7)
+    u = ca.SX.sym("u", 3)
+    b = ca.SX.sym("block", 3)
+    s = ca.SX.sym("gain")
+    return ca.Function("trunk_rhs", [x, u, b, s], [trunk_dx(par, x, u, b, s)],
                        ["x", "u", "block", "gain"], ["dx"])
 
 
@@ -268,12 +280,18 @@ def trunk_plant_dae(params: TrunkParams = None, name="soft_trunk") -> ca.DaeBuil
     Inputs ``u_1..u_3`` (valve commands) and the fault inputs ``block_1..block_3``
     (1 = tube blocked), ``pump_gain`` (start 1), ``offset_x``, ``offset_z`` (marker
     displacement [m]); states (also outputs) ``x, z, vx, vz`` and the chamber pressures
-    ``p_1..p_3`` [kPa]; outputs ``y_x, y_z, y_vx, y_vz`` (the marker, noise-free).  A dead
-    time is not part of the FMU (delay the commands in the master).
+    ``p_1..p_3`` [kPa]; outputs ``y_x, y_z, y_vx, y_vz`` (the marker, noise-free); the
+    physical parameters of :data:`DYNAMIC_UNITS` as tunable parameters with units, their
+    start values ``params``'.  A dead time is not part of the FMU (delay the commands in
+    the master).
     """
+    from types import SimpleNamespace
+
     par = params or TrunkParams()
-    f = trunk_rhs(par)
     dae = ca.DaeBuilder(name)
+    sym = SimpleNamespace(**{k: dae.add(k, "parameter", "tunable",
+                                        {"start": float(getattr(par, k)), "unit": unit})
+                             for k, unit in DYNAMIC_UNITS.items()})
     names = ["x", "z", "vx", "vz", "p_1", "p_2", "p_3"]
     xs = [dae.add(nm, "output", {}) for nm in names]
     us = [dae.add(f"u_{i}", "input", {"start": 0.0}) for i in INPUTS]
@@ -281,7 +299,7 @@ def trunk_plant_dae(params: TrunkParams = None, name="soft_trunk") -> ca.DaeBuil
     s = dae.add("pump_gain", "input", {"start": 1.0})
     ox = dae.add("offset_x", "input", {"start": 0.0})
     oz = dae.add("offset_z", "input", {"start": 0.0})
-    dx = f(ca.vertcat(*xs), ca.vertcat(*us), ca.vertcat(*bs), s)
+    dx = trunk_dx(sym, ca.vertcat(*xs), ca.vertcat(*us), ca.vertcat(*bs), s)
     for i, xv in enumerate(xs):
         dae.eq(dae.der(xv), dx[i])
     for nm, ex in (("y_x", xs[0] + ox), ("y_z", xs[1] + oz), ("y_vx", xs[2]),
