@@ -406,8 +406,10 @@ def test_a_millisecond_clock_is_named(small_bank, tmp_path):
     bank, train, root = small_bank
     ms = [IOLog(1000 * lg.t, lg.y, lg.u, lg.y_names, lg.u_names, f"ms{j}.csv")
           for j, lg in enumerate(train["nominal"])]
-    match = r"ms0.csv: sample interval 10 s; the FI window T=0.5 s must span at least 2 " \
-            r"samples .*if t is in milliseconds, divide it by 1000"
+    # T is the bank's FI window: 0.5 s by default, the one the training logs chose for a
+    # fitted bank (T="auto")
+    match = r"ms0.csv: sample interval 10 s; the FI window T=0\.[0-9]+ s must span at least " \
+            r"2 samples .*if t is in milliseconds, divide it by 1000"
     with pytest.raises(BankError, match=match):
         ObserverBank().fit({"nominal": ms, "pump_voltage": train["pump_voltage"]})
     with pytest.raises(BankError, match=match):
