@@ -7,9 +7,20 @@ so that every fit and held-out score of a set of candidates is a few small solve
 """
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
-__all__ = ["solve", "FitProblem"]
+from fditk.model.effects_inertial import pseudo_inertia_min_eig
+
+__all__ = ["solve", "solve_constrained", "certify", "FitProblem"]
+
+logger = logging.getLogger("fditk")
+
+#: Margin of the pseudo-inertia eigenvalues kept by the conic solve [kg m^2 / kg m / kg].
+_PSD_MARGIN = 1e-9
+#: Tolerance of the certificate on bounds and pseudo-inertia eigenvalues (relative).
+_CERT_TOL = 1e-6
 
 
 def solve(A, b):
@@ -17,6 +28,118 @@ def solve(A, b):
     m = A.shape[0]
     ridge = 1e-10 * (np.trace(A) / max(m, 1) + 1e-300)
     return -np.linalg.solve(A + ridge * np.eye(m), b)
+
+
+def _scaled(A, b):
+    """Columns scaled to unit diagonal: ``A_s = D A D``, ``b_s = D b``, ``theta = D z``."""
+    d = np.sqrt(np.maximum(np.diag(A), 0.0))
+    d = np.where(d > 1e-300, d, 1.0)
+    return A / np.outer(d, d), b / d, 1.0 / d
+
+
+def _bodies_ok(theta, bodies) -> bool:
+    return all(pseudo_inertia_min_eig(base + theta[cols]) >= 0.0 for cols, base in bodies)
+
+
+def solve_constrained(A, b, lo=None, hi=None, bodies=()):
+    """The joint constrained least-squares estimate of every selected effect.
+
+    ``theta = argmin theta^T A theta + 2 b^T theta`` subject to ``lo <= theta <= hi`` (each
+    effect's domain: friction >= 0, armature >= 0, fs - fc >= 0, an actuator gain in its
+    plausible band, a payload's mass >= 0) and, per inertial body ``(cols, base)``, the
+    pseudo-inertia of ``base + theta[cols]`` positive semi-definite (Wensing, Kim and Slotine
+    2017), with a weak prior toward ``base`` (the URDF's values) in directions the log does
+    not determine.  Columns are scaled to a unit diagonal first, so logs of any size and
+    parameters of any unit are equally conditioned.
+
+    Bounds only: a bounded-variable least squares (exact, ``scipy.optimize.lsq_linear``,
+    method ``bvls``).  With bodies whose pseudo-inertia that solution leaves indefinite: the
+    convex problem (least squares + bounds + 4x4 PSD cones) solved by Clarabel through cvxpy.
+
+    Returns
+    -------
+    theta : (m,) array
+    """
+    m = A.shape[0]
+    if m == 0:
+        return np.zeros(0)
+    As, bs, D = _scaled(A, b)
+    lo = np.full(m, -np.inf) if lo is None else np.asarray(lo, float)
+    hi = np.full(m, np.inf) if hi is None else np.asarray(hi, float)
+    ridge = 1e-10
+    z = -np.linalg.solve(As + ridge * np.eye(m), bs)
+    th = D * z
+    if np.any(th < lo) or np.any(th > hi):
+        from scipy.optimize import lsq_linear
+
+        R = np.linalg.cholesky(As + ridge * np.eye(m)).T          # As = R^T R
+        t = -np.linalg.solve(R.T, bs)
+        res = lsq_linear(R, t, bounds=(lo / D, hi / D), method="bvls")
+        th = D * res.x
+    th = np.clip(th, lo, hi)
+    if bodies and not _bodies_ok(th, bodies):
+        th = _conic(As, bs, D, lo, hi, bodies)
+    return th
+
+
+def _conic(As, bs, D, lo, hi, bodies):
+    """Least squares + bounds + pseudo-inertia PSD cones by Clarabel (through cvxpy)."""
+    try:
+        import cvxpy as cp
+    except ImportError:           # pragma: no cover - a declared dependency
+        raise ImportError("the physically consistent inertial estimate needs cvxpy and "
+                          "clarabel: pip install cvxpy clarabel") from None
+    m = As.shape[0]
+    w, V = np.linalg.eigh(As)
+    keep = w > 1e-12 * max(w.max(), 1e-300)
+    R = np.sqrt(w[keep])[:, None] * V[:, keep].T
+    t = -(V[:, keep].T @ bs) / np.sqrt(w[keep])
+    z = cp.Variable(m)
+    theta = cp.multiply(D, z)
+    obj = cp.sum_squares(R @ z - t) + 1e-8 * cp.sum_squares(z)
+    cons = []
+    fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
+    if fin_lo.any():
+        cons.append(theta[np.flatnonzero(fin_lo)] >= lo[fin_lo])
+    if fin_hi.any():
+        cons.append(theta[np.flatnonzero(fin_hi)] <= hi[fin_hi])
+    for cols, base in bodies:
+        x = [base[i] + theta[c] for i, c in enumerate(cols)]
+        m_, hx, hy, hz, ixx, ixy, ixz, iyy, iyz, izz = x
+        tr = 0.5 * (ixx + iyy + izz)
+        J = cp.bmat([[tr - ixx, -ixy, -ixz, hx], [-ixy, tr - iyy, -iyz, hy],
+                     [-ixz, -iyz, tr - izz, hz], [hx, hy, hz, m_]])
+        S = cp.Variable((4, 4), PSD=True)
+        cons += [S == J, cp.trace(S) >= 0]
+        # weak prior toward the body's own (URDF) inertia where the log says nothing
+        scale = 1.0 / max(float(base[0]), 1.0)
+        obj = obj + 1e-6 * scale * cp.sum_squares(cp.hstack(x[4:]) - base[4:])
+        cons.append(S >> _PSD_MARGIN * np.eye(4))
+    prob = cp.Problem(cp.Minimize(obj), cons)
+    try:
+        prob.solve(solver=cp.CLARABEL)
+    except cp.error.SolverError as exc:
+        logger.debug("conic solve failed: %s", exc)
+        return np.clip(D * np.linalg.lstsq(As, -bs, rcond=None)[0], lo, hi)
+    if z.value is None:
+        return np.clip(D * np.linalg.lstsq(As, -bs, rcond=None)[0], lo, hi)
+    return np.clip(D * np.asarray(z.value, float), lo, hi)
+
+
+def certify(theta, lo, hi, bodies) -> list:
+    """What keeps an estimate from being physical: each bound it violates and each body
+    whose pseudo-inertia has a negative eigenvalue (empty: certified)."""
+    th = np.asarray(theta, float)
+    out = []
+    tol = _CERT_TOL * np.maximum(1.0, np.abs(th))
+    for i in np.flatnonzero((th < lo - tol) | (th > hi + tol)):
+        out.append(f"coordinate {i} = {th[i]:.4g} outside [{lo[i]:g}, {hi[i]:g}]")
+    for cols, base in bodies:
+        x = base + th[cols]
+        lam = pseudo_inertia_min_eig(x)
+        if lam < -_CERT_TOL * max(abs(x[0]) + abs(x[4:]).sum(), 1e-9):
+            out.append(f"pseudo-inertia eigenvalue {lam:.3g} < 0")
+    return out
 
 
 class FitProblem:
@@ -34,10 +157,23 @@ class FitProblem:
         Joint weights (inverse residual RMS).
     folds : int
         Contiguous blocks for cross-validation.
+    bodies : list of (cols, base), optional
+        Inertial bodies (global column ids of ``m, m c, I_origin`` and the body's own
+        parameters) whose pseudo-inertia every estimate keeps PSD.
+
+    Every estimate is the joint constrained one (:func:`solve_constrained`): within each
+    effect's bounds and with every body physical.
     """
 
-    def __init__(self, cands, per_joint, rf, w, folds):
+    def __init__(self, cands, per_joint, rf, w, folds, bodies=None):
         self.cands = cands
+        P = sum(c.ncols for c in cands)
+        self.lo, self.hi = np.full(P, -np.inf), np.full(P, np.inf)
+        for c in cands:
+            lo, hi = c.cls.linear_bounds(**c.fixed)
+            self.lo[c.cols], self.hi[c.cols] = lo, hi
+        #: inertial bodies: (global column ids, base parameters)
+        self.bodies = list(bodies or [])
         self.per_joint = per_joint
         self.rf = rf
         self.w = w
@@ -68,6 +204,24 @@ class FitProblem:
         self.b_tot = b.sum(axis=1)
         self._cos = {}
 
+    def solve(self, cols, A, b):
+        """The constrained estimate of the global columns ``cols`` from their Gram data."""
+        cols = np.asarray(cols, dtype=int)
+        pos = {g: i for i, g in enumerate(cols)}
+        bodies = [(np.array([pos[g] for g in bc]), base) for bc, base in self.bodies
+                  if all(g in pos for g in bc)]
+        return solve_constrained(A, b, self.lo[cols], self.hi[cols], bodies)
+
+    def local_bodies(self, cols):
+        pos = {g: i for i, g in enumerate(cols)}
+        return [(np.array([pos[g] for g in bc]), base) for bc, base in self.bodies
+                if all(g in pos for g in bc)]
+
+    def unconstrained(self, cols):
+        """The plain least-squares estimate of ``cols`` (for findings outside a domain)."""
+        cols = np.asarray(cols, dtype=int)
+        return solve(self.A_tot[:, cols][:, :, cols].sum(axis=0), self.b_tot[:, cols].sum(axis=0))
+
     def cols(self, S):
         """Global column ids of the candidates ``S``."""
         return np.array([g for k in S for g in self.cands[k].cols], dtype=int)
@@ -79,15 +233,23 @@ class FitProblem:
             return np.zeros(0)
         A = self.A_tot[:, cols][:, :, cols].sum(axis=0)
         b = self.b_tot[:, cols].sum(axis=0)
-        return solve(A, b)
+        return self.solve(cols, A, b)
 
     def gram(self, cols):
         """``G^T G`` of the weighted responses of ``cols`` over the whole log."""
         cols = np.asarray(cols, dtype=int)
         return self.A_tot[:, cols][:, :, cols].sum(axis=0)
 
-    def scores_folds(self, S):
-        """Held-out SSE per fold and joint ``(folds, nv)``, train SSE per joint, theta."""
+    def scores_folds(self, S, constrained=True):
+        """Held-out SSE per fold and joint ``(folds, nv)``, train SSE per joint, theta
+        (``constrained=False``: of the plain least squares, for findings)."""
+        if not constrained:
+            lo, hi, bodies = self.lo, self.hi, self.bodies
+            self.lo, self.hi, self.bodies = np.full_like(lo, -np.inf), np.full_like(hi, np.inf), []
+            try:
+                return self.scores_folds(S)
+            finally:
+                self.lo, self.hi, self.bodies = lo, hi, bodies
         cols = self.cols(S)
         F = self.folds
         if cols.size == 0:
@@ -95,12 +257,13 @@ class FitProblem:
         At = self.A_tot[:, cols][:, :, cols]               # (F, m, m)
         bt = self.b_tot[:, cols]                           # (F, m)
         Aall, ball = At.sum(axis=0), bt.sum(axis=0)
-        th_f = np.stack([solve(Aall - At[f], ball - bt[f]) for f in range(F)])   # (F, m)
+        th_f = np.stack([self.solve(cols, Aall - At[f], ball - bt[f])
+                         for f in range(F)])                                   # (F, m)
         Aij = self.A[:, :, cols][:, :, :, cols]            # (F, nv, m, m)
         bij = self.b[:, :, cols]                           # (F, nv, m)
         cv = (self.c + 2 * np.einsum("fim,fm->fi", bij, th_f)
               + np.einsum("fm,fimn,fn->fi", th_f, Aij, th_f))
-        th = solve(Aall, ball)
+        th = self.solve(cols, Aall, ball)
         tr = (self.c.sum(axis=0) + 2 * bij.sum(axis=0) @ th
               + np.einsum("m,imn,n->i", th, Aij.sum(axis=0), th))
         return cv, tr, th

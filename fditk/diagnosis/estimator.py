@@ -26,7 +26,7 @@ from __future__ import annotations
 import numpy as np
 
 from fditk.diagnosis import notes as _notes
-from fditk.diagnosis.estimation import FitProblem
+from fditk.diagnosis.estimation import FitProblem, certify
 from fditk.diagnosis.excitation import (
     DiagnosisError,
     check_excited,
@@ -34,7 +34,7 @@ from fditk.diagnosis.excitation import (
     unexcited_notes,
     unexcited_reason,
 )
-from fditk.diagnosis.refine import consistent_link, refine_grid, refine_payload
+from fditk.diagnosis.refine import refine_grid
 from fditk.diagnosis.regressors import build_candidates, responses
 from fditk.diagnosis.result import DiagnosisResult, FittedEffect
 from fditk.diagnosis.selection import (
@@ -47,11 +47,11 @@ from fditk.diagnosis.selection import (
     select,
 )
 from fditk.diagnosis.signals import concatenate_logs, large_windows, lowpass
-from fditk.diagnosis.statistics import explained_fraction, parameter_std
+from fditk.diagnosis.statistics import parameter_std
 from fditk.io import RobotLog
 from fditk.model.checks import check_positions
 from fditk.model.dynamics import SymbolicDynamics
-from fditk.model.effects import EFFECTS, LinkInertia
+from fditk.model.effects import EFFECTS
 from fditk.model.robots import Robot
 from fditk.residuals.momentum import MomentumResidual, ResidualResult
 
@@ -93,6 +93,9 @@ class Diagnosis:
         |cosine| between two effects' responses above which they are not told apart.
     max_effects : int, optional
         At most this many effects.
+    materiality : float
+        Smallest RMS change of the residual an effect must make, as a share of its joints'
+        torque range (1st to 99th percentile of the measured torque).
 
     Attributes
     ----------
@@ -126,7 +129,8 @@ class Diagnosis:
 
     def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=10,
                  alpha=0.01, consistency=0.05, min_fraction=0.01, min_effect=0.2,
-                 collinearity=0.98, max_effects=None):
+                 collinearity=0.98, max_effects=None, materiality=0.005):
+        self.materiality = materiality
         self.robot = robot
         self.gain = gain
         self.method = method
@@ -201,16 +205,24 @@ class Diagnosis:
         per_joint = [(parts[0][i][0], np.vstack([lowpass(lg.t, pj[i][1], K)
                                                  for lg, pj in zip(logs, parts)]))
                      for i in range(robot.nv)]
-        problem = FitProblem(cands, per_joint, rf, w, self.folds)
+        bodies = []
+        for c in cands:
+            body = c.cls.inertial_body(robot, c.joint)
+            if body is not None:
+                bodies.append(([c.cols[i] for i in body[0]], np.asarray(body[1], float)))
+        problem = FitProblem(cands, per_joint, rf, w, self.folds, bodies)
         step(2, 4, "selection")
         rules = SelectionRules(self.alpha, self.consistency, self.min_fraction,
-                               self.min_effect, self.collinearity, self.max_effects)
-        S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w)
+                               self.min_effect, self.collinearity, self.max_effects,
+                               self.materiality)
+        tau = cat.tau
+        trange = np.percentile(tau, 99, axis=0) - np.percentile(tau, 1, axis=0)
+        S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w, trange * w)
         step(3, 4, "refinement")
         refine_grid(problem, dyn, logs, S, K, self.method)
-        refine_payload(problem, dyn, logs, S, K, self.method)
         step(4, 4, "re-run")
         S, late = _within_domains(problem, S)
+        S, worse = _not_worse(problem, S, sse_nominal)
         outside = late + outside
         for o in outside:
             fix = _notes.model_correction(robot, o)
@@ -221,12 +233,22 @@ class Diagnosis:
         improved = robot.with_effects(*effects) if effects else robot
         gen2 = MomentumResidual(improved, self.gain, method=self.method)
         r2 = np.concatenate([gen2.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
+        if fitted and np.sum(np.mean(r2**2, axis=0)) > np.sum(np.mean(r**2, axis=0)):
+            # never report a fit that makes the model worse than it was
+            proj_notes.append(
+                "the effects fitted (" + ", ".join(f.effect.label for f in fitted) + ") "
+                "would make the residual larger than the model's own on these logs: "
+                "none is reported or saved")
+            fitted, effects, improved, r2 = [], [], robot, r.copy()
         fitted.sort(key=lambda f: -f.explained_fraction)
         unexcited = [{"effect": c.name, "joint": c.joint, "reason": c.unexcited}
                      for c in cands if c.unexcited and c.replaces is None]
         notes = (unexcited_notes(unexcited) + _notes.excitation_notes(exc, names)
                  + [_notes.outside_domain_note(o) for o in outside] + proj_notes)
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
+        if worse:
+            notes.append("held out, the fit with " + ", ".join(worse) + " predicts worse than "
+                         "the model without it: not reported or saved")
         if not fitted:
             which = "the log excites" if unexcited else "candidate"
             if all(c.unexcited for c in cands):
@@ -282,6 +304,7 @@ class Diagnosis:
         num("min_fraction", lambda v: 0 <= v < 1, "[0, 1)")
         num("min_effect", lambda v: v >= 0, "[0, inf)")
         num("collinearity", lambda v: 0 < v <= 1, "(0, 1]")
+        num("materiality", lambda v: 0 <= v < 1, "[0, 1)")
         if self.max_effects is not None:
             num("max_effects", lambda v: float(v).is_integer() and v >= 1,
                 "(an integer >= 1, or None)")
@@ -293,28 +316,44 @@ class Diagnosis:
                                  f"{sorted(EFFECTS)} (or None for the default)")
 
     def _estimates(self, problem, S, sse_nominal):
-        """The effects at their estimates, with their evidence; notes of projections."""
+        """The effects at the certified joint estimate, with their evidence and shares.
+
+        Each effect's share is what dropping it (and refitting the others) gives back of
+        its joints' nominal residual energy; on a joint where look-alike effects together
+        claim more than the whole set explains, their claims are scaled to it, so shares
+        lie in [0, 1] and those on one joint sum to at most what the set explains.
+        """
+        cols = problem.cols(S)
+        th_all = problem.fit(cols)
+        bad = certify(th_all, problem.lo[cols], problem.hi[cols], problem.local_bodies(cols))
+        if bad:
+            raise DiagnosisError("the joint estimate could not be certified physical ("
+                                 + "; ".join(bad) + "): please report this log")
         theta = fitted_theta(problem, S)
         e = problem.current_residual(S)
         full_tr = problem.scores(S)[1]
-        fitted, proj_notes = [], []
+        total = np.maximum(sse_nominal - full_tr, 0.0)            # per joint
+        drops = {}
+        for k in S:
+            rest = [s for s in S if s != k]       # drop-one (a Stribeck drops to nothing)
+            d = np.maximum(problem.scores(rest)[1] - full_tr, 0.0)
+            mask = np.zeros_like(d)
+            mask[problem.cands[k].joints_idx] = 1.0
+            drops[k] = d * mask
+        claimed = sum(drops.values()) if drops else np.zeros_like(total)
+        factor = np.where(claimed > total, total / np.maximum(claimed, 1e-300), 1.0)
+        fitted = []
         for k in S:
             c = problem.cands[k]
-            th = theta[k]
-            if issubclass(c.cls, LinkInertia):
-                th, note = consistent_link(self.robot, c.joint, th, problem.gram(c.cols))
-                if note:
-                    proj_notes.append(note)
-            eff = c.cls.from_linear(c.joint, th, **c.fixed)
-            rest = [s for s in S if s != k]       # drop-one (a Stribeck drops to nothing)
-            frac = explained_fraction(problem.scores(rest)[1], full_tr, sse_nominal,
-                                      c.joints_idx)
+            eff = c.cls.from_linear(c.joint, theta[k], **c.fixed)
+            J = c.joints_idx
+            frac = float((drops[k] * factor)[J].sum() / max(sse_nominal[J].sum(), 1e-300))
             confused = confusions(problem, k, S, self.collinearity)
             frac = float(np.clip(frac, 0.0, 1.0)) if np.isfinite(frac) else 0.0
             fitted.append(FittedEffect(eff, parameter_std(problem, k, S, e), frac, True,
                                        not confused, confused,
                                        float(accepted_p_value(self.trace_, c.label))))
-        return fitted, proj_notes
+        return fitted, []
 
     # ---------------------------------------------------------------- output
     @property
@@ -365,3 +404,15 @@ def _within_domains(problem, S):
                     "explained_fraction": None})
         S = [s for s in S if s != k]
     return S, out
+
+
+def _not_worse(problem, S, sse_nominal):
+    """Drop effects, least useful first, while the held-out error of the set is worse than
+    the model's own (never report a fit that predicts held-out data worse)."""
+    dropped = []
+    cv0 = problem.scores([])[0].sum()
+    while S and problem.scores(S)[0].sum() > cv0:
+        worst = min(S, key=lambda k: problem.scores([s for s in S if s != k])[0].sum())
+        dropped.append(problem.cands[worst].label)
+        S = [s for s in S if s != worst]
+    return S, dropped

@@ -24,7 +24,7 @@ from fditk.diagnosis.statistics import (
     rms_change,
 )
 
-__all__ = ["SelectionRules", "select", "confusions", "rejected", "domain_problem", "admissible"]
+__all__ = ["SelectionRules", "select", "on_bound", "confusions", "rejected", "domain_problem", "admissible"]
 
 logger = logging.getLogger("fditk")
 
@@ -39,6 +39,32 @@ class SelectionRules:
     min_effect: float = 0.2
     collinearity: float = 0.98
     max_effects: int | None = None
+    materiality: float = 0.005
+
+
+def on_bound(problem, S, th, k) -> bool:
+    """True if a coordinate of candidate k's constrained estimate in the set S sits on a
+    finite bound of its domain (or plausible band): the effect is then not significant."""
+    pos = {g: i for i, g in enumerate(problem.cols(S))}
+    for g in problem.cands[k].cols:
+        x, lo, hi = th[pos[g]], problem.lo[g], problem.hi[g]
+        tol = 1e-7 * max(1.0, abs(x))
+        if (np.isfinite(lo) and x <= lo + tol) or (np.isfinite(hi) and x >= hi - tol):
+            return True
+    return False
+
+
+def _bound_finding(problem, trial, k):
+    """Why the plain least squares of ``trial`` puts candidate k outside its domain or
+    plausible band (None: it does not), with that fit's theta."""
+    cols = problem.cols(trial)
+    thu = problem.unconstrained(cols)
+    c = problem.cands[k]
+    pos = {g: i for i, g in enumerate(cols)}
+    x = thu[[pos[g] for g in c.cols]]
+    msg = c.cls.linear_problem(c.joint, x, **c.fixed) or \
+        c.cls.band_problem(c.joint, x, **c.fixed)
+    return msg, [float(v) for v in x]
 
 
 def domain_problem(problem, S, th, k) -> str | None:
@@ -116,7 +142,7 @@ def _prefer(problem, k, gain_cv, trials, S, trace, collinearity):
     return best
 
 
-def select(problem, rules: SelectionRules, noise_w):
+def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
     """Greedy forward selection.
 
     Parameters
@@ -125,6 +151,9 @@ def select(problem, rules: SelectionRules, noise_w):
     rules : SelectionRules
     noise_w : (nv,) array
         Weighted measurement-noise RMS of the residual per joint.
+    torque_range_w : (nv,) array, optional
+        Weighted torque range per joint (1st to 99th percentile): an effect must change the
+        residual's RMS by ``rules.materiality`` of it (no 0.76 g payloads).
 
     Returns
     -------
@@ -142,6 +171,11 @@ def select(problem, rules: SelectionRules, noise_w):
         tried.
     """
     cands = problem.cands
+    noise_w = np.asarray(noise_w, float)
+    # materiality: above the residual's noise and a share of the joint's torque range
+    floor_w = rules.min_effect * noise_w
+    if torque_range_w is not None:
+        floor_w = np.maximum(floor_w, rules.materiality * np.asarray(torque_range_w, float))
     S = []
     cur_cvf, cur_tr, _ = problem.scores_folds(S)
     sse_nominal = cur_tr
@@ -164,7 +198,15 @@ def select(problem, rules: SelectionRules, noise_w):
             J = c.joints_idx
             item = (cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial)
             msg = domain_problem(problem, trial, th, k)
-            if msg is None and admissible(problem, trial, th) is None:
+            if on_bound(problem, trial, th, k):
+                # the constrained estimate sits on its bound: not significant; a finding
+                # when the plain least squares would need a value outside the domain
+                msg_u, theta_u = _bound_finding(problem, trial, k)
+                if msg_u is not None:
+                    cvu, tru, _ = problem.scores_folds(trial, constrained=False)
+                    bad.append((cur_cvf[:, J].sum() - cvu[:, J].sum(), k, cvu, tru, trial,
+                                msg_u, theta_u))
+            elif msg is None and admissible(problem, trial, th) is None:
                 trials.append(item)
             elif msg is not None:
                 pos = {g: i for i, g in enumerate(problem.cols(trial))}
@@ -180,7 +222,7 @@ def select(problem, rules: SelectionRules, noise_w):
             frac = explained_fraction(cur_tr, tr, sse_nominal, J)
             gain_rms = rms_change(cur_tr, tr, problem.n_samples, J)
             ok = (p_f < rules.alpha and p_val < rules.consistency and frac >= rules.min_fraction
-                  and gain_rms >= rules.min_effect * noise_w[J].mean())
+                  and gain_rms >= floor_w[J].mean())
             return ok, p_val, p_f, frac
 
         accepted, best = None, 0.0

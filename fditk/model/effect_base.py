@@ -49,6 +49,14 @@ class Domain:
     fit : bool
         Kept for old effect classes; the diagnosis now refuses every estimate outside
         any parameter's domain (an effect cannot be constructed outside it).
+    band : (float, float), optional
+        The plausible band a diagnosis may estimate the parameter in (narrower than the
+        domain: an actuator gain of 0.02 is a valid model, but a diagnosis that needs it
+        has found a broken actuator or a wrong torque column, a *finding*, not an effect
+        to save).  The joint constrained estimate keeps the parameter inside it.
+    why_band : str
+        What an estimate outside ``band`` means (``{k}`` the parameter, ``{v}`` the value,
+        ``{pct}`` the value in per cent, ``{joint}`` the joint).
     """
 
     low: float = -math.inf
@@ -57,6 +65,21 @@ class Domain:
     why: str = ""
     why_high: str = ""
     fit: bool = False
+    band: tuple | None = None
+    why_band: str = ""
+
+    @property
+    def fit_bounds(self) -> tuple:
+        """``(low, high)`` a diagnosis estimate must respect: the band, else the domain."""
+        return tuple(self.band) if self.band is not None else (self.low, self.high)
+
+    def band_problem(self, k: str, v: float, joint=None) -> str | None:
+        """None if ``v`` lies in the plausible band (or there is none), else the finding."""
+        if self.band is None or (self.band[0] <= v <= self.band[1]):
+            return None
+        why = self.why_band.format(k=k, v=v, pct=100 * v, joint=joint) if self.why_band else ""
+        return (f"{k} = {v:.3g} is outside the plausible band [{self.band[0]:g}, "
+                f"{self.band[1]:g}]" + (f": {why}" if why else ""))
 
     def __str__(self) -> str:
         lo = "(" if self.low_open or self.low == -math.inf else "["
@@ -284,6 +307,44 @@ class Effect:
         if value is not None:
             vals[cls.main_parameter or cls.param_names[0]] = float(value)
         return cls(joint, **vals)
+
+    @classmethod
+    def linear_bounds(cls, **fixed) -> tuple:
+        """``(low, high)`` arrays of the linear coordinates a diagnosis estimate must respect.
+
+        Read from the parameters' domains (their plausible ``band`` when declared) for the
+        linear coordinates that are parameters; an effect whose coordinates are not its
+        parameters overrides this.  The joint estimate keeps every coordinate inside.
+        """
+        lo = np.full(len(cls.linear_names), -np.inf)
+        hi = np.full(len(cls.linear_names), np.inf)
+        for i, k in enumerate(cls.linear_names):
+            if k in cls.parameters and cls.parameters[k].size == 1:
+                lo[i], hi[i] = cls.parameters[k].domain.fit_bounds
+        return lo, hi
+
+    @classmethod
+    def inertial_body(cls, robot, joint):
+        """For an effect on a body's 10 inertial parameters: ``(columns, base)``, the
+        positions of ``(m, m c, I_origin)`` among the linear coordinates and the body's
+        own parameters they correct (the joint estimate keeps the pseudo-inertia of
+        ``base + theta[columns]`` positive semi-definite); None for other effects."""
+        return None
+
+    @classmethod
+    def band_problem(cls, joint, theta, **fixed) -> str | None:
+        """None if the (unconstrained) linear coordinates lie in every parameter's plausible
+        band, else the finding (e.g. an actuator delivering 2 % of its torque)."""
+        try:
+            eff = cls.from_linear(joint, theta, **fixed)
+        except (EffectError, TypeError, ValueError, ZeroDivisionError):
+            return None
+        for k, p in cls.parameters.items():
+            if p.size == 1 and p.domain.band is not None:
+                msg = p.domain.band_problem(k, float(eff.values[k]), joint)
+                if msg:
+                    return msg
+        return None
 
     @classmethod
     def admissible_linear(cls, theta) -> bool:

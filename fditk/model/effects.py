@@ -27,7 +27,7 @@ stribeck_friction   fs >= fc >= 0, vs > 0  tau_f = -(fc + (fs - fc) exp(-(dq/vs)
 armature            inertia [kg m^2]       reflected rotor inertia, p += inertia dq (0..100)
 payload             mass [kg] > 0, com [m] point-mass payload at com in the last link frame
 torque_bias         bias [N m]             tau_applied = tau_cmd + bias
-actuator_gain       gain [-] in (0, 10]    tau_applied = gain tau_cmd
+actuator_gain       gain [-] in (0, 10]    tau_applied = gain tau_cmd (estimated in [0.5, 1.5])
 ==================  =====================  ============================================
 
 Users can add their own effect class with :func:`register_effect`.
@@ -58,6 +58,9 @@ __all__ = ["Effect", "ViscousFriction", "CoulombFriction", "StribeckFriction", "
            "Payload", "TorqueBias", "ActuatorGain", "LinkInertia", "EFFECTS", "register_effect",
            "make_effect", "EffectError", "Domain", "Param", "Confusion", "NEVER_REVERSES",
            "STEADY_TORQUE", "V_SCALE", "MOVES", "TORQUE_VARIES"]
+
+#: Plausible band of an estimated actuator gain (a diagnosis never saves one outside it).
+GAIN_BAND = (0.5, 1.5)
 
 _FRICTION = ("friction must oppose the motion (tau_f = -{k} ...); use a non-negative value, "
              "and if a fit gave a negative one check the sign convention of the log's torques "
@@ -123,7 +126,7 @@ class StribeckFriction(Effect):
                   "vs": Param("rad/s", Domain(0.0, low_open=True), null=0.1),
                   "v_scale": _VSCALE}
     main_parameter = "fc"
-    linear_names = ("fc", "fs")
+    linear_names = ("fc", "dfs")
     priority = 2
     refines = "coulomb_friction"
     grid = {"vs": tuple(float(x) for x in np.geomspace(0.02, 1.0, 9))}
@@ -142,15 +145,33 @@ class StribeckFriction(Effect):
         return cls(joint, fc=fc, fs=fc, vs=cls.parameters["vs"].null)
 
     def terms(self, dyn, values):
-        return self.linear_terms(dyn, self.joint, [values["fc"], values["fs"]], values["vs"],
+        return self.linear_terms(dyn, self.joint, self.to_linear(values), values["vs"],
                                  values["v_scale"])
+
+    # linear coordinates (fc, fs - fc): both >= 0 is the whole domain, as bounds
+    def to_linear(self, values):
+        return [values["fc"], values["fs"] - values["fc"]]
+
+    @classmethod
+    def linear_bounds(cls, **fixed):
+        return np.zeros(2), np.full(2, np.inf)
+
+    @classmethod
+    def from_linear(cls, joint, theta, **fixed):
+        fc, dfs = float(theta[0]), float(theta[1])
+        return cls(joint, fc=fc, fs=fc + dfs, **fixed)
+
+    @classmethod
+    def std_from_linear(cls, theta, sd):
+        return {"fc": float(sd[0]), "fs": float(np.hypot(sd[0], sd[1]))}
 
     @classmethod
     def linear_terms(cls, dyn, joint, theta, vs=0.1, v_scale=V_SCALE):
+        """``theta = (fc, fs - fc)``: ``-(fc + (fs - fc) exp(-(dq/vs)^2)) tanh(dq/v_scale)``."""
         i = _idx(dyn, joint)
         E = ca.exp(-(dyn.dq[i] / vs) ** 2)
         sgn = ca.tanh(dyn.dq[i] / v_scale)
-        return ca.SX.zeros(dyn.nv), _unit(dyn, joint, -(theta[0] * (1 - E) + theta[1] * E) * sgn)
+        return ca.SX.zeros(dyn.nv), _unit(dyn, joint, -(theta[0] + theta[1] * E) * sgn)
 
 
 class Armature(Effect):
@@ -195,7 +216,11 @@ class ActuatorGain(Effect):
     name = "actuator_gain"
     title = "an actuator gain error"
     parameters = {"gain": Param("-", Domain(
-        0.0, 10.0, low_open=True, why_high="gain is applied over commanded torque (1 = nominal)"),
+        0.0, 10.0, low_open=True, why_high="gain is applied over commanded torque (1 = nominal)",
+        band=GAIN_BAND,
+        why_band="the actuator on {joint} would deliver {pct:.3g} % of the commanded torque: "
+                 "a broken actuator or a wrong tau column (units, sign, another signal), "
+                 "not a model effect; check the log's torque column"),
         default=1.0, null=1.0)}
     main_parameter = "gain"
     linear_names = ("gain_error",)
@@ -211,6 +236,11 @@ class ActuatorGain(Effect):
     @classmethod
     def linear_terms(cls, dyn, joint, theta, **fixed):
         return ca.SX.zeros(dyn.nv), _unit(dyn, joint, theta[0] * dyn.tau[_idx(dyn, joint)])
+
+    @classmethod
+    def linear_bounds(cls, **fixed):
+        lo, hi = cls.parameters["gain"].domain.band
+        return np.array([lo - 1.0]), np.array([hi - 1.0])
 
     @classmethod
     def from_linear(cls, joint, theta, **fixed):

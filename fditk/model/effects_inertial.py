@@ -8,7 +8,8 @@ import numpy as np
 from fditk.errors import EffectError
 from fditk.model.effect_base import Domain, Effect, Param
 
-__all__ = ["Payload", "LinkInertia"]
+__all__ = ["Payload", "LinkInertia", "pseudo_inertia", "pseudo_inertia_min_eig",
+           "body_parameters"]
 
 
 class Payload(Effect):
@@ -35,7 +36,7 @@ class Payload(Effect):
                                default=[0.0, 0.0, 0.0], size=3),
                   "inertia": Param("kg m^2", default=[0.0] * 6, size=6, reported=False)}
     main_parameter = "mass"
-    linear_names = ("mass", "mx", "my", "mz")
+    linear_names = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     per_joint = False
     acts_on = "robot"
     priority = 6
@@ -54,8 +55,35 @@ class Payload(Effect):
         self.values["inertia"] = [float(x) for x in self.values["inertia"]]
 
     def to_linear(self, values):
+        """All ten inertial parameters: ``m, m c, I_origin`` (inertia about the link origin)."""
         m = values["mass"]
-        return [m] + [m * c for c in values["com"]]
+        c = np.asarray(values["com"], float)
+        Ic = _sym3(values["inertia"])
+        Io = Ic + m * (c @ c * np.eye(3) - np.outer(c, c))
+        return [m, *(m * c), Io[0, 0], Io[0, 1], Io[0, 2], Io[1, 1], Io[1, 2], Io[2, 2]]
+
+    def problems(self):
+        out = super().problems()
+        if not out:
+            lam = pseudo_inertia_min_eig(self.to_linear(self.values))
+            m = self.values["mass"]
+            scale = m * (1.0 + float(np.dot(self.values["com"], self.values["com"])))
+            if lam < -1e-6 * scale:
+                out.append("the inertia about the centre of mass is not that of a physical "
+                           f"body (pseudo-inertia eigenvalue {lam:.3g} < 0: each principal "
+                           "moment must not exceed the sum of the other two)")
+        return out
+
+    @classmethod
+    def linear_bounds(cls, **fixed):
+        lo = np.full(10, -np.inf)
+        lo[0] = 0.0
+        return lo, np.full(10, np.inf)
+
+    @classmethod
+    def inertial_body(cls, robot, joint):
+        """The payload alone is a physical body (its pseudo-inertia PSD, mass >= 0)."""
+        return list(range(10)), np.zeros(10)
 
     @classmethod
     def admissible_linear(cls, theta):
@@ -81,8 +109,8 @@ class Payload(Effect):
 
     @classmethod
     def linear_terms(cls, dyn, joint, theta, **fixed):
-        """Terms linear in (m, m c); the rotational inertia about the origin left at 0."""
-        return cls.body_terms(dyn, theta, [0.0] * 6)
+        """Terms linear in ``(m, m c, I_origin)``."""
+        return cls.body_terms(dyn, theta[:4], theta[4:10])
 
     @staticmethod
     def body_terms(dyn, theta, inertia_origin, joint_id=None):
@@ -106,9 +134,15 @@ class Payload(Effect):
 
     @classmethod
     def from_linear(cls, joint, theta, **fixed):
-        m = float(theta[0])
-        com = [float(x) / m for x in theta[1:4]] if abs(m) > 1e-9 else [0.0, 0.0, 0.0]
-        return cls(mass=m, com=com)
+        th = np.asarray(theta, float)
+        m = float(th[0])
+        c = th[1:4] / m if abs(m) > 1e-12 else np.zeros(3)
+        if th.size < 10:
+            return cls(mass=m, com=[float(x) for x in c])
+        Io = _sym3(th[4:10])
+        Ic = Io - m * (c @ c * np.eye(3) - np.outer(c, c))
+        return cls(mass=m, com=[float(x) for x in c],
+                   inertia=[Ic[0, 0], Ic[0, 1], Ic[0, 2], Ic[1, 1], Ic[1, 2], Ic[2, 2]])
 
 
 class LinkInertia(Effect):
@@ -144,6 +178,11 @@ class LinkInertia(Effect):
         return [values["mass"], *values["first_moment"], *values["inertia"]]
 
     @classmethod
+    def inertial_body(cls, robot, joint):
+        """The URDF body moved by ``joint`` plus the correction stays physical."""
+        return list(range(10)), body_parameters(robot, joint)
+
+    @classmethod
     def linear_terms(cls, dyn, joint, theta, **fixed):
         j = dyn.robot.joint_index(joint) + 1
         return Payload.body_terms(dyn, theta[:4], theta[4:10], joint_id=j)
@@ -157,3 +196,33 @@ class LinkInertia(Effect):
 def _sym3(a):
     ixx, ixy, ixz, iyy, iyz, izz = (float(x) for x in a)
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+
+def pseudo_inertia(x) -> np.ndarray:
+    """The 4x4 pseudo-inertia ``[[tr(I)/2 1 - I, m c], [(m c)^T, m]]`` of a body's ten
+    parameters ``x = (m, m c, I_origin)`` (Wensing, Kim and Slotine 2017): the body is
+    physically possible iff it is positive semi-definite."""
+    x = np.asarray(x, float)
+    Io = _sym3(x[4:10])
+    P = np.zeros((4, 4))
+    P[:3, :3] = 0.5 * np.trace(Io) * np.eye(3) - Io
+    P[:3, 3] = P[3, :3] = x[1:4]
+    P[3, 3] = x[0]
+    return P
+
+
+def pseudo_inertia_min_eig(x) -> float:
+    """Smallest eigenvalue of :func:`pseudo_inertia` (>= 0: a physical body)."""
+    return float(np.linalg.eigvalsh(pseudo_inertia(x)).min())
+
+
+def body_parameters(robot, joint) -> np.ndarray:
+    """The ten parameters ``(m, m c, I_origin)`` of the URDF body moved by ``joint`` in its
+    joint frame (all links rigidly attached to it)."""
+    jid = robot.model.getJointId(joint)
+    nom = robot.model.inertias[jid]
+    m0 = float(nom.mass)
+    c0 = np.array(nom.lever)
+    I0 = np.array(nom.inertia) + m0 * (c0 @ c0 * np.eye(3) - np.outer(c0, c0))
+    return np.concatenate([[m0], m0 * c0, [I0[0, 0], I0[0, 1], I0[0, 2], I0[1, 1], I0[1, 2],
+                                           I0[2, 2]]])
