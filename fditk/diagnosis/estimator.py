@@ -43,6 +43,7 @@ from fditk.diagnosis.selection import (
     confusions,
     domain_problem,
     fitted_theta,
+    on_bound,
     rejected,
     select,
 )
@@ -395,6 +396,11 @@ def _within_domains(problem, S):
     out = []
     while S:
         th = problem.fit(problem.cols(S))
+        # an effect the joint estimate puts on its bound is not significant: dropped
+        at_bound = [k for k in S if on_bound(problem, S, th, k)]
+        if at_bound:
+            S = [s for s in S if s != at_bound[0]]
+            continue
         msgs = [(k, domain_problem(problem, S, th, k)) for k in S]
         bad = [(k, m) for k, m in msgs if m]
         if not bad:

@@ -198,19 +198,20 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
             J = c.joints_idx
             item = (cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial)
             msg = domain_problem(problem, trial, th, k)
-            if on_bound(problem, trial, th, k):
-                # the constrained estimate sits on its bound: not significant; a finding
-                # when the plain least squares would need a value outside the domain
-                msg_u, theta_u = _bound_finding(problem, trial, k)
-                if msg_u is not None:
-                    cvu, tru, _ = problem.scores_folds(trial, constrained=False)
-                    bad.append((cur_cvf[:, J].sum() - cvu[:, J].sum(), k, cvu, tru, trial,
-                                msg_u, theta_u))
-            elif msg is None and admissible(problem, trial, th) is None:
-                trials.append(item)
+            # the plain least squares needing a value outside the domain (or band) makes
+            # the constrained estimate a compensator: a finding, never an effect; an
+            # estimate on its bound is not significant
+            msg_u, theta_u = _bound_finding(problem, trial, k)
+            if msg_u is not None:
+                cvu, tru, _ = problem.scores_folds(trial, constrained=False)
+                bad.append((cur_cvf[:, J].sum() - cvu[:, J].sum(), k, cvu, tru, trial,
+                            msg_u, theta_u))
             elif msg is not None:
                 pos = {g: i for i, g in enumerate(problem.cols(trial))}
                 bad.append(item + (msg, [float(th[pos[g]]) for g in c.cols]))
+            elif not on_bound(problem, trial, th, k) and \
+                    admissible(problem, trial, th) is None:
+                trials.append(item)
         trials.sort(key=lambda x: -x[0])
 
         def passes(gain_cv, k, cvf, tr, trial):
