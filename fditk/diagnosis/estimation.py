@@ -54,7 +54,9 @@ def solve_constrained(A, b, lo=None, hi=None, bodies=()):
 
     Bounds only: a bounded-variable least squares (exact, ``scipy.optimize.lsq_linear``,
     method ``bvls``).  With bodies whose pseudo-inertia that solution leaves indefinite: the
-    convex problem (least squares + bounds + 4x4 PSD cones) solved by Clarabel through cvxpy.
+    convex problem (least squares + bounds + 4x4 PSD cones) solved by the interior-point
+    conic solver Clarabel, called directly (a modelling layer such as cvxpy costs a
+    compilation per solve, and a diagnosis solves hundreds of these small problems).
 
     Returns
     -------
@@ -82,48 +84,72 @@ def solve_constrained(A, b, lo=None, hi=None, bodies=()):
     return th
 
 
+#: svec of the pseudo-inertia (Clarabel's PSD triangle: upper triangle by columns,
+#: off-diagonals times sqrt 2) as a linear map of ``(m, hx, hy, hz, ixx, ixy, ixz, iyy, iyz,
+#: izz)``: J = [[tr(I)/2 - I, h], [h^T, m]].
+_R2 = np.sqrt(2.0)
+_SVEC = np.zeros((10, 10))
+for _row, _coef in enumerate([
+        {4: -0.5, 7: 0.5, 9: 0.5},          # J00
+        {5: -_R2},                           # J01
+        {4: 0.5, 7: -0.5, 9: 0.5},          # J11
+        {6: -_R2},                           # J02
+        {8: -_R2},                           # J12
+        {4: 0.5, 7: 0.5, 9: -0.5},          # J22
+        {1: _R2},                            # J03
+        {2: _R2},                            # J13
+        {3: _R2},                            # J23
+        {0: 1.0}]):                          # J33
+    for _col, _v in _coef.items():
+        _SVEC[_row, _col] = _v
+_SVEC_EYE = np.array([1.0, 0, 1.0, 0, 0, 1.0, 0, 0, 0, 1.0])
+
+
 def _conic(As, bs, D, lo, hi, bodies):
-    """Least squares + bounds + pseudo-inertia PSD cones by Clarabel (through cvxpy)."""
-    try:
-        import cvxpy as cp
-    except ImportError:           # pragma: no cover - a declared dependency
-        raise ImportError("the physically consistent inertial estimate needs cvxpy and "
-                          "clarabel: pip install cvxpy clarabel") from None
+    """Least squares + bounds + pseudo-inertia PSD cones, solved by Clarabel.
+
+    In the scaled coordinates ``z`` (``theta = D z``): minimise ``z^T A_s z + 2 b_s^T z``
+    plus a weak prior ``mu |theta_I|²`` on each body's rotational-inertia correction (it
+    decides only directions the log leaves free), subject to ``lo <= D z <= hi`` and
+    ``svec(J(base + D z)) - margin svec(1)`` in the PSD cone.
+    """
+    import clarabel
+    from scipy import sparse
+
     m = As.shape[0]
-    w, V = np.linalg.eigh(As)
-    keep = w > 1e-12 * max(w.max(), 1e-300)
-    R = np.sqrt(w[keep])[:, None] * V[:, keep].T
-    t = -(V[:, keep].T @ bs) / np.sqrt(w[keep])
-    z = cp.Variable(m)
-    theta = cp.multiply(D, z)
-    obj = cp.sum_squares(R @ z - t) + 1e-8 * cp.sum_squares(z)
-    cons = []
-    fin_lo, fin_hi = np.isfinite(lo), np.isfinite(hi)
-    if fin_lo.any():
-        cons.append(theta[np.flatnonzero(fin_lo)] >= lo[fin_lo])
-    if fin_hi.any():
-        cons.append(theta[np.flatnonzero(fin_hi)] <= hi[fin_hi])
+    P = As + 1e-10 * np.eye(m)
+    mu = 1e-4
+    for cols, _ in bodies:
+        idx = np.asarray(cols)[4:10]
+        P[idx, idx] += mu * D[idx] ** 2
+    rows_A, rows_b, cones = [], [], []
+    fin_lo, fin_hi = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
+    for idx, sign, bound in ((fin_lo, -1.0, lo), (fin_hi, 1.0, hi)):
+        if idx.size:
+            Ab = np.zeros((idx.size, m))
+            Ab[np.arange(idx.size), idx] = sign * D[idx]
+            rows_A.append(Ab)
+            rows_b.append(sign * bound[idx])
+    if rows_A:
+        cones.append(clarabel.NonnegativeConeT(sum(len(r) for r in rows_b)))
     for cols, base in bodies:
-        x = [base[i] + theta[c] for i, c in enumerate(cols)]
-        m_, hx, hy, hz, ixx, ixy, ixz, iyy, iyz, izz = x
-        tr = 0.5 * (ixx + iyy + izz)
-        J = cp.bmat([[tr - ixx, -ixy, -ixz, hx], [-ixy, tr - iyy, -iyz, hy],
-                     [-ixz, -iyz, tr - izz, hz], [hx, hy, hz, m_]])
-        S = cp.Variable((4, 4), PSD=True)
-        cons += [S == J, cp.trace(S) >= 0]
-        # weak prior toward the body's own (URDF) inertia where the log says nothing
-        scale = 1.0 / max(float(base[0]), 1.0)
-        obj = obj + 1e-6 * scale * cp.sum_squares(cp.hstack(x[4:]) - base[4:])
-        cons.append(S >> _PSD_MARGIN * np.eye(4))
-    prob = cp.Problem(cp.Minimize(obj), cons)
-    try:
-        prob.solve(solver=cp.CLARABEL)
-    except cp.error.SolverError as exc:
-        logger.debug("conic solve failed: %s", exc)
+        cols = np.asarray(cols)
+        Ab = np.zeros((10, m))
+        Ab[:, cols] = -_SVEC * D[cols]
+        rows_A.append(Ab)
+        rows_b.append(_SVEC @ base - _PSD_MARGIN * _SVEC_EYE)
+        cones.append(clarabel.PSDTriangleConeT(4))
+    A = sparse.csc_matrix(np.vstack(rows_A))
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    solver = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(2.0 * P)), 2.0 * bs, A,
+                                    np.concatenate(rows_b), cones, settings)
+    sol = solver.solve()
+    x = np.asarray(sol.x, float)
+    if x.size != m or not np.all(np.isfinite(x)):
+        logger.debug("conic solve failed: %s", sol.status)
         return np.clip(D * np.linalg.lstsq(As, -bs, rcond=None)[0], lo, hi)
-    if z.value is None:
-        return np.clip(D * np.linalg.lstsq(As, -bs, rcond=None)[0], lo, hi)
-    return np.clip(D * np.asarray(z.value, float), lo, hi)
+    return np.clip(D * x, lo, hi)
 
 
 def certify(theta, lo, hi, bodies) -> list:
@@ -211,6 +237,11 @@ class FitProblem:
         bodies = [(np.array([pos[g] for g in bc]), base) for bc, base in self.bodies
                   if all(g in pos for g in bc)]
         return solve_constrained(A, b, self.lo[cols], self.hi[cols], bodies)
+
+    def is_body(self, k) -> bool:
+        """Whether candidate k's columns form an inertial body (pseudo-inertia kept PSD)."""
+        cols = set(self.cands[k].cols)
+        return any(set(bc) <= cols for bc, _ in self.bodies)
 
     def local_bodies(self, cols):
         pos = {g: i for i, g in enumerate(cols)}

@@ -62,8 +62,13 @@ def _bound_finding(problem, trial, k):
     c = problem.cands[k]
     pos = {g: i for i, g in enumerate(cols)}
     x = thu[[pos[g] for g in c.cols]]
-    msg = c.cls.linear_problem(c.joint, x, **c.fixed) or \
-        c.cls.band_problem(c.joint, x, **c.fixed)
+    if c.cls.inertial_body is not None and problem.is_body(k):
+        # a body: its mass and centre of mass decide; an indefinite rotational inertia of
+        # the plain fit is what the PSD-constrained estimate is there to correct
+        msg = c.cls.linear_problem(c.joint, x[:4], **c.fixed)
+    else:
+        msg = c.cls.linear_problem(c.joint, x, **c.fixed) or \
+            c.cls.band_problem(c.joint, x, **c.fixed)
     return msg, [float(v) for v in x]
 
 

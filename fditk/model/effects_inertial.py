@@ -190,6 +190,7 @@ class LinkInertia(Effect):
     @classmethod
     def from_linear(cls, joint, theta, **fixed):
         th = [float(x) for x in theta]
+        th += [0.0] * (10 - len(th))          # (m, m c) alone: no inertia correction
         return cls(joint, mass=th[0], first_moment=th[1:4], inertia=th[4:10])
 
 
