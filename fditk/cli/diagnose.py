@@ -17,6 +17,11 @@ def cmd_diagnose(args):
 
     logs_in = list(args.logs)
     robot, source = _load_model_or_robot(args, logs_in[0])
+    for spec in args.add or []:
+        if spec.split("=")[0].strip() == "payload" and "com=" not in spec:
+            print("note: --add payload: no com given, so the centre of mass is taken as "
+                  "com = [0, 0, 0] m (the last link's frame origin); give it as "
+                  "payload=MASS,com=X:Y:Z")
     if args.save_model:
         check_output_path(args.save_model, logs_in + [getattr(args, "model", None)], args.force)
     logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
@@ -76,7 +81,7 @@ def register(sub, common, model_args):
                     "per joint on it with the nominal model and with the effects found")
     sp.add_argument("--add", action="append", metavar="EFFECT@JOINT[=VALUE]",
                     help="add an effect to the model before diagnosing (repeatable), e.g. "
-                    "coulomb_friction@panda_joint1=0.5 or payload=1.2")
+                    "coulomb_friction@panda_joint1=0.5 or payload=1.2,com=0:0:0.06")
     sp.add_argument("--effects", metavar="LIST", help="comma-separated candidate effects "
                     "(default: all but link_inertia)")
     sp.add_argument("--links", action="store_true", help="also try corrections of the link "

@@ -19,6 +19,8 @@ logger = logging.getLogger("fditk")
 
 #: Margin of the pseudo-inertia eigenvalues kept by the conic solve [kg m^2 / kg m / kg].
 _PSD_MARGIN = 1e-9
+#: Weight of the prior toward the URDF's inertial values, relative to the data (see _conic).
+_PRIOR = 1e-3
 #: Tolerance of the certificate on bounds and pseudo-inertia eigenvalues (relative).
 _CERT_TOL = 1e-6
 
@@ -118,10 +120,15 @@ def _conic(As, bs, D, lo, hi, bodies):
 
     m = As.shape[0]
     P = As + 1e-10 * np.eye(m)
-    mu = 1e-4
+    # the prior, per group of a body's parameters (mass, first moment, inertia): a weight of
+    # _PRIOR times the best-determined direction of the group, so it decides only the
+    # directions the log leaves (nearly) free, and pulls them to the URDF's values
+    info = 1.0 / D ** 2                               # diag of A: data information
     for cols, _ in bodies:
-        idx = np.asarray(cols)[4:10]
-        P[idx, idx] += mu * D[idx] ** 2
+        cols = np.asarray(cols)
+        for grp in (cols[:1], cols[1:4], cols[4:10]):
+            lam = _PRIOR * info[grp].max()
+            P[grp, grp] += lam * D[grp] ** 2
     rows_A, rows_b, cones = [], [], []
     fin_lo, fin_hi = np.flatnonzero(np.isfinite(lo)), np.flatnonzero(np.isfinite(hi))
     for idx, sign, bound in ((fin_lo, -1.0, lo), (fin_hi, 1.0, hi)):

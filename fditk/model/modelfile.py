@@ -153,11 +153,13 @@ def load_model(path) -> Robot:
 
 
 def parse_effect_spec(spec: str, robot: Robot):
-    """An effect from a CLI spec ``EFFECT@JOINT[=VALUE]`` or ``payload[=MASS]``.
+    """An effect from a CLI spec ``EFFECT@JOINT[=VALUE][,PARAM=V[:V...]]...`` or
+    ``payload[=MASS][,com=X:Y:Z]``.
 
     The value sets the effect's declared ``main_parameter`` (``fv``, ``fc``,
-    ``inertia``, ``bias``, ``gain``, ``mass``, ...); the other parameters take their
-    declared null values (without a value, the main one too).  The values are checked
+    ``inertia``, ``bias``, ``gain``, ``mass``, ...); further ``PARAM=V`` items set other
+    parameters (vectors as ``x:y:z``); the rest take their declared defaults or null
+    values (without a value, the main one too).  The values are checked
     against the parameters' domains.
 
     Raises
@@ -179,13 +181,36 @@ def parse_effect_spec(spec: str, robot: Robot):
         raise EffectError(f"effect spec {spec!r}: robot {robot.name!r} has no joint {joint!r}; its "
                           f"joints are {robot.joint_names}")
     number = None
-    if value:
+    first, *rest = value.split(",") if value else [""]
+    if first.strip():
         try:
-            number = float(value)
+            number = float(first)
         except ValueError:
-            raise EffectError(f"effect spec {spec!r}: {value!r} is not a number") from None
+            raise EffectError(f"effect spec {spec!r}: {first!r} is not a number") from None
+    extra = {}
+    for item in rest:
+        k, eq, v = item.partition("=")
+        k = k.strip()
+        if not eq or k not in cls.parameters:
+            raise EffectError(f"effect spec {spec!r}: {item!r} must be PARAMETER=VALUE with a "
+                              f"parameter of {name} ({', '.join(cls.param_names)}); vectors "
+                              "as x:y:z, e.g. payload=1.2,com=0:0:0.06")
+        par = cls.parameters[k]
+        try:
+            nums = [float(x) for x in v.split(":")]
+        except ValueError:
+            raise EffectError(f"effect spec {spec!r}: {k}={v!r} is not a number (vectors as "
+                              "x:y:z)") from None
+        if len(nums) != par.size:
+            raise EffectError(f"effect spec {spec!r}: {k} needs {par.size} value(s) separated "
+                              f"by ':' [{par.unit}], got {len(nums)}")
+        extra[k] = nums if par.size > 1 else nums[0]
     try:
         effect = cls.from_main(joint, number)
+        if extra:
+            vals = dict(effect.values)
+            vals.update(extra)
+            effect = cls(joint, **vals) if cls.per_joint else cls(**vals)
     except (EffectError, TypeError) as exc:
         raise EffectError(f"effect spec {spec!r}: {exc}") from None
     bad = effect.problems()
