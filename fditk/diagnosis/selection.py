@@ -129,8 +129,12 @@ def confusions(problem, k, S, collinearity) -> list:
     return out
 
 
-def _prefer(problem, k, gain_cv, trials, S, trace, collinearity):
-    """Among look-alikes that explain as much, the effect of lowest declared priority."""
+def _prefer(problem, k, gain_cv, trials, S, trace, collinearity, cur_cv=None):
+    """Among look-alikes that explain as much, the effect of lowest declared priority.
+
+    "As much": the held-out error left by the look-alike is at most 10 % above the one
+    left by ``k`` (``cur_cv`` the held-out error before either), so a bias never replaces
+    a gain that leaves a residual many times smaller."""
     cands = problem.cands
     c = cands[k]
     if len(c.joints_idx) != 1 or c.replaces is not None:
@@ -139,7 +143,9 @@ def _prefer(problem, k, gain_cv, trials, S, trace, collinearity):
     best, best_rank = k, c.cls.priority
     for g, k2, *_ in trials:
         c2 = cands[k2]
-        if (c2.name + f"@{c2.joint}") in confused and g >= 0.95 * gain_cv and \
+        close = g >= 0.95 * gain_cv if cur_cv is None else \
+            (cur_cv - g) <= 1.1 * (cur_cv - gain_cv)
+        if (c2.name + f"@{c2.joint}") in confused and close and \
                 c2.cls.priority < best_rank:
             best, best_rank = k2, c2.cls.priority
     if best != k:
@@ -242,7 +248,8 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
                           "fraction": float(frac), "accepted": bool(ok)})
             logger.debug("diagnosis trial %s", trace[-1])
             if ok:
-                accepted = _prefer(problem, k, gain_cv, trials, S, trace, rules.collinearity)
+                accepted = _prefer(problem, k, gain_cv, trials, S, trace, rules.collinearity,
+                                   cur_cvf[:, c.joints_idx].sum())
                 best = gain_cv
                 break
         # fits better than what was accepted (or than nothing) that need a value outside a
