@@ -377,3 +377,34 @@ def test_a_model_effect_the_log_does_not_show_is_named(logs, r2):
                                      "model_value": 1.0, "value": None}
     assert any("the log shows no armature@joint1 (inertia = 1 in the model): remove it" in n
                for n in res.notes)
+
+
+# ------------------------------------------------ round trip: every model file written loads
+@pytest.mark.slow
+def test_every_model_file_diagnose_writes_loads_in_every_command(tmp_path, logs, r2, capsys):
+    """Over all the diagnosis test logs (those that can be diagnosed), with the model with
+    and without effects of its own: the model file diagnose writes loads, passes the domain
+    checks, and `residual`, `detect` and `diagnose` run with it."""
+    from fditk.cli import main
+
+    models = [r2, r2.with_effects(fditk.ViscousFriction("joint2", fv=3.0)),
+              r2.with_effects(fditk.Payload(mass=2.0, com=[0.1, 0.0, 0.0]))]
+    written = 0
+    for name, path in logs.items():
+        for k, robot in enumerate(models):
+            try:
+                res = diagnose_logs(robot, _read(path, r2))
+            except (DiagnosisError, fditk.LogFormatError):
+                continue               # refused logs write nothing (tested above)
+            m = save_model_of(res, tmp_path / f"{name}_{k}.toml")
+            back = _valid_model_file(m)
+            assert [e.label for e in back.effects] == [e.label for e in
+                                                       res.improved_robot.effects]
+            written += 1
+            if k == 0:
+                for cmd in (["residual", str(path), "--model", str(m)],
+                            ["detect", str(path), "--model", str(m), "--nominal-until", "5"],
+                            ["diagnose", str(path), "--model", str(m), "--effects",
+                             "viscous_friction"]):
+                    assert main(cmd) == 0, (cmd, capsys.readouterr().err)
+    assert written >= 6

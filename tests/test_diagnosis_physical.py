@@ -260,7 +260,11 @@ def test_real_panda_physical_and_down_80_percent(tmp_path):
     down by at least 80 %, and the model file loads."""
     path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
     robot = fditk.load_robot("panda")
-    res = diagnose_logs(robot, read_robot_log(path, robot.joint_names), links=True)
+    # K = 10/s: the residual's bandwidth (1.6 Hz) below the torque sensors' noise; at the
+    # default 50/s the part of the residual above its own bandwidth alone is 30 % of its
+    # root of summed squares (1.39 of 4.66 N m), which no model effect can explain
+    res = diagnose_logs(robot, read_robot_log(path, robot.joint_names), gain=10.0,
+                        links=True)
     _check_physical(res)
     assert not any(f.effect.name == "armature" and f.effect.values["inertia"] < 0
                    for f in res.effects)
