@@ -251,7 +251,9 @@ def test_pendubot_fit_on_four_runs_lowers_the_fifth(tmp_path, gain):
     before = np.array(list(res.validation["nominal"].values()))
     after = np.array(list(res.validation["improved"].values()))
     assert np.linalg.norm(after) < 0.9 * np.linalg.norm(before)
-    load_model(save_model_of(res, tmp_path / "pb.toml"))
+    with pytest.warns(UserWarning, match="world"):
+        back = load_model(save_model_of(res, tmp_path / "pb.toml"))
+    assert all(e.problems() == [] for e in back.effects)
 
 
 @slow

@@ -247,6 +247,7 @@ class Diagnosis:
         notes = (unexcited_notes(unexcited) + _notes.excitation_notes(exc, names)
                  + [_notes.outside_domain_note(o) for o in outside] + proj_notes)
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
+        notes += _notes.last_body_notes(robot, names, fitted)
         if worse:
             notes.append("held out, the fit with " + ", ".join(worse) + " predicts worse than "
                          "the model without it: not reported or saved")

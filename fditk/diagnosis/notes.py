@@ -9,7 +9,7 @@ from fditk.diagnosis.signals import lowpass
 from fditk.model.effects import EFFECTS, NEVER_REVERSES
 
 __all__ = ["excitation_notes", "outside_domain_note", "model_correction", "identifiability_note",
-           "remaining_residual"]
+           "last_body_notes", "remaining_residual"]
 
 
 def _never_reverses_pairs(candidates):
@@ -147,3 +147,23 @@ def remaining_residual(t, logs, splits, residual_before, residual_after, joints,
     before = np.sqrt(np.mean(lp(residual_before) ** 2, axis=0))
     return [j for j, b, nz, b0 in zip(joints, band, noise, before)
             if b > 3 * nz and b > 0.05 * b0 and b > 1e-9]
+
+
+def last_body_notes(robot, candidates, fitted) -> list:
+    """A payload and a correction of the last link's inertia are the same ten parameters of
+    one body: joint torques cannot tell them apart.  Say so when both were candidates, and
+    which was kept: a payload adds a positive mass; a body that must lose mass (a URDF that
+    carries a hand the robot lacks) is a link correction, never a negative payload."""
+    if "payload" not in candidates or "link_inertia" not in candidates:
+        return []
+    last = robot.joint_names[-1]
+    kept = [f for f in fitted if f.effect.name == "payload" or
+            (f.effect.name == "link_inertia" and f.effect.joint == last)]
+    if not kept:
+        return []
+    f = kept[0]
+    why = ("a positive mass added at the flange" if f.effect.name == "payload" else
+           "the last body's own parameters corrected, within what a physical body allows")
+    return [f"payload and link_inertia@{last} are confounded (both are the ten inertial "
+            f"parameters of the last body; joint torques cannot tell a carried load from an "
+            f"error of the URDF's last link): kept {f.effect.label}, {why}"]
