@@ -288,7 +288,9 @@ class Diagnosis:
             rejected=self.rejected_, unexplained=bad, improved_robot=improved,
             large_residual=large_windows(cat.t, r, joints),
             logs=[str(lg.path) for lg in logs], unexcited=unexcited,
-            outside_domain=outside, excitation={e.joint: e.to_dict() for e in exc})
+            outside_domain=outside, excitation={e.joint: e.to_dict() for e in exc},
+            torque_rms={j: float(v) for j, v in zip(joints, np.sqrt(np.mean(cat.tau**2,
+                                                                             axis=0)))})
         return self
 
     def _check_options(self):

@@ -46,14 +46,17 @@ def plot_binned(result):
 
     joints = result.joints
     bins = result.diagnostics["binned"]
+    # the residual before is that of the model given: a model file's (with its own
+    # effects) or the bare URDF's
+    before_label = "model file" if result.nominal is not None else "URDF"
     nv = len(joints)
     fig, axes = plt.subplots(nv, 3, figsize=(11, 1.9 * nv + 1), squeeze=False)
     for i, j in enumerate(joints):
         for col, (sig, name) in enumerate((("dq", "dq [rad/s]"), ("q", "q [rad]"),
                                            ("tau", "tau [N m]"))):
             ax = axes[i, col]
-            for key, colr, lab in (("before", "tab:red", "nominal"), ("after", "tab:blue",
-                                                                      "after")):
+            for key, colr, lab in (("before", "tab:red", before_label),
+                                   ("after", "tab:blue", "refitted (with the effects found)")):
                 cms = bins[j][sig][key]
                 if cms is None:
                     continue
@@ -110,7 +113,8 @@ def plot_effects(result):
     vals = [100 * f.explained_fraction for f in fitted]
     colors = ["tab:green" if f.identifiable else "tab:orange" for f in fitted]
     ax.barh(labels[::-1], vals[::-1], color=colors[::-1])
-    ax.set_xlabel("explained share of its joints' residual [%] (orange: not identifiable)")
+    orange = " (orange: not identifiable)" if any(not f.identifiable for f in fitted) else ""
+    ax.set_xlabel(f"explained share of its joints' residual [%]{orange}")
     ax.set_xlim(0, 100)
     ax.grid(True, axis="x", alpha=0.3)
     fig.tight_layout()
@@ -177,6 +181,11 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
     rep.table(hdr, [[j] + [float(c[i]) for c in cols] for i, j in enumerate(joints)])
     wins = result.large_residual
     rep.heading("Where the model fails")
+    mis = result.misfits()
+    if mis:
+        rep.table(["joint", "residual RMS [N m]", "relative to its torque RMS"],
+                  [[j, a, "-" if r is None else f"{100 * r:.3g} %"] for j, a, r in mis],
+                  "largest misfits of the model, in absolute and relative terms")
     rep.figure(plot_residuals(result), "residuals", "residual per joint: the nominal model "
                "(red) and the model with every effect added (blue)")
     if wins:

@@ -125,6 +125,8 @@ class DiagnosisResult:
     excitation : dict
         Per joint what the log shows: ``moves``, ``reverses``, ``torque_zero``,
         ``torque_varies``.
+    torque_rms : dict
+        Per joint the RMS of the measured torque [N m] (what relative misfits refer to).
     """
 
     robot: str
@@ -151,6 +153,18 @@ class DiagnosisResult:
     unexcited: list = field(default_factory=list)
     outside_domain: list = field(default_factory=list)
     excitation: dict = field(default_factory=dict)
+    torque_rms: dict = field(default_factory=dict)
+
+    def misfits(self) -> list:
+        """Where the model fails most: per joint ``(joint, rms, relative)``, the residual RMS
+        of the model [N m] and its ratio to the joint's measured torque RMS (None without
+        one), largest absolute first."""
+        out = []
+        for j in self.joints:
+            a = float(self.before.rms[j])
+            t = self.torque_rms.get(j)
+            out.append((j, a, a / t if t else None))
+        return sorted(out, key=lambda x: -x[1])
 
     @property
     def rms_before(self) -> np.ndarray:
@@ -180,6 +194,8 @@ class DiagnosisResult:
                                     else v) for k, v in o.items() if k != "theta"}
                                for o in self.outside_domain],
             "excitation": {j: dict(e) for j, e in self.excitation.items()},
+            "misfits": [{"joint": j, "residual_rms": a, "relative_to_torque_rms": _finite(r)
+                         if r is not None else None} for j, a, r in self.misfits()],
             "gain": float(self.gain),
             "method": self.method,
         }
@@ -210,6 +226,15 @@ class DiagnosisResult:
                              f"{100 * f.explained_fraction:5.1f} %{flag}")
         for note in self.notes:
             lines.append(f"note: {note}")
+        mis = self.misfits()
+        if mis:
+            j, a, _ = mis[0]
+            rel = [m for m in mis if m[2] is not None]
+            text = f"where the model fails most: {j} ({a:.3g} N m residual RMS)"
+            if rel:
+                jr, _, r = max(rel, key=lambda m: m[2])
+                text += f"; relative to its torque, {jr} ({100 * r:.3g} % of its torque RMS)"
+            lines.append(text)
         lines.append(f"{'joint':28s} {'RMS before':>11s} {'RMS after':>10s}  [N m]")
         for jn, a, b in zip(self.joints, self.rms_before, self.rms_after):
             lines.append(f"{jn:28s} {a:11.4f} {b:10.4f}")
