@@ -245,6 +245,8 @@ def test_pendubot_fit_on_four_runs_lowers_the_fifth(tmp_path, gain):
         robot = fditk.load_robot(str(shared_file("dfki_pendubot", "pendubot.urdf")))
     logs = [read_robot_log(p, robot.joint_names) for p in paths[:4]]
     v = read_robot_log(paths[4], robot.joint_names)
+    # the issue's own command (runs 01 and 02, default candidates): nothing absurd
+    _check_physical(diagnose_logs(robot, logs[:2], gain=gain))
     res = diagnose_logs(robot, logs, gain=gain, validate=v, links=True)
     _check_physical(res)
     assert res.effects

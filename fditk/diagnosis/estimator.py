@@ -130,7 +130,7 @@ class Diagnosis:
 
     def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=10,
                  alpha=0.01, consistency=0.05, min_fraction=0.01, min_effect=0.2,
-                 collinearity=0.98, max_effects=None, materiality=0.005):
+                 collinearity=0.98, max_effects=None, materiality=0.001):
         self.materiality = materiality
         self.robot = robot
         self.gain = gain
@@ -219,6 +219,7 @@ class Diagnosis:
         tau = cat.tau
         trange = np.percentile(tau, 99, axis=0) - np.percentile(tau, 1, axis=0)
         S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w, trange * w)
+        S, suspect = _suspect_joints(problem, S, outside, self.trace_)
         step(3, 4, "refinement")
         refine_grid(problem, dyn, logs, S, K, self.method)
         step(4, 4, "re-run")
@@ -248,6 +249,10 @@ class Diagnosis:
                  + [_notes.outside_domain_note(o) for o in outside] + proj_notes)
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
         notes += _notes.last_body_notes(robot, names, fitted)
+        for j, (finding, dropped) in suspect.items():
+            notes.append(f"the torque of {j} is suspect ({finding} would explain it): "
+                         f"{', '.join(dropped)} fitted there only as a compensator, not "
+                         "reported or saved")
         if worse:
             notes.append("held out, the fit with " + ", ".join(worse) + " predicts worse than "
                          "the model without it: not reported or saved")
@@ -425,3 +430,28 @@ def _not_worse(problem, S, sse_nominal):
         dropped.append(problem.cands[worst].label)
         S = [s for s in S if s != worst]
     return S, dropped
+
+
+def _suspect_joints(problem, S, outside, trace):
+    """A joint whose residual a finding outside an effect's plausible band explains (an
+    actuator delivering 2 % of its torque: a broken actuator or a wrong tau column) has a
+    suspect torque: an effect on that joint alone that explains clearly less than the
+    finding (less than 90 % of its share) is only a compensator and is dropped.  A
+    physically plausible look-alike that explains as much (Coulomb friction on a joint the
+    model barely loads) stays."""
+    suspect = {}
+    for o in outside:
+        frac = o.get("explained_fraction") or 0.0
+        name, _, joint = o["candidate"].partition("@")
+        if frac < 0.5 or not joint or "plausible band" not in o["problem"]:
+            continue
+        for k in list(S):
+            c = problem.cands[k]
+            if not (c.single and c.joint == joint.split("(")[0]):
+                continue
+            own = next((t["fraction"] for t in reversed(trace)
+                        if t["candidate"] == c.label and t["accepted"]), 0.0)
+            if own < 0.9 * frac:
+                S = [s for s in S if s != k]
+                suspect.setdefault(c.joint, (o["candidate"], []))[1].append(c.label)
+    return S, suspect

@@ -39,7 +39,7 @@ class SelectionRules:
     min_effect: float = 0.2
     collinearity: float = 0.98
     max_effects: int | None = None
-    materiality: float = 0.005
+    materiality: float = 0.001
 
 
 def on_bound(problem, S, th, k) -> bool:
