@@ -2,7 +2,8 @@
 error after adding it.
 
 Modules: :mod:`~fditk.diagnosis.regressors` (effect candidates and their responses),
-:mod:`~fditk.diagnosis.estimation` (least squares, block cross-validation),
+:mod:`~fditk.diagnosis.estimation` (the joint constrained least squares: bounds and
+pseudo-inertia cones, Clarabel; block cross-validation),
 :mod:`~fditk.diagnosis.statistics` (held-out and F tests, materiality, standard
 deviations), :mod:`~fditk.diagnosis.selection` (greedy selection),
 :mod:`~fditk.diagnosis.excitation` (what a log can show, decided before fitting),

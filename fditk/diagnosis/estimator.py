@@ -8,7 +8,13 @@ effects added has the residual
 
     r(theta) = r_nominal + G theta,
 
-and the diagnosis looks for the few effects whose ``theta`` make it small.
+and the diagnosis looks for the few effects whose ``theta`` make it small.  Every
+estimate is the joint constrained one (:func:`~fditk.diagnosis.estimation.solve_constrained`):
+all selected effects at once, each inside its declared domain (friction >= 0, an actuator
+gain in its plausible band, ...), every inertial body with a positive semi-definite
+pseudo-inertia, certified before it is reported or saved.  A candidate the plain least
+squares would put outside its domain is a finding, never an effect; one whose constrained
+estimate sits on a bound is not significant.
 Selection is greedy and grouped (an effect instance is a group of columns),
 scored on held-out contiguous blocks of the log (:mod:`~fditk.diagnosis.estimation`,
 :mod:`~fditk.diagnosis.selection`).  Effects whose responses are nearly collinear on
