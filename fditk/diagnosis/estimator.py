@@ -102,7 +102,8 @@ class Diagnosis:
         At most this many effects.
     materiality : float
         Smallest RMS change of the residual an effect must make, as a share of its joints'
-        torque range (1st to 99th percentile of the measured torque).
+        torque range (1st to 99th percentile of the measured torque, at least a tenth of
+        the largest joint's).
 
     Attributes
     ----------
@@ -224,6 +225,10 @@ class Diagnosis:
                                self.materiality)
         tau = cat.tau
         trange = np.percentile(tau, 99, axis=0) - np.percentile(tau, 1, axis=0)
+        # a joint that hardly carries torque is judged on a tenth of the robot's torque scale
+        # (a 0.6 % gain on a wrist that carries 0.3 N m is below any torque sensor's
+        # resolution, not an effect)
+        trange = np.maximum(trange, 0.1 * trange.max())
         S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w, trange * w)
         S, suspect = _suspect_joints(problem, S, outside, self.trace_)
         step(3, 4, "refinement")
