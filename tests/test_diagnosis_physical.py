@@ -57,7 +57,7 @@ def test_joint_constrained_solver_matches_cvxpy_and_is_certified():
     """Least squares + bounds + a pseudo-inertia cone: the direct Clarabel formulation gives
     cvxpy's optimum (an independent modelling of the same convex problem), and the result
     passes the certificate; column scaling makes it indifferent to units."""
-    cp = pytest.importorskip("cvxpy")
+    import cvxpy as cp          # the test extra: an independent modelling of the problem
     rng = np.random.default_rng(3)
     m = 13
     G = rng.normal(size=(300, m)) * np.geomspace(1e-3, 1e3, m)    # badly scaled columns
