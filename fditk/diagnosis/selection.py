@@ -24,7 +24,7 @@ from fditk.diagnosis.statistics import (
     rms_change,
 )
 
-__all__ = ["SelectionRules", "select", "confusions", "rejected", "domain_problem", "admissible"]
+__all__ = ["SelectionRules", "select", "on_bound", "confusions", "rejected", "domain_problem", "admissible"]
 
 logger = logging.getLogger("fditk")
 
@@ -39,6 +39,37 @@ class SelectionRules:
     min_effect: float = 0.2
     collinearity: float = 0.98
     max_effects: int | None = None
+    materiality: float = 0.001
+
+
+def on_bound(problem, S, th, k) -> bool:
+    """True if a coordinate of candidate k's constrained estimate in the set S sits on a
+    finite bound of its domain (or plausible band): the effect is then not significant."""
+    pos = {g: i for i, g in enumerate(problem.cols(S))}
+    for g in problem.cands[k].cols:
+        x, lo, hi = th[pos[g]], problem.lo[g], problem.hi[g]
+        tol = 1e-7 * max(1.0, abs(x))
+        if (np.isfinite(lo) and x <= lo + tol) or (np.isfinite(hi) and x >= hi - tol):
+            return True
+    return False
+
+
+def _bound_finding(problem, trial, k):
+    """Why the plain least squares of ``trial`` puts candidate k outside its domain or
+    plausible band (None: it does not), with that fit's theta."""
+    cols = problem.cols(trial)
+    thu = problem.unconstrained(cols)
+    c = problem.cands[k]
+    pos = {g: i for i, g in enumerate(cols)}
+    x = thu[[pos[g] for g in c.cols]]
+    if c.cls.inertial_body is not None and problem.is_body(k):
+        # a body: its mass and centre of mass decide; an indefinite rotational inertia of
+        # the plain fit is what the PSD-constrained estimate is there to correct
+        msg = c.cls.linear_problem(c.joint, x[:4], **c.fixed)
+    else:
+        msg = c.cls.linear_problem(c.joint, x, **c.fixed) or \
+            c.cls.band_problem(c.joint, x, **c.fixed)
+    return msg, [float(v) for v in x]
 
 
 def domain_problem(problem, S, th, k) -> str | None:
@@ -98,8 +129,12 @@ def confusions(problem, k, S, collinearity) -> list:
     return out
 
 
-def _prefer(problem, k, gain_cv, trials, S, trace, collinearity):
-    """Among look-alikes that explain as much, the effect of lowest declared priority."""
+def _prefer(problem, k, gain_cv, trials, S, trace, collinearity, cur_cv=None):
+    """Among look-alikes that explain as much, the effect of lowest declared priority.
+
+    "As much": the held-out error left by the look-alike is at most 10 % above the one
+    left by ``k`` (``cur_cv`` the held-out error before either), so a bias never replaces
+    a gain that leaves a residual many times smaller."""
     cands = problem.cands
     c = cands[k]
     if len(c.joints_idx) != 1 or c.replaces is not None:
@@ -108,7 +143,9 @@ def _prefer(problem, k, gain_cv, trials, S, trace, collinearity):
     best, best_rank = k, c.cls.priority
     for g, k2, *_ in trials:
         c2 = cands[k2]
-        if (c2.name + f"@{c2.joint}") in confused and g >= 0.95 * gain_cv and \
+        close = g >= 0.95 * gain_cv if cur_cv is None else \
+            (cur_cv - g) <= 1.1 * (cur_cv - gain_cv)
+        if (c2.name + f"@{c2.joint}") in confused and close and \
                 c2.cls.priority < best_rank:
             best, best_rank = k2, c2.cls.priority
     if best != k:
@@ -116,7 +153,7 @@ def _prefer(problem, k, gain_cv, trials, S, trace, collinearity):
     return best
 
 
-def select(problem, rules: SelectionRules, noise_w):
+def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
     """Greedy forward selection.
 
     Parameters
@@ -125,6 +162,9 @@ def select(problem, rules: SelectionRules, noise_w):
     rules : SelectionRules
     noise_w : (nv,) array
         Weighted measurement-noise RMS of the residual per joint.
+    torque_range_w : (nv,) array, optional
+        Weighted torque range per joint (1st to 99th percentile): an effect must change the
+        residual's RMS by ``rules.materiality`` of it (no 0.76 g payloads).
 
     Returns
     -------
@@ -142,6 +182,11 @@ def select(problem, rules: SelectionRules, noise_w):
         tried.
     """
     cands = problem.cands
+    noise_w = np.asarray(noise_w, float)
+    # materiality: above the residual's noise and a share of the joint's torque range
+    floor_w = rules.min_effect * noise_w
+    if torque_range_w is not None:
+        floor_w = np.maximum(floor_w, rules.materiality * np.asarray(torque_range_w, float))
     S = []
     cur_cvf, cur_tr, _ = problem.scores_folds(S)
     sse_nominal = cur_tr
@@ -164,11 +209,20 @@ def select(problem, rules: SelectionRules, noise_w):
             J = c.joints_idx
             item = (cur_cvf[:, J].sum() - cvf[:, J].sum(), k, cvf, tr, trial)
             msg = domain_problem(problem, trial, th, k)
-            if msg is None and admissible(problem, trial, th) is None:
-                trials.append(item)
+            # the plain least squares needing a value outside the domain (or band) makes
+            # the constrained estimate a compensator: a finding, never an effect; an
+            # estimate on its bound is not significant
+            msg_u, theta_u = _bound_finding(problem, trial, k)
+            if msg_u is not None:
+                cvu, tru, _ = problem.scores_folds(trial, constrained=False)
+                bad.append((cur_cvf[:, J].sum() - cvu[:, J].sum(), k, cvu, tru, trial,
+                            msg_u, theta_u))
             elif msg is not None:
                 pos = {g: i for i, g in enumerate(problem.cols(trial))}
                 bad.append(item + (msg, [float(th[pos[g]]) for g in c.cols]))
+            elif not on_bound(problem, trial, th, k) and \
+                    admissible(problem, trial, th) is None:
+                trials.append(item)
         trials.sort(key=lambda x: -x[0])
 
         def passes(gain_cv, k, cvf, tr, trial):
@@ -180,7 +234,7 @@ def select(problem, rules: SelectionRules, noise_w):
             frac = explained_fraction(cur_tr, tr, sse_nominal, J)
             gain_rms = rms_change(cur_tr, tr, problem.n_samples, J)
             ok = (p_f < rules.alpha and p_val < rules.consistency and frac >= rules.min_fraction
-                  and gain_rms >= rules.min_effect * noise_w[J].mean())
+                  and gain_rms >= floor_w[J].mean())
             return ok, p_val, p_f, frac
 
         accepted, best = None, 0.0
@@ -194,7 +248,8 @@ def select(problem, rules: SelectionRules, noise_w):
                           "fraction": float(frac), "accepted": bool(ok)})
             logger.debug("diagnosis trial %s", trace[-1])
             if ok:
-                accepted = _prefer(problem, k, gain_cv, trials, S, trace, rules.collinearity)
+                accepted = _prefer(problem, k, gain_cv, trials, S, trace, rules.collinearity,
+                                   cur_cvf[:, c.joints_idx].sum())
                 best = gain_cv
                 break
         # fits better than what was accepted (or than nothing) that need a value outside a
