@@ -7,6 +7,12 @@ identified parameters of the data README (``benchmarks/_pendubot.py``).  Printed
 pulses detected (of those > 0.05 N m), right joint, mean and max delay from the pulse's
 start, false alarms per minute of pulse-free time.
 
+The ``GLR`` rows (:mod:`fditk.fdi.glr`): the residual whitened by an AR(4) model of the
+other runs' nominal error, the GLR of a 0.3 s sin^2 pulse through the observer over windows
+of 50/100/200 ms, threshold the other runs' peak statistic; optionally after the model's
+error learned on the other runs (linear physical terms, or the state table
+:class:`~fditk.fdi.compensation.StateErrorTable`).
+
 ``python benchmarks/bench_detect_real.py [--runs 1 2 3 4 5] [--arm]``
 """
 import argparse
@@ -81,6 +87,82 @@ def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
             "false_alarms": fa, "fa_per_min": fa / minutes if minutes else float("nan")}
 
 
+#: whitened GLR rows (fditk.fdi.glr): name -> (K, K2, compensate)
+#: compensate: False, True (ModelErrorCompensator, linear) or "knn" (StateErrorTable)
+GLR_DESIGNS = {
+    "GLR K=5,K2=10": (5.0, 10.0, False),
+    "GLR + model error": (5.0, 10.0, True),
+    "GLR + state table": (5.0, 10.0, "knn"),
+    "GLR K=20 + state tab.": (20.0, None, "knn"),
+}
+
+
+def evaluate_glr(robot, runs, K, K2, compensate, duration=0.3, lengths=(0.05, 0.1, 0.2),
+                 order=4):
+    """Leave-one-out like :func:`evaluate`: AR(4) whitening, the 0.3 s bell's GLR and its
+    threshold (peak of the other runs' statistic) fitted on the other runs; with
+    ``compensate`` the model's error learned on the other runs first (their own residuals
+    cross-fitted, each predicted from the other three)."""
+    from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
+    from fditk.fdi.compensation import StateErrorTable
+    from fditk.fdi.glr import PulseGLR
+    from fditk.residuals.filtered import FilteredMomentumResidual
+    from fditk.residuals.momentum import MomentumResidual
+
+    gen = FilteredMomentumResidual(robot, K, K2) if K2 else MomentumResidual(robot, K)
+    comp = ModelErrorCompensator(robot, np.full(2, K), None if K2 is None else np.full(2, K2))
+    raw = {}
+    for k in runs:
+        log, pert = P.load_run(robot, k)
+        sched = P.schedule_of(log.t, pert, robot.joint_names)
+        keep = log.t > log.t[0] + 5.0 / K
+        for a, b in windows(log, pert, robot.joint_names):
+            keep &= ~((log.t >= a) & (log.t <= b))
+        if compensate == "knn":
+            Phi = StateErrorTable.features_of(log.t, log.q, log.dq, log.tau, K, K2)
+        else:
+            Phi = comp.regressors(log.t, log.q, log.dq, log.tau) if compensate else None
+        raw[k] = (log, sched, Phi, gen.run(log.t, log.q, log.dq, log.tau), keep)
+    recs, fa, minutes, iso = [], 0, 0.0, 0
+    for k in runs:
+        others = [o for o in runs if o != k]
+        r_nom = [raw[o][3] for o in others]
+        r = raw[k][3]
+        if compensate == "knn":
+            cparts = [(raw[o][2], raw[o][3], raw[o][4]) for o in others]
+            r_nom = [cparts[u][1] - StateErrorTable().fit(
+                [p for v, p in enumerate(cparts) if v != u]).predict(cparts[u][0])
+                for u in range(len(cparts))]
+            r = r - StateErrorTable().fit(cparts).predict(raw[k][2])
+        elif compensate:
+            cparts = [(raw[o][2], raw[o][3], raw[o][4]) for o in others]
+            r_nom = cross_fitted(comp, cparts)
+            c = ModelErrorCompensator(robot, comp.gain, comp.filter_gain).fit(cparts)
+            r = r - c.predict(raw[k][2])
+        det = PulseGLR(duration, K, K2, lengths=lengths, order=order).fit(
+            [(raw[o][0].t, x, raw[o][4]) for o, x in zip(others, r_nom)])
+        log, sched = raw[k][0], raw[k][1]
+        ev = det.detect(log.t, r, robot.joint_names, ignore_until=log.t[0] + 5.0 / K)
+        s = score_detections(ev, sched, log.t[0], log.t[-1], grace=GRACE)
+        recs += s["faults"]
+        fa += s["false_alarms"]
+        minutes += s["nominal_hours"] * 60
+        iso += s["isolation_correct"]
+    d = [r["delay"] for r in recs if r["detected"]]
+    return {"pulses": len(recs), "detected": sum(r["detected"] for r in recs),
+            "isolated": iso, "mean_delay": float(np.mean(d)) if d else float("nan"),
+            "max_delay": float(np.max(d)) if d else float("nan"),
+            "false_alarms": fa, "fa_per_min": fa / minutes if minutes else float("nan")}
+
+
+def _row(name, r):
+    d1 = "-" if np.isnan(r["mean_delay"]) else f"{1e3 * r['mean_delay']:.0f}ms"
+    d2 = "-" if np.isnan(r["max_delay"]) else f"{1e3 * r['max_delay']:.0f}ms"
+    print(f"{name:22s} {r['pulses']:6d} {r['detected']:4d} ({100 * r['detected'] / r['pulses']:3.0f}%)"
+          f" {r['isolated']:11d} {d1:>10s} {d2:>9s} {r['false_alarms']:9d} "
+          f"{r['fa_per_min']:7.2f}")
+
+
 def main(runs=P.RUNS):
     t0 = time.perf_counter()
     robot = P.identified_robot()
@@ -91,11 +173,11 @@ def main(runs=P.RUNS):
     for name, opts in DESIGNS.items():
         r = evaluate(robot, runs, opts)
         out[name] = r
-        d1 = "-" if np.isnan(r["mean_delay"]) else f"{1e3 * r['mean_delay']:.0f}ms"
-        d2 = "-" if np.isnan(r["max_delay"]) else f"{1e3 * r['max_delay']:.0f}ms"
-        print(f"{name:22s} {r['pulses']:6d} {r['detected']:4d} ({100 * r['detected'] / r['pulses']:3.0f}%)"
-              f" {r['isolated']:11d} {d1:>10s} {d2:>9s} {r['false_alarms']:9d} "
-              f"{r['fa_per_min']:7.2f}")
+        _row(name, r)
+    for name, (K, K2, comp) in GLR_DESIGNS.items():
+        r = evaluate_glr(robot, runs, K, K2, comp)
+        out["glr: " + name] = r
+        _row(name, r)
     print(f"goal: >= 80 % of the pulses, delay <= 100 ms, <= 1 false alarm/min; "
           f"total time {time.perf_counter() - t0:.1f} s")
     return out

@@ -10,7 +10,9 @@ question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolabil
 :mod:`~fditk.fdi.design` (noise, observer bandwidth per joint, minimum detectable fault),
 :mod:`~fditk.fdi.adaptive` (thresholds that follow the model's error, spike filter),
 :mod:`~fditk.fdi.sequential` (CUSUM change detection),
-:mod:`~fditk.fdi.compensation` (the model's error learned on nominal runs).
+:mod:`~fditk.fdi.compensation` (the model's error learned on nominal runs: linear in
+physical terms, or a table over the state), :mod:`~fditk.fdi.glr` (whitened GLR for a
+pulse of known shape).
 
 "Isolation" means three different things here:
 
@@ -25,10 +27,11 @@ question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolabil
    contact Jacobian explains), with the contact force.
 """
 from fditk.errors import NominalDataWarning
-from fditk.fdi.compensation import ModelErrorCompensator
+from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable
 from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
 from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
 from fditk.fdi.detector import Event, FaultDetector
+from fditk.fdi.glr import PulseGLR, fit_ar, glr_statistic, pulse_signature, whiten
 from fditk.fdi.isolability import (
                                    LECTURE_2R_SIGNATURES,
                                    IsolationLogic,
@@ -52,4 +55,6 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            # issue 15
            "design_observer", "ObserverDesign", "estimate_noise", "minimum_detectable_fault",
            "threshold_features", "fit_envelope", "spike_filter", "cusum", "calibrate_cusum",
-           "cusum_delay", "ModelErrorCompensator"]
+           "cusum_delay", "ModelErrorCompensator",
+           # issue 15, second round
+           "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable"]

@@ -27,7 +27,7 @@ import numpy as np
 
 from fditk.errors import DetectionError
 
-__all__ = ["ModelErrorCompensator", "cross_fitted", "VELOCITY_SCALE", "RIDGE_GRID"]
+__all__ = ["ModelErrorCompensator", "cross_fitted", "VELOCITY_SCALE", "RIDGE_GRID", "StateErrorTable"]
 
 #: Ridge weights tried by the validation.
 RIDGE_GRID = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
@@ -162,3 +162,58 @@ def cross_fitted(comp: ModelErrorCompensator, parts) -> list:
         c.fit([(Phi, r, keep & ~a)])
         out[a] = r[a] - c.predict(Phi[a])
     return [out]
+
+
+class StateErrorTable:
+    """The model's error on the residual as a table over the state: the mean nominal
+    residual of the ``n_neighbors`` nearest nominal samples in a feature space of the joint
+    angles (as cos, sin), velocities and the observer-filtered velocities and torques
+    (:meth:`features_of`).  Non-parametric where :class:`ModelErrorCompensator` is linear
+    in physical terms: it captures an error of any shape that repeats in the same motion
+    phase (the issue's "table over state regions"), at the price of needing nominal runs
+    that visit the monitored states.
+
+    Parameters
+    ----------
+    n_neighbors : int
+        >= 1.
+    """
+
+    def __init__(self, n_neighbors: int = 10):
+        self.n_neighbors = n_neighbors
+
+    @staticmethod
+    def features_of(t, q, dq, tau, gain, filter_gain=None) -> np.ndarray:
+        """``(n, 4 nv + nv)`` features: cos q, sin q, dq / 5, and dq / 5, tau through the
+        observer's overall time constant (``K K2 / (K + K2)`` for the second-order one)."""
+        from fditk.residuals.filtered import lowpass
+
+        k = float(np.min(gain))
+        if filter_gain is not None:
+            k2 = float(np.min(filter_gain))
+            k = k * k2 / (k + k2)
+        q, dq, tau = (np.asarray(x, float) for x in (q, dq, tau))
+        return np.column_stack([np.cos(q), np.sin(q), dq / 5.0, lowpass(t, dq, k) / 5.0,
+                                lowpass(t, tau, k)])
+
+    def fit(self, parts) -> "StateErrorTable":
+        """``parts``: per nominal log ``(features, r, keep)``; returns ``self``."""
+        from scipy.spatial import cKDTree
+
+        if int(self.n_neighbors) != self.n_neighbors or self.n_neighbors < 1:
+            raise DetectionError(f"n_neighbors must be an integer >= 1 (e.g. 10), got "
+                                 f"{self.n_neighbors!r}")
+        X = np.vstack([p[0][p[2]] for p in parts])
+        Y = np.vstack([p[1][p[2]] for p in parts])
+        if X.shape[0] < self.n_neighbors:
+            raise DetectionError(f"too little nominal data for the state table: "
+                                 f"{X.shape[0]} samples for {self.n_neighbors} neighbours")
+        self.tree_ = cKDTree(X)
+        self.values_ = Y
+        return self
+
+    def predict(self, features) -> np.ndarray:
+        """``(n, nv)`` predicted model error on the residual [N m]."""
+        _, i = self.tree_.query(np.asarray(features, float), int(self.n_neighbors))
+        i = np.asarray(i).reshape(len(features), -1)
+        return self.values_[i].mean(axis=1)

@@ -1,0 +1,227 @@
+"""Generalized likelihood ratio (GLR) detection of a pulse of known shape, unknown amplitude
+and unknown onset, on a residual whose nominal error is coloured (Basseville & Nikiforov,
+*Detection of Abrupt Changes*, 1993, §2.4 and §7.2).
+
+Why: the model's error on a momentum residual is strongly correlated in time (it follows
+the motion), so a threshold or CUSUM that treats it as white wastes detectability.  The
+nominal residual ``r_k`` of each joint is modelled as an AR(p) process fitted on nominal
+runs, ``r_k = sum_l a_l r_{k-l} + sigma e_k`` (least squares on contiguous nominal
+stretches); the whitened residual ``e_k = (r_k - sum_l a_l r_{k-l}) / sigma`` is then white
+with unit variance under the model.  A fault adds ``A s(k - theta)`` to ``r``, with ``s``
+the pulse's signature *through the observer* (a sin^2 bell of the given duration passed
+through ``K/(s+K)`` and, for the second-order observer, ``K2/(s+K2)``), which whitens to
+``A w(k - theta)`` (``w`` = the AR filter applied to ``s`` from rest, over ``sigma``).  For
+a window of the last ``L`` samples (onset ``theta = k - L + 1``) the log-likelihood ratio
+maximised over ``A`` is
+
+    g_L(k) = (sum_{i<L} w_i e_{theta+i})^2 / sum_{i<L} w_i^2,     A_hat = sum w e / sum w^2
+
+(twice the GLR; chi-square with one degree of freedom under the model), and the statistic
+is ``g(k) = max_L g_L(k)`` over a few window lengths (the delay/power trade: a short window
+decides early on the pulse's onset, a long one sees more of it).  The threshold ``h`` is
+set on the nominal runs' own ``g`` (``margin`` x its peak: the design quantity is the
+false-alarm rate on nominal data, not the chi-square table, because the real model error
+is neither Gaussian nor stationary).  The sign of ``A_hat`` is the pulse's sign; a torque
+pulse on joint ``i`` shows on ``e_i`` through the observer, so each joint's GLR isolates
+its own joint (the joint whose ``g/h`` is largest is named).
+
+Measured on the real DFKI pendubot (``benchmarks/bench_detect_real.py``): this detector,
+alone or after :mod:`~fditk.fdi.compensation`, does *not* separate the pulses from the
+model's error there (the nominal runs' ``g`` peaks are 2-25 times what the pulses
+reach); the row is in the benchmark as a measured negative result.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fditk.fdi.thresholds import DetectionError, check_number
+
+__all__ = ["fit_ar", "whiten", "pulse_signature", "glr_statistic", "PulseGLR"]
+
+
+def fit_ar(parts, order: int):
+    """AR coefficients ``a`` ``(order,)`` and innovation std ``sigma`` of a scalar signal.
+
+    Parameters
+    ----------
+    parts : sequence of (x, keep)
+        Per nominal log: the residual ``(n,)`` [N m] on a uniform time grid and the samples
+        to use ``(n,)`` bool (a regression row is used only when its ``order + 1`` samples
+        are all kept: left-out windows never bridge).
+    order : int
+        >= 1.
+
+    Returns
+    -------
+    a : (order,) array
+    sigma : float, N m
+    """
+    if int(order) != order or order < 1:
+        raise DetectionError(f"glr order must be an integer >= 1 (e.g. 4), got {order!r}")
+    p = int(order)
+    X, y = [], []
+    for x, keep in parts:
+        x = np.asarray(x, float)
+        keep = np.asarray(keep, bool)
+        n = x.shape[0]
+        if n <= p:
+            continue
+        ok = np.ones(n - p, bool)
+        for lag in range(p + 1):
+            ok &= keep[p - lag:n - lag]
+        rows = np.flatnonzero(ok) + p
+        X.append(np.column_stack([x[rows - lag] for lag in range(1, p + 1)]))
+        y.append(x[rows])
+    if not X or sum(len(v) for v in y) < 10 * p:
+        raise DetectionError(f"too little nominal data for an AR({p}) model of the residual: "
+                             "give longer fault-free logs or a lower order")
+    X, y = np.vstack(X), np.concatenate(y)
+    a = np.linalg.lstsq(X, y, rcond=None)[0]
+    sigma = float(np.std(y - X @ a))
+    return a, max(sigma, 1e-12)
+
+
+def whiten(x, a, sigma: float = 1.0, *, from_rest: bool = False) -> np.ndarray:
+    """``e_k = (x_k - sum_l a_l x_{k-l}) / sigma`` of ``x`` ``(n,)``; the first ``len(a)``
+    samples are 0 unless ``from_rest`` (then ``x`` is taken as 0 before its start)."""
+    x = np.asarray(x, float)
+    e = x.copy()
+    for lag in range(1, len(a) + 1):
+        e[lag:] -= a[lag - 1] * x[:-lag]
+    if not from_rest:
+        e[:len(a)] = 0.0
+    return e / sigma
+
+
+def pulse_signature(dt: float, duration: float, gain: float, filter_gain=None,
+                    tail: float = 1.0) -> np.ndarray:
+    """A unit sin^2 bell of ``duration`` s sampled every ``dt`` s, through ``K/(s+K)`` (and
+    ``K2/(s+K2)``): what a unit torque pulse leaves on the residual, ``(n,)``."""
+    from fditk.residuals.filtered import lowpass
+
+    ts = np.arange(0.0, duration + tail, dt)
+    bell = np.where(ts < duration, np.sin(np.pi * ts / duration) ** 2, 0.0)[:, None]
+    s = lowpass(ts, bell, gain)
+    if filter_gain is not None:
+        s = lowpass(ts, s, filter_gain)
+    return s[:, 0]
+
+
+def glr_statistic(e, w, lengths):
+    """``(g, A)`` ``(n,)``: ``max_L g_L(k)`` (module docstring) on the whitened residual ``e``
+    with the whitened signature ``w``, and the amplitude estimate of the maximising window
+    (in units of the signature's peak, N m when ``w`` comes from a unit pulse)."""
+    e = np.asarray(e, float)
+    n = e.shape[0]
+    g = np.zeros(n)
+    amp = np.zeros(n)
+    for L in lengths:
+        L = int(min(L, len(w)))
+        s = w[:L]
+        E = float(s @ s)
+        if E <= 0 or L > n:
+            continue
+        c = np.correlate(e, s, mode="valid")         # c[i] = sum_j s_j e_{i+j}
+        gl = np.zeros(n)
+        al = np.zeros(n)
+        gl[L - 1:] = c ** 2 / E
+        al[L - 1:] = c / E
+        better = gl > g
+        g[better] = gl[better]
+        amp[better] = al[better]
+    return g, amp
+
+
+class PulseGLR:
+    """Whitened GLR pulse detector per joint (module docstring), fitted on nominal runs.
+
+    Parameters
+    ----------
+    duration : float, s
+        Typical pulse length (the bell's support), > 0.
+    gain, filter_gain : float, 1/s
+        The observer's ``K`` (and ``K2``) the residual was made with.
+    order : int
+        AR order of the nominal error.
+    lengths : sequence of float, s
+        GLR window lengths.
+    dt : float, s
+        Uniform grid the residual is resampled to (logs with jittered stamps).
+    margin : float
+        ``h = margin x`` the nominal peak of ``g``.
+    """
+
+    def __init__(self, duration=0.3, gain=5.0, filter_gain=None, *, order=4,
+                 lengths=(0.05, 0.1, 0.2), dt=0.002, margin=1.0):
+        self.duration = duration
+        self.gain = gain
+        self.filter_gain = filter_gain
+        self.order = order
+        self.lengths = lengths
+        self.dt = dt
+        self.margin = margin
+
+    def _grid(self, t, r):
+        t = np.asarray(t, float)
+        tg = np.arange(t[0], t[-1], self.dt)
+        r = np.asarray(r, float)
+        return tg, np.column_stack([np.interp(tg, t, r[:, j]) for j in range(r.shape[1])])
+
+    def fit(self, parts) -> "PulseGLR":
+        """``parts``: per nominal log ``(t, r, keep)`` (``(n,)``, ``(n, nv)``, ``(n,)`` bool)."""
+        for name, v in (("duration", self.duration), ("dt", self.dt), ("margin", self.margin)):
+            check_number(f"glr {name}", v, low=0.0, low_open=True, example=0.3)
+        grids = []
+        for t, r, keep in parts:
+            tg, rg = self._grid(t, r)
+            kg = np.interp(tg, np.asarray(t, float), np.asarray(keep, float)) > 0.999
+            grids.append((tg, rg, kg))
+        nv = grids[0][1].shape[1]
+        self.lengths_ = [max(2, int(round(L / self.dt))) for L in self.lengths]
+        self.a_, self.sigma_, self.w_, self.h_ = [], np.zeros(nv), [], np.zeros(nv)
+        s = pulse_signature(self.dt, self.duration, self.gain, self.filter_gain)
+        for j in range(nv):
+            a, sig = fit_ar([(rg[:, j], kg) for _, rg, kg in grids], self.order)
+            w = whiten(s, a, sig, from_rest=True)
+            peak = 0.0
+            for _, rg, kg in grids:
+                g, _ = glr_statistic(whiten(rg[:, j], a, sig), w, self.lengths_)
+                if kg.any():
+                    peak = max(peak, float(g[kg].max()))
+            self.a_.append(a)
+            self.sigma_[j] = sig
+            self.w_.append(w)
+            self.h_[j] = self.margin * peak
+        return self
+
+    def statistic(self, t, r):
+        """``(tg, g / h, A)`` on the uniform grid: the GLR in units of its threshold and the
+        amplitude estimates [N m], each ``(n, nv)``."""
+        tg, rg = self._grid(t, r)
+        G = np.zeros_like(rg)
+        A = np.zeros_like(rg)
+        for j in range(rg.shape[1]):
+            g, amp = glr_statistic(whiten(rg[:, j], self.a_[j], self.sigma_[j]), self.w_[j],
+                                   self.lengths_)
+            G[:, j] = g / max(self.h_[j], 1e-300)
+            A[:, j] = amp
+        return tg, G, A
+
+    def detect(self, t, r, joint_names, *, ignore_until=None):
+        """Events (dicts with ``start``, ``end``, ``detected``, ``kind="actuator"``,
+        ``joints``, ``link``, ``amplitude`` [N m]) where ``g > h``; overlapping crossings
+        of several joints are one event named after the joint with the largest ``g/h``."""
+        tg, G, A = self.statistic(t, r)
+        if ignore_until is not None:
+            G[tg < ignore_until] = 0.0
+        on = (G > 1.0).any(axis=1)
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+        events = []
+        for a, b in zip(edges[::2], edges[1::2]):
+            k = a + int(np.argmax(G[a:b].max(axis=1)))
+            j = int(np.argmax(G[k]))
+            events.append({"start": float(tg[a]), "end": float(tg[b - 1]),
+                           "detected": float(tg[a]), "kind": "actuator",
+                           "joints": [joint_names[j]], "link": None,
+                           "amplitude": float(A[k, j])})
+        return events
