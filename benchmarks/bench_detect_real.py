@@ -94,15 +94,19 @@ GLR_DESIGNS = {
     "GLR + model error": (5.0, 10.0, True),
     "GLR + state table": (5.0, 10.0, "knn"),
     "GLR K=20 + state tab.": (20.0, None, "knn"),
+    # the innovation's variance a table over the state too (heteroscedastic GLR)
+    "GLR + state var. + tab.": (5.0, 10.0, "knn+var"),
+    "GLR K=20 + var. + tab.": (20.0, None, "knn+var"),
 }
 
 
 def evaluate_glr(robot, runs, K, K2, compensate, duration=0.3, lengths=(0.05, 0.1, 0.2),
-                 order=4):
+                 order=4, margin=1.2):
     """Leave-one-out like :func:`evaluate`: AR(4) whitening, the 0.3 s bell's GLR and its
     threshold (peak of the other runs' statistic) fitted on the other runs; with
     ``compensate`` the model's error learned on the other runs first (their own residuals
-    cross-fitted, each predicted from the other three)."""
+    cross-fitted, each predicted from the other three).  ``g`` is a squared amplitude: the
+    amplitude margin of the threshold rows (1.2) is ``margin**2`` on it."""
     from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
     from fditk.fdi.compensation import StateErrorTable
     from fditk.fdi.glr import PulseGLR
@@ -118,7 +122,7 @@ def evaluate_glr(robot, runs, K, K2, compensate, duration=0.3, lengths=(0.05, 0.
         keep = log.t > log.t[0] + 5.0 / K
         for a, b in windows(log, pert, robot.joint_names):
             keep &= ~((log.t >= a) & (log.t <= b))
-        if compensate == "knn":
+        if str(compensate).startswith("knn"):
             Phi = StateErrorTable.features_of(log.t, log.q, log.dq, log.tau, K, K2)
         else:
             Phi = comp.regressors(log.t, log.q, log.dq, log.tau) if compensate else None
@@ -128,7 +132,7 @@ def evaluate_glr(robot, runs, K, K2, compensate, duration=0.3, lengths=(0.05, 0.
         others = [o for o in runs if o != k]
         r_nom = [raw[o][3] for o in others]
         r = raw[k][3]
-        if compensate == "knn":
+        if str(compensate).startswith("knn"):
             cparts = [(raw[o][2], raw[o][3], raw[o][4]) for o in others]
             r_nom = [cparts[u][1] - StateErrorTable().fit(
                 [p for v, p in enumerate(cparts) if v != u]).predict(cparts[u][0])
@@ -139,10 +143,13 @@ def evaluate_glr(robot, runs, K, K2, compensate, duration=0.3, lengths=(0.05, 0.
             r_nom = cross_fitted(comp, cparts)
             c = ModelErrorCompensator(robot, comp.gain, comp.filter_gain).fit(cparts)
             r = r - c.predict(raw[k][2])
-        det = PulseGLR(duration, K, K2, lengths=lengths, order=order).fit(
-            [(raw[o][0].t, x, raw[o][4]) for o, x in zip(others, r_nom)])
+        var = str(compensate).endswith("+var")
+        det = PulseGLR(duration, K, K2, lengths=lengths, order=order,
+                       variance_neighbors=50 if var else None, margin=margin ** 2).fit(
+            [(raw[o][0].t, x, raw[o][4], raw[o][2]) for o, x in zip(others, r_nom)])
         log, sched = raw[k][0], raw[k][1]
-        ev = det.detect(log.t, r, robot.joint_names, ignore_until=log.t[0] + 5.0 / K)
+        ev = det.detect(log.t, r, robot.joint_names, ignore_until=log.t[0] + 5.0 / K,
+                        features=raw[k][2] if var else None)
         s = score_detections(ev, sched, log.t[0], log.t[-1], grace=GRACE)
         recs += s["faults"]
         fa += s["false_alarms"]

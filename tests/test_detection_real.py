@@ -33,3 +33,50 @@ def test_pendubot_design_choices_catch_pulses_without_false_alarms():
     assert full["detected"] >= 5 and full["detected"] >= plain["detected"] + 4
     assert full["isolated"] == full["detected"]            # every one on the right joint
     assert full["false_alarms"] == 0
+
+
+@pytest.mark.slow
+def test_pendubot_state_table_and_whitening_on_held_out_runs():
+    """What the second-round design reaches on the real runs: the model's error learned as a
+    table over the state on four runs lowers the fifth run's pulse-free residual (pooled over
+    the five hold-outs, each joint), and the AR whitening of the nominal error turns a
+    residual correlated over many samples into a nearly white innovation.  (The whitened
+    pulse GLR itself does not reach the issue's goal there: benchmark rows ``GLR ...``.)"""
+    import numpy as np
+
+    data = shared_file("dfki_pendubot", "pendubot_perturbed_01.csv").parent
+    import _pendubot as P
+    import bench_detect_real as B
+    from fditk.fdi import StateErrorTable, fit_ar, whiten
+    from fditk.residuals.filtered import FilteredMomentumResidual
+
+    P.DATA = data
+    robot = P.identified_robot(data)
+    K, K2 = 5.0, 10.0                       # the benchmark's second-order observer
+    gen = FilteredMomentumResidual(robot, K, K2)
+    runs = {}
+    for k in P.RUNS:
+        log, pert = P.load_run(robot, k, data)
+        keep = log.t > log.t[0] + 5.0 / K
+        for a, b in B.windows(log, pert, robot.joint_names):
+            keep &= ~((log.t >= a) & (log.t <= b))
+        F = StateErrorTable.features_of(log.t, log.q, log.dq, log.tau, K, K2)
+        runs[k] = (F, gen.run(log.t, log.q, log.dq, log.tau), keep)
+    before, after = [], []
+    for k in P.RUNS:
+        tab = StateErrorTable(10).fit([runs[o] for o in P.RUNS if o != k])
+        F, r, keep = runs[k]
+        before.append(r[keep])
+        after.append((r - tab.predict(F))[keep])
+    rms0 = np.sqrt(np.mean(np.vstack(before) ** 2, axis=0))
+    rms1 = np.sqrt(np.mean(np.vstack(after) ** 2, axis=0))
+    assert np.all(rms1 < 0.8 * rms0), (rms0, rms1)
+    # whitening (AR(4) on runs 2-5, applied to run 1)
+    j = 0
+    a, s = fit_ar([(runs[o][1][:, j], runs[o][2]) for o in (2, 3, 4, 5)], 4)
+    r, keep = runs[1][1][:, j], runs[1][2]
+    e = whiten(r, a, s)
+    m = keep[1:] & keep[:-1]
+    rho_r = np.corrcoef(r[1:][m], r[:-1][m])[0, 1]
+    rho_e = np.corrcoef(e[1:][m], e[:-1][m])[0, 1]
+    assert rho_r > 0.9 and abs(rho_e) < 0.5, (rho_r, rho_e)

@@ -107,12 +107,17 @@ def pulse_signature(dt: float, duration: float, gain: float, filter_gain=None,
     return s[:, 0]
 
 
-def glr_statistic(e, w, lengths):
+def glr_statistic(e, w, lengths, var=None):
     """``(g, A)`` ``(n,)``: ``max_L g_L(k)`` (module docstring) on the whitened residual ``e``
     with the whitened signature ``w``, and the amplitude estimate of the maximising window
-    (in units of the signature's peak, N m when ``w`` comes from a unit pulse)."""
+    (in units of the signature's peak, N m when ``w`` comes from a unit pulse).
+
+    With ``var`` ``(n,)`` (the innovation's variance per sample, relative), the GLR of
+    heteroscedastic white noise: ``g_L = (sum w_i e_i / v_i)^2 / sum w_i^2 / v_i``."""
     e = np.asarray(e, float)
     n = e.shape[0]
+    if var is not None:
+        iv = 1.0 / np.maximum(np.asarray(var, float), 1e-12)
     g = np.zeros(n)
     amp = np.zeros(n)
     for L in lengths:
@@ -121,7 +126,11 @@ def glr_statistic(e, w, lengths):
         E = float(s @ s)
         if E <= 0 or L > n:
             continue
-        c = np.correlate(e, s, mode="valid")         # c[i] = sum_j s_j e_{i+j}
+        if var is None:
+            c = np.correlate(e, s, mode="valid")     # c[i] = sum_j s_j e_{i+j}
+        else:
+            c = np.correlate(e * iv, s, mode="valid")
+            E = np.maximum(np.correlate(iv, s * s, mode="valid"), 1e-300)
         gl = np.zeros(n)
         al = np.zeros(n)
         gl[L - 1:] = c ** 2 / E
@@ -149,10 +158,16 @@ class PulseGLR:
         Uniform grid the residual is resampled to (logs with jittered stamps).
     margin : float
         ``h = margin x`` the nominal peak of ``g``.
+    variance_neighbors : int, optional
+        When given (and features are passed to :meth:`fit` / :meth:`statistic`), the
+        innovation's variance is a table over the state (the mean squared innovation,
+        smoothed over 50 ms, of this many nearest nominal samples:
+        :class:`~fditk.fdi.compensation.StateErrorTable`) and the heteroscedastic GLR is
+        used: fast motion phases, where the model is worse, weigh less.
     """
 
     def __init__(self, duration=0.3, gain=5.0, filter_gain=None, *, order=4,
-                 lengths=(0.05, 0.1, 0.2), dt=0.002, margin=1.0):
+                 lengths=(0.05, 0.1, 0.2), dt=0.002, margin=1.0, variance_neighbors=None):
         self.duration = duration
         self.gain = gain
         self.filter_gain = filter_gain
@@ -160,6 +175,17 @@ class PulseGLR:
         self.lengths = lengths
         self.dt = dt
         self.margin = margin
+        self.variance_neighbors = variance_neighbors
+
+    def _feat(self, t, tg, F):
+        F = np.asarray(F, float)
+        return np.column_stack([np.interp(tg, np.asarray(t, float), F[:, i])
+                                for i in range(F.shape[1])])
+
+    def _var(self, j, e, Fg):
+        if self.var_[j] is None or Fg is None:
+            return None
+        return np.maximum(self.var_[j].predict(Fg)[:, 0], 1e-3)
 
     def _grid(self, t, r):
         t = np.asarray(t, float)
@@ -168,50 +194,75 @@ class PulseGLR:
         return tg, np.column_stack([np.interp(tg, t, r[:, j]) for j in range(r.shape[1])])
 
     def fit(self, parts) -> "PulseGLR":
-        """``parts``: per nominal log ``(t, r, keep)`` (``(n,)``, ``(n, nv)``, ``(n,)`` bool)."""
+        """``parts``: per nominal log ``(t, r, keep)`` (``(n,)``, ``(n, nv)``, ``(n,)`` bool),
+        or ``(t, r, keep, features)`` with the state features ``(n, f)`` of the variance
+        table."""
+        from fditk.fdi.compensation import StateErrorTable
+
         for name, v in (("duration", self.duration), ("dt", self.dt), ("margin", self.margin)):
             check_number(f"glr {name}", v, low=0.0, low_open=True, example=0.3)
         grids = []
-        for t, r, keep in parts:
+        for part in parts:
+            t, r, keep = part[:3]
             tg, rg = self._grid(t, r)
             kg = np.interp(tg, np.asarray(t, float), np.asarray(keep, float)) > 0.999
-            grids.append((tg, rg, kg))
+            Fg = (self._feat(t, tg, part[3]) if len(part) > 3 and self.variance_neighbors
+                  else None)
+            grids.append((tg, rg, kg, Fg))
         nv = grids[0][1].shape[1]
         self.lengths_ = [max(2, int(round(L / self.dt))) for L in self.lengths]
         self.a_, self.sigma_, self.w_, self.h_ = [], np.zeros(nv), [], np.zeros(nv)
+        self.var_ = [None] * nv
         s = pulse_signature(self.dt, self.duration, self.gain, self.filter_gain)
+        box = np.ones(max(1, int(round(0.05 / self.dt))))
         for j in range(nv):
-            a, sig = fit_ar([(rg[:, j], kg) for _, rg, kg in grids], self.order)
+            a, sig = fit_ar([(rg[:, j], kg) for _, rg, kg, _ in grids], self.order)
             w = whiten(s, a, sig, from_rest=True)
-            peak = 0.0
-            for _, rg, kg in grids:
-                g, _ = glr_statistic(whiten(rg[:, j], a, sig), w, self.lengths_)
-                if kg.any():
-                    peak = max(peak, float(g[kg].max()))
             self.a_.append(a)
             self.sigma_[j] = sig
+            vparts = None
+            if all(G[3] is not None for G in grids):
+                vparts = []
+                for _, rg, kg, Fg in grids:
+                    e2 = np.convolve(whiten(rg[:, j], a, sig) ** 2, box / box.size, "same")
+                    vparts.append((Fg, e2[:, None], kg))
+                self.var_[j] = StateErrorTable(self.variance_neighbors).fit(vparts)
+            peak = 0.0
+            for u, (_, rg, kg, Fg) in enumerate(grids):
+                e = whiten(rg[:, j], a, sig)
+                v = None
+                if vparts is not None:
+                    # the threshold on each log with the variance table of the *other*
+                    # logs (a table that holds the log itself would flatter it)
+                    rest = [p for x, p in enumerate(vparts) if x != u] or vparts
+                    tab = StateErrorTable(self.variance_neighbors).fit(rest)
+                    v = np.maximum(tab.predict(Fg)[:, 0], 1e-3)
+                g, _ = glr_statistic(e, w, self.lengths_, v)
+                if kg.any():
+                    peak = max(peak, float(g[kg].max()))
             self.w_.append(w)
             self.h_[j] = self.margin * peak
         return self
 
-    def statistic(self, t, r):
+    def statistic(self, t, r, features=None):
         """``(tg, g / h, A)`` on the uniform grid: the GLR in units of its threshold and the
         amplitude estimates [N m], each ``(n, nv)``."""
         tg, rg = self._grid(t, r)
+        Fg = None if features is None else self._feat(t, tg, features)
         G = np.zeros_like(rg)
         A = np.zeros_like(rg)
         for j in range(rg.shape[1]):
-            g, amp = glr_statistic(whiten(rg[:, j], self.a_[j], self.sigma_[j]), self.w_[j],
-                                   self.lengths_)
+            e = whiten(rg[:, j], self.a_[j], self.sigma_[j])
+            g, amp = glr_statistic(e, self.w_[j], self.lengths_, self._var(j, e, Fg))
             G[:, j] = g / max(self.h_[j], 1e-300)
             A[:, j] = amp
         return tg, G, A
 
-    def detect(self, t, r, joint_names, *, ignore_until=None):
+    def detect(self, t, r, joint_names, *, ignore_until=None, features=None):
         """Events (dicts with ``start``, ``end``, ``detected``, ``kind="actuator"``,
         ``joints``, ``link``, ``amplitude`` [N m]) where ``g > h``; overlapping crossings
         of several joints are one event named after the joint with the largest ``g/h``."""
-        tg, G, A = self.statistic(t, r)
+        tg, G, A = self.statistic(t, r, features)
         if ignore_until is not None:
             G[tg < ignore_until] = 0.0
         on = (G > 1.0).any(axis=1)
