@@ -43,6 +43,9 @@ DESIGNS = {
     # the model's error learned on the other runs and taken off (fditk.fdi.compensation)
     "+ model error learned": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
                                   reset_ratio=0.5, cusum=True, compensate=True),
+    # the model's error a table over the state (StateErrorTable) instead
+    "+ state table instead": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
+                                  reset_ratio=0.5, cusum=True, compensate="table"),
     # K, K2 chosen per run by design_observer on the other runs (0.25 s pulse, adaptive)
     "designed K, K2 + all": dict(design=True, spike_window=5, adaptive=True,
                                  reset_ratio=0.5, cusum=True),
@@ -95,7 +98,7 @@ GLR_DESIGNS = {
     "GLR + state table": (5.0, 10.0, "knn"),
     "GLR K=20 + state tab.": (20.0, None, "knn"),
     # the innovation's variance a table over the state too (heteroscedastic GLR)
-    "GLR + state var. + tab.": (5.0, 10.0, "knn+var"),
+    "GLR + var. + table": (5.0, 10.0, "knn+var"),
     "GLR K=20 + var. + tab.": (20.0, None, "knn+var"),
 }
 

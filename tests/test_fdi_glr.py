@@ -97,3 +97,16 @@ def test_state_table_learns_a_state_dependent_error():
     assert np.sqrt(np.mean((r - pred) ** 2)) < 0.25 * np.sqrt(np.mean(r ** 2))
     with pytest.raises(DetectionError, match="n_neighbors must be an integer >= 1"):
         StateErrorTable(0).fit([(F, r, np.ones(t.size, bool))])
+
+
+def test_detect_log_refuses_a_state_table_without_nominal_logs():
+    import fditk
+    from fditk.fdi import detect_log
+
+    robot = fditk.load_robot("planar_2r")
+    with pytest.raises(DetectionError, match="compensate='table' needs at least two nominal"):
+        detect_log(robot, "examples/data/planar_2r_faults.csv", nominal_until=10.0,
+                   compensate="table")
+    with pytest.raises(DetectionError, match="compensate must be True, False or 'table'"):
+        detect_log(robot, "examples/data/planar_2r_faults.csv", nominal_until=10.0,
+                   compensate="knn")

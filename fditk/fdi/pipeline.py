@@ -128,10 +128,13 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     nominal_windows : list of list of (start, end), optional
         Per nominal log, time windows [s] known to hold faults, left out of the
         calibration (e.g. the known perturbations of a test campaign).
-    compensate : bool
+    compensate : bool or "table"
         Learn the model's systematic error on the nominal data and take it off the
         residual (:mod:`fditk.fdi.compensation`); the thresholds are set on the
-        cross-fitted nominal residual (each log predicted from the others).
+        cross-fitted nominal residual (each log predicted from the others).  ``True``:
+        linear in physical terms (:class:`~fditk.fdi.compensation.ModelErrorCompensator`);
+        ``"table"``: a table over the state
+        (:class:`~fditk.fdi.compensation.StateErrorTable`, two or more ``nominal`` logs).
 
     Returns
     -------
@@ -172,6 +175,11 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                           "cannot lie below")
     check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
                  example=TORQUE_RESOLUTION, what="the actuators' relative torque resolution")
+    if compensate not in (True, False, "table"):
+        raise DetectionError(f"compensate must be True, False or 'table', got {compensate!r}")
+    if compensate == "table" and nominal is None:
+        raise DetectionError("compensate='table' needs at least two nominal logs "
+                             "(nominal=[FILE, FILE, ...]), not nominal_until")
     shown = nominal_until                 # as given, for messages
     if nominal_until is not None:
         nominal_until = check_number("nominal_until", nominal_until, example=5.0,
@@ -279,7 +287,26 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         tau_nom = np.vstack([p[2][p[5]] for p in parts])
         dq_nom = np.vstack([p[3][p[5]] for p in parts])
         r0 = np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None
-        if compensate:
+        if compensate == "table" and len(nlogs) >= 2:
+            from fditk.fdi.compensation import StateErrorTable
+
+            k2 = getattr(gen, "K2", None)
+            feats = [StateErrorTable.features_of(x.t, x.q, x.dq, x.tau, gen.K, k2)
+                     for x in nlogs]
+            cparts = [(F, p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
+                      for F, p in zip(feats, parts)]
+            # each nominal log predicted from the others (its own samples would flatter it)
+            rc = [cp[1] - StateErrorTable().fit([c for v, c in enumerate(cparts) if v != u])
+                  .predict(cp[0]) for u, cp in enumerate(cparts)]
+            r_nom = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
+            comp = StateErrorTable().fit(cparts)
+            model_error = comp.predict(StateErrorTable.features_of(log.t, log.q, log.dq,
+                                                                   log.tau, gen.K, k2))
+            r = r - model_error
+        elif compensate == "table":
+            raise DetectionError("compensate='table' needs at least two nominal logs (each "
+                                 "one's threshold is set with the table of the others)")
+        elif compensate:
             from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
 
             comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None))
@@ -322,7 +349,7 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     res.thr_t = sig["thr"]
     res.cusum_g = sig["g"]
     res.model_error = model_error
-    res.compensation = None if comp is None else comp.theta_
+    res.compensation = None if comp is None else getattr(comp, "theta_", None)
     return res
 
 
