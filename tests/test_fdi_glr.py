@@ -100,13 +100,16 @@ def test_state_table_learns_a_state_dependent_error():
 
 
 def test_detect_log_refuses_a_state_table_without_nominal_logs():
+    from pathlib import Path
+
     import fditk
     from fditk.fdi import detect_log
 
     robot = fditk.load_robot("planar_2r")
+    log = Path(__file__).resolve().parents[1] / "examples" / "data" / "planar_2r_faults.csv"
     with pytest.raises(DetectionError, match="compensate='table' needs at least two nominal"):
-        detect_log(robot, "examples/data/planar_2r_faults.csv", nominal_until=10.0,
+        detect_log(robot, log, nominal_until=10.0,
                    compensate="table")
     with pytest.raises(DetectionError, match="compensate must be True, False or 'table'"):
-        detect_log(robot, "examples/data/planar_2r_faults.csv", nominal_until=10.0,
+        detect_log(robot, log, nominal_until=10.0,
                    compensate="knn")
