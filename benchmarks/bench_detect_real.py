@@ -49,6 +49,8 @@ DESIGNS = {
     # K, K2 chosen per run by design_observer on the other runs (0.25 s pulse, adaptive)
     "designed K, K2 + all": dict(design=True, spike_window=5, adaptive=True,
                                  reset_ratio=0.5, cusum=True),
+    "designed + state table": dict(design=True, spike_window=5, adaptive=True,
+                                   reset_ratio=0.5, cusum=True, compensate="table"),
 }
 
 
