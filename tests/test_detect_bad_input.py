@@ -321,6 +321,7 @@ CLI_BAD = [  # (arguments after the log, message on stderr)
     (["--rule", "quantile", "--q", "1"], r"--q 1.0: must be a finite number > 0 and < 1"),
     (["--q", "nan"], r"--q nan: must be a finite number > 0 and < 1"),
     (["--resolution", "-0.1"], r"--resolution -0.1: must be a finite number >= 0 and < 1"),
+    (["--compensate", "table"], r"--compensate 'table' needs at least two nominal logs"),
 ]
 
 

@@ -41,7 +41,8 @@ def cmd_detect(args):
                          resolution=args.resolution, filter_gain=filter_gain,
                          adaptive=args.adaptive, spike_window=args.spike_window,
                          reset_ratio=args.reset_ratio, cusum=args.cusum,
-                         compensate=args.compensate)
+                         compensate={None: False, "linear": True}.get(args.compensate,
+                                                                     args.compensate))
     print(res.summary())
     out = res.to_dict()
     if design is not None:
@@ -102,9 +103,11 @@ def register(sub, common, model_args):
     sp.add_argument("--cusum", action="store_true",
                     help="also run a two-sided CUSUM on r/threshold (catches faults below the "
                     "threshold that last), its alarm level set on the nominal data")
-    sp.add_argument("--compensate", action="store_true",
-                    help="learn the model's systematic error (q̈, q̇, friction, τ, gravity "
-                    "terms of each joint) on the nominal data and take it off the residual")
+    sp.add_argument("--compensate", nargs="?", const="linear", default=None,
+                    choices=["linear", "table"],
+                    help="learn the model's systematic error on the nominal data and take it "
+                    "off the residual: 'linear' (default; q̈, q̇, friction, τ, gravity terms of "
+                    "each joint) or 'table' (a table over the state, two or more --nominal logs)")
     sp.add_argument("--design", action="store_true",
                     help="choose K (and K2) per joint on the --nominal logs to minimise the "
                     "minimum detectable fault of a --pulse long pulse (overrides --gain)")
