@@ -80,3 +80,35 @@ def test_pendubot_state_table_and_whitening_on_held_out_runs():
     rho_r = np.corrcoef(r[1:][m], r[:-1][m])[0, 1]
     rho_e = np.corrcoef(e[1:][m], e[:-1][m])[0, 1]
     assert rho_r > 0.9 and abs(rho_e) < 0.5, (rho_r, rho_e)
+
+
+@pytest.mark.slow
+def test_pendubot_detect_log_with_the_state_table():
+    """``detect_log(compensate="table")`` on run 1 with runs 2-5 as nominal (pulses left
+    out): the table takes a model error of the residual's size off the residual, the JSON
+    says what was learned.  (Measured: it does NOT lower the peak thresholds here — Joint1
+    0.37 -> 0.54 N m — the table lowers the RMS but predicts bursts the held-out run does
+    not have: why the "+ state table" benchmark rows gain nothing.)"""
+    import warnings
+
+    data = shared_file("dfki_pendubot", "pendubot_perturbed_01.csv").parent
+    import _pendubot as P
+    import bench_detect_real as B
+    from fditk.fdi import detect_log
+
+    P.DATA = data
+    robot = P.identified_robot(data)
+    runs = {k: P.load_run(robot, k, data) for k in P.RUNS}
+    others = [2, 3, 4, 5]
+    kw = dict(nominal=[runs[o][0] for o in others],
+              nominal_windows=[B.windows(*runs[o], robot.joint_names) for o in others],
+              gain=5.0, filter_gain=10.0, spike_window=5, margin=1.2)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = detect_log(robot, runs[1][0], **kw)
+        table = detect_log(robot, runs[1][0], compensate="table", **kw)
+    d = table.to_dict()
+    for j in robot.joint_names:
+        assert 0.02 < d["model_error_rms"][j] < 0.5
+    assert d["compensated"] and d["compensation_kind"] == "state table"
+    assert plain.to_dict()["compensation_kind"] is None

@@ -350,6 +350,8 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     res.cusum_g = sig["g"]
     res.model_error = model_error
     res.compensation = None if comp is None else getattr(comp, "theta_", None)
+    res.compensation_kind = (None if comp is None else
+                             "state table" if compensate == "table" else "linear")
     return res
 
 

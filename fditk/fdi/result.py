@@ -71,7 +71,9 @@ class DetectionResult:
         With ``compensate``: the model error predicted from the nominal runs and taken off
         ``r`` (:mod:`fditk.fdi.compensation`).
     compensation : (m, nv) array or None
-        Its coefficients (order of :mod:`fditk.fdi.compensation`'s Φ).
+        Its coefficients (order of :mod:`fditk.fdi.compensation`'s Φ; None for the table).
+    compensation_kind : {"linear", "state table"} or None
+        How the model's error was learned.
     """
 
     robot: str
@@ -94,6 +96,7 @@ class DetectionResult:
     cusum_g: np.ndarray | None = field(default=None, repr=False)
     model_error: np.ndarray | None = field(default=None, repr=False)
     compensation: np.ndarray | None = field(default=None, repr=False)
+    compensation_kind: str | None = None
 
     @property
     def n_samples(self) -> int:
@@ -132,6 +135,7 @@ class DetectionResult:
                 "cusum": thr.cusum, "noise": thr.noise,
                 "nominal_logs": self.nominal.get("log"),
                 "compensated": self.model_error is not None,
+                "compensation_kind": self.compensation_kind,
                 "model_error_rms": None if self.model_error is None else {
                     j: float(np.sqrt(np.mean(self.model_error[:, i] ** 2)))
                     for i, j in enumerate(self.joints)}}
@@ -159,8 +163,9 @@ class DetectionResult:
                         f", filtered by K2 = {_gain_text(self.filter_gain)} 1/s "
                         "(second-order observer; the filtered residual is thresholded)"))
         if self.model_error is not None:
-            lines.append("model error learned on the nominal data and taken off the residual "
-                         "(RMS " + ", ".join(
+            lines.append("model error learned on the nominal data"
+                         + (" (a table over the state)" if self.compensation_kind ==
+                            "state table" else "") + " and taken off the residual (RMS " + ", ".join(
                              f"{j} {np.sqrt(np.mean(self.model_error[:, i] ** 2)):.3g} N m"
                              for i, j in enumerate(self.joints)) + ")")
         if thr.reset_ratio is not None:
