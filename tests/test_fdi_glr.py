@@ -113,3 +113,38 @@ def test_detect_log_refuses_a_state_table_without_nominal_logs():
     with pytest.raises(DetectionError, match="compensate must be True, False or 'table'"):
         detect_log(robot, log, nominal_until=10.0,
                    compensate="knn")
+
+
+def test_variance_table_keeps_quiet_phases_sensitive():
+    """Innovation 4x louder in one motion phase: the homoscedastic GLR's threshold is set
+    by the loud phase and misses a pulse in the quiet one; with the innovation's variance a
+    table over the state (here the phase feature) it is caught, and the record without the
+    pulse raises nothing."""
+    rng = np.random.default_rng(11)
+    t = np.arange(0.0, 40.0, DT)
+
+    def noisy(tt):
+        f = np.column_stack([np.sin(0.5 * tt), np.cos(0.5 * tt)])
+        sd = np.where(f[:, 0] > 0, 0.016, 0.004)[:, None]
+        e = rng.normal(size=(tt.size, 2)) * sd
+        x = np.zeros_like(e)
+        for k in range(1, tt.size):
+            x[k] = 0.999 * x[k - 1] + e[k]
+        return x, f
+
+    nominal = [noisy(t) for _ in range(3)]
+    keep = t > 5.0 / K
+    homo = PulseGLR(0.3, K, lengths=(0.05, 0.1, 0.2, 0.4), margin=1.2).fit(
+        [(t, r, keep) for r, _ in nominal])
+    het = PulseGLR(0.3, K, lengths=(0.05, 0.1, 0.2, 0.4), margin=1.2,
+                   variance_neighbors=50).fit([(t, r, keep, f) for r, f in nominal])
+    tm = np.arange(0.0, 16.0, DT)
+    noise, f = noisy(tm)
+    start = 8.0                                        # sin(0.5 t) < 0: the quiet phase
+    assert np.sin(0.5 * start) < 0 and np.sin(0.5 * (start + 0.6)) < 0
+    r = noise + pulse_on(tm, start, 0.3, 0.25, 0)
+    window = lambda ev: [e for e in ev if start <= e["detected"] <= start + 0.6]  # noqa: E731
+    assert window(homo.detect(tm, r, JOINTS, ignore_until=5.0 / K)) == []
+    hits = window(het.detect(tm, r, JOINTS, ignore_until=5.0 / K, features=f))
+    assert hits and hits[0]["joints"] == ["j1"]
+    assert het.detect(tm, noise, JOINTS, ignore_until=5.0 / K, features=f) == []
