@@ -244,7 +244,14 @@ A bank of learned RBF FI observers (estimator API).
             return float(self.settle)
         if getattr(self, "model_class_", "rbf") == "oe":
             return self.oe_spec_.warmup + self.T_
-        return self.T_ + 3.0 / self.observer_gain
+        return self.T_ + 3.0 / self.gain_
+
+    @property
+    def gain_(self) -> float:
+        """The FI observers' gain used [1/s]: ``observer_gain_`` as chosen on the training
+        logs (:mod:`fditk.bank.tuning`, ``T="auto"``), else ``observer_gain``.  The
+        identifier learns with ``observer_gain``."""
+        return float(getattr(self, "observer_gain_", self.observer_gain))
 
     @property
     def T_(self) -> float:
@@ -367,10 +374,13 @@ A bank of learned RBF FI observers (estimator API).
 
     def _finish(self, logs_by_mode):
         self.tuning_ = None
+        self.observer_gain_ = float(self.observer_gain)
+        self.threshold_rule_ = self.threshold_rule
+        self.threshold_margin_ = float(self.threshold_margin)
         if self.T == "auto":
-            from fditk.bank.tuning import tune_window
+            from fditk.bank.tuning import tune
 
-            self.tuning_ = {"T": tune_window(self, logs_by_mode)}
+            self.tuning_ = tune(self, logs_by_mode)
         else:
             self.fi_window_ = float(self.T)
             (self.thresholds_, self.correction_thresholds_,
@@ -444,7 +454,7 @@ A bank of learned RBF FI observers (estimator API).
         else:
             sig, valid, e = _fi_signals(t, self.normalized_outputs(y),
                                         self.normalized_inputs(u), self.lattice_, weights,
-                                        self.observer_gain, self.T_)
+                                        self.gain_, self.T_)
         if self.fi_signal != "component":
             return sig, valid, e
         from fditk.bank.observers import moving_average
@@ -463,7 +473,7 @@ A bank of learned RBF FI observers (estimator API).
         with nominal weights ``W`` (see :func:`fditk.bank.hypotheses.hypothesis_signals`)."""
         return hypothesis_signals(np.asarray(t, float), y, self.normalized_outputs(y),
                                   self.normalized_inputs(u), W, self.lattice_,
-                                  self.hypotheses_, self.y_scale_, self.observer_gain, self.T_)
+                                  self.hypotheses_, self.y_scale_, self.gain_, self.T_)
 
     def fi_signals(self, log: IOLog, modes=None):
         """``(signals (n, K), valid (n,))`` of the bank's observers on ``log``."""
@@ -543,7 +553,7 @@ A bank of learned RBF FI observers (estimator API).
                "oe": "output-error predictor from the input history"}.get(
             getattr(self, "model_class_", "rbf"), "")
         return (f"{name}; {cls}; modes {', '.join(self.modes_)}; FI window T = {self.T_:g} s; "
-                f"observer gain a = {self.observer_gain} 1/s.")
+                f"observer gain a = {self.gain_:g} 1/s.")
 
     def save(self, path, force=False):
         """Write the bank to an ``.npz`` file (no pickles); returns the path.  An existing

@@ -37,6 +37,9 @@ def bank_to_dict(bank) -> dict:
         "separability": getattr(bank, "separability_", None),
         "tuning": getattr(bank, "tuning_", None),
         "fi_window": bank.T_,
+        "observer_gain": bank.gain_,
+        "threshold_rule": getattr(bank, "threshold_rule_", bank.threshold_rule),
+        "threshold_margin": getattr(bank, "threshold_margin_", bank.threshold_margin),
         "settle": bank.settle_,
         "region": {f"y_{n}": [float(bank.y_center_[i] - bank.y_scale_[i]),
                               float(bank.y_center_[i] + bank.y_scale_[i])]
@@ -94,6 +97,35 @@ def bank_summary(bank) -> str:
     tun = getattr(bank, "tuning_", None)
     lines.append(f"FI window T = {bank.T_:g} s" + (f" (chosen: {tun['T']['why']})" if tun else "")
                  + f"; decisions from {bank.settle_:.2f} s into a log")
+    rule = getattr(bank, "threshold_rule_", bank.threshold_rule)
+    margin = getattr(bank, "threshold_margin_", bank.threshold_margin)
+    gain = (f"; observer gain a = {bank.gain_:g} 1/s" if getattr(bank, "model_class_", "rbf")
+            == "rbf" else "")
+    lines.append(f"thresholds: rule {rule}, margin {margin:g}{gain}")
+    if tun and "candidates" in tun:
+        lines += tuning_table(tun)
+    return _thresholds_table(bank, lines)
+
+
+def tuning_table(tun) -> list:
+    """The self-tuning's candidates as text lines (every candidate's leave-logs-out
+    score), the choice, the defaults kept and the time taken."""
+    lines = [f"self-tuning ({tun['search']}; {tun['seconds']:.1f} s): {tun['why']}",
+             f"  {'T [s]':>6} {'rule':>7} {'margin':>6} {'gain':>6} {'correct':>8} "
+             f"{'early':>5} {'mean FI [s]':>11}"]
+    ch = tun["chosen"]
+    for r in tun["candidates"]:
+        mark = " <" if all(r[k] == ch[k] for k in ch) else ""
+        g = "-" if r["observer_gain"] is None else f"{r['observer_gain']:g}"
+        mt = "-" if r["mean_fi_time"] is None else f"{r['mean_fi_time']:.2f}"
+        lines.append(f"  {r['T']:>6g} {r['threshold_rule']:>7} {r['threshold_margin']:>6g} "
+                     f"{g:>6} {r['correct']:>4}/{r['runs']:<3} {r['early']:>5} {mt:>11}{mark}")
+    for d in tun.get("defaults_kept", []):
+        lines.append(f"  {d['parameter']} = {d['value']}: {d['why']}")
+    return lines
+
+
+def _thresholds_table(bank, lines):
     sep = getattr(bank, "separability_", None)
     if sep:
         lines.append(f"separability on held-out training logs: worst mode isolated in "

@@ -179,7 +179,7 @@ def bank_step(bank, modes=None):
 
     modes = bank.modes_ if modes is None else list(modes)
     g = generic_step(bank.lattice_, len(bank.y_names_), len(bank.u_names_), len(modes),
-                     bank.observer_gain)
+                     bank.gain_)
     args = g.mx_in()[:5]
     W = ca.DM(np.hstack([bank.weights_[mm] for mm in modes]))
     zn, l1 = g.call(args + [W, ca.DM(bank.scaling())])

@@ -48,7 +48,7 @@ class OnlineBank:
                             "sensor_faults for online stepping")
         self.bank = bank
         p, m, K = len(bank.y_names_), len(bank.u_names_), len(bank.modes_)
-        f = generic_step(bank.lattice_, p, m, K, bank.observer_gain)
+        f = generic_step(bank.lattice_, p, m, K, bank.gain_)
         if backend != "vm":
             f = compiled([f], "fditk_bank_", warn=True)[0]
         self._f = f

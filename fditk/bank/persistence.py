@@ -59,6 +59,10 @@ def save_bank(bank, path, force=False) -> Path:
             "model_selection": getattr(bank, "model_selection_", None),
             "separability": getattr(bank, "separability_", None),
             "fi_window": bank.T_, "tuning": getattr(bank, "tuning_", None),
+            "observer_gain_used": bank.gain_,
+            "threshold_rule_used": getattr(bank, "threshold_rule_", bank.threshold_rule),
+            "threshold_margin_used": getattr(bank, "threshold_margin_",
+                                             bank.threshold_margin),
             "drift": bank.drift_, "loo_peaks": bank.loo_peaks_,
             "learning_used": bank.learning_, "adaptive_drift": bank.adaptive_drift_,
             "notes": bank.notes_, "hypotheses": bank.hypotheses_,
@@ -125,6 +129,9 @@ def load_bank(cls, path):
     bank.tuning_ = meta.get("tuning")
     if "fi_window" in meta:
         bank.fi_window_ = float(meta["fi_window"])
+    bank.observer_gain_ = float(meta.get("observer_gain_used", bank.observer_gain))
+    bank.threshold_rule_ = meta.get("threshold_rule_used", bank.threshold_rule)
+    bank.threshold_margin_ = float(meta.get("threshold_margin_used", bank.threshold_margin))
     bank.y_center_ = arrays["y_center"]
     bank.y_scale_ = arrays["y_scale"]
     bank.u_scale_ = arrays["u_scale"]

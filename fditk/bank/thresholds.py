@@ -61,7 +61,7 @@ def _held_out_weights(models, j, merge_rule):
     return merge(rest, rule=merge_rule)[0]
 
 
-def leave_one_out_thresholds(bank, logs_by_mode):
+def leave_one_out_thresholds(bank, logs_by_mode, rule=None, margin=None):
     """Thresholds of a bank whose local models are learned (``bank.local_models_``).
 
     Parameters
@@ -71,6 +71,11 @@ def leave_one_out_thresholds(bank, logs_by_mode):
         :meth:`ObserverBank.hypothesis_signals`, :meth:`ObserverBank.effective_inputs`.
     logs_by_mode : dict
         ``{mode: [IOLog, ...]}`` the bank was fitted on.
+    rule, margin : optional
+        The threshold rule and margin (default the bank's: ``threshold_rule_`` /
+        ``threshold_margin_`` as tuned, else its parameters).  A tuple of rules
+        (``fi_signal="sum"``): ``{rule: (thresholds, correction_thresholds, loo_peaks)}``
+        from one set of leave-one-out runs.
 
     Returns
     -------
@@ -81,13 +86,13 @@ def leave_one_out_thresholds(bank, logs_by_mode):
         ``{mode: [peak per log]}``.
     """
     hyps = bank.hypotheses_
-    rule, margin = bank.threshold_rule, bank.threshold_margin
+    rule, margin = _rule_margin(bank, rule, margin)
     thr = []
     loo_peaks = {}
     hyp_sigs = [[] for _ in hyps]
     hyp_beta = [[] for _ in hyps]
     if bank.fi_signal == "component":
-        return component_thresholds(bank, logs_by_mode)
+        return component_thresholds(bank, logs_by_mode, rule, margin)
     for mode in bank.modes_:
         peaks, sigs = [], []
         for j, lg in enumerate(logs_by_mode[mode]):
@@ -113,17 +118,31 @@ def leave_one_out_thresholds(bank, logs_by_mode):
                     hyp_sigs[h].append(hs[okh, h])
                     hyp_beta[h].append(hb[okh, h])
         loo_peaks[mode] = peaks
-        thr.append(threshold(sigs, rule, margin))
-    for h in range(len(hyps)):
-        thr.append(threshold(hyp_sigs[h], rule, margin))
+        thr.append(sigs)
     # a sensor fault must also be larger than any correction fault-free data needs
     corr = np.array([margin * max(float(np.max(b)) for b in hyp_beta[h])
                      for h in range(len(hyps))])
     floor = margin * resolution_floor(bank)
-    return np.maximum(np.array(thr), floor), corr, loo_peaks
+
+    def by_rule(r):
+        out = [threshold(s_, r, margin) for s_ in thr]
+        out += [threshold(hyp_sigs[h], r, margin) for h in range(len(hyps))]
+        return np.maximum(np.array(out), floor), corr.copy(), loo_peaks
+
+    if isinstance(rule, (tuple, list)):
+        return {r: by_rule(r) for r in rule}
+    return by_rule(rule)
 
 
-def component_thresholds(bank, logs_by_mode):
+def _rule_margin(bank, rule, margin):
+    """The rule and margin asked for, else the tuned ones, else the parameters."""
+    rule = getattr(bank, "threshold_rule_", bank.threshold_rule) if rule is None else rule
+    margin = (getattr(bank, "threshold_margin_", bank.threshold_margin) if margin is None
+              else margin)
+    return rule, float(margin)
+
+
+def component_thresholds(bank, logs_by_mode, rule=None, margin=None):
     """``fi_signal="component"``: one threshold per mode and output (the paper's),
     ``rho_i^k`` by the threshold rule on the leave-one-out per-output FI signals, at least
     the margin times the output's resolution step; sets ``bank.component_thresholds_``
@@ -131,7 +150,7 @@ def component_thresholds(bank, logs_by_mode):
     per-output ratio), no correction thresholds and the per-log peaks of that ratio."""
     if bank.hypotheses_:
         raise BankError("ObserverBank: sensor_faults need fi_signal='sum'")
-    rule, margin = bank.threshold_rule, bank.threshold_margin
+    rule, margin = _rule_margin(bank, rule, margin)
     K, p = len(bank.modes_), len(bank.y_names_)
     comp = np.zeros((K, p))
     per = {}
