@@ -76,6 +76,14 @@ def run_plant(name, cases, train, out, quick=False):
               + ("; adaptive drift " + ", ".join(f"{m} {d:.2f}" for m, d in
                                                   bank.adaptive_drift_.items())
                  if bank.adaptive_drift_ else ""))
+        tun = bank.tuning_ or {}
+        if "chosen" in tun:
+            print(f"   self-tuning ({tun['seconds']:.1f} s, {len(tun['candidates'])} candidates): "
+                  f"threshold rule {bank.threshold_rule_}, margin {bank.threshold_margin_:g}"
+                  + (f", observer gain {bank.gain_:g} 1/s" if bank.model_class_ == "rbf"
+                     else "") + "; defaults kept on ties: "
+                  + (", ".join(d["parameter"] for d in tun["defaults_kept"]
+                               if d["tied_with"]) or "none"))
         sep = bank.separability_
         print(f"   separability on held-out training logs: worst mode {100 * sep['correct']:.0f} %"
               f" of its samples, smallest margin {sep['min_margin']:.3g}x; "
