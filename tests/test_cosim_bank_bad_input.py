@@ -374,14 +374,15 @@ def test_threshold_floor_is_the_outputs_resolution(small_bank):
     # unquantised logs: the finest step between samples, far below the learned signals
     # (the floor leaves their thresholds alone)
     assert np.all(bank.y_resolution_ < 1e-4 * bank.y_scale_)
-    assert bank.threshold_margin * resolution_floor(bank) < 1e-3 * bank.thresholds_.min()
+    assert bank.threshold_margin_ * resolution_floor(bank) < 1e-3 * bank.thresholds_.min()
     # a coarse resolution raises every threshold to the floor
     res = bank.y_resolution_
     try:
         bank.y_resolution_ = 5.0 * bank.y_scale_
         thr, _, _ = leave_one_out_thresholds(bank, train)
-        floor = bank.threshold_margin * resolution_floor(bank)
-        assert floor == pytest.approx(1.2 * 5.0 * 4) and np.all(bank.thresholds_ < floor)
+        floor = bank.threshold_margin_ * resolution_floor(bank)     # the margin as tuned
+        assert floor == pytest.approx(bank.threshold_margin_ * 5.0 * 4) and \
+            np.all(bank.thresholds_ < floor)
         np.testing.assert_allclose(thr, floor)
     finally:
         bank.y_resolution_ = res
