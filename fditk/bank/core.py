@@ -82,9 +82,15 @@ A bank of learned RBF FI observers (estimator API).
         Fractions of each training log over which the weights are averaged (eq. 7;
         default the second half, after the transient).
     T : float or "auto", s
-        FI signal window.  ``"auto"`` (default): chosen among 0.25, 0.5 and 1 s by
-        leave-logs-out isolation runs built from the training logs
-        (:mod:`fditk.bank.tuning`; the smallest window that isolates the most runs).
+        FI signal window.  ``"auto"`` (default): the **self-tuning**: the window among
+        0.25, 0.5 and 1 s, the threshold rule (peak / robust) and margin (1.1, 1.2,
+        1.5) and, for the RBF form, the observer gain (0.5x, 1x, 2x ``observer_gain``)
+        chosen by leave-logs-out isolation runs built from the training logs
+        (:mod:`fditk.bank.tuning`: most runs correct, then fewest wrong early
+        decisions, then shortest mean FI time, then the defaults); the values used are
+        ``threshold_rule_``, ``threshold_margin_``, ``observer_gain_`` and every
+        candidate's score is in ``tuning_``.  A number: that window, and the threshold
+        rule, margin and gain as given.
     merge_rule : {"excitation", "mean", "first"}
         eq. (11) (default); the plain average; or one local model per mode (no merging).
     threshold_margin : float
@@ -179,7 +185,13 @@ A bank of learned RBF FI observers (estimator API).
         The pairwise mode confusion estimate on held-out training logs
         (:func:`fditk.bank.separability.separability`); its warnings are in ``notes_``.
     tuning_ : dict or None
-        The FI window candidates' leave-logs-out isolation runs (``T="auto"``).
+        The self-tuning's candidates and their leave-logs-out isolation runs, the choice,
+        the criterion, the defaults kept on ties and the seconds taken (``T="auto"``).
+    threshold_rule_, threshold_margin_ : str, float
+        The threshold rule and margin used (tuned with ``T="auto"``, else the parameters).
+    observer_gain_ : float, 1/s
+        The FI observers' gain used (tuned for the RBF form with ``T="auto"``; the
+        identifier learns with ``observer_gain``); :attr:`gain_` reads it.
     oe_spec_, error_scale_ : the output-error class's features and noise per output
     component_thresholds_ : (K, p) array (``fi_signal="component"``)
     local_models_, learning_, adaptive_drift_, drift_, loo_peaks_, notes_
