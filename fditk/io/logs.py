@@ -257,16 +257,124 @@ def _load(path, topic=None) -> _Table:
 
 
 def _read_csv(path: Path) -> _Table:
-    """A CSV log: the fast reader (pyarrow's) and, for any file it does not take
-    as it is, the careful reader that names the first bad line and column."""
+    """A CSV log: the C parser (:mod:`fditk.io.fastcsv`), else pyarrow's reader, and for
+    any file neither takes as it is, the careful reader that names the first bad line and
+    column."""
     gz = _probe_text(path)
     header = _parse_header(path, _read_text(path, first_line=True))
     _check_names(path, header)
-    cols = _read_csv_fast(path, header, gz) if len(header) > 1 else None
+    cols = None
+    if len(header) > 1:
+        store = []
+
+        def dests(maxrows):
+            store.extend(np.empty(maxrows) for _ in header)
+            return store
+
+        n = _parse_c(path, gz, dests)
+        cols = [c[:n] for c in store] if n is not None else _read_csv_fast(path, header, gz)
     if cols is None:
         header, data = _read_csv_careful(path)
         cols = [data[:, i] for i in range(data.shape[1])]
     return _Table(path, header, cols, "csv")
+
+
+class _CsvBody:
+    """The bytes after a CSV log's header line as a uint8 array (a plain file mapped, a gzip
+    file decompressed), or ``None`` for a header the C parser does not take (quoted)."""
+
+    def __init__(self, path: Path, gz: bool):
+        import mmap
+
+        self._mm = None
+        if gz:
+            try:
+                with gzip.open(path, "rb") as fh:
+                    raw = fh.read()
+            except (OSError, EOFError):
+                raw = b""                    # the careful reader names the damage
+            data = np.frombuffer(raw, dtype=np.uint8)
+        else:
+            with open(path, "rb") as fh:
+                self._mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+            data = np.frombuffer(self._mm, dtype=np.uint8)
+        start = 3 if data[:3].tobytes() == b"\xef\xbb\xbf" else 0
+        if data.size <= start:
+            self.body = None
+            return
+        nl = int(np.argmax(data[start:1 << 20] == 10)) + start
+        if data.size == 0 or data[nl] != 10 or 34 in data[start:nl]:
+            self.body = None                 # no line end in the first MiB, or quotes
+        else:
+            self.body = data[nl + 1:]
+
+    def close(self):
+        self.body = None
+        if self._mm is not None:
+            self._mm.close()
+
+
+def _parse_c(path: Path, gz: bool, make_dests):
+    """Parse a CSV log's data lines with the C parser (:mod:`fditk.io.fastcsv`):
+    ``make_dests(maxrows)`` gives one float64 view per column; returns the number of rows,
+    or None when the parser does not take the file (no compiler, or a line it stops at:
+    the other readers then name the problem)."""
+    from fditk.io import fastcsv
+
+    if fastcsv.library() is None:
+        return None
+    src = _CsvBody(path, gz)
+    try:
+        if src.body is None or src.body.size == 0:
+            return None
+        maxrows = fastcsv.count_lines(src.body) + 1
+        n = fastcsv.parse_into(src.body, make_dests(maxrows), maxrows)
+    finally:
+        src.close()
+    return n if isinstance(n, int) else None
+
+
+def _read_robot_csv_c(path, joints):
+    """A robot log from a CSV through the C parser, each value written once into its final
+    array; None when it does not apply (the general path then reads or refuses the file)."""
+    path = Path(path)
+    if log_format(path) != "csv":
+        return None
+    gz = _probe_text(path)
+    header = _parse_header(path, _read_text(path, first_line=True))
+    _check_names(path, header)
+    if "t" not in header:
+        return None
+    found = [h[2:] for h in header if h.startswith("q_")]
+    joints = found if joints is None else list(joints)
+    names = [f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints]
+    if not joints or any(h not in header for h in names):
+        return None
+    arrays = {}
+
+    def dests(maxrows):
+        nv = len(joints)
+        for kind in ("q", "dq", "tau"):
+            arrays[kind] = np.empty((maxrows, nv))
+        out = []
+        for h in header:
+            kind, _, j = h.partition("_")
+            if h in names:
+                out.append(arrays[kind][:, joints.index(j)])
+            else:
+                arrays[h] = np.empty(maxrows)
+                out.append(arrays[h])
+        return out
+
+    n = _parse_c(path, gz, dests)
+    if n is None:
+        return None
+    t = arrays.pop("t")[:n]
+    _check_time(path, t)
+    check_robot_time(path, t)
+    q, dq, tau = (arrays.pop(k)[:n] for k in ("q", "dq", "tau"))
+    extra = {h: a[:n] for h, a in arrays.items()}
+    return RobotLog(t, q, dq, tau, joints, extra, str(path), None)
 
 
 def _read_csv_fast(path, header, gz):
@@ -452,6 +560,10 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
     -------
     RobotLog
     """
+    if topic is None:
+        fast = _read_robot_csv_c(path, joints)
+        if fast is not None:
+            return fast
     tab, t = _timed(path, topic)
     check_robot_time(path, t, tab.where)
     header = tab.header

@@ -1,0 +1,182 @@
+/* fditk's fast CSV log parser: the common case only (ASCII, ',' separated, one number per
+ * field, '\n' or '\r\n' line ends, empty lines skipped), written straight into the final
+ * arrays in one pass.  A field is a decimal number: [+-]digits[.digits][(e|E)[+-]digits].
+ * Up to 19 significant digits with a small power of ten are converted exactly (Clinger's
+ * fast path: one correctly rounded multiplication or division of exact doubles); anything
+ * else that is a decimal number goes to strtod, so every value is the double strtod (and
+ * Python's float) gives.  Anything else (inf, nan, hex, spaces, quotes, a wrong number of
+ * fields, a non-finite value) stops the parse and reports the row and column: the caller
+ * then runs the careful reader, which names the problem. */
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const double P10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10,
+                               1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
+                               1e21, 1e22};
+
+/* Number of '\n' in b[0:len). */
+long fditk_count_lines(const char *b, long len)
+{
+    long n = 0;
+    const char *p = b, *end = b + len;
+    while (p < end && (p = memchr(p, '\n', (size_t)(end - p))) != NULL) {
+        n++;
+        p++;
+    }
+    return n;
+}
+
+static inline int is_end(char c) { return c == ',' || c == '\n' || c == '\r'; }
+
+/* Parse one field at b[p]; returns the position after it, or -1 if it is not a plain
+ * decimal number with a finite value. */
+static long parse_number(const char *b, long p, long len, double *out)
+{
+    long s = p;
+    int neg = 0, any = 0, dropped = 0, nd = 0;
+    uint64_t w = 0;
+    long e10 = 0;
+    if (p < len && (b[p] == '-' || b[p] == '+')) {
+        neg = b[p] == '-';
+        p++;
+    }
+    while (p < len && (unsigned)(b[p] - '0') < 10u) {
+        unsigned d = (unsigned)(b[p] - '0');
+        any = 1;
+        if (w == 0 && d == 0) {
+        } else if (nd < 19) {
+            w = w * 10 + d;
+            nd++;
+        } else {
+            dropped = 1;
+            e10++;
+        }
+        p++;
+    }
+    if (p < len && b[p] == '.') {
+        p++;
+        while (p < len && (unsigned)(b[p] - '0') < 10u) {
+            unsigned d = (unsigned)(b[p] - '0');
+            any = 1;
+            if (w == 0 && d == 0) {
+                e10--;
+            } else if (nd < 19) {
+                w = w * 10 + d;
+                nd++;
+                e10--;
+            } else {
+                dropped = 1;
+            }
+            p++;
+        }
+    }
+    if (!any)
+        return -1;
+    if (p < len && (b[p] == 'e' || b[p] == 'E')) {
+        int eneg = 0, edig = 0;
+        long ex = 0;
+        p++;
+        if (p < len && (b[p] == '-' || b[p] == '+')) {
+            eneg = b[p] == '-';
+            p++;
+        }
+        while (p < len && (unsigned)(b[p] - '0') < 10u) {
+            if (ex < 100000)
+                ex = ex * 10 + (b[p] - '0');
+            edig = 1;
+            p++;
+        }
+        if (!edig)
+            return -1;
+        e10 += eneg ? -ex : ex;
+    }
+    if (p < len && !is_end(b[p]))
+        return -1;
+    double v;
+    if (w == 0) {
+        v = 0.0;
+    } else if (!dropped && w <= (UINT64_C(1) << 53) && e10 >= -22 && e10 <= 22) {
+        v = (double)w;
+        v = e10 < 0 ? v / P10[-e10] : v * P10[e10];
+    } else {
+        char tmp[512];
+        long n = p - s;
+        if (n >= (long)sizeof tmp)
+            return -1;
+        memcpy(tmp, b + s, (size_t)n);
+        tmp[n] = 0;
+        v = strtod(tmp, NULL);     /* the sign is in the text */
+        if (!isfinite(v))
+            return -1;
+        *out = v;
+        return p;
+    }
+    *out = neg ? -v : v;
+    return p;
+}
+
+/* Parse the data lines b[0:len) of a CSV with ncol columns: the value of row k, column c
+ * goes to base[c][k * stride[c]].  Returns the number of rows, or -1 with bad[0] = row
+ * (0-based data row, empty lines not counted) and bad[1] = column of the first field that
+ * is not taken (bad[1] = ncol: the line has too many fields or rows exceed maxrows). */
+long fditk_parse_csv(const char *b, long len, long ncol, double **base, const long *stride,
+                     long maxrows, long *bad)
+{
+    long p = 0, row = 0;
+    while (p < len) {
+        if (b[p] == '\n') {
+            p++;
+            continue;
+        }
+        if (b[p] == '\r' && p + 1 < len && b[p + 1] == '\n') {
+            p += 2;
+            continue;
+        }
+        if (row >= maxrows) {
+            bad[0] = row;
+            bad[1] = ncol;
+            return -1;
+        }
+        for (long c = 0; c < ncol; c++) {
+            double v;
+            long q = parse_number(b, p, len, &v);
+            if (q < 0) {
+                bad[0] = row;
+                bad[1] = c;
+                return -1;
+            }
+            base[c][row * stride[c]] = v;
+            p = q;
+            if (c + 1 < ncol) {
+                if (p >= len || b[p] != ',') {
+                    bad[0] = row;
+                    bad[1] = c + 1;
+                    return -1;
+                }
+                p++;
+            }
+        }
+        if (p < len) {
+            if (b[p] == '\r')
+                p++;
+            if (p >= len || b[p] != '\n') {
+                bad[0] = row;
+                bad[1] = ncol;
+                return -1;
+            }
+            p++;
+        }
+        row++;
+    }
+    return row;
+}
+
+/* One field parsed alone (for tests: the same conversion the parser uses); returns 0 on
+ * success, -1 when the text is not taken. */
+int fditk_parse_double(const char *b, long len, double *out)
+{
+    long q = parse_number(b, 0, len, out);
+    return q == len ? 0 : -1;
+}
