@@ -8,8 +8,10 @@ wall-clock and as CPU time (rows per CPU second: what one core does, less distur
 loaded machine than the wall clock).  The
 first row, ``csv (old)``, is the careful line-by-line reader (the one before pyarrow, still
 the fallback that names a bad line): the others' speed-ups over it are measured in the
-same run, which matters on a loaded machine.  ``csv, cores`` lets pyarrow use every core
-(its default, which ``read_robot_log`` keeps); every other case runs on one.
+same run, which matters on a loaded machine.  ``csv, pyarrow`` is pyarrow's reader (the
+reader without a C compiler, ``FDITK_FASTCSV=0``) on one core, ``pyarrow, cores`` the same
+on every core; ``read csv (C)`` is fditk's C parser (:mod:`fditk.io.fastcsv`, one core),
+what ``read_robot_log`` uses for a CSV, plain or gzip; every other case runs on one core.
 
     python benchmarks/bench_io.py [--rows N]
 """
@@ -24,7 +26,8 @@ import tempfile
 import time
 from pathlib import Path
 
-CASES = ["careful", "csv", "csv-threads", "csv.gz", "parquet", "feather", "write_csv"]
+CASES = ["careful", "csv-arrow", "csv-threads", "csv", "csv.gz", "parquet", "feather",
+         "write_csv"]
 
 
 def _make(folder: Path, n: int):
@@ -65,6 +68,8 @@ def _child(case: str, folder: Path):
     from fditk.io import read_robot_log, write_csv
 
     import pyarrow as pa
+    if case in ("csv-arrow", "csv-threads"):
+        os.environ["FDITK_FASTCSV"] = "0"        # pyarrow's reader, not the C parser
     if case != "csv-threads":
         pa.set_cpu_count(1)
         pa.set_io_thread_count(1)
@@ -88,7 +93,7 @@ def _child(case: str, folder: Path):
             log = read_robot_log(folder / "small.parquet")
             n = data.shape[0]
         else:
-            log = read_robot_log(folder / f"log.{case.replace('-threads', '')}")
+            log = read_robot_log(folder / f"log.{case.split('-')[0]}")
             dt, cpu = time.perf_counter() - t0, time.process_time() - c0
             n = log.n_samples
         arr = n * 19 * 8
@@ -122,16 +127,17 @@ def main():
         size = os.path.getsize(folder / "log.csv") / 2**20
         print(f"a {a.rows}-row 6-joint log (19 columns) in 4 formats, ready in "
               f"{time.perf_counter() - t0:.1f} s; CSV {size:.0f} MB", flush=True)
-        print(f"{'case':<12}{'rows':>10}{'time s':>9}{'M rows/s':>10}{'CPU s':>8}"
+        print(f"{'case':<15}{'rows':>10}{'time s':>9}{'M rows/s':>10}{'CPU s':>8}"
               f"{'M rows/CPU s':>13}{'peak MB':>9}{'array MB':>10}{'peak/array':>11}")
         old = None
         for case in CASES:
             out = subprocess.run([sys.executable, __file__, "--child", case, "--folder", tmp],
                                  capture_output=True, text=True, check=True).stdout
             r = json.loads(out.strip().splitlines()[-1])
-            name = {"write_csv": "write csv", "careful": "csv (old)",
-                    "csv-threads": "csv, cores"}.get(case, f"read {case}")
-            print(f"{name:<12}{r['rows']:>10}{r['s']:>9.2f}{r['rows_per_s'] / 1e6:>10.2f}"
+            name = {"write_csv": "write csv", "careful": "csv (old)", "csv-arrow": "csv, pyarrow",
+                    "csv-threads": "pyarrow, cores", "csv": "read csv (C)"}.get(case,
+                                                                         f"read {case}")
+            print(f"{name:<15}{r['rows']:>10}{r['s']:>9.2f}{r['rows_per_s'] / 1e6:>10.2f}"
                   f"{r['cpu_s']:>8.2f}{r['rows_per_cpu_s'] / 1e6:>13.2f}"
                   f"{r['peak_mb']:>9.0f}{r['array_mb']:>10.0f}{r['peak_over_array']:>11.2f}"
                   + (f"  x{r['rows_per_cpu_s'] / old:.1f} vs old" if old else ""), flush=True)

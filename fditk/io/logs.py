@@ -229,7 +229,7 @@ class _Table:
         return np.column_stack([self.column(i) for i in range(len(self.header))])
 
 
-def _load(path, topic=None) -> _Table:
+def _load(path, topic=None, *, c=True) -> _Table:
     """Read any log format into a :class:`_Table` (names checked, every value finite)."""
     path = Path(path)
     fmt = log_format(path)
@@ -245,7 +245,7 @@ def _load(path, topic=None) -> _Table:
 
         tab = read_arrow_table(path, fmt)
     else:
-        return _read_csv(path)
+        return _read_csv(path, c)
     _check_names(path, tab.header)
     for i, name in enumerate(tab.header):
         if not tab.all_finite(i):
@@ -256,7 +256,7 @@ def _load(path, topic=None) -> _Table:
     return tab
 
 
-def _read_csv(path: Path) -> _Table:
+def _read_csv(path: Path, c=True) -> _Table:
     """A CSV log: the C parser (:mod:`fditk.io.fastcsv`), else pyarrow's reader, and for
     any file neither takes as it is, the careful reader that names the first bad line and
     column."""
@@ -271,7 +271,7 @@ def _read_csv(path: Path) -> _Table:
             store.extend(np.empty(maxrows) for _ in header)
             return store
 
-        n = _parse_c(path, gz, dests)
+        n = _parse_c(path, gz, dests) if c else None
         cols = [c[:n] for c in store] if n is not None else _read_csv_fast(path, header, gz)
     if cols is None:
         header, data = _read_csv_careful(path)
@@ -492,8 +492,8 @@ def _check_time(path, t, where=None):
                              f"increasing, but t={float(t[k])!r} follows t={float(t[k - 1])!r}")
 
 
-def _timed(path, topic=None):
-    tab = _load(path, topic)
+def _timed(path, topic=None, c=True):
+    tab = _load(path, topic, c=c)
     if "t" not in tab.header:
         raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is "
                              f"{tab.header}")
@@ -564,7 +564,7 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
         fast = _read_robot_csv_c(path, joints)
         if fast is not None:
             return fast
-    tab, t = _timed(path, topic)
+    tab, t = _timed(path, topic, c=False)       # the C parser (if any) did not take it
     check_robot_time(path, t, tab.where)
     header = tab.header
     found = [h[2:] for h in header if h.startswith("q_")]
