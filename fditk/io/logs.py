@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import gzip
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -289,14 +290,14 @@ class _CsvBody:
         self._mm = None
         if gz:
             try:
-                with gzip.open(path, "rb") as fh:
-                    raw = fh.read()
-            except (OSError, EOFError):
+                raw = gzip.decompress(path.read_bytes())
+            except (OSError, EOFError, zlib.error):
                 raw = b""                    # the careful reader names the damage
             data = np.frombuffer(raw, dtype=np.uint8)
         else:
             with open(path, "rb") as fh:
-                self._mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+                self._mm = mmap.mmap(fh.fileno(), 0, flags=mmap.MAP_SHARED | getattr(
+                    mmap, "MAP_POPULATE", 0), prot=mmap.PROT_READ)   # pages read at once
             data = np.frombuffer(self._mm, dtype=np.uint8)
         start = 3 if data[:3].tobytes() == b"\xef\xbb\xbf" else 0
         if data.size <= start:
@@ -311,7 +312,10 @@ class _CsvBody:
     def close(self):
         self.body = None
         if self._mm is not None:
-            self._mm.close()
+            try:
+                self._mm.close()
+            except BufferError:              # a view still held: unmapped when it goes
+                pass
 
 
 def _parse_c(path: Path, gz: bool, make_dests):

@@ -34,87 +34,80 @@ static inline int is_end(char c) { return c == ',' || c == '\n' || c == '\r'; }
  * decimal number with a finite value. */
 static long parse_number(const char *b, long p, long len, double *out)
 {
-    long s = p;
-    int neg = 0, any = 0, dropped = 0, nd = 0;
+    const char *s = b + p, *c = s, *e = b + len;
+    int neg = 0;
     uint64_t w = 0;
-    long e10 = 0;
-    if (p < len && (b[p] == '-' || b[p] == '+')) {
-        neg = b[p] == '-';
-        p++;
+    long e10 = 0, nd, ndig;
+    if (c < e && (*c == '-' || *c == '+')) {
+        neg = *c == '-';
+        c++;
     }
-    while (p < len && (unsigned)(b[p] - '0') < 10u) {
-        unsigned d = (unsigned)(b[p] - '0');
-        any = 1;
-        if (w == 0 && d == 0) {
-        } else if (nd < 19) {
-            w = w * 10 + d;
-            nd++;
-        } else {
-            dropped = 1;
-            e10++;
-        }
-        p++;
+    const char *z0 = c;
+    while (c < e && *c == '0')                       /* leading zeros */
+        c++;
+    const char *i0 = c;
+    while (c < e && (unsigned)(*c - '0') < 10u)      /* integer digits (w may wrap: nd > 19
+                                                        then goes to strtod) */
+        w = w * 10 + (unsigned)(*c++ - '0');
+    nd = c - i0;
+    ndig = c - z0;
+    if (c < e && *c == '.') {
+        c++;
+        const char *f0 = c;
+        if (nd == 0)
+            while (c < e && *c == '0')               /* zeros after the point, before the
+                                                        first significant digit */
+                c++;
+        const char *f1 = c;
+        while (c < e && (unsigned)(*c - '0') < 10u)
+            w = w * 10 + (unsigned)(*c++ - '0');
+        nd += c - f1;
+        ndig += c - f0;
+        e10 = -(long)(c - f0);
     }
-    if (p < len && b[p] == '.') {
-        p++;
-        while (p < len && (unsigned)(b[p] - '0') < 10u) {
-            unsigned d = (unsigned)(b[p] - '0');
-            any = 1;
-            if (w == 0 && d == 0) {
-                e10--;
-            } else if (nd < 19) {
-                w = w * 10 + d;
-                nd++;
-                e10--;
-            } else {
-                dropped = 1;
-            }
-            p++;
-        }
-    }
-    if (!any)
+    if (ndig == 0)
         return -1;
-    if (p < len && (b[p] == 'e' || b[p] == 'E')) {
-        int eneg = 0, edig = 0;
+    if (c < e && (*c == 'e' || *c == 'E')) {
+        int eneg = 0;
         long ex = 0;
-        p++;
-        if (p < len && (b[p] == '-' || b[p] == '+')) {
-            eneg = b[p] == '-';
-            p++;
+        c++;
+        if (c < e && (*c == '-' || *c == '+')) {
+            eneg = *c == '-';
+            c++;
         }
-        while (p < len && (unsigned)(b[p] - '0') < 10u) {
+        const char *x0 = c;
+        while (c < e && (unsigned)(*c - '0') < 10u) {
             if (ex < 100000)
-                ex = ex * 10 + (b[p] - '0');
-            edig = 1;
-            p++;
+                ex = ex * 10 + (*c - '0');
+            c++;
         }
-        if (!edig)
+        if (c == x0)
             return -1;
         e10 += eneg ? -ex : ex;
     }
-    if (p < len && !is_end(b[p]))
+    if (c < e && !is_end(*c))
         return -1;
     double v;
-    if (w == 0) {
+    if (nd == 0) {
         v = 0.0;
-    } else if (!dropped && w <= (UINT64_C(1) << 53) && e10 >= -22 && e10 <= 22) {
+    } else if (nd <= 19 && w <= (UINT64_C(1) << 53) && e10 >= -22 && e10 <= 22) {
         v = (double)w;
         v = e10 < 0 ? v / P10[-e10] : v * P10[e10];
     } else {
         char tmp[512];
-        long n = p - s;
+        long n = c - s;
         if (n >= (long)sizeof tmp)
             return -1;
-        memcpy(tmp, b + s, (size_t)n);
+        memcpy(tmp, s, (size_t)n);
         tmp[n] = 0;
         v = strtod(tmp, NULL);     /* the sign is in the text */
         if (!isfinite(v))
             return -1;
         *out = v;
-        return p;
+        return c - b;
     }
     *out = neg ? -v : v;
-    return p;
+    return c - b;
 }
 
 /* Parse the data lines b[0:len) of a CSV with ncol columns: the value of row k, column c
