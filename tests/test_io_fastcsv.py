@@ -33,6 +33,8 @@ def _random_texts(n=6000, seed=1):
     out += ["0", "-0", "+0.0", "-0.0e5", ".5", "5.", "-.5e-3", "1e-320", "4.9e-324",
             "2.4703282292062327e-324", "2.4703282292062328e-324", "1.7976931348623157e308",
             "2.2250738585072011e-308", "9007199254740993", "9007199254740992",
+            "18014398509481986", "18014398509481990", "9223372036854775807",
+            "9999999999999999999", "0.9999999999999999999", "1.0000000000000000001e-27",
             "123456789012345678901234567890", "0.1", "1E22", "1e23", "8.98846567431158e307",
             "1e-400", "000000000000000000000001.5", "0.000000000000000000000000000001234",
             "+3", "-1234.5678E+2", "1.00000000000000011102230246251565404236316680908203125"]
@@ -41,6 +43,34 @@ def _random_texts(n=6000, seed=1):
 
 def test_every_value_is_the_double_float_gives():
     texts = _random_texts()
+    got = [fastcsv.parse_double(s) for s in texts]
+    bad = [(s, g, float(s)) for s, g in zip(texts, got)
+           if g is None or _bits(g) != _bits(float(s))]
+    assert not bad, bad[:5]
+
+
+def test_long_mantissas_and_halfway_points_are_rounded_as_float_rounds_them():
+    """17-19 digit mantissas beyond 2^53 (the extended-precision path), many of them exact
+    or near halfway points between doubles (odd integers in [2^53, 2^54) all are)."""
+    rng = np.random.default_rng(4)
+    ints = [int(x) for x in rng.integers(2**53, 2**63, 4000, dtype=np.uint64)]
+    ints += [2**53 + 2 * int(k) + 1 for k in rng.integers(0, 2**40, 2000)]
+    ints += [2**54 + 4 * int(k) + 2 for k in rng.integers(0, 2**40, 2000)]
+    texts = []
+    for k, i in enumerate(ints):
+        d = str(i)
+        cut = int(rng.integers(0, len(d) + 1))
+        e = int(rng.integers(-8, 9))
+        texts.append(f"{'-' if k % 3 == 0 else ''}{d[:cut]}.{d[cut:]}e{e}" if k % 2 else d)
+    texts += ["%.17g" % x for x in rng.uniform(0, 1e4, 4000)]
+    # 19-digit neighbours of halfway points (where rounding twice would go wrong)
+    from decimal import Decimal, getcontext
+
+    getcontext().prec = 80
+    for x in rng.uniform(0.5, 2e6, 3000):
+        h = (Decimal(float(x)) + Decimal(float(np.nextafter(x, np.inf)))) / 2
+        digits = f"{h:.18e}"                    # 19 significant digits, rounded
+        texts += [digits, f"{h:.30e}"[:21] + digits[-4:]]    # and truncated
     got = [fastcsv.parse_double(s) for s in texts]
     bad = [(s, g, float(s)) for s, g in zip(texts, got)
            if g is None or _bits(g) != _bits(float(s))]

@@ -280,6 +280,32 @@ def _read_csv(path: Path, c=True) -> _Table:
     return _Table(path, header, cols, "csv")
 
 
+def _gunzip(raw: bytes) -> np.ndarray:
+    """The decompressed bytes of a gzip file (every member) in one uint8 array, written
+    chunk by chunk into an array of the size the trailer records (no list of chunks joined:
+    the peak is the compressed plus the decompressed size)."""
+    size = int.from_bytes(raw[-4:], "little") if len(raw) >= 4 else 0
+    out = np.empty(size + 1, np.uint8)
+    k = 0
+    view = memoryview(raw)
+    while view.nbytes:
+        if view[:2].tobytes() != b"\x1f\x8b":
+            raise zlib.error("data after the last gzip member")
+        d = zlib.decompressobj(31)
+        pos = 0
+        while not d.eof and pos < view.nbytes:
+            chunk = d.decompress(view[pos:pos + (1 << 20)])
+            pos += 1 << 20
+            if k + len(chunk) > out.size:
+                out = np.concatenate([out[:k], np.empty(max(out.size, len(chunk)), np.uint8)])
+            out[k:k + len(chunk)] = np.frombuffer(chunk, np.uint8)
+            k += len(chunk)
+        if not d.eof:
+            raise zlib.error("the gzip data end too early (a truncated file?)")
+        view = memoryview(d.unused_data)
+    return out[:k]
+
+
 class _CsvBody:
     """The bytes after a CSV log's header line as a uint8 array (a plain file mapped, a gzip
     file decompressed), or ``None`` for a header the C parser does not take (quoted)."""
@@ -290,10 +316,9 @@ class _CsvBody:
         self._mm = None
         if gz:
             try:
-                raw = gzip.decompress(path.read_bytes())
+                data = _gunzip(path.read_bytes())
             except (OSError, EOFError, zlib.error):
-                raw = b""                    # the careful reader names the damage
-            data = np.frombuffer(raw, dtype=np.uint8)
+                data = np.empty(0, np.uint8)     # the careful reader names the damage
         else:
             with open(path, "rb") as fh:
                 self._mm = mmap.mmap(fh.fileno(), 0, flags=mmap.MAP_SHARED | getattr(

@@ -7,6 +7,7 @@
  * Python's float) gives.  Anything else (inf, nan, hex, spaces, quotes, a wrong number of
  * fields, a non-finite value) stops the parse and reports the row and column: the caller
  * then runs the careful reader, which names the problem. */
+#include <float.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -15,6 +16,13 @@
 static const double P10[23] = {1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10,
                                1e11, 1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20,
                                1e21, 1e22};
+
+#if defined(__x86_64__) && LDBL_MANT_DIG == 64
+static const long double P10L[28] = {
+    1e0L, 1e1L, 1e2L, 1e3L, 1e4L, 1e5L, 1e6L, 1e7L, 1e8L, 1e9L, 1e10L, 1e11L, 1e12L, 1e13L,
+    1e14L, 1e15L, 1e16L, 1e17L, 1e18L, 1e19L, 1e20L, 1e21L, 1e22L, 1e23L, 1e24L, 1e25L,
+    1e26L, 1e27L};
+#endif
 
 /* Number of '\n' in b[0:len). */
 long fditk_count_lines(const char *b, long len)
@@ -93,7 +101,31 @@ static long parse_number(const char *b, long p, long len, double *out)
     } else if (nd <= 19 && w <= (UINT64_C(1) << 53) && e10 >= -22 && e10 <= 22) {
         v = (double)w;
         v = e10 < 0 ? v / P10[-e10] : v * P10[e10];
-    } else {
+    }
+#if defined(__x86_64__) && LDBL_MANT_DIG == 64
+    /* 17-19 digits (a %.17g value): the x87 extended product or quotient of exact operands
+     * (w < 2^64, 10^|e| <= 10^27 exact), correctly rounded to 64 bits, then to 53.  That
+     * double rounding is exact unless the 64-bit result lies within one unit of its last
+     * place of a halfway point between doubles (low 11 bits 0x3ff..0x401): those few go to
+     * strtod. */
+    else if (nd <= 19 && e10 >= -27 && e10 <= 27) {
+        long double r = (long double)w;
+        r = e10 < 0 ? r / P10L[-e10] : r * P10L[e10];
+        uint64_t m;
+        memcpy(&m, &r, sizeof m);                    /* the 64-bit significand */
+        unsigned low = (unsigned)(m & 0x7ffu);
+        if (low < 0x3ffu || low > 0x401u) {
+            v = (double)r;
+            *out = neg ? -v : v;
+            return c - b;
+        }
+        goto slow;
+    }
+#endif
+    else {
+#if defined(__x86_64__) && LDBL_MANT_DIG == 64
+    slow:;
+#endif
         char tmp[512];
         long n = c - s;
         if (n >= (long)sizeof tmp)
