@@ -80,6 +80,12 @@ def test_arrow_logs_get_the_csv_checks(tmp_path):
         tau_a=pa.array(["x"] * 10))
     bad("nan.parquet", r"nan.parquet, row 3, column 'dq_a': value nan \(NaN or infinite\)",
         dq_a=np.where(np.arange(10) == 2, np.nan, 0.0))
+    bad("inf.parquet", r"inf.parquet, row 9, column 'tau_a': value -inf \(NaN or infinite\)",
+        tau_a=np.where(np.arange(10) == 8, -np.inf, 0.0))
+    huge = np.full(10, 1e308)                     # finite, though their sum overflows
+    log = read_robot_log(_table(tmp_path, "huge.parquet", {"t": t, "q_a": z, "dq_a": z,
+                                                           "tau_a": huge}))
+    assert np.array_equal(log.tau[:, 0], huge)
     back = t.copy()
     back[5] = back[3]
     bad("back.parquet", r"back.parquet, row 6, column 't': time must be strictly increasing, "

@@ -212,17 +212,48 @@ class _Table:
             out[k:k + len(ch)] = ch.to_numpy(zero_copy_only=False)
             k += len(ch)
 
+    def pieces(self, i) -> list:
+        """Column ``i`` as ``[(first row, (k,) array), ...]`` (Arrow chunks without a copy)."""
+        c = self.columns[i]
+        if isinstance(c, np.ndarray):
+            return [(0, c)]
+        out, k = [], 0
+        for ch in c.chunks:
+            out.append((k, ch.to_numpy(zero_copy_only=False)))
+            k += len(ch)
+        return out
+
+    def fill_rows(self, out, idx, block=1 << 14):
+        """Columns ``idx`` into the columns of ``out`` (``(n, len(idx))``, C order), a block
+        of rows at a time: each block of ``out`` is written whole while it is in cache,
+        instead of every column sweeping the whole array."""
+        cols = [self.pieces(i) for i in idx]
+        n = out.shape[0]
+        for a in range(0, n, block):
+            b = min(a + block, n)
+            for c, pieces in enumerate(cols):
+                for s, arr in pieces:
+                    e = s + arr.shape[0]
+                    if e <= a:
+                        continue
+                    if s >= b:
+                        break
+                    lo, hi = max(a, s), min(b, e)
+                    out[lo:hi, c] = arr[lo - s:hi - s]
+
     def release(self, i):
         """Drop column ``i`` (its memory goes once copied where it is needed)."""
         self.columns[i] = None
 
     def all_finite(self, i) -> bool:
-        c = self.columns[i]
-        if isinstance(c, np.ndarray):
-            return bool(np.isfinite(c).all())
-        import pyarrow.compute as pc
-
-        return bool(pc.all(pc.is_finite(c)).as_py() is not False)
+        """Whether column ``i`` holds no NaN or infinity: one pass, its sum (a NaN or an
+        infinity never leaves a sum finite), and only when that is not finite (a NaN, an
+        infinity, or finite values whose sum overflows) the value-by-value check."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _, arr in self.pieces(i):
+                if not np.isfinite(np.add.reduce(arr)) and not np.isfinite(arr).all():
+                    return False
+        return True
 
     def array(self) -> np.ndarray:
         if not self.columns:
@@ -612,8 +643,7 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
                                      f"q_{j}, dq_{j} and tau_{j})")
             idx.append(header.index(name))
         out = np.empty((t.shape[0], len(idx)))
-        for c, i in enumerate(idx):
-            tab.fill(out[:, c], i)
+        tab.fill_rows(out, idx)
         cols[kind] = out
     used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints}
     for i, h in enumerate(header):
