@@ -142,6 +142,9 @@ def _good_rows(n):
     (lambda r: r[900].__setitem__(1, "abc"), r"line 902, column 'q_a': 'abc' is not a number"),
     (lambda r: r[900].append("1"), r"line 902: 5 values but the header has 4 columns"),
     (lambda r: r[900].pop(), r"line 902: 3 values but the header has 4 columns"),
+    (lambda r: r.__setitem__(slice(0, None), []), r"needs at least 2 samples, has 0"),
+    (lambda r: r[1].append(""), r"line 3: 5 values but the header has 4 columns"),
+    (lambda r: r[999].__setitem__(3, "1e999"), r"line 1001, column 'tau_a': value inf"),
     (lambda r: r[5].__setitem__(0, r[4][0]), r"line 7, column 't': time must be strictly "
                                              "increasing"),
     (lambda r: r[600].__setitem__(0, "10.0"), r"line 603, column 't': time must be strictly "

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import gzip
+import logging
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +22,8 @@ from pathlib import Path
 import numpy as np
 
 from fditk.errors import LogFormatError
+
+log = logging.getLogger("fditk")
 
 __all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read_robot_log",
            "log_joints", "check_robot_time", "log_format", "LOG_SUFFIXES"]
@@ -391,7 +394,11 @@ def _parse_c(path: Path, gz: bool, make_dests):
         n = fastcsv.parse_into(src.body, make_dests(maxrows), maxrows)
     finally:
         src.close()
-    return n if isinstance(n, int) else None
+    if isinstance(n, int):
+        return n
+    log.debug("%s: the C CSV parser stops at data row %d, column %d; reading it with the "
+              "other readers", path, n[0] + 1, n[1] + 1)
+    return None
 
 
 def _read_robot_csv_c(path, joints):
