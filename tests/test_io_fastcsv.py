@@ -189,3 +189,24 @@ def test_real_logs_as_float_reads_them(parts):
     log = read_robot_log(path)
     assert L._read_robot_csv_c(path, None) is not None
     assert log.t.tobytes() == ref[:, 0].tobytes()
+
+
+@pytest.mark.parametrize("segment", [50, 257, 4096])
+def test_segments_of_the_file_read_as_the_whole(tmp_path, monkeypatch, segment):
+    """The parser takes a mapped file a segment at a time (cut after a line end)."""
+    rows = _good_rows(400)
+    for k in (37, 38, 200):
+        rows.insert(k, [""])
+    path = _write(tmp_path / "log.csv", ["t", "q_a", "dq_a", "tau_a"], rows, newline="\r\n",
+                  end=False)
+    whole = read_robot_log(path)
+    monkeypatch.setattr(L, "_SEGMENT", segment)
+    assert L._read_robot_csv_c(path, None) is not None
+    part = read_robot_log(path)
+    assert part.t.size == 400
+    for k in ("t", "q", "dq", "tau"):
+        assert getattr(part, k).tobytes() == getattr(whole, k).tobytes()
+    rows[350][2] = "x1"
+    path = _write(tmp_path / "bad.csv", ["t", "q_a", "dq_a", "tau_a"], rows)
+    with pytest.raises(LogFormatError, match=r"line 352, column 'dq_a': 'x1' is not a number"):
+        read_robot_log(path)

@@ -355,9 +355,9 @@ class _CsvBody:
                 data = np.empty(0, np.uint8)     # the careful reader names the damage
         else:
             with open(path, "rb") as fh:
-                self._mm = mmap.mmap(fh.fileno(), 0, flags=mmap.MAP_SHARED | getattr(
-                    mmap, "MAP_POPULATE", 0), prot=mmap.PROT_READ)   # pages read at once
+                self._mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
             data = np.frombuffer(self._mm, dtype=np.uint8)
+        self._off = 0
         start = 3 if data[:3].tobytes() == b"\xef\xbb\xbf" else 0
         if data.size <= start:
             self.body = None
@@ -367,6 +367,27 @@ class _CsvBody:
             self.body = None                 # no line end in the first MiB, or quotes
         else:
             self.body = data[nl + 1:]
+            self._off = nl + 1
+
+    def segment_end(self, a, b):
+        """Where a segment of the body from ``a`` should end, at most ``b``: after the
+        last line end before ``b`` (the whole rest for a gzip body, or a longer line)."""
+        if self._mm is None or b >= self.body.size:
+            return self.body.size
+        k = self._mm.rfind(b"\n", self._off + a, self._off + b)
+        return self.body.size if k < 0 else k + 1 - self._off
+
+    def drop(self, a, b):
+        """Let the mapped pages of the body from ``a`` to ``b`` go (read, no longer needed:
+        the peak memory is then the arrays and one segment, not the arrays and the file)."""
+        if self._mm is None or not hasattr(self._mm, "madvise"):
+            return
+        import mmap
+
+        page = mmap.PAGESIZE
+        lo, hi = (self._off + a) // page * page, (self._off + b) // page * page
+        if hi > lo:
+            self._mm.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
 
     def close(self):
         self.body = None
@@ -375,6 +396,10 @@ class _CsvBody:
                 self._mm.close()
             except BufferError:              # a view still held: unmapped when it goes
                 pass
+
+
+#: Bytes of a CSV log the C parser takes at a time (then lets their pages go).
+_SEGMENT = 1 << 25
 
 
 def _parse_c(path: Path, gz: bool, make_dests):
@@ -390,15 +415,28 @@ def _parse_c(path: Path, gz: bool, make_dests):
     try:
         if src.body is None or src.body.size == 0:
             return None
-        maxrows = fastcsv.count_lines(src.body) + 1
-        n = fastcsv.parse_into(src.body, make_dests(maxrows), maxrows)
+        body, size = src.body, src.body.size
+        maxrows = 1
+        for a in range(0, size, _SEGMENT):
+            b = min(a + _SEGMENT, size)
+            maxrows += fastcsv.count_lines(body[a:b])
+            src.drop(a, b)
+        dests = make_dests(maxrows)
+        rows = a = 0
+        while a < size:
+            b = src.segment_end(a, a + _SEGMENT)
+            n = fastcsv.parse_into(body[a:b], [d[rows:] for d in dests], maxrows - rows)
+            if not isinstance(n, int):
+                log.debug("%s: the C CSV parser stops at data row %d, column %d; reading "
+                          "it with the other readers", path, rows + n[0] + 1, n[1] + 1)
+                return None
+            rows += n
+            src.drop(a, b)
+            a = b
+        return rows
     finally:
+        body = None
         src.close()
-    if isinstance(n, int):
-        return n
-    log.debug("%s: the C CSV parser stops at data row %d, column %d; reading it with the "
-              "other readers", path, n[0] + 1, n[1] + 1)
-    return None
 
 
 def _read_robot_csv_c(path, joints):
