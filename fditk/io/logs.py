@@ -690,6 +690,8 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
         out = np.empty((t.shape[0], len(idx)))
         tab.fill_rows(out, idx)
         cols[kind] = out
+        for i in idx:
+            tab.release(i)                   # its memory goes once copied
     used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints}
     for i, h in enumerate(header):
         if h in used:
