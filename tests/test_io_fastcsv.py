@@ -210,3 +210,26 @@ def test_segments_of_the_file_read_as_the_whole(tmp_path, monkeypatch, segment):
     path = _write(tmp_path / "bad.csv", ["t", "q_a", "dq_a", "tau_a"], rows)
     with pytest.raises(LogFormatError, match=r"line 352, column 'dq_a': 'x1' is not a number"):
         read_robot_log(path)
+
+
+def test_gzip_logs_every_member_and_damage_as_before(tmp_path, monkeypatch):
+    rows = _good_rows(600)
+    plain = _write(tmp_path / "log.csv", ["t", "q_a", "dq_a", "tau_a"], rows)
+    text = plain.read_bytes()
+    cut = text.index(b"\n", len(text) // 2) + 1
+    multi = tmp_path / "multi.csv.gz"
+    multi.write_bytes(gzip.compress(text[:cut]) + gzip.compress(text[cut:]))
+    assert L._gunzip(multi.read_bytes()).tobytes() == text
+    assert read_robot_log(multi).q.tobytes() == read_robot_log(plain).q.tobytes()
+    whole = gzip.compress(text)
+    for name, data in (("short.csv.gz", whole[:len(whole) // 2]),
+                       ("junk.csv.gz", whole + b"junk after the data")):
+        path = tmp_path / name
+        path.write_bytes(data)
+        with pytest.raises(LogFormatError) as fast:
+            read_robot_log(path)
+        monkeypatch.setenv("FDITK_FASTCSV", "0")
+        with pytest.raises(LogFormatError) as slow:
+            read_robot_log(path)
+        monkeypatch.delenv("FDITK_FASTCSV")
+        assert str(fast.value) == str(slow.value)

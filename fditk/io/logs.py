@@ -317,7 +317,10 @@ def _read_csv(path: Path, c=True) -> _Table:
 def _gunzip(raw: bytes) -> np.ndarray:
     """The decompressed bytes of a gzip file (every member) in one uint8 array, written
     chunk by chunk into an array of the size the trailer records (no list of chunks joined:
-    the peak is the compressed plus the decompressed size)."""
+    the peak is the compressed plus the decompressed size), with ISA-L's inflate (the
+    ``isal`` package: the same data as zlib's, 2-3x faster)."""
+    from isal import isal_zlib
+
     size = int.from_bytes(raw[-4:], "little") if len(raw) >= 4 else 0
     out = np.empty(size + 1, np.uint8)
     k = 0
@@ -325,7 +328,7 @@ def _gunzip(raw: bytes) -> np.ndarray:
     while view.nbytes:
         if view[:2].tobytes() != b"\x1f\x8b":
             raise zlib.error("data after the last gzip member")
-        d = zlib.decompressobj(31)
+        d = isal_zlib.decompressobj(31)
         pos = 0
         while not d.eof and pos < view.nbytes:
             chunk = d.decompress(view[pos:pos + (1 << 20)])
@@ -349,9 +352,11 @@ class _CsvBody:
 
         self._mm = None
         if gz:
+            from isal import isal_zlib
+
             try:
                 data = _gunzip(path.read_bytes())
-            except (OSError, EOFError, zlib.error):
+            except (OSError, EOFError, zlib.error, isal_zlib.error):
                 data = np.empty(0, np.uint8)     # the careful reader names the damage
         else:
             with open(path, "rb") as fh:
