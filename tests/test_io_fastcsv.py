@@ -103,7 +103,7 @@ def test_robot_log_same_as_float_and_as_the_other_readers(tmp_path, form, monkey
     texts = _random_texts(300, seed=2)
     rng = np.random.default_rng(3)
     n = 200
-    header = ["t", "q_a", "q_b", "x", "dq_a", "dq_b", "tau_b", "tau_a"]
+    header = ["t", "q_a", "q_b", "q", "dq_a", "dq_b", "tau_b", "tau_a"]
     rows = [[repr(k * 1e-3)] + [texts[rng.integers(len(texts))] for _ in header[1:]]
             for k in range(n)]
     if form == "blank":
@@ -119,10 +119,12 @@ def test_robot_log_same_as_float_and_as_the_other_readers(tmp_path, form, monkey
         assert arr.flags.c_contiguous and arr.shape == (n, 2)
         assert arr.tobytes() == np.ascontiguousarray(ref[:, cols]).tobytes()
     assert log.t.tobytes() == ref[:, 0].tobytes()
-    assert log.extra["x"].tobytes() == ref[:, 3].tobytes()
+    assert log.extra["q"].tobytes() == ref[:, 3].tobytes()
     sub = read_robot_log(path, ["b"])
-    assert sub.tau.tobytes() == ref[:, [6]].tobytes() and set(sub.extra) == {"x", "q_a",
+    assert sub.tau.tobytes() == ref[:, [6]].tobytes() and set(sub.extra) == {"q", "q_a",
                                                                               "dq_a", "tau_a"}
+    twice = read_robot_log(path, ["b", "a", "b"])            # (the general path)
+    assert twice.q.tobytes() == ref[:, [2, 1, 2]].tobytes()
     header2, data = read_table(path)
     assert header2 == header and data.tobytes() == ref.tobytes()
     monkeypatch.setenv("FDITK_FASTCSV", "0")                 # pyarrow / careful reader

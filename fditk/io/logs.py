@@ -204,17 +204,6 @@ class _Table:
         return np.concatenate([ch.to_numpy(zero_copy_only=False) for ch in c.chunks]) \
             if c.num_chunks else np.empty(0)
 
-    def fill(self, out, i):
-        """Copy column ``i`` into the 1-D view ``out`` (chunk by chunk: no copy between)."""
-        c = self.columns[i]
-        if isinstance(c, np.ndarray):
-            out[:] = c
-            return
-        k = 0
-        for ch in c.chunks:
-            out[k:k + len(ch)] = ch.to_numpy(zero_copy_only=False)
-            k += len(ch)
-
     def pieces(self, i) -> list:
         """Column ``i`` as ``[(first row, (k,) array), ...]`` (Arrow chunks without a copy)."""
         c = self.columns[i]
@@ -264,7 +253,7 @@ class _Table:
         return np.column_stack([self.column(i) for i in range(len(self.header))])
 
 
-def _load(path, topic=None, *, c=True) -> _Table:
+def _load(path, topic=None, *, use_c=True) -> _Table:
     """Read any log format into a :class:`_Table` (names checked, every value finite)."""
     path = Path(path)
     fmt = log_format(path)
@@ -280,7 +269,7 @@ def _load(path, topic=None, *, c=True) -> _Table:
 
         tab = read_arrow_table(path, fmt)
     else:
-        return _read_csv(path, c)
+        return _read_csv(path, use_c)
     _check_names(path, tab.header)
     for i, name in enumerate(tab.header):
         if not tab.all_finite(i):
@@ -291,7 +280,7 @@ def _load(path, topic=None, *, c=True) -> _Table:
     return tab
 
 
-def _read_csv(path: Path, c=True) -> _Table:
+def _read_csv(path: Path, use_c=True) -> _Table:
     """A CSV log: the C parser (:mod:`fditk.io.fastcsv`), else pyarrow's reader, and for
     any file neither takes as it is, the careful reader that names the first bad line and
     column."""
@@ -306,8 +295,8 @@ def _read_csv(path: Path, c=True) -> _Table:
             store.extend(np.empty(maxrows) for _ in header)
             return store
 
-        n = _parse_c(path, gz, dests) if c else None
-        cols = [c[:n] for c in store] if n is not None else _read_csv_fast(path, header, gz)
+        n = _parse_c(path, gz, dests) if use_c else None
+        cols = [a[:n] for a in store] if n is not None else _read_csv_fast(path, header, gz)
     if cols is None:
         header, data = _read_csv_careful(path)
         cols = [data[:, i] for i in range(data.shape[1])]
@@ -458,9 +447,9 @@ def _read_robot_csv_c(path, joints):
     found = [h[2:] for h in header if h.startswith("q_")]
     joints = found if joints is None else list(joints)
     names = [f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints]
-    if not joints or any(h not in header for h in names):
+    if not joints or len(set(joints)) < len(joints) or any(h not in header for h in names):
         return None
-    arrays = {}
+    arrays, extra = {}, {}
 
     def dests(maxrows):
         nv = len(joints)
@@ -472,19 +461,18 @@ def _read_robot_csv_c(path, joints):
             if h in names:
                 out.append(arrays[kind][:, joints.index(j)])
             else:
-                arrays[h] = np.empty(maxrows)
-                out.append(arrays[h])
+                extra[h] = np.empty(maxrows)
+                out.append(extra[h])
         return out
 
     n = _parse_c(path, gz, dests)
     if n is None:
         return None
-    t = arrays.pop("t")[:n]
+    t = extra.pop("t")[:n]
     _check_time(path, t)
     check_robot_time(path, t)
-    q, dq, tau = (arrays.pop(k)[:n] for k in ("q", "dq", "tau"))
-    extra = {h: a[:n] for h, a in arrays.items()}
-    return RobotLog(t, q, dq, tau, joints, extra, str(path), None)
+    return RobotLog(t, arrays["q"][:n], arrays["dq"][:n], arrays["tau"][:n], joints,
+                    {h: a[:n] for h, a in extra.items()}, str(path), None)
 
 
 def _read_csv_fast(path, header, gz):
@@ -602,8 +590,8 @@ def _check_time(path, t, where=None):
                              f"increasing, but t={float(t[k])!r} follows t={float(t[k - 1])!r}")
 
 
-def _timed(path, topic=None, c=True):
-    tab = _load(path, topic, c=c)
+def _timed(path, topic=None, use_c=True):
+    tab = _load(path, topic, use_c=use_c)
     if "t" not in tab.header:
         raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is "
                              f"{tab.header}")
@@ -674,7 +662,7 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
         fast = _read_robot_csv_c(path, joints)
         if fast is not None:
             return fast
-    tab, t = _timed(path, topic, c=False)       # the C parser (if any) did not take it
+    tab, t = _timed(path, topic, use_c=False)       # the C parser (if any) did not take it
     check_robot_time(path, t, tab.where)
     header = tab.header
     found = [h[2:] for h in header if h.startswith("q_")]
