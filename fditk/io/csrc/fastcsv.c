@@ -1,10 +1,11 @@
 /* fditk's fast CSV log parser: the common case only (ASCII, ',' separated, one number per
  * field, '\n' or '\r\n' line ends, empty lines skipped), written straight into the final
  * arrays in one pass.  A field is a decimal number: [+-]digits[.digits][(e|E)[+-]digits].
- * Up to 19 significant digits with a small power of ten are converted exactly (Clinger's
- * fast path: one correctly rounded multiplication or division of exact doubles); anything
- * else that is a decimal number goes to strtod, so every value is the double strtod (and
- * Python's float) gives.  Anything else (inf, nan, hex, spaces, quotes, a wrong number of
+ * Up to 19 significant digits with a small power of ten are converted exactly: up to 2^53
+ * by Clinger's fast path (one correctly rounded multiplication or division of exact
+ * doubles), beyond it (a %.17g value) in x87 extended precision with the cases next to a
+ * rounding tie sent to strtod; anything else that is a decimal number goes to strtod, so
+ * every value is the double strtod (and Python's float) gives.  Anything else (inf, nan, hex, spaces, quotes, a wrong number of
  * fields, a non-finite value) stops the parse and reports the row and column: the caller
  * then runs the careful reader, which names the problem. */
 #include <float.h>
