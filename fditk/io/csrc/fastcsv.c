@@ -5,9 +5,10 @@
  * by Clinger's fast path (one correctly rounded multiplication or division of exact
  * doubles), beyond it (a %.17g value) in x87 extended precision with the cases next to a
  * rounding tie sent to strtod; anything else that is a decimal number goes to strtod, so
- * every value is the double strtod (and Python's float) gives.  Anything else (inf, nan, hex, spaces, quotes, a wrong number of
- * fields, a non-finite value) stops the parse and reports the row and column: the caller
- * then runs the careful reader, which names the problem. */
+ * every value is the double strtod (and Python's float) gives.  Anything else (inf, nan,
+ * hex, spaces, quotes, a wrong number of fields, a non-finite value) stops the parse and
+ * reports the row and column: the caller then runs the careful reader, which names the
+ * problem. */
 #include <float.h>
 #include <math.h>
 #include <stdint.h>
