@@ -14,12 +14,16 @@ from __future__ import annotations
 
 import csv
 import gzip
+import logging
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from fditk.errors import LogFormatError
+
+log = logging.getLogger("fditk")
 
 __all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read_robot_log",
            "log_joints", "check_robot_time", "log_format", "LOG_SUFFIXES"]
@@ -200,28 +204,48 @@ class _Table:
         return np.concatenate([ch.to_numpy(zero_copy_only=False) for ch in c.chunks]) \
             if c.num_chunks else np.empty(0)
 
-    def fill(self, out, i):
-        """Copy column ``i`` into the 1-D view ``out`` (chunk by chunk: no copy between)."""
+    def pieces(self, i) -> list:
+        """Column ``i`` as ``[(first row, (k,) array), ...]`` (Arrow chunks without a copy)."""
         c = self.columns[i]
         if isinstance(c, np.ndarray):
-            out[:] = c
-            return
-        k = 0
+            return [(0, c)]
+        out, k = [], 0
         for ch in c.chunks:
-            out[k:k + len(ch)] = ch.to_numpy(zero_copy_only=False)
+            out.append((k, ch.to_numpy(zero_copy_only=False)))
             k += len(ch)
+        return out
+
+    def fill_rows(self, out, idx, block=1 << 14):
+        """Columns ``idx`` into the columns of ``out`` (``(n, len(idx))``, C order), a block
+        of rows at a time: each block of ``out`` is written whole while it is in cache,
+        instead of every column sweeping the whole array."""
+        cols = [self.pieces(i) for i in idx]
+        n = out.shape[0]
+        for a in range(0, n, block):
+            b = min(a + block, n)
+            for c, pieces in enumerate(cols):
+                for s, arr in pieces:
+                    e = s + arr.shape[0]
+                    if e <= a:
+                        continue
+                    if s >= b:
+                        break
+                    lo, hi = max(a, s), min(b, e)
+                    out[lo:hi, c] = arr[lo - s:hi - s]
 
     def release(self, i):
         """Drop column ``i`` (its memory goes once copied where it is needed)."""
         self.columns[i] = None
 
     def all_finite(self, i) -> bool:
-        c = self.columns[i]
-        if isinstance(c, np.ndarray):
-            return bool(np.isfinite(c).all())
-        import pyarrow.compute as pc
-
-        return bool(pc.all(pc.is_finite(c)).as_py() is not False)
+        """Whether column ``i`` holds no NaN or infinity: one pass, its sum (a NaN or an
+        infinity never leaves a sum finite), and only when that is not finite (a NaN, an
+        infinity, or finite values whose sum overflows) the value-by-value check."""
+        with np.errstate(over="ignore", invalid="ignore"):
+            for _, arr in self.pieces(i):
+                if not np.isfinite(np.add.reduce(arr)) and not np.isfinite(arr).all():
+                    return False
+        return True
 
     def array(self) -> np.ndarray:
         if not self.columns:
@@ -229,7 +253,7 @@ class _Table:
         return np.column_stack([self.column(i) for i in range(len(self.header))])
 
 
-def _load(path, topic=None) -> _Table:
+def _load(path, topic=None, *, use_c=True) -> _Table:
     """Read any log format into a :class:`_Table` (names checked, every value finite)."""
     path = Path(path)
     fmt = log_format(path)
@@ -245,7 +269,7 @@ def _load(path, topic=None) -> _Table:
 
         tab = read_arrow_table(path, fmt)
     else:
-        return _read_csv(path)
+        return _read_csv(path, use_c)
     _check_names(path, tab.header)
     for i, name in enumerate(tab.header):
         if not tab.all_finite(i):
@@ -256,17 +280,199 @@ def _load(path, topic=None) -> _Table:
     return tab
 
 
-def _read_csv(path: Path) -> _Table:
-    """A CSV log: the fast reader (pyarrow's) and, for any file it does not take
-    as it is, the careful reader that names the first bad line and column."""
+def _read_csv(path: Path, use_c=True) -> _Table:
+    """A CSV log: the C parser (:mod:`fditk.io.fastcsv`), else pyarrow's reader, and for
+    any file neither takes as it is, the careful reader that names the first bad line and
+    column."""
     gz = _probe_text(path)
     header = _parse_header(path, _read_text(path, first_line=True))
     _check_names(path, header)
-    cols = _read_csv_fast(path, header, gz) if len(header) > 1 else None
+    cols = None
+    if len(header) > 1:
+        store = []
+
+        def dests(maxrows):
+            store.extend(np.empty(maxrows) for _ in header)
+            return store
+
+        n = _parse_c(path, gz, dests) if use_c else None
+        cols = [a[:n] for a in store] if n is not None else _read_csv_fast(path, header, gz)
     if cols is None:
         header, data = _read_csv_careful(path)
         cols = [data[:, i] for i in range(data.shape[1])]
     return _Table(path, header, cols, "csv")
+
+
+def _gunzip(raw: bytes) -> np.ndarray:
+    """The decompressed bytes of a gzip file (every member) in one uint8 array, written
+    chunk by chunk into an array of the size the trailer records (no list of chunks joined:
+    the peak is the compressed plus the decompressed size), with ISA-L's inflate (the
+    ``isal`` package: the same data as zlib's, 2-3x faster)."""
+    from isal import isal_zlib
+
+    size = int.from_bytes(raw[-4:], "little") if len(raw) >= 4 else 0
+    out = np.empty(size + 1, np.uint8)
+    k = 0
+    view = memoryview(raw)
+    while view.nbytes:
+        if view[:2].tobytes() != b"\x1f\x8b":
+            raise zlib.error("data after the last gzip member")
+        d = isal_zlib.decompressobj(31)
+        pos = 0
+        while not d.eof and pos < view.nbytes:
+            chunk = d.decompress(view[pos:pos + (1 << 20)])
+            pos += 1 << 20
+            if k + len(chunk) > out.size:
+                out = np.concatenate([out[:k], np.empty(max(out.size, len(chunk)), np.uint8)])
+            out[k:k + len(chunk)] = np.frombuffer(chunk, np.uint8)
+            k += len(chunk)
+        if not d.eof:
+            raise zlib.error("the gzip data end too early (a truncated file?)")
+        view = memoryview(d.unused_data)
+    return out[:k]
+
+
+class _CsvBody:
+    """The bytes after a CSV log's header line as a uint8 array (a plain file mapped, a gzip
+    file decompressed), or ``None`` for a header the C parser does not take (quoted)."""
+
+    def __init__(self, path: Path, gz: bool):
+        import mmap
+
+        self._mm = None
+        if gz:
+            from isal import isal_zlib
+
+            try:
+                data = _gunzip(path.read_bytes())
+            except (OSError, EOFError, zlib.error, isal_zlib.error):
+                data = np.empty(0, np.uint8)     # the careful reader names the damage
+        else:
+            with open(path, "rb") as fh:
+                self._mm = mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ)
+            data = np.frombuffer(self._mm, dtype=np.uint8)
+        self._off = 0
+        start = 3 if data[:3].tobytes() == b"\xef\xbb\xbf" else 0
+        if data.size <= start:
+            self.body = None
+            return
+        nl = int(np.argmax(data[start:1 << 20] == 10)) + start
+        if data.size == 0 or data[nl] != 10 or 34 in data[start:nl]:
+            self.body = None                 # no line end in the first MiB, or quotes
+        else:
+            self.body = data[nl + 1:]
+            self._off = nl + 1
+
+    def segment_end(self, a, b):
+        """Where a segment of the body from ``a`` should end, at most ``b``: after the
+        last line end before ``b`` (the whole rest for a gzip body, or a longer line)."""
+        if self._mm is None or b >= self.body.size:
+            return self.body.size
+        k = self._mm.rfind(b"\n", self._off + a, self._off + b)
+        return self.body.size if k < 0 else k + 1 - self._off
+
+    def drop(self, a, b):
+        """Let the mapped pages of the body from ``a`` to ``b`` go (read, no longer needed:
+        the peak memory is then the arrays and one segment, not the arrays and the file)."""
+        if self._mm is None or not hasattr(self._mm, "madvise"):
+            return
+        import mmap
+
+        page = mmap.PAGESIZE
+        lo, hi = (self._off + a) // page * page, (self._off + b) // page * page
+        if hi > lo:
+            self._mm.madvise(mmap.MADV_DONTNEED, lo, hi - lo)
+
+    def close(self):
+        self.body = None
+        if self._mm is not None:
+            try:
+                self._mm.close()
+            except BufferError:              # a view still held: unmapped when it goes
+                pass
+
+
+#: Bytes of a CSV log the C parser takes at a time (then lets their pages go).
+_SEGMENT = 1 << 25
+
+
+def _parse_c(path: Path, gz: bool, make_dests):
+    """Parse a CSV log's data lines with the C parser (:mod:`fditk.io.fastcsv`):
+    ``make_dests(maxrows)`` gives one float64 view per column; returns the number of rows,
+    or None when the parser does not take the file (no compiler, or a line it stops at:
+    the other readers then name the problem)."""
+    from fditk.io import fastcsv
+
+    if fastcsv.library() is None:
+        return None
+    src = _CsvBody(path, gz)
+    try:
+        if src.body is None or src.body.size == 0:
+            return None
+        body, size = src.body, src.body.size
+        maxrows = 1
+        for a in range(0, size, _SEGMENT):
+            b = min(a + _SEGMENT, size)
+            maxrows += fastcsv.count_lines(body[a:b])
+            src.drop(a, b)
+        dests = make_dests(maxrows)
+        rows = a = 0
+        while a < size:
+            b = src.segment_end(a, a + _SEGMENT)
+            n = fastcsv.parse_into(body[a:b], [d[rows:] for d in dests], maxrows - rows)
+            if not isinstance(n, int):
+                log.debug("%s: the C CSV parser stops at data row %d, column %d; reading "
+                          "it with the other readers", path, rows + n[0] + 1, n[1] + 1)
+                return None
+            rows += n
+            src.drop(a, b)
+            a = b
+        return rows
+    finally:
+        body = None
+        src.close()
+
+
+def _read_robot_csv_c(path, joints):
+    """A robot log from a CSV through the C parser, each value written once into its final
+    array; None when it does not apply (the general path then reads or refuses the file)."""
+    path = Path(path)
+    if log_format(path) != "csv":
+        return None
+    gz = _probe_text(path)
+    header = _parse_header(path, _read_text(path, first_line=True))
+    _check_names(path, header)
+    if "t" not in header:
+        return None
+    found = [h[2:] for h in header if h.startswith("q_")]
+    joints = found if joints is None else list(joints)
+    names = [f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints]
+    if not joints or len(set(joints)) < len(joints) or any(h not in header for h in names):
+        return None
+    arrays, extra = {}, {}
+
+    def dests(maxrows):
+        nv = len(joints)
+        for kind in ("q", "dq", "tau"):
+            arrays[kind] = np.empty((maxrows, nv))
+        out = []
+        for h in header:
+            kind, _, j = h.partition("_")
+            if h in names:
+                out.append(arrays[kind][:, joints.index(j)])
+            else:
+                extra[h] = np.empty(maxrows)
+                out.append(extra[h])
+        return out
+
+    n = _parse_c(path, gz, dests)
+    if n is None:
+        return None
+    t = extra.pop("t")[:n]
+    _check_time(path, t)
+    check_robot_time(path, t)
+    return RobotLog(t, arrays["q"][:n], arrays["dq"][:n], arrays["tau"][:n], joints,
+                    {h: a[:n] for h, a in extra.items()}, str(path), None)
 
 
 def _read_csv_fast(path, header, gz):
@@ -384,8 +590,8 @@ def _check_time(path, t, where=None):
                              f"increasing, but t={float(t[k])!r} follows t={float(t[k - 1])!r}")
 
 
-def _timed(path, topic=None):
-    tab = _load(path, topic)
+def _timed(path, topic=None, use_c=True):
+    tab = _load(path, topic, use_c=use_c)
     if "t" not in tab.header:
         raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is "
                              f"{tab.header}")
@@ -452,7 +658,11 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
     -------
     RobotLog
     """
-    tab, t = _timed(path, topic)
+    if topic is None:
+        fast = _read_robot_csv_c(path, joints)
+        if fast is not None:
+            return fast
+    tab, t = _timed(path, topic, use_c=False)       # the C parser (if any) did not take it
     check_robot_time(path, t, tab.where)
     header = tab.header
     found = [h[2:] for h in header if h.startswith("q_")]
@@ -471,9 +681,10 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
                                      f"q_{j}, dq_{j} and tau_{j})")
             idx.append(header.index(name))
         out = np.empty((t.shape[0], len(idx)))
-        for c, i in enumerate(idx):
-            tab.fill(out[:, c], i)
+        tab.fill_rows(out, idx)
         cols[kind] = out
+        for i in idx:
+            tab.release(i)                   # its memory goes once copied
     used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints}
     for i, h in enumerate(header):
         if h in used:
