@@ -22,5 +22,6 @@ def test_wheel_builds_without_warnings_and_ships_its_c_sources(tmp_path):
     wheel, = tmp_path.glob("fditk-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
     for need in ("fditk/codegen/csrc/fditk_residual.c", "fditk/codegen/csrc/fditk_residual.h",
-                 "fditk/fmu/fditk_fmu.c", "fditk_models/planar_2r.urdf", "fditk/py.typed"):
+                 "fditk/fmu/fditk_fmu.c", "fditk/io/csrc/fastcsv.c",
+                 "fditk_models/planar_2r.urdf", "fditk/py.typed"):
         assert need in names, need
