@@ -227,8 +227,27 @@ def test_broken_actuator_is_a_finding_not_an_effect(tmp_path, ur5):
                    for f in res.effects)
     (o,) = [o for o in res.outside_domain if o["candidate"] == f"actuator_gain@{j}"]
     assert "of the commanded torque" in o["problem"] and j in o["problem"]
+    # nothing on that joint compensates the finding: an armature the fit would need there
+    # is a rotor inertia no drive has (over ten times the joint's own inertia), a finding
+    assert not [f.effect.label for f in res.effects if j in f.effect.joints]
+    (a,) = [o for o in res.outside_domain if o["candidate"] == f"armature@{j}"]
+    assert "plausible band" in a["problem"] and "times the inertia it drives" in a["problem"]
     back = load_model(save_model_of(res, tmp_path / "m.toml"))
     assert all(e.problems() == [] for e in back.effects)
+    assert not [e for e in back.effects if j in e.joints]
+
+
+@slow
+def test_armature_inside_its_band_is_an_effect(ur5):
+    """A real reflected rotor inertia of twice the wrist's own inertia (inside the band the
+    broken actuator's armature falls outside of) is found and estimated."""
+    j = ur5.joint_names[4]
+    lg = ct_log(ur5, armature={j: 0.5}, seed=4, duration=4.0)
+    res = diagnose_logs(ur5, lg)
+    _check_physical(res)
+    f = _by_label(res)[f"armature@{j}"]
+    assert f.effect.values["inertia"] == pytest.approx(0.5, rel=0.1)
+    assert not res.outside_domain
 
 
 # --------------------------------------------------------------- real logs

@@ -204,6 +204,8 @@ class FitProblem:
         self.lo, self.hi = np.full(P, -np.inf), np.full(P, np.inf)
         for c in cands:
             lo, hi = c.cls.linear_bounds(**c.fixed)
+            if c.band is not None:       # a band set by the robot and the log (armature)
+                lo, hi = np.maximum(lo, c.band[0]), np.minimum(hi, c.band[1])
             self.lo[c.cols], self.hi[c.cols] = lo, hi
         #: inertial bodies: (global column ids, base parameters)
         self.bodies = list(bodies or [])

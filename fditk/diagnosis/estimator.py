@@ -206,6 +206,7 @@ class Diagnosis:
         cands = build_candidates(robot, names)
         for c in cands:
             c.unexcited = unexcited_reason(c, exc)
+            c.band = c.cls.data_band(robot, c.joint, cat.q)
         parts = [responses(dyn, cands, lg, K, self.method) for lg in logs]
         _zero_regressors(cands, parts)
         rf = lp(r)

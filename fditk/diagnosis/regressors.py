@@ -62,6 +62,7 @@ class Candidate:
     replaces: int | None = None                 # candidate id it refines (stribeck)
     cols: list = field(default_factory=list)     # global column ids
     unexcited: str | None = None                 # why the log does not excite it
+    band: tuple | None = None     # (low, high, why) set by the robot and the log
 
     @property
     def label(self) -> str:

@@ -68,8 +68,20 @@ def _bound_finding(problem, trial, k):
         msg = c.cls.linear_problem(c.joint, x[:4], **c.fixed)
     else:
         msg = c.cls.linear_problem(c.joint, x, **c.fixed) or \
-            c.cls.band_problem(c.joint, x, **c.fixed)
+            c.cls.band_problem(c.joint, x, **c.fixed) or _data_band_problem(c, x)
     return msg, [float(v) for v in x]
+
+
+def _data_band_problem(c, x) -> str | None:
+    """The finding when ``x`` leaves the band the robot and the log set (``c.band``)."""
+    if c.band is None:
+        return None
+    lo, hi, why = c.band
+    for v, a, b in zip(x, lo, hi):
+        if not a <= v <= b:
+            return (f"{c.cls.main_parameter or c.cls.linear_names[0]} = {v:.3g} is outside "
+                    f"the plausible band [{a:.3g}, {b:.3g}]: " + why.format(v=v, hi=b))
+    return None
 
 
 def domain_problem(problem, S, th, k) -> str | None:

@@ -347,6 +347,26 @@ class Effect:
         return None
 
     @classmethod
+    def data_band(cls, robot, joint, q):
+        """A plausible band of the linear coordinates set by the robot and the log.
+
+        Some bands are physical only relative to the joint they act on (a reflected rotor
+        inertia against the joint's own inertia along the log).  Parameters
+        ----------
+        robot : Robot
+        joint : str or None
+        q : (n, nq) array, rad
+            The logged positions.
+
+        Returns
+        -------
+        None (the default: the declared domains and bands only), or ``(low, high, why)``:
+        arrays of the linear coordinates' band and the finding's text for a plain
+        least-squares fit outside it (``{v}`` the value, ``{hi}`` the upper edge).
+        """
+        return None
+
+    @classmethod
     def admissible_linear(cls, theta) -> bool:
         """Whether fitted linear coordinates are plausible beyond the domains (e.g. a
         payload's centre of mass near its link); the domains are :meth:`linear_problem`'s."""

@@ -186,6 +186,42 @@ class Armature(Effect):
     main_parameter = "inertia"
     linear_names = ("inertia",)
     priority = 4
+    #: largest plausible reflected rotor inertia over the joint's own (link-side) inertia
+    INERTIA_RATIO = 10.0
+
+    @classmethod
+    def data_band(cls, robot, joint, q):
+        """Plausible band ``[0, 10 max_t M_jj(q_t)]`` of the armature a diagnosis estimates.
+
+        The reflected rotor inertia ``N^2 J_rotor`` adds to the joint's diagonal inertia
+        ``M_jj(q)``.  Drives are sized so that the motor accelerates the link, not mostly
+        itself: the load-to-reflected-rotor inertia ratio of servo drives is kept near
+        1:1 to 10:1, and robot joints with high-ratio harmonic drives (wrists) reach a
+        reflected rotor inertia of a few times the link's.  A rotor inertia more than ten
+        times the largest ``M_jj`` the joint has along the log would spend over 90 % of
+        every torque accelerating the motor itself: not a drive anyone builds, and a fit
+        needing it only compensates something else (a torque that does not reach the
+        joint: a broken actuator or a wrong column).  A joint that hardly carries inertia
+        (a last wrist joint) is judged on a tenth of the largest ``M_jj`` of the robot,
+        as its torque floor is.  Outside the band the fit is a finding, never an effect.
+        """
+        import pinocchio as pin
+
+        model = robot.model
+        data = model.createData()
+        q = np.asarray(q, float)
+        qs = robot.configuration(q[::max(1, len(q) // 200)])   # 200 states suffice
+        diag = np.array([np.diag(pin.crba(model, data, qi)) for qi in qs])
+        top = diag.max(axis=0)
+        j = model.joints[robot.joint_index(joint) + 1].idx_v
+        ref = max(float(top[j]), 0.1 * float(top.max()))
+        hi = cls.INERTIA_RATIO * ref
+        why = (f"a reflected rotor inertia of {{v:.3g}} kg m^2 on {joint} would be more than "
+               f"{cls.INERTIA_RATIO:g} times the inertia it drives ({ref:.3g} kg m^2: the "
+               f"joint's own, at most {top[j]:.3g} along the log, or a tenth of the robot's "
+               "largest): no drive is built so; the fit only compensates a torque that does "
+               "not reach the joint (a broken actuator or a wrong tau column)")
+        return np.array([0.0]), np.array([hi]), why
 
     @classmethod
     def linear_terms(cls, dyn, joint, theta, **fixed):

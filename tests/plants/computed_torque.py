@@ -7,14 +7,15 @@ import numpy as np
 from fditk.io import RobotLog
 
 def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None,
-           payload=None, amplitude=0.7, noise_q=2e-5, noise_dq=2e-3):
+           payload=None, armature=None, amplitude=0.7, noise_q=2e-5, noise_dq=2e-3):
     """A log of ``robot`` tracking a multi-sine under computed-torque control.
 
     The plant is Pinocchio's ``aba`` on a copy of the model, integrated by RK4 (two
     sub-steps per sample, torque held); the controller uses the nominal model
     (``rnea``), so whatever the plant has beyond it (``friction``: joint -> (fc, fv),
     ``gains``: joint -> delivered/commanded, ``payload``: (mass, com, inertia about com
-    as 3x3) on the last body) shows in the log as the model's error.  Logged: t, q and
+    as 3x3) on the last body, ``armature``: joint -> reflected rotor inertia [kg m²],
+    Pinocchio's own ``model.armature``) shows in the log as the model's error.  Logged: t, q and
     dq with white noise, and the commanded torque.
     """
     import pinocchio as pin
@@ -26,6 +27,8 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
         j = plant.njoints - 1
         plant.inertias[j] = plant.inertias[j] + pin.Inertia(m, np.asarray(c, float),
                                                             np.asarray(Ic, float))
+    for jn, a in (armature or {}).items():
+        plant.armature[plant.joints[robot.joint_index(jn) + 1].idx_v] += a
     dn, dp = nom.createData(), plant.createData()
     rng = np.random.default_rng(seed)
     nv = robot.nv
