@@ -7,7 +7,6 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import shared_file
 from fditk_models.excitation import hidden_effect_log
 
 import fditk
@@ -456,30 +455,5 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
     assert res.to_dict()["model_file"] == str(tmp_path / "m.toml")
 
 
-# Gaz et al. 2019, friction sigmoid amplitude phi1 per joint [N m] (README of the data set)
-PHI1 = [0.546, 0.872, 0.641, 1.279, 0.839, 0.303, 0.565]
-
-
-@slow
-def test_real_panda_friction(tmp_path):
-    path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
-    js = tmp_path / "panda.json"
-    p = _fditk("diagnose", path, "--robot", "panda", "--links", "--json", js)
-    assert p.returncode == 0, p.stderr
-    d = json.loads(js.read_text())
-    fric = {e["joints"][0]: e for e in d["effects"]
-            if e["effect"] in ("coulomb_friction", "stribeck_friction") and e["significant"]}
-    # joint friction is significant on most joints ...
-    assert len(fric) >= 5, d["effects"]
-    # ... with a Coulomb level in the range of the identified sigmoid amplitude (the sigmoid
-    # spans phi1 from full negative to full positive speed, so fc is about phi1 / 2)
-    for k, phi in enumerate(PHI1):
-        j = f"panda_joint{k + 1}"
-        if j in fric:
-            fc = fric[j]["parameters"]["fc"]
-            assert 0.2 * phi <= fc <= 1.2 * phi, (j, fc, phi)
-    before = np.array(list(d["residual_rms"].values()))
-    after = np.array(list(d["residual_rms_after"].values()))
-    # the error falls by a large factor overall and on every joint
-    assert np.linalg.norm(after) < 0.35 * np.linalg.norm(before)
-    assert np.all(after < 0.7 * before)
+# the real Panda (Gaz et al. 2019): its one fit is tested in test_diagnosis_physical.py
+# (test_real_panda_physical_friction_and_down_80_percent)

@@ -277,10 +277,16 @@ def test_pendubot_fit_on_four_runs_lowers_the_fifth(tmp_path, gain):
     assert all(e.problems() == [] for e in back.effects)
 
 
+# Gaz et al. 2019, friction sigmoid amplitude phi1 per joint [N m] (README of the data set)
+PHI1 = [0.546, 0.872, 0.641, 1.279, 0.839, 0.303, 0.565]
+
+
 @slow
-def test_real_panda_physical_and_down_80_percent(tmp_path):
-    """Every reported parameter inside its domain, the residual's root of summed squares
-    down by at least 80 %, and the model file loads."""
+def test_real_panda_physical_friction_and_down_80_percent(tmp_path):
+    """One diagnosis of the real Panda (the slowest fit of the suite, done once): every
+    reported parameter inside its domain, joint friction on most joints at the level Gaz et
+    al. identified, the residual's root of summed squares down by at least 80 % and on
+    every joint, and the model file loads."""
     path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
     robot = fditk.load_robot("panda")
     # K = 10/s: the residual's bandwidth (1.6 Hz) below the torque sensors' noise; at the
@@ -291,5 +297,59 @@ def test_real_panda_physical_and_down_80_percent(tmp_path):
     _check_physical(res)
     assert not any(f.effect.name == "armature" and f.effect.values["inertia"] < 0
                    for f in res.effects)
-    assert np.linalg.norm(res.rms_after) <= 0.2 * np.linalg.norm(res.rms_before)
-    load_model(save_model_of(res, tmp_path / "panda.toml"))
+    d = res.to_dict()
+    fric = {e["joints"][0]: e for e in d["effects"]
+            if e["effect"] in ("coulomb_friction", "stribeck_friction") and e["significant"]}
+    # joint friction is significant on most joints ...
+    assert len(fric) >= 5, d["effects"]
+    # ... with a Coulomb level in the range of the identified sigmoid amplitude (the sigmoid
+    # spans phi1 from full negative to full positive speed, so fc is about phi1 / 2)
+    for k, phi in enumerate(PHI1):
+        j = f"panda_joint{k + 1}"
+        if j in fric:
+            fc = fric[j]["parameters"]["fc"]
+            assert 0.2 * phi <= fc <= 1.2 * phi, (j, fc, phi)
+    before = np.array(list(d["residual_rms"].values()))
+    after = np.array(list(d["residual_rms_after"].values()))
+    assert np.linalg.norm(after) <= 0.2 * np.linalg.norm(before)
+    assert np.all(after < 0.7 * before)
+    back = load_model(save_model_of(res, tmp_path / "panda.toml"))
+    assert all(e.problems() == [] for e in back.effects)
+
+
+# --------------------------------------------------------------- bandwidth note
+def test_bandwidth_note_in_closed_form():
+    """The part of the residual above its bandwidth K / 2 pi: for white noise of standard
+    deviation s sampled at fs, the RMS above fc is s sqrt(1 - 2 fc / fs); a slow model
+    error below the bandwidth alone gives no note."""
+    from fditk.diagnosis.notes import bandwidth_note
+    from fditk.diagnosis.signals import lowpass
+
+    fs, K = 1000.0, 50.0
+    t = np.arange(0.0, 20.0, 1.0 / fs)
+    slow_err = np.column_stack([np.sin(2 * np.pi * 0.5 * t), 0.5 * np.cos(2 * np.pi * 0.3 * t)])
+    noise = np.random.default_rng(0).standard_normal(slow_err.shape)
+    r = slow_err + noise
+    note = bandwidth_note(r, lowpass(t, r, K), K)
+    high = np.sqrt(2 * (1 - 2 * K / (2 * np.pi) / fs))       # both joints, s = 1
+    total = np.linalg.norm(np.sqrt(np.mean(r**2, axis=0)))
+    assert note is not None and "lower --gain (now 50/s)" in note
+    assert float(note.split(" N m")[0]) == pytest.approx(high, rel=0.03)
+    assert f"{total:.3g} N m RMS" in note and "7.96 Hz" in note
+    r = slow_err + 0.01 * noise
+    assert bandwidth_note(r, lowpass(t, r, K), K) is None
+
+
+@slow
+def test_noisy_log_at_high_gain_says_so():
+    """A log whose velocity noise dominates the residual at K = 50/s: the diagnosis says how
+    much of the RMS is above the residual's bandwidth and suggests a lower gain."""
+    from fditk_models.excitation import hidden_effect_log
+
+    r = fditk.load_robot("planar_2r")
+    sim = hidden_effect_log(r, [fditk.ViscousFriction(r.joint_names[1], fv=2.0)],
+                            duration=10.0, amplitude=0.8, noise_dq=3e-2, rng=1)
+    res = diagnose_logs(r, RobotLog(sim.t, sim.q, sim.dq, sim.tau, r.joint_names), gain=50.0)
+    (note,) = [n for n in res.notes if "above its bandwidth" in n]
+    assert "a lower --gain (now 50/s)" in note
+    assert [f.effect.label for f in res.effects] == [f"viscous_friction@{r.joint_names[1]}"]

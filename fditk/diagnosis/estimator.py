@@ -261,6 +261,9 @@ class Diagnosis:
                  + [_notes.outside_domain_note(o) for o in outside] + proj_notes)
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
         notes += _notes.last_body_notes(robot, names, fitted)
+        bw = _notes.bandwidth_note(r, rf, float(np.min(np.asarray(self.gain, float))))
+        if bw:
+            notes.append(bw)
         for j, (finding, dropped) in suspect.items():
             notes.append(f"the torque of {j} is suspect ({finding} would explain it): "
                          f"{', '.join(dropped)} fitted there only as a compensator, not "

@@ -9,7 +9,10 @@ from fditk.diagnosis.signals import lowpass
 from fditk.model.effects import EFFECTS, NEVER_REVERSES
 
 __all__ = ["excitation_notes", "outside_domain_note", "model_correction", "identifiability_note",
-           "last_body_notes", "remaining_residual"]
+           "last_body_notes", "remaining_residual", "bandwidth_note"]
+
+#: share of the residual's RMS above its bandwidth beyond which the gain is worth lowering
+BANDWIDTH_SHARE = 0.25
 
 
 def _never_reverses_pairs(candidates):
@@ -118,6 +121,35 @@ def identifiability_note(fitted) -> str:
     return (f"{fitted.effect.label} explains the residual, but this log cannot tell it from "
             f"{', '.join(fitted.confused_with)}: excite the joint differently (e.g. {fix}) "
             "to tell them apart")
+
+
+def bandwidth_note(residual, residual_lowpass, gain) -> str | None:
+    """A note when the part of the residual above its own bandwidth is a large share of it.
+
+    The momentum observer's residual follows the model error up to ``K / 2 pi`` Hz; above
+    that it carries the sensors' noise and vibration, which no model effect explains and
+    which hides the model error.  A lower gain ``K`` narrows that band.
+
+    Parameters
+    ----------
+    residual, residual_lowpass : (n, nv) array, N m
+        The residual and its part below ``K / 2 pi`` Hz.
+    gain : float, 1/s
+
+    Returns
+    -------
+    str or None
+        None when the part above the bandwidth is below ``BANDWIDTH_SHARE`` of the root
+        of summed squares of the per-joint RMS.
+    """
+    total = float(np.linalg.norm(np.sqrt(np.mean(residual**2, axis=0))))
+    high = float(np.linalg.norm(np.sqrt(np.mean((residual - residual_lowpass) ** 2, axis=0))))
+    if not total > 0 or high < BANDWIDTH_SHARE * total:
+        return None
+    return (f"{high:.3g} N m of the residual's {total:.3g} N m RMS (root of summed squares "
+            f"over the joints, {100 * high / total:.0f} %) is above its bandwidth "
+            f"K / 2 pi = {gain / (2 * np.pi):.3g} Hz: noise or vibration that no effect "
+            f"explains; a lower --gain (now {gain:g}/s) shows the model error more clearly")
 
 
 def remaining_residual(t, logs, splits, residual_before, residual_after, joints, K) -> list:
