@@ -7,11 +7,12 @@ files, ``save_model``), validation logs of other joints and logs in degrees: thr
 Python API and the command line (exit 2 with the message, no traceback, inputs unchanged,
 no model file with an impossible effect).
 """
+import contextlib
 import copy
 import hashlib
+import io
 import json
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -70,13 +71,19 @@ def _sha(paths):
 
 
 def _fditk(*args, inputs=()):
-    """Run the CLI; check that no input file changed."""
+    """Run the CLI in this process (no interpreter start-up per call; a traceback fails
+    the test); check that no input file changed."""
+    from fditk.cli import main
+
     before = _sha(inputs)
-    p = subprocess.run([sys.executable, "-m", "fditk.cli", *map(str, args)],
-                       capture_output=True, text=True)
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exc:           # argparse's own usage errors
+            code = exc.code
     assert _sha(inputs) == before, "an input file changed"
-    assert "Traceback" not in p.stderr, p.stderr
-    return p
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
 
 
 def _refused(p, *messages):

@@ -157,6 +157,18 @@ def _fditk(*args):
                           capture_output=True, text=True)
 
 
+def _cli(capsys, *args):
+    """``fditk ARGS`` in this process (no interpreter start-up): (exit code, stderr)."""
+    from fditk.cli import main
+
+    capsys.readouterr()
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exc:          # argparse's own usage errors
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def hidden_log(tmp_path_factory, robots):
     robot = robots["ur5"]
@@ -168,7 +180,7 @@ def hidden_log(tmp_path_factory, robots):
 
 
 @slow
-def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
+def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log, capsys):
     js, rep = tmp_path / "d.json", tmp_path / "rep"
     p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--report", rep, "--json", js)
     assert p.returncode == 0, p.stderr
@@ -188,8 +200,9 @@ def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
     assert "viscous_friction" in html and "data:image/png;base64," in html
     # re-run with the model the diagnosis wrote: the error is what it promised, nothing left
     js2 = tmp_path / "d2.json"
-    p = _fditk("diagnose", hidden_log, "--model", rep / "model.toml", "--json", js2)
-    assert p.returncode == 0, p.stderr
+    code, err = _cli(capsys, "diagnose", hidden_log, "--model", rep / "model.toml",
+                     "--json", js2)
+    assert code == 0, err
     d2 = json.loads(js2.read_text())
     assert d2["effects"] == []
     for jn, v in d["residual_rms_after"].items():
@@ -199,11 +212,11 @@ def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
 
 
 @slow
-def test_cli_add_effect(tmp_path, hidden_log):
+def test_cli_add_effect(tmp_path, hidden_log, capsys):
     js = tmp_path / "d.json"
-    p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", "viscous_friction@elbow_joint=3",
-               "--json", js)
-    assert p.returncode == 0, p.stderr
+    code, err = _cli(capsys, "diagnose", hidden_log, "--robot", "ur5", "--add",
+                     "viscous_friction@elbow_joint=3", "--json", js)
+    assert code == 0, err
     d = json.loads(js.read_text())
     assert d["residual_rms"]["elbow_joint"] < 0.2 * d["residual_rms_nominal"]["elbow_joint"]
     assert d["effects"] == []
@@ -214,10 +227,10 @@ def test_cli_add_effect(tmp_path, hidden_log):
                       ("viscous_friction@elbow_joint=abc", "not a number"),
                       ("viscous_friction@elbow_joint=-2", "fv = -2 < 0, but friction"),
                       ("actuator_gain@elbow_joint=0", "gain = 0 must be > 0")):
-        p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", spec)
-        assert p.returncode == 2 and msg in p.stderr, (spec, p.stderr)
-    p = _fditk("diagnose", hidden_log)
-    assert p.returncode == 2 and "--robot" in p.stderr
+        code, err = _cli(capsys, "diagnose", hidden_log, "--robot", "ur5", "--add", spec)
+        assert code == 2 and msg in err, (spec, err)
+    code, err = _cli(capsys, "diagnose", hidden_log)
+    assert code == 2 and "--robot" in err
 
 
 def test_model_file_errors(tmp_path, hidden_log):
