@@ -4,7 +4,9 @@ Simulated cases are independent plants (``tests/plants/computed_torque.py``: Pin
 ``aba`` + RK4 under computed-torque tracking, noisy q/dq) of the UR5 with one failure
 class each; real cases are the shared Panda (Gaz et al. 2019) and DFKI pendubot logs when
 ``../shared`` is present.  "RSS" is the root of the summed squares of the per-joint
-residual RMS; for the pendubot it is on the held-out run 05.
+residual RMS; for the pendubot it is on the held-out run 05.  "above bandwidth": the
+share of the residual's RMS above the observer's bandwidth when the diagnosis notes it
+(noise or vibration no effect explains; a lower gain shows the model error more clearly).
 
 ``python benchmarks/bench_diagnosis.py``  (``--quick``: the simulated cases only)
 """
@@ -53,7 +55,9 @@ def run(name, truth, fn):
     t0 = time.perf_counter()
     res, before, after = fn()
     dt = time.perf_counter() - t0
-    return (name, truth, _fmt(res), before, after, dt, len(res.outside_domain))
+    bw = [n for n in res.notes if "above its bandwidth" in n]
+    share = bw[0].split("joints, ")[1].split(" %")[0] + " %" if bw else "-"
+    return (name, truth, _fmt(res), before, after, dt, len(res.outside_domain), share)
 
 
 def main():
@@ -113,9 +117,10 @@ def main():
                 return res, _rss(res.validation["nominal"]), _rss(res.validation["improved"])
             rows.append(run(f"pendubot 01-04 -> 05, --links, gain {gain:g}", "-", fn))
     print(f"{'case':46s} | {'RSS before':>10s} | {'RSS after':>9s} | {'time [s]':>8s} | "
-          "findings | truth | effects found")
-    for name, truth, found, b, a, dt, nf in rows:
-        print(f"{name:46s} | {b:10.4f} | {a:9.4f} | {dt:8.1f} | {nf:8d} | {truth} | {found}")
+          "findings | above bandwidth | truth | effects found")
+    for name, truth, found, b, a, dt, nf, bw in rows:
+        print(f"{name:46s} | {b:10.4f} | {a:9.4f} | {dt:8.1f} | {nf:8d} | {bw:>15s} | "
+              f"{truth} | {found}")
 
 
 if __name__ == "__main__":

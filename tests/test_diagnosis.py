@@ -53,7 +53,10 @@ def test_hidden_effect_is_named_estimated_and_removed(robots, robot_name, effect
     robot = robots[robot_name]
     make, truth = CASES[effect_name]
     hidden = make(robot)
-    sim = hidden_effect_log(robot, [hidden], duration=10.0, amplitude=0.8, noise_dq=3e-4,
+    # 500 Hz logged (the plant still integrated at 1 kHz): 60 times the residual's
+    # bandwidth, half the samples of a 1 kHz log
+    sim = hidden_effect_log(robot, [hidden], duration=10.0, rate=500.0, substeps=2,
+                            amplitude=0.8, noise_dq=3e-4,
                             nonuniform=effect_name == "torque_bias", rng=1)
     d = Diagnosis(robot).fit(_log(sim, robot))
     names = [(f.effect.name, f.effect.joint) for f in d.fitted_]
