@@ -70,12 +70,14 @@ def register(sub, common, model_args):
                     "effects the log does not excite (a joint at rest, a zero or steady "
                     "torque) are listed as 'unexcited' and fits that would need a value "
                     "outside an effect's domain (a negative friction, an actuator gain outside its "
-                    "plausible band [0.5, 1.5]: a broken actuator or a wrong tau column) as "
-                    "'outside_domain'; "
+                    "plausible band [0.5, 1.5]: a broken actuator or a wrong tau column; an "
+                    "armature over ten times the joint's own inertia) as 'outside_domain'; "
                     "neither is reported as an effect or saved. All effects are estimated "
                     "jointly within their domains (payloads and link corrections stay "
-                    "physically consistent bodies). A log in which no joint "
-                    "moves or every torque is zero is refused (exit 2).",
+                    "physically consistent bodies). When a quarter or more of the residual "
+                    "lies above its bandwidth (--gain / 2 pi Hz: noise, vibration) a note "
+                    "says so. A log in which no joint moves or every torque is zero is "
+                    "refused (exit 2).",
         epilog="examples:\n  fditk diagnose log.csv --robot panda --report rep/ --json d.json\n"
                "  fditk diagnose log.csv --model rep/model.toml      # re-run with the effects\n"
                "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7",

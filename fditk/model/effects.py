@@ -24,7 +24,7 @@ effect              parameters             meaning
 viscous_friction    fv [N m s/rad] >= 0    tau_f = -fv dq
 coulomb_friction    fc [N m] >= 0          tau_f = -fc tanh(dq / v_scale), v_scale 0.01 rad/s
 stribeck_friction   fs >= fc >= 0, vs > 0  tau_f = -(fc + (fs - fc) exp(-(dq/vs)^2)) tanh(dq/v_scale)
-armature            inertia [kg m^2] >= 0  reflected rotor inertia, p += inertia dq (0..100)
+armature            inertia [kg m^2] >= 0  p += inertia dq (fitted up to 10 max_t M_jj)
 payload             mass [kg] > 0, com [m] a body on the last link (10 inertial parameters, PSD)
 torque_bias         bias [N m]             tau_applied = tau_cmd + bias
 actuator_gain       gain [-] in (0, 10]    tau_applied = gain tau_cmd (estimated in [0.5, 1.5])
