@@ -351,7 +351,9 @@ class Effect:
         """A plausible band of the linear coordinates set by the robot and the log.
 
         Some bands are physical only relative to the joint they act on (a reflected rotor
-        inertia against the joint's own inertia along the log).  Parameters
+        inertia against the joint's own inertia along the log).
+
+        Parameters
         ----------
         robot : Robot
         joint : str or None
