@@ -7,7 +7,6 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import shared_file
 from fditk_models.excitation import hidden_effect_log
 
 import fditk
@@ -54,7 +53,10 @@ def test_hidden_effect_is_named_estimated_and_removed(robots, robot_name, effect
     robot = robots[robot_name]
     make, truth = CASES[effect_name]
     hidden = make(robot)
-    sim = hidden_effect_log(robot, [hidden], duration=10.0, amplitude=0.8, noise_dq=3e-4,
+    # 500 Hz logged (the plant still integrated at 1 kHz): 60 times the residual's
+    # bandwidth, half the samples of a 1 kHz log
+    sim = hidden_effect_log(robot, [hidden], duration=10.0, rate=500.0, substeps=2,
+                            amplitude=0.8, noise_dq=3e-4,
                             nonuniform=effect_name == "torque_bias", rng=1)
     d = Diagnosis(robot).fit(_log(sim, robot))
     names = [(f.effect.name, f.effect.joint) for f in d.fitted_]
@@ -158,6 +160,18 @@ def _fditk(*args):
                           capture_output=True, text=True)
 
 
+def _cli(capsys, *args):
+    """``fditk ARGS`` in this process (no interpreter start-up): (exit code, stderr)."""
+    from fditk.cli import main
+
+    capsys.readouterr()
+    try:
+        code = main([str(a) for a in args])
+    except SystemExit as exc:          # argparse's own usage errors
+        code = exc.code
+    return code, capsys.readouterr().err
+
+
 @pytest.fixture(scope="module")
 def hidden_log(tmp_path_factory, robots):
     robot = robots["ur5"]
@@ -169,7 +183,7 @@ def hidden_log(tmp_path_factory, robots):
 
 
 @slow
-def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
+def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log, capsys):
     js, rep = tmp_path / "d.json", tmp_path / "rep"
     p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--report", rep, "--json", js)
     assert p.returncode == 0, p.stderr
@@ -189,8 +203,9 @@ def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
     assert "viscous_friction" in html and "data:image/png;base64," in html
     # re-run with the model the diagnosis wrote: the error is what it promised, nothing left
     js2 = tmp_path / "d2.json"
-    p = _fditk("diagnose", hidden_log, "--model", rep / "model.toml", "--json", js2)
-    assert p.returncode == 0, p.stderr
+    code, err = _cli(capsys, "diagnose", hidden_log, "--model", rep / "model.toml",
+                     "--json", js2)
+    assert code == 0, err
     d2 = json.loads(js2.read_text())
     assert d2["effects"] == []
     for jn, v in d["residual_rms_after"].items():
@@ -200,11 +215,11 @@ def test_cli_diagnose_json_report_and_rerun(tmp_path, hidden_log):
 
 
 @slow
-def test_cli_add_effect(tmp_path, hidden_log):
+def test_cli_add_effect(tmp_path, hidden_log, capsys):
     js = tmp_path / "d.json"
-    p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", "viscous_friction@elbow_joint=3",
-               "--json", js)
-    assert p.returncode == 0, p.stderr
+    code, err = _cli(capsys, "diagnose", hidden_log, "--robot", "ur5", "--add",
+                     "viscous_friction@elbow_joint=3", "--json", js)
+    assert code == 0, err
     d = json.loads(js.read_text())
     assert d["residual_rms"]["elbow_joint"] < 0.2 * d["residual_rms_nominal"]["elbow_joint"]
     assert d["effects"] == []
@@ -215,10 +230,10 @@ def test_cli_add_effect(tmp_path, hidden_log):
                       ("viscous_friction@elbow_joint=abc", "not a number"),
                       ("viscous_friction@elbow_joint=-2", "fv = -2 < 0, but friction"),
                       ("actuator_gain@elbow_joint=0", "gain = 0 must be > 0")):
-        p = _fditk("diagnose", hidden_log, "--robot", "ur5", "--add", spec)
-        assert p.returncode == 2 and msg in p.stderr, (spec, p.stderr)
-    p = _fditk("diagnose", hidden_log)
-    assert p.returncode == 2 and "--robot" in p.stderr
+        code, err = _cli(capsys, "diagnose", hidden_log, "--robot", "ur5", "--add", spec)
+        assert code == 2 and msg in err, (spec, err)
+    code, err = _cli(capsys, "diagnose", hidden_log)
+    assert code == 2 and "--robot" in err
 
 
 def test_model_file_errors(tmp_path, hidden_log):
@@ -456,30 +471,5 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
     assert res.to_dict()["model_file"] == str(tmp_path / "m.toml")
 
 
-# Gaz et al. 2019, friction sigmoid amplitude phi1 per joint [N m] (README of the data set)
-PHI1 = [0.546, 0.872, 0.641, 1.279, 0.839, 0.303, 0.565]
-
-
-@slow
-def test_real_panda_friction(tmp_path):
-    path = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
-    js = tmp_path / "panda.json"
-    p = _fditk("diagnose", path, "--robot", "panda", "--links", "--json", js)
-    assert p.returncode == 0, p.stderr
-    d = json.loads(js.read_text())
-    fric = {e["joints"][0]: e for e in d["effects"]
-            if e["effect"] in ("coulomb_friction", "stribeck_friction") and e["significant"]}
-    # joint friction is significant on most joints ...
-    assert len(fric) >= 5, d["effects"]
-    # ... with a Coulomb level in the range of the identified sigmoid amplitude (the sigmoid
-    # spans phi1 from full negative to full positive speed, so fc is about phi1 / 2)
-    for k, phi in enumerate(PHI1):
-        j = f"panda_joint{k + 1}"
-        if j in fric:
-            fc = fric[j]["parameters"]["fc"]
-            assert 0.2 * phi <= fc <= 1.2 * phi, (j, fc, phi)
-    before = np.array(list(d["residual_rms"].values()))
-    after = np.array(list(d["residual_rms_after"].values()))
-    # the error falls by a large factor overall and on every joint
-    assert np.linalg.norm(after) < 0.35 * np.linalg.norm(before)
-    assert np.all(after < 0.7 * before)
+# the real Panda (Gaz et al. 2019): its one fit is tested in test_diagnosis_physical.py
+# (test_real_panda_physical_friction_and_down_80_percent)
