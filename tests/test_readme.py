@@ -49,7 +49,7 @@ SECTIONS = list(dict.fromkeys(s for s, lang, _, _ in BLOCKS if lang in RUN))
 def test_readme_parser_finds_sections_and_languages():
     text = "## A\n```sh\necho 1\n```\n```text\nx\n```\n## B\n```python\nx = 1\n```\n"
     assert readme_blocks(text) == [("A", "sh", "echo 1\n", 2), ("A", "text", "x\n", 5),
-                                   ("B", "python", "x = 1\n", 8)]
+                                   ("B", "python", "x = 1\n", 9)]
     with pytest.raises(AssertionError, match="line 1"):
         readme_blocks("```sh\necho\n")
 
