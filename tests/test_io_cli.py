@@ -161,25 +161,30 @@ def bug(args):
 def chatty(args):
     for k in range(200000):
         print("line", k)
+    open(sys.argv[1], "w").write("written after printing")
 d.cmd_isolability = {func}
 sys.exit(main(["isolability", "--robot", "planar_2r"]))
 """
 
 
-def test_main_bug_traceback_and_broken_pipe():
+def test_main_bug_traceback_and_broken_pipe(tmp_path):
     p = subprocess.run([sys.executable, "-c", _PATCHED_MAIN.format(func="bug")],
                        capture_output=True, text=True)
     assert p.returncode == 1 and "Traceback" in p.stderr and "ZeroDivisionError" in p.stderr
     assert "fditk isolability: error" not in p.stderr
-    # output piped into a reader that stops (| head -1): no traceback, no noise
-    proc = subprocess.Popen([sys.executable, "-c", _PATCHED_MAIN.format(func="chatty")],
+    # output piped into a reader that stops (| head -1): no traceback, no noise, and the
+    # command goes on to write what it writes after printing (its --json, reports)
+    marker = tmp_path / "after.txt"
+    proc = subprocess.Popen([sys.executable, "-c", _PATCHED_MAIN.format(func="chatty"),
+                             str(marker)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     assert proc.stdout.readline() == "line 0\n"
     proc.stdout.close()
     err = proc.stderr.read()
     proc.stderr.close()
-    assert proc.wait(timeout=60) == 1
+    assert proc.wait(timeout=60) == 0
     assert err == ""
+    assert marker.read_text() == "written after printing"
 
 
 def test_cli_locks_joints_missing_from_log(tmp_path):

@@ -83,3 +83,24 @@ def test_json_is_strict():
                        "n": np.int64(3), "ok": np.bool_(True)})
     assert "NaN" not in text and "Infinity" not in text
     assert json.loads(text) == {"rms": [1.0, None], "peak": None, "n": 3, "ok": True}
+
+
+def test_written_files_get_the_mode_a_plain_open_gives(tmp_path):
+    """Atomic writes go through a private temporary file; the published file is not private:
+    0666 less the umask, or the mode of the file it replaces."""
+    import os
+    import stat
+
+    from fditk.io.files import write_text
+
+    mask = os.umask(0o022)
+    try:
+        new = write_text(tmp_path / "new.json", "{}")
+        assert stat.S_IMODE(new.stat().st_mode) == 0o644
+        old = tmp_path / "old.txt"
+        old.write_text("x")
+        old.chmod(0o640)
+        write_text(old, "y", force=True)
+        assert stat.S_IMODE(old.stat().st_mode) == 0o640 and old.read_text() == "y"
+    finally:
+        os.umask(mask)

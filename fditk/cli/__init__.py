@@ -113,13 +113,16 @@ def main(argv=None) -> int:
     that may not be overwritten, a machine that cannot build or run something) prints
     ``fditk <command>: error: <message>`` and returns 2; anything else is a bug and
     surfaces with its traceback.  Output piped into a program that stops reading
-    (``| head``) ends quietly with code 1.
+    (``| head``) is cut quietly: the command goes on and writes its files (``--json``,
+    ``--out``, reports) and its exit code is as if it had printed everything.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):
         parser.parse_args([args.command, "--help"] if args.command else ["--help"])
         return 0
+    stdout = sys.stdout
+    sys.stdout = _ReaderGone(stdout)
     try:
         load_effect_plugins(args.plugin)
         plan_command_outputs(args)
@@ -130,9 +133,41 @@ def main(argv=None) -> int:
         print(f"fditk {args.command}: error: {msg}", file=sys.stderr)
         return 2
     except BrokenPipeError:
-        # the reader went away: send what is still buffered nowhere (so that the flush at
-        # exit does not fail again) and exit 1 without a traceback (Python's recipe)
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
+        # the reader went away where the text is not ours to guard (Python's recipe): what
+        # is still buffered goes nowhere, so the flush at exit cannot fail again
+        _stdout_to_devnull()
         return 1
+    finally:
+        sys.stdout = stdout
     return 0
+
+
+class _ReaderGone:
+    """``sys.stdout`` while a command runs: when the reader goes away (``| head``) the
+    rest of the text goes to ``os.devnull`` and the command goes on, so the files it
+    writes after printing (``--json``, ``--out``, reports) are still written."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            _stdout_to_devnull()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            _stdout_to_devnull()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _stdout_to_devnull():
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.__stdout__.fileno())
+    os.close(devnull)

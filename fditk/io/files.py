@@ -9,6 +9,7 @@ from __future__ import annotations
 import io as _io
 import json
 import os
+import stat as _stat
 import tempfile
 from pathlib import Path
 
@@ -167,12 +168,22 @@ def atomic_write_with(path, fill, *, force=True) -> Path:
     os.close(fd)
     try:
         fill(tmp)
+        # mkstemp makes the file private (0600): give it the mode a plain open() would
+        # (0666 less the umask), or keep the mode of the file it replaces
+        os.chmod(tmp, _stat.S_IMODE(os.stat(path).st_mode) if path.is_file() else
+                 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
     return path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_text(path, text: str, *, force=True) -> Path:
