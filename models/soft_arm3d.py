@@ -48,6 +48,8 @@ import numpy as np
 
 from fditk.model.plant import rk4
 
+from .soft_trunk import fault_inputs
+
 __all__ = ["ArmParams", "MODES", "FAULT_NUMBER", "OUTPUTS", "INPUTS", "arm_rhs",
            "arm_outputs", "simulate_arm", "excitation", "arm_log", "fault_case",
            "write_training_set", "arm_plant_dae", "export_fmu", "FMU_PLANT"]
@@ -182,19 +184,8 @@ def simulate_arm(t, u, *, mode="nominal", fault_time=None, params: ArmParams = N
     u = np.asarray(u, float)
     n = len(t)
     dt = round(float(t[1] - t[0]), 12)
-    spec = MODES[mode]
-    active = np.ones(n, bool) if fault_time is None else t >= fault_time
-    block = np.zeros((n, 3))
-    gain = np.ones(n)
-    off = np.zeros((n, 3))
-    if "block" in spec:
-        block[active] = spec["block"]
-    if "gain" in spec:
-        gain[active] = spec["gain"]
-    if "offset" in spec:
-        off[active] = spec["offset"]
-    k = int(round(par.dead_time / dt))
-    ud = np.vstack([np.repeat(u[:1], k, axis=0), u[:n - k]]) if k else u
+    active, block, gain, off, ud = fault_inputs(MODES[mode], t, u, fault_time, 3,
+                                                par.dead_time, dt)
     npre = int(np.ceil(5.0 / dt))          # start at rest under the first command
     x0 = np.zeros(NX)
     Fpre = _accum(par, dt, substeps, npre, "fold")

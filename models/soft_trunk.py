@@ -140,6 +140,30 @@ def _step_function(par, dt, substeps):
     return _rk4_log(par, dt, substeps)
 
 
+def fault_inputs(spec, t, u, fault_time, n_offset, dead_time, dt):
+    """A mode's fault schedule on the grid ``t`` and the commands as the plant gets them.
+
+    ``spec`` (a :data:`MODES` entry: ``block``, ``gain``, ``offset``) acts from
+    ``fault_time`` on (from the start when None).  Returns ``active`` (n,), ``block``
+    (n, 3), ``gain`` (n,), ``offset`` (n, ``n_offset``) and ``u`` delayed by ``dead_time``
+    (held at its first value before).
+    """
+    n = len(t)
+    active = np.ones(n, bool) if fault_time is None else t >= fault_time
+    block = np.zeros((n, 3))
+    gain = np.ones(n)
+    off = np.zeros((n, n_offset))
+    if "block" in spec:
+        block[active] = spec["block"]
+    if "gain" in spec:
+        gain[active] = spec["gain"]
+    if "offset" in spec:
+        off[active] = spec["offset"]
+    k = int(round(dead_time / dt))
+    ud = np.vstack([np.repeat(u[:1], k, axis=0), u[:n - k]]) if k else u
+    return active, block, gain, off, ud
+
+
 def simulate_trunk(t, u, *, mode="nominal", fault_time=None, params: TrunkParams = None,
                    rng=None, noise=True, substeps=10):
     """Simulate the trunk on the sample grid ``t`` (uniform) with commands ``u``.
@@ -176,19 +200,8 @@ def simulate_trunk(t, u, *, mode="nominal", fault_time=None, params: TrunkParams
         raise ValueError("simulate_trunk needs a uniform time grid")
     dt_key = round(dt, 12)
     F = _log_function(par, dt_key, substeps, n, "mapaccum")
-    spec = MODES[mode]
-    active = np.ones(n, bool) if fault_time is None else t >= fault_time
-    block = np.zeros((n, 3))
-    gain = np.ones(n)
-    off = np.zeros((n, 2))
-    if "block" in spec:
-        block[active] = spec["block"]
-    if "gain" in spec:
-        gain[active] = spec["gain"]
-    if "offset" in spec:
-        off[active] = spec["offset"]
-    k = int(round(par.dead_time / dt))
-    ud = np.vstack([np.repeat(u[:1], k, axis=0), u[:n - k]]) if k else u
+    active, block, gain, off, ud = fault_inputs(MODES[mode], t, u, fault_time, 2,
+                                                par.dead_time, dt)
     # start at rest under the first command (no start-up transient): 3 s pre-roll
     x0 = np.zeros(7)
     x0[4:7] = (1 - block[0]) * gain[0] * par.k_p * ud[0]
