@@ -89,3 +89,55 @@ def schedule_of(t, pert, joints, level=0.05):
             sched.append({"type": "bias", "joints": [j], "start": float(t[a]),
                           "end": float(t[b - 1]), "value": float(x[np.argmax(np.abs(x))])})
     return sorted(sched, key=lambda f: f["start"])
+
+
+#: Encoder resolution of the pendubot's joints [rad]: 14 bit (the smallest step in the logs,
+#: 3.8147e-4 rad, is 2 pi / 16384 to 5 digits).
+ENCODER_STEP = 2 * np.pi / 16384
+
+
+def perfect_model_run(robot, log, *, substeps=4, kp=(40.0, 10.0), kd=(2.0, 0.5)):
+    """A log of ``robot`` itself (RK4 on Pinocchio's ``crba`` and ``rnea`` with the
+    model's armature and friction: the model is exact) following the real run ``log``: at the
+    real time stamps, torque held between stamps, ``tau = tau_log + kp (q_log - q) + kd
+    (dq_log - dq)`` (the PD keeps the open-loop swing-up on the real trajectory; the whole
+    torque is logged, so the model knows it), encoder positions rounded to
+    :data:`ENCODER_STEP` and velocities their backward differences, as on the robot.  The
+    residual of such a log holds nothing but what the sensors add: the floor under any model
+    error."""
+    import dataclasses
+
+    import pinocchio as pin
+
+    p = parameters()
+    model = robot.model
+    data = model.createData()
+    arm = np.full(2, p["gr"] ** 2 * p["Ir"])
+    fv, fc = np.array([p["b1"], p["b2"]]), np.array([p["cf1"], p["cf2"]])
+
+    def acc(q, v, tau):
+        M = pin.crba(model, data, q).copy()
+        M = np.triu(M) + np.triu(M, 1).T + np.diag(arm)
+        b = pin.rnea(model, data, q, v, np.zeros(2))
+        return np.linalg.solve(M, tau - fv * v - fc * np.tanh(v / 0.01) - b)
+
+    t = np.asarray(log.t, float)
+    q, v = np.array(log.q[0], float), np.array(log.dq[0], float)
+    Q, T = np.zeros_like(log.q), np.zeros_like(log.tau)
+    kp, kd = np.asarray(kp, float), np.asarray(kd, float)
+    for i in range(len(t)):
+        Q[i] = np.round(q / ENCODER_STEP) * ENCODER_STEP
+        T[i] = log.tau[i] + kp * (log.q[i] - q) + kd * (log.dq[i] - v)
+        if i + 1 < len(t):
+            h = (t[i + 1] - t[i]) / substeps
+            for _ in range(substeps):
+                k1q, k1v = v, acc(q, v, T[i])
+                k2q, k2v = v + h / 2 * k1v, acc(q + h / 2 * k1q, v + h / 2 * k1v, T[i])
+                k3q, k3v = v + h / 2 * k2v, acc(q + h / 2 * k2q, v + h / 2 * k2v, T[i])
+                k4q, k4v = v + h * k3v, acc(q + h * k3q, v + h * k3v, T[i])
+                q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+                v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+    dq = np.zeros_like(Q)
+    dq[0] = log.dq[0]
+    dq[1:] = np.diff(Q, axis=0) / np.diff(t)[:, None]
+    return dataclasses.replace(log, q=Q, dq=dq, tau=T, extra={})

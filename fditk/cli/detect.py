@@ -31,6 +31,19 @@ def cmd_detect(args):
                                  spike_window=args.spike_window, adaptive=args.adaptive)
         print(design.summary())
         gain, filter_gain = design.gain, design.filter_gain
+    bound = None
+    if args.bound:
+        from fditk.fdi.bound import detectability_bound
+        from fditk.fdi.pipeline import _as_log
+
+        if args.nominal is None:
+            raise UserError("--bound judges the model's error on fault-free logs: give them "
+                            "with --nominal FILE [FILE ...] (two or more make it held out)")
+        bound = detectability_bound(robot, [_as_log(x, robot, "nominal log")
+                                            for x in args.nominal],
+                                    duration=args.pulse, delay=args.delay,
+                                    onset_level=args.onset_level)
+        print(bound.summary())
     with warnings.catch_warnings():
         # the summary says it (WARNING: ...), with the rest
         warnings.simplefilter("ignore", NominalDataWarning)
@@ -47,6 +60,8 @@ def cmd_detect(args):
     out = res.to_dict()
     if design is not None:
         out["design"] = design.to_dict()
+    if bound is not None:
+        out["bound"] = bound.to_dict()
     if args.report:
         out["report"] = str(detection_report(res, args.report))
         print(f"report written to {out['report']}")
@@ -113,6 +128,15 @@ def register(sub, common, model_args):
                     "minimum detectable fault of a --pulse long pulse (overrides --gain)")
     sp.add_argument("--pulse", type=float, default=0.3, metavar="S",
                     help="length of the fault --design optimises for [s] (default 0.3)")
+    sp.add_argument("--bound", action="store_true",
+                    help="print the best any detector can do on this model (fditk.fdi.bound): "
+                    "the smallest --pulse long pulse caught within --delay at 1 false "
+                    "alarm/min, per joint, from the --nominal logs")
+    sp.add_argument("--delay", type=float, default=0.1, metavar="S",
+                    help="decision time after a pulse's start for --bound [s] (default 0.1)")
+    sp.add_argument("--onset-level", type=float, default=0.0, metavar="NM",
+                    help="--bound counts --delay from where the pulse reaches this torque "
+                    "[N m] (default 0: from its start)")
     sp.add_argument("--t-set", type=float, default=0.02, help="seconds above threshold before a "
                     "fault is declared (default 0.02)")
     sp.add_argument("--t-reset", type=float, default=0.03, help="seconds below threshold before "

@@ -12,7 +12,8 @@ question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolabil
 :mod:`~fditk.fdi.sequential` (CUSUM change detection),
 :mod:`~fditk.fdi.compensation` (the model's error learned on nominal runs: linear in
 physical terms, or a table over the state), :mod:`~fditk.fdi.glr` (whitened GLR for a
-pulse of known shape).
+pulse of known shape), :mod:`~fditk.fdi.bound` (the best any detector can do: the
+minimum detectable pulse of a whitened matched filter on the nominal error).
 
 "Isolation" means three different things here:
 
@@ -31,6 +32,7 @@ from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable
 from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
 from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
 from fditk.fdi.detector import Event, FaultDetector
+from fditk.fdi.bound import DetectabilityBound, bound_from_residuals, detectability_bound
 from fditk.fdi.glr import PulseGLR, fit_ar, glr_statistic, pulse_signature, whiten
 from fditk.fdi.isolability import (
                                    LECTURE_2R_SIGNATURES,
@@ -57,4 +59,6 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            "threshold_features", "fit_envelope", "spike_filter", "cusum", "calibrate_cusum",
            "cusum_delay", "ModelErrorCompensator",
            # issue 15, second round
-           "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable"]
+           "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable",
+           # issue 15, third round
+           "detectability_bound", "DetectabilityBound", "bound_from_residuals"]

@@ -114,7 +114,7 @@ def read_arrow_table(path, fmt: str):
 
 
 def write_robot_log(path, log, fmt: str | None = None, *, force=True) -> Path:
-    """Write a :class:`~fditk.io.RobotLog` as CSV (``.csv``, gzip for ``.csv.gz``), Parquet
+    """Write a :class:`~fditk.io.RobotLog` (or a simulation's result) as CSV (``.csv``, gzip for ``.csv.gz``), Parquet
     or Feather (by the suffix, or ``fmt``), atomically.
 
     Columns ``t, q_<joint>..., dq_<joint>..., tau_<joint>...`` then the log's other
@@ -133,7 +133,7 @@ def write_robot_log(path, log, fmt: str | None = None, *, force=True) -> Path:
     for kind, arr in (("q", log.q), ("dq", log.dq), ("tau", log.tau)):
         for i, j in enumerate(log.joints):
             cols[f"{kind}_{j}"] = arr[:, i]
-    for k, v in log.extra.items():
+    for k, v in (getattr(log, "extra", None) or {}).items():   # a SimulationResult has none
         if k not in cols:
             cols[k] = v
     if fmt == "csv":
