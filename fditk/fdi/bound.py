@@ -197,6 +197,13 @@ class DetectabilityBound:
                          + " (kurtosis > 6): not Gaussian nor stationary; in its quiet phases "
                          "a detector that knows the error's level does better, in its bursts "
                          "worse (see the matched filter's false alarms)")
+        loud = [j for j in self.joints
+                if self.empirical_false_alarms_per_minute[j] > 3.0 * self.false_alarms_per_minute]
+        if loud:
+            lines.append("note: at h the matched filter raises more than 3x the false alarms it "
+                         "is set for on the nominal data of " + ", ".join(loud) + ": the "
+                         "error is not the stationary Gaussian the bound assumes there, and a "
+                         "detector with a fixed threshold needs larger faults than A50")
         return "\n".join(lines)
 
 
