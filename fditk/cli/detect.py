@@ -104,10 +104,12 @@ def register(sub, common, model_args):
                     help="also run a two-sided CUSUM on r/threshold (catches faults below the "
                     "threshold that last), its alarm level set on the nominal data")
     sp.add_argument("--compensate", nargs="?", const="linear", default=None,
-                    choices=["linear", "table"],
+                    choices=["linear", "table", "regressor"],
                     help="learn the model's systematic error on the nominal data and take it "
                     "off the residual: 'linear' (default; q̈, q̇, friction, τ, gravity terms of "
-                    "each joint) or 'table' (a table over the state, two or more --nominal logs)")
+                    "each joint), 'table' (a table over the state, two or more --nominal logs) "
+                    "or 'regressor' (the model's inertial parameters, rotor inertia, friction, "
+                    "offset and actuator gain re-identified)")
     sp.add_argument("--design", action="store_true",
                     help="choose K (and K2) per joint on the --nominal logs to minimise the "
                     "minimum detectable fault of a --pulse long pulse (overrides --gain)")

@@ -128,11 +128,14 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     nominal_windows : list of list of (start, end), optional
         Per nominal log, time windows [s] known to hold faults, left out of the
         calibration (e.g. the known perturbations of a test campaign).
-    compensate : bool or "table"
+    compensate : bool, "table" or "regressor"
         Learn the model's systematic error on the nominal data and take it off the
         residual (:mod:`fditk.fdi.compensation`); the thresholds are set on the
         cross-fitted nominal residual (each log predicted from the others).  ``True``:
-        linear in physical terms (:class:`~fditk.fdi.compensation.ModelErrorCompensator`);
+        linear in each joint's own physical terms
+        (:class:`~fditk.fdi.compensation.ModelErrorCompensator`); ``"regressor"``: the
+        model's parameters re-identified (``terms="regressor"``: the inertial-parameter
+        regressor, rotor inertia, friction, offset, actuator gain);
         ``"table"``: a table over the state
         (:class:`~fditk.fdi.compensation.StateErrorTable`, two or more ``nominal`` logs).
 
@@ -175,8 +178,11 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                           "cannot lie below")
     check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
                  example=TORQUE_RESOLUTION, what="the actuators' relative torque resolution")
-    if compensate not in (True, False, "table"):
-        raise DetectionError(f"compensate must be True, False or 'table', got {compensate!r}")
+    if compensate not in (True, False, "table", "regressor"):
+        raise DetectionError(f"compensate must be True, False or 'table' or 'regressor' (True: "
+                             f"each joint's own terms, 'table': a table over the state, "
+                             f"'regressor': the robot's inertial-parameter regressor), got "
+                             f"{compensate!r}")
     if compensate == "table" and nominal is None:
         raise DetectionError("compensate='table' needs at least two nominal logs "
                              "(nominal=[FILE, FILE, ...]), not nominal_until")
@@ -262,7 +268,8 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         if compensate:
             from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
 
-            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None))
+            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None), terms=(
+                "regressor" if compensate == "regressor" else "joint"))
             Phi = comp.regressors(log.t, log.q, log.dq, log.tau)
             keep = log.t[m] >= log.t[0] + need["startup"] - 1e-12
             part = (Phi[m], r[m], keep)
@@ -309,7 +316,8 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         elif compensate:
             from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
 
-            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None))
+            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None), terms=(
+                "regressor" if compensate == "regressor" else "joint"))
             cparts = []
             for (tn, rn, _, _, _, keep, _), nlog in zip(parts, nlogs):
                 Phi = comp.regressors(nlog.t, nlog.q, nlog.dq, nlog.tau)
@@ -351,7 +359,8 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     res.model_error = model_error
     res.compensation = None if comp is None else getattr(comp, "theta_", None)
     res.compensation_kind = (None if comp is None else
-                             "state table" if compensate == "table" else "linear")
+                             "state table" if compensate == "table" else
+                             "regressor" if compensate == "regressor" else "linear")
     return res
 
 
