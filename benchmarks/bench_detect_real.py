@@ -43,6 +43,14 @@ DESIGNS = {
     # the model's error learned on the other runs and taken off (fditk.fdi.compensation)
     "+ model error learned": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
                                   reset_ratio=0.5, cusum=True, compensate=True),
+    # the model's parameters re-identified on the other runs instead (terms="regressor")
+    "+ regressor error model": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
+                                    reset_ratio=0.5, cusum=True, compensate="regressor"),
+    # the same at a faster observer (more velocity noise, less delay)
+    "K=20,K2=40 + model err": dict(gain=20.0, spike_window=5, filter_gain=40.0, adaptive=True,
+                                   reset_ratio=0.5, cusum=True, compensate=True),
+    "K=20,K2=40 + regressor": dict(gain=20.0, spike_window=5, filter_gain=40.0, adaptive=True,
+                                   reset_ratio=0.5, cusum=True, compensate="regressor"),
     # the model's error a table over the state (StateErrorTable) instead
     "+ state table instead": dict(gain=5.0, spike_window=5, filter_gain=10.0, adaptive=True,
                                   reset_ratio=0.5, cusum=True, compensate="table"),
@@ -51,6 +59,8 @@ DESIGNS = {
                                  reset_ratio=0.5, cusum=True),
     "designed + state table": dict(design=True, spike_window=5, adaptive=True,
                                    reset_ratio=0.5, cusum=True, compensate="table"),
+    "designed + regressor": dict(design=True, spike_window=5, adaptive=True,
+                                 reset_ratio=0.5, cusum=True, compensate="regressor"),
 }
 
 

@@ -1,0 +1,94 @@
+"""The model's error learned on nominal runs, held out: the real DFKI pendubot runs 01-05,
+each run's pulse-free residual compensated with a fit on the *other four* (leave-one-run-out;
+:mod:`fditk.fdi.compensation`), the identified model of the data README
+(``benchmarks/_pendubot.py``), the second-order observer at two bandwidths.
+
+Printed per set of terms: the RMS and the peak of the compensated residual per joint, pooled
+over the five hold-outs (samples after the observer's start-up ``10/min(K, K2)`` s and outside
+the perturbation windows of ``bench_detect_real.windows``), and the fit's columns kept.
+
+``python benchmarks/bench_compensation.py [--runs 1 2 3 4 5]``
+"""
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import _pendubot as P  # noqa: E402
+import bench_detect_real as B  # noqa: E402
+
+from fditk.fdi.compensation import ModelErrorCompensator  # noqa: E402
+from fditk.residuals.filtered import FilteredMomentumResidual  # noqa: E402
+
+#: name -> ModelErrorCompensator options
+TERMS = {
+    "joint's own terms": dict(terms="joint"),
+    "regressor, no gain": dict(terms="regressor", extra=()),
+    "regressor": dict(terms="regressor"),
+    "regressor + dtau/dt": dict(terms="regressor", extra=("tau", "dtau")),
+    "regressor + dq|dq|": dict(terms="regressor", extra=("tau", "drag")),
+}
+OBSERVERS = ((5.0, 10.0), (20.0, 40.0))
+
+
+def held_out(robot, runs, K, K2, opts):
+    """``(rms, peak, kept)``: pooled over the hold-outs, per joint [N m]; columns kept by the
+    last fit (None for the joint's own terms)."""
+    gen = FilteredMomentumResidual(robot, K, K2)
+    c0 = ModelErrorCompensator(robot, K, K2, **opts)
+    parts = {}
+    for k in runs:
+        log, pert = P.load_run(robot, k)
+        keep = log.t > log.t[0] + 10.0 / min(K, K2)
+        for a, b in B.windows(log, pert, robot.joint_names):
+            keep &= ~((log.t >= a) & (log.t <= b))
+        parts[k] = (c0.regressors(log.t, log.q, log.dq, log.tau),
+                    gen.run(log.t, log.q, log.dq, log.tau), keep)
+    out = []
+    c = None
+    for k in runs:
+        c = ModelErrorCompensator(robot, K, K2, **opts).fit(
+            [parts[o] for o in runs if o != k])
+        Phi, r, keep = parts[k]
+        out.append((r - c.predict(Phi))[keep])
+    e = np.vstack(out)
+    kept = getattr(c, "kept_", None)
+    return (np.sqrt(np.mean(e ** 2, axis=0)), np.max(np.abs(e), axis=0),
+            None if kept is None else int(kept.sum()), np.vstack([parts[k][1][parts[k][2]]
+                                                                   for k in runs]))
+
+
+def main(runs=P.RUNS):
+    t0 = time.perf_counter()
+    robot = P.identified_robot()
+    j1, j2 = robot.joint_names
+    print(f"real pendubot runs {list(runs)}: compensated pulse-free residual, each run with the "
+          f"error learned on the others [N m]")
+    print(f"{'observer':12s} {'terms':22s} {'RMS ' + j1:>11s} {'RMS ' + j2:>11s} "
+          f"{'peak ' + j1:>11s} {'peak ' + j2:>11s} {'columns':>7s}")
+    out = {}
+    for K, K2 in OBSERVERS:
+        obs = f"K={K:g},K2={K2:g}"
+        first = True
+        for name, opts in TERMS.items():
+            rms, peak, kept, r = held_out(robot, runs, K, K2, opts)
+            if first:
+                r0, p0 = np.sqrt(np.mean(r ** 2, axis=0)), np.max(np.abs(r), axis=0)
+                print(f"{obs:12s} {'none':22s} {r0[0]:11.3f} {r0[1]:11.3f} {p0[0]:11.3f} "
+                      f"{p0[1]:11.3f} {'-':>7s}")
+                out[(K, K2, "none")] = (r0, p0)
+                first = False
+            out[(K, K2, name)] = (rms, peak)
+            print(f"{obs:12s} {name:22s} {rms[0]:11.3f} {rms[1]:11.3f} {peak[0]:11.3f} "
+                  f"{peak[1]:11.3f} {'-' if kept is None else kept:>7}")
+    print(f"total time {time.perf_counter() - t0:.1f} s")
+    return out
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--runs", type=int, nargs="+", default=list(P.RUNS))
+    main(tuple(ap.parse_args().runs))
