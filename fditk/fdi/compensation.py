@@ -166,8 +166,9 @@ class ModelErrorCompensator:
         else:
             # tau = Y(q, v, a) pi for the standard parameters of every body; the low-passed
             # velocity and its derivative, as the acceleration is estimated above
-            Y = (np.array([pin.computeJointTorqueRegressor(model, data, q[k], v[k], acc[k])
-                           for k in range(n)]) if n else np.zeros((0, nv, 10 * nv)))
+            qc = self.robot.configuration(q) if n else q      # continuous joints: cos, sin
+            Y = np.array([pin.computeJointTorqueRegressor(model, data, qc[k], v[k], acc[k])
+                          for k in range(n)]).reshape(n, nv, 10 * (model.njoints - 1))
             per = [acc, dq] + [np.tanh(dq / s) for s in FRICTION_SCALES] + [np.ones_like(dq)]
             for x in extra:
                 if x == "tau":
