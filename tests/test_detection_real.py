@@ -112,3 +112,31 @@ def test_pendubot_detect_log_with_the_state_table():
         assert 0.02 < d["model_error_rms"][j] < 0.5
     assert d["compensated"] and d["compensation_kind"] == "state table"
     assert plain.to_dict()["compensation_kind"] is None
+
+
+@pytest.mark.slow
+def test_pendubot_regressor_compensation_on_held_out_runs():
+    """The model's parameters re-identified on four runs (``terms="regressor"``: the
+    inertial-parameter regressor, rotor inertia, friction, offset, actuator gain) leave less
+    of the fifth run's pulse-free error than each joint's own terms, in RMS and in peak (the
+    second-order observer K = 5, K2 = 10, pooled over the five hold-outs); with it
+    ``detect_log(compensate="regressor")`` catches at least the pulses the own-terms
+    compensation catches, each on the right joint."""
+    import numpy as np
+
+    data = shared_file("dfki_pendubot", "pendubot_perturbed_01.csv").parent
+    import _pendubot as P
+    import bench_compensation as BC
+    import bench_detect_real as B
+
+    P.DATA = data
+    robot = P.identified_robot(data)
+    rms0, peak0, _, r = BC.held_out(robot, P.RUNS, 5.0, 10.0, dict(terms="joint"))
+    rms1, peak1, kept, _ = BC.held_out(robot, P.RUNS, 5.0, 10.0, dict(terms="regressor"))
+    nominal = np.sqrt(np.mean(r ** 2, axis=0))
+    assert np.all(rms1 < 0.8 * rms0) and np.all(rms0 < nominal), (nominal, rms0, rms1)
+    assert np.all(peak1 < 0.9 * peak0), (peak0, peak1)
+    assert 0 < kept < 40                     # 20 rigid-body + 12 per-joint columns, some dropped
+    old = B.evaluate(robot, P.RUNS, B.DESIGNS["+ model error learned"])
+    new = B.evaluate(robot, P.RUNS, B.DESIGNS["+ regressor error model"])
+    assert new["detected"] >= old["detected"] and new["isolated"] == new["detected"], (old, new)
