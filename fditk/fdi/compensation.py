@@ -231,11 +231,18 @@ class ModelErrorCompensator:
         return self
 
     def _fit_shared(self, X, Y) -> "ModelErrorCompensator":
-        """One ``θ`` for all joints: the joints' rows stacked, zero and collinear columns
-        dropped (pivoted QR of the scaled columns), ridge by two-fold validation."""
+        """One ``θ`` for all joints: the joints' rows stacked (each weighted by 1 / the RMS
+        of its residual), zero and collinear columns dropped (pivoted QR of the scaled
+        columns), ridge by two-fold validation."""
         from scipy.linalg import qr
 
         N, m, nv = X.shape
+        # each joint's rows weighted by 1 / the RMS of its residual: a wrist's error counts as
+        # much as a shoulder's 10 times larger one (unweighted, the shared correction fits the
+        # large joints and leaves the small ones worse than their own terms would)
+        w = 1.0 / np.maximum(np.sqrt(np.mean(Y ** 2, axis=0)), 1e-300)
+        X = X * w[None, None, :]
+        Y = Y * w[None, :]
         A = np.transpose(X, (0, 2, 1)).reshape(N * nv, m)       # rows: (sample, joint)
         b = Y.reshape(N * nv)
         s = np.sqrt(np.mean(A ** 2, axis=0))
