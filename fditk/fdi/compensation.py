@@ -20,11 +20,17 @@ runs (their known fault windows and start-ups left out).  Two sets of terms Φ
     regressor ``Y(q, q̇, q̈)`` (``pin.computeJointTorqueRegressor``, ``τ = Y π`` for the 10
     standard parameters ``π`` of every body), whose ``θ`` is *one* correction ``Δπ`` shared
     by all joints, plus per joint a rotor inertia (``q̈_j``), viscous and Coulomb friction
-    (``q̇_j``, ``tanh(q̇_j / v)`` at the scales of :data:`FRICTION_SCALES`) and an offset.
+    (``q̇_j``, ``tanh(q̇_j / v)`` at the scales of :data:`FRICTION_SCALES`), an offset and,
+    by default, an actuator gain error (``τ_j``; :data:`DEFAULT_EXTRA`, other
+    non-rigid-body terms in :data:`EXTRA_TERMS`).  ``q̇`` and ``q̈`` in ``Y`` are the
+    low-passed velocity and its derivative (as for the joint's terms), ``q`` as logged.
     Columns that are zero or collinear on the nominal data (the parameters the motion
-    cannot tell apart: only the base parameters are identifiable) are dropped.  Being the
-    model's own structure, the correction transfers to another trajectory as far as the
-    nominal runs excited the parameters it corrects.
+    cannot tell apart: only the base parameters are identifiable) are dropped (pivoted QR);
+    each joint's rows are weighted by 1 / the RMS of its residual.  Being the model's own
+    structure, the correction transfers to another trajectory **as far as the nominal runs
+    excited the parameters it corrects**: fitted on a slow motion near one posture, the
+    offsets and friction terms take the place of a gravity error (they are nearly collinear
+    there) and the fit can transfer worse than the joint's own terms.
 
 The monitored residual becomes ``r - H Φ θ``: a motion phase the model gets wrong on every
 run (the acrobot's 2.9-3.9 s) stops looking like a fault, and what remains is closer to the
