@@ -192,15 +192,14 @@ class ModelErrorCompensator:
                 for k, x in enumerate(per):
                     joint_terms[:, jj * P + k, jj] = x[:, jj]
             phi = np.concatenate([np.transpose(Y, (0, 2, 1)), joint_terms], axis=1)
-        out = np.empty_like(phi)
-        for jj in range(nv):
+        for jj in range(nv):                   # in place: phi is (n, m, nv), m up to ~16 nv
             K = np.broadcast_to(np.asarray(self.gain, float), (nv,))[jj]
             K2 = (None if self.filter_gain is None else
                   np.broadcast_to(np.asarray(self.filter_gain, float), (nv,))[jj])
             y = lowpass(t, phi[:, :, jj], float(K))
-            out[:, :, jj] = y if K2 is None else lowpass(t, y, float(K2))
+            phi[:, :, jj] = y if K2 is None else lowpass(t, y, float(K2))
         self.names_ = self.term_names()
-        return out
+        return phi
 
     def fit(self, parts) -> "ModelErrorCompensator":
         """Fit on nominal data.
