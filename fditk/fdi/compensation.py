@@ -245,7 +245,8 @@ class ModelErrorCompensator:
         # each joint's rows weighted by 1 / the RMS of its residual: a wrist's error counts as
         # much as a shoulder's 10 times larger one (unweighted, the shared correction fits the
         # large joints and leaves the small ones worse than their own terms would)
-        w = 1.0 / np.maximum(np.sqrt(np.mean(Y ** 2, axis=0)), 1e-300)
+        rms = np.sqrt(np.mean(Y ** 2, axis=0))
+        w = 1.0 / np.where(rms > 0, rms, 1.0)               # a joint with no error: as is
         X = X * w[None, None, :]
         Y = Y * w[None, :]
         A = np.transpose(X, (0, 2, 1)).reshape(N * nv, m)       # rows: (sample, joint)
