@@ -7,7 +7,10 @@ Printed per set of terms: the RMS and the peak of the compensated residual per j
 over the five hold-outs (samples after the observer's start-up ``10/min(K, K2)`` s and outside
 the perturbation windows of ``bench_detect_real.windows``), and the fit's columns kept.
 
-``python benchmarks/bench_compensation.py [--runs 1 2 3 4 5]``
+With ``--arm`` also the simulated UR5 of ``bench_detect_real.py --arm``, learned on one
+nominal log and predicted on other trajectories.
+
+``python benchmarks/bench_compensation.py [--runs 1 2 3 4 5] [--arm]``
 """
 import argparse
 import sys
@@ -88,7 +91,43 @@ def main(runs=P.RUNS):
     return out
 
 
+def arm(K=20.0, K2=40.0):
+    """The simulated UR5 of ``bench_detect_real.arm_table`` (links 15 % heavier than the
+    model, unmodelled viscous friction): learned on its 6 s nominal log, predicted on three
+    other collision-free logs (other trajectories); RMS per joint [N m], pooled."""
+    from fditk_models.faults import fault_log
+
+    model, plant = B.imperfect_arm()
+    gen = FilteredMomentumResidual(model, K, K2)
+    nominal, _ = fault_log(plant, [], duration=6.0, rate=500.0, rng=100, amplitude=0.4)
+    others = [fault_log(plant, [], duration=4.0, rate=500.0, rng=200 + i, amplitude=0.4)[0]
+              for i in range(3)]
+    start = 10.0 / min(K, K2)
+    rn = gen.run(nominal.t, nominal.q, nominal.dq, nominal.tau)
+    print(f"\nsimulated UR5, K={K:g},K2={K2:g}: learned on one nominal log, RMS on 3 other "
+          f"trajectories [N m]")
+    print(f"{'terms':22s} " + " ".join(f"{j[:11]:>11s}" for j in model.joint_names)
+          + f" {'columns':>7s}")
+    r = np.vstack([gen.run(o.t, o.q, o.dq, o.tau)[o.t > start] for o in others])
+    print(f"{'none':22s} " + " ".join(f"{x:11.3f}" for x in np.sqrt(np.mean(r ** 2, 0)))
+          + f" {'-':>7s}")
+    for name, opts in TERMS.items():
+        c = ModelErrorCompensator(model, K, K2, **opts)
+        c.fit([(c.regressors(nominal.t, nominal.q, nominal.dq, nominal.tau), rn,
+                nominal.t > start)])
+        e = np.vstack([(gen.run(o.t, o.q, o.dq, o.tau)
+                        - c.predict(c.regressors(o.t, o.q, o.dq, o.tau)))[o.t > start]
+                       for o in others])
+        kept = getattr(c, "kept_", None)
+        print(f"{name:22s} " + " ".join(f"{x:11.3f}" for x in np.sqrt(np.mean(e ** 2, 0)))
+              + f" {'-' if kept is None else int(kept.sum()):>7}")
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, nargs="+", default=list(P.RUNS))
-    main(tuple(ap.parse_args().runs))
+    ap.add_argument("--arm", action="store_true", help="also the simulated 6-joint arm")
+    a = ap.parse_args()
+    main(tuple(a.runs))
+    if a.arm:
+        arm()

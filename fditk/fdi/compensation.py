@@ -26,11 +26,12 @@ runs (their known fault windows and start-ups left out).  Two sets of terms Φ
     low-passed velocity and its derivative (as for the joint's terms), ``q`` as logged.
     Columns that are zero or collinear on the nominal data (the parameters the motion
     cannot tell apart: only the base parameters are identifiable) are dropped (pivoted QR);
-    each joint's rows are weighted by 1 / the RMS of its residual.  Being the model's own
-    structure, the correction transfers to another trajectory **as far as the nominal runs
-    excited the parameters it corrects**: fitted on a slow motion near one posture, the
-    offsets and friction terms take the place of a gravity error (they are nearly collinear
-    there) and the fit can transfer worse than the joint's own terms.
+    each joint's rows are weighted by 1 / the RMS of its residual; the ridge shrinks the
+    rigid-body correction, hardly the per-joint terms (:data:`PER_JOINT_PENALTY`).  Being
+    the model's own structure, the correction transfers to another trajectory **as far as
+    the nominal runs excited the parameters it corrects**: fitted on a slow motion near one
+    posture, the offsets and friction terms can take the place of a gravity error (they are
+    nearly collinear there), which then does not transfer.
 
 The monitored residual becomes ``r - H Φ θ``: a motion phase the model gets wrong on every
 run (the acrobot's 2.9-3.9 s) stops looking like a fault, and what remains is closer to the
@@ -49,7 +50,8 @@ import numpy as np
 from fditk.errors import DetectionError
 
 __all__ = ["ModelErrorCompensator", "cross_fitted", "VELOCITY_SCALE", "RIDGE_GRID",
-           "FRICTION_SCALES", "TERMS", "EXTRA_TERMS", "DEFAULT_EXTRA", "StateErrorTable"]
+           "FRICTION_SCALES", "TERMS", "EXTRA_TERMS", "DEFAULT_EXTRA", "PER_JOINT_PENALTY",
+           "StateErrorTable"]
 
 #: Ridge weights tried by the validation.
 RIDGE_GRID = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0)
@@ -68,6 +70,15 @@ EXTRA_TERMS = ("tau", "dtau", "drag")
 #: (on the real pendubot the drivers report 0.87-0.89 of the command delivered, and the
 #: term lowers the held-out error, peaks most: ``benchmarks/bench_compensation.py``).
 DEFAULT_EXTRA = ("tau",)
+#: Ridge weight on the per-joint terms of ``terms="regressor"`` (rotor inertia, friction,
+#: offset, gain) relative to the one on the rigid-body correction: they are few and well
+#: determined, so they explain what they can and the correction of the inertial parameters
+#: the rest.  With the same weight on all columns the ridge spreads an error the gain alone
+#: explains (the simulated UR5's links all 15 % heavier: the error is 0.15 x the model's own
+#: torque) over ~60 rigid-body columns, and that does not transfer to another trajectory
+#: (``benchmarks/bench_compensation.py --arm``: 0.115 instead of 0.007 N m on
+#: shoulder_lift_joint).  Not 0: the matrix stays well conditioned.
+PER_JOINT_PENALTY = 1e-6
 #: Relative size below which a column of the scaled regressor counts as zero, or as a
 #: combination of the columns before it (pivoted QR).
 COLLINEAR_TOL = 1e-8
@@ -238,7 +249,8 @@ class ModelErrorCompensator:
     def _fit_shared(self, X, Y) -> "ModelErrorCompensator":
         """One ``θ`` for all joints: the joints' rows stacked (each weighted by 1 / the RMS
         of its residual), zero and collinear columns dropped (pivoted QR of the scaled
-        columns), ridge by two-fold validation."""
+        columns), ridge by two-fold validation on the rigid-body correction
+        (:data:`PER_JOINT_PENALTY` of it on the per-joint terms)."""
         from scipy.linalg import qr
 
         N, m, nv = X.shape
@@ -265,7 +277,10 @@ class ModelErrorCompensator:
             raise DetectionError(f"too little nominal data to learn the model's error: "
                                  f"{N} samples for {idx.size} regressors")
         half = np.repeat(np.arange(N) < N // 2, nv)
-        th, lam = _ridge(A[:, idx] / s[idx], b, half, self.ridge)
+        # the ridge shrinks the rigid-body correction only: the few per-joint terms are
+        # fitted freely and the correction of the inertial parameters takes what they leave
+        pen = np.where(idx < 10 * (self.robot.model.njoints - 1), 1.0, PER_JOINT_PENALTY)
+        th, lam = _ridge(A[:, idx] / s[idx], b, half, self.ridge, pen)
         theta = np.zeros(m)
         theta[idx] = th / s[idx]
         self.theta_ = np.repeat(theta[:, None], nv, axis=1)
@@ -278,24 +293,26 @@ class ModelErrorCompensator:
         return np.einsum("nmj,mj->nj", Phi, self.theta_)
 
 
-def _ridge(Xs, y, half, ridge=None):
+def _ridge(Xs, y, half, ridge=None, pen=None):
     """Ridge fit of ``y`` on the scaled columns ``Xs``; the weight (relative to the mean
-    squared column, 1 after scaling) by two-fold validation on the contiguous halves
-    ``half`` / ``~half`` (the motion's phases): collinear regressors fit one trajectory
-    perfectly and transfer badly.  Returns ``(theta, weight)``."""
+    squared column, 1 after scaling; times ``pen`` per column if given) by two-fold
+    validation on the contiguous halves ``half`` / ``~half`` (the motion's phases):
+    collinear regressors fit one trajectory perfectly and transfer badly.  Returns
+    ``(theta, weight)``."""
     m = Xs.shape[1]
+    P = np.eye(m) if pen is None else np.diag(pen)
     grid = [ridge] if ridge is not None else list(RIDGE_GRID)
     best = None
     for lam in grid:
         err = 0.0
         for a in (half, ~half):
-            A = Xs[a].T @ Xs[a] + lam * a.sum() * np.eye(m)
+            A = Xs[a].T @ Xs[a] + lam * a.sum() * P
             th = np.linalg.solve(A, Xs[a].T @ y[a])
             err += float(np.sum((y[~a] - Xs[~a] @ th) ** 2))
         if best is None or err < best[0]:
             best = (err, lam)
     lam = best[1]
-    A = Xs.T @ Xs + lam * len(y) * np.eye(m)
+    A = Xs.T @ Xs + lam * len(y) * P
     return np.linalg.solve(A, Xs.T @ y), lam
 
 
