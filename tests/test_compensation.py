@@ -93,6 +93,27 @@ def test_regressor_learned_on_one_log_cuts_the_error_on_another_trajectory(paylo
     assert len(kept & {"joint1.iyy", "joint1.rotor inertia"}) == 1, kept
 
 
+def test_an_actuator_gain_error_is_learned_as_a_gain_not_spread_over_the_inertias():
+    """The plant delivers 0.85 and 0.9 of the command (nothing else differs): the residual is
+    ``(g - 1) tau``, and the regressor's gain terms take it (the ridge shrinks the
+    rigid-body correction, not the few per-joint terms), on another trajectory too."""
+    robot = fditk.load_robot("planar_2r")
+    gains = {"joint1": 0.85, "joint2": 0.9}
+    fit = ct_log(robot, duration=4.0, seed=1, gains=gains)
+    other = ct_log(robot, duration=4.0, seed=3, gains=gains)
+    gen = fditk.MomentumResidual(robot, K)
+    comp = ModelErrorCompensator(robot, K, terms="regressor")
+    comp.fit([(comp.regressors(fit.t, fit.q, fit.dq, fit.tau),
+               gen.run(fit.t, fit.q, fit.dq, fit.tau), fit.t > 5 / K)])
+    learned = {n: comp.theta_[k, 0] for k, n in enumerate(comp.names_) if n.endswith(".gain")}
+    for j, g in gains.items():
+        assert abs(learned[f"{j}.gain"] - (g - 1.0)) < 0.005, learned
+    r = gen.run(other.t, other.q, other.dq, other.tau)
+    rc = r - comp.predict(comp.regressors(other.t, other.q, other.dq, other.tau))
+    m = other.t > 5 / K
+    assert np.all(_rms(rc[m]) < 0.05 * _rms(r[m]))
+
+
 def test_detect_log_with_the_regressor_compensation(payload_logs):
     robot, fit, other = payload_logs
     plain = detect_log(robot, other, nominal=fit, gain=K, margin=1.5)
