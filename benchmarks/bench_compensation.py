@@ -5,7 +5,8 @@ each run's pulse-free residual compensated with a fit on the *other four* (leave
 
 Printed per set of terms: the RMS and the peak of the compensated residual per joint, pooled
 over the five hold-outs (samples after the observer's start-up ``10/min(K, K2)`` s and outside
-the perturbation windows of ``bench_detect_real.windows``), and the fit's columns kept.
+the perturbation windows of ``bench_detect_real.windows``), the fit's columns kept, and how
+much of what is left repeats from run to run (:func:`repeatability`).
 
 With ``--arm`` also the simulated UR5 of ``bench_detect_real.py --arm``, learned on one
 nominal log and predicted on other trajectories.
@@ -38,30 +39,57 @@ OBSERVERS = ((5.0, 10.0), (20.0, 40.0))
 
 
 def held_out(robot, runs, K, K2, opts):
-    """``(rms, peak, kept)``: pooled over the hold-outs, per joint [N m]; columns kept by the
-    last fit (None for the joint's own terms)."""
+    """``(rms, peak, kept, r, repeat)``: RMS and peak of the compensated residual pooled over
+    the hold-outs, per joint [N m]; columns kept by the last fit (None for the joint's own
+    terms); the uncompensated pulse-free residual, stacked; :func:`repeatability` of what
+    the compensation leaves and of the uncompensated residual."""
     gen = FilteredMomentumResidual(robot, K, K2)
     c0 = ModelErrorCompensator(robot, K, K2, **opts)
-    parts = {}
+    parts, times = {}, {}
     for k in runs:
         log, pert = P.load_run(robot, k)
+        times[k] = log.t
         keep = log.t > log.t[0] + 10.0 / min(K, K2)
         for a, b in B.windows(log, pert, robot.joint_names):
             keep &= ~((log.t >= a) & (log.t <= b))
         parts[k] = (c0.regressors(log.t, log.q, log.dq, log.tau),
                     gen.run(log.t, log.q, log.dq, log.tau), keep)
-    out = []
+    out, left = [], {}
     c = None
     for k in runs:
         c = ModelErrorCompensator(robot, K, K2, **opts).fit(
             [parts[o] for o in runs if o != k])
         Phi, r, keep = parts[k]
         out.append((r - c.predict(Phi))[keep])
+        left[k] = (times[k], np.where(keep[:, None], r - c.predict(Phi), np.nan))
     e = np.vstack(out)
     kept = getattr(c, "kept_", None)
+    raw = {k: (times[k], np.where(parts[k][2][:, None], parts[k][1], np.nan)) for k in runs}
     return (np.sqrt(np.mean(e ** 2, axis=0)), np.max(np.abs(e), axis=0),
             None if kept is None else int(kept.sum()), np.vstack([parts[k][1][parts[k][2]]
-                                                                   for k in runs]))
+                                                                   for k in runs]),
+            repeatability(left), repeatability(raw))
+
+
+def repeatability(left, dt=0.002):
+    """Per joint, the median over the runs of the correlation of a run's compensated residual
+    with the mean of the other runs' (the runs follow the same swing-up: time from each
+    run's start), on a common ``dt`` grid; ``left``: run -> ``(t, r)`` with NaN outside the
+    pulse-free samples.  Near 1: an error every run has (a model error the others can
+    teach); near 0: one that does not repeat."""
+    t_end = min(t[-1] - t[0] for t, _ in left.values())
+    grid = np.arange(0.0, t_end, dt)
+    on = {k: np.column_stack([np.interp(grid, t - t[0], x[:, j], left=np.nan, right=np.nan)
+                              for j in range(x.shape[1])]) for k, (t, x) in left.items()}
+    rho = []
+    for k in on:
+        others = np.mean([on[o] for o in on if o != k], axis=0)     # NaN where any is
+        row = []
+        for j in range(others.shape[1]):
+            m = np.isfinite(on[k][:, j]) & np.isfinite(others[:, j])
+            row.append(np.corrcoef(on[k][m, j], others[m, j])[0, 1])
+        rho.append(row)
+    return np.median(np.array(rho), axis=0)
 
 
 def main(runs=P.RUNS):
@@ -71,22 +99,24 @@ def main(runs=P.RUNS):
     print(f"real pendubot runs {list(runs)}: compensated pulse-free residual, each run with the "
           f"error learned on the others [N m]")
     print(f"{'observer':12s} {'terms':22s} {'RMS ' + j1:>11s} {'RMS ' + j2:>11s} "
-          f"{'peak ' + j1:>11s} {'peak ' + j2:>11s} {'columns':>7s}")
+          f"{'peak ' + j1:>11s} {'peak ' + j2:>11s} {'columns':>7s} {'repeat ' + j1:>13s} "
+          f"{'repeat ' + j2:>13s}")
     out = {}
     for K, K2 in OBSERVERS:
         obs = f"K={K:g},K2={K2:g}"
         first = True
         for name, opts in TERMS.items():
-            rms, peak, kept, r = held_out(robot, runs, K, K2, opts)
+            rms, peak, kept, r, rep, rep0 = held_out(robot, runs, K, K2, opts)
             if first:
                 r0, p0 = np.sqrt(np.mean(r ** 2, axis=0)), np.max(np.abs(r), axis=0)
                 print(f"{obs:12s} {'none':22s} {r0[0]:11.3f} {r0[1]:11.3f} {p0[0]:11.3f} "
-                      f"{p0[1]:11.3f} {'-':>7s}")
+                      f"{p0[1]:11.3f} {'-':>7s} {rep0[0]:13.2f} {rep0[1]:13.2f}")
                 out[(K, K2, "none")] = (r0, p0)
                 first = False
-            out[(K, K2, name)] = (rms, peak)
+            out[(K, K2, name)] = (rms, peak, rep)
             print(f"{obs:12s} {name:22s} {rms[0]:11.3f} {rms[1]:11.3f} {peak[0]:11.3f} "
-                  f"{peak[1]:11.3f} {'-' if kept is None else kept:>7}")
+                  f"{peak[1]:11.3f} {'-' if kept is None else kept:>7} {rep[0]:13.2f} "
+                  f"{rep[1]:13.2f}")
     print(f"total time {time.perf_counter() - t0:.1f} s")
     return out
 

@@ -131,8 +131,9 @@ def test_pendubot_regressor_compensation_on_held_out_runs():
 
     P.DATA = data
     robot = P.identified_robot(data)
-    rms0, peak0, _, r = BC.held_out(robot, P.RUNS, 5.0, 10.0, dict(terms="joint"))
-    rms1, peak1, kept, _ = BC.held_out(robot, P.RUNS, 5.0, 10.0, dict(terms="regressor"))
+    rms0, peak0, _, r, _, _ = BC.held_out(robot, P.RUNS, 5.0, 10.0, dict(terms="joint"))
+    rms1, peak1, kept, _, _, _ = BC.held_out(robot, P.RUNS, 5.0, 10.0,
+                                             dict(terms="regressor"))
     nominal = np.sqrt(np.mean(r ** 2, axis=0))
     assert np.all(rms1 < 0.8 * rms0) and np.all(rms0 < nominal), (nominal, rms0, rms1)
     assert np.all(peak1 < 0.9 * peak0), (peak0, peak1)
