@@ -74,10 +74,13 @@ def library_table(robot, data, logs=None, title="identified model, real runs"):
     return out
 
 
-def pulse_table(robot, data, sim=None, title="identified model, real runs"):
+def pulse_table(robot, data, sim=None, title="identified model, real runs", compensate=None):
     """Table 2 (module docstring); with ``sim`` (run -> log) the model's error is that of
     those logs (the pulses' signature on the residual, ``H pert``, does not depend on the
-    state: the residual is linear in the torque)."""
+    state: the residual is linear in the torque).  With ``compensate`` (a
+    :class:`~fditk.fdi.ModelErrorCompensator` ``terms``) the monitored run's error is what
+    the compensation learned on the other runs leaves, and the other runs' errors (whose AR
+    model whitens it) are cross-fitted among themselves."""
     gen = MomentumResidual(robot, GAIN)
     Phi = NormalDist().cdf
     raw = {}
@@ -95,6 +98,9 @@ def pulse_table(robot, data, sim=None, title="identified model, real runs"):
         for a, b in _windows(robot, log, pert):
             keep &= ~((tg >= a) & (tg <= b))
         raw[k] = (tg, n, r - n, pg, keep)
+    errs = {k: {o: raw[o][1] for o in P.RUNS} for k in P.RUNS}
+    if compensate:
+        errs = _compensated(robot, data, gen, compensate)
     print(f"\n{title}, per pulse (K = {GAIN:g} 1/s, AR({ORDER}) of the other runs, h for 1 false "
           "alarm/min by Rice's formula; 'oracle': the true local level of the error):")
     print(f"{'run':>3s} {'joint':>6s} {'peak':>6s} {'d 100ms':>7s} {'h':>5s} {'P':>6s} "
@@ -105,18 +111,19 @@ def pulse_table(robot, data, sim=None, title="identified model, real runs"):
     for k in P.RUNS:
         tg, n, s, pg, keep = raw[k]
         for i, j in enumerate(robot.joint_names):
-            a, sig = fit_ar([(raw[o][1][:, i], raw[o][4]) for o in P.RUNS if o != k], ORDER)
+            err = errs[k]
+            a, sig = fit_ar([(err[o][:, i], raw[o][4]) for o in P.RUNS if o != k], ORDER)
             # held-out innovation level of the other runs (each with the AR of the rest)
             e_all = []
             for o in P.RUNS:
                 if o == k:
                     continue
-                ao, _ = fit_ar([(raw[m][1][:, i], raw[m][4]) for m in P.RUNS if m not in (k, o)], ORDER)
-                eo = whiten(raw[o][1][:, i], ao, 1.0)
+                ao, _ = fit_ar([(err[m][:, i], raw[m][4]) for m in P.RUNS if m not in (k, o)], ORDER)
+                eo = whiten(err[o][:, i], ao, 1.0)
                 e_all.append(eo[raw[o][4] & (np.arange(len(eo)) >= ORDER)])
             sig_h = float(np.std(np.concatenate(e_all)))
             w = whiten(s[:, i], a, 1.0, from_rest=True)
-            e = whiten(n[:, i], a, 1.0)
+            e = whiten(err[k][:, i], a, 1.0)
             e[:ORDER] = 0.0
             local = np.convolve(e ** 2, np.ones(101) / 101, mode="same")    # +-0.1 s
             for f in P.schedule_of(tg, pg, robot.joint_names):
@@ -148,6 +155,33 @@ def pulse_table(robot, data, sim=None, title="identified model, real runs"):
     return tot, npulse
 
 
+def _compensated(robot, data, gen, terms):
+    """``errs[k][o]``: run ``o``'s gridded model error when run ``k`` is monitored, after
+    the compensation (``pulse_table``)."""
+    from dataclasses import replace
+
+    from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
+
+    comp = ModelErrorCompensator(robot, GAIN, None, terms=terms)
+    parts, grids = {}, {}
+    for k, (log, pert) in data.items():
+        t = np.asarray(log.t, float)
+        keep = t > t[0] + 5.0 / GAIN
+        for a, b in _windows(robot, log, pert):
+            keep &= ~((t >= a) & (t <= b))
+        parts[k] = (comp.regressors(t, log.q, log.dq, log.tau),
+                    gen.run(t, log.q, log.dq, log.tau + pert), keep)
+        grids[k] = t
+    errs = {}
+    for k in P.RUNS:
+        others = [o for o in P.RUNS if o != k]
+        c = replace(comp).fit([parts[o] for o in others])
+        errs[k] = {k: _grid(grids[k], parts[k][1] - c.predict(parts[k][0]))[1]}
+        for o, x in zip(others, cross_fitted(comp, [parts[o] for o in others])):
+            errs[k][o] = _grid(grids[o], x)[1]
+    return errs
+
+
 def main():
     t0 = time.perf_counter()
     robot = P.identified_robot()
@@ -156,6 +190,9 @@ def main():
         warnings.simplefilter("ignore")
         library_table(robot, data)
         pulse_table(robot, data)
+        pulse_table(robot, data, compensate="regressor",
+                    title="identified model + its error re-identified on the other runs "
+                          "(--compensate regressor)")
         sim = {k: P.perfect_model_run(robot, data[k][0]) for k in P.RUNS}
         title = ("perfect model, 14-bit encoders, backward-difference velocities (the "
                  "sensors' floor)")
