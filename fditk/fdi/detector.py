@@ -5,12 +5,27 @@ the contact link and force).
 * **Events**: joints whose detections start within ``group_window`` of each other
   form one event (thresholds and the ``T_set`` / ``T_reset`` filtering: see
   :mod:`fditk.fdi.thresholds`).
-* **Classification**: one joint: an actuator fault on it (the residual is decoupled).
-  Several joints at once: a collision, on the link of the deepest joint involved
-  when that link's Jacobian explains the residual (``r ≈ J_c^T F_c``); the force
-  is estimated at the assumed contact point (the link's centre of mass by default:
-  a link's origin lies on its own joint axis, where a force makes no torque on that
-  joint; or ``contact_points``); otherwise ``unknown``.
+* **Classification** (:meth:`FaultDetector.classify`): the residual the event *added*,
+  ``dr`` = its mean around the peak minus its mean just before the onset, is compared
+  with every hypothesis that can produce it.  An actuator fault on joint ``j`` adds
+  ``a e_j`` (the momentum residual is decoupled); a collision on link ``L`` adds
+  ``J_c(q)^T F`` with ``J_c`` the Jacobian of the assumed contact point (the link's
+  centre of mass by default: a link's origin lies on its own joint axis, where a force
+  makes no torque on that joint; or ``contact_points``).  The joints that did not cross
+  their thresholds still hold information: their ``dr`` is below threshold but, for a
+  collision, not zero.  Each hypothesis gets its Bayesian evidence (the marginal
+  likelihood of ``dr`` with a Gaussian prior on ``a`` or ``F`` whose scale is fitted, and
+  ``dr``'s error the nominal residual's spread per joint).  The evidence pays for every
+  direction a hypothesis could have put torque in but the data show none (Occam's factor),
+  so an actuator fault on ``j`` is not outvoted by a collision whose force would have to
+  point exactly where it makes torque on ``j`` alone.  Hypotheses within a Bayes factor of
+  :data:`AMBIGUOUS_BAYES_FACTOR` of the best cannot be told apart: the event says so
+  (``Event.ambiguous``, ``Event.named`` = "actuator fault on J or collision on L"), its
+  ``kind`` being the simplest of them (an actuator fault before a collision, an inner link
+  before an outer one).  Some of these ambiguities are structural: on a UR5 a force on
+  ``shoulder_link`` can only make torque on ``shoulder_pan_joint``, exactly as that joint's
+  actuator does, so no data can tell them apart; on a 2R arm, neither can an actuator fault
+  on joint 1 and a collision on link 1 (:mod:`fditk.fdi.isolability` says so too).
 """
 from __future__ import annotations
 
@@ -32,7 +47,12 @@ from fditk.model.robots import Robot
 # Thresholds, calibrate_thresholds, hysteresis and NominalDataWarning stay importable from
 # here (fditk.fdi.detector) for existing code; their home is fditk.fdi.thresholds.
 __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hysteresis",
-           "NominalDataWarning"]
+           "NominalDataWarning", "AMBIGUOUS_BAYES_FACTOR"]
+
+#: Hypotheses whose evidence is within this factor of the best one's are reported as "A or
+#: B": 10 is "strong evidence" on Jeffreys' scale (Kass & Raftery 1995: 3-20 "positive",
+#: > 20 "strong"); below it, the data do not decide.
+AMBIGUOUS_BAYES_FACTOR = 10.0
 
 
 @dataclass
@@ -70,6 +90,19 @@ class Event:
         Spread (one standard deviation) of the force estimate, world axes [N].
     via : {"threshold", "cusum"}
         What declared the event first.
+    hypotheses : list of dict or None
+        Every explanation considered, best first: ``{"kind": "actuator", "joint"}`` or
+        ``{"kind": "collision", "link"}``, with ``"log_evidence"`` (natural log of the
+        marginal likelihood of the added residual), ``"probability"`` (posterior, equal
+        priors over the hypotheses that explain it), ``"fit_error"`` (largest misfit of
+        the added residual, in threshold units) and ``"explains"`` (misfit below 1 on
+        every joint).
+    ambiguous : bool
+        More than one hypothesis explains the event within a Bayes factor of
+        :data:`AMBIGUOUS_BAYES_FACTOR`: the data cannot decide between them.
+    torque : list of float or None
+        ``dr``, the residual the event added (its mean around the peak minus its mean
+        before the onset), per joint [N m]: what the classification explains.
     """
 
     start: float
@@ -87,6 +120,37 @@ class Event:
     alternatives: list = field(default_factory=list)
     force_sd: list | None = None
     via: str = "threshold"
+    hypotheses: list | None = None
+    ambiguous: bool = False
+    torque: list | None = None
+
+    @property
+    def named(self) -> str:
+        """The event in words, with what it cannot be told apart from: ``"actuator fault
+        on joint1"``, ``"collision on link2 or link3"``, ``"actuator fault on joint1 or
+        collision on link1"``."""
+        if self.kind == "actuator":
+            first = f"actuator fault on {', '.join(self.joints)}"
+        elif self.kind == "collision":
+            first = f"collision on {self.link}"
+        else:
+            return self.kind
+        if not self.ambiguous or not self.hypotheses:
+            return first if self.kind == "actuator" else f"collision on {self.link_text}"
+        plausible = [h for h in self.hypotheses if h.get("plausible")]
+        acts = [h["joint"] for h in plausible if h["kind"] == "actuator"
+                and [h["joint"]] != self.joints]
+        links = [h["link"] for h in plausible if h["kind"] == "collision"
+                 and h["link"] != self.link]
+        parts = [first]
+        if self.kind == "collision":
+            parts[0] = " or ".join([first] + links)
+            links = []
+        if acts:
+            parts.append("actuator fault on " + " or ".join(acts))
+        if links:
+            parts.append("collision on " + " or ".join(links))
+        return " or ".join(parts)
 
     @property
     def link_text(self) -> str | None:
@@ -103,7 +167,10 @@ class Event:
                 "level": self.level, "peak_time": self.peak_time,
                 # added with issue 15
                 "candidates": self.candidates, "alternatives": list(self.alternatives),
-                "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via}
+                "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via,
+                # added with issue 15, round 4
+                "hypotheses": self.hypotheses, "ambiguous": self.ambiguous,
+                "named": self.named, "torque": self.torque}
 
 
 class FaultDetector:
@@ -264,66 +331,149 @@ class FaultDetector:
                 ev.level = "collision" if any(abs(peak[j]) > c[j] for j in peak) else "contact"
             kpk = seg.start + int(np.argmax(np.linalg.norm(r[seg] / thr_t[seg], axis=1)))
             ev.peak_time = float(t[kpk])
-            if len(idx) > 1 and q is not None:
-                self._classify_collision(ev, idx, r[seg], q[seg], thr_t[seg])
+            if q is not None:
+                self.classify(ev, idx, t, r, q, thr_t, k0, kpk, seg)
             events.append(ev)
         events.sort(key=lambda e: e.start)
         return events
 
-    def _classify_collision(self, ev, idx, r, q, thr_t=None):
-        """Classify a several-joint event as a collision, name the contact link and rank
-        the candidates.
+    def _error_scale(self):
+        """Per joint, the spread [N m] of the residual's error on fault-free data: the
+        nominal residual's robust standard deviation (``thresholds.noise``, model error
+        included), never below the joint's floor (the actuator's torque resolution); a
+        third of the threshold when the thresholds hold no noise estimate."""
+        T = self.thresholds
+        joints = self.robot.joint_names
+        thr = T.array(joints)
+        noise = T.noise or {}
+        floors = T.floors or {}
+        s = np.array([noise.get(j, np.nan) for j in joints], float)
+        s = np.where(np.isfinite(s) & (s > 0), s, thr / 3.0)
+        fl = np.array([floors.get(j) or (T.floor or 0.0) for j in joints], float)
+        return np.maximum(s, np.maximum(fl, 1e-12))
 
-        From the deepest joint involved outwards, the first link whose Jacobian explains the
-        whole residual vector at its peak to within the thresholds (``|r - J^T F| <
-        threshold`` on every joint, F fitted in threshold units) is the contact link.  Every
-        link from the deepest joint outwards is ranked by that misfit
-        (``Event.candidates``); the other links that also explain it are
-        ``Event.alternatives`` ("link 2 or link 3": on this configuration their Jacobians
-        cannot tell them apart).  The force is the least-squares ``F`` at the peak; its
-        spread ``Event.force_sd`` [N] the standard deviation of the per-sample estimates
-        over the event's samples above threshold, combined with the noise of ``r``
+    def _added_residual(self, t, r, start, kpk):
+        """``dr`` [N m]: the mean residual within half an observer time constant of the
+        peak ``kpk`` minus its mean over a window ending three time constants before the
+        first crossing ``start`` (the fault began up to that long before the residual
+        crossed; the model's slowly varying error of the moment is what the baseline
+        removes).  The time constant is ``1/K`` = the start-up / 5 (0.02 s if unknown)."""
+        tau_obs = (self.thresholds.startup or 0.1) / 5.0
+        dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        m = max(int(round(0.5 * tau_obs / dt)), 0)
+        pk = r[max(kpk - m, 0):kpk + m + 1].mean(axis=0)
+        t_end = t[start] - 3.0 * tau_obs
+        width = max(2.0 * tau_obs, 10 * dt)
+        base = (t >= t_end - width) & (t < t_end)
+        b = r[base].mean(axis=0) if base.any() else np.zeros(r.shape[1])
+        return pk - b
+
+    def classify(self, ev, idx, t, r, q, thr_t, start, kpk, seg):
+        """Name the cause of an event: an actuator fault on one of its joints, or a
+        collision on a link (with the force), saying "A or B" when the data cannot decide.
+
+        Hypotheses: an actuator fault on each joint of the event (added residual ``a e_j``);
+        a collision on each link from the deepest joint of the event outwards (``J_c^T F``
+        at the peak's configuration; links further in make no torque on that joint).  With
+        ``y = W dr`` the added residual in units of each joint's nominal error spread
+        ``s`` (:meth:`_error_scale`) and ``B = W A`` the hypothesis' whitened design
+        (``A = e_j`` or ``J_c^T``), the evidence is
+
+            log p(y | H) = max_sigma log N(y; 0, I + sigma^2 B B^T),
+
+        the marginal likelihood with a Gaussian prior of scale ``sigma`` on ``a`` or ``F``
+        (type-II maximum likelihood).  Unlike the least-squares misfit it charges
+        ``1/2 log(1 + sigma^2 d_k^2)`` for every direction ``k`` (singular value ``d_k`` of
+        ``B``) the hypothesis could have used: a collision whose force would have to point
+        exactly where it makes torque on one joint alone loses against that joint's
+        actuator by about the signal-to-noise ratio, unless the other joints' sub-threshold
+        residual shows the torque the collision made.  A hypothesis *explains* the event
+        when its least-squares misfit is below the threshold on every joint.  The best of
+        those by evidence wins; those within :data:`AMBIGUOUS_BAYES_FACTOR` of it are
+        *plausible*; with more than one, the event is ``ambiguous`` and its ``kind`` is
+        the simplest plausible one (an actuator fault, else the innermost link), the other
+        links its ``alternatives``.  Nothing explains a several-joint event: ``unknown``.
+
+        The force is the least-squares ``F`` with ``J_c^T F = dr``; its spread
+        ``force_sd`` [N] the standard deviation of the per-sample estimates over the
+        event's samples above threshold, combined with the noise of ``r``
         (``thresholds.noise``) propagated through ``(J J^T)^-1 J``.
         """
         joints = self.robot.joint_names
-        thr_c = self.thresholds.array(joints)
-        if thr_t is None:
-            thr_t = np.broadcast_to(thr_c, r.shape)
+        dr = self._added_residual(t, r, start, kpk)
+        s = self._error_scale()
+        y = dr / s
+        thr = thr_t[kpk]
         deepest = max(idx)
-        z = np.linalg.norm(r / thr_t, axis=1)
-        k = int(np.argmax(z))
-        thr = thr_t[k]
-        rk = r[k] / thr
-        best = None
-        ranked = []
+        hyps = []
+        for i in idx:
+            A = np.zeros((len(joints), 1))
+            A[i, 0] = 1.0
+            hyps.append({"kind": "actuator", "joint": joints[i], "A": A, "order": (0, i)})
         seen = set()
         for jj in range(deepest, self.robot.nv):
             link = body_frame_of_joint(self.robot, joints[jj])
             if link in seen:
                 continue
             seen.add(link)
-            J = np.array(self._jacobian_fn(link)(q[k]))          # (3, nv)
-            A = J.T / thr[:, None]
-            F, *_ = np.linalg.lstsq(A, rk, rcond=None)
-            err = float(np.abs(rk - A @ F).max())
-            ranked.append((link, err))
-            if best is None and err < 1.0:
-                best = (link, F, err)
-        if best is None:
-            best = min(((lk, None, e) for lk, e in ranked), key=lambda x: x[2])
-        link, _, err = best
-        J = np.array(self._jacobian_fn(link)(q[k]))
-        # the force: plain least squares on the torques (the weighting served the test)
-        F, *_ = np.linalg.lstsq(J.T, r[k], rcond=None)
-        ev.fit = float(np.linalg.norm(r[k] - J.T @ F) / max(np.linalg.norm(r[k]), 1e-12))
-        ranked.sort(key=lambda x: x[1])
-        ev.candidates = [{"link": lk, "fit_error": e, "explains": e < 1.0} for lk, e in ranked]
-        if err < 1.0:
+            J = np.array(self._jacobian_fn(link)(q[kpk]))          # (3, nv)
+            hyps.append({"kind": "collision", "link": link, "A": J.T, "order": (1, jj)})
+        for h in hyps:
+            A = h.pop("A")
+            x, *_ = np.linalg.lstsq(A / s[:, None], y, rcond=None)
+            h["fit_error"] = float(np.max(np.abs(dr - A @ x) / thr))
+            h["explains"] = h["fit_error"] < 1.0
+            h["log_evidence"] = _log_evidence(y, A / s[:, None])
+            h["_x"] = x
+        ok = [h for h in hyps if h["explains"]]
+        ref = max((h["log_evidence"] for h in ok), default=None)
+        if ok:
+            z = np.array([h["log_evidence"] for h in ok]) - ref
+            p = np.exp(z) / np.exp(z).sum()
+            for h, pi in zip(ok, p):
+                h["probability"] = float(pi)
+        for h in hyps:
+            h.setdefault("probability", 0.0)
+            h["plausible"] = bool(h["explains"] and
+                                  h["log_evidence"] >= ref - np.log(AMBIGUOUS_BAYES_FACTOR))
+        plausible = sorted((h for h in hyps if h["plausible"]), key=lambda h: h["order"])
+        ev.torque = [float(x) for x in dr]
+        ev.ambiguous = len(plausible) > 1
+        colls = [h for h in hyps if h["kind"] == "collision"]
+        # collision candidates, ranked by evidence among those that explain the residual
+        colls_rank = sorted(colls, key=lambda h: (not h["explains"], -h["log_evidence"]))
+        ev.candidates = [{"link": h["link"], "fit_error": h["fit_error"],
+                          "explains": h["explains"], "log_evidence": h["log_evidence"]}
+                         for h in colls_rank]
+        if plausible:
+            chosen = plausible[0]
+        elif len(idx) == 1:
+            chosen = hyps[0]                  # one joint, nothing fits: its actuator
+        else:
+            chosen = None
+        if chosen is None or chosen["kind"] == "actuator":
+            ev.kind = "unknown" if chosen is None else "actuator"
+        else:
+            link = chosen["link"]
+            J = np.array(self._jacobian_fn(link)(q[kpk]))
+            F, *_ = np.linalg.lstsq(J.T, dr, rcond=None)
             ev.kind = "collision"
             ev.link = link
             ev.force = [float(x) for x in F]
-            ev.alternatives = [lk for lk, e in ranked if e < 1.0 and lk != link]
-            ev.force_sd = self._force_spread(link, r, q, z)
+            ev.alternatives = [h["link"] for h in plausible
+                               if h["kind"] == "collision" and h["link"] != link]
+            z = np.linalg.norm(r[seg] / thr_t[seg], axis=1)
+            ev.force_sd = self._force_spread(link, r[seg], q[seg], z)
+        # the relative misfit of the best collision (several joints: the former Event.fit)
+        best_c = next((h for h in colls_rank), None)
+        if best_c is not None and len(idx) > 1:
+            J = np.array(self._jacobian_fn(best_c["link"])(q[kpk]))
+            F, *_ = np.linalg.lstsq(J.T, dr, rcond=None)
+            ev.fit = float(np.linalg.norm(dr - J.T @ F) / max(np.linalg.norm(dr), 1e-12))
+        for h in hyps:
+            h.pop("_x", None)
+            h.pop("order", None)
+        ev.hypotheses = sorted(hyps, key=lambda h: (not h["explains"], -h["log_evidence"]))
 
     def _force_spread(self, link, r, q, z):
         """Standard deviation [N] of the force over the event (see _classify_collision)."""
@@ -342,3 +492,26 @@ class FaultDetector:
             var_noise = np.maximum(var_noise, (P ** 2) @ noise ** 2)
         spread = np.std(Fs, axis=0) if len(Fs) > 1 else np.zeros(3)
         return [float(x) for x in np.sqrt(spread ** 2 + var_noise)]
+
+
+def _log_evidence(y, B):
+    """``max_sigma log N(y; 0, I + sigma^2 B B^T)`` (natural log), by the SVD of ``B``.
+
+    With ``B = U D V^T``, ``c = U^T y``: ``log N = -1/2 (n log 2 pi + sum_k log(1 +
+    sigma^2 d_k^2) + |y|^2 - sum_k c_k^2 sigma^2 d_k^2 / (1 + sigma^2 d_k^2))``, maximised
+    over ``sigma^2 >= 0`` on a log grid (the maximum is flat: the grid's step, 1.3x in
+    ``sigma^2``, changes it by far less than the Bayes factors that matter).
+    """
+    U, d, _ = np.linalg.svd(B, full_matrices=False)
+    keep = d > 1e-9 * max(d.max(initial=0.0), 1e-300)
+    d, U = d[keep], U[:, keep]
+    c2 = (U.T @ y) ** 2
+    yy = float(y @ y)
+    n = y.size
+    const = -0.5 * (n * np.log(2 * np.pi) + yy)
+    if d.size == 0:
+        return float(const)
+    s2 = np.concatenate([[0.0], np.logspace(-6, 10, 150) / d.max() ** 2])
+    g = s2[:, None] * d[None, :] ** 2
+    ll = const - 0.5 * (np.log1p(g).sum(1) - (c2[None, :] * g / (1 + g)).sum(1))
+    return float(ll.max())
