@@ -224,9 +224,30 @@ ARM_DESIGNS = {
 }
 
 
+def applied_torque(model, log, fault, thr_t):
+    """Per joint, the largest ``|J_c(q)^T F|`` [N m] the collision ``fault`` made during its
+    window (``J_c`` of the link's default contact point, where the plant applies it): what
+    there was to detect; and the largest ratio of it to the threshold of the moment
+    (``thr_t``, ``(n, nv)`` N m)."""
+    from fditk.model.contact import contact_jacobian
+
+    Jc = contact_jacobian(model, fault["link"])
+    on = (log.t >= fault["start"]) & (log.t < fault["end"])
+    F = np.asarray(fault["value"], float)
+    tq = np.abs([np.array(Jc(q)).T @ F for q in log.q[on]])
+    return tq.max(axis=0), (tq / thr_t[on]).max(axis=0)
+
+
 def arm_table(force=40.0, seed=0):
-    """Collisions on each link of a simulated UR5 (Pinocchio aba, measurement noise of
-    ``fault_log``), the model's inertias 15 % off and its friction missing."""
+    """Collisions on each link of a simulated UR5 (measurement noise of ``fault_log``), the
+    model's inertias 15 % off and its friction missing.
+
+    Beside each case: ``torque``, the largest ``|J_c^T F|`` the force made on any joint
+    (and which), and ``/thr`` the largest ratio of that joint's torque to its threshold of
+    the moment: a collision whose torque stays below the thresholds is missed by physics, not by
+    the detector.  ``named``: the event's ``named`` text, "A or B" when the residual cannot
+    tell them apart (a force on ``shoulder_link`` makes torque on ``shoulder_pan_joint``
+    only, exactly as its actuator would: always ambiguous)."""
     from fditk.model.contact import body_frame_of_joint
     from fditk_models.faults import fault_log
 
@@ -234,10 +255,12 @@ def arm_table(force=40.0, seed=0):
     rng = np.random.default_rng(seed)
     nominal, _ = fault_log(plant, [], duration=6.0, rate=500.0, rng=100, amplitude=0.4)
     links = [body_frame_of_joint(model, j) for j in model.joint_names]
+    short = {j: f"J{k + 1}" for k, j in enumerate(model.joint_names)}
     print(f"\nsimulated UR5 (6 joints): inertias +15 %, unmodelled viscous friction 0.5 N m s/rad, "
           f"noise of fault_log; a {force:g} N collision (0.4 s) on each link")
-    print(f"{'design':14s} {'link':16s} {'detected':>8s} {'delay':>8s} {'named':>24s} "
-          f"{'false al.':>9s}")
+    print(f"{'design':12s} {'link':15s} {'torque':>10s} {'/thr':>5s} {'detected':>8s} "
+          f"{'delay':>6s} {'named':58s} {'FA':>3s}")
+    out = []
     for name, opts in ARM_DESIGNS.items():
         for i, link in enumerate(links):
             d = rng.normal(size=3)
@@ -251,10 +274,17 @@ def arm_table(force=40.0, seed=0):
             s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
             rec = s["faults"][0]
             e = rec["event"]
-            named = "-" if e is None else (e["link_text"] or e["kind"])
+            tq, ratio = applied_torque(model, log, f, res.thr_t)
+            k = int(np.argmax(ratio))
+            named = "-" if e is None else e["named"]
             delay = "-" if rec["delay"] is None else f"{1e3 * rec['delay']:.0f}ms"
-            print(f"{name:14s} {link:16s} {str(rec['detected']):>8s} {delay:>8s} "
-                  f"{named[:24]:>24s} {s['false_alarms']:9d}")
+            print(f"{name:12s} {link:15s} {tq[k]:6.2f}@{short[model.joint_names[k]]} "
+                  f"{ratio[k]:5.1f} {str(rec['detected']):>8s} {delay:>6s} "
+                  f"{named[:58]:58s} {s['false_alarms']:3d}")
+            out.append({"design": name, "link": link, "detected": rec["detected"],
+                        "named": named, "isolated": rec["isolated"],
+                        "false_alarms": s["false_alarms"]})
+    return out
 
 
 if __name__ == "__main__":

@@ -332,7 +332,18 @@ class FaultDetector:
             kpk = seg.start + int(np.argmax(np.linalg.norm(r[seg] / thr_t[seg], axis=1)))
             ev.peak_time = float(t[kpk])
             if q is not None:
-                self.classify(ev, idx, t, r, q, thr_t, k0, kpk, seg)
+                # the residual the event added is read at its own joints' peak, before any
+                # other joint's residual crosses for a fault of its own (a later, separate
+                # fault must not be explained as part of this one)
+                later = [a2 for a2, _, i2 in onsets if i2 not in idx and a2 > k0]
+                k_cut = min([seg.stop] + later)
+                sub = slice(k0, max(k_cut, k0 + 1))
+                kc = k0 + int(np.argmax(np.linalg.norm(r[sub][:, idx] / thr_t[sub][:, idx],
+                                                       axis=1)))
+                # joints already in a fault of an earlier event: their residual belongs to
+                # it (and may change with it): left out of this event's classification
+                busy = [i2 for i2 in range(nv) if i2 not in idx and states[k0, i2]]
+                self.classify(ev, idx, t, r, q, thr_t, k0, kc, seg, exclude=busy)
             events.append(ev)
         events.sort(key=lambda e: e.start)
         return events
@@ -368,7 +379,7 @@ class FaultDetector:
         b = r[base].mean(axis=0) if base.any() else np.zeros(r.shape[1])
         return pk - b
 
-    def classify(self, ev, idx, t, r, q, thr_t, start, kpk, seg):
+    def classify(self, ev, idx, t, r, q, thr_t, start, kpk, seg, exclude=()):
         """Name the cause of an event: an actuator fault on one of its joints, or a
         collision on a link (with the force), saying "A or B" when the data cannot decide.
 
@@ -376,7 +387,10 @@ class FaultDetector:
         a collision on each link from the deepest joint of the event outwards (``J_c^T F``
         at the peak's configuration; links further in make no torque on that joint).  With
         ``y = W dr`` the added residual in units of each joint's nominal error spread
-        ``s`` (:meth:`_error_scale`) and ``B = W A`` the hypothesis' whitened design
+        ``s`` (``sqrt(2)`` x :meth:`_error_scale`: ``dr`` is a difference of two means; at
+        least the resolution 1e-3 x ``max |dr|``: the residual's discretisation leaks that
+        much of a large fault to the other joints) and
+        ``B = W A`` the hypothesis' whitened design
         (``A = e_j`` or ``J_c^T``), the evidence is
 
             log p(y | H) = max_sigma log N(y; 0, I + sigma^2 B B^T),
@@ -388,11 +402,14 @@ class FaultDetector:
         exactly where it makes torque on one joint alone loses against that joint's
         actuator by about the signal-to-noise ratio, unless the other joints' sub-threshold
         residual shows the torque the collision made.  A hypothesis *explains* the event
-        when its least-squares misfit is below the threshold on every joint.  The best of
+        when its least-squares misfit is, on every joint, below the threshold at the peak
+        or ``3 s``, whichever is larger.  The best of
         those by evidence wins; those within :data:`AMBIGUOUS_BAYES_FACTOR` of it are
         *plausible*; with more than one, the event is ``ambiguous`` and its ``kind`` is
         the simplest plausible one (an actuator fault, else the innermost link), the other
         links its ``alternatives``.  Nothing explains a several-joint event: ``unknown``.
+        Joints in ``exclude`` (in a fault of an earlier, still active event) are left out:
+        their residual is that event's.
 
         The force is the least-squares ``F`` with ``J_c^T F = dr``; its spread
         ``force_sd`` [N] the standard deviation of the per-sample estimates over the
@@ -401,9 +418,22 @@ class FaultDetector:
         """
         joints = self.robot.joint_names
         dr = self._added_residual(t, r, start, kpk)
-        s = self._error_scale()
-        y = dr / s
-        thr = thr_t[kpk]
+        # dr is a difference of two means of the residual: its error about sqrt(2) times
+        # the nominal spread; a misfit is explained below the threshold at the peak or
+        # three such standard deviations, whichever is larger (adaptive thresholds can dip
+        # far below the spread of a difference)
+        s = np.sqrt(2.0) * self._error_scale()
+        # nor is any joint's residual exact to better than the resolution (1e-3) times the
+        # largest torque the event added: the residual's discretisation leaks that much of
+        # a large fault between joints (a lost 500 N m actuator moves another joint's
+        # residual by ~0.2 N m on the 2R arm at 1 kHz)
+        eps = self.thresholds.resolution or 1e-3
+        use = np.ones(len(joints), bool)
+        use[list(exclude)] = False
+        s = np.sqrt(s ** 2 + (eps * np.abs(dr[use]).max()) ** 2)
+        w = use / s
+        y = w * dr
+        thr = np.maximum(thr_t[kpk], 3.0 * s)
         deepest = max(idx)
         hyps = []
         for i in idx:
@@ -420,10 +450,10 @@ class FaultDetector:
             hyps.append({"kind": "collision", "link": link, "A": J.T, "order": (1, jj)})
         for h in hyps:
             A = h.pop("A")
-            x, *_ = np.linalg.lstsq(A / s[:, None], y, rcond=None)
-            h["fit_error"] = float(np.max(np.abs(dr - A @ x) / thr))
+            x, *_ = np.linalg.lstsq(w[:, None] * A, y, rcond=None)
+            h["fit_error"] = float(np.max((np.abs(dr - A @ x) / thr)[use]))
             h["explains"] = h["fit_error"] < 1.0
-            h["log_evidence"] = _log_evidence(y, A / s[:, None])
+            h["log_evidence"] = _log_evidence(y[use], (w[:, None] * A)[use])
             h["_x"] = x
         ok = [h for h in hyps if h["explains"]]
         ref = max((h["log_evidence"] for h in ok), default=None)
@@ -456,7 +486,7 @@ class FaultDetector:
         else:
             link = chosen["link"]
             J = np.array(self._jacobian_fn(link)(q[kpk]))
-            F, *_ = np.linalg.lstsq(J.T, dr, rcond=None)
+            F, *_ = np.linalg.lstsq(J.T[use], dr[use], rcond=None)
             ev.kind = "collision"
             ev.link = link
             ev.force = [float(x) for x in F]
@@ -468,8 +498,9 @@ class FaultDetector:
         best_c = next((h for h in colls_rank), None)
         if best_c is not None and len(idx) > 1:
             J = np.array(self._jacobian_fn(best_c["link"])(q[kpk]))
-            F, *_ = np.linalg.lstsq(J.T, dr, rcond=None)
-            ev.fit = float(np.linalg.norm(dr - J.T @ F) / max(np.linalg.norm(dr), 1e-12))
+            F, *_ = np.linalg.lstsq(J.T[use], dr[use], rcond=None)
+            ev.fit = float(np.linalg.norm((dr - J.T @ F)[use])
+                           / max(np.linalg.norm(dr[use]), 1e-12))
         for h in hyps:
             h.pop("_x", None)
             h.pop("order", None)
