@@ -100,6 +100,9 @@ class Event:
     ambiguous : bool
         More than one hypothesis explains the event within a Bayes factor of
         :data:`AMBIGUOUS_BAYES_FACTOR`: the data cannot decide between them.
+    joint : str or None
+        An actuator fault's joint (the event's one joint, or the one joint whose actuator
+        explains a several-joint event whose other crossings are the residual's error).
     torque : list of float or None
         ``dr``, the residual the event added (its mean around the peak minus its mean
         before the onset), per joint [N m]: what the classification explains.
@@ -122,6 +125,7 @@ class Event:
     via: str = "threshold"
     hypotheses: list | None = None
     ambiguous: bool = False
+    joint: str | None = None
     torque: list | None = None
 
     @property
@@ -130,7 +134,7 @@ class Event:
         on joint1"``, ``"collision on link2 or link3"``, ``"actuator fault on joint1 or
         collision on link1"``."""
         if self.kind == "actuator":
-            first = f"actuator fault on {', '.join(self.joints)}"
+            first = f"actuator fault on {self.joint or ', '.join(self.joints)}"
         elif self.kind == "collision":
             first = f"collision on {self.link}"
         else:
@@ -138,8 +142,9 @@ class Event:
         if not self.ambiguous or not self.hypotheses:
             return first if self.kind == "actuator" else f"collision on {self.link_text}"
         plausible = [h for h in self.hypotheses if h.get("plausible")]
+        mine = self.joint or (self.joints[0] if len(self.joints) == 1 else None)
         acts = [h["joint"] for h in plausible if h["kind"] == "actuator"
-                and [h["joint"]] != self.joints]
+                and not (self.kind == "actuator" and h["joint"] == mine)]
         links = [h["link"] for h in plausible if h["kind"] == "collision"
                  and h["link"] != self.link]
         parts = [first]
@@ -170,7 +175,7 @@ class Event:
                 "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via,
                 # added with issue 15, round 4
                 "hypotheses": self.hypotheses, "ambiguous": self.ambiguous,
-                "named": self.named, "torque": self.torque}
+                "named": self.named, "torque": self.torque, "joint": self.joint}
 
 
 class FaultDetector:
@@ -427,7 +432,7 @@ class FaultDetector:
         # largest torque the event added: the residual's discretisation leaks that much of
         # a large fault between joints (a lost 500 N m actuator moves another joint's
         # residual by ~0.2 N m on the 2R arm at 1 kHz)
-        eps = self.thresholds.resolution or 1e-3
+        eps = 1e-3 if self.thresholds.resolution is None else self.thresholds.resolution
         use = np.ones(len(joints), bool)
         use[list(exclude)] = False
         s = np.sqrt(s ** 2 + (eps * np.abs(dr[use]).max()) ** 2)
@@ -483,6 +488,7 @@ class FaultDetector:
             chosen = None
         if chosen is None or chosen["kind"] == "actuator":
             ev.kind = "unknown" if chosen is None else "actuator"
+            ev.joint = None if chosen is None else chosen["joint"]
         else:
             link = chosen["link"]
             J = np.array(self._jacobian_fn(link)(q[kpk]))
