@@ -297,6 +297,8 @@ class FaultDetector:
             states.append(st)
             onsets += [(a, d, i) for a, d in on]
         states = np.array(states).T                # (n, nv)
+        # no joint in a fault, past the observer's start-up: the log's own fault-free part
+        quiet = ~states.any(axis=1) & ~(t < t[0] + (self.thresholds.startup or 0.0))
         onsets.sort(key=lambda x: x[1])
         events = []
         used = set()
@@ -340,15 +342,21 @@ class FaultDetector:
                 # the residual the event added is read at its own joints' peak, before any
                 # other joint's residual crosses for a fault of its own (a later, separate
                 # fault must not be explained as part of this one)
+                # and within four observer time constants of the crossing (a step's residual
+                # is at 98 % by then): the shorter the lag from the baseline, the less the
+                # model's error has drifted in between
                 later = [a2 for a2, _, i2 in onsets if i2 not in idx and a2 > k0]
-                k_cut = min([seg.stop] + later)
+                tau_obs = (self.thresholds.startup or 0.1) / 5.0
+                k4 = int(np.searchsorted(t, t[k0] + 4.0 * tau_obs)) + 1
+                k_cut = min([seg.stop, k4] + later)
                 sub = slice(k0, max(k_cut, k0 + 1))
                 kc = k0 + int(np.argmax(np.linalg.norm(r[sub][:, idx] / thr_t[sub][:, idx],
                                                        axis=1)))
                 # joints already in a fault of an earlier event: their residual belongs to
                 # it (and may change with it): left out of this event's classification
                 busy = [i2 for i2 in range(nv) if i2 not in idx and states[k0, i2]]
-                self.classify(ev, idx, t, r, q, thr_t, k0, kc, seg, exclude=busy)
+                self.classify(ev, idx, t, r, q, thr_t, k0, kc, seg, exclude=busy,
+                              quiet=quiet)
             events.append(ev)
         events.sort(key=lambda e: e.start)
         return events
@@ -368,23 +376,52 @@ class FaultDetector:
         fl = np.array([floors.get(j) or (T.floor or 0.0) for j in joints], float)
         return np.maximum(s, np.maximum(fl, 1e-12))
 
-    def _added_residual(self, t, r, start, kpk):
-        """``dr`` [N m]: the mean residual within half an observer time constant of the
-        peak ``kpk`` minus its mean over a window ending three time constants before the
-        first crossing ``start`` (the fault began up to that long before the residual
-        crossed; the model's slowly varying error of the moment is what the baseline
-        removes).  The time constant is ``1/K`` = the start-up / 5 (0.02 s if unknown)."""
+    def _added_residual(self, t, r, start, kpk, quiet=None):
+        """``(dr, s)`` [N m]: ``dr`` the mean residual within half an observer time
+        constant of the peak ``kpk`` minus its mean over a window ending three time
+        constants before the first crossing ``start`` (the fault began up to that long
+        before the residual crossed; the model's slowly varying error of the moment is what
+        the baseline removes); the time constant is ``1/K`` = the start-up / 5 (0.02 s if
+        unknown).  ``s`` per joint the spread of that same difference (same windows, same
+        lag) over the log's ``quiet`` samples (no joint in a fault state): the model's
+        error at the event's time scale, measured on the log itself (its standard
+        deviation, or its 95th percentile of ``|.|`` / 1.96 if larger, from at least 50
+        placements; else ``sqrt(2)`` x :meth:`_error_scale`); never below the joints'
+        floors."""
+        n, nv = r.shape
         tau_obs = (self.thresholds.startup or 0.1) / 5.0
-        dt = float(np.median(np.diff(t))) if len(t) > 1 else 1.0
+        dt = float(np.median(np.diff(t))) if n > 1 else 1.0
         m = max(int(round(0.5 * tau_obs / dt)), 0)
-        pk = r[max(kpk - m, 0):kpk + m + 1].mean(axis=0)
-        t_end = t[start] - 3.0 * tau_obs
-        width = max(2.0 * tau_obs, 10 * dt)
-        base = (t >= t_end - width) & (t < t_end)
-        b = r[base].mean(axis=0) if base.any() else np.zeros(r.shape[1])
-        return pk - b
+        p0, p1 = max(kpk - m, 0), min(kpk + m + 1, n)
+        pk = r[p0:p1].mean(axis=0)
+        b1 = int(np.searchsorted(t, t[start] - 3.0 * tau_obs))
+        wb = max(int(round(max(2.0 * tau_obs, 10 * dt) / dt)), 1)
+        b0 = max(b1 - wb, 0)
+        b = r[b0:b1].mean(axis=0) if b1 > b0 else np.zeros(nv)
+        dr = pk - b
+        fallback = np.sqrt(2.0) * self._error_scale()
+        if quiet is None or b1 <= b0:
+            return dr, fallback
+        # the same difference at every placement k (baseline [k, k + nb), peak [k + lag,
+        # k + lag + np_)) whose whole span is quiet
+        nb, np_, lag = b1 - b0, p1 - p0, p0 - b0
+        span = lag + np_
+        C = np.vstack([np.zeros(nv), np.cumsum(r, axis=0)])
+        bad = np.concatenate([[0], np.cumsum(~np.asarray(quiet, bool))])
+        k = np.arange(0, n - span + 1)
+        k = k[bad[k + span] - bad[k] == 0]
+        if k.size < 50:
+            return dr, fallback
+        D = (C[k + lag + np_] - C[k + lag]) / np_ - (C[k + nb] - C[k]) / nb
+        # not the median absolute deviation: the model's error is smooth and heavy-tailed
+        # (large in some motion phases), its spread is what a phase like the event's shows
+        sq = np.maximum(D.std(axis=0), np.quantile(np.abs(D), 0.95, axis=0) / 1.96)
+        T = self.thresholds
+        fl = np.array([(T.floors or {}).get(j) or (T.floor or 0.0)
+                       for j in self.robot.joint_names], float)
+        return dr, np.maximum(sq, np.maximum(fl, 1e-12))
 
-    def classify(self, ev, idx, t, r, q, thr_t, start, kpk, seg, exclude=()):
+    def classify(self, ev, idx, t, r, q, thr_t, start, kpk, seg, exclude=(), quiet=None):
         """Name the cause of an event: an actuator fault on one of its joints, or a
         collision on a link (with the force), saying "A or B" when the data cannot decide.
 
@@ -422,12 +459,10 @@ class FaultDetector:
         (``thresholds.noise``) propagated through ``(J J^T)^-1 J``.
         """
         joints = self.robot.joint_names
-        dr = self._added_residual(t, r, start, kpk)
-        # dr is a difference of two means of the residual: its error about sqrt(2) times
-        # the nominal spread; a misfit is explained below the threshold at the peak or
-        # three such standard deviations, whichever is larger (adaptive thresholds can dip
-        # far below the spread of a difference)
-        s = np.sqrt(2.0) * self._error_scale()
+        dr, s = self._added_residual(t, r, start, kpk, quiet)
+        # a misfit is explained below the threshold at the peak or three standard
+        # deviations of dr's error, whichever is larger (adaptive thresholds can dip far
+        # below the spread of a difference)
         # nor is any joint's residual exact to better than the resolution (1e-3) times the
         # largest torque the event added: the residual's discretisation leaks that much of
         # a large fault between joints (a lost 500 N m actuator moves another joint's
