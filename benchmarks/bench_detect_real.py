@@ -222,6 +222,10 @@ ARM_DESIGNS = {
     "full design": dict(gain=20.0, spike_window=5, filter_gain=40.0, adaptive=True,
                         reset_ratio=0.5, cusum=True),
 }
+#: rows re-classified with the model's stated accuracy (FaultDetector relative_error: the
+#: CAD inertias are known to within 15 %): name -> (design it reuses, relative error)
+ARM_RECLASSIFIED = {"full + 15 % model": ("full design", 0.15),
+                    "plain + 15 % model": ("plain K=50", 0.15)}
 
 
 def applied_torque(model, log, fault, thr_t):
@@ -242,12 +246,17 @@ def arm_table(force=40.0, seed=0):
     """Collisions on each link of a simulated UR5 (measurement noise of ``fault_log``), the
     model's inertias 15 % off and its friction missing.
 
-    Beside each case: ``torque``, the largest ``|J_c^T F|`` the force made on any joint
+    ``right``: the event's kind and link are the collision's; ``among``: the collision's
+    link is one the event names ("A or B or C").  Beside each case: ``torque``, the largest ``|J_c^T F|`` the force made on any joint
     (and which), and ``/thr`` the largest ratio of that joint's torque to its threshold of
     the moment: a collision whose torque stays below the thresholds is missed by physics, not by
     the detector.  ``named``: the event's ``named`` text, "A or B" when the residual cannot
     tell them apart (a force on ``shoulder_link`` makes torque on ``shoulder_pan_joint``
-    only, exactly as its actuator would: always ambiguous)."""
+    only, exactly as its actuator would: always ambiguous).  The ``+ 15 % model`` rows
+    classify the same residuals with :class:`~fditk.fdi.FaultDetector`'s
+    ``relative_error=0.15`` (the user knows the CAD inertias to within 15 %: a collision
+    that changes the motion moves the other joints' residuals by up to that fraction of
+    its torque).  Each link's force direction is drawn once, the same for every design."""
     from fditk.model.contact import body_frame_of_joint
     from fditk_models.faults import fault_log
 
@@ -258,12 +267,17 @@ def arm_table(force=40.0, seed=0):
     short = {j: f"J{k + 1}" for k, j in enumerate(model.joint_names)}
     print(f"\nsimulated UR5 (6 joints): inertias +15 %, unmodelled viscous friction 0.5 N m s/rad, "
           f"noise of fault_log; a {force:g} N collision (0.4 s) on each link")
-    print(f"{'design':12s} {'link':15s} {'torque':>10s} {'/thr':>5s} {'detected':>8s} "
-          f"{'delay':>6s} {'named':58s} {'FA':>3s}")
+    print(f"{'design':18s} {'link':15s} {'torque':>10s} {'/thr':>5s} {'detected':>8s} "
+          f"{'delay':>6s} {'right':>5s} {'among':>5s} {'FA':>3s}  named")
     out = []
-    for name, opts in ARM_DESIGNS.items():
+    forces = {link: rng.normal(size=3) for link in links}
+    for name, opts in {**ARM_DESIGNS, **ARM_RECLASSIFIED}.items():
+        eps = None
+        if name in ARM_RECLASSIFIED:
+            base, eps = opts
+            opts = ARM_DESIGNS[base]
         for i, link in enumerate(links):
-            d = rng.normal(size=3)
+            d = forces[link]
             f = {"type": "collision", "link": link, "start": 2.0, "end": 2.4,
                  "value": force * d / np.linalg.norm(d)}
             log, sched = fault_log(plant, [f], duration=4.0, rate=500.0, rng=200 + i,
@@ -271,6 +285,13 @@ def arm_table(force=40.0, seed=0):
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")
                 res = detect_log(model, log, nominal=nominal, margin=1.5, **opts)
+            if eps is not None:
+                # the same residual and thresholds; the events classified by a detector
+                # told how far off the model is
+                from fditk.fdi import FaultDetector
+
+                res.events = FaultDetector(model, res.thresholds, relative_error=eps).detect(
+                    log.t, res.r, log.q, log.dq, log.tau)
             s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
             rec = s["faults"][0]
             e = rec["event"]
@@ -278,11 +299,14 @@ def arm_table(force=40.0, seed=0):
             k = int(np.argmax(ratio))
             named = "-" if e is None else e["named"]
             delay = "-" if rec["delay"] is None else f"{1e3 * rec['delay']:.0f}ms"
-            print(f"{name:12s} {link:15s} {tq[k]:6.2f}@{short[model.joint_names[k]]} "
+            among = e is not None and any(h.get("link") == link and h["plausible"]
+                                          for h in e["hypotheses"] or [])
+            print(f"{name:18s} {link:15s} {tq[k]:6.2f}@{short[model.joint_names[k]]} "
                   f"{ratio[k]:5.1f} {str(rec['detected']):>8s} {delay:>6s} "
-                  f"{named[:58]:58s} {s['false_alarms']:3d}")
+                  f"{'yes' if rec['isolated'] else 'no':>5s} {'yes' if among else 'no':>5s} "
+                  f"{s['false_alarms']:3d}  {named}")
             out.append({"design": name, "link": link, "detected": rec["detected"],
-                        "named": named, "isolated": rec["isolated"],
+                        "named": named, "isolated": rec["isolated"], "among": among,
                         "false_alarms": s["false_alarms"]})
     return out
 

@@ -200,7 +200,13 @@ class FaultDetector:
         reported as ``Event.fit``.
     contact_points : dict link -> (3,) array, optional
         Assumed contact point in the link frame (default the link's centre of mass,
-        else its origin).
+        else its origin; off the joint axis, see :func:`fditk.model.contact.contact_point`).
+    relative_error : float, optional
+        How far off the model is, relative (e.g. 0.15 for CAD inertias within 15 %): an
+        event that adds a torque ``dr`` changes the motion, and the model's error then
+        moves every joint's residual by up to ``relative_error x max |dr|``, which the
+        classification allows for.  Default: the thresholds' torque resolution (1e-3),
+        the residual's own discretisation.  Finite, >= 0.
 
     Raises
     ------
@@ -211,7 +217,7 @@ class FaultDetector:
 
     def __init__(self, robot: Robot, thresholds: Thresholds, *, t_set: float = 0.02,
                  t_reset: float = 0.03, group_window: float = 0.1, collision_fit: float = 0.3,
-                 contact_points: dict | None = None):
+                 contact_points: dict | None = None, relative_error: float | None = None):
         self.robot = robot
         if not isinstance(thresholds, Thresholds):
             raise DetectionError(f"thresholds must be a Thresholds (calibrate_thresholds), got "
@@ -231,6 +237,9 @@ class FaultDetector:
                                          what="s: detections this close form one event")
         self.collision_fit = collision_fit
         self.contact_points = contact_points or {}
+        self.relative_error = (None if relative_error is None else check_number(
+            "relative_error", relative_error, low=0.0, example=0.15,
+            what="how far off the model is, relative"))
         self._jac = {}
 
     def _jacobian_fn(self, link):
@@ -342,16 +351,17 @@ class FaultDetector:
                 # the residual the event added is read at its own joints' peak, before any
                 # other joint's residual crosses for a fault of its own (a later, separate
                 # fault must not be explained as part of this one)
-                # and within four observer time constants of the crossing (a step's residual
-                # is at 98 % by then): the shorter the lag from the baseline, the less the
-                # model's error has drifted in between
+                # and within three observer time constants of the crossing (a step's
+                # residual is at 95 % by then): the shorter the lag from the baseline, the
+                # less the model's error and the configuration have drifted in between; the
+                # peak in units of the constant thresholds (adaptive ones dip and would
+                # pick the moment of a dip, not of the fault)
                 later = [a2 for a2, _, i2 in onsets if i2 not in idx and a2 > k0]
                 tau_obs = (self.thresholds.startup or 0.1) / 5.0
-                k4 = int(np.searchsorted(t, t[k0] + 4.0 * tau_obs)) + 1
-                k_cut = min([seg.stop, k4] + later)
+                k3 = int(np.searchsorted(t, t[k0] + 3.0 * tau_obs)) + 1
+                k_cut = min([seg.stop, k3] + later)
                 sub = slice(k0, max(k_cut, k0 + 1))
-                kc = k0 + int(np.argmax(np.linalg.norm(r[sub][:, idx] / thr_t[sub][:, idx],
-                                                       axis=1)))
+                kc = k0 + int(np.argmax(np.linalg.norm(r[sub][:, idx] / thr[idx], axis=1)))
                 # joints already in a fault of an earlier event: their residual belongs to
                 # it (and may change with it): left out of this event's classification
                 busy = [i2 for i2 in range(nv) if i2 not in idx and states[k0, i2]]
@@ -467,7 +477,9 @@ class FaultDetector:
         # largest torque the event added: the residual's discretisation leaks that much of
         # a large fault between joints (a lost 500 N m actuator moves another joint's
         # residual by ~0.2 N m on the 2R arm at 1 kHz)
-        eps = 1e-3 if self.thresholds.resolution is None else self.thresholds.resolution
+        eps = self.relative_error
+        if eps is None:
+            eps = 1e-3 if self.thresholds.resolution is None else self.thresholds.resolution
         use = np.ones(len(joints), bool)
         use[list(exclude)] = False
         s = np.sqrt(s ** 2 + (eps * np.abs(dr[use]).max()) ** 2)
