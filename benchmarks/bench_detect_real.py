@@ -224,8 +224,7 @@ ARM_DESIGNS = {
 }
 #: rows re-classified with the model's stated accuracy (FaultDetector relative_error: the
 #: CAD inertias are known to within 15 %): name -> (design it reuses, relative error)
-ARM_RECLASSIFIED = {"full + 15 % model": ("full design", 0.15),
-                    "plain + 15 % model": ("plain K=50", 0.15)}
+ARM_RECLASSIFIED = {"full + 15 % model": ("full design", 0.15)}
 
 
 def applied_torque(model, log, fault, thr_t):
@@ -252,8 +251,8 @@ def arm_table(force=40.0, seed=0):
     the moment: a collision whose torque stays below the thresholds is missed by physics, not by
     the detector.  ``named``: the event's ``named`` text, "A or B" when the residual cannot
     tell them apart (a force on ``shoulder_link`` makes torque on ``shoulder_pan_joint``
-    only, exactly as its actuator would: always ambiguous).  The ``+ 15 % model`` rows
-    classify the same residuals with :class:`~fditk.fdi.FaultDetector`'s
+    only, exactly as its actuator would: always ambiguous).  The ``+ 15 % model`` row
+    classifies the same residuals with :class:`~fditk.fdi.FaultDetector`'s
     ``relative_error=0.15`` (the user knows the CAD inertias to within 15 %: a collision
     that changes the motion moves the other joints' residuals by up to that fraction of
     its torque).  Each link's force direction is drawn once, the same for every design."""

@@ -30,7 +30,7 @@ from fditk.errors import NominalDataWarning
 from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable
 from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
 from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
-from fditk.fdi.detector import Event, FaultDetector
+from fditk.fdi.detector import AMBIGUOUS_BAYES_FACTOR, Event, FaultDetector
 from fditk.fdi.glr import PulseGLR, fit_ar, glr_statistic, pulse_signature, whiten
 from fditk.fdi.isolability import (
                                    LECTURE_2R_SIGNATURES,
@@ -57,4 +57,6 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            "threshold_features", "fit_envelope", "spike_filter", "cusum", "calibrate_cusum",
            "cusum_delay", "ModelErrorCompensator",
            # issue 15, second round
-           "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable"]
+           "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable",
+           # issue 15, round 4
+           "AMBIGUOUS_BAYES_FACTOR"]

@@ -386,7 +386,7 @@ class FaultDetector:
         fl = np.array([floors.get(j) or (T.floor or 0.0) for j in joints], float)
         return np.maximum(s, np.maximum(fl, 1e-12))
 
-    def _added_residual(self, t, r, start, kpk, quiet=None):
+    def _added_residual(self, t, r, start, kpk, quiet=None, thr_t=None):
         """``(dr, s)`` [N m]: ``dr`` the mean residual within half an observer time
         constant of the peak ``kpk`` minus its mean over a window ending three time
         constants before the first crossing ``start`` (the fault began up to that long
@@ -397,7 +397,11 @@ class FaultDetector:
         error at the event's time scale, measured on the log itself (its standard
         deviation, or its 95th percentile of ``|.|`` / 1.96 if larger, from at least 50
         placements; else ``sqrt(2)`` x :meth:`_error_scale`); never below the joints'
-        floors."""
+        floors.  With adaptive thresholds ``thr_t``, ``s`` also holds how much the
+        thresholds' envelope of the model's error (fitted on nominal data, in the filtered
+        ``|q̈|, |q̇|, |τ|``) moved between the two windows: the event changed the motion,
+        and the model's error with it, by up to that much (``|mean thr_t(peak) - mean
+        thr_t(baseline)| / margin``, added in quadrature)."""
         n, nv = r.shape
         tau_obs = (self.thresholds.startup or 0.1) / 5.0
         dt = float(np.median(np.diff(t))) if n > 1 else 1.0
@@ -409,7 +413,11 @@ class FaultDetector:
         b0 = max(b1 - wb, 0)
         b = r[b0:b1].mean(axis=0) if b1 > b0 else np.zeros(nv)
         dr = pk - b
-        fallback = np.sqrt(2.0) * self._error_scale()
+        moved = np.zeros(nv)
+        if thr_t is not None and self.thresholds.adaptive and b1 > b0:
+            moved = np.abs(thr_t[p0:p1].mean(axis=0) - thr_t[b0:b1].mean(axis=0)) / (
+                self.thresholds.margin or 1.0)
+        fallback = np.hypot(np.sqrt(2.0) * self._error_scale(), moved)
         if quiet is None or b1 <= b0:
             return dr, fallback
         # the same difference at every placement k (baseline [k, k + nb), peak [k + lag,
@@ -429,7 +437,7 @@ class FaultDetector:
         T = self.thresholds
         fl = np.array([(T.floors or {}).get(j) or (T.floor or 0.0)
                        for j in self.robot.joint_names], float)
-        return dr, np.maximum(sq, np.maximum(fl, 1e-12))
+        return dr, np.hypot(np.maximum(sq, np.maximum(fl, 1e-12)), moved)
 
     def classify(self, ev, idx, t, r, q, thr_t, start, kpk, seg, exclude=(), quiet=None):
         """Name the cause of an event: an actuator fault on one of its joints, or a
@@ -469,7 +477,7 @@ class FaultDetector:
         (``thresholds.noise``) propagated through ``(J J^T)^-1 J``.
         """
         joints = self.robot.joint_names
-        dr, s = self._added_residual(t, r, start, kpk, quiet)
+        dr, s = self._added_residual(t, r, start, kpk, quiet, thr_t)
         # a misfit is explained below the threshold at the peak or three standard
         # deviations of dr's error, whichever is larger (adaptive thresholds can dip far
         # below the spread of a difference)
