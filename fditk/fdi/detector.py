@@ -306,8 +306,17 @@ class FaultDetector:
             states.append(st)
             onsets += [(a, d, i) for a, d in on]
         states = np.array(states).T                # (n, nv)
-        # no joint in a fault, past the observer's start-up: the log's own fault-free part
-        quiet = ~states.any(axis=1) & ~(t < t[0] + (self.thresholds.startup or 0.0))
+        # no joint in a fault, nor within five observer time constants of one (the
+        # residual rises before it crosses and decays after it clears), past the start-up:
+        # the log's own fault-free part
+        busy = states.any(axis=1)
+        if n > 1 and busy.any():
+            w = int(np.ceil((self.thresholds.startup or 0.1) / float(np.median(np.diff(t)))))
+            c = np.concatenate([[0], np.cumsum(busy)])
+            lo = np.clip(np.arange(n) - w, 0, n)
+            hi = np.clip(np.arange(n) + w + 1, 0, n)
+            busy = c[hi] - c[lo] > 0
+        quiet = ~busy & ~(t < t[0] + (self.thresholds.startup or 0.0))
         onsets.sort(key=lambda x: x[1])
         events = []
         used = set()
@@ -393,10 +402,9 @@ class FaultDetector:
         before the residual crossed; the model's slowly varying error of the moment is what
         the baseline removes); the time constant is ``1/K`` = the start-up / 5 (0.02 s if
         unknown).  ``s`` per joint the spread of that same difference (same windows, same
-        lag) over the log's ``quiet`` samples (no joint in a fault state): the model's
-        error at the event's time scale, measured on the log itself (its standard
-        deviation, or its 95th percentile of ``|.|`` / 1.96 if larger, from at least 50
-        placements; else ``sqrt(2)`` x :meth:`_error_scale`); never below the joints'
+        lag) over the log's ``quiet`` samples (no joint in a fault state nor within 5/K of
+        one): the model's error at the event's time scale, measured on the log itself (the
+        95th percentile of ``|.|`` / 1.96, from at least 50 placements; else ``sqrt(2)`` x :meth:`_error_scale`); never below the joints'
         floors.  With adaptive thresholds ``thr_t``, ``s`` also holds how much the
         thresholds' envelope of the model's error (fitted on nominal data, in the filtered
         ``|q̈|, |q̇|, |τ|``) moved between the two windows: the event changed the motion,
@@ -432,8 +440,10 @@ class FaultDetector:
             return dr, fallback
         D = (C[k + lag + np_] - C[k + lag]) / np_ - (C[k + nb] - C[k]) / nb
         # not the median absolute deviation: the model's error is smooth and heavy-tailed
-        # (large in some motion phases), its spread is what a phase like the event's shows
-        sq = np.maximum(D.std(axis=0), np.quantile(np.abs(D), 0.95, axis=0) / 1.96)
+        # (large in some motion phases), its spread is what a phase like the event's shows;
+        # not the standard deviation either: a fault the detection missed or the tail of
+        # one would set it
+        sq = np.quantile(np.abs(D), 0.95, axis=0) / 1.96
         T = self.thresholds
         fl = np.array([(T.floors or {}).get(j) or (T.floor or 0.0)
                        for j in self.robot.joint_names], float)
