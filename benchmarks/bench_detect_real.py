@@ -255,7 +255,9 @@ def arm_table(force=40.0, seed=0):
     classifies the same residuals with :class:`~fditk.fdi.FaultDetector`'s
     ``relative_error=0.15`` (the user knows the CAD inertias to within 15 %: a collision
     that changes the motion moves the other joints' residuals by up to that fraction of
-    its torque).  Each link's force direction is drawn once, the same for every design."""
+    its torque).  Each link's force direction is drawn once, the same for every design;
+    ``shoulder_link*`` is the shoulder again with the force tangential at its contact point
+    (the most torque a force there can make, all of it on ``shoulder_pan_joint``)."""
     from fditk.model.contact import body_frame_of_joint
     from fditk_models.faults import fault_log
 
@@ -270,13 +272,22 @@ def arm_table(force=40.0, seed=0):
           f"{'delay':>6s} {'right':>5s} {'among':>5s} {'FA':>3s}  named")
     out = []
     forces = {link: rng.normal(size=3) for link in links}
+    # and shoulder_link again, the force tangential at its contact point when it starts
+    # (world x rotated by shoulder_pan_joint's angle then: the random draw above happens to
+    # point almost through the axis)
+    free, _ = fault_log(plant, [], duration=4.0, rate=500.0, rng=200, amplitude=0.4)
+    q1 = free.q[int(np.searchsorted(free.t, 2.0)), 0]
+    forces["shoulder_link*"] = np.array([np.cos(q1), np.sin(q1), 0.0])
+    cases = links[:1] + ["shoulder_link*"] + links[1:]
     for name, opts in {**ARM_DESIGNS, **ARM_RECLASSIFIED}.items():
         eps = None
         if name in ARM_RECLASSIFIED:
             base, eps = opts
             opts = ARM_DESIGNS[base]
-        for i, link in enumerate(links):
-            d = forces[link]
+        for label in cases:
+            link = label.rstrip("*")
+            i = links.index(link)
+            d = forces[label]
             f = {"type": "collision", "link": link, "start": 2.0, "end": 2.4,
                  "value": force * d / np.linalg.norm(d)}
             log, sched = fault_log(plant, [f], duration=4.0, rate=500.0, rng=200 + i,
@@ -300,11 +311,11 @@ def arm_table(force=40.0, seed=0):
             delay = "-" if rec["delay"] is None else f"{1e3 * rec['delay']:.0f}ms"
             among = e is not None and any(h.get("link") == link and h["plausible"]
                                           for h in e["hypotheses"] or [])
-            print(f"{name:18s} {link:15s} {tq[k]:6.2f}@{short[model.joint_names[k]]} "
+            print(f"{name:18s} {label:15s} {tq[k]:6.2f}@{short[model.joint_names[k]]} "
                   f"{ratio[k]:5.1f} {str(rec['detected']):>8s} {delay:>6s} "
                   f"{'yes' if rec['isolated'] else 'no':>5s} {'yes' if among else 'no':>5s} "
                   f"{s['false_alarms']:3d}  {named}")
-            out.append({"design": name, "link": link, "detected": rec["detected"],
+            out.append({"design": name, "link": label, "detected": rec["detected"],
                         "named": named, "isolated": rec["isolated"], "among": among,
                         "false_alarms": s["false_alarms"]})
     return out
