@@ -161,13 +161,12 @@ def test_a_collision_where_several_joints_respond_is_named_right(ur5):
     assert ur5[2].thresholds.values["shoulder_pan_joint"] > 1.0
     assert ev.kind == "collision" and ev.link == link and not ev.ambiguous, ev.to_dict()
     # the torque the event added is what Pinocchio's force made, within 10 % of its size
-    k = int(np.argmin(np.abs(t - ev.peak_time)))
-    true = point_jacobian(robot, link, p, q[k]).T @ F
+    Jk = point_jacobian(robot, link, p, q[int(np.argmin(np.abs(t - ev.peak_time)))])
+    true = Jk.T @ F
     assert np.abs(np.array(ev.torque) - true).max() < 0.1 * np.abs(true).max(), (ev.torque,
                                                                                  true)
     # and the force estimate makes that torque
-    Jk = point_jacobian(robot, link, p, q[int(np.argmin(np.abs(t - ev.peak_time)))])
-    assert np.abs(Jk.T @ np.array(ev.force) - true)[:2].max() < 0.1 * np.abs(true).max()
+    assert np.abs(Jk.T @ np.array(ev.force) - true).max() < 0.1 * np.abs(true).max()
 
 
 def test_a_collision_on_the_shoulder_is_ambiguous_not_a_confident_actuator_fault(ur5):

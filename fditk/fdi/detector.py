@@ -181,9 +181,11 @@ class Event:
 class FaultDetector:
     """Detect faults and collisions on a robot's momentum residual and classify them.
 
-    Classification (not structural isolability, see :mod:`fditk.fdi.isolability`): an
-    event on one joint is an actuator fault; one on several joints that a link's contact
-    Jacobian explains is a collision on that link, with the force.
+    Classification (not structural isolability, see :mod:`fditk.fdi.isolability`): each
+    event's added residual on every joint, crossed or not, is explained by an actuator
+    fault on one of its joints or a collision on a link (``J_c^T F``, with the force), the
+    hypotheses ranked by their evidence; "A or B" when the data cannot decide
+    (:meth:`classify`).
 
     Parameters
     ----------
@@ -196,8 +198,8 @@ class FaultDetector:
     collision_fit : float
         Stored but not used (kept so that existing calls work): a several-joint event is a
         collision on a link when ``|r - J^T F|`` is below the threshold on every joint
-        (see ``_classify_collision``); the relative error ``|r - J^T F| / |r|`` is
-        reported as ``Event.fit``.
+        (see :meth:`classify`); the relative error ``|r - J^T F| / |r|`` is reported as
+        ``Event.fit``.
     contact_points : dict link -> (3,) array, optional
         Assumed contact point in the link frame (default the link's centre of mass,
         else its origin; off the joint axis, see :func:`fditk.model.contact.contact_point`).
@@ -404,8 +406,8 @@ class FaultDetector:
         unknown).  ``s`` per joint the spread of that same difference (same windows, same
         lag) over the log's ``quiet`` samples (no joint in a fault state nor within 5/K of
         one): the model's error at the event's time scale, measured on the log itself (the
-        95th percentile of ``|.|`` / 1.96, from at least 50 placements; else ``sqrt(2)`` x :meth:`_error_scale`); never below the joints'
-        floors.  With adaptive thresholds ``thr_t``, ``s`` also holds how much the
+        95th percentile of ``|.|`` / 1.96, from at least 50 placements; else ``sqrt(2)``
+        x :meth:`_error_scale`); never below the joints' floors.  With adaptive thresholds ``thr_t``, ``s`` also holds how much the
         thresholds' envelope of the model's error (fitted on nominal data, in the filtered
         ``|q̈|, |q̇|, |τ|``) moved between the two windows: the event changed the motion,
         and the model's error with it, by up to that much (``|mean thr_t(peak) - mean
@@ -456,11 +458,12 @@ class FaultDetector:
         Hypotheses: an actuator fault on each joint of the event (added residual ``a e_j``);
         a collision on each link from the deepest joint of the event outwards (``J_c^T F``
         at the peak's configuration; links further in make no torque on that joint).  With
-        ``y = W dr`` the added residual in units of each joint's nominal error spread
-        ``s`` (``sqrt(2)`` x :meth:`_error_scale`: ``dr`` is a difference of two means; at
-        least the resolution 1e-3 x ``max |dr|``: the residual's discretisation leaks that
-        much of a large fault to the other joints) and
-        ``B = W A`` the hypothesis' whitened design
+        ``y = W dr`` the added residual (:meth:`_added_residual`) in units of its error's
+        spread ``s`` per joint (measured on the log's quiet part at the event's lag, plus
+        what the adaptive thresholds say the model's error moved with the motion; in
+        quadrature, ``relative_error`` x ``max |dr|``: a fault changes the motion and the
+        model's error with it, and the residual's discretisation leaks ~1e-3 of a large
+        fault to the other joints) and ``B = W A`` the hypothesis' whitened design
         (``A = e_j`` or ``J_c^T``), the evidence is
 
             log p(y | H) = max_sigma log N(y; 0, I + sigma^2 B B^T),
@@ -488,13 +491,10 @@ class FaultDetector:
         """
         joints = self.robot.joint_names
         dr, s = self._added_residual(t, r, start, kpk, quiet, thr_t)
-        # a misfit is explained below the threshold at the peak or three standard
-        # deviations of dr's error, whichever is larger (adaptive thresholds can dip far
-        # below the spread of a difference)
-        # nor is any joint's residual exact to better than the resolution (1e-3) times the
-        # largest torque the event added: the residual's discretisation leaks that much of
-        # a large fault between joints (a lost 500 N m actuator moves another joint's
-        # residual by ~0.2 N m on the 2R arm at 1 kHz)
+        # no joint's residual is exact to better than relative_error (default the
+        # resolution, 1e-3) times the largest torque the event added: the residual's
+        # discretisation leaks that much of a large fault between joints (a lost 500 N m
+        # actuator moves another joint's residual by ~0.2 N m on the 2R arm at 1 kHz)
         eps = self.relative_error
         if eps is None:
             eps = 1e-3 if self.thresholds.resolution is None else self.thresholds.resolution
@@ -503,6 +503,9 @@ class FaultDetector:
         s = np.sqrt(s ** 2 + (eps * np.abs(dr[use]).max()) ** 2)
         w = use / s
         y = w * dr
+        # a misfit is explained below the threshold at the peak or three standard
+        # deviations of dr's error, whichever is larger (adaptive thresholds can dip far
+        # below the spread of a difference)
         thr = np.maximum(thr_t[kpk], 3.0 * s)
         deepest = max(idx)
         hyps = []
@@ -524,7 +527,6 @@ class FaultDetector:
             h["fit_error"] = float(np.max((np.abs(dr - A @ x) / thr)[use]))
             h["explains"] = h["fit_error"] < 1.0
             h["log_evidence"] = _log_evidence(y[use], (w[:, None] * A)[use])
-            h["_x"] = x
         ok = [h for h in hyps if h["explains"]]
         ref = max((h["log_evidence"] for h in ok), default=None)
         if ok:
@@ -573,12 +575,11 @@ class FaultDetector:
             ev.fit = float(np.linalg.norm((dr - J.T @ F)[use])
                            / max(np.linalg.norm(dr[use]), 1e-12))
         for h in hyps:
-            h.pop("_x", None)
             h.pop("order", None)
         ev.hypotheses = sorted(hyps, key=lambda h: (not h["explains"], -h["log_evidence"]))
 
     def _force_spread(self, link, r, q, z):
-        """Standard deviation [N] of the force over the event (see _classify_collision)."""
+        """Standard deviation [N] of the force over the event (see :meth:`classify`)."""
         fn = self._jacobian_fn(link)
         ks = np.flatnonzero(z > 1.0)
         if ks.size > 40:
