@@ -72,7 +72,9 @@ def _own_axis(robot: Robot, link: str):
         return None
     jm = m.joints[jid]
     jd = jm.createData()
-    jm.calc(jd, np.zeros(m.nq))
+    import pinocchio as pin
+
+    jm.calc(jd, pin.neutral(m))
     S = np.array(jd.S, float).reshape(6, -1)
     if S.shape[1] != 1 or np.linalg.norm(S[3:, 0]) < 1e-9:
         return None
