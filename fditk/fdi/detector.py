@@ -319,6 +319,7 @@ class FaultDetector:
             hi = np.clip(np.arange(n) + w + 1, 0, n)
             busy = c[hi] - c[lo] > 0
         quiet = ~busy & ~(t < t[0] + (self.thresholds.startup or 0.0))
+        quiet = _running_sums(r, quiet)            # once per log, not per event
         onsets.sort(key=lambda x: x[1])
         events = []
         used = set()
@@ -405,7 +406,7 @@ class FaultDetector:
         the baseline removes); the time constant is ``1/K`` = the start-up / 5 (0.02 s if
         unknown).  ``s`` per joint the spread of that same difference (same windows, same
         lag) over the log's ``quiet`` samples (no joint in a fault state nor within 5/K of
-        one): the model's error at the event's time scale, measured on the log itself (the
+        one; a boolean ``(n,)`` array, or its :func:`_running_sums`): the model's error at the event's time scale, measured on the log itself (the
         95th percentile of ``|.|`` / 1.96, from at least 50 placements; else ``sqrt(2)``
         x :meth:`_error_scale`); never below the joints' floors.  With adaptive thresholds ``thr_t``, ``s`` also holds how much the
         thresholds' envelope of the model's error (fitted on nominal data, in the filtered
@@ -434,8 +435,7 @@ class FaultDetector:
         # k + lag + np_)) whose whole span is quiet
         nb, np_, lag = b1 - b0, p1 - p0, p0 - b0
         span = lag + np_
-        C = np.vstack([np.zeros(nv), np.cumsum(r, axis=0)])
-        bad = np.concatenate([[0], np.cumsum(~np.asarray(quiet, bool))])
+        C, bad = quiet if isinstance(quiet, tuple) else _running_sums(r, quiet)
         k = np.arange(0, n - span + 1)
         k = k[bad[k + span] - bad[k] == 0]
         if k.size < 50:
@@ -595,6 +595,14 @@ class FaultDetector:
             var_noise = np.maximum(var_noise, (P ** 2) @ noise ** 2)
         spread = np.std(Fs, axis=0) if len(Fs) > 1 else np.zeros(3)
         return [float(x) for x in np.sqrt(spread ** 2 + var_noise)]
+
+
+def _running_sums(r, quiet):
+    """``(C, bad)``: running sums of ``r`` ``(n + 1, nv)`` and of the samples that are not
+    ``quiet`` ``(n + 1,)``, for window means and window checks in O(1) each."""
+    C = np.vstack([np.zeros(r.shape[1]), np.cumsum(r, axis=0)])
+    bad = np.concatenate([[0], np.cumsum(~np.asarray(quiet, bool))])
+    return C, bad
 
 
 def _log_evidence(y, B):
