@@ -183,6 +183,24 @@ def test_a_collision_on_the_shoulder_is_ambiguous_not_a_confident_actuator_fault
     # the two hypotheses are the same direction e_1: the same evidence
     ev_of = {h.get("joint") or h.get("link"): h["log_evidence"] for h in ev.hypotheses}
     assert ev_of["shoulder_pan_joint"] == pytest.approx(ev_of["shoulder_link"], abs=1e-6)
+    # the JSON keeps every earlier key and adds the new ones, all plain JSON
+    import json
+
+    d = json.loads(json.dumps(ev.to_dict(), allow_nan=False))
+    assert {"start", "end", "detected", "kind", "joints", "link", "peak", "force",
+            "fit_error", "level", "peak_time", "candidates", "alternatives", "link_text",
+            "force_sd", "via"} <= set(d)
+    assert d["ambiguous"] is True and d["named"] == ev.named and len(d["torque"]) == 6
+    assert abs(sum(h["probability"] for h in d["hypotheses"]) - 1.0) < 1e-9
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), "much"])
+def test_relative_error_must_be_a_number_at_least_zero(ur5, bad):
+    from fditk.errors import DetectionError
+
+    robot, _, det = ur5
+    with pytest.raises(DetectionError, match=r"relative_error=.*must be a finite number >= 0"):
+        FaultDetector(robot, det.thresholds, relative_error=bad)
 
 
 def test_log_evidence_is_the_maximised_gaussian_marginal_likelihood():
