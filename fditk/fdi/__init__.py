@@ -31,8 +31,8 @@ from fditk.errors import NominalDataWarning
 from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable
 from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
 from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
-from fditk.fdi.detector import Event, FaultDetector
 from fditk.fdi.bound import DetectabilityBound, bound_from_residuals, detectability_bound
+from fditk.fdi.detector import AMBIGUOUS_BAYES_FACTOR, Event, FaultDetector
 from fditk.fdi.glr import PulseGLR, fit_ar, glr_statistic, pulse_signature, whiten
 from fditk.fdi.isolability import (
                                    LECTURE_2R_SIGNATURES,
@@ -60,5 +60,6 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            "cusum_delay", "ModelErrorCompensator",
            # issue 15, second round
            "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable",
-           # issue 15, third round
-           "detectability_bound", "DetectabilityBound", "bound_from_residuals"]
+           # issue 15, round 4
+           "detectability_bound", "DetectabilityBound", "bound_from_residuals",
+           "AMBIGUOUS_BAYES_FACTOR"]

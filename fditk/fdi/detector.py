@@ -5,12 +5,27 @@ the contact link and force).
 * **Events**: joints whose detections start within ``group_window`` of each other
   form one event (thresholds and the ``T_set`` / ``T_reset`` filtering: see
   :mod:`fditk.fdi.thresholds`).
-* **Classification**: one joint: an actuator fault on it (the residual is decoupled).
-  Several joints at once: a collision, on the link of the deepest joint involved
-  when that link's Jacobian explains the residual (``r ≈ J_c^T F_c``); the force
-  is estimated at the assumed contact point (the link's centre of mass by default:
-  a link's origin lies on its own joint axis, where a force makes no torque on that
-  joint; or ``contact_points``); otherwise ``unknown``.
+* **Classification** (:meth:`FaultDetector.classify`): the residual the event *added*,
+  ``dr`` = its mean around the peak minus its mean just before the onset, is compared
+  with every hypothesis that can produce it.  An actuator fault on joint ``j`` adds
+  ``a e_j`` (the momentum residual is decoupled); a collision on link ``L`` adds
+  ``J_c(q)^T F`` with ``J_c`` the Jacobian of the assumed contact point (the link's
+  centre of mass by default: a link's origin lies on its own joint axis, where a force
+  makes no torque on that joint; or ``contact_points``).  The joints that did not cross
+  their thresholds still hold information: their ``dr`` is below threshold but, for a
+  collision, not zero.  Each hypothesis gets its Bayesian evidence (the marginal
+  likelihood of ``dr`` with a Gaussian prior on ``a`` or ``F`` whose scale is fitted, and
+  ``dr``'s error the nominal residual's spread per joint).  The evidence pays for every
+  direction a hypothesis could have put torque in but the data show none (Occam's factor),
+  so an actuator fault on ``j`` is not outvoted by a collision whose force would have to
+  point exactly where it makes torque on ``j`` alone.  Hypotheses within a Bayes factor of
+  :data:`AMBIGUOUS_BAYES_FACTOR` of the best cannot be told apart: the event says so
+  (``Event.ambiguous``, ``Event.named`` = "actuator fault on J or collision on L"), its
+  ``kind`` being the simplest of them (an actuator fault before a collision, an inner link
+  before an outer one).  Some of these ambiguities are structural: on a UR5 a force on
+  ``shoulder_link`` can only make torque on ``shoulder_pan_joint``, exactly as that joint's
+  actuator does, so no data can tell them apart; on a 2R arm, neither can an actuator fault
+  on joint 1 and a collision on link 1 (:mod:`fditk.fdi.isolability` says so too).
 """
 from __future__ import annotations
 
@@ -32,7 +47,12 @@ from fditk.model.robots import Robot
 # Thresholds, calibrate_thresholds, hysteresis and NominalDataWarning stay importable from
 # here (fditk.fdi.detector) for existing code; their home is fditk.fdi.thresholds.
 __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hysteresis",
-           "NominalDataWarning"]
+           "NominalDataWarning", "AMBIGUOUS_BAYES_FACTOR"]
+
+#: Hypotheses whose evidence is within this factor of the best one's are reported as "A or
+#: B": 10 is "strong evidence" on Jeffreys' scale (Kass & Raftery 1995: 3-20 "positive",
+#: > 20 "strong"); below it, the data do not decide.
+AMBIGUOUS_BAYES_FACTOR = 10.0
 
 
 @dataclass
@@ -70,6 +90,22 @@ class Event:
         Spread (one standard deviation) of the force estimate, world axes [N].
     via : {"threshold", "cusum"}
         What declared the event first.
+    hypotheses : list of dict or None
+        Every explanation considered, best first: ``{"kind": "actuator", "joint"}`` or
+        ``{"kind": "collision", "link"}``, with ``"log_evidence"`` (natural log of the
+        marginal likelihood of the added residual), ``"probability"`` (posterior, equal
+        priors over the hypotheses that explain it), ``"fit_error"`` (largest misfit of
+        the added residual, in threshold units) and ``"explains"`` (misfit below 1 on
+        every joint).
+    ambiguous : bool
+        More than one hypothesis explains the event within a Bayes factor of
+        :data:`AMBIGUOUS_BAYES_FACTOR`: the data cannot decide between them.
+    joint : str or None
+        An actuator fault's joint (the event's one joint, or the one joint whose actuator
+        explains a several-joint event whose other crossings are the residual's error).
+    torque : list of float or None
+        ``dr``, the residual the event added (its mean around the peak minus its mean
+        before the onset), per joint [N m]: what the classification explains.
     """
 
     start: float
@@ -87,6 +123,39 @@ class Event:
     alternatives: list = field(default_factory=list)
     force_sd: list | None = None
     via: str = "threshold"
+    hypotheses: list | None = None
+    ambiguous: bool = False
+    joint: str | None = None
+    torque: list | None = None
+
+    @property
+    def named(self) -> str:
+        """The event in words, with what it cannot be told apart from: ``"actuator fault
+        on joint1"``, ``"collision on link2 or link3"``, ``"actuator fault on joint1 or
+        collision on link1"``."""
+        if self.kind == "actuator":
+            first = f"actuator fault on {self.joint or ', '.join(self.joints)}"
+        elif self.kind == "collision":
+            first = f"collision on {self.link}"
+        else:
+            return self.kind
+        if not self.ambiguous or not self.hypotheses:
+            return first if self.kind == "actuator" else f"collision on {self.link_text}"
+        plausible = [h for h in self.hypotheses if h.get("plausible")]
+        mine = self.joint or (self.joints[0] if len(self.joints) == 1 else None)
+        acts = [h["joint"] for h in plausible if h["kind"] == "actuator"
+                and not (self.kind == "actuator" and h["joint"] == mine)]
+        links = [h["link"] for h in plausible if h["kind"] == "collision"
+                 and h["link"] != self.link]
+        parts = [first]
+        if self.kind == "collision":
+            parts[0] = " or ".join([first] + links)
+            links = []
+        if acts:
+            parts.append("actuator fault on " + " or ".join(acts))
+        if links:
+            parts.append("collision on " + " or ".join(links))
+        return " or ".join(parts)
 
     @property
     def link_text(self) -> str | None:
@@ -103,15 +172,20 @@ class Event:
                 "level": self.level, "peak_time": self.peak_time,
                 # added with issue 15
                 "candidates": self.candidates, "alternatives": list(self.alternatives),
-                "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via}
+                "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via,
+                # added with issue 15, round 4
+                "hypotheses": self.hypotheses, "ambiguous": self.ambiguous,
+                "named": self.named, "torque": self.torque, "joint": self.joint}
 
 
 class FaultDetector:
     """Detect faults and collisions on a robot's momentum residual and classify them.
 
-    Classification (not structural isolability, see :mod:`fditk.fdi.isolability`): an
-    event on one joint is an actuator fault; one on several joints that a link's contact
-    Jacobian explains is a collision on that link, with the force.
+    Classification (not structural isolability, see :mod:`fditk.fdi.isolability`): each
+    event's added residual on every joint, crossed or not, is explained by an actuator
+    fault on one of its joints or a collision on a link (``J_c^T F``, with the force), the
+    hypotheses ranked by their evidence; "A or B" when the data cannot decide
+    (:meth:`classify`).
 
     Parameters
     ----------
@@ -124,11 +198,17 @@ class FaultDetector:
     collision_fit : float
         Stored but not used (kept so that existing calls work): a several-joint event is a
         collision on a link when ``|r - J^T F|`` is below the threshold on every joint
-        (see ``_classify_collision``); the relative error ``|r - J^T F| / |r|`` is
-        reported as ``Event.fit``.
+        (see :meth:`classify`); the relative error ``|r - J^T F| / |r|`` is reported as
+        ``Event.fit``.
     contact_points : dict link -> (3,) array, optional
         Assumed contact point in the link frame (default the link's centre of mass,
-        else its origin).
+        else its origin; off the joint axis, see :func:`fditk.model.contact.contact_point`).
+    relative_error : float, optional
+        How far off the model is, relative (e.g. 0.15 for CAD inertias within 15 %): an
+        event that adds a torque ``dr`` changes the motion, and the model's error then
+        moves every joint's residual by up to ``relative_error x max |dr|``, which the
+        classification allows for.  Default: the thresholds' torque resolution (1e-3),
+        the residual's own discretisation.  Finite, >= 0.
 
     Raises
     ------
@@ -139,7 +219,7 @@ class FaultDetector:
 
     def __init__(self, robot: Robot, thresholds: Thresholds, *, t_set: float = 0.02,
                  t_reset: float = 0.03, group_window: float = 0.1, collision_fit: float = 0.3,
-                 contact_points: dict | None = None):
+                 contact_points: dict | None = None, relative_error: float | None = None):
         self.robot = robot
         if not isinstance(thresholds, Thresholds):
             raise DetectionError(f"thresholds must be a Thresholds (calibrate_thresholds), got "
@@ -159,6 +239,9 @@ class FaultDetector:
                                          what="s: detections this close form one event")
         self.collision_fit = collision_fit
         self.contact_points = contact_points or {}
+        self.relative_error = (None if relative_error is None else check_number(
+            "relative_error", relative_error, low=0.0, example=0.15,
+            what="how far off the model is, relative"))
         self._jac = {}
 
     def _jacobian_fn(self, link):
@@ -225,6 +308,18 @@ class FaultDetector:
             states.append(st)
             onsets += [(a, d, i) for a, d in on]
         states = np.array(states).T                # (n, nv)
+        # no joint in a fault, nor within five observer time constants of one (the
+        # residual rises before it crosses and decays after it clears), past the start-up:
+        # the log's own fault-free part
+        busy = states.any(axis=1)
+        if n > 1 and busy.any():
+            w = int(np.ceil((self.thresholds.startup or 0.1) / float(np.median(np.diff(t)))))
+            c = np.concatenate([[0], np.cumsum(busy)])
+            lo = np.clip(np.arange(n) - w, 0, n)
+            hi = np.clip(np.arange(n) + w + 1, 0, n)
+            busy = c[hi] - c[lo] > 0
+        quiet = ~busy & ~(t < t[0] + (self.thresholds.startup or 0.0))
+        quiet = _running_sums(r, quiet)            # once per log, not per event
         onsets.sort(key=lambda x: x[1])
         events = []
         used = set()
@@ -264,69 +359,227 @@ class FaultDetector:
                 ev.level = "collision" if any(abs(peak[j]) > c[j] for j in peak) else "contact"
             kpk = seg.start + int(np.argmax(np.linalg.norm(r[seg] / thr_t[seg], axis=1)))
             ev.peak_time = float(t[kpk])
-            if len(idx) > 1 and q is not None:
-                self._classify_collision(ev, idx, r[seg], q[seg], thr_t[seg])
+            if q is not None:
+                # the residual the event added is read at its own joints' peak, before any
+                # other joint's residual crosses for a fault of its own (a later, separate
+                # fault must not be explained as part of this one)
+                # and within three observer time constants of the crossing (a step's
+                # residual is at 95 % by then): the shorter the lag from the baseline, the
+                # less the model's error and the configuration have drifted in between; the
+                # peak in units of the constant thresholds (adaptive ones dip and would
+                # pick the moment of a dip, not of the fault)
+                later = [a2 for a2, _, i2 in onsets if i2 not in idx and a2 > k0]
+                tau_obs = (self.thresholds.startup or 0.1) / 5.0
+                k3 = int(np.searchsorted(t, t[k0] + 3.0 * tau_obs)) + 1
+                k_cut = min([seg.stop, k3] + later)
+                sub = slice(k0, max(k_cut, k0 + 1))
+                kc = k0 + int(np.argmax(np.linalg.norm(r[sub][:, idx] / thr[idx], axis=1)))
+                # joints already in a fault of an earlier event: their residual belongs to
+                # it (and may change with it): left out of this event's classification
+                busy = [i2 for i2 in range(nv) if i2 not in idx and states[k0, i2]]
+                self.classify(ev, idx, t, r, q, thr_t, k0, kc, seg, exclude=busy,
+                              quiet=quiet)
             events.append(ev)
         events.sort(key=lambda e: e.start)
         return events
 
-    def _classify_collision(self, ev, idx, r, q, thr_t=None):
-        """Classify a several-joint event as a collision, name the contact link and rank
-        the candidates.
+    def _error_scale(self):
+        """Per joint, the spread [N m] of the residual's error on fault-free data: the
+        nominal residual's robust standard deviation (``thresholds.noise``, model error
+        included), never below the joint's floor (the actuator's torque resolution); a
+        third of the threshold when the thresholds hold no noise estimate."""
+        T = self.thresholds
+        joints = self.robot.joint_names
+        thr = T.array(joints)
+        noise = T.noise or {}
+        floors = T.floors or {}
+        s = np.array([noise.get(j, np.nan) for j in joints], float)
+        s = np.where(np.isfinite(s) & (s > 0), s, thr / 3.0)
+        fl = np.array([floors.get(j) or (T.floor or 0.0) for j in joints], float)
+        return np.maximum(s, np.maximum(fl, 1e-12))
 
-        From the deepest joint involved outwards, the first link whose Jacobian explains the
-        whole residual vector at its peak to within the thresholds (``|r - J^T F| <
-        threshold`` on every joint, F fitted in threshold units) is the contact link.  Every
-        link from the deepest joint outwards is ranked by that misfit
-        (``Event.candidates``); the other links that also explain it are
-        ``Event.alternatives`` ("link 2 or link 3": on this configuration their Jacobians
-        cannot tell them apart).  The force is the least-squares ``F`` at the peak; its
-        spread ``Event.force_sd`` [N] the standard deviation of the per-sample estimates
-        over the event's samples above threshold, combined with the noise of ``r``
+    def _added_residual(self, t, r, start, kpk, quiet=None, thr_t=None):
+        """``(dr, s)`` [N m]: ``dr`` the mean residual within half an observer time
+        constant of the peak ``kpk`` minus its mean over a window ending three time
+        constants before the first crossing ``start`` (the fault began up to that long
+        before the residual crossed; the model's slowly varying error of the moment is what
+        the baseline removes); the time constant is ``1/K`` = the start-up / 5 (0.02 s if
+        unknown).  ``s`` per joint the spread of that same difference (same windows, same
+        lag) over the log's ``quiet`` samples (no joint in a fault state nor within 5/K of
+        one; a boolean ``(n,)`` array, or its :func:`_running_sums`): the model's error at the event's time scale, measured on the log itself (the
+        95th percentile of ``|.|`` / 1.96, from at least 50 placements; else ``sqrt(2)``
+        x :meth:`_error_scale`); never below the joints' floors.  With adaptive thresholds ``thr_t``, ``s`` also holds how much the
+        thresholds' envelope of the model's error (fitted on nominal data, in the filtered
+        ``|q̈|, |q̇|, |τ|``) moved between the two windows: the event changed the motion,
+        and the model's error with it, by up to that much (``|mean thr_t(peak) - mean
+        thr_t(baseline)| / margin``, added in quadrature)."""
+        n, nv = r.shape
+        tau_obs = (self.thresholds.startup or 0.1) / 5.0
+        dt = float(np.median(np.diff(t))) if n > 1 else 1.0
+        m = max(int(round(0.5 * tau_obs / dt)), 0)
+        p0, p1 = max(kpk - m, 0), min(kpk + m + 1, n)
+        pk = r[p0:p1].mean(axis=0)
+        b1 = int(np.searchsorted(t, t[start] - 3.0 * tau_obs))
+        wb = max(int(round(max(2.0 * tau_obs, 10 * dt) / dt)), 1)
+        b0 = max(b1 - wb, 0)
+        b = r[b0:b1].mean(axis=0) if b1 > b0 else np.zeros(nv)
+        dr = pk - b
+        moved = np.zeros(nv)
+        if thr_t is not None and self.thresholds.adaptive and b1 > b0:
+            moved = np.abs(thr_t[p0:p1].mean(axis=0) - thr_t[b0:b1].mean(axis=0)) / (
+                self.thresholds.margin or 1.0)
+        fallback = np.hypot(np.sqrt(2.0) * self._error_scale(), moved)
+        if quiet is None or b1 <= b0:
+            return dr, fallback
+        # the same difference at every placement k (baseline [k, k + nb), peak [k + lag,
+        # k + lag + np_)) whose whole span is quiet
+        nb, np_, lag = b1 - b0, p1 - p0, p0 - b0
+        span = lag + np_
+        C, bad = quiet if isinstance(quiet, tuple) else _running_sums(r, quiet)
+        k = np.arange(0, n - span + 1)
+        k = k[bad[k + span] - bad[k] == 0]
+        if k.size < 50:
+            return dr, fallback
+        D = (C[k + lag + np_] - C[k + lag]) / np_ - (C[k + nb] - C[k]) / nb
+        # not the median absolute deviation: the model's error is smooth and heavy-tailed
+        # (large in some motion phases), its spread is what a phase like the event's shows;
+        # not the standard deviation either: a fault the detection missed or the tail of
+        # one would set it
+        sq = np.quantile(np.abs(D), 0.95, axis=0) / 1.96
+        T = self.thresholds
+        fl = np.array([(T.floors or {}).get(j) or (T.floor or 0.0)
+                       for j in self.robot.joint_names], float)
+        return dr, np.hypot(np.maximum(sq, np.maximum(fl, 1e-12)), moved)
+
+    def classify(self, ev, idx, t, r, q, thr_t, start, kpk, seg, exclude=(), quiet=None):
+        """Name the cause of an event: an actuator fault on one of its joints, or a
+        collision on a link (with the force), saying "A or B" when the data cannot decide.
+
+        Hypotheses: an actuator fault on each joint of the event (added residual ``a e_j``);
+        a collision on each link from the deepest joint of the event outwards (``J_c^T F``
+        at the peak's configuration; links further in make no torque on that joint).  With
+        ``y = W dr`` the added residual (:meth:`_added_residual`) in units of its error's
+        spread ``s`` per joint (measured on the log's quiet part at the event's lag, plus
+        what the adaptive thresholds say the model's error moved with the motion; in
+        quadrature, ``relative_error`` x ``max |dr|``: a fault changes the motion and the
+        model's error with it, and the residual's discretisation leaks ~1e-3 of a large
+        fault to the other joints) and ``B = W A`` the hypothesis' whitened design
+        (``A = e_j`` or ``J_c^T``), the evidence is
+
+            log p(y | H) = max_sigma log N(y; 0, I + sigma^2 B B^T),
+
+        the marginal likelihood with a Gaussian prior of scale ``sigma`` on ``a`` or ``F``
+        (type-II maximum likelihood).  Unlike the least-squares misfit it charges
+        ``1/2 log(1 + sigma^2 d_k^2)`` for every direction ``k`` (singular value ``d_k`` of
+        ``B``) the hypothesis could have used: a collision whose force would have to point
+        exactly where it makes torque on one joint alone loses against that joint's
+        actuator by about the signal-to-noise ratio, unless the other joints' sub-threshold
+        residual shows the torque the collision made.  A hypothesis *explains* the event
+        when its least-squares misfit is, on every joint, below the threshold at the peak
+        or ``3 s``, whichever is larger.  The best of
+        those by evidence wins; those within :data:`AMBIGUOUS_BAYES_FACTOR` of it are
+        *plausible*; with more than one, the event is ``ambiguous`` and its ``kind`` is
+        the simplest plausible one (an actuator fault, else the innermost link), the other
+        links its ``alternatives``.  Nothing explains a several-joint event: ``unknown``.
+        Joints in ``exclude`` (in a fault of an earlier, still active event) are left out:
+        their residual is that event's.
+
+        The force is the least-squares ``F`` with ``J_c^T F = dr``; its spread
+        ``force_sd`` [N] the standard deviation of the per-sample estimates over the
+        event's samples above threshold, combined with the noise of ``r``
         (``thresholds.noise``) propagated through ``(J J^T)^-1 J``.
         """
         joints = self.robot.joint_names
-        thr_c = self.thresholds.array(joints)
-        if thr_t is None:
-            thr_t = np.broadcast_to(thr_c, r.shape)
+        dr, s = self._added_residual(t, r, start, kpk, quiet, thr_t)
+        # no joint's residual is exact to better than relative_error (default the
+        # resolution, 1e-3) times the largest torque the event added: the residual's
+        # discretisation leaks that much of a large fault between joints (a lost 500 N m
+        # actuator moves another joint's residual by ~0.2 N m on the 2R arm at 1 kHz)
+        eps = self.relative_error
+        if eps is None:
+            eps = 1e-3 if self.thresholds.resolution is None else self.thresholds.resolution
+        use = np.ones(len(joints), bool)
+        use[list(exclude)] = False
+        s = np.sqrt(s ** 2 + (eps * np.abs(dr[use]).max()) ** 2)
+        w = use / s
+        y = w * dr
+        # a misfit is explained below the threshold at the peak or three standard
+        # deviations of dr's error, whichever is larger (adaptive thresholds can dip far
+        # below the spread of a difference)
+        thr = np.maximum(thr_t[kpk], 3.0 * s)
         deepest = max(idx)
-        z = np.linalg.norm(r / thr_t, axis=1)
-        k = int(np.argmax(z))
-        thr = thr_t[k]
-        rk = r[k] / thr
-        best = None
-        ranked = []
+        hyps = []
+        for i in idx:
+            A = np.zeros((len(joints), 1))
+            A[i, 0] = 1.0
+            hyps.append({"kind": "actuator", "joint": joints[i], "A": A, "order": (0, i)})
         seen = set()
         for jj in range(deepest, self.robot.nv):
             link = body_frame_of_joint(self.robot, joints[jj])
             if link in seen:
                 continue
             seen.add(link)
-            J = np.array(self._jacobian_fn(link)(q[k]))          # (3, nv)
-            A = J.T / thr[:, None]
-            F, *_ = np.linalg.lstsq(A, rk, rcond=None)
-            err = float(np.abs(rk - A @ F).max())
-            ranked.append((link, err))
-            if best is None and err < 1.0:
-                best = (link, F, err)
-        if best is None:
-            best = min(((lk, None, e) for lk, e in ranked), key=lambda x: x[2])
-        link, _, err = best
-        J = np.array(self._jacobian_fn(link)(q[k]))
-        # the force: plain least squares on the torques (the weighting served the test)
-        F, *_ = np.linalg.lstsq(J.T, r[k], rcond=None)
-        ev.fit = float(np.linalg.norm(r[k] - J.T @ F) / max(np.linalg.norm(r[k]), 1e-12))
-        ranked.sort(key=lambda x: x[1])
-        ev.candidates = [{"link": lk, "fit_error": e, "explains": e < 1.0} for lk, e in ranked]
-        if err < 1.0:
+            J = np.array(self._jacobian_fn(link)(q[kpk]))          # (3, nv)
+            hyps.append({"kind": "collision", "link": link, "A": J.T, "order": (1, jj)})
+        for h in hyps:
+            A = h.pop("A")
+            x, *_ = np.linalg.lstsq(w[:, None] * A, y, rcond=None)
+            h["fit_error"] = float(np.max((np.abs(dr - A @ x) / thr)[use]))
+            h["explains"] = h["fit_error"] < 1.0
+            h["log_evidence"] = _log_evidence(y[use], (w[:, None] * A)[use])
+        ok = [h for h in hyps if h["explains"]]
+        ref = max((h["log_evidence"] for h in ok), default=None)
+        if ok:
+            z = np.array([h["log_evidence"] for h in ok]) - ref
+            p = np.exp(z) / np.exp(z).sum()
+            for h, pi in zip(ok, p):
+                h["probability"] = float(pi)
+        for h in hyps:
+            h.setdefault("probability", 0.0)
+            h["plausible"] = bool(h["explains"] and
+                                  h["log_evidence"] >= ref - np.log(AMBIGUOUS_BAYES_FACTOR))
+        plausible = sorted((h for h in hyps if h["plausible"]), key=lambda h: h["order"])
+        ev.torque = [float(x) for x in dr]
+        ev.ambiguous = len(plausible) > 1
+        colls = [h for h in hyps if h["kind"] == "collision"]
+        # collision candidates, ranked by evidence among those that explain the residual
+        colls_rank = sorted(colls, key=lambda h: (not h["explains"], -h["log_evidence"]))
+        ev.candidates = [{"link": h["link"], "fit_error": h["fit_error"],
+                          "explains": h["explains"], "log_evidence": h["log_evidence"]}
+                         for h in colls_rank]
+        if plausible:
+            chosen = plausible[0]
+        elif len(idx) == 1:
+            chosen = hyps[0]                  # one joint, nothing fits: its actuator
+        else:
+            chosen = None
+        if chosen is None or chosen["kind"] == "actuator":
+            ev.kind = "unknown" if chosen is None else "actuator"
+            ev.joint = None if chosen is None else chosen["joint"]
+        else:
+            link = chosen["link"]
+            J = np.array(self._jacobian_fn(link)(q[kpk]))
+            F, *_ = np.linalg.lstsq(J.T[use], dr[use], rcond=None)
             ev.kind = "collision"
             ev.link = link
             ev.force = [float(x) for x in F]
-            ev.alternatives = [lk for lk, e in ranked if e < 1.0 and lk != link]
-            ev.force_sd = self._force_spread(link, r, q, z)
+            ev.alternatives = [h["link"] for h in plausible
+                               if h["kind"] == "collision" and h["link"] != link]
+            z = np.linalg.norm(r[seg] / thr_t[seg], axis=1)
+            ev.force_sd = self._force_spread(link, r[seg], q[seg], z)
+        # the relative misfit of the best collision (several joints: the former Event.fit)
+        best_c = next((h for h in colls_rank), None)
+        if best_c is not None and len(idx) > 1:
+            J = np.array(self._jacobian_fn(best_c["link"])(q[kpk]))
+            F, *_ = np.linalg.lstsq(J.T[use], dr[use], rcond=None)
+            ev.fit = float(np.linalg.norm((dr - J.T @ F)[use])
+                           / max(np.linalg.norm(dr[use]), 1e-12))
+        for h in hyps:
+            h.pop("order", None)
+        ev.hypotheses = sorted(hyps, key=lambda h: (not h["explains"], -h["log_evidence"]))
 
     def _force_spread(self, link, r, q, z):
-        """Standard deviation [N] of the force over the event (see _classify_collision)."""
+        """Standard deviation [N] of the force over the event (see :meth:`classify`)."""
         fn = self._jacobian_fn(link)
         ks = np.flatnonzero(z > 1.0)
         if ks.size > 40:
@@ -342,3 +595,34 @@ class FaultDetector:
             var_noise = np.maximum(var_noise, (P ** 2) @ noise ** 2)
         spread = np.std(Fs, axis=0) if len(Fs) > 1 else np.zeros(3)
         return [float(x) for x in np.sqrt(spread ** 2 + var_noise)]
+
+
+def _running_sums(r, quiet):
+    """``(C, bad)``: running sums of ``r`` ``(n + 1, nv)`` and of the samples that are not
+    ``quiet`` ``(n + 1,)``, for window means and window checks in O(1) each."""
+    C = np.vstack([np.zeros(r.shape[1]), np.cumsum(r, axis=0)])
+    bad = np.concatenate([[0], np.cumsum(~np.asarray(quiet, bool))])
+    return C, bad
+
+
+def _log_evidence(y, B):
+    """``max_sigma log N(y; 0, I + sigma^2 B B^T)`` (natural log), by the SVD of ``B``.
+
+    With ``B = U D V^T``, ``c = U^T y``: ``log N = -1/2 (n log 2 pi + sum_k log(1 +
+    sigma^2 d_k^2) + |y|^2 - sum_k c_k^2 sigma^2 d_k^2 / (1 + sigma^2 d_k^2))``, maximised
+    over ``sigma^2 >= 0`` on a log grid (the maximum is flat: the grid's step, 1.3x in
+    ``sigma^2``, changes it by far less than the Bayes factors that matter).
+    """
+    U, d, _ = np.linalg.svd(B, full_matrices=False)
+    keep = d > 1e-9 * max(d.max(initial=0.0), 1e-300)
+    d, U = d[keep], U[:, keep]
+    c2 = (U.T @ y) ** 2
+    yy = float(y @ y)
+    n = y.size
+    const = -0.5 * (n * np.log(2 * np.pi) + yy)
+    if d.size == 0:
+        return float(const)
+    s2 = np.concatenate([[0.0], np.logspace(-6, 10, 150) / d.max() ** 2])
+    g = s2[:, None] * d[None, :] ** 2
+    ll = const - 0.5 * (np.log1p(g).sum(1) - (c2[None, :] * g / (1 + g)).sum(1))
+    return float(ll.max())
