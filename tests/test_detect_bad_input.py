@@ -151,7 +151,8 @@ def test_cli_lecture_example(tmp_path):
         assert "torque resolution" in made["why"] and "discretisation" in made["why"]
     assert d["nominal"]["resolution"] == 1e-3 and d["nominal"]["startup"] == pytest.approx(0.1)
     assert "set by" in p.stdout and "floor on joint1: " in p.stdout and "floor on joint2: " in p.stdout
-    assert "collision" not in p.stdout
+    assert "collision joints" not in p.stdout          # no event is a collision (kind)
+    assert "actuator  joints joint1 (actuator fault on joint1 or collision on link1" in p.stdout
     assert _sha([log, LECTURE_LOG]) == before
 
 

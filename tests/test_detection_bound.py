@@ -2,9 +2,9 @@
 
 Anchors: Gaussian noise of known colour (the bound's ``d`` and ``A_90`` checked by Monte
 Carlo with the known-onset matched filter it describes; Rice's threshold checked by counting
-up-crossings), a plant simulated with Pinocchio's ``aba`` (``fault_log``), where a plain
-constant threshold is an achievable detector the bound must not be worse than, and the real
-pendubot runs.
+up-crossings), simulated logs with measurement noise (``fault_log``: the bound is about the
+error's statistics, not the dynamics), where a plain constant threshold is an achievable
+detector the bound must not be worse than, and the real pendubot runs.
 """
 import json
 import subprocess
@@ -87,7 +87,7 @@ def r2_nominal():
     return robot, logs
 
 
-def test_bound_is_no_worse_than_a_constant_threshold_on_an_aba_plant(r2_nominal):
+def test_bound_is_no_worse_than_a_constant_threshold_on_simulated_logs(r2_nominal):
     """A constant threshold at twice the nominal peak of |r| catches a bell of amplitude
     2 peak / max(s) for sure, with no false alarm on 80 s of nominal data: an achievable
     detector.  The bound must say at least 90 % of those are caught."""

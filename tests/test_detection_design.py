@@ -3,8 +3,10 @@ the model's error, CUSUM, two-level hysteresis, several nominal logs, the start-
 candidates with the force's spread; issue 20 item 4; issue 21's detection picture.
 
 Anchors: closed-form filter responses (first/second-order step responses, the CUSUM's
-``h / (A - nu)``), white noise of known size, and plants simulated with Pinocchio's ``aba``
-(:func:`fditk_models.faults.fault_log`) independently of the residual code.
+``h / (A - nu)``), white noise of known size, and plants simulated by
+:func:`fditk_models.faults.fault_log` (``fditk.simulate``: RK4 on the CasADi dynamics, which
+``tests/test_dynamics.py`` checks against Pinocchio) with measurement noise; the residual
+under test runs in its own generated C.
 """
 import json
 import subprocess
@@ -121,7 +123,7 @@ def test_two_level_hysteresis_clears_only_below_the_reset_level():
 
 @pytest.fixture(scope="module")
 def arm_logs():
-    """A 6-joint arm (UR5) simulated with Pinocchio's aba; the monitoring model has link
+    """A 6-joint arm (UR5) simulated by ``fault_log``; the monitoring model has link
     masses off by 15 % (CAD), no friction; the plant has viscous friction."""
     from fditk.model.effects import ViscousFriction
     from fditk_models.faults import fault_log

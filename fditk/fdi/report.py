@@ -49,9 +49,9 @@ def detection_report(result: DetectionResult, folder, title: str | None = None,
     rep.table(["joint", "threshold [N m]", "from data [N m]", "floor [N m]", "set by", "why"],
               [[j, m["threshold"], m["from_data"], m["floor"], m["set_by"], m["why"]]
                for j, m in made.items()], "what the thresholds are made of")
-    rep.table(["start [s]", "end [s]", "kind", "joints", "link", "force [N]", "force sd [N]",
-               "via"],
-              [[e.start, e.end, e.kind, ", ".join(e.joints), e.link_text or "",
+    rep.table(["start [s]", "end [s]", "kind", "named", "joints", "link", "force [N]",
+               "force sd [N]", "via"],
+              [[e.start, e.end, e.kind, e.named, ", ".join(e.joints), e.link_text or "",
                 "" if e.force is None else "[" + ", ".join(f"{x:.3g}" for x in e.force) + "]",
                 "" if not e.force_sd else "[" + ", ".join(f"{x:.2g}" for x in e.force_sd) + "]",
                 e.via]

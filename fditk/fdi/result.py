@@ -304,6 +304,8 @@ def event_line(e: Event) -> str:
             extra += f" +- [{', '.join(f'{x:.2g}' for x in e.force_sd)}] N"
     if getattr(e, "via", "threshold") == "cusum":
         extra += " (CUSUM)"
+    if getattr(e, "ambiguous", False):
+        extra += f" ({e.named})"
     return f"{e.start:9.3f}-{e.end:9.3f} s  {e.kind:9s} joints {', '.join(e.joints)}{extra}"
 
 
