@@ -42,6 +42,7 @@ DELAY = 0.1            # s, the issue's goal
 LEVEL = 0.05           # N m, where a pulse starts for the scoring
 GAIN = 20.0            # 1/s, the residual the per-pulse d is computed on
 ORDER = 16
+ORDERS = (16, 64)      # the summary's AR orders (the bound takes what whitens best)
 DT = 0.002
 
 
@@ -182,22 +183,51 @@ def _compensated(robot, data, gen, terms):
     return errs
 
 
+def _range(bounds, attr, j):
+    v = [getattr(b, attr)[j] for b in bounds]
+    return f"{min(v):.2f}-{max(v):.2f}"
+
+
 def main():
+    global ORDER
+    import contextlib
+    import io
+
     t0 = time.perf_counter()
     robot = P.identified_robot()
+    j1, j2 = robot.joint_names
     data = {k: P.load_run(robot, k) for k in P.RUNS}
+    rows = []
+    title_c = "identified model + its error re-identified on the other runs (--compensate regressor)"
+    title_s = "perfect model, 14-bit encoders, backward-difference velocities (the sensors' floor)"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        library_table(robot, data)
-        pulse_table(robot, data)
-        pulse_table(robot, data, compensate="regressor",
-                    title="identified model + its error re-identified on the other runs "
-                          "(--compensate regressor)")
         sim = {k: P.perfect_model_run(robot, data[k][0]) for k in P.RUNS}
-        title = ("perfect model, 14-bit encoders, backward-difference velocities (the "
-                 "sensors' floor)")
-        library_table(robot, data, logs=sim, title=title)
-        pulse_table(robot, data, sim=sim, title=title)
+        for order in ORDERS:
+            ORDER = order
+            # the tables in full for the first order, the summary for each
+            out = contextlib.nullcontext() if order == ORDERS[0] else \
+                contextlib.redirect_stdout(io.StringIO())
+            with out:
+                b = library_table(robot, data)
+                rows.append(("identified model", order, pulse_table(robot, data)[0], b))
+                rows.append(("+ error re-identified (regressor)", order,
+                             pulse_table(robot, data, compensate="regressor", title=title_c)[0],
+                             None))
+                b = library_table(robot, data, logs=sim, title=title_s)
+                rows.append(("perfect model, 14-bit encoders", order,
+                             pulse_table(robot, data, sim=sim, title=title_s)[0], b))
+    n = sum(len(P.schedule_of(data[k][0].t, data[k][1], robot.joint_names)) for k in P.RUNS)
+    print(f"\nsummary: expected detections of the best detector, of {n} pulses (goal: "
+          f"{0.8 * n:.1f} within {DELAY * 1e3:.0f} ms), whitened by an AR model of the order "
+          f"given; A50 within {DELAY * 1e3:.0f} ms over the five hold-outs [N m]")
+    print(f"{'model':34s} {'AR':>3s} {'100 ms':>7s} {'by end':>7s} {'oracle 100 ms':>13s} "
+          f"{'oracle end':>10s} {'A50 ' + j1:>12s} {'A50 ' + j2:>12s}")
+    for name, order, tot, b in sorted(rows, key=lambda r: [x[0] for x in rows].index(r[0])):
+        a1, a2 = (("-", "-") if b is None else
+                  (_range(b, "min_amplitude_50", j1), _range(b, "min_amplitude_50", j2)))
+        print(f"{name:34s} {order:3d} {tot[0]:7.2f} {tot[1]:7.2f} {tot[2]:13.2f} {tot[3]:10.2f} "
+              f"{a1:>12s} {a2:>12s}")
     print(f"total time {time.perf_counter() - t0:.1f} s")
 
 
