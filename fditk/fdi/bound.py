@@ -57,16 +57,6 @@ __all__ = ["DetectabilityBound", "detectability_bound", "bound_from_residuals", 
 Z90 = NormalDist().inv_cdf(0.9)
 
 
-def _finite(x):
-    if isinstance(x, dict):
-        return {k: _finite(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_finite(v) for v in x]
-    if isinstance(x, float) and not np.isfinite(x):
-        return None
-    return x
-
-
 def _phi(x):
     return NormalDist().cdf(float(x))
 
@@ -157,7 +147,9 @@ class DetectabilityBound:
 
     def to_dict(self) -> dict:
         """JSON-ready: an amplitude no pulse reaches (never detectable) is None."""
-        return _finite({"joints": list(self.joints), "pulse_duration": self.duration,
+        from fditk.io.files import jsonable
+
+        return jsonable({"joints": list(self.joints), "pulse_duration": self.duration,
                 "delay": self.delay, "false_alarms_per_minute": self.false_alarms_per_minute,
                 "threshold_z": dict(self.threshold),
                 "threshold_z_whole_pulse": dict(self.threshold_whole), "gain": dict(self.gain), "ar_order": self.order,
