@@ -30,9 +30,17 @@ Signal Processing II*, §4.5):
   pulses caught) and ``A_90 = (h + 1.28) / d``, per joint, within ``delay`` of the onset and
   for the whole pulse.
 
-Gaussian is optimistic when the error comes in bursts (heavy tails): the result also gives
-the innovation's kurtosis (3 for Gaussian) and the false alarms per minute that the
-bound's own matched filter raises at ``h`` on the held-out nominal data.  The bound is
+(with ``onset_level`` > 0 the decision is due ``delay`` after the pulse first reaches that
+level, so ``d`` grows faster than ``A``: the amplitudes are then found by bisection).
+
+The bound holds for a stationary Gaussian error.  A real model's error comes in bursts
+(heavy tails, an error that moves with the motion): there a detector with a fixed threshold
+needs larger faults than ``A_50``, while one that knows the error's level at each moment
+(adaptive thresholds come close) does better in the quiet phases.  The result gives the
+innovation's kurtosis (3 for Gaussian) and the false alarms per minute that the bound's own
+matched filter raises at ``h`` on the held-out nominal data, so the user can see how far the
+assumption holds.  The AR ``order`` should cover the error's memory: 16 at 500 Hz is a
+little short for pure encoder quantisation noise (64 whitens it better).  The bound is
 independent of the observer gain in principle (whitening inverts the observer's filter);
 in practice the AR model captures the error better at some gains than others, so several
 gains are tried and the best per joint is kept (it is a bound: the most favourable case).
