@@ -56,7 +56,7 @@ from statistics import NormalDist
 
 import numpy as np
 
-from fditk.fdi.glr import fit_ar, glr_statistic, pulse_signature, whiten
+from fditk.fdi.glr import ar_usable, fit_ar, glr_statistic, pulse_signature, resample, whiten
 from fditk.fdi.thresholds import STARTUP_TIME_CONSTANTS, DetectionError, check_number
 
 __all__ = ["DetectabilityBound", "detectability_bound", "bound_from_residuals", "rice_threshold"]
@@ -234,13 +234,6 @@ def _min_amplitude(w, h, dt, duration, delay, onset_level):
     return float(hi)
 
 
-def _grid(t, x, dt):
-    t = np.asarray(t, float)
-    tg = np.arange(t[0], t[-1], dt)
-    x = np.asarray(x, float)
-    return tg, np.column_stack([np.interp(tg, t, x[:, j]) for j in range(x.shape[1])])
-
-
 def rice_threshold(w, dt: float, rate: float) -> float:
     """``h`` at which ``|z|`` of the matched filter ``w`` on unit white noise up-crosses
     ``rate`` times a second (Rice's formula, module docstring); at most the per-sample union
@@ -281,7 +274,7 @@ def bound_from_residuals(parts, joints, *, gain: float, duration: float = 0.3,
     """
     grid = []
     for t, r, keep in parts:
-        tg, rg = _grid(t, r, dt)
+        tg, rg = resample(t, r, dt)
         kg = np.interp(tg, np.asarray(t, float), np.asarray(keep, float)) > 0.999
         grid.append((rg, kg))
     minutes = sum(float(k.sum()) for _, k in grid) * dt / 60.0
@@ -309,10 +302,7 @@ def bound_from_residuals(parts, joints, *, gain: float, duration: float = 0.3,
             else:
                 au, su = a, sigma
             e = whiten(rg[:, i], au, 1.0)
-            ok = kg.copy()
-            ok[:order] = False
-            for lag in range(1, order + 1):           # the innovation uses only kept samples
-                ok[lag:] &= kg[:-lag]
+            ok = ar_usable(kg, order)                 # the innovation uses only kept samples
             innov.append(e[ok])
             wu = whiten(s, au, 1.0, from_rest=True)[:n_delay]
             g, _ = glr_statistic(np.where(ok, e, 0.0) / max(su, 1e-12), wu, [len(wu)])
@@ -325,7 +315,7 @@ def bound_from_residuals(parts, joints, *, gain: float, duration: float = 0.3,
         m2 = float(np.mean((e - e.mean()) ** 2)) if e.size > 1 else 0.0
         kurt = float(np.mean((e - e.mean()) ** 4) / m2 ** 2) if m2 > 0 else 3.0
         w = w_all / sig
-        out[j] = {"sigma": sig, "d_unit": float(np.sqrt(np.sum(w[:n_delay] ** 2))), "w": w,
+        out[j] = {"sigma": sig, "ar": a, "d_unit": float(np.sqrt(np.sum(w[:n_delay] ** 2))), "w": w,
                   "d_unit_whole": float(np.sqrt(np.sum(w ** 2))), "kurtosis": kurt,
                   "fa_per_min": stat_up / stat_min if stat_min > 0 else 0.0,
                   "held_out": held_out, "h": h, "h_whole": h_whole}

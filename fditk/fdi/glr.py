@@ -39,6 +39,17 @@ from fditk.fdi.thresholds import DetectionError, check_number
 __all__ = ["fit_ar", "whiten", "pulse_signature", "glr_statistic", "PulseGLR"]
 
 
+def ar_usable(keep, order: int) -> np.ndarray:
+    """``(n,)`` bool: the samples whose AR(``order``) prediction uses kept samples only
+    (the sample and its ``order`` predecessors all in ``keep``)."""
+    keep = np.asarray(keep, bool)
+    ok = keep.copy()
+    ok[:order] = False
+    for lag in range(1, order + 1):
+        ok[lag:] &= keep[:-lag]
+    return ok
+
+
 def fit_ar(parts, order: int):
     """AR coefficients ``a`` ``(order,)`` and innovation std ``sigma`` of a scalar signal.
 
@@ -66,10 +77,7 @@ def fit_ar(parts, order: int):
         n = x.shape[0]
         if n <= p:
             continue
-        ok = np.ones(n - p, bool)
-        for lag in range(p + 1):
-            ok &= keep[p - lag:n - lag]
-        rows = np.flatnonzero(ok) + p
+        rows = np.flatnonzero(ar_usable(keep, p))
         X.append(np.column_stack([x[rows - lag] for lag in range(1, p + 1)]))
         y.append(x[rows])
     if not X or sum(len(v) for v in y) < 10 * p:
@@ -79,6 +87,16 @@ def fit_ar(parts, order: int):
     a = np.linalg.lstsq(X, y, rcond=None)[0]
     sigma = float(np.std(y - X @ a))
     return a, max(sigma, 1e-12)
+
+
+def resample(t, x, dt: float):
+    """``(tg, xg)``: ``x`` ``(n, m)`` sampled at the stamps ``t`` ``(n,)`` linearly
+    interpolated to the uniform grid ``tg = t[0], t[0] + dt, ...`` (before ``t[-1]``), for
+    logs with jittered stamps."""
+    t = np.asarray(t, float)
+    tg = np.arange(t[0], t[-1], dt)
+    x = np.asarray(x, float)
+    return tg, np.column_stack([np.interp(tg, t, x[:, j]) for j in range(x.shape[1])])
 
 
 def whiten(x, a, sigma: float = 1.0, *, from_rest: bool = False) -> np.ndarray:
@@ -188,10 +206,7 @@ class PulseGLR:
         return np.maximum(self.var_[j].predict(Fg)[:, 0], 1e-3)
 
     def _grid(self, t, r):
-        t = np.asarray(t, float)
-        tg = np.arange(t[0], t[-1], self.dt)
-        r = np.asarray(r, float)
-        return tg, np.column_stack([np.interp(tg, t, r[:, j]) for j in range(r.shape[1])])
+        return resample(t, r, self.dt)
 
     def fit(self, parts) -> "PulseGLR":
         """``parts``: per nominal log ``(t, r, keep)`` (``(n,)``, ``(n, nv)``, ``(n,)`` bool),
