@@ -68,9 +68,23 @@ def windows(log, pert, joints):
     return [(f["start"] - 0.05, f["end"] + GRACE) for f in P.schedule_of(log.t, pert, joints)]
 
 
+def _tally(scores):
+    """Pulses, detections, right joint, delays and false alarms per minute over the runs'
+    :func:`~fditk.fdi.score_detections` results."""
+    recs = [r for s in scores for r in s["faults"]]
+    fa = sum(s["false_alarms"] for s in scores)
+    minutes = sum(s["nominal_hours"] for s in scores) * 60
+    d = [r["delay"] for r in recs if r["detected"]]
+    return {"pulses": len(recs), "detected": sum(r["detected"] for r in recs),
+            "isolated": sum(s["isolation_correct"] for s in scores),
+            "mean_delay": float(np.mean(d)) if d else float("nan"),
+            "max_delay": float(np.max(d)) if d else float("nan"),
+            "false_alarms": fa, "fa_per_min": fa / minutes if minutes else float("nan")}
+
+
 def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
     data = {k: P.load_run(robot, k) for k in runs}
-    recs, fa, minutes, iso = [], 0, 0.0, 0
+    scores = []
     for k in runs:
         log, pert = data[k]
         others = [o for o in runs if o != k]
@@ -91,15 +105,8 @@ def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
                              margin=margin, t_set=t_set, t_reset=t_reset, **opts)
         sched = P.schedule_of(log.t, pert, robot.joint_names)
         s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
-        recs += s["faults"]
-        fa += s["false_alarms"]
-        minutes += s["nominal_hours"] * 60
-        iso += s["isolation_correct"]
-    d = [r["delay"] for r in recs if r["detected"]]
-    return {"pulses": len(recs), "detected": sum(r["detected"] for r in recs),
-            "isolated": iso, "mean_delay": float(np.mean(d)) if d else float("nan"),
-            "max_delay": float(np.max(d)) if d else float("nan"),
-            "false_alarms": fa, "fa_per_min": fa / minutes if minutes else float("nan")}
+        scores.append(s)
+    return _tally(scores)
 
 
 #: whitened GLR rows (fditk.fdi.glr): name -> (K, K2, compensate)
@@ -142,7 +149,7 @@ def evaluate_glr(robot, runs, K, K2, compensate, duration=0.3, lengths=(0.05, 0.
         else:
             Phi = comp.regressors(log.t, log.q, log.dq, log.tau) if compensate else None
         raw[k] = (log, sched, Phi, gen.run(log.t, log.q, log.dq, log.tau), keep)
-    recs, fa, minutes, iso = [], 0, 0.0, 0
+    scores = []
     for k in runs:
         others = [o for o in runs if o != k]
         r_nom = [raw[o][3] for o in others]
@@ -166,15 +173,8 @@ def evaluate_glr(robot, runs, K, K2, compensate, duration=0.3, lengths=(0.05, 0.
         ev = det.detect(log.t, r, robot.joint_names, ignore_until=log.t[0] + 5.0 / K,
                         features=raw[k][2] if var else None)
         s = score_detections(ev, sched, log.t[0], log.t[-1], grace=GRACE)
-        recs += s["faults"]
-        fa += s["false_alarms"]
-        minutes += s["nominal_hours"] * 60
-        iso += s["isolation_correct"]
-    d = [r["delay"] for r in recs if r["detected"]]
-    return {"pulses": len(recs), "detected": sum(r["detected"] for r in recs),
-            "isolated": iso, "mean_delay": float(np.mean(d)) if d else float("nan"),
-            "max_delay": float(np.max(d)) if d else float("nan"),
-            "false_alarms": fa, "fa_per_min": fa / minutes if minutes else float("nan")}
+        scores.append(s)
+    return _tally(scores)
 
 
 def _row(name, r):
