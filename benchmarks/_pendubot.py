@@ -97,7 +97,7 @@ ENCODER_STEP = 2 * np.pi / 16384
 
 
 def perfect_model_run(robot, log, *, substeps=4, kp=(40.0, 10.0), kd=(2.0, 0.5)):
-    """A log of ``robot`` itself (RK4 on Pinocchio's ``crba`` and ``rnea`` with the
+    """A log of ``robot`` itself (fditk's RK4 on Pinocchio's ``crba`` and ``rnea`` with the
     model's armature and friction: the model is exact) following the real run ``log``: at the
     real time stamps, torque held between stamps, ``tau = tau_log + kp (q_log - q) + kd
     (dq_log - dq)`` (the PD keeps the open-loop swing-up on the real trajectory; the whole
@@ -108,6 +108,8 @@ def perfect_model_run(robot, log, *, substeps=4, kp=(40.0, 10.0), kd=(2.0, 0.5))
     import dataclasses
 
     import pinocchio as pin
+
+    from fditk.model.plant import rk4
 
     p = parameters()
     model = robot.model
@@ -122,21 +124,16 @@ def perfect_model_run(robot, log, *, substeps=4, kp=(40.0, 10.0), kd=(2.0, 0.5))
         return np.linalg.solve(M, tau - fv * v - fc * np.tanh(v / 0.01) - b)
 
     t = np.asarray(log.t, float)
-    q, v = np.array(log.q[0], float), np.array(log.dq[0], float)
+    x = np.concatenate([log.q[0], log.dq[0]]).astype(float)
     Q, T = np.zeros_like(log.q), np.zeros_like(log.tau)
     kp, kd = np.asarray(kp, float), np.asarray(kd, float)
     for i in range(len(t)):
+        q, v = x[:2], x[2:]
         Q[i] = np.round(q / ENCODER_STEP) * ENCODER_STEP
         T[i] = log.tau[i] + kp * (log.q[i] - q) + kd * (log.dq[i] - v)
         if i + 1 < len(t):
-            h = (t[i + 1] - t[i]) / substeps
-            for _ in range(substeps):
-                k1q, k1v = v, acc(q, v, T[i])
-                k2q, k2v = v + h / 2 * k1v, acc(q + h / 2 * k1q, v + h / 2 * k1v, T[i])
-                k3q, k3v = v + h / 2 * k2v, acc(q + h / 2 * k2q, v + h / 2 * k2v, T[i])
-                k4q, k4v = v + h * k3v, acc(q + h * k3q, v + h * k3v, T[i])
-                q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
-                v = v + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+            x = rk4(lambda _t, z, tau=T[i]: np.concatenate([z[2:], acc(z[:2], z[2:], tau)]),
+                    x, t[i + 1] - t[i], substeps)
     dq = np.zeros_like(Q)
     dq[0] = log.dq[0]
     dq[1:] = np.diff(Q, axis=0) / np.diff(t)[:, None]

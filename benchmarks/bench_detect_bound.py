@@ -33,8 +33,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _pendubot as P  # noqa: E402
 
 from fditk.fdi import detectability_bound  # noqa: E402
-from fditk.fdi.bound import rice_threshold  # noqa: E402
-from fditk.fdi.glr import fit_ar, whiten  # noqa: E402
+from fditk.fdi.bound import bound_from_residuals, rice_threshold  # noqa: E402
+from fditk.fdi.glr import resample, whiten  # noqa: E402
 from fditk.residuals.momentum import MomentumResidual  # noqa: E402
 
 DURATION = 0.35        # s, support of the bell (0.2-0.45 s above 0.05 N m in the README)
@@ -51,8 +51,7 @@ def _windows(robot, log, pert):
 
 
 def _grid(t, x):
-    tg = np.arange(t[0], t[-1], DT)
-    return tg, np.column_stack([np.interp(tg, t, x[:, j]) for j in range(x.shape[1])])
+    return resample(t, x, DT)
 
 
 def library_table(robot, data, logs=None, title="identified model, real runs"):
@@ -111,18 +110,14 @@ def pulse_table(robot, data, sim=None, title="identified model, real runs", comp
     npulse = 0
     for k in P.RUNS:
         tg, n, s, pg, keep = raw[k]
+        err = errs[k]
+        # the AR model of the other runs and their held-out innovation level, as the library
+        # estimates them
+        others = bound_from_residuals([(raw[o][0], err[o], raw[o][4]) for o in P.RUNS if o != k],
+                                      robot.joint_names, gain=GAIN, duration=DURATION,
+                                      delay=DELAY, order=ORDER, dt=DT)
         for i, j in enumerate(robot.joint_names):
-            err = errs[k]
-            a, sig = fit_ar([(err[o][:, i], raw[o][4]) for o in P.RUNS if o != k], ORDER)
-            # held-out innovation level of the other runs (each with the AR of the rest)
-            e_all = []
-            for o in P.RUNS:
-                if o == k:
-                    continue
-                ao, _ = fit_ar([(err[m][:, i], raw[m][4]) for m in P.RUNS if m not in (k, o)], ORDER)
-                eo = whiten(err[o][:, i], ao, 1.0)
-                e_all.append(eo[raw[o][4] & (np.arange(len(eo)) >= ORDER)])
-            sig_h = float(np.std(np.concatenate(e_all)))
+            a, sig_h = others[j]["ar"], others[j]["sigma"]
             w = whiten(s[:, i], a, 1.0, from_rest=True)
             e = whiten(err[k][:, i], a, 1.0)
             e[:ORDER] = 0.0
