@@ -48,6 +48,7 @@ import numpy as np
 
 from fditk.model.plant import rk4
 
+from .soft_trunk import excitation as trunk_excitation
 from .soft_trunk import fault_inputs
 
 __all__ = ["ArmParams", "MODES", "FAULT_NUMBER", "OUTPUTS", "INPUTS", "arm_rhs",
@@ -209,20 +210,12 @@ def simulate_arm(t, u, *, mode="nominal", fault_time=None, params: ArmParams = N
 
 
 def excitation(duration=30.0, rate=100.0, rng=None, n_sines=8, f_lo=0.05, f_hi=1.0):
-    """Valve commands: per segment 0.5 plus a random multisine, within [0.1, 0.9].
+    """Valve commands: per segment 0.5 plus a random multisine, within [0.1, 0.9]: the
+    trunk's :func:`~fditk_models.soft_trunk.excitation` with more, slower and faster sines.
 
     Returns ``(t, u)``, ``u`` of shape ``(n, 3)``.
     """
-    gen = np.random.default_rng(rng)
-    n = int(round(duration * rate)) + 1
-    t = np.arange(n) / rate
-    u = np.empty((n, 3))
-    for i in range(3):
-        f = gen.uniform(f_lo, f_hi, n_sines)
-        a = gen.dirichlet(np.ones(n_sines)) * 0.4
-        ph = gen.uniform(0, 2 * np.pi, n_sines)
-        u[:, i] = 0.5 + (a[None, :] * np.sin(2 * np.pi * f[None, :] * t[:, None] + ph)).sum(1)
-    return t, u
+    return trunk_excitation(duration, rate, rng, n_sines, f_lo, f_hi)
 
 
 def arm_log(mode="nominal", *, duration=30.0, rate=100.0, seed=0, fault_time=None,
