@@ -176,9 +176,10 @@ def test_a_regressor_that_is_zero_is_unexcited(logs, r2):
 def test_a_fit_outside_its_domain_is_a_finding_not_an_effect(tmp_path, logs, r2, own,
                                                             candidate, words):
     """The model carries too much friction, armature or payload: the fit would need a
-    negative one. It is reported as a finding, never as an effect, never saved."""
+    negative one. It is reported as a finding, never as an effect, never saved.  (Without
+    the link corrections: with them, too heavy a payload is a lighter last link, below.)"""
     robot = r2.with_effects(own(r2.joint_names))
-    res = diagnose_logs(robot, _read(logs["good"], r2))
+    res = diagnose_logs(robot, _read(logs["good"], r2), links=False)
     d = res.to_dict()
     json.dumps(d, allow_nan=False)
     (o,) = [o for o in d["outside_domain"] if o["candidate"] == candidate]
@@ -192,6 +193,26 @@ def test_a_fit_outside_its_domain_is_a_finding_not_an_effect(tmp_path, logs, r2,
     assert len(back.effects) == len(res.improved_robot.effects)
     for f in d["effects"]:
         assert 0.0 <= f["explained_fraction"] <= 1.0
+
+
+def test_too_heavy_a_payload_is_a_lighter_last_link_with_the_default_candidates(logs, r2):
+    """The payload message's own advice ("a model heavier than the robot needs lighter
+    links"), taken by the default diagnosis: the last link's correction removes the excess
+    2 kg at its centre of mass (x = 0.1 m in the link's frame), the residual falls to the
+    noise, and the corrected body stays physical."""
+    from fditk.model.effects_inertial import body_parameters, pseudo_inertia_min_eig
+
+    robot = r2.with_effects(fditk.Payload(mass=2.0, com=[0.1, 0.0, 0.0]))
+    res = diagnose_logs(robot, _read(logs["good"], r2))
+    (link,) = [e for e in res.improved_robot.effects if e.name == "link_inertia"
+               and e.joint == r2.joint_names[-1]]
+    v = link.values
+    assert v["mass"] == pytest.approx(-2.0, abs=0.1)
+    assert v["first_moment"][0] == pytest.approx(-0.2, abs=0.02)        # -2 kg * 0.1 m
+    assert np.all(res.rms_after < 0.05 * res.rms_before)
+    body = body_parameters(r2, r2.joint_names[-1]) + np.array(link.to_linear(v))
+    assert pseudo_inertia_min_eig(body) >= -1e-9
+    assert not any(o["candidate"] == "payload" for o in res.outside_domain)
 
 
 def test_too_much_friction_in_the_model_names_the_corrected_value(logs, r2):

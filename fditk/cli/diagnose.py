@@ -89,9 +89,17 @@ def register(sub, common, model_args):
                     help="add an effect to the model before diagnosing (repeatable), e.g. "
                     "coulomb_friction@panda_joint1=0.5 or payload=1.2,com=0:0:0.06")
     sp.add_argument("--effects", metavar="LIST", help="comma-separated candidate effects "
-                    "(default: all but link_inertia)")
-    sp.add_argument("--links", action="store_true", help="also try corrections of the link "
-                    "inertial parameters (for URDFs whose inertias are CAD guesses)")
+                    "(default: all, link_inertia when the log moves two joints or more)")
+    for a in sp._actions:
+        if a.dest == "gain":
+            a.default = None
+            a.help = ("residual gain K in 1/s (default: chosen from the log, the gain whose "
+                      "residual holds the least above its bandwidth; the output says which)")
+    sp.add_argument("--links", action="store_true", default=None,
+                    help="try corrections of the link inertial parameters (the default "
+                    "whenever the log moves two joints or more and --effects is not given)")
+    sp.add_argument("--no-links", dest="links", action="store_false",
+                    help="never try link inertial corrections")
     sp.add_argument("--report", metavar="DIR", help="write PNGs, report.html and model.toml")
     sp.add_argument("--save-model", metavar="TOML", help="write the model with the effects "
                     "found here")

@@ -18,7 +18,7 @@ from fditk.model.modelfile import model_toml
 from fditk.model.robots import Robot
 from fditk.residuals.momentum import MomentumResidual, ResidualResult
 
-__all__ = ["diagnose_logs", "save_model_of"]
+__all__ = ["diagnose_logs", "save_model_of", "links_excited"]
 
 
 def _residual(robot, logs, gain, method, t):
@@ -27,9 +27,10 @@ def _residual(robot, logs, gain, method, t):
     return ResidualResult(t, r, robot.joint_names, gain)
 
 
-def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: float = 50.0,
+def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *,
+                  gain: float | None = None,
                   method: str = "trapezoid", candidates: Sequence[str] | None = None,
-                  links: bool = False, validate: RobotLog | None = None,
+                  links: bool | None = None, validate: RobotLog | None = None,
                   source: str | None = None, progress: Callable | None = None,
                   **options) -> DiagnosisResult:
     """Diagnose one or several logs of ``robot``: the effects it lacks and the error after.
@@ -40,14 +41,17 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: fl
         The model (with any effects it already has).
     logs : RobotLog or sequence of RobotLog
         Logs with the robot's joints (several share the effects' parameters).
-    gain : float, 1/s
-        Residual gain K.
+    gain : float, 1/s, optional
+        Residual gain K (default: chosen from the logs, see ``result.gain_choice``).
     method : {"trapezoid", "euler"}
         Residual discretization.
     candidates : sequence of str, optional
         Effects to try (default :data:`DEFAULT_CANDIDATES`).
-    links : bool
-        Also try link inertial corrections (``link_inertia``).
+    links : bool, optional
+        Also try link inertial corrections (``link_inertia``).  Default (None): when
+        ``candidates`` is not given and the logs move at least two joints (what a
+        correction of the links' inertias needs to be told from a payload or an
+        armature); ``False`` never.
     validate : RobotLog, optional
         A held-out log of the same robot and joints as ``logs``: the residual RMS on it
         with the bare model, the model and the improved model (not used for fitting).
@@ -78,6 +82,8 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: fl
     if validate is not None:
         _check_validation_log(robot, logs, validate)
     cands = list(DEFAULT_CANDIDATES if candidates is None else candidates)
+    if links is None:
+        links = candidates is None and links_excited(robot, logs)
     if links and "link_inertia" not in cands:
         cands.append("link_inertia")
     diag = Diagnosis(robot, gain=gain, method=method, candidates=cands, **options)
@@ -85,6 +91,7 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: fl
     res = diag.result_
     t = res.before.t
     bare = robot.without_effects()
+    gain = res.gain
     if robot.effects:
         res.nominal = _residual(bare, diag.logs_, gain, method, t)
     improved = res.improved_robot
@@ -99,6 +106,21 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *, gain: fl
               + ", ".join(f"{j}={v:.4g}" for j, v in res.after.rms.items()))
     res.model_text = model_toml(improved, source, header)
     return res
+
+
+def links_excited(robot, logs) -> bool:
+    """Whether the logs move at least two of the robot's joints (each over more than a
+    hundredth of a radian or millimetre-scale range and with a varying velocity)."""
+    moving = 0
+    for i, j in enumerate(robot.joint_names):
+        for lg in logs:
+            if j not in lg.joints:
+                continue
+            k = lg.joints.index(j)
+            if np.ptp(lg.q[:, k]) > 1e-2 and np.std(lg.dq[:, k]) > 1e-3:
+                moving += 1
+                break
+    return moving >= 2
 
 
 def _check_validation_log(robot, logs, validate):

@@ -40,12 +40,15 @@ from fditk.diagnosis.excitation import (
     unexcited_notes,
     unexcited_reason,
 )
-from fditk.diagnosis.refine import refine_grid
+from fditk.diagnosis.gain import choose_gain
+from fditk.diagnosis.fullmodel import FullModel, compare_full, full_set, prune
+from fditk.diagnosis.refine import profile_shapes, refine_grid
 from fditk.diagnosis.regressors import build_candidates, responses
 from fditk.diagnosis.result import DiagnosisResult, FittedEffect
 from fditk.diagnosis.selection import (
     SelectionRules,
     accepted_p_value,
+    admissible,
     confusions,
     domain_problem,
     fitted_theta,
@@ -76,8 +79,10 @@ class Diagnosis:
     ----------
     robot : Robot
         The user's model (with any effects it already has).
-    gain : float
-        Residual gain K [1/s].
+    gain : float, optional
+        Residual gain K [1/s]; default: chosen from the log
+        (:func:`~fditk.diagnosis.gain.choose_gain`, the gain whose residual holds the
+        least above its bandwidth), reported in ``result_.gain_choice``.
     method : {"trapezoid", "euler"}
         Residual discretization; the default keeps the generator's own
         discretization error from looking like a missing effect.
@@ -135,7 +140,7 @@ class Diagnosis:
     >>> better = d.improved_robot()
     """
 
-    def __init__(self, robot, *, gain=50.0, method="trapezoid", candidates=None, folds=10,
+    def __init__(self, robot, *, gain=None, method="trapezoid", candidates=None, folds=10,
                  alpha=0.01, consistency=0.05, min_fraction=0.01, min_effect=0.2,
                  collinearity=0.98, max_effects=None, materiality=0.001):
         self.materiality = materiality
@@ -191,7 +196,14 @@ class Diagnosis:
         ends = np.cumsum([lg.n_samples for lg in logs])
         splits = list(zip(np.concatenate([[0], ends[:-1]]), ends))
         step = progress or (lambda *a: None)
-        gen = MomentumResidual(robot, self.gain, method=self.method)
+        if self.gain is None:
+            gain_choice = choose_gain(robot, logs, self.method)
+            gain = gain_choice["gain"]
+        else:
+            gain, gain_choice = self.gain, {"gain": float(np.asarray(self.gain).ravel()[0]),
+                                            "chosen_from_data": False,
+                                            "reason": ""}
+        gen = MomentumResidual(robot, gain, method=self.method)
         K = gen.K
         r = np.concatenate([gen.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
 
@@ -233,7 +245,9 @@ class Diagnosis:
         S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w, trange * w)
         S, suspect = _suspect_joints(problem, S, outside, self.trace_)
         step(3, 4, "refinement")
+        shapes = profile_shapes(problem, dyn, logs, S, K, self.method)
         refine_grid(problem, dyn, logs, S, K, self.method)
+        outside = _softer_transition(problem, shapes, outside)
         step(4, 4, "re-run")
         S, late = _within_domains(problem, S)
         S, worse = _not_worse(problem, S, sse_nominal)
@@ -242,10 +256,11 @@ class Diagnosis:
             fix = _notes.model_correction(robot, o)
             if fix:
                 o["model_correction"] = fix
-        fitted, proj_notes = self._estimates(problem, S, sse_nominal)
-        effects = [f.effect for f in fitted]
+        full = self._full_model(problem, dyn, logs, S, K)
+        fitted, extra, proj_notes = self._estimates(problem, S, sse_nominal, full.members)
+        effects = [f.effect for f in fitted] + extra
         improved = robot.with_effects(*effects) if effects else robot
-        gen2 = MomentumResidual(improved, self.gain, method=self.method)
+        gen2 = MomentumResidual(improved, gain, method=self.method)
         r2 = np.concatenate([gen2.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
         if fitted and np.sum(np.mean(r2**2, axis=0)) > np.sum(np.mean(r**2, axis=0)):
             # never report a fit that makes the model worse than it was
@@ -253,7 +268,7 @@ class Diagnosis:
                 "the effects fitted (" + ", ".join(f.effect.label for f in fitted) + ") "
                 "would make the residual larger than the model's own on these logs: "
                 "none is reported or saved")
-            fitted, effects, improved, r2 = [], [], robot, r.copy()
+            fitted, effects, improved, r2, extra = [], [], robot, r.copy(), []
         fitted.sort(key=lambda f: -f.explained_fraction)
         unexcited = [{"effect": c.name, "joint": c.joint, "reason": c.unexcited}
                      for c in cands if c.unexcited and c.replaces is None]
@@ -261,7 +276,9 @@ class Diagnosis:
                  + [_notes.outside_domain_note(o) for o in outside] + proj_notes)
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
         notes += _notes.last_body_notes(robot, names, fitted)
-        bw = _notes.bandwidth_note(r, rf, float(np.min(np.asarray(self.gain, float))))
+        bw = _notes.bandwidth_note(r, rf, float(np.min(np.asarray(gain, float))))
+        if bw and gain_choice["chosen_from_data"]:
+            bw = None       # the gain was chosen for the least of it: the choice says so
         if bw:
             notes.append(bw)
         for j, (finding, dropped) in suspect.items():
@@ -302,15 +319,16 @@ class Diagnosis:
         self.rejected_ = rejected(problem, S, sse_nominal)
         self.result_ = DiagnosisResult(
             robot=robot.name, joints=list(joints), samples=int(cat.n_samples),
-            duration_s=float(cat.duration), gain=float(np.asarray(self.gain).ravel()[0]),
-            method=self.method, before=ResidualResult(cat.t, r, joints, self.gain),
-            after=ResidualResult(cat.t, r2, joints, self.gain), effects=fitted, notes=notes,
+            duration_s=float(cat.duration), gain=float(np.asarray(gain).ravel()[0]),
+            method=self.method, before=ResidualResult(cat.t, r, joints, gain),
+            after=ResidualResult(cat.t, r2, joints, gain), effects=fitted, notes=notes,
             rejected=self.rejected_, unexplained=bad, improved_robot=improved,
             large_residual=large_windows(cat.t, r, joints),
             logs=[str(lg.path) for lg in logs], unexcited=unexcited,
             outside_domain=outside, excitation={e.joint: e.to_dict() for e in exc},
             torque_rms={j: float(v) for j, v in zip(joints, np.sqrt(np.mean(cat.tau**2,
-                                                                             axis=0)))})
+                                                                             axis=0)))},
+            corrections=list(extra), model_choice=full.to_dict(), gain_choice=gain_choice)
         return self
 
     def _check_options(self):
@@ -339,21 +357,46 @@ class Diagnosis:
             raise DiagnosisError("candidates=[] names no effect to try: give at least one of "
                                  f"{sorted(EFFECTS)} (or None for the default)")
 
-    def _estimates(self, problem, S, sse_nominal):
+    def _full_model(self, problem, dyn, logs, S, K):
+        """The full identification beside the named effects ``S``, chosen by held-out error
+        (:mod:`~fditk.diagnosis.fullmodel`); its Coulomb transitions profiled."""
+        F = full_set(problem, S, self.robot.joint_names[-1])
+        if len(F) > len(S):
+            profile_shapes(problem, dyn, logs, F, K, self.method,
+                           only=[k for k in F if k not in S])
+            F = prune(problem, S, F, lambda p, F, th, k: domain_problem(p, F, th, k) is None)
+        full = compare_full(problem, S, F, self.consistency)
+        if full.chosen and (admissible(problem, F, problem.fit(problem.cols(F))) or
+                            any(on_bound(problem, F, problem.fit(problem.cols(F)), k)
+                                for k in S)):
+            full = FullModel(False, list(S), full.heldout_named, full.heldout_full,
+                             full.p_value, "with the further corrections a named effect "
+                             "would leave its domain: the model file holds the named effects")
+        self.full_model_ = full
+        return full
+
+    def _estimates(self, problem, S, sse_nominal, F=None):
         """The effects at the certified joint estimate, with their evidence and shares.
 
         Each effect's share is what dropping it (and refitting the others) gives back of
         its joints' nominal residual energy; on a joint where look-alike effects together
         claim more than the whole set explains, their claims are scaled to it, so shares
         lie in [0, 1] and those on one joint sum to at most what the set explains.
+        ``F``: the full set the estimate is of (the named effects ``S`` among it); its
+        other members are returned as effects only (the model file's further
+        corrections).
         """
-        cols = problem.cols(S)
+        F = list(S) if F is None else list(F)
+        cols = problem.cols(F)
         th_all = problem.fit(cols)
         bad = certify(th_all, problem.lo[cols], problem.hi[cols], problem.local_bodies(cols))
         if bad:
             raise DiagnosisError("the joint estimate could not be certified physical ("
                                  + "; ".join(bad) + "): please report this log")
-        theta = fitted_theta(problem, S)
+        theta = fitted_theta(problem, F)
+        # evidence and shares are those of the named effects among themselves (the
+        # further corrections would take a share of everything, and leave directions the
+        # log does not determine); values are the full estimate's, as saved
         e = problem.current_residual(S)
         full_tr = problem.scores(S)[1]
         total = np.maximum(sse_nominal - full_tr, 0.0)            # per joint
@@ -377,7 +420,10 @@ class Diagnosis:
             fitted.append(FittedEffect(eff, parameter_std(problem, k, S, e), frac, True,
                                        not confused, confused,
                                        float(accepted_p_value(self.trace_, c.label))))
-        return fitted, []
+        extra = [problem.cands[k].cls.from_linear(problem.cands[k].joint, theta[k],
+                                                  **problem.cands[k].fixed)
+                 for k in F if k not in S]
+        return fitted, extra, []
 
     # ---------------------------------------------------------------- output
     @property
@@ -470,3 +516,16 @@ def _suspect_joints(problem, S, outside, trace):
                 S = [s for s in S if s != k]
                 suspect.setdefault(c.joint, (o["candidate"], []))[1].append(c.label)
     return S, suspect
+
+
+def _softer_transition(problem, shapes, outside):
+    """A Stribeck fit that wants ``fs < fc`` on a joint whose Coulomb transition the
+    profile found softer than the default is evidence for that softer transition, not a
+    finding: it is dropped from ``outside`` (the profiled ``v_scale`` says it)."""
+    soft = {problem.cands[k].joint for k, sh in shapes.items()
+            if sh["parameter"] == "v_scale"
+            and sh["value"] > problem.cands[k].cls.parameters["v_scale"].default}
+    return [o for o in outside
+            if not (o["candidate"].startswith("stribeck_friction@")
+                    and o["candidate"].split("@")[1].split("(")[0] in soft
+                    and "fs = " in o["problem"] and "< fc" in o["problem"])]

@@ -67,7 +67,8 @@ class Candidate:
     @property
     def label(self) -> str:
         base = f"{self.name}@{self.joint}" if self.joint else self.name
-        fixed = ", ".join(f"{k}={v:.3g}" for k, v in self.fixed.items())
+        fixed = ", ".join(f"{k}={v:.3g}" for k, v in self.fixed.items()
+                          if k not in self.cls.shape)
         return f"{base}({fixed})" if fixed else base
 
     @property
@@ -95,13 +96,15 @@ def build_candidates(robot, names) -> list:
         if cls.acts_on == "robot":
             cands.append(Candidate(name, None, cls, ncols, list(range(robot.nv))))
             continue
+        # shape parameters start at their default and are estimated once selected
+        shape = {k: float(cls.parameters[k].default) for k in cls.shape}
         for i, j in enumerate(robot.joint_names):
             if cls.acts_on == "supports":
                 jid = robot.model.getJointId(j)
                 idx = [int(x) - 1 for x in robot.model.supports[jid] if int(x) > 0]
             else:
                 idx = [i]
-            cands.append(Candidate(name, j, cls, ncols, idx))
+            cands.append(Candidate(name, j, cls, ncols, idx, dict(shape)))
     for name in names:
         cls = EFFECTS[name]
         if cls.refines is None or cls.refines not in names:

@@ -127,6 +127,14 @@ class DiagnosisResult:
         ``torque_varies``.
     torque_rms : dict
         Per joint the RMS of the measured torque [N m] (what relative misfits refer to).
+    corrections : list of Effect
+        The further corrections of the full identification the model file holds beside
+        ``effects`` (empty when the named effects predict the held-out blocks as well).
+    model_choice : dict
+        What ``improved_robot`` holds and why: ``chosen`` ("named effects" or "full
+        identification"), the held-out errors of both, the p-value and the reason.
+    gain_choice : dict
+        How the residual gain was chosen (``gain``, ``candidates``, ``reason``).
     """
 
     robot: str
@@ -154,6 +162,9 @@ class DiagnosisResult:
     outside_domain: list = field(default_factory=list)
     excitation: dict = field(default_factory=dict)
     torque_rms: dict = field(default_factory=dict)
+    corrections: list = field(default_factory=list)
+    model_choice: dict = field(default_factory=dict)
+    gain_choice: dict = field(default_factory=dict)
 
     def misfits(self) -> list:
         """Where the model fails most: per joint ``(joint, rms, relative)``, the residual RMS
@@ -208,6 +219,12 @@ class DiagnosisResult:
             out["validation"] = {"log": v["log"], "residual_rms_nominal": v["nominal"],
                                  "residual_rms_model": v["model"],
                                  "residual_rms_after": v["improved"]}
+        out["model_corrections"] = [{"effect": e.name, "joints": e.joints,
+                                     "parameters": e.public_parameters()}
+                                    for e in self.corrections]
+        out["saved_model"] = dict(self.model_choice)
+        if self.gain_choice:
+            out["gain_choice"] = dict(self.gain_choice)
         out.update(self.outputs)
         out["large_residual"] = list(self.large_residual)
         return out
@@ -224,6 +241,18 @@ class DiagnosisResult:
                     ", ".join(f.confused_with) + ")"
                 lines.append(f"  {f.effect.label:40s} {pars:40s} explains "
                              f"{100 * f.explained_fraction:5.1f} %{flag}")
+        if self.corrections:
+            kinds = {}
+            for e in self.corrections:
+                kinds.setdefault(e.title, []).append(e.joint or "robot")
+            lines.append("the model file also holds the full identification's further "
+                         "corrections (" + "; ".join(f"{t} on {len(js)}"
+                                                     f" {'joint' if len(js) == 1 else 'joints'}"
+                                                     for t, js in kinds.items()) + ")")
+        if self.model_choice.get("reason"):
+            lines.append(f"model file: {self.model_choice['reason']}")
+        if self.gain_choice.get("reason"):
+            lines.append(f"residual gain: {self.gain_choice['reason']}")
         for note in self.notes:
             lines.append(f"note: {note}")
         mis = self.misfits()

@@ -252,14 +252,19 @@ class SymbolicDynamics:
         return ca.jacobian(v, self.dq)
 
     def inverse_dynamics(self) -> ca.Function:
-        """``(q, dq, ddq) -> tau`` with the effects: ``tau = M_tot ddq + (dp/dq) dq - h``.
+        """``(q, dq, ddq) -> tau`` with the effects: ``tau = B^-1 (M_tot ddq + (dp/dq) dq - h)``.
 
-        From ``dp/dt = tau + f(q, dq) - beta``; ``h`` is the drift at zero torque.
+        From ``dp/dt = a(q, dq, tau) = B tau + h``, the drift affine in the torque: ``h``
+        is the drift at zero torque and ``B = da/dtau`` (the identity, or the actuator
+        gains where the model has them).
         """
         ddq = ca.SX.sym("ddq", self.nv)
         p = self.momentum
         h = ca.substitute(self.drift, self.tau, ca.SX.zeros(self.nv))
-        tau = ca.jacobian(p, self.dq) @ ddq + ca.jtimes(p, self.q, self.dq) - h
+        dp = ca.jacobian(p, self.dq) @ ddq + ca.jtimes(p, self.q, self.dq)
+        # the drift is affine in the torque (an actuator gain scales it): solve for tau
+        B = ca.substitute(ca.jacobian(self.drift, self.tau), self.tau, ca.SX.zeros(self.nv))
+        tau = ca.solve(B, dp - h)
         return ca.Function("inverse_dynamics", [self.q, self.dq, ddq], [tau],
                            ["q", "dq", "ddq"], ["tau"])
 

@@ -178,6 +178,11 @@ class Effect:
         An effect it upgrades (Stribeck refines Coulomb); never reported as a confusion.
     grid : dict
         Non-linear parameters held fixed during the fit, with the values tried.
+    shape : dict
+        Non-linear shape parameters the diagnosis estimates (a profile over the values
+        given, then refined between the best and its neighbours), e.g. Coulomb
+        friction's transition velocity; unlike ``grid``, they do not make separate
+        candidates and are not part of the candidate's label.
     excited_by : tuple of {MOVES, TORQUE_VARIES}
         What a log must show on the effect's joints for the diagnosis to fit it (besides a
         measured torque on each of them); otherwise nothing is claimed about it.
@@ -207,6 +212,7 @@ class Effect:
     priority = 100
     refines: str | None = None
     grid: dict = {}
+    shape: dict = {}
     excited_by: tuple = (MOVES,)
     # derived from ``parameters`` (kept as attributes for readers of the old interface)
     param_names: tuple = ()

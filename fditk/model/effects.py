@@ -22,7 +22,8 @@ reported), ``confusions`` (what it can be mistaken for, and when), ``priority``,
 effect              parameters             meaning
 ==================  =====================  ============================================
 viscous_friction    fv [N m s/rad] >= 0    tau_f = -fv dq
-coulomb_friction    fc [N m] >= 0          tau_f = -fc tanh(dq / v_scale), v_scale 0.01 rad/s
+coulomb_friction    fc [N m] >= 0,         tau_f = -fc tanh(dq / v_scale); v_scale (the
+                    v_scale [rad/s] > 0    transition velocity) estimated by a diagnosis
 stribeck_friction   fs >= fc >= 0, vs > 0  tau_f = -(fc + (fs - fc) exp(-(dq/vs)^2)) tanh(dq/v_scale)
 armature            inertia [kg m^2] >= 0  p += inertia dq (fitted up to 10 max_t M_jj)
 payload             mass [kg] > 0, com [m] a body on the last link (10 inertial parameters, PSD)
@@ -82,7 +83,12 @@ class ViscousFriction(Effect):
         return ca.SX.zeros(dyn.nv), _unit(dyn, joint, -theta[0] * dyn.dq[_idx(dyn, joint)])
 
 
-_VSCALE = Param("rad/s", Domain(0.0, low_open=True), default=V_SCALE, reported=False)
+_VSCALE = Param("rad/s", Domain(0.0, low_open=True), default=V_SCALE)
+#: Transition velocities of Coulomb friction a diagnosis profiles [rad/s]: from a sharp
+#: sign (2 mrad/s, below any encoder-derived velocity's resolution at 1 kHz) to a soft
+#: sigmoid (0.5 rad/s, beyond which tanh(dq/v_scale) is viscous friction within the
+#: velocities robots reach); the estimate stays within these.
+V_SCALE_GRID = tuple(float(x) for x in np.geomspace(0.002, 0.5, 13))
 _REVERSE = "reverse the joint"
 _VARY = "vary the joint's load (torque) more"
 
@@ -97,6 +103,7 @@ class CoulombFriction(Effect):
     main_parameter = "fc"
     linear_names = ("fc",)
     priority = 0
+    shape = {"v_scale": V_SCALE_GRID}
     confusions = (Confusion("torque_bias", NEVER_REVERSES, _REVERSE),
                   Confusion("actuator_gain", NEVER_REVERSES + " and " + STEADY_TORQUE,
                             _REVERSE))
@@ -124,7 +131,8 @@ class StribeckFriction(Effect):
     parameters = {"fc": Param("N m", Domain(0.0, why=_FRICTION, fit=True), null=0.0),
                   "fs": Param("N m", Domain(0.0, why=_FRICTION, fit=True)),
                   "vs": Param("rad/s", Domain(0.0, low_open=True), null=0.1),
-                  "v_scale": _VSCALE}
+                  "v_scale": Param("rad/s", Domain(0.0, low_open=True), default=V_SCALE,
+                                   reported=False)}
     main_parameter = "fc"
     linear_names = ("fc", "dfs")
     priority = 2
