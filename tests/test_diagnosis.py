@@ -447,9 +447,11 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
     assert out["method"] == "trapezoid" and out["samples"] == log.n_samples
     assert [(e["effect"], e["joints"], e["main_parameter"]) for e in out["effects"]] == \
         [("viscous_friction", ["joint2"], "fv")]
-    # validation numbers are the generator's on the held-out log with the found model
-    fv = res.effects[0].effect.values["fv"]
-    ref = fditk.MomentumResidual(robot.with_effects(fditk.ViscousFriction("joint2", fv=fv)),
+    # validation numbers are the generator's on the held-out log with the found model (at
+    # the gain the diagnosis chose, which it reports)
+    assert out["gain"] == res.gain_choice["gain"] and "chosen from the log" in \
+        res.gain_choice["reason"]
+    ref = fditk.MomentumResidual(res.improved_robot, res.gain,
                                  method="trapezoid").run(vlog.t, vlog.q, vlog.dq, vlog.tau)
     assert out["validation"]["residual_rms_after"]["joint2"] == pytest.approx(
         np.sqrt(np.mean(ref[:, 1] ** 2)), rel=1e-9)

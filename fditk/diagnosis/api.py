@@ -104,7 +104,7 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *,
     names = ", ".join(Path(p).name for p in res.logs)
     header = (f"written by: fditk diagnose {names}; residual RMS after [N m]: "
               + ", ".join(f"{j}={v:.4g}" for j, v in res.after.rms.items()))
-    res.model_text = model_toml(improved, source, header)
+    res.model_text = model_toml(improved, source, header, gain=res.gain)
     return res
 
 

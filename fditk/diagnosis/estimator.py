@@ -196,7 +196,12 @@ class Diagnosis:
         ends = np.cumsum([lg.n_samples for lg in logs])
         splits = list(zip(np.concatenate([[0], ends[:-1]]), ends))
         step = progress or (lambda *a: None)
-        if self.gain is None:
+        if self.gain is None and getattr(robot, "diagnosis_gain", None):
+            gain = float(robot.diagnosis_gain)
+            gain_choice = {"gain": gain, "chosen_from_data": False, "reason": (
+                f"K = {gain:g}/s, the gain of the diagnosis that wrote the model file (a "
+                "re-run compares like with like); --gain overrides")}
+        elif self.gain is None:
             gain_choice = choose_gain(robot, logs, self.method)
             gain = gain_choice["gain"]
         else:

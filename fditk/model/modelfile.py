@@ -36,7 +36,7 @@ __all__ = ["ModelFileError", "load_model", "save_model", "model_toml", "parse_ef
 
 
 
-def model_toml(robot: Robot, source=None, header=None) -> str:
+def model_toml(robot: Robot, source=None, header=None, gain=None) -> str:
     """TOML text of a robot's source, locked joints and effects.
 
     Raises
@@ -57,6 +57,11 @@ def model_toml(robot: Robot, source=None, header=None) -> str:
     extra_lock = sorted(j for j in robot.locked if j not in default_lock)
     lines += ["", "[robot]", f"source = {_toml_str(str(src))}",
               f"lock = [{', '.join(_toml_str(j) for j in extra_lock)}]"]
+    gain = getattr(robot, "diagnosis_gain", None) if gain is None else gain
+    if gain is not None:
+        lines += ["", "[diagnosis]", "# the residual gain the diagnosis that wrote this file "
+                  "used (a re-run uses it too, unless --gain is given)",
+                  f"gain = {float(gain)!r}  # 1/s"]
     for e in robot.effects:
         lines += ["", "[[effects]]", f"effect = {_toml_str(e.name)}"]
         if e.per_joint:
@@ -116,6 +121,14 @@ def load_model(path) -> Robot:
         robot = load_robot(src, lock=list(rob.get("lock", [])))
     except RobotModelError as exc:
         raise ModelFileError(f"{path}: [robot] {exc}") from None
+    diag = data.get("diagnosis", {})
+    gain = diag.get("gain") if isinstance(diag, dict) else None
+    if diag and (not isinstance(diag, dict) or set(diag) - {"gain"} or not (
+            isinstance(gain, (int, float)) and not isinstance(gain, bool)
+            and math.isfinite(gain) and gain > 0)):
+        raise ModelFileError(f"{path}: [diagnosis] may hold only gain = <a positive number, "
+                             f"1/s> (the residual gain of the diagnosis that wrote it); got "
+                             f"{diag!r}")
     effects = []
     for n, entry in enumerate(data.get("effects", []), start=1):
         where = f"{path}: [[effects]] entry {n}"
@@ -149,7 +162,10 @@ def load_model(path) -> Robot:
                 raise ModelFileError(f"{where} ({label}): {msg[len(label) + 2:]}") from None
             raise ModelFileError(f"{where}: {msg}") from None
         effects.append(effect)
-    return robot.with_effects(*effects) if effects else robot
+    robot = robot.with_effects(*effects) if effects else robot
+    if gain is not None:
+        robot.diagnosis_gain = float(gain)
+    return robot
 
 
 def parse_effect_spec(spec: str, robot: Robot):
