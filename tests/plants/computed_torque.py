@@ -7,7 +7,8 @@ import numpy as np
 from fditk.io import RobotLog
 
 def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None,
-           payload=None, armature=None, amplitude=0.7, noise_q=2e-5, noise_dq=2e-3):
+           payload=None, armature=None, amplitude=0.7, noise_q=2e-5, noise_dq=2e-3,
+           v_scale=0.01):
     """A log of ``robot`` tracking a multi-sine under computed-torque control.
 
     The plant is Pinocchio's ``aba`` on a copy of the model, integrated by RK4 (two
@@ -15,7 +16,8 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
     (``rnea``), so whatever the plant has beyond it (``friction``: joint -> (fc, fv),
     ``gains``: joint -> delivered/commanded, ``payload``: (mass, com, inertia about com
     as 3x3) on the last body, ``armature``: joint -> reflected rotor inertia [kg m²],
-    Pinocchio's own ``model.armature``) shows in the log as the model's error.  Logged: t, q and
+    Pinocchio's own ``model.armature``) shows in the log as the model's error.  Coulomb
+    friction is ``fc tanh(dq / v_scale)`` (``v_scale`` [rad/s], its transition velocity).  Logged: t, q and
     dq with white noise, and the commanded torque.
     """
     import pinocchio as pin
@@ -55,7 +57,7 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
         return (q0 + amp * s.sum(0), amp * (w * c).sum(0), -amp * (w**2 * s).sum(0))
 
     def acc(q, dq, tau):
-        applied = g * tau - fv * dq - fc * np.tanh(dq / 0.01)
+        applied = g * tau - fv * dq - fc * np.tanh(dq / v_scale)
         return pin.aba(plant, dp, q, dq, applied)
 
     dt = 1.0 / rate
