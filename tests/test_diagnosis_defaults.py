@@ -135,3 +135,27 @@ def test_real_panda_plain_diagnosis(tmp_path):
     urdf = np.sqrt(np.mean((fditk_torque(robot, test.q, test.dq, _ddq(test.t, test.dq))
                             - test.tau) ** 2, axis=0))
     assert np.linalg.norm(ours) <= 1.01 * np.linalg.norm(ls) < 0.25 * np.linalg.norm(urdf)
+
+
+@pytest.mark.slow
+def test_a_small_effect_behind_large_ones_is_found():
+    """A Panda carrying 1.2 kg whose joint 4 delivers 85 % of its torque and has 0.6 N m of
+    Coulomb friction: the payload and the gain are large, the Coulomb term is a fraction of
+    a percent of the log's residual but nearly all that is left on joint 4 (noise there
+    ~0.01 N m); it is found, with the payload and gain exact, and the shares add up to
+    what the three explain together."""
+    panda = fditk.load_robot("panda")
+    j4 = "panda_joint4"
+    log = ct_log(panda, duration=8.0, seed=5, gains={j4: 0.85}, friction={j4: (0.6, 0.0)},
+                 payload=(1.2, [0.0, 0.0, 0.05], np.diag([1e-3, 1e-3, 1e-3])))
+    res = diagnose_logs(panda, log)
+    got = {(f.effect.name, f.effect.joint): f.effect.values for f in res.effects}
+    assert set(got) == {("payload", None), ("actuator_gain", j4), ("coulomb_friction", j4)}
+    assert got[("payload", None)]["mass"] == pytest.approx(1.2, rel=0.02)
+    assert got[("payload", None)]["com"][2] == pytest.approx(0.05, abs=0.005)
+    assert got[("actuator_gain", j4)]["gain"] == pytest.approx(0.85, abs=0.01)
+    assert got[("coulomb_friction", j4)]["fc"] == pytest.approx(0.6, rel=0.1)
+    total = 1 - np.sum(res.rms_after**2) / np.sum(res.rms_before**2)
+    assert sum(f.explained_fraction for f in res.effects) == pytest.approx(total, abs=0.01)
+    # the model file holds the effects the plant has, at the values named
+    assert res.model_choice["chosen"] == "named effects"

@@ -41,17 +41,15 @@ from fditk.diagnosis.excitation import (
     unexcited_reason,
 )
 from fditk.diagnosis.gain import choose_gain
-from fditk.diagnosis.fullmodel import FullModel, compare_full, full_set, prune
+from fditk.diagnosis.fullmodel import compare_full, fit_given, full_set, prune
 from fditk.diagnosis.refine import profile_shapes, refine_grid
 from fditk.diagnosis.regressors import build_candidates, responses
 from fditk.diagnosis.result import DiagnosisResult, FittedEffect
 from fditk.diagnosis.selection import (
     SelectionRules,
     accepted_p_value,
-    admissible,
     confusions,
     domain_problem,
-    fitted_theta,
     on_bound,
     rejected,
     select,
@@ -371,55 +369,50 @@ class Diagnosis:
                            only=[k for k in F if k not in S])
             F = prune(problem, S, F, lambda p, F, th, k: domain_problem(p, F, th, k) is None)
         full = compare_full(problem, S, F, self.consistency)
-        if full.chosen and (admissible(problem, F, problem.fit(problem.cols(F))) or
-                            any(on_bound(problem, F, problem.fit(problem.cols(F)), k)
-                                for k in S)):
-            full = FullModel(False, list(S), full.heldout_named, full.heldout_full,
-                             full.p_value, "with the further corrections a named effect "
-                             "would leave its domain: the model file holds the named effects")
         self.full_model_ = full
         return full
 
     def _estimates(self, problem, S, sse_nominal, F=None):
         """The effects at the certified joint estimate, with their evidence and shares.
 
-        Each effect's share is what dropping it (and refitting the others) gives back of
-        its joints' nominal residual energy; on a joint where look-alike effects together
-        claim more than the whole set explains, their claims are scaled to it, so shares
-        lie in [0, 1] and those on one joint sum to at most what the set explains.
+        Each effect's share is the drop of the nominal residual energy over all joints
+        [N m²] when it is added, in the order the selection accepted them, to those before
+        it (each refitted): the shares sum to what the effects explain together (at most
+        1).
         ``F``: the full set the estimate is of (the named effects ``S`` among it); its
         other members are returned as effects only (the model file's further
         corrections).
         """
         F = list(S) if F is None else list(F)
+        E = [k for k in F if k not in S]
+        F = list(S) + E
         cols = problem.cols(F)
-        th_all = problem.fit(cols)
+        th_all = np.concatenate(fit_given(problem, S, E))
         bad = certify(th_all, problem.lo[cols], problem.hi[cols], problem.local_bodies(cols))
         if bad:
             raise DiagnosisError("the joint estimate could not be certified physical ("
                                  + "; ".join(bad) + "): please report this log")
-        theta = fitted_theta(problem, F)
+        pos = {g: i for i, g in enumerate(cols)}
+        theta = {k: th_all[[pos[g] for g in problem.cands[k].cols]] for k in F}
         # evidence and shares are those of the named effects among themselves (the
         # further corrections would take a share of everything, and leave directions the
         # log does not determine); values are the full estimate's, as saved
         e = problem.current_residual(S)
-        full_tr = problem.scores(S)[1]
-        total = np.maximum(sse_nominal - full_tr, 0.0)            # per joint
-        drops = {}
-        for k in S:
-            rest = [s for s in S if s != k]       # drop-one (a Stribeck drops to nothing)
-            d = np.maximum(problem.scores(rest)[1] - full_tr, 0.0)
-            mask = np.zeros_like(d)
-            mask[problem.cands[k].joints_idx] = 1.0
-            drops[k] = d * mask
-        claimed = sum(drops.values()) if drops else np.zeros_like(total)
-        factor = np.where(claimed > total, total / np.maximum(claimed, 1e-300), 1.0)
+        # shares: each effect's drop of the residual energy over all joints [N m^2] when
+        # added in the order selected, so they sum to what the effects explain together
+        u = 1.0 / np.maximum(problem.w, 1e-300) ** 2      # weighted SSE -> N m^2
+        total0 = max(float(np.sum(sse_nominal * u)), 1e-300)
+        prev = float(np.sum(sse_nominal * u))
+        shares = {}
+        for n, k in enumerate(S):
+            now = float(np.sum(problem.scores(S[:n + 1])[1] * u))
+            shares[k] = max(prev - now, 0.0) / total0
+            prev = min(prev, now)
         fitted = []
         for k in S:
             c = problem.cands[k]
             eff = c.cls.from_linear(c.joint, theta[k], **c.fixed)
-            J = c.joints_idx
-            frac = float((drops[k] * factor)[J].sum() / max(sse_nominal[J].sum(), 1e-300))
+            frac = shares[k]
             confused = confusions(problem, k, S, self.collinearity)
             frac = float(np.clip(frac, 0.0, 1.0)) if np.isfinite(frac) else 0.0
             fitted.append(FittedEffect(eff, parameter_std(problem, k, S, e), frac, True,

@@ -5,10 +5,14 @@ matter most: the story a user reads.  A full identification keeps, beside them, 
 correction a rigid-body identification fits (Gaz et al. 2019, FIGAROH): each link's
 inertial parameters (inside the pseudo-inertia cone, with the URDF as a weak prior in the
 directions the log does not determine), and per joint viscous and Coulomb friction (its
-transition velocity profiled), armature and a torque offset.  Both are the joint
-constrained estimate; the full set is what the model file holds when it predicts the
-held-out blocks of the log better, consistently across them
-(:func:`~fditk.diagnosis.statistics.heldout_test`), than the named effects alone.
+transition velocity profiled), armature and a torque offset.  The named effects keep
+the values they have alone (the story the user reads, and what the model file holds); the
+further corrections are the constrained estimate on the residual those leave
+(:func:`fit_given`: a correction confounded with a named effect, such as a wrist link's
+mass with a payload on the flange's axis, cannot take its share).  The full set is what
+the model file holds when it predicts the held-out blocks of the log better, consistently
+across them (:func:`~fditk.diagnosis.statistics.heldout_test`), than the named effects
+alone.
 """
 from __future__ import annotations
 
@@ -18,7 +22,8 @@ import numpy as np
 
 from fditk.diagnosis.statistics import heldout_test
 
-__all__ = ["FULL_FAMILY", "FullModel", "full_set", "compare_full"]
+__all__ = ["FULL_FAMILY", "FullModel", "full_set", "compare_full", "fit_given",
+           "scores_given", "prune"]
 
 #: Per-joint effects a full identification adds (with each link's inertial correction).
 FULL_FAMILY = ("viscous_friction", "coulomb_friction", "armature", "torque_bias")
@@ -86,19 +91,54 @@ def full_set(problem, S, last_joint=None) -> list:
 
 
 def prune(problem, S, F, admissible) -> list:
-    """``F`` without its added members (not in ``S``) whose joint estimate sits on a bound
-    of their domain (not significant) or outside it, all of them at once per round."""
+    """``F`` without its added members (not in ``S``) whose estimate (:func:`fit_given`)
+    sits on a bound of their domain (not significant) or outside it, all of them at once
+    per round."""
     from fditk.diagnosis.selection import on_bound
 
     F = list(F)
     while len(F) > len(S):
-        th = problem.fit(problem.cols(F))
+        th = np.concatenate(fit_given(problem, S, [k for k in F if k not in S]))
+        F = list(S) + [k for k in F if k not in S]
         drop = [k for k in F if k not in S and
                 (on_bound(problem, F, th, k) or not admissible(problem, F, th, k))]
         if not drop:
             break
         F = [k for k in F if k not in drop]
     return F
+
+
+def _solve_given(problem, S, E, A, b):
+    """The named effects' estimate from ``S`` alone, then the further corrections ``E``
+    on what they leave: ``(theta_S, theta_E)`` from the Gram data ``A (P, P)``, ``b (P,)``
+    of the global columns."""
+    cs, ce = problem.cols(S), problem.cols(E)
+    th_s = problem.solve(cs, A[np.ix_(cs, cs)], b[cs]) if cs.size else np.zeros(0)
+    b_e = b[ce] + (A[np.ix_(ce, cs)] @ th_s if cs.size else 0.0)
+    return th_s, problem.solve(ce, A[np.ix_(ce, ce)], b_e)
+
+
+def fit_given(problem, S, E):
+    """Over the whole log: the named effects ``S`` as they are fitted alone (their values
+    are the story the user reads and stay what the model file holds), the further
+    corrections ``E`` fitted to the residual they leave.  ``(theta_S, theta_E)``."""
+    A, b = problem.A_tot.sum(axis=0), problem.b_tot.sum(axis=0)
+    return _solve_given(problem, S, E, A, b)
+
+
+def scores_given(problem, S, E):
+    """Held-out SSE per fold and joint ``(folds, nv)`` of :func:`fit_given`, each fold
+    fitted without itself."""
+    cols = np.concatenate([problem.cols(S), problem.cols(E)]).astype(int)
+    Aall, ball = problem.A_tot.sum(axis=0), problem.b_tot.sum(axis=0)
+    cv = np.empty_like(problem.c)
+    for f in range(problem.folds):
+        th = np.concatenate(_solve_given(problem, S, E, Aall - problem.A_tot[f],
+                                         ball - problem.b_tot[f]))
+        Af = problem.A[f][:, cols][:, :, cols]
+        bf = problem.b[f][:, cols]
+        cv[f] = problem.c[f] + 2 * bf @ th + np.einsum("m,imn,n->i", th, Af, th)
+    return cv
 
 
 def _heldout_rss(problem, cvf):
@@ -112,7 +152,7 @@ def compare_full(problem, S, F, level=0.05) -> FullModel:
     if len(F) == len(S):
         return FullModel(False, list(S), reason="no further correction is excited")
     cv_s = problem.scores_folds(S)[0]
-    cv_f = problem.scores_folds(F)[0]
+    cv_f = scores_given(problem, S, [k for k in F if k not in S])
     d = cv_s.sum(axis=1) - cv_f.sum(axis=1)            # per block, all joints (weighted)
     p = heldout_test(d)
     named, full = _heldout_rss(problem, cv_s), _heldout_rss(problem, cv_f)

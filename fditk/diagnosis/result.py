@@ -37,8 +37,9 @@ class FittedEffect:
     std : dict
         One standard deviation of each fitted parameter (autocorrelation-aware).
     explained_fraction : float
-        Share of the residual energy of the effect's joints (all joints for a
-        payload) that the effect explains, given the other significant effects.
+        Share of the model's residual energy over all joints [N m²] that goes when the
+        effect is added to the named effects selected before it; the shares of a
+        diagnosis sum to what its effects explain together (at most 1).
     significant : bool
     identifiable : bool
         False when the log cannot tell it from the effects in ``confused_with``.
@@ -241,6 +242,9 @@ class DiagnosisResult:
                     ", ".join(f.confused_with) + ")"
                 lines.append(f"  {f.effect.label:40s} {pars:40s} explains "
                              f"{100 * f.explained_fraction:5.1f} %{flag}")
+            lines.append("  (explains: the share of the residual energy over all joints that "
+                         "goes when the effect is added to those selected before it; the "
+                         "shares sum to what the effects explain together)")
         if self.corrections:
             kinds = {}
             for e in self.corrections:

@@ -2,8 +2,9 @@
 
 An effect is kept only when (i) it lowers the held-out error consistently across
 the blocks, (ii) an F-test with the effective sample size finds it significant,
-(iii) it explains a minimum share of its joints' residual and (iv) it changes the
-residual by a material amount relative to the measurement noise, and its estimate lies
+(iii) it explains a minimum share of what is left of its joints' residual once the
+effects already selected are in and (iv) it changes the residual by a material amount
+relative to that joint's measurement noise, and its estimate lies
 within every parameter's domain; a fit that passes (i)-(iv) but needs a value outside a
 domain is a finding (``outside``), never an effect.  Candidates the log does not excite
 (``Candidate.unexcited``) are never tried.  The rules of
@@ -244,8 +245,13 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
             p_val = heldout_test(cur_cvf[:, J].sum(axis=1) - cvf[:, J].sum(axis=1))
             p_f = f_test(problem, cur_tr[J].sum(), tr[J].sum(), extra, trial, J)
             frac = explained_fraction(cur_tr, tr, sse_nominal, J)
+            # materiality on what is left: the share of its joints' residual once the
+            # effects already selected are in (a small Coulomb term behind a payload and
+            # a gain is most of what remains on its joint), and an RMS change above that
+            # joint's own noise floor
+            left = explained_fraction(cur_tr, tr, cur_tr, J)
             gain_rms = rms_change(cur_tr, tr, problem.n_samples, J)
-            ok = (p_f < rules.alpha and p_val < rules.consistency and frac >= rules.min_fraction
+            ok = (p_f < rules.alpha and p_val < rules.consistency and left >= rules.min_fraction
                   and gain_rms >= floor_w[J].mean())
             return ok, p_val, p_f, frac
 
