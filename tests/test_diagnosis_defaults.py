@@ -159,3 +159,60 @@ def test_a_small_effect_behind_large_ones_is_found():
     assert sum(f.explained_fraction for f in res.effects) == pytest.approx(total, abs=0.01)
     # the model file holds the effects the plant has, at the values named
     assert res.model_choice["chosen"] == "named effects"
+
+
+@pytest.fixture(scope="module")
+def payload_plant(ur5, tmp_path_factory):
+    """A UR5 carrying 1.2 kg at [0, 0.02, 0.06] m with viscous friction on its elbow."""
+    from fditk.io import write_csv  # noqa: F401
+
+    log = ct_log(ur5, duration=6.0, seed=6, friction={"elbow_joint": (0.0, 1.5)},
+                 payload=(1.2, [0.0, 0.02, 0.06], np.zeros((3, 3))))
+    path = tmp_path_factory.mktemp("payload") / "ur5_payload.csv"
+    cols = {"t": log.t}
+    for k, j in enumerate(log.joints):
+        cols[f"q_{j}"], cols[f"dq_{j}"], cols[f"tau_{j}"] = log.q[:, k], log.dq[:, k], \
+            log.tau[:, k]
+    np.savetxt(path, np.column_stack(list(cols.values())), delimiter=",",
+               header=",".join(cols), comments="")
+    return log, path
+
+
+@pytest.mark.slow
+def test_an_added_payload_without_com_is_checked_not_trusted(ur5, payload_plant):
+    """``--add payload=1.2`` with no centre of mass: the log estimates the com, says the
+    given one (the flange origin) does not fit, keeps the elbow friction right and invents
+    no actuator gain to make up for the wrong com."""
+    log, _ = payload_plant
+    given = fditk.Payload(mass=1.2)
+    res = diagnose_logs(ur5.with_effects(given), log, check=[given])
+    (chk,) = res.checked
+    assert chk["fits"] is False and "does not fit" in chk["note"]
+    assert chk["estimated"]["mass"] == pytest.approx(1.2, rel=0.05)
+    assert chk["estimated"]["com"] == pytest.approx([0.0, 0.02, 0.06], abs=0.006)
+    assert not any(f.effect.name == "actuator_gain" for f in res.effects)
+    fv = [f.effect.values["fv"] for f in res.effects
+          if f.effect.name == "viscous_friction" and f.effect.joint == "elbow_joint"]
+    assert fv and fv[0] == pytest.approx(1.5, rel=0.1)
+    (p,) = [e for e in res.improved_robot.effects if e.name == "payload"]
+    assert p.values["com"][2] == pytest.approx(0.06, abs=0.006)
+    # the right payload fits
+    right = fditk.Payload(mass=1.2, com=[0.0, 0.02, 0.06])
+    res2 = diagnose_logs(ur5.with_effects(right), log, check=[right])
+    assert res2.checked[0]["fits"] is True and "fits this log" in res2.checked[0]["note"]
+
+
+@pytest.mark.slow
+def test_cli_add_is_checked(payload_plant, tmp_path, capsys):
+    import json
+
+    from fditk.cli import main
+
+    _, path = payload_plant
+    js = tmp_path / "d.json"
+    assert main(["diagnose", str(path), "--robot", "ur5", "--add", "payload=1.2",
+                 "--json", str(js)]) in (0, None)
+    out = capsys.readouterr().out
+    assert "the added payload (mass=1.2, com=[0, 0, 0]) does not fit this log" in out
+    d = json.loads(js.read_text())
+    assert d["checked"][0]["fits"] is False and d["checked"][0]["effect"] == "payload"

@@ -36,8 +36,10 @@ def cmd_diagnose(args):
         def progress(k, tot, text):
             bar.set_postfix_str(text)
             bar.update(1)
+        # effects added by hand are parameters to check, not facts
+        check = list(robot.effects[len(robot.effects) - len(args.add):]) if args.add else None
         result = diagnose_logs(robot, logs, gain=args.gain, candidates=cands, links=args.links,
-                               validate=vlog, source=source, progress=progress)
+                               validate=vlog, source=source, progress=progress, check=check)
     result.logs = logs_in
     if vlog is not None:
         result.validation["log"] = str(args.validate)

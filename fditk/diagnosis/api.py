@@ -94,6 +94,8 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *,
     gain = res.gain
     if robot.effects:
         res.nominal = _residual(bare, diag.logs_, gain, method, t)
+    if options.get("check"):
+        robot = diag.robot_
     improved = res.improved_robot
     if validate is not None:
         v = validate.select(robot.joint_names)

@@ -107,6 +107,12 @@ class Diagnosis:
         Smallest RMS change of the residual an effect must make, as a share of its joints'
         torque range (1st to 99th percentile of the measured torque, at least a tenth of
         the largest joint's).
+    check : sequence of Effect, optional
+        Effects of ``robot`` (e.g. those a user added by hand) that are parameters to
+        check, not facts: they are fitted from the log with all their coordinates (a
+        payload's centre of mass when only its mass was given), the estimate replaces
+        them in the improved model, and ``result_.checked`` says whether what was given
+        fits.
 
     Attributes
     ----------
@@ -140,8 +146,9 @@ class Diagnosis:
 
     def __init__(self, robot, *, gain=None, method="trapezoid", candidates=None, folds=10,
                  alpha=0.01, consistency=0.05, min_fraction=0.01, min_effect=0.2,
-                 collinearity=0.98, max_effects=None, materiality=0.001):
+                 collinearity=0.98, max_effects=None, materiality=0.001, check=None):
         self.materiality = materiality
+        self.check = check
         self.robot = robot
         self.gain = gain
         self.method = method
@@ -174,6 +181,13 @@ class Diagnosis:
         if not isinstance(robot, Robot):
             raise TypeError("robot must be a fditk Robot")
         self._check_options()
+        given, checked = robot, self._checked(robot)
+        if checked:
+            # effects the user added are parameters to check: fitted from the log (all their
+            # linear coordinates, e.g. a payload's centre of mass when only its mass was
+            # given), and compared with what was given
+            robot = robot.without_effects().with_effects(
+                *[e for e in robot.effects if e not in checked])
         logs = [log] if isinstance(log, RobotLog) else list(log)
         if not logs:
             raise DiagnosisError("fit needs at least one log")
@@ -218,7 +232,11 @@ class Diagnosis:
         step(1, 4, "regressors")
         dyn = SymbolicDynamics(robot)
         names = list(DEFAULT_CANDIDATES if self.candidates is None else self.candidates)
+        names += [e.name for e in checked if e.name not in names]
         cands = build_candidates(robot, names)
+        keys = {(e.name, e.joint) for e in checked}
+        forced = [k for k, c in enumerate(cands)
+                  if (c.name, c.joint) in keys and c.replaces is None]
         for c in cands:
             c.unexcited = unexcited_reason(c, exc)
             c.band = c.cls.data_band(robot, c.joint, cat.q)
@@ -245,7 +263,8 @@ class Diagnosis:
         # (a 0.6 % gain on a wrist that carries 0.3 N m is below any torque sensor's
         # resolution, not an effect)
         trange = np.maximum(trange, 0.1 * trange.max())
-        S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w, trange * w)
+        S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w, trange * w,
+                                                      start=forced)
         S, suspect = _suspect_joints(problem, S, outside, self.trace_)
         step(3, 4, "refinement")
         shapes = profile_shapes(problem, dyn, logs, S, K, self.method)
@@ -311,8 +330,16 @@ class Diagnosis:
             notes.append(f"a residual well above the measurement noise remains on "
                          f"{', '.join(bad)}: the model still lacks something there that "
                          f"no candidate effect describes{hint}")
+        checks = [_notes.check_of(e, next((f for f in fitted if (f.effect.name, f.effect.joint)
+                                           == (e.name, e.joint)), None)) for e in checked]
+        notes = [c["note"] for c in checks] + notes
+        if checked:       # the residual reported as "before" is the user's model's
+            genb = MomentumResidual(given, gain, method=self.method)
+            r = np.concatenate([genb.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
+            rms = np.sqrt(np.mean(r**2, axis=0))
+        self.checked_ = checks
         joints = robot.joint_names
-        self.robot_, self.logs_, self.log_, self.K_ = robot, logs, cat, K
+        self.robot_, self.logs_, self.log_, self.K_ = given, logs, cat, K
         self.residual_, self.residual_after_ = r, r2
         self.rms_before_ = rms
         self.rms_after_ = np.sqrt(np.mean(r2**2, axis=0))
@@ -331,8 +358,18 @@ class Diagnosis:
             outside_domain=outside, excitation={e.joint: e.to_dict() for e in exc},
             torque_rms={j: float(v) for j, v in zip(joints, np.sqrt(np.mean(cat.tau**2,
                                                                              axis=0)))},
-            corrections=list(extra), model_choice=full.to_dict(), gain_choice=gain_choice)
+            corrections=list(extra), model_choice=full.to_dict(), gain_choice=gain_choice,
+            checked=checks)
         return self
+
+    def _checked(self, robot):
+        """The effects of ``robot`` named by ``check`` (each must be one of its effects)."""
+        checked = list(self.check or ())
+        for e in checked:
+            if not any(e is x for x in robot.effects):
+                raise DiagnosisError(f"check={e!r}: not one of the model's effects "
+                                     f"({[x.label for x in robot.effects]})")
+        return checked
 
     def _check_options(self):
         """Refuse options outside their ranges (naming the parameter, value and range)."""

@@ -199,3 +199,56 @@ def last_body_notes(robot, candidates, fitted) -> list:
     return [f"payload and link_inertia@{last} are confounded (both are the ten inertial "
             f"parameters of the last body; joint torques cannot tell a carried load from an "
             f"error of the URDF's last link): kept {f.effect.label}, {why}"]
+
+
+#: A given value fits the log when within this many SDs of the estimate, or within
+#: ``CHECK_RELATIVE`` of it (relative to the larger of the two, for lengths at least
+#: ``CHECK_LENGTH`` m): resolution, not significance, decides for well-determined values.
+CHECK_SDS = 3.0
+CHECK_RELATIVE = 0.05
+CHECK_LENGTH = 0.005
+
+
+def _fits(given, est, sd) -> bool:
+    g, x = np.atleast_1d(np.asarray(given, float)), np.atleast_1d(np.asarray(est, float))
+    s = np.broadcast_to(np.atleast_1d(np.asarray(sd, float)), x.shape) if sd is not None \
+        else np.zeros_like(x)
+    s = np.where(np.isfinite(s), s, np.inf)
+    tol = np.maximum(CHECK_SDS * s, np.maximum(CHECK_RELATIVE * np.maximum(abs(g), abs(x)),
+                                               CHECK_LENGTH if g.size == 3 else 0.0))
+    return bool(np.all(np.abs(g - x) <= tol))
+
+
+def _vals(params) -> str:
+    out = []
+    for k, v in params.items():
+        if isinstance(v, list):
+            out.append(f"{k}=[{', '.join(f'{x:.3g}' for x in v)}]")
+        else:
+            out.append(f"{k}={v:.4g}")
+    return ", ".join(out)
+
+
+def check_of(given, fitted) -> dict:
+    """What the log says of an effect the user gave (``--add``): its estimate beside the
+    given values, and whether they fit (each reported parameter within ``CHECK_SDS``
+    standard deviations or ``CHECK_RELATIVE`` of the estimate)."""
+    gv = given.reported_parameters()
+    out = {"effect": given.name, "joints": given.joints, "given": gv}
+    if fitted is None:
+        out.update(estimated=None, sd=None, fits=None, note=(
+            f"the added {given.label} ({_vals(gv)}) is not supported by this log (its "
+            "estimate is not significant or leaves its domain): it is not in the model "
+            "file"))
+        return out
+    ev = fitted.effect.reported_parameters()
+    sd = {k: fitted.std.get(k) for k in ev}
+    ok = all(_fits(gv[k], ev[k], sd.get(k)) for k in gv if k in ev)
+    out.update(estimated=ev, sd={k: v for k, v in sd.items() if v is not None}, fits=ok)
+    if ok:
+        out["note"] = (f"the added {given.label} ({_vals(gv)}) fits this log: estimated "
+                       f"{_vals(ev)}")
+    else:
+        out["note"] = (f"the added {given.label} ({_vals(gv)}) does not fit this log: "
+                       f"estimated {_vals(ev)}; the model file holds the estimate")
+    return out

@@ -136,6 +136,10 @@ class DiagnosisResult:
         identification"), the held-out errors of both, the p-value and the reason.
     gain_choice : dict
         How the residual gain was chosen (``gain``, ``candidates``, ``reason``).
+    checked : list of dict
+        The effects given to be checked (``--add``): ``effect``, ``joints``, ``given``,
+        ``estimated``, ``sd``, ``fits`` (None when the log did not support an estimate)
+        and ``note``.
     """
 
     robot: str
@@ -166,6 +170,7 @@ class DiagnosisResult:
     corrections: list = field(default_factory=list)
     model_choice: dict = field(default_factory=dict)
     gain_choice: dict = field(default_factory=dict)
+    checked: list = field(default_factory=list)
 
     def misfits(self) -> list:
         """Where the model fails most: per joint ``(joint, rms, relative)``, the residual RMS
@@ -224,6 +229,7 @@ class DiagnosisResult:
                                      "parameters": e.public_parameters()}
                                     for e in self.corrections]
         out["saved_model"] = dict(self.model_choice)
+        out["checked"] = [dict(c) for c in self.checked]
         if self.gain_choice:
             out["gain_choice"] = dict(self.gain_choice)
         out.update(self.outputs)

@@ -2,9 +2,10 @@
 
 An effect is kept only when (i) it lowers the held-out error consistently across
 the blocks, (ii) an F-test with the effective sample size finds it significant,
-(iii) it explains a minimum share of what is left of its joints' residual once the
-effects already selected are in and (iv) it changes the residual by a material amount
-relative to that joint's measurement noise, and its estimate lies
+(iii) it explains a minimum share of its joints' residual, or most of what is left of
+it once the effects already selected are in by more than a torque sensor resolves
+(``SelectionRules.residual_materiality``), and (iv) it changes the residual by a material
+amount relative to that joint's measurement noise, and its estimate lies
 within every parameter's domain; a fit that passes (i)-(iv) but needs a value outside a
 domain is a finding (``outside``), never an effect.  Candidates the log does not excite
 (``Candidate.unexcited``) are never tried.  The rules of
@@ -41,6 +42,14 @@ class SelectionRules:
     collinearity: float = 0.98
     max_effects: int | None = None
     materiality: float = 0.001
+    #: An effect that explains less than ``min_fraction`` of its joints' nominal residual
+    #: is still material when it is most (half or more) of what is left there once the
+    #: effects already selected are in, and changes the residual's RMS by at least this
+    #: share of the joint's torque range: the half percent of range that joint-torque
+    #: sensors and current-based torque estimates resolve (a 0.6 N m Coulomb term behind
+    #: a payload and a gain on a joint that spans 40 N m is 1.5 %; what a residual
+    #: generator's own discretization leaves behind a payload is a few tenths of one).
+    residual_materiality: float = 0.005
 
 
 def on_bound(problem, S, th, k) -> bool:
@@ -166,7 +175,7 @@ def _prefer(problem, k, gain_cv, trials, S, trace, collinearity, cur_cv=None):
     return best
 
 
-def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
+def select(problem, rules: SelectionRules, noise_w, torque_range_w=None, start=()):
     """Greedy forward selection.
 
     Parameters
@@ -178,6 +187,9 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
     torque_range_w : (nv,) array, optional
         Weighted torque range per joint (1st to 99th percentile): an effect must change the
         residual's RMS by ``rules.materiality`` of it (no 0.76 g payloads).
+    start : sequence of int
+        Candidates selected from the start, untested (effects the user gave, whose
+        parameters the log is to estimate).
 
     Returns
     -------
@@ -198,11 +210,15 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
     noise_w = np.asarray(noise_w, float)
     # materiality: above the residual's noise and a share of the joint's torque range
     floor_w = rules.min_effect * noise_w
+    left_floor_w = floor_w
     if torque_range_w is not None:
         floor_w = np.maximum(floor_w, rules.materiality * np.asarray(torque_range_w, float))
+        left_floor_w = np.maximum(floor_w, rules.residual_materiality
+                                  * np.asarray(torque_range_w, float))
     S = []
+    sse_nominal = problem.scores_folds(S)[1]
+    S = list(start)
     cur_cvf, cur_tr, _ = problem.scores_folds(S)
-    sse_nominal = cur_tr
     trace = []
     limit = rules.max_effects or len(cands)
     outside = []
@@ -251,7 +267,9 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None):
             # joint's own noise floor
             left = explained_fraction(cur_tr, tr, cur_tr, J)
             gain_rms = rms_change(cur_tr, tr, problem.n_samples, J)
-            ok = (p_f < rules.alpha and p_val < rules.consistency and left >= rules.min_fraction
+            material = frac >= rules.min_fraction or (
+                left >= 0.5 and gain_rms >= left_floor_w[J].mean())
+            ok = (p_f < rules.alpha and p_val < rules.consistency and material
                   and gain_rms >= floor_w[J].mean())
             return ok, p_val, p_f, frac
 
