@@ -356,17 +356,20 @@ def test_cli_unexcited_and_outside_domain_are_reported_not_saved(tmp_path, logs)
     assert d["excitation"]["joint1"]["moves"] is False
     assert not any(f["effect"] in ("viscous_friction", "armature") and f["joints"] == ["joint1"]
                    for f in d["effects"])
-    # the model has too much friction on joint2: the fit would need fv < 0
+    # too much friction added by hand on joint2 (the log has fv = 2): an added effect is
+    # checked, not trusted: the log's estimate is said and saved instead
     p = _fditk("diagnose", logs["good"], "--robot", "planar_2r", "--add",
                "viscous_friction@joint2=3", "--save-model", out, "--json", js, "--force",
                inputs=[logs["good"]])
     assert p.returncode == 0, p.stderr
     d = json.loads(js.read_text())
-    assert d["effects"] == [] and d["outside_domain"][0]["candidate"] == \
-        "viscous_friction@joint2"
-    assert "needs a value outside its domain" in p.stdout
+    (chk,) = d["checked"]
+    assert d["effects"] == [] and chk["fits"] is False
+    assert chk["estimated"]["fv"] == pytest.approx(2.0, rel=0.05)
+    assert "the added viscous_friction@joint2 (fv=3) does not fit this log" in p.stdout
     robot = _valid_model_file(out)
-    assert [(e.name, e.values["fv"]) for e in robot.effects] == [("viscous_friction", 3.0)]
+    ((name, fv),) = [(e.name, e.values["fv"]) for e in robot.effects]
+    assert name == "viscous_friction" and fv == pytest.approx(2.0, rel=0.05)
 
 
 def test_options_outside_their_ranges(logs, r2):

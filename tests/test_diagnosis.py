@@ -223,6 +223,9 @@ def test_cli_add_effect(tmp_path, hidden_log, capsys):
     d = json.loads(js.read_text())
     assert d["residual_rms"]["elbow_joint"] < 0.2 * d["residual_rms_nominal"]["elbow_joint"]
     assert d["effects"] == []
+    # the added effect is checked: the log agrees with it
+    (chk,) = d["checked"]
+    assert chk["fits"] is True and chk["estimated"]["fv"] == pytest.approx(3.0, rel=0.02)
     assert d["method"] == "trapezoid" and d["large_residual"] == []   # present without --report
     for spec, msg in (("nonsense@elbow_joint=1", "unknown effect"),
                       ("viscous_friction@nojoint=1", "no joint 'nojoint'"),

@@ -110,9 +110,9 @@ class Diagnosis:
     check : sequence of Effect, optional
         Effects of ``robot`` (e.g. those a user added by hand) that are parameters to
         check, not facts: they are fitted from the log with all their coordinates (a
-        payload's centre of mass when only its mass was given), the estimate replaces
-        them in the improved model, and ``result_.checked`` says whether what was given
-        fits.
+        payload's centre of mass when only its mass was given) and ``result_.checked``
+        says whether what was given fits; the improved model keeps what was given when it
+        fits, else the estimate (neither is listed among the missing effects).
 
     Attributes
     ----------
@@ -269,18 +269,27 @@ class Diagnosis:
         step(3, 4, "refinement")
         shapes = profile_shapes(problem, dyn, logs, S, K, self.method)
         refine_grid(problem, dyn, logs, S, K, self.method)
-        outside = _softer_transition(problem, shapes, outside)
+
         step(4, 4, "re-run")
         S, late = _within_domains(problem, S)
         S, worse = _not_worse(problem, S, sse_nominal)
-        outside = late + outside
+        outside, soft_notes = _softer_transition(problem, shapes, late + outside)
         for o in outside:
             fix = _notes.model_correction(robot, o)
             if fix:
                 o["model_correction"] = fix
         full = self._full_model(problem, dyn, logs, S, K)
         fitted, extra, proj_notes = self._estimates(problem, S, sse_nominal, full.members)
-        effects = [f.effect for f in fitted] + extra
+        # an effect given to check is not a missing one: the model keeps what was given
+        # when the log agrees, else the estimate
+        checks = [_notes.check_of(e, next((f for f in fitted if (f.effect.name, f.effect.joint)
+                                           == (e.name, e.joint)), None)) for e in checked]
+        kept = [e if c["fits"] else next(f.effect for f in fitted if (f.effect.name,
+                                                                     f.effect.joint) ==
+                                         (e.name, e.joint))
+                for e, c in zip(checked, checks) if c["fits"] is not None]
+        fitted = [f for f in fitted if (f.effect.name, f.effect.joint) not in keys]
+        effects = kept + [f.effect for f in fitted] + extra
         improved = robot.with_effects(*effects) if effects else robot
         gen2 = MomentumResidual(improved, gain, method=self.method)
         r2 = np.concatenate([gen2.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
@@ -291,11 +300,14 @@ class Diagnosis:
                 "would make the residual larger than the model's own on these logs: "
                 "none is reported or saved")
             fitted, effects, improved, r2, extra = [], [], robot, r.copy(), []
+            checks = [dict(c, fits=None, note=c["note"] + " (but the fit as a whole would "
+                           "make the residual larger: nothing is saved)") for c in checks]
         fitted.sort(key=lambda f: -f.explained_fraction)
         unexcited = [{"effect": c.name, "joint": c.joint, "reason": c.unexcited}
                      for c in cands if c.unexcited and c.replaces is None]
         notes = (unexcited_notes(unexcited) + _notes.excitation_notes(exc, names)
                  + [_notes.outside_domain_note(o) for o in outside] + proj_notes)
+        notes += soft_notes
         notes += [_notes.identifiability_note(f) for f in fitted if not f.identifiable]
         notes += _notes.last_body_notes(robot, names, fitted)
         bw = _notes.bandwidth_note(r, rf, float(np.min(np.asarray(gain, float))))
@@ -321,7 +333,12 @@ class Diagnosis:
                 text = (f"no significant effect is missing: the residual is consistent with "
                         f"noise for every {which} effect")
             notes.insert(len(unexcited_notes(unexcited)), text)
-        bad = _notes.remaining_residual(cat.t, logs, splits, r, r2, robot.joint_names, K)
+        ref = r
+        if given.effects:           # measured against the URDF's residual, not the model's
+            genu = MomentumResidual(given.without_effects(), gain, method=self.method)
+            ref = np.concatenate([genu.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
+        bad = _notes.remaining_residual(cat.t, logs, splits, ref, r2, robot.joint_names, K,
+                                        floor=rules.residual_materiality * trange)
         bad = [j for j, e in zip(robot.joint_names, exc) if j in bad and not e.torque_zero]
         if bad:
             hint = ("" if "link_inertia" in names else
@@ -330,8 +347,6 @@ class Diagnosis:
             notes.append(f"a residual well above the measurement noise remains on "
                          f"{', '.join(bad)}: the model still lacks something there that "
                          f"no candidate effect describes{hint}")
-        checks = [_notes.check_of(e, next((f for f in fitted if (f.effect.name, f.effect.joint)
-                                           == (e.name, e.joint)), None)) for e in checked]
         notes = [c["note"] for c in checks] + notes
         if checked:       # the residual reported as "before" is the user's model's
             genb = MomentumResidual(given, gain, method=self.method)
@@ -554,13 +569,23 @@ def _suspect_joints(problem, S, outside, trace):
 
 
 def _softer_transition(problem, shapes, outside):
-    """A Stribeck fit that wants ``fs < fc`` on a joint whose Coulomb transition the
-    profile found softer than the default is evidence for that softer transition, not a
-    finding: it is dropped from ``outside`` (the profiled ``v_scale`` says it)."""
-    soft = {problem.cands[k].joint for k, sh in shapes.items()
+    """Stribeck fits (tried at the default sharp transition) that want less friction near
+    zero velocity (``fs < fc``, even ``fs < 0``) on a joint whose Coulomb transition the
+    profile found softer than the default are what that softer transition looks like:
+    evidence for it, not findings.  Returns ``(outside without them, notes)``."""
+    soft = {problem.cands[k].joint: sh["value"] for k, sh in shapes.items()
             if sh["parameter"] == "v_scale"
             and sh["value"] > problem.cands[k].cls.parameters["v_scale"].default}
-    return [o for o in outside
-            if not (o["candidate"].startswith("stribeck_friction@")
-                    and o["candidate"].split("@")[1].split("(")[0] in soft
-                    and "fs = " in o["problem"] and "< fc" in o["problem"])]
+    keep, dropped = [], {}
+    for o in outside:
+        name, _, rest = o["candidate"].partition("@")
+        joint = rest.split("(")[0]
+        if name == "stribeck_friction" and joint in soft:
+            dropped[joint] = soft[joint]
+        else:
+            keep.append(o)
+    notes = [f"Stribeck fits on {j} at the default sharp transition wanted less friction "
+             f"near zero velocity (fs < fc): what a softer Coulomb transition looks like; "
+             f"its transition velocity is estimated at v_scale = {v:.3g} rad/s" for j, v in
+             dropped.items()]
+    return keep, notes

@@ -152,8 +152,13 @@ def bandwidth_note(residual, residual_lowpass, gain) -> str | None:
             f"explains; a lower --gain (now {gain:g}/s) shows the model error more clearly")
 
 
-def remaining_residual(t, logs, splits, residual_before, residual_after, joints, K) -> list:
+def remaining_residual(t, logs, splits, residual_before, residual_after, joints, K,
+                       floor=None) -> list:
     """Joints where an in-band residual well above the measurement noise remains.
+
+    Well above: three times the noise (measured above the band, scaled to it), a twentieth
+    of the residual before (``residual_before``: the URDF's, when the model has effects, so
+    a correct model's small residual is not measured against itself), and ``floor``.
 
     Parameters
     ----------
@@ -165,6 +170,9 @@ def remaining_residual(t, logs, splits, residual_before, residual_after, joints,
     residual_before, residual_after : (n, nv) arrays, N m
     joints : list of str
     K : (nv,) array, 1/s
+    floor : (nv,) array, N m, optional
+        Per joint, the smallest residual worth a note (the torque resolution the diagnosis
+        can claim: a share of the joint's torque range).
     """
     def lp(x):
         return np.concatenate([lowpass(lg.t, x[a:b], K) for lg, (a, b) in zip(logs, splits)],
@@ -177,8 +185,9 @@ def remaining_residual(t, logs, splits, residual_before, residual_after, joints,
     noise = np.sqrt(np.mean((r - low) ** 2, axis=0)) * np.sqrt(min(1.0, fc / (0.5 * fs)))
     band = np.sqrt(np.mean(low**2, axis=0))
     before = np.sqrt(np.mean(lp(residual_before) ** 2, axis=0))
-    return [j for j, b, nz, b0 in zip(joints, band, noise, before)
-            if b > 3 * nz and b > 0.05 * b0 and b > 1e-9]
+    floor = np.zeros(len(joints)) if floor is None else np.asarray(floor, float)
+    return [j for j, b, nz, b0, f in zip(joints, band, noise, before, floor)
+            if b > 3 * nz and b > 0.05 * b0 and b > max(f, 1e-9)]
 
 
 def last_body_notes(robot, candidates, fitted) -> list:

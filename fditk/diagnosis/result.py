@@ -274,9 +274,16 @@ class DiagnosisResult:
                 jr, _, r = max(rel, key=lambda m: m[2])
                 text += f"; relative to its torque, {jr} ({100 * r:.3g} % of its torque RMS)"
             lines.append(text)
-        lines.append(f"{'joint':28s} {'RMS before':>11s} {'RMS after':>10s}  [N m]")
-        for jn, a, b in zip(self.joints, self.rms_before, self.rms_after):
-            lines.append(f"{jn:28s} {a:11.4f} {b:10.4f}")
+        if self.nominal is not None:
+            # the model has effects (a re-run with a model file): URDF -> model -> now
+            lines.append(f"{'joint':28s} {'URDF':>9s} {'RMS before':>11s} {'RMS after':>10s}"
+                         "  [N m]  (URDF alone; the model given; with the effects found)")
+            for jn, a, b in zip(self.joints, self.rms_before, self.rms_after):
+                lines.append(f"{jn:28s} {self.nominal.rms[jn]:9.4f} {a:11.4f} {b:10.4f}")
+        else:
+            lines.append(f"{'joint':28s} {'RMS before':>11s} {'RMS after':>10s}  [N m]")
+            for jn, a, b in zip(self.joints, self.rms_before, self.rms_after):
+                lines.append(f"{jn:28s} {a:11.4f} {b:10.4f}")
         if self.validation is not None:
             v = self.validation
             lines.append(f"validation on {v['log']} (not used for fitting), residual RMS [N m]:")

@@ -159,7 +159,17 @@ def _prefer(problem, k, gain_cv, trials, S, trace, collinearity, cur_cv=None):
     a gain that leaves a residual many times smaller."""
     cands = problem.cands
     c = cands[k]
-    if len(c.joints_idx) != 1 or c.replaces is not None:
+    if c.replaces is not None:
+        return k
+    if len(c.joints_idx) != 1:
+        # a body on the same joints that explains as much (a payload and the last link's
+        # correction are the same ten parameters): the lower priority, when admissible
+        for g, k2, *_ in trials:
+            c2 = cands[k2]
+            if (k2 != k and c2.replaces is None and c2.joints_idx == c.joints_idx
+                    and c2.cls.priority < c.cls.priority and g >= (1 - 1e-3) * gain_cv):
+                trace.append(dict(trace[-1], candidate=c2.label, preferred_over=c.label))
+                return k2
         return k
     confused = set(confusions(problem, k, S, collinearity))
     best, best_rank = k, c.cls.priority
@@ -307,9 +317,13 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None, start=(
 
 
 def rejected(problem, S, sse_nominal) -> list:
-    """Candidates not selected, with the share each would explain added alone, best first."""
+    """Candidates not selected, with the share of the residual energy over all joints
+    [N m²] each would remove added to the effects found, best first (the measure of
+    :attr:`FittedEffect.explained_fraction`)."""
     cands = problem.cands
     cur_tr = problem.scores(S)[1]
+    u = 1.0 / np.maximum(problem.w, 1e-300) ** 2
+    total = max(float(np.sum(sse_nominal * u)), 1e-300)
     out = []
     for k, c in enumerate(cands):
         if k in S or c.replaces is not None or c.unexcited:
@@ -317,7 +331,7 @@ def rejected(problem, S, sse_nominal) -> list:
         if any(cands[s].replaces == k for s in S):
             continue
         tr = problem.scores(S + [k])[1]
-        frac = explained_fraction(cur_tr, tr, sse_nominal, c.joints_idx)
+        frac = float(np.sum((cur_tr - tr) * u)) / total
         out.append((c.label, float(np.clip(frac, 0.0, 1.0)) if np.isfinite(frac) else 0.0))
     out.sort(key=lambda x: -x[1])
     return out
