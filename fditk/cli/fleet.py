@@ -85,8 +85,9 @@ def register(sub, common, model_args):
                        "ROS bags), one task each")
         k.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
         k.add_argument("--model", metavar="TOML", help="model file (robot + effects)")
-        k.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
-                       "(default 50)")
+        k.add_argument("--gain", type=float, default=None, help="residual gain K in 1/s "
+                       "(default: diagnose chooses it from each log, as fditk diagnose; "
+                       "detect 50)")
         k.add_argument("--topic", help="JointState topic of ROS bags (default: the only one)")
         k.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, "
                        "e.g. tcp://10.0.0.5:8786 (default: a LocalCluster here)")

@@ -46,7 +46,8 @@ def _client(scheduler, workers, processes):
 
 
 def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None,
-              gain: float = 50.0, scheduler: str | None = None, workers: int | None = None,
+              gain: float | None = None, scheduler: str | None = None,
+              workers: int | None = None,
               processes: bool = True, progress: Callable | None = None,
               drift_k: float = DRIFT_K, **options) -> FleetResult:
     """Diagnose (or detect on) many logs, each a Dask task, and trend the parameters.
@@ -58,7 +59,9 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
         Logs in any format :func:`fditk.io.read_robot_log` reads.
     robot : str, optional
         Robot name or URDF; or ``model``, a model file (give exactly one).
-    gain : float, 1/s
+    gain : float, 1/s, optional
+        Residual gain (default: ``diagnose`` chooses it from each log, as
+        :func:`~fditk.diagnosis.diagnose_logs` does; ``detect`` uses 50).
     scheduler : str, optional
         Address of a running Dask scheduler (``tcp://host:8786``); default a
         ``LocalCluster`` of ``workers`` processes on this machine.

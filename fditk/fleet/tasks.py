@@ -86,8 +86,8 @@ def diagnose_task(path, spec: dict) -> dict:
         row["robot"] = robot.name
         unix = log_time(log)
         row["time"], row["time_unix"] = iso_time(unix), unix
-        res = diagnose_logs(robot, [log], gain=spec.get("gain", 50.0),
-                            candidates=spec.get("candidates"), links=spec.get("links", False))
+        res = diagnose_logs(robot, [log], gain=spec.get("gain"),
+                            candidates=spec.get("candidates"), links=spec.get("links"))
         d = res.to_dict()
         row.update(samples=int(res.samples), effects=d["effects"],
                    residual_rms=d["residual_rms"], residual_rms_after=d["residual_rms_after"])
@@ -121,7 +121,7 @@ def detect_task(path, spec: dict) -> dict:
             warnings.simplefilter("ignore")
             res = detect_log(robot, log, nominal=nominal,
                              nominal_until=spec.get("nominal_until"),
-                             gain=spec.get("gain", 50.0), **opts)
+                             gain=spec.get("gain") or 50.0, **opts)
         d = res.to_dict()
         rms = np.sqrt(np.mean(np.asarray(res.r, float) ** 2, axis=0))
         row.update(samples=int(res.n_samples), events=d["events"],
