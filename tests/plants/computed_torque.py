@@ -7,7 +7,8 @@ import numpy as np
 from fditk.io import RobotLog
 
 def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None,
-           payload=None, armature=None, amplitude=0.7, noise_q=2e-5, noise_dq=2e-3):
+           payload=None, armature=None, amplitude=0.7, noise_q=2e-5, noise_dq=2e-3,
+           v_transition=0.01, disturbance=None):
     """A log of ``robot`` tracking a multi-sine under computed-torque control.
 
     The plant is Pinocchio's ``aba`` on a copy of the model, integrated by RK4 (two
@@ -17,6 +18,11 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
     as 3x3) on the last body, ``armature``: joint -> reflected rotor inertia [kg m²],
     Pinocchio's own ``model.armature``) shows in the log as the model's error.  Logged: t, q and
     dq with white noise, and the commanded torque.
+
+    The plant's Coulomb friction turns over as ``fc tanh(dq / v_transition)``
+    (``v_transition`` rad/s); ``disturbance(k, t, q, dq)``, if given, is a further torque
+    ``(nv,)`` [N m] on the joints, held over sample ``k`` (colored torque noise, a ripple, a
+    friction term of another shape: whatever the model class lacks).
     """
     import pinocchio as pin
 
@@ -54,8 +60,8 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
         c = np.cos(w * t + ph)
         return (q0 + amp * s.sum(0), amp * (w * c).sum(0), -amp * (w**2 * s).sum(0))
 
-    def acc(q, dq, tau):
-        applied = g * tau - fv * dq - fc * np.tanh(dq / 0.01)
+    def acc(q, dq, tau, extra):
+        applied = g * tau - fv * dq - fc * np.tanh(dq / v_transition) + extra
         return pin.aba(plant, dp, q, dq, applied)
 
     dt = 1.0 / rate
@@ -72,11 +78,12 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
         DQ.append(dq.copy())
         TAU.append(tau.copy())
         h = dt / 2
+        ex = np.zeros(nv) if disturbance is None else np.asarray(disturbance(k, t, q, dq), float)
         for _ in range(2):
-            k1q, k1v = dq, acc(q, dq, tau)
-            k2q, k2v = dq + h / 2 * k1v, acc(q + h / 2 * k1q, dq + h / 2 * k1v, tau)
-            k3q, k3v = dq + h / 2 * k2v, acc(q + h / 2 * k2q, dq + h / 2 * k2v, tau)
-            k4q, k4v = dq + h * k3v, acc(q + h * k3q, dq + h * k3v, tau)
+            k1q, k1v = dq, acc(q, dq, tau, ex)
+            k2q, k2v = dq + h / 2 * k1v, acc(q + h / 2 * k1q, dq + h / 2 * k1v, tau, ex)
+            k3q, k3v = dq + h / 2 * k2v, acc(q + h / 2 * k2q, dq + h / 2 * k2v, tau, ex)
+            k4q, k4v = dq + h * k3v, acc(q + h * k3q, dq + h * k3v, tau, ex)
             q = q + h / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
             dq = dq + h / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
     Q, DQ = np.array(Q), np.array(DQ)
