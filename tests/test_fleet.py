@@ -12,9 +12,11 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.fleet import DriftSeries, FleetError, FleetResult, drift_series, run_fleet
+from fditk.fleet import DRIFT_ALPHA, DriftSeries, FleetError, FleetResult, drift_series, run_fleet
+from fditk.fleet.drift import holm
 from fditk.io import RobotLog
 from fditk.io.arrow import write_robot_log
+from plants.computed_torque import ct_log
 
 DAY = 86400.0
 T0 = 1.7e9                         # a Unix time (Nov 2023)
@@ -102,6 +104,112 @@ def test_drift_trend_is_the_weighted_line_and_alarms_only_on_change():
                                                        "time_unix": T0, "effects": []}]
     s = drift_series(rows)[0]
     assert s.slope_per_day is None and not s.alarm and "a trend needs 3" in s.notes[0]
+
+
+def test_drift_t_test_has_n_minus_2_dof_and_holm_adjusts_over_the_parameters():
+    # Holm's step-down on known p-values (closed form)
+    np.testing.assert_allclose(holm([0.01, 0.04, 0.03, 0.005]), [0.03, 0.06, 0.06, 0.02])
+    np.testing.assert_allclose(holm([0.5, 0.9]), [1.0, 1.0])        # monotone in the order
+    # one series scattered about a line: the slope's t and its p-value with n - 2 dof
+    from scipy import stats
+
+    days = np.array([0, 7, 14, 21, 28.0])
+    vals = np.array([1.0, 1.3, 1.1, 1.6, 1.5])
+    s = drift_series(_rows(days, vals, [0.01] * 5))[0]
+    x = days - days.mean()
+    b = np.sum(x * (vals - vals.mean())) / np.sum(x ** 2)
+    res = vals - vals.mean() - b * x
+    se = np.sqrt(np.sum(res ** 2) / 3 / np.sum(x ** 2))     # scatter >> sigma: estimated
+    assert s.dof == 3 and s.t_stat == pytest.approx(b / se, rel=1e-9)
+    assert s.p_value == pytest.approx(2 * stats.t.sf(b / se, 3), rel=1e-9)
+    assert s.p_adjusted == s.p_value             # one parameter tested: Holm changes nothing
+    # t = 2.4 from five logs: p = 0.10 on 3 dof, no alarm at 5 %; the normal quantile would
+    # say p = 0.016 and alarm
+    assert 2.3 < s.t_stat < 2.5 and 2 * stats.norm.sf(s.t_stat) < DRIFT_ALPHA < s.p_value
+    assert s.material and not s.alarm
+    # two parameters in one fleet: each p-value is adjusted
+    rows = _rows(days, vals, [0.01] * 5)
+    for r, v in zip(rows, 2 * vals):
+        r["effects"].append({"effect": "coulomb_friction", "joints": ["j2"],
+                             "parameters": {"fc": v}, "std": {"fc": 0.01}})
+    a, c = drift_series(rows)
+    assert a.p_adjusted == pytest.approx(min(1.0, 2 * a.p_value))
+    # the alarm's JSON: the keys it had, and its p-values and effect size
+    d = s.to_alarm()
+    assert set(d) >= {"effect", "joints", "parameter", "first", "last", "slope_per_day",
+                      "sigma", "logs"}
+    assert d["p_value"] == s.p_value and d["p_value_holm"] == s.p_adjusted
+    assert (d["dof"], d["alpha"]) == (3, DRIFT_ALPHA)
+    assert d["change"] == pytest.approx(d["last"] - d["first"])
+    assert d["relative_change"] == pytest.approx(d["change"] / d["first"])
+    assert d["change_sigmas"] == pytest.approx(d["change"] / 0.01)
+    json.dumps(FleetResult("diagnose", rows, drift=[a, c]).to_dict(), allow_nan=False)
+    with pytest.raises(ValueError, match="alpha=0: a false-alarm rate in"):
+        drift_series(rows, alpha=0)
+
+
+def test_drift_alarms_on_constant_fleets_at_the_stated_rate():
+    """500 fleets of 5 weekly logs, 8 constant parameters each, whose estimates scatter 5x
+    more than their identification sigma (a log-to-log error no single log shows): the
+    family-wise false-alarm rate is at most alpha; the rule |change| > 3 se with a normal
+    quantile and no correction raises an alarm in a large share of them."""
+    rng = np.random.default_rng(7)
+    days = np.array([0, 7, 14, 21, 28.0])
+    fleets, params, sigma = 500, 8, 0.01
+    alarms = naive = 0
+    for _ in range(fleets):
+        vals = 1.0 + 5 * sigma * rng.standard_normal((params, days.size))
+        rows = [{"path": f"l{i}", "time_unix": T0 + t * DAY, "error": None,
+                 "effects": [{"effect": "viscous_friction", "joints": [f"j{k}"],
+                              "parameters": {"fv": vals[k, i]}, "std": {"fv": sigma}}
+                             for k in range(params)]}
+                for i, t in enumerate(days)]
+        series = drift_series(rows)
+        alarms += any(s.alarm for s in series)
+        naive += any(s.material and abs(s.t_stat) > 3 for s in series)
+    rate = alarms / fleets
+    assert rate <= DRIFT_ALPHA + 3 * np.sqrt(DRIFT_ALPHA * (1 - DRIFT_ALPHA) / fleets)
+    assert naive / fleets > 0.2
+
+
+def _ct_fleet(folder, growth, days=(0, 7, 14, 21, 28)):
+    """Five weekly Parquet logs of the 2R arm (Pinocchio's ``aba``, computed-torque tracking
+    of a different multisine each week, measurement noise on q and dq) with viscous and
+    Coulomb friction on both joints scaled by ``1 + growth * day / 28``."""
+    robot = fditk.load_robot("planar_2r")
+    paths = []
+    for i, day in enumerate(days):
+        g = 1.0 + growth * day / days[-1]
+        log = ct_log(robot, duration=4.0, seed=i, friction={"joint1": (0.4 * g, 0.8 * g),
+                                                            "joint2": (0.3 * g, 0.5 * g)})
+        log.start_time = T0 + day * DAY
+        paths.append(str(write_robot_log(folder / f"week{i}.parquet", log)))
+    return paths
+
+
+@pytest.mark.slow
+def test_fleet_of_five_constant_logs_raises_no_alarm_and_a_growing_one_does(tmp_path):
+    """The default level: a constant friction raises no alarm (the estimates scatter by their
+    noise and by the week's motion); a friction that grows 10 % over the four weeks raises
+    one on each of the four friction parameters, each with its p-value and effect size."""
+    (tmp_path / "c").mkdir()
+    (tmp_path / "g").mkdir()
+    steady = run_fleet("diagnose", _ct_fleet(tmp_path / "c", 0.0), robot="planar_2r",
+                       workers=0)
+    assert not steady.failed
+    tested = [s for s in steady.drift if s.p_value is not None]
+    assert len(tested) >= 4 and steady.to_dict()["drift_alarms"] == []
+    grow = run_fleet("diagnose", _ct_fleet(tmp_path / "g", 0.1), robot="planar_2r",
+                     workers=0)
+    alarms = grow.to_dict()["drift_alarms"]
+    got = {(a["effect"], a["joints"][0]): a for a in alarms}
+    assert set(got) >= {(e, j) for e in ("viscous_friction", "coulomb_friction")
+                        for j in ("joint1", "joint2")}
+    for a in got.values():
+        assert a["p_value_holm"] <= DRIFT_ALPHA and a["p_value"] <= a["p_value_holm"]
+        assert a["relative_change"] == pytest.approx(0.1, abs=0.04)
+        assert a["change_sigmas"] > 3
+    assert "DRIFT ALARM" in grow.summary() and "after Holm" in grow.summary()
 
 
 def test_fleet_refuses_what_it_cannot_run(tmp_path):

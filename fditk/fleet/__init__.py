@@ -7,9 +7,10 @@ Modules: :mod:`~fditk.fleet.tasks` (what a worker runs on one log),
 (:func:`run_fleet`).
 """
 from fditk.fleet.core import KINDS, FleetError, check_fleet_out, run_fleet
-from fditk.fleet.drift import DRIFT_K, DriftSeries, drift_series
+from fditk.fleet.drift import DRIFT_ALPHA, DRIFT_K, DriftSeries, drift_series
 from fditk.fleet.result import ROW_KEYS, FleetResult
 from fditk.fleet.tasks import detect_task, diagnose_task, log_time
 
 __all__ = ["run_fleet", "FleetResult", "FleetError", "DriftSeries", "drift_series", "DRIFT_K",
+           "DRIFT_ALPHA",
            "KINDS", "ROW_KEYS", "diagnose_task", "detect_task", "log_time", "check_fleet_out"]

@@ -8,10 +8,24 @@ slope is scaled by :math:`\sqrt{\chi^2/(n-2)}` when the values scatter more than
 :math:`\sigma_i` say (a model error no single log shows).  The change over the fleet's span
 is :math:`\Delta = b (t_{last} - t_{first})`.
 
-A **drift alarm** is raised when the parameter moved beyond its uncertainty: the change
-exceeds ``k`` times the typical identification uncertainty (the median :math:`\sigma_i`)
-*and* the trend is significant, :math:`|\Delta| > k\,\mathrm{se}(\Delta)` (``k = 3``).  At
-least three logs are needed for a trend.
+A **drift alarm** is raised when the trend is significant at the family-wise false-alarm
+rate ``alpha`` (:data:`DRIFT_ALPHA`, 5 % per fleet) *and* material:
+
+* the slope's t statistic :math:`t = b / \mathrm{se}(b)` has, with the slope and intercept
+  estimated from :math:`n` logs, :math:`n - 2` degrees of freedom: its two-sided p-value
+  is :math:`2\,P(T_{n-2} > |t|)` (conservative when the scatter is below the
+  :math:`\sigma_i`, since the scale is never below 1);
+* every parameter of the fleet with a trend is a test: the p-values are adjusted by Holm's
+  step-down (1979), which holds the family-wise rate at ``alpha`` whatever their
+  dependence, and an alarm needs the adjusted p-value :math:`\le \alpha`;
+* the change exceeds ``k`` times the typical identification uncertainty (the median
+  :math:`\sigma_i`, ``k = 3``): a trend smaller than what one log can tell apart is no
+  alarm however regular.
+
+So a fleet whose parameters are constant raises an alarm in at most ``alpha`` of its runs.
+Each series carries its t statistic, degrees of freedom, raw and adjusted p-values and the
+effect size (the change, in the parameter's unit, relative to its first value and in
+identification sigmas).  At least three logs are needed for a trend.
 """
 from __future__ import annotations
 
@@ -20,10 +34,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["DriftSeries", "drift_series", "DRIFT_K", "MIN_LOGS"]
+__all__ = ["DriftSeries", "drift_series", "holm", "DRIFT_K", "DRIFT_ALPHA", "MIN_LOGS"]
 
-#: Alarm when the change exceeds this many standard uncertainties (both tests).
+#: No alarm for a change below this many typical identification uncertainties.
 DRIFT_K = 3.0
+#: Family-wise false-alarm rate of a fleet's drift alarms (Holm over its parameters).
+DRIFT_ALPHA = 0.05
 #: Logs needed for a trend.
 MIN_LOGS = 3
 DAY = 86400.0
@@ -46,6 +62,16 @@ class DriftSeries:
         Trend (unit/day) and its standard error.
     first, last : float or None
         The trend's value at the first and the last log.
+    t_stat, dof, p_value : float or None
+        The slope's t statistic, its degrees of freedom ``n - 2`` and two-sided p-value.
+    p_adjusted : float or None
+        ``p_value`` adjusted by Holm over the fleet's parameters (:func:`drift_series`).
+    alpha : float
+        The family-wise false-alarm rate the alarm was decided at.
+    k : float
+        The materiality floor, in typical identification sigmas.
+    material : bool
+        Whether the change exceeds it.
     alarm : bool
     """
 
@@ -61,6 +87,13 @@ class DriftSeries:
     intercept: float | None = None
     first: float | None = None
     last: float | None = None
+    t_stat: float | None = None
+    dof: int | None = None
+    p_value: float | None = None
+    p_adjusted: float | None = None
+    alpha: float = DRIFT_ALPHA
+    k: float = DRIFT_K
+    material: bool = False
     alarm: bool = False
     notes: list = field(default_factory=list)
 
@@ -73,8 +106,28 @@ class DriftSeries:
         s = self.sigma[np.isfinite(self.sigma)]
         return float(np.median(s)) if s.size else float("nan")
 
+    @property
+    def change(self) -> float | None:
+        """The trend's change over the fleet's span (the parameter's unit)."""
+        return None if self.first is None else self.last - self.first
+
+    def effect_size(self) -> dict:
+        """The change, relative to the first value and in identification sigmas."""
+        d = self.change
+        if d is None:
+            return {"change": None, "relative_change": None, "change_sigmas": None}
+        sig = self.typical_sigma
+        return {"change": d,
+                "relative_change": d / abs(self.first) if self.first else None,
+                "change_sigmas": d / sig if np.isfinite(sig) and sig > 0 else None}
+
     def fit(self, k=DRIFT_K) -> "DriftSeries":
-        """The weighted trend and the alarm (see the module's doc)."""
+        """The weighted trend, its t test and whether the change is material (see the
+        module's doc); the alarm itself needs the fleet's other parameters (Holm):
+        :func:`drift_series` sets it."""
+        from scipy import stats
+
+        self.k = float(k)
         n = len(self.value)
         if n < MIN_LOGS:
             self.notes.append(f"{n} log(s) with this effect: a trend needs {MIN_LOGS}")
@@ -98,15 +151,25 @@ class DriftSeries:
         span = float(x.max() - x.min())
         self.slope_per_day, self.slope_se, self.intercept = float(b), se, float(a)
         self.first, self.last = float(a), float(a + b * span)
-        change = abs(b * span)
-        self.alarm = bool(change > k * self.typical_sigma and change > k * se * span)
+        self.dof = n - 2
+        self.t_stat = float(b / se) if se > 0 else math.copysign(math.inf, b)
+        self.p_value = float(2 * stats.t.sf(abs(self.t_stat), self.dof)) if se > 0 else 0.0
+        self.material = bool(abs(b * span) > k * self.typical_sigma)
+        return self
+
+    def decide(self, p_adjusted, alpha=DRIFT_ALPHA) -> "DriftSeries":
+        """The alarm at the family-wise rate ``alpha`` from the Holm-adjusted p-value."""
+        self.p_adjusted, self.alpha = float(p_adjusted), float(alpha)
+        self.alarm = bool(self.material and self.p_adjusted <= alpha)
         return self
 
     def to_alarm(self) -> dict:
         """The ``drift_alarms`` entry of the fleet JSON."""
         return {"effect": self.effect, "joints": list(self.joints), "parameter": self.parameter,
                 "first": self.first, "last": self.last, "slope_per_day": self.slope_per_day,
-                "sigma": self.typical_sigma, "logs": list(self.logs)}
+                "sigma": self.typical_sigma, "logs": list(self.logs),
+                "t": self.t_stat, "dof": self.dof, "p_value": self.p_value,
+                "p_value_holm": self.p_adjusted, "alpha": self.alpha, **self.effect_size()}
 
     def to_dict(self) -> dict:
         return {**self.to_alarm(), "slope_se_per_day": self.slope_se, "alarm": self.alarm,
@@ -115,8 +178,20 @@ class DriftSeries:
                 "sigmas": [float(v) for v in self.sigma], "notes": list(self.notes)}
 
 
-def drift_series(rows, k=DRIFT_K) -> list:
-    """Every (effect, joints, parameter) found in the rows, over time, fitted.
+def holm(p) -> np.ndarray:
+    """Holm's step-down adjusted p-values: ``max_{j <= i} min(1, (m - j + 1) p_(j))`` over
+    the p-values sorted ascending; rejecting those ``<= alpha`` holds the family-wise error
+    rate at ``alpha``."""
+    p = np.asarray(p, float)
+    m = p.size
+    order = np.argsort(p)
+    adj = np.empty(m)
+    adj[order] = np.minimum(1.0, np.maximum.accumulate((m - np.arange(m)) * p[order]))
+    return adj
+
+
+def drift_series(rows, k=DRIFT_K, alpha=DRIFT_ALPHA) -> list:
+    """Every (effect, joints, parameter) found in the rows, over time, fitted and decided.
 
     Parameters
     ----------
@@ -124,7 +199,13 @@ def drift_series(rows, k=DRIFT_K) -> list:
         Fleet rows (``time_unix``, ``effects`` as in ``fditk diagnose``); rows with an
         error are left out, and parameters without an identification uncertainty
         (``std``: fixed, not fitted).
+    k : float
+        No alarm for a change below ``k`` typical identification sigmas.
+    alpha : float
+        Family-wise false-alarm rate over every parameter with a trend (Holm).
     """
+    if not 0.0 < alpha < 1.0:
+        raise ValueError(f"alpha={alpha}: a false-alarm rate in (0, 1), e.g. 0.05")
     groups: dict = {}
     for row in rows:
         if row.get("error") or row.get("time_unix") is None:
@@ -145,5 +226,8 @@ def drift_series(rows, k=DRIFT_K) -> list:
         pts.sort()
         arr = np.array([x[:3] for x in pts], float)
         out.append(DriftSeries(eff, list(joints), p, arr[:, 0], arr[:, 1], arr[:, 2],
-                               [x[3] for x in pts]).fit(k))
+                               [x[3] for x in pts], alpha=alpha).fit(k))
+    tested = [s for s in out if s.p_value is not None]
+    for s, p_adj in zip(tested, holm([s.p_value for s in tested])):
+        s.decide(p_adj, alpha)
     return out

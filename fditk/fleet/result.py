@@ -117,13 +117,18 @@ class FleetResult:
                 else f"{len(r['events'])} event(s)"
             lines.append(f"  {r['time'][:19] if r['time'] else '?':19s}  {r['path']}: "
                          f"{what or 'no effect found'}")
+        n_tested = sum(s.p_value is not None for s in self.drift)
         for s in self.drift:
             if s.slope_per_day is None:
                 continue
             flag = "DRIFT ALARM" if s.alarm else "steady"
             lines.append(f"{flag}: {s.label} {s.parameter} {s.first:.4g} -> {s.last:.4g} "
                          f"({s.slope_per_day:+.3g}/day +- {s.slope_se:.2g}, identification "
-                         f"sigma {s.typical_sigma:.2g}, {len(s.logs)} logs)")
+                         f"sigma {s.typical_sigma:.2g}, {len(s.logs)} logs; trend p = "
+                         f"{s.p_value:.2g}, {s.p_adjusted:.2g} after Holm over "
+                         f"{n_tested} parameters, alarm at {s.alpha:g}"
+                         + ("" if s.material else f", change below {s.k:g} sigma")
+                         + ")")
         if not self.drift and self.kind == "diagnose":
             lines.append("no effect found in any log: nothing to trend")
         return "\n".join(lines)
