@@ -31,7 +31,7 @@ def test_a_soft_coulomb_transition_is_estimated(ur5):
     within 10 % (the fixed transition gave fc 28 % low and fv 60 % high), and the
     transition velocity estimated near the plant's."""
     j = "elbow_joint"
-    log = ct_log(ur5, duration=8.0, seed=2, friction={j: (1.5, 1.0)}, v_scale=0.05)
+    log = ct_log(ur5, duration=8.0, seed=2, friction={j: (1.5, 1.0)}, v_transition=0.05)
     res = diagnose_logs(ur5, log, links=False)
     by = {f.effect.label: f.effect.values for f in res.effects}
     c = next(v for k, v in by.items() if k.startswith(f"coulomb_friction@{j}"))
