@@ -167,8 +167,21 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
                          "yes" if f.identifiable else "no: or " + ", ".join(f.confused_with)])
         rep.table(["effect", "joints", "estimate", "explains", "identifiable"], rows,
                   "significant missing effects, most explanatory first")
+    if result.corrections:
+        rep.table(["further correction", "joints", "estimate"],
+                  [[e.name, ", ".join(e.joints) or "(robot)",
+                    "; ".join(f"{k} = {_fmt(v)}" for k, v in e.reported_parameters().items())]
+                   for e in result.corrections],
+                  "the full identification's further corrections the model file holds")
+    for key, what in (("model_choice", "Model file"), ("gain_choice", "Residual gain")):
+        reason = getattr(result, key, {}).get("reason")
+        if reason:
+            rep.text(f"{what}: {reason}")
+    for c in result.checked:
+        rep.text("Checked: " + c["note"])
     for note in result.notes:
-        rep.text("Note: " + note)
+        if not any(note == c["note"] for c in result.checked):
+            rep.text("Note: " + note)
     rep.heading("Error per joint")
     hdr = ["joint"]
     cols = []
