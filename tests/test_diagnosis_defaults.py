@@ -216,3 +216,22 @@ def test_cli_add_is_checked(payload_plant, tmp_path, capsys):
     assert "the added payload (mass=1.2, com=[0, 0, 0]) does not fit this log" in out
     d = json.loads(js.read_text())
     assert d["checked"][0]["fits"] is False and d["checked"][0]["effect"] == "payload"
+
+
+@pytest.mark.slow
+def test_a_rerun_with_its_own_model_gives_one_consistent_verdict(ur5, payload_plant, tmp_path):
+    """Re-diagnosed with the model file it wrote, the log shows nothing missing and no note
+    that a residual remains (the residual is at the resolution the diagnosis claims); the
+    table shows URDF -> model -> now; shares of the first run sum to at most 100 %."""
+    log, _ = payload_plant
+    first = diagnose_logs(ur5, log)
+    assert sum(f.explained_fraction for f in first.effects) <= 1.0 + 1e-9
+    model = load_model(save_model_of(first, tmp_path / "m.toml"))
+    assert model.diagnosis_gain == first.gain
+    again = diagnose_logs(model, log)
+    assert again.effects == [] and again.gain == first.gain
+    assert not any("residual well above" in n for n in again.notes), again.notes
+    assert any(n.startswith("no significant effect is missing") for n in again.notes)
+    text = again.summary()
+    assert "URDF" in text and "(URDF alone; the model given; with the effects found)" in text
+    np.testing.assert_allclose(again.rms_before, first.rms_after, rtol=1e-9)
