@@ -178,3 +178,45 @@ def test_residual_command_reads_a_bag_as_the_csv(tmp_path):
     r = fditk.MomentumResidual(fditk.load_robot("planar_2r")).run(log.t, log.q, log.dq, log.tau)
     assert out["bag"]["residual_rms"]["joint2"] == pytest.approx(
         float(np.sqrt(np.mean(r[:, 1] ** 2))), rel=1e-9)
+
+
+def _damaged_copy(src, dst, damage):
+    """``dst``: the messages of the bag ``src`` with ``damage(i, raw)`` applied to each."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    with AnyReader([src]) as r:
+        msgs = [(c.topic, c.msgtype, t, bytes(raw)) for c, t, raw in r.messages()]
+    with Writer(dst, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        conn = {}
+        for i, (topic, typ, t, raw) in enumerate(msgs):
+            if topic not in conn:
+                conn[topic] = w.add_connection(topic, typ, typestore=ts)
+            w.write(conn[topic], t, damage(i, raw))
+    return dst
+
+
+@pytest.mark.parametrize("damage, match", [
+    (lambda i, raw: raw[:13] if i == 3 else raw, r"message 4: damaged message data"),
+    (lambda i, raw: raw[:12] + b"\xff\xff\xff\x7f" + raw[16:] if i == 7 else raw,
+     r"message 8: damaged message data"),
+])
+def test_damaged_message_data_is_named(tmp_path, damage, match):
+    """Opening a bag is not enough: a message whose bytes are damaged is refused naming the
+    topic and the message, through the API and the command (exit 2, no traceback)."""
+    import hashlib
+
+    good = write_bag(tmp_path / "good.mcap", n=40, shuffle=False)
+    bad = _damaged_copy(good, tmp_path / "bad", damage)
+    files = sorted(p for p in bad.rglob("*") if p.is_file())
+    before = {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in files}
+    with pytest.raises(LogFormatError, match=r"topic /joint_states, " + match):
+        read_robot_log(bad)
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "residual", bad, "--robot",
+                        "planar_2r", "--json", tmp_path / "r.json"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and "damaged message data" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr and not (tmp_path / "r.json").exists()
+    assert {p: hashlib.sha256(p.read_bytes()).hexdigest() for p in files} == before

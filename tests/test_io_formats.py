@@ -178,3 +178,52 @@ def test_real_logs_fast_reader_and_every_format(tmp_path, parts):
         assert back.joints == log.joints and list(back.extra) == list(log.extra)
         for k in ("t", "q", "dq", "tau"):
             np.testing.assert_array_equal(getattr(back, k), getattr(log, k))
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "feather"])
+def test_integers_beyond_2_53_are_refused_naming_the_column(tmp_path, fmt):
+    """Epoch nanoseconds as an int64 ``t`` or a uint64 counter cannot become float64
+    exactly: refused naming the column and the fix, through the API and the command."""
+    import hashlib
+    import subprocess
+    import sys
+
+    import pyarrow as pa
+
+    n = 50
+    z = np.zeros(n)
+    t_ns = pa.array(1_700_000_000_000_000_000 + np.arange(n) * 1_000_000, pa.int64())
+    big = pa.array(np.full(n, 2 ** 63 + 5, np.uint64))
+    arm = {f"{k}_joint{i}": z for i in (1, 2) for k in ("q", "dq", "tau")}
+    cases = [({"t": t_ns, **arm}, r"column 't'.*2\^53.*timestamp"),
+             ({"t": np.arange(n) * 1e-3, **arm, "count": big}, r"column 'count'.*2\^53.*as float")]
+    for k, (cols, match) in enumerate(cases):
+        path = _table(tmp_path, f"big{k}.{fmt}", cols, fmt)
+        before = hashlib.sha256(path.read_bytes()).hexdigest()
+        with pytest.raises(LogFormatError, match=match):
+            read_robot_log(path)
+        p = subprocess.run([sys.executable, "-m", "fditk.cli", "residual", path, "--robot",
+                            "planar_2r", "--json", tmp_path / "r.json"],
+                           capture_output=True, text=True)
+        assert p.returncode == 2 and "2^53" in p.stderr and "Traceback" not in p.stderr
+        assert not (tmp_path / "r.json").exists()
+        assert hashlib.sha256(path.read_bytes()).hexdigest() == before
+    # integers a float64 holds exactly still read as numbers
+    ok = _table(tmp_path, f"ok.{fmt}", {"t": np.arange(n) * 1e-3, "q_a": np.arange(n),
+                                        "dq_a": z, "tau_a": pa.array(np.full(n, 2 ** 53))},
+                fmt)
+    assert read_robot_log(ok).tau[0, 0] == 2.0 ** 53
+
+
+@pytest.mark.parametrize("value", [b"nan", b"inf", b"-inf", b"1e300", b"soon"])
+def test_start_time_metadata_must_be_a_unix_time(tmp_path, value):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    z = np.zeros(20)
+    path = tmp_path / "log.parquet"
+    pq.write_table(pa.table({"t": np.arange(20) * 1e-3, "q_a": z, "dq_a": z, "tau_a": z},
+                            metadata={b"fditk.start_time": value}), path)
+    with pytest.raises(LogFormatError, match=r"log\.parquet: schema metadata "
+                       r"fditk\.start_time .* not a Unix time in seconds"):
+        read_robot_log(path)

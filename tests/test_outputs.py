@@ -104,3 +104,57 @@ def test_written_files_get_the_mode_a_plain_open_gives(tmp_path):
         assert stat.S_IMODE(old.stat().st_mode) == 0o640 and old.read_text() == "y"
     finally:
         os.umask(mask)
+
+
+# ------------------------------------------------- every input in the output plan (CLI)
+def _cli(*args, cwd=None):
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "fditk.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd)
+
+
+def _sha(paths):
+    import hashlib
+    from pathlib import Path
+
+    return {str(p): hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in paths}
+
+
+@pytest.fixture
+def arm_inputs(tmp_path):
+    """A model file naming a URDF beside it, a plugin file and a log."""
+    import shutil
+    from pathlib import Path
+
+    from fditk_models import model_path
+
+    root = Path(__file__).resolve().parents[1]
+    shutil.copy(model_path("planar_2r.urdf"), tmp_path / "arm.urdf")
+    (tmp_path / "m.toml").write_text('[robot]\nsource = "arm.urdf"\nlock = []\n')
+    (tmp_path / "plug.py").write_text("PLUGIN_LOADED = True\n")
+    shutil.copy(root / "examples" / "data" / "planar_2r_faults.csv", tmp_path / "log.csv")
+    return tmp_path
+
+
+@pytest.mark.parametrize("args, victim", [
+    (["--plugin", "plug.py", "residual", "log.csv", "--robot", "planar_2r"], "plug.py"),
+    (["residual", "log.csv", "--model", "m.toml"], "arm.urdf"),
+    (["residual", "log.csv", "--model", "m.toml"], "m.toml"),
+])
+def test_plugins_and_the_urdf_a_model_file_names_are_inputs(arm_inputs, args, victim):
+    files = [arm_inputs / n for n in ("arm.urdf", "m.toml", "plug.py", "log.csv")]
+    before = _sha(files)
+    p = _cli(*args, "--json", victim, "--force", cwd=arm_inputs)
+    assert p.returncode == 2, p.stderr
+    assert "input file of this command" in p.stderr and "Traceback" not in p.stderr
+    assert _sha(files) == before
+
+
+def test_an_input_folder_is_not_walked(tmp_path):
+    """`fditk residual /` is refused at once (the folder is not a log), not after walking
+    the whole tree (PermissionError on /proc)."""
+    p = _cli("residual", "/", "--robot", "planar_2r", cwd=tmp_path)
+    assert p.returncode == 2 and "is a directory" in p.stderr and "Traceback" not in p.stderr
+    assert list(tmp_path.iterdir()) == []

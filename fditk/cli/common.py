@@ -27,12 +27,78 @@ def write_result_json(path, obj):
 OUTPUTS = {"json": "--json", "out": "--out", "report": "--report", "save_model": "--save-model"}
 #: Arguments that may name input files or folders.
 INPUTS = ("log", "logs", "model", "nominal", "validate", "bank", "fmu", "train_dir", "robot",
-          "diagnosis")
+          "diagnosis", "plugin")
 #: Per command: the outputs that are folders (a report folder everywhere).
 FOLDERS = {"codegen": ("out",)}
 
 
+def _folder_inputs(p):
+    """The files fditk reads from an input folder, without walking the tree: a ROS 2 bag
+    folder's files, a training folder's ``<mode>/*.csv`` (one level each)."""
+    try:
+        top = [f for f in p.iterdir()]
+    except OSError:
+        return []                                    # the reader names the problem
+    files = [f for f in top if f.is_file()]
+    for d in top:
+        if d.is_dir() and not d.is_symlink():
+            try:
+                files += [f for f in d.iterdir() if f.suffix.lower() == ".csv" and f.is_file()]
+            except OSError:
+                pass
+    return files
+
+
+def _model_file_inputs(path):
+    """The files a model file names: its URDF and the meshes that URDF names."""
+    import tomllib
+    from pathlib import Path
+
+    try:
+        src = tomllib.loads(Path(path).read_text("utf-8")).get("robot", {}).get("source")
+    except (OSError, UnicodeDecodeError, ValueError, AttributeError):
+        return []                                    # the loader names the problem
+    if not isinstance(src, str):
+        return []
+    urdf = Path(src) if Path(src).is_absolute() else Path(path).parent / src
+    return [urdf, *_urdf_meshes(urdf)] if urdf.is_file() else []
+
+
+def _urdf_meshes(urdf):
+    """The mesh files a URDF names by a plain or ``file://`` path (others: a package)."""
+    import re
+    from pathlib import Path
+
+    try:
+        text = Path(urdf).read_text("utf-8", errors="replace")
+    except OSError:
+        return []
+    out = []
+    for name in re.findall(r"<mesh[^>]*\bfilename\s*=\s*[\"']([^\"']+)", text):
+        if name.startswith("file://"):
+            name = name[len("file://"):]
+        elif "://" in name:
+            continue
+        m = Path(name) if Path(name).is_absolute() else Path(urdf).parent / name
+        if m.is_file():
+            out.append(m)
+    return out
+
+
+def _plugin_file(spec):
+    """The file of a ``--plugin`` (a .py path, or the source of an imported module)."""
+    import sys
+    from pathlib import Path
+
+    if str(spec).endswith(".py") or Path(str(spec)).is_file():
+        return Path(str(spec))
+    origin = getattr(sys.modules.get(str(spec)), "__file__", None)
+    return Path(origin) if origin else None
+
+
 def _input_files(args):
+    """Every file the command reads: logs, model files with their URDFs and meshes, URDFs,
+    bank files, nominal logs, ``--from`` JSON, FMUs, plugins (folders: one level)."""
     from pathlib import Path
 
     files = []
@@ -41,11 +107,19 @@ def _input_files(args):
         for v in value if isinstance(value, (list, tuple)) else [value]:
             if v is None:
                 continue
+            if dest == "plugin":
+                v = _plugin_file(v)
+                if v is None:
+                    continue
             p = Path(str(v))
             if p.is_dir():
-                files += [f for f in p.rglob("*") if f.is_file()]
-            elif p.exists():
+                files += _folder_inputs(p)
+            elif p.is_file():
                 files.append(p)
+                if p.suffix.lower() == ".toml" or dest == "model":
+                    files += _model_file_inputs(p)
+                elif p.suffix.lower() == ".urdf":
+                    files += _urdf_meshes(p)
     return files
 
 

@@ -6,6 +6,7 @@ A file may record when its first sample was taken in its schema metadata
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -80,13 +81,7 @@ def read_arrow_table(path, fmt: str):
 
     path = Path(path)
     table = _read(path, fmt)
-    meta = table.schema.metadata or {}
-    start = None
-    if START_TIME_KEY in meta:
-        try:
-            start = float(meta[START_TIME_KEY])
-        except ValueError:
-            start = None
+    start = _start_time(path, table.schema.metadata or {})
     header = [str(n) for n in table.column_names]
     cols = []
     for name in header:
@@ -104,13 +99,56 @@ def read_arrow_table(path, fmt: str):
             ns = col.cast(pa.timestamp("ns")).cast(pa.int64()).to_numpy()
             a = (ns - ns[0]) * 1e-9 if ns.size else ns.astype(float)
             start = float(ns[0]) * 1e-9 if ns.size else start
-        elif pa.types.is_integer(typ) or pa.types.is_floating(typ) or pa.types.is_boolean(typ):
+        elif pa.types.is_integer(typ):
+            a = _exact_floats(path, name, col)
+        elif pa.types.is_floating(typ) or pa.types.is_boolean(typ):
             a = col.cast(pa.float64()).to_numpy()
         else:
             raise LogFormatError(f"{path}, column {name!r}: values of type {typ}, not numbers; "
                                  "a log holds numbers only (time in seconds in 't')")
         cols.append(np.asarray(a, dtype=float))
     return _Table(path, header, cols, fmt, start)
+
+
+#: The largest integer every float64 holds exactly (2^53).
+_EXACT = 1 << 53
+#: Unix times (s) a log's ``start_time`` may hold: 1900 to 2200.
+_UNIX_RANGE = (-2.3e9, 7.3e9)
+
+
+def _start_time(path, meta) -> float | None:
+    """The ``fditk.start_time`` of a schema's metadata: a finite Unix time in seconds."""
+    if START_TIME_KEY not in meta:
+        return None
+    raw = meta[START_TIME_KEY]
+    try:
+        start = float(raw)
+    except ValueError:
+        start = math.nan
+    if not (_UNIX_RANGE[0] <= start <= _UNIX_RANGE[1]):
+        raise LogFormatError(f"{path}: schema metadata {START_TIME_KEY.decode()} = "
+                             f"{raw[:40]!r} is not a Unix time in seconds (a finite number "
+                             "between the years 1900 and 2200); fix it or remove the key")
+    return start
+
+
+def _exact_floats(path, name, col) -> np.ndarray:
+    """An integer column as float64, refused where a value is beyond 2^53 (a float64 would
+    round it: epoch nanoseconds, a uint64 counter)."""
+    import pyarrow as pa
+
+    ints = col.to_numpy(zero_copy_only=False)
+    big = ints > _EXACT
+    if ints.dtype.kind == "i":
+        big |= ints < -_EXACT
+    if big.any():
+        k = int(np.argmax(big))
+        hint = ("an integer clock (epoch nanoseconds?): store t in seconds as float, or as "
+                "an Arrow timestamp") if name == "t" else \
+            "store the column as float, in its physical unit"
+        raise LogFormatError(f"{path}, row {k + 1}, column {name!r}: the integer {int(ints[k])} "
+                             "is beyond 2^53, which a float64 cannot hold exactly; " + hint)
+    return col.cast(pa.float64()).to_numpy()
 
 
 def write_robot_log(path, log, fmt: str | None = None, *, force=True) -> Path:

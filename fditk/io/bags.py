@@ -88,9 +88,28 @@ def _stamps(path, topic, ns, recv):
     return (ns - ns[0]) * 1e-9, float(ns[0]) * 1e-9
 
 
-def _messages(reader, conns):
-    for conn, stamp, raw in reader.messages(connections=conns):
-        yield stamp, reader.deserialize(raw, conn.msgtype)
+def _messages(reader, conns, path=None):
+    """``(record time, message)`` of ``conns``; a message (or a chunk of the file) that
+    cannot be read raises :class:`LogFormatError` naming the topic and the message."""
+    it = iter(reader.messages(connections=conns))
+    k = 0
+    while True:
+        k += 1
+        try:
+            conn, stamp, raw = next(it)
+        except StopIteration:
+            return
+        except Exception as exc:             # rosbags raises its own errors for bad data
+            raise LogFormatError(f"{path}: the bag is damaged after {k - 1} message(s) "
+                                 f"({type(exc).__name__}: {exc}); record it again or cut "
+                                 "the damaged part off") from None
+        try:
+            msg = reader.deserialize(raw, conn.msgtype)
+        except Exception as exc:
+            raise LogFormatError(f"{path}, topic {conn.topic}, message {k}: damaged message "
+                                 f"data ({type(exc).__name__}: {exc}); record it again or "
+                                 "cut the damaged part off") from None
+        yield stamp, msg
 
 
 def _joint_state_columns(path, topic=None, first_only=False):
@@ -100,7 +119,7 @@ def _joint_state_columns(path, topic=None, first_only=False):
         topic, conns = _connections(reader, path, JOINT_STATE, topic, "joint positions, "
                                     "velocities and efforts")
         joints, rows, ns, recv = None, [], [], []
-        for k, (stamp, m) in enumerate(_messages(reader, conns)):
+        for k, (stamp, m) in enumerate(_messages(reader, conns, path)):
             names = list(m.name)
             if joints is None:
                 joints = names
@@ -212,7 +231,7 @@ def read_bag_wrench(path, topic=None) -> WrenchLog:
     try:
         topic, conns = _connections(reader, path, WRENCH, topic, "an F/T sensor")
         f, m, ns, recv, frame = [], [], [], [], None
-        for stamp, msg in _messages(reader, conns):
+        for stamp, msg in _messages(reader, conns, path):
             w = msg.wrench
             f.append([w.force.x, w.force.y, w.force.z])
             m.append([w.torque.x, w.torque.y, w.torque.z])
