@@ -193,3 +193,47 @@ def test_shipped_2r_urdf_is_the_lectures_robot():
         np.testing.assert_allclose(pin.computeGeneralizedGravity(m, d, q), g, atol=1e-9)
     with pytest.raises(FileNotFoundError, match="no file 'nope.urdf'"):
         model_path("nope.urdf")
+
+
+@pytest.mark.parametrize("text, match", [
+    (b'robot = 5\n', r"needs a \[robot\] table"),
+    (b'[robot]\nsource = 5\n', r"\[robot\] source = 5 must be a string"),
+    (b'[robot]\nsource = ""\n', r"\[robot\] source = '' must be a string"),
+    (b'[robot]\nsource = "planar_2r"\nlock = "joint1"\n', r"lock = 'joint1' must be a list"),
+    (b'[robot]\nsource = "planar_2r"\nlock = [1]\n', r"lock = \[1\] must be a list"),
+    (b'[robot]\nsource = "planar_2r"\n[effects]\neffect = "payload"\n',
+     r"effects must be an array of tables"),
+    (b'[robot]\nsource = "planar_2r"\n[[effects]]\neffect = 3\n',
+     r"entry 1: effect = 3 must be a string"),
+    (b'[robot]\nsource = "planar_2r"\n[[effects]]\neffect = "viscous_friction"\n'
+     b'joint = ["joint1"]\nfv = 1\n', r"entry 1: joint = \['joint1'\] must be a string"),
+    (b'title = "arm"\n[robot]\nsource = "planar_2r"\n', r"unknown table\(s\) or key\(s\) "
+     r"\['title'\]"),
+    (b'[robot]\nsource = "planar_\xe9"\n', r"not UTF-8 text \(byte 25\)"),
+    (b'[robot\nsource = "planar_2r"\n', r"not valid TOML"),
+])
+def test_model_files_of_the_wrong_layout_are_named(tmp_path, text, match):
+    """Wrong types and non-UTF-8 bytes: a ModelFileError naming file and entry, through the
+    API and the command (exit 2, no traceback, nothing written, the file unchanged)."""
+    import hashlib
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    f = tmp_path / "m.toml"
+    f.write_bytes(text)
+    with pytest.raises(ModelFileError, match=r"m\.toml: .*" + match):
+        load_model(f)
+    log = Path(__file__).resolve().parents[1] / "examples" / "data" / "planar_2r_faults.csv"
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "residual", log, "--model", f,
+                        "--json", tmp_path / "r.json"], capture_output=True, text=True)
+    assert p.returncode == 2 and "m.toml" in p.stderr and "Traceback" not in p.stderr, p.stderr
+    assert sorted(tmp_path.iterdir()) == [f]
+    assert hashlib.sha256(f.read_bytes()).hexdigest() == hashlib.sha256(text).hexdigest()
+
+
+def test_a_huge_model_file_is_refused_before_parsing(tmp_path):
+    f = tmp_path / "m.toml"
+    f.write_bytes(b'[robot]\nsource = "planar_2r"\n' + b"#" * (2 << 20) + b"\n")
+    with pytest.raises(ModelFileError, match=r"too large for a model file"):
+        load_model(f)

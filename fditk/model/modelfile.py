@@ -93,21 +93,10 @@ def load_model(path) -> Robot:
     """
     import tomllib
 
+    data = read_model_data(path)
     path = Path(path)
-    if not path.is_file():
-        raise ModelFileError(f"{path}: no such model file")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise ModelFileError(f"{path}: not valid TOML ({exc})") from None
-    rob = data.get("robot")
-    if not isinstance(rob, dict) or "source" not in rob:
-        raise ModelFileError(f"{path}: needs a [robot] table with source = \"<name or URDF>\"")
-    unknown = set(rob) - {"source", "lock"}
-    if unknown:
-        raise ModelFileError(f"{path}: [robot] has unknown key(s) {sorted(unknown)}; "
-                             "allowed: source, lock")
-    src = str(rob["source"])
+    rob = data["robot"]
+    src = rob["source"]
     if src not in ROBOTS and not os.path.isabs(src):
         cand = path.parent / src
         if cand.is_file():
@@ -119,8 +108,6 @@ def load_model(path) -> Robot:
     effects = []
     for n, entry in enumerate(data.get("effects", []), start=1):
         where = f"{path}: [[effects]] entry {n}"
-        if not isinstance(entry, dict) or "effect" not in entry:
-            raise ModelFileError(f"{where}: needs effect = \"<name>\"")
         entry = dict(entry)
         name = entry.pop("effect")
         if name not in EFFECTS:
@@ -150,6 +137,76 @@ def load_model(path) -> Robot:
             raise ModelFileError(f"{where}: {msg}") from None
         effects.append(effect)
     return robot.with_effects(*effects) if effects else robot
+
+
+#: The largest model file read (bytes): a model file is a few lines of text.
+MAX_MODEL_BYTES = 1 << 20
+
+
+def read_model_data(path) -> dict:
+    """The TOML of a model file, its layout checked at the door: UTF-8 text of at most
+    :data:`MAX_MODEL_BYTES`, a ``[robot]`` table with a string ``source`` and a list of
+    strings ``lock``, ``[[effects]]`` tables each with a string ``effect`` (and ``joint``).
+
+    Raises
+    ------
+    ModelFileError
+        Naming the file and the entry that is wrong.
+    """
+    import tomllib
+
+    path = Path(path)
+    if path.is_dir():
+        raise ModelFileError(f"{path}: is a folder, not a model file; name the .toml file")
+    if not path.is_file():
+        raise ModelFileError(f"{path}: no such model file")
+    size = path.stat().st_size
+    if size > MAX_MODEL_BYTES:
+        raise ModelFileError(f"{path}: {size} bytes, too large for a model file (at most "
+                             f"{MAX_MODEL_BYTES}); is this the right file?")
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ModelFileError(f"{path}: not UTF-8 text (byte {exc.start}); save the model "
+                             "file as UTF-8") from None
+    except OSError as exc:
+        raise ModelFileError(f"{path}: cannot be read ({exc.strerror})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ModelFileError(f"{path}: not valid TOML ({exc})") from None
+    rob = data.get("robot")
+    if not isinstance(rob, dict) or "source" not in rob:
+        raise ModelFileError(f"{path}: needs a [robot] table with source = \"<name or URDF>\"")
+    unknown = set(rob) - {"source", "lock"}
+    if unknown:
+        raise ModelFileError(f"{path}: [robot] has unknown key(s) {sorted(unknown)}; "
+                             "allowed: source, lock")
+    if not isinstance(rob["source"], str) or not rob["source"].strip():
+        raise ModelFileError(f"{path}: [robot] source = {rob['source']!r} must be a string: "
+                             "a robot name or a URDF path, e.g. source = \"panda\"")
+    lock = rob.get("lock", [])
+    if not isinstance(lock, list) or not all(isinstance(j, str) for j in lock):
+        raise ModelFileError(f"{path}: [robot] lock = {lock!r} must be a list of joint names, "
+                             "e.g. lock = [\"joint7\"]")
+    unknown = set(data) - {"robot", "effects"}
+    if unknown:
+        raise ModelFileError(f"{path}: unknown table(s) or key(s) {sorted(unknown)}; a model "
+                             "file has [robot] and [[effects]]")
+    effects = data.get("effects", [])
+    if not isinstance(effects, list):
+        raise ModelFileError(f"{path}: effects must be an array of tables ([[effects]], one "
+                             f"per effect), not {type(effects).__name__}")
+    for n, entry in enumerate(effects, start=1):
+        where = f"{path}: [[effects]] entry {n}"
+        if not isinstance(entry, dict) or "effect" not in entry:
+            raise ModelFileError(f"{where}: needs effect = \"<name>\"")
+        for key in ("effect", "joint"):
+            if key in entry and not isinstance(entry[key], str):
+                raise ModelFileError(f"{where}: {key} = {entry[key]!r} must be a string, e.g. "
+                                     + ('effect = "viscous_friction"' if key == "effect"
+                                        else 'joint = "joint1"'))
+    return data
 
 
 def parse_effect_spec(spec: str, robot: Robot):
