@@ -493,3 +493,86 @@ def test_one_fault_given_alone_is_one_fault(fmu_2r):
     got = check_faults("bias@joint1:0.1-0.2:1", 1.0, ["joint1", "joint2"],
                        has_force_input=True, contact_link="link2", links=["link1", "link2"])
     assert got == [{"kind": "bias", "target": "joint1", "start": 0.1, "end": 0.2, "value": 1.0}]
+
+
+def _bank_parts(path):
+    import json
+
+    with np.load(path) as z:
+        arrays = {k: z[k] for k in z.files}
+    return json.loads(bytes(arrays.pop("meta")).decode()), arrays
+
+
+def _rewrite(path, meta, arrays):
+    import io
+    import json
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, meta=np.frombuffer(json.dumps(meta).encode(), np.uint8), **arrays)
+    path.write_bytes(buf.getvalue())
+    return path
+
+
+def _nan_at(a, where):
+    a = np.array(a, float)
+    a[where] = np.nan
+    return a
+
+
+#: Damages of a bank file: ``(name, damage(meta, arrays) or bytes -> bytes, message)``.
+BANK_DAMAGES = [
+    ("truncated", lambda raw: raw[:len(raw) // 2], r"not an fditk observer bank, or a damaged"),
+    ("garbage", lambda raw: b"PK\x03\x04" + bytes(200), r"not an fditk observer bank, or a "
+     r"damaged"),
+    ("nan_weights", lambda m, a: a.update(W_0=_nan_at(a["W_0"], (3, 1))),
+     r"array 'W_0' holds a non-finite value"),
+    ("inf_weights", lambda m, a: a.update(W_1=a["W_1"] * np.inf),
+     r"array 'W_1' holds a non-finite value"),
+    ("nan_centres", lambda m, a: m["lattice"]["lo"].__setitem__(0, float("nan")),
+     r"lattice 'lo' = \[nan.*not finite numbers \(the RBF centres\)"),
+    ("weights_shape", lambda m, a: a.update(W_1=a["W_1"][:10]),
+     r"array 'W_1' \(the weights of mode 'pump_voltage'\) has shape \(10, 4\)"),
+    ("weights_missing", lambda m, a: a.pop("W_1"), r"array 'W_1' .* is missing"),
+    ("modes_type", lambda m, a: m.update(modes=5), r"metadata 'modes' = 5 is not a list"),
+    ("scale_shape", lambda m, a: a.update(y_scale=a["y_scale"][:2]),
+     r"array 'y_scale' has shape \(2,\), not \(4,\)"),
+    ("string_array", lambda m, a: a.update(thresholds=np.array(["a", "b"])),
+     r"array 'thresholds' has dtype <U1, not numbers"),
+    ("drift_missing", lambda m, a: m.pop("drift"), r"not a consistent fditk observer bank "
+     r"\(KeyError: 'drift'\)"),
+]
+
+
+@pytest.mark.parametrize("name, damage, match", BANK_DAMAGES, ids=[d[0] for d in BANK_DAMAGES])
+def test_a_damaged_or_inconsistent_bank_file_is_refused(small_bank, tmp_path, name, damage,
+                                                         match):
+    """Truncated, NaN weights or centres, shapes that disagree: the bank is refused at the
+    door naming the file and field (before: a NaN bank loaded and reported 'no mode is
+    isolated' with exit 0)."""
+    import inspect
+
+    _, _, root = small_bank
+    f = tmp_path / "bank.npz"
+    if len(inspect.signature(damage).parameters) == 1:
+        f.write_bytes(damage((root / "bank.npz").read_bytes()))
+    else:
+        meta, arrays = _bank_parts(root / "bank.npz")
+        damage(meta, arrays)
+        _rewrite(f, meta, arrays)
+    with pytest.raises(BankError, match=r"bank\.npz: " + match):
+        ObserverBank.load(f)
+    before = digest([f, root / "run.csv"])
+    p = fditk_cli("bank", "isolate", f, root / "run.csv", "--json", tmp_path / "r.json",
+                  "--report", tmp_path / "rep")
+    refused(p, match)
+    assert sorted(tmp_path.iterdir()) == [f]
+    assert digest([f, root / "run.csv"]) == before
+
+
+def test_a_bank_zip_bomb_is_refused_unread(small_bank, tmp_path, monkeypatch):
+    import fditk.bank.persistence as bp
+
+    _, _, root = small_bank
+    monkeypatch.setattr(bp, "MAX_BANK_BYTES", 1000)
+    with pytest.raises(BankError, match=r"unpacks to \d+ bytes, more than a bank holds"):
+        ObserverBank.load(root / "bank.npz")

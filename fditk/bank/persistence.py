@@ -93,18 +93,141 @@ def load_bank(cls, path):
     """The bank saved at ``path`` (also files written before ``observer_gain`` was
     named, whose parameters call it ``a``)."""
     path = Path(path)
+    meta, arrays = read_bank_file(path)
+    try:
+        return _build(cls, path, meta, arrays)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        if isinstance(exc, BankError):
+            raise
+        raise BankError(f"{path}: not a consistent fditk observer bank ({type(exc).__name__}: "
+                        f"{exc}); learn the bank again (fditk bank learn)") from None
+
+
+#: The largest bank file (bytes unpacked) fditk reads: a bank is kilobytes to megabytes.
+MAX_BANK_BYTES = 1 << 30
+#: The arrays of a bank file besides ``W_<i>`` (one per mode).
+_ARRAYS = ("y_center", "y_scale", "u_scale", "u_center", "input_delay", "input_lag",
+           "correction_thresholds", "thresholds", "y_resolution", "error_scale",
+           "component_thresholds")
+
+
+def read_bank_file(path):
+    """``(meta, arrays)`` of a bank file, checked at the door: a zip of ``.npy`` arrays (no
+    pickles) of at most :data:`MAX_BANK_BYTES` unpacked, JSON metadata of the format
+    :data:`FORMAT`, every array finite and of the shape the metadata implies.
+
+    Raises
+    ------
+    BankError
+        Naming the file and the field.
+    """
+    import zipfile
+    import zlib
+
+    path = Path(path)
     if not path.is_file():
         raise BankError(f"{path}: no such file; make one with ObserverBank.save "
                         "(fditk bank learn)")
     try:
+        with zipfile.ZipFile(path) as zf:
+            size = sum(i.file_size for i in zf.infolist())
+        if size > MAX_BANK_BYTES:
+            raise BankError(f"{path}: unpacks to {size} bytes, more than a bank holds (at "
+                            f"most {MAX_BANK_BYTES}); not an fditk observer bank")
         with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(bytes(z["meta"]).decode())
+            if "meta" not in z.files:
+                raise BankError(f"{path}: not an fditk observer bank (no metadata 'meta')")
+            meta = json.loads(bytes(z["meta"]).decode("utf-8"))
             arrays = {k: z[k] for k in z.files if k != "meta"}
-    except (OSError, ValueError, KeyError) as exc:
-        raise BankError(f"{path}: not an fditk observer bank ({exc})") from None
-    if meta.get("format") != FORMAT:
+    except BankError:
+        raise
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
+            UnicodeDecodeError, NotImplementedError, RuntimeError) as exc:
+        raise BankError(f"{path}: not an fditk observer bank, or a damaged one "
+                        f"({type(exc).__name__}: {exc})") from None
+    if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise BankError(f"{path}: not an fditk observer bank (format "
-                        f"{meta.get('format')!r})")
+                        f"{meta.get('format') if isinstance(meta, dict) else None!r})")
+    _check_layout(path, meta, arrays)
+    return meta, arrays
+
+
+def _check_layout(path, meta, arrays):
+    """The metadata's types and every array's dtype, shape and finiteness."""
+    def bad(field, what):
+        raise BankError(f"{path}: {field} {what}; the file is damaged or not written by "
+                        "fditk: learn the bank again (fditk bank learn)")
+
+    def names(key):
+        v = meta.get(key)
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v) or \
+                len(set(v)) != len(v):
+            bad(f"metadata {key!r}", f"= {str(v)[:80]} is not a list of distinct names")
+        return v
+
+    modes, ny, nu = names("modes"), len(names("y_names")), len(names("u_names"))
+    if not modes:
+        bad("metadata 'modes'", "is empty")
+    for key in ("params", "n_logs"):
+        if not isinstance(meta.get(key), dict):
+            bad(f"metadata {key!r}", "is not a table")
+    for key, v in arrays.items():
+        if v.dtype.kind not in "fiu" or v.dtype.kind == "c":
+            bad(f"array {key!r}", f"has dtype {v.dtype}, not numbers")
+        if key != "thresholds" and not np.all(np.isfinite(v)):    # named below, per mode
+            k = int(np.argmax(~np.isfinite(np.ravel(v))))
+            bad(f"array {key!r}", f"holds a non-finite value (NaN or infinite) at flat index "
+                f"{k}")
+    shapes = {"y_center": (ny,), "y_scale": (ny,), "u_scale": (nu,), "u_center": (nu,),
+              "input_delay": (nu,), "input_lag": (nu,), "y_resolution": (ny,)}
+    for key in ("y_center", "y_scale", "u_scale", "u_center", "thresholds"):
+        if key not in arrays:
+            bad(f"array {key!r}", "is missing")
+    for key, shape in shapes.items():
+        if key in arrays and arrays[key].shape != shape:
+            bad(f"array {key!r}", f"has shape {arrays[key].shape}, not {shape}")
+    for key in ("y_scale", "u_scale"):
+        if np.any(arrays[key] <= 0):
+            bad(f"array {key!r}", "holds a scale <= 0")
+    extra = set(arrays) - set(_ARRAYS) - {f"W_{i}" for i in range(len(modes))}
+    if extra:
+        bad("arrays", f"{sorted(extra)} are not of a bank")
+    shape = None
+    for i, m in enumerate(modes):
+        W = arrays.get(f"W_{i}")
+        if W is None:
+            bad(f"array 'W_{i}'", f"(the weights of mode {m!r}) is missing")
+        if W.ndim != 2 or W.shape[1] != ny or (shape is not None and W.shape != shape):
+            bad(f"array 'W_{i}'", f"(the weights of mode {m!r}) has shape {W.shape}, not "
+                f"({shape[0] if shape else 'features'}, {ny})")
+        shape = W.shape
+    lat = meta.get("lattice")
+    if lat is not None:
+        if not isinstance(lat, dict):
+            bad("metadata 'lattice'", "is not a table")
+        for key in ("lo", "hi", "n", "width"):
+            try:
+                v = np.asarray(lat.get(key), dtype=float)
+            except (TypeError, ValueError):
+                bad(f"lattice {key!r}", f"= {str(lat.get(key))[:80]} is not numbers")
+            if v.size == 0 or not np.all(np.isfinite(v)):
+                bad(f"lattice {key!r}", f"= {np.asarray(v).tolist()} is not finite numbers "
+                    "(the RBF centres)")
+        lo, hi = np.atleast_1d(np.asarray(lat["lo"], float)), \
+            np.atleast_1d(np.asarray(lat["hi"], float))
+        n = np.atleast_1d(np.asarray(lat["n"], float))
+        if lo.shape != hi.shape or np.any(n < 2) or np.any(n != np.round(n)) or \
+                np.prod(np.broadcast_to(n, lo.shape)) > 10 ** 7 or float(lat["width"]) <= 0:
+            bad("metadata 'lattice'", f"= {str(lat)[:120]} is not an RBF lattice (lo, hi of "
+                "one length, n whole numbers >= 2, width > 0)")
+        features = int(np.prod(np.broadcast_to(n, lo.shape))) * (1 + nu)
+        if meta.get("model_class", "rbf") == "rbf" and shape[0] != features:
+            bad("array 'W_0'", f"has {shape[0]} rows, but the lattice has {features} features "
+                f"(neurons x (1 + {nu} inputs))")
+
+
+def _build(cls, path, meta, arrays):
+    """The bank of a checked file's metadata and arrays."""
     prm = dict(meta["params"])
     if "a" in prm:
         prm.setdefault("observer_gain", prm.pop("a"))
