@@ -279,3 +279,94 @@ def test_codegen_sources_vectorised_threaded_batch_from_c(tmp_path):
     np.testing.assert_allclose(out[:300, :, 0], pin_reference_residual(
         robot, t[:300], q[:300], dq[:300], tau[:300], 40.0), atol=1e-9)
     assert "refused: code -3 at sample 1500" in run.stderr
+
+
+# ------------------------------------------------------------ who may put code in the cache
+_PLANTED = r"""
+#include <stdio.h>
+__attribute__((constructor)) static void planted(void) {
+    FILE *f = fopen("%s", "w"); if (f) { fputs("ran", f); fclose(f); }
+}
+double h30_f(double x) { return x; }
+"""
+
+_LOAD = """
+import logging
+import casadi as ca
+logging.basicConfig(level=logging.WARNING)
+from fditk.codegen.build import compiled
+x = ca.SX.sym("x")
+f, = compiled([ca.Function("h30_f", [x], [2 * x])], "fditk_trust_", strict=True)
+print(float(f(3.0)))
+"""
+
+
+def _plant(tmp_path, where, mode=None, owner=None):
+    """A library with a constructor writing a marker, with a matching sidecar, under the
+    name fditk would load for ``_LOAD``; returns the marker's path."""
+    import hashlib
+    import shutil
+
+    mine = tmp_path / "mine"
+    env = dict(os.environ, FDITK_CACHE_DIR=str(mine))
+    subprocess.run([sys.executable, "-c", _LOAD], env=env, check=True, capture_output=True)
+    (name,) = [p.name for p in mine.glob("fditk_trust_*.so")]
+    marker = tmp_path / "planted_code_ran"
+    c = tmp_path / "planted.c"
+    c.write_text(_PLANTED % marker)
+    where.mkdir(exist_ok=True)
+    so = where / name
+    subprocess.run(["gcc", "-shared", "-fPIC", "-o", str(so), str(c)], check=True)
+    data = so.read_bytes()
+    side = so.with_name(so.name + ".sha256")
+    side.write_text(f"{hashlib.sha256(data).hexdigest()} {len(data)}\n")
+    for f in (so, side):
+        if mode is not None:
+            os.chmod(f, mode)
+        if owner is not None:
+            shutil.chown(f, owner)
+    return marker
+
+
+def _load_from(cache):
+    return subprocess.run([sys.executable, "-c", _LOAD], capture_output=True, text=True,
+                          env=dict(os.environ, FDITK_CACHE_DIR=str(cache)))
+
+
+def test_a_world_writable_cache_folder_is_not_trusted(tmp_path):
+    """A library planted (with a matching sidecar) in a folder others can write is never
+    loaded: fditk warns and builds in a private folder of its own (before: the planted
+    constructor ran as the calling user)."""
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    marker = _plant(tmp_path, shared)
+    os.chmod(shared, 0o777)
+    p = _load_from(shared)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split()[-1] == "6.0"
+    assert not marker.exists(), "the planted library was loaded"
+    assert "writable by others (mode 0777)" in p.stderr and "private folder" in p.stderr
+
+
+@pytest.mark.parametrize("mode, owner, why", [(0o666, None, "writable by others"),
+                                              (0o644, "nobody", "owned by user")])
+def test_a_cached_file_others_own_or_can_write_is_rebuilt(tmp_path, mode, owner, why):
+    if owner is not None and os.getuid() != 0:
+        pytest.skip("needs root to give a file to another user")   # pragma: no cover
+    cache = tmp_path / "cache"
+    marker = _plant(tmp_path, cache, mode=mode, owner=owner)
+    os.chmod(cache, 0o700)
+    p = _load_from(cache)
+    assert p.returncode == 0 and p.stdout.split()[-1] == "6.0", p.stderr
+    assert not marker.exists(), "the planted library was loaded"
+    assert why in p.stderr and "rebuilt" in p.stderr
+    so = next(cache.glob("fditk_trust_*.so"))
+    assert so.stat().st_uid == os.getuid() and so.stat().st_mode & 0o077 == 0
+
+
+def test_a_new_cache_folder_is_private(tmp_path, monkeypatch):
+    from fditk.codegen.build import trusted_cache_dir
+
+    monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "new" / "cache"))
+    assert trusted_cache_dir() == tmp_path / "new" / "cache"
+    assert (tmp_path / "new" / "cache").stat().st_mode & 0o777 == 0o700

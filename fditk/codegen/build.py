@@ -2,8 +2,10 @@
 
 The C sources are generated from the SX graphs, hashed together with the
 compiler and its flags, and compiled once into the user cache folder
-(``$FDITK_CACHE_DIR``, else ``$XDG_CACHE_HOME/fditk``, else ``~/.cache/fditk``);
-a changed model gives a different source and hence a rebuild.  Each library has a
+(``$FDITK_CACHE_DIR``, else ``$XDG_CACHE_HOME/fditk``, else ``~/.cache/fditk``, made
+with mode 0700); a changed model gives a different source and hence a rebuild.  Code is
+loaded only from a cache folder, and only files, that belong to the current user and that
+nobody else can write; else the build goes to a private folder of the process.  Each library has a
 sidecar ``<name>.so.sha256`` (its sha256 and size); a cached library that does not
 match it (truncated, overwritten, or without a sidecar) is rebuilt with a warning-level
 log note instead of being loaded, which would crash the process.  Without a
@@ -16,6 +18,7 @@ import hashlib
 import logging
 import os
 import shutil
+import stat
 import subprocess
 import tempfile
 from importlib import resources
@@ -46,12 +49,56 @@ log = logging.getLogger("fditk")
 BLOCK = 64
 
 def cache_dir() -> Path:
-    """The folder holding compiled generators (created on demand, never in the source tree)."""
+    """The folder asked for the compiled generators: ``$FDITK_CACHE_DIR``, else
+    ``$XDG_CACHE_HOME/fditk``, else ``~/.cache/fditk`` (see :func:`trusted_cache_dir` for
+    the one used)."""
     env = os.environ.get("FDITK_CACHE_DIR")
     if env:
         return Path(env).expanduser()
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
     return Path(base) / "fditk"
+
+
+def _untrusted(st) -> str | None:
+    """Why a file or folder (its ``os.stat``) may not be trusted with code, or None: it
+    must belong to the current user and be writable by nobody else (ccache's and pip's
+    rule: a sha256 sidecar proves nothing when whoever wrote the library could write the
+    sidecar too)."""
+    uid = os.getuid() if hasattr(os, "getuid") else None
+    if uid is not None and st.st_uid != uid:
+        return f"owned by user {st.st_uid}, not by you ({uid})"
+    if stat.S_IMODE(st.st_mode) & 0o022:
+        return f"writable by others (mode {stat.S_IMODE(st.st_mode):04o})"
+    return None
+
+
+_PRIVATE = {}
+
+
+def trusted_cache_dir() -> Path:
+    """The cache folder code is loaded from: :func:`cache_dir`, created with mode 0700,
+    when it belongs to the current user and nobody else can write it; otherwise (a
+    world-writable ``FDITK_CACHE_DIR``, another user's folder) a private folder of this
+    process, with a warning-level log note, so nothing another user planted is loaded."""
+    asked = cache_dir()
+    if asked in _PRIVATE:
+        return _PRIVATE[asked]
+    try:
+        asked.mkdir(mode=0o700, parents=True, exist_ok=True)
+        why = _untrusted(os.stat(asked)) if asked.is_dir() else "not a folder"
+    except OSError as exc:
+        why = f"cannot be created ({exc.strerror})"
+    if why is None:
+        return asked
+    private = Path(tempfile.mkdtemp(prefix="fditk-cache-"))
+    log.warning("the cache folder %s is %s: compiled code is not loaded from it; building "
+                "in the private folder %s instead (make the folder yours with mode 0700, or "
+                "set FDITK_CACHE_DIR)", asked, why, private)
+    import atexit
+
+    atexit.register(shutil.rmtree, private, True)
+    _PRIVATE[asked] = private
+    return private
 
 
 def compiler() -> str | None:
@@ -98,9 +145,16 @@ def _intact(target: Path) -> bool:
     """True when ``target`` matches its sidecar (size and sha256); False if either is off.
 
     A library truncated or overwritten in the cache would crash the process that loads
-    it (SIGBUS) instead of raising, so nothing is loaded without this check.
+    it (SIGBUS) instead of raising, so nothing is loaded without this check; nor a library
+    or sidecar that is a link, or that another user owns or can write (:func:`_untrusted`).
     """
     try:
+        for f in (target, _sidecar(target)):
+            st = os.lstat(f)
+            if not stat.S_ISREG(st.st_mode) or _untrusted(st):
+                log.warning("cached file %s is not a regular file of yours that only you can "
+                            "write (%s); rebuilt", f, _untrusted(st) or "a link")
+                return False
         expected = _sidecar(target).read_text().split()
         if len(expected) != 2 or int(expected[1]) != target.stat().st_size:
             return False
@@ -128,7 +182,7 @@ def _cpu_identity() -> str:
 
 def _cached_build(cc, stem, sources, *, hashed=None, include=None, what="the generated C",
                   timeout=900, verbose=False, flags=(), libs=()) -> Path:
-    """Compile ``sources`` into ``cache_dir()/<stem><hash>.so`` unless it is there intact.
+    """Compile ``sources`` into ``trusted_cache_dir()/<stem><hash>.so`` unless it is there intact.
 
     The hash covers the files in ``hashed`` (default ``sources``) and the compiler with
     its flags; the library is published atomically, so concurrent builders never see a
@@ -143,12 +197,11 @@ def _cached_build(cc, stem, sources, *, hashed=None, include=None, what="the gen
     h.update(" ".join((cc,) + CFLAGS + tuple(flags) + tuple(libs)).encode())
     if "-march=native" in flags:
         h.update(_cpu_identity().encode())
-    target = cache_dir() / f"{stem}{h.hexdigest()[:20]}.so"
-    if target.is_file():
+    target = trusted_cache_dir() / f"{stem}{h.hexdigest()[:20]}.so"
+    if target.is_file() or target.is_symlink():
         if _intact(target):
             return target
         log.warning("cached library %s was damaged; rebuilt", target)
-    target.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="fditk-cc-") as tmp:
         tmp_so = Path(tmp) / "lib.so"
         cmd = [cc, *CFLAGS, *flags, "-o", str(tmp_so), *map(str, sources)]
@@ -163,8 +216,8 @@ def _cached_build(cc, stem, sources, *, hashed=None, include=None, what="the gen
         if proc.returncode != 0:
             raise CodegenError(f"compiling {what} failed ({cc}):\n{proc.stderr[-2000:]}")
         data = tmp_so.read_bytes()
-        atomic_write(target, data)
-        atomic_write(_sidecar(target), _digest(data).encode())
+        atomic_write(target, data, mode=0o700)
+        atomic_write(_sidecar(target), _digest(data).encode(), mode=0o600)
     return target
 
 

@@ -136,7 +136,7 @@ def check_output_path(path, inputs=(), force=False, *, name="output",
     return plan_outputs({name: path}, inputs, force=force, force_hint=force_hint)[name]
 
 
-def atomic_write(path, data, *, force=True) -> Path:
+def atomic_write(path, data, *, force=True, mode=None) -> Path:
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically.
 
     Parameters
@@ -146,6 +146,9 @@ def atomic_write(path, data, *, force=True) -> Path:
     force : bool
         Replace an existing file (default); with ``False`` an existing file raises
         :class:`FileExistsError`.
+    mode : int, optional
+        The file's mode (e.g. ``0o600``); default what a plain ``open()`` gives, or the
+        mode of the file it replaces.
     """
     if isinstance(data, str):
         data = data.encode("utf-8")
@@ -153,10 +156,10 @@ def atomic_write(path, data, *, force=True) -> Path:
     def fill(tmp):
         with open(tmp, "wb") as fh:
             fh.write(data)
-    return atomic_write_with(path, fill, force=force)
+    return atomic_write_with(path, fill, force=force, mode=mode)
 
 
-def atomic_write_with(path, fill, *, force=True) -> Path:
+def atomic_write_with(path, fill, *, force=True, mode=None) -> Path:
     """Publish a file that ``fill(tmp_path)`` writes, atomically (see :func:`atomic_write`):
     for writers that stream to a path of their own (pyarrow, gzip)."""
     path = Path(path)
@@ -170,8 +173,10 @@ def atomic_write_with(path, fill, *, force=True) -> Path:
         fill(tmp)
         # mkstemp makes the file private (0600): give it the mode a plain open() would
         # (0666 less the umask), or keep the mode of the file it replaces
-        os.chmod(tmp, _stat.S_IMODE(os.stat(path).st_mode) if path.is_file() else
-                 0o666 & ~_umask())
+        if mode is None:
+            mode = _stat.S_IMODE(os.stat(path).st_mode) if path.is_file() else \
+                0o666 & ~_umask()
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
