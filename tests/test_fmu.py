@@ -484,3 +484,113 @@ def test_export_all_script_exits_nonzero_on_a_problem(tmp_path, monkeypatch, cap
     assert "has no start value" in out and "no binary" in out and "2 with problems" in out
     monkeypatch.setattr(mod, "export_all", lambda out, **kw: [good])
     assert mod.main(tmp_path) == 0
+
+
+# ------------------------------------------------------------ FMU archives are untrusted
+def _variant(src, dst, change=lambda name, data: (name, data), extra=()):
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            out = change(item.filename, zin.read(item.filename))
+            if out is not None:
+                zout.writestr(out[0], out[1])
+        for name, data in extra:
+            zout.writestr(name, data)
+    return dst
+
+
+def _fditk_temp_folders():
+    import glob
+    import tempfile
+
+    return set(glob.glob(f"{tempfile.gettempdir()}/fditk-fmu-*")) | \
+        set(glob.glob(f"{tempfile.gettempdir()}/tmp*"))
+
+
+@pytest.mark.parametrize("case, match", [
+    ("absolute", r"entry '/tmp/fditk_planted\.txt' is an absolute path"),
+    ("backslash", r"entry 'binaries\\\\x86_64-linux\\\\.*' has a backslash"),
+    ("dotdot", r"entry '\.\./\.\./fditk_up\.toml' climbs out of the archive"),
+    ("garbage_binary", r"the FMU cannot be loaded or started here .*invalid ELF header"),
+    ("bomb", r"unpacks to \d+ bytes, more than \d+ \(a zip bomb\?\)"),
+])
+def test_hostile_fmu_archives_are_refused_and_leave_nothing(tmp_path, fmu_2r, case, match):
+    """Absolute, backslash or '..' entry names, a garbage binary, a zip bomb: an FMUError
+    naming the file and entry, nothing unpacked outside a private folder, and that folder
+    removed (before: tracebacks, 840 MB in /tmp, /tmp/tmp* folders left)."""
+    import hashlib
+    import subprocess
+    import sys
+
+    from fditk.fmu.stepping import open_plant
+
+    _, path = fmu_2r
+    f = tmp_path / f"{case}.fmu"
+    if case == "absolute":
+        _variant(path, f, extra=[("/tmp/fditk_planted.txt", b"x")])
+    elif case == "backslash":
+        _variant(path, f, lambda n, d: (n.replace("/", "\\") if n.startswith("binaries")
+                                        else n, d))
+    elif case == "dotdot":
+        _variant(path, f, extra=[("../../fditk_up.toml", b"x")])
+    elif case == "garbage_binary":
+        _variant(path, f, lambda n, d: (n, bytes(len(d)) if n.endswith(".so") else d))
+    else:
+        _variant(path, f)
+        with zipfile.ZipFile(f, "a", compression=zipfile.ZIP_DEFLATED) as z, \
+                z.open("resources/zeros.bin", "w", force_zip64=True) as out:
+            chunk = bytes(1 << 24)
+            for _ in range(17):                       # 272 MiB of zeros, ~270 kB packed
+                out.write(chunk)
+    before = _fditk_temp_folders()
+    digest = hashlib.sha256(f.read_bytes()).hexdigest()
+    with pytest.raises(FMUError, match=f"{case}.fmu: " + match):
+        open_plant(f)
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "cosim", f, "--robot", "planar_2r",
+                        "--duration", "0.1", "--out", tmp_path / "o.csv", "--json",
+                        tmp_path / "o.json"], capture_output=True, text=True)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert f"{case}.fmu" in p.stderr
+    assert not (tmp_path / "o.csv").exists() and not (tmp_path / "o.json").exists()
+    assert _fditk_temp_folders() <= before
+    assert not __import__("os").path.exists("/tmp/fditk_planted.txt")
+    assert hashlib.sha256(f.read_bytes()).hexdigest() == digest
+
+
+def test_fmu_setters_refuse_values_outside_min_max(fmu_2r):
+    """fditk's FMUs return fmi3Error for a value outside the declared min/max (and NaN):
+    payload_mass = -5 is refused, by fditk's plant and by fmpy's own simulate_fmu."""
+    import fmpy
+
+    from fditk.fmu.stepping import open_plant
+
+    _, path = fmu_2r
+    plant = open_plant(path)
+    try:
+        plant.set(["payload_mass"], [1.5])
+        assert plant.get(["payload_mass"])[0] == 1.5
+        for bad in (-5.0, float("nan")):
+            with pytest.raises(FMUError, match=r"refused payload_mass = .*declared "
+                                               r"payload_mass in \[0\.0, inf\]"):
+                plant.set(["payload_mass"], [bad])
+        assert plant.get(["payload_mass"])[0] == 1.5           # unchanged
+        with pytest.raises(FMUError, match="refused"):           # all or nothing
+            plant.set(["payload_mass", "link_mass_joint1"], [2.0, -1.0])
+        assert plant.get(["payload_mass"])[0] == 1.5
+    finally:
+        plant.close()
+    with pytest.raises(Exception, match="fmi3SetFloat64 failed"):
+        fmpy.simulate_fmu(str(path), stop_time=0.01, start_values={"payload_mass": -5.0})
+
+
+@pytest.mark.slow
+def test_fmi2_setters_refuse_values_outside_min_max(tmp_path):
+    from fditk.fmu.stepping import open_plant
+
+    path = export_robot_fmu(fditk.load_robot("planar_2r"), tmp_path / "cs2.fmu", kind="cs2")
+    plant = open_plant(path)
+    try:
+        with pytest.raises(FMUError, match=r"refused payload_mass = -5\.0"):
+            plant.set(["payload_mass"], [-5.0])
+        plant.set(["payload_mass"], [0.5])
+    finally:
+        plant.close()

@@ -126,6 +126,11 @@ static int settable(unsigned long vr) {
            (vr >= FDITK_VR_U && vr < FDITK_VR_Y) || vr == FDITK_VR_STEP;
 }
 
+static int in_range(unsigned long vr, double value) {
+    /* the variable's declared [min, max] (a NaN is in no range) */
+    return value >= fditk_min[vr] && value <= fditk_max[vr];
+}
+
 /* ------------------------------------------------------------------ FMI 2.0 CS */
 #if FDITK_FMI == 2
 
@@ -192,7 +197,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
     Inst *s = (Inst *)c;
     size_t i;
     for (i = 0; i < n; i++) {
-        if (!vr_ok(vr[i]) || !settable(vr[i])) return fmi2Error;
+        if (!vr_ok(vr[i]) || !settable(vr[i]) || !in_range(vr[i], value[i]))
+            return fmi2Error;
+    }
+    for (i = 0; i < n; i++) {
         s->v[vr[i]] = value[i];
     }
     s->dirty = 1;
@@ -446,7 +454,10 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     size_t i;
     if (nv < nvr) return fmi3Error;
     for (i = 0; i < nvr; i++) {
-        if (!vr_ok(vr[i]) || !settable(vr[i])) return fmi3Error;
+        if (!vr_ok(vr[i]) || !settable(vr[i]) || !in_range(vr[i], values[i]))
+            return fmi3Error;
+    }
+    for (i = 0; i < nvr; i++) {
         s->v[vr[i]] = values[i];
     }
     s->dirty = 1;

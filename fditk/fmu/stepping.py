@@ -8,6 +8,7 @@ FMI 2.0 and 3.0 co-simulation FMUs (fditk's RK4 in C, or another tool's solver).
 """
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import shutil
 from pathlib import Path
@@ -15,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from fditk.errors import FMUError
+from fditk.fmu.archive import extract_fmu
 from fditk.model.plant import rk4
 
 __all__ = ["FMUPlant", "CoSimPlant", "open_plant"]
@@ -24,8 +26,9 @@ def _read_description(path: Path):
     """The model description of an FMU file, or an FMUError that names the file."""
     from fmpy import read_model_description
 
-    if not path.is_file():
-        raise FMUError(f"{path}: no such FMU")
+    from fditk.fmu.archive import check_fmu_archive
+
+    check_fmu_archive(path)
     try:
         return read_model_description(str(path))
     except Exception as exc:     # fmpy raises plain exceptions on bad archives
@@ -59,6 +62,48 @@ def _recorded_contact_link(path: Path):
     return None
 
 
+def _ranges(md, names) -> str:
+    """The declared ranges of ``names`` in a model description, as text."""
+    by_name = {v.name: v for v in md.modelVariables}
+    out = []
+    for n in names:
+        v = by_name.get(n)
+        lo, hi = getattr(v, "min", None), getattr(v, "max", None)
+        out.append(f"{n} in [{lo if lo is not None else '-inf'}, "
+                   f"{hi if hi is not None else 'inf'}]")
+    return "declared " + ", ".join(out)
+
+
+@contextlib.contextmanager
+def _removed_on_failure(plant):
+    """Around loading an unpacked FMU: on any failure its folder is removed, and what the
+    FMU's own code or fmpy raised (a binary that does not load, an instance refused)
+    becomes an FMUError naming the file.  fmpy changes into the FMU's binary folder to
+    load it and stays there when loading fails: the working directory is restored."""
+    import os
+
+    cwd = os.getcwd()
+    try:
+        yield
+    except BaseException as exc:
+        try:
+            if os.getcwd() != cwd:
+                os.chdir(cwd)
+        except OSError:
+            os.chdir(cwd)
+        try:
+            if plant.fmu is not None:
+                plant.fmu.freeInstance()
+        except Exception:                 # the instance may never have been made
+            pass
+        shutil.rmtree(plant.unzipdir, ignore_errors=True)
+        plant.unzipdir = None
+        if isinstance(exc, Exception) and not isinstance(exc, FMUError):
+            raise FMUError(f"{plant.path}: the FMU cannot be loaded or started here "
+                           f"({type(exc).__name__}: {str(exc)[:300]})") from None
+        raise
+
+
 class FMUPlant:
     """Step an FMI 3.0 model-exchange FMU (from fditk or another tool) with fixed-step RK4.
 
@@ -82,15 +127,20 @@ class FMUPlant:
         self.path = path
         self.md = md
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.unzipdir = fmpy.extract(str(path))
-        from fmpy.fmi3 import FMU3Model
-        self.fmu = FMU3Model(guid=md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=md.modelExchange.modelIdentifier,
-                             instanceName="fditk")
-        self.fmu.instantiate()
-        self.fmu.enterInitializationMode()
-        self.fmu.exitInitializationMode()
-        self.fmu.enterContinuousTimeMode()
+        self.unzipdir = extract_fmu(path)
+        self.fmu = None
+        with _removed_on_failure(self):
+            from fmpy.fmi3 import FMU3Model
+            self.fmu = FMU3Model(guid=md.guid, unzipDirectory=self.unzipdir,
+                                 modelIdentifier=md.modelExchange.modelIdentifier,
+                                 instanceName="fditk")
+            self.fmu.instantiate()
+            self.fmu.enterInitializationMode()
+            self.fmu.exitInitializationMode()
+            self.fmu.enterContinuousTimeMode()
+            self._start(md)
+
+    def _start(self, md):
         self.nx = md.numberOfContinuousStates
         self._xb = np.zeros(self.nx)
         self._db = np.zeros(self.nx)
@@ -144,8 +194,25 @@ class FMUPlant:
         return [self.vr[n] for n in names]
 
     def set(self, names, values):
-        """Set real variables (inputs) by name; they hold until set again."""
-        self.fmu.setFloat64(self.ref(names), [float(v) for v in values])
+        """Set real variables (inputs) by name; they hold until set again.
+
+        Raises
+        ------
+        FMUError
+            The FMU refused a value (fditk's FMUs refuse one outside the variable's
+            declared ``min``/``max``, and NaN): names the variable and its range.
+        """
+        values = [float(v) for v in values]
+        refs = self.ref(names)
+        try:
+            if getattr(self, "fmi3", True):
+                self.fmu.setFloat64(refs, values)
+            else:
+                self.fmu.setReal(refs, values)
+        except Exception as exc:              # fmpy raises a plain Exception on fmiError
+            raise FMUError(f"{self.path}: the FMU refused "
+                           f"{', '.join(f'{n} = {v!r}' for n, v in zip(names, values))} "
+                           f"({_ranges(self.md, names)}; {exc})") from None
 
     def get(self, names):
         """Real variables by name at the current state, as an array."""
@@ -204,10 +271,12 @@ class FMUPlant:
     def close(self):
         """Terminate and free the FMU instance and remove its unzipped folder."""
         try:
-            self.fmu.terminate()
-            self.fmu.freeInstance()
+            if self.fmu is not None:
+                self.fmu.terminate()
+                self.fmu.freeInstance()
         finally:
-            shutil.rmtree(self.unzipdir, ignore_errors=True)
+            if self.unzipdir:
+                shutil.rmtree(self.unzipdir, ignore_errors=True)
 
     def __enter__(self):
         return self
@@ -235,34 +304,29 @@ class CoSimPlant:
         self.fmi3 = md.fmiVersion == "3.0"
         _require_binary(path, fmpy.platform_tuple if self.fmi3 else fmpy.platform)
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
-        self.unzipdir = fmpy.extract(str(path))
+        self.unzipdir = extract_fmu(path)
+        self.fmu = None
         kw = dict(guid=md.guid, unzipDirectory=self.unzipdir,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fditk")
-        if self.fmi3:
-            from fmpy.fmi3 import FMU3Slave
-            self.fmu = FMU3Slave(**kw)
-            self.fmu.instantiate()
-            self.fmu.enterInitializationMode(startTime=0.0)
-            self.fmu.exitInitializationMode()
-        else:
-            from fmpy.fmi2 import FMU2Slave
-            self.fmu = FMU2Slave(**kw)
-            self.fmu.instantiate()
-            self.fmu.setupExperiment(startTime=0.0)
-            self.fmu.enterInitializationMode()
-            self.fmu.exitInitializationMode()
+        with _removed_on_failure(self):
+            if self.fmi3:
+                from fmpy.fmi3 import FMU3Slave
+                self.fmu = FMU3Slave(**kw)
+                self.fmu.instantiate()
+                self.fmu.enterInitializationMode(startTime=0.0)
+                self.fmu.exitInitializationMode()
+            else:
+                from fmpy.fmi2 import FMU2Slave
+                self.fmu = FMU2Slave(**kw)
+                self.fmu.instantiate()
+                self.fmu.setupExperiment(startTime=0.0)
+                self.fmu.enterInitializationMode()
+                self.fmu.exitInitializationMode()
         self.t = 0.0
         self.state_names = None
 
     ref = FMUPlant.ref
-
-    def set(self, names, values):
-        """Set real variables (inputs) by name."""
-        values = [float(v) for v in values]
-        if self.fmi3:
-            self.fmu.setFloat64(self.ref(names), values)
-        else:
-            self.fmu.setReal(self.ref(names), values)
+    set = FMUPlant.set
 
     def get(self, names):
         """Real variables by name, as an array."""
