@@ -212,3 +212,136 @@ def test_cli_fleet_constant_friction_no_alarm_on_process_cluster(tmp_path):
     d = json.loads((tmp_path / "d.json").read_text())
     assert [r["error"] for r in d["logs"]] == [None]
     assert all(set(r["residual_rms"]) == {"joint1", "joint2"} for r in d["logs"])
+
+
+# ------------------------------------------------- options before the cluster, schedulers
+class _Server:
+    """A TCP server on this machine that is not Dask: it sends junk, or waits silently
+    (as an HTTP server waits for a request)."""
+
+    def __init__(self, junk):
+        import socket
+        import threading
+
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.address = f"tcp://127.0.0.1:{self.sock.getsockname()[1]}"
+        self.conns = []
+
+        def serve():
+            while True:
+                try:
+                    c, _ = self.sock.accept()
+                except OSError:
+                    return
+                self.conns.append(c)
+                if junk:
+                    c.sendall(b"\xff" * 64)
+        threading.Thread(target=serve, daemon=True).start()
+
+    def close(self):
+        for c in self.conns:
+            c.close()
+        self.sock.close()
+
+
+@pytest.mark.parametrize("junk, match", [
+    (True, r"answered, but not as a Dask scheduler \(its first message claims "
+           r"18446744073709551615 bytes\)"),
+    (False, r"no Dask handshake came within 1 s \(another kind of server, e.g. HTTP")])
+def test_a_server_that_is_not_dask_is_refused_quickly(monkeypatch, junk, match):
+    """Before: junk made Dask try to allocate 3 EiB, a silent server hung past the
+    timeout."""
+    import time
+
+    import fditk.fleet.core as fc
+
+    monkeypatch.setattr(fc, "CONNECT_TIMEOUT", 1.0)
+    server = _Server(junk)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(FleetError, match=match):
+            run_fleet("diagnose", ["a.csv"], robot="planar_2r", scheduler=server.address)
+        assert time.monotonic() - t0 < 10
+    finally:
+        server.close()
+
+
+@pytest.mark.parametrize("address", ["notaurl", "http://host:8786", "tcp://host",
+                                     "tcp://host:99999", "tcp://a b:1"])
+def test_a_scheduler_that_is_not_an_address_is_refused(tmp_path, address):
+    with pytest.raises(FleetError, match=r"not a Dask scheduler address|port 99999"):
+        run_fleet("diagnose", ["a.csv"], robot="planar_2r", scheduler=address)
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fleet", "diagnose", "a.csv",
+                        "--robot", "planar_2r", "--scheduler", address, "--json",
+                        tmp_path / "f.json"], capture_output=True, text=True, cwd=tmp_path)
+    assert p.returncode == 2 and "--scheduler" in p.stderr and "Traceback" not in p.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(gain=float("nan")), r"gain=nan: must be a finite number > 0"),
+    (dict(gain=-3.0), r"gain=-3.0: must be"),
+    (dict(kind="detect", nominal_until=float("inf")), r"nominal_until=inf: must be a finite"),
+    (dict(kind="detect", nominal_until=1.0, margin=float("nan")), r"margin=nan"),
+    (dict(kind="detect", nominal_until=1.0, t_set=0.0), r"t_set=0.0"),
+    (dict(kind="detect", nominal="missing.csv"), r"nominal=missing.csv: no such file"),
+    (dict(model="missing.toml", robot=None), r"missing.toml: no such model file"),
+])
+def test_fleet_options_are_checked_before_any_cluster_starts(monkeypatch, kw, match):
+    import fditk.fleet.core as fc
+
+    def no_cluster(*a, **k):
+        raise AssertionError("a cluster was started")
+    monkeypatch.setattr(fc, "_client", no_cluster)
+    kind = kw.pop("kind", "diagnose")
+    kw.setdefault("robot", "planar_2r")
+    with pytest.raises(fditk.errors.FditkError, match=match):
+        run_fleet(kind, ["a.csv"], workers=2, **kw)
+
+
+def test_cli_fleet_with_a_nan_gain_runs_nothing_and_writes_nothing(tmp_path):
+    """Before: the whole fleet ran, then exit 2 with its JSON and Parquet written."""
+    import shutil
+    from pathlib import Path
+
+    log = tmp_path / "log.csv"
+    shutil.copy(Path(__file__).resolve().parents[1] / "examples" / "data" /
+                "planar_2r_faults.csv", log)
+    for gain in ("nan", "inf", "-1"):
+        p = subprocess.run([sys.executable, "-m", "fditk.cli", "fleet", "diagnose", log,
+                            "--robot", "planar_2r", f"--gain={gain}", "--out",
+                            tmp_path / "f.parquet", "--json", tmp_path / "f.json"],
+                           capture_output=True, text=True)
+        assert p.returncode == 2 and "--gain" in p.stderr and "Traceback" not in p.stderr
+        assert sorted(tmp_path.iterdir()) == [log]
+
+
+def test_cli_fleet_where_every_log_fails_writes_nothing(tmp_path):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("t,q_joint1,dq_joint1,tau_joint1\n0,0,0,0\n0.001,0,0,0\n0.0005,0,0,0\n")
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "fleet", "diagnose", bad, "--robot",
+                        "planar_2r", "--workers", "1", "--out", tmp_path / "f.parquet",
+                        "--json", tmp_path / "f.json"], capture_output=True, text=True)
+    assert p.returncode == 2 and "every log of the fleet failed" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr and sorted(tmp_path.iterdir()) == [bad]
+
+
+@pytest.mark.parametrize("value", [b"nan", b"inf"])
+def test_a_nan_start_time_is_that_log_failing_not_the_fleet(tmp_path, value):
+    """Before: a Parquet ``fditk.start_time`` of nan/inf killed the fleet after all its
+    compute (writing the table)."""
+    import pyarrow.parquet as pq
+
+    robot = fditk.load_robot("planar_2r")
+    good = write_robot_log(tmp_path / "good.parquet", pin_plant_log(robot, 1.0, duration=1.0))
+    table = pq.read_table(good)
+    bad = tmp_path / "bad.parquet"
+    pq.write_table(table.replace_schema_metadata({b"fditk.start_time": value}), bad)
+    res = run_fleet("diagnose", [good, bad], robot="planar_2r", workers=0)
+    assert res.rows[0]["error"] is None
+    assert "fditk.start_time" in res.rows[1]["error"] and "not a Unix time" in \
+        res.rows[1]["error"]
+    res.write_parquet(tmp_path / "f.parquet")
+    assert len(FleetResult.read_rows(tmp_path / "f.parquet")) == 2

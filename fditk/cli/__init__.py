@@ -8,7 +8,7 @@ import sys
 
 from fditk.cli import (bank, codegen, convert, detect, diagnose, excite, fleet, fmu,
                        residual)
-from fditk.cli.common import UserError, plan_command_outputs
+from fditk.cli.common import UserError, plan_command_outputs, positive_float
 from fditk.errors import FditkError
 from fditk.plants import load_effect_plugins
 
@@ -23,17 +23,6 @@ EPILOG = """examples:
   fditk excite --robot ur5 --from diagnosis.json --duration 20 --out traj.csv --report ex/
   fditk codegen --robot ur5 --out ur5_residual/
 """
-
-
-def _positive_float(text):
-    """argparse type of ``--gain``: a positive, finite number."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (x > 0 and x < float("inf")):
-        raise argparse.ArgumentTypeError(f"gain must be positive and finite (1/s), got {text}")
-    return x
 
 
 def build_parser():
@@ -63,7 +52,7 @@ def build_parser():
         sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
         sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. "
                         "the one a diagnosis wrote")
-        sp.add_argument("--gain", type=_positive_float, default=50.0,
+        sp.add_argument("--gain", type=positive_float, default=50.0,
                         help="residual gain K in 1/s (default 50)")
 
 

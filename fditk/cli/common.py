@@ -14,6 +14,19 @@ class UserError(FditkError, ValueError):
     """
 
 
+def positive_float(text):
+    """argparse type of a gain: a positive, finite number."""
+    import argparse
+
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (x > 0 and x < float("inf")):
+        raise argparse.ArgumentTypeError(f"gain must be positive and finite (1/s), got {text}")
+    return x
+
+
 def write_result_json(path, obj):
     """Write a command's ``to_dict()`` as strict JSON (nothing when ``path`` is None)."""
     if path is None:

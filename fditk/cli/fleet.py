@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import os
 
-from fditk.cli.common import UserError, write_result_json
+from fditk.cli.common import UserError, positive_float, write_result_json
 
 
 def _workers(text):
@@ -43,6 +43,12 @@ def cmd_fleet(args):
         res = run_fleet(args.fleet_kind, args.logs, robot=args.robot, model=args.model,
                         gain=args.gain, scheduler=args.scheduler, workers=args.workers,
                         progress=progress, **options)
+    if len(res.failed) == len(res.rows):          # exit 2 writes nothing
+        from fditk.fleet import FleetError
+
+        print(res.summary())
+        raise FleetError(f"every log of the fleet failed (first: {res.rows[0]['path']}: "
+                         f"{res.rows[0]['error']}); nothing written")
     if args.out:
         res.write_parquet(args.out)
         res.outputs["table"] = str(args.out)
@@ -53,11 +59,6 @@ def cmd_fleet(args):
     for k, v in res.outputs.items():
         print(f"{k} written to {v}")
     write_result_json(args.json, res.to_dict())
-    if len(res.failed) == len(res.rows):
-        from fditk.fleet import FleetError
-
-        raise FleetError(f"every log of the fleet failed (first: {res.rows[0]['path']}: "
-                         f"{res.rows[0]['error']})")
 
 
 def register(sub, common, model_args):
@@ -85,8 +86,8 @@ def register(sub, common, model_args):
                        "ROS bags), one task each")
         k.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
         k.add_argument("--model", metavar="TOML", help="model file (robot + effects)")
-        k.add_argument("--gain", type=float, default=50.0, help="residual gain K in 1/s "
-                       "(default 50)")
+        k.add_argument("--gain", type=positive_float, default=50.0, help="residual gain K "
+                       "in 1/s (default 50)")
         k.add_argument("--topic", help="JointState topic of ROS bags (default: the only one)")
         k.add_argument("--scheduler", metavar="ADDRESS", help="a running Dask scheduler, "
                        "e.g. tcp://10.0.0.5:8786 (default: a LocalCluster here)")

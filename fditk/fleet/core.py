@@ -14,7 +14,8 @@ from fditk.fleet.drift import DRIFT_K, drift_series
 from fditk.fleet.result import FleetResult
 from fditk.fleet.tasks import detect_task, diagnose_task
 
-__all__ = ["FleetError", "run_fleet", "KINDS"]
+__all__ = ["FleetError", "run_fleet", "KINDS", "check_scheduler", "check_options",
+           "probe_scheduler"]
 
 log = logging.getLogger("fditk")
 
@@ -27,18 +28,86 @@ class FleetError(FditkError, ValueError):
     unreachable scheduler, every log failing)."""
 
 
+#: The schemes of Dask scheduler addresses.
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx", "inproc")
+#: Seconds a scheduler has to answer before it is declared unreachable.
+CONNECT_TIMEOUT = 10.0
+#: The largest first message a Dask scheduler sends (its handshake), bytes.
+_HANDSHAKE_MAX = 1 << 20
+_START = ("start one with `dask scheduler` (and workers with `dask worker ADDRESS`) or "
+          "leave the scheduler out for a cluster on this machine")
+
+
+def check_scheduler(address) -> str:
+    """A Dask scheduler address ``SCHEME://HOST:PORT`` (``tcp://10.0.0.5:8786``), or a
+    FleetError that says how to write one."""
+    import re
+
+    if isinstance(address, str) and re.fullmatch(r"inproc://\S+", address.strip()):
+        return address.strip()                   # a scheduler of this process
+    if not isinstance(address, str) or not re.fullmatch(
+            r"(?:(%s)://)?(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(\d{1,5})" % "|".join(SCHEMES),
+            address.strip()):
+        raise FleetError(f"scheduler={address!r} is not a Dask scheduler address; give "
+                         "SCHEME://HOST:PORT, e.g. tcp://10.0.0.5:8786 (schemes: "
+                         f"{', '.join(SCHEMES)})")
+    port = int(address.strip().rsplit(":", 1)[1])
+    if not 0 < port < 65536:
+        raise FleetError(f"scheduler={address!r}: port {port} is not in 1..65535")
+    return address.strip()
+
+
+def probe_scheduler(address, timeout=None) -> None:
+    """Check that a ``tcp://`` address answers as a Dask scheduler before Dask connects:
+    a Dask server sends its handshake first, a length-prefixed message of a few hundred
+    bytes.  A server that sends nothing (an HTTP server waiting for a request) or
+    something else (a length of exabytes) is refused here, instead of hanging past the
+    timeout or having Dask allocate what the junk says."""
+    import socket
+    import struct
+
+    timeout = CONNECT_TIMEOUT if timeout is None else timeout
+    scheme, _, rest = address.rpartition("://")
+    if scheme not in ("", "tcp"):
+        return                                   # TLS, websockets: Dask's own handshake
+    host, _, port = rest.rpartition(":")
+    host = host.strip("[]")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
+            sock.settimeout(timeout)
+            head = b""
+            while len(head) < 8:
+                chunk = sock.recv(8 - len(head))
+                if not chunk:
+                    raise FleetError(f"scheduler={address}: the server closed the connection "
+                                     f"without a Dask handshake; is it a Dask scheduler? "
+                                     f"{_START}")
+                head += chunk
+    except socket.timeout:
+        raise FleetError(f"scheduler={address}: connected, but no Dask handshake came within "
+                         f"{timeout:g} s (another kind of server, e.g. HTTP, on that port?); "
+                         f"{_START}") from None
+    except OSError as exc:
+        raise FleetError(f"scheduler={address}: cannot connect ({exc.strerror or exc}); "
+                         f"{_START}") from None
+    (n,) = struct.unpack("<Q", head)
+    if not 0 < n <= _HANDSHAKE_MAX:
+        raise FleetError(f"scheduler={address}: the server answered, but not as a Dask "
+                         f"scheduler (its first message claims {n} bytes); {_START}")
+
+
 def _client(scheduler, workers, processes):
     try:
         from distributed import Client, LocalCluster
     except ImportError:                                   # pragma: no cover - a dependency
         raise FleetError("fleets run on Dask: pip install 'dask[distributed]'") from None
     if scheduler is not None:
+        probe_scheduler(scheduler)
         try:
-            return Client(scheduler, timeout="10s"), None
-        except (OSError, TimeoutError) as exc:
-            raise FleetError(f"scheduler={scheduler}: cannot connect ({exc}); start one with "
-                             "`dask scheduler` (and workers with `dask worker ADDRESS`) or "
-                             "leave the scheduler out for a cluster on this machine") from None
+            return Client(scheduler, timeout=f"{CONNECT_TIMEOUT:g}s"), None
+        except Exception as exc:              # OSError, TimeoutError, a protocol error
+            raise FleetError(f"scheduler={scheduler}: cannot connect ({type(exc).__name__}: "
+                             f"{exc}); {_START}") from None
     n = workers or max(1, min(4, os.cpu_count() or 1))
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
                            dashboard_address=None, silence_logs=logging.ERROR)
@@ -97,6 +166,10 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
     if scheduler is not None and workers is not None:
         raise FleetError("give scheduler=ADDRESS (an existing cluster) or workers=N (a local "
                          "one), not both")
+    if scheduler is not None:
+        scheduler = check_scheduler(scheduler)
+    check_options(gain, {**options, "drift_k": drift_k})
+    _check_source(robot, model)
     if workers is not None and (int(workers) != workers or workers < 0):
         raise FleetError(f"workers={workers}: a number of workers >= 1 (0: no Dask, serial)")
     if kind == "detect" and (options.get("nominal_until") is None) == \
@@ -146,6 +219,46 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
     series = drift_series(rows, drift_k) if kind == "diagnose" else []
     return FleetResult(kind=kind, rows=rows, drift=series, scheduler=address,
                        workers=n_workers, source=robot or str(model), gain=gain)
+
+
+#: Options of a fleet that must be finite and > 0 when given.
+_POSITIVE = ("gain", "t_set", "t_reset", "margin", "drift_k")
+
+
+def check_options(gain, options) -> None:
+    """The numbers of a fleet, checked before any cluster starts or any log is read: the
+    gain, ``t_set``, ``t_reset``, ``margin`` finite and > 0, ``nominal_until`` finite and
+    >= 0, a ``nominal`` log an existing file."""
+    import math
+
+    for name, v in [("gain", gain)] + [(k, options.get(k)) for k in _POSITIVE[1:]]:
+        if v is None and name != "gain":
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                or v <= 0:
+            raise FleetError(f"{name}={v!r}: must be a finite number > 0"
+                             + (" (the residual gain K, 1/s)" if name == "gain" else ""))
+    nu = options.get("nominal_until")
+    if nu is not None and (isinstance(nu, bool) or not isinstance(nu, (int, float)) or
+                           not math.isfinite(nu) or nu < 0):
+        raise FleetError(f"nominal_until={nu!r}: must be a finite time >= 0 s")
+    nominal = options.get("nominal")
+    if nominal is not None and not Path(nominal).is_file():
+        raise FleetError(f"nominal={nominal}: no such file (the fault-free log for the "
+                         "thresholds)")
+
+
+def _check_source(robot, model) -> None:
+    """Load the robot (or model file) once here, so a bad one is named before a cluster
+    starts, not once per log."""
+    if model is not None:
+        from fditk.model.modelfile import load_model
+
+        load_model(model)
+    else:
+        from fditk.model.robots import load_robot
+
+        load_robot(robot)
 
 
 def check_fleet_out(path):

@@ -17,6 +17,12 @@ ROW_KEYS = ("path", "time", "robot", "samples", "effects", "residual_rms",
 _NESTED = ("effects", "residual_rms", "residual_rms_after", "events")
 
 
+def _finite(x) -> bool:
+    import math
+
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
 @dataclass
 class FleetResult:
     """What :func:`~fditk.fleet.run_fleet` found.
@@ -69,10 +75,11 @@ class FleetResult:
         from fditk.io.files import jsonable
 
         cols = {"path": pa.array([r["path"] for r in self.rows], pa.string()),
-                "time": pa.array([None if r.get("time_unix") is None else
+                "time": pa.array([None if not _finite(r.get("time_unix")) else
                                   int(round(r["time_unix"] * 1e6)) for r in self.rows],
                                  pa.timestamp("us", tz="UTC")),
-                "time_unix": pa.array([r.get("time_unix") for r in self.rows], pa.float64()),
+                "time_unix": pa.array([r.get("time_unix") if _finite(r.get("time_unix"))
+                                       else None for r in self.rows], pa.float64()),
                 "robot": pa.array([r.get("robot") for r in self.rows], pa.string()),
                 "samples": pa.array([r.get("samples") for r in self.rows], pa.int64())}
         for k in _NESTED:

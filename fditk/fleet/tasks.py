@@ -32,7 +32,10 @@ def log_time(log_or_path) -> float:
 def iso_time(unix: float | None):
     if unix is None or not math.isfinite(unix):
         return None
-    return datetime.fromtimestamp(unix, timezone.utc).isoformat()
+    try:
+        return datetime.fromtimestamp(unix, timezone.utc).isoformat()
+    except (OverflowError, OSError, ValueError):      # beyond the calendar
+        return None
 
 
 def empty_row(path, robot=None) -> dict:
