@@ -294,3 +294,65 @@ def test_run_excitation_example(tmp_path):
     q_ref = np.column_stack([np.interp(run.t, des.t, des.q[:, k]) for k in range(ur5.nv)])
     assert np.abs(run.q - q_ref).max() < 0.1
     assert np.sqrt(np.mean((run.q - q_ref) ** 2)) < 0.02
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"duration": 1e9}, r"duration=1000000000.0 s at rate=200.0 Hz gives 2e\+11 trajectory "
+                        r"samples, more than 2,000,000"),
+    ({"duration": 100.0, "rate": 1e6}, r"gives 1e\+08 trajectory samples"),
+    ({"duration": 1.0, "harmonics": 100000, "rate": 1e9}, r"harmonics=100000 is outside its "
+                                                          r"range \(an integer in 1\.\.50"),
+    ({"duration": 10.0, "samples": 10 ** 8}, r"samples=100000000 is outside its range"),
+    ({"duration": float("nan")}, r"duration=nan is outside"),
+    ({"duration": "10"}, r"duration='10' is not a number"),
+])
+def test_sizes_are_bounded_before_any_work(r2, kw, match):
+    """Before: unbounded sizes allocated 74 GiB."""
+    with pytest.raises(ExcitationError, match=match):
+        design_excitation(r2, "viscous_friction@joint1", **kw)
+
+
+@pytest.mark.parametrize("args, match", [
+    (["--duration", "1e9"], r"--duration 1000000000.0 s at --rate 1000.0 Hz gives"),
+    (["--duration", "100", "--rate", "1e6"], r"gives 1e\+08 trajectory samples"),
+    (["--duration", "1", "--harmonics", "100000", "--rate", "1e9"], r"--harmonics 100000"),
+])
+def test_cli_sizes_are_bounded_and_nothing_written(tmp_path, args, match):
+    import re
+    import subprocess
+    import sys
+
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "excite", "--robot", "planar_2r",
+                        "--effects", "viscous_friction@joint1", *args, "--out",
+                        tmp_path / "t.csv", "--report", tmp_path / "rep", "--json",
+                        tmp_path / "e.json"], capture_output=True, text=True)
+    assert p.returncode == 2 and re.search(match, p.stderr), p.stderr
+    assert "Traceback" not in p.stderr and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("data, match", [
+    ({"effects": {"a": 1}}, r"'effects' is not a list"),
+    ({"effects": [{"effect": 5}]}, r"effects\[1\] has no effect name"),
+    ({"effects": [{"effect": "viscous_friction", "joints": "joint1"}]},
+     r"effects\[1\]\.joints is not a list of joint names"),
+    ({"effects": [{"effect": "payload", "confused_with": [3]}]},
+     r"effects\[1\]\.confused_with is not a list"),
+    ({"effects": [{"effect": "payload"}], "excitation": [1]}, r"'excitation' is not a table"),
+])
+def test_a_diagnosis_json_of_the_wrong_types_is_named(r2, tmp_path, data, match):
+    import hashlib
+    import json
+    import subprocess
+    import sys
+
+    with pytest.raises(ExcitationError, match=match):
+        effects_from_diagnosis(data, r2)
+    f = tmp_path / "d.json"
+    f.write_text(json.dumps(data))
+    before = hashlib.sha256(f.read_bytes()).hexdigest()
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "excite", "--robot", "planar_2r",
+                        "--from", f, "--duration", "5", "--json", tmp_path / "e.json"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and f"--from {f}: the diagnosis file's" in p.stderr, p.stderr
+    assert "Traceback" not in p.stderr and sorted(tmp_path.iterdir()) == [f]
+    assert hashlib.sha256(f.read_bytes()).hexdigest() == before

@@ -24,16 +24,28 @@ def cmd_excite(args):
         raise UserError("give exactly one of --effects LIST (e.g. coulomb_friction@JOINT,"
                         "actuator_gain@JOINT,payload) and --from diagnosis.json (what "
                         "`fditk diagnose --json` wrote)")
+    from fditk.design.excite import check_options
+
+    check_options(args.duration, args.harmonics, args.base_frequency, args.margin,
+                  args.samples, args.rate)               # before loading anything
     robot = load_robot(args.robot) if args.robot else load_model(args.model)
     confounded = []
     if args.diagnosis is not None:
+        from fditk.design.excite import ExcitationError
+
         try:
+            if os.path.getsize(args.diagnosis) > 64 << 20:
+                raise UserError(f"--from {args.diagnosis}: larger than 64 MiB, not the JSON "
+                                "of `fditk diagnose --json`")
             with open(args.diagnosis, encoding="utf-8") as fh:
                 data = json.load(fh)
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
             raise UserError(f"--from {args.diagnosis}: cannot read it as the JSON of "
                             f"`fditk diagnose --json` ({exc})") from None
-        effects, confounded = effects_from_diagnosis(data, robot)
+        try:
+            effects, confounded = effects_from_diagnosis(data, robot)
+        except ExcitationError as exc:
+            raise ExcitationError(f"--from {args.diagnosis}: {exc}") from None
     else:
         effects = args.effects
     with tqdm(total=args.max_iter, desc="excite (ipopt)", disable=None, leave=False) as bar:

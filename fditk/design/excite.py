@@ -81,6 +81,30 @@ def joint_limits(robot, margin: float) -> dict:
             (("lower", lo), ("upper", hi), ("velocity", vel), ("effort", eff))}
 
 
+def _check_diagnosis_layout(data) -> None:
+    """The parts of a diagnosis JSON that are read, of the types ``fditk diagnose --json``
+    writes (an ExcitationError naming the entry otherwise)."""
+    def bad(where, what):
+        raise ExcitationError(f"the diagnosis file's {where} {what}: give the JSON that "
+                              "`fditk diagnose --json` writes")
+
+    def strings(v):
+        return isinstance(v, list) and all(isinstance(x, str) for x in v)
+
+    if not isinstance(data["effects"], list):
+        bad("'effects'", "is not a list")
+    for k, e in enumerate(data["effects"], start=1):
+        if not isinstance(e, dict) or not isinstance(e.get("effect"), str):
+            bad(f"effects[{k}]", "has no effect name (\"effect\": \"viscous_friction\")")
+        if e.get("joints") is not None and not strings(e["joints"]):
+            bad(f"effects[{k}].joints", "is not a list of joint names")
+        if e.get("confused_with") is not None and not strings(e["confused_with"]):
+            bad(f"effects[{k}].confused_with", "is not a list of effect labels")
+    exc = data.get("excitation", {})
+    if not isinstance(exc, dict) or not all(isinstance(v, dict) for v in exc.values()):
+        bad("'excitation'", "is not a table of joints")
+
+
 def effects_from_diagnosis(data: dict, robot) -> tuple:
     """The effects and confounded pairs a diagnosis JSON (``fditk diagnose --json``) names.
 
@@ -96,6 +120,7 @@ def effects_from_diagnosis(data: dict, robot) -> tuple:
     if not isinstance(data, dict) or "effects" not in data:
         raise ExcitationError("the diagnosis file has no 'effects' list: give the JSON that "
                               "`fditk diagnose --json` writes")
+    _check_diagnosis_layout(data)
     if data.get("robot") not in (None, robot.name):
         logger.info("diagnosis of robot %r used for %r", data.get("robot"), robot.name)
     effects, pairs = [], []
@@ -132,20 +157,63 @@ def effects_from_diagnosis(data: dict, robot) -> tuple:
     return effects, pairs
 
 
-def _check_options(duration, harmonics, base_frequency, margin, samples):
+#: Sizes a design may ask for: the trajectory's samples (``duration * rate``), the
+#: harmonics of each joint, the collocation samples of the optimisation.
+MAX_TRAJECTORY_SAMPLES = 2_000_000
+MAX_HARMONICS = 50
+MAX_COLLOCATION = 5_000
+
+
+def check_options(duration, harmonics, base_frequency, margin, samples, rate=None):
+    """Every option of :func:`design_excitation` in its range, sizes bounded, before any
+    work: ``duration`` and ``base_frequency`` finite and > 0, ``harmonics`` an integer in
+    ``1..MAX_HARMONICS``, ``margin`` in ``[0, 0.5)``, ``samples`` an integer in
+    ``20..MAX_COLLOCATION``, ``rate`` finite, above twice the highest frequency, with
+    ``duration * rate`` at most :data:`MAX_TRAJECTORY_SAMPLES`.
+
+    Raises
+    ------
+    ExcitationError
+    """
     def bad(name, v, rng):
         raise ExcitationError(f"{name}={v!r} is outside its range {rng}")
 
+    def number(name, v):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+            raise ExcitationError(f"{name}={v!r} is not a number")
+
+    for name, v in (("duration", duration), ("harmonics", harmonics),
+                    ("base_frequency", base_frequency), ("margin", margin)):
+        number(name, v)
+    if samples is not None:
+        number("samples", samples)
+    if rate is not None:
+        number("rate", rate)
+
     if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
         bad("duration", duration, "(0, inf) s: give the length of the motion in seconds")
-    if isinstance(harmonics, bool) or not float(harmonics).is_integer() or harmonics < 1:
+    if not math.isfinite(harmonics) or not float(harmonics).is_integer() or harmonics < 1:
         bad("harmonics", harmonics, "(an integer >= 1)")
     if not (math.isfinite(base_frequency) and base_frequency > 0):
         bad("base_frequency", base_frequency, "(0, inf) Hz")
     if not (math.isfinite(margin) and 0 <= margin < 0.5):
         bad("margin", margin, "[0, 0.5): the share of each limit kept free")
-    if samples is not None and (not float(samples).is_integer() or samples < 20):
-        bad("samples", samples, "(an integer >= 20)")
+    if samples is not None and (not math.isfinite(samples) or not float(samples).is_integer()
+                                or not 20 <= samples <= MAX_COLLOCATION):
+        bad("samples", samples, f"(an integer in 20..{MAX_COLLOCATION})")
+    if harmonics > MAX_HARMONICS:
+        bad("harmonics", harmonics, f"(an integer in 1..{MAX_HARMONICS}: each joint's Fourier "
+            "series; 5 to 10 is usual)")
+    if rate is not None:
+        if not (math.isfinite(rate) and rate > 2 * harmonics * base_frequency):
+            raise ExcitationError(f"rate={rate!r} must exceed twice the highest frequency "
+                                  f"{harmonics * base_frequency:g} Hz")
+        n = duration * rate
+        if n > MAX_TRAJECTORY_SAMPLES:
+            raise ExcitationError(f"duration={duration!r} s at rate={rate!r} Hz gives "
+                                  f"{n:.3g} trajectory samples, more than "
+                                  f"{MAX_TRAJECTORY_SAMPLES:,}; shorten the duration or "
+                                  "lower the rate")
 
 
 def _rest_rows(T, f0, H):
@@ -288,11 +356,8 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
     ExcitationError
         An option outside its range, or limits no motion at rest at both ends satisfies.
     """
-    _check_options(duration, harmonics, base_frequency, margin, samples)
+    check_options(duration, harmonics, base_frequency, margin, samples, rate)
     harmonics = int(harmonics)
-    if not (math.isfinite(rate) and rate > 2 * harmonics * base_frequency):
-        raise ExcitationError(f"rate={rate!r} must exceed twice the highest frequency "
-                              f"{harmonics * base_frequency:g} Hz")
     T, f0, H, nv = float(duration), float(base_frequency), harmonics, robot.nv
     specs = parse_effects(effects, robot)
     conf = [tuple(EffectSpec.parse(x, robot) if not isinstance(x, EffectSpec) else x
