@@ -10,7 +10,7 @@ from __future__ import annotations
 
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
            "BankError", "DetectionError", "DiagnosisError", "FMUError", "CodegenError",
-           "ResidualInputError", "SimulationError", "OutputExistsError", "NominalDataWarning",
+           "ResidualInputError", "SimulationError", "OutputExistsError", "OutputWriteError", "NominalDataWarning",
            "FditkWarning"]
 
 
@@ -68,6 +68,11 @@ class ResidualInputError(FditkError, ValueError):
 
 class OutputExistsError(FditkError, FileExistsError):
     """An output path that may not be written (it exists, or it is one of the inputs)."""
+
+
+class OutputWriteError(FditkError, OSError):
+    """An output that could not be written: the disk or quota is full, a file grew past a
+    limit, the file system is read-only (nothing half-written is left)."""
 
 
 class FditkWarning(UserWarning):

@@ -29,11 +29,16 @@ def save_figure(fig, path, *, dpi=110) -> Path:
     -------
     Path
     """
+    return atomic_write(path, _png(fig, dpi))
+
+
+def _png(fig, dpi=110) -> bytes:
+    """A figure's PNG bytes; a pyplot figure is closed afterwards."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     if "matplotlib.pyplot" in sys.modules:
         sys.modules["matplotlib.pyplot"].close(fig)
-    return atomic_write(path, buf.getvalue())
+    return buf.getvalue()
 
 
 class Report:
@@ -74,8 +79,8 @@ class Report:
         A pyplot figure is closed afterwards; prefer :func:`new_figure`, which needs no
         backend.
         """
-        path = save_figure(fig, self.folder / f"{name}.png")
-        png = path.read_bytes()
+        png = _png(fig)
+        path = atomic_write(self.folder / f"{name}.png", png)
         self.files.append(str(path))
         data = base64.b64encode(png).decode()
         cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""

@@ -510,7 +510,7 @@ def _fditk_temp_folders():
     ("absolute", r"entry '/tmp/fditk_planted\.txt' is an absolute path"),
     ("backslash", r"entry 'binaries\\\\x86_64-linux\\\\.*' has a backslash"),
     ("dotdot", r"entry '\.\./\.\./fditk_up\.toml' climbs out of the archive"),
-    ("garbage_binary", r"the FMU cannot be loaded or started here .*invalid ELF header"),
+    ("garbage_binary", r"the FMU.s binary .* cannot be loaded here .*invalid ELF header"),
     ("bomb", r"unpacks to \d+ bytes, more than \d+ \(a zip bomb\?\)"),
 ])
 def test_hostile_fmu_archives_are_refused_and_leave_nothing(tmp_path, fmu_2r, case, match):

@@ -158,3 +158,148 @@ def test_an_input_folder_is_not_walked(tmp_path):
     p = _cli("residual", "/", "--robot", "planar_2r", cwd=tmp_path)
     assert p.returncode == 2 and "is a directory" in p.stderr and "Traceback" not in p.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------- interrupted and failing runs leave nothing
+_SLOW_WRITER = """
+import os, time
+import fditk.io.files as files
+
+_write = files.atomic_write_with
+
+def slow(path, fill, **kw):
+    def fill_then_wait(tmp):
+        fill(tmp)
+        if str(path).endswith({suffix!r}):
+            open({marker!r}, "w").close()         # the .part file exists now
+            time.sleep(60)
+    return _write(path, fill_then_wait, **kw)
+
+files.atomic_write_with = slow
+"""
+
+
+def _interrupted(tmp_path, argv, suffix, sig):
+    """Run ``fditk --plugin slow.py ARGV`` (the plugin holds the write of the file ending in
+    ``suffix`` open once its ``.part`` is written), send ``sig`` then; the process."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    marker = tmp_path / "writing"
+    plugin = tmp_path / "slow.py"
+    plugin.write_text(_SLOW_WRITER.format(suffix=suffix, marker=str(marker)))
+    proc = subprocess.Popen([sys.executable, "-m", "fditk.cli", "--plugin", str(plugin),
+                             *map(str, argv)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, cwd=tmp_path)
+    t0 = time.monotonic()
+    while not marker.exists():
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() - t0 < 120, "the slow write never came"
+        time.sleep(0.05)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=60)
+    return proc.returncode, out, err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, code, name, suffix", [
+    ("SIGTERM", 143, "SIGTERM", "r.csv"),
+    ("SIGINT", 130, "SIGINT", "report.html"),
+    ("SIGTERM", 143, "SIGTERM", "report.html"),
+])
+def test_an_interrupted_run_leaves_nothing_half_written(arm_inputs, sig, code, name, suffix):
+    """Ctrl-C or SIGTERM while the residual's CSV or its report is being written: exit
+    130/143 with one line, no traceback, no hidden .part files, no report folder with some
+    files, nothing of the run left; the inputs unchanged."""
+    import signal
+
+    files = [arm_inputs / n for n in ("arm.urdf", "m.toml", "log.csv")]
+    before = _sha(files)
+    listing = sorted(p.name for p in arm_inputs.iterdir())
+    rc, out, err = _interrupted(arm_inputs, ["residual", "log.csv", "--model", "m.toml",
+                                             "--out", "r.csv", "--report", "rep", "--json",
+                                             "r.json"], suffix, getattr(signal, sig))
+    assert rc == code, (rc, err)
+    assert err.strip().splitlines() == [f"fditk residual: interrupted ({name}); no output "
+                                        "was left half-written"], err
+    left = sorted(p.name for p in arm_inputs.iterdir() if p.name not in ("slow.py", "writing"))
+    assert left == listing, left
+    assert _sha(files) == before
+
+
+@pytest.mark.slow
+def test_an_interrupted_diagnosis_leaves_no_report(arm_inputs):
+    import signal
+
+    rc, out, err = _interrupted(arm_inputs, ["diagnose", "log.csv", "--model", "m.toml",
+                                             "--report", "rep", "--json", "d.json"],
+                                "report.html", signal.SIGINT)
+    assert rc == 130 and "Traceback" not in err and "interrupted (SIGINT)" in err, err
+    assert not (arm_inputs / "rep").exists() and not (arm_inputs / "d.json").exists()
+    assert not [p for p in arm_inputs.iterdir() if p.name.startswith(".")]
+
+
+def test_a_report_folder_appears_whole(arm_inputs):
+    """The report is written into a hidden sibling and renamed at the end; the paths the
+    command prints and records are the final ones."""
+    import json
+
+    p = _cli("residual", "log.csv", "--model", "m.toml", "--report", "rep", "--json", "r.json",
+             cwd=arm_inputs)
+    assert p.returncode == 0, p.stderr
+    d = json.loads((arm_inputs / "r.json").read_text())
+    assert d["report"] == "rep/report.html" and (arm_inputs / "rep" / "report.html").is_file()
+    assert "report written to rep/report.html" in p.stdout
+    assert not [q for q in arm_inputs.iterdir() if q.name.startswith(".")]
+    # again into the same folder with --force: its other files are kept
+    (arm_inputs / "rep" / "notes.txt").write_text("mine")
+    p = _cli("residual", "log.csv", "--model", "m.toml", "--report", "rep", "--force",
+             cwd=arm_inputs)
+    assert p.returncode == 0, p.stderr
+    assert (arm_inputs / "rep" / "notes.txt").read_text() == "mine"
+    assert not [q for q in arm_inputs.iterdir() if q.name.startswith(".")]
+
+
+def test_a_full_disk_is_an_error_and_leaves_nothing(arm_inputs):
+    """A file size limit (as a full disk: EFBIG/ENOSPC) while the outputs are written:
+    exit 2 naming the output, no traceback, no partial folder or file."""
+    import resource
+    import signal
+    import subprocess
+    import sys
+
+    def small_files():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+    listing = sorted(p.name for p in arm_inputs.iterdir())
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "residual", "log.csv", "--model",
+                        "m.toml", "--out", "r.csv", "--report", "rep", "--json", "r.json"],
+                       capture_output=True, text=True, cwd=arm_inputs, preexec_fn=small_files)
+    assert p.returncode == 2, p.stderr
+    assert "fditk residual: error: r.csv: cannot be written (" in p.stderr
+    assert "File too large" in p.stderr
+    assert "Traceback" not in p.stderr
+    assert sorted(q.name for q in arm_inputs.iterdir()) == listing
+
+
+def test_a_transaction_undoes_what_a_failed_command_wrote(tmp_path):
+    from fditk.io.files import OutputTransaction, write_text
+
+    (tmp_path / "old.txt").write_text("old")
+    with pytest.raises(RuntimeError):
+        with OutputTransaction([tmp_path / "rep"]):
+            write_text(tmp_path / "new.txt", "new")
+            write_text(tmp_path / "old.txt", "replaced")
+            write_text(tmp_path / "rep" / "a.png", "png")
+            write_text(tmp_path / "deep" / "er" / "b.txt", "b")
+            assert not (tmp_path / "rep").exists()       # staged in a hidden sibling
+            raise RuntimeError("the command failed")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.txt"]
+    assert (tmp_path / "old.txt").read_text() == "replaced"     # whole, as with --force
+    with OutputTransaction([tmp_path / "rep"]):
+        write_text(tmp_path / "rep" / "a.png", "png")
+    assert (tmp_path / "rep" / "a.png").read_text() == "png"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["old.txt", "rep"]

@@ -112,10 +112,14 @@ def main(argv=None) -> int:
         return 0
     stdout = sys.stdout
     sys.stdout = _ReaderGone(stdout)
+    previous = _on_signals()
     try:
         load_effect_plugins(args.plugin)
-        plan_command_outputs(args)
-        args.func(args)
+        plan = plan_command_outputs(args)
+        from fditk.io.files import OutputTransaction
+
+        with OutputTransaction([plan["--report"]] if "--report" in plan else []):
+            args.func(args)
         sys.stdout.flush()
     except FditkError as exc:
         msg = _flag_words(str(exc), _flags_of(parser, args.command))
@@ -126,9 +130,42 @@ def main(argv=None) -> int:
         # is still buffered goes nowhere, so the flush at exit cannot fail again
         _stdout_to_devnull()
         return 1
+    except (KeyboardInterrupt, Terminated) as exc:
+        code, name = (143, "SIGTERM") if isinstance(exc, Terminated) else (130, "SIGINT")
+        print(f"fditk {args.command}: interrupted ({name}); no output was left "
+              "half-written", file=sys.stderr)
+        return code
     finally:
         sys.stdout = stdout
+        _restore_signals(previous)
     return 0
+
+
+class Terminated(BaseException):
+    """SIGTERM while a command runs: unwinds like Ctrl-C, so every temporary file and
+    unfinished output is removed on the way out (exit code 143)."""
+
+
+def _on_signals():
+    """SIGTERM raises :class:`Terminated` and SIGINT ``KeyboardInterrupt`` while a command
+    runs (in the main thread only; elsewhere signals are not ours to take)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def terminated(signum, frame):
+        raise Terminated()
+    return {signal.SIGTERM: signal.signal(signal.SIGTERM, terminated),
+            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)}
+
+
+def _restore_signals(previous):
+    import signal
+
+    for sig, handler in (previous or {}).items():
+        signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 class _ReaderGone:

@@ -74,23 +74,28 @@ def _ranges(md, names) -> str:
     return "declared " + ", ".join(out)
 
 
+def _check_binary_loads(plant, plat, ident):
+    """Load the FMU's shared library once before fmpy does: fmpy changes into the
+    binary's folder to load it and stays there when loading fails (a garbage binary)."""
+    import fmpy
+
+    lib = Path(plant.unzipdir) / "binaries" / plat / (ident + fmpy.sharedLibraryExtension)
+    if lib.is_file():
+        try:
+            ctypes.CDLL(str(lib))
+        except OSError as exc:
+            raise FMUError(f"{plant.path}: the FMU's binary {lib.relative_to(plant.unzipdir)} "
+                           f"cannot be loaded here ({exc})") from None
+
+
 @contextlib.contextmanager
 def _removed_on_failure(plant):
     """Around loading an unpacked FMU: on any failure its folder is removed, and what the
     FMU's own code or fmpy raised (a binary that does not load, an instance refused)
-    becomes an FMUError naming the file.  fmpy changes into the FMU's binary folder to
-    load it and stays there when loading fails: the working directory is restored."""
-    import os
-
-    cwd = os.getcwd()
+    becomes an FMUError naming the file."""
     try:
         yield
     except BaseException as exc:
-        try:
-            if os.getcwd() != cwd:
-                os.chdir(cwd)
-        except OSError:
-            os.chdir(cwd)
         try:
             if plant.fmu is not None:
                 plant.fmu.freeInstance()
@@ -130,6 +135,7 @@ class FMUPlant:
         self.unzipdir = extract_fmu(path)
         self.fmu = None
         with _removed_on_failure(self):
+            _check_binary_loads(self, fmpy.platform_tuple, md.modelExchange.modelIdentifier)
             from fmpy.fmi3 import FMU3Model
             self.fmu = FMU3Model(guid=md.guid, unzipDirectory=self.unzipdir,
                                  modelIdentifier=md.modelExchange.modelIdentifier,
@@ -309,6 +315,8 @@ class CoSimPlant:
         kw = dict(guid=md.guid, unzipDirectory=self.unzipdir,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fditk")
         with _removed_on_failure(self):
+            _check_binary_loads(self, fmpy.platform_tuple if self.fmi3 else fmpy.platform,
+                                md.coSimulation.modelIdentifier)
             if self.fmi3:
                 from fmpy.fmi3 import FMU3Slave
                 self.fmu = FMU3Slave(**kw)

@@ -6,6 +6,7 @@ the old file as it was.  :func:`check_output_path` is the rule for user-named ou
 """
 from __future__ import annotations
 
+import errno
 import io as _io
 import json
 import os
@@ -15,10 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from fditk.errors import OutputExistsError
+from fditk.errors import OutputExistsError, OutputWriteError
 
 __all__ = ["plan_outputs", "check_output_path", "atomic_write", "atomic_write_with", "write_text",
-           "write_json", "write_csv", "jsonable", "dumps_json"]
+           "write_json", "write_csv", "jsonable", "dumps_json", "OutputTransaction"]
+
+#: Errors of the machine's storage that a write can meet (not fditk's bugs).
+_STORAGE_ERRNOS = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EIO")
+                   if hasattr(errno, n)}
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -162,12 +167,17 @@ def atomic_write(path, data, *, force=True, mode=None) -> Path:
 def atomic_write_with(path, fill, *, force=True, mode=None) -> Path:
     """Publish a file that ``fill(tmp_path)`` writes, atomically (see :func:`atomic_write`):
     for writers that stream to a path of their own (pyarrow, gzip)."""
-    path = Path(path)
+    final = Path(path)
+    path = OutputTransaction.where(final)
     if path.exists() and not force:
         raise OutputExistsError(f"{path} exists; pass force=True to replace it or choose another "
                               "path")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    OutputTransaction.will_write(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    except OSError as exc:
+        raise _storage_error(final, exc) from None
     os.close(fd)
     try:
         fill(tmp)
@@ -178,11 +188,161 @@ def atomic_write_with(path, fill, *, force=True, mode=None) -> Path:
                 0o666 & ~_umask()
         os.chmod(tmp, mode)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, OutputExistsError):
+            raise _storage_error(final, exc) from None
         raise
-    return path
+    return final
+
+
+def _storage_error(path, exc):
+    """An OSError of the storage as an :class:`OutputWriteError` naming the output; any
+    other OSError as it is."""
+    if getattr(exc, "errno", None) in _STORAGE_ERRNOS or isinstance(exc, PermissionError):
+        err = OutputWriteError(f"{path}: cannot be written ({exc.strerror or exc}); free "
+                               "some space or choose another place (nothing half-written is "
+                               "left)")
+        err.errno = exc.errno
+        return err
+    return exc
+
+
+class OutputTransaction:
+    """The outputs of one command, all or nothing.
+
+    While a transaction is open (``with OutputTransaction(folders) as tx:``), every file
+    fditk's writers publish is recorded, and files under each of ``folders`` (the report
+    folders) are written into a hidden temporary sibling instead, which is renamed to the
+    folder when the command ends well (the folder appears whole).  When the command
+    fails or is interrupted, the temporary siblings are removed, and so is every file the
+    command created and every folder it made (a file it replaced with ``force`` is
+    the new, complete one: each file is replaced atomically).
+
+    Parameters
+    ----------
+    folders : sequence of path
+        Folders whose files appear together at the end.
+    """
+
+    _open: "OutputTransaction | None" = None
+
+    def __init__(self, folders=()):
+        self.folders = [Path(os.path.abspath(f)) for f in folders if f is not None]
+        self.staged = {}
+        self.created = []
+        self.made_dirs = []
+
+    def __enter__(self):
+        for f in self.folders:
+            self.staged[f] = Path(tempfile.mkdtemp(dir=_nearest_existing(f.parent),
+                                                   prefix=f".{f.name}.", suffix=".part"))
+        self._made(self.folders)
+        OutputTransaction._open = self
+        return self
+
+    def _made(self, paths):
+        """Record the folders that do not exist yet on the way to ``paths``."""
+        for p in paths:
+            missing = []
+            d = Path(os.path.abspath(p))
+            while not d.exists() and d != d.parent:
+                missing.append(d)
+                d = d.parent
+            self.made_dirs += [m for m in missing if m not in self.made_dirs]
+
+    @classmethod
+    def where(cls, path: Path) -> Path:
+        """Where a file for ``path`` is written now: in the staging sibling for a path in
+        a staged folder."""
+        tx = cls._open
+        if tx is None:
+            return path
+        full = Path(os.path.abspath(path))
+        for final, stage in tx.staged.items():
+            try:
+                return stage / full.relative_to(final)
+            except ValueError:
+                continue
+        return path
+
+    @classmethod
+    def will_write(cls, path: Path):
+        tx = cls._open
+        if tx is None:
+            return
+        full = Path(os.path.abspath(path))
+        if any(_within(full, s) for s in tx.staged.values()):
+            return
+        tx._made([full.parent])
+        if not full.exists():
+            tx.created.append(full)
+
+    def __exit__(self, kind, exc, tb):
+        OutputTransaction._open = None
+        if kind is None:
+            try:
+                self._publish()
+            except OSError as err:
+                self._undo()
+                raise _storage_error(next(iter(self.staged), "report"), err) from None
+        else:
+            self._undo()
+        return False
+
+    def _publish(self):
+        import shutil
+
+        for final, stage in self.staged.items():
+            if not any(stage.iterdir()):
+                shutil.rmtree(stage, ignore_errors=True)
+                continue
+            if final.is_dir() and not any(final.iterdir()):
+                os.rmdir(final)
+            if not final.exists():
+                final.parent.mkdir(parents=True, exist_ok=True)
+                os.rename(stage, final)
+                continue
+            for src in sorted(stage.rglob("*")):          # a folder kept with force
+                dest = final / src.relative_to(stage)
+                if src.is_dir():
+                    dest.mkdir(exist_ok=True)
+                else:
+                    os.replace(src, dest)
+            shutil.rmtree(stage, ignore_errors=True)
+        self.staged.clear()
+
+    def _undo(self):
+        import shutil
+
+        for stage in self.staged.values():
+            shutil.rmtree(stage, ignore_errors=True)
+        for f in self.created:
+            try:
+                os.unlink(f)
+            except OSError:
+                pass
+        for d in sorted(self.made_dirs, key=lambda p: len(p.parts), reverse=True):
+            try:
+                os.rmdir(d)                   # only when empty: nothing else is touched
+            except OSError:
+                pass
+
+
+def _within(child: Path, folder: Path) -> bool:
+    try:
+        child.relative_to(folder)
+        return True
+    except ValueError:
+        return False
+
+
+def _nearest_existing(folder: Path) -> Path:
+    f = Path(os.path.abspath(folder))
+    while not f.exists():
+        f = f.parent
+    return f
 
 
 def _umask() -> int:
