@@ -303,3 +303,42 @@ def test_a_transaction_undoes_what_a_failed_command_wrote(tmp_path):
         write_text(tmp_path / "rep" / "a.png", "png")
     assert (tmp_path / "rep" / "a.png").read_text() == "png"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["old.txt", "rep"]
+
+
+@pytest.mark.parametrize("args, victim", [
+    (["excite", "--robot", "planar_2r", "--from", "d.json", "--duration", "5"], "d.json"),
+    (["detect", "log.csv", "--robot", "planar_2r", "--nominal", "nominal.csv"],
+     "nominal.csv"),
+    (["bank", "isolate", "b.npz", "log.csv"], "b.npz"),
+    (["residual", "log.csv", "--robot", "meshed.urdf"], "link1.stl"),
+    (["residual", "log.csv", "--model", "meshed.toml"], "link1.stl"),
+])
+def test_bank_files_nominal_logs_from_json_and_meshes_are_inputs(arm_inputs, args, victim):
+    import shutil
+
+    shutil.copy(arm_inputs / "log.csv", arm_inputs / "nominal.csv")
+    (arm_inputs / "d.json").write_text('{"effects": []}')
+    (arm_inputs / "b.npz").write_bytes(b"PK")
+    (arm_inputs / "link1.stl").write_text("solid link1\nendsolid link1\n")
+    text = (arm_inputs / "arm.urdf").read_text()
+    k = text.index("<visual>") if "<visual>" in text else text.index("</link>")
+    (arm_inputs / "meshed.urdf").write_text(
+        text[:k] + '<visual><geometry><mesh filename="link1.stl"/></geometry></visual>'
+        + text[k:])
+    (arm_inputs / "meshed.toml").write_text('[robot]\nsource = "meshed.urdf"\n')
+    files = sorted(p for p in arm_inputs.iterdir() if p.is_file())
+    before = _sha(files)
+    p = _cli(*args, "--json", victim, "--force", cwd=arm_inputs)
+    assert p.returncode == 2, p.stderr
+    assert "input file of this command" in p.stderr and "Traceback" not in p.stderr
+    assert _sha(files) == before
+
+
+def test_the_logs_of_a_training_folder_are_inputs(tmp_path):
+    log = tmp_path / "train" / "nominal" / "run.csv"
+    log.parent.mkdir(parents=True)
+    log.write_text("t,y_a,u_b\n0,0,0\n0.1,1,1\n")
+    before = _sha([log])
+    p = _cli("bank", "learn", "train", "-o", "train/nominal/run.csv", "--force", cwd=tmp_path)
+    assert p.returncode == 2 and "input file of this command" in p.stderr, p.stderr
+    assert _sha([log]) == before

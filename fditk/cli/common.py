@@ -45,15 +45,15 @@ INPUTS = ("log", "logs", "model", "nominal", "validate", "bank", "fmu", "train_d
 FOLDERS = {"codegen": ("out",)}
 
 
-def _folder_inputs(p):
+def _folder_inputs(p, modes=False):
     """The files fditk reads from an input folder, without walking the tree: a ROS 2 bag
-    folder's files, a training folder's ``<mode>/*.csv`` (one level each)."""
+    folder's files; with ``modes``, a training folder's ``<mode>/*.csv``."""
     try:
         top = [f for f in p.iterdir()]
     except OSError:
         return []                                    # the reader names the problem
     files = [f for f in top if f.is_file()]
-    for d in top:
+    for d in top if modes else []:
         if d.is_dir() and not d.is_symlink():
             try:
                 files += [f for f in d.iterdir() if f.suffix.lower() == ".csv" and f.is_file()]
@@ -126,7 +126,7 @@ def _input_files(args):
                     continue
             p = Path(str(v))
             if p.is_dir():
-                files += _folder_inputs(p)
+                files += _folder_inputs(p, modes=dest == "train_dir")
             elif p.is_file():
                 files.append(p)
                 if p.suffix.lower() == ".toml" or dest == "model":

@@ -16,6 +16,12 @@ def cmd_diagnose(args):
     from fditk.io.files import write_json
 
     logs_in = list(args.logs)
+    cands = None
+    if args.effects is not None:                    # options before any log is read
+        cands = [c.strip() for c in args.effects.split(",") if c.strip()]
+        if not cands:
+            raise UserError(f"--effects {args.effects!r} names no effect: give a comma-separated "
+                            "list such as viscous_friction,payload (or leave --effects out)")
     robot, source = _load_model_or_robot(args, logs_in[0])
     for spec in args.add or []:
         if spec.split("=")[0].strip() == "payload" and "com=" not in spec:
@@ -26,12 +32,6 @@ def cmd_diagnose(args):
         check_output_path(args.save_model, logs_in + [getattr(args, "model", None)], args.force)
     logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
     vlog = read_robot_log(args.validate) if args.validate else None
-    cands = None
-    if args.effects is not None:
-        cands = [c.strip() for c in args.effects.split(",") if c.strip()]
-        if not cands:
-            raise UserError(f"--effects {args.effects!r} names no effect: give a comma-separated "
-                            "list such as viscous_friction,payload (or leave --effects out)")
     with tqdm(total=4, desc="diagnose", disable=None, leave=False) as bar:
         def progress(k, tot, text):
             bar.set_postfix_str(text)

@@ -216,8 +216,8 @@ def _cached_build(cc, stem, sources, *, hashed=None, include=None, what="the gen
         if proc.returncode != 0:
             raise CodegenError(f"compiling {what} failed ({cc}):\n{proc.stderr[-2000:]}")
         data = tmp_so.read_bytes()
-        atomic_write(target, data, mode=0o700)
-        atomic_write(_sidecar(target), _digest(data).encode(), mode=0o600)
+        atomic_write(target, data, mode=0o700, journal=False)     # the cache, not an output
+        atomic_write(_sidecar(target), _digest(data).encode(), mode=0o600, journal=False)
     return target
 
 

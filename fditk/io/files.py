@@ -141,7 +141,7 @@ def check_output_path(path, inputs=(), force=False, *, name="output",
     return plan_outputs({name: path}, inputs, force=force, force_hint=force_hint)[name]
 
 
-def atomic_write(path, data, *, force=True, mode=None) -> Path:
+def atomic_write(path, data, *, force=True, mode=None, journal=True) -> Path:
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically.
 
     Parameters
@@ -154,6 +154,9 @@ def atomic_write(path, data, *, force=True, mode=None) -> Path:
     mode : int, optional
         The file's mode (e.g. ``0o600``); default what a plain ``open()`` gives, or the
         mode of the file it replaces.
+    journal : bool
+        Part of the open :class:`OutputTransaction` (default); ``False`` for files that
+        are not a command's outputs (the compiled-code cache).
     """
     if isinstance(data, str):
         data = data.encode("utf-8")
@@ -161,18 +164,19 @@ def atomic_write(path, data, *, force=True, mode=None) -> Path:
     def fill(tmp):
         with open(tmp, "wb") as fh:
             fh.write(data)
-    return atomic_write_with(path, fill, force=force, mode=mode)
+    return atomic_write_with(path, fill, force=force, mode=mode, journal=journal)
 
 
-def atomic_write_with(path, fill, *, force=True, mode=None) -> Path:
+def atomic_write_with(path, fill, *, force=True, mode=None, journal=True) -> Path:
     """Publish a file that ``fill(tmp_path)`` writes, atomically (see :func:`atomic_write`):
     for writers that stream to a path of their own (pyarrow, gzip)."""
     final = Path(path)
-    path = OutputTransaction.where(final)
+    path = OutputTransaction.where(final) if journal else final
     if path.exists() and not force:
         raise OutputExistsError(f"{path} exists; pass force=True to replace it or choose another "
                               "path")
-    OutputTransaction.will_write(path)
+    if journal:
+        OutputTransaction.will_write(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
