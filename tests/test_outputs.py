@@ -342,3 +342,15 @@ def test_the_logs_of_a_training_folder_are_inputs(tmp_path):
     p = _cli("bank", "learn", "train", "-o", "train/nominal/run.csv", "--force", cwd=tmp_path)
     assert p.returncode == 2 and "input file of this command" in p.stderr, p.stderr
     assert _sha([log]) == before
+
+
+def test_a_report_folder_behind_a_link_is_filled_in_place(tmp_path):
+    from fditk.io.files import OutputTransaction, write_text
+
+    real = tmp_path / "real"
+    real.mkdir()
+    (tmp_path / "link").symlink_to(real)
+    with OutputTransaction([tmp_path / "link"]):
+        write_text(tmp_path / "link" / "report.html", "page")
+    assert (tmp_path / "link").is_symlink() and (real / "report.html").read_text() == "page"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]

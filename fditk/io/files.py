@@ -302,7 +302,7 @@ class OutputTransaction:
             if not any(stage.iterdir()):
                 shutil.rmtree(stage, ignore_errors=True)
                 continue
-            if final.is_dir() and not any(final.iterdir()):
+            if final.is_dir() and not final.is_symlink() and not any(final.iterdir()):
                 os.rmdir(final)
             if not final.exists():
                 final.parent.mkdir(parents=True, exist_ok=True)
@@ -312,8 +312,11 @@ class OutputTransaction:
                 dest = final / src.relative_to(stage)
                 if src.is_dir():
                     dest.mkdir(exist_ok=True)
-                else:
+                elif os.stat(src).st_dev == os.stat(dest.parent).st_dev:
                     os.replace(src, dest)
+                else:                                      # a folder linked elsewhere
+                    shutil.copy2(src, dest.with_name(f".{dest.name}.part"))
+                    os.replace(dest.with_name(f".{dest.name}.part"), dest)
             shutil.rmtree(stage, ignore_errors=True)
         self.staged.clear()
 
