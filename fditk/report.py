@@ -88,9 +88,10 @@ class Report:
                            f'src="data:image/png;base64,{data}"/>{cap}</figure>')
         return path
 
-    def write(self) -> Path:
-        """Write ``report.html`` (atomically) and return its path."""
-        path = self.folder / "report.html"
+    def write(self, name="report.html") -> Path:
+        """Write the page, ``report.html`` unless ``name`` says otherwise (atomically), and
+        return its path."""
+        path = self.folder / name
         css = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
                "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;"
                "padding:3px 8px;text-align:right}th{background:#eee}img{max-width:100%}"

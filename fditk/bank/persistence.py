@@ -172,7 +172,7 @@ def _check_layout(path, meta, arrays):
         if not isinstance(meta.get(key), dict):
             bad(f"metadata {key!r}", "is not a table")
     for key, v in arrays.items():
-        if v.dtype.kind not in "fiu" or v.dtype.kind == "c":
+        if v.dtype.kind not in "fiu":
             bad(f"array {key!r}", f"has dtype {v.dtype}, not numbers")
         if key != "thresholds" and not np.all(np.isfinite(v)):    # named below, per mode
             k = int(np.argmax(~np.isfinite(np.ravel(v))))

@@ -104,6 +104,10 @@ def main(argv=None) -> int:
     surfaces with its traceback.  Output piped into a program that stops reading
     (``| head``) is cut quietly: the command goes on and writes its files (``--json``,
     ``--out``, reports) and its exit code is as if it had printed everything.
+
+    A command's outputs are all or nothing (:class:`fditk.io.files.OutputTransaction`):
+    a report folder appears whole at the end, and a run that fails or is interrupted
+    leaves none of its files.  Ctrl-C returns 130 and SIGTERM 143, each with one line.
     """
     parser = build_parser()
     args = parser.parse_args(argv)

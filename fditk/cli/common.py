@@ -67,7 +67,11 @@ def _model_file_inputs(path):
     import tomllib
     from pathlib import Path
 
+    from fditk.model.modelfile import MAX_MODEL_BYTES
+
     try:
+        if Path(path).stat().st_size > MAX_MODEL_BYTES:
+            return []                                # the loader refuses it
         src = tomllib.loads(Path(path).read_text("utf-8")).get("robot", {}).get("source")
     except (OSError, UnicodeDecodeError, ValueError, AttributeError):
         return []                                    # the loader names the problem
@@ -83,6 +87,8 @@ def _urdf_meshes(urdf):
     from pathlib import Path
 
     try:
+        if Path(urdf).stat().st_size > 256 << 20:
+            return []
         text = Path(urdf).read_text("utf-8", errors="replace")
     except OSError:
         return []

@@ -2,7 +2,6 @@
 it draws only what the :class:`~fditk.design.excite.ExcitationResult` holds."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from fditk.report import Report, new_figure
@@ -70,8 +69,6 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
     result.plot_regressors(axes)
     rep.figure(fig, "regressors", "each effect's regressor on the joint it acts on most "
                "(normalised to its peak): designed (solid) vs multi-sine (dotted)")
-    page = rep.write()
-    index = folder / "index.html"
-    os.replace(page, index)
+    index = rep.write("index.html")
     result.outputs["report"] = str(index)
     return index

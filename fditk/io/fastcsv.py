@@ -2,7 +2,7 @@
 (ASCII, ``,`` separated, decimal numbers) parsed in one pass straight into the arrays
 the caller hands out, every value the double ``strtod`` (and Python's ``float``) gives.
 
-Compiled once into fditk's library cache (:func:`fditk.codegen.build.cache_dir`, sha256
+Compiled once into fditk's library cache (:func:`fditk.codegen.build.trusted_cache_dir`, sha256
 checked); without a C compiler, or with ``FDITK_FASTCSV=0``, :func:`library` is None and
 the readers use pyarrow's.  A file the parser does not take (any other form of a number,
 a wrong number of fields, a non-finite value ...) is left to the careful reader, which

@@ -204,13 +204,18 @@ def atomic_write_with(path, fill, *, force=True, mode=None, journal=True) -> Pat
 def _storage_error(path, exc):
     """An OSError of the storage as an :class:`OutputWriteError` naming the output; any
     other OSError as it is."""
-    if getattr(exc, "errno", None) in _STORAGE_ERRNOS or isinstance(exc, PermissionError):
-        err = OutputWriteError(f"{path}: cannot be written ({exc.strerror or exc}); free "
-                               "some space or choose another place (nothing half-written is "
-                               "left)")
-        err.errno = exc.errno
-        return err
-    return exc
+    code = getattr(exc, "errno", None)
+    if code not in _STORAGE_ERRNOS and not isinstance(exc, PermissionError):
+        return exc
+    hint = {errno.ENOSPC: "free some space or choose another place",
+            errno.EFBIG: "the file is larger than this file system or a limit allows",
+            errno.EROFS: "the file system is read-only: choose another place"}.get(
+        code, "choose a place you can write" if isinstance(exc, PermissionError)
+        else "free some space or choose another place")
+    err = OutputWriteError(f"{path}: cannot be written ({exc.strerror or exc}); {hint} "
+                           "(nothing half-written is left)")
+    err.errno = code
+    return err
 
 
 class OutputTransaction:
