@@ -354,3 +354,21 @@ def test_a_report_folder_behind_a_link_is_filled_in_place(tmp_path):
         write_text(tmp_path / "link" / "report.html", "page")
     assert (tmp_path / "link").is_symlink() and (real / "report.html").read_text() == "page"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["link", "real"]
+
+
+def test_a_run_that_exits_2_after_writing_leaves_nothing(arm_inputs):
+    """The residual CSV is written, then the report fails (a plugin makes it): exit 2, and
+    the CSV, the report's first figure and the folders made are gone."""
+    (arm_inputs / "fail.py").write_text(
+        "import fditk.residuals as r\nfrom fditk.errors import ResidualInputError\n"
+        "from fditk.io.files import write_text\n"
+        "def broken(res, folder, title):\n"
+        "    write_text(f'{folder}/half.png', 'x')\n"
+        "    raise ResidualInputError('the report failed half-way')\n"
+        "r.residual_report = broken\n")
+    listing = sorted(p.name for p in arm_inputs.iterdir())
+    p = _cli("--plugin", "fail.py", "residual", "log.csv", "--model", "m.toml", "--out",
+             "new/r.csv", "--report", "rep", "--json", "r.json", cwd=arm_inputs)
+    assert p.returncode == 2 and "the report failed half-way" in p.stderr, p.stderr
+    assert "residuals written to new/r.csv" in p.stdout
+    assert sorted(q.name for q in arm_inputs.iterdir()) == listing
