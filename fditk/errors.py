@@ -10,8 +10,8 @@ from __future__ import annotations
 
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
            "BankError", "DetectionError", "DiagnosisError", "FMUError", "CodegenError",
-           "ResidualInputError", "SimulationError", "OutputExistsError", "OutputWriteError", "NominalDataWarning",
-           "FditkWarning"]
+           "ResidualInputError", "SimulationError", "OutputExistsError", "OutputWriteError",
+           "NominalDataWarning", "FditkWarning"]
 
 
 class FditkError(Exception):

@@ -227,3 +227,14 @@ def test_start_time_metadata_must_be_a_unix_time(tmp_path, value):
     with pytest.raises(LogFormatError, match=r"log\.parquet: schema metadata "
                        r"fditk\.start_time .* not a Unix time in seconds"):
         read_robot_log(path)
+
+
+def test_timestamps_beyond_64_bit_nanoseconds_are_named(tmp_path):
+    import pyarrow as pa
+
+    z = np.zeros(10)
+    path = _table(tmp_path, "ts.parquet", {"t": pa.array(np.arange(10) * 10 ** 15,
+                                                         pa.timestamp("s")),
+                                           "q_a": z, "dq_a": z, "tau_a": z})
+    with pytest.raises(LogFormatError, match=r"ts\.parquet, column 't': timestamps beyond"):
+        read_robot_log(path)

@@ -96,7 +96,11 @@ def read_arrow_table(path, fmt: str):
             raise LogFormatError(f"{path}, row {k + 1}, column {name!r}: a missing value "
                                  "(null); fill or drop that row")
         if pa.types.is_timestamp(typ) and name == "t":
-            ns = col.cast(pa.timestamp("ns")).cast(pa.int64()).to_numpy()
+            try:
+                ns = col.cast(pa.timestamp("ns")).cast(pa.int64()).to_numpy()
+            except pa.ArrowException as exc:
+                raise LogFormatError(f"{path}, column 't': timestamps beyond what nanoseconds "
+                                     f"since 1970 hold in 64 bits ({exc}); fix the clock") from None
             a = (ns - ns[0]) * 1e-9 if ns.size else ns.astype(float)
             start = float(ns[0]) * 1e-9 if ns.size else start
         elif pa.types.is_integer(typ):
