@@ -283,9 +283,11 @@ def test_a_scheduler_that_is_not_an_address_is_refused(tmp_path, address):
 @pytest.mark.parametrize("kw, match", [
     (dict(gain=float("nan")), r"gain=nan: must be a finite number > 0"),
     (dict(gain=-3.0), r"gain=-3.0: must be"),
-    (dict(kind="detect", nominal_until=float("inf")), r"nominal_until=inf: must be a finite"),
+    (dict(kind="detect", nominal_until=float("inf")), r"nominal_until=inf: must be a finite "
+                                                      r"number >= 0 s"),
     (dict(kind="detect", nominal_until=1.0, margin=float("nan")), r"margin=nan"),
-    (dict(kind="detect", nominal_until=1.0, t_set=0.0), r"t_set=0.0"),
+    (dict(kind="detect", nominal_until=1.0, t_set=-0.5), r"t_set=-0.5: must be a finite number "
+                                                         r">= 0 s"),
     (dict(kind="detect", nominal="missing.csv"), r"nominal=missing.csv: no such file"),
     (dict(model="missing.toml", robot=None), r"missing.toml: no such model file"),
 ])

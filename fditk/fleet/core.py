@@ -221,27 +221,28 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
                        workers=n_workers, source=robot or str(model), gain=gain)
 
 
-#: Options of a fleet that must be finite and > 0 when given.
-_POSITIVE = ("gain", "t_set", "t_reset", "margin", "drift_k")
+#: Options of a fleet that must be finite and > 0, and finite and >= 0, when given.
+_POSITIVE = ("gain", "margin", "drift_k")
+_NOT_NEGATIVE = ("t_set", "t_reset", "nominal_until")
 
 
 def check_options(gain, options) -> None:
     """The numbers of a fleet, checked before any cluster starts or any log is read: the
-    gain, ``t_set``, ``t_reset``, ``margin`` finite and > 0, ``nominal_until`` finite and
-    >= 0, a ``nominal`` log an existing file."""
+    gain, ``margin`` and ``drift_k`` finite and > 0, ``t_set``, ``t_reset`` and
+    ``nominal_until`` finite and >= 0 (s), a ``nominal`` log an existing file."""
     import math
 
-    for name, v in [("gain", gain)] + [(k, options.get(k)) for k in _POSITIVE[1:]]:
+    values = dict(options, gain=gain)
+    for name in _POSITIVE + _NOT_NEGATIVE:
+        v = values.get(name)
         if v is None and name != "gain":
             continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
-                or v <= 0:
-            raise FleetError(f"{name}={v!r}: must be a finite number > 0"
+        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) \
+            and (v > 0 if name in _POSITIVE else v >= 0)
+        if not ok:
+            what = "> 0" if name in _POSITIVE else ">= 0 s"
+            raise FleetError(f"{name}={v!r}: must be a finite number {what}"
                              + (" (the residual gain K, 1/s)" if name == "gain" else ""))
-    nu = options.get("nominal_until")
-    if nu is not None and (isinstance(nu, bool) or not isinstance(nu, (int, float)) or
-                           not math.isfinite(nu) or nu < 0):
-        raise FleetError(f"nominal_until={nu!r}: must be a finite time >= 0 s")
     nominal = options.get("nominal")
     if nominal is not None and not Path(nominal).is_file():
         raise FleetError(f"nominal={nominal}: no such file (the fault-free log for the "
