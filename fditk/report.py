@@ -29,11 +29,16 @@ def save_figure(fig, path, *, dpi=110) -> Path:
     -------
     Path
     """
+    return atomic_write(path, _png(fig, dpi))
+
+
+def _png(fig, dpi=110) -> bytes:
+    """A figure's PNG bytes; a pyplot figure is closed afterwards."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
     if "matplotlib.pyplot" in sys.modules:
         sys.modules["matplotlib.pyplot"].close(fig)
-    return atomic_write(path, buf.getvalue())
+    return buf.getvalue()
 
 
 class Report:
@@ -74,8 +79,8 @@ class Report:
         A pyplot figure is closed afterwards; prefer :func:`new_figure`, which needs no
         backend.
         """
-        path = save_figure(fig, self.folder / f"{name}.png")
-        png = path.read_bytes()
+        png = _png(fig)
+        path = atomic_write(self.folder / f"{name}.png", png)
         self.files.append(str(path))
         data = base64.b64encode(png).decode()
         cap = f"<figcaption>{html.escape(caption)}</figcaption>" if caption else ""
@@ -83,9 +88,10 @@ class Report:
                            f'src="data:image/png;base64,{data}"/>{cap}</figure>')
         return path
 
-    def write(self) -> Path:
-        """Write ``report.html`` (atomically) and return its path."""
-        path = self.folder / "report.html"
+    def write(self, name="report.html") -> Path:
+        """Write the page, ``report.html`` unless ``name`` says otherwise (atomically), and
+        return its path."""
+        path = self.folder / name
         css = ("body{font-family:sans-serif;max-width:1100px;margin:2em auto;color:#222}"
                "table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;"
                "padding:3px 8px;text-align:right}th{background:#eee}img{max-width:100%}"

@@ -8,7 +8,7 @@ import sys
 
 from fditk.cli import (bank, codegen, convert, detect, diagnose, excite, fleet, fmu,
                        residual)
-from fditk.cli.common import UserError, plan_command_outputs
+from fditk.cli.common import UserError, plan_command_outputs, positive_float
 from fditk.errors import FditkError
 from fditk.plants import load_effect_plugins
 
@@ -23,17 +23,6 @@ EPILOG = """examples:
   fditk excite --robot ur5 --from diagnosis.json --duration 20 --out traj.csv --report ex/
   fditk codegen --robot ur5 --out ur5_residual/
 """
-
-
-def _positive_float(text):
-    """argparse type of ``--gain``: a positive, finite number."""
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (x > 0 and x < float("inf")):
-        raise argparse.ArgumentTypeError(f"gain must be positive and finite (1/s), got {text}")
-    return x
 
 
 def build_parser():
@@ -63,7 +52,7 @@ def build_parser():
         sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
         sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. "
                         "the one a diagnosis wrote")
-        sp.add_argument("--gain", type=_positive_float, default=50.0,
+        sp.add_argument("--gain", type=positive_float, default=50.0,
                         help="residual gain K in 1/s (default 50)")
 
 
@@ -115,6 +104,10 @@ def main(argv=None) -> int:
     surfaces with its traceback.  Output piped into a program that stops reading
     (``| head``) is cut quietly: the command goes on and writes its files (``--json``,
     ``--out``, reports) and its exit code is as if it had printed everything.
+
+    A command's outputs are all or nothing (:class:`fditk.io.files.OutputTransaction`):
+    a report folder appears whole at the end, and a run that fails or is interrupted
+    leaves none of its files.  Ctrl-C returns 130 and SIGTERM 143, each with one line.
     """
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -123,10 +116,14 @@ def main(argv=None) -> int:
         return 0
     stdout = sys.stdout
     sys.stdout = _ReaderGone(stdout)
+    previous = _on_signals()
     try:
         load_effect_plugins(args.plugin)
-        plan_command_outputs(args)
-        args.func(args)
+        plan = plan_command_outputs(args)
+        from fditk.io.files import OutputTransaction
+
+        with OutputTransaction([plan["--report"]] if "--report" in plan else []):
+            args.func(args)
         sys.stdout.flush()
     except FditkError as exc:
         msg = _flag_words(str(exc), _flags_of(parser, args.command))
@@ -137,9 +134,42 @@ def main(argv=None) -> int:
         # is still buffered goes nowhere, so the flush at exit cannot fail again
         _stdout_to_devnull()
         return 1
+    except (KeyboardInterrupt, Terminated) as exc:
+        code, name = (143, "SIGTERM") if isinstance(exc, Terminated) else (130, "SIGINT")
+        print(f"fditk {args.command}: interrupted ({name}); no output was left "
+              "half-written", file=sys.stderr)
+        return code
     finally:
         sys.stdout = stdout
+        _restore_signals(previous)
     return 0
+
+
+class Terminated(BaseException):
+    """SIGTERM while a command runs: unwinds like Ctrl-C, so every temporary file and
+    unfinished output is removed on the way out (exit code 143)."""
+
+
+def _on_signals():
+    """SIGTERM raises :class:`Terminated` and SIGINT ``KeyboardInterrupt`` while a command
+    runs (in the main thread only; elsewhere signals are not ours to take)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return None
+
+    def terminated(signum, frame):
+        raise Terminated()
+    return {signal.SIGTERM: signal.signal(signal.SIGTERM, terminated),
+            signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)}
+
+
+def _restore_signals(previous):
+    import signal
+
+    for sig, handler in (previous or {}).items():
+        signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
 
 
 class _ReaderGone:

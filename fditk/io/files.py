@@ -6,6 +6,7 @@ the old file as it was.  :func:`check_output_path` is the rule for user-named ou
 """
 from __future__ import annotations
 
+import errno
 import io as _io
 import json
 import os
@@ -15,10 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
-from fditk.errors import OutputExistsError
+from fditk.errors import OutputExistsError, OutputWriteError
 
 __all__ = ["plan_outputs", "check_output_path", "atomic_write", "atomic_write_with", "write_text",
-           "write_json", "write_csv", "jsonable", "dumps_json"]
+           "write_json", "write_csv", "jsonable", "dumps_json", "OutputTransaction"]
+
+#: Errors of the machine's storage that a write can meet (not fditk's bugs).
+_STORAGE_ERRNOS = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EIO")
+                   if hasattr(errno, n)}
 
 
 def _same_file(a: Path, b: Path) -> bool:
@@ -136,7 +141,7 @@ def check_output_path(path, inputs=(), force=False, *, name="output",
     return plan_outputs({name: path}, inputs, force=force, force_hint=force_hint)[name]
 
 
-def atomic_write(path, data, *, force=True) -> Path:
+def atomic_write(path, data, *, force=True, mode=None, journal=True) -> Path:
     """Write ``data`` (bytes, or str as UTF-8) to ``path`` atomically.
 
     Parameters
@@ -146,6 +151,12 @@ def atomic_write(path, data, *, force=True) -> Path:
     force : bool
         Replace an existing file (default); with ``False`` an existing file raises
         :class:`FileExistsError`.
+    mode : int, optional
+        The file's mode (e.g. ``0o600``); default what a plain ``open()`` gives, or the
+        mode of the file it replaces.
+    journal : bool
+        Part of the open :class:`OutputTransaction` (default); ``False`` for files that
+        are not a command's outputs (the compiled-code cache).
     """
     if isinstance(data, str):
         data = data.encode("utf-8")
@@ -153,31 +164,197 @@ def atomic_write(path, data, *, force=True) -> Path:
     def fill(tmp):
         with open(tmp, "wb") as fh:
             fh.write(data)
-    return atomic_write_with(path, fill, force=force)
+    return atomic_write_with(path, fill, force=force, mode=mode, journal=journal)
 
 
-def atomic_write_with(path, fill, *, force=True) -> Path:
+def atomic_write_with(path, fill, *, force=True, mode=None, journal=True) -> Path:
     """Publish a file that ``fill(tmp_path)`` writes, atomically (see :func:`atomic_write`):
     for writers that stream to a path of their own (pyarrow, gzip)."""
-    path = Path(path)
+    final = Path(path)
+    path = OutputTransaction.where(final) if journal else final
     if path.exists() and not force:
         raise OutputExistsError(f"{path} exists; pass force=True to replace it or choose another "
                               "path")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    if journal:
+        OutputTransaction.will_write(path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".part")
+    except OSError as exc:
+        raise _storage_error(final, exc) from None
     os.close(fd)
     try:
         fill(tmp)
         # mkstemp makes the file private (0600): give it the mode a plain open() would
         # (0666 less the umask), or keep the mode of the file it replaces
-        os.chmod(tmp, _stat.S_IMODE(os.stat(path).st_mode) if path.is_file() else
-                 0o666 & ~_umask())
+        if mode is None:
+            mode = _stat.S_IMODE(os.stat(path).st_mode) if path.is_file() else \
+                0o666 & ~_umask()
+        os.chmod(tmp, mode)
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, OutputExistsError):
+            raise _storage_error(final, exc) from None
         raise
-    return path
+    return final
+
+
+def _storage_error(path, exc):
+    """An OSError of the storage as an :class:`OutputWriteError` naming the output; any
+    other OSError as it is."""
+    code = getattr(exc, "errno", None)
+    if code not in _STORAGE_ERRNOS and not isinstance(exc, PermissionError):
+        return exc
+    hint = {errno.ENOSPC: "free some space or choose another place",
+            errno.EFBIG: "the file is larger than this file system or a limit allows",
+            errno.EROFS: "the file system is read-only: choose another place"}.get(
+        code, "choose a place you can write" if isinstance(exc, PermissionError)
+        else "free some space or choose another place")
+    err = OutputWriteError(f"{path}: cannot be written ({exc.strerror or exc}); {hint} "
+                           "(nothing half-written is left)")
+    err.errno = code
+    return err
+
+
+class OutputTransaction:
+    """The outputs of one command, all or nothing.
+
+    While a transaction is open (``with OutputTransaction(folders) as tx:``), every file
+    fditk's writers publish is recorded, and files under each of ``folders`` (the report
+    folders) are written into a hidden temporary sibling instead, which is renamed to the
+    folder when the command ends well (the folder appears whole).  When the command
+    fails or is interrupted, the temporary siblings are removed, and so is every file the
+    command created and every folder it made (a file it replaced with ``force`` is
+    the new, complete one: each file is replaced atomically).
+
+    Parameters
+    ----------
+    folders : sequence of path
+        Folders whose files appear together at the end.
+    """
+
+    _open: "OutputTransaction | None" = None
+
+    def __init__(self, folders=()):
+        self.folders = [Path(os.path.abspath(f)) for f in folders if f is not None]
+        self.staged = {}
+        self.created = []
+        self.made_dirs = []
+
+    def __enter__(self):
+        for f in self.folders:
+            self.staged[f] = Path(tempfile.mkdtemp(dir=_nearest_existing(f.parent),
+                                                   prefix=f".{f.name}.", suffix=".part"))
+        self._made(self.folders)
+        OutputTransaction._open = self
+        return self
+
+    def _made(self, paths):
+        """Record the folders that do not exist yet on the way to ``paths``."""
+        for p in paths:
+            missing = []
+            d = Path(os.path.abspath(p))
+            while not d.exists() and d != d.parent:
+                missing.append(d)
+                d = d.parent
+            self.made_dirs += [m for m in missing if m not in self.made_dirs]
+
+    @classmethod
+    def where(cls, path: Path) -> Path:
+        """Where a file for ``path`` is written now: in the staging sibling for a path in
+        a staged folder."""
+        tx = cls._open
+        if tx is None:
+            return path
+        full = Path(os.path.abspath(path))
+        for final, stage in tx.staged.items():
+            try:
+                return stage / full.relative_to(final)
+            except ValueError:
+                continue
+        return path
+
+    @classmethod
+    def will_write(cls, path: Path):
+        tx = cls._open
+        if tx is None:
+            return
+        full = Path(os.path.abspath(path))
+        if any(_within(full, s) for s in tx.staged.values()):
+            return
+        tx._made([full.parent])
+        if not full.exists():
+            tx.created.append(full)
+
+    def __exit__(self, kind, exc, tb):
+        OutputTransaction._open = None
+        if kind is None:
+            try:
+                self._publish()
+            except OSError as err:
+                self._undo()
+                raise _storage_error(next(iter(self.staged), "report"), err) from None
+        else:
+            self._undo()
+        return False
+
+    def _publish(self):
+        import shutil
+
+        for final, stage in self.staged.items():
+            if not any(stage.iterdir()):
+                shutil.rmtree(stage, ignore_errors=True)
+                continue
+            if final.is_dir() and not final.is_symlink() and not any(final.iterdir()):
+                os.rmdir(final)
+            if not final.exists():
+                final.parent.mkdir(parents=True, exist_ok=True)
+                os.rename(stage, final)
+                continue
+            for src in sorted(stage.rglob("*")):          # a folder kept with force
+                dest = final / src.relative_to(stage)
+                if src.is_dir():
+                    dest.mkdir(exist_ok=True)
+                elif os.stat(src).st_dev == os.stat(dest.parent).st_dev:
+                    os.replace(src, dest)
+                else:                                      # a folder linked elsewhere
+                    shutil.copy2(src, dest.with_name(f".{dest.name}.part"))
+                    os.replace(dest.with_name(f".{dest.name}.part"), dest)
+            shutil.rmtree(stage, ignore_errors=True)
+        self.staged.clear()
+
+    def _undo(self):
+        import shutil
+
+        for stage in self.staged.values():
+            shutil.rmtree(stage, ignore_errors=True)
+        for f in self.created:
+            try:
+                os.unlink(f)
+            except OSError:
+                pass
+        for d in sorted(self.made_dirs, key=lambda p: len(p.parts), reverse=True):
+            try:
+                os.rmdir(d)                   # only when empty: nothing else is touched
+            except OSError:
+                pass
+
+
+def _within(child: Path, folder: Path) -> bool:
+    try:
+        child.relative_to(folder)
+        return True
+    except ValueError:
+        return False
+
+
+def _nearest_existing(folder: Path) -> Path:
+    f = Path(os.path.abspath(folder))
+    while not f.exists():
+        f = f.parent
+    return f
 
 
 def _umask() -> int:
