@@ -11,7 +11,7 @@ from __future__ import annotations
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
            "BankError", "DetectionError", "DiagnosisError", "FMUError", "CodegenError",
            "ResidualInputError", "SimulationError", "OutputExistsError", "NominalDataWarning",
-           "FditkWarning"]
+           "FditkWarning", "JointLimitWarning"]
 
 
 class FditkError(Exception):
@@ -76,3 +76,8 @@ class FditkWarning(UserWarning):
 
 class NominalDataWarning(FditkWarning):
     """The fault-free segment used for thresholds does not look fault-free."""
+
+
+class JointLimitWarning(FditkWarning):
+    """A log's positions lie beyond the robot's joint limits (the URDF's limits are often
+    narrower than the hardware's; a swing-up or a continuous joint goes past them)."""

@@ -52,7 +52,8 @@ def _as_log(log, robot, what="log"):
                              "robot.joint_names)")
     # degrees, or another unit, in any log: the same check as for a file
     check_positions(robot, log if isinstance(log, RobotLog) else SimpleNamespace(
-        joints=robot.joint_names, q=np.asarray(log.q, float), path=_name(log, what)))
+        joints=robot.joint_names, q=np.asarray(log.q, float), t=np.asarray(log.t, float),
+        dq=np.asarray(log.dq, float), path=_name(log, what)))
     if len(log.t) == 0:
         raise DetectionError(f"{what} {_name(log, '')} holds no samples".replace("  ", " "))
     return log
