@@ -61,6 +61,9 @@ DESIGNS = {
                                    reset_ratio=0.5, cusum=True, compensate="table"),
     "designed + regressor": dict(design=True, spike_window=5, adaptive=True,
                                  reset_ratio=0.5, cusum=True, compensate="regressor"),
+    # everything chosen on the other runs by leave-one-run-out (fditk.fdi.auto): what the
+    # plain `fditk detect RUN --nominal OTHERS` does
+    "auto (defaults)": dict(auto=True),
 }
 
 
@@ -75,7 +78,9 @@ def _tally(scores):
     fa = sum(s["false_alarms"] for s in scores)
     minutes = sum(s["nominal_hours"] for s in scores) * 60
     d = [r["delay"] for r in recs if r["detected"]]
-    return {"pulses": len(recs), "detected": sum(r["detected"] for r in recs),
+    by_end = sum(r["detected"] and r["fault"]["start"] + r["delay"] <= r["fault"]["end"] + 1e-9
+                 for r in recs)
+    return {"pulses": len(recs), "detected": sum(r["detected"] for r in recs), "by_end": by_end,
             "isolated": sum(s["isolation_correct"] for s in scores),
             "mean_delay": float(np.mean(d)) if d else float("nan"),
             "max_delay": float(np.max(d)) if d else float("nan"),
@@ -84,7 +89,7 @@ def _tally(scores):
 
 def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
     data = {k: P.load_run(robot, k) for k in runs}
-    scores = []
+    scores, designs = [], []
     for k in runs:
         log, pert = data[k]
         others = [o for o in runs if o != k]
@@ -100,13 +105,21 @@ def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
                     "filter_gain": d.filter_gain}
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            res = detect_log(robot, log, nominal=[data[o][0] for o in others],
-                             nominal_windows=wins,
-                             margin=margin, t_set=t_set, t_reset=t_reset, **opts)
+            if opts.get("auto"):
+                res = detect_log(robot, log, nominal=[data[o][0] for o in others],
+                                 nominal_windows=wins, t_set=t_set, t_reset=t_reset,
+                                 design="auto")
+                designs.append(res.auto_design)
+            else:
+                res = detect_log(robot, log, nominal=[data[o][0] for o in others],
+                                 nominal_windows=wins,
+                                 margin=margin, t_set=t_set, t_reset=t_reset, **opts)
         sched = P.schedule_of(log.t, pert, robot.joint_names)
         s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
         scores.append(s)
-    return _tally(scores)
+    out = _tally(scores)
+    out["designs"] = [d.label() for d in designs]
+    return out
 
 
 #: whitened GLR rows (fditk.fdi.glr): name -> (K, K2, compensate)
@@ -181,22 +194,30 @@ def _row(name, r):
     d1 = "-" if np.isnan(r["mean_delay"]) else f"{1e3 * r['mean_delay']:.0f}ms"
     d2 = "-" if np.isnan(r["max_delay"]) else f"{1e3 * r['max_delay']:.0f}ms"
     print(f"{name:22s} {r['pulses']:6d} {r['detected']:4d} ({100 * r['detected'] / r['pulses']:3.0f}%)"
-          f" {r['isolated']:11d} {d1:>10s} {d2:>9s} {r['false_alarms']:9d} "
+          f" {r['by_end']:6d} {r['isolated']:11d} {d1:>10s} {d2:>9s} {r['false_alarms']:9d} "
           f"{r['fa_per_min']:7.2f}")
 
 
-def main(runs=P.RUNS):
+def main(runs=P.RUNS, only=None):
     t0 = time.perf_counter()
     robot = P.identified_robot()
     print(f"real pendubot runs {list(runs)}, leave-one-out nominal, identified model")
-    print(f"{'design':22s} {'pulses':>6s} {'detected':>9s} {'right joint':>11s} "
+    print(f"{'design':22s} {'pulses':>6s} {'detected':>9s} {'by end':>6s} {'right joint':>11s} "
           f"{'mean delay':>10s} {'max delay':>9s} {'false al.':>9s} {'FA/min':>7s}")
     out = {}
     for name, opts in DESIGNS.items():
+        if only and name not in only:
+            continue
+        t1 = time.perf_counter()
         r = evaluate(robot, runs, opts)
         out[name] = r
         _row(name, r)
+        if r.get("designs"):
+            print(f"  chosen per held-out run ({time.perf_counter() - t1:.0f} s in all): "
+                  + "; ".join(f"run {k}: {d}" for k, d in zip(runs, r["designs"])))
     for name, (K, K2, comp) in GLR_DESIGNS.items():
+        if only and "glr: " + name not in only:
+            continue
         r = evaluate_glr(robot, runs, K, K2, comp)
         out["glr: " + name] = r
         _row(name, r)
@@ -335,7 +356,9 @@ if __name__ == "__main__":
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, nargs="+", default=list(P.RUNS))
     ap.add_argument("--arm", action="store_true", help="also the simulated 6-joint arm")
+    ap.add_argument("--only", nargs="+", metavar="ROW",
+                    help="only these rows (e.g. 'auto (defaults)' '+ CUSUM')")
     a = ap.parse_args()
-    main(tuple(a.runs))
+    main(tuple(a.runs), a.only)
     if a.arm:
         arm_table()

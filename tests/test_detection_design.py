@@ -284,3 +284,22 @@ def test_detection_picture_has_title_thresholds_faults_and_events(r2, tmp_path):
     plt.close(fig)
     html = detection_report(res, tmp_path / "rep", faults=sched).read_text()
     assert "force sd" in html and (tmp_path / "rep" / "detection.png").is_file()
+
+
+def test_blocked_lowpass_is_the_step_recursion():
+    from fditk.residuals.filtered import _lowpass_steps
+
+    rng = np.random.default_rng(3)
+    for n, g in ((3000, [5.0, 10.0]), (4000, [80.0, 400.0]), (7, [1e4, 2.0]), (1, [3.0, 3.0])):
+        t = np.cumsum(rng.uniform(0.001, 0.003, n))          # not uniform
+        x = rng.normal(size=(n, 2)) + np.linspace(0.0, 50.0, n)[:, None]
+        ref = _lowpass_steps(t, x, g)
+        np.testing.assert_allclose(lowpass(t, x, g), ref, rtol=1e-11, atol=1e-11)
+    # the closed form: x ramps 0 -> 1 over the first interval (first-order hold), then holds
+    t = np.linspace(0.0, 2.0, 2001)
+    x = np.ones((t.size, 1))
+    x[0] = 0.0
+    y = lowpass(t, x, 7.0)[:, 0]
+    dt = t[1]
+    assert np.all(np.abs(y[1:] - (1 - (1 - np.exp(-7.0 * dt)) / (7.0 * dt)
+                                  * np.exp(-7.0 * (t[1:] - dt)))) < 1e-12)

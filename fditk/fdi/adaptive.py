@@ -70,8 +70,17 @@ def spike_filter(x: np.ndarray, width: int) -> np.ndarray:
     return np.median(win, axis=-1)
 
 
+#: Envelopes already solved, by a digest of their data (the automatic design calibrates the
+#: same nominal data at several margins): at most this many kept.
+_SOLVED_MAX = 256
+_solved: dict = {}
+
+
 def fit_envelope(y: np.ndarray, F: np.ndarray, *, floor: float = 0.0) -> np.ndarray:
     """The tightest non-negative envelope ``c0 + F c >= y`` (smallest mean), ``(1 + m,)``.
+
+    The same programme (same ``y``, ``F``, ``floor``) is solved once: later calls return a
+    copy of its solution.
 
     Parameters
     ----------
@@ -87,6 +96,21 @@ def fit_envelope(y: np.ndarray, F: np.ndarray, *, floor: float = 0.0) -> np.ndar
     DetectionError
         When the programme cannot be solved (it always can: ``c0 = max y`` is feasible).
     """
+    import hashlib
+
+    y = np.ascontiguousarray(y, float)
+    F = np.ascontiguousarray(F, float)
+    key = hashlib.blake2b(y.tobytes() + F.tobytes() + np.float64(floor).tobytes()
+                          + str(F.shape).encode(), digest_size=16).digest()
+    if key not in _solved:
+        if len(_solved) >= _SOLVED_MAX:
+            _solved.pop(next(iter(_solved)))
+        _solved[key] = _solve_envelope(y, F, floor)
+    return _solved[key].copy()
+
+
+def _solve_envelope(y, F, floor):
+    """The linear programme of :func:`fit_envelope`."""
     from scipy.optimize import linprog
 
     n, m = F.shape

@@ -267,7 +267,7 @@ class ModelErrorCompensator:
         kept = s > COLLINEAR_TOL * max(float(s.max(initial=0.0)), 1e-300)
         idx = np.flatnonzero(kept)
         if idx.size:
-            _, R, piv = qr(A[:, idx] / s[idx], mode="economic", pivoting=True)
+            R, piv = qr(A[:, idx] / s[idx], mode="r", pivoting=True)
             d = np.abs(np.diag(R))
             good = piv[d > COLLINEAR_TOL * d[0]]
             kept[:] = False
@@ -302,18 +302,23 @@ def _ridge(Xs, y, half, ridge=None, pen=None):
     m = Xs.shape[1]
     P = np.eye(m) if pen is None else np.diag(pen)
     grid = [ridge] if ridge is not None else list(RIDGE_GRID)
+    # each half's normal equations once: the held-out error |y_b - X_b th|^2 of every
+    # weight from them (y_b'y_b - 2 th'X_b'y_b + th'X_b'X_b th)
+    halves = []
+    for a in (half, ~half):
+        Xa, ya = Xs[a], y[a]
+        halves.append((Xa.T @ Xa, Xa.T @ ya, float(ya @ ya), int(a.sum())))
     best = None
     for lam in grid:
         err = 0.0
-        for a in (half, ~half):
-            A = Xs[a].T @ Xs[a] + lam * a.sum() * P
-            th = np.linalg.solve(A, Xs[a].T @ y[a])
-            err += float(np.sum((y[~a] - Xs[~a] @ th) ** 2))
+        for (G, c, _, na), (Gb, cb, yyb, _) in zip(halves, halves[::-1]):
+            th = np.linalg.solve(G + lam * na * P, c)
+            err += max(yyb - 2.0 * float(th @ cb) + float(th @ Gb @ th), 0.0)
         if best is None or err < best[0]:
             best = (err, lam)
     lam = best[1]
-    A = Xs.T @ Xs + lam * len(y) * P
-    return np.linalg.solve(A, Xs.T @ y), lam
+    G = halves[0][0] + halves[1][0]
+    return np.linalg.solve(G + lam * len(y) * P, halves[0][1] + halves[1][1]), lam
 
 
 def cross_fitted(comp: ModelErrorCompensator, parts) -> list:

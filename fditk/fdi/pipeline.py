@@ -75,7 +75,7 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                adaptive: bool = False, spike_window: int = 1,
                reset_ratio: float | None = None, cusum: bool = False,
                cusum_drift: float = 0.3, nominal_windows=None,
-               compensate: bool = False) -> DetectionResult:
+               compensate: bool = False, design=None, pulse: float = 0.3) -> DetectionResult:
     """Thresholds from fault-free data, then the events of a log.
 
     The residual of ``robot`` (with its effects) runs on the log; thresholds come from
@@ -139,6 +139,16 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         regressor, rotor inertia, friction, offset, actuator gain);
         ``"table"``: a table over the state
         (:class:`~fditk.fdi.compensation.StateErrorTable`, two or more ``nominal`` logs).
+    design : "auto" or AutoDesign, optional
+        ``"auto"``: the detector is designed on the nominal data
+        (:func:`~fditk.fdi.auto.design_detector`: leave-one-log-out, or over blocks of the
+        nominal segment, the design with the smallest minimum detectable ``pulse`` s pulse
+        at <= 1 false alarm/min held out); its ``gain``, ``filter_gain``, ``compensate``,
+        ``adaptive``, ``cusum``, ``spike_window``, ``reset_ratio`` and ``margin`` replace
+        the arguments of those names.  An :class:`~fditk.fdi.auto.AutoDesign`: its options.
+        ``DetectionResult.auto_design`` holds it.
+    pulse : float, s
+        The pulse ``design="auto"`` is chosen for (default 0.3).
 
     Returns
     -------
@@ -166,6 +176,16 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                              "of the log) and nominal (a fault-free log) for the thresholds")
     # every parameter before any computation
     t_set, t_reset = check_filter_times(t_set, t_reset)
+    auto = None
+    if design is not None:
+        log = _as_log(log, robot)
+        auto = _auto_design(robot, design, log, nominal, nominal_until, nominal_windows,
+                            t_set, t_reset, pulse)
+        o = auto.options
+        gain, filter_gain, compensate, adaptive = (o["gain"], o["filter_gain"],
+                                                   o["compensate"], o["adaptive"])
+        cusum, spike_window, reset_ratio, margin = (o["cusum"], o["spike_window"],
+                                                    o["reset_ratio"], o["margin"])
     if rule not in ("peak", "quantile"):
         raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
     check_number("margin", margin, low=0.0, low_open=True, example=1.5,
@@ -362,7 +382,31 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     res.compensation_kind = (None if comp is None else
                              "state table" if compensate == "table" else
                              "regressor" if compensate == "regressor" else "linear")
+    res.auto_design = auto
     return res
+
+
+def _auto_design(robot, design, log, nominal, nominal_until, windows, t_set, t_reset, pulse):
+    """The :class:`~fditk.fdi.auto.AutoDesign` of ``design``: as given, or designed on the
+    nominal logs (or on the log's nominal segment)."""
+    from fditk.fdi.auto import AutoDesign, design_detector
+
+    if isinstance(design, AutoDesign):
+        return design
+    if design != "auto":
+        raise DetectionError(f"design must be 'auto' or an AutoDesign, got {design!r}")
+    if nominal is not None:
+        many = isinstance(nominal, (list, tuple))
+        logs = [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
+    else:
+        until = check_number("nominal_until", nominal_until, example=5.0,
+                             what="s: the log is fault-free up to this time")
+        m = np.asarray(log.t) <= until
+        logs = [SimpleNamespace(t=np.asarray(log.t)[m], q=np.asarray(log.q)[m],
+                                dq=np.asarray(log.dq)[m], tau=np.asarray(log.tau)[m],
+                                path=f"{_name(log, 'the log')} up to {until:g} s")]
+    return design_detector(robot, logs, windows=windows, duration=pulse, t_set=t_set,
+                           t_reset=t_reset)
 
 
 def _bandwidth(gen):

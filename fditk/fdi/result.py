@@ -74,6 +74,8 @@ class DetectionResult:
         Its coefficients (order of :mod:`fditk.fdi.compensation`'s Φ; None for the table).
     compensation_kind : {"linear", "state table"} or None
         How the model's error was learned.
+    auto_design : AutoDesign or None
+        The design chosen on the nominal data (``detect_log(design="auto")``).
     """
 
     robot: str
@@ -97,6 +99,7 @@ class DetectionResult:
     model_error: np.ndarray | None = field(default=None, repr=False)
     compensation: np.ndarray | None = field(default=None, repr=False)
     compensation_kind: str | None = None
+    auto_design: object = None
 
     @property
     def n_samples(self) -> int:
@@ -138,7 +141,8 @@ class DetectionResult:
                 "compensation_kind": self.compensation_kind,
                 "model_error_rms": None if self.model_error is None else {
                     j: float(np.sqrt(np.mean(self.model_error[:, i] ** 2)))
-                    for i, j in enumerate(self.joints)}}
+                    for i, j in enumerate(self.joints)},
+                "auto_design": None if self.auto_design is None else self.auto_design.to_dict()}
 
     def threshold_rows(self) -> list:
         """``[joint, threshold, bare-model threshold or None, lowered by % or None]`` rows."""

@@ -27,17 +27,18 @@ def cusum(t, x, nu) -> np.ndarray:
     x = np.asarray(x, float)
     t = np.asarray(t, float)
     n = x.shape[0]
-    g = np.zeros_like(x)
     if n == 0:
-        return g
-    dt = np.concatenate([[0.0], np.diff(t)])
-    gp = np.zeros(x.shape[1])
-    gm = np.zeros(x.shape[1])
-    for k in range(n):
-        gp = np.maximum(0.0, gp + (x[k] - nu) * dt[k])
-        gm = np.maximum(0.0, gm + (-x[k] - nu) * dt[k])
-        g[k] = np.maximum(gp, gm)
-    return g
+        return np.zeros_like(x)
+    dt = np.concatenate([[0.0], np.diff(t)])[:, None]
+    return np.maximum(_lindley((x - nu) * dt), _lindley((-x - nu) * dt))
+
+
+def _lindley(z):
+    """``g_k = max(0, g_{k-1} + z_k)``, ``g_{-1} = 0``, in closed form: the partial sums
+    ``S_k`` minus their running minimum (with ``S_{-1} = 0``)."""
+    S = np.cumsum(z, axis=0)
+    low = np.minimum(np.minimum.accumulate(S, axis=0), 0.0)
+    return np.maximum(S - low, 0.0)
 
 
 def calibrate_cusum(t, x, *, nu: float = 0.3, margin: float = 1.5, least: float = 0.01):

@@ -45,8 +45,19 @@ def filter_step_function(nv: int, name: str = "fditk_lowpass_step") -> ca.Functi
                        ["rf_next"])
 
 
+#: Largest decay ``K2 (t_k - t_s)`` inside one block of :func:`lowpass` (``exp(30)`` keeps
+#: the block's scaled sums far from overflow and exact to rounding).
+_BLOCK_DECAY = 30.0
+
+
 def lowpass(t: np.ndarray, x: np.ndarray, gain) -> np.ndarray:
     """``gain/(s + gain)`` of ``x`` sampled at ``t`` (first-order hold, exact), ``x[0]`` start.
+
+    The recursion ``y[k+1] = a_k y[k] + u_k`` (``a_k = exp(-gain dt_k)``, ``u_k`` the
+    first-order-hold input term of the module docstring) is solved in closed form over
+    blocks in which ``gain (t_k - t_s)`` stays below 30:
+    ``y_k = exp(-(H_k - H_s)) (y_s + sum_{s <= i < k} u_i exp(H_{i+1} - H_s))``,
+    ``H_k = gain (t_k - t_0)``; the same numbers as the step-by-step recursion to rounding.
 
     Parameters
     ----------
@@ -65,13 +76,40 @@ def lowpass(t: np.ndarray, x: np.ndarray, gain) -> np.ndarray:
     if len(t) == 0:
         return y.reshape(x.shape)
     y[0] = x2[0]
+    h = np.diff(np.asarray(t, float))[:, None] * g            # (n - 1, m)
+    a = np.exp(-h)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        b = np.where(h > 0, (1 - a - h * a) / np.maximum(h, 1e-300), 0.0)
+    u = (1 - a) * x2[1:] - b * (x2[1:] - x2[:-1])
+    H = np.vstack([np.zeros((1, h.shape[1])), np.cumsum(h, axis=0)])   # (n, m)
+    top = H.max(axis=1)
+    s = 0
+    n = len(t)
+    while s < n - 1:
+        e = max(int(np.searchsorted(top, top[s] + _BLOCK_DECAY, side="right")) - 1, s + 1)
+        rel = H[s + 1:e + 1] - H[s]                           # H_{i+1} - H_s, i = s..e-1
+        acc = np.cumsum(u[s:e] * np.exp(rel), axis=0)
+        y[s + 1:e + 1] = np.exp(-rel) * (y[s] + acc)
+        s = e
+    return y.reshape(x.shape)
+
+
+def _lowpass_steps(t, x, gain):
+    """The step-by-step recursion :func:`lowpass` solves in blocks (the reference the tests
+    compare it with)."""
+    x2 = np.asarray(x, float).reshape(len(t), -1)
+    g = np.broadcast_to(np.asarray(gain, float), (x2.shape[1],))
+    y = np.empty_like(x2)
+    if len(t) == 0:
+        return y
+    y[0] = x2[0]
     dt = np.diff(np.asarray(t, float))
     for k in range(len(dt)):
-        h = g * dt[k]
-        a = np.exp(-h)
-        b = np.where(h > 0, (1 - a - h * a) / np.maximum(h, 1e-300), 0.0)
-        y[k + 1] = a * y[k] + (1 - a) * x2[k + 1] - b * (x2[k + 1] - x2[k])
-    return y.reshape(x.shape)
+        hk = g * dt[k]
+        ak = np.exp(-hk)
+        bk = np.where(hk > 0, (1 - ak - hk * ak) / np.maximum(hk, 1e-300), 0.0)
+        y[k + 1] = ak * y[k] + (1 - ak) * x2[k + 1] - bk * (x2[k + 1] - x2[k])
+    return y
 
 
 class FilteredMomentumResidual:

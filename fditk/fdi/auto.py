@@ -1,0 +1,594 @@
+"""The detector designed from the nominal logs: leave-one-log-out over the existing designs.
+
+Given fault-free logs, :func:`design_detector` chooses the observer (``K``, ``K2``), the
+compensation of the model's error (none, linear, regressor), the threshold form (constant
+or adaptive), the sequential test (CUSUM or not) and the margin, by **leave-one-log-out**:
+each nominal log in turn is monitored with thresholds set on the others, and each design is
+judged on the held-out logs by
+
+* its **false alarms** there (events on a fault-free log), at most ``false_alarms_per_minute``
+  of the held-out time: the smallest margin of :data:`MARGINS` that keeps them so;
+* its **minimum detectable pulse** there: a sin^2 torque pulse of ``duration`` s on one
+  joint leaves ``A s(t)`` on the residual (``s`` the pulse through the observer), added to
+  the held-out residual at onsets every :data:`ONSET_STEP` s; per onset and sign the
+  smallest ``A`` whose residual stays above the threshold for ``T_set`` (or whose CUSUM
+  reaches its alarm level ``T_set`` before the end), declared **by the pulse's end**;
+  ``A50`` per joint is the median over the onsets (half of such pulses caught).
+
+The design with the smallest geometric mean of ``A50`` over the joints at the allowed false
+alarms wins.  With one log (or ``nominal_until``) its blocks are the held-out units.  The
+search is staged to stay cheap: every observer x compensation with adaptive thresholds and
+CUSUM, then the best of them with each threshold form and the CUSUM off.  Options the user
+fixed (``fixed``) are not searched.
+
+The result also says whether the thresholds are set by the **model's error** or by the
+sensors: the residual that the estimated velocity and torque noise alone would leave
+(:func:`~fditk.fdi.design.estimate_noise`, white noise through the observer's
+``K s/(s+K)`` times the joint's inertia) against the thresholds chosen; when the model's
+error dominates, identifying it (``fditk diagnose NOMINAL --save-model M``, then
+``--model M``) is what lowers them, not tuning.
+
+The held-out residuals are cross-fitted once (each log's compensation learned on all the
+others, :func:`~fditk.fdi.compensation.cross_fitted`), so a held-out log's thresholds are set
+on residuals whose compensation saw it: a slight optimism, the price of a search that runs
+in seconds.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field, replace
+from types import SimpleNamespace
+
+import numpy as np
+
+from fditk.fdi.thresholds import (
+    STARTUP_TIME_CONSTANTS,
+    TORQUE_RESOLUTION,
+    DetectionError,
+    calibrate_thresholds,
+    check_number,
+    hysteresis,
+)
+
+__all__ = ["design_detector", "AutoDesign", "OBSERVERS", "MARGINS"]
+
+log = logging.getLogger("fditk")
+
+#: Observer candidates ``(K, K2)`` [1/s] (``K2`` None: first order).
+OBSERVERS = ((5.0, 10.0), (10.0, 20.0), (20.0, 40.0), (50.0, None))
+#: Compensations of the model's error tried (``detect_log(compensate=...)``).
+COMPENSATIONS = (False, True, "regressor")
+#: Margins tried, smallest first: the first that keeps the held-out false alarms allowed.
+MARGINS = (1.0, 1.2, 1.5, 2.0, 3.0)
+#: Pulse onsets on each held-out log every this many seconds.
+ONSET_STEP = 0.05
+#: Fixed choices of the automatic design (the lecture's T_set/T_reset stay the user's).
+SPIKE_WINDOW = 5
+RESET_RATIO = 0.5
+#: The thresholds are "set by the model's error" when they exceed what the sensors' noise
+#: alone would need by this factor.
+MODEL_ERROR_FACTOR = 3.0
+#: The design's score is this quantile of the held-out pulse amplitudes caught by the end
+#: (0.5: A50), geometric mean over the joints.
+CRITERION_QUANTILE = 0.25
+#: Blocks a single nominal log is cut into for the leave-one-out.
+BLOCKS = 3
+
+
+@dataclass
+class AutoDesign:
+    """The design chosen on the nominal logs and what it reaches there, held out.
+
+    Attributes
+    ----------
+    joints : list of str
+    options : dict
+        The :func:`~fditk.fdi.detect_log` keyword arguments chosen (``gain``,
+        ``filter_gain``, ``compensate``, ``adaptive``, ``cusum``, ``spike_window``,
+        ``reset_ratio``, ``margin``).
+    min_detectable : dict joint -> float, N m
+        ``A50`` of a ``duration`` s pulse caught by its end, on the held-out logs.
+    min_detectable_90 : dict joint -> float, N m
+        The same, caught nine times in ten.
+    false_alarms : int
+        On the held-out logs, at the chosen design.
+    held_out_minutes : float
+    thresholds : dict joint -> float, N m
+        The constant part of the thresholds on the held-out logs (median over the folds).
+    noise_threshold : dict joint -> float, N m
+        What the estimated sensor noise alone would set the thresholds to.
+    model_error_dominates : dict joint -> bool
+    why : str
+        One line: what won and by how much.
+    candidates : list of dict
+        Every design tried: its options, ``A50`` per joint, false alarms, the score.
+    duration, t_set, false_alarms_per_minute : float
+    held_out : str
+        ``"logs"`` or ``"blocks"`` (of one log).
+    """
+
+    joints: list
+    options: dict
+    min_detectable: dict
+    min_detectable_90: dict
+    false_alarms: int
+    held_out_minutes: float
+    thresholds: dict
+    noise_threshold: dict
+    model_error_dominates: dict
+    why: str
+    duration: float
+    t_set: float
+    false_alarms_per_minute: float
+    held_out: str = "logs"
+    candidates: list = field(default_factory=list, repr=False)
+
+    def label(self) -> str:
+        """The design in words: ``K 5, K2 10, regressor compensation, adaptive, CUSUM``."""
+        return describe(self.options)
+
+    def to_dict(self) -> dict:
+        from fditk.io.files import jsonable
+
+        return jsonable({
+            "chosen": self.label(), "options": dict(self.options),
+            "criterion": (f"smallest geometric mean over the joints of A50, a "
+                          f"{self.duration:g} s sin^2 pulse caught by its end, at <= "
+                          f"{self.false_alarms_per_minute:g} false alarm/min, "
+                          f"leave-one-{'log' if self.held_out == 'logs' else 'block'}-out"),
+            "why": self.why, "min_detectable_fault": dict(self.min_detectable),
+            "min_detectable_fault_90": dict(self.min_detectable_90),
+            "held_out_false_alarms": self.false_alarms,
+            "held_out_minutes": self.held_out_minutes,
+            "thresholds_held_out": dict(self.thresholds),
+            "noise_only_thresholds": dict(self.noise_threshold),
+            "model_error_dominates": dict(self.model_error_dominates),
+            "pulse_duration": self.duration, "t_set": self.t_set, "held_out": self.held_out,
+            "candidates": self.candidates})
+
+    def summary(self) -> str:
+        unit = "log" if self.held_out == "logs" else "block"
+        lines = [f"detector designed on the nominal data (leave-one-{unit}-out, "
+                 f"{self.held_out_minutes:.2f} min held out): {self.label()}",
+                 f"  why: {self.why}"]
+        for j in self.joints:
+            lines.append(f"  {j:20s} minimum detectable {self.duration:g} s pulse (caught by "
+                         f"its end) A50 {self.min_detectable[j]:.3g} N m, A90 "
+                         f"{self.min_detectable_90[j]:.3g} N m; threshold "
+                         f"{self.thresholds[j]:.3g} N m, sensors' noise alone "
+                         f"{self.noise_threshold[j]:.3g} N m")
+        return "\n".join(lines)
+
+
+def describe(o: dict) -> str:
+    """A design's options in words."""
+    K, K2 = o.get("gain"), o.get("filter_gain")
+    k = f"K {_num(K)}" + ("" if K2 is None else f", K2 {_num(K2)}")
+    comp = {False: "no compensation", True: "linear compensation",
+            "regressor": "regressor compensation", "table": "state-table compensation"}
+    parts = [k, comp.get(o.get("compensate", False), str(o.get("compensate"))),
+             "adaptive thresholds" if o.get("adaptive") else "constant thresholds"]
+    if o.get("cusum"):
+        parts.append("CUSUM")
+    if o.get("spike_window", 1) > 1:
+        parts.append(f"spike window {o['spike_window']}")
+    if o.get("margin") is not None:
+        parts.append(f"margin {o['margin']:g}")
+    return ", ".join(parts)
+
+
+def _num(x):
+    a = np.atleast_1d(np.asarray(x, float))
+    return f"{a[0]:g}" if np.all(a == a[0]) else "/".join(f"{v:g}" for v in a)
+
+
+def design_detector(robot, logs, *, windows=None, duration: float = 0.3, t_set: float = 0.02,
+                    t_reset: float = 0.03, false_alarms_per_minute: float = 1.0,
+                    fixed: dict | None = None, observers=OBSERVERS,
+                    compensations=COMPENSATIONS, margins=MARGINS,
+                    resolution: float = TORQUE_RESOLUTION) -> AutoDesign:
+    """Choose the detector on fault-free logs by leave-one-log-out (see the module).
+
+    Parameters
+    ----------
+    robot : Robot
+    logs : sequence of fault-free logs (``t, q, dq, tau`` in the robot's joint order)
+        Two or more: each held out in turn; one: cut into :data:`BLOCKS` blocks.
+    windows : list of list of (start, end), optional
+        Per log, windows [s] holding known faults, left out.
+    duration : float, s
+        The pulse to catch (by its end).
+    t_set, t_reset : float, s
+    false_alarms_per_minute : float
+        Allowed on the held-out logs.
+    fixed : dict, optional
+        ``detect_log`` options the user gave (``gain``, ``filter_gain``, ``compensate``,
+        ``adaptive``, ``cusum``, ``spike_window``, ``reset_ratio``, ``margin``): kept, not
+        searched.
+    observers, compensations, margins : sequences
+        The candidates.
+    resolution : float
+
+    Returns
+    -------
+    AutoDesign
+
+    Raises
+    ------
+    DetectionError
+        No log, a pulse not longer than ``t_set``, or logs too short for every observer.
+    """
+    duration = check_number("pulse", duration, low=0.0, low_open=True, example=0.3)
+    far = check_number("false_alarms_per_minute", false_alarms_per_minute, low=0.0,
+                       example=1.0)
+    if duration <= t_set:
+        raise DetectionError(f"pulse={duration:g}: a pulse must last longer than "
+                             f"t_set={t_set:g} s to be caught by its end")
+    if not logs:
+        raise DetectionError("design_detector needs at least one fault-free log")
+    fixed = dict(fixed or {})
+    units, wins, how = _held_out_units(list(logs), windows)
+    obs = _observer_candidates(fixed, observers, units)
+    comps = ([fixed["compensate"]] if "compensate" in fixed else
+             [c for c in compensations if c != "table" or len(units) >= 2])
+    forms = ([fixed["adaptive"]] if "adaptive" in fixed else [True, False])
+    cusums = ([fixed["cusum"]] if "cusum" in fixed else [True, False])
+    margins = [fixed["margin"]] if fixed.get("margin") is not None else list(margins)
+    base = {"spike_window": fixed.get("spike_window", SPIKE_WINDOW),
+            "reset_ratio": fixed.get("reset_ratio", RESET_RATIO)}
+    ctx = SimpleNamespace(robot=robot, units=units, wins=wins, duration=duration,
+                          t_set=t_set, t_reset=t_reset, far=far, resolution=resolution,
+                          margins=margins, cache={})
+    cands = []
+    # stage 1: every observer x compensation, with the first threshold form and CUSUM choice
+    for K, K2 in obs:
+        for comp in comps:
+            cands.append(_evaluate(ctx, {**base, "gain": K, "filter_gain": K2,
+                                         "compensate": comp, "adaptive": forms[0],
+                                         "cusum": cusums[0]}))
+    best = min(cands, key=_score)
+    # stage 2: the best of them with the other threshold forms and sequential tests
+    for a in forms:
+        for c in cusums:
+            o = {**best["options"], "adaptive": a, "cusum": c}
+            if not any(x["options"] == {**o, "margin": x["options"]["margin"]}
+                       for x in cands):
+                cands.append(_evaluate(ctx, o))
+    best = min(cands, key=_score)
+    if not np.isfinite(_score(best)):
+        raise DetectionError("no design keeps the held-out false alarms within "
+                             f"{far:g}/min at any margin up to {max(margins):g}: the nominal "
+                             "logs disagree too much (are they fault-free?)")
+    return _result(ctx, best, cands, how)
+
+
+def _held_out_units(logs, windows):
+    """The logs (or the blocks of a single log) held out in turn, their windows."""
+    wins = list(windows) if windows else [[] for _ in logs]
+    if len(logs) >= 2:
+        return logs, wins, "logs"
+    lg = logs[0]
+    t = np.asarray(lg.t, float)
+    edges = np.linspace(t[0], t[-1], BLOCKS + 1)
+    units, uw = [], []
+    for a, b in zip(edges[:-1], edges[1:]):
+        m = (t >= a) & (t <= b)
+        units.append(SimpleNamespace(t=t[m], q=np.asarray(lg.q)[m], dq=np.asarray(lg.dq)[m],
+                                     tau=np.asarray(lg.tau)[m],
+                                     path=f"{getattr(lg, 'path', '') or 'log'}[{a:.3g}, "
+                                          f"{b:.3g}] s"))
+        uw.append([(x, y) for x, y in wins[0] if y >= a and x <= b])
+    return units, uw, "blocks"
+
+
+def _bandwidth(K, K2):
+    return K if K2 is None else min(K, K2) / 2.0
+
+
+def _observer_candidates(fixed, observers, units):
+    """The ``(K, K2)`` pairs to try: the user's, or those whose start-up (``5/bw``) fits in
+    a fifth of the shortest held-out unit and leaves calibration data."""
+    if "gain" in fixed:
+        return [(fixed["gain"], fixed.get("filter_gain"))]
+    if "filter_gain" in fixed:
+        observers = [(K, fixed["filter_gain"]) for K, _ in observers]
+    shortest = min(float(u.t[-1] - u.t[0]) for u in units)
+    ok = [(K, K2) for K, K2 in observers
+          if STARTUP_TIME_CONSTANTS / _bandwidth(K, K2) <= 0.4 * shortest]
+    if not ok:
+        raise DetectionError(f"the nominal logs (the shortest {shortest:.3g} s) are too short "
+                             f"for every observer tried: each needs 5/K s of start-up; give "
+                             f"longer fault-free logs or --gain")
+    return ok
+
+
+def _residuals(ctx, K, K2, comp):
+    """Per unit ``(t, r, keep)``: the residual (compensated, cross-fitted) and the samples
+    after the start-up and outside the windows (cached per observer and compensation)."""
+    key = (K, K2, comp)
+    if key in ctx.cache:
+        return ctx.cache[key]
+    from fditk.residuals.filtered import FilteredMomentumResidual
+    from fditk.residuals.momentum import MomentumResidual
+
+    base = ctx.cache.get((K, K2, None))
+    if base is None:
+        gen = (MomentumResidual(ctx.robot, K) if K2 is None
+               else FilteredMomentumResidual(ctx.robot, K, K2))
+        startup = STARTUP_TIME_CONSTANTS / _bandwidth(K, K2)
+        base = []
+        for u, w in zip(ctx.units, ctx.wins):
+            t = np.asarray(u.t, float)
+            keep = t >= t[0] + startup - 1e-12
+            for a, b in w:
+                keep &= ~((t >= a) & (t <= b))
+            base.append((t, gen.run(t, u.q, u.dq, u.tau), keep))
+        ctx.cache[(K, K2, None)] = base
+    out = base
+    if comp:
+        out = _compensated(ctx, base, K, K2, comp)
+    ctx.cache[key] = out
+    return out
+
+
+def _compensated(ctx, base, K, K2, comp):
+    from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable, cross_fitted
+
+    nv = len(ctx.robot.joint_names)
+    Kv = np.full(nv, float(K))
+    K2v = None if K2 is None else np.full(nv, float(K2))
+    if comp == "table":
+        feats = [StateErrorTable.features_of(u.t, u.q, u.dq, u.tau, Kv, K2v) for u in ctx.units]
+        parts = [(F, r, keep) for F, (_, r, keep) in zip(feats, base)]
+        rc = [p[1] - StateErrorTable().fit([q for v, q in enumerate(parts) if v != k])
+              .predict(p[0]) for k, p in enumerate(parts)]
+    else:
+        c = ModelErrorCompensator(ctx.robot, Kv, K2v,
+                                  terms="regressor" if comp == "regressor" else "joint")
+        parts = [(c.regressors(u.t, u.q, u.dq, u.tau), r, keep)
+                 for u, (_, r, keep) in zip(ctx.units, base)]
+        rc = cross_fitted(c, parts)
+    return [(t, r, keep) for (t, _, keep), r in zip(base, rc)]
+
+
+def _evaluate(ctx, opts):
+    """Leave-one-out of one design: the smallest margin whose held-out false alarms are
+    allowed, and the held-out ``A50`` there; a design the data cannot calibrate (too short
+    after its start-up) is kept with its reason and an infinite score."""
+    try:
+        return _evaluate_margins(ctx, opts)
+    except DetectionError as exc:
+        inf = {j: np.inf for j in ctx.robot.joint_names}
+        return {"options": {**opts, "margin": None}, "false_alarms": None, "allowed": None,
+                "minutes": 0.0, "min_detectable": inf, "min_detectable_90": inf,
+                "thresholds": {j: np.nan for j in ctx.robot.joint_names}, "score": np.inf,
+                "refused": str(exc)}
+
+
+def _evaluate_margins(ctx, opts):
+    from fditk.fdi.detector import FaultDetector
+
+    res = _residuals(ctx, opts["gain"], opts["filter_gain"], opts["compensate"])
+    minutes = sum(float(np.sum(np.diff(t)[keep[1:]])) for t, _, keep in res) / 60.0
+    allowed = int(np.floor(ctx.far * minutes + 1e-9))
+    rec = None
+    for margin in ctx.margins:
+        fa, folds = 0, []
+        for u in range(len(res)):
+            thr = _calibrate(ctx, res, u, opts, margin)
+            t, r, keep = res[u]
+            unit = ctx.units[u]
+            sig = FaultDetector(ctx.robot, thr, t_set=ctx.t_set, t_reset=ctx.t_reset).signals(
+                t, r, unit.dq, unit.tau)
+            fa += _false_alarms(t, sig, keep, ctx.t_set, ctx.t_reset)
+            folds.append((t, sig, keep, thr))
+            if fa > allowed:
+                break
+        rec = {"options": {**opts, "margin": margin}, "false_alarms": fa,
+               "allowed": allowed, "minutes": minutes}
+        if fa <= allowed:
+            rec.update(_detectable(ctx, opts, folds))
+            break
+    if rec["false_alarms"] > allowed:
+        rec.update({"min_detectable": {j: np.inf for j in ctx.robot.joint_names},
+                    "min_detectable_90": {j: np.inf for j in ctx.robot.joint_names},
+                    "thresholds": {j: np.nan for j in ctx.robot.joint_names}})
+    rec["score"] = _score(rec)
+    log.info("design %s: %s false alarms, A50 %s", describe(rec["options"]),
+             rec["false_alarms"], rec["min_detectable"])
+    return rec
+
+
+def _calibrate(ctx, res, u, opts, margin):
+    """Thresholds of ``opts`` at ``margin`` on every unit but ``u``."""
+    others = [v for v in range(len(res)) if v != u]
+    t = np.concatenate([res[v][0][res[v][2]] for v in others])
+    r = np.vstack([res[v][1][res[v][2]] for v in others])
+    dq = np.vstack([np.asarray(ctx.units[v].dq)[res[v][2]] for v in others])
+    tau = np.vstack([np.asarray(ctx.units[v].tau)[res[v][2]] for v in others])
+    runs = np.concatenate([np.full(int(res[v][2].sum()), v) for v in others])
+    bw = _bandwidth(opts["gain"], opts["filter_gain"])
+    bw = np.full(len(ctx.robot.joint_names), bw) if np.ndim(bw) == 0 else bw
+    return calibrate_thresholds(t, r, ctx.robot.joint_names, rule="peak", margin=margin,
+                                warn=False, tau=tau, resolution=ctx.resolution, gain=bw,
+                                dq=dq, adaptive=opts["adaptive"],
+                                spike_window=opts["spike_window"],
+                                reset_ratio=opts["reset_ratio"], runs=runs,
+                                cusum=opts["cusum"])
+
+
+def _false_alarms(t, sig, keep, t_set, t_reset):
+    """Faults declared on a fault-free unit whose exceedance starts after the start-up and
+    outside its windows (one that starts inside a window belongs to the fault there, as
+    :func:`~fditk.fdi.score_detections` counts it); joints declared within 0.1 s of each
+    other count once."""
+    times = []
+    for i in range(sig["above"].shape[1]):
+        _, on = hysteresis(t, sig["above"][:, i], t_set, t_reset, below=sig["below"][:, i])
+        times += [t[d] for a, d in on if keep[a]]
+    times.sort()
+    n, last = 0, -np.inf
+    for x in times:
+        if x - last > 0.1:
+            n += 1
+        last = x
+    return n
+
+
+def _signature(t, K, K2, duration):
+    """A unit sin^2 pulse of ``duration`` s through the observer, on ``t - t[0]``."""
+    from fditk.residuals.filtered import lowpass
+
+    ts = t - t[0]
+    bell = np.where(ts < duration, np.sin(np.pi * ts / duration) ** 2, 0.0)[:, None]
+    s = lowpass(ts, bell, K)
+    if K2 is not None:
+        s = lowpass(ts, s, K2)
+    return s[:, 0]
+
+
+def _detectable(ctx, opts, folds):
+    """``A50``, ``A90`` per joint of a pulse caught by its end, over the held-out units'
+    onsets and both signs; the thresholds' median constant part."""
+    joints = ctx.robot.joint_names
+    nv = len(joints)
+    K = np.broadcast_to(np.asarray(opts["gain"], float), (nv,))
+    K2 = (None if opts["filter_gain"] is None
+          else np.broadcast_to(np.asarray(opts["filter_gain"], float), (nv,)))
+    per = [[] for _ in joints]
+    for t, sig, keep, thr in folds:
+        dt = float(np.median(np.diff(t)))
+        m = int(np.ceil(ctx.duration / dt))
+        n_set = max(int(np.ceil(ctx.t_set / dt)), 1)
+        starts = np.arange(0, len(t) - m, max(int(round(ONSET_STEP / dt)), 1))
+        starts = starts[[keep[a:a + m].all() for a in starts]]
+        if starts.size == 0:
+            continue
+        idx = starts[:, None] + np.arange(m)[None, :]
+        for i in range(nv):
+            s = _signature(np.arange(m) * dt, K[i], None if K2 is None else K2[i],
+                           ctx.duration)
+            rr, th = sig["r"][idx, i], sig["thr"][idx, i]
+            h = thr.cusum["h"][joints[i]] if thr.cusum else None
+            for sign in (1.0, -1.0):
+                a = _amplitude(sign * rr, th, s, n_set, t[idx] - t[idx[:, :1]], h,
+                               thr.cusum["drift"] if thr.cusum else None, ctx.t_set, dt)
+                per[i].append(a)
+    a50, a90, crit = {}, {}, {}
+    for i, j in enumerate(joints):
+        x = np.concatenate(per[i]) if per[i] else np.array([np.inf])
+        a50[j], a90[j] = float(np.median(x)), float(np.quantile(x, 0.9))
+        crit[j] = float(np.quantile(x, CRITERION_QUANTILE))
+    # the thresholds along the held-out logs (adaptive ones move): their median
+    thr_c = {j: float(np.median(np.concatenate([f[1]["thr"][f[2], i] for f in folds])))
+             for i, j in enumerate(joints)}
+    return {"min_detectable": a50, "min_detectable_90": a90, "criterion": crit,
+            "thresholds": thr_c}
+
+
+def _amplitude(r, thr, s, n_set, tau, h, drift, t_set, dt):
+    """Per onset (rows), the smallest pulse amplitude declared by the pulse's end: the
+    residual ``r + A s`` above ``thr`` for ``n_set`` samples, or the CUSUM on
+    ``(r + A s)/thr`` above ``h`` ``t_set`` before the end."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        need = np.where(s[None, :] > 1e-9, (thr - r) / s[None, :], np.inf)
+    need = np.maximum(need, 0.0)
+    if n_set > 1:
+        pad = np.concatenate([np.full((need.shape[0], n_set - 1), np.inf), need], axis=1)
+        need = np.lib.stride_tricks.sliding_window_view(pad, n_set, axis=1).max(axis=2)
+    best = need.min(axis=1)
+    if h is None:
+        return best
+    # CUSUM: bisection on A (the statistic grows with A), from a zero statistic at onset
+    hi = np.where(np.isfinite(best), best, 1e3 * np.nanmax(thr))
+    lo = np.zeros_like(hi)
+    last = max(s.size - int(np.ceil(t_set / dt)), 1)
+    step = np.diff(tau, axis=1, prepend=0.0)
+    for _ in range(14):
+        A = 0.5 * (lo + hi)
+        g = np.zeros_like(A)
+        hit = np.zeros(A.shape, bool)
+        for k in range(last):
+            g = np.maximum(0.0, g + ((r[:, k] + A * s[k]) / thr[:, k] - drift) * step[:, k])
+            hit |= g > h
+        hi = np.where(hit, A, hi)
+        lo = np.where(hit, lo, A)
+    return np.minimum(best, hi)
+
+
+def _score(rec):
+    a = np.array(list(rec.get("criterion", rec["min_detectable"]).values()), float)
+    if not np.all(np.isfinite(a)) or np.any(a <= 0):
+        return np.inf
+    return float(np.exp(np.mean(np.log(a))))
+
+
+def _noise_thresholds(ctx, opts, margin):
+    """What the sensors' noise alone would set each threshold to [N m]: white ``dq`` noise
+    (its standard deviation estimated from the logs) through ``K s/(s+K)`` (and ``K2``)
+    times the joint's mean inertia ``M_jj``, plus the torque noise through the observer;
+    ``margin`` x the peak over the held-out time."""
+    import pinocchio as pin
+
+    from fditk.fdi.adaptive import spike_filter
+    from fditk.fdi.design import estimate_noise
+    from fditk.residuals.filtered import lowpass
+
+    robot = ctx.robot
+    joints = robot.joint_names
+    noise = estimate_noise(ctx.units, joints)
+    data = robot.model.createData()
+    qs = np.vstack([np.asarray(u.q) for u in ctx.units])[::50]
+    Mjj = np.mean([np.diag(pin.crba(robot.model, data, robot.configuration(q)))
+                   for q in qs], axis=0)
+    rng = np.random.default_rng(0)
+    t = np.concatenate([u.t - u.t[0] + (k * 1e3) for k, u in enumerate(ctx.units)])
+    t = np.sort(t)
+    dt = float(np.median(np.diff(t)))
+    t = np.arange(t.size) * dt
+    nv = len(joints)
+    K = np.broadcast_to(np.asarray(opts["gain"], float), (nv,))
+    sd_dq = np.array([noise["dq"][j] for j in joints])
+    sd_tau = np.array([noise["tau"][j] for j in joints])
+    n_dq = rng.normal(size=(t.size, nv)) * sd_dq * Mjj
+    n_tau = rng.normal(size=(t.size, nv)) * sd_tau
+    # K s/(s+K) of the momentum noise is K (n - K/(s+K) n); the torque noise through K/(s+K)
+    r = K * (n_dq - lowpass(t, n_dq, K)) + lowpass(t, n_tau, K)
+    if opts["filter_gain"] is not None:
+        r = lowpass(t, r, opts["filter_gain"])
+    startup = STARTUP_TIME_CONSTANTS / _bandwidth(opts["gain"], opts["filter_gain"])
+    peak = spike_filter(np.abs(r[t > startup]), opts["spike_window"]).max(axis=0)
+    return {j: float(margin * p) for j, p in zip(joints, peak)}
+
+
+def _result(ctx, best, cands, how):
+    o = dict(best["options"])
+    joints = ctx.robot.joint_names
+    noise_thr = _noise_thresholds(ctx, o, o["margin"])
+    dominated = {j: bool(best["thresholds"][j] > MODEL_ERROR_FACTOR * noise_thr[j])
+                 for j in joints}
+    ranked = sorted(cands, key=_score)
+    runner = next((c for c in ranked[1:] if np.isfinite(_score(c))), None)
+    why = (f"the smallest A50 (geometric mean {_score(best):.3g} N m over the joints) at "
+           f"{best['false_alarms']} held-out false alarm(s) in {best['minutes']:.2f} min "
+           f"(allowed {best['allowed']}) of {len(cands)} designs tried")
+    if runner is not None:
+        why += f"; next best {describe(runner['options'])}: {_score(runner):.3g} N m"
+    plain = [c for c in cands if not c["options"]["compensate"]]
+    if o["compensate"] and plain:
+        p = min(plain, key=_score)
+        why += (f"; without compensation the best is {_score(p):.3g} N m"
+                if np.isfinite(_score(p)) else "; without compensation no design keeps the "
+                "false alarms allowed")
+    cl = [{"design": describe(c["options"]), "options": c["options"],
+           "min_detectable": c["min_detectable"], "false_alarms": c["false_alarms"],
+           "score": _score(c), "refused": c.get("refused")} for c in cands]
+    return AutoDesign(list(joints), o, best["min_detectable"], best["min_detectable_90"],
+                      int(best["false_alarms"]), float(best["minutes"]),
+                      best["thresholds"], noise_thr, dominated, why, ctx.duration, ctx.t_set,
+                      ctx.far, how, cl)
+
+
+def options_of(design: AutoDesign) -> dict:
+    """The :func:`~fditk.fdi.detect_log` keyword arguments of a design."""
+    return {k: v for k, v in replace(design).options.items()}
