@@ -118,7 +118,9 @@ def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
         s = score_detections(res.events, sched, log.t[0], log.t[-1], grace=GRACE)
         scores.append(s)
     out = _tally(scores)
-    out["designs"] = [d.label() for d in designs]
+    out["designs"] = [f"{d.label()} (caught {sum(r['detected'] for r in s['faults'])}/"
+                      f"{len(s['faults'])}, {s['false_alarms']} false alarm(s))"
+                      for d, s in zip(designs, scores)]
     return out
 
 

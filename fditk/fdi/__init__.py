@@ -13,7 +13,9 @@ question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolabil
 :mod:`~fditk.fdi.compensation` (the model's error learned on nominal runs: linear in
 physical terms, or a table over the state), :mod:`~fditk.fdi.glr` (whitened GLR for a
 pulse of known shape), :mod:`~fditk.fdi.bound` (the best any detector can do: the
-minimum detectable pulse of a whitened matched filter on the nominal error).
+minimum detectable pulse of a whitened matched filter on the nominal error),
+:mod:`~fditk.fdi.auto` (the detector designed on the nominal logs by leave-one-log-out:
+:func:`design_detector`, the default of ``fditk detect --nominal``).
 
 "Isolation" means three different things here:
 
@@ -30,6 +32,7 @@ minimum detectable pulse of a whitened matched filter on the nominal error).
 from fditk.errors import NominalDataWarning
 from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable
 from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
+from fditk.fdi.auto import AutoDesign, design_detector
 from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
 from fditk.fdi.bound import DetectabilityBound, bound_from_residuals, detectability_bound
 from fditk.fdi.detector import AMBIGUOUS_BAYES_FACTOR, Event, FaultDetector
@@ -62,4 +65,4 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable",
            # issue 15, round 4
            "detectability_bound", "DetectabilityBound", "bound_from_residuals",
-           "AMBIGUOUS_BAYES_FACTOR"]
+           "AMBIGUOUS_BAYES_FACTOR", "design_detector", "AutoDesign"]

@@ -79,8 +79,10 @@ _solved: dict = {}
 def fit_envelope(y: np.ndarray, F: np.ndarray, *, floor: float = 0.0) -> np.ndarray:
     """The tightest non-negative envelope ``c0 + F c >= y`` (smallest mean), ``(1 + m,)``.
 
-    The same programme (same ``y``, ``F``, ``floor``) is solved once: later calls return a
-    copy of its solution.
+    The same programme is solved once: a later call with the same ``y`` and ``F`` returns a
+    copy of the solution when it is also this ``floor``'s (the same floor, or the earlier
+    optimum's constant lay above its floor and above this one: the bound was not active,
+    so the optimum is the same).
 
     Parameters
     ----------
@@ -100,17 +102,21 @@ def fit_envelope(y: np.ndarray, F: np.ndarray, *, floor: float = 0.0) -> np.ndar
 
     y = np.ascontiguousarray(y, float)
     F = np.ascontiguousarray(F, float)
-    key = hashlib.blake2b(y.tobytes() + F.tobytes() + np.float64(floor).tobytes()
-                          + str(F.shape).encode(), digest_size=16).digest()
-    if key not in _solved:
-        if len(_solved) >= _SOLVED_MAX:
-            _solved.pop(next(iter(_solved)))
-        _solved[key] = _solve_envelope(y, F, floor)
-    return _solved[key].copy()
+    key = hashlib.blake2b(y.tobytes() + F.tobytes() + str(F.shape).encode(),
+                          digest_size=16).digest()
+    for c, c0, f0 in _solved.get(key, ()):
+        if floor == f0 or (c0 > f0 and c0 >= floor):
+            return c.copy()
+    if len(_solved) >= _SOLVED_MAX:
+        _solved.pop(next(iter(_solved)))
+    c, c0 = _solve_envelope(y, F, floor)
+    _solved.setdefault(key, []).append((c, c0, float(floor)))
+    return c.copy()
 
 
 def _solve_envelope(y, F, floor):
-    """The linear programme of :func:`fit_envelope`."""
+    """The linear programme of :func:`fit_envelope`: ``(c, c0)``, ``c0`` the programme's
+    own constant (before the lift that covers the samples left out)."""
     from scipy.optimize import linprog
 
     n, m = F.shape
@@ -129,8 +135,9 @@ def _solve_envelope(y, F, floor):
         raise DetectionError(f"the adaptive threshold could not be fitted: {res.message}")
     c = res.x * ym
     c[1:] /= s
+    c0 = float(c[0])
     # the sub-sampled programme may leave a sample above the envelope: lift the constant
     gap = float(np.max(y - np.column_stack([np.ones(n), F]) @ c))
     if gap > 0:
         c[0] += gap
-    return c
+    return c, c0

@@ -7,16 +7,21 @@ each nominal log in turn is monitored with thresholds set on the others, and eac
 judged on the held-out logs by
 
 * its **false alarms** there (events on a fault-free log), at most ``false_alarms_per_minute``
-  of the held-out time: the smallest margin of :data:`MARGINS` that keeps them so;
+  of the held-out time: the smallest margin of :data:`MARGINS` that keeps them so, raised
+  by :data:`SAFETY` (the held-out time is a minute or less);
 * its **minimum detectable pulse** there: a sin^2 torque pulse of ``duration`` s on one
   joint leaves ``A s(t)`` on the residual (``s`` the pulse through the observer), added to
   the held-out residual at onsets every :data:`ONSET_STEP` s; per onset and sign the
   smallest ``A`` whose residual stays above the threshold for ``T_set`` (or whose CUSUM
   reaches its alarm level ``T_set`` before the end), declared **by the pulse's end**;
-  ``A50`` per joint is the median over the onsets (half of such pulses caught).
+  ``A50`` per joint is the median over the onsets (half of such pulses caught), ``A90``
+  nine in ten.
 
-The design with the smallest geometric mean of ``A50`` over the joints at the allowed false
-alarms wins.  With one log (or ``nominal_until``) its blocks are the held-out units.  The
+The score is the :data:`CRITERION_QUANTILE` quantile of those amplitudes (a model's error
+comes in bursts: what a detector catches of small faults is what it catches in the quiet
+phases), geometric mean over the joints; the simplest design within :data:`SIMPLER_WITHIN`
+of the best score wins (with a few held-out logs a design that learns more must be clearly
+better).  With one log (or ``nominal_until``) its blocks are the held-out units.  The
 search is staged to stay cheap: every observer x compensation with adaptive thresholds and
 CUSUM, then the best of them with each threshold form and the CUSUM off.  Options the user
 fixed (``fixed``) are not searched.
@@ -28,15 +33,15 @@ sensors: the residual that the estimated velocity and torque noise alone would l
 error dominates, identifying it (``fditk diagnose NOMINAL --save-model M``, then
 ``--model M``) is what lowers them, not tuning.
 
-The held-out residuals are cross-fitted once (each log's compensation learned on all the
-others, :func:`~fditk.fdi.compensation.cross_fitted`), so a held-out log's thresholds are set
-on residuals whose compensation saw it: a slight optimism, the price of a search that runs
-in seconds.
+With a compensation, everything about a held-out log is learned without it: its
+residual's compensation on the other logs, and its thresholds on the other logs' residuals
+compensated without it (each of them by the remaining ones,
+:func:`~fditk.fdi.compensation.cross_fitted`).
 """
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from types import SimpleNamespace
 
 import numpy as np
@@ -59,7 +64,10 @@ OBSERVERS = ((5.0, 10.0), (10.0, 20.0), (20.0, 40.0), (50.0, None))
 #: Compensations of the model's error tried (``detect_log(compensate=...)``).
 COMPENSATIONS = (False, True, "regressor")
 #: Margins tried, smallest first: the first that keeps the held-out false alarms allowed.
-MARGINS = (1.0, 1.2, 1.5, 2.0, 3.0)
+MARGINS = (1.0, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0, 2.5, 3.0)
+#: The margin used is this much above the smallest that kept the held-out false alarms
+#: allowed (they are counted on a minute of data or less).
+SAFETY = 1.1
 #: Pulse onsets on each held-out log every this many seconds.
 ONSET_STEP = 0.05
 #: Fixed choices of the automatic design (the lecture's T_set/T_reset stay the user's).
@@ -70,7 +78,9 @@ RESET_RATIO = 0.5
 MODEL_ERROR_FACTOR = 3.0
 #: The design's score is this quantile of the held-out pulse amplitudes caught by the end
 #: (0.5: A50), geometric mean over the joints.
-CRITERION_QUANTILE = 0.25
+CRITERION_QUANTILE = 0.1
+#: A simpler design within this factor of the best score is preferred.
+SIMPLER_WITHIN = 1.15
 #: Blocks a single nominal log is cut into for the leave-one-out.
 BLOCKS = 3
 
@@ -132,9 +142,10 @@ class AutoDesign:
 
         return jsonable({
             "chosen": self.label(), "options": dict(self.options),
-            "criterion": (f"smallest geometric mean over the joints of A50, a "
-                          f"{self.duration:g} s sin^2 pulse caught by its end, at <= "
-                          f"{self.false_alarms_per_minute:g} false alarm/min, "
+            "criterion": (f"the simplest design within {SIMPLER_WITHIN:g} x the smallest "
+                          f"{100 * CRITERION_QUANTILE:g} % quantile (geometric mean over the "
+                          f"joints) of a {self.duration:g} s sin^2 pulse caught by its end, "
+                          f"at <= {self.false_alarms_per_minute:g} false alarm/min, "
                           f"leave-one-{'log' if self.held_out == 'logs' else 'block'}-out"),
             "why": self.why, "min_detectable_fault": dict(self.min_detectable),
             "min_detectable_fault_90": dict(self.min_detectable_90),
@@ -238,7 +249,8 @@ def design_detector(robot, logs, *, windows=None, duration: float = 0.3, t_set: 
             "reset_ratio": fixed.get("reset_ratio", RESET_RATIO)}
     ctx = SimpleNamespace(robot=robot, units=units, wins=wins, duration=duration,
                           t_set=t_set, t_reset=t_reset, far=far, resolution=resolution,
-                          margins=margins, cache={})
+                          margins=margins, safety=1.0 if "margin" in fixed else SAFETY,
+                          cache={})
     cands = []
     # stage 1: every observer x compensation, with the first threshold form and CUSUM choice
     for K, K2 in obs:
@@ -254,7 +266,7 @@ def design_detector(robot, logs, *, windows=None, duration: float = 0.3, t_set: 
             if not any(x["options"] == {**o, "margin": x["options"]["margin"]}
                        for x in cands):
                 cands.append(_evaluate(ctx, o))
-    best = min(cands, key=_score)
+    best = _simplest_near_best(cands)
     if not np.isfinite(_score(best)):
         raise DetectionError("no design keeps the held-out false alarms within "
                              f"{far:g}/min at any margin up to {max(margins):g}: the nominal "
@@ -303,8 +315,10 @@ def _observer_candidates(fixed, observers, units):
 
 
 def _residuals(ctx, K, K2, comp):
-    """Per unit ``(t, r, keep)``: the residual (compensated, cross-fitted) and the samples
-    after the start-up and outside the windows (cached per observer and compensation)."""
+    """Per unit ``(t, r, keep, others)``: the residual (compensated with what the other
+    units taught), the samples after the start-up and outside the windows, and the other
+    units' residuals compensated without this unit (what its thresholds are set on)
+    (cached per observer and compensation)."""
     key = (K, K2, comp)
     if key in ctx.cache:
         return ctx.cache[key]
@@ -324,31 +338,34 @@ def _residuals(ctx, K, K2, comp):
                 keep &= ~((t >= a) & (t <= b))
             base.append((t, gen.run(t, u.q, u.dq, u.tau), keep))
         ctx.cache[(K, K2, None)] = base
-    out = base
-    if comp:
+    if not comp:
+        out = [(t, r, keep, [base[v] for v in range(len(base)) if v != u])
+               for u, (t, r, keep) in enumerate(base)]
+    else:
         out = _compensated(ctx, base, K, K2, comp)
     ctx.cache[key] = out
     return out
 
 
 def _compensated(ctx, base, K, K2, comp):
-    from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable, cross_fitted
+    from fditk.fdi.compensation import compensation_learner, held_out_errors
 
     nv = len(ctx.robot.joint_names)
-    Kv = np.full(nv, float(K))
-    K2v = None if K2 is None else np.full(nv, float(K2))
-    if comp == "table":
-        feats = [StateErrorTable.features_of(u.t, u.q, u.dq, u.tau, Kv, K2v) for u in ctx.units]
-        parts = [(F, r, keep) for F, (_, r, keep) in zip(feats, base)]
-        rc = [p[1] - StateErrorTable().fit([q for v, q in enumerate(parts) if v != k])
-              .predict(p[0]) for k, p in enumerate(parts)]
-    else:
-        c = ModelErrorCompensator(ctx.robot, Kv, K2v,
-                                  terms="regressor" if comp == "regressor" else "joint")
-        parts = [(c.regressors(u.t, u.q, u.dq, u.tau), r, keep)
-                 for u, (_, r, keep) in zip(ctx.units, base)]
-        rc = cross_fitted(c, parts)
-    return [(t, r, keep) for (t, _, keep), r in zip(base, rc)]
+    features, new = compensation_learner(ctx.robot, comp, np.full(nv, float(K)),
+                                         None if K2 is None else np.full(nv, float(K2)))
+    parts = [(features(u.t, u.q, u.dq, u.tau), r, keep)
+             for u, (_, r, keep) in zip(ctx.units, base)]
+
+    def held_out(ps):
+        return held_out_errors(new, ps)
+    rc = held_out(parts)
+    out = []
+    for u, (t, _, keep) in enumerate(base):
+        idx = [v for v in range(len(base)) if v != u]
+        # the others' residuals, each compensated by a fit on neither it nor unit u
+        inner = held_out([parts[v] for v in idx]) if len(idx) >= 2 else [parts[idx[0]][1]]
+        out.append((t, rc[u], keep, [(base[v][0], x, base[v][2]) for v, x in zip(idx, inner)]))
+    return out
 
 
 def _evaluate(ctx, opts):
@@ -366,47 +383,65 @@ def _evaluate(ctx, opts):
 
 
 def _evaluate_margins(ctx, opts):
-    from fditk.fdi.detector import FaultDetector
-
     res = _residuals(ctx, opts["gain"], opts["filter_gain"], opts["compensate"])
-    minutes = sum(float(np.sum(np.diff(t)[keep[1:]])) for t, _, keep in res) / 60.0
+    minutes = sum(float(np.sum(np.diff(t)[keep[1:]])) for t, _, keep, _ in res) / 60.0
     allowed = int(np.floor(ctx.far * minutes + 1e-9))
-    rec = None
+    rec = {"options": {**opts, "margin": None}, "false_alarms": None, "allowed": allowed,
+           "minutes": minutes}
     for margin in ctx.margins:
-        fa, folds = 0, []
-        for u in range(len(res)):
-            thr = _calibrate(ctx, res, u, opts, margin)
-            t, r, keep = res[u]
-            unit = ctx.units[u]
-            sig = FaultDetector(ctx.robot, thr, t_set=ctx.t_set, t_reset=ctx.t_reset).signals(
-                t, r, unit.dq, unit.tau)
-            fa += _false_alarms(t, sig, keep, ctx.t_set, ctx.t_reset)
-            folds.append((t, sig, keep, thr))
-            if fa > allowed:
-                break
-        rec = {"options": {**opts, "margin": margin}, "false_alarms": fa,
-               "allowed": allowed, "minutes": minutes}
+        # clean at the margin and at the margin used, a little above it (with the CUSUM the
+        # false alarms need not fall as the margin grows)
+        fa, folds = _held_out_alarms(ctx, res, opts, margin, allowed)
+        if fa <= allowed and ctx.safety != 1.0:
+            margin = margin * ctx.safety
+            fa, folds = _held_out_alarms(ctx, res, opts, margin, allowed)
+        rec.update({"options": {**opts, "margin": margin}, "false_alarms": fa})
         if fa <= allowed:
             rec.update(_detectable(ctx, opts, folds))
             break
     if rec["false_alarms"] > allowed:
-        rec.update({"min_detectable": {j: np.inf for j in ctx.robot.joint_names},
-                    "min_detectable_90": {j: np.inf for j in ctx.robot.joint_names},
-                    "thresholds": {j: np.nan for j in ctx.robot.joint_names}})
+        inf = {j: np.inf for j in ctx.robot.joint_names}
+        rec.update({"min_detectable": inf, "min_detectable_90": dict(inf), "criterion":
+                    dict(inf), "thresholds": {j: np.nan for j in ctx.robot.joint_names}})
     rec["score"] = _score(rec)
     log.info("design %s: %s false alarms, A50 %s", describe(rec["options"]),
              rec["false_alarms"], rec["min_detectable"])
     return rec
 
 
+def _held_out_alarms(ctx, res, opts, margin, allowed):
+    """``(false alarms, folds)`` of every unit held out at ``margin`` (stops counting once
+    more than ``allowed``)."""
+    fa, folds = 0, []
+    for u in range(len(res)):
+        folds.append(_fold(ctx, res, u, opts, margin))
+        t, sig, keep, _ = folds[-1]
+        fa += _false_alarms(t, sig, keep, ctx.t_set, ctx.t_reset)
+        if fa > allowed:
+            break
+    return fa, folds
+
+
+def _fold(ctx, res, u, opts, margin):
+    """``(t, signals, keep, thresholds)`` of unit ``u`` held out."""
+    from fditk.fdi.detector import FaultDetector
+
+    thr = _calibrate(ctx, res, u, opts, margin)
+    t, r, keep, _ = res[u]
+    sig = FaultDetector(ctx.robot, thr, t_set=ctx.t_set, t_reset=ctx.t_reset).signals(
+        t, r, ctx.units[u].dq, ctx.units[u].tau)
+    return t, sig, keep, thr
+
+
 def _calibrate(ctx, res, u, opts, margin):
     """Thresholds of ``opts`` at ``margin`` on every unit but ``u``."""
     others = [v for v in range(len(res)) if v != u]
-    t = np.concatenate([res[v][0][res[v][2]] for v in others])
-    r = np.vstack([res[v][1][res[v][2]] for v in others])
-    dq = np.vstack([np.asarray(ctx.units[v].dq)[res[v][2]] for v in others])
-    tau = np.vstack([np.asarray(ctx.units[v].tau)[res[v][2]] for v in others])
-    runs = np.concatenate([np.full(int(res[v][2].sum()), v) for v in others])
+    cal = res[u][3]                       # (t, r, keep) of each other unit, without u
+    t = np.concatenate([tv[kv] for tv, _, kv in cal])
+    r = np.vstack([rv[kv] for _, rv, kv in cal])
+    dq = np.vstack([np.asarray(ctx.units[v].dq)[kv] for v, (_, _, kv) in zip(others, cal)])
+    tau = np.vstack([np.asarray(ctx.units[v].tau)[kv] for v, (_, _, kv) in zip(others, cal)])
+    runs = np.concatenate([np.full(int(kv.sum()), v) for v, (_, _, kv) in zip(others, cal)])
     bw = _bandwidth(opts["gain"], opts["filter_gain"])
     bw = np.full(len(ctx.robot.joint_names), bw) if np.ndim(bw) == 0 else bw
     return calibrate_thresholds(t, r, ctx.robot.joint_names, rule="peak", margin=margin,
@@ -516,6 +551,24 @@ def _amplitude(r, thr, s, n_set, tau, h, drift, t_set, dt):
     return np.minimum(best, hi)
 
 
+def _complexity(o) -> int:
+    """How much a design learns from the nominal logs: a compensation (linear 1, regressor
+    or table 2), adaptive thresholds and the CUSUM (1 each)."""
+    comp = {False: 0, True: 1}.get(o.get("compensate"), 2)
+    return comp + int(bool(o.get("adaptive"))) + int(bool(o.get("cusum")))
+
+
+def _simplest_near_best(cands):
+    """The simplest design whose score is within :data:`SIMPLER_WITHIN` of the best (with a
+    few held-out logs, a design that learns more is chosen only when it is clearly
+    better: the one-standard-error rule of model selection)."""
+    best = min(cands, key=_score)
+    if not np.isfinite(_score(best)):
+        return best
+    near = [c for c in cands if _score(c) <= SIMPLER_WITHIN * _score(best)]
+    return min(near, key=lambda c: (_complexity(c["options"]), _score(c)))
+
+
 def _score(rec):
     a = np.array(list(rec.get("criterion", rec["min_detectable"]).values()), float)
     if not np.all(np.isfinite(a)) or np.any(a <= 0):
@@ -568,12 +621,18 @@ def _result(ctx, best, cands, how):
     dominated = {j: bool(best["thresholds"][j] > MODEL_ERROR_FACTOR * noise_thr[j])
                  for j in joints}
     ranked = sorted(cands, key=_score)
-    runner = next((c for c in ranked[1:] if np.isfinite(_score(c))), None)
-    why = (f"the smallest A50 (geometric mean {_score(best):.3g} N m over the joints) at "
+    top = ranked[0]
+    why = (f"held-out score {_score(best):.3g} N m (the {100 * CRITERION_QUANTILE:g} % "
+           f"quantile of the pulses caught by their end, geometric mean over the joints) at "
            f"{best['false_alarms']} held-out false alarm(s) in {best['minutes']:.2f} min "
-           f"(allowed {best['allowed']}) of {len(cands)} designs tried")
-    if runner is not None:
-        why += f"; next best {describe(runner['options'])}: {_score(runner):.3g} N m"
+           f"(allowed {best['allowed']}), of {len(cands)} designs tried")
+    if top is not best:
+        why += (f"; the simplest within {100 * (SIMPLER_WITHIN - 1):.0f} % of the best "
+                f"({describe(top['options'])}: {_score(top):.3g} N m)")
+    else:
+        runner = next((c for c in ranked[1:] if np.isfinite(_score(c))), None)
+        if runner is not None:
+            why += f"; next best {describe(runner['options'])}: {_score(runner):.3g} N m"
     plain = [c for c in cands if not c["options"]["compensate"]]
     if o["compensate"] and plain:
         p = min(plain, key=_score)
@@ -587,8 +646,3 @@ def _result(ctx, best, cands, how):
                       int(best["false_alarms"]), float(best["minutes"]),
                       best["thresholds"], noise_thr, dominated, why, ctx.duration, ctx.t_set,
                       ctx.far, how, cl)
-
-
-def options_of(design: AutoDesign) -> dict:
-    """The :func:`~fditk.fdi.detect_log` keyword arguments of a design."""
-    return {k: v for k, v in replace(design).options.items()}

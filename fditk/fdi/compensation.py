@@ -49,7 +49,7 @@ import numpy as np
 
 from fditk.errors import DetectionError
 
-__all__ = ["ModelErrorCompensator", "cross_fitted", "VELOCITY_SCALE", "RIDGE_GRID",
+__all__ = ["ModelErrorCompensator", "cross_fitted", "compensation_learner", "held_out_errors", "VELOCITY_SCALE", "RIDGE_GRID",
            "FRICTION_SCALES", "TERMS", "EXTRA_TERMS", "DEFAULT_EXTRA", "PER_JOINT_PENALTY",
            "StateErrorTable"]
 
@@ -302,23 +302,19 @@ def _ridge(Xs, y, half, ridge=None, pen=None):
     m = Xs.shape[1]
     P = np.eye(m) if pen is None else np.diag(pen)
     grid = [ridge] if ridge is not None else list(RIDGE_GRID)
-    # each half's normal equations once: the held-out error |y_b - X_b th|^2 of every
-    # weight from them (y_b'y_b - 2 th'X_b'y_b + th'X_b'X_b th)
-    halves = []
-    for a in (half, ~half):
-        Xa, ya = Xs[a], y[a]
-        halves.append((Xa.T @ Xa, Xa.T @ ya, float(ya @ ya), int(a.sum())))
+    # each half's normal equations once (not once per weight)
+    halves = [(Xs[a].T @ Xs[a], Xs[a].T @ y[a], int(a.sum())) for a in (half, ~half)]
     best = None
     for lam in grid:
         err = 0.0
-        for (G, c, _, na), (Gb, cb, yyb, _) in zip(halves, halves[::-1]):
+        for (G, c, na), b in zip(halves, (~half, half)):
             th = np.linalg.solve(G + lam * na * P, c)
-            err += max(yyb - 2.0 * float(th @ cb) + float(th @ Gb @ th), 0.0)
+            err += float(np.sum((y[b] - Xs[b] @ th) ** 2))
         if best is None or err < best[0]:
             best = (err, lam)
     lam = best[1]
-    G = halves[0][0] + halves[1][0]
-    return np.linalg.solve(G + lam * len(y) * P, halves[0][1] + halves[1][1]), lam
+    A = Xs.T @ Xs + lam * len(y) * P
+    return np.linalg.solve(A, Xs.T @ y), lam
 
 
 def cross_fitted(comp: ModelErrorCompensator, parts) -> list:
@@ -395,3 +391,41 @@ class StateErrorTable:
         _, i = self.tree_.query(np.asarray(features, float), int(self.n_neighbors))
         i = np.asarray(i).reshape(len(features), -1)
         return self.values_[i].mean(axis=1)
+
+
+def compensation_learner(robot, kind, gain, filter_gain=None):
+    """How a kind of compensation learns: ``(features, new)``.
+
+    Parameters
+    ----------
+    robot : Robot
+    kind : True, "joint", "regressor" or "table"
+        ``True``/``"joint"``: :class:`ModelErrorCompensator` on each joint's own terms;
+        ``"regressor"``: on the inertial-parameter regressor; ``"table"``:
+        :class:`StateErrorTable`.
+    gain, filter_gain : (nv,) arrays, 1/s
+        The observer's ``K`` (and ``K2``).
+
+    Returns
+    -------
+    features : callable
+        ``features(t, q, dq, tau)``: what the model predicts from, for one log.
+    new : callable
+        ``new()``: an unfitted model (``fit(parts)``, ``predict(features)``).
+    """
+    if kind == "table":
+        def features(t, q, dq, tau):
+            return StateErrorTable.features_of(t, q, dq, tau, gain, filter_gain)
+        return features, StateErrorTable
+    comp = ModelErrorCompensator(robot, gain, filter_gain,
+                                 terms="regressor" if kind == "regressor" else "joint")
+    return comp.regressors, lambda: replace(comp)
+
+
+def held_out_errors(new, parts) -> list:
+    """Each part's residual minus the error a model fitted on the *other* parts predicts
+    (one part: each half from the other, :func:`cross_fitted`); ``parts`` as for ``fit``."""
+    if len(parts) >= 2:
+        return [p[1] - new().fit([x for v, x in enumerate(parts) if v != u]).predict(p[0])
+                for u, p in enumerate(parts)]
+    return cross_fitted(new(), parts)

@@ -80,9 +80,6 @@ class Event:
         ``"contact"`` or ``"collision"`` (with two threshold levels).
     peak_time : float or None, s
         When the residual, in threshold units, peaked.
-    candidates : list of dict or None
-        Collision candidates ranked by how well ``J_c^T F_c`` explains the residual:
-        ``{"link", "fit_error" (max misfit in threshold units), "explains"}``.
     alternatives : list of str
         Other links that explain the residual as well (the Jacobians cannot tell them
         apart on this configuration).
@@ -119,7 +116,6 @@ class Event:
     fit: float | None = None
     level: str = "contact"
     peak_time: float | None = None
-    candidates: list | None = None
     alternatives: list = field(default_factory=list)
     force_sd: list | None = None
     via: str = "threshold"
@@ -156,6 +152,17 @@ class Event:
         if links:
             parts.append("collision on " + " or ".join(links))
         return " or ".join(parts)
+
+    @property
+    def candidates(self) -> list | None:
+        """The collision hypotheses, best first: ``{"link", "fit_error" (largest misfit in
+        threshold units), "explains", "log_evidence"}`` (None when the event was not
+        classified)."""
+        if self.hypotheses is None:
+            return None
+        return [{"link": h["link"], "fit_error": h["fit_error"], "explains": h["explains"],
+                 "log_evidence": h["log_evidence"]}
+                for h in self.hypotheses if h["kind"] == "collision"]
 
     @property
     def link_text(self) -> str | None:
@@ -544,9 +551,6 @@ class FaultDetector:
         colls = [h for h in hyps if h["kind"] == "collision"]
         # collision candidates, ranked by evidence among those that explain the residual
         colls_rank = sorted(colls, key=lambda h: (not h["explains"], -h["log_evidence"]))
-        ev.candidates = [{"link": h["link"], "fit_error": h["fit_error"],
-                          "explains": h["explains"], "log_evidence": h["log_evidence"]}
-                         for h in colls_rank]
         if plausible:
             chosen = plausible[0]
         elif len(idx) == 1:

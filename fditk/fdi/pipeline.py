@@ -287,16 +287,10 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         t_nom, r_nom, tau_nom, dq_nom = log.t[m], r[m], log.tau[m], log.dq[m]
         runs = None
         if compensate:
-            from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
-
-            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None), terms=(
-                "regressor" if compensate == "regressor" else "joint"))
-            Phi = comp.regressors(log.t, log.q, log.dq, log.tau)
             keep = log.t[m] >= log.t[0] + need["startup"] - 1e-12
-            part = (Phi[m], r[m], keep)
-            r_nom = cross_fitted(comp, [part])[0]
-            comp.fit([part])
-            model_error = comp.predict(Phi)
+            comp, rc, model_error = _learn_model_error(
+                robot, gen, compensate, log, lambda Phi: [(Phi[m], r[m], keep)])
+            r_nom = rc[0]
             r = r - model_error
         where = f"{name} up to t = {nominal_until:g} s"
         r0 = gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None else None
@@ -315,39 +309,15 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         tau_nom = np.vstack([p[2][p[5]] for p in parts])
         dq_nom = np.vstack([p[3][p[5]] for p in parts])
         r0 = np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None
-        if compensate == "table" and len(nlogs) >= 2:
-            from fditk.fdi.compensation import StateErrorTable
-
-            k2 = getattr(gen, "K2", None)
-            feats = [StateErrorTable.features_of(x.t, x.q, x.dq, x.tau, gen.K, k2)
-                     for x in nlogs]
-            cparts = [(F, p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
-                      for F, p in zip(feats, parts)]
-            # each nominal log predicted from the others (its own samples would flatter it)
-            rc = [cp[1] - StateErrorTable().fit([c for v, c in enumerate(cparts) if v != u])
-                  .predict(cp[0]) for u, cp in enumerate(cparts)]
-            r_nom = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
-            comp = StateErrorTable().fit(cparts)
-            model_error = comp.predict(StateErrorTable.features_of(log.t, log.q, log.dq,
-                                                                   log.tau, gen.K, k2))
-            r = r - model_error
-        elif compensate == "table":
+        if compensate == "table" and len(nlogs) < 2:
             raise DetectionError("compensate='table' needs at least two nominal logs (each "
                                  "one's threshold is set with the table of the others)")
-        elif compensate:
-            from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
-
-            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None), terms=(
-                "regressor" if compensate == "regressor" else "joint"))
-            cparts = []
-            for (tn, rn, _, _, _, keep, _), nlog in zip(parts, nlogs):
-                Phi = comp.regressors(nlog.t, nlog.q, nlog.dq, nlog.tau)
-                k2 = keep & (tn >= tn[0] + need["startup"] - 1e-12)
-                cparts.append((Phi, rn, k2))
-            rc = cross_fitted(comp, cparts)
+        if compensate:
+            nominal_parts = [(p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
+                             for p in parts]
+            comp, rc, model_error = _learn_model_error(
+                robot, gen, compensate, log, None, nlogs, nominal_parts)
             r_nom = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
-            comp.fit(cparts)
-            model_error = comp.predict(comp.regressors(log.t, log.q, log.dq, log.tau))
             r = r - model_error
         # the start-up of each log is left out (after a left-out window the residual only
         # decays from the fault, which the window's end margin covers)
@@ -407,6 +377,27 @@ def _auto_design(robot, design, log, nominal, nominal_until, windows, t_set, t_r
                                 path=f"{_name(log, 'the log')} up to {until:g} s")]
     return design_detector(robot, logs, windows=windows, duration=pulse, t_set=t_set,
                            t_reset=t_reset)
+
+
+def _learn_model_error(robot, gen, compensate, log, own=None, nlogs=(), nominal_parts=()):
+    """The model's error learned on the nominal data (:mod:`fditk.fdi.compensation`):
+    ``(model, held-out nominal residuals, the error predicted on the log)``.
+
+    The nominal data are the log's own segment (``own(features of the log)`` gives its
+    parts) or the logs ``nlogs`` with ``nominal_parts`` ``(r, keep)`` each; each nominal
+    part's residual is predicted by a model fitted on the others."""
+    from fditk.fdi.compensation import compensation_learner, held_out_errors
+
+    features, new = compensation_learner(robot, compensate, gen.K, getattr(gen, "K2", None))
+    F_log = features(log.t, log.q, log.dq, log.tau)
+    if own is not None:
+        cparts = own(F_log)
+    else:
+        cparts = [(features(x.t, x.q, x.dq, x.tau), r, keep)
+                  for x, (r, keep) in zip(nlogs, nominal_parts)]
+    rc = held_out_errors(new, cparts)
+    model = new().fit(cparts)
+    return model, rc, model.predict(F_log)
 
 
 def _bandwidth(gen):
