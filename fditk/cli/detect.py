@@ -107,19 +107,9 @@ def _fixed(args) -> dict:
 
 def _nominal_logs(args, robot):
     """The nominal logs (or the log's nominal segment) as logs of the robot's joints."""
-    from types import SimpleNamespace
+    from fditk.fdi.pipeline import nominal_logs
 
-    import numpy as np
-
-    from fditk.fdi.pipeline import _as_log
-
-    if args.nominal is not None:
-        return [_as_log(x, robot, "nominal log") for x in args.nominal], None
-    log = _as_log(args.log, robot)
-    m = np.asarray(log.t) <= args.nominal_until
-    seg = SimpleNamespace(t=log.t[m], q=log.q[m], dq=log.dq[m], tau=log.tau[m],
-                          path=f"{args.log} up to {args.nominal_until:g} s")
-    return [seg], log
+    return nominal_logs(robot, args.log, args.nominal, args.nominal_until)
 
 
 def _auto_design(args, robot):
@@ -132,7 +122,7 @@ def _auto_design(args, robot):
         return None                      # detect_log says what is wrong with it
     from fditk.errors import DetectionError
 
-    logs, _ = _nominal_logs(args, robot)
+    logs = _nominal_logs(args, robot)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -155,7 +145,7 @@ def _bound(args, robot, chosen):
     if args.nominal is None and chosen is None:
         raise UserError("--bound judges the model's error on fault-free logs: give them "
                         "with --nominal FILE [FILE ...] (two or more make it held out)")
-    logs, _ = _nominal_logs(args, robot)
+    logs = _nominal_logs(args, robot)
     bound = detectability_bound(robot, logs, duration=args.pulse, delay=args.delay,
                                 onset_level=args.onset_level)
     print(bound.summary())

@@ -356,6 +356,21 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     return res
 
 
+def nominal_logs(robot, log, nominal=None, nominal_until=None) -> list:
+    """The fault-free data as logs of the robot's joints: the ``nominal`` log(s), or the
+    part of ``log`` up to ``nominal_until`` [s]."""
+    if nominal is not None:
+        many = isinstance(nominal, (list, tuple))
+        return [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
+    log = _as_log(log, robot)
+    until = check_number("nominal_until", nominal_until, example=5.0,
+                         what="s: the log is fault-free up to this time")
+    m = np.asarray(log.t) <= until
+    return [SimpleNamespace(t=np.asarray(log.t)[m], q=np.asarray(log.q)[m],
+                            dq=np.asarray(log.dq)[m], tau=np.asarray(log.tau)[m],
+                            path=f"{_name(log, 'the log')} up to {until:g} s")]
+
+
 def _auto_design(robot, design, log, nominal, nominal_until, windows, t_set, t_reset, pulse):
     """The :class:`~fditk.fdi.auto.AutoDesign` of ``design``: as given, or designed on the
     nominal logs (or on the log's nominal segment)."""
@@ -365,16 +380,7 @@ def _auto_design(robot, design, log, nominal, nominal_until, windows, t_set, t_r
         return design
     if design != "auto":
         raise DetectionError(f"design must be 'auto' or an AutoDesign, got {design!r}")
-    if nominal is not None:
-        many = isinstance(nominal, (list, tuple))
-        logs = [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
-    else:
-        until = check_number("nominal_until", nominal_until, example=5.0,
-                             what="s: the log is fault-free up to this time")
-        m = np.asarray(log.t) <= until
-        logs = [SimpleNamespace(t=np.asarray(log.t)[m], q=np.asarray(log.q)[m],
-                                dq=np.asarray(log.dq)[m], tau=np.asarray(log.tau)[m],
-                                path=f"{_name(log, 'the log')} up to {until:g} s")]
+    logs = nominal_logs(robot, log, nominal, nominal_until)
     return design_detector(robot, logs, windows=windows, duration=pulse, t_set=t_set,
                            t_reset=t_reset)
 
