@@ -251,6 +251,11 @@ class FaultDetector:
             what="how far off the model is, relative"))
         self._jac = {}
 
+    def _time_constant(self) -> float:
+        """The residual's time constant ``1/K`` [s] the thresholds were set for (0.02 s if
+        unknown)."""
+        return self.thresholds.time_constant or 0.02
+
     def _jacobian_fn(self, link):
         """The contact Jacobian of ``link`` at its assumed contact point (cached)."""
         if link not in self._jac:
@@ -376,7 +381,7 @@ class FaultDetector:
                 # peak in units of the constant thresholds (adaptive ones dip and would
                 # pick the moment of a dip, not of the fault)
                 later = [a2 for a2, _, i2 in onsets if i2 not in idx and a2 > k0]
-                tau_obs = (self.thresholds.startup or 0.1) / 5.0
+                tau_obs = self._time_constant()
                 k3 = int(np.searchsorted(t, t[k0] + 3.0 * tau_obs)) + 1
                 k_cut = min([seg.stop, k3] + later)
                 sub = slice(k0, max(k_cut, k0 + 1))
@@ -410,7 +415,7 @@ class FaultDetector:
         constant of the peak ``kpk`` minus its mean over a window ending three time
         constants before the first crossing ``start`` (the fault began up to that long
         before the residual crossed; the model's slowly varying error of the moment is what
-        the baseline removes); the time constant is ``1/K`` = the start-up / 5 (0.02 s if
+        the baseline removes); the time constant is the thresholds' ``1/K`` (0.02 s if
         unknown).  ``s`` per joint the spread of that same difference (same windows, same
         lag) over the log's ``quiet`` samples (no joint in a fault state nor within 5/K of
         one; a boolean ``(n,)`` array, or its :func:`_running_sums`): the model's error at the event's time scale, measured on the log itself (the
@@ -421,7 +426,7 @@ class FaultDetector:
         and the model's error with it, by up to that much (``|mean thr_t(peak) - mean
         thr_t(baseline)| / margin``, added in quadrature)."""
         n, nv = r.shape
-        tau_obs = (self.thresholds.startup or 0.1) / 5.0
+        tau_obs = self._time_constant()
         dt = float(np.median(np.diff(t))) if n > 1 else 1.0
         m = max(int(round(0.5 * tau_obs / dt)), 0)
         p0, p1 = max(kpk - m, 0), min(kpk + m + 1, n)

@@ -173,6 +173,9 @@ class Thresholds:
         Relative actuator torque resolution the floor assumes.
     startup : float or None
         Seconds of observer start-up excluded at the start of the nominal data.
+    time_constant : float or None
+        The residual's time constant ``1/K`` [s] (of the slowest joint; for the
+        second-order observer ``2/min(K, K2)``).
     """
 
     values: dict
@@ -196,6 +199,7 @@ class Thresholds:
     reset_ratio: float | None = None
     cusum: dict | None = None
     noise: dict | None = None
+    time_constant: float | None = None
 
     def array(self, joints) -> np.ndarray:
         """``(len(joints),)`` array of the thresholds of ``joints``, N m (the constant part)."""
@@ -501,6 +505,7 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
                       else {j: float(v) for j, v in zip(joints, scale)},
                       resolution=None if scale is None else float(resolution),
                       startup=float(need["startup"]), adaptive=coefs,
+                      time_constant=(1.0 / _kmin(gain)) if _kmin(gain) else None,
                       feature_gain=gains if adaptive else None, spike_window=spike_window,
                       reset_ratio=reset_ratio, noise=noise)
     if adaptive:
