@@ -186,27 +186,7 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                                                    o["compensate"], o["adaptive"])
         cusum, spike_window, reset_ratio, margin = (o["cusum"], o["spike_window"],
                                                     o["reset_ratio"], o["margin"])
-    if rule not in ("peak", "quantile"):
-        raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
-    check_number("margin", margin, low=0.0, low_open=True, example=1.5,
-                 what="the factor on the fault-free residual")
-    # q is checked whatever the rule: no NaN anywhere
-    check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True, example=0.999,
-                 what="the quantile of |r|; for q=1 use the peak rule")
-    if collision_factor is not None:
-        check_number("collision_factor", collision_factor, low=1.0, example=3.0,
-                     what="the collision level in multiples of the contact level, which it "
-                          "cannot lie below")
-    check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
-                 example=TORQUE_RESOLUTION, what="the actuators' relative torque resolution")
-    if compensate not in (True, False, "table", "regressor"):
-        raise DetectionError(f"compensate must be True, False or 'table' or 'regressor' (True: "
-                             f"each joint's own terms, 'table': a table over the state, "
-                             f"'regressor': the robot's inertial-parameter regressor), got "
-                             f"{compensate!r}")
-    if compensate == "table" and nominal is None:
-        raise DetectionError("compensate='table' needs at least two nominal logs "
-                             "(nominal=[FILE, FILE, ...]), not nominal_until")
+    _check_options(rule, margin, q, collision_factor, resolution, compensate, nominal)
     shown = nominal_until                 # as given, for messages
     if nominal_until is not None:
         nominal_until = check_number("nominal_until", nominal_until, example=5.0,
@@ -222,52 +202,9 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     log = _as_log(log, robot)
     name = _name(log, "the log")
     if nominal_until is not None:
-        t = log.t
-        least = t[0] + need["startup"] + need["span"]
-        if len(t) > need["samples"]:
-            least = max(least, t[min(len(t) - 1, int(np.searchsorted(
-                t, t[0] + need["startup"] - 1e-12)) + need["samples"] - 1)])
-        fix = (f"give nominal_until={least:.6g} or more, up to the first fault (it must end "
-               f"before the log's last sample, {t[-1]:.6g} s), or a separate fault-free log "
-               "(nominal=FILE)")
-        if least >= t[-1]:
-            least_log = need["startup"] + need["span"]
-            fix = (f"the log is too short to hold fault-free data and a fault: give a "
-                   f"separate fault-free log (nominal=FILE) of at least {least_log:.3g} s")
-        if nominal_until >= t[-1]:
-            raise DetectionError(
-                f"nominal_until={shown} lies at or past the end of {name}, which "
-                f"spans {_span(t)}: the thresholds would be set on the whole log, faults "
-                f"included, and nothing would be left to monitor; {fix}")
-        m = t <= nominal_until
-        after = int(np.sum(m & (t >= t[0] + need["startup"] - 1e-12)))
-        if nominal_until < least - 1e-9:
-            raise DetectionError(
-                f"nominal_until={shown}: only {int(m.sum())} samples of {name} lie "
-                f"before it ({_span(t)} in all), {after} after the observer's start-up "
-                f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
-                f"out); too short to calibrate: the thresholds need at least "
-                f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
-                f"{need['samples']} samples of fault-free data after it; {fix}")
+        _check_nominal_until(log, nominal_until, shown, need)
     else:
-        many = isinstance(nominal, (list, tuple))
-        nlogs = [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
-        if not nlogs:
-            raise DetectionError("nominal: give at least one fault-free log")
-        for nlog in nlogs:
-            tn = nlog.t
-            after = tn[tn >= tn[0] + need["startup"] - 1e-12]
-            if (not many and (after.size < need["samples"] or after.size == 0
-                              or after[-1] - after[0] < need["span"] - 1e-9)) or after.size < 2:
-                raise DetectionError(
-                    f"nominal={_name(nlog, '<log object>')}: the fault-free log spans "
-                    f"{_span(tn)} ({tn.size} samples), {after.size} samples after the "
-                    f"observer's start-up (the first {need['startup']:.3g} s = "
-                    f"{STARTUP_TIME_CONSTANTS:g}/K, left out); too short to calibrate: the "
-                    f"thresholds need at least {need['span']:.3g} s "
-                    f"({CALIBRATION_TIME_CONSTANTS:g}/K) and {need['samples']} samples "
-                    f"after it; give a fault-free log of at least "
-                    f"{need['startup'] + need['span']:.3g} s")
+        nlogs = _checked_nominal_logs(robot, nominal, need)
     r_raw = None
     if filter_gain is not None:
         r_raw = gen.residual.run(log.t, log.q, log.dq, log.tau)
@@ -383,6 +320,88 @@ def _auto_design(robot, design, log, nominal, nominal_until, windows, t_set, t_r
     logs = nominal_logs(robot, log, nominal, nominal_until)
     return design_detector(robot, logs, windows=windows, duration=pulse, t_set=t_set,
                            t_reset=t_reset)
+
+
+def _check_options(rule, margin, q, collision_factor, resolution, compensate, nominal):
+    """Every threshold option in its range (the message gives the range)."""
+    if rule not in ("peak", "quantile"):
+        raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
+    check_number("margin", margin, low=0.0, low_open=True, example=1.5,
+                 what="the factor on the fault-free residual")
+    # q is checked whatever the rule: no NaN anywhere
+    check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True, example=0.999,
+                 what="the quantile of |r|; for q=1 use the peak rule")
+    if collision_factor is not None:
+        check_number("collision_factor", collision_factor, low=1.0, example=3.0,
+                     what="the collision level in multiples of the contact level, which it "
+                          "cannot lie below")
+    check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
+                 example=TORQUE_RESOLUTION, what="the actuators' relative torque resolution")
+    if compensate not in (True, False, "table", "regressor"):
+        raise DetectionError(f"compensate must be True, False or 'table' or 'regressor' (True: "
+                             f"each joint's own terms, 'table': a table over the state, "
+                             f"'regressor': the robot's inertial-parameter regressor), got "
+                             f"{compensate!r}")
+    if compensate == "table" and nominal is None:
+        raise DetectionError("compensate='table' needs at least two nominal logs "
+                             "(nominal=[FILE, FILE, ...]), not nominal_until")
+
+
+def _check_nominal_until(log, nominal_until, shown, need):
+    """``nominal_until`` inside the log and leaving enough fault-free data after the
+    observer's start-up (the message gives the log's span and what would work)."""
+    name = _name(log, "the log")
+    t = log.t
+    least = t[0] + need["startup"] + need["span"]
+    if len(t) > need["samples"]:
+        least = max(least, t[min(len(t) - 1, int(np.searchsorted(
+            t, t[0] + need["startup"] - 1e-12)) + need["samples"] - 1)])
+    fix = (f"give nominal_until={least:.6g} or more, up to the first fault (it must end "
+           f"before the log's last sample, {t[-1]:.6g} s), or a separate fault-free log "
+           "(nominal=FILE)")
+    if least >= t[-1]:
+        least_log = need["startup"] + need["span"]
+        fix = (f"the log is too short to hold fault-free data and a fault: give a "
+               f"separate fault-free log (nominal=FILE) of at least {least_log:.3g} s")
+    if nominal_until >= t[-1]:
+        raise DetectionError(
+            f"nominal_until={shown} lies at or past the end of {name}, which "
+            f"spans {_span(t)}: the thresholds would be set on the whole log, faults "
+            f"included, and nothing would be left to monitor; {fix}")
+    m = t <= nominal_until
+    after = int(np.sum(m & (t >= t[0] + need["startup"] - 1e-12)))
+    if nominal_until < least - 1e-9:
+        raise DetectionError(
+            f"nominal_until={shown}: only {int(m.sum())} samples of {name} lie "
+            f"before it ({_span(t)} in all), {after} after the observer's start-up "
+            f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
+            f"out); too short to calibrate: the thresholds need at least "
+            f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
+            f"{need['samples']} samples of fault-free data after it; {fix}")
+
+
+def _checked_nominal_logs(robot, nominal, need) -> list:
+    """The nominal log(s), each long enough after the observer's start-up (one log: the
+    whole calibration span; several: at least two samples each)."""
+    many = isinstance(nominal, (list, tuple))
+    nlogs = [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
+    if not nlogs:
+        raise DetectionError("nominal: give at least one fault-free log")
+    for nlog in nlogs:
+        tn = nlog.t
+        after = tn[tn >= tn[0] + need["startup"] - 1e-12]
+        if (not many and (after.size < need["samples"] or after.size == 0
+                          or after[-1] - after[0] < need["span"] - 1e-9)) or after.size < 2:
+            raise DetectionError(
+                f"nominal={_name(nlog, '<log object>')}: the fault-free log spans "
+                f"{_span(tn)} ({tn.size} samples), {after.size} samples after the "
+                f"observer's start-up (the first {need['startup']:.3g} s = "
+                f"{STARTUP_TIME_CONSTANTS:g}/K, left out); too short to calibrate: the "
+                f"thresholds need at least {need['span']:.3g} s "
+                f"({CALIBRATION_TIME_CONSTANTS:g}/K) and {need['samples']} samples "
+                f"after it; give a fault-free log of at least "
+                f"{need['startup'] + need['span']:.3g} s")
+    return nlogs
 
 
 def _learn_model_error(robot, gen, compensate, log, own=None, nlogs=(), nominal_parts=()):
