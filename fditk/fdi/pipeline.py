@@ -200,7 +200,6 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     bw = _bandwidth(gen)
     need = nominal_requirements(bw)
     log = _as_log(log, robot)
-    name = _name(log, "the log")
     if nominal_until is not None:
         _check_nominal_until(log, nominal_until, shown, need)
     else:
@@ -216,53 +215,14 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if bare is not None:
         gen0 = (FilteredMomentumResidual(bare, gain, filter_gain, method=method)
                 if filter_gain is not None else MomentumResidual(bare, gain, method=method))
-    dq_nom = None
-    model_error = None
-    comp = None
     if nominal_until is not None:
-        m = log.t <= nominal_until
-        t_nom, r_nom, tau_nom, dq_nom = log.t[m], r[m], log.tau[m], log.dq[m]
-        runs = None
-        if compensate:
-            keep = log.t[m] >= log.t[0] + need["startup"] - 1e-12
-            comp, rc, model_error = _learn_model_error(
-                robot, gen, compensate, log, lambda Phi: [(Phi[m], r[m], keep)])
-            r_nom = rc[0]
-            r = r - model_error
-        where = f"{name} up to t = {nominal_until:g} s"
-        r0 = gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None else None
-        nom = {"log": None, "until": float(nominal_until), "samples": int(m.sum())}
+        nd = _segment_data(robot, gen, gen0, compensate, log, r, nominal_until, need)
     else:
-        parts = []
-        for u, nlog in enumerate(nlogs):
-            keep = np.ones(nlog.t.shape, bool)
-            for a, b in (nominal_windows[u] if nominal_windows else ()):
-                keep &= ~((nlog.t >= a) & (nlog.t <= b))
-            rn = gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
-            r0n = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
-            parts.append((nlog.t, rn, nlog.tau, nlog.dq, r0n, keep, u))
-        t_nom = np.concatenate([p[0][p[5]] for p in parts])
-        r_nom = np.vstack([p[1][p[5]] for p in parts])
-        tau_nom = np.vstack([p[2][p[5]] for p in parts])
-        dq_nom = np.vstack([p[3][p[5]] for p in parts])
-        r0 = np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None
-        if compensate == "table" and len(nlogs) < 2:
-            raise DetectionError("compensate='table' needs at least two nominal logs (each "
-                                 "one's threshold is set with the table of the others)")
-        if compensate:
-            nominal_parts = [(p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
-                             for p in parts]
-            comp, rc, model_error = _learn_model_error(
-                robot, gen, compensate, log, None, nlogs, nominal_parts)
-            r_nom = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
-            r = r - model_error
-        # the start-up of each log is left out (after a left-out window the residual only
-        # decays from the fault, which the window's end margin covers)
-        runs = np.concatenate([np.full(int(p[5].sum()), p[6]) for p in parts])
-        names = [_name(x, "the nominal log") for x in nlogs]
-        where = ", ".join(names)
-        nom = {"log": names[0] if len(names) == 1 else names, "until": None,
-               "samples": int(sum(x.t.shape[0] for x in nlogs))}
+        nd = _logs_data(robot, gen, gen0, compensate, log, nlogs, nominal_windows, need)
+    comp, model_error, runs, where, nom = nd.comp, nd.model_error, nd.runs, nd.where, nd.nom
+    t_nom, r_nom, tau_nom, dq_nom, r0 = nd.t, nd.r, nd.tau, nd.dq, nd.r0
+    if model_error is not None:
+        r = r - model_error
     opts = dict(rule=rule, margin=margin, q=q, warn=False, tau=tau_nom,
                 resolution=resolution, gain=bw, dq=dq_nom, adaptive=adaptive,
                 spike_window=spike_window, runs=runs)
@@ -278,19 +238,15 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if nominal_until is not None:
         events = [e for e in events if e.start > nominal_until]
     sig = det.signals(log.t, r, log.dq, log.tau)
-    res = DetectionResult(robot.name, list(robot.joint_names), events, thr, thr0, where, nom,
-                          gain, method, t_set, t_reset, log.t, r, _name(log, ""))
-    res.r_raw = r_raw
-    res.filter_gain = None if filter_gain is None else gen.K2
-    res.thr_t = sig["thr"]
-    res.cusum_g = sig["g"]
-    res.model_error = model_error
-    res.compensation = None if comp is None else getattr(comp, "theta_", None)
-    res.compensation_kind = (None if comp is None else
-                             "state table" if compensate == "table" else
-                             "regressor" if compensate == "regressor" else "linear")
-    res.auto_design = auto
-    return res
+    return DetectionResult(
+        robot.name, list(robot.joint_names), events, thr, thr0, where, nom, gain, method,
+        t_set, t_reset, log.t, r, _name(log, ""), r_raw=r_raw,
+        filter_gain=None if filter_gain is None else gen.K2, thr_t=sig["thr"],
+        cusum_g=sig["g"], model_error=model_error,
+        compensation=None if comp is None else getattr(comp, "theta_", None),
+        compensation_kind=(None if comp is None else "state table" if compensate == "table"
+                           else "regressor" if compensate == "regressor" else "linear"),
+        auto_design=auto)
 
 
 def nominal_logs(robot, log, nominal=None, nominal_until=None) -> list:
@@ -402,6 +358,61 @@ def _checked_nominal_logs(robot, nominal, need) -> list:
                 f"after it; give a fault-free log of at least "
                 f"{need['startup'] + need['span']:.3g} s")
     return nlogs
+
+
+def _segment_data(robot, gen, gen0, compensate, log, r, nominal_until, need):
+    """The nominal data of the log's fault-free start: its ``t, r, tau, dq``, the bare
+    model's residual ``r0``, and with ``compensate`` the model's error learned on it."""
+    m = log.t <= nominal_until
+    nd = SimpleNamespace(t=log.t[m], r=r[m], tau=log.tau[m], dq=log.dq[m], runs=None,
+                         comp=None, model_error=None,
+                         where=f"{_name(log, 'the log')} up to t = {nominal_until:g} s",
+                         nom={"log": None, "until": float(nominal_until),
+                              "samples": int(m.sum())},
+                         r0=gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None
+                         else None)
+    if compensate:
+        keep = log.t[m] >= log.t[0] + need["startup"] - 1e-12
+        nd.comp, rc, nd.model_error = _learn_model_error(
+            robot, gen, compensate, log, lambda Phi: [(Phi[m], r[m], keep)])
+        nd.r = rc[0]
+    return nd
+
+
+def _logs_data(robot, gen, gen0, compensate, log, nlogs, windows, need):
+    """The nominal data of separate fault-free logs (their ``windows`` left out), as
+    :func:`_segment_data`; ``runs`` marks each sample's log (each log's start-up is left
+    out; after a left-out window the residual only decays from the fault, which the
+    window's end margin covers)."""
+    parts = []
+    for u, nlog in enumerate(nlogs):
+        keep = np.ones(nlog.t.shape, bool)
+        for a, b in (windows[u] if windows else ()):
+            keep &= ~((nlog.t >= a) & (nlog.t <= b))
+        rn = gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
+        r0n = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
+        parts.append((nlog.t, rn, nlog.tau, nlog.dq, r0n, keep, u))
+    names = [_name(x, "the nominal log") for x in nlogs]
+    nd = SimpleNamespace(
+        t=np.concatenate([p[0][p[5]] for p in parts]),
+        r=np.vstack([p[1][p[5]] for p in parts]),
+        tau=np.vstack([p[2][p[5]] for p in parts]),
+        dq=np.vstack([p[3][p[5]] for p in parts]),
+        r0=np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None,
+        runs=np.concatenate([np.full(int(p[5].sum()), p[6]) for p in parts]),
+        comp=None, model_error=None, where=", ".join(names),
+        nom={"log": names[0] if len(names) == 1 else names, "until": None,
+             "samples": int(sum(x.t.shape[0] for x in nlogs))})
+    if compensate == "table" and len(nlogs) < 2:
+        raise DetectionError("compensate='table' needs at least two nominal logs (each "
+                             "one's threshold is set with the table of the others)")
+    if compensate:
+        nominal_parts = [(p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
+                         for p in parts]
+        nd.comp, rc, nd.model_error = _learn_model_error(
+            robot, gen, compensate, log, None, nlogs, nominal_parts)
+        nd.r = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
+    return nd
 
 
 def _learn_model_error(robot, gen, compensate, log, own=None, nlogs=(), nominal_parts=()):
