@@ -80,9 +80,6 @@ class Event:
         ``"contact"`` or ``"collision"`` (with two threshold levels).
     peak_time : float or None, s
         When the residual, in threshold units, peaked.
-    candidates : list of dict or None
-        Collision candidates ranked by how well ``J_c^T F_c`` explains the residual:
-        ``{"link", "fit_error" (max misfit in threshold units), "explains"}``.
     alternatives : list of str
         Other links that explain the residual as well (the Jacobians cannot tell them
         apart on this configuration).
@@ -119,7 +116,6 @@ class Event:
     fit: float | None = None
     level: str = "contact"
     peak_time: float | None = None
-    candidates: list | None = None
     alternatives: list = field(default_factory=list)
     force_sd: list | None = None
     via: str = "threshold"
@@ -156,6 +152,17 @@ class Event:
         if links:
             parts.append("collision on " + " or ".join(links))
         return " or ".join(parts)
+
+    @property
+    def candidates(self) -> list | None:
+        """The collision hypotheses, best first: ``{"link", "fit_error" (largest misfit in
+        threshold units), "explains", "log_evidence"}`` (None when the event was not
+        classified)."""
+        if self.hypotheses is None:
+            return None
+        return [{"link": h["link"], "fit_error": h["fit_error"], "explains": h["explains"],
+                 "log_evidence": h["log_evidence"]}
+                for h in self.hypotheses if h["kind"] == "collision"]
 
     @property
     def link_text(self) -> str | None:
@@ -243,6 +250,11 @@ class FaultDetector:
             "relative_error", relative_error, low=0.0, example=0.15,
             what="how far off the model is, relative"))
         self._jac = {}
+
+    def _time_constant(self) -> float:
+        """The residual's time constant ``1/K`` [s] the thresholds were set for (0.02 s if
+        unknown)."""
+        return self.thresholds.time_constant or 0.02
 
     def _jacobian_fn(self, link):
         """The contact Jacobian of ``link`` at its assumed contact point (cached)."""
@@ -369,7 +381,7 @@ class FaultDetector:
                 # peak in units of the constant thresholds (adaptive ones dip and would
                 # pick the moment of a dip, not of the fault)
                 later = [a2 for a2, _, i2 in onsets if i2 not in idx and a2 > k0]
-                tau_obs = (self.thresholds.startup or 0.1) / 5.0
+                tau_obs = self._time_constant()
                 k3 = int(np.searchsorted(t, t[k0] + 3.0 * tau_obs)) + 1
                 k_cut = min([seg.stop, k3] + later)
                 sub = slice(k0, max(k_cut, k0 + 1))
@@ -403,7 +415,7 @@ class FaultDetector:
         constant of the peak ``kpk`` minus its mean over a window ending three time
         constants before the first crossing ``start`` (the fault began up to that long
         before the residual crossed; the model's slowly varying error of the moment is what
-        the baseline removes); the time constant is ``1/K`` = the start-up / 5 (0.02 s if
+        the baseline removes); the time constant is the thresholds' ``1/K`` (0.02 s if
         unknown).  ``s`` per joint the spread of that same difference (same windows, same
         lag) over the log's ``quiet`` samples (no joint in a fault state nor within 5/K of
         one; a boolean ``(n,)`` array, or its :func:`_running_sums`): the model's error at the event's time scale, measured on the log itself (the
@@ -414,7 +426,7 @@ class FaultDetector:
         and the model's error with it, by up to that much (``|mean thr_t(peak) - mean
         thr_t(baseline)| / margin``, added in quadrature)."""
         n, nv = r.shape
-        tau_obs = (self.thresholds.startup or 0.1) / 5.0
+        tau_obs = self._time_constant()
         dt = float(np.median(np.diff(t))) if n > 1 else 1.0
         m = max(int(round(0.5 * tau_obs / dt)), 0)
         p0, p1 = max(kpk - m, 0), min(kpk + m + 1, n)
@@ -544,9 +556,6 @@ class FaultDetector:
         colls = [h for h in hyps if h["kind"] == "collision"]
         # collision candidates, ranked by evidence among those that explain the residual
         colls_rank = sorted(colls, key=lambda h: (not h["explains"], -h["log_evidence"]))
-        ev.candidates = [{"link": h["link"], "fit_error": h["fit_error"],
-                          "explains": h["explains"], "log_evidence": h["log_evidence"]}
-                         for h in colls_rank]
         if plausible:
             chosen = plausible[0]
         elif len(idx) == 1:

@@ -52,7 +52,8 @@ def _as_log(log, robot, what="log"):
                              "robot.joint_names)")
     # degrees, or another unit, in any log: the same check as for a file
     check_positions(robot, log if isinstance(log, RobotLog) else SimpleNamespace(
-        joints=robot.joint_names, q=np.asarray(log.q, float), path=_name(log, what)))
+        joints=robot.joint_names, q=np.asarray(log.q, float), t=np.asarray(log.t, float),
+        dq=np.asarray(log.dq, float), path=_name(log, what)))
     if len(log.t) == 0:
         raise DetectionError(f"{what} {_name(log, '')} holds no samples".replace("  ", " "))
     return log
@@ -74,7 +75,7 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                adaptive: bool = False, spike_window: int = 1,
                reset_ratio: float | None = None, cusum: bool = False,
                cusum_drift: float = 0.3, nominal_windows=None,
-               compensate: bool = False) -> DetectionResult:
+               compensate: bool = False, design=None, pulse: float = 0.3) -> DetectionResult:
     """Thresholds from fault-free data, then the events of a log.
 
     The residual of ``robot`` (with its effects) runs on the log; thresholds come from
@@ -138,6 +139,16 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         regressor, rotor inertia, friction, offset, actuator gain);
         ``"table"``: a table over the state
         (:class:`~fditk.fdi.compensation.StateErrorTable`, two or more ``nominal`` logs).
+    design : "auto" or AutoDesign, optional
+        ``"auto"``: the detector is designed on the nominal data
+        (:func:`~fditk.fdi.auto.design_detector`: leave-one-log-out, or over blocks of the
+        nominal segment, the design with the smallest minimum detectable ``pulse`` s pulse
+        at <= 1 false alarm/min held out); its ``gain``, ``filter_gain``, ``compensate``,
+        ``adaptive``, ``cusum``, ``spike_window``, ``reset_ratio`` and ``margin`` replace
+        the arguments of those names.  An :class:`~fditk.fdi.auto.AutoDesign`: its options.
+        ``DetectionResult.auto_design`` holds it.
+    pulse : float, s
+        The pulse ``design="auto"`` is chosen for (default 0.3).
 
     Returns
     -------
@@ -165,6 +176,110 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                              "of the log) and nominal (a fault-free log) for the thresholds")
     # every parameter before any computation
     t_set, t_reset = check_filter_times(t_set, t_reset)
+    auto = None
+    if design is not None:
+        log = _as_log(log, robot)
+        auto = _auto_design(robot, design, log, nominal, nominal_until, nominal_windows,
+                            t_set, t_reset, pulse)
+        o = auto.options
+        gain, filter_gain, compensate, adaptive = (o["gain"], o["filter_gain"],
+                                                   o["compensate"], o["adaptive"])
+        cusum, spike_window, reset_ratio, margin = (o["cusum"], o["spike_window"],
+                                                    o["reset_ratio"], o["margin"])
+    _check_options(rule, margin, q, collision_factor, resolution, compensate, nominal)
+    shown = nominal_until                 # as given, for messages
+    if nominal_until is not None:
+        nominal_until = check_number("nominal_until", nominal_until, example=5.0,
+                                     what="s: the log is fault-free up to this time")
+    if filter_gain is not None:
+        from fditk.residuals.filtered import FilteredMomentumResidual
+
+        gen = FilteredMomentumResidual(robot, gain, filter_gain, method=method)
+    else:
+        gen = MomentumResidual(robot, gain, method=method)
+    bw = _bandwidth(gen)
+    need = nominal_requirements(bw)
+    log = _as_log(log, robot)
+    if nominal_until is not None:
+        _check_nominal_until(log, nominal_until, shown, need)
+    else:
+        nlogs = _checked_nominal_logs(robot, nominal, need)
+    r_raw = None
+    if filter_gain is not None:
+        r_raw = gen.residual.run(log.t, log.q, log.dq, log.tau)
+        r = gen.filter(np.asarray(log.t, float), r_raw)
+    else:
+        r = gen.run(log.t, log.q, log.dq, log.tau)
+    bare = robot.without_effects() if robot.effects else None
+    gen0 = None
+    if bare is not None:
+        gen0 = (FilteredMomentumResidual(bare, gain, filter_gain, method=method)
+                if filter_gain is not None else MomentumResidual(bare, gain, method=method))
+    if nominal_until is not None:
+        nd = _segment_data(robot, gen, gen0, compensate, log, r, nominal_until, need)
+    else:
+        nd = _logs_data(robot, gen, gen0, compensate, log, nlogs, nominal_windows, need)
+    comp, model_error, runs, where, nom = nd.comp, nd.model_error, nd.runs, nd.where, nd.nom
+    t_nom, r_nom, tau_nom, dq_nom, r0 = nd.t, nd.r, nd.tau, nd.dq, nd.r0
+    if model_error is not None:
+        r = r - model_error
+    opts = dict(rule=rule, margin=margin, q=q, warn=False, tau=tau_nom,
+                resolution=resolution, gain=bw, dq=dq_nom, adaptive=adaptive,
+                spike_window=spike_window, runs=runs)
+    thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names,
+                               collision_factor=collision_factor, reset_ratio=reset_ratio,
+                               cusum=cusum, cusum_drift=cusum_drift, **opts)
+    if thr.suspicious:                  # warned here, to point at the caller's line
+        warnings.warn(suspicious_message(thr.suspicious), NominalDataWarning, stacklevel=2)
+    thr0 = (calibrate_thresholds(t_nom, r0, robot.joint_names, **opts)
+            if r0 is not None else None)
+    det = FaultDetector(robot, thr, t_set=t_set, t_reset=t_reset)
+    events = det.detect(log.t, r, log.q, log.dq, log.tau)
+    if nominal_until is not None:
+        events = [e for e in events if e.start > nominal_until]
+    sig = det.signals(log.t, r, log.dq, log.tau)
+    return DetectionResult(
+        robot.name, list(robot.joint_names), events, thr, thr0, where, nom, gain, method,
+        t_set, t_reset, log.t, r, _name(log, ""), r_raw=r_raw,
+        filter_gain=None if filter_gain is None else gen.K2, thr_t=sig["thr"],
+        cusum_g=sig["g"], model_error=model_error,
+        compensation=None if comp is None else getattr(comp, "theta_", None),
+        compensation_kind=(None if comp is None else "state table" if compensate == "table"
+                           else "regressor" if compensate == "regressor" else "linear"),
+        auto_design=auto)
+
+
+def nominal_logs(robot, log, nominal=None, nominal_until=None) -> list:
+    """The fault-free data as logs of the robot's joints: the ``nominal`` log(s), or the
+    part of ``log`` up to ``nominal_until`` [s]."""
+    if nominal is not None:
+        many = isinstance(nominal, (list, tuple))
+        return [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
+    log = _as_log(log, robot)
+    until = check_number("nominal_until", nominal_until, example=5.0,
+                         what="s: the log is fault-free up to this time")
+    m = np.asarray(log.t) <= until
+    return [SimpleNamespace(t=np.asarray(log.t)[m], q=np.asarray(log.q)[m],
+                            dq=np.asarray(log.dq)[m], tau=np.asarray(log.tau)[m],
+                            path=f"{_name(log, 'the log')} up to {until:g} s")]
+
+
+def _auto_design(robot, design, log, nominal, nominal_until, windows, t_set, t_reset, pulse):
+    """The :class:`~fditk.fdi.auto.AutoDesign` of ``design``: as given, or designed on the
+    nominal logs (or on the log's nominal segment)."""
+    from fditk.fdi.auto import AutoDesign, design_detector
+
+    if isinstance(design, AutoDesign):
+        return design
+    if design != "auto":
+        raise DetectionError(f"design must be 'auto' or an AutoDesign, got {design!r}")
+    logs = nominal_logs(robot, log, nominal, nominal_until)
+    return design_detector(robot, logs, windows=windows, duration=pulse, t_set=t_set,
+                           t_reset=t_reset)
+
+
+def _check_options(rule, margin, q, collision_factor, resolution, compensate, nominal):
+    """Every threshold option in its range (the message gives the range)."""
     if rule not in ("peak", "quantile"):
         raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
     check_number("margin", margin, low=0.0, low_open=True, example=1.5,
@@ -186,182 +301,139 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if compensate == "table" and nominal is None:
         raise DetectionError("compensate='table' needs at least two nominal logs "
                              "(nominal=[FILE, FILE, ...]), not nominal_until")
-    shown = nominal_until                 # as given, for messages
-    if nominal_until is not None:
-        nominal_until = check_number("nominal_until", nominal_until, example=5.0,
-                                     what="s: the log is fault-free up to this time")
-    if filter_gain is not None:
-        from fditk.residuals.filtered import FilteredMomentumResidual
 
-        gen = FilteredMomentumResidual(robot, gain, filter_gain, method=method)
-    else:
-        gen = MomentumResidual(robot, gain, method=method)
-    bw = _bandwidth(gen)
-    need = nominal_requirements(bw)
-    log = _as_log(log, robot)
+
+def _check_nominal_until(log, nominal_until, shown, need):
+    """``nominal_until`` inside the log and leaving enough fault-free data after the
+    observer's start-up (the message gives the log's span and what would work)."""
     name = _name(log, "the log")
-    if nominal_until is not None:
-        t = log.t
-        least = t[0] + need["startup"] + need["span"]
-        if len(t) > need["samples"]:
-            least = max(least, t[min(len(t) - 1, int(np.searchsorted(
-                t, t[0] + need["startup"] - 1e-12)) + need["samples"] - 1)])
-        fix = (f"give nominal_until={least:.6g} or more, up to the first fault (it must end "
-               f"before the log's last sample, {t[-1]:.6g} s), or a separate fault-free log "
-               "(nominal=FILE)")
-        if least >= t[-1]:
-            least_log = need["startup"] + need["span"]
-            fix = (f"the log is too short to hold fault-free data and a fault: give a "
-                   f"separate fault-free log (nominal=FILE) of at least {least_log:.3g} s")
-        if nominal_until >= t[-1]:
+    t = log.t
+    least = t[0] + need["startup"] + need["span"]
+    if len(t) > need["samples"]:
+        least = max(least, t[min(len(t) - 1, int(np.searchsorted(
+            t, t[0] + need["startup"] - 1e-12)) + need["samples"] - 1)])
+    fix = (f"give nominal_until={least:.6g} or more, up to the first fault (it must end "
+           f"before the log's last sample, {t[-1]:.6g} s), or a separate fault-free log "
+           "(nominal=FILE)")
+    if least >= t[-1]:
+        least_log = need["startup"] + need["span"]
+        fix = (f"the log is too short to hold fault-free data and a fault: give a "
+               f"separate fault-free log (nominal=FILE) of at least {least_log:.3g} s")
+    if nominal_until >= t[-1]:
+        raise DetectionError(
+            f"nominal_until={shown} lies at or past the end of {name}, which "
+            f"spans {_span(t)}: the thresholds would be set on the whole log, faults "
+            f"included, and nothing would be left to monitor; {fix}")
+    m = t <= nominal_until
+    after = int(np.sum(m & (t >= t[0] + need["startup"] - 1e-12)))
+    if nominal_until < least - 1e-9:
+        raise DetectionError(
+            f"nominal_until={shown}: only {int(m.sum())} samples of {name} lie "
+            f"before it ({_span(t)} in all), {after} after the observer's start-up "
+            f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
+            f"out); too short to calibrate: the thresholds need at least "
+            f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
+            f"{need['samples']} samples of fault-free data after it; {fix}")
+
+
+def _checked_nominal_logs(robot, nominal, need) -> list:
+    """The nominal log(s), each long enough after the observer's start-up (one log: the
+    whole calibration span; several: at least two samples each)."""
+    many = isinstance(nominal, (list, tuple))
+    nlogs = [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
+    if not nlogs:
+        raise DetectionError("nominal: give at least one fault-free log")
+    for nlog in nlogs:
+        tn = nlog.t
+        after = tn[tn >= tn[0] + need["startup"] - 1e-12]
+        if (not many and (after.size < need["samples"] or after.size == 0
+                          or after[-1] - after[0] < need["span"] - 1e-9)) or after.size < 2:
             raise DetectionError(
-                f"nominal_until={shown} lies at or past the end of {name}, which "
-                f"spans {_span(t)}: the thresholds would be set on the whole log, faults "
-                f"included, and nothing would be left to monitor; {fix}")
-        m = t <= nominal_until
-        after = int(np.sum(m & (t >= t[0] + need["startup"] - 1e-12)))
-        if nominal_until < least - 1e-9:
-            raise DetectionError(
-                f"nominal_until={shown}: only {int(m.sum())} samples of {name} lie "
-                f"before it ({_span(t)} in all), {after} after the observer's start-up "
-                f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
-                f"out); too short to calibrate: the thresholds need at least "
-                f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
-                f"{need['samples']} samples of fault-free data after it; {fix}")
-    else:
-        many = isinstance(nominal, (list, tuple))
-        nlogs = [_as_log(x, robot, "nominal log") for x in (nominal if many else [nominal])]
-        if not nlogs:
-            raise DetectionError("nominal: give at least one fault-free log")
-        for nlog in nlogs:
-            tn = nlog.t
-            after = tn[tn >= tn[0] + need["startup"] - 1e-12]
-            if (not many and (after.size < need["samples"] or after.size == 0
-                              or after[-1] - after[0] < need["span"] - 1e-9)) or after.size < 2:
-                raise DetectionError(
-                    f"nominal={_name(nlog, '<log object>')}: the fault-free log spans "
-                    f"{_span(tn)} ({tn.size} samples), {after.size} samples after the "
-                    f"observer's start-up (the first {need['startup']:.3g} s = "
-                    f"{STARTUP_TIME_CONSTANTS:g}/K, left out); too short to calibrate: the "
-                    f"thresholds need at least {need['span']:.3g} s "
-                    f"({CALIBRATION_TIME_CONSTANTS:g}/K) and {need['samples']} samples "
-                    f"after it; give a fault-free log of at least "
-                    f"{need['startup'] + need['span']:.3g} s")
-    r_raw = None
-    if filter_gain is not None:
-        r_raw = gen.residual.run(log.t, log.q, log.dq, log.tau)
-        r = gen.filter(np.asarray(log.t, float), r_raw)
-    else:
-        r = gen.run(log.t, log.q, log.dq, log.tau)
-    bare = robot.without_effects() if robot.effects else None
-    gen0 = None
-    if bare is not None:
-        gen0 = (FilteredMomentumResidual(bare, gain, filter_gain, method=method)
-                if filter_gain is not None else MomentumResidual(bare, gain, method=method))
-    dq_nom = None
-    model_error = None
-    comp = None
-    if nominal_until is not None:
-        m = log.t <= nominal_until
-        t_nom, r_nom, tau_nom, dq_nom = log.t[m], r[m], log.tau[m], log.dq[m]
-        runs = None
-        if compensate:
-            from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
+                f"nominal={_name(nlog, '<log object>')}: the fault-free log spans "
+                f"{_span(tn)} ({tn.size} samples), {after.size} samples after the "
+                f"observer's start-up (the first {need['startup']:.3g} s = "
+                f"{STARTUP_TIME_CONSTANTS:g}/K, left out); too short to calibrate: the "
+                f"thresholds need at least {need['span']:.3g} s "
+                f"({CALIBRATION_TIME_CONSTANTS:g}/K) and {need['samples']} samples "
+                f"after it; give a fault-free log of at least "
+                f"{need['startup'] + need['span']:.3g} s")
+    return nlogs
 
-            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None), terms=(
-                "regressor" if compensate == "regressor" else "joint"))
-            Phi = comp.regressors(log.t, log.q, log.dq, log.tau)
-            keep = log.t[m] >= log.t[0] + need["startup"] - 1e-12
-            part = (Phi[m], r[m], keep)
-            r_nom = cross_fitted(comp, [part])[0]
-            comp.fit([part])
-            model_error = comp.predict(Phi)
-            r = r - model_error
-        where = f"{name} up to t = {nominal_until:g} s"
-        r0 = gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None else None
-        nom = {"log": None, "until": float(nominal_until), "samples": int(m.sum())}
+
+def _segment_data(robot, gen, gen0, compensate, log, r, nominal_until, need):
+    """The nominal data of the log's fault-free start: its ``t, r, tau, dq``, the bare
+    model's residual ``r0``, and with ``compensate`` the model's error learned on it."""
+    m = log.t <= nominal_until
+    nd = SimpleNamespace(t=log.t[m], r=r[m], tau=log.tau[m], dq=log.dq[m], runs=None,
+                         comp=None, model_error=None,
+                         where=f"{_name(log, 'the log')} up to t = {nominal_until:g} s",
+                         nom={"log": None, "until": float(nominal_until),
+                              "samples": int(m.sum())},
+                         r0=gen0.run(log.t, log.q, log.dq, log.tau)[m] if gen0 is not None
+                         else None)
+    if compensate:
+        keep = log.t[m] >= log.t[0] + need["startup"] - 1e-12
+        nd.comp, rc, nd.model_error = _learn_model_error(
+            robot, gen, compensate, log, lambda Phi: [(Phi[m], r[m], keep)])
+        nd.r = rc[0]
+    return nd
+
+
+def _logs_data(robot, gen, gen0, compensate, log, nlogs, windows, need):
+    """The nominal data of separate fault-free logs (their ``windows`` left out), as
+    :func:`_segment_data`; ``runs`` marks each sample's log (each log's start-up is left
+    out; after a left-out window the residual only decays from the fault, which the
+    window's end margin covers)."""
+    parts = []
+    for u, nlog in enumerate(nlogs):
+        keep = np.ones(nlog.t.shape, bool)
+        for a, b in (windows[u] if windows else ()):
+            keep &= ~((nlog.t >= a) & (nlog.t <= b))
+        rn = gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
+        r0n = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
+        parts.append((nlog.t, rn, nlog.tau, nlog.dq, r0n, keep, u))
+    names = [_name(x, "the nominal log") for x in nlogs]
+    nd = SimpleNamespace(
+        t=np.concatenate([p[0][p[5]] for p in parts]),
+        r=np.vstack([p[1][p[5]] for p in parts]),
+        tau=np.vstack([p[2][p[5]] for p in parts]),
+        dq=np.vstack([p[3][p[5]] for p in parts]),
+        r0=np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None,
+        runs=np.concatenate([np.full(int(p[5].sum()), p[6]) for p in parts]),
+        comp=None, model_error=None, where=", ".join(names),
+        nom={"log": names[0] if len(names) == 1 else names, "until": None,
+             "samples": int(sum(x.t.shape[0] for x in nlogs))})
+    if compensate == "table" and len(nlogs) < 2:
+        raise DetectionError("compensate='table' needs at least two nominal logs (each "
+                             "one's threshold is set with the table of the others)")
+    if compensate:
+        nominal_parts = [(p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
+                         for p in parts]
+        nd.comp, rc, nd.model_error = _learn_model_error(
+            robot, gen, compensate, log, None, nlogs, nominal_parts)
+        nd.r = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
+    return nd
+
+
+def _learn_model_error(robot, gen, compensate, log, own=None, nlogs=(), nominal_parts=()):
+    """The model's error learned on the nominal data (:mod:`fditk.fdi.compensation`):
+    ``(model, held-out nominal residuals, the error predicted on the log)``.
+
+    The nominal data are the log's own segment (``own(features of the log)`` gives its
+    parts) or the logs ``nlogs`` with ``nominal_parts`` ``(r, keep)`` each; each nominal
+    part's residual is predicted by a model fitted on the others."""
+    from fditk.fdi.compensation import compensation_learner, held_out_errors
+
+    features, new = compensation_learner(robot, compensate, gen.K, getattr(gen, "K2", None))
+    F_log = features(log.t, log.q, log.dq, log.tau)
+    if own is not None:
+        cparts = own(F_log)
     else:
-        parts = []
-        for u, nlog in enumerate(nlogs):
-            keep = np.ones(nlog.t.shape, bool)
-            for a, b in (nominal_windows[u] if nominal_windows else ()):
-                keep &= ~((nlog.t >= a) & (nlog.t <= b))
-            rn = gen.run(nlog.t, nlog.q, nlog.dq, nlog.tau)
-            r0n = gen0.run(nlog.t, nlog.q, nlog.dq, nlog.tau) if gen0 is not None else None
-            parts.append((nlog.t, rn, nlog.tau, nlog.dq, r0n, keep, u))
-        t_nom = np.concatenate([p[0][p[5]] for p in parts])
-        r_nom = np.vstack([p[1][p[5]] for p in parts])
-        tau_nom = np.vstack([p[2][p[5]] for p in parts])
-        dq_nom = np.vstack([p[3][p[5]] for p in parts])
-        r0 = np.vstack([p[4][p[5]] for p in parts]) if gen0 is not None else None
-        if compensate == "table" and len(nlogs) >= 2:
-            from fditk.fdi.compensation import StateErrorTable
-
-            k2 = getattr(gen, "K2", None)
-            feats = [StateErrorTable.features_of(x.t, x.q, x.dq, x.tau, gen.K, k2)
-                     for x in nlogs]
-            cparts = [(F, p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
-                      for F, p in zip(feats, parts)]
-            # each nominal log predicted from the others (its own samples would flatter it)
-            rc = [cp[1] - StateErrorTable().fit([c for v, c in enumerate(cparts) if v != u])
-                  .predict(cp[0]) for u, cp in enumerate(cparts)]
-            r_nom = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
-            comp = StateErrorTable().fit(cparts)
-            model_error = comp.predict(StateErrorTable.features_of(log.t, log.q, log.dq,
-                                                                   log.tau, gen.K, k2))
-            r = r - model_error
-        elif compensate == "table":
-            raise DetectionError("compensate='table' needs at least two nominal logs (each "
-                                 "one's threshold is set with the table of the others)")
-        elif compensate:
-            from fditk.fdi.compensation import ModelErrorCompensator, cross_fitted
-
-            comp = ModelErrorCompensator(robot, gen.K, getattr(gen, "K2", None), terms=(
-                "regressor" if compensate == "regressor" else "joint"))
-            cparts = []
-            for (tn, rn, _, _, _, keep, _), nlog in zip(parts, nlogs):
-                Phi = comp.regressors(nlog.t, nlog.q, nlog.dq, nlog.tau)
-                k2 = keep & (tn >= tn[0] + need["startup"] - 1e-12)
-                cparts.append((Phi, rn, k2))
-            rc = cross_fitted(comp, cparts)
-            r_nom = np.vstack([x[p[5]] for x, p in zip(rc, parts)])
-            comp.fit(cparts)
-            model_error = comp.predict(comp.regressors(log.t, log.q, log.dq, log.tau))
-            r = r - model_error
-        # the start-up of each log is left out (after a left-out window the residual only
-        # decays from the fault, which the window's end margin covers)
-        runs = np.concatenate([np.full(int(p[5].sum()), p[6]) for p in parts])
-        names = [_name(x, "the nominal log") for x in nlogs]
-        where = ", ".join(names)
-        nom = {"log": names[0] if len(names) == 1 else names, "until": None,
-               "samples": int(sum(x.t.shape[0] for x in nlogs))}
-    opts = dict(rule=rule, margin=margin, q=q, warn=False, tau=tau_nom,
-                resolution=resolution, gain=bw, dq=dq_nom, adaptive=adaptive,
-                spike_window=spike_window, runs=runs)
-    thr = calibrate_thresholds(t_nom, r_nom, robot.joint_names,
-                               collision_factor=collision_factor, reset_ratio=reset_ratio,
-                               cusum=cusum, cusum_drift=cusum_drift, **opts)
-    if thr.suspicious:                  # warned here, to point at the caller's line
-        warnings.warn(suspicious_message(thr.suspicious), NominalDataWarning, stacklevel=2)
-    thr0 = (calibrate_thresholds(t_nom, r0, robot.joint_names, **opts)
-            if r0 is not None else None)
-    det = FaultDetector(robot, thr, t_set=t_set, t_reset=t_reset)
-    events = det.detect(log.t, r, log.q, log.dq, log.tau)
-    if nominal_until is not None:
-        events = [e for e in events if e.start > nominal_until]
-    sig = det.signals(log.t, r, log.dq, log.tau)
-    res = DetectionResult(robot.name, list(robot.joint_names), events, thr, thr0, where, nom,
-                          gain, method, t_set, t_reset, log.t, r, _name(log, ""))
-    res.r_raw = r_raw
-    res.filter_gain = None if filter_gain is None else gen.K2
-    res.thr_t = sig["thr"]
-    res.cusum_g = sig["g"]
-    res.model_error = model_error
-    res.compensation = None if comp is None else getattr(comp, "theta_", None)
-    res.compensation_kind = (None if comp is None else
-                             "state table" if compensate == "table" else
-                             "regressor" if compensate == "regressor" else "linear")
-    return res
+        cparts = [(features(x.t, x.q, x.dq, x.tau), r, keep)
+                  for x, (r, keep) in zip(nlogs, nominal_parts)]
+    rc = held_out_errors(new, cparts)
+    model = new().fit(cparts)
+    return model, rc, model.predict(F_log)
 
 
 def _bandwidth(gen):
