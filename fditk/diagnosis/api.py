@@ -2,6 +2,7 @@
 the model file of the improved robot; and writing what it found."""
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -89,6 +90,7 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *,
     diag = Diagnosis(robot, gain=gain, method=method, candidates=cands, **options)
     diag.fit(logs, progress=progress)
     res = diag.result_
+    wall, cpu = time.perf_counter(), time.process_time()
     t = res.before.t
     bare = robot.without_effects()
     gain = res.gain
@@ -107,6 +109,9 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *,
     header = (f"written by: fditk diagnose {names}; residual RMS after [N m]: "
               + ", ".join(f"{j}={v:.4g}" for j, v in res.after.rms.items()))
     res.model_text = model_toml(improved, source, header, gain=res.gain)
+    rep = res.timings.setdefault("report", {"wall_s": 0.0, "cpu_s": 0.0})
+    rep["wall_s"] += time.perf_counter() - wall
+    rep["cpu_s"] += time.process_time() - cpu
     return res
 
 

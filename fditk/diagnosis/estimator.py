@@ -56,6 +56,7 @@ from fditk.diagnosis.selection import (
 )
 from fditk.diagnosis.signals import concatenate_logs, large_windows, lowpass
 from fditk.diagnosis.statistics import parameter_std
+from fditk.diagnosis.timing import PhaseClock
 from fditk.io import RobotLog
 from fditk.model.checks import check_positions
 from fditk.model.dynamics import SymbolicDynamics
@@ -177,6 +178,7 @@ class Diagnosis:
         -------
         self
         """
+        clock = PhaseClock()
         robot = self.robot
         if not isinstance(robot, Robot):
             raise TypeError("robot must be a fditk Robot")
@@ -220,6 +222,7 @@ class Diagnosis:
             gain, gain_choice = self.gain, {"gain": float(np.asarray(self.gain).ravel()[0]),
                                             "chosen_from_data": False,
                                             "reason": ""}
+        clock.lap("gain choice")
         gen = MomentumResidual(robot, gain, method=self.method)
         K = gen.K
         r = np.concatenate([gen.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
@@ -229,6 +232,7 @@ class Diagnosis:
 
         rms = np.sqrt(np.mean(r**2, axis=0))
         w = 1.0 / np.maximum(rms, 1e-6 * max(rms.max(), 1e-12))
+        clock.lap("residual")
         step(1, 4, "regressors")
         dyn = SymbolicDynamics(robot)
         names = list(DEFAULT_CANDIDATES if self.candidates is None else self.candidates)
@@ -242,17 +246,21 @@ class Diagnosis:
             c.band = c.cls.data_band(robot, c.joint, cat.q)
         parts = [responses(dyn, cands, lg, K, self.method) for lg in logs]
         _zero_regressors(cands, parts)
+        clock.lap("regressors")
         rf = lp(r)
         noise_w = np.sqrt(np.mean((r - rf) ** 2, axis=0)) * w   # out-of-band RMS, weighted
         per_joint = [(parts[0][i][0], np.vstack([lowpass(lg.t, pj[i][1], K)
                                                  for lg, pj in zip(logs, parts)]))
                      for i in range(robot.nv)]
+        del parts
+        clock.lap("filtering")
         bodies = []
         for c in cands:
             body = c.cls.inertial_body(robot, c.joint)
             if body is not None:
                 bodies.append(([c.cols[i] for i in body[0]], np.asarray(body[1], float)))
         problem = FitProblem(cands, per_joint, rf, w, self.folds, bodies)
+        clock.lap("gram")
         step(2, 4, "selection")
         rules = SelectionRules(self.alpha, self.consistency, self.min_fraction,
                                self.min_effect, self.collinearity, self.max_effects,
@@ -266,9 +274,11 @@ class Diagnosis:
         S, sse_nominal, self.trace_, outside = select(problem, rules, noise_w, trange * w,
                                                       start=forced)
         S, suspect = _suspect_joints(problem, S, outside, self.trace_)
+        clock.lap("selection")
         step(3, 4, "refinement")
         shapes = profile_shapes(problem, dyn, logs, S, K, self.method)
         refine_grid(problem, dyn, logs, S, K, self.method)
+        clock.lap("refinement")
 
         step(4, 4, "re-run")
         S, late = _within_domains(problem, S)
@@ -278,7 +288,9 @@ class Diagnosis:
             fix = _notes.model_correction(robot, o)
             if fix:
                 o["model_correction"] = fix
+        clock.lap("joint estimate")
         full = self._full_model(problem, dyn, logs, S, K)
+        clock.lap("full model")
         fitted, extra, proj_notes = self._estimates(problem, S, sse_nominal, full.members)
         # an effect given to check is not a missing one: the model keeps what was given
         # when the log agrees, else the estimate
@@ -291,6 +303,7 @@ class Diagnosis:
         fitted = [f for f in fitted if (f.effect.name, f.effect.joint) not in keys]
         effects = kept + [f.effect for f in fitted] + extra
         improved = robot.with_effects(*effects) if effects else robot
+        clock.lap("joint estimate")
         gen2 = MomentumResidual(improved, gain, method=self.method)
         r2 = np.concatenate([gen2.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
         if fitted and np.sum(np.mean(r2**2, axis=0)) > np.sum(np.mean(r**2, axis=0)):
@@ -302,6 +315,7 @@ class Diagnosis:
             fitted, effects, improved, r2, extra = [], [], robot, r.copy(), []
             checks = [dict(c, fits=None, note=c["note"] + " (but the fit as a whole would "
                            "make the residual larger: nothing is saved)") for c in checks]
+        clock.lap("residual after")
         fitted.sort(key=lambda f: -f.explained_fraction)
         unexcited = [{"effect": c.name, "joint": c.joint, "reason": c.unexcited}
                      for c in cands if c.unexcited and c.replaces is None]
@@ -362,6 +376,7 @@ class Diagnosis:
         self.notes_, self.unexplained_ = notes, bad
         self.unexcited_, self.outside_domain_, self.excitation_ = unexcited, outside, exc
         self.rejected_ = rejected(problem, S, sse_nominal)
+        clock.lap("report")
         self.result_ = DiagnosisResult(
             robot=robot.name, joints=list(joints), samples=int(cat.n_samples),
             duration_s=float(cat.duration), gain=float(np.asarray(gain).ravel()[0]),
@@ -374,7 +389,7 @@ class Diagnosis:
             torque_rms={j: float(v) for j, v in zip(joints, np.sqrt(np.mean(cat.tau**2,
                                                                              axis=0)))},
             corrections=list(extra), model_choice=full.to_dict(), gain_choice=gain_choice,
-            checked=checks)
+            checked=checks, timings=clock.to_dict())
         return self
 
     def _checked(self, robot):

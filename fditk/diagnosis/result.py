@@ -140,6 +140,9 @@ class DiagnosisResult:
         The effects given to be checked (``--add``): ``effect``, ``joints``, ``given``,
         ``estimated``, ``sd``, ``fits`` (None when the log did not support an estimate)
         and ``note``.
+    timings : dict
+        Where the diagnosis spent its time: ``{phase: {"wall_s", "cpu_s"}}``
+        (:mod:`~fditk.diagnosis.timing`), phases in the order they ran.
     """
 
     robot: str
@@ -171,6 +174,7 @@ class DiagnosisResult:
     model_choice: dict = field(default_factory=dict)
     gain_choice: dict = field(default_factory=dict)
     checked: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
 
     def misfits(self) -> list:
         """Where the model fails most: per joint ``(joint, rms, relative)``, the residual RMS
