@@ -72,7 +72,8 @@ def run(name, truth, fn):
     dt = time.perf_counter() - t0
     bw = [n for n in res.notes if "above its bandwidth" in n]
     share = bw[0].split("joints, ")[1].split(" %")[0] + " %" if bw else "-"
-    return (name, truth, _fmt(res), before, after, dt, len(res.outside_domain), share)
+    return (name, truth, _fmt(res), before, after, dt, len(res.outside_domain), share,
+            res.timings)
 
 
 def id_log(robot, n, rate=1000.0, seed=0, fc=1.5, fv=2.0, v_transition=0.01):
@@ -241,9 +242,13 @@ def main():
             rows.append(run(f"pendubot 01-04 -> 05, --links, gain {gain:g}", "-", fn))
     print(f"{'case':46s} | {'RSS before':>10s} | {'RSS after':>9s} | {'time [s]':>8s} | "
           "findings | above bandwidth | truth | effects found")
-    for name, truth, found, b, a, dt, nf, bw in rows:
+    for name, truth, found, b, a, dt, nf, bw, _ in rows:
         print(f"{name:46s} | {b:10.4f} | {a:9.4f} | {dt:8.1f} | {nf:8d} | {bw:>15s} | "
               f"{truth} | {found}")
+    print("\nprofile, wall / CPU seconds per phase (the last diagnosis of each case):")
+    for name, *_, tim in rows:
+        print(f"{name:46s} | " + ", ".join(f"{p} {v['wall_s']:.2f}/{v['cpu_s']:.2f}"
+                                           for p, v in tim.items()))
     targets(sizes)
 
 

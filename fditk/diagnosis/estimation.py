@@ -107,6 +107,18 @@ for _row, _coef in enumerate([
 _SVEC_EYE = np.array([1.0, 0, 1.0, 0, 0, 1.0, 0, 0, 0, 1.0])
 
 
+def _csc(M):
+    """``scipy.sparse.csc_matrix(M)`` of a dense ``M`` (the same arrays: its non-zeros by
+    column, rows ascending), built from them directly (a tenth of the time)."""
+    from scipy import sparse
+
+    nz = M.T != 0
+    indptr = np.zeros(M.shape[1] + 1, dtype=np.int32)
+    np.cumsum(nz.sum(axis=1), out=indptr[1:])
+    return sparse.csc_matrix((M.T[nz], np.nonzero(nz)[1].astype(np.int32), indptr),
+                             shape=M.shape)
+
+
 def _conic(As, bs, D, lo, hi, bodies):
     """Least squares + bounds + pseudo-inertia PSD cones, solved by Clarabel.
 
@@ -116,7 +128,6 @@ def _conic(As, bs, D, lo, hi, bodies):
     ``svec(J(base + D z)) - margin svec(1)`` in the PSD cone.
     """
     import clarabel
-    from scipy import sparse
 
     m = As.shape[0]
     P = As + 1e-10 * np.eye(m)
@@ -146,10 +157,10 @@ def _conic(As, bs, D, lo, hi, bodies):
         rows_A.append(Ab)
         rows_b.append(_SVEC @ base - _PSD_MARGIN * _SVEC_EYE)
         cones.append(clarabel.PSDTriangleConeT(4))
-    A = sparse.csc_matrix(np.vstack(rows_A))
+    A = _csc(np.vstack(rows_A))
     settings = clarabel.DefaultSettings()
     settings.verbose = False
-    solver = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(2.0 * P)), 2.0 * bs, A,
+    solver = clarabel.DefaultSolver(_csc(np.triu(2.0 * P)), 2.0 * bs, A,
                                     np.concatenate(rows_b), cones, settings)
     sol = solver.solve()
     x = np.asarray(sol.x, float)
@@ -238,6 +249,7 @@ class FitProblem:
         self.A_tot = A.sum(axis=1)          # (F, P, P): all joints
         self.b_tot = b.sum(axis=1)
         self._cos = {}
+        self._scores = {}
 
     def solve(self, cols, A, b):
         """The constrained estimate of the global columns ``cols`` from their Gram data."""
@@ -282,14 +294,26 @@ class FitProblem:
 
     def scores_folds(self, S, constrained=True):
         """Held-out SSE per fold and joint ``(folds, nv)``, train SSE per joint, theta
-        (``constrained=False``: of the plain least squares, for findings)."""
-        if not constrained:
-            lo, hi, bodies = self.lo, self.hi, self.bodies
-            self.lo, self.hi, self.bodies = np.full_like(lo, -np.inf), np.full_like(hi, np.inf), []
-            try:
-                return self.scores_folds(S)
-            finally:
-                self.lo, self.hi, self.bodies = lo, hi, bodies
+        (``constrained=False``: of the plain least squares, for findings).
+
+        Remembered per ordered set until the Gram matrices change (a diagnosis scores the
+        same sets again: the selection's current set, the rejected candidates, the
+        shares)."""
+        key = (tuple(int(k) for k in S), bool(constrained))
+        if key not in self._scores:
+            if constrained:
+                self._scores[key] = self._scores_folds(S)
+            else:
+                lo, hi, bodies = self.lo, self.hi, self.bodies
+                self.lo, self.hi = np.full_like(lo, -np.inf), np.full_like(hi, np.inf)
+                self.bodies = []
+                try:
+                    self._scores[key] = self._scores_folds(S)
+                finally:
+                    self.lo, self.hi, self.bodies = lo, hi, bodies
+        return tuple(x.copy() for x in self._scores[key])
+
+    def _scores_folds(self, S):
         cols = self.cols(S)
         F = self.folds
         if cols.size == 0:
@@ -343,3 +367,4 @@ class FitProblem:
         ids, R = self.per_joint[i]
         where = {g: j for j, g in enumerate(ids)}
         R[:, [where[g] for g in cand.cols]] = R_new
+        self._scores = {}

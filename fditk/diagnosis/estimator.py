@@ -249,9 +249,11 @@ class Diagnosis:
         clock.lap("regressors")
         rf = lp(r)
         noise_w = np.sqrt(np.mean((r - rf) ** 2, axis=0)) * w   # out-of-band RMS, weighted
-        per_joint = [(parts[0][i][0], np.vstack([lowpass(lg.t, pj[i][1], K)
-                                                 for lg, pj in zip(logs, parts)]))
-                     for i in range(robot.nv)]
+        per_joint = []
+        for i in range(robot.nv):
+            per_joint.append((parts[0][i][0], _lowpassed(logs, [pj[i][1] for pj in parts], K)))
+            for pj in parts:
+                pj[i] = None                # the unfiltered responses are no longer held
         del parts
         clock.lap("filtering")
         bodies = []
@@ -506,6 +508,18 @@ class Diagnosis:
     def summary(self) -> str:
         """Human-readable summary."""
         return self.result_.summary()
+
+
+def _lowpassed(logs, Rs, K, group=16):
+    """The responses ``Rs`` of each log low-passed and joined ``(n, m)``; one log's are
+    filtered in place, ``group`` columns at a time (each column is filtered alone: the
+    same numbers as all at once, in the memory of a few columns)."""
+    if len(logs) > 1:
+        return np.vstack([lowpass(lg.t, R, K) for lg, R in zip(logs, Rs)])
+    (lg,), (R,) = logs, Rs
+    for j in range(0, R.shape[1], group):
+        R[:, j:j + group] = lowpass(lg.t, R[:, j:j + group], K)
+    return R
 
 
 def _zero_regressors(cands, parts):

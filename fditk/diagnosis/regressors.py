@@ -15,13 +15,13 @@ import numpy as np
 
 from fditk.errors import EffectError
 from fditk.model.effects import EFFECTS
-from fditk.residuals.recursion import scan_columns
+from fditk.residuals.recursion import ColumnScan, scan_columns
 
-__all__ = ["Candidate", "build_candidates", "regressor_function", "responses",
+__all__ = ["Candidate", "build_candidates", "regressor_function", "response_function", "responses",
            "joint_responses", "eval_batch"]
 
 
-def eval_batch(f, inputs, out_shapes, chunk=2048):
+def eval_batch(f, inputs, out_shapes, chunk=256):
     """Evaluate a CasADi function on every sample: inputs ``(n, k)``, outputs ``(n, r, c)``.
 
     Uses ``Function.map`` and ``Function.buffer`` so arrays are read and written in
@@ -34,7 +34,7 @@ def eval_batch(f, inputs, out_shapes, chunk=2048):
         b = min(a + chunk, n)
         m = b - a
         if m not in cache:
-            cache[m] = f.map(m).buffer()
+            cache[m] = f.map(m, "serial").buffer()
         buf, trig = cache[m]
         ins = [np.ascontiguousarray(x[a:b], dtype=float) for x in inputs]
         # a (m, k) C-order array is the column-major (k, m) matrix CasADi expects
@@ -135,30 +135,81 @@ def regressor_function(dyn, cands):
                        ["q", "dq", "tau"], ["Pi", "Phi", "Phi_h"])
 
 
-def responses(dyn, cands, log, K, method):
+def response_function(dyn, cands, ids):
+    """CasADi function ``(q, dq, tau) -> (P, A, H)``: for each joint ``i`` the entries of
+    its row of ``(Pi, Phi, Phi_h)`` (:func:`regressor_function`) at the columns ``ids[i]``,
+    joined (only what the responses need; common subexpressions merged)."""
+    Pi, Phi, Phh = regressor_function(dyn, cands).call([dyn.q, dyn.dq, dyn.tau])
+    outs = [ca.vertcat(*[X[i, int(g)] for i in range(len(ids)) for g in ids[i]])
+            for X in (Pi, Phi, Phh)]
+    outs = ca.cse([ca.densify(x) for x in outs])
+    return ca.Function("responses", [dyn.q, dyn.dq, dyn.tau], outs,
+                       ["q", "dq", "tau"], ["P", "A", "H"])
+
+
+#: Samples of a log above which the responses run on generated C (below it the CasADi
+#: virtual machine is faster than building the library; the numbers are the same).
+COMPILE_SAMPLES = 100_000
+#: Samples per stretch of :func:`responses` (a multiple of the scan's block).
+STRETCH = 4096
+#: Samples per call of the mapped regressor (building a CasADi map costs more than
+#: linearly in its size; calling a small one often costs nothing).
+_MAP = 256
+
+
+def _response_evaluator(dyn, cands, ids, n_samples):
+    f = response_function(dyn, cands, ids)
+    if n_samples >= COMPILE_SAMPLES:
+        from fditk.codegen.build import compiled
+
+        f, = compiled([f], f"fditk_responses_{f.n_instructions()}_", warn=False)
+    return f
+
+
+def responses(dyn, cands, log, K, method, evaluator=None):
     """Per joint: ``(ids, R)``, the global column ids acting on it and their responses
-    ``R (n, len(ids))`` [N m per unit of theta]; sets each candidate's ``cols``."""
-    f = regressor_function(dyn, cands)
-    ncol = sum(c.ncols for c in cands)
+    ``R (n, len(ids))`` [N m per unit of theta]; sets each candidate's ``cols``.
+
+    Streamed: the regressors of a stretch of samples are evaluated (generated C on long
+    logs, see :data:`COMPILE_SAMPLES`) and scanned (:class:`ColumnScan`) before the next,
+    so only the responses themselves are held, never the full ``(n, nv, P)`` regressors.
+    ``evaluator``: the :func:`response_function` (or its compiled form) to use.
+    """
     k = 0
     for c in cands:
         c.cols = list(range(k, k + c.ncols))
         k += c.ncols
     nv = log.q.shape[1]
-    Pi, Phi, Phh = eval_batch(f, [log.q, log.dq, log.tau], [(nv, ncol)] * 3)
+    n = log.n_samples
     ids = [np.array([g for c in cands if i in c.joints_idx for g in c.cols], dtype=int)
            for i in range(nv)]
-    # one scan over every (joint, column) pair
-    Pc = np.concatenate([Pi[:, i, ids[i]] for i in range(nv)], axis=1)
-    Ac = np.concatenate([Phi[:, i, ids[i]] for i in range(nv)], axis=1)
-    Hc = np.concatenate([Phh[:, i, ids[i]] for i in range(nv)], axis=1)
+    f = evaluator or _response_evaluator(dyn, cands, ids, n)
+    L = sum(len(x) for x in ids)
     Kc = np.concatenate([np.full(len(ids[i]), K[i]) for i in range(nv)])
-    R = scan_columns(log.t, Pc, Ac, Hc, Kc, method)
-    out, k = [], 0
-    for i in range(nv):
-        out.append((ids[i], R[:, k:k + len(ids[i])]))
-        k += len(ids[i])
-    return out
+    scan = ColumnScan(log.t, Kc, method)
+    out = [np.empty((n, len(x))) for x in ids]
+    offs = np.concatenate([[0], np.cumsum([len(x) for x in ids])])
+    maps = {}
+    a = 0
+    while a < n:
+        b = min(n, a + STRETCH + (1 if a == 0 else 0))
+        ins = [np.ascontiguousarray(x[a:b], dtype=float) for x in (log.q, log.dq, log.tau)]
+        res = [np.empty((b - a, L)) for _ in range(3)]       # column-major (L, m)
+        for e0 in range(0, b - a, _MAP):
+            e1 = min(e0 + _MAP, b - a)
+            if e1 - e0 not in maps:
+                maps[e1 - e0] = f.map(e1 - e0, "serial").buffer()
+            buf, trig = maps[e1 - e0]
+            for i, x in enumerate(ins):
+                buf.set_arg(i, memoryview(x[e0:e1]))
+            for i, y in enumerate(res):
+                buf.set_res(i, memoryview(y[e0:e1]))
+            trig()
+        R = scan.feed(log.t[a:b], *res)
+        for i in range(nv):
+            out[i][a:b] = R[:, offs[i]:offs[i + 1]]
+        a = b
+    return [(ids[i], out[i]) for i in range(nv)]
 
 
 def joint_responses(f, log, K, method, ncols, joints):

@@ -61,7 +61,7 @@ import numpy as np
 from fditk.errors import ResidualInputError
 
 __all__ = ["METHODS", "theta_of", "update", "step_function", "update_function", "scan",
-           "scan_columns"]
+           "scan_columns", "ColumnScan"]
 
 #: The discretizations and their weight ``theta`` of the new sample.
 METHODS = {"euler": 0.0, "trapezoid": 0.5}
@@ -198,6 +198,77 @@ def scan(t, p, a, K, method: str = "trapezoid", s0=None, h=None) -> np.ndarray:
     return r
 
 
+def _blockwise(t, K, theta) -> bool:
+    """Whether every ``alpha_k`` of the log is above 0.05 (the block solution is then
+    well conditioned; else the plain loop runs)."""
+    d = np.diff(np.asarray(t, float))[:, None]
+    Ku = np.unique(np.asarray(K, float))
+    return bool(d.size == 0 or np.all((1 - (1 - theta) * d * Ku) / (1 + theta * d * Ku) > 0.05))
+
+
+class ColumnScan:
+    """The recursion (U) on many columns, fed one stretch of samples after another.
+
+    The same numbers as one :func:`scan_columns` call on the whole log: the block
+    solution starts its blocks at the same steps when every stretch but the last has a
+    multiple of ``block`` samples (the first ``1 +`` a multiple); only the last sample of a stretch is kept between
+    calls, so a log of any length is scanned in memory of one stretch.
+
+    Parameters
+    ----------
+    t : (n,) array, s
+        The whole log's time (decides, once, between the block solution and the loop).
+    K : (m,) array, 1/s
+    method : {"trapezoid", "euler"}
+    block : int
+    """
+
+    def __init__(self, t, K, method="trapezoid", block=64):
+        self.theta = theta_of(method)
+        self.K = np.asarray(K, float)
+        self.block = block
+        self.blockwise = _blockwise(t, self.K, self.theta)
+        self._last = None        # (t, P, A, H, s) of the last sample fed
+
+    def feed(self, t, P, A, H) -> np.ndarray:
+        """The residual ``(len(t), m)`` of the next stretch ``t, P, A, H``."""
+        theta, K = self.theta, self.K
+        t = np.asarray(t, float)
+        m = len(t)
+        if self._last is None:
+            s = np.empty((m, P.shape[1]))
+            s[0] = P[0]
+            tt, PP, AA, HH, first = t, P, A, H, 1
+        else:
+            lt, lP, lA, lH, ls = self._last
+            tt = np.concatenate([[lt], t])
+            PP, AA, HH = (np.concatenate([x[None], y]) for x, y in ((lP, P), (lA, A), (lH, H)))
+            s = np.empty((m + 1, P.shape[1]))
+            s[0] = ls
+            first = 0
+        n = len(tt)
+        if n > 1:
+            d = np.diff(tt)[:, None]
+            den = 1 + theta * d * K
+            a = (1 - (1 - theta) * d * K) / den
+            u = d * (AA[:-1] - theta * HH[:-1] + theta * HH[1:]
+                     + K * ((1 - theta) * PP[:-1] + theta * PP[1:])) / den
+            if self.blockwise:
+                prev = s[0]
+                for b0 in range(0, n - 1, self.block):
+                    b1 = min(b0 + self.block, n - 1)
+                    cp = np.cumprod(a[b0:b1], axis=0)
+                    blk = cp * (prev + np.cumsum(u[b0:b1] / cp, axis=0))
+                    s[b0 + 1:b1 + 1] = blk
+                    prev = blk[-1]
+            else:
+                for k in range(1, n):
+                    s[k] = a[k - 1] * s[k - 1] + u[k - 1]
+        s = s[1 - first:]
+        self._last = (t[-1], P[-1].copy(), A[-1].copy(), H[-1].copy(), s[-1].copy())
+        return K * (P - s)
+
+
 def scan_columns(t, P, A, H, K, method: str = "trapezoid", block: int = 64) -> np.ndarray:
     """The recursion (U) on many columns at once (its linear form, see the module notes).
 
@@ -218,28 +289,10 @@ def scan_columns(t, P, A, H, K, method: str = "trapezoid", block: int = 64) -> n
         ``R[:, j]`` is the residual the generator returns for column ``j`` (started
         from ``s_0 = P_0``).
     """
-    theta = theta_of(method)
     P, A, H = (np.asarray(x, float) for x in (P, A, H))
     n, m = P.shape
     K = np.broadcast_to(np.asarray(K, float), (m,))
-    d = np.diff(np.asarray(t, float))[:, None]
-    den = 1 + theta * d * K
-    a = (1 - (1 - theta) * d * K) / den
-    u = d * (A[:-1] - theta * H[:-1] + theta * H[1:]
-             + K * ((1 - theta) * P[:-1] + theta * P[1:])) / den
-    s = np.empty((n, m))
     if n == 0:
-        return s
-    s[0] = P[0]
-    if n > 1 and np.all(a > 0.05):
-        prev = s[0]
-        for b0 in range(0, n - 1, block):
-            b1 = min(b0 + block, n - 1)
-            cp = np.cumprod(a[b0:b1], axis=0)
-            blk = cp * (prev + np.cumsum(u[b0:b1] / cp, axis=0))
-            s[b0 + 1:b1 + 1] = blk
-            prev = blk[-1]
-    else:
-        for k in range(1, n):
-            s[k] = a[k - 1] * s[k - 1] + u[k - 1]
-    return K * (P - s)
+        theta_of(method)
+        return np.empty((0, m))
+    return ColumnScan(t, K, method, block).feed(t, P, A, H)
