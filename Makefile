@@ -16,7 +16,7 @@ demo: $(STAMP)
 	$(PY) examples/demo.py out/demo
 
 test: $(STAMP)
-	$(PY) -m pytest -q tests
+	$(PY) -m pytest -q -n auto tests
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow" -n auto tests
