@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fditk.diagnosis.regressors import Candidate, joint_responses, regressor_function
+from fditk.diagnosis.regressors import Candidate, joint_responses
 from fditk.diagnosis.signals import lowpass
 
 __all__ = ["refine_grid", "profile_shapes"]
@@ -38,9 +38,8 @@ def refine_grid(problem, dyn, logs, S, K, method) -> bool:
 
         def columns(logx, c=c, i=i, par=par):
             cc = Candidate(c.name, c.joint, c.cls, c.ncols, [i], {par: float(np.exp(logx))})
-            f = regressor_function(dyn, [cc])
             return _per_log(lambda lg: lowpass(lg.t, joint_responses(
-                f, lg, K, method, c.ncols, [i])[:, 0], K), logs)
+                dyn, [cc], lg, K, method, [i])[:, 0], K), logs)
 
         def sse_for(logx, i=i, others=others):
             R = columns(logx)
@@ -67,10 +66,8 @@ def _grid_columns(dyn, logs, c, par, values, K, method):
     i = c.joints_idx[0]
     tmp = [Candidate(c.name, c.joint, c.cls, c.ncols, [i], {**c.fixed, par: float(v)})
            for v in values]
-    f = regressor_function(dyn, tmp)
-    ncols = len(tmp) * c.ncols
     return _per_log(lambda lg: lowpass(lg.t, joint_responses(
-        f, lg, K, method, ncols, [i])[:, 0], K), logs)
+        dyn, tmp, lg, K, method, [i])[:, 0], K), logs)
 
 
 def _joint_fixed(problem, S, k):

@@ -184,6 +184,14 @@ def responses(dyn, cands, log, K, method, evaluator=None):
     ids = [np.array([g for c in cands if i in c.joints_idx for g in c.cols], dtype=int)
            for i in range(nv)]
     f = evaluator or _response_evaluator(dyn, cands, ids, n)
+    return [(ids[i], R) for i, R in enumerate(_stream(f, ids, log, K, method))]
+
+
+def _stream(f, ids, log, K, method):
+    """Run the response function ``f`` on ``log`` stretch by stretch and scan it: per
+    joint ``i`` its responses ``(n, len(ids[i]))``."""
+    nv = len(ids)
+    n = log.n_samples
     L = sum(len(x) for x in ids)
     Kc = np.concatenate([np.full(len(ids[i]), K[i]) for i in range(nv)])
     scan = ColumnScan(log.t, Kc, method)
@@ -209,13 +217,16 @@ def responses(dyn, cands, log, K, method, evaluator=None):
         for i in range(nv):
             out[i][a:b] = R[:, offs[i]:offs[i + 1]]
         a = b
-    return [(ids[i], out[i]) for i in range(nv)]
+    return out
 
 
-def joint_responses(f, log, K, method, ncols, joints):
-    """Responses of a CasADi regressor ``f`` (q, dq, tau) -> (Pi, Phi, Phi_h) of ``ncols``
-    columns on each joint in ``joints``: ``(n, len(joints), ncols)``."""
+def joint_responses(dyn, cands, log, K, method, joints):
+    """Responses of the candidates ``cands`` (all their columns, in order) on each joint
+    in ``joints``: ``(n, len(joints), ncols)`` (:func:`responses` with only those joints'
+    regressor entries evaluated)."""
+    ncols = sum(c.ncols for c in cands)
     nv = log.q.shape[1]
-    P, A, H = eval_batch(f, [log.q, log.dq, log.tau], [(nv, ncols)] * 3)
-    return np.stack([scan_columns(log.t, P[:, i], A[:, i], H[:, i], np.full(ncols, K[i]),
-                                  method) for i in joints], axis=1)
+    ids = [np.arange(ncols) if i in joints else np.zeros(0, dtype=int) for i in range(nv)]
+    f = response_function(dyn, cands, ids)
+    out = _stream(f, ids, log, K, method)
+    return np.stack([out[i] for i in joints], axis=1)
