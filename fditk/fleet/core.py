@@ -231,14 +231,15 @@ _NOT_NEGATIVE = ("t_set", "t_reset", "nominal_until")
 
 def check_options(gain, options) -> None:
     """The numbers of a fleet, checked before any cluster starts or any log is read: the
-    gain, ``margin`` and ``drift_k`` finite and > 0, ``t_set``, ``t_reset`` and
+    gain (None: diagnose chooses it from each log, detect uses 50), ``margin`` and
+    ``drift_k`` finite and > 0, ``t_set``, ``t_reset`` and
     ``nominal_until`` finite and >= 0 (s), a ``nominal`` log an existing file."""
     import math
 
     values = dict(options, gain=gain)
     for name in _POSITIVE + _NOT_NEGATIVE:
         v = values.get(name)
-        if v is None and name != "gain":
+        if v is None:
             continue
         ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) \
             and (v > 0 if name in _POSITIVE else v >= 0)
