@@ -222,3 +222,35 @@ def test_all_names_exist():
     for name in fditk.__all__:
         assert hasattr(fditk, name), name
     assert len(set(fditk.__all__)) == len(fditk.__all__)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fmt", ["parquet", "feather"])
+def test_cli_residual_names_the_columns_it_does_not_read(tmp_path, fmt):
+    """The residual of a Parquet/Feather log with extra columns (read with them projected
+    away) is that of the same log without them, and the note and the JSON name them."""
+    import pyarrow as pa
+    import pyarrow.feather as pf
+    import pyarrow.parquet as pq
+
+    robot = fditk.load_robot("planar_2r")
+    t, q, dq, tau = random_log(robot, 200, 1)
+    cols = {"t": t}
+    for kind, arr in (("q", q), ("dq", dq), ("tau", tau)):
+        for i, j in enumerate(robot.joint_names):
+            cols[f"{kind}_{j}"] = arr[:, i]
+    wide = dict(cols, **{f"aux_{i}": np.full(200, float(i)) for i in range(30)})
+    outs = {}
+    for name, c in (("narrow", cols), ("wide", wide)):
+        path = tmp_path / f"{name}.{fmt}"
+        (pq.write_table if fmt == "parquet" else pf.write_feather)(pa.table(c), path)
+        out, js = tmp_path / f"{name}_r.csv", tmp_path / f"{name}.json"
+        proc = _fditk("residual", path, "--robot", "planar_2r", "--gain", 30, "--out", out,
+                      "--json", js)
+        assert proc.returncode == 0, proc.stderr
+        outs[name] = (np.loadtxt(out, delimiter=",", skiprows=1), json.loads(js.read_text()),
+                      proc.stdout)
+    np.testing.assert_array_equal(outs["wide"][0], outs["narrow"][0])
+    assert outs["narrow"][1]["ignored_columns"] == []
+    assert outs["wide"][1]["ignored_columns"] == [f"aux_{i}" for i in range(30)]
+    assert "aux_0" in outs["wide"][2] and "aux_29" in outs["wide"][2]

@@ -235,3 +235,38 @@ def test_gzip_logs_every_member_and_damage_as_before(tmp_path, monkeypatch):
             read_robot_log(path)
         monkeypatch.delenv("FDITK_FASTCSV")
         assert str(fast.value) == str(slow.value)
+
+
+def test_a_field_not_kept_is_taken_exactly_when_a_kept_one_is():
+    """The C parser steps over the fields of a column not kept without converting them,
+    taking (and refusing) exactly the fields it converts for a kept column."""
+    texts = _random_texts(800) + ["inf", "-inf", "nan", "0x1p3", "1_0", " 1", "1 ", "1e", "e5",
+                                  "", "-", "+", ".", "1.2.3", "1e5.0", "1e999", "-1e400",
+                                  "--1", "'1'", "١", "+.5", "5.", "-0", "1" * 300,
+                                  "1" * 301, "9" * 309, "9" * 310, "0" * 400 + "1",
+                                  "1" + "0" * 308, "1" + "0" * 309, "0." + "0" * 400 + "1",
+                                  "1e-400", "12345678901234567890e3", "1.5E+2", "3,4"]
+    got = [fastcsv.skip_double(s.encode()) for s in texts]
+    want = [fastcsv.parse_double(s.encode()) is not None for s in texts]
+    bad = [(s[:40], g) for s, g, w in zip(texts, got, want) if g != w]
+    assert not bad, bad[:5]
+    assert want.count(False) >= 20          # the refused forms are in the comparison
+
+
+def test_columns_not_kept_are_stepped_over_and_still_checked(tmp_path):
+    """Columns not kept get no array; the kept ones are those of the full parse; a field
+    of a column not kept that is not a number still stops the parse where it is."""
+    rng = np.random.default_rng(3)
+    vals = rng.standard_normal((40, 5)).round(4)
+    body = "".join(",".join(repr(float(v)) for v in row) + "\n" for row in vals)
+    buf = np.frombuffer(body.encode(), np.uint8)
+    dests = [np.empty(40), None, np.empty(40), None, None]
+    assert fastcsv.parse_into(buf, dests, 40) == 40
+    np.testing.assert_array_equal(dests[0], vals[:, 0])
+    np.testing.assert_array_equal(dests[2], vals[:, 2])
+    bad = body.split("\n")
+    row = bad[7].split(",")
+    row[3] = "nan"
+    bad[7] = ",".join(row)
+    buf = np.frombuffer("\n".join(bad).encode(), np.uint8)
+    assert fastcsv.parse_into(buf, [np.empty(40), None, np.empty(40), None, None], 40) == (7, 3)

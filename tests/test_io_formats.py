@@ -238,3 +238,138 @@ def test_timestamps_beyond_64_bit_nanoseconds_are_named(tmp_path):
                                            "q_a": z, "dq_a": z, "tau_a": z})
     with pytest.raises(LogFormatError, match=r"ts\.parquet, column 't': timestamps beyond"):
         read_robot_log(path)
+
+
+def _wide(n=300, k=40, seed=5):
+    """A 2-joint log's columns with ``k`` extra ones (floats, one integer counter) around
+    and among the joints' columns."""
+    rng = np.random.default_rng(seed)
+    cols = {"t": np.arange(n) * 1e-3}
+    for i in range(k // 2):
+        cols[f"pre_{i}"] = rng.normal(size=n).round(4)
+    for kind in ("q", "dq", "tau"):
+        for j in ("a", "b"):
+            cols[f"{kind}_{j}"] = rng.normal(size=n).round(6)
+        cols[f"mid_{kind}"] = rng.normal(size=n).round(4)
+    cols["count"] = np.arange(n, dtype=np.int64)
+    for i in range(k // 2):
+        cols[f"post_{i}"] = rng.normal(size=n).round(4)
+    return cols
+
+
+def _write(tmp_path, name, cols, fmt):
+    if fmt != "csv":
+        return _table(tmp_path, name, cols, fmt)
+    path = tmp_path / name
+    names = list(cols)
+    rows = zip(*[cols[h].tolist() for h in names])
+    path.write_text(",".join(names) + "\n" + "".join(",".join(map(repr, r)) + "\n"
+                                                     for r in rows))
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "feather", "csv"])
+def test_extra_columns_not_read_are_named_and_the_arrays_the_same(tmp_path, fmt, monkeypatch):
+    """``extra=False`` (what the commands read): the same arrays as reading every column,
+    no values of the others, their names in file order; a Parquet or Feather file read
+    with the columns projected (only ``t``, the joints' and the integer ones decoded)."""
+    cols = _wide()
+    path = _write(tmp_path, f"wide.{fmt}", cols, fmt)
+    others = [h for h in cols if h not in {"t", "q_a", "q_b", "dq_a", "dq_b", "tau_a", "tau_b"}]
+    asked = []
+    if fmt == "parquet":
+        import pyarrow.parquet as pq
+
+        read = pq.ParquetFile.read
+        monkeypatch.setattr(pq.ParquetFile, "read",
+                            lambda self, columns=None, **kw: asked.append(columns) or
+                            read(self, columns=columns, **kw))
+    elif fmt == "feather":
+        import pyarrow.feather as pf
+
+        read = pf.read_table
+        monkeypatch.setattr(pf, "read_table", lambda p, columns=None, **kw:
+                            asked.append(columns) or read(p, columns=columns, **kw))
+    log = read_robot_log(path, extra=False)
+    if fmt != "csv":
+        assert asked == [["t", "q_a", "q_b", "dq_a", "dq_b", "tau_a", "tau_b", "count"]]
+    assert log.joints == ["a", "b"] and log.extra == {}
+    assert log.columns == list(cols) and log.other_columns == others
+    for kind in ("q", "dq", "tau"):
+        np.testing.assert_array_equal(getattr(log, kind),
+                                      np.column_stack([cols[f"{kind}_a"], cols[f"{kind}_b"]]))
+    np.testing.assert_array_equal(log.t, cols["t"])
+    full = read_robot_log(path)
+    assert list(full.extra) == others and full.other_columns == others
+    for kind in ("t", "q", "dq", "tau"):
+        np.testing.assert_array_equal(getattr(log, kind), getattr(full, kind))
+    one = read_robot_log(path, ["b"], extra=["mid_dq", "count"])
+    assert list(one.extra) == ["mid_dq", "count"]
+    np.testing.assert_array_equal(one.extra["mid_dq"], cols["mid_dq"])
+    np.testing.assert_array_equal(one.extra["count"], cols["count"])
+    assert one.other_columns == [h for h in cols if h not in {"t", "q_b", "dq_b", "tau_b"}]
+    np.testing.assert_array_equal(one.q[:, 0], cols["q_b"])
+    with pytest.raises(LogFormatError, match=r"column\(s\) \['nope'\] missing"):
+        read_robot_log(path, extra=["nope"])
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "feather", "csv"])
+def test_columns_not_read_keep_the_checks_a_schema_or_the_text_gives(tmp_path, fmt):
+    """A column not read is still checked as far as it costs no decoding: a Parquet or
+    Feather column's type (strings refused), an integer column's 2^53 bound (integer
+    columns are read), every CSV field (the text is scanned: a non-number refused naming
+    its line).  A NaN in a Parquet/Feather column not read is not seen (its values are
+    not decoded); reading every column still refuses it."""
+    import pyarrow as pa
+
+    cols = _wide(n=60, k=6)
+    if fmt == "csv":
+        path = _write(tmp_path, "bad.csv", cols, fmt)
+        lines = path.read_text().splitlines()
+        row = lines[9].split(",")
+        row[-1] = "n/a"
+        lines[9] = ",".join(row)
+        path.write_text("\n".join(lines) + "\n")
+        with pytest.raises(LogFormatError, match=r"bad.csv, line 10, column 'post_2': 'n/a' "
+                                                 r"is not a number"):
+            read_robot_log(path, extra=False)
+        nan = dict(cols, mid_q=np.where(np.arange(60) == 4, np.nan, cols["mid_q"]))
+        path = _write(tmp_path, "nan.csv", nan, fmt)
+        with pytest.raises(LogFormatError, match=r"line 6, column 'mid_q'.*NaN or infinite"):
+            read_robot_log(path, extra=False)
+        return
+    path = _write(tmp_path, f"str.{fmt}", dict(cols, note=pa.array(["x"] * 60)), fmt)
+    with pytest.raises(LogFormatError, match=r"column 'note': values of type string"):
+        read_robot_log(path, extra=False)
+    big = dict(cols, count=pa.array(np.full(60, 2 ** 63 + 5, np.uint64)))
+    with pytest.raises(LogFormatError, match=r"column 'count'.*2\^53"):
+        read_robot_log(_write(tmp_path, f"big.{fmt}", big, fmt), extra=False)
+    nan = dict(cols, mid_q=np.where(np.arange(60) == 4, np.nan, cols["mid_q"]))
+    path = _write(tmp_path, f"nan.{fmt}", nan, fmt)
+    assert read_robot_log(path, extra=False).other_columns[0] == "pre_0"
+    with pytest.raises(LogFormatError, match=r"row 5, column 'mid_q'.*NaN or infinite"):
+        read_robot_log(path)
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "feather", "csv"])
+def test_io_log_extra_columns_not_read_are_named(tmp_path, fmt):
+    """An input/output log read with ``extra=False`` (``fditk bank isolate``): the outputs
+    and inputs of the full read, the other columns named, not read."""
+    from fditk.io import read_io_log
+
+    rng = np.random.default_rng(9)
+    n = 200
+    cols = {"t": np.arange(n) * 1e-2, "aux_0": rng.normal(size=n).round(3),
+            "y_h1": rng.normal(size=n).round(5), "u_1": rng.normal(size=n).round(5),
+            "aux_1": rng.normal(size=n).round(3), "y_h2": rng.normal(size=n).round(5)}
+    path = _write(tmp_path, f"io.{fmt}", cols, fmt)
+    log, full = read_io_log(path, extra=False), read_io_log(path)
+    assert log.extra == {} and list(full.extra) == ["aux_0", "aux_1"]
+    assert log.other_columns == full.other_columns == ["aux_0", "aux_1"]
+    assert log.y_names == full.y_names == ["h1", "h2"] and log.u_names == ["1"]
+    np.testing.assert_array_equal(log.y, np.column_stack([cols["y_h1"], cols["y_h2"]]))
+    np.testing.assert_array_equal(log.u, full.u)
+    np.testing.assert_array_equal(log.t, cols["t"])
+    sel = read_io_log(path, ["h2"], ["1"], extra=False)
+    assert sel.other_columns == ["aux_0", "y_h1", "aux_1"]
+    np.testing.assert_array_equal(sel.y[:, 0], cols["y_h2"])

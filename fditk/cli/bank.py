@@ -98,9 +98,9 @@ def cmd_bank_isolate(args):
     bank = ObserverBank.load(args.bank)
     if args.extrapolation is not None:
         bank.extrapolation = args.extrapolation
-    log = read_io_log(args.log, bank.y_names_, bank.u_names_)
-    if log.extra:
-        print(f"note: columns {sorted(log.extra)} ignored")
+    log = read_io_log(args.log, bank.y_names_, bank.u_names_, extra=False)   # names only
+    if log.other_columns:
+        print(f"note: columns {sorted(log.other_columns)} ignored")
     res = bank.isolate(log)
     print(res.summary())
     out = res.to_dict()

@@ -30,8 +30,8 @@ def cmd_diagnose(args):
                   "payload=MASS,com=X:Y:Z")
     if args.save_model:
         check_output_path(args.save_model, logs_in + [getattr(args, "model", None)], args.force)
-    logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
-    vlog = read_robot_log(args.validate) if args.validate else None
+    logs = [read_robot_log(p, robot.joint_names, extra=False) for p in logs_in]
+    vlog = read_robot_log(args.validate, extra=False) if args.validate else None
     with tqdm(total=4, desc="diagnose", disable=None, leave=False) as bar:
         def progress(k, tot, text):
             bar.set_postfix_str(text)

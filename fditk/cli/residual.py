@@ -32,11 +32,11 @@ def cmd_residual(args):
     robot, _ = _load_model_or_robot(args, args.log)
     unknown = [j for j in log_joints(args.log) if j not in robot.joint_names
                and j not in robot.locked]
-    log = read_robot_log(args.log, robot.joint_names)
+    log = read_robot_log(args.log, robot.joint_names, extra=False)   # names only
     check_positions(robot, log)
     if unknown:
         print(f"note: log joints {unknown} are not in robot {robot.name!r}; ignored")
-    ignored = [c for c in log.extra if not any(c == f"{k}_{j}" for k in ("q", "dq", "tau")
+    ignored = [c for c in log.other_columns if not any(c == f"{k}_{j}" for k in ("q", "dq", "tau")
                                                for j in unknown)]
     if ignored:
         print(f"note: columns {ignored} were ignored")

@@ -40,7 +40,7 @@ def _as_log(log, robot, what="log"):
     from fditk.model.checks import check_positions
 
     if isinstance(log, (str, os.PathLike)):
-        log = read_robot_log(log, robot.joint_names)
+        log = read_robot_log(log, robot.joint_names, extra=False)
     elif isinstance(log, RobotLog):
         log = log if log.joints == robot.joint_names else log.select(robot.joint_names)
     elif not all(hasattr(log, a) for a in ("t", "q", "dq", "tau")):

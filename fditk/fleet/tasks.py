@@ -67,7 +67,7 @@ def _read(path, spec):
 
     topic = spec.get("topic") if log_format(path) == "bag" else None   # bags only
     robot = _robot(spec, log_joints(path, topic=topic))
-    return robot, read_robot_log(path, robot.joint_names, topic=topic)
+    return robot, read_robot_log(path, robot.joint_names, topic=topic, extra=False)
 
 
 def _failed(row, exc) -> dict:
@@ -119,7 +119,7 @@ def detect_task(path, spec: dict) -> dict:
         if nominal is not None:
             from fditk.io import read_robot_log
 
-            nominal = read_robot_log(nominal, robot.joint_names)
+            nominal = read_robot_log(nominal, robot.joint_names, extra=False)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = detect_log(robot, log, nominal=nominal,

@@ -13,7 +13,8 @@ import numpy as np
 
 from fditk.errors import LogFormatError
 
-__all__ = ["read_arrow_table", "arrow_column_names", "write_robot_log", "START_TIME_KEY"]
+__all__ = ["read_arrow_table", "arrow_column_names", "arrow_schema", "write_robot_log",
+           "START_TIME_KEY"]
 
 #: Schema-metadata key of the Unix time of the first sample.
 START_TIME_KEY = b"fditk.start_time"
@@ -27,7 +28,9 @@ def _check_path(path: Path):
     _check_file(path)
 
 
-def _read(path: Path, fmt: str, columns=None):
+def _read(path: Path, fmt: str, pick=None):
+    """The table of a Parquet or Feather file: every column, or those ``pick(schema)``
+    names (the file opened, and a Parquet footer parsed, once)."""
     import pyarrow as pa
 
     _check_path(path)
@@ -36,16 +39,25 @@ def _read(path: Path, fmt: str, columns=None):
             import pyarrow.parquet as pq
 
             # without pre-buffering: the file is not held whole beside its decoded columns
-            return pq.read_table(path, columns=columns, pre_buffer=False)
+            if pick is None:
+                return pq.read_table(path, pre_buffer=False)
+            with pq.ParquetFile(path, pre_buffer=False) as fh:
+                return fh.read(columns=pick(fh.schema_arrow))
         import pyarrow.feather as pf
 
+        columns = None
+        if pick is not None:
+            import pyarrow.ipc as ipc
+
+            with pa.memory_map(str(path)) as src:
+                columns = pick(ipc.open_file(src).schema)
         return pf.read_table(path, columns=columns)
     except (pa.ArrowException, OSError) as exc:
         raise LogFormatError(f"{path}: not a readable {_NAMES[fmt]} file ({exc})") from None
 
 
-def arrow_column_names(path, fmt: str) -> list:
-    """The column names of a Parquet or Feather file, without reading its data."""
+def arrow_schema(path, fmt: str):
+    """The Arrow schema of a Parquet or Feather file, without reading its data."""
     import pyarrow as pa
 
     path = Path(path)
@@ -54,20 +66,46 @@ def arrow_column_names(path, fmt: str) -> list:
         if fmt == "parquet":
             import pyarrow.parquet as pq
 
-            return list(pq.read_schema(path).names)
+            return pq.read_schema(path)
         import pyarrow.ipc as ipc
 
         with pa.memory_map(str(path)) as src:
-            return list(ipc.open_file(src).schema.names)
+            return ipc.open_file(src).schema
     except (pa.ArrowException, OSError) as exc:
         raise LogFormatError(f"{path}: not a readable {_NAMES[fmt]} file ({exc})") from None
 
 
-def read_arrow_table(path, fmt: str):
+def arrow_column_names(path, fmt: str) -> list:
+    """The column names of a Parquet or Feather file, without reading its data."""
+    return [str(n) for n in arrow_schema(path, fmt).names]
+
+
+def _not_numbers(path, name, typ):
+    return LogFormatError(f"{path}, column {name!r}: values of type {typ}, not numbers; "
+                          "a log holds numbers only (time in seconds in 't')")
+
+
+def _kind(pa, typ) -> str:
+    """What a column of type ``typ`` is to a log: ``"int"``, ``"number"`` (float, bool),
+    ``"time"`` (a timestamp: ``t`` only) or ``"other"``."""
+    if pa.types.is_integer(typ):
+        return "int"
+    if pa.types.is_floating(typ) or pa.types.is_boolean(typ):
+        return "number"
+    return "time" if pa.types.is_timestamp(typ) else "other"
+
+
+def read_arrow_table(path, fmt: str, columns=None):
     """A Parquet or Feather log as a log table (names and float columns).
 
     Integer, float and boolean columns become float64; an Arrow timestamp ``t`` becomes
     seconds from its first value (and ``start_time`` that value).
+
+    ``columns`` (a set of names, or a function of the file's column names giving one;
+    None: all): the columns read (pyarrow's column projection: the others' data are not
+    decoded).  Every column's type is checked from
+    the schema, and an integer column is read whether selected or not (for the 2^53
+    check); the table's ``names`` lists every column.
 
     Raises
     ------
@@ -80,7 +118,30 @@ def read_arrow_table(path, fmt: str):
     from fditk.io.logs import _Table
 
     path = Path(path)
-    table = _read(path, fmt)
+    names = None
+
+    def pick(schema):
+        """The columns to read: those selected and, for their check, the integer ones;
+        every other one's type checked here."""
+        nonlocal names, columns
+        from fditk.io.logs import _check_names
+
+        names = [str(n) for n in schema.names]
+        _check_names(path, names)
+        if callable(columns):
+            columns = columns(names)
+        kinds, out = {}, []
+        for name, typ in zip(names, schema.types):
+            kind = kinds.get(typ.id)
+            if kind is None:
+                kind = kinds[typ.id] = _kind(pa, typ)
+            if name in columns or kind == "int":
+                out.append(name)
+            elif kind == "other" or (kind == "time" and name != "t"):
+                raise _not_numbers(path, name, typ)
+        return out
+
+    table = _read(path, fmt, None if columns is None else pick)
     start = _start_time(path, table.schema.metadata or {})
     header = [str(n) for n in table.column_names]
     cols = []
@@ -108,10 +169,12 @@ def read_arrow_table(path, fmt: str):
         elif pa.types.is_floating(typ) or pa.types.is_boolean(typ):
             a = col.cast(pa.float64()).to_numpy()
         else:
-            raise LogFormatError(f"{path}, column {name!r}: values of type {typ}, not numbers; "
-                                 "a log holds numbers only (time in seconds in 't')")
+            raise _not_numbers(path, name, typ)
         cols.append(np.asarray(a, dtype=float))
-    return _Table(path, header, cols, fmt, start)
+    if columns is not None:                  # the integer columns read for their check only
+        keep = [i for i, h in enumerate(header) if h in columns]
+        header, cols = [header[i] for i in keep], [cols[i] for i in keep]
+    return _Table(path, header, cols, fmt, start, names)
 
 
 #: The largest integer every float64 holds exactly (2^53).

@@ -17,7 +17,7 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["library", "parse_into", "parse_double", "count_lines"]
+__all__ = ["library", "parse_into", "parse_double", "skip_double", "count_lines"]
 
 log = logging.getLogger("fditk")
 
@@ -64,6 +64,8 @@ def library():
     lib.fditk_parse_double.restype = ctypes.c_int
     lib.fditk_parse_double.argtypes = [ctypes.c_char_p, ctypes.c_long,
                                        ctypes.POINTER(ctypes.c_double)]
+    lib.fditk_skip_double.restype = ctypes.c_int
+    lib.fditk_skip_double.argtypes = [ctypes.c_char_p, ctypes.c_long]
     _LIB = lib
     return lib
 
@@ -80,9 +82,10 @@ def parse_into(buf: np.ndarray, dests, maxrows: int):
     ----------
     buf : (nbytes,) uint8 array
         The text after the header line.
-    dests : list of float64 arrays
+    dests : list of float64 arrays or None
         One per column, in file order: row ``k`` of the column goes to ``dest[k]`` (a 1-D
-        view, any stride, at least ``maxrows`` long).
+        view, any stride, at least ``maxrows`` long); for None the column's fields are
+        checked as any other (the same fields refused) but neither converted nor kept.
     maxrows : int
 
     Returns
@@ -93,9 +96,11 @@ def parse_into(buf: np.ndarray, dests, maxrows: int):
     """
     lib = library()
     ncol = len(dests)
-    base = (ctypes.c_void_p * ncol)(*[d.ctypes.data for d in dests])
-    stride = (ctypes.c_long * ncol)(*[d.strides[0] // 8 for d in dests])
+    base = (ctypes.c_void_p * ncol)(*[None if d is None else d.ctypes.data for d in dests])
+    stride = (ctypes.c_long * ncol)(*[0 if d is None else d.strides[0] // 8 for d in dests])
     for d in dests:
+        if d is None:
+            continue
         if d.dtype != np.float64 or d.ndim != 1 or d.strides[0] % 8 or d.shape[0] < maxrows:
             raise ValueError("parse_into needs 1-D float64 views of at least maxrows values")
     bad = (ctypes.c_long * 2)()
@@ -109,3 +114,10 @@ def parse_double(text) -> float | None:
     out = ctypes.c_double()
     return out.value if library().fditk_parse_double(b, len(b), ctypes.byref(out)) == 0 \
         else None
+
+
+def skip_double(text) -> bool:
+    """Whether the parser takes one field of a column it does not keep (it must take
+    exactly the fields :func:`parse_double` takes)."""
+    b = text.encode("ascii") if isinstance(text, str) else bytes(text)
+    return library().fditk_skip_double(b, len(b)) == 0

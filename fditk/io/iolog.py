@@ -32,7 +32,11 @@ class IOLog:
     path : str
         The file it was read from (``""`` when built in memory).
     extra : dict
-        Other columns by name, ``(n,)`` arrays (unused by the bank).
+        Other columns by name, ``(n,)`` arrays (unused by the bank); those read
+        (``read_io_log(..., extra=...)``).
+    columns : list of str
+        Every column name of the file, in file order, read or not (empty when built in
+        memory).
     """
 
     t: np.ndarray
@@ -42,9 +46,17 @@ class IOLog:
     u_names: list
     path: str = ""
     extra: dict = field(default_factory=dict)
+    columns: list = field(default_factory=list)
+
+    @property
+    def other_columns(self) -> list:
+        """The file's columns other than ``t`` and this log's ``y_*`` and ``u_*``, in file
+        order, whether their values were read (in :attr:`extra`) or not."""
+        used = {"t"} | {f"y_{n}" for n in self.y_names} | {f"u_{n}" for n in self.u_names}
+        return [h for h in (self.columns or list(self.extra)) if h not in used]
 
 
-def read_io_log(path, y_names=None, u_names=None) -> IOLog:
+def read_io_log(path, y_names=None, u_names=None, *, extra=True) -> IOLog:
     """Read a log with ``t``, ``y_<name>`` and ``u_<name>`` columns.
 
     Parameters
@@ -54,6 +66,10 @@ def read_io_log(path, y_names=None, u_names=None) -> IOLog:
     y_names, u_names : sequence of str, optional
         Outputs / inputs to read, in this order (a missing one is an error); default
         every ``y_*`` / ``u_*`` column in file order.
+    extra : bool or list of str, default True
+        The other columns to read into ``extra``: all, none (False) or those named; the
+        others are not decoded (see :func:`fditk.io.read_robot_log`), their names in
+        :attr:`IOLog.columns`.
 
     Returns
     -------
@@ -65,9 +81,20 @@ def read_io_log(path, y_names=None, u_names=None) -> IOLog:
     LogFormatError
         No output or input columns, or a named column missing.
     """
-    from fditk.io.logs import read_timed_table
+    from fditk.io.logs import _check_extra, _extra_filter, _timed
 
-    header, data, t = read_timed_table(path)
+    keep = _extra_filter(extra)
+
+    def wanted(names):
+        """The columns to read of a file with these: t, the outputs, inputs, ``extra``."""
+        used = {"t"}
+        for kind, sel in (("y", y_names), ("u", u_names)):
+            used |= {h for h in names if h.startswith(kind + "_")} if sel is None else \
+                {f"{kind}_{n}" for n in sel}
+        return (used | keep) & set(names)
+
+    tab, t = _timed(path, columns=None if keep is None else wanted)
+    header, data = tab.header, tab.array()
     ys = [h[2:] for h in header if h.startswith("y_")]
     us = [h[2:] for h in header if h.startswith("u_")]
     if y_names is None:
@@ -87,8 +114,10 @@ def read_io_log(path, y_names=None, u_names=None) -> IOLog:
     Y = data[:, [header.index(f"y_{n}") for n in y_names]]
     U = data[:, [header.index(f"u_{n}") for n in u_names]]
     used = {"t"} | {f"y_{n}" for n in y_names} | {f"u_{n}" for n in u_names}
-    extra = {h: data[:, i] for i, h in enumerate(header) if h not in used}
-    return IOLog(t, Y, U, list(y_names), list(u_names), str(path), extra)
+    others = {h: data[:, i] for i, h in enumerate(header)
+              if h not in used and (keep is None or h in keep)}
+    return _check_extra(path, extra, IOLog(t, Y, U, list(y_names), list(u_names), str(path),
+                                           others, list(tab.names)))
 
 
 def check_same_columns(log: IOLog, ref: IOLog, what: str = "") -> None:

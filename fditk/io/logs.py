@@ -58,12 +58,16 @@ class RobotLog:
     joints : list of str
         Joint names, column order of ``q``, ``dq``, ``tau``.
     extra : dict
-        Other columns by name (``(n,)`` arrays), unused unless a command asks.
+        Other columns by name (``(n,)`` arrays), unused unless a command asks; only those
+        read (``read_robot_log(..., extra=...)``).
     path : str
     start_time : float or None, s
         Wall-clock time of the first sample (Unix seconds, UTC) when the log records it
         (a ROS bag's header stamps, a Parquet file's ``fditk.start_time``); ``t`` then
         counts from it.
+    columns : list of str
+        Every column name of the file, in file order, read or not (empty for a log not
+        read from a file).
     """
 
     t: np.ndarray
@@ -74,6 +78,7 @@ class RobotLog:
     extra: dict = field(default_factory=dict)
     path: str = ""
     start_time: float | None = None
+    columns: list = field(default_factory=list)
 
     @property
     def n_samples(self) -> int:
@@ -82,6 +87,14 @@ class RobotLog:
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0]) if self.n_samples else 0.0
+
+    @property
+    def other_columns(self) -> list:
+        """The file's columns other than ``t`` and this log's ``q``, ``dq``, ``tau`` ones,
+        in file order, whether their values were read (in :attr:`extra`) or not."""
+        used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in self.joints}
+        names = self.columns or list(self.extra)
+        return [h for h in names if h not in used]
 
     def select(self, joints) -> "RobotLog":
         """The log restricted to (and ordered by) ``joints``."""
@@ -92,7 +105,7 @@ class RobotLog:
                                      f"{j!r}; the log has joints {self.joints}")
             idx.append(self.joints.index(j))
         return RobotLog(self.t, self.q[:, idx], self.dq[:, idx], self.tau[:, idx], list(joints),
-                        self.extra, self.path, self.start_time)
+                        self.extra, self.path, self.start_time, self.columns)
 
 
 _HEADER_HINT = "expected a CSV header (t, q_<joint>, dq_<joint>, tau_<joint>)"
@@ -174,10 +187,12 @@ def _parse_header(path, line):
 
 def _check_names(path, header):
     """Column names: none empty, none twice."""
-    if any(not h for h in header):
+    if "" in header:
         raise LogFormatError(f"{path}: empty column name in the header (column "
                              f"{[i + 1 for i, h in enumerate(header) if not h]})")
-    dup = sorted({h for h in header if header.count(h) > 1})
+    from collections import Counter
+
+    dup = sorted(h for h, k in Counter(header).items() if k > 1)
     if dup:
         raise LogFormatError(f"{path}: duplicate column(s) {dup} in the header")
 
@@ -191,6 +206,12 @@ class _Table:
     columns: list
     fmt: str = "csv"
     start_time: float | None = None
+    #: every column name of the file, in file order (``header``: those read), or None
+    names: list | None = None
+
+    def __post_init__(self):
+        if self.names is None:
+            self.names = list(self.header)
 
     def where(self, k) -> str:
         """How messages name data row ``k`` (0-based): a CSV's file line, else the row."""
@@ -253,8 +274,14 @@ class _Table:
         return np.column_stack([self.column(i) for i in range(len(self.header))])
 
 
-def _load(path, topic=None, *, use_c=True) -> _Table:
-    """Read any log format into a :class:`_Table` (names checked, every value finite)."""
+def _load(path, topic=None, *, use_c=True, columns=None) -> _Table:
+    """Read any log format into a :class:`_Table` (names checked, every value finite).
+
+    ``columns``: the names to read (a set, or a function of the file's column names giving
+    one; None: every column).  The others are not decoded (a Parquet or Feather file's,
+    checked by their type in the schema only, integer ones read for the 2^53 check) or,
+    in a CSV, stepped over (each field still checked as a number); the table's ``names``
+    lists them all.  A ROS bag's columns are all read."""
     path = Path(path)
     fmt = log_format(path)
     if fmt == "bag":
@@ -267,10 +294,10 @@ def _load(path, topic=None, *, use_c=True) -> _Table:
     elif fmt in ("parquet", "feather"):
         from fditk.io.arrow import read_arrow_table
 
-        tab = read_arrow_table(path, fmt)
+        tab = read_arrow_table(path, fmt, columns)
     else:
-        return _read_csv(path, use_c)
-    _check_names(path, tab.header)
+        return _read_csv(path, use_c, columns)
+    _check_names(path, tab.names)
     for i, name in enumerate(tab.header):
         if not tab.all_finite(i):
             col = tab.column(i)
@@ -280,27 +307,35 @@ def _load(path, topic=None, *, use_c=True) -> _Table:
     return tab
 
 
-def _read_csv(path: Path, use_c=True) -> _Table:
+def _read_csv(path: Path, use_c=True, columns=None) -> _Table:
     """A CSV log: the C parser (:mod:`fditk.io.fastcsv`), else pyarrow's reader, and for
     any file neither takes as it is, the careful reader that names the first bad line and
-    column."""
+    column.  ``columns`` (a set of names or a function giving it, None: all): the columns
+    kept; the C parser steps over the others' fields (checking each as a number, without
+    converting it)."""
     gz = _probe_text(path)
     header = _parse_header(path, _read_text(path, first_line=True))
     _check_names(path, header)
+    if callable(columns):
+        columns = columns(list(header))
     cols = None
     if len(header) > 1:
         store = []
 
         def dests(maxrows):
-            store.extend(np.empty(maxrows) for _ in header)
+            store.extend(np.empty(maxrows) if columns is None or h in columns else None
+                         for h in header)
             return store
 
         n = _parse_c(path, gz, dests) if use_c else None
-        cols = [a[:n] for a in store] if n is not None else _read_csv_fast(path, header, gz)
+        cols = [None if a is None else a[:n] for a in store] if n is not None \
+            else _read_csv_fast(path, header, gz)
     if cols is None:
         header, data = _read_csv_careful(path)
         cols = [data[:, i] for i in range(data.shape[1])]
-    return _Table(path, header, cols, "csv")
+    keep = [i for i, h in enumerate(header) if columns is None or h in columns]
+    return _Table(path, [header[i] for i in keep], [cols[i] for i in keep], "csv",
+                  names=list(header))
 
 
 def _gunzip(raw: bytes) -> np.ndarray:
@@ -419,7 +454,8 @@ def _parse_c(path: Path, gz: bool, make_dests):
         rows = a = 0
         while a < size:
             b = src.segment_end(a, a + _SEGMENT)
-            n = fastcsv.parse_into(body[a:b], [d[rows:] for d in dests], maxrows - rows)
+            n = fastcsv.parse_into(body[a:b], [None if d is None else d[rows:] for d in dests],
+                                   maxrows - rows)
             if not isinstance(n, int):
                 log.debug("%s: the C CSV parser stops at data row %d, column %d; reading "
                           "it with the other readers", path, rows + n[0] + 1, n[1] + 1)
@@ -433,9 +469,11 @@ def _parse_c(path: Path, gz: bool, make_dests):
         src.close()
 
 
-def _read_robot_csv_c(path, joints):
+def _read_robot_csv_c(path, joints, keep=None):
     """A robot log from a CSV through the C parser, each value written once into its final
-    array; None when it does not apply (the general path then reads or refuses the file)."""
+    array (the other columns not in ``keep``, a set, stepped over, each field still
+    checked); None when it does not apply (the general path then reads or refuses
+    the file)."""
     path = Path(path)
     if log_format(path) != "csv":
         return None
@@ -460,6 +498,8 @@ def _read_robot_csv_c(path, joints):
             kind, _, j = h.partition("_")
             if h in names:
                 out.append(arrays[kind][:, joints.index(j)])
+            elif h != "t" and keep is not None and h not in keep:
+                out.append(None)
             else:
                 extra[h] = np.empty(maxrows)
                 out.append(extra[h])
@@ -472,7 +512,7 @@ def _read_robot_csv_c(path, joints):
     _check_time(path, t)
     check_robot_time(path, t)
     return RobotLog(t, arrays["q"][:n], arrays["dq"][:n], arrays["tau"][:n], joints,
-                    {h: a[:n] for h, a in extra.items()}, str(path), None)
+                    {h: a[:n] for h, a in extra.items()}, str(path), None, list(header))
 
 
 def _read_csv_fast(path, header, gz):
@@ -590,11 +630,11 @@ def _check_time(path, t, where=None):
                              f"increasing, but t={float(t[k])!r} follows t={float(t[k - 1])!r}")
 
 
-def _timed(path, topic=None, use_c=True):
-    tab = _load(path, topic, use_c=use_c)
+def _timed(path, topic=None, use_c=True, columns=None):
+    tab = _load(path, topic, use_c=use_c, columns=columns)
     if "t" not in tab.header:
         raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is "
-                             f"{tab.header}")
+                             f"{tab.names}")
     t = tab.column(tab.header.index("t"))
     _check_time(path, t, tab.where)
     return tab, t
@@ -639,7 +679,29 @@ def check_robot_time(path, t, where=None):
                              "each part on its own")
 
 
-def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
+def _extra_filter(extra):
+    """``extra`` of :func:`read_robot_log` as the set of the other columns to read (None:
+    every one)."""
+    if extra is True:
+        return None
+    if extra is False or extra is None:
+        return frozenset()
+    if isinstance(extra, str) or not all(isinstance(h, str) for h in extra):
+        raise TypeError(f"extra={extra!r}: True, False or a list of column names")
+    return frozenset(extra)
+
+
+def _check_extra(path, extra, log):
+    """``log``, unless a column named in ``extra`` (a list) is not in the file."""
+    if not isinstance(extra, bool) and extra is not None:
+        missing = [h for h in extra if h not in log.columns]
+        if missing:
+            raise LogFormatError(f"{path}: column(s) {missing} missing; the log has columns "
+                                 f"{log.columns}")
+    return log
+
+
+def read_robot_log(path, joints=None, *, topic=None, extra=True) -> RobotLog:
     """Read a robot log ``t, q_<joint>, dq_<joint>, tau_<joint>[, other columns]``.
 
     Any format :func:`log_format` knows: CSV (plain or gzip), Parquet, Feather, a ROS bag
@@ -653,19 +715,35 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
         in file order.
     topic : str, optional
         The JointState topic of a ROS bag (default: its only one).
+    extra : bool or list of str, default True
+        The other columns to read into :attr:`RobotLog.extra`: all (True), none (False: a
+        command that only names them), or those named.  The others are not decoded (a
+        Parquet or Feather file's columns are projected away, checked by their type in the
+        schema; an integer column is still read for the 2^53 check) or, in a CSV, stepped
+        over (each field still checked as a number); their names are in
+        :attr:`RobotLog.columns` and :attr:`RobotLog.other_columns`.
 
     Returns
     -------
     RobotLog
     """
+    keep = _extra_filter(extra)
     if topic is None:
-        fast = _read_robot_csv_c(path, joints)
+        fast = _read_robot_csv_c(path, joints, keep)
         if fast is not None:
-            return fast
-    tab, t = _timed(path, topic, use_c=False)       # the C parser (if any) did not take it
+            return _check_extra(path, extra, fast)
+    wanted = None
+    if keep is not None and log_format(path) != "bag":
+        def wanted(names):
+            """The columns to read of a file with these: t, the joints' and ``extra``."""
+            js = [h[2:] for h in names if h.startswith("q_")] if joints is None else joints
+            used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in js}
+            return (used | keep) & set(names)
+    # the C parser (if any) did not take it
+    tab, t = _timed(path, topic, use_c=False, columns=wanted)
     check_robot_time(path, t, tab.where)
     header = tab.header
-    found = [h[2:] for h in header if h.startswith("q_")]
+    found = [h[2:] for h in tab.names if h.startswith("q_")]
     if joints is None:
         joints = found
     if not joints:
@@ -689,9 +767,11 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
     for i, h in enumerate(header):
         if h in used:
             tab.release(i)
-    extra = {h: tab.column(i) for i, h in enumerate(header) if h not in used}
-    return RobotLog(np.ascontiguousarray(t), cols["q"], cols["dq"], cols["tau"], list(joints),
-                    extra, str(path), tab.start_time)
+    others = {h: tab.column(i) for i, h in enumerate(header)
+              if h not in used and (keep is None or h in keep)}
+    return _check_extra(path, extra, RobotLog(
+        np.ascontiguousarray(t), cols["q"], cols["dq"], cols["tau"], list(joints), others,
+        str(path), tab.start_time, list(tab.names)))
 
 
 def log_joints(path, *, topic=None) -> list:

@@ -144,10 +144,41 @@ static long parse_number(const char *b, long p, long len, double *out)
     return c - b;
 }
 
+/* Step over one field at b[p] that is not kept: the position after it when parse_number
+ * would take it, else -1 (the same fields taken and refused, without converting): a plain
+ * [+-]digits[.digits] of at most 300 digits is always a finite number; any other form (an
+ * exponent, more digits, not a number) is left to parse_number. */
+static long skip_number(const char *b, long p, long len)
+{
+    const char *c = b + p, *e = b + len;
+    if (c < e && (*c == '-' || *c == '+'))
+        c++;
+    const char *d0 = c;
+    while (c < e && (unsigned)(*c - '0') < 10u)
+        c++;
+    long nd = c - d0;
+    if (c < e && *c == '.') {
+        c++;
+        const char *f0 = c;
+        while (c < e && (unsigned)(*c - '0') < 10u)
+            c++;
+        nd += c - f0;
+    }
+    if (nd == 0)
+        return -1;
+    if (nd > 300 || (c < e && !is_end(*c))) {
+        double v;
+        return parse_number(b, p, len, &v);
+    }
+    return c - b;
+}
+
 /* Parse the data lines b[0:len) of a CSV with ncol columns: the value of row k, column c
- * goes to base[c][k * stride[c]].  Returns the number of rows, or -1 with bad[0] = row
- * (0-based data row, empty lines not counted) and bad[1] = column of the first field that
- * is not taken (bad[1] = ncol: the line has too many fields or rows exceed maxrows). */
+ * goes to base[c][k * stride[c]]; a column with base[c] == NULL is checked as any other
+ * (the same fields refused) but not converted nor stored.  Returns the number of rows, or
+ * -1 with bad[0] = row (0-based data row, empty lines not counted) and bad[1] = column of
+ * the first field that is not taken (bad[1] = ncol: the line has too many fields or rows
+ * exceed maxrows). */
 long fditk_parse_csv(const char *b, long len, long ncol, double **base, const long *stride,
                      long maxrows, long *bad)
 {
@@ -168,13 +199,14 @@ long fditk_parse_csv(const char *b, long len, long ncol, double **base, const lo
         }
         for (long c = 0; c < ncol; c++) {
             double v;
-            long q = parse_number(b, p, len, &v);
+            long q = base[c] ? parse_number(b, p, len, &v) : skip_number(b, p, len);
             if (q < 0) {
                 bad[0] = row;
                 bad[1] = c;
                 return -1;
             }
-            base[c][row * stride[c]] = v;
+            if (base[c])
+                base[c][row * stride[c]] = v;
             p = q;
             if (c + 1 < ncol) {
                 if (p >= len || b[p] != ',') {
@@ -205,5 +237,12 @@ long fditk_parse_csv(const char *b, long len, long ncol, double **base, const lo
 int fditk_parse_double(const char *b, long len, double *out)
 {
     long q = parse_number(b, 0, len, out);
+    return q == len ? 0 : -1;
+}
+
+/* One field stepped over as a column not kept is (for tests): 0 when it is taken. */
+int fditk_skip_double(const char *b, long len)
+{
+    long q = skip_number(b, 0, len);
     return q == len ? 0 : -1;
 }
