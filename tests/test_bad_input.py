@@ -167,7 +167,7 @@ def _copy_log(tmp_path, name="v.csv"):
      "--force"],
     ["diagnose", "{log}", "--robot", "planar_2r", "--save-model", "{log}", "--force"],
     ["bank", "isolate", "{log}", "{log}", "--json", "{log}", "--force"],
-    ["bank", "learn", "{tmp}", "-o", "{log}", "--force"],
+    ["bank", "learn", "{tmp}", "--out", "{log}", "--force"],
 ])
 def test_an_output_never_replaces_an_input(tmp_path, args):
     log = _copy_log(tmp_path)

@@ -250,7 +250,7 @@ def test_cli_learn_and_isolate(tmp_path):
     write_csv(tmp_path / "run.csv", {k: v for k, v in cols.items()
                                      if k == "t" or k[:2] in ("y_", "u_")}, digits=10)
     cmd = [sys.executable, "-m", "fditk.cli"]
-    p = subprocess.run(cmd + ["bank", "learn", str(train), "-o", str(tmp_path / "bank.npz"),
+    p = subprocess.run(cmd + ["bank", "learn", str(train), "--out", str(tmp_path / "bank.npz"),
                               "--json", str(tmp_path / "learn.json"), "--model-class", "rbf"],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
@@ -281,7 +281,7 @@ def test_cli_learn_and_isolate(tmp_path):
     assert (tmp_path / "rep" / "fi_signals.png").is_file()
     # an empty mode folder: clear message, exit code 2, nothing written
     (train / "empty").mkdir()
-    p = subprocess.run(cmd + ["bank", "learn", str(train), "-o", str(tmp_path / "b2.npz")],
+    p = subprocess.run(cmd + ["bank", "learn", str(train), "--out", str(tmp_path / "b2.npz")],
                        capture_output=True, text=True)
     assert p.returncode == 2 and "'empty' holds no .csv logs" in p.stderr
     assert not (tmp_path / "b2.npz").exists()

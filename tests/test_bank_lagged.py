@@ -245,7 +245,7 @@ def test_sensor_fault_errors(lagged_logs):
 def test_cli_learn_reports_input_dynamics(tmp_path):
     train = st.write_training_set(tmp_path / "train", 2, duration=20.0, params=LAGGED,
                                   modes=["nominal", "pump_voltage"])
-    p = subprocess.run([sys.executable, "-m", "fditk.cli", "bank", "learn", str(train), "-o",
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "bank", "learn", str(train), "--out",
                         str(tmp_path / "b.npz"), "--input-dynamics", "0.5,0.4",
                         "--sensor-faults", "offset", "--sensor-group", "x,z",
                         "--json", str(tmp_path / "l.json")], capture_output=True, text=True)
@@ -255,7 +255,7 @@ def test_cli_learn_reports_input_dynamics(tmp_path):
     assert out["input_lags"] == {"u_1": 0.4, "u_2": 0.4, "u_3": 0.4}
     assert out["modes"] == ["nominal", "pump_voltage", "offset(y_x,y_z)"]
     assert "input dynamics: u_1 delay 0.5 s lag 0.4 s" in p.stdout
-    p = subprocess.run([sys.executable, "-m", "fditk.cli", "bank", "learn", str(train), "-o",
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "bank", "learn", str(train), "--out",
                         str(tmp_path / "c.npz"), "--input-dynamics", "half"],
                        capture_output=True, text=True)
     assert p.returncode == 2 and "--input-dynamics 'half'" in p.stderr

@@ -250,7 +250,7 @@ BANK_PARAMS = [
 
 #: ``bank learn`` flags of the parameters (the integer ones refused non-integers already
 #: by the argument parser).
-LEARN_FLAGS = {"T": "--T", "observer_gain": "--observer-gain", "gamma": "--gamma",
+LEARN_FLAGS = {"T": "--fi-window", "observer_gain": "--observer-gain", "gamma": "--gamma",
                "sigma": "--sigma", "ridge": "--ridge", "threshold_margin":
                "--threshold-margin", "n_centers": "--centers", "max_neurons": "--max-neurons"}
 
@@ -277,7 +277,7 @@ def train_dir(tmp_path_factory):
 def test_cli_bank_learn_refuses_bad_parameters(train_dir, tmp_path, name, value, match):
     before = digest(files_under(train_dir))
     out = tmp_path / "bank.npz"
-    p = fditk_cli("bank", "learn", train_dir, "-o", out, LEARN_FLAGS[name], value)
+    p = fditk_cli("bank", "learn", train_dir, "--out", out, LEARN_FLAGS[name], value)
     flag = LEARN_FLAGS[name]
     refused(p, match.replace(f"{name}=", f"{flag} ", 1))
     assert not out.exists() and digest(files_under(train_dir)) == before
@@ -329,7 +329,7 @@ def test_constant_training_logs_are_refused(tmp_path):
         for j, lg in enumerate(logs):
             _csv(root / m / f"run_{j}.csv", lg)
     before = digest(files_under(root))
-    p = fditk_cli("bank", "learn", root, "-o", tmp_path / "bank.npz")
+    p = fditk_cli("bank", "learn", root, "--out", tmp_path / "bank.npz")
     refused(p, r"mode 'nominal': no output varies.*record training runs in which the "
                "outputs move")
     assert not (tmp_path / "bank.npz").exists() and digest(files_under(root)) == before
@@ -355,7 +355,7 @@ def test_an_input_that_never_moves_is_named(tmp_path):
         for j, lg in enumerate(logs):
             _csv(root / m / f"run_{j}.csv", lg)
     before = digest(files_under(root))
-    p = fditk_cli("bank", "learn", root, "-o", tmp_path / "bank.npz")
+    p = fditk_cli("bank", "learn", root, "--out", tmp_path / "bank.npz")
     refused(p, r"input column 'u_q' does not move")
     assert not (tmp_path / "bank.npz").exists() and digest(files_under(root)) == before
 
@@ -395,7 +395,7 @@ def test_input_dynamics_must_be_finite_and_not_negative(tmp_path, train_dir):
                        "and >= 0 s"):
         ObserverBank(input_dynamics={"delay": float("nan"), "lag": 0.1}).fit(_train())
     before = digest(files_under(train_dir))
-    p = fditk_cli("bank", "learn", train_dir, "-o", tmp_path / "b.npz", "--input-dynamics",
+    p = fditk_cli("bank", "learn", train_dir, "--out", tmp_path / "b.npz", "--input-dynamics",
                   "0.2,-1")
     refused(p, r"input_dynamics\['lag'\]=\[-1\.0\]: must be finite and >= 0 s")
     assert not (tmp_path / "b.npz").exists() and digest(files_under(train_dir)) == before

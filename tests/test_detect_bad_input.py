@@ -319,8 +319,8 @@ CLI_BAD = [  # (arguments after the log, message on stderr)
     (["--collision-factor", "0.5"], r"--collision-factor 0.5: must be a finite number >= 1"),
     (["--collision-factor", "-3"], r"--collision-factor -3.0: must be a finite number >= 1"),
     (["--collision-factor", "nan"], r"--collision-factor nan: must be a finite number >= 1"),
-    (["--rule", "quantile", "--q", "1"], r"--q 1.0: must be a finite number > 0 and < 1"),
-    (["--q", "nan"], r"--q nan: must be a finite number > 0 and < 1"),
+    (["--rule", "quantile", "--quantile", "1"], r"--quantile 1.0: must be a finite number > 0 and < 1"),
+    (["--quantile", "nan"], r"--quantile nan: must be a finite number > 0 and < 1"),
     (["--resolution", "-0.1"], r"--resolution -0.1: must be a finite number >= 0 and < 1"),
     (["--compensate", "table"], r"--compensate 'table' needs at least two nominal logs"),
 ]

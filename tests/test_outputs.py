@@ -339,7 +339,7 @@ def test_the_logs_of_a_training_folder_are_inputs(tmp_path):
     log.parent.mkdir(parents=True)
     log.write_text("t,y_a,u_b\n0,0,0\n0.1,1,1\n")
     before = _sha([log])
-    p = _cli("bank", "learn", "train", "-o", "train/nominal/run.csv", "--force", cwd=tmp_path)
+    p = _cli("bank", "learn", "train", "--out", "train/nominal/run.csv", "--force", cwd=tmp_path)
     assert p.returncode == 2 and "input file of this command" in p.stderr, p.stderr
     assert _sha([log]) == before
 

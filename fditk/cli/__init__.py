@@ -20,42 +20,75 @@ EPILOG = """examples:
   fditk residual log.csv --robot my_arm.urdf --out r.csv --report report/
   fditk diagnose log.csv --robot panda --report report/ --json diagnosis.json
   fditk diagnose log.csv --model report/model.toml
+  fditk diagnose my.csv --robot ur5 --columns time=t,position_*=q_*,velocity_*=dq_*,effort_*=tau_*
+  fditk detect log.csv --robot panda --nominal-until 5 --json - | jq .events
   fditk excite --robot ur5 --from diagnosis.json --duration 20 --out traj.csv --report ex/
   fditk codegen --robot ur5 --out ur5_residual/
+
+outputs: --json and --out take - (or /dev/stdout) for standard output; the command's
+text then goes to standard error.  Nothing is replaced without --force.
 """
+
+COLUMNS_HELP = ("rename the log's columns right after reading: SOURCE=TARGET pairs, '*' "
+                "standing for the same text on both sides, e.g. time=t,position_*=q_*,"
+                "velocity_*=dq_*,effort_*=tau_* or q*=q_*,qd*=dq_*; or a .toml / .json file "
+                "of such pairs (columns no pair names keep their names)")
+VELOCITY_HELP = ("for logs without dq_<joint> columns: derive the velocities from the "
+                 "positions with a Savitzky-Golay differentiator (local quadratic fit on the "
+                 "log's own time stamps, zero phase, -3 dB at --velocity-cutoff); a log's own "
+                 "dq columns are kept")
 
 
 def build_parser():
+    from fditk import __version__
+    from fditk.cli.common import LOG_FORMATS, force_help
+
     p = argparse.ArgumentParser(
         prog="fditk",
         description="Model-based fault detection, isolation and model-discrepancy diagnosis "
                     "of robots.",
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"fditk {__version__}",
+                   help="print fditk's version and exit")
     p.add_argument("--plugin", action="append", default=[], metavar="MODULE|FILE.py",
                    help="import a module (or .py file) that registers your own effects "
                         "before the command runs, so model files naming them load; "
                         "repeatable (packages can use the 'fditk.effects' entry point)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    def common(sp):
-        sp.add_argument("--json", metavar="PATH", help="write the machine-readable result here")
+    def common(sp, command=None):
+        sp.add_argument("--json", metavar="PATH", help="write the machine-readable result "
+                        "here (- : standard output, the text then goes to standard error)")
         if "--force" not in sp._option_string_actions:
-            sp.add_argument("--force", action="store_true",
-                            help="replace existing output files (never an input)")
+            sp.add_argument("--force", action="store_true", help="replace existing outputs")
+        name = command or (sp.prog.split() + [""])[1]
+        sp._option_string_actions["--force"].help = force_help(sp, name)
+
+    def log_args(sp):
+        """--columns and --velocity-from-position: every command that reads robot logs."""
+        from fditk.cli.common import positive_float as _pf
+
+        sp.add_argument("--columns", metavar="MAP|FILE", help=COLUMNS_HELP)
+        sp.add_argument("--velocity-from-position", action="store_true", help=VELOCITY_HELP)
+        sp.add_argument("--velocity-cutoff", type=_pf, default=10.0, metavar="HZ",
+                        help="-3 dB frequency of --velocity-from-position [Hz] (default 10: "
+                        "a window of +-0.2888/HZ s; choose it above the motion's bandwidth)")
 
     def model_args(sp, many=False):
         if many:
-            sp.add_argument("logs", nargs="+", metavar="LOG", help="log CSV file(s); several "
+            sp.add_argument("logs", nargs="+", metavar="LOG", help=f"{LOG_FORMATS}; several "
                             "logs of the same robot are fitted together")
         else:
-            sp.add_argument("log", help="log CSV file")
-        sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name or URDF path")
+            sp.add_argument("log", metavar="LOG", help=LOG_FORMATS)
+        sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name (fditk robots) "
+                        "or URDF path")
         sp.add_argument("--model", metavar="TOML", help="model file (robot + effects), e.g. "
                         "the one a diagnosis wrote")
-        sp.add_argument("--gain", type=positive_float, default=50.0,
+        sp.add_argument("--gain", type=positive_float, default=50.0, metavar="K",
                         help="residual gain K in 1/s (default 50)")
+        log_args(sp)
 
-
+    common.log_args = log_args
     for module in (residual, diagnose, detect, excite, fmu, bank, codegen, convert, fleet):
         module.register(sub, common, model_args)
     return p
@@ -70,7 +103,8 @@ def _flags_of(parser, command) -> dict:
             if isinstance(a, argparse._SubParsersAction):
                 for child in a.choices.values():
                     out.update(collect(child))
-            elif a.option_strings and a.option_strings[-1].startswith("--"):
+            elif a.option_strings and a.option_strings[-1].startswith("--") \
+                    and a.help != argparse.SUPPRESS:
                 out[a.dest] = a.option_strings[-1]
         return out
 
@@ -114,15 +148,22 @@ def main(argv=None) -> int:
     if not getattr(args, "func", None):
         parser.parse_args([args.command, "--help"] if args.command else ["--help"])
         return 0
+    from fditk.io.files import OutputTransaction, is_stdout, stdout_to
+
     stdout = sys.stdout
-    sys.stdout = _ReaderGone(stdout)
+    # an output on standard output (--json -, --out -): the text goes to standard error
+    piped = any(is_stdout(getattr(args, d, None)) for d in ("json", "out", "save_model"))
+    sys.stdout = _ReaderGone(sys.stderr if piped else stdout)
     previous = _on_signals()
     try:
         load_effect_plugins(args.plugin)
         plan = plan_command_outputs(args)
-        from fditk.io.files import OutputTransaction
+        if getattr(args, "columns", None):
+            from fditk.io.columns import parse_columns
 
-        with OutputTransaction([plan["--report"]] if "--report" in plan else []):
+            args.columns = parse_columns(args.columns)
+        with stdout_to(stdout), \
+                OutputTransaction([plan["--report"]] if "--report" in plan else []):
             args.func(args)
         sys.stdout.flush()
     except FditkError as exc:

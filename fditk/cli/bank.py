@@ -5,12 +5,12 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fditk.cli.common import UserError
+from fditk.cli.common import UserError, deprecate
 from fditk.errors import BankError
 
 #: Library parameter spellings the generic ``name=value`` -> ``--name value`` mapping of
 #: the CLI does not reach (a capital, or a flag named differently).
-_FLAGS = {r"\bT=": "--T ", r"\bn_centers=": "--centers ",
+_FLAGS = {r"\bT=": "--fi-window ", r"\bn_centers=": "--centers ",
           r"\bobserver_gain=": "--observer-gain "}
 
 
@@ -36,7 +36,7 @@ def _learn_options(args) -> dict:
         try:
             kw["T"] = float(args.T)
         except ValueError:
-            raise UserError(f"--T {args.T!r}: give auto or a window in seconds "
+            raise UserError(f"--fi-window {args.T!r}: give auto or a window in seconds "
                             "(e.g. 0.5)") from None
     kw["model_class"] = args.model_class
     kw["fi_signal"] = args.fi_signal
@@ -115,7 +115,14 @@ def cmd_bank_isolate(args):
 
 def register(sub, common, model_args):
     """Add this module's commands to the ``fditk`` parser."""
-    sp = sub.add_parser("bank", help="learned RBF observer bank for fault isolation")
+    sp = sub.add_parser(
+        "bank", help="learned RBF observer bank for fault isolation",
+        description="Learn one model per fault mode from training logs (bank learn) and "
+                    "isolate the fault of a new log with the bank of observers (bank "
+                    "isolate).",
+        epilog="examples:\n  fditk bank learn train/ --out bank.npz --json learn.json\n"
+               "  fditk bank isolate bank.npz run.csv --report rep/ --json fi.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     bsub = sp.add_subparsers(dest="bank_command", metavar="SUBCOMMAND")
     lp = bsub.add_parser(
         "learn", help="learn one RBF model per fault mode and the FI thresholds",
@@ -128,19 +135,22 @@ def register(sub, common, model_args):
                     "thresholds from leave-one-out runs, the FI window from leave-logs-out "
                     "isolation runs, and a separability report (which pairs of modes the "
                     "outputs cannot tell apart).",
-        epilog="example:\n  fditk bank learn train/ -o bank.npz --json learn.json",
+        epilog="examples:\n  fditk bank learn train/ --out bank.npz --json learn.json\n"
+               "  fditk bank learn train/ --out bank.npz --fi-window 0.5 --observer-gain 5 "
+               "--force",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    lp.add_argument("train_dir", metavar="TRAIN_DIR")
-    lp.add_argument("-o", "--out", required=True, metavar="BANK.npz")
+    lp.add_argument("train_dir", metavar="TRAIN_DIR", help="folder of <mode>/*.csv training "
+                    "logs (t, y_*, u_* columns); 'nominal' is the fault-free mode")
+    lp.add_argument("--out", required=True, metavar="BANK.npz", help="the bank file to write")
     lp.add_argument("--learning", choices=["auto", "adaptive", "batch"], default="auto",
                     help="auto (default): the paper's adaptive identifier, batch least squares "
                     "where its weights do not settle")
     lp.add_argument("--merge", choices=["excitation", "mean", "first"], default="excitation",
                     help="merging of local models (default: maximum excitation, eq. 11)")
-    lp.add_argument("--a", "--observer-gain", dest="observer_gain", type=float,
+    lp.add_argument("--observer-gain", dest="observer_gain", type=float,
                     metavar="A", help="observer gain a [1/s] of the identifier and the FI "
                     "observers (default 5)")
-    lp.add_argument("--T", metavar="auto|SECONDS", help="FI signal window [s] (default auto: "
+    lp.add_argument("--fi-window", dest="T", metavar="auto|SECONDS", help="FI signal window [s] (default auto: "
                     "chosen among 0.25, 0.5, 1 s by leave-logs-out isolation runs built "
                     "from the training logs)")
     lp.add_argument("--model-class", choices=["auto", "rbf", "oe"], default="auto",
@@ -152,8 +162,8 @@ def register(sub, common, model_args):
                     "component: the paper's per-output signals and thresholds")
     lp.add_argument("--gamma", type=float, help="adaptive learning rate (default 10)")
     lp.add_argument("--sigma", type=float, help="sigma-modification (default 1e-3)")
-    lp.add_argument("--centers", type=int, help="RBF centres per output (default: automatic)")
-    lp.add_argument("--max-neurons", type=int, help="neuron budget of the automatic lattice")
+    lp.add_argument("--centers", type=int, metavar="N", help="RBF centres per output (default: automatic)")
+    lp.add_argument("--max-neurons", type=int, metavar="N", help="neuron budget of the automatic lattice")
     lp.add_argument("--ridge", type=float, help="ridge factor of the batch estimate")
     lp.add_argument("--threshold-margin", type=float, help="threshold = margin x largest "
                     "leave-one-out FI signal (default 1.2)")
@@ -167,8 +177,10 @@ def register(sub, common, model_args):
     lp.add_argument("--sensor-group", action="append", metavar="NAME,NAME",
                     help="outputs one sensor measures together (repeatable; default each "
                     "output alone), e.g. --sensor-group x,z")
-    lp.add_argument("--force", action="store_true", help="replace an existing bank file")
     common(lp)
+    deprecate(lp, "-o", "--out")
+    deprecate(lp, "--a", "--observer-gain")
+    deprecate(lp, "--T", "--fi-window")
     lp.set_defaults(func=cmd_bank_learn)
     ip = bsub.add_parser(
         "isolate", help="run the observer bank on a log and isolate the fault",
@@ -178,8 +190,9 @@ def register(sub, common, model_args):
                     "none is unique).",
         epilog="example:\n  fditk bank isolate bank.npz run.csv --report rep/ --json fi.json",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    ip.add_argument("bank", metavar="BANK.npz")
-    ip.add_argument("log", metavar="LOG.csv")
+    ip.add_argument("bank", metavar="BANK.npz", help="a bank file of fditk bank learn")
+    ip.add_argument("log", metavar="LOG", help="I/O log file (t, y_*, u_* columns; CSV, "
+                    "Parquet or Feather)")
     ip.add_argument("--report", metavar="DIR", help="write fi_signals.png and report.html")
     ip.add_argument("--extrapolation", type=float, metavar="FRACTION",
                     help="allowed share of samples outside the learned region (default 0.02)")

@@ -1,6 +1,8 @@
 """``fditk codegen``: C sources of a residual generator."""
 from __future__ import annotations
 
+import argparse
+
 from fditk.cli.common import UserError
 from fditk.errors import OutputExistsError
 from fditk.io.files import write_json
@@ -32,13 +34,19 @@ def register(sub, common, model_args):
     sp = sub.add_parser(
         "codegen", help="write C sources of a robot's residual generator",
         description="Write the CasADi-generated C code of the momentum residual, a driver "
-                    "with an online and a batch API (fditk_residual.h) and a tiny example.")
-    sp.add_argument("--robot", metavar="NAME|URDF")
+                    "with an online and a batch API (fditk_residual.h) and a tiny example.",
+        epilog="examples:\n  fditk codegen --robot ur5 --out ur5_residual/\n"
+               "  fditk codegen --model rep/model.toml --out arm_residual/ --method euler "
+               "--force",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.add_argument("--robot", metavar="NAME|URDF", help="robot short name (fditk robots) "
+                    "or URDF path")
     sp.add_argument("--model", metavar="TOML", help="model file (robot + effects)")
-    sp.add_argument("--out", required=True, metavar="DIR")
-    sp.add_argument("--gain", type=float, default=50.0, help="gain used in example.c")
+    sp.add_argument("--out", required=True, metavar="DIR", help="folder to write the C "
+                    "sources into")
+    sp.add_argument("--gain", type=float, default=50.0, metavar="K",
+                    help="residual gain K in 1/s that example.c uses (default 50)")
     sp.add_argument("--method", choices=["trapezoid", "euler"], default="trapezoid",
                     help="residual discretization example.c runs (default trapezoid)")
-    sp.add_argument("--force", action="store_true", help="write into a non-empty folder")
     common(sp)
     sp.set_defaults(func=cmd_codegen)

@@ -40,7 +40,7 @@ def write_result_json(path, obj):
 OUTPUTS = {"json": "--json", "out": "--out", "report": "--report", "save_model": "--save-model"}
 #: Arguments that may name input files or folders.
 INPUTS = ("log", "logs", "model", "nominal", "validate", "bank", "fmu", "train_dir", "robot",
-          "diagnosis", "plugin")
+          "diagnosis", "plugin", "columns")
 #: Per command: the outputs that are folders (a report folder everywhere).
 FOLDERS = {"codegen": ("out",)}
 
@@ -155,12 +155,35 @@ def plan_command_outputs(args) -> dict:
                         folders=[OUTPUTS[d] for d in folders], force_hint="--force")
 
 
-def _robot_for_log(spec, log_path):
+def log_options(args) -> dict:
+    """The keywords of :func:`fditk.io.read_robot_log` the command line sets:
+    ``columns`` (``--columns``) and ``velocity_from_position`` (``--velocity-from-position``,
+    its cut-off ``--velocity-cutoff``)."""
+    v = getattr(args, "velocity_from_position", False)
+    return {"columns": getattr(args, "columns", None),
+            "velocity_from_position": getattr(args, "velocity_cutoff", None) or True if v
+            else False}
+
+
+def read_log(args, path, joints=None, **kw):
+    """A robot log as the command line reads it: :func:`fditk.io.read_robot_log` with
+    ``--columns`` and ``--velocity-from-position`` applied."""
+    from fditk.io import read_robot_log
+
+    return read_robot_log(path, joints, **log_options(args), **kw)
+
+
+def _log_joints(path, columns=None):
     from fditk.io import log_joints
+
+    return log_joints(path, columns=columns)
+
+
+def _robot_for_log(spec, log_path, columns=None):
     from fditk.model.robots import load_robot, lock_missing
 
     robot = load_robot(spec)
-    present = log_joints(log_path)
+    present = _log_joints(log_path, columns)
     unknown = [j for j in present if j not in robot.joint_names and j not in robot.locked]
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -174,20 +197,21 @@ def _robot_for_log(spec, log_path):
 
 def _load_model_or_robot(args, log_path):
     """The robot of ``--robot`` or ``--model`` (plus ``--add``), locked to the log's joints."""
-    from fditk.io import log_joints
     from fditk.model.modelfile import load_model, parse_effect_spec
     from fditk.model.robots import lock_missing
 
+    columns = getattr(args, "columns", None)
     if bool(args.robot) == bool(getattr(args, "model", None)):
         raise UserError("give exactly one of --robot NAME|URDF and --model model.toml")
     if args.robot:
-        robot, _ = _robot_for_log(args.robot, log_path)
+        robot, _ = _robot_for_log(args.robot, log_path, columns)
         source = args.robot
     else:
         robot = load_model(args.model)
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            robot = lock_missing(robot, log_joints(log_path), where=f"log {log_path}")
+            robot = lock_missing(robot, _log_joints(log_path, columns),
+                                 where=f"log {log_path}")
         for w in caught:
             print(f"note: {w.message}")
         source = robot.source
@@ -202,3 +226,59 @@ def _load_model_or_robot(args, log_path):
     if added:
         robot = robot.with_effects(*added)
     return robot, source
+
+
+#: The old spellings of options, kept one release as hidden aliases that warn:
+#: ``{old: new}`` (what the argparse-walking test accepts besides ``--lower-case-words``).
+DEPRECATED = {"--T": "--fi-window", "--a": "--observer-gain", "-o": "--out",
+              "--q": "--quantile", "--fmi": "--kind"}
+
+#: Log files every command reads robot logs from.
+LOG_FORMATS = "log file (CSV, Parquet, Feather or ROS bag)"
+
+
+def deprecate(parser, old, new, hint=None):
+    """Keep ``old`` working as a hidden alias of the option ``new`` of ``parser`` (same
+    destination, type and choices), printing a deprecation warning to standard error."""
+    import argparse
+    import sys
+
+    target = parser._option_string_actions[new]
+    note = hint or f"use {new}"
+
+    class Alias(argparse.Action):
+        def __call__(self, p, namespace, values, option_string=None):
+            print(f"fditk: warning: {option_string} is deprecated and will be removed in the "
+                  f"next release; {note}", file=sys.stderr)
+            if isinstance(target, (argparse._StoreTrueAction, argparse._StoreFalseAction)):
+                setattr(namespace, target.dest, target.const)
+            elif isinstance(target, argparse._AppendAction):
+                items = list(getattr(namespace, target.dest, None) or [])
+                setattr(namespace, target.dest, items + [values])
+            else:
+                setattr(namespace, target.dest, values)
+
+    zero = isinstance(target, (argparse._StoreTrueAction, argparse._StoreFalseAction))
+    kw = {} if zero else {"type": target.type, "choices": target.choices,
+                          "metavar": target.metavar}
+    parser.add_argument(old, dest=target.dest, action=Alias, nargs=0 if zero else target.nargs,
+                        default=argparse.SUPPRESS, help=argparse.SUPPRESS,
+                        required=False, **kw)
+
+
+def force_help(parser, command) -> str:
+    """What ``--force`` of a command covers: every output it writes, by flag."""
+    names = {"json": "the --json file", "out": "the --out file", "report": "the --report "
+             "folder (written into when not empty)", "save_model": "the --save-model file"}
+    folders = FOLDERS.get(command, ())
+    have = []
+    for a in parser._actions:
+        if a.dest in names and a.option_strings and a.help != "==SUPPRESS==":
+            text = names[a.dest]
+            if a.dest in folders:
+                text = f"the --{a.dest} folder (written into when not empty)"
+            if text not in have:
+                have.append(text)
+    what = ", ".join(have) if have else "its outputs"
+    return (f"replace every output of this command that exists: {what}; never an input, a "
+            "folder where a file goes, or a special file")

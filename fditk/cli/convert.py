@@ -14,7 +14,9 @@ def cmd_convert(args):
     if log_format(args.out) == "bag":
         raise UserError(f"{args.out}: fditk reads ROS bags but does not write them; write "
                         ".csv, .csv.gz, .parquet or .feather")
-    log = read_robot_log(args.log, topic=args.topic)
+    from fditk.cli.common import log_options
+
+    log = read_robot_log(args.log, topic=args.topic, **log_options(args))
     write_robot_log(args.out, log)
     start = "" if log.start_time is None else f", recorded from Unix time {log.start_time:.3f}"
     print(f"{args.log} -> {args.out}: {log.n_samples} samples of joints {log.joints}"
@@ -41,11 +43,15 @@ def register(sub, common, model_args):
                     "columns, t counted from its first header stamp (kept as the Parquet or "
                     "Feather file's start time).",
         epilog="examples:\n  fditk convert run.bag run.parquet --topic /joint_states\n"
-               "  fditk convert log.csv log.feather",
+               "  fditk convert log.csv log.feather\n"
+               "  fditk convert my.csv log.csv --columns time=t,position_*=q_*,"
+               "velocity_*=dq_*,effort_*=tau_*   (a log fditk reads without --columns)",
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    sp.add_argument("log", metavar="IN", help="the log to read")
+    sp.add_argument("log", metavar="IN", help="the log file to read (CSV, Parquet, Feather or "
+                    "ROS bag)")
     sp.add_argument("out", metavar="OUT", help="the file to write (.csv, .csv.gz, .parquet, "
                     ".feather)")
     sp.add_argument("--topic", help="JointState topic of a ROS bag (default: its only one)")
+    common.log_args(sp)
     common(sp)
     sp.set_defaults(func=cmd_convert)

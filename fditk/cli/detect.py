@@ -4,8 +4,18 @@ from __future__ import annotations
 import argparse
 import warnings
 
-from fditk.cli.common import UserError, _load_model_or_robot, write_result_json
+from fditk.cli.common import (
+    UserError,
+    _load_model_or_robot,
+    deprecate,
+    log_options,
+    read_log,
+    write_result_json,
+)
 
+
+T_SET_HELP = "seconds above threshold before a fault is declared (default 0.02)"
+T_RESET_HELP = "seconds below threshold before it is cleared (default 0.03)"
 
 #: The manual design's defaults (``--no-auto``, ``--nominal-until`` or ``--design``).
 MANUAL = {"gain": 50.0, "spike_window": 1, "margin": 1.5}
@@ -40,9 +50,10 @@ def _detect(args):
         raise UserError("--auto designs everything on the nominal logs, --design only K and "
                         "K2: give one of them")
     robot, _ = _load_model_or_robot(args, args.log)
+    _read_logs(args, robot)
     auto = args.auto if args.auto is not None else (args.nominal is not None
                                                     and not args.design)
-    nominal = args.nominal
+    nominal = args.nominal_logs
     if nominal is not None and len(nominal) == 1:
         nominal = nominal[0]
     chosen = _auto_design(args, robot) if auto else None
@@ -56,7 +67,8 @@ def _detect(args):
         if args.nominal is None:
             raise UserError("--design chooses the observer on fault-free logs: give them with "
                             "--nominal FILE [FILE ...]")
-        design = design_observer(robot, [_as_log(x, robot, "nominal log") for x in args.nominal],
+        design = design_observer(robot, [_as_log(x, robot, "nominal log")
+                                         for x in args.nominal_logs],
                                  duration=args.pulse, t_set=args.t_set, margin=manual["margin"],
                                  spike_window=manual["spike_window"], adaptive=args.adaptive)
         print(design.summary())
@@ -67,7 +79,7 @@ def _detect(args):
     with warnings.catch_warnings():
         # the summary says it (WARNING: ...), with the rest
         warnings.simplefilter("ignore", NominalDataWarning)
-        res = detect_log(robot, args.log, nominal=nominal, nominal_until=args.nominal_until,
+        res = detect_log(robot, args.log_data, nominal=nominal, nominal_until=args.nominal_until,
                          gain=gain, method=args.method, t_set=args.t_set,
                          t_reset=args.t_reset, rule=args.rule, margin=manual["margin"],
                          collision_factor=args.collision_factor, q=args.q,
@@ -91,6 +103,19 @@ def _detect(args):
     write_result_json(args.json, out)
 
 
+def _read_logs(args, robot):
+    """The log and the nominal logs, read once with --columns / --velocity-from-position
+    (``args.log_data``, ``args.nominal_logs``); paths when neither is given (the library
+    reads them)."""
+    opts = log_options(args)
+    if not opts["columns"] and not opts["velocity_from_position"]:
+        args.log_data, args.nominal_logs = args.log, args.nominal
+        return
+    args.log_data = read_log(args, args.log, robot.joint_names)
+    args.nominal_logs = None if args.nominal is None else \
+        [read_log(args, p, robot.joint_names) for p in args.nominal]
+
+
 def _fixed(args) -> dict:
     """The design choices the user gave on the command line (not searched)."""
     fixed = {k: getattr(args, k) for k in ("gain", "filter_gain", "spike_window",
@@ -109,7 +134,7 @@ def _nominal_logs(args, robot):
     """The nominal logs (or the log's nominal segment) as logs of the robot's joints."""
     from fditk.fdi.pipeline import nominal_logs
 
-    return nominal_logs(robot, args.log, args.nominal, args.nominal_until)
+    return nominal_logs(robot, args.log_data, args.nominal_logs, args.nominal_until)
 
 
 def _auto_design(args, robot):
@@ -216,8 +241,9 @@ def register(sub, common, model_args):
     sp.add_argument("--nominal-until", type=float, metavar="S",
                     help="the log is fault-free up to this time [s]: thresholds from there")
     sp.add_argument("--nominal", metavar="FILE", nargs="+",
-                    help="fault-free log(s) for the thresholds: other runs of the same robot, "
-                    "other trajectories too (with --adaptive the thresholds transfer)")
+                    help="fault-free log file(s) (CSV, Parquet, Feather or ROS bag) for the "
+                    "thresholds: other runs of the same robot, other trajectories too (with "
+                    "--adaptive the thresholds transfer)")
     sp.add_argument("--filter-gain", type=float, metavar="K2",
                     help="second-order observer: low-pass the residual by K2/(s+K2) [1/s] and "
                     "threshold the filtered residual (rolls velocity noise off)")
@@ -263,29 +289,28 @@ def register(sub, common, model_args):
     sp.add_argument("--onset-level", type=float, default=0.0, metavar="NM",
                     help="--bound counts --delay from where the pulse reaches this torque "
                     "[N m] (default 0: from its start)")
-    sp.add_argument("--t-set", type=float, default=0.02, help="seconds above threshold before a "
-                    "fault is declared (default 0.02)")
-    sp.add_argument("--t-reset", type=float, default=0.03, help="seconds below threshold before "
-                    "it is cleared (default 0.03)")
+    sp.add_argument("--t-set", type=float, default=0.02, metavar="S", help=T_SET_HELP)
+    sp.add_argument("--t-reset", type=float, default=0.03, metavar="S", help=T_RESET_HELP)
     sp.add_argument("--rule", choices=["peak", "quantile"], default="peak",
-                    help="threshold rule: margin x peak (default) or margin x the --q quantile "
-                    "of |r| on the fault-free data")
-    sp.add_argument("--q", type=float, default=0.999, help="quantile of --rule quantile, "
-                    "0 < q < 1 (default 0.999)")
+                    help="threshold rule: margin x peak (default) or margin x the --quantile "
+                    "quantile of |r| on the fault-free data")
+    sp.add_argument("--quantile", dest="q", type=float, default=0.999, metavar="Q",
+                    help="quantile of --rule quantile, 0 < Q < 1 (default 0.999)")
     sp.add_argument("--resolution", type=float, default=1e-3, metavar="R",
                     help="thresholds are at least R x each joint's peak fault-free torque, a "
                     "real actuator's torque resolution, which also covers the residual's own "
                     "discretisation error (default 1e-3; 0: no such floor)")
-    sp.add_argument("--margin", type=float, default=None,
-                    help="threshold margin, > 0 (default: chosen by the automatic design, else "
-                    "1.5)")
+    sp.add_argument("--margin", type=float, default=None, metavar="M",
+                    help="threshold = M x the fault-free level, M > 0 (default: chosen by the "
+                    "automatic design, else 1.5)")
     sp.add_argument("--collision-factor", type=float, metavar="F",
                     help="second level (collision) = F x the first (contact) level, F >= 1")
-    sp.add_argument("--method", choices=["euler", "trapezoid"], default="trapezoid",
+    sp.add_argument("--method", choices=["trapezoid", "euler"], default="trapezoid",
                     help="residual discretization (default trapezoid: its error does not "
                     "grow with fast motion)")
     sp.add_argument("--report", metavar="DIR", help="write PNG and report.html here")
     common(sp)
+    deprecate(sp, "--q", "--quantile")
     sp.set_defaults(func=cmd_detect, gain=None)
 
     sp = sub.add_parser(
@@ -294,9 +319,16 @@ def register(sub, common, model_args):
                     "actuator faults, collisions on each link and (with --ft-sensor) F/T sensor "
                     "faults on the momentum residual and the F/T adjoint residual, which faults "
                     "are detectable and isolable, and the isolation matrix for non-concurrent "
-                    "faults.")
-    sp.add_argument("--robot", required=True, metavar="NAME|URDF")
+                    "faults.",
+        epilog="examples:\n  fditk isolability --robot planar_2r\n"
+               "  fditk isolability --robot planar_2r --ft-sensor link2 --ft-axes x,z "
+               "--json iso.json",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
+    sp.add_argument("--robot", required=True, metavar="NAME|URDF",
+                    help="robot short name (fditk robots) or URDF path")
     sp.add_argument("--ft-sensor", metavar="FRAME", help="frame of a force sensor")
-    sp.add_argument("--ft-axes", default="x,z", help="measured world force axes (default x,z)")
+    sp.add_argument("--ft-axes", default="x,z", metavar="AXES",
+                    help="measured world force axes, among x, y, z separated by commas "
+                    "(default x,z)")
     common(sp)
     sp.set_defaults(func=cmd_isolability)

@@ -5,14 +5,14 @@ import argparse
 import os
 import sys
 
-from fditk.cli.common import UserError, _load_model_or_robot
+from fditk.cli.common import UserError, _load_model_or_robot, read_log
 
 
 def cmd_diagnose(args):
     from tqdm import tqdm
 
     from fditk.diagnosis import diagnose_logs, save_model_of, write_report
-    from fditk.io import check_output_path, read_robot_log
+    from fditk.io import check_output_path
     from fditk.io.files import write_json
 
     logs_in = list(args.logs)
@@ -30,8 +30,8 @@ def cmd_diagnose(args):
                   "payload=MASS,com=X:Y:Z")
     if args.save_model:
         check_output_path(args.save_model, logs_in + [getattr(args, "model", None)], args.force)
-    logs = [read_robot_log(p, robot.joint_names) for p in logs_in]
-    vlog = read_robot_log(args.validate) if args.validate else None
+    logs = [read_log(args, p, robot.joint_names) for p in logs_in]
+    vlog = read_log(args, args.validate) if args.validate else None
     with tqdm(total=4, desc="diagnose", disable=None, leave=False) as bar:
         def progress(k, tot, text):
             bar.set_postfix_str(text)
@@ -82,10 +82,15 @@ def register(sub, common, model_args):
                     "refused (exit 2).",
         epilog="examples:\n  fditk diagnose log.csv --robot panda --report rep/ --json d.json\n"
                "  fditk diagnose log.csv --model rep/model.toml      # re-run with the effects\n"
-               "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7",
+               "  fditk diagnose log.csv --robot ur5 --add viscous_friction@elbow_joint=1.7\n"
+               "  fditk diagnose my.csv --robot ur5 --columns time=t,position_*=q_*,"
+               "velocity_*=dq_*,effort_*=tau_* --json -\n"
+               "  fditk diagnose no_dq.csv --robot ur5 --velocity-from-position "
+               "--report rep/ --force",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     model_args(sp, many=True)
-    sp.add_argument("--validate", metavar="LOG", help="a held-out log: report the residual RMS "
+    sp.add_argument("--validate", metavar="LOG", help="a held-out log file (CSV, Parquet, "
+                    "Feather or ROS bag; --columns applies to it too): report the residual RMS "
                     "per joint on it with the nominal model and with the effects found")
     sp.add_argument("--add", action="append", metavar="EFFECT@JOINT[=VALUE]",
                     help="add an effect to the model before diagnosing (repeatable), e.g. "
@@ -104,7 +109,6 @@ def register(sub, common, model_args):
                     help="never try link inertial corrections")
     sp.add_argument("--report", metavar="DIR", help="write PNGs, report.html and model.toml")
     sp.add_argument("--save-model", metavar="TOML", help="write the model with the effects "
-                    "found here")
-    sp.add_argument("--force", action="store_true", help="replace an existing --save-model file")
+                    "found here (- : standard output)")
     common(sp)
     sp.set_defaults(func=cmd_diagnose)

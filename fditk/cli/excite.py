@@ -116,13 +116,13 @@ def register(sub, common, model_args):
                     "diagnosis's words: coulomb_friction@JOINT,actuator_gain@JOINT,payload")
     sp.add_argument("--from", dest="diagnosis", metavar="JSON", help="a diagnosis JSON "
                     "(fditk diagnose --json): its effects and the pairs it could not tell apart")
-    sp.add_argument("--duration", type=_positive("duration"), required=True,
+    sp.add_argument("--duration", type=_positive("duration"), required=True, metavar="S",
                     help="length of the motion [s]")
     sp.add_argument("--harmonics", type=_harmonics, default=5,
                     help="harmonics of each joint's Fourier series (default 5)")
     sp.add_argument("--base-frequency", type=_positive("base frequency"), default=0.1,
                     help="fundamental frequency [Hz] (default 0.1)")
-    sp.add_argument("--margin", type=float, default=0.1, help="share of every limit kept "
+    sp.add_argument("--margin", type=float, default=0.1, metavar="F", help="share of every limit kept "
                     "free, in [0, 0.5) (default 0.1)")
     sp.add_argument("--rate", type=_positive("rate"), default=1000.0,
                     help="sampling of traj.csv [Hz] (default 1000)")
@@ -130,7 +130,8 @@ def register(sub, common, model_args):
                     "optimisation (default 12 per period of the highest harmonic, 80..240)")
     sp.add_argument("--max-iter", type=_harmonics, default=150, metavar="N",
                     help="Ipopt iterations at most (default 150)")
-    sp.add_argument("--out", metavar="CSV", help="write the trajectory here")
+    sp.add_argument("--out", metavar="CSV", help="write the trajectory here (- : standard "
+                    "output)")
     sp.add_argument("--report", metavar="DIR", help="write PNGs and index.html here")
     common(sp)
     sp.set_defaults(func=cmd_excite)

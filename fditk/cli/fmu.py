@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from fditk.cli.common import UserError, write_result_json
+from fditk.cli.common import UserError, deprecate, write_result_json
 
 #: the kinds ``fditk fmu export --kind`` makes, and their FMI version
 KIND_FMI = {"me3": 3, "cs3": 3, "cs2": 2}
@@ -90,6 +90,8 @@ def register(sub, common, model_args):
                     "  me3  FMI 3.0 model exchange (the importer integrates)\n"
                     "  cs3  FMI 3.0 co-simulation (RK4 inside, step: parameter rk4_step)\n"
                     "  cs2  FMI 2.0 co-simulation (the same, for FMI 2.0 importers)",
+        epilog="examples:\n  fditk fmu export planar_2r --out planar_2r.fmu\n"
+               "  fditk fmu export ur5 --kind cs3 --out ur5_cs3.fmu",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     fsub = sp.add_subparsers(dest="fmu_command", metavar="SUBCOMMAND")
     ep = fsub.add_parser(
@@ -111,13 +113,16 @@ def register(sub, common, model_args):
     ep.add_argument("--out", required=True, metavar="FMU", help="the .fmu file to write "
                     "(its name is the model identifier)")
     ep.add_argument("--kind", choices=sorted(KIND_FMI), default=None, help=KIND_HELP)
-    ep.add_argument("--fmi", type=int, choices=[2, 3], default=None,
-                    help="FMI version: 3 is --kind me3 (default), 2 is --kind cs2")
+    ep.add_argument("--fmi-version", dest="fmi", type=int, choices=[2, 3], default=None,
+                    help=argparse.SUPPRESS)     # the old --fmi, through its alias below
     ep.add_argument("--contact-link", metavar="LINK", help="robots: link that takes a "
                     "contact force F_x..F_z at its centre of mass, with a force sensor there "
                     "(F_meas_*)")
-    ep.add_argument("--force", action="store_true", help="replace an existing file")
     common(ep)
+    deprecate(ep, "--fmi", "--fmi-version", hint="use --kind: --fmi 3 is --kind me3 (or cs3), "
+              "--fmi 2 is --kind cs2")
+    ep._remove_action(ep._option_string_actions.pop("--fmi-version"))
+    ep.set_defaults(fmi=None)
     ep.set_defaults(func=cmd_fmu_export)
 
     sp = sub.add_parser(
@@ -131,7 +136,8 @@ def register(sub, common, model_args):
                '--fault "actuator_loss@joint2:8.0-9.0:0.5" --out log.csv\n'
                '  fditk cosim soft_trunk.fmu --duration 5 --out trunk.csv',
         formatter_class=argparse.RawDescriptionHelpFormatter)
-    sp.add_argument("fmu", help="FMI 3.0 model-exchange, or FMI 2.0 / 3.0 co-simulation FMU")
+    sp.add_argument("fmu", metavar="FMU", help="FMI 3.0 model-exchange, or FMI 2.0 / 3.0 "
+                    "co-simulation FMU file")
     sp.add_argument("--robot", metavar="NAME|URDF", help="controller/residual model (default: "
                     "the one stored in an fditk FMU)")
     sp.add_argument("--model", metavar="TOML", help="controller/residual model file (robot + "
@@ -160,7 +166,7 @@ def register(sub, common, model_args):
                     "repeatable")
     sp.add_argument("--noise-dq", type=float, default=0.0, metavar="SD",
                     help="white noise on the measured velocities [rad/s], >= 0 (default 0)")
-    sp.add_argument("--out", metavar="CSV", help="write the log with the online residuals")
-    sp.add_argument("--force", action="store_true", help="replace an existing --out file")
+    sp.add_argument("--out", metavar="CSV", help="write the log with the online residuals "
+                    "(- : standard output)")
     common(sp)
     sp.set_defaults(func=cmd_cosim)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fditk.cli.common import _load_model_or_robot
+from fditk.cli.common import _load_model_or_robot, read_log
 from fditk.io.files import write_json
 
 
@@ -25,14 +25,14 @@ def cmd_robots(args):
 
 
 def cmd_residual(args):
-    from fditk.io import log_joints, read_robot_log, write_csv
+    from fditk.io import log_joints, write_csv
     from fditk.model.checks import check_positions
     from fditk.residuals import MomentumResidual, residual_report
 
     robot, _ = _load_model_or_robot(args, args.log)
-    unknown = [j for j in log_joints(args.log) if j not in robot.joint_names
-               and j not in robot.locked]
-    log = read_robot_log(args.log, robot.joint_names)
+    unknown = [j for j in log_joints(args.log, columns=args.columns)
+               if j not in robot.joint_names and j not in robot.locked]
+    log = read_log(args, args.log, robot.joint_names)
     check_positions(robot, log)
     if unknown:
         print(f"note: log joints {unknown} are not in robot {robot.name!r}; ignored")
@@ -60,22 +60,33 @@ def cmd_residual(args):
 
 def register(sub, common, model_args):
     """Add this module's commands to the ``fditk`` parser."""
-    sp = sub.add_parser("robots", help="list the robots known by short name")
+    sp = sub.add_parser(
+        "robots", help="list the robots known by short name",
+        description="The robots fditk knows by short name (built in, and registered by "
+                    "plugins): one line each with its number of joints and a description; "
+                    "--json adds the joint names and the locked joints.",
+        epilog="examples:\n  fditk robots\n  fditk robots --json - | jq '.robots | keys'",
+        formatter_class=argparse.RawDescriptionHelpFormatter)
     common(sp)
     sp.set_defaults(func=cmd_robots)
 
     sp = sub.add_parser(
         "residual", help="generalized-momentum residual of a log",
         description="Run the generalized-momentum residual generator on a robot log "
-                    "(CSV: t, q_<joint>, dq_<joint>, tau_<joint>). The residual estimates the "
+                    "(CSV, Parquet, Feather or ROS bag: t, q_<joint>, dq_<joint>, "
+                    "tau_<joint>; other names through --columns). The residual estimates the "
                     "joint torque the model lacks (N m).",
-        epilog="example:\n  fditk residual log.csv --robot panda --out r.csv --json s.json",
+        epilog="examples:\n  fditk residual log.csv --robot panda --out r.csv --json s.json\n"
+               "  fditk residual log.csv --robot panda --out - | head\n"
+               "  fditk residual my.csv --robot ur5 --columns time=t,position_*=q_*,"
+               "velocity_*=dq_*,effort_*=tau_*\n"
+               "  fditk residual no_dq.csv --robot ur5 --velocity-from-position --json -",
         formatter_class=argparse.RawDescriptionHelpFormatter)
     model_args(sp)
     sp.add_argument("--method", choices=["trapezoid", "euler"], default="trapezoid",
                     help="discretization of the residual recursion (default trapezoid)")
-    sp.add_argument("--out", metavar="CSV", help="write t, r_<joint> columns here")
+    sp.add_argument("--out", metavar="CSV", help="write t, r_<joint> columns here (- : "
+                    "standard output)")
     sp.add_argument("--report", metavar="DIR", help="write PNG plots and report.html here")
-    sp.add_argument("--force", action="store_true", help="replace existing output files")
     common(sp)
     sp.set_defaults(func=cmd_residual)

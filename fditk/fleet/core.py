@@ -144,9 +144,10 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
     drift_k : float
         Alarm threshold in standard uncertainties (:mod:`fditk.fleet.drift`).
     **options
-        For ``detect``: ``nominal_until`` (s) or ``nominal`` (path) and the detector's
-        options; for both: ``topic`` (of ROS bags); for ``diagnose``: ``candidates``,
-        ``links``.
+        For ``detect``: ``nominal_until`` (s) or ``nominal`` (a path or a list of paths)
+        and the detector's options; for both: ``topic`` (of ROS bags), ``columns`` and
+        ``velocity_from_position`` (as :func:`fditk.io.read_robot_log` takes them); for
+        ``diagnose``: ``candidates``, ``links``.
 
     Returns
     -------
@@ -180,7 +181,7 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
         raise FleetError("fleet detect: give exactly one of nominal_until=SECONDS (each log "
                          "is fault-free up to then) and nominal=FILE (a fault-free log)")
     spec = {"robot": robot, "model": None if model is None else str(model), "gain": gain,
-            **{k: (str(v) if k == "nominal" and v is not None else v)
+            **{k: (_nominal_spec(v) if k == "nominal" and v is not None else v)
                for k, v in options.items()}}
     task = KINDS[kind]
     rows = [None] * len(logs)
@@ -229,6 +230,11 @@ _POSITIVE = ("gain", "margin", "drift_k")
 _NOT_NEGATIVE = ("t_set", "t_reset", "nominal_until")
 
 
+def _nominal_spec(v):
+    """A task's ``nominal``: one path as a string, several as a list of strings."""
+    return str(v) if isinstance(v, (str, Path)) else [str(x) for x in v]
+
+
 def check_options(gain, options) -> None:
     """The numbers of a fleet, checked before any cluster starts or any log is read: the
     gain, ``margin`` and ``drift_k`` finite and > 0, ``t_set``, ``t_reset`` and
@@ -247,9 +253,11 @@ def check_options(gain, options) -> None:
             raise FleetError(f"{name}={v!r}: must be a finite number {what}"
                              + (" (the residual gain K, 1/s)" if name == "gain" else ""))
     nominal = options.get("nominal")
-    if nominal is not None and not Path(nominal).is_file():
-        raise FleetError(f"nominal={nominal}: no such file (the fault-free log for the "
-                         "thresholds)")
+    for n in ([] if nominal is None else [nominal] if isinstance(nominal, (str, Path))
+              else nominal):
+        if not Path(n).is_file():
+            raise FleetError(f"nominal={n}: no such file (a fault-free log for the "
+                             "thresholds)")
 
 
 def _check_source(robot, model) -> None:

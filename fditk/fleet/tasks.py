@@ -66,8 +66,11 @@ def _read(path, spec):
     from fditk.io import log_format, log_joints, read_robot_log
 
     topic = spec.get("topic") if log_format(path) == "bag" else None   # bags only
-    robot = _robot(spec, log_joints(path, topic=topic))
-    return robot, read_robot_log(path, robot.joint_names, topic=topic)
+    cols = spec.get("columns")
+    robot = _robot(spec, log_joints(path, topic=topic, columns=cols))
+    return robot, read_robot_log(path, robot.joint_names, topic=topic, columns=cols,
+                                 velocity_from_position=spec.get("velocity_from_position",
+                                                                 False))
 
 
 def _failed(row, exc) -> dict:
@@ -119,7 +122,11 @@ def detect_task(path, spec: dict) -> dict:
         if nominal is not None:
             from fditk.io import read_robot_log
 
-            nominal = read_robot_log(nominal, robot.joint_names)
+            kw = dict(columns=spec.get("columns"),
+                      velocity_from_position=spec.get("velocity_from_position", False))
+            nominal = read_robot_log(nominal, robot.joint_names, **kw) \
+                if isinstance(nominal, str) else \
+                [read_robot_log(n, robot.joint_names, **kw) for n in nominal]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             res = detect_log(robot, log, nominal=nominal,

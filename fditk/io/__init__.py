@@ -2,6 +2,13 @@
 the one safe file writer."""
 from fditk.io.arrow import write_robot_log
 from fditk.io.bags import WrenchLog, bag_topics, read_bag_wrench, wrench_on_log
+from fditk.io.columns import (
+                           ColumnMap,
+                           ColumnMappingError,
+                           parse_columns,
+                           rename_columns,
+                           velocity_from_position,
+)
 from fditk.io.files import (
                            atomic_write,
                            check_output_path,
@@ -30,4 +37,5 @@ __all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read
            "log_joints", "check_output_path", "atomic_write", "write_csv", "write_json",
            "write_text", "IOLog", "read_io_log", "read_training_dir", "check_io_log",
            "check_same_columns", "log_format", "write_robot_log", "bag_topics",
-           "read_bag_wrench", "wrench_on_log", "WrenchLog"]
+           "read_bag_wrench", "wrench_on_log", "WrenchLog", "ColumnMap", "ColumnMappingError",
+           "parse_columns", "rename_columns", "velocity_from_position"]

@@ -19,7 +19,55 @@ import numpy as np
 from fditk.errors import OutputExistsError, OutputWriteError
 
 __all__ = ["plan_outputs", "check_output_path", "atomic_write", "atomic_write_with", "write_text",
-           "write_json", "write_csv", "jsonable", "dumps_json", "OutputTransaction"]
+           "write_json", "write_csv", "jsonable", "dumps_json", "OutputTransaction",
+           "STDOUT_NAMES", "is_stdout", "stdout_to"]
+
+#: Output paths that mean "standard output" (``-`` as in every Unix tool, and the
+#: device names a shell offers for it).
+STDOUT_NAMES = ("-", "/dev/stdout", "/dev/fd/1", "/proc/self/fd/1")
+
+#: Where an output named ``-`` goes (:func:`stdout_to`); ``None``: ``sys.stdout``.
+_STDOUT = None
+
+
+def is_stdout(path) -> bool:
+    """Whether an output path means standard output (one of :data:`STDOUT_NAMES`)."""
+    return path is not None and str(path) in STDOUT_NAMES
+
+
+class stdout_to:
+    """``with stdout_to(stream):`` outputs named ``-`` are written to ``stream`` (a text
+    stream with a ``buffer``, or a binary one), e.g. the real standard output while the
+    command line sends its human text to standard error."""
+
+    def __init__(self, stream):
+        self.stream = stream
+
+    def __enter__(self):
+        global _STDOUT
+        self.previous, _STDOUT = _STDOUT, self.stream
+        return self
+
+    def __exit__(self, *exc):
+        global _STDOUT
+        _STDOUT = self.previous
+        return False
+
+
+def _emit_stdout(data: bytes):
+    """Write ``data`` to the standard output of :func:`stdout_to` (``sys.stdout``)."""
+    import sys
+
+    stream = _STDOUT if _STDOUT is not None else sys.stdout
+    if hasattr(stream, "flush"):
+        stream.flush()
+    raw = getattr(stream, "buffer", None)
+    if raw is None:                              # a text stream only (a test's capture)
+        stream.write(data.decode("utf-8", errors="replace"))
+        stream.flush()
+        return
+    raw.write(data)
+    raw.flush()
 
 #: Errors of the machine's storage that a write can meet (not fditk's bugs).
 _STORAGE_ERRNOS = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT", "EFBIG", "EROFS", "EIO")
@@ -71,8 +119,18 @@ def plan_outputs(outputs: dict, inputs=(), *, force=False, folders=(),
     """
     planned = {}
     ins = [Path(i) for i in inputs if i is not None]
+    to_stdout = [name for name, path in outputs.items() if is_stdout(path)]
+    if len(to_stdout) > 1:
+        raise OutputExistsError(f"{' and '.join(to_stdout)} both name standard output (-); "
+                                "give all but one of them a file path")
     for name, path in outputs.items():
         if path is None:
+            continue
+        if is_stdout(path):
+            if name in folders:
+                raise OutputExistsError(f"{name} {path}: is a folder of files and cannot go to "
+                                        "standard output; name a folder")
+            planned[name] = Path("-")
             continue
         path = Path(path)
         is_folder = name in folders
@@ -86,7 +144,7 @@ def plan_outputs(outputs: dict, inputs=(), *, force=False, folders=(),
                                         f"command ({src}), which the report could replace; "
                                         "choose another folder")
         for other, opath in planned.items():
-            if _same_file(path, opath):
+            if str(opath) != "-" and _same_file(path, opath):
                 raise OutputExistsError(f"{name} {path} and {other} {opath} name the same "
                                         "file; give each output its own path")
         if is_folder:
@@ -170,6 +228,8 @@ def atomic_write(path, data, *, force=True, mode=None, journal=True) -> Path:
 def atomic_write_with(path, fill, *, force=True, mode=None, journal=True) -> Path:
     """Publish a file that ``fill(tmp_path)`` writes, atomically (see :func:`atomic_write`):
     for writers that stream to a path of their own (pyarrow, gzip)."""
+    if is_stdout(path):
+        return _write_stdout(fill, journal)
     final = Path(path)
     path = OutputTransaction.where(final) if journal else final
     if path.exists() and not force:
@@ -199,6 +259,26 @@ def atomic_write_with(path, fill, *, force=True, mode=None, journal=True) -> Pat
             raise _storage_error(final, exc) from None
         raise
     return final
+
+
+def _write_stdout(fill, journal) -> Path:
+    """An output named ``-``: ``fill`` writes a private temporary file whose bytes go to
+    standard output, at the end of the open :class:`OutputTransaction` (nothing is
+    printed by a command that fails), at once without one."""
+    fd, tmp = tempfile.mkstemp(prefix=".fditk-stdout.", suffix=".part")
+    os.close(fd)
+    try:
+        fill(tmp)
+        with open(tmp, "rb") as fh:
+            data = fh.read()
+    finally:
+        os.unlink(tmp)
+    tx = OutputTransaction._open if journal else None
+    if tx is not None:
+        tx.to_stdout.append(data)
+    else:
+        _emit_stdout(data)
+    return Path("-")
 
 
 def _storage_error(path, exc):
@@ -242,6 +322,7 @@ class OutputTransaction:
         self.staged = {}
         self.created = []
         self.made_dirs = []
+        self.to_stdout = []
 
     def __enter__(self):
         for f in self.folders:
@@ -296,6 +377,8 @@ class OutputTransaction:
             except OSError as err:
                 self._undo()
                 raise _storage_error(next(iter(self.staged), "report"), err) from None
+            for data in self.to_stdout:
+                _emit_stdout(data)
         else:
             self._undo()
         return False

@@ -590,8 +590,12 @@ def _check_time(path, t, where=None):
                              f"increasing, but t={float(t[k])!r} follows t={float(t[k - 1])!r}")
 
 
-def _timed(path, topic=None, use_c=True):
+def _timed(path, topic=None, use_c=True, columns=None):
     tab = _load(path, topic, use_c=use_c)
+    if columns:
+        from fditk.io.columns import rename_columns
+
+        tab.header = rename_columns(tab.header, columns, str(path))
     if "t" not in tab.header:
         raise LogFormatError(f"{path}: no column 't' (time in seconds); the header is "
                              f"{tab.header}")
@@ -639,7 +643,8 @@ def check_robot_time(path, t, where=None):
                              "each part on its own")
 
 
-def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
+def read_robot_log(path, joints=None, *, topic=None, columns=None,
+                   velocity_from_position=False) -> RobotLog:
     """Read a robot log ``t, q_<joint>, dq_<joint>, tau_<joint>[, other columns]``.
 
     Any format :func:`log_format` knows: CSV (plain or gzip), Parquet, Feather, a ROS bag
@@ -653,38 +658,72 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
         in file order.
     topic : str, optional
         The JointState topic of a ROS bag (default: its only one).
+    columns : str, dict or ColumnMap, optional
+        Renaming of the log's columns, applied right after reading
+        (:func:`fditk.io.columns.parse_columns`), e.g.
+        ``"time=t,position_*=q_*,velocity_*=dq_*,effort_*=tau_*"``.
+    velocity_from_position : bool or float
+        Derive ``dq_<joint>`` from ``q_<joint>`` for the joints whose velocity column is
+        missing (:func:`fditk.io.columns.velocity_from_position`, Savitzky–Golay, -3 dB at
+        10 Hz; a number: that cut-off in Hz).  The log's own velocity columns are kept.
 
     Returns
     -------
     RobotLog
     """
-    if topic is None:
+    if topic is None and not columns and not velocity_from_position:
         fast = _read_robot_csv_c(path, joints)
         if fast is not None:
             return fast
-    tab, t = _timed(path, topic, use_c=False)       # the C parser (if any) did not take it
+    # the C parser (if any) did not take it
+    tab, t = _timed(path, topic, use_c=False, columns=columns)
     check_robot_time(path, t, tab.where)
     header = tab.header
     found = [h[2:] for h in header if h.startswith("q_")]
     if joints is None:
         joints = found
     if not joints:
+        hint = ("" if columns else "; if the log names them otherwise (position_*, q1..q6), "
+                "map them with columns='position_*=q_*,...'")
         raise LogFormatError(f"{path}: no joint columns; expected q_<joint>, dq_<joint>, "
-                             "tau_<joint> for each joint")
-    cols = {}
+                             f"tau_<joint> for each joint (the columns are {header[:12]}"
+                             f"{' ...' if len(header) > 12 else ''}){hint}")
+    cols, derived = {}, []
     for kind in ("q", "dq", "tau"):
         idx = []
         for j in joints:
             name = f"{kind}_{j}"
             if name not in header:
+                if kind == "dq" and velocity_from_position:
+                    derived.append(j)
+                    idx.append(None)
+                    continue
+                hint = (" or, for a log without velocities, derive them from the positions "
+                        "with velocity_from_position=True" if kind == "dq" else "")
                 raise LogFormatError(f"{path}: column {name!r} is missing (joint {j!r} needs "
-                                     f"q_{j}, dq_{j} and tau_{j})")
+                                     f"q_{j}, dq_{j} and tau_{j}); rename the log's columns "
+                                     f"with columns='SOURCE=TARGET,...'{hint}")
             idx.append(header.index(name))
         out = np.empty((t.shape[0], len(idx)))
-        tab.fill_rows(out, idx)
+        have = [c for c, i in enumerate(idx) if i is not None]
+        if have:
+            tmp = np.empty((t.shape[0], len(have)))
+            tab.fill_rows(tmp, [idx[c] for c in have])
+            out[:, have] = tmp
         cols[kind] = out
         for i in idx:
-            tab.release(i)                   # its memory goes once copied
+            if i is not None:
+                tab.release(i)               # its memory goes once copied
+    if derived:
+        from fditk.io.columns import DEFAULT_VELOCITY_CUTOFF
+        from fditk.io.columns import velocity_from_position as differentiate
+
+        cutoff = DEFAULT_VELOCITY_CUTOFF if velocity_from_position is True \
+            else float(velocity_from_position)
+        c = [joints.index(j) for j in derived]
+        cols["dq"][:, c] = differentiate(t, cols["q"][:, c], cutoff)
+        log.info("%s: velocities of %s derived from the positions (Savitzky-Golay, -3 dB "
+                 "at %g Hz)", path, derived, cutoff)
     used = {"t"} | {f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints}
     for i, h in enumerate(header):
         if h in used:
@@ -694,8 +733,9 @@ def read_robot_log(path, joints=None, *, topic=None) -> RobotLog:
                     extra, str(path), tab.start_time)
 
 
-def log_joints(path, *, topic=None) -> list:
-    """Joint names that have a ``q_<joint>`` column in a log's header (any format)."""
+def log_joints(path, *, topic=None, columns=None) -> list:
+    """Joint names that have a ``q_<joint>`` column in a log's header (any format), after
+    the renaming ``columns`` (see :func:`read_robot_log`)."""
     path = Path(path)
     fmt = log_format(path)
     if fmt == "csv":
@@ -703,9 +743,16 @@ def log_joints(path, *, topic=None) -> list:
     elif fmt == "bag":
         from fditk.io.bags import bag_joint_names
 
-        return bag_joint_names(path, topic=topic)
+        names = bag_joint_names(path, topic=topic)
+        if not columns:
+            return names
+        header = ["t"] + [f"{k}_{j}" for k in ("q", "dq", "tau") for j in names]
     else:
         from fditk.io.arrow import arrow_column_names
 
         header = arrow_column_names(path, fmt)
+    if columns:
+        from fditk.io.columns import rename_columns
+
+        header = rename_columns(header, columns, str(path))
     return [h[2:] for h in header if h.startswith("q_")]

@@ -400,7 +400,10 @@ def lock_missing(robot: Robot, present, *, where="log") -> Robot:
     if len(missing) == robot.nv:
         raise RobotModelError(
             f"the {where} has no column for any joint of robot {robot.name!r} "
-            f"(expected q_<joint> for joints {robot.joint_names})")
+            f"(expected q_<joint> for joints {robot.joint_names}); if the log names its "
+            "columns otherwise (position_*, q1..q6, time), rename them with "
+            "columns='time=t,position_*=q_*,velocity_*=dq_*,effort_*=tau_*' (matching "
+            "the log's names to the robot's joints)")
     warnings.warn(f"the {where} has no columns for joints {missing} of robot {robot.name!r}; "
                   "they are locked at their neutral value", stacklevel=2)
     ids = [robot.model.getJointId(j) for j in missing]
