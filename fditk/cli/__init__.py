@@ -14,7 +14,10 @@ from fditk.plants import load_effect_plugins
 
 __all__ = ["build_parser", "main", "UserError"]
 
-EPILOG = """examples:
+EPILOG = """outputs: --json and --out take - (or /dev/stdout) for standard output; the
+command's text then goes to standard error.  Nothing is replaced without --force.
+
+examples:
   fditk robots
   fditk residual log.csv --robot panda --gain 50 --out r.csv --json summary.json
   fditk residual log.csv --robot my_arm.urdf --out r.csv --report report/
@@ -24,9 +27,6 @@ EPILOG = """examples:
   fditk detect log.csv --robot panda --nominal-until 5 --json - | jq .events
   fditk excite --robot ur5 --from diagnosis.json --duration 20 --out traj.csv --report ex/
   fditk codegen --robot ur5 --out ur5_residual/
-
-outputs: --json and --out take - (or /dev/stdout) for standard output; the command's
-text then goes to standard error.  Nothing is replaced without --force.
 """
 
 COLUMNS_HELP = ("rename the log's columns right after reading: SOURCE=TARGET pairs, '*' "

@@ -63,6 +63,8 @@ def cmd_bank_learn(args):
     from fditk.bank import ObserverBank, read_training_dir
     from fditk.io import write_json
 
+    if args.out is None:
+        raise UserError("give --out BANK.npz, the bank file to write")
     out = Path(args.out)                    # checked by the CLI's output plan
     kw = _learn_options(args)
     bank = ObserverBank(learning=args.learning, merge_rule=args.merge, progress=True,
@@ -141,7 +143,7 @@ def register(sub, common, model_args):
         formatter_class=argparse.RawDescriptionHelpFormatter)
     lp.add_argument("train_dir", metavar="TRAIN_DIR", help="folder of <mode>/*.csv training "
                     "logs (t, y_*, u_* columns); 'nominal' is the fault-free mode")
-    lp.add_argument("--out", required=True, metavar="BANK.npz", help="the bank file to write")
+    lp.add_argument("--out", required=True, metavar="BANK.npz", help="the bank file to write (required)")
     lp.add_argument("--learning", choices=["auto", "adaptive", "batch"], default="auto",
                     help="auto (default): the paper's adaptive identifier, batch least squares "
                     "where its weights do not settle")

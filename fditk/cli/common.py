@@ -258,6 +258,9 @@ def deprecate(parser, old, new, hint=None):
             else:
                 setattr(namespace, target.dest, values)
 
+    # argparse counts a required option as given only under its own action: the command
+    # checks it instead (``required_option``)
+    target.required = False
     zero = isinstance(target, (argparse._StoreTrueAction, argparse._StoreFalseAction))
     kw = {} if zero else {"type": target.type, "choices": target.choices,
                           "metavar": target.metavar}
