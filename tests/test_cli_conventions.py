@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 import fditk
-from fditk.cli import build_parser
+from fditk.cli import build_parser, main
 from fditk.cli.common import DEPRECATED
 from fditk.io import ColumnMappingError, parse_columns, read_robot_log, velocity_from_position
 from fditk.io.columns import SG_HALF_POWER
@@ -147,9 +147,11 @@ def test_log_arguments_say_every_format_and_every_robot_log_command_maps_columns
 
 # --- --version, old spellings -----------------------------------------------------------
 
-def test_version():
-    p = _cli("--version")
-    assert p.returncode == 0 and p.stdout.strip() == f"fditk {fditk.__version__}"
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"fditk {fditk.__version__}"
 
 
 #: A command line of each deprecated alias, and the same with the new spelling.
@@ -192,43 +194,64 @@ def test_old_spelling_runs_a_command_with_a_warning(tmp_path):
 
 # --- - is standard output ----------------------------------------------------------------
 
-def test_residual_json_and_out_to_stdout_pipe_and_leave_no_file(tmp_path):
+def test_residual_json_to_stdout_pipes_and_leaves_no_file(tmp_path):
+    (tmp_path / "-").write_text("a file named -, which a run must neither need nor touch")
     first, second = _piped(["residual", UR5, "--robot", "ur5", "--json", "-"], cwd=tmp_path)
     assert first.returncode == 0 and second.returncode == 0, (first.err, second.stderr)
     assert "residual_rms" in json.loads(second.stdout)
     assert "RMS [N m]" in first.err                    # the human text went to stderr
-    assert not (tmp_path / "-").exists()
+    assert (tmp_path / "-").read_text().startswith("a file named -")
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["-"]
+
+
+@pytest.mark.slow
+def test_residual_out_to_stdout_pipes(tmp_path):
     reader = ("import csv,sys; rows=list(csv.reader(sys.stdin)); "
               "print(rows[0][0], len(rows) - 1)")
-    for _ in range(2):                                  # a second run is not refused
-        first, second = _piped(["residual", UR5, "--robot", "ur5", "--out", "-"], reader,
-                               cwd=tmp_path)
-        assert first.returncode == 0 and second.returncode == 0, (first.err, second.stderr)
-        n = sum(1 for _ in open(UR5)) - 1
-        assert second.stdout.split() == ["t", str(n)]
-    assert not (tmp_path / "-").exists()
-    # the same residuals as a file
-    assert _cli("residual", UR5, "--robot", "ur5", "--out", tmp_path / "r.csv").returncode == 0
-    out = subprocess.run([sys.executable, "-m", "fditk.cli", "residual", str(UR5), "--robot",
-                          "ur5", "--out", "-"], capture_output=True, cwd=tmp_path).stdout
-    assert out == (tmp_path / "r.csv").read_bytes()
+    first, second = _piped(["residual", UR5, "--robot", "ur5", "--out", "-"], reader,
+                           cwd=tmp_path)
+    assert first.returncode == 0 and second.returncode == 0, (first.err, second.stderr)
+    n = sum(1 for _ in open(UR5)) - 1
+    assert second.stdout.split() == ["t", str(n)]
+    assert not any(tmp_path.iterdir())
 
 
-def test_dev_stdout_is_accepted_and_two_outputs_cannot_share_it(tmp_path):
-    p = _cli("residual", UR5, "--robot", "ur5", "--json", "/dev/stdout", cwd=tmp_path)
-    assert p.returncode == 0, p.stderr
-    assert json.loads(p.stdout)["robot"] == "ur5"
-    p = _cli("residual", UR5, "--robot", "ur5", "--json", "-", "--out", "-", cwd=tmp_path)
-    assert p.returncode == 2 and "standard output" in p.stderr and p.stdout == ""
-    p = _cli("residual", UR5, "--robot", "ur5", "--report", "-", cwd=tmp_path)
-    assert p.returncode == 2 and "folder" in p.stderr
-    assert not (tmp_path / "-").exists()
+def _main(capsys, *args):
+    """``fditk ARGS`` in this process: (exit code, stdout, stderr)."""
+    code = main([str(a) for a in args])
+    out = capsys.readouterr()
+    return code, out.out, out.err
 
 
-def test_a_failed_command_prints_nothing_on_stdout(tmp_path):
-    p = _cli("residual", UR5, "--robot", "ur5", "--json", "-", "--gain", "50", "--columns",
-             "nosuch=t", cwd=tmp_path)
-    assert p.returncode == 2 and p.stdout == "" and "nosuch" in p.stderr
+def test_stdout_output_is_the_file_output(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _main(capsys, "residual", UR5, "--robot", "ur5", "--out", "r.csv")[0] == 0
+    code, out, err = _main(capsys, "residual", UR5, "--robot", "ur5", "--out", "-")
+    assert code == 0 and out == (tmp_path / "r.csv").read_text()
+    assert "RMS [N m]" in err and "RMS" not in out
+    code, out, err = _main(capsys, "residual", UR5, "--robot", "ur5", "--json", "/dev/stdout")
+    assert code == 0 and json.loads(out)["robot"] == "ur5"
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["r.csv"]
+
+
+def test_two_outputs_cannot_share_stdout_and_a_folder_cannot_go_there(tmp_path, capsys,
+                                                                      monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _main(capsys, "residual", UR5, "--robot", "ur5", "--json", "-", "--out",
+                           "-")
+    assert code == 2 and "--json and --out both name standard output" in err and out == ""
+    code, out, err = _main(capsys, "residual", UR5, "--robot", "ur5", "--report", "-")
+    assert code == 2 and "--report -: is a folder of files" in err
+    code, out, err = _main(capsys, "codegen", "--robot", "planar_2r", "--out", "-")
+    assert code == 2 and "--out -: is a folder of files" in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_a_failed_command_prints_nothing_on_stdout(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    code, out, err = _main(capsys, "residual", UR5, "--robot", "ur5", "--json", "-",
+                           "--columns", "nosuch=t")
+    assert code == 2 and out == "" and "no column matches 'nosuch'" in err
 
 
 @pytest.mark.slow
@@ -270,22 +293,26 @@ def _ros_names(h):
     return h
 
 
-def test_columns_give_the_same_residual_as_the_original_log(tmp_path):
+def test_columns_give_the_same_residual_as_the_original_log(tmp_path, capsys):
     log = _renamed_copy(UR5, tmp_path / "ros.csv", _ros_names)
     (tmp_path / "map.toml").write_text('time = "t"\n"position_*" = "q_*"\n'
                                        '"velocity_*" = "dq_*"\n"effort_*" = "tau_*"\n')
     (tmp_path / "map.json").write_text(json.dumps({"columns": {
         "time": "t", "position_*": "q_*", "velocity_*": "dq_*", "effort_*": "tau_*"}}))
-    ref = _cli("residual", UR5, "--robot", "ur5", "--out", tmp_path / "ref.csv")
-    assert ref.returncode == 0, ref.stderr
+    code, _, err = _main(capsys, "residual", UR5, "--robot", "ur5", "--out", tmp_path / "ref.csv")
+    assert code == 0, err
     for i, spec in enumerate([RENAME, tmp_path / "map.toml", tmp_path / "map.json"]):
-        p = _cli("residual", log, "--robot", "ur5", "--columns", spec, "--out",
-                 tmp_path / f"r{i}.csv")
-        assert p.returncode == 0, p.stderr
+        code, _, err = _main(capsys, "residual", log, "--robot", "ur5", "--columns", spec,
+                             "--out", tmp_path / f"r{i}.csv")
+        assert code == 0, err
         assert (tmp_path / f"r{i}.csv").read_bytes() == (tmp_path / "ref.csv").read_bytes()
     # without the mapping: an error that says how
-    p = _cli("residual", log, "--robot", "ur5")
-    assert p.returncode == 2 and "--columns" in p.stderr and "position_*=q_*" in p.stderr
+    code, _, err = _main(capsys, "residual", log, "--robot", "ur5")
+    assert code == 2 and "--columns" in err and "position_*=q_*" in err
+    # a mapping that does not fit: named, with the fix
+    code, _, err = _main(capsys, "residual", log, "--robot", "ur5", "--columns",
+                         "time=t,position_*=q_*,velocity_*=q_*,effort_*=tau_*")
+    assert code == 2 and "would both be named 'q_shoulder_pan_joint'" in err
 
 
 def test_library_reads_a_renamed_log_like_the_original(tmp_path):
@@ -351,7 +378,7 @@ def test_diagnose_through_columns_matches_the_original(tmp_path):
 
 # --- velocities from positions -----------------------------------------------------------
 
-def _aba_log(duration=4.0, seed=1):
+def _aba_log(duration=2.0, seed=1):
     """planar 2R under a PD law around a multi-sine (Pinocchio's aba, RK4 with the step
     of each sample), sampled at jittered times (1 kHz +- 30 %): t, q, dq, ddq, tau."""
     import pinocchio as pin
@@ -425,21 +452,22 @@ def test_velocity_from_position_is_close_to_the_true_velocity():
     assert np.all(naive > 3 * err[inner].max(axis=0))
 
 
-def test_read_and_cli_derive_velocities_only_when_asked(tmp_path):
+def test_read_and_cli_derive_velocities_only_when_asked(tmp_path, capsys):
     log = _renamed_copy(UR5, tmp_path / "nodq.csv", lambda h: h, drop=("dq_",))
     with pytest.raises(fditk.LogFormatError, match=r"velocity_from_position=True"):
         read_robot_log(log)
     full, derived = read_robot_log(UR5), read_robot_log(log, velocity_from_position=True)
     assert np.array_equal(full.q, derived.q) and np.array_equal(full.tau, derived.tau)
     assert np.array_equal(derived.dq, velocity_from_position(full.t, full.q))
-    p = _cli("residual", log, "--robot", "ur5")
-    assert p.returncode == 2
-    assert "dq_shoulder_pan_joint" in p.stderr and "--velocity-from-position" in p.stderr
-    p = _cli("residual", log, "--robot", "ur5", "--velocity-from-position", "--json", "-")
-    assert p.returncode == 0, p.stderr
-    rms = json.loads(p.stdout)["residual_rms"]
-    q = _cli("residual", UR5, "--robot", "ur5", "--json", "-")
-    ref = json.loads(q.stdout)["residual_rms"]
+    code, _, err = _main(capsys, "residual", log, "--robot", "ur5")
+    assert code == 2
+    assert "dq_shoulder_pan_joint" in err and "--velocity-from-position" in err
+    code, out, err = _main(capsys, "residual", log, "--robot", "ur5", "--velocity-from-position",
+                           "--json", "-")
+    assert code == 0, err
+    rms = json.loads(out)["residual_rms"]
+    code, out, err = _main(capsys, "residual", UR5, "--robot", "ur5", "--json", "-")
+    ref = json.loads(out)["residual_rms"]
     # the model's misfit (8.6 N m on the shoulder) is the same with derived velocities
     for j in ref:
         assert abs(rms[j] - ref[j]) < 0.1 * ref[j] + 0.05, (j, rms[j], ref[j])
@@ -457,3 +485,15 @@ def test_velocity_cutoff_sets_the_window():
         gain = 3 * (np.sin(x) - x * np.cos(x)) / x ** 3      # the documented response
         ratio = np.abs(est[inner, 0]).max() / (2 * np.pi * f)
         assert abs(ratio - gain) < 0.01, (cutoff, ratio, gain)
+
+
+@pytest.mark.slow
+def test_fleet_reads_renamed_logs_like_the_originals(tmp_path):
+    from fditk.fleet import run_fleet
+
+    log = _renamed_copy(UR5, tmp_path / "ros.csv", _ros_names)
+    a = run_fleet("detect", [UR5], robot="ur5", gain=50.0, workers=0, nominal_until=2.0)
+    b = run_fleet("detect", [log], robot="ur5", gain=50.0, workers=0, nominal_until=2.0,
+                  columns=RENAME)
+    assert a.rows[0]["error"] is None and b.rows[0]["error"] is None
+    assert a.rows[0]["events"] == b.rows[0]["events"] and a.rows[0]["events"]

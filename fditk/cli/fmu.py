@@ -25,6 +25,11 @@ def cmd_fmu_export(args):
                             "give one of them")
         kind = implied
     kind = kind or "me3"
+    from fditk.io.files import is_stdout
+
+    if is_stdout(args.out):
+        raise UserError(f"--out {args.out}: an FMU's file name is its model identifier, so it "
+                        "cannot go to standard output; name a .fmu file")
     if fmu_plant(args.model) is not None and args.contact_link:
         raise UserError(f"the {args.model} plant takes no --contact-link")
     res = export_plant(args.model, args.out, kind=kind, contact_link=args.contact_link,

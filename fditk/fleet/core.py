@@ -275,6 +275,9 @@ def _check_source(robot, model) -> None:
 
 def check_fleet_out(path):
     """A fleet table is Parquet: ``--out`` must end in ``.parquet``."""
-    if path is not None and Path(path).suffix.lower() not in (".parquet", ".pq"):
+    from fditk.io.files import is_stdout
+
+    if path is not None and not is_stdout(path) and \
+            Path(path).suffix.lower() not in (".parquet", ".pq"):
         raise FleetError(f"out={path}: the fleet table is a Parquet file; name it "
                          "fleet.parquet")
