@@ -282,7 +282,8 @@ def velocity_from_position(t, q, cutoff=DEFAULT_VELOCITY_CUTOFF):
     one = q.ndim == 1
     q = q.reshape(len(t), -1)
     if not (np.isfinite(cutoff) and cutoff > 0):
-        raise ValueError(f"cutoff={cutoff!r} must be a positive frequency in Hz")
+        raise LogFormatError(f"cutoff={cutoff!r} must be a positive, finite frequency in Hz "
+                             f"(default {DEFAULT_VELOCITY_CUTOFF:g})")
     n = len(t)
     if n < 3:
         raise LogFormatError(f"velocity from position needs at least 3 samples, got {n}")
@@ -293,7 +294,7 @@ def velocity_from_position(t, q, cutoff=DEFAULT_VELOCITY_CUTOFF):
     m = int(max(2, np.max(i - lo), np.max(hi - i)))
     offs = np.arange(-m, m + 1)
     dq = np.empty_like(q)
-    block = max(1, int(4e6 // (2 * m + 1)))
+    block = max(1, int(4e5 // ((2 * m + 1) * max(1, q.shape[1]))))    # ~3 MB per array
     for a in range(0, n, block):
         rows = i[a:a + block]
         k = rows[:, None] + offs[None, :]
