@@ -88,7 +88,7 @@ def build_parser():
                         help="residual gain K in 1/s (default 50)")
         log_args(sp)
 
-    common.log_args = log_args
+    common.log_args = log_args          # for commands that read logs without model_args
     for module in (residual, diagnose, detect, excite, fmu, bank, codegen, convert, fleet):
         module.register(sub, common, model_args)
     return p
@@ -138,6 +138,11 @@ def main(argv=None) -> int:
     surfaces with its traceback.  Output piped into a program that stops reading
     (``| head``) is cut quietly: the command goes on and writes its files (``--json``,
     ``--out``, reports) and its exit code is as if it had printed everything.
+
+    An output named ``-`` (or ``/dev/stdout``) is written to standard output when the
+    command ends well, and the command's text then goes to standard error, so
+    ``fditk detect ... --json - | jq`` reads JSON only; no file named ``-`` is made.
+    ``--columns`` is parsed (:func:`fditk.io.columns.parse_columns`) before any log is read.
 
     A command's outputs are all or nothing (:class:`fditk.io.files.OutputTransaction`):
     a report folder appears whole at the end, and a run that fails or is interrupted
