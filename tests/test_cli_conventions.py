@@ -8,6 +8,7 @@ import argparse
 import csv
 import json
 import re
+import shlex
 import subprocess
 import sys
 from pathlib import Path
@@ -367,13 +368,18 @@ def test_bad_mapping_file_is_named(tmp_path):
 def test_diagnose_through_columns_matches_the_original(tmp_path):
     log = _renamed_copy(UR5, tmp_path / "ros.csv", _ros_names)
     outs = []
-    for name, args in (("ref", [UR5]), ("map", [log, "--columns", RENAME])):
+    for name, args in (("ref", [UR5]), ("map", [log, "--columns", RENAME, "--report",
+                                               tmp_path / "rep"])):
         p = _cli("diagnose", *args, "--robot", "ur5", "--json", tmp_path / f"{name}.json")
         assert p.returncode == 0, p.stderr
         d = json.loads((tmp_path / f"{name}.json").read_text())
         outs.append({k: d[k] for k in ("effects", "residual_rms", "residual_rms_after",
                                        "gain")})
     assert outs[0] == outs[1]
+    # the re-run command the report gives reads the log the same way
+    rerun = next(ln for ln in p.stdout.splitlines() if ln.startswith("re-run with it:"))
+    words = shlex.split(rerun.split(":", 1)[1])
+    assert words[words.index("--columns") + 1] == RENAME and "--model" in words
 
 
 # --- velocities from positions -----------------------------------------------------------

@@ -66,13 +66,16 @@ def build_parser():
 
     def log_args(sp):
         """--columns and --velocity-from-position: every command that reads robot logs."""
-        from fditk.cli.common import positive_float as _pf
+        from fditk.io.columns import DEFAULT_VELOCITY_CUTOFF, SG_HALF_POWER
 
         sp.add_argument("--columns", metavar="MAP|FILE", help=COLUMNS_HELP)
         sp.add_argument("--velocity-from-position", action="store_true", help=VELOCITY_HELP)
-        sp.add_argument("--velocity-cutoff", type=_pf, default=10.0, metavar="HZ",
-                        help="-3 dB frequency of --velocity-from-position [Hz] (default 10: "
-                        "a window of +-0.2888/HZ s; choose it above the motion's bandwidth)")
+        sp.add_argument("--velocity-cutoff", type=positive_float,
+                        default=DEFAULT_VELOCITY_CUTOFF, metavar="HZ",
+                        help="-3 dB frequency of --velocity-from-position [Hz] (default "
+                        f"{DEFAULT_VELOCITY_CUTOFF:g}: a window of "
+                        f"+-{SG_HALF_POWER / (2 * 3.141592653589793):.4f}/HZ s; choose it "
+                        "above the motion's bandwidth, below the position noise's)")
 
     def model_args(sp, many=False):
         if many:

@@ -51,11 +51,27 @@ def cmd_diagnose(args):
         os.environ.setdefault("MPLBACKEND", "Agg")     # files only: no window
         cmd = "fditk diagnose " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["diagnose"] \
             else None
-        path = write_report(result, args.report, command=cmd)
+        path = write_report(result, args.report, command=cmd, read_options=_read_options(args))
         print(f"report written to {path}; suggested model {result.outputs['suggested_model']}")
         print(f"re-run with it:  {result.rerun_command}")
     if args.json:
         write_json(args.json, result.to_dict())
+
+
+def _read_options(args) -> str:
+    """The --columns / --velocity-from-position options of this run, for its re-run."""
+    import shlex
+
+    out = []
+    if args.columns:
+        out += ["--columns", shlex.quote(args.columns.origin)]
+    if args.velocity_from_position:
+        out += ["--velocity-from-position"]
+        from fditk.io.columns import DEFAULT_VELOCITY_CUTOFF
+
+        if args.velocity_cutoff != DEFAULT_VELOCITY_CUTOFF:
+            out += ["--velocity-cutoff", f"{args.velocity_cutoff:g}"]
+    return " ".join(out)
 
 
 def register(sub, common, model_args):

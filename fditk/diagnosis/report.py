@@ -121,7 +121,8 @@ def plot_effects(result):
     return fig
 
 
-def write_report(result, folder, *, command: str | None = None) -> Path:
+def write_report(result, folder, *, command: str | None = None,
+                 read_options: str = "") -> Path:
     """Write ``model.toml``, PNGs and ``report.html`` of a diagnosis into ``folder``.
 
     Parameters
@@ -133,6 +134,9 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
         Created if missing; its files are replaced.
     command : str, optional
         The command line that made it, shown at the top.
+    read_options : str
+        Command-line options the logs need to be read again (``--columns ...``,
+        ``--velocity-from-position``), added to the re-run command.
 
     Returns
     -------
@@ -146,7 +150,8 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
     folder.mkdir(parents=True, exist_ok=True)
     model_path = folder / "model.toml"
     write_text(model_path, result.model_text)
-    rerun = f"fditk diagnose {' '.join(result.logs)} --model {model_path}"
+    rerun = f"fditk diagnose {' '.join(result.logs)} --model {model_path}" + \
+        (f" {read_options}" if read_options else "")
     joints = result.joints
     rep = Report(folder, f"Model vs measurement: {result.robot}")
     if command:
