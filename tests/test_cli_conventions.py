@@ -503,3 +503,17 @@ def test_fleet_reads_renamed_logs_like_the_originals(tmp_path):
                   columns=RENAME)
     assert a.rows[0]["error"] is None and b.rows[0]["error"] is None
     assert a.rows[0]["events"] == b.rows[0]["events"] and a.rows[0]["events"]
+
+
+def test_convert_writes_a_renamed_log_in_fditk_names_to_stdout(tmp_path, capsys):
+    import io
+
+    log = _renamed_copy(UR5, tmp_path / "ros.csv", _ros_names)
+    code, out, err = _main(capsys, "convert", log, "-", "--columns", RENAME)
+    assert code == 0, err
+    header = out.splitlines()[0].split(",")
+    data = np.loadtxt(io.StringIO(out), delimiter=",", skiprows=1)
+    ref = read_robot_log(UR5)
+    assert header[0] == "t" and header[1:1 + 6] == [f"q_{j}" for j in ref.joints]
+    assert np.array_equal(data[:, 0], ref.t) and np.array_equal(data[:, 1:7], ref.q)
+    assert "samples of joints" in err and not (tmp_path / "-").exists()

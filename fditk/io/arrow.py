@@ -160,11 +160,15 @@ def write_robot_log(path, log, fmt: str | None = None, *, force=True) -> Path:
     or Feather (by the suffix, or ``fmt``), atomically.
 
     Columns ``t, q_<joint>..., dq_<joint>..., tau_<joint>...`` then the log's other
-    columns; a Parquet or Feather file keeps ``start_time`` in its metadata.
+    columns; a Parquet or Feather file keeps ``start_time`` in its metadata.  A ``path``
+    of ``-`` (standard output, :func:`fditk.io.files.is_stdout`) is CSV unless ``fmt``
+    says otherwise.
     """
-    from fditk.io.files import atomic_write_with, write_csv
+    from fditk.io.files import atomic_write_with, is_stdout, write_csv
     from fditk.io.logs import log_format
 
+    if fmt is None and is_stdout(path):
+        fmt = "csv"
     path = Path(path)
     if fmt is None:
         name = path.name.lower()
