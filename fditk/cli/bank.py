@@ -143,7 +143,8 @@ def register(sub, common, model_args):
         formatter_class=argparse.RawDescriptionHelpFormatter)
     lp.add_argument("train_dir", metavar="TRAIN_DIR", help="folder of <mode>/*.csv training "
                     "logs (t, y_*, u_* columns); 'nominal' is the fault-free mode")
-    lp.add_argument("--out", required=True, metavar="BANK.npz", help="the bank file to write (required)")
+    lp.add_argument("--out", required=True, metavar="BANK.npz",
+                    help="the bank file to write (required)")
     lp.add_argument("--learning", choices=["auto", "adaptive", "batch"], default="auto",
                     help="auto (default): the paper's adaptive identifier, batch least squares "
                     "where its weights do not settle")
@@ -152,7 +153,8 @@ def register(sub, common, model_args):
     lp.add_argument("--observer-gain", dest="observer_gain", type=float,
                     metavar="A", help="observer gain a [1/s] of the identifier and the FI "
                     "observers (default 5)")
-    lp.add_argument("--fi-window", dest="T", metavar="auto|SECONDS", help="FI signal window [s] (default auto: "
+    lp.add_argument("--fi-window", dest="T", metavar="auto|SECONDS",
+                    help="FI signal window [s] (default auto: "
                     "chosen among 0.25, 0.5, 1 s by leave-logs-out isolation runs built "
                     "from the training logs)")
     lp.add_argument("--model-class", choices=["auto", "rbf", "oe"], default="auto",
@@ -164,7 +166,8 @@ def register(sub, common, model_args):
                     "component: the paper's per-output signals and thresholds")
     lp.add_argument("--gamma", type=float, help="adaptive learning rate (default 10)")
     lp.add_argument("--sigma", type=float, help="sigma-modification (default 1e-3)")
-    lp.add_argument("--centers", type=int, metavar="N", help="RBF centres per output (default: automatic)")
+    lp.add_argument("--centers", type=int, metavar="N",
+                    help="RBF centres per output (default: automatic)")
     lp.add_argument("--max-neurons", type=int, metavar="N", help="neuron budget of the automatic lattice")
     lp.add_argument("--ridge", type=float, help="ridge factor of the batch estimate")
     lp.add_argument("--threshold-margin", type=float, help="threshold = margin x largest "

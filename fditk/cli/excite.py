@@ -122,7 +122,8 @@ def register(sub, common, model_args):
                     help="harmonics of each joint's Fourier series (default 5)")
     sp.add_argument("--base-frequency", type=_positive("base frequency"), default=0.1,
                     help="fundamental frequency [Hz] (default 0.1)")
-    sp.add_argument("--margin", type=float, default=0.1, metavar="F", help="share of every limit kept "
+    sp.add_argument("--margin", type=float, default=0.1, metavar="F",
+                    help="share of every limit kept "
                     "free, in [0, 0.5) (default 0.1)")
     sp.add_argument("--rate", type=_positive("rate"), default=1000.0,
                     help="sampling of traj.csv [Hz] (default 1000)")

@@ -110,7 +110,8 @@ def register(sub, common, model_args):
         k.add_argument("--robot", metavar="NAME|URDF", help="robot short name (fditk robots) "
                        "or URDF path")
         k.add_argument("--model", metavar="TOML", help="model file (robot + effects)")
-        k.add_argument("--gain", type=positive_float, default=None, metavar="K", help="residual gain K "
+        k.add_argument("--gain", type=positive_float, default=None, metavar="K",
+                       help="residual gain K "
                        "in 1/s (default: diagnose chooses it from each log, as fditk "
                        "diagnose; detect 50)")
         common.log_args(k)

@@ -48,7 +48,8 @@ class ColumnMappingError(LogFormatError):
 class ColumnMap:
     """Renaming of a log's columns, ``SOURCE=TARGET`` rules in order.
 
-    A rule's ``*`` (glob-style: one or more characters) is captured and put in place of the target's ``*``: ``position_*=q_*`` renames
+    A rule's ``*`` (glob-style: one or more characters) is captured and put in place of
+    the target's ``*``: ``position_*=q_*`` renames
     ``position_elbow`` to ``q_elbow``.  A rule without ``*`` renames one column.  When a
     column matches several rules, the one without ``*`` wins, then the one with the
     longest literal text (``qd*=dq_*`` beats ``q*=q_*`` on ``qd1``); two rules equally
