@@ -93,7 +93,7 @@ def read_io_log(path, y_names=None, u_names=None, *, extra=True) -> IOLog:
                 {f"{kind}_{n}" for n in sel}
         return (used | keep) & set(names)
 
-    tab, t = _timed(path, columns=None if keep is None else wanted)
+    tab, t = _timed(path, select=None if keep is None else wanted)
     header, data = tab.header, tab.array()
     ys = [h[2:] for h in header if h.startswith("y_")]
     us = [h[2:] for h in header if h.startswith("u_")]
