@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test test-fast bench fmus clean
+.PHONY: demo test test-fast bench fmus docs-figures clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -20,6 +20,9 @@ test: $(STAMP)
 
 test-fast: $(STAMP)
 	$(PY) -m pytest -q -m "not slow" -n auto tests
+
+docs-figures: $(STAMP)
+	$(PY) docs/figures.py
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_residual.py
