@@ -77,7 +77,7 @@ def _read_options(args) -> str:
 def register(sub, common, model_args):
     """Add this module's commands to the ``fditk`` parser."""
     sp = sub.add_parser(
-        "diagnose", help="name the physical effects the model lacks, add them, show the gain",
+        "diagnose", help="name the physical effects the model lacks, add them, show the error fall",
         description="Compare the model with a log: the momentum residual per joint, where it "
                     "is large, how it depends on velocity, position and torque; fit a library "
                     "of named physical effects to it (viscous/Coulomb/Stribeck friction, "
