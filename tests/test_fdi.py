@@ -386,6 +386,14 @@ def test_detection_result_summary_and_dict(ur5_fault_log, ur5_detection):
     assert [e.start for e in res.events] == sorted(e.start for e in res.events)
 
 
+def _axes_fraction(ax, *ys):
+    """Where the heights ``ys`` [data] sit on ``ax``, as fractions of its height (0 bottom,
+    1 top), through the axis scale (linear or symlog)."""
+    ax.get_ylim()                                        # settles autoscaled limits
+    to_axes = ax.transData + ax.transAxes.inverted()
+    return [float(to_axes.transform((0.0, y))[1]) for y in ys]
+
+
 def test_detection_result_plot(ur5_detection):
     from matplotlib.figure import Figure
 
@@ -408,10 +416,28 @@ def test_detection_result_plot(ur5_detection):
     box = spans[-1].get_path().get_extents(spans[-1].get_patch_transform())
     x0, x1 = box.x0, box.x1
     assert (x0, x1) == pytest.approx((res.events[-1].start, res.events[-1].end))
+    # each threshold is visible: +-threshold inside the axis and apart by at least a tenth
+    # of its height (a 0.03 N m threshold on a +-60 N m linear axis is 0.05 % apart), the
+    # axis symlog (linear within +-threshold) where the residual dwarfs the threshold
+    big = 0
+    for i, a in enumerate(axes):
+        thr = res.thresholds.values[res.joints[i]]
+        y_lo, y_hi = _axes_fraction(a, -thr, thr)
+        assert 0.0 <= y_lo < y_hi <= 1.0 and y_hi - y_lo > 0.1, (res.joints[i], y_lo, y_hi)
+        if np.abs(res.r[:, i]).max() > 20 * thr:
+            big += 1
+            assert a.get_yscale() == "symlog", res.joints[i]
+            assert a.yaxis.get_transform().linthresh == pytest.approx(thr)
+            lo, hi = a.get_ylim()
+            assert lo <= res.r[:, i].min() and res.r[:, i].max() <= hi   # the whole residual
+    assert big >= 1                 # the fixture's faults dwarf some threshold
     # all joints on one axes: one span per event
     ax = Figure().subplots()
     artists = res.plot(ax)
     assert len(artists) == 3 * nv + len(res.events)
+    thr = min(res.thresholds.values.values())
+    y_lo, y_hi = _axes_fraction(ax, -thr, thr)
+    assert 0.0 <= y_lo < y_hi <= 1.0 and y_hi - y_lo > 0.1
     with pytest.raises(DetectionError, match="one per joint"):
         res.plot(axes[:2])
 

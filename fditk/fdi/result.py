@@ -13,6 +13,9 @@ __all__ = ["DetectionResult", "IsolabilityResult", "EVENT_COLORS"]
 #: Colour of each event kind in plots.
 EVENT_COLORS = {"actuator": "tab:red", "collision": "tab:purple", "sensor": "tab:green",
                 "unknown": "0.5"}
+#: A detection plot's y axis goes symlog (linear within +-threshold) when the residual's
+#: peak exceeds this many thresholds: a linear axis would draw the threshold on zero.
+SYMLOG_RATIO = 20.0
 
 
 def _json_gain(gain):
@@ -224,7 +227,9 @@ class DetectionResult:
         -------
         list of matplotlib artists
             The residual lines, the threshold lines and the spans (each joint's threshold
-            is also written on its axes).
+            is also written on its axes).  An axes whose residual peaks above
+            ``SYMLOG_RATIO`` thresholds gets a symlog y axis, linear within +-threshold
+            (the smallest of its joints'), so the threshold stays visible.
         """
         nv = len(self.joints)
         if ax is None:
@@ -276,6 +281,17 @@ class DetectionResult:
                     a = axes[i] if len(axes) == nv else axes[0]
                     artists.append(a.axvspan(e.start, e.end, color=EVENT_COLORS[e.kind],
                                              alpha=0.25))
+        # a threshold tiny against the residual (0.03 N m on a +-60 N m axis) would be a
+        # line on zero: the axis goes symlog, linear within +-threshold, logarithmic beyond
+        groups = ([(axes[i], [i]) for i in range(nv)] if len(axes) == nv
+                  else [(axes[0], list(range(nv)))])
+        for a, idx in groups:
+            lin = min((self.thresholds.values[self.joints[i]] for i in idx), default=0.0)
+            peak = float(np.max(np.abs(self.r[:, idx]))) if self.r.size else 0.0
+            if lin > 0 and np.isfinite(lin) and peak > SYMLOG_RATIO * lin:
+                _symlog_axis(a, lin, peak)
+                a.text(0.005, 0.03, f"y: symlog, linear within +-{lin:.3g} N m",
+                       transform=a.transAxes, va="bottom", fontsize="x-small", color="0.3")
         for a in axes:
             a.grid(True, alpha=0.3)
         if len(axes) == 1:
@@ -293,6 +309,24 @@ class DetectionResult:
                           fontsize="small")
         axes[-1].set_xlabel("t [s]")
         return artists
+
+
+def _symlog_axis(ax, lin, peak):
+    """Symlog y axis, linear within ``+-lin`` (the threshold), symmetric up to past ``peak``;
+    ticks at 0, +-lin and at most two decades on each side (clear of +-lin), plainly
+    labelled."""
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullLocator
+
+    top = 1.5 * peak
+    ax.set_yscale("symlog", linthresh=lin, linscale=1.0)
+    ax.set_ylim(-top, top)
+    k0 = int(np.floor(np.log10(5.0 * lin))) + 1              # first decade well above lin
+    ks = list(range(k0, int(np.floor(np.log10(top))) + 1))
+    ks = ks[::-1][::max(1, -(-len(ks) // 2))][::-1]         # the top one kept
+    ticks = sorted({0.0, lin, -lin, *(10.0 ** k for k in ks), *(-10.0 ** k for k in ks)})
+    ax.yaxis.set_major_locator(FixedLocator(ticks))
+    ax.yaxis.set_minor_locator(NullLocator())
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
 
 
 def _num(x) -> str:
