@@ -465,10 +465,43 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
     bars = res.plot(ax)
     assert len(bars) == 2 and len(bars[0]) == 2
     plt.close(fig)
+    # the residual figure shades where the model fails most: the joint the summary names
+    # (largest residual RMS, computed here from the residual), around its largest |r|, and
+    # no stretch of a joint whose residual never comes near that size
+    from fditk.diagnosis.report import plot_residuals
+
+    r, t = res.before.r, res.before.t
+    rms = np.sqrt(np.mean(r**2, axis=0))
+    k = int(np.argmax(rms))
+    named = res.joints[k]
+    assert f"where the model fails most: {named} (" in res.summary()
+    worst = out["worst_residual"]
+    assert worst["joint"] == named and worst["level"] == pytest.approx(
+        0.8 * np.abs(r[:, k]).max())
+    fig = plot_residuals(res)
+    axes = fig.axes
+    spans = {j: [p.get_path().get_extents(p.get_patch_transform()) for p in ax.patches]
+             for j, ax in zip(res.joints, axes)}
+    t_peak = t[np.argmax(np.abs(r[:, k]))]
+    assert any(b.x0 <= t_peak <= b.x1 for b in spans[named]), (t_peak, spans[named])
+    for i, j in enumerate(res.joints):
+        for b in spans[j]:                  # every shaded stretch holds a misfit that large
+            m = (t >= b.x0) & (t <= b.x1)
+            assert np.abs(r[m, i]).max() >= worst["level"] * (1 - 1e-12), (j, b)
+        if np.abs(r[:, i]).max() < worst["level"]:
+            assert spans[j] == [], j
+    from matplotlib.legend import Legend
+
+    legend = [x.get_text() for lg in axes[0].findobj(Legend) for x in lg.get_texts()]
+    assert any(x.startswith("shaded: where the model fails most, |r| >= "
+                            f"{worst['level']:.3g} N m") and named in x for x in legend), legend
+    plt.close(fig)
     path = write_report(res, tmp_path / "rep")
     for f in ("report.html", "model.toml", "residuals.png", "binned.png", "xcorr.png"):
         assert (tmp_path / "rep" / f).is_file(), f
     assert (tmp_path / "rep" / "model.toml").read_text() == res.model_text
+    assert f"shaded: where the model fails most, |r| &gt;= {worst['level']:.3g} N m" in \
+        path.read_text()
     assert res.to_dict()["report"] == str(path)
     save_model_of(res, tmp_path / "m.toml")
     with pytest.raises(FileExistsError, match="force=True"):

@@ -1,4 +1,5 @@
 """The examples run (fast mode) and produce what they promise; bundled data is reproducible."""
+import html
 import json
 import subprocess
 import sys
@@ -83,6 +84,83 @@ def test_demo(tmp_path):
         [("actuator", ["joint2"]), ("actuator", ["joint1"])]
     # the bundled log's faults: joint 2 in [12, 18] s, joint 1 in [15, 20] s
     assert [round(e["start"]) for e in s["events"]] == [12, 15]
+    index = (tmp_path / "index.html").read_text()
+    # the before/after table: the first diagnosis's RMS (the URDF) and the re-run's (the
+    # model file it wrote), their fall, and the root of the summed squares
+    rows = _table_rows(index, "before-after")
+    urdf, model = d1["residual_rms"], d2["residual_rms"]
+    assert [r[0] for r in rows] == d1["joints"] + ["total (root of summed squares)"]
+    for j, a, b, pct in rows[:-1]:
+        assert float(a) == pytest.approx(urdf[j], abs=6e-5)
+        assert float(b) == pytest.approx(model[j], abs=6e-5)
+        assert float(pct.rstrip(" %")) == pytest.approx(100 * (1 - model[j] / urdf[j]), abs=0.06)
+    tot_a = np.sqrt(sum(v**2 for v in urdf.values()))
+    tot_b = np.sqrt(sum(v**2 for v in model.values()))
+    _, a, b, pct = rows[-1]
+    assert (float(a), float(b)) == pytest.approx((tot_a, tot_b), abs=6e-5)
+    assert float(pct.rstrip(" %")) == pytest.approx(100 * (1 - tot_b / tot_a), abs=0.06)
+    # the answer key: every estimate shown is the diagnosis's, and only of parameters it
+    # estimates (a constant it holds is "fixed")
+    from fditk.model.effects import EFFECTS
+
+    key_rows = _table_rows(index, "answer-key")
+    assert len(key_rows) == sum(1 for h in key["hidden_effects"] for v in
+                                h["parameters"].values() if not (isinstance(v, list)
+                                                                  and not any(v)))
+    for eff, joints, par, _, shown in key_rows:
+        if par in EFFECTS[eff].fixed_parameters():
+            assert shown == "fixed (not estimated)", (eff, par, shown)
+        else:
+            assert shown not in ("fixed (not estimated)", "NOT FOUND"), (eff, par, shown)
+    # the diagnosis figure shades the largest misfit the summary names, around its peak,
+    # and no joint whose residual stays far below it (the wrists)
+    worst = d1["worst_residual"]
+    named = max(d1["residual_rms"], key=d1["residual_rms"].get)
+    assert worst["joint"] == named == "shoulder_lift_joint"
+    assert {w["joint"] for w in worst["windows"]} == {named}
+    peak_t = worst["windows"][0]["peak_s"]
+    assert any(w["start_s"] <= peak_t <= w["end_s"] for w in worst["windows"])
+    assert "shaded: where the model fails most" in \
+        (tmp_path / "diagnosis" / "report.html").read_text()
+
+
+def _table_rows(page, table_id):
+    """The text of the cells of each row (but the header) of the table ``table_id``."""
+    import re
+
+    m = re.search(rf"<table id='{table_id}'.*?</table>", page, re.S)
+    assert m, f"no table {table_id!r} in the page"
+    rows = re.findall(r"<tr>(.*?)</tr>", m.group(0), re.S)[1:]
+    return [[html.unescape(c) for c in re.findall(r"<t[dh]>(.*?)</t[dh]>", r, re.S)]
+            for r in rows]
+
+
+def test_demo_answer_key_never_shows_a_fixed_constant_as_found():
+    """The demo's answer key from a diagnosis's JSON (FittedEffect.to_dict): Stribeck
+    friction's v_scale, a constant the diagnosis holds, is "fixed"; Coulomb friction's
+    v_scale, which it profiles, is shown as found."""
+    sys.path.insert(0, str(ROOT / "examples"))
+    import demo
+
+    from fditk.diagnosis.result import FittedEffect
+    from fditk.model.effects import CoulombFriction, StribeckFriction
+
+    effects = [FittedEffect(StribeckFriction("j1", fc=1.0, fs=1.5, vs=0.1, v_scale=0.01),
+                            {"fc": 0.01, "fs": 0.02}, 0.5, True).to_dict(),
+               FittedEffect(CoulombFriction("j2", fc=2.0, v_scale=0.012), {"fc": 0.01},
+                            0.3, True).to_dict()]
+    key = {"hidden_effects": [
+        {"effect": "stribeck_friction", "joints": ["j1"],
+         "parameters": {"fc": 1.0, "fs": 1.5, "vs": 0.1, "v_scale": 0.01}},
+        {"effect": "coulomb_friction", "joints": ["j2"], "parameters": {"fc": 2.0,
+                                                                       "v_scale": 0.01}},
+        {"effect": "viscous_friction", "joints": ["j3"], "parameters": {"fv": 1.0}}]}
+    shown = {(e, p): f for e, _, p, _, f in demo.answer_key_rows(key, effects)}
+    assert shown == {("stribeck_friction", "fc"): "1", ("stribeck_friction", "fs"): "1.5",
+                     ("stribeck_friction", "vs"): "0.1",
+                     ("stribeck_friction", "v_scale"): "fixed (not estimated)",
+                     ("coulomb_friction", "fc"): "2", ("coulomb_friction", "v_scale"): "0.012",
+                     ("viscous_friction", "fv"): "NOT FOUND"}
 
 
 def test_bundled_data_is_what_the_script_makes(tmp_path):

@@ -13,31 +13,56 @@ __all__ = ["plot_residuals", "plot_binned", "plot_xcorr", "plot_effects", "write
 
 
 def plot_residuals(result):
-    """Residual per joint: the nominal model (or the model) and with the effects found."""
+    """Residual per joint: the model's (and the URDF's when the model has effects of its own)
+    and with the effects found; shaded where the model fails most
+    (:meth:`~fditk.diagnosis.DiagnosisResult.worst_residual`: the stretches where the
+    model's residual reaches 80 % of the peak of the largest misfit, on any joint)."""
     import matplotlib.pyplot as plt
+    from matplotlib.patches import Patch
 
     joints = result.joints
     t = result.before.t
-    before = result.nominal.r if result.nominal is not None else result.before.r
-    label_after = ("this model with the effects found" if result.nominal is not None
-                   else "with the effects found")
+    worst = result.worst_residual()
     nv = len(joints)
     fig, axes = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True, squeeze=False)
     for i, j in enumerate(joints):
         ax = axes[i, 0]
-        ax.plot(t, before[:, i], lw=0.7, color="tab:red", label="nominal model")
-        ax.plot(t, result.after.r[:, i], lw=0.7, color="tab:blue", label=label_after)
-        for w in result.large_residual:
+        if result.nominal is not None:
+            ax.plot(t, result.nominal.r[:, i], lw=0.6, color="0.6", label="URDF alone")
+            ax.plot(t, result.before.r[:, i], lw=0.7, color="tab:red",
+                    label="this model (the model given)")
+        else:
+            ax.plot(t, result.before.r[:, i], lw=0.7, color="tab:red", label="this model")
+        ax.plot(t, result.after.r[:, i], lw=0.7, color="tab:blue",
+                label="with the effects found")
+        for w in (worst or {}).get("windows", ()):
             if w["joint"] == j:
-                ax.axvspan(w["start_s"], w["end_s"], color="orange", alpha=0.2)
+                ax.axvspan(w["start_s"], w["end_s"], color="orange", alpha=0.25, lw=0)
         ax.set_ylabel(f"{j}\n[N m]", fontsize="small")
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(loc="upper right", fontsize="small")
-    axes[0, 0].set_title("momentum residual: torque the model cannot explain "
-                         "(shaded: where it is largest)")
+    # above the plots, where they hide no data: the lines in a row, what is shaded below
+    ax0 = axes[0, 0]
+    handles, labels = ax0.get_legend_handles_labels()
+    shaded = bool(worst and worst["windows"])
+    lines = ax0.legend(handles, labels, loc="lower left", ncol=len(handles),
+                       bbox_to_anchor=(0.0, 1.0 + (0.13 if shaded else 0.0)),
+                       fontsize="x-small", frameon=False, borderaxespad=0.1)
+    if shaded:
+        ax0.add_artist(lines)
+        ax0.legend([Patch(color="orange", alpha=0.25)], [_shaded_text(worst)],
+                   loc="lower left", bbox_to_anchor=(0.0, 1.0), fontsize="x-small",
+                   frameon=False, borderaxespad=0.1)
+    fig.suptitle("momentum residual: torque the model cannot explain")
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
     return fig
+
+
+def _shaded_text(worst) -> str:
+    """What the residual figure shades, in words (from ``result.worst_residual()``)."""
+    return (f"shaded: where the model fails most, |r| >= {worst['level']:.3g} N m "
+            f"({100 * worst['fraction']:.0f} % of the peak of {worst['joint']}, the largest "
+            f"misfit: {worst['rms']:.3g} N m RMS)")
 
 
 def plot_binned(result):
@@ -204,12 +229,24 @@ def write_report(result, folder, *, command: str | None = None,
         rep.table(["joint", "residual RMS [N m]", "relative to its torque RMS"],
                   [[j, a, "-" if r is None else f"{100 * r:.3g} %"] for j, a, r in mis],
                   "largest misfits of the model, in absolute and relative terms")
-    rep.figure(plot_residuals(result), "residuals", "residual per joint: the nominal model "
-               "(red) and the model with every effect added (blue)")
+    worst = result.worst_residual()
+    cap = ("residual per joint: " + ("the URDF alone (grey), " if result.nominal is not None
+                                     else "") +
+           "this model (red) and the model with every effect found added (blue)")
+    if worst and worst["windows"]:
+        cap += "; " + _shaded_text(worst)
+    rep.figure(plot_residuals(result), "residuals", cap)
+    if worst and worst["windows"]:
+        rep.table(["joint", "from [s]", "to [s]", "peak [N m]", "at [s]"],
+                  [[w["joint"], w["start_s"], w["end_s"], w["peak"], w["peak_s"]]
+                   for w in worst["windows"]],
+                  f"the shaded stretches: this model's |r| >= {worst['level']:.3g} N m, "
+                  f"largest first")
     if wins:
         rep.table(["joint", "from [s]", "to [s]", "peak [N m]"],
                   [[w["joint"], w["start_s"], w["end_s"], w["peak"]] for w in wins],
-                  "stretches where the residual exceeds twice its RMS")
+                  "stretches where each joint's residual exceeds twice its own RMS "
+                  "(relative to the joint: not shaded)")
     rep.figure(plot_binned(result), "binned",
                "how the residual depends on velocity, position and torque")
     rep.figure(plot_xcorr(result), "xcorr", "cross-correlation of the residual with the "

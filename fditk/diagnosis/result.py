@@ -70,7 +70,8 @@ class FittedEffect:
                 "significant": bool(self.significant), "identifiable": bool(self.identifiable),
                 "confused_with": list(self.confused_with),
                 "p_value": _finite(self.p_value),
-                "main_parameter": self.effect.main_parameter}
+                "main_parameter": self.effect.main_parameter,
+                "fixed": list(self.effect.fixed_parameters())}
 
 
 def _rms(r):
@@ -187,6 +188,27 @@ class DiagnosisResult:
             out.append((j, a, a / t if t else None))
         return sorted(out, key=lambda x: -x[1])
 
+    def worst_residual(self, fraction: float = 0.8) -> dict | None:
+        """Where the model fails most, in time: the stretches where the model's residual
+        reaches ``fraction`` of the peak ``|r|`` of the largest misfit (the joint
+        :meth:`misfits` ranks first and the summary names), on any joint.
+
+        Returns
+        -------
+        dict or None
+            ``{"joint", "rms", "level", "fraction", "windows"}`` (``rms`` and ``level`` in
+            N m; ``windows`` as :func:`~fditk.diagnosis.signals.worst_windows`); None
+            without joints.  What the report's residual figure shades.
+        """
+        mis = self.misfits()
+        if not mis:
+            return None
+        from fditk.diagnosis.signals import worst_windows
+
+        j, a, _ = mis[0]
+        out = worst_windows(self.before.t, self.before.r, self.joints, j, fraction=fraction)
+        return {"joint": j, "rms": a, **{k: v for k, v in out.items() if k != "joint"}}
+
     @property
     def rms_before(self) -> np.ndarray:
         """(nv,) residual RMS of the model per joint, N m."""
@@ -238,6 +260,7 @@ class DiagnosisResult:
             out["gain_choice"] = dict(self.gain_choice)
         out.update(self.outputs)
         out["large_residual"] = list(self.large_residual)
+        out["worst_residual"] = self.worst_residual()
         return out
 
     def summary(self) -> str:

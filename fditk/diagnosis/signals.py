@@ -10,7 +10,7 @@ import numpy as np
 from fditk.io import RobotLog
 
 __all__ = ["lowpass", "acf_time", "cross_correlation", "binned", "large_windows",
-           "concatenate_logs", "residual_diagnostics"]
+           "worst_windows", "concatenate_logs", "residual_diagnostics"]
 
 
 def lowpass(t, x, K):
@@ -132,6 +132,67 @@ def large_windows(t, r, joints, factor=2.0, min_len=0.05, top=3) -> list:
         wins.sort(key=lambda w: -abs(w["peak"]))
         out += wins[:top]
     return out
+
+
+def worst_windows(t, r, joints, joint, fraction=0.8, min_len=0.05, top=5) -> dict:
+    """Where a residual is largest in absolute terms over all joints.
+
+    The level is ``fraction`` of the peak ``|r|`` of ``joint`` (the largest misfit); on
+    every joint the stretches where ``|r|`` reaches it (gaps shorter than ``min_len``
+    closed, stretches shorter than ``min_len`` dropped except the one holding the peak,
+    each shown at least ``min_len`` wide), at most ``top`` per joint, largest peaks first.
+    Joints whose residual never reaches the level have none: a small joint's relatively
+    large stretch is not where the model fails most.
+
+    Parameters
+    ----------
+    t : (n,) array, s
+    r : (n, nv) array, N m
+    joints : list of str
+    joint : str
+        The joint whose peak sets the level.
+
+    Returns
+    -------
+    dict
+        ``{"joint", "level", "fraction", "windows"}``: ``level`` in N m, ``windows`` a list of
+        ``{"joint", "start_s", "end_s", "peak", "peak_s"}`` (``peak`` signed, N m, at
+        ``peak_s``), largest ``|peak|`` first over all joints.
+    """
+    t = np.asarray(t, float)
+    x = np.abs(np.asarray(r, float))
+    k = list(joints).index(joint)
+    level = float(fraction * np.max(x[:, k])) if x.shape[0] else 0.0
+    out = []
+    if level > 0:
+        for i, j in enumerate(joints):
+            on = x[:, i] >= level
+            if not on.any():
+                continue
+            edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(int), [0]])))
+            spans = [[a, b] for a, b in zip(edges[::2], edges[1::2])]   # samples [a, b)
+            merged = [spans[0]]
+            for a, b in spans[1:]:
+                if t[a] - t[merged[-1][1] - 1] < min_len:
+                    merged[-1][1] = b
+                else:
+                    merged.append([a, b])
+            ipk = int(np.argmax(x[:, i]))
+            wins = []
+            for a, b in merged:
+                if t[b - 1] - t[a] < min_len and not a <= ipk < b:
+                    continue
+                m = a + int(np.argmax(x[a:b, i]))
+                lo, hi = float(t[a]), float(t[b - 1])
+                if hi - lo < min_len:
+                    mid = 0.5 * (lo + hi)
+                    lo, hi = mid - 0.5 * min_len, mid + 0.5 * min_len
+                wins.append({"joint": j, "start_s": lo, "end_s": hi,
+                             "peak": float(r[m, i]), "peak_s": float(t[m])})
+            wins.sort(key=lambda w: -abs(w["peak"]))
+            out += wins[:top]
+    out.sort(key=lambda w: -abs(w["peak"]))
+    return {"joint": joint, "level": level, "fraction": float(fraction), "windows": out}
 
 
 def concatenate_logs(logs):

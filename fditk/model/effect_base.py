@@ -400,6 +400,24 @@ class Effect:
         """One standard deviation per reported parameter from those of the linear ones."""
         return {nm: float(s) for nm, s in zip(cls.linear_names, sd)}
 
+    @classmethod
+    def estimated_parameters(cls) -> tuple:
+        """Parameters a diagnosis estimates from a log: those its linear fit gives (the
+        keys of :meth:`std_from_linear`), the ``shape`` parameters it profiles and the
+        ``grid`` parameters whose value it picks; it holds the others at their value
+        (:meth:`fixed_parameters`).  A class whose linear coordinates give parameters
+        :meth:`std_from_linear` does not name overrides it."""
+        n = len(cls.linear_names)
+        lin = set(cls.std_from_linear(np.ones(n), np.ones(n))) if n else set()
+        return tuple(k for k in cls.param_names if k in lin or k in cls.shape or k in cls.grid)
+
+    @classmethod
+    def fixed_parameters(cls) -> tuple:
+        """Parameters a diagnosis never estimates: constants it holds at their value (e.g.
+        Stribeck friction's ``v_scale``); a found effect's value of them is no finding."""
+        est = set(cls.estimated_parameters())
+        return tuple(k for k in cls.param_names if k not in est)
+
     def reported_parameters(self) -> dict:
         """:meth:`public_parameters` a diagnosis shows (``Param.reported``)."""
         return {k: v for k, v in self.public_parameters().items()

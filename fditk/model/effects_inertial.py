@@ -54,6 +54,11 @@ class Payload(Effect):
         self.values["com"] = [float(x) for x in self.values["com"]]
         self.values["inertia"] = [float(x) for x in self.values["inertia"]]
 
+    @classmethod
+    def estimated_parameters(cls) -> tuple:
+        """All three: the fit gives the ten inertial parameters (``inertia`` unreported)."""
+        return ("mass", "com", "inertia")
+
     def to_linear(self, values):
         """All ten inertial parameters: ``m, m c, I_origin`` (inertia about the link origin)."""
         m = values["mass"]
@@ -173,6 +178,11 @@ class LinkInertia(Effect):
     linear_names = ("mass", "mx", "my", "mz", "ixx", "ixy", "ixz", "iyy", "iyz", "izz")
     acts_on = "supports"
     priority = 7
+
+    @classmethod
+    def estimated_parameters(cls) -> tuple:
+        """All three: the fit gives the ten inertial parameters."""
+        return ("mass", "first_moment", "inertia")
 
     def to_linear(self, values):
         return [values["mass"], *values["first_moment"], *values["inertia"]]
