@@ -260,7 +260,10 @@ class DiagnosisResult:
             out["gain_choice"] = dict(self.gain_choice)
         out.update(self.outputs)
         out["large_residual"] = list(self.large_residual)
-        out["worst_residual"] = self.worst_residual()
+        worst = self.worst_residual()
+        if worst is not None:
+            worst.update(rms=_finite(worst["rms"]), level=_finite(worst["level"]))
+        out["worst_residual"] = worst
         return out
 
     def summary(self) -> str:
