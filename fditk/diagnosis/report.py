@@ -44,15 +44,18 @@ def plot_residuals(result):
     ax0 = axes[0, 0]
     handles, labels = ax0.get_legend_handles_labels()
     shaded = bool(worst and worst["windows"])
+    row = 0.2 / (ax0.get_position().height * fig.get_figheight())    # a legend row, 0.2 in
     lines = ax0.legend(handles, labels, loc="lower left", ncol=len(handles),
-                       bbox_to_anchor=(0.0, 1.0 + (0.13 if shaded else 0.0)),
-                       fontsize="x-small", frameon=False, borderaxespad=0.1)
+                       bbox_to_anchor=(0.0, 1.0 + (row if shaded else 0.0)),
+                       fontsize="x-small", frameon=False, borderaxespad=0.1,
+                       title="momentum residual: torque the model cannot explain",
+                       title_fontsize="medium", alignment="left")
     if shaded:
         ax0.add_artist(lines)
+        lines.set_clip_on(False)            # (unclipped, the layout makes room for it too)
         ax0.legend([Patch(color="orange", alpha=0.25)], [_shaded_text(worst)],
                    loc="lower left", bbox_to_anchor=(0.0, 1.0), fontsize="x-small",
                    frameon=False, borderaxespad=0.1)
-    fig.suptitle("momentum residual: torque the model cannot explain")
     axes[-1, 0].set_xlabel("t [s]")
     fig.tight_layout()
     return fig
