@@ -103,6 +103,24 @@ class Event:
     torque : list of float or None
         ``dr``, the residual the event added (its mean around the peak minus its mean
         before the onset), per joint [N m]: what the classification explains.
+    persistence : {"transient", "persistent", "continues"} or None
+        With identification (:mod:`fditk.fdi.identify`; None without): a contact that came
+        and went, a lasting change, or a later event of an earlier lasting change (its
+        start in ``continues`` [s]).
+    identified : list of dict or None
+        A persistent event's candidate effects fitted on the window after it, against the
+        model before it, best first: ``{"effect", "joints", "parameters" (the change:
+        a friction's increase, a gain's factor, a bias, a payload's mass and com), "sd"
+        (one standard deviation each), "share" (of the residual the change added)}``.
+    identifiable : bool or None
+        Whether the first of ``identified`` is the change, with ``identifiable_reason``
+        when not (window too short, not excited, effects alike, a transient) and
+        ``needed_window`` [s] when a longer window would do.
+    window : [start, end] or None
+        The window fitted [s].
+    hypotheses_identified : list of dict or None
+        The event's hypotheses ranked by the share of the change their effects explain
+        (``{"kind", "joint" or "link", "share", "effect"}``).
     """
 
     start: float
@@ -123,6 +141,14 @@ class Event:
     ambiguous: bool = False
     joint: str | None = None
     torque: list | None = None
+    persistence: str | None = None
+    identified: list | None = None
+    identifiable: bool | None = None
+    identifiable_reason: str | None = None
+    window: list | None = None
+    needed_window: float | None = None
+    continues: float | None = None
+    hypotheses_identified: list | None = None
 
     @property
     def named(self) -> str:
@@ -182,7 +208,13 @@ class Event:
                 "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via,
                 # added with issue 15, round 4
                 "hypotheses": self.hypotheses, "ambiguous": self.ambiguous,
-                "named": self.named, "torque": self.torque, "joint": self.joint}
+                "named": self.named, "torque": self.torque, "joint": self.joint,
+                # added with issue 32 (identification)
+                "persistence": self.persistence, "identified": self.identified,
+                "identifiable": self.identifiable,
+                "identifiable_reason": self.identifiable_reason, "window": self.window,
+                "needed_window": self.needed_window, "continues": self.continues,
+                "hypotheses_identified": self.hypotheses_identified}
 
 
 class FaultDetector:

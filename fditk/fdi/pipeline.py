@@ -75,7 +75,8 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                adaptive: bool = False, spike_window: int = 1,
                reset_ratio: float | None = None, cusum: bool = False,
                cusum_drift: float = 0.3, nominal_windows=None,
-               compensate: bool = False, design=None, pulse: float = 0.3) -> DetectionResult:
+               compensate: bool = False, design=None, pulse: float = 0.3,
+               identify: bool = False, quiet: float = 1.0) -> DetectionResult:
     """Thresholds from fault-free data, then the events of a log.
 
     The residual of ``robot`` (with its effects) runs on the log; thresholds come from
@@ -149,6 +150,19 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         ``DetectionResult.auto_design`` holds it.
     pulse : float, s
         The pulse ``design="auto"`` is chosen for (default 0.3).
+    identify : bool
+        Name the physical effect that changed at each event, and how much
+        (:func:`~fditk.fdi.identify.identify_events`): the diagnosis' candidate effects
+        the event's hypotheses allow, switched on at its start and fitted on the window up
+        to the next event it does not explain (or the log's end) against the model before
+        it; an event after which the residual returns to its nominal level is
+        ``"transient"`` and not identified.  Fills the events' ``persistence``,
+        ``identified``, ``identifiable``, ... (see :class:`~fditk.fdi.detector.Event`).
+        On the momentum residual of ``robot`` (first stage of a second-order observer;
+        without the learned model error of ``compensate``).
+    quiet : float, s
+        With ``identify``: how long the residual must stay nominal after an event for it
+        to be transient (default 1).
 
     Returns
     -------
@@ -238,6 +252,11 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if nominal_until is not None:
         events = [e for e in events if e.start > nominal_until]
     sig = det.signals(log.t, r, log.dq, log.tau)
+    if identify:
+        check_number("quiet", quiet, low=0.0, example=1.0,
+                     what="s the residual stays nominal after a transient event")
+        _identify(robot, log, events, thr, gen, method, nominal_until, need,
+                  None if nominal_until is not None else nlogs, quiet)
     return DetectionResult(
         robot.name, list(robot.joint_names), events, thr, thr0, where, nom, gain, method,
         t_set, t_reset, log.t, r, _name(log, ""), r_raw=r_raw,
@@ -247,6 +266,28 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         compensation_kind=(None if comp is None else "state table" if compensate == "table"
                            else "regressor" if compensate == "regressor" else "linear"),
         auto_design=auto)
+
+
+def _identify(robot, log, events, thr, gen, method, nominal_until, need, nlogs, quiet):
+    """:func:`~fditk.fdi.identify.identify_events` on the log, the change's share measured
+    above the low-passed momentum residual's level on the nominal data."""
+    from fditk.diagnosis.signals import lowpass
+    from fditk.fdi.identify import identify_events
+    from fditk.residuals.momentum import MomentumResidual
+
+    K = gen.K
+    mom = MomentumResidual(robot, K, method=method)
+    parts = []
+    for x in ([log] if nlogs is None else nlogs):
+        t = np.asarray(x.t, float)
+        keep = t >= t[0] + need["startup"] - 1e-12
+        if nlogs is None:
+            keep &= t <= nominal_until
+        if keep.sum() > 20:
+            rf = lowpass(t, mom.run(x.t, x.q, x.dq, x.tau), K)
+            parts.append(rf[keep] ** 2)
+    ms = np.vstack(parts).mean(axis=0) if parts else None
+    identify_events(robot, log, events, thr, K, method, nominal_ms=ms, quiet=quiet)
 
 
 def nominal_logs(robot, log, nominal=None, nominal_until=None) -> list:

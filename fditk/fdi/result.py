@@ -204,6 +204,11 @@ class DetectionResult:
             lines.append("no fault or collision detected")
         for e in self.events:
             lines.append(event_line(e))
+        changes = [x for x in (change_text(e) for e in self.events) if x]
+        if changes:
+            lines.append("what changed at the events (fitted after each, against the model "
+                         "before it):")
+            lines += changes
         return "\n".join(lines)
 
     def plot(self, ax=None, faults=None, title: str | None = None) -> list:
@@ -297,6 +302,13 @@ class DetectionResult:
 
 def _num(x) -> str:
     return "-" if x is None else f"{x:.4g}"
+
+
+def change_text(e: Event) -> str | None:
+    """The identification line of an event (:func:`fditk.fdi.identify.change_text`)."""
+    from fditk.fdi.identify import change_text as text
+
+    return text(e)
 
 
 def event_line(e: Event) -> str:
