@@ -76,7 +76,7 @@ def _detect(args):
                          reset_ratio=args.reset_ratio, cusum=args.cusum,
                          compensate={None: False, "linear": True}.get(args.compensate,
                                                                      args.compensate),
-                         design=chosen)
+                         design=chosen, identify=args.identify, quiet=args.quiet)
     print(res.summary())
     if chosen is not None:
         print(_verdict(args, chosen, bound))
@@ -284,6 +284,15 @@ def register(sub, common, model_args):
     sp.add_argument("--method", choices=["euler", "trapezoid"], default="trapezoid",
                     help="residual discretization (default trapezoid: its error does not "
                     "grow with fast motion)")
+    sp.add_argument("--identify", action="store_true",
+                    help="name what changed at each event, and how much: the diagnosis' "
+                    "effects (actuator gain, torque bias, friction, armature, payload, link "
+                    "inertia) the event's hypotheses allow, switched on at its start and "
+                    "fitted after it against the model before it; an event after which the "
+                    "residual returns to its nominal level is reported as transient")
+    sp.add_argument("--quiet-time", dest="quiet", type=float, default=1.0, metavar="S",
+                    help="with --identify: seconds the residual must stay nominal after an "
+                    "event for it to be transient (default 1)")
     sp.add_argument("--report", metavar="DIR", help="write PNG and report.html here")
     common(sp)
     sp.set_defaults(func=cmd_detect, gain=None)

@@ -190,6 +190,10 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
                              "of the log) and nominal (a fault-free log) for the thresholds")
     # every parameter before any computation
     t_set, t_reset = check_filter_times(t_set, t_reset)
+    if identify:
+        quiet = check_number("quiet", quiet, low=0.0, example=1.0,
+                             what="s the residual must stay nominal after an event for it to "
+                                  "be transient")
     auto = None
     if design is not None:
         log = _as_log(log, robot)
@@ -253,8 +257,6 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         events = [e for e in events if e.start > nominal_until]
     sig = det.signals(log.t, r, log.dq, log.tau)
     if identify:
-        check_number("quiet", quiet, low=0.0, example=1.0,
-                     what="s the residual stays nominal after a transient event")
         _identify(robot, log, events, thr, gen, method, nominal_until, need,
                   None if nominal_until is not None else nlogs, quiet)
     return DetectionResult(

@@ -10,7 +10,7 @@ from fditk.io import RobotLog
 
 def switched_log(robot, *, t_on, duration=20.0, rate=1000.0, seed=0, payload=None,
                  friction=None, gains=None, bias=None, contact=None, amplitude=0.7,
-                 noise_q=2e-5, noise_dq=2e-3, v_transition=0.01):
+                 noise_q=2e-5, noise_dq=2e-3, v_transition=0.01, base_fv=0.0):
     """A log of ``robot`` whose plant changes at ``t_on`` [s].
 
     From ``t_on`` on: ``payload`` ``(mass, com, inertia about com 3x3)`` is carried by the
@@ -19,7 +19,9 @@ def switched_log(robot, *, t_on, duration=20.0, rate=1000.0, seed=0, payload=Non
     v_transition)``); ``gains`` joint -> delivered/commanded torque; ``bias`` joint ->
     a torque offset [N m] the actuator adds.  ``contact``: ``(link, t0, t1, F)`` a world
     force ``F`` [N] at the origin of frame ``link`` between ``t0`` and ``t1`` (a transient
-    collision), applied as ``J^T F`` with Pinocchio's frame Jacobian.
+    collision), applied as ``J^T F`` with Pinocchio's frame Jacobian.  ``base_fv``: viscous
+    friction [N m s/rad] on every joint throughout (before the change too): an error of the
+    model the detection calibrates on, not a change.
     """
     import pinocchio as pin
 
@@ -57,6 +59,7 @@ def switched_log(robot, *, t_on, duration=20.0, rate=1000.0, seed=0, payload=Non
         return q0 + amp * s.sum(0), amp * (w * c).sum(0), -amp * (w**2 * s).sum(0)
 
     def acc(q, dq, tau, on, ext):
+        ext = ext - base_fv * dq
         if not on:
             return pin.aba(nom, d0, q, dq, tau + ext)
         applied = g * tau + b - fv * dq - fc * np.tanh(dq / v_transition) + ext

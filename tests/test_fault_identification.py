@@ -1,0 +1,154 @@
+"""What changed at a detected event, and how much (issue 32): ``detect_log(identify=True)``
+and ``fditk detect --identify`` on plants simulated here with Pinocchio's ``aba``
+(:mod:`plants.switched`: computed-torque tracking with the nominal model, noisy q/dq, a
+little viscous friction on every joint the model lacks throughout), 20 s at 1 kHz,
+fault-free for the first 8 s (the thresholds' data), the plant's physics changed at a time
+between 10 and 14 s.
+
+Each change is detected within 0.1 s with no event before it; the identified effect is the
+one the plant got, on its joint, its parameter within 20 % (a gain within 0.06); the event's
+hypotheses are re-ranked so that the one the effect belongs to comes first.  A collision that
+comes and goes is transient and not identified.
+"""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import fditk
+from fditk.fdi import detect_log
+from plants.switched import switched_log
+
+slow = pytest.mark.slow
+NOMINAL_UNTIL = 8.0
+BASE_FV = 0.05
+
+
+def _cylinder(m, r, h):
+    ixx = m * (3 * r**2 + h**2) / 12
+    return np.diag([ixx, ixx, m * r**2 / 2])
+
+
+#: (robot, change time [s], plant change, effect, joint, {parameter: (true, tolerance)})
+CASES = {
+    "payload picked up (UR5)": (
+        "ur5", 10.7, dict(payload=(3.0, [0.0, 0.0, 0.05], _cylinder(3.0, 0.04, 0.08))),
+        "payload", None, {"mass": (3.0, 0.6)}),
+    "viscous friction rise (Panda)": (
+        "panda", 11.35, dict(friction={"panda_joint4": (0.0, 2.0)}),
+        "viscous_friction", "panda_joint4", {"fv": (2.0, 0.4)}),
+    "actuator down to 0.7 (xArm 7)": (
+        "xarm7", 12.6, dict(gains={"joint2": 0.7}), "actuator_gain", "joint2",
+        {"gain": (0.7, 0.06)}),
+    "Coulomb rise (UR10)": (
+        "ur10", 13.2, dict(friction={"elbow_joint": (5.0, 0.0)}), "coulomb_friction",
+        "elbow_joint", {"fc": (5.0, 1.0)}),
+    "torque offset on a wrist (UR5)": (
+        "ur5", 13.8, dict(bias={"wrist_1_joint": 1.0}), "torque_bias", "wrist_1_joint",
+        {"bias": (1.0, 0.2)}),
+}
+
+
+def _detect(robot_name, t_on, change, seed=3, duration=20.0):
+    robot = fditk.load_robot(robot_name)
+    log = switched_log(robot, t_on=t_on, seed=seed, duration=duration, base_fv=BASE_FV,
+                       **change)
+    return robot, log, detect_log(robot, log, nominal_until=NOMINAL_UNTIL, identify=True)
+
+
+@slow
+@pytest.mark.parametrize("case", list(CASES))
+def test_the_change_at_the_event_is_named_and_sized(case):
+    robot_name, t_on, change, effect, joint, params = CASES[case]
+    _, _, res = _detect(robot_name, t_on, change)
+    assert res.events, "the change was not detected"
+    first = res.events[0]
+    assert t_on <= first.detected <= t_on + 0.1, (first.start, first.detected, t_on)
+    assert all(e.start >= t_on for e in res.events)
+    assert first.persistence == "persistent"
+    # every later event is the same change, or an event of its own that is persistent too
+    assert all(e.persistence in ("continues", "persistent") for e in res.events[1:])
+    assert first.identifiable, first.identifiable_reason
+    top = first.identified[0]
+    assert top["effect"] == effect, first.identified
+    assert top["joints"] == ([joint] if joint else []), first.identified
+    for p, (true, tol) in params.items():
+        assert abs(top["parameters"][p] - true) <= tol, (p, top["parameters"], top["sd"])
+        assert top["sd"][p] is not None and top["sd"][p] > 0
+    assert 0.5 <= top["share"] <= 1.0
+    # re-ranked hypotheses: the one the identified effect belongs to first
+    best = first.hypotheses_identified[0]
+    if joint is None:                          # a payload: a load on the last link
+        assert best["kind"] == "collision" and best["effect"] == "payload", best
+    else:
+        assert best == {"kind": "actuator", "joint": joint, "share": top["share"],
+                        "effect": effect}, best
+    d = res.to_dict()
+    json.dumps(d, allow_nan=False)
+    ev = d["events"][0]
+    assert ev["identified"][0]["effect"] == effect and ev["identifiable"] is True
+    text = res.summary()
+    assert "what changed at the events" in text
+    if effect == "payload":
+        assert f"{first.start:9.3f} s  payload picked up: " in text
+        com = np.asarray(top["parameters"]["com"])
+        assert np.linalg.norm(com - [0.0, 0.0, 0.05]) < 0.01, com
+
+
+@slow
+def test_a_collision_that_comes_and_goes_is_transient_not_a_change():
+    """A 40 N push on the UR5's forearm for 0.3 s: detected, transient, nothing identified."""
+    _, _, res = _detect("ur5", 100.0, dict(contact=("forearm_link", 12.3, 12.6,
+                                                    [0.0, 0.0, 40.0])))
+    assert res.events
+    assert all(12.3 <= e.start <= 12.7 for e in res.events), [e.start for e in res.events]
+    for e in res.events:
+        assert e.persistence == "transient", (e.persistence, e.identified)
+        assert not e.identified and e.identifiable is False
+        assert "transient" in e.identifiable_reason
+    assert "transient" in res.summary()
+
+
+@slow
+def test_cli_identify_json(tmp_path):
+    """``fditk detect LOG --identify --json``: the torque offset of a UR5 wrist, 12 s."""
+    robot = fditk.load_robot("ur5")
+    log = switched_log(robot, t_on=10.5, seed=4, duration=12.0, base_fv=BASE_FV,
+                       bias={"wrist_1_joint": 1.0})
+    cols = {"t": log.t}
+    for i, j in enumerate(robot.joint_names):
+        cols[f"q_{j}"], cols[f"dq_{j}"], cols[f"tau_{j}"] = log.q[:, i], log.dq[:, i], \
+            log.tau[:, i]
+    path = fditk.write_csv(tmp_path / "log.csv", cols)
+    out = tmp_path / "ev.json"
+    p = subprocess.run([sys.executable, "-m", "fditk.cli", "detect", str(path), "--robot",
+                        "ur5", "--nominal-until", "8", "--identify", "--json", str(out)],
+                       capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "torque offset on wrist_1_joint: +1.0" in p.stdout or \
+        "torque offset on wrist_1_joint: +0.9" in p.stdout, p.stdout
+    d = json.loads(out.read_text())
+    ev = d["events"][0]
+    assert ev["persistence"] == "persistent" and ev["identifiable"] is True
+    top = ev["identified"][0]
+    assert top["effect"] == "torque_bias" and top["joints"] == ["wrist_1_joint"]
+    assert abs(top["parameters"]["bias"] - 1.0) < 0.2
+    assert set(top) == {"effect", "joints", "parameters", "sd", "share"}
+    # the keys detection always wrote are still there
+    assert {"start", "end", "kind", "joints", "hypotheses", "named"} <= set(ev)
+
+
+def test_identify_options_are_checked():
+    """``quiet`` must be a number >= 0; the message names it."""
+    from fditk.errors import DetectionError
+
+    robot = fditk.load_robot("double_pendulum")
+    t = np.arange(0, 3.0, 1e-3)
+    q = 0.3 * np.sin(np.c_[t, 1.3 * t])
+    dq = 0.3 * np.cos(np.c_[t, 1.3 * t]) * [1.0, 1.3]
+    tau = np.ones_like(q)
+    log = fditk.io.RobotLog(t, q, dq, tau, robot.joint_names)
+    with pytest.raises(DetectionError, match="quiet"):
+        detect_log(robot, log, nominal_until=2.0, identify=True, quiet=-1.0)
