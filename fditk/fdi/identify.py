@@ -64,6 +64,10 @@ CONFUSED_LEVEL = 0.05
 NOMINAL_RMS_FACTOR = 3.0
 #: Shortest window, in observer time constants 1/K (and at least 100 samples).
 MIN_WINDOW_TIME_CONSTANTS = 10.0
+#: Time constants 1/K after an earlier event before the stretch the change is measured from.
+SETTLE = 5.0
+#: Longest stretch before the event the change is measured from [s].
+BASE_SECONDS = 10.0
 #: Effects below this share are not listed.
 LIST_SHARE = 0.02
 
@@ -137,9 +141,11 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
 
             dyn = SymbolicDynamics(robot)
         later = [e for e in evs[a + 1:]]
+        base = _base(t, evs[:a], ev, K, thresholds.startup, n_min=max(100, 10 * folds))
         k1 = n
         for _ in range(len(later) + 1):
-            fit = _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds)
+            fit = _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds,
+                              base)
             inside = [e for e in later if e.start < t[k1 - 1]]
             bad = None
             for e in inside:
@@ -155,6 +161,23 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
                 e.continues = ev.start
         _annotate(ev, fit, t, k0, k1, K)
     return events
+
+
+def _base(t, before, ev, K, startup, n_min):
+    """``(b0, b1)``: the stretch of the log before ``ev`` the change is measured from (from
+    the observer's start-up or :data:`SETTLE` time constants after the previous event, to
+    ``max(0.1 s, 5/K)`` before ``ev``'s start, where the change may already have begun; at
+    most :data:`BASE_SECONDS`), or None when it is shorter than the shortest window."""
+    tau = 1.0 / float(np.min(K))
+    lo = t[0] + (startup if startup is not None else 5.0 * tau)
+    for e in before:
+        lo = max(lo, e.end + SETTLE * tau)
+    hi = ev.start - max(0.1, 5.0 * tau)
+    lo = max(lo, hi - BASE_SECONDS)
+    b0, b1 = int(np.searchsorted(t, lo)), int(np.searchsorted(t, hi))
+    if b1 - b0 < n_min or hi - lo < MIN_WINDOW_TIME_CONSTANTS * tau:
+        return None
+    return b0, b1
 
 
 def _transient(ev, t, r, thr, noise, nxt, quiet) -> bool:
@@ -198,18 +221,57 @@ def _candidate_names(robot, ev):
     return out
 
 
-def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds):
-    """Every candidate of ``ev`` fitted alone on the window ``[k0, k1)``, residual and
-    responses restarted at ``k0``."""
+def _problem(robot, dyn, lg, cands, K, method, folds):
+    """The diagnosis' fit data of ``cands`` on the log ``lg`` (residual and responses
+    started at its first sample): ``(FitProblem, r, unfiltered responses, weights)``."""
     from fditk.diagnosis.estimation import FitProblem
-    from fditk.diagnosis.excitation import joint_excitation, unexcited_reason
-    from fditk.diagnosis.regressors import build_candidates, responses
-    from fditk.diagnosis.selection import on_bound
+    from fditk.diagnosis.regressors import responses
     from fditk.diagnosis.signals import lowpass
+    from fditk.residuals.momentum import MomentumResidual
+
+    r = MomentumResidual(robot, K, method=method).run(lg.t, lg.q, lg.dq, lg.tau)
+    parts = responses(dyn, cands, lg, K, method)
+    raw = [(ids, R.copy()) for ids, R in parts]
+    per_joint = [(ids, lowpass(lg.t, R, K)) for ids, R in parts]
+    rf = lowpass(lg.t, r, K)
+    rms = np.sqrt(np.mean(r ** 2, axis=0))
+    w = 1.0 / np.maximum(rms, 1e-6 * max(rms.max(), 1e-12))
+    bodies = []
+    for c in cands:
+        body = c.cls.inertial_body(robot, c.joint)
+        if body is not None:
+            bodies.append(([c.cols[i] for i in body[0]], np.asarray(body[1], float)))
+    return FitProblem(cands, per_joint, rf, w, folds, bodies), r, raw, w
+
+
+def _change(c, th, th_b):
+    """Linear coordinates of the change from ``th_b`` (before) to ``th`` (after): the
+    difference, for a gain the ratio of the gains (``gain_after / gain_before - 1``)."""
+    th, th_b = np.asarray(th, float), np.asarray(th_b, float)
+    if c.name == "actuator_gain":
+        return (1.0 + th) / (1.0 + th_b) - 1.0
+    return th - th_b
+
+
+def _quad(a, b):
+    """``sqrt(a^2 + b^2)``, elementwise for lists."""
+    if b is None:
+        return a
+    if isinstance(a, (list, tuple)):
+        return [float(np.hypot(x, y)) for x, y in zip(a, b)]
+    return float(np.hypot(a, b))
+
+
+def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds, base=None):
+    """Every candidate of ``ev`` fitted alone on the window ``[k0, k1)``, residual and
+    responses restarted at ``k0``; with ``base`` ``(b0, b1)``, the same candidates fitted
+    on that stretch before the event too, and the change reported."""
+    from fditk.diagnosis.excitation import joint_excitation, unexcited_reason
+    from fditk.diagnosis.regressors import build_candidates
+    from fditk.diagnosis.selection import on_bound
     from fditk.diagnosis.statistics import parameter_std
     from fditk.io import RobotLog
     from fditk.model.contact import body_frame_of_joint
-    from fditk.residuals.momentum import MomentumResidual
 
     sl = slice(k0, k1)
     w_log = RobotLog(log.t[sl], log.q[sl], log.dq[sl], log.tau[sl], list(robot.joint_names))
@@ -221,7 +283,6 @@ def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds):
         dt = float(np.median(np.diff(log.t))) if log.t.size > 1 else 1e-3
         out["short"] = max(t_min, 100 * dt)
         return out
-    r = MomentumResidual(robot, K, method=method).run(w_log.t, w_log.q, w_log.dq, w_log.tau)
     wanted = _candidate_names(robot, ev)
     names = list(dict.fromkeys(nm for nm, _ in wanted))
     cands = [c for c in build_candidates(robot, names) if (c.name, c.joint) in set(wanted)]
@@ -229,18 +290,14 @@ def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds):
     for c in cands:
         c.unexcited = unexcited_reason(c, exc)
         c.band = c.cls.data_band(robot, c.joint, w_log.q)
-    parts = responses(dyn, cands, w_log, K, method)
-    raw = [(ids, R.copy()) for ids, R in parts]
-    per_joint = [(ids, lowpass(w_log.t, R, K)) for ids, R in parts]
-    rf = lowpass(w_log.t, r, K)
-    rms = np.sqrt(np.mean(r ** 2, axis=0))
-    w = 1.0 / np.maximum(rms, 1e-6 * max(rms.max(), 1e-12))
-    bodies = []
-    for c in cands:
-        body = c.cls.inertial_body(robot, c.joint)
-        if body is not None:
-            bodies.append(([c.cols[i] for i in body[0]], np.asarray(body[1], float)))
-    problem = FitProblem(cands, per_joint, rf, w, folds, bodies)
+    problem, r, raw, w = _problem(robot, dyn, w_log, cands, K, method, folds)
+    pb = None
+    if base is not None:
+        b_log = RobotLog(log.t[base[0]:base[1]], log.q[base[0]:base[1]],
+                         log.dq[base[0]:base[1]], log.tau[base[0]:base[1]],
+                         list(robot.joint_names))
+        pb = _problem(robot, dyn, b_log, cands, K, method, folds)[0]
+        out["base"] = [float(b_log.t[0]), float(b_log.t[-1])]
     u = 1.0 / w ** 2                                   # weighted SSE -> N m^2
     e0 = problem.c.sum(axis=0) * u                     # per joint, N m^2
     added = np.maximum(e0 - n * nominal_ms, 0.0)
@@ -259,6 +316,16 @@ def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds):
             out["fits"].append({"k": k, "cand": c, "outside": str(exc)})
             continue
         sd = parameter_std(problem, k, [k], problem.current_residual([k]))
+        if pb is not None:
+            # the change: the estimate after the event less the same effect's estimate on
+            # the stretch before it (what the model already lacked there)
+            th_b = pb.fit(pb.cols([k]))
+            try:
+                eff = c.cls.from_linear(c.joint, _change(c, th, th_b), **c.fixed)
+                sd_b = parameter_std(pb, k, [k], pb.current_residual([k]))
+                sd = {p: _quad(v, sd_b.get(p)) for p, v in sd.items()}
+            except EffectError:                # a change outside the absolute domain
+                pass
         out["fits"].append({"k": k, "cand": c, "theta": th, "effect": eff, "sd": sd,
                             "share": share, "cv": (cvf * u).sum(axis=1), "on_bound": on_bound(problem, [k], th, k),
                             "problems": eff.problems(),
