@@ -204,7 +204,14 @@ class DetectionResult:
             lines.append("no fault or collision detected")
         for e in self.events:
             lines.append(event_line(e))
-        changes = [x for x in (change_text(e) for e in self.events) if x]
+        changes = []
+        for e in self.events:
+            x = change_text(e)
+            if x:
+                same = sum(1 for o in self.events if o.continues is not None
+                           and o.continues == e.start)
+                changes.append(x + (f"; the {same} later event(s) are the same change"
+                                    if same else ""))
         if changes:
             lines.append("what changed at the events (fitted after each, against the model "
                          "before it):")
