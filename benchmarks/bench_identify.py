@@ -2,9 +2,11 @@
 
 Plants from ``tests/plants/switched.py`` (Pinocchio ``aba``, computed-torque tracking,
 noisy q/dq, 0.05 N m s/rad of viscous friction on every joint the model lacks), 1 kHz,
-fault-free for 8 s (the thresholds' data), the change switched on at ``T_ON``.  For each
-window length ``W`` the log is cut at ``T_ON + W`` and ``detect_log(identify=True)`` run on
-it: the first event's detection delay, whether the best effect is the plant's (effect and
+fault-free for 8 s (the thresholds' data), the change switched on at ``T_ON``.  The change's
+first event is detected on the whole log; for each window length ``W`` the log is cut ``W``
+after that event's start and ``detect_log(identify=True)`` run on it: the detection delay
+(from ``T_ON``; it depends on how the motion loads the change at ``T_ON``: a viscous rise
+on a joint that is nearly at rest shows late), whether the best effect is the plant's (effect and
 joint), its parameter's error, whether it is declared identifiable (else why), and the
 identification's wall time.
 
@@ -47,10 +49,15 @@ def main(argv):
     for name in cases:
         rb, change, effect, joint, par, true = CASES[name]
         robot = fditk.load_robot(rb)
-        full = switched_log(robot, t_on=T_ON, duration=T_ON + max(windows), seed=5,
+        full = switched_log(robot, t_on=T_ON, duration=T_ON + 1.5 + max(windows), seed=5,
                             base_fv=0.05, **change)
+        first = next((e for e in detect_log(robot, full, nominal_until=8.0).events
+                      if e.start >= T_ON - 0.05), None)
+        if first is None:
+            print(f"{name:26s} missed")
+            continue
         for W in windows:
-            m = full.t <= T_ON + W
+            m = full.t <= first.start + W
             log = fditk.io.RobotLog(full.t[m], full.q[m], full.dq[m], full.tau[m],
                                     robot.joint_names)
             t0 = time.perf_counter()

@@ -41,13 +41,17 @@ def simulate(robot, duration, rate=1000.0, seed=1):
         qr, dqr, ddqr = q0 + amp * s.sum(0), amp * (w * c).sum(0), -amp * (w**2 * s).sum(0)
         tau = pin.rnea(nom, dn, q, dq, ddqr + 400 * (qr - q) + 40 * (dqr - dq))
         out[k] = np.r_[t, q, dq, tau]
-        model, data = (plant, dp) if t >= T_ON else (nom, dn)
+        md = (plant, dp) if t >= T_ON else (nom, dn)
+
+        def f(x, v, md=md, tau=tau):
+            return v, pin.aba(*md, x, v, tau)
+
         for _ in range(2):                                     # RK4, two sub-steps
             h = dt / 2
-            k1 = dq, pin.aba(model, data, q, dq, tau)
-            k2 = dq + h / 2 * k1[1], pin.aba(model, data, q + h / 2 * k1[0], dq + h / 2 * k1[1], tau)
-            k3 = dq + h / 2 * k2[1], pin.aba(model, data, q + h / 2 * k2[0], dq + h / 2 * k2[1], tau)
-            k4 = dq + h * k3[1], pin.aba(model, data, q + h * k3[0], dq + h * k3[1], tau)
+            k1 = f(q, dq)
+            k2 = f(q + h / 2 * k1[0], dq + h / 2 * k1[1])
+            k3 = f(q + h / 2 * k2[0], dq + h / 2 * k2[1])
+            k4 = f(q + h * k3[0], dq + h * k3[1])
             q = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
             dq = dq + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
     out[:, 1:1 + nv] += 2e-5 * rng.standard_normal((n, nv))           # encoder noise

@@ -131,6 +131,20 @@ def test_soft_trunk_example(tmp_path):
     assert "tube2_blocked" in bank.modes_
 
 
+@pytest.mark.slow
+def test_fault_identification_example(tmp_path):
+    """A UR5 picks up 2.5 kg at 10.4 s: detected there, identified as a payload of 2.5 kg."""
+    p = subprocess.run([sys.executable, str(ROOT / "examples" / "fault_identification.py"),
+                        str(tmp_path), "--fast"], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert "payload picked up: " in p.stdout, p.stdout
+    ev = json.loads((tmp_path / "events.json").read_text())["events"][0]
+    assert 10.4 <= ev["detected"] <= 10.5 and ev["persistence"] == "persistent"
+    top = ev["identified"][0]
+    assert top["effect"] == "payload" and abs(top["parameters"]["mass"] - 2.5) < 0.5
+    assert_log(tmp_path / "ur5_pick.csv", ["t", "q_elbow_joint", "tau_elbow_joint"])
+
+
 def test_make_demo_data_help_and_refusal(tmp_path):
     """``--help`` makes no folder; existing files are replaced only with ``--force``."""
     script = str(ROOT / "examples" / "make_demo_data.py")

@@ -37,8 +37,9 @@ physical), its standard deviation the HAC sandwich of
 * **Identifiable.** The best effect explains at least :data:`MIN_SHARE` of the change,
   its main parameter is known within :data:`RELATIVE_SD` (one standard deviation
   relative to its size, a gain's relative to ``|gain - 1|``), and it predicts the window's
-  held-out blocks consistently better than every other effect (:data:`CONFUSED_LEVEL`); else the reason, and the window that
-  would be needed (the standard deviation falls as ``1/sqrt(T)``).
+  held-out blocks consistently better than every other effect (:data:`CONFUSED_LEVEL`);
+  else the reason, and the window that would be needed (the standard deviation falls as
+  ``1/sqrt(T)``).
 """
 from __future__ import annotations
 
@@ -327,7 +328,8 @@ def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds, base=
             except EffectError:                # a change outside the absolute domain
                 pass
         out["fits"].append({"k": k, "cand": c, "theta": th, "effect": eff, "sd": sd,
-                            "share": share, "cv": (cvf * u).sum(axis=1), "on_bound": on_bound(problem, [k], th, k),
+                            "share": share, "cv": (cvf * u).sum(axis=1),
+                            "on_bound": on_bound(problem, [k], th, k),
                             "problems": eff.problems(),
                             "frame": (body_frame_of_joint(robot, c.joint)
                                       if c.name == "link_inertia" else None)})
