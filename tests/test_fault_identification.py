@@ -85,6 +85,16 @@ def test_the_change_at_the_event_is_named_and_sized(case):
     else:
         assert best == {"kind": "actuator", "joint": joint, "share": top["share"],
                         "effect": effect}, best
+    # the error falls: on the window, the identified change takes the residual back to the
+    # nominal level (restarted at the event, so the first observer time constants are equal)
+    # on the joints of the event
+    w = (res.t >= first.window[0] + 0.1) & (res.t <= first.window[1])
+    idx = [res.joints.index(j) for j in first.joints]
+    ms = {k: np.sqrt(np.mean(x[:, idx] ** 2, axis=0)) for k, x in (
+        ("before", res.r_momentum[w]), ("after", res.r_identified[w]),
+        ("nominal", res.r_momentum[(res.t > 1.0) & (res.t < NOMINAL_UNTIL)]))}
+    assert np.all(ms["after"] < 0.5 * ms["before"]), ms
+    assert np.all(ms["after"] < 2.0 * ms["nominal"]), ms
     d = res.to_dict()
     json.dumps(d, allow_nan=False)
     ev = d["events"][0]
@@ -124,7 +134,8 @@ def test_cli_identify_json(tmp_path):
     path = fditk.write_csv(tmp_path / "log.csv", cols)
     out = tmp_path / "ev.json"
     p = subprocess.run([sys.executable, "-m", "fditk.cli", "detect", str(path), "--robot",
-                        "ur5", "--nominal-until", "8", "--identify", "--json", str(out)],
+                        "ur5", "--nominal-until", "8", "--identify", "--json", str(out),
+                        "--report", str(tmp_path / "rep")],
                        capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert "torque offset on wrist_1_joint: +1.0" in p.stdout or \
@@ -136,6 +147,8 @@ def test_cli_identify_json(tmp_path):
     assert top["effect"] == "torque_bias" and top["joints"] == ["wrist_1_joint"]
     assert abs(top["parameters"]["bias"] - 1.0) < 0.2
     assert set(top) == {"effect", "joints", "parameters", "sd", "share"}
+    html = (tmp_path / "rep" / "report.html").read_text()
+    assert "what changed" in html and (tmp_path / "rep" / "identified.png").is_file()
     # the keys detection always wrote are still there
     assert {"start", "end", "kind", "joints", "hypotheses", "named"} <= set(ev)
 

@@ -103,8 +103,11 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
 
     Returns
     -------
-    list of Event
-        ``events``, annotated.
+    r_identified : (n, nv) array, N m
+        The momentum residual of ``robot`` on the log, and in the window of each persistent
+        event with an identified effect, the residual restarted at the event's start with
+        that effect on (the error the identified model leaves); ``events`` are annotated in
+        place.
     """
     from fditk.io import RobotLog
     from fditk.residuals.momentum import MomentumResidual
@@ -118,6 +121,7 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
     gen = MomentumResidual(robot, gain, method=method)
     K = gen.K
     r_full = gen.run(log.t, log.q, log.dq, log.tau)
+    r_id = r_full.copy()
     thr = thresholds.array(joints)
     noise = np.array([(thresholds.noise or {}).get(j, np.nan) for j in joints], float)
     noise = np.where(np.isfinite(noise) & (noise > 0), noise, thr / 3.0)
@@ -161,7 +165,10 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
                 e.persistence = "continues"
                 e.continues = ev.start
         _annotate(ev, fit, t, k0, k1, K)
-    return events
+        best = _best(fit)
+        if best is not None and ev.identified:
+            r_id[k0:k1] = fit["corrected"] if "corrected" in fit else _corrected(fit, best)
+    return r_id
 
 
 def _base(t, before, ev, K, startup, n_min):

@@ -256,9 +256,10 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if nominal_until is not None:
         events = [e for e in events if e.start > nominal_until]
     sig = det.signals(log.t, r, log.dq, log.tau)
+    r_mom = r_id = None
     if identify:
-        _identify(robot, log, events, thr, gen, method, nominal_until, need,
-                  None if nominal_until is not None else nlogs, quiet)
+        r_mom, r_id = _identify(robot, log, events, thr, gen, method, nominal_until, need,
+                                None if nominal_until is not None else nlogs, quiet)
     return DetectionResult(
         robot.name, list(robot.joint_names), events, thr, thr0, where, nom, gain, method,
         t_set, t_reset, log.t, r, _name(log, ""), r_raw=r_raw,
@@ -267,12 +268,13 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         compensation=None if comp is None else getattr(comp, "theta_", None),
         compensation_kind=(None if comp is None else "state table" if compensate == "table"
                            else "regressor" if compensate == "regressor" else "linear"),
-        auto_design=auto)
+        auto_design=auto, r_momentum=r_mom, r_identified=r_id)
 
 
 def _identify(robot, log, events, thr, gen, method, nominal_until, need, nlogs, quiet):
     """:func:`~fditk.fdi.identify.identify_events` on the log, the change's share measured
-    above the low-passed momentum residual's level on the nominal data."""
+    above the low-passed momentum residual's level on the nominal data: ``(momentum
+    residual, the same with the identified effects on)``."""
     from fditk.diagnosis.signals import lowpass
     from fditk.fdi.identify import identify_events
     from fditk.residuals.momentum import MomentumResidual
@@ -289,7 +291,8 @@ def _identify(robot, log, events, thr, gen, method, nominal_until, need, nlogs, 
             rf = lowpass(t, mom.run(x.t, x.q, x.dq, x.tau), K)
             parts.append(rf[keep] ** 2)
     ms = np.vstack(parts).mean(axis=0) if parts else None
-    identify_events(robot, log, events, thr, K, method, nominal_ms=ms, quiet=quiet)
+    r_id = identify_events(robot, log, events, thr, K, method, nominal_ms=ms, quiet=quiet)
+    return mom.run(log.t, log.q, log.dq, log.tau), r_id
 
 
 def nominal_logs(robot, log, nominal=None, nominal_until=None) -> list:

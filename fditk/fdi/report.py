@@ -61,4 +61,17 @@ def detection_report(result: DetectionResult, folder, title: str | None = None,
     axes = fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
     result.plot(list(axes), faults=faults)
     rep.figure(fig, "detection", "residuals with thresholds and events")
+    if result.r_identified is not None:
+        from fditk.fdi.identify import change_text
+
+        lines = [x for x in (change_text(e) for e in result.events) if x]
+        if lines:
+            rep.table(["what changed"], [[x.strip()] for x in lines],
+                      "identified at the events (fitted after each against the model before "
+                      "it)")
+        fig = new_figure(figsize=(10, 1.7 * nv + 1))
+        axes = fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]
+        result.plot_identified(list(axes))
+        rep.figure(fig, "identified", "the residual after each identified change, with and "
+                   "without it")
     return rep.write()

@@ -76,6 +76,10 @@ class DetectionResult:
         How the model's error was learned.
     auto_design : AutoDesign or None
         The design chosen on the nominal data (``detect_log(design="auto")``).
+    r_momentum, r_identified : (n, nv) arrays or None, N m
+        With ``identify=True``: the momentum residual identification fitted, and the same
+        with each identified effect switched on at its event (restarted there):
+        :meth:`plot_identified`.
     """
 
     robot: str
@@ -100,6 +104,8 @@ class DetectionResult:
     compensation: np.ndarray | None = field(default=None, repr=False)
     compensation_kind: str | None = None
     auto_design: object = None
+    r_momentum: np.ndarray | None = field(default=None, repr=False)
+    r_identified: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_samples(self) -> int:
@@ -217,6 +223,51 @@ class DetectionResult:
                          "before it):")
             lines += changes
         return "\n".join(lines)
+
+    def plot_identified(self, ax=None) -> list:
+        """The momentum residual with and without the identified effects (``identify=True``):
+        after each identified event, the error the identified model leaves.
+
+        Parameters
+        ----------
+        ax : sequence of ``nv`` matplotlib Axes, optional
+            Default: a new figure with ``nv`` stacked axes.
+
+        Returns
+        -------
+        list of matplotlib artists
+        """
+        if self.r_identified is None:
+            raise DetectionError("no identification to draw: detect with identify=True "
+                                 "(fditk detect --identify)")
+        nv = len(self.joints)
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            _, grid = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True,
+                                   squeeze=False)
+            axes = list(grid[:, 0])
+        else:
+            axes = list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
+            if len(axes) != nv:
+                raise DetectionError(f"ax must be {nv} Axes (one per joint), got {len(axes)}")
+        artists = []
+        for i, j in enumerate(self.joints):
+            a = axes[i]
+            artists += a.plot(self.t, self.r_momentum[:, i], lw=0.6, color="0.6",
+                              label="model before the event")
+            artists += a.plot(self.t, self.r_identified[:, i], lw=0.7, color="tab:blue",
+                              label="with the identified change")
+            a.set_ylabel(f"{j}\n[N m]", fontsize="small")
+            a.grid(True, alpha=0.3)
+            for e in self.events:
+                if e.window and e.identified:
+                    artists.append(a.axvline(e.window[0], color="tab:red", lw=0.8))
+        axes[0].legend(loc="upper left", fontsize="x-small")
+        axes[0].set_title("momentum residual after each identified change, with and without "
+                          "it", fontsize="small")
+        axes[-1].set_xlabel("t [s]")
+        return artists
 
     def plot(self, ax=None, faults=None, title: str | None = None) -> list:
         """Residuals with their thresholds (dashed; they move with adaptive thresholds), the
