@@ -122,6 +122,24 @@ def test_a_collision_that_comes_and_goes_is_transient_not_a_change():
 
 
 @slow
+def test_a_contact_during_a_change_is_transient_and_leaves_the_change_whole():
+    """A wrist offset from 10.5 s, a 40 N push on the forearm at 12.0-12.3 s: the push is
+    transient, the offset's window runs past it to the log's end and is identified."""
+    _, _, res = _detect("ur5", 10.5, dict(bias={"wrist_1_joint": 1.0},
+                                          contact=("forearm_link", 12.0, 12.3,
+                                                   [0.0, 0.0, 40.0])), duration=14.0)
+    first = res.events[0]
+    assert 10.5 <= first.detected <= 10.6 and first.persistence == "persistent"
+    top = first.identified[0]
+    assert top["effect"] == "torque_bias" and top["joints"] == ["wrist_1_joint"]
+    assert abs(top["parameters"]["bias"] - 1.0) < 0.2
+    assert first.window[1] == pytest.approx(res.t[-1])
+    push = [e for e in res.events if 12.0 <= e.start <= 12.4]
+    assert push and all(e.persistence == "transient" for e in push), \
+        [(e.start, e.joints, e.persistence) for e in res.events]
+
+
+@slow
 def test_cli_identify_json(tmp_path):
     """``fditk detect LOG --identify --json``: the torque offset of a UR5 wrist, 12 s."""
     robot = fditk.load_robot("ur5")

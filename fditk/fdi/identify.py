@@ -122,18 +122,28 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
     K = gen.K
     r_full = gen.run(log.t, log.q, log.dq, log.tau)
     r_id = r_full.copy()
+    from fditk.diagnosis.signals import lowpass
+
+    # judged at the observer's bandwidth (the thresholds may be of a filtered residual)
+    r_lp = lowpass(t, r_full, K)
     thr = thresholds.array(joints)
     noise = np.array([(thresholds.noise or {}).get(j, np.nan) for j in joints], float)
     noise = np.where(np.isfinite(noise) & (noise > 0), noise, thr / 3.0)
     nominal_ms = np.zeros(robot.nv) if nominal_ms is None else np.asarray(nominal_ms, float)
     evs = sorted(events, key=lambda e: e.start)
+    transient = set()
+    for a, ev in enumerate(evs):
+        nxt = evs[a + 1].start if a + 1 < len(evs) else None
+        own = [joints.index(j) for j in ev.joints]
+        if _transient(ev, t, r_lp[:, own], thr[own], noise[own], nxt, quiet,
+                      SETTLE / float(np.min(K))):
+            transient.add(id(ev))
     dyn = None
     for a, ev in enumerate(evs):
         if ev.persistence is not None:
             continue
         k0 = int(np.searchsorted(t, ev.start - 1e-12))
-        nxt = evs[a + 1].start if a + 1 < len(evs) else None
-        if _transient(ev, t, r_full, thr, noise, nxt, quiet):
+        if id(ev) in transient:
             ev.persistence = "transient"
             ev.identifiable = False
             ev.identifiable_reason = ("transient: the residual returned to its nominal level "
@@ -145,23 +155,34 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
             from fditk.model.dynamics import SymbolicDynamics
 
             dyn = SymbolicDynamics(robot)
-        later = [e for e in evs[a + 1:]]
+        # a later event the change explains is part of it; one it does not explain that
+        # is transient (a contact during the change) is left out of the fit; any other ends
+        # the window, which is fitted again
+        later = list(evs[a + 1:])
+        tau = 1.0 / float(np.min(K))
+        left_out = []
         base = _base(t, evs[:a], ev, K, thresholds.startup, n_min=max(100, 10 * folds))
         k1 = n
-        for _ in range(len(later) + 1):
+        for _ in range(2 * len(later) + 1):
+            skip = [(e.start - max(0.1, 5.0 * tau), e.end + SETTLE * tau) for e in left_out]
             fit = _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds,
-                              base)
-            inside = [e for e in later if e.start < t[k1 - 1]]
+                              base, skip)
             bad = None
-            for e in inside:
-                if not _explains(fit, e, t, k0, thr, joints):
-                    bad = e
-                    break
+            for e in later:
+                if e.start >= t[k1 - 1] or any(e is x for x in left_out) or \
+                        _explains(fit, e, t, k0, thr, joints, K):
+                    continue
+                bad = e
+                break
             if bad is None:
                 break
-            k1 = int(np.searchsorted(t, bad.start - 1e-12))
+            if id(bad) in transient:
+                left_out.append(bad)
+            else:
+                k1 = int(np.searchsorted(t, bad.start - 1e-12))
         for e in later:
-            if e.start < t[k1 - 1] and e.persistence is None:
+            if e.start < t[k1 - 1] and e.persistence is None and \
+                    not any(e is x for x in left_out):
                 e.persistence = "continues"
                 e.continues = ev.start
         _annotate(ev, fit, t, k0, k1, K)
@@ -188,16 +209,20 @@ def _base(t, before, ev, K, startup, n_min):
     return b0, b1
 
 
-def _transient(ev, t, r, thr, noise, nxt, quiet) -> bool:
-    """The event ended and the residual stayed at its nominal level after it (below
-    threshold, RMS within :data:`NOMINAL_RMS_FACTOR` of the nominal spread) for ``quiet``
-    s, or until the log's end or the next event if that is later than ``quiet``."""
+def _transient(ev, t, r, thr, noise, nxt, quiet, settle=0.0) -> bool:
+    """The event ended and the residual of its joints (``r`` with their thresholds and
+    nominal spreads; another joint may still carry an earlier change) stayed at its nominal
+    level after it (below threshold, RMS within :data:`NOMINAL_RMS_FACTOR` of the nominal
+    spread) for ``quiet`` s, or until the log's end if that comes first, with no event in
+    between."""
     if ev.end >= t[-1] - 1e-9:
         return False
     stop = t[-1] if nxt is None else nxt
     if nxt is not None and stop - ev.end < quiet:
         return False
-    m = (t > ev.end) & (t <= min(stop, ev.end + max(quiet, 0.0)))
+    # from ``settle`` s after the end: the residual's decay and the low-pass's spread of
+    # the edge
+    m = (t > ev.end + settle) & (t <= min(stop, ev.end + max(quiet, settle)))
     if not m.any():
         return True
     seg = r[m]
@@ -229,9 +254,11 @@ def _candidate_names(robot, ev):
     return out
 
 
-def _problem(robot, dyn, lg, cands, K, method, folds):
+def _problem(robot, dyn, lg, cands, K, method, folds, skip=()):
     """The diagnosis' fit data of ``cands`` on the log ``lg`` (residual and responses
-    started at its first sample): ``(FitProblem, r, unfiltered responses, weights)``."""
+    started at its first sample): ``(FitProblem, r, unfiltered responses, weights)``.
+    The samples inside the spans ``skip`` ``[(t0, t1)]`` (transient events) are left out
+    of the fit (their low-passed residual and responses set to zero)."""
     from fditk.diagnosis.estimation import FitProblem
     from fditk.diagnosis.regressors import responses
     from fditk.diagnosis.signals import lowpass
@@ -242,7 +269,14 @@ def _problem(robot, dyn, lg, cands, K, method, folds):
     raw = [(ids, R.copy()) for ids, R in parts]
     per_joint = [(ids, lowpass(lg.t, R, K)) for ids, R in parts]
     rf = lowpass(lg.t, r, K)
-    rms = np.sqrt(np.mean(r ** 2, axis=0))
+    out = np.zeros(lg.t.shape, bool)
+    for a, b in skip:
+        out |= (lg.t >= a) & (lg.t <= b)
+    if out.any():
+        rf[out] = 0.0
+        for _, R in per_joint:
+            R[out] = 0.0
+    rms = np.sqrt(np.mean(r[~out] ** 2, axis=0))
     w = 1.0 / np.maximum(rms, 1e-6 * max(rms.max(), 1e-12))
     bodies = []
     for c in cands:
@@ -270,7 +304,8 @@ def _quad(a, b):
     return float(np.hypot(a, b))
 
 
-def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds, base=None):
+def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds, base=None,
+                skip=()):
     """Every candidate of ``ev`` fitted alone on the window ``[k0, k1)``, residual and
     responses restarted at ``k0``; with ``base`` ``(b0, b1)``, the same candidates fitted
     on that stretch before the event too, and the change reported."""
@@ -298,7 +333,8 @@ def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds, base=
     for c in cands:
         c.unexcited = unexcited_reason(c, exc)
         c.band = c.cls.data_band(robot, c.joint, w_log.q)
-    problem, r, raw, w = _problem(robot, dyn, w_log, cands, K, method, folds)
+    problem, r, raw, w = _problem(robot, dyn, w_log, cands, K, method, folds, skip)
+    n -= int(sum(np.sum((w_log.t >= a) & (w_log.t <= b)) for a, b in skip))
     pb = None
     if base is not None:
         b_log = RobotLog(log.t[base[0]:base[1]], log.q[base[0]:base[1]],
@@ -360,21 +396,27 @@ def _best(fit):
     return ok[0] if ok else None
 
 
-def _explains(fit, e, t, k0, thr, joints) -> bool:
-    """Whether the best effect of ``fit`` explains the later event ``e`` (removes at least
-    half of its peak on its joints or brings it below threshold)."""
+def _explains(fit, e, t, k0, thr, joints, K) -> bool:
+    """Whether the best effect of ``fit`` explains the later event ``e``: on its joints it
+    removes at least half of the peak of the residual or brings it below threshold (both
+    low-passed at the observer's bandwidth, as the fit sees them: the thresholds may be of a
+    filtered residual)."""
+    from fditk.diagnosis.signals import lowpass
+
     f = _best(fit)
     if f is None or fit["raw"] is None:
         return False
     if "corrected" not in fit:
         fit["corrected"] = _corrected(fit, f)
     tw = t[fit["k0"]:fit["k1"]]
+    if "lp" not in fit:
+        fit["lp"] = (fit["problem"].rf, lowpass(tw, fit["corrected"], K))
     m = (tw >= e.start) & (tw <= e.end)
     if not m.any():
         return True
     idx = [joints.index(j) for j in e.joints]
-    before = np.abs(fit["r"][m][:, idx]).max(axis=0)
-    after = np.abs(fit["corrected"][m][:, idx]).max(axis=0)
+    before = np.abs(fit["lp"][0][m][:, idx]).max(axis=0)
+    after = np.abs(fit["lp"][1][m][:, idx]).max(axis=0)
     return bool(np.all((after <= 0.5 * before) | (after <= thr[idx])))
 
 
