@@ -170,7 +170,7 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
             bad = None
             for e in later:
                 if e.start >= t[k1 - 1] or any(e is x for x in left_out) or \
-                        _explains(fit, e, t, k0, thr, joints, K):
+                        _explains(fit, e, t, thr, joints, K):
                     continue
                 bad = e
                 break
@@ -185,7 +185,7 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
                     not any(e is x for x in left_out):
                 e.persistence = "continues"
                 e.continues = ev.start
-        _annotate(ev, fit, t, k0, k1, K)
+        _annotate(ev, fit, t, k0, k1)
         best = _best(fit)
         if best is not None and ev.identified:
             r_id[k0:k1] = fit["corrected"] if "corrected" in fit else _corrected(fit, best)
@@ -320,7 +320,8 @@ def _fit_window(robot, dyn, log, k0, k1, ev, K, method, nominal_ms, folds, base=
     w_log = RobotLog(log.t[sl], log.q[sl], log.dq[sl], log.tau[sl], list(robot.joint_names))
     n = w_log.n_samples
     T = float(w_log.t[-1] - w_log.t[0]) if n > 1 else 0.0
-    out = {"k0": k0, "k1": k1, "duration": T, "fits": [], "short": None, "raw": None}
+    out = {"k0": k0, "k1": k1, "duration": T, "fits": [], "short": None, "raw": None,
+           "last_link": body_frame_of_joint(robot, robot.joint_names[-1])}
     t_min = MIN_WINDOW_TIME_CONSTANTS / float(np.min(K))
     if n < max(100, 10 * folds) or T < t_min:
         dt = float(np.median(np.diff(log.t))) if log.t.size > 1 else 1e-3
@@ -396,7 +397,7 @@ def _best(fit):
     return ok[0] if ok else None
 
 
-def _explains(fit, e, t, k0, thr, joints, K) -> bool:
+def _explains(fit, e, t, thr, joints, K) -> bool:
     """Whether the best effect of ``fit`` explains the later event ``e``: on its joints it
     removes at least half of the peak of the residual or brings it below threshold (both
     low-passed at the observer's bandwidth, as the fit sees them: the thresholds may be of a
@@ -449,7 +450,7 @@ def _entry(f) -> dict:
                     "share": f["share"]})
 
 
-def _annotate(ev, fit, t, k0, k1, K):
+def _annotate(ev, fit, t, k0, k1):
     """Write the fit's outcome into the event."""
     T = fit["duration"]
     ev.window = [float(t[k0]), float(t[k1 - 1])]
@@ -495,10 +496,10 @@ def _annotate(ev, fit, t, k0, k1, K):
     ev.identifiable = reason is None
     ev.identifiable_reason = reason
     ev.needed_window = None if need is None or not np.isfinite(need) else float(need)
-    _rerank(ev, listed)
+    _rerank(ev, listed, fit.get("last_link"))
 
 
-def _rerank(ev, listed):
+def _rerank(ev, listed, last):
     """Each of the event's hypotheses with the share of the change its effects explain,
     best first (``Event.hypotheses_identified``); ``explained_share`` added to each of
     ``Event.hypotheses``."""
@@ -510,8 +511,9 @@ def _rerank(ev, listed):
             mine = [f for f in listed if f["cand"].joint == h["joint"]
                     and f["cand"].name != "link_inertia"]
         else:
-            mine = [f for f in listed if f["cand"].name == "payload"
-                    or (f["cand"].name == "link_inertia" and h["link"] == _frame(ev, f))]
+            # a payload is a lasting load on the last link
+            mine = [f for f in listed if (f["cand"].name == "payload" and h["link"] == last)
+                    or (f["cand"].name == "link_inertia" and h["link"] == f["frame"])]
         share = max((f["share"] for f in mine), default=0.0)
         h["explained_share"] = share
         row = {"kind": h["kind"], "share": share,
@@ -519,10 +521,6 @@ def _rerank(ev, listed):
         row["joint" if h["kind"] == "actuator" else "link"] = h.get("joint") or h.get("link")
         rows.append(row)
     ev.hypotheses_identified = sorted(rows, key=lambda x: -x["share"])
-
-
-def _frame(ev, f):
-    return f.get("frame")
 
 
 def _pm(v, s, unit="", sign=False) -> str:
