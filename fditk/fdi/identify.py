@@ -19,10 +19,16 @@ RMS, the estimate constrained to the effect's domain (a payload's pseudo-inertia
 physical), its standard deviation the HAC sandwich of
 :func:`~fditk.diagnosis.statistics.parameter_std`.
 
-* **Transient or persistent.** An event that ended, after which the residual stays at its
-  nominal level (below threshold and its RMS within :data:`NOMINAL_RMS_FACTOR` of the
-  nominal one) for ``quiet`` seconds or until the log ends, is a contact that came and
-  went: ``transient``, not identified.
+* **The change, not the model's old error.** The same effect is fitted on the stretch of
+  the log before the event (up to :data:`BASE_SECONDS`, from the previous event's end on)
+  and the change reported: the difference of the two estimates (a gain's ratio), their
+  standard deviations combined.  A friction the model always lacked is not a rise.
+* **Transient or persistent.** An event that ended, after which the residual of its
+  joints stays at its nominal level (below threshold and its RMS within
+  :data:`NOMINAL_RMS_FACTOR` of the nominal one, from :data:`SETTLE` time constants after
+  its end) for ``quiet`` seconds or until the log ends, is a contact that came and went:
+  ``transient``, not identified; inside a later change's window it is left out of that
+  change's fit.
 * **Candidates follow the isolation.** The joint effects (:data:`JOINT_EFFECTS`) of each
   joint an actuator hypothesis names, and for a collision hypothesis on a link the link's
   inertia; a payload on the last link always (a flange load's residual crosses where the
