@@ -171,6 +171,45 @@ def test_cli_identify_json(tmp_path):
     assert {"start", "end", "kind", "joints", "hypotheses", "named"} <= set(ev)
 
 
+@slow
+def test_change_tracker_online_converges_to_the_batch_identification():
+    """Streaming in stretches of 250 samples from the event on (recursive least squares on
+    the same regressors): the wrist offset is named after 0.25 s within 20 %, and at the
+    log's end agrees with the batch identification."""
+    from fditk.fdi.identify import ChangeTracker
+
+    robot, log, res = _detect("ur5", 10.5, dict(bias={"wrist_1_joint": 1.0}), seed=4,
+                              duration=13.0)
+    ev = res.events[0]
+    j = "wrist_1_joint"
+    tr = ChangeTracker(robot, ev.start, [(n, j) for n in ("torque_bias", "actuator_gain",
+                                                          "viscous_friction",
+                                                          "coulomb_friction")]
+                       + [("payload", None)], weights=1 / res.thresholds.array(robot.joint_names))
+    early = None
+    for a in range(0, log.t.size, 250):
+        sl = slice(a, a + 250)
+        tr.update(log.t[sl], log.q[sl], log.dq[sl], log.tau[sl])
+        if early is None and tr.n >= 250:
+            early = tr.estimates()[0]
+    assert early["effect"] == "torque_bias" and early["joints"] == [j], early
+    assert abs(early["parameters"]["bias"] - 1.0) < 0.2, early
+    last = tr.estimates()[0]
+    assert last["effect"] == "torque_bias"
+    batch = ev.identified[0]["parameters"]["bias"]
+    assert abs(last["parameters"]["bias"] - batch) < 0.05, (last, batch)
+    assert tr.n == int(np.sum(log.t >= ev.start))
+
+
+def test_change_tracker_refuses_effects_the_robot_has_not():
+    from fditk.errors import EffectError
+    from fditk.fdi.identify import ChangeTracker
+
+    robot = fditk.load_robot("double_pendulum")
+    with pytest.raises(EffectError, match="none is a candidate"):
+        ChangeTracker(robot, 1.0, [("torque_bias", "no_such_joint")])
+
+
 def test_identify_options_are_checked():
     """``quiet`` must be a number >= 0; the message names it."""
     from fditk.errors import DetectionError

@@ -36,7 +36,7 @@ from fditk.fdi.auto import AutoDesign, design_detector
 from fditk.fdi.design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
 from fditk.fdi.bound import DetectabilityBound, bound_from_residuals, detectability_bound
 from fditk.fdi.detector import AMBIGUOUS_BAYES_FACTOR, Event, FaultDetector
-from fditk.fdi.identify import identify_events
+from fditk.fdi.identify import ChangeTracker, identify_events
 from fditk.fdi.glr import PulseGLR, fit_ar, glr_statistic, pulse_signature, whiten
 from fditk.fdi.isolability import (
                                    LECTURE_2R_SIGNATURES,
@@ -66,4 +66,5 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable",
            # issue 15, round 4
            "detectability_bound", "DetectabilityBound", "bound_from_residuals",
-           "AMBIGUOUS_BAYES_FACTOR", "design_detector", "AutoDesign", "identify_events"]
+           "AMBIGUOUS_BAYES_FACTOR", "design_detector", "AutoDesign", "identify_events",
+           "ChangeTracker"]

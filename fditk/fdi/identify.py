@@ -54,7 +54,7 @@ import numpy as np
 from fditk.diagnosis.statistics import heldout_test
 from fditk.errors import EffectError
 
-__all__ = ["identify_events", "JOINT_EFFECTS", "MIN_SHARE", "RELATIVE_SD", "CONFUSED_LEVEL",
+__all__ = ["identify_events", "ChangeTracker", "JOINT_EFFECTS", "MIN_SHARE", "RELATIVE_SD", "CONFUSED_LEVEL",
            "NOMINAL_RMS_FACTOR", "change_text"]
 
 #: Per-joint effects tried for an actuator hypothesis on a joint.
@@ -577,3 +577,136 @@ def change_text(ev) -> str | None:
     if not ev.identifiable:
         text += f"; not identifiable: {ev.identifiable_reason}"
     return head + text
+
+
+class ChangeTracker:
+    """The change at an event, estimated online as samples arrive (recursive least squares
+    on the diagnosis' regressors, within the effects' domains).
+
+    For a controller that wants the identified model while it runs: from ``t_event`` on,
+    each stretch of samples fed (:meth:`update`) advances the momentum residual and the
+    candidates' responses, both started at ``t_event`` (:class:`~fditk.residuals.recursion.
+    ColumnScan`, the recursion the batch uses), and adds them to the Gram sums
+    ``A = sum G^T W G``, ``b = sum G^T W r`` (exactly the recursive least squares of the
+    samples so far); :meth:`estimates` solves each candidate alone inside its domain
+    (:func:`~fditk.diagnosis.estimation.solve_constrained`).  Causal, so unfiltered (the
+    batch identification low-passes zero-phase): leave ``armature`` out on noisy
+    velocities.  The change is against the model as it is (no stretch before the event is
+    subtracted).
+
+    Parameters
+    ----------
+    robot : Robot
+        The model before the event.
+    t_event : float, s
+        The event's start (samples before it are ignored).
+    effects : sequence of (name, joint or None)
+        Candidates, e.g. ``[("torque_bias", "wrist_1_joint"), ("payload", None)]``.
+    gain : float or (nv,) array, 1/s
+    method : {"trapezoid", "euler"}
+    weights : (nv,) array, optional
+        Per joint weights (default ``1 / threshold`` is a good choice; ones).
+
+    Examples
+    --------
+    >>> tr = ChangeTracker(robot, ev.start, [("actuator_gain", "joint2")])
+    >>> for stretch in stream:                        # (t, q, dq, tau) stretches
+    ...     tr.update(*stretch)
+    >>> tr.estimates()[0]["parameters"]
+    """
+
+    def __init__(self, robot, t_event, effects, *, gain=50.0, method="trapezoid",
+                 weights=None):
+        from fditk.diagnosis.regressors import build_candidates, response_function
+        from fditk.model.dynamics import SymbolicDynamics
+        from fditk.residuals.momentum import MomentumResidual
+
+        self.robot = robot
+        self.t_event = float(t_event)
+        wanted = [(str(n), j) for n, j in effects]
+        names = list(dict.fromkeys(n for n, _ in wanted))
+        self.cands = [c for c in build_candidates(robot, names) if (c.name, c.joint) in wanted]
+        if not self.cands:
+            raise EffectError(f"effects={list(effects)}: none is a candidate of {robot.name} "
+                              "(give (name, joint) pairs of fditk.model.effects, e.g. "
+                              "('torque_bias', 'joint1'), or ('payload', None))")
+        k = 0
+        for c in self.cands:
+            c.cols = list(range(k, k + c.ncols))
+            k += c.ncols
+        self.P = k
+        nv = robot.nv
+        self.ids = [np.array([g for c in self.cands if i in c.joints_idx for g in c.cols],
+                             dtype=int) for i in range(nv)]
+        self.gen = MomentumResidual(robot, gain, method=method)
+        self.K = self.gen.K
+        self.method = method
+        self._f = response_function(SymbolicDynamics(robot), self.cands, self.ids)
+        self.w = np.ones(nv) if weights is None else np.asarray(weights, float)
+        self.A = np.zeros((self.P, self.P))
+        self.b = np.zeros(self.P)
+        self.c = 0.0
+        self.n = 0
+        self.t_last = None
+        self._scan_r = self._scan_g = None
+
+    def update(self, t, q, dq, tau) -> ChangeTracker:
+        """Feed a stretch of samples ``t (m,)``, ``q, dq, tau (m, nv)``; returns self."""
+        from fditk.diagnosis.regressors import eval_batch
+        from fditk.residuals.recursion import ColumnScan
+
+        t = np.asarray(t, float)
+        keep = t >= self.t_event - 1e-12
+        if self.t_last is not None:
+            keep &= t > self.t_last
+        if not keep.any():
+            return self
+        t = t[keep]
+        q, dq, tau = (np.asarray(x, float)[keep] for x in (q, dq, tau))
+        p, a, h = self.gen.ingredients_batch(q, dq, tau)
+        L = sum(len(x) for x in self.ids)
+        outs = eval_batch(self._f, [q, dq, tau], [(L, 1)] * 3)
+        Pg, Ag, Hg = (o[:, :, 0] for o in outs)
+        if self._scan_r is None:
+            Kc = np.concatenate([np.full(len(x), self.K[i]) for i, x in enumerate(self.ids)])
+            self._scan_r = ColumnScan(t, self.K, self.method)
+            self._scan_g = ColumnScan(t, Kc, self.method)
+        r = self._scan_r.feed(t, p, a, h)
+        G = self._scan_g.feed(t, Pg, Ag, Hg)
+        off = 0
+        for i, ids in enumerate(self.ids):
+            Gi = G[:, off:off + len(ids)] * self.w[i]
+            ri = r[:, i] * self.w[i]
+            off += len(ids)
+            self.A[np.ix_(ids, ids)] += Gi.T @ Gi
+            self.b[ids] += Gi.T @ ri
+            self.c += float(ri @ ri)
+        self.n += t.size
+        self.t_last = float(t[-1])
+        return self
+
+    def estimates(self) -> list:
+        """Each candidate alone at the samples so far, best first: ``{"effect", "joints",
+        "parameters", "share"}`` (``share``: of the weighted residual energy since the
+        event); candidates whose estimate leaves their domain are left out."""
+        from fditk.diagnosis.estimation import solve_constrained
+
+        out = []
+        for c in self.cands:
+            cols = np.array(c.cols)
+            A, b = self.A[np.ix_(cols, cols)], self.b[cols]
+            if not np.any(np.diag(A) > 0):
+                continue
+            lo, hi = c.cls.linear_bounds(**c.fixed)
+            body = c.cls.inertial_body(self.robot, c.joint)
+            bodies = [] if body is None else [(np.asarray(body[0]), np.asarray(body[1], float))]
+            th = solve_constrained(A, b, lo, hi, bodies)
+            sse = self.c + 2 * b @ th + th @ A @ th
+            try:
+                eff = c.cls.from_linear(c.joint, th, **c.fixed)
+            except EffectError:
+                continue
+            out.append(_finite({"effect": c.name, "joints": [c.joint] if c.joint else [],
+                                "parameters": eff.reported_parameters(),
+                                "share": float(np.clip(1 - sse / max(self.c, 1e-300), 0, 1))}))
+        return sorted(out, key=lambda x: -x["share"])
