@@ -26,7 +26,7 @@ physical), its standard deviation the HAC sandwich of
 * **Transient or persistent.** An event that ended, after which the residual of its
   joints stays at its nominal level (below threshold and its RMS within
   :data:`NOMINAL_RMS_FACTOR` of the nominal one, from :data:`SETTLE` time constants after
-  its end) for ``quiet`` seconds or until the log ends, is a contact that came and went:
+  its end) for ``quiet`` seconds (before the log ends), is a contact that came and went:
   ``transient``, not identified; inside a later change's window it is left out of that
   change's fit.
 * **Candidates follow the isolation.** The joint effects (:data:`JOINT_EFFECTS`) of each
@@ -219,12 +219,12 @@ def _transient(ev, t, r, thr, noise, nxt, quiet, settle=0.0) -> bool:
     """The event ended and the residual of its joints (``r`` with their thresholds and
     nominal spreads; another joint may still carry an earlier change) stayed at its nominal
     level after it (below threshold, RMS within :data:`NOMINAL_RMS_FACTOR` of the nominal
-    spread) for ``quiet`` s, or until the log's end if that comes first, with no event in
-    between."""
+    spread) for ``quiet`` s, with no event and no end of the log in between (too soon to
+    tell: persistent)."""
     if ev.end >= t[-1] - 1e-9:
         return False
     stop = t[-1] if nxt is None else nxt
-    if nxt is not None and stop - ev.end < quiet:
+    if stop - ev.end < quiet:              # the next event or the log's end too soon to tell
         return False
     # from ``settle`` s after the end: the residual's decay and the low-pass's spread of
     # the edge
