@@ -79,6 +79,10 @@ class DetectionResult:
         How the model's error was learned.
     auto_design : AutoDesign or None
         The design chosen on the nominal data (``detect_log(design="auto")``).
+    r_momentum, r_identified : (n, nv) arrays or None, N m
+        With ``identify=True``: the momentum residual identification fitted, and the same
+        with each identified effect switched on at its event (restarted there):
+        :meth:`plot_identified`.
     """
 
     robot: str
@@ -103,6 +107,8 @@ class DetectionResult:
     compensation: np.ndarray | None = field(default=None, repr=False)
     compensation_kind: str | None = None
     auto_design: object = None
+    r_momentum: np.ndarray | None = field(default=None, repr=False)
+    r_identified: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_samples(self) -> int:
@@ -207,7 +213,64 @@ class DetectionResult:
             lines.append("no fault or collision detected")
         for e in self.events:
             lines.append(event_line(e))
+        changes = []
+        for e in self.events:
+            x = change_text(e)
+            if x:
+                same = sum(1 for o in self.events if o.continues is not None
+                           and o.continues == e.start)
+                changes.append(x + (f"; the {same} later event(s) are the same change"
+                                    if same else ""))
+        if changes:
+            lines.append("what changed at the events (fitted after each, against the model "
+                         "before it):")
+            lines += changes
         return "\n".join(lines)
+
+    def plot_identified(self, ax=None) -> list:
+        """The momentum residual with and without the identified effects (``identify=True``):
+        after each identified event, the error the identified model leaves.
+
+        Parameters
+        ----------
+        ax : sequence of ``nv`` matplotlib Axes, optional
+            Default: a new figure with ``nv`` stacked axes.
+
+        Returns
+        -------
+        list of matplotlib artists
+        """
+        if self.r_identified is None:
+            raise DetectionError("no identification to draw: detect with identify=True "
+                                 "(fditk detect --identify)")
+        nv = len(self.joints)
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            _, grid = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True,
+                                   squeeze=False)
+            axes = list(grid[:, 0])
+        else:
+            axes = list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
+            if len(axes) != nv:
+                raise DetectionError(f"ax must be {nv} Axes (one per joint), got {len(axes)}")
+        artists = []
+        for i, j in enumerate(self.joints):
+            a = axes[i]
+            artists += a.plot(self.t, self.r_momentum[:, i], lw=0.6, color="0.6",
+                              label="model before the event")
+            artists += a.plot(self.t, self.r_identified[:, i], lw=0.7, color="tab:blue",
+                              label="with the identified change")
+            a.set_ylabel(f"{j}\n[N m]", fontsize="small")
+            a.grid(True, alpha=0.3)
+            for e in self.events:
+                if e.window and e.identified:
+                    artists.append(a.axvline(e.window[0], color="tab:red", lw=0.8))
+        axes[0].legend(loc="upper left", fontsize="x-small")
+        axes[0].set_title("momentum residual after each identified change, with and without "
+                          "it", fontsize="small")
+        axes[-1].set_xlabel("t [s]")
+        return artists
 
     def plot(self, ax=None, faults=None, title: str | None = None) -> list:
         """Residuals with their thresholds (dashed; they move with adaptive thresholds), the
@@ -331,6 +394,13 @@ def _symlog_axis(ax, lin, peak):
 
 def _num(x) -> str:
     return "-" if x is None else f"{x:.4g}"
+
+
+def change_text(e: Event) -> str | None:
+    """The identification line of an event (:func:`fditk.fdi.identify.change_text`)."""
+    from fditk.fdi.identify import change_text as text
+
+    return text(e)
 
 
 def event_line(e: Event) -> str:
