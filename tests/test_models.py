@@ -56,9 +56,11 @@ def test_multi_log_identification_with_validation(tmp_path, ur5_logs):
     d2 = json.loads(js2.read_text())
     for j, val in d["residual_rms_after"].items():
         assert d2["residual_rms"][j] == pytest.approx(val, rel=1e-12)
-    # residual on the held-out log with the model: what --validate said (trapezoid there)
+    # residual on the held-out log with the model: what --validate said (trapezoid there,
+    # at the gain the diagnosis chose; fditk residual's own default is 50)
     js3 = tmp_path / "res.json"
-    p = _fditk("residual", c, "--model", model, "--method", "trapezoid", "--json", js3)
+    p = _fditk("residual", c, "--model", model, "--method", "trapezoid", "--gain",
+               d["gain_choice"]["gain"], "--json", js3)
     assert p.returncode == 0, p.stderr
     for j, val in v["residual_rms_after"].items():
         assert json.loads(js3.read_text())["residual_rms"][j] == pytest.approx(val, rel=1e-12)
@@ -158,7 +160,8 @@ def test_real_panda_saved_model_reproduces_diagnosis(tmp_path):
     assert p.returncode == 0, p.stderr
     d = json.loads(js.read_text())
     js2 = tmp_path / "r.json"
-    p = _fditk("residual", path, "--model", model, "--method", "trapezoid", "--json", js2)
+    p = _fditk("residual", path, "--model", model, "--method", "trapezoid", "--gain",
+               d["gain_choice"]["gain"], "--json", js2)
     assert p.returncode == 0, p.stderr
     r = json.loads(js2.read_text())["residual_rms"]
     for j, v in d["residual_rms_after"].items():

@@ -121,6 +121,7 @@ def read_bank_file(path):
     BankError
         Naming the file and the field.
     """
+    import tokenize
     import zipfile
     import zlib
 
@@ -142,7 +143,10 @@ def read_bank_file(path):
     except BankError:
         raise
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, zlib.error,
-            UnicodeDecodeError, NotImplementedError, RuntimeError) as exc:
+            UnicodeDecodeError, NotImplementedError, RuntimeError, SyntaxError,
+            tokenize.TokenError, MemoryError) as exc:
+        # (a damaged .npy header is parsed by numpy as a Python literal: SyntaxError,
+        # TokenError)
         raise BankError(f"{path}: not an fditk observer bank, or a damaged one "
                         f"({type(exc).__name__}: {exc})") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
