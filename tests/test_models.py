@@ -64,9 +64,10 @@ def test_multi_log_identification_with_validation(tmp_path, ur5_logs):
     assert p.returncode == 0, p.stderr
     for j, val in v["residual_rms_after"].items():
         assert json.loads(js3.read_text())["residual_rms"][j] == pytest.approx(val, rel=1e-12)
-    # detect with the model: thresholds lowered against the nominal URDF's
+    # detect with the model: thresholds lowered against the nominal URDF's (one fixed
+    # design for both, --no-auto: the automatic design may learn the URDF's error itself)
     js4 = tmp_path / "det.json"
-    p = _fditk("detect", c, "--model", model, "--nominal", a, "--json", js4)
+    p = _fditk("detect", c, "--model", model, "--nominal", a, "--no-auto", "--json", js4)
     assert p.returncode == 0, p.stderr
     d4 = json.loads(js4.read_text())
     assert d4["events"] == []
