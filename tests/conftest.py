@@ -91,3 +91,22 @@ def fmu_2r(tmp_path_factory):
     path = export_robot_fmu(robot, tmp_path_factory.mktemp("fmu") / "planar_2r.fmu",
                             contact_link="link2")
     return robot, path
+
+
+#: test ids measured above 1 s (tests/update_slow_list.py): slow, as if marked so
+SLOW_LIST = Path(__file__).with_name("slow_tests.txt")
+
+
+def slow_ids(path=SLOW_LIST) -> set:
+    """The test ids of ``slow_tests.txt`` (comments and blank lines skipped)."""
+    if not path.is_file():
+        return set()
+    return {line.strip() for line in path.read_text(encoding="utf-8").splitlines()
+            if line.strip() and not line.startswith("#")}
+
+
+def pytest_collection_modifyitems(config, items):
+    ids = slow_ids()
+    for item in items:
+        if item.nodeid in ids:
+            item.add_marker(pytest.mark.slow)
