@@ -28,6 +28,17 @@ def _gain_text(gain):
     return f"{g:g}" if isinstance(g, float) else "[" + ", ".join(f"{x:g}" for x in g) + "]"
 
 
+def _joint_axes(ax, nv) -> list:
+    """The axes ``ax`` given (one or a sequence) as a list, or ``nv`` new stacked axes."""
+    if ax is None:
+        import matplotlib.pyplot as plt
+
+        _, grid = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True,
+                               squeeze=False)
+        return list(grid[:, 0])
+    return list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
+
+
 @dataclass
 class DetectionResult:
     """Events found on a log, with the thresholds and the residual they came from.
@@ -244,16 +255,9 @@ class DetectionResult:
             raise DetectionError("no identification to draw: detect with identify=True "
                                  "(fditk detect --identify)")
         nv = len(self.joints)
-        if ax is None:
-            import matplotlib.pyplot as plt
-
-            _, grid = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True,
-                                   squeeze=False)
-            axes = list(grid[:, 0])
-        else:
-            axes = list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
-            if len(axes) != nv:
-                raise DetectionError(f"ax must be {nv} Axes (one per joint), got {len(axes)}")
+        axes = _joint_axes(ax, nv)
+        if len(axes) != nv:
+            raise DetectionError(f"ax must be {nv} Axes (one per joint), got {len(axes)}")
         artists = []
         for i, j in enumerate(self.joints):
             a = axes[i]
@@ -295,17 +299,10 @@ class DetectionResult:
             (the smallest of its joints'), so the threshold stays visible.
         """
         nv = len(self.joints)
-        if ax is None:
-            import matplotlib.pyplot as plt
-
-            _, grid = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True,
-                                   squeeze=False)
-            axes = list(grid[:, 0])
-        else:
-            axes = list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
-            if len(axes) not in (1, nv):
-                raise DetectionError(f"ax must be one Axes or {nv} (one per joint), got "
-                                     f"{len(axes)}")
+        axes = _joint_axes(ax, nv)
+        if len(axes) not in (1, nv):
+            raise DetectionError(f"ax must be one Axes or {nv} (one per joint), got "
+                                 f"{len(axes)}")
         artists = []
         thr = self.thr_t
         rr = self.thresholds.reset_ratio

@@ -27,12 +27,7 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
     import pinocchio as pin
 
     nom = robot.model
-    plant = pin.Model(nom)
-    if payload is not None:
-        m, c, Ic = payload
-        j = plant.njoints - 1
-        plant.inertias[j] = plant.inertias[j] + pin.Inertia(m, np.asarray(c, float),
-                                                            np.asarray(Ic, float))
+    plant = with_payload(nom, payload)
     for jn, a in (armature or {}).items():
         plant.armature[plant.joints[robot.joint_index(jn) + 1].idx_v] += a
     dn, dp = nom.createData(), plant.createData()
@@ -90,3 +85,17 @@ def ct_log(robot, *, duration=8.0, rate=500.0, seed=0, friction=None, gains=None
     Q = Q + noise_q * rng.standard_normal(Q.shape)
     DQ = DQ + noise_dq * rng.standard_normal(DQ.shape)
     return RobotLog(np.array(T), Q, DQ, np.array(TAU), names)
+
+
+def with_payload(model, payload=None):
+    """A copy of the Pinocchio ``model`` with ``payload = (mass, com, inertia)`` added to its
+    last body (None: a plain copy)."""
+    import pinocchio as pin
+
+    plant = pin.Model(model)
+    if payload is not None:
+        m, c, Ic = payload
+        j = plant.njoints - 1
+        plant.inertias[j] = plant.inertias[j] + pin.Inertia(m, np.asarray(c, float),
+                                                            np.asarray(Ic, float))
+    return plant

@@ -6,6 +6,7 @@ simulation is used (as :mod:`plants.computed_torque`, with the change switched o
 import numpy as np
 
 from fditk.io import RobotLog
+from plants.computed_torque import with_payload
 
 
 def switched_log(robot, *, t_on, duration=20.0, rate=1000.0, seed=0, payload=None,
@@ -26,12 +27,7 @@ def switched_log(robot, *, t_on, duration=20.0, rate=1000.0, seed=0, payload=Non
     import pinocchio as pin
 
     nom = robot.model
-    plant = pin.Model(nom)
-    if payload is not None:
-        m, c, Ic = payload
-        j = plant.njoints - 1
-        plant.inertias[j] = plant.inertias[j] + pin.Inertia(m, np.asarray(c, float),
-                                                            np.asarray(Ic, float))
+    plant = with_payload(nom, payload)
     dn, d0, d1 = nom.createData(), nom.createData(), plant.createData()
     rng = np.random.default_rng(seed)
     nv = robot.nv
