@@ -20,28 +20,50 @@ Quick start::
     gen = fditk.MomentumResidual(robot, gain=50.0)    # built once (generated C)
     r = gen.run(log.t, log.q, log.dq, log.tau)        # (n_samples, 7), N m
 """
+import importlib as _importlib
 import logging as _logging
 
-from fditk.bank import (BankError, IOLog, IsolationResult, ObserverBank, read_io_log,
-                        read_training_dir)
-from fditk.codegen import CodegenError
-from fditk.design import ExcitationError, ExcitationResult, design_excitation
-from fditk.diagnosis import Diagnosis, DiagnosisResult, FittedEffect, diagnose_logs
 from fditk.errors import (DetectionError, DiagnosisError, FditkError, FditkWarning,
                           NominalDataWarning, OutputExistsError, ResidualInputError,
                           SimulationError)
-from fditk.fdi import (DetectionResult, Event, FaultDetector, IsolationLogic, Thresholds,
-                       calibrate_thresholds, detect_log, isolability_analysis, isolation_matrix,
-                       structural_analysis)
-from fditk.fmu import FMUError, cosimulate, export_plant, export_robot_fmu
-from fditk.io import LogFormatError, RobotLog, read_robot_log, write_csv, write_json
-from fditk.model import (EFFECTS, ROBOTS, ActuatorGain, Armature, CoulombFriction, Domain,
-                         Effect, EffectError, Param, LinkInertia, ModelFileError, Payload, Robot,
-                         RobotModelError, SimulationResult, StribeckFriction, SymbolicDynamics,
-                         TorqueBias, ViscousFriction, load_model, load_robot, lock_missing,
-                         make_effect, register_effect, save_model, simulate)
-from fditk.residuals import (ForceSensorResidual, MomentumResidual, OnlineResidual,
-                             ResidualResult, scan, scan_columns)
+
+# The public names of the rooms, imported on first use (PEP 562): ``import fditk`` and the
+# command line's start-up then cost only what the command touches.
+_LAZY = {
+    "fditk.bank": ("BankError", "IOLog", "IsolationResult", "ObserverBank", "read_io_log",
+                   "read_training_dir"),
+    "fditk.codegen": ("CodegenError",),
+    "fditk.design": ("ExcitationError", "ExcitationResult", "design_excitation"),
+    "fditk.diagnosis": ("Diagnosis", "DiagnosisResult", "FittedEffect", "diagnose_logs"),
+    "fditk.fdi": ("DetectionResult", "Event", "FaultDetector", "IsolationLogic", "Thresholds",
+                  "calibrate_thresholds", "detect_log", "isolability_analysis",
+                  "isolation_matrix", "structural_analysis"),
+    "fditk.fmu": ("FMUError", "cosimulate", "export_plant", "export_robot_fmu"),
+    "fditk.io": ("LogFormatError", "RobotLog", "read_robot_log", "write_csv", "write_json"),
+    "fditk.model": ("EFFECTS", "ROBOTS", "ActuatorGain", "Armature", "CoulombFriction",
+                    "Domain", "Effect", "EffectError", "Param", "LinkInertia",
+                    "ModelFileError", "Payload", "Robot", "RobotModelError",
+                    "SimulationResult", "StribeckFriction", "SymbolicDynamics", "TorqueBias",
+                    "ViscousFriction", "load_model", "load_robot", "lock_missing",
+                    "make_effect", "register_effect", "save_model", "simulate"),
+    "fditk.residuals": ("ForceSensorResidual", "MomentumResidual", "OnlineResidual",
+                        "ResidualResult", "scan", "scan_columns"),
+}
+_HOME = {name: module for module, names in _LAZY.items() for name in names}
+
+
+def __getattr__(name):
+    module = _HOME.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fditk' has no attribute {name!r}")
+    value = getattr(_importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_HOME))
+
 
 __version__ = "0.1.0"
 
