@@ -82,8 +82,11 @@ def cross_correlation(r, x, max_lag):
     lags = np.arange(-max_lag, max_lag + 1)
     if den == 0:
         return lags, np.zeros(lags.size)
-    out = np.array([np.sum(r[max(l, 0):r.size + min(l, 0)] * x[max(-l, 0):x.size - max(l, 0)])
-                    for l in lags]) / den
+    # sum_k r[k] x[k - lag] for every lag at once: the circular correlation of the two
+    # zero-padded signals (no wrap-around for |lag| < n_fft - n), O(n log n)
+    n_fft = 1 << int(np.ceil(np.log2(r.size + max_lag + 1)))
+    cc = np.fft.irfft(np.fft.rfft(r, n_fft) * np.conj(np.fft.rfft(x, n_fft)), n_fft)
+    out = cc[lags % n_fft] / den
     return lags, out
 
 

@@ -266,11 +266,16 @@ class Robot:
 
     def fingerprint(self) -> str:
         """A hash of everything that enters the dynamics (for code-generation caches)."""
+        import pinocchio as pin
+
         h = hashlib.sha256()
         m = self.model
+        d = m.createData()
+        pin.forwardKinematics(m, d, pin.neutral(m))
         for j in range(1, m.njoints):
             h.update(m.names[j].encode())
             h.update(m.joints[j].shortname().encode())
+            h.update(np.asarray(d.joints[j].S, dtype=float).tobytes())    # the joint's axis
             h.update(np.asarray(m.jointPlacements[j].homogeneous).tobytes())
             h.update(np.asarray(m.inertias[j].toDynamicParameters()).tobytes())
         h.update(np.asarray(m.armature).tobytes())

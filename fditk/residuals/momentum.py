@@ -27,7 +27,9 @@ NumPy form of the same update.
 from __future__ import annotations
 
 import ctypes
+import os
 import warnings
+from collections import OrderedDict
 
 import casadi as ca
 import numpy as np
@@ -77,6 +79,55 @@ def _as_threads(threads) -> int:
 def _c_identifier(name: str) -> str:
     out = "".join(ch if ch.isalnum() else "_" for ch in name)
     return out if out and not out[0].isdigit() else "r_" + out
+
+
+#: The symbolic pieces of the residuals built in this process, by the robot's
+#: fingerprint (a diagnosis builds the same robot's residual at several gains: the gain
+#: is an input of the generated code, the graphs do not depend on it).
+_GRAPHS: "OrderedDict[tuple, tuple]" = OrderedDict()
+_GRAPHS_KEPT = 16
+
+
+def _graphs(robot, prefix):
+    """``(dynamics, ingredients, step_function)`` of ``robot`` (built once per process)."""
+    key = (robot.fingerprint(), robot.name, prefix)
+    if key in _GRAPHS:
+        _GRAPHS.move_to_end(key)
+        return _GRAPHS[key]
+    dyn = SymbolicDynamics(robot)
+    h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(robot.nv))
+    # common subexpressions merged (e.g. each sin(q_i) once): the same operations on
+    # the same values, a quarter fewer instructions
+    p, a, h = ca.cse([ca.densify(x) for x in (dyn.momentum, dyn.drift, h)])
+    ingredients = ca.Function(prefix + "ingredients", [dyn.q, dyn.dq, dyn.tau], [p, a, h],
+                              ["q", "dq", "tau"], ["p", "a", "h"])
+    step = step_function(prefix + "step", dyn.q, dyn.dq, dyn.tau, p, a, h)
+    _GRAPHS[key] = (dyn, ingredients, step)
+    while len(_GRAPHS) > _GRAPHS_KEPT:
+        gone = id(_GRAPHS.popitem(last=False)[1][2])
+        for k in [k for k in _LIBS if k[0] == gone]:
+            del _LIBS[k]
+    return _GRAPHS[key]
+
+
+#: The loaded library of each step function of :data:`_GRAPHS`, with the file's size and
+#: time stamp when loaded (a library replaced or removed since is built and loaded anew).
+_LIBS: dict = {}
+#: What else decides which library a build gives.
+_BUILD_ENV = ("FDITK_CACHE_DIR", "XDG_CACHE_HOME", "HOME", "FDITK_CC", "FDITK_SIMD",
+              "FDITK_SIMD_MATH")
+
+
+def _stat(path):
+    st = os.stat(path)
+    return st.st_size, st.st_mtime_ns, st.st_ino
+
+
+def _same_file(path, stat) -> bool:
+    try:
+        return _stat(path) == stat
+    except OSError:
+        return False
 
 
 class MomentumResidual:
@@ -130,18 +181,8 @@ class MomentumResidual:
         self.nv = robot.nv
         self.K = as_gain(gain, self.nv)
         self.method = method
-        self.dynamics = SymbolicDynamics(robot)
         self.prefix = f"fditk_{_c_identifier(robot.name)}_"
-        dyn = self.dynamics
-        h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(self.nv))
-        # common subexpressions merged (e.g. each sin(q_i) once): the same operations on
-        # the same values, a quarter fewer instructions
-        p, a, h = ca.cse([ca.densify(x) for x in (dyn.momentum, dyn.drift, h)])
-        self.ingredients = ca.Function(
-            self.prefix + "ingredients", [dyn.q, dyn.dq, dyn.tau], [p, a, h],
-            ["q", "dq", "tau"], ["p", "a", "h"])
-        self.step_function = step_function(self.prefix + "step", dyn.q, dyn.dq, dyn.tau,
-                                           p, a, h)
+        self.dynamics, self.ingredients, self.step_function = _graphs(robot, self.prefix)
         self._lib = None
         self._so = None
         self.backend = "casadi"
@@ -170,6 +211,11 @@ class MomentumResidual:
 
     # ------------------------------------------------------------- building
     def _load_c(self):
+        key = (id(self.step_function),) + tuple(os.environ.get(v) for v in _BUILD_ENV)
+        known = _LIBS.get(key)
+        if known is not None and known[0] is self.step_function and _same_file(*known[1:3]):
+            self._so, self._lib = known[1], known[3]
+            return
         so = build_library([self.ingredients, self.step_function], self.prefix, self.nv)
         lib = ctypes.CDLL(str(so))
         dp = ctypes.POINTER(ctypes.c_double)
@@ -185,6 +231,7 @@ class MomentumResidual:
         lib.fditk_ingredients_batch.restype = ctypes.c_int
         self._lib = lib
         self._so = so
+        _LIBS[key] = (self.step_function, so, _stat(so), lib)
 
     @property
     def library(self):
