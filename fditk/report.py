@@ -22,6 +22,32 @@ def new_figure(**kwargs):
     return Figure(**kwargs)
 
 
+#: Points per drawn line above which :func:`line_points` keeps each bucket's extremes.
+LINE_POINTS = 4000
+
+
+def line_points(t, y, points: int = LINE_POINTS):
+    """``(t, y)`` of a time series thinned for drawing: past ``points`` samples, each of
+    ``points / 2`` equal buckets keeps its minimum and maximum in time order, so a line
+    drawn a thousand pixels wide looks the same (every peak kept) at a fraction of the
+    cost of drawing every sample of an hour-long log."""
+    import numpy as np
+
+    t, y = np.asarray(t), np.asarray(y)
+    n = len(t)
+    if n <= points:
+        return t, y
+    buckets = points // 2
+    size = -(-n // buckets)
+    pad = buckets * size - n
+    yp = np.concatenate([y, np.full(pad, y[-1])]).reshape(buckets, size)
+    lo, hi = np.argmin(yp, axis=1), np.argmax(yp, axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    base = np.arange(buckets) * size
+    idx = np.minimum(np.stack([base + first, base + second], axis=1).ravel(), n - 1)
+    return t[idx], y[idx]
+
+
 def save_figure(fig, path, *, dpi=110) -> Path:
     """Write a matplotlib figure as PNG, atomically; a pyplot figure is closed afterwards.
 

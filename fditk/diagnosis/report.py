@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from fditk.io.files import write_text
+from fditk.report import line_points
 
 __all__ = ["plot_residuals", "plot_binned", "plot_xcorr", "plot_effects", "write_report"]
 
@@ -28,12 +29,14 @@ def plot_residuals(result):
     for i, j in enumerate(joints):
         ax = axes[i, 0]
         if result.nominal is not None:
-            ax.plot(t, result.nominal.r[:, i], lw=0.6, color="0.6", label="URDF alone")
-            ax.plot(t, result.before.r[:, i], lw=0.7, color="tab:red",
+            ax.plot(*line_points(t, result.nominal.r[:, i]), lw=0.6, color="0.6",
+                    label="URDF alone")
+            ax.plot(*line_points(t, result.before.r[:, i]), lw=0.7, color="tab:red",
                     label="this model (the model given)")
         else:
-            ax.plot(t, result.before.r[:, i], lw=0.7, color="tab:red", label="this model")
-        ax.plot(t, result.after.r[:, i], lw=0.7, color="tab:blue",
+            ax.plot(*line_points(t, result.before.r[:, i]), lw=0.7, color="tab:red",
+                    label="this model")
+        ax.plot(*line_points(t, result.after.r[:, i]), lw=0.7, color="tab:blue",
                 label="with the effects found")
         for w in (worst or {}).get("windows", ()):
             if w["joint"] == j:

@@ -99,16 +99,15 @@ def binned(x, y, bins=20):
     """
     x, y = np.asarray(x, float), np.asarray(y, float)
     edges = np.unique(np.quantile(x, np.linspace(0, 1, bins + 1)))
-    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, max(len(edges) - 2, 0))
-    centres, means, stds = [], [], []
-    for b in range(max(len(edges) - 1, 1)):
-        m = idx == b
-        if m.sum() < 3:
-            continue
-        centres.append(float(np.mean(x[m])))
-        means.append(float(np.mean(y[m])))
-        stds.append(float(np.std(y[m])))
-    return np.array(centres), np.array(means), np.array(stds)
+    nb = max(len(edges) - 1, 1)
+    idx = np.clip(np.searchsorted(edges, x, side="right") - 1, 0, nb - 1)
+    count = np.bincount(idx, minlength=nb)
+    keep = count >= 3
+    cnt = np.maximum(count, 1)
+    mx = np.bincount(idx, x, nb) / cnt
+    my = np.bincount(idx, y, nb) / cnt
+    var = np.bincount(idx, (y - my[idx]) ** 2, nb) / cnt
+    return mx[keep], my[keep], np.sqrt(var[keep])
 
 
 def large_windows(t, r, joints, factor=2.0, min_len=0.05, top=3) -> list:
