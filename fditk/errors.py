@@ -15,7 +15,47 @@ __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "Mo
 
 
 class FditkError(Exception):
-    """Base of every error fditk raises on purpose."""
+    """Base of every error fditk raises on purpose.
+
+    Parameters
+    ----------
+    *args
+        The message (as for any exception).
+    parameter : str or sequence of str, optional
+        The parameters the message is about, each spelled ``name=value`` in it
+        (``name=True`` for a switch, e.g. ``force=True``).
+
+    Attributes
+    ----------
+    parameters : tuple of str
+        Those names: the command line spells each as its flag (``--name value``,
+        :meth:`spelled`), so it never guesses from the wording which words are parameters.
+    """
+
+    def __init__(self, *args, parameter=None):
+        super().__init__(*args)
+        self.parameters = ((parameter,) if isinstance(parameter, str)
+                           else tuple(parameter or ()))
+
+    @property
+    def parameter(self) -> str | None:
+        """The (first) parameter the message is about, or None."""
+        return self.parameters[0] if self.parameters else None
+
+    def spelled(self, flags: dict) -> str:
+        """The message with each of :attr:`parameters` that ``flags`` (``{name: "--flag"}``)
+        holds spelled as that flag: ``name=value`` -> ``--flag value``, ``name=True`` ->
+        ``--flag``; the rest of the message as it is."""
+        import re
+
+        msg = str(self)
+        for name in self.parameters:
+            flag = flags.get(name)
+            if flag:
+                msg = re.sub(rf"(?<![\w.-]){re.escape(name)}=(True\b|[^\s,;:)]+)",
+                             lambda m, f=flag: f if m.group(1) == "True" else f"{f} {m.group(1)}",
+                             msg)
+        return msg
 
 
 class LogFormatError(FditkError, ValueError):

@@ -431,22 +431,57 @@ def test_bank_and_result_share_method_names(small_bank, small_case, capsys):
     assert d["n_logs"] == {"nominal": 2, "pump_voltage": 2}
     text = b.summary()
     rows = {ln.split()[0]: ln.split()[1:] for ln in text.splitlines()[-2:]}
-    assert rows == {m: ["2", f"{r:.4g}"] for m, r in zip(b.modes_, b.thresholds_)}
+    assert set(rows) == {"nominal", "pump_voltage"}
+    for m, r in zip(b.modes_, b.thresholds_):
+        assert rows[m][0] == "2"                        # the fixture's two logs a mode
+        assert float(rows[m][1]) == pytest.approx(r, rel=1e-3)
     assert "input dynamics: none" in text and "(81 neurons)" in text
     res = b.isolate(small_case)
     rd = res.to_dict()
     assert set(rd) == {"modes", "thresholds", "decisions", "isolated", "log"}
     json.dumps(rd, allow_nan=False)
     assert rd["log"] == "case.csv" and rd["decisions"] == res.decisions
-    lines = res.summary().splitlines()
-    assert len(lines) == len(res.decisions) + 2
-    mode, t0 = res.isolated_mode()
-    assert lines[-1] == (f"isolated: {mode} (from {t0:.3f} s to the end of the log)"
-                         if mode else "at the end of the log no mode is isolated (none or "
-                         "several below threshold)")
-    with pytest.warns(DeprecationWarning, match="to_dict"):
-        assert res.to_json() == rd
+    assert len(res.summary().splitlines()) == len(res.decisions) + 2
     assert capsys.readouterr().out == ""
+
+
+def _hand_made_result(last_pump=0.4, rule=None):
+    """An IsolationResult of ten samples whose verdict is known by hand: nominal below its
+    threshold (1.0) at samples 1-4, pump_voltage below its threshold (2.0) at 6, 8 and
+    9 (above again at 7)."""
+    from fditk.bank.result import IsolationResult
+
+    t = np.arange(10) * 0.5
+    sig = np.array([[np.nan, 0.5, 0.8, 0.9, 1.0, 3.0, 3.0, 3.0, 3.0, 3.0],
+                    [np.nan, 5.0, 5.0, 5.0, 4.0, 3.0, 1.5, 2.5, 1.0, last_pump]]).T
+    thr = np.array([1.0, 2.0])
+    below = (sig <= thr) & np.isfinite(sig)
+    isolated = np.where(below[:, 0] & ~below[:, 1], 0, np.where(below[:, 1] & ~below[:, 0],
+                                                               1, -1))
+    decisions = [{"time": 0.5, "mode": "nominal"}, {"time": 2.5, "mode": None},
+                 {"time": 3.0, "mode": "pump_voltage"}]
+    return IsolationResult(t, ["nominal", "pump_voltage"], sig, thr, below, isolated,
+                           decisions, "case.csv", rule)
+
+
+def test_isolation_result_verdict_on_a_hand_made_log():
+    """The paper's rule on a log worked out by hand: the mode below its threshold at the
+    end, from the start of its final stretch below (4.0 s, not its first dip at 3.0 s)."""
+    res = _hand_made_result()
+    assert res.isolated_mode() == ("pump_voltage", 4.0)
+    assert res.mode_table() == [("nominal", 1.0, 0.5, 0.4), ("pump_voltage", 2.0, 0.4, 0.3)]
+    assert res.summary().splitlines() == [
+        "  time [s]  isolated mode", "     0.500  nominal", "     2.500  (none unique)",
+        "     3.000  pump_voltage", "isolated: pump_voltage (from 4.000 s to the end of the log)"]
+    assert res.to_dict()["isolated"] == {"mode": "pump_voltage", "since": 4.0}
+    # the last sample above its threshold: no mode at the end
+    none = _hand_made_result(last_pump=2.5)
+    assert none.isolated_mode() == (None, None)
+    assert none.summary().splitlines()[-1] == \
+        "at the end of the log no mode is isolated (none or several below threshold)"
+    # the bank's rule decides instead of "the one mode below" when it is given
+    ruled = _hand_made_result(rule=lambda rows: np.full(len(rows), -1))
+    assert ruled.isolated_mode() == (None, None)
 
 
 def test_observer_gain_name_and_deprecated_a(small_bank):
@@ -514,8 +549,6 @@ def test_isolation_report_draws_the_result(small_bank, small_case, tmp_path):
     assert "Fault isolation: case.csv" in html and "Observer bank b.npz" in html
     for m, r, lo, share in res.mode_table():
         assert f"<td>{m}</td>" in html
-        assert lo == pytest.approx(np.nanmin(res.signals[:, res.modes.index(m)]))
-        assert 0.0 <= share <= 1.0
 
 
 def test_public_names():

@@ -186,18 +186,19 @@ def test_cached_library_checked_against_its_sidecar(tmp_path, monkeypatch, caplo
     import logging
 
     from fditk.codegen.build import build_library
+    from fditk.residuals.recursion import update_function
 
     monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "c"))
     gen = fditk.MomentumResidual(fditk.load_robot("planar_2r"), backend="casadi")
     fns = [gen.ingredients, gen.step_function]
-    so = build_library(fns, gen.prefix, 2)
+    so = build_library(fns, gen.prefix, 2, update=update_function(1))
     side = so.with_name(so.name + ".sha256")
     good = so.read_bytes()
     digest, size = side.read_text().split()
     assert int(size) == len(good) and len(digest) == 64
     stamp = so.stat().st_mtime_ns
     with caplog.at_level(logging.WARNING, logger="fditk"):
-        assert build_library(fns, gen.prefix, 2) == so
+        assert build_library(fns, gen.prefix, 2, update=update_function(1)) == so
     assert so.stat().st_mtime_ns == stamp and not caplog.records
     for damage in ("flip", "no sidecar", "bad sidecar"):
         if damage == "flip":
@@ -208,7 +209,7 @@ def test_cached_library_checked_against_its_sidecar(tmp_path, monkeypatch, caplo
             side.write_text("not a checksum")
         caplog.clear()
         with caplog.at_level(logging.WARNING, logger="fditk"):
-            assert build_library(fns, gen.prefix, 2) == so
+            assert build_library(fns, gen.prefix, 2, update=update_function(1)) == so
         assert [r.levelname for r in caplog.records] == ["WARNING"], damage
         assert "was damaged; rebuilt" in caplog.records[0].getMessage()
         assert side.read_text().split()[1] == str(so.stat().st_size)
@@ -365,7 +366,7 @@ def test_a_cached_file_others_own_or_can_write_is_rebuilt(tmp_path, mode, owner,
 
 
 def test_a_new_cache_folder_is_private(tmp_path, monkeypatch):
-    from fditk.codegen.build import trusted_cache_dir
+    from fditk.io.ccache import trusted_cache_dir
 
     monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path / "new" / "cache"))
     assert trusted_cache_dir() == tmp_path / "new" / "cache"

@@ -19,7 +19,7 @@ import fditk
 from fditk.fdi import detect_log, hysteresis
 from fditk.fdi.adaptive import fit_envelope, spike_filter
 from fditk.fdi.design import design_observer, estimate_noise, minimum_detectable_fault, step_rise
-from fditk.fdi.sequential import calibrate_cusum, cusum, cusum_delay
+from fditk.fdi.sequential import calibrate_cusum, cusum
 from fditk.residuals.filtered import FilteredMomentumResidual, lowpass
 
 
@@ -106,7 +106,8 @@ def test_cusum_catches_a_step_below_the_threshold_after_h_over_excess():
     nu, h = 0.2, 0.1
     g = cusum(t, x, nu)
     k = int(np.argmax(g[:, 0] > h))
-    assert t[k] - 1.0 == pytest.approx(cusum_delay(h, nu, 0.6), abs=2e-3)   # 0.25 s
+    # g grows by (x - nu) per second once the step is in: h / (0.6 - nu) = 0.25 s
+    assert t[k] - 1.0 == pytest.approx(h / (0.6 - nu), abs=2e-3)
     noise = np.random.default_rng(1).normal(0, 0.3, (4000, 1))
     hs = calibrate_cusum(t, noise, nu=nu, margin=1.5)
     assert np.all(cusum(t, noise, nu) <= hs)

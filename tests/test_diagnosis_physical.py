@@ -232,6 +232,8 @@ def test_broken_actuator_is_a_finding_not_an_effect(tmp_path, ur5):
     assert not [f.effect.label for f in res.effects if j in f.effect.joints]
     (a,) = [o for o in res.outside_domain if o["candidate"] == f"armature@{j}"]
     assert "plausible band" in a["problem"] and "times the inertia it drives" in a["problem"]
+    # both are values the effects allow but a diagnosis does not believe (their bands)
+    assert o["band"] and a["band"]
     back = load_model(save_model_of(res, tmp_path / "m.toml"))
     assert all(e.problems() == [] for e in back.effects)
     assert not [e for e in back.effects if j in e.joints]

@@ -121,7 +121,7 @@ def test_main_exit_codes(tmp_path, capsys, monkeypatch):
     assert "error: give exactly one of --nominal-until" in capsys.readouterr().err
 
     def refuse(args):
-        raise OutputExistsError("x.json exists; pass force=True to replace it")
+        raise OutputExistsError("x.json exists; pass force=True to replace it", parameter="force")
 
     monkeypatch.setattr(detect_cmd, "cmd_isolability", refuse)
     assert main(["isolability", "--robot", "planar_2r"]) == 2
@@ -139,17 +139,26 @@ def test_main_exit_codes(tmp_path, capsys, monkeypatch):
 
 def test_library_parameters_spelled_as_flags():
     from fditk.cli import _flag_words, _flags_of, build_parser
+    from fditk.errors import DetectionError, OutputExistsError, SimulationError
 
     flags = _flags_of(build_parser(), "residual")
     assert flags["force"] == "--force" and flags["gain"] == "--gain"
     assert "nominal_until" not in flags
     assert _flags_of(build_parser(), "bank")["force"] == "--force"      # a sub-command's
-    assert _flag_words("out.csv exists; pass force=True to replace it", flags) == \
-        "out.csv exists; pass --force to replace it"
-    assert _flag_words("nominal_until=-1.0: only 0 samples", {"nominal_until": "--nominal-until"}) \
-        == "--nominal-until -1.0: only 0 samples"
+    exists = OutputExistsError("out.csv exists; pass force=True to replace it", parameter="force")
+    assert _flag_words(exists, flags) == "out.csv exists; pass --force to replace it"
+    until = DetectionError("nominal_until=-1.0: only 0 samples; give nominal_until=2",
+                           parameter="nominal_until")
+    assert _flag_words(until, {"nominal_until": "--nominal-until"}) == \
+        "--nominal-until -1.0: only 0 samples; give --nominal-until 2"
+    # the error says which words are parameters: others are left as they are, even when
+    # the command has a flag of that name
+    both = SimulationError("gain=50 1/s with dt=0.045 s", parameter="dt")
+    assert _flag_words(both, flags | {"dt": "--dt"}) == "gain=50 1/s with --dt 0.045 s"
     # names the command has no flag for are left as they are
-    assert _flag_words("ft_axes=(0,): one axis per joint", flags) == "ft_axes=(0,): one axis per joint"
+    axes = DetectionError("ft_axes=(0,): one axis per joint", parameter="ft_axes")
+    assert _flag_words(axes, flags) == "ft_axes=(0,): one axis per joint"
+    assert _flag_words(DetectionError("gain=5 is odd"), flags) == "gain=5 is odd"
 
 
 _PATCHED_MAIN = """

@@ -1,5 +1,6 @@
 """The C CSV parser (fditk.io.fastcsv): every value the double Python's float gives, bit for
 bit; the files it does not take fall back to the readers that name the problem."""
+import ctypes
 import gzip
 import struct
 
@@ -14,6 +15,20 @@ from conftest import shared_file
 
 def _bits(x):
     return struct.pack("<d", x)
+
+
+def parse_double(text) -> float | None:
+    """One field as the C parser converts it (None when it does not take it)."""
+    b = text.encode("ascii") if isinstance(text, str) else bytes(text)
+    out = ctypes.c_double()
+    return out.value if fastcsv.library().fditk_parse_double(b, len(b), ctypes.byref(out)) \
+        == 0 else None
+
+
+def skip_double(text) -> bool:
+    """Whether the C parser takes one field of a column it does not keep."""
+    b = text.encode("ascii") if isinstance(text, str) else bytes(text)
+    return fastcsv.library().fditk_skip_double(b, len(b)) == 0
 
 
 def _random_texts(n=6000, seed=1):
@@ -43,7 +58,7 @@ def _random_texts(n=6000, seed=1):
 
 def test_every_value_is_the_double_float_gives():
     texts = _random_texts()
-    got = [fastcsv.parse_double(s) for s in texts]
+    got = [parse_double(s) for s in texts]
     bad = [(s, g, float(s)) for s, g in zip(texts, got)
            if g is None or _bits(g) != _bits(float(s))]
     assert not bad, bad[:5]
@@ -71,7 +86,7 @@ def test_long_mantissas_and_halfway_points_are_rounded_as_float_rounds_them():
         h = (Decimal(float(x)) + Decimal(float(np.nextafter(x, np.inf)))) / 2
         digits = f"{h:.18e}"                    # 19 significant digits, rounded
         texts += [digits, f"{h:.30e}"[:21] + digits[-4:]]    # and truncated
-    got = [fastcsv.parse_double(s) for s in texts]
+    got = [parse_double(s) for s in texts]
     bad = [(s, g, float(s)) for s, g in zip(texts, got)
            if g is None or _bits(g) != _bits(float(s))]
     assert not bad, bad[:5]
@@ -246,8 +261,8 @@ def test_a_field_not_kept_is_taken_exactly_when_a_kept_one_is():
                                   "1" * 301, "9" * 309, "9" * 310, "0" * 400 + "1",
                                   "1" + "0" * 308, "1" + "0" * 309, "0." + "0" * 400 + "1",
                                   "1e-400", "12345678901234567890e3", "1.5E+2", "3,4"]
-    got = [fastcsv.skip_double(s.encode()) for s in texts]
-    want = [fastcsv.parse_double(s.encode()) is not None for s in texts]
+    got = [skip_double(s.encode()) for s in texts]
+    want = [parse_double(s.encode()) is not None for s in texts]
     bad = [(s[:40], g) for s, g, w in zip(texts, got, want) if g != w]
     assert not bad, bad[:5]
     assert want.count(False) >= 20          # the refused forms are in the comparison

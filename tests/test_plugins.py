@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from fditk.errors import EffectError
-from fditk.plants import load_effect_plugins
+from fditk.model.plugins import load_effect_plugins
 
 ROOT = Path(__file__).resolve().parents[1]
 LOG = ROOT / "examples" / "data" / "planar_2r_faults.csv"

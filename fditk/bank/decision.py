@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from fditk.bank.result import IsolationResult, final_stretch_start
+
 __all__ = ["decide", "decision_changes", "final_stretch_start", "isolate_log"]
 
 
@@ -81,22 +83,11 @@ def decision_changes(t, isolated, valid, names) -> list:
     return decisions
 
 
-def final_stretch_start(below_k) -> int:
-    """Index of the first sample of the final run of ``True`` in ``below_k`` (n,) bool
-    (the last sample when it alone is ``True``; call with ``below_k[-1]`` true)."""
-    col = np.asarray(below_k, bool)
-    j = len(col) - 1
-    while j > 0 and col[j - 1]:
-        j -= 1
-    return j
-
-
 def isolate_log(bank, log):
     """:meth:`ObserverBank.isolate`: the FI signals of ``bank`` on ``log`` (learned modes,
     then sensor hypotheses) and the decisions, as an
     :class:`~fditk.bank.result.IsolationResult`."""
     from fditk.bank.learning import check_in_region, check_sampling
-    from fditk.bank.result import IsolationResult
     from fditk.errors import BankError
     from fditk.io.iolog import check_io_log
 

@@ -33,7 +33,7 @@ def check_sampling(log, T, what="the log") -> None:
                 "by 1000)") if med >= 1.0 else ""
         raise BankError(f"{log.path or what}: sample interval {med:.4g} s; the FI window "
                         f"T={T} s must span at least 2 samples (raise T, or record faster)"
-                        + hint)
+                        + hint, parameter="T")
 
 
 def check_training_logs(logs_by_mode, T):
@@ -191,13 +191,14 @@ def make_lattice(sel, n_centers, max_neurons, width, region_margin) -> RBFLattic
         if n ** d > max(max_neurons, 2 ** d) or (n == 2 and 2 ** d > 20000):
             raise BankError(f"{d} lattice inputs: even 2 centres each make {2 ** d} "
                             f"neurons (max_neurons={max_neurons}); choose fewer "
-                            "rbf_inputs or raise max_neurons")
+                            "rbf_inputs or raise max_neurons", parameter="max_neurons")
         n = [n] * d
     else:
         n = np.atleast_1d(np.asarray(n_centers, int))
         if n.size not in (1, d) or np.any(n < 2):
             raise BankError(f"ObserverBank: n_centers={n_centers!r} must be one "
-                            f"count >= 2 or {d} of them (one per lattice input)")
+                            f"count >= 2 or {d} of them (one per lattice input)",
+                            parameter="n_centers")
         n = list(np.broadcast_to(n, (d,)))
     ext = 1.0 + 2 * region_margin
     return RBFLattice(-ext * np.ones(d), ext * np.ones(d), n, width, inputs=sel)
@@ -229,7 +230,7 @@ def resolve_input_dynamics(bank, logs_by_mode) -> InputDynamics:
         return InputDynamics.none(m)
     if spec != "auto":
         raise BankError(f"ObserverBank: input_dynamics={spec!r}; choose 'auto', 'none' "
-                        "or {'delay': [...], 'lag': [...]}")
+                        "or {'delay': [...], 'lag': [...]}", parameter="input_dynamics")
     state = {}
 
     def prog(k, tot):

@@ -41,7 +41,8 @@ class OnlineBank:
                             "one sample at a time (this bank: model_class "
                             f"{getattr(bank, 'model_class_', 'rbf')!r}, fi_signal "
                             f"{bank.fi_signal!r}); isolate whole logs with "
-                            "ObserverBank.isolate, or learn with model_class='rbf'")
+                            "ObserverBank.isolate, or learn with model_class='rbf'",
+                            parameter="model_class")
         if bank.hypotheses_:
             raise BankError("online bank: the sensor-fault hypotheses are evaluated by "
                             "ObserverBank.isolate on a log; build the bank without "

@@ -2,14 +2,21 @@
 test cases (:func:`fi_statistics`)."""
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
-from fditk.bank.decision import final_stretch_start
+__all__ = ["IsolationResult", "fi_statistics", "final_stretch_start"]
 
-__all__ = ["IsolationResult", "fi_statistics"]
+
+def final_stretch_start(below_k) -> int:
+    """Index of the first sample of the final run of ``True`` in ``below_k`` (n,) bool
+    (the last sample when it alone is ``True``; call with ``below_k[-1]`` true)."""
+    col = np.asarray(below_k, bool)
+    j = len(col) - 1
+    while j > 0 and col[j - 1]:
+        j -= 1
+    return j
 
 
 @dataclass
@@ -84,12 +91,6 @@ class IsolationResult:
                 "decisions": [dict(d) for d in self.decisions],
                 "isolated": {"mode": mode, "since": t0},
                 "log": self.path}
-
-    def to_json(self) -> dict:
-        """Deprecated name of :meth:`to_dict`."""
-        warnings.warn("IsolationResult.to_json() is deprecated; use to_dict()",
-                      DeprecationWarning, stacklevel=2)
-        return self.to_dict()
 
     def summary(self) -> str:
         """The decisions and the verdict, as ``fditk bank isolate`` prints them."""

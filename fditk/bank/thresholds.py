@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fditk._validation import robust_sd
 from fditk.bank.rbf import merge
 from fditk.errors import BankError
 
@@ -36,7 +37,7 @@ def threshold(signals, rule="peak", margin=1.2) -> float:
     if rule == "robust":
         peaks = np.array([float(np.max(s_)) for s_ in signals])
         med = float(np.median(peaks))
-        mad = 1.4826 * float(np.median(np.abs(peaks - med)))
+        mad = float(robust_sd(peaks))
         keep = peaks <= med + 5.0 * max(mad, 0.05 * med)
         return margin * float(np.max(peaks[keep]))
     if rule == "quantile":
@@ -108,7 +109,7 @@ def leave_one_out_thresholds(bank, logs_by_mode, rule=None, margin=None):
             if not ok.any():
                 raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
                                 f"window (T={bank.T_} s) after settle; check the time "
-                                "stamps for gaps")
+                                "stamps for gaps", parameter="T")
             peaks.append(float(np.max(sig[ok])))
             sigs.append(sig[ok])
             if mode == "nominal" and hyps:
@@ -149,7 +150,7 @@ def component_thresholds(bank, logs_by_mode, rule=None, margin=None):
     ``(K, p)`` and returns the mode thresholds (all 1: the signal is the largest
     per-output ratio), no correction thresholds and the per-log peaks of that ratio."""
     if bank.hypotheses_:
-        raise BankError("ObserverBank: sensor_faults need fi_signal='sum'")
+        raise BankError("ObserverBank: sensor_faults need fi_signal='sum'", parameter="fi_signal")
     rule, margin = _rule_margin(bank, rule, margin)
     K, p = len(bank.modes_), len(bank.y_names_)
     comp = np.zeros((K, p))

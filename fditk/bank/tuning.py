@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 __all__ = ["T_GRID", "RULE_GRID", "MARGIN_GRID", "GAIN_FACTORS", "isolation_runs",
-           "run_signals", "score_runs", "choose", "tune", "tune_window"]
+           "run_signals", "score_runs", "choose", "tune"]
 
 #: Candidate FI windows [s].
 T_GRID = (0.25, 0.5, 1.0)
@@ -293,10 +293,3 @@ def _defaults_kept(rows, best, defaults, tol):
                              "the default kept") if tie else
                      "chosen: every alternative scores worse"})
     return kept
-
-
-def tune_window(bank, logs_by_mode, grid=T_GRID, per_mode=4) -> dict:
-    """The FI window alone (threshold rule, margin and gain as given): the ``"T"`` table
-    of :func:`tune`."""
-    return tune(bank, logs_by_mode, grid, per_mode, rules=(bank.threshold_rule,),
-                margins=(bank.threshold_margin,), gain_factors=())["T"]

@@ -3,14 +3,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import sys
 
 from fditk.cli import (bank, codegen, convert, detect, diagnose, excite, fleet, fmu,
                        residual)
 from fditk.cli.common import UserError, plan_command_outputs, positive_float
 from fditk.errors import FditkError
-from fditk.plants import load_effect_plugins
+from fditk.model.plugins import load_effect_plugins
 
 __all__ = ["build_parser", "main", "UserError"]
 
@@ -117,19 +116,14 @@ def _flags_of(parser, command) -> dict:
     return {}
 
 
-def _flag_words(message: str, flags: dict) -> str:
-    """The library's message with the parameters the command line sets spelled as flags.
+def _flag_words(exc: FditkError, flags: dict) -> str:
+    """The library's message with the parameters it is about spelled as flags.
 
-    ``nominal_until=-1.0`` becomes ``--nominal-until -1.0`` and ``force=True``
-    ``--force``, for the options the command has; the rest of the message is kept.
+    The error names them (:attr:`fditk.errors.FditkError.parameters`): of those the command
+    has an option for, ``nominal_until=-1.0`` becomes ``--nominal-until -1.0`` and
+    ``force=True`` ``--force``; the rest of the message is kept.
     """
-    def flag(m):
-        name, value = m.group(1), m.group(2)
-        if name not in flags:
-            return m.group(0)
-        return flags[name] if value == "True" else f"{flags[name]} {value}"
-
-    return re.sub(r"\b([a-z][a-z0-9_]*)=(True\b|[^\s,;:)]+)", flag, message)
+    return exc.spelled(flags)
 
 
 def main(argv=None) -> int:
@@ -175,7 +169,7 @@ def main(argv=None) -> int:
             args.func(args)
         sys.stdout.flush()
     except FditkError as exc:
-        msg = _flag_words(str(exc), _flags_of(parser, args.command))
+        msg = _flag_words(exc, _flags_of(parser, args.command))
         print(f"fditk {args.command}: error: {msg}", file=sys.stderr)
         return 2
     except BrokenPipeError:

@@ -8,20 +8,14 @@ from pathlib import Path
 from fditk.cli.common import UserError, deprecate
 from fditk.errors import BankError
 
-#: Library parameter spellings the generic ``name=value`` -> ``--name value`` mapping of
-#: the CLI does not reach (a capital, or a flag named differently).
-_FLAGS = {r"\bT=": "--fi-window ", r"\bn_centers=": "--centers ",
-          r"\bobserver_gain=": "--observer-gain "}
+#: Flags of the bank's parameters whose library name is not the option's ``dest``.
+_FLAGS = {"n_centers": "--centers"}
 
 
 def _in_flags(exc: BankError) -> BankError:
-    """The bank's message with its parameters spelled as this command's flags."""
-    import re
-
-    msg = str(exc)
-    for pat, flag in _FLAGS.items():
-        msg = re.sub(pat, flag, msg)
-    return BankError(msg)
+    """The bank's error with its parameters spelled as this command's flags (the ones the
+    generic mapping of :func:`fditk.cli._flag_words` does not reach)."""
+    return BankError(exc.spelled(_FLAGS), parameter=exc.parameters)
 
 
 def _learn_options(args) -> dict:

@@ -76,7 +76,8 @@ def parse_effects(text, robot) -> list:
             out.append(spec)
     if not out:
         raise EffectError(f"effects={text!r} names no effect: give a comma-separated list such "
-                          "as coulomb_friction@JOINT,actuator_gain@JOINT,payload")
+                          "as coulomb_friction@JOINT,actuator_gain@JOINT,payload",
+                          parameter="effects")
     return out
 
 

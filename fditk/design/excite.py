@@ -25,6 +25,7 @@ import time
 import casadi as ca
 import numpy as np
 
+from fditk._validation import check_in_range, is_real
 from fditk.design.criterion import EffectSpec, InformationModel, logdet_spd, parse_effects
 from fditk.design.fourier import FourierTrajectory, fourier_basis
 from fditk.design.result import ExcitationResult
@@ -175,45 +176,37 @@ def check_options(duration, harmonics, base_frequency, margin, samples, rate=Non
     ------
     ExcitationError
     """
-    def bad(name, v, rng):
-        raise ExcitationError(f"{name}={v!r} is outside its range {rng}")
-
-    def number(name, v):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-            raise ExcitationError(f"{name}={v!r} is not a number")
-
     for name, v in (("duration", duration), ("harmonics", harmonics),
-                    ("base_frequency", base_frequency), ("margin", margin)):
-        number(name, v)
-    if samples is not None:
-        number("samples", samples)
-    if rate is not None:
-        number("rate", rate)
+                    ("base_frequency", base_frequency), ("margin", margin),
+                    ("samples", samples), ("rate", rate)):
+        if v is not None and not is_real(v):
+            raise ExcitationError(f"{name}={v!r} is not a number", parameter=name)
 
-    if not (isinstance(duration, (int, float)) and math.isfinite(duration) and duration > 0):
-        bad("duration", duration, "(0, inf) s: give the length of the motion in seconds")
-    if not math.isfinite(harmonics) or not float(harmonics).is_integer() or harmonics < 1:
-        bad("harmonics", harmonics, "(an integer >= 1)")
-    if not (math.isfinite(base_frequency) and base_frequency > 0):
-        bad("base_frequency", base_frequency, "(0, inf) Hz")
-    if not (math.isfinite(margin) and 0 <= margin < 0.5):
-        bad("margin", margin, "[0, 0.5): the share of each limit kept free")
-    if samples is not None and (not math.isfinite(samples) or not float(samples).is_integer()
-                                or not 20 <= samples <= MAX_COLLOCATION):
-        bad("samples", samples, f"(an integer in 20..{MAX_COLLOCATION})")
-    if harmonics > MAX_HARMONICS:
-        bad("harmonics", harmonics, f"(an integer in 1..{MAX_HARMONICS}: each joint's Fourier "
-            "series; 5 to 10 is usual)")
+    def check(name, v, low, high=None, **kw):
+        check_in_range(name, v, low=low, high=high, error=ExcitationError, **kw)
+
+    check("duration", duration, 0, low_open=True,
+          rng="(0, inf) s: give the length of the motion in seconds")
+    check("harmonics", harmonics, 1, integer=True, rng="(an integer >= 1)")
+    check("base_frequency", base_frequency, 0, low_open=True, rng="(0, inf) Hz")
+    check("margin", margin, 0, 0.5, high_open=True,
+          rng="[0, 0.5): the share of each limit kept free")
+    if samples is not None:
+        check("samples", samples, 20, MAX_COLLOCATION, integer=True,
+              rng=f"(an integer in 20..{MAX_COLLOCATION})")
+    check("harmonics", harmonics, 1, MAX_HARMONICS, integer=True,
+          rng=f"(an integer in 1..{MAX_HARMONICS}: each joint's Fourier series; 5 to 10 is "
+          "usual)")
     if rate is not None:
         if not (math.isfinite(rate) and rate > 2 * harmonics * base_frequency):
             raise ExcitationError(f"rate={rate!r} must exceed twice the highest frequency "
-                                  f"{harmonics * base_frequency:g} Hz")
+                                  f"{harmonics * base_frequency:g} Hz", parameter="rate")
         n = duration * rate
         if n > MAX_TRAJECTORY_SAMPLES:
             raise ExcitationError(f"duration={duration!r} s at rate={rate!r} Hz gives "
                                   f"{n:.3g} trajectory samples, more than "
                                   f"{MAX_TRAJECTORY_SAMPLES:,}; shorten the duration or "
-                                  "lower the rate")
+                                  "lower the rate", parameter=("duration", "rate"))
 
 
 def _rest_rows(T, f0, H):
@@ -381,7 +374,7 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
                 pairs[(e1, e2)] = DECLARED_WEIGHT
     lim = joint_limits(robot, margin)
     if np.any(lim["upper"] <= lim["lower"]):
-        raise ExcitationError(f"margin={margin} leaves no range to move in")
+        raise ExcitationError(f"margin={margin} leaves no range to move in", parameter="margin")
     N = int(samples) if samples is not None else int(np.clip(12 * H * f0 * T, 80, 240))
     tk = np.linspace(0.0, T, N)
     Arest = _rest_rows(T, f0, H)
@@ -390,7 +383,8 @@ def design_excitation(robot, effects, *, duration: float, harmonics: int = 5,
         raise ExcitationError(
             "infeasible limits: even a small multi-sine about the centre of the joint ranges "
             f"needs more torque than the effort limits {_fmt_lims(robot, lim['effort'])} N m "
-            f"allow (with margin={margin}); check the URDF's effort limits or lower --margin")
+            f"allow (with margin={margin}); check the URDF's effort limits or lower --margin",
+            parameter="margin")
     Gb = model.grams(*base.evaluate(tk))
     Fb = Gb.sum(axis=0)
     dscale = np.sqrt(np.maximum(np.diag(Fb), 1e-12 * max(np.max(np.diag(Fb)), 1e-300)))
@@ -521,7 +515,8 @@ def _solve(model, lim, tk, f0, H, Arest, dscale, eps, pair_list, x_init, max_ite
             raise ExcitationError(
                 f"infeasible limits: no motion at rest at both ends keeps within the position, "
                 f"velocity and effort limits (with margin={margin}); Ipopt: {status}. Check the "
-                "URDF's limits (effort limits below the gravity torque?) or lower --margin")
+                "URDF's limits (effort limits below the gravity torque?) or lower --margin",
+                parameter="margin")
         logger.warning("excitation design: Ipopt ended with %s (constraint violation %.3g); "
                        "the multi-sine is kept", status, viol)
         xs, status, fval = np.asarray(x_init, float), f"{status} (kept the multi-sine)", None

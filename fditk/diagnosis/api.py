@@ -133,7 +133,8 @@ def links_excited(robot, logs) -> bool:
 def _check_validation_log(robot, logs, validate):
     """Refuse a validation log of another robot or other joints than the logs fitted."""
     if not isinstance(validate, RobotLog):
-        raise DiagnosisError(f"validate={validate!r} must be a RobotLog (read_robot_log)")
+        raise DiagnosisError(f"validate={validate!r} must be a RobotLog (read_robot_log)",
+                             parameter="validate")
     missing = [j for j in robot.joint_names if j not in validate.joints]
     fitted = [set(lg.joints) for lg in logs if isinstance(lg, RobotLog)]
     other = fitted and set(validate.joints) != fitted[0] and \
@@ -144,7 +145,7 @@ def _check_validation_log(robot, logs, validate):
         raise DiagnosisError(
             f"validate={validate.path}: the validation log {what}; robot {robot.name!r} "
             f"has {robot.joint_names} (the logs fitted: {sorted(fitted[0]) if fitted else []}): "
-            "validate with a log of the same robot and joints")
+            "validate with a log of the same robot and joints", parameter="validate")
     check_positions(robot, validate.select(robot.joint_names))
 
 

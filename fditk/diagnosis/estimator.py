@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fditk._validation import check_choice, check_in_range
 from fditk.diagnosis import notes as _notes
 from fditk.diagnosis.estimation import FitProblem, certify
 from fditk.diagnosis.excitation import (
@@ -405,25 +406,20 @@ class Diagnosis:
 
     def _check_options(self):
         """Refuse options outside their ranges (naming the parameter, value and range)."""
-        def num(name, ok, rng):
-            v = getattr(self, name)
-            good = isinstance(v, (int, float, np.integer, np.floating)) and \
-                not isinstance(v, bool) and np.isfinite(v) and ok(v)
-            if not good:
-                raise DiagnosisError(f"{name}={v!r} is outside its range {rng}")
+        def num(name, low, high=None, low_open=False, high_open=False, **kw):
+            check_in_range(name, getattr(self, name), low=low, high=high, low_open=low_open,
+                           high_open=high_open, error=DiagnosisError, **kw)
 
-        num("folds", lambda v: float(v).is_integer() and v >= 3, "(an integer >= 3)")
-        num("alpha", lambda v: 0 < v < 1, "(0, 1)")
-        num("consistency", lambda v: 0 < v < 1, "(0, 1)")
-        num("min_fraction", lambda v: 0 <= v < 1, "[0, 1)")
-        num("min_effect", lambda v: v >= 0, "[0, inf)")
-        num("collinearity", lambda v: 0 < v <= 1, "(0, 1]")
-        num("materiality", lambda v: 0 <= v < 1, "[0, 1)")
+        num("folds", 3, integer=True, rng="(an integer >= 3)")
+        num("alpha", 0, 1, low_open=True, high_open=True)
+        num("consistency", 0, 1, low_open=True, high_open=True)
+        num("min_fraction", 0, 1, high_open=True)
+        num("min_effect", 0)
+        num("collinearity", 0, 1, low_open=True)
+        num("materiality", 0, 1, high_open=True)
         if self.max_effects is not None:
-            num("max_effects", lambda v: float(v).is_integer() and v >= 1,
-                "(an integer >= 1, or None)")
-        if self.method not in ("trapezoid", "euler"):
-            raise DiagnosisError(f"method={self.method!r} is not one of 'trapezoid', 'euler'")
+            num("max_effects", 1, integer=True, rng="(an integer >= 1, or None)")
+        check_choice("method", self.method, ("trapezoid", "euler"), error=DiagnosisError)
         self.folds = int(self.folds)
         if self.candidates is not None and not list(self.candidates):
             raise DiagnosisError("candidates=[] names no effect to try: give at least one of "
@@ -554,7 +550,7 @@ def _within_domains(problem, S):
         if not bad:
             break
         k, msg = bad[0]
-        out.append({"candidate": problem.cands[k].label, "problem": msg,
+        out.append({"candidate": problem.cands[k].label, "problem": msg, "band": False,
                     "explained_fraction": None})
         S = [s for s in S if s != k]
     return S, out
@@ -583,7 +579,7 @@ def _suspect_joints(problem, S, outside, trace):
     for o in outside:
         frac = o.get("explained_fraction") or 0.0
         name, _, joint = o["candidate"].partition("@")
-        if frac < 0.5 or not joint or "plausible band" not in o["problem"]:
+        if frac < 0.5 or not joint or not o.get("band"):
             continue
         for k in list(S):
             c = problem.cands[k]

@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from fditk._validation import robust_sd
 from fditk.errors import DiagnosisError
 from fditk.model.effect_base import MOVES, TORQUE_VARIES, V_SCALE
 
@@ -43,9 +44,7 @@ def signal_noise(x) -> np.ndarray:
     x = np.asarray(x, float)
     if x.shape[0] < 4:
         return np.zeros(x.shape[1:])
-    d2 = np.diff(x, 2, axis=0)
-    mad = np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
-    return 1.4826 * mad / np.sqrt(6.0)
+    return robust_sd(np.diff(x, 2, axis=0)) / np.sqrt(6.0)
 
 
 def _varies(x, floor):

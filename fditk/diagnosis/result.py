@@ -74,10 +74,6 @@ class FittedEffect:
                 "fixed": list(self.effect.fixed_parameters())}
 
 
-def _rms(r):
-    return np.sqrt(np.mean(np.asarray(r, float) ** 2, axis=0))
-
-
 @dataclass
 class DiagnosisResult:
     """What :func:`~fditk.diagnosis.diagnose_logs` (or :class:`Diagnosis`) found.
@@ -123,7 +119,8 @@ class DiagnosisResult:
         nothing is claimed about them.
     outside_domain : list of dict
         Fits that would need a parameter outside its domain (``{"candidate", "problem",
-        "explained_fraction"}``): findings, never effects.
+        "band", "explained_fraction"}``, ``band`` True for a value the effect allows but
+        outside its plausible band): findings, never effects.
     excitation : dict
         Per joint what the log shows: ``moves``, ``reverses``, ``torque_zero``,
         ``torque_varies``.

@@ -66,7 +66,8 @@ def on_bound(problem, S, th, k) -> bool:
 
 def _bound_finding(problem, trial, k):
     """Why the plain least squares of ``trial`` puts candidate k outside its domain or
-    plausible band (None: it does not), with that fit's theta."""
+    plausible band (None: it does not), with that fit's theta and whether it is the band
+    (a value the effect allows but a diagnosis does not believe) rather than the domain."""
     cols = problem.cols(trial)
     thu = problem.unconstrained(cols)
     c = problem.cands[k]
@@ -75,11 +76,13 @@ def _bound_finding(problem, trial, k):
     if c.cls.inertial_body is not None and problem.is_body(k):
         # a body: its mass and centre of mass decide; an indefinite rotational inertia of
         # the plain fit is what the PSD-constrained estimate is there to correct
-        msg = c.cls.linear_problem(c.joint, x[:4], **c.fixed)
+        msg, band = c.cls.linear_problem(c.joint, x[:4], **c.fixed), False
     else:
-        msg = c.cls.linear_problem(c.joint, x, **c.fixed) or \
-            c.cls.band_problem(c.joint, x, **c.fixed) or _data_band_problem(c, x)
-    return msg, [float(v) for v in x]
+        msg, band = c.cls.linear_problem(c.joint, x, **c.fixed), False
+        if msg is None:
+            msg = c.cls.band_problem(c.joint, x, **c.fixed) or _data_band_problem(c, x)
+            band = msg is not None
+    return msg, [float(v) for v in x], band
 
 
 def _data_band_problem(c, x) -> str | None:
@@ -212,8 +215,9 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None, start=(
     outside : list of dict
         Candidates that would pass every test, and fit better than what was accepted,
         but whose estimate lies outside a parameter's domain (``{"candidate", "problem",
-        "explained_fraction", "theta"}``, ``theta`` its linear coordinates): findings,
-        not effects.  Candidates the log does not excite (``unexcited``) are never
+        "band", "explained_fraction", "theta"}``, ``theta`` its linear coordinates,
+        ``band`` True when the value is one the effect allows but outside its plausible
+        band, e.g. an actuator delivering 2 % of its torque): findings, not effects.  Candidates the log does not excite (``unexcited``) are never
         tried.
     """
     cands = problem.cands
@@ -251,14 +255,14 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None, start=(
             # the plain least squares needing a value outside the domain (or band) makes
             # the constrained estimate a compensator: a finding, never an effect; an
             # estimate on its bound is not significant
-            msg_u, theta_u = _bound_finding(problem, trial, k)
+            msg_u, theta_u, band = _bound_finding(problem, trial, k)
             if msg_u is not None:
                 cvu, tru, _ = problem.scores_folds(trial, constrained=False)
                 bad.append((cur_cvf[:, J].sum() - cvu[:, J].sum(), k, cvu, tru, trial,
-                            msg_u, theta_u))
+                            msg_u, theta_u, band))
             elif msg is not None:
                 pos = {g: i for i, g in enumerate(problem.cols(trial))}
-                bad.append(item + (msg, [float(th[pos[g]]) for g in c.cols]))
+                bad.append(item + (msg, [float(th[pos[g]]) for g in c.cols], False))
             elif not on_bound(problem, trial, th, k) and \
                     admissible(problem, trial, th) is None:
                 trials.append(item)
@@ -301,12 +305,12 @@ def select(problem, rules: SelectionRules, noise_w, torque_range_w=None, start=(
         # fits better than what was accepted (or than nothing) that need a value outside a
         # domain: findings, not effects
         bad.sort(key=lambda x: -x[0])
-        for gain_cv, k, cvf, tr, trial, msg, theta in bad[:8]:
+        for gain_cv, k, cvf, tr, trial, msg, theta, band in bad[:8]:
             label = cands[k].label
             if gain_cv > best and passes(gain_cv, k, cvf, tr, trial)[0]:
                 frac = explained_fraction(cur_tr, tr, sse_nominal, cands[k].joints_idx)
                 outside = [o for o in outside if o["candidate"] != label]
-                outside.append({"candidate": label, "problem": msg,
+                outside.append({"candidate": label, "problem": msg, "band": band,
                                 "explained_fraction": float(np.clip(frac, 0.0, 1.0)),
                                 "theta": theta})
         if accepted is None:

@@ -50,7 +50,7 @@ from fditk.fdi.metrics import score_detections
 from fditk.fdi.pipeline import detect_log, isolability_analysis
 from fditk.fdi.report import detection_report
 from fditk.fdi.result import DetectionResult, IsolabilityResult
-from fditk.fdi.sequential import calibrate_cusum, cusum, cusum_delay
+from fditk.fdi.sequential import calibrate_cusum, cusum
 from fditk.fdi.thresholds import DetectionError, Thresholds, calibrate_thresholds, hysteresis
 
 __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hysteresis",
@@ -58,13 +58,10 @@ __all__ = ["Event", "FaultDetector", "Thresholds", "calibrate_thresholds", "hyst
            "isolation_matrix", "robot_signatures", "signatures_from_gains",
            "structural_analysis", "score_detections", "detect_log", "isolability_analysis",
            "detection_report", "DetectionResult", "IsolabilityResult",
-           # issue 15
            "design_observer", "ObserverDesign", "estimate_noise", "minimum_detectable_fault",
            "threshold_features", "fit_envelope", "spike_filter", "cusum", "calibrate_cusum",
-           "cusum_delay", "ModelErrorCompensator",
-           # issue 15, second round
+           "ModelErrorCompensator",
            "PulseGLR", "fit_ar", "whiten", "pulse_signature", "glr_statistic", "StateErrorTable",
-           # issue 15, round 4
            "detectability_bound", "DetectabilityBound", "bound_from_residuals",
            "AMBIGUOUS_BAYES_FACTOR", "design_detector", "AutoDesign", "identify_events",
            "ChangeTracker"]

@@ -234,7 +234,8 @@ def design_detector(robot, logs, *, windows=None, duration: float = 0.3, t_set: 
                        example=1.0)
     if duration <= t_set:
         raise DetectionError(f"pulse={duration:g}: a pulse must last longer than "
-                             f"t_set={t_set:g} s to be caught by its end")
+                             f"t_set={t_set:g} s to be caught by its end",
+                             parameter=("pulse", "t_set"))
     if not logs:
         raise DetectionError("design_detector needs at least one fault-free log")
     fixed = dict(fixed or {})

@@ -56,6 +56,7 @@ from statistics import NormalDist
 
 import numpy as np
 
+from fditk._validation import after_startup
 from fditk.fdi.glr import ar_usable, fit_ar, glr_statistic, pulse_signature, resample, whiten
 from fditk.fdi.thresholds import STARTUP_TIME_CONSTANTS, DetectionError, check_number
 
@@ -390,7 +391,7 @@ def detectability_bound(robot, logs, *, windows=None, duration: float = 0.3,
         parts = []
         for u, log in enumerate(logs):
             t = np.asarray(log.t, float)
-            keep = t >= t[0] + STARTUP_TIME_CONSTANTS / K
+            keep = after_startup(t, STARTUP_TIME_CONSTANTS / K)
             for a, b in (windows[u] if windows else ()):
                 keep &= ~((t >= a) & (t <= b))
             parts.append((t, gen.run(t, log.q, log.dq, log.tau), keep))

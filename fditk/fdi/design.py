@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from fditk._validation import after_startup, robust_sd
 from fditk.fdi.adaptive import spike_filter
 from fditk.fdi.thresholds import (
     CALIBRATION_TIME_CONSTANTS,
@@ -60,8 +61,7 @@ def estimate_noise(logs, joints) -> dict:
             if x.shape[0] < 5:
                 continue
             d2 = x[2:] - 2 * x[1:-1] + x[:-2]
-            mad = 1.4826 * np.median(np.abs(d2 - np.median(d2, axis=0)), axis=0)
-            per.append(mad / np.sqrt(6.0))
+            per.append(robust_sd(d2) / np.sqrt(6.0))
         sd = np.median(per, axis=0) if per else np.full(len(joints), np.nan)
         out[name] = {j: float(v) for j, v in zip(joints, sd)}
     return out
@@ -186,7 +186,8 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
     margin = check_number("margin", margin, low=0.0, low_open=True, example=1.2)
     if duration <= t_set:
         raise DetectionError(f"duration={duration:g}: a pulse must last longer than "
-                             f"t_set={t_set:g} s to be declared at all; give a longer pulse")
+                             f"t_set={t_set:g} s to be declared at all; give a longer pulse",
+                             parameter=("duration", "t_set"))
     if not logs:
         raise DetectionError("design_observer needs at least one fault-free log")
     joints = list(robot.joint_names)
@@ -210,7 +211,7 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
             for u, log in enumerate(logs):
                 t = np.asarray(log.t, float)
                 r = spike_filter(np.abs(gen.run(t, log.q, log.dq, log.tau)), spike_window)
-                keep = t >= t[0] + STARTUP_TIME_CONSTANTS / bw
+                keep = after_startup(t, STARTUP_TIME_CONSTANTS / bw)
                 for a, b in (windows[u] if windows else ()):
                     keep &= ~((t >= a) & (t <= b))
                 if keep.any():

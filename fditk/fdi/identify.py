@@ -629,7 +629,8 @@ class ChangeTracker:
         if not self.cands:
             raise EffectError(f"effects={list(effects)}: none is a candidate of {robot.name} "
                               "(give (name, joint) pairs of fditk.model.effects, e.g. "
-                              "('torque_bias', 'joint1'), or ('payload', None))")
+                              "('torque_bias', 'joint1'), or ('payload', None))",
+                              parameter="effects")
         k = 0
         for c in self.cands:
             c.cols = list(range(k, k + c.ncols))

@@ -186,7 +186,7 @@ def robot_signatures(robot, ft_frame: str | None = None, ft_axes=(0, 2), n_state
     if ft_frame is not None and (len(ft_axes) != nv or not set(ft_axes) <= {0, 1, 2}):
         raise DetectionError(f"ft_axes={ft_axes}: the F/T adjoint residual needs one world "
                              f"force axis (0, 1, 2 for x, y, z) per joint, {nv} for robot "
-                             f"{robot.name!r}")
+                             f"{robot.name!r}", parameter="ft_axes")
     states = [robot.random_state(gen)[0] for _ in range(n_states)]
     ft = adj = None
     if ft_frame is not None:

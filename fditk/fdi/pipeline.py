@@ -346,7 +346,8 @@ def _check_options(rule, margin, q, collision_factor, resolution, compensate, no
                              f"{compensate!r}")
     if compensate == "table" and nominal is None:
         raise DetectionError("compensate='table' needs at least two nominal logs "
-                             "(nominal=[FILE, FILE, ...]), not nominal_until")
+                             "(nominal=[FILE, FILE, ...]), not nominal_until",
+                             parameter=("compensate", "nominal"))
 
 
 def _check_nominal_until(log, nominal_until, shown, need):
@@ -369,7 +370,8 @@ def _check_nominal_until(log, nominal_until, shown, need):
         raise DetectionError(
             f"nominal_until={shown} lies at or past the end of {name}, which "
             f"spans {_span(t)}: the thresholds would be set on the whole log, faults "
-            f"included, and nothing would be left to monitor; {fix}")
+            f"included, and nothing would be left to monitor; {fix}",
+            parameter=("nominal_until", "nominal"))
     m = t <= nominal_until
     after = int(np.sum(m & (t >= t[0] + need["startup"] - 1e-12)))
     if nominal_until < least - 1e-9:
@@ -379,7 +381,8 @@ def _check_nominal_until(log, nominal_until, shown, need):
             f"(the first {need['startup']:.3g} s = {STARTUP_TIME_CONSTANTS:g}/K, left "
             f"out); too short to calibrate: the thresholds need at least "
             f"{need['span']:.3g} s ({CALIBRATION_TIME_CONSTANTS:g}/K) and "
-            f"{need['samples']} samples of fault-free data after it; {fix}")
+            f"{need['samples']} samples of fault-free data after it; {fix}",
+            parameter=("nominal_until", "nominal"))
 
 
 def _checked_nominal_logs(robot, nominal, need) -> list:
@@ -402,7 +405,7 @@ def _checked_nominal_logs(robot, nominal, need) -> list:
                 f"thresholds need at least {need['span']:.3g} s "
                 f"({CALIBRATION_TIME_CONSTANTS:g}/K) and {need['samples']} samples "
                 f"after it; give a fault-free log of at least "
-                f"{need['startup'] + need['span']:.3g} s")
+                f"{need['startup'] + need['span']:.3g} s", parameter="nominal")
     return nlogs
 
 
@@ -451,7 +454,8 @@ def _logs_data(robot, gen, gen0, compensate, log, nlogs, windows, need):
              "samples": int(sum(x.t.shape[0] for x in nlogs))})
     if compensate == "table" and len(nlogs) < 2:
         raise DetectionError("compensate='table' needs at least two nominal logs (each "
-                             "one's threshold is set with the table of the others)")
+                             "one's threshold is set with the table of the others)",
+                             parameter="compensate")
     if compensate:
         nominal_parts = [(p[1], p[5] & (p[0] >= p[0][0] + need["startup"] - 1e-12))
                          for p in parts]

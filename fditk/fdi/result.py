@@ -148,7 +148,6 @@ class DetectionResult:
                 "nominal": {**self.nominal, "rule": thr.kind, "margin": thr.margin, "q": thr.q,
                             "floor": thr.floor, "resolution": thr.resolution,
                             "startup": thr.startup, "collision_factor": thr.collision_factor},
-                # added with issue 15
                 "filter_gain": None if self.filter_gain is None else _json_gain(self.filter_gain),
                 "residual_filtered": self.filter_gain is not None,
                 "adaptive": thr.adaptive, "spike_window": thr.spike_window,
@@ -253,7 +252,7 @@ class DetectionResult:
         """
         if self.r_identified is None:
             raise DetectionError("no identification to draw: detect with identify=True "
-                                 "(fditk detect --identify)")
+                                 "(fditk detect --identify)", parameter="identify")
         nv = len(self.joints)
         axes = _joint_axes(ax, nv)
         if len(axes) != nv:

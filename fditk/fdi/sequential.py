@@ -17,9 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from fditk.fdi.thresholds import check_number
+from fditk._validation import check_number
+from fditk.errors import DetectionError
 
-__all__ = ["cusum", "calibrate_cusum", "cusum_delay"]
+__all__ = ["cusum", "calibrate_cusum"]
 
 
 def cusum(t, x, nu) -> np.ndarray:
@@ -57,18 +58,10 @@ def calibrate_cusum(t, x, *, nu: float = 0.3, margin: float = 1.5, least: float 
         Least ``h`` [threshold-seconds] (noise-free data reach ``g = 0``).
     """
     nu = check_number("cusum_drift", nu, low=0.0, high=1.0, low_open=True, high_open=True,
-                      example=0.3, what="threshold units below which nothing accumulates")
-    margin = check_number("cusum_margin", margin, low=0.0, low_open=True, example=1.5)
+                      example=0.3, what="threshold units below which nothing accumulates",
+                      error=DetectionError)
+    margin = check_number("cusum_margin", margin, low=0.0, low_open=True, example=1.5,
+                          error=DetectionError)
     g = cusum(t, x, nu)
     return np.maximum(margin * (g.max(axis=0) if g.size else 0.0), least)
 
-
-def cusum_delay(h, nu, level):
-    """Time [s] the CUSUM needs to reach ``h`` on a step of ``level`` threshold units.
-
-    ``h / (level - nu)``, ``inf`` when ``level <= nu`` (the residual's own rise not included).
-    """
-    level = np.asarray(level, float)
-    with np.errstate(divide="ignore"):
-        return np.where(level > nu, np.asarray(h, float) / np.maximum(level - nu, 1e-300),
-                        np.inf)

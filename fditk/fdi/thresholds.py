@@ -52,60 +52,29 @@ Rules (all overridable):
 """
 from __future__ import annotations
 
-import math
 import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from fditk._validation import STARTUP_TIME_CONSTANTS, after_startup, robust_sd
+from fditk._validation import check_number as _check_number
 from fditk.errors import DetectionError, NominalDataWarning
 
 __all__ = ["Thresholds", "calibrate_thresholds", "hysteresis", "DetectionError",
            "NominalDataWarning", "check_number", "check_filter_times", "nominal_requirements",
            "STARTUP_TIME_CONSTANTS", "CALIBRATION_TIME_CONSTANTS", "TORQUE_RESOLUTION"]
 
-#: Observer start-up excluded from the nominal data, in residual time constants ``1/K``.
-STARTUP_TIME_CONSTANTS = 5.0
 #: Least nominal data after the start-up, in residual time constants ``1/K``.
 CALIBRATION_TIME_CONSTANTS = 10.0
 #: Relative torque resolution of a real actuator (of the torque it is seen to use).
 TORQUE_RESOLUTION = 1e-3
 
 
-def check_number(name: str, value, *, low=None, high=None, low_open=False, high_open=False,
-                 what: str = "", example=None) -> float:
-    """``value`` as a float, or a :class:`DetectionError` naming ``name=value`` and the range.
-
-    Parameters
-    ----------
-    name : str
-        The parameter's name (the CLI spells ``name=value`` as its flag).
-    value : number
-    low, high : float, optional
-        Bounds; ``low_open`` / ``high_open`` exclude them.
-    what : str
-        What the parameter is, for the message.
-    example : optional
-        A valid value, for the message.
-    """
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        x = None
-    lo = "" if low is None else f"{'>' if low_open else '>='} {low:g}"
-    hi = "" if high is None else f"{'<' if high_open else '<='} {high:g}"
-    rng = " and ".join(s for s in (lo, hi) if s)
-    ok = x is not None and math.isfinite(x)
-    if ok and low is not None:
-        ok = x > low if low_open else x >= low
-    if ok and high is not None:
-        ok = x < high if high_open else x <= high
-    if not ok:
-        raise DetectionError(
-            f"{name}={value}: must be a finite number{' ' + rng if rng else ''}"
-            + (f" ({what})" if what else "")
-            + (f"; e.g. {name}={example}" if example is not None else ""))
-    return x
+def check_number(name: str, value, **kw) -> float:
+    """``value`` as a float, or a :class:`DetectionError` naming ``name=value`` and the range
+    (:func:`fditk._validation.check_number`, whose keywords it takes)."""
+    return _check_number(name, value, error=DetectionError, **kw)
 
 
 def check_filter_times(t_set, t_reset) -> tuple[float, float]:
@@ -121,7 +90,7 @@ def _kmin(gain) -> float | None:
         return None
     g = np.atleast_1d(np.asarray(gain, float))
     if g.size == 0 or not np.all(np.isfinite(g)) or not np.all(g > 0):
-        raise DetectionError(f"gain={gain}: must be positive and finite (1/s)")
+        raise DetectionError(f"gain={gain}: must be positive and finite (1/s)", parameter="gain")
     return float(g.min())
 
 
@@ -439,7 +408,7 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     for u in np.unique(runs):
         m = runs == u
         tu = t[m]
-        k = tu >= tu[0] + need["startup"] - 1e-12
+        k = after_startup(tu, need["startup"])
         keep[np.flatnonzero(m)[k]] = True
         a_all[m] = spike_filter(np.abs(r[m]), spike_window)
         if adaptive:
@@ -477,7 +446,7 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     for i, j in enumerate(joints):
         means = np.array([r[edges[b]:edges[b + 1], i].mean() for b in range(blocks)])
         med = np.median(means)
-        mad = 1.4826 * np.median(np.abs(means - med))
+        mad = robust_sd(means)
         # a spread below the floor is numerics, not a fault
         spread = max(mad, 0.05 * np.std(r[:, i]), floors[i] / z_limit, 1e-12)
         z = np.abs(means - med) / spread
@@ -491,8 +460,7 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     # the adaptive terms are filtered by the residual's bandwidth (1/s without a gain)
     gains = [float(x) for x in np.broadcast_to(np.asarray(1.0 if gain is None else gain,
                                                           float), (len(joints),))]
-    noise = {j: float(1.4826 * np.median(np.abs(r[:, i] - np.median(r[:, i]))))
-             for i, j in enumerate(joints)}
+    noise = {j: float(robust_sd(r[:, i])) for i, j in enumerate(joints)}
     coll = ({j: float(v * collision_factor) for j, v in zip(joints, thr)}
             if collision_factor else None)
     text = f"{rule}, margin {margin:g}" + (f", q {q:g}" if rule == "quantile" else "")

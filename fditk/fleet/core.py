@@ -50,10 +50,11 @@ def check_scheduler(address) -> str:
             address.strip()):
         raise FleetError(f"scheduler={address!r} is not a Dask scheduler address; give "
                          "SCHEME://HOST:PORT, e.g. tcp://10.0.0.5:8786 (schemes: "
-                         f"{', '.join(SCHEMES)})")
+                         f"{', '.join(SCHEMES)})", parameter="scheduler")
     port = int(address.strip().rsplit(":", 1)[1])
     if not 0 < port < 65536:
-        raise FleetError(f"scheduler={address!r}: port {port} is not in 1..65535")
+        raise FleetError(f"scheduler={address!r}: port {port} is not in 1..65535",
+                         parameter="scheduler")
     return address.strip()
 
 
@@ -81,19 +82,20 @@ def probe_scheduler(address, timeout=None) -> None:
                 if not chunk:
                     raise FleetError(f"scheduler={address}: the server closed the connection "
                                      f"without a Dask handshake; is it a Dask scheduler? "
-                                     f"{_START}")
+                                     f"{_START}", parameter="scheduler")
                 head += chunk
     except socket.timeout:
         raise FleetError(f"scheduler={address}: connected, but no Dask handshake came within "
                          f"{timeout:g} s (another kind of server, e.g. HTTP, on that port?); "
-                         f"{_START}") from None
+                         f"{_START}", parameter="scheduler") from None
     except OSError as exc:
         raise FleetError(f"scheduler={address}: cannot connect ({exc.strerror or exc}); "
-                         f"{_START}") from None
+                         f"{_START}", parameter="scheduler") from None
     (n,) = struct.unpack("<Q", head)
     if not 0 < n <= _HANDSHAKE_MAX:
         raise FleetError(f"scheduler={address}: the server answered, but not as a Dask "
-                         f"scheduler (its first message claims {n} bytes); {_START}")
+                         f"scheduler (its first message claims {n} bytes); {_START}",
+                         parameter="scheduler")
 
 
 def _client(scheduler, workers, processes):
@@ -107,7 +109,7 @@ def _client(scheduler, workers, processes):
             return Client(scheduler, timeout=f"{CONNECT_TIMEOUT:g}s"), None
         except Exception as exc:              # OSError, TimeoutError, a protocol error
             raise FleetError(f"scheduler={scheduler}: cannot connect ({type(exc).__name__}: "
-                             f"{exc}); {_START}") from None
+                             f"{exc}); {_START}", parameter="scheduler") from None
     n = workers or max(1, min(4, os.cpu_count() or 1))
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=processes,
                            dashboard_address=None, silence_logs=logging.ERROR)
@@ -161,25 +163,28 @@ def run_fleet(kind: str, logs: Sequence, *, robot: str | None = None, model=None
         an unreachable scheduler.
     """
     if kind not in KINDS:
-        raise FleetError(f"kind={kind!r}: a fleet runs {' or '.join(KINDS)}")
+        raise FleetError(f"kind={kind!r}: a fleet runs {' or '.join(KINDS)}", parameter="kind")
     logs = [str(p) for p in logs]
     if not logs:
         raise FleetError("no logs: give the fleet's log files")
     if (robot is None) == (model is None):
-        raise FleetError("give exactly one of robot=NAME|URDF and model=model.toml")
+        raise FleetError("give exactly one of robot=NAME|URDF and model=model.toml",
+                         parameter=("robot", "model"))
     if scheduler is not None and workers is not None:
         raise FleetError("give scheduler=ADDRESS (an existing cluster) or workers=N (a local "
-                         "one), not both")
+                         "one), not both", parameter=("scheduler", "workers"))
     if scheduler is not None:
         scheduler = check_scheduler(scheduler)
     check_options(gain, {**options, "drift_k": drift_k})
     _check_source(robot, model)
     if workers is not None and (int(workers) != workers or workers < 0):
-        raise FleetError(f"workers={workers}: a number of workers >= 1 (0: no Dask, serial)")
+        raise FleetError(f"workers={workers}: a number of workers >= 1 (0: no Dask, serial)",
+                         parameter="workers")
     if kind == "detect" and (options.get("nominal_until") is None) == \
             (options.get("nominal") is None):
         raise FleetError("fleet detect: give exactly one of nominal_until=SECONDS (each log "
-                         "is fault-free up to then) and nominal=FILE (a fault-free log)")
+                         "is fault-free up to then) and nominal=FILE (a fault-free log)",
+                         parameter=("nominal_until", "nominal"))
     spec = {"robot": robot, "model": None if model is None else str(model), "gain": gain,
             **{k: (_nominal_spec(v) if k == "nominal" and v is not None else v)
                for k, v in options.items()}}
@@ -240,25 +245,24 @@ def check_options(gain, options) -> None:
     gain (None: diagnose chooses it from each log, detect uses 50), ``margin`` and
     ``drift_k`` finite and > 0, ``t_set``, ``t_reset`` and
     ``nominal_until`` finite and >= 0 (s), a ``nominal`` log an existing file."""
-    import math
+    from fditk._validation import in_range, is_real
 
     values = dict(options, gain=gain)
     for name in _POSITIVE + _NOT_NEGATIVE:
         v = values.get(name)
         if v is None:
             continue
-        ok = not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) \
-            and (v > 0 if name in _POSITIVE else v >= 0)
-        if not ok:
+        if not (is_real(v) and in_range(v, 0, low_open=name in _POSITIVE)):
             what = "> 0" if name in _POSITIVE else ">= 0 s"
             raise FleetError(f"{name}={v!r}: must be a finite number {what}"
-                             + (" (the residual gain K, 1/s)" if name == "gain" else ""))
+                             + (" (the residual gain K, 1/s)" if name == "gain" else ""),
+                             parameter=name)
     nominal = options.get("nominal")
     for n in ([] if nominal is None else [nominal] if isinstance(nominal, (str, Path))
               else nominal):
         if not Path(n).is_file():
             raise FleetError(f"nominal={n}: no such file (a fault-free log for the "
-                             "thresholds)")
+                             "thresholds)", parameter="nominal")
 
 
 def _check_source(robot, model) -> None:
@@ -281,4 +285,4 @@ def check_fleet_out(path):
     if path is not None and not is_stdout(path) and \
             Path(path).suffix.lower() not in (".parquet", ".pq"):
         raise FleetError(f"out={path}: the fleet table is a Parquet file; name it "
-                         "fleet.parquet")
+                         "fleet.parquet", parameter="out")

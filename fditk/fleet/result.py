@@ -59,7 +59,7 @@ class FleetResult:
         return [r for r in self.rows if r["error"]]
 
     def to_dict(self) -> dict:
-        """The fleet JSON (layout of issue 16; strict, no NaN)."""
+        """The fleet JSON (strict, no NaN): a row per log, the drift alarms and tracks."""
         from fditk.io.files import jsonable
 
         return jsonable({"logs": [dict(r) for r in self.rows],

@@ -22,7 +22,7 @@ def _number(name, value, err=SimulationError):
     try:
         return float(value)
     except (TypeError, ValueError):
-        raise err(f"{name}={value!r} is not a number") from None
+        raise err(f"{name}={value!r} is not a number", parameter=name) from None
 
 
 def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
@@ -46,24 +46,26 @@ def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
 
     if controller not in ("pd", "computed_torque"):
         raise SimulationError(f"controller={controller!r}; choose 'pd' or "
-                                 "'computed_torque'")
+                                 "'computed_torque'", parameter="controller")
     if method not in ("trapezoid", "euler"):
-        raise SimulationError(f"method={method!r}; choose 'trapezoid' or 'euler'")
+        raise SimulationError(f"method={method!r}; choose 'trapezoid' or 'euler'",
+                              parameter="method")
     duration, dt = _number("duration", duration), _number("dt", dt)
     if not (np.isfinite(duration) and duration > 0):
         raise SimulationError(f"duration={duration:g} s: the co-simulation needs a finite, "
-                                 "positive duration, e.g. duration=10")
+                                 "positive duration, e.g. duration=10", parameter="duration")
     if not (np.isfinite(dt) and dt > 0):
         raise SimulationError(f"dt={dt:g} s: the sample step must be finite and positive "
-                                 "(e.g. dt=0.001)")
+                                 "(e.g. dt=0.001)", parameter="dt")
     if dt > duration:
         raise SimulationError(f"dt={dt:g} s is longer than duration={duration:g} s: the "
                                  "run would hold one sample; give dt <= duration (typically "
-                                 "dt=0.001)")
+                                 "dt=0.001)", parameter=("dt", "duration"))
     n = int(np.floor(duration / dt + 0.5)) + 1
     if n > MAX_SAMPLES:
         raise SimulationError(f"duration={duration:g} s at dt={dt:g} s makes {n} samples, "
-                                 f"more than {MAX_SAMPLES}; shorten the duration or raise dt")
+                                 f"more than {MAX_SAMPLES}; shorten the duration or raise dt",
+                                 parameter=("duration", "dt"))
     bandwidth = _number("bandwidth", bandwidth)
     if not (np.isfinite(bandwidth) and bandwidth > 0):
         raise SimulationError(f"bandwidth={bandwidth:g} rad/s must be finite and positive")
@@ -74,25 +76,26 @@ def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
             f"dt={dt:g} s is too long for the sampled pd controller (bandwidth={bandwidth:g} "
             f"rad/s): with its command held over a sample the closed loop is unstable for "
             f"bandwidth x dt >= 1 and the plant diverges; give dt < {1.0 / bandwidth:.3g} s "
-            "(typically dt=0.001)")
+            "(typically dt=0.001)", parameter="dt")
     gain = _number("gain", gain)
     if not (np.isfinite(gain) and gain > 0):
         raise SimulationError(f"gain={gain:g} 1/s: the residual gain must be finite and "
-                                 "positive (default 50)")
+                                 "positive (default 50)", parameter="gain")
     if gain * dt >= KDT_LIMIT:
         raise SimulationError(
             f"gain={gain:g} 1/s with dt={dt:g} s: K dt = {gain * dt:.3g} >= 2, where the "
             "residual's discrete recursion diverges (euler) or oscillates (trapezoid); lower "
             f"dt below {KDT_LIMIT / gain:.3g} s, or lower the gain to at most "
-            f"{largest_gain(dt):g} 1/s (a residual filters well below 2 / dt)")
+            f"{largest_gain(dt):g} 1/s (a residual filters well below 2 / dt)",
+            parameter=("gain", "dt"))
     noise_dq = _number("noise_dq", noise_dq)
     if not (np.isfinite(noise_dq) and noise_dq >= 0):
         raise SimulationError(f"noise_dq={noise_dq:g} rad/s: the velocity noise's standard "
-                                 "deviation must be finite and >= 0")
+                                 "deviation must be finite and >= 0", parameter="noise_dq")
     if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or \
             substeps < 1:
         raise SimulationError(f"substeps={substeps!r}: give an integer >= 1 (RK4 steps "
-                                 "per sample)")
+                                 "per sample)", parameter="substeps")
 
 
 def _loop_matrix(h, kp, kd):
@@ -138,7 +141,7 @@ def check_loop_step(dt, kp, kd, controller, bandwidth) -> None:
         f"dt={dt:g} s is too long for the sampled {controller} controller "
         f"(bandwidth={bandwidth:g} rad/s): its command, held over a sample, makes the closed "
         f"loop unstable and the plant diverges; give dt < {hmax:g} s (for the default PD "
-        "loop the limit is bandwidth x dt = 1)")
+        "loop the limit is bandwidth x dt = 1)", parameter="dt")
 
 
 def rk4_stable(z) -> np.ndarray:
@@ -188,7 +191,7 @@ def check_plant_step(plant, dt, substeps) -> None:
         f"stability region for the plant's fastest damped mode (|lambda| = {fast:.4g} 1/s; "
         f"RK4 needs |lambda| h <= 2.78 on the real axis); lower dt below "
         f"{2.78 * substeps / fast:.3g} s or raise substeps to at least "
-        f"{int(np.ceil(dt * fast / 2.78))}")
+        f"{int(np.ceil(dt * fast / 2.78))}", parameter=("dt", "substeps"))
 
 
 def check_robot_matches(plant, robot, joints, fmu) -> None:

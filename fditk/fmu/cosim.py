@@ -38,7 +38,7 @@ def _diverged(tk, joints, q, dq, dt, substeps, faults, cause=None):
         f"the co-simulation diverged at t = {tk:.6g} s: {what}; lower the sample step "
         f"(now dt={dt:g} s) or raise the RK4 steps per sample (now substeps={substeps}), "
         "and check the model and the size of the faults"
-        + (f" (active then: {active})" if active else ""))
+        + (f" (active then: {active})" if active else ""), parameter=("dt", "substeps"))
 
 
 @dataclass
@@ -204,7 +204,8 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
             robot = plant.fditk_model()
             if robot is None:
                 raise FMUError(f"{fmu_path}: not made by fditk, so it holds no robot model; "
-                               "give the robot model it simulates (robot=ROBOT)")
+                               "give the robot model it simulates (robot=ROBOT)",
+                               parameter="robot")
         joints = robot.joint_names
         J = [_ident(j) for j in joints]
         nv = robot.nv
@@ -219,7 +220,7 @@ def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd",
                 raise EffectError(
                     f"fault {f['kind']}@{f['target']}: the window {f['start']:g}-{f['end']:g}"
                     f" s holds no sample time (dt={dt:g} s), so the fault would never act; "
-                    "widen the window to at least one sample step, or lower dt")
+                    "widen the window to at least one sample step, or lower dt", parameter="dt")
         if reference is None:
             q_r, dq_r, ddq_r = fourier_trajectory(robot, t, rng=rng, amplitude=0.4)
         else:

@@ -152,7 +152,7 @@ def check_faults(faults, duration, joints, *, has_force_input, contact_link, lin
                               f"fault targets one of the joints {list(joints)}")
         if f["kind"] in ("collision", "sensor_bias") and not has_force_input:
             raise FMUError(f"{fmu}: has no contact force inputs F_x..F_z for {name}; export "
-                           "it with a contact link (contact_link=...)")
+                           "it with a contact link (contact_link=...)", parameter="contact_link")
         if f["kind"] == "collision":
             if contact_link is not None and f["target"] != contact_link:
                 other = f" (or export the FMU with contact_link={f['target']})" \
@@ -161,7 +161,8 @@ def check_faults(faults, duration, joints, *, has_force_input, contact_link, lin
                     if f["target"] in joints else ""
                 raise EffectError(f"{name}: the FMU takes contact forces on {contact_link!r} "
                                   f"only, not on {f['target']!r}; write "
-                                  f"collision@{contact_link}:...{other}")
+                                  f"collision@{contact_link}:...{other}",
+                                  parameter="contact_link")
             if contact_link is None and f["target"] not in links:
                 raise EffectError(f"{name}: unknown link {f['target']!r}; a collision targets "
                                   f"the FMU's contact link, one of the links {list(links)}")
@@ -169,11 +170,11 @@ def check_faults(faults, duration, joints, *, has_force_input, contact_link, lin
             raise EffectError(f"{name}: the window {f['start']:g}-{f['end']:g} s starts at or "
                               f"after the end of the run (duration={duration:g} s): the "
                               "fault would never act; move it inside the run or lengthen "
-                              "the duration")
+                              "the duration", parameter="duration")
         if f["end"] > duration:
             raise EffectError(f"{name}: the window {f['start']:g}-{f['end']:g} s ends after "
                               f"the run (duration={duration:g} s); end it at or before "
-                              f"{duration:g} s or lengthen the duration")
+                              f"{duration:g} s or lengthen the duration", parameter="duration")
         out.append(f)
     return out
 

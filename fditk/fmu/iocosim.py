@@ -89,7 +89,8 @@ def cosimulate_io(fmu_path, *, duration=10.0, dt=1e-2, rng=0, substeps=10) -> IO
     """
     duration, dt = float(duration), float(dt)
     if not (np.isfinite(duration) and duration > 0 and np.isfinite(dt) and 0 < dt <= duration):
-        raise SimulationError(f"duration={duration:g} s, dt={dt:g} s: give 0 < dt <= duration")
+        raise SimulationError(f"duration={duration:g} s, dt={dt:g} s: give 0 < dt <= duration",
+                              parameter=("duration", "dt"))
     plant = open_plant(fmu_path)
     try:
         pf = plant.fditk_plant_file()

@@ -350,8 +350,8 @@ class CoSimPlant:
     fditk_plant_file = FMUPlant.fditk_plant_file
 
     def set_initial(self, joints, q0, dq0):
-        """Start where the FMU allows: fditk's co-simulation FMUs (and its former
-        pythonfmu slaves) take ``q_``/``dq_`` values at any time."""
+        """Start where the FMU allows: fditk's co-simulation FMUs (and pythonfmu slaves)
+        take ``q_``/``dq_`` values at any time."""
         gen = self.md.generationTool or ""
         if (gen == "fditk" or "PythonFMU" in gen) and self.fditk_model() is not None:
             self.set([f"q_{j}" for j in joints] + [f"dq_{j}" for j in joints],

@@ -23,9 +23,9 @@ _NAMES = {"parquet": "Parquet", "feather": "Feather (Arrow IPC)"}
 
 
 def _check_path(path: Path):
-    from fditk.io.logs import _check_file
+    from fditk.io.table import check_file
 
-    _check_file(path)
+    check_file(path)
 
 
 def _read(path: Path, fmt: str, pick=None):
@@ -115,7 +115,7 @@ def read_arrow_table(path, fmt: str, columns=None):
     import pyarrow as pa
     import pyarrow.compute as pc
 
-    from fditk.io.logs import _Table
+    from fditk.io.table import Table
 
     path = Path(path)
     names = None
@@ -124,10 +124,10 @@ def read_arrow_table(path, fmt: str, columns=None):
         """The columns to read: those selected and, for their check, the integer ones;
         every other one's type checked here."""
         nonlocal names, columns
-        from fditk.io.logs import _check_names
+        from fditk.io.table import check_names
 
         names = [str(n) for n in schema.names]
-        _check_names(path, names)
+        check_names(path, names)
         if callable(columns):
             columns = columns(names)
         kinds, out = {}, []
@@ -174,7 +174,7 @@ def read_arrow_table(path, fmt: str, columns=None):
     if columns is not None:                  # the integer columns read for their check only
         keep = [i for i, h in enumerate(header) if h in columns]
         header, cols = [header[i] for i in keep], [cols[i] for i in keep]
-    return _Table(path, header, cols, fmt, start, names)
+    return Table(path, header, cols, fmt, start, names)
 
 
 #: The largest integer every float64 holds exactly (2^53).
@@ -228,7 +228,7 @@ def write_robot_log(path, log, fmt: str | None = None, *, force=True) -> Path:
     says otherwise.
     """
     from fditk.io.files import atomic_write_with, is_stdout, write_csv
-    from fditk.io.logs import log_format
+    from fditk.io.table import log_format
 
     if fmt is None and is_stdout(path):
         fmt = "csv"

@@ -175,13 +175,13 @@ def read_bag_table(path, topic=None):
         Not a bag; no, or several (without ``topic``), JointState topics (the candidates
         listed); a message without one of the joints or without velocities or efforts.
     """
-    from fditk.io.logs import _Table
+    from fditk.io.table import Table
 
     topic, joints, data, (t, start) = _joint_state_columns(path, topic)
     nj = len(joints)
     header = ["t"] + [f"{k}_{j}" for k in ("q", "dq", "tau") for j in joints]
     cols = [t] + [np.ascontiguousarray(data[:, i]) for i in range(3 * nj)]
-    tab = _Table(Path(path), header, cols, "bag", start)
+    tab = Table(Path(path), header, cols, "bag", start)
     tab.where = lambda k: f"topic {topic}, message {k + 1}"
     return tab
 

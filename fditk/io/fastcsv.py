@@ -17,7 +17,7 @@ from importlib import resources
 
 import numpy as np
 
-__all__ = ["library", "parse_into", "parse_double", "skip_double", "count_lines"]
+__all__ = ["library", "parse_into", "count_lines"]
 
 log = logging.getLogger("fditk")
 
@@ -35,7 +35,7 @@ def library():
         return _LIB
     _TRIED = True
     try:
-        from fditk.codegen.build import _cached_build, compiler
+        from fditk.io.ccache import cached_build, compiler
         from fditk.errors import CodegenError
 
         cc = compiler()
@@ -45,7 +45,7 @@ def library():
         src = resources.files("fditk.io").joinpath("csrc", "fastcsv.c")
         with resources.as_file(src) as path:
             try:
-                so = _cached_build(cc, "fditk_fastcsv_", [path], what="the CSV parser")
+                so = cached_build(cc, "fditk_fastcsv_", [path], what="the CSV parser")
             except CodegenError as exc:
                 log.warning("the fast CSV parser could not be built (%s); CSV logs are "
                             "read with pyarrow", exc)
@@ -107,17 +107,3 @@ def parse_into(buf: np.ndarray, dests, maxrows: int):
     n = lib.fditk_parse_csv(buf.ctypes.data, buf.size, ncol, base, stride, maxrows, bad)
     return int(n) if n >= 0 else (int(bad[0]), int(bad[1]))
 
-
-def parse_double(text) -> float | None:
-    """One field as the parser converts it (None when it does not take it)."""
-    b = text.encode("ascii") if isinstance(text, str) else bytes(text)
-    out = ctypes.c_double()
-    return out.value if library().fditk_parse_double(b, len(b), ctypes.byref(out)) == 0 \
-        else None
-
-
-def skip_double(text) -> bool:
-    """Whether the parser takes one field of a column it does not keep (it must take
-    exactly the fields :func:`parse_double` takes)."""
-    b = text.encode("ascii") if isinstance(text, str) else bytes(text)
-    return library().fditk_skip_double(b, len(b)) == 0

@@ -142,7 +142,7 @@ def plan_outputs(outputs: dict, inputs=(), *, force=False, folders=(),
             if is_folder and path.is_dir() and src.exists() and _inside(src, path):
                 raise OutputExistsError(f"{name} {path}: the folder holds an input file of this "
                                         f"command ({src}), which the report could replace; "
-                                        "choose another folder")
+                                        "choose another folder", parameter="force")
         for other, opath in planned.items():
             if str(opath) != "-" and _same_file(path, opath):
                 raise OutputExistsError(f"{name} {path} and {other} {opath} name the same "
@@ -164,7 +164,7 @@ def plan_outputs(outputs: dict, inputs=(), *, force=False, folders=(),
                                         "regular files: choose another path")
             if not force:
                 raise OutputExistsError(f"{name} {path} exists; pass {force_hint} to replace "
-                                        "it or choose another path")
+                                        "it or choose another path", parameter="force")
         _check_writable(name, path if is_folder else path.parent)
         planned[name] = path
     return planned
@@ -234,7 +234,7 @@ def atomic_write_with(path, fill, *, force=True, mode=None, journal=True) -> Pat
     path = OutputTransaction.where(final) if journal else final
     if path.exists() and not force:
         raise OutputExistsError(f"{path} exists; pass force=True to replace it or choose another "
-                              "path")
+                              "path", parameter="force")
     if journal:
         OutputTransaction.will_write(path)
     try:

@@ -22,28 +22,12 @@ from pathlib import Path
 import numpy as np
 
 from fditk.errors import LogFormatError
+from fditk.io.table import LOG_SUFFIXES, Table, check_file, check_names, log_format
 
 log = logging.getLogger("fditk")
 
 __all__ = ["LogFormatError", "RobotLog", "read_table", "read_timed_table", "read_robot_log",
            "log_joints", "check_robot_time", "log_format", "LOG_SUFFIXES"]
-
-#: File suffixes of the log formats other than CSV (``log_format`` of each).
-LOG_SUFFIXES = {".parquet": "parquet", ".pq": "parquet", ".feather": "feather",
-                ".arrow": "feather", ".bag": "bag", ".db3": "bag", ".mcap": "bag"}
-
-
-def log_format(path) -> str:
-    """The format of a log by its name: ``"csv"``, ``"parquet"``, ``"feather"`` or ``"bag"``.
-
-    A folder with a ``metadata.yaml`` is a ROS 2 bag; any suffix not in
-    :data:`LOG_SUFFIXES` (``.csv``, ``.csv.gz``, ``.txt`` ...) is read as CSV.
-    """
-    path = Path(path)
-    if path.is_dir() and (path / "metadata.yaml").is_file():
-        return "bag"
-    return LOG_SUFFIXES.get(path.suffix.lower(), "csv")
-
 
 
 @dataclass
@@ -111,24 +95,13 @@ class RobotLog:
 _HEADER_HINT = "expected a CSV header (t, q_<joint>, dq_<joint>, tau_<joint>)"
 
 
-def _check_file(path: Path):
-    """A log must be an existing regular file (LogFormatError otherwise)."""
-    if path.is_dir():
-        raise LogFormatError(f"{path}: is a directory, not a log file; name a CSV file in it")
-    if not path.exists():
-        raise LogFormatError(f"{path}: no such file")
-    if not path.is_file():
-        raise LogFormatError(f"{path}: is not a regular file (a FIFO or a device?); fditk reads "
-                             "logs from regular files")
-
-
 def _probe_text(path: Path) -> bool:
     """Check that a log is text: plain or gzip-compressed (by content), UTF-8 with or
     without a BOM; returns whether it is gzip-compressed.
 
     Raises LogFormatError for a missing file, a directory, an empty or a binary file.
     """
-    _check_file(path)
+    check_file(path)
     with open(path, "rb") as fh:
         head = fh.read(4096)
     if not head:
@@ -185,97 +158,8 @@ def _parse_header(path, line):
     return header
 
 
-def _check_names(path, header):
-    """Column names: none empty, none twice."""
-    if "" in header:
-        raise LogFormatError(f"{path}: empty column name in the header (column "
-                             f"{[i + 1 for i, h in enumerate(header) if not h]})")
-    from collections import Counter
-
-    dup = sorted(h for h, k in Counter(header).items() if k > 1)
-    if dup:
-        raise LogFormatError(f"{path}: duplicate column(s) {dup} in the header")
-
-
-@dataclass
-class _Table:
-    """The numbers of a log in any format: names and one ``(n,)`` float array per column."""
-
-    path: Path
-    header: list
-    columns: list
-    fmt: str = "csv"
-    start_time: float | None = None
-    #: every column name of the file, in file order (``header``: those read), or None
-    names: list | None = None
-
-    def __post_init__(self):
-        if self.names is None:
-            self.names = list(self.header)
-
-    def where(self, k) -> str:
-        """How messages name data row ``k`` (0-based): a CSV's file line, else the row."""
-        return f"line {k + 2}" if self.fmt == "csv" else f"row {k + 1}"
-
-    def column(self, i) -> np.ndarray:
-        """Column ``i`` as a float array (a pyarrow column is copied out of its chunks)."""
-        c = self.columns[i]
-        if isinstance(c, np.ndarray):
-            return c
-        return np.concatenate([ch.to_numpy(zero_copy_only=False) for ch in c.chunks]) \
-            if c.num_chunks else np.empty(0)
-
-    def pieces(self, i) -> list:
-        """Column ``i`` as ``[(first row, (k,) array), ...]`` (Arrow chunks without a copy)."""
-        c = self.columns[i]
-        if isinstance(c, np.ndarray):
-            return [(0, c)]
-        out, k = [], 0
-        for ch in c.chunks:
-            out.append((k, ch.to_numpy(zero_copy_only=False)))
-            k += len(ch)
-        return out
-
-    def fill_rows(self, out, idx, block=1 << 14):
-        """Columns ``idx`` into the columns of ``out`` (``(n, len(idx))``, C order), a block
-        of rows at a time: each block of ``out`` is written whole while it is in cache,
-        instead of every column sweeping the whole array."""
-        cols = [self.pieces(i) for i in idx]
-        n = out.shape[0]
-        for a in range(0, n, block):
-            b = min(a + block, n)
-            for c, pieces in enumerate(cols):
-                for s, arr in pieces:
-                    e = s + arr.shape[0]
-                    if e <= a:
-                        continue
-                    if s >= b:
-                        break
-                    lo, hi = max(a, s), min(b, e)
-                    out[lo:hi, c] = arr[lo - s:hi - s]
-
-    def release(self, i):
-        """Drop column ``i`` (its memory goes once copied where it is needed)."""
-        self.columns[i] = None
-
-    def all_finite(self, i) -> bool:
-        """Whether column ``i`` holds no NaN or infinity: one pass, its sum (a NaN or an
-        infinity never leaves a sum finite), and only when that is not finite (a NaN, an
-        infinity, or finite values whose sum overflows) the value-by-value check."""
-        with np.errstate(over="ignore", invalid="ignore"):
-            for _, arr in self.pieces(i):
-                if not np.isfinite(np.add.reduce(arr)) and not np.isfinite(arr).all():
-                    return False
-        return True
-
-    def array(self) -> np.ndarray:
-        if not self.columns:
-            return np.empty((0, len(self.header)))
-        return np.column_stack([self.column(i) for i in range(len(self.header))])
-
-
-def _load(path, topic=None, *, use_c=True, columns=None) -> _Table:
-    """Read any log format into a :class:`_Table` (names checked, every value finite).
+def _load(path, topic=None, *, use_c=True, columns=None) -> Table:
+    """Read any log format into a :class:`Table` (names checked, every value finite).
 
     ``columns``: the names to read (a set, or a function of the file's column names giving
     one; None: every column).  The others are not decoded (a Parquet or Feather file's,
@@ -297,7 +181,7 @@ def _load(path, topic=None, *, use_c=True, columns=None) -> _Table:
         tab = read_arrow_table(path, fmt, columns)
     else:
         return _read_csv(path, use_c, columns)
-    _check_names(path, tab.names)
+    check_names(path, tab.names)
     for i, name in enumerate(tab.header):
         if not tab.all_finite(i):
             col = tab.column(i)
@@ -307,7 +191,7 @@ def _load(path, topic=None, *, use_c=True, columns=None) -> _Table:
     return tab
 
 
-def _read_csv(path: Path, use_c=True, columns=None) -> _Table:
+def _read_csv(path: Path, use_c=True, columns=None) -> Table:
     """A CSV log: the C parser (:mod:`fditk.io.fastcsv`), else pyarrow's reader, and for
     any file neither takes as it is, the careful reader that names the first bad line and
     column.  ``columns`` (a set of names or a function giving it, None: all): the columns
@@ -315,7 +199,7 @@ def _read_csv(path: Path, use_c=True, columns=None) -> _Table:
     converting it)."""
     gz = _probe_text(path)
     header = _parse_header(path, _read_text(path, first_line=True))
-    _check_names(path, header)
+    check_names(path, header)
     if callable(columns):
         columns = columns(list(header))
     cols = None
@@ -334,7 +218,7 @@ def _read_csv(path: Path, use_c=True, columns=None) -> _Table:
         header, data = _read_csv_careful(path)
         cols = [data[:, i] for i in range(data.shape[1])]
     keep = [i for i, h in enumerate(header) if columns is None or h in columns]
-    return _Table(path, [header[i] for i in keep], [cols[i] for i in keep], "csv",
+    return Table(path, [header[i] for i in keep], [cols[i] for i in keep], "csv",
                   names=list(header))
 
 
@@ -479,7 +363,7 @@ def _read_robot_csv_c(path, joints, keep=None):
         return None
     gz = _probe_text(path)
     header = _parse_header(path, _read_text(path, first_line=True))
-    _check_names(path, header)
+    check_names(path, header)
     if "t" not in header:
         return None
     found = [h[2:] for h in header if h.startswith("q_")]
@@ -534,7 +418,7 @@ def _read_csv_fast(path, header, gz):
         return None
     cols = [table.column(i) for i in range(len(header))]
     del table
-    tab = _Table(path, header, cols, "csv")
+    tab = Table(path, header, cols, "csv")
     if not all(tab.all_finite(i) for i in range(len(header))):
         return None                          # the careful reader names the line
     return cols
@@ -565,7 +449,7 @@ def _read_csv_careful(path) -> tuple[list, np.ndarray]:
     if not lines:
         raise LogFormatError(f"{path}: empty file; {_HEADER_HINT}")
     header = _parse_header(path, lines[0])
-    _check_names(path, header)
+    check_names(path, header)
     data = None
     body = lines[1:]
     try:
@@ -768,7 +652,8 @@ def read_robot_log(path, joints=None, *, topic=None, extra=True, columns=None,
                 "map them with columns='position_*=q_*,...'")
         raise LogFormatError(f"{path}: no joint columns; expected q_<joint>, dq_<joint>, "
                              f"tau_<joint> for each joint (the columns are {header[:12]}"
-                             f"{' ...' if len(header) > 12 else ''}){hint}")
+                             f"{' ...' if len(header) > 12 else ''}){hint}",
+                             parameter="columns")
     cols, derived = {}, []
     for kind in ("q", "dq", "tau"):
         idx = []
@@ -783,7 +668,8 @@ def read_robot_log(path, joints=None, *, topic=None, extra=True, columns=None,
                         "with velocity_from_position=True" if kind == "dq" else "")
                 raise LogFormatError(f"{path}: column {name!r} is missing (joint {j!r} needs "
                                      f"q_{j}, dq_{j} and tau_{j}); rename the log's columns "
-                                     f"with columns='SOURCE=TARGET,...'{hint}")
+                                     f"with columns='SOURCE=TARGET,...'{hint}",
+                                     parameter=("columns", "velocity_from_position"))
             idx.append(header.index(name))
         out = np.empty((t.shape[0], len(idx)))
         have = [c for c, i in enumerate(idx) if i is not None]

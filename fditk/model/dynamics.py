@@ -23,18 +23,6 @@ from fditk.model.robots import Robot
 __all__ = ["SymbolicDynamics"]
 
 
-def _skew(a):
-    return ca.vertcat(ca.horzcat(0, -a[2], a[1]),
-                      ca.horzcat(a[2], 0, -a[0]),
-                      ca.horzcat(-a[1], a[0], 0))
-
-
-def _rodrigues(axis, c, s):
-    """Rotation matrix about a unit axis from cos and sin of the angle."""
-    K = ca.DM(_skew_np(axis))
-    return ca.DM.eye(3) + s * K + (1 - c) * (K @ K)
-
-
 def _skew_np(a):
     return np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]], dtype=float)
 

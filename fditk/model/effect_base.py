@@ -46,9 +46,6 @@ class Domain:
         Why values below ``low`` are wrong (``{k}`` is replaced by the parameter name).
     why_high : str
         Why values above ``high`` are implausible.
-    fit : bool
-        Kept for old effect classes; the diagnosis now refuses every estimate outside
-        any parameter's domain (an effect cannot be constructed outside it).
     band : (float, float), optional
         The plausible band a diagnosis may estimate the parameter in (narrower than the
         domain: an actuator gain of 0.02 is a valid model, but a diagnosis that needs it
@@ -64,7 +61,6 @@ class Domain:
     low_open: bool = False
     why: str = ""
     why_high: str = ""
-    fit: bool = False
     band: tuple | None = None
     why_band: str = ""
 

@@ -73,7 +73,7 @@ class ViscousFriction(Effect):
 
     name = "viscous_friction"
     title = "viscous friction"
-    parameters = {"fv": Param("N m s/rad", Domain(0.0, why=_FRICTION, fit=True), null=0.0)}
+    parameters = {"fv": Param("N m s/rad", Domain(0.0, why=_FRICTION), null=0.0)}
     main_parameter = "fv"
     linear_names = ("fv",)
     priority = 1
@@ -98,7 +98,7 @@ class CoulombFriction(Effect):
 
     name = "coulomb_friction"
     title = "Coulomb friction"
-    parameters = {"fc": Param("N m", Domain(0.0, why=_FRICTION, fit=True), null=0.0),
+    parameters = {"fc": Param("N m", Domain(0.0, why=_FRICTION), null=0.0),
                   "v_scale": _VSCALE}
     main_parameter = "fc"
     linear_names = ("fc",)
@@ -128,8 +128,8 @@ class StribeckFriction(Effect):
 
     name = "stribeck_friction"
     title = "Stribeck friction"
-    parameters = {"fc": Param("N m", Domain(0.0, why=_FRICTION, fit=True), null=0.0),
-                  "fs": Param("N m", Domain(0.0, why=_FRICTION, fit=True)),
+    parameters = {"fc": Param("N m", Domain(0.0, why=_FRICTION), null=0.0),
+                  "fs": Param("N m", Domain(0.0, why=_FRICTION)),
                   "vs": Param("rad/s", Domain(0.0, low_open=True), null=0.1),
                   "v_scale": Param("rad/s", Domain(0.0, low_open=True), default=V_SCALE,
                                    reported=False)}

@@ -403,7 +403,7 @@ def lock_missing(robot: Robot, present, *, where="log") -> Robot:
             f"(expected q_<joint> for joints {robot.joint_names}); if the log names its "
             "columns otherwise (position_*, q1..q6, time), rename them with "
             "columns='time=t,position_*=q_*,velocity_*=dq_*,effort_*=tau_*' (matching "
-            "the log's names to the robot's joints)")
+            "the log's names to the robot's joints)", parameter="columns")
     warnings.warn(f"the {where} has no columns for joints {missing} of robot {robot.name!r}; "
                   "they are locked at their neutral value", stacklevel=2)
     ids = [robot.model.getJointId(j) for j in missing]

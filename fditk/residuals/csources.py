@@ -105,16 +105,17 @@ def write_residual_sources(robot, folder, gain: float = 50.0, method: str = "tra
     from fditk.codegen.build import generate_sources
     from fditk.residuals._inputs import as_gain
     from fditk.residuals.momentum import MomentumResidual
-    from fditk.residuals.recursion import theta_of
+    from fditk.residuals.recursion import theta_of, update_function
 
     theta_of(method)
     as_gain(gain, 1)
     out = Path(folder)
     if out.exists() and (not out.is_dir() or any(out.iterdir())) and not force:
         raise OutputExistsError(f"{out} exists and is not empty; pass force=True to write "
-                                "into it or choose another folder")
+                                "into it or choose another folder", parameter="force")
     gen = MomentumResidual(robot, gain, method=method, backend="casadi")
-    srcs = generate_sources([gen.ingredients, gen.step_function], gen.prefix, robot.nv, out)
+    srcs = generate_sources([gen.ingredients, gen.step_function], gen.prefix, robot.nv, out,
+                            update=update_function(1))
     example = write_text(out / "example.c", _EXAMPLE_C.format(
         nv=robot.nv, gain=float(gain), robot=robot.name, method=method,
         code="FDITK_TRAPEZOID" if method == "trapezoid" else "FDITK_EULER"))

@@ -46,7 +46,7 @@ from fditk.residuals._inputs import (
     overflow_error,
 )
 from fditk.residuals.online import OnlineResidual
-from fditk.residuals.recursion import METHODS, scan, step_function, theta_of
+from fditk.residuals.recursion import METHODS, scan, step_function, theta_of, update_function
 from fditk.residuals.result import ResidualResult
 
 __all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult"]
@@ -170,7 +170,8 @@ class MomentumResidual:
 
     # ------------------------------------------------------------- building
     def _load_c(self):
-        so = build_library([self.ingredients, self.step_function], self.prefix, self.nv)
+        so = build_library([self.ingredients, self.step_function], self.prefix, self.nv,
+                           update=update_function(1))
         lib = ctypes.CDLL(str(so))
         dp = ctypes.POINTER(ctypes.c_double)
         vp = ctypes.c_void_p

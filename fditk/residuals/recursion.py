@@ -183,7 +183,7 @@ def scan(t, p, a, K, method: str = "trapezoid", s0=None, h=None) -> np.ndarray:
     if h is None:
         if theta:
             raise ResidualInputError("method='trapezoid' needs h (the drift at zero torque); "
-                                     "pass h or method='euler'")
+                                     "pass h or method='euler'", parameter="method")
         h = np.zeros_like(p)
     K = np.broadcast_to(np.asarray(K, float), (nv,))
     r = np.zeros((n, nv))
