@@ -113,7 +113,7 @@ def main():
     import fditk.codegen.build as build
 
     compiling = [0.0]
-    plain = build._cached_build
+    plain = build.cached_build
 
     def timed(*args, **kw):
         t = time.perf_counter()
@@ -121,7 +121,7 @@ def main():
             return plain(*args, **kw)
         finally:
             compiling[0] += time.perf_counter() - t
-    build._cached_build = timed
+    build.cached_build = timed
     spec = {"robot": "planar_2r", "model": None, "gain": 50.0}
     t0 = time.perf_counter()
     row = diagnose_task(paths[0], spec)
@@ -132,7 +132,7 @@ def main():
     res = run_fleet("diagnose", paths[1:], robot="planar_2r", workers=0)
     serial = (time.perf_counter() - t0) * a.logs / (a.logs - 1)
     assert not res.failed, res.failed
-    build._cached_build = plain
+    build.cached_build = plain
     per_log_libs = (_libraries(cache) - n_lib) / (a.logs - 1)
     per_log_compile = compiling[0] / (a.logs - 1)
     c = serial / a.logs
