@@ -222,7 +222,7 @@ def _load_model_or_robot(args, log_path):
         try:
             added.append(parse_effect_spec(spec, robot))
         except EffectError as exc:
-            raise EffectError(f"--add: {exc}") from None
+            raise EffectError(f"--add: {exc}", parameter=exc.parameters) from None
     if added:
         robot = robot.with_effects(*added)
     return robot, source

@@ -45,7 +45,8 @@ def cmd_excite(args):
         try:
             effects, confounded = effects_from_diagnosis(data, robot)
         except ExcitationError as exc:
-            raise ExcitationError(f"--from {args.diagnosis}: {exc}") from None
+            raise ExcitationError(f"--from {args.diagnosis}: {exc}",
+                                  parameter=exc.parameters) from None
     else:
         effects = args.effects
     with tqdm(total=args.max_iter, desc="excite (ipopt)", disable=None, leave=False) as bar:

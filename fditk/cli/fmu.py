@@ -74,7 +74,7 @@ def cmd_cosim(args):
                          noise_dq=args.noise_dq, method=args.method,
                          substeps=args.substeps)
     except EffectError as exc:
-        raise EffectError(f"--fault: {exc}") from None
+        raise EffectError(f"--fault: {exc}", parameter=exc.parameters) from None
     if args.out:
         write_csv(args.out, res.columns(), force=args.force)
     print(res.summary())

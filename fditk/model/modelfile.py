@@ -21,12 +21,12 @@ A relative URDF path is relative to the model file's folder.
 """
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
 import numpy as np
 
+from fditk._validation import in_range, is_real
 from fditk.errors import ModelFileError
 from fditk.io.files import check_output_path, write_text
 from fditk.model.effects import EFFECTS, EffectError, make_effect
@@ -109,12 +109,11 @@ def load_model(path) -> Robot:
     try:
         robot = load_robot(src, lock=list(rob.get("lock", [])))
     except RobotModelError as exc:
-        raise ModelFileError(f"{path}: [robot] {exc}") from None
+        raise ModelFileError(f"{path}: [robot] {exc}", parameter=exc.parameters) from None
     diag = data.get("diagnosis", {})
     gain = diag.get("gain") if isinstance(diag, dict) else None
-    if diag and (not isinstance(diag, dict) or set(diag) - {"gain"} or not (
-            isinstance(gain, (int, float)) and not isinstance(gain, bool)
-            and math.isfinite(gain) and gain > 0)):
+    if diag and (not isinstance(diag, dict) or set(diag) - {"gain"}
+                 or not (is_real(gain) and in_range(gain, 0, low_open=True))):
         raise ModelFileError(f"{path}: [diagnosis] may hold only gain = <a positive number, "
                              f"1/s> (the residual gain of the diagnosis that wrote it); got "
                              f"{diag!r}")
@@ -134,9 +133,8 @@ def load_model(path) -> Robot:
             raise ModelFileError(f"{where} ({name}): robot {robot.name!r} has no active joint "
                                  f"{joint!r}; its joints are {robot.joint_names}")
         for k, v in entry.items():
-            ok = isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-            ok = ok or (isinstance(v, list) and all(isinstance(x, (int, float)) and
-                                                    not isinstance(x, bool) for x in v))
+            ok = (is_real(v) and in_range(v)) or \
+                (isinstance(v, list) and all(is_real(x) for x in v))
             if not ok:
                 raise ModelFileError(f"{where} ({name}): parameter {k} = {v!r} must be a "
                                      "finite number (or a list of numbers)")
@@ -289,7 +287,8 @@ def parse_effect_spec(spec: str, robot: Robot):
             vals.update(extra)
             effect = cls(joint, **vals) if cls.per_joint else cls(**vals)
     except (EffectError, TypeError) as exc:
-        raise EffectError(f"effect spec {spec!r}: {exc}") from None
+        raise EffectError(f"effect spec {spec!r}: {exc}",
+                          parameter=getattr(exc, "parameters", ())) from None
     bad = effect.problems()
     if bad:
         raise EffectError(f"effect spec {spec!r}: " + "; ".join(bad))
