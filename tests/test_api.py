@@ -239,3 +239,13 @@ def test_the_layering_checks_can_fail():
     assert _cycles({"fditk.io.logs": logs, "fditk.io.arrow": arrow}) == \
         [["fditk.io.arrow", "fditk.io.logs"]]
     assert _cycles({"fditk.io.logs": set(), "fditk.io.arrow": arrow}) == []
+
+
+def test_the_robust_spread_is_defined_once():
+    """``1.4826 * MAD`` is :func:`fditk._validation.robust_sd`; no other module writes the
+    constant again (a number, not the docstrings that explain it)."""
+    again = sorted(f"{name}:{node.lineno}" for name, path in _module_files().items()
+                   if name != "fditk._validation"
+                   for node in ast.walk(ast.parse(path.read_text()))
+                   if isinstance(node, ast.Constant) and node.value == 1.4826)
+    assert not again, f"1.4826 written again at {again}; use fditk._validation.robust_sd"
