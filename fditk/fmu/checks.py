@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from fditk._validation import in_range, is_real
 from fditk.errors import RobotModelError, SimulationError
 from fditk.fmu.export import _ident
 
@@ -51,10 +52,10 @@ def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
         raise SimulationError(f"method={method!r}; choose 'trapezoid' or 'euler'",
                               parameter="method")
     duration, dt = _number("duration", duration), _number("dt", dt)
-    if not (np.isfinite(duration) and duration > 0):
+    if not in_range(duration, 0, low_open=True):
         raise SimulationError(f"duration={duration:g} s: the co-simulation needs a finite, "
                                  "positive duration, e.g. duration=10", parameter="duration")
-    if not (np.isfinite(dt) and dt > 0):
+    if not in_range(dt, 0, low_open=True):
         raise SimulationError(f"dt={dt:g} s: the sample step must be finite and positive "
                                  "(e.g. dt=0.001)", parameter="dt")
     if dt > duration:
@@ -67,8 +68,9 @@ def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
                                  f"more than {MAX_SAMPLES}; shorten the duration or raise dt",
                                  parameter=("duration", "dt"))
     bandwidth = _number("bandwidth", bandwidth)
-    if not (np.isfinite(bandwidth) and bandwidth > 0):
-        raise SimulationError(f"bandwidth={bandwidth:g} rad/s must be finite and positive")
+    if not in_range(bandwidth, 0, low_open=True):
+        raise SimulationError(f"bandwidth={bandwidth:g} rad/s must be finite and positive",
+                              parameter="bandwidth")
     if controller == "pd" and bandwidth * dt >= 1.0:
         # the PD loop over the smallest effective inertia is q'' = -w² q - 2 w dq, held over
         # a sample: stable exactly while w dt < 1 (check_loop_step)
@@ -78,7 +80,7 @@ def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
             f"bandwidth x dt >= 1 and the plant diverges; give dt < {1.0 / bandwidth:.3g} s "
             "(typically dt=0.001)", parameter="dt")
     gain = _number("gain", gain)
-    if not (np.isfinite(gain) and gain > 0):
+    if not in_range(gain, 0, low_open=True):
         raise SimulationError(f"gain={gain:g} 1/s: the residual gain must be finite and "
                                  "positive (default 50)", parameter="gain")
     if gain * dt >= KDT_LIMIT:
@@ -89,11 +91,10 @@ def check_run(duration, dt, gain, *, bandwidth=20.0, noise_dq=0.0, substeps=2,
             f"{largest_gain(dt):g} 1/s (a residual filters well below 2 / dt)",
             parameter=("gain", "dt"))
     noise_dq = _number("noise_dq", noise_dq)
-    if not (np.isfinite(noise_dq) and noise_dq >= 0):
+    if not in_range(noise_dq, 0):
         raise SimulationError(f"noise_dq={noise_dq:g} rad/s: the velocity noise's standard "
                                  "deviation must be finite and >= 0", parameter="noise_dq")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or \
-            substeps < 1:
+    if not (is_real(substeps) and isinstance(substeps, (int, np.integer))) or substeps < 1:
         raise SimulationError(f"substeps={substeps!r}: give an integer >= 1 (RK4 steps "
                                  "per sample)", parameter="substeps")
 
