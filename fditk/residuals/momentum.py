@@ -48,7 +48,7 @@ from fditk.residuals._inputs import (
     overflow_error,
 )
 from fditk.residuals.online import OnlineResidual
-from fditk.residuals.recursion import METHODS, scan, step_function, theta_of
+from fditk.residuals.recursion import METHODS, scan, step_function, theta_of, update_function
 from fditk.residuals.result import ResidualResult
 
 __all__ = ["MomentumResidual", "OnlineResidual", "ResidualResult"]
@@ -216,7 +216,8 @@ class MomentumResidual:
         if known is not None and known[0] is self.step_function and _same_file(*known[1:3]):
             self._so, self._lib = known[1], known[3]
             return
-        so = build_library([self.ingredients, self.step_function], self.prefix, self.nv)
+        so = build_library([self.ingredients, self.step_function], self.prefix, self.nv,
+                           update=update_function(1))
         lib = ctypes.CDLL(str(so))
         dp = ctypes.POINTER(ctypes.c_double)
         vp = ctypes.c_void_p
