@@ -12,6 +12,20 @@ The rooms (a log travels io -> model -> residuals -> diagnosis / fdi / bank -> r
 * :mod:`fditk.bank`: the learned RBF observer bank of the soft-trunk paper;
 * :mod:`fditk.fmu`: FMU export and co-simulation.
 
+Results: every computation returns one result object, complete when it is returned
+(nothing sets its attributes afterwards), and every public result class
+(:class:`fditk.result.Result`: ``DetectionResult``, ``DiagnosisResult``, ``ResidualResult``,
+``IsolationResult``, ...) answers the same four calls, so a user learns them once:
+
+* ``to_dict()``: JSON-ready plain values (``json.dumps(d, allow_nan=False)`` works; an
+  undefined number is ``None``), the JSON the command line writes;
+* ``summary()``: the text the command line prints;
+* ``plot(ax=None)``: draws on ``ax`` (one Axes, or one per joint or mode; default a new
+  figure) and returns the list of matplotlib artists it drew;
+* ``report(folder, *, force=False)``: PNG figures and one self-contained HTML page in
+  ``folder``, whose path it returns; a folder that holds files is written into only with
+  ``force=True``, else :class:`OutputExistsError`.
+
 Quick start::
 
     import fditk

@@ -463,7 +463,8 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
     assert "validation on" in res.summary() and "viscous_friction@joint2" in res.summary()
     fig, ax = plt.subplots()
     bars = res.plot(ax)
-    assert len(bars) == 2 and len(bars[0]) == 2
+    np.testing.assert_allclose([b.get_height() for b in bars],
+                               [*res.rms_before, *res.rms_after])
     plt.close(fig)
     # the residual figure shades where the model fails most: the joint the summary names
     # (largest residual RMS, computed here from the residual), around its largest |r|, and
@@ -502,11 +503,13 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
     assert (tmp_path / "rep" / "model.toml").read_text() == res.model_text
     assert f"shaded: where the model fails most, |r| &gt;= {worst['level']:.3g} N m" in \
         path.read_text()
-    assert res.to_dict()["report"] == str(path)
-    save_model_of(res, tmp_path / "m.toml")
+    assert path == tmp_path / "rep" / "report.html"
+    before = res.to_dict()
+    assert save_model_of(res, tmp_path / "m.toml") == tmp_path / "m.toml"
+    assert (tmp_path / "m.toml").read_text() == res.model_text
     with pytest.raises(FileExistsError, match="force=True"):
         save_model_of(res, tmp_path / "m.toml")
-    assert res.to_dict()["model_file"] == str(tmp_path / "m.toml")
+    assert res.to_dict() == before               # writing files leaves the result as it was
 
 
 # the real Panda (Gaz et al. 2019): its one fit is tested in test_diagnosis_physical.py

@@ -127,7 +127,7 @@ def isolate_log(bank, log):
         ratio = sig / bank.thresholds_[None, :]
     iso = bank.decide(below, ratio)
     iso[~valid] = -1
-    res = IsolationResult(np.asarray(log.t, float), names, sig, bank.thresholds_.copy(),
-                          below, iso, decision_changes(log.t, iso, valid, names), log.path)
-    res.rule = lambda rows: bank.decide(rows, ratio[-1:] if len(rows) == 1 else None)
-    return res
+    return IsolationResult(np.asarray(log.t, float), names, sig, bank.thresholds_.copy(),
+                           below, iso, decision_changes(log.t, iso, valid, names), log.path,
+                           rule=lambda rows: bank.decide(rows, ratio[-1:] if len(rows) == 1
+                                                         else None))

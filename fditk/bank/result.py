@@ -4,16 +4,19 @@ from __future__ import annotations
 
 import warnings
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from fditk.bank.decision import final_stretch_start
+from fditk.errors import BankError
+from fditk.result import Result, report_folder, stacked_axes
 
 __all__ = ["IsolationResult", "fi_statistics"]
 
 
 @dataclass
-class IsolationResult:
+class IsolationResult(Result):
     """The bank's verdict on one log.
 
     Attributes
@@ -78,12 +81,15 @@ class IsolationResult:
     def to_dict(self) -> dict:
         """The JSON of ``fditk bank isolate``: modes, thresholds, decisions, the
         isolated mode and since when [s], the log."""
+        from fditk.io.files import jsonable
+
         mode, t0 = self.isolated_mode()
-        return {"modes": list(self.modes),
-                "thresholds": {m: float(r) for m, r in zip(self.modes, self.thresholds)},
-                "decisions": [dict(d) for d in self.decisions],
-                "isolated": {"mode": mode, "since": t0},
-                "log": self.path}
+        return jsonable({"modes": list(self.modes),
+                         "thresholds": {m: float(r) for m, r in zip(self.modes,
+                                                                    self.thresholds)},
+                         "decisions": [dict(d) for d in self.decisions],
+                         "isolated": {"mode": mode, "since": t0},
+                         "log": self.path})
 
     def to_json(self) -> dict:
         """Deprecated name of :meth:`to_dict`."""
@@ -105,13 +111,13 @@ class IsolationResult:
             lines.append(f"isolated: {mode} (from {t0:.3f} s to the end of the log)")
         return "\n".join(lines)
 
-    def plot(self, axes=None, t_fault=None, true_mode=None):
+    def plot(self, ax=None, t_fault=None, true_mode=None) -> list:
         """The FI signals with their thresholds, one panel per mode (the paper's Fig. 5).
 
         Parameters
         ----------
-        axes : sequence of K matplotlib Axes, optional
-            Default: a new figure.
+        ax : sequence of K matplotlib Axes, optional
+            One per mode; default: a new figure with K stacked axes.
         t_fault : float, s, optional
             Fault onset, drawn as a dotted line.
         true_mode : str, optional
@@ -122,11 +128,10 @@ class IsolationResult:
         list of matplotlib artists
         """
         K = len(self.modes)
-        if axes is None:
-            import matplotlib.pyplot as plt
-
-            fig, axes = plt.subplots(K, 1, figsize=(8, 1.6 * K + 0.6), sharex=True)
-        axes = np.atleast_1d(axes)
+        axes = stacked_axes(ax, K, height=1.6)
+        if len(axes) != K:
+            raise BankError(f"ax must be {K} Axes (one per mode: {self.modes}), got "
+                            f"{len(axes)}")
         mode, t0 = self.isolated_mode()
         artists = []
         for k, ax in enumerate(axes):
@@ -148,6 +153,37 @@ class IsolationResult:
         axes[0].set_title(title)
         axes[-1].set_xlabel("t [s]")
         return artists
+
+    def report(self, folder, *, force: bool = False, title: str | None = None,
+               description: str | None = None) -> Path:
+        """Write ``fi_signals.png`` and ``report.html`` into ``folder``
+        (:func:`~fditk.bank.report.isolation_report`).
+
+        Parameters
+        ----------
+        folder : path
+            Created if needed; a non-empty folder only with ``force``.
+        force : bool
+            Write into a folder that already holds files (replacing fditk's).
+        title : str, optional
+            Default ``"Fault isolation: <log file name>"``.
+        description : str, optional
+            A paragraph above the figure (e.g. from :meth:`ObserverBank.describe`).
+
+        Returns
+        -------
+        Path
+            The HTML page.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.bank.report import isolation_report
+
+        return isolation_report(self, report_folder(folder, force), title=title,
+                                description=description)
 
 
 def fi_statistics(results, true_mode, t_fault) -> dict:

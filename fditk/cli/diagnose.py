@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from pathlib import Path
 
 from fditk.cli.common import UserError, _load_model_or_robot, read_log
 
@@ -12,6 +13,7 @@ def cmd_diagnose(args):
     from tqdm import tqdm
 
     from fditk.diagnosis import diagnose_logs, save_model_of, write_report
+    from fditk.diagnosis.report import rerun_command
     from fditk.io import check_output_path
     from fditk.io.files import write_json
 
@@ -40,22 +42,23 @@ def cmd_diagnose(args):
         check = list(robot.effects[len(robot.effects) - len(args.add):]) if args.add else None
         result = diagnose_logs(robot, logs, gain=args.gain, candidates=cands, links=args.links,
                                validate=vlog, source=source, progress=progress, check=check)
-    result.logs = logs_in
-    if vlog is not None:
-        result.validation["log"] = str(args.validate)
     print(result.summary())
+    written = {}                                    # the files, added to the JSON
     if args.save_model:
         save_model_of(result, args.save_model, force=True)
+        written["model_file"] = str(args.save_model)
         print(f"model with the effects found written to {args.save_model}")
     if args.report:
         os.environ.setdefault("MPLBACKEND", "Agg")     # files only: no window
         cmd = "fditk diagnose " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["diagnose"] \
             else None
         path = write_report(result, args.report, command=cmd, read_options=_read_options(args))
-        print(f"report written to {path}; suggested model {result.outputs['suggested_model']}")
-        print(f"re-run with it:  {result.rerun_command}")
+        model = Path(args.report) / "model.toml"
+        written.update(report=str(path), suggested_model=str(model))
+        print(f"report written to {path}; suggested model {model}")
+        print(f"re-run with it:  {rerun_command(result, model, _read_options(args))}")
     if args.json:
-        write_json(args.json, result.to_dict())
+        write_json(args.json, {**result.to_dict(), **written})
 
 
 def _read_options(args) -> str:

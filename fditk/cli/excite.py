@@ -58,16 +58,18 @@ def cmd_excite(args):
                                    confounded=confounded, samples=args.samples,
                                    rate=args.rate, max_iter=args.max_iter, progress=progress)
     print(result.summary())
+    written = {}                                    # the files, added to the JSON
     if args.out:
         result.save(args.out)
-        result.outputs["trajectory_csv"] = str(args.out)
+        written["trajectory_csv"] = str(args.out)
         print(f"trajectory written to {args.out} (t, q_*, dq_*, ddq_*)")
     if args.report:
         os.environ.setdefault("MPLBACKEND", "Agg")
         cmd = "fditk excite " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["excite"] else None
         path = write_report(result, args.report, command=cmd)
+        written["report"] = str(path)
         print(f"report written to {path}")
-    write_result_json(args.json, result.to_dict())
+    write_result_json(args.json, {**result.to_dict(), **written})
 
 
 def _harmonics(text):

@@ -60,16 +60,17 @@ def cmd_fleet(args):
         print(res.summary())
         raise FleetError(f"every log of the fleet failed (first: {res.rows[0]['path']}: "
                          f"{res.rows[0]['error']}); nothing written")
+    written = {}                                    # the files, added to the JSON
     if args.out:
         res.write_parquet(args.out)
-        res.outputs["table"] = str(args.out)
+        written["table"] = str(args.out)
     if args.report:
         os.environ.setdefault("MPLBACKEND", "Agg")     # files only: no window
-        res.outputs["report"] = str(res.write_report(args.report))
+        written["report"] = str(res.write_report(args.report))
     print(res.summary())
-    for k, v in res.outputs.items():
+    for k, v in written.items():
         print(f"{k} written to {v}")
-    write_result_json(args.json, res.to_dict())
+    write_result_json(args.json, {**res.to_dict(), **written})
 
 
 def register(sub, common, model_args):

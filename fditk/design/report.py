@@ -23,7 +23,7 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
     Returns
     -------
     Path
-        ``index.html`` (also in ``result.outputs["report"]``).
+        ``index.html``.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
@@ -69,6 +69,4 @@ def write_report(result, folder, *, command: str | None = None) -> Path:
     result.plot_regressors(axes)
     rep.figure(fig, "regressors", "each effect's regressor on the joint it acts on most "
                "(normalised to its peak): designed (solid) vs multi-sine (dotted)")
-    index = rep.write("index.html")
-    result.outputs["report"] = str(index)
-    return index
+    return rep.write("index.html")

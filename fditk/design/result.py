@@ -3,16 +3,18 @@ and what the report and ``traj.csv`` show."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from fditk.design.fourier import FourierTrajectory
+from fditk.result import Result, report_folder
 
 __all__ = ["ExcitationResult"]
 
 
 @dataclass
-class ExcitationResult:
+class ExcitationResult(Result):
     """A designed excitation and how it compares with a plain multi-sine.
 
     Attributes
@@ -63,7 +65,6 @@ class ExcitationResult:
     baseline_regressors: np.ndarray | None = None
     notes: list = field(default_factory=list)
     solver: dict = field(default_factory=dict)
-    outputs: dict = field(default_factory=dict)
 
     def log_columns(self) -> dict:
         """Columns of ``traj.csv``: ``t, q_<joint>, dq_<joint>, ddq_<joint>``."""
@@ -80,10 +81,13 @@ class ExcitationResult:
         return write_csv(path, self.log_columns(), 12, force=force)
 
     def to_dict(self) -> dict:
+        """The JSON of ``fditk excite`` (strict: no NaN)."""
+        from fditk.io.files import jsonable
+
         def lim(a):
             return [None if not np.isfinite(x) else float(x) for x in a]
 
-        return {
+        return jsonable({
             "robot": self.robot, "joints": list(self.joints), "effects": list(self.effects),
             "pairs": [dict(p) for p in self.pairs],
             "duration_s": float(self.trajectory.duration),
@@ -99,9 +103,11 @@ class ExcitationResult:
                        "velocity": lim(self.limits["velocity"]),
                        "effort": lim(self.limits["effort"]), "margin": self.limits["margin"],
                        "utilisation": self.limits["utilisation"]},
-            "notes": list(self.notes), "solver": dict(self.solver), **self.outputs}
+            "notes": list(self.notes), "solver": dict(self.solver)})
 
     def summary(self) -> str:
+        """What ``fditk excite`` prints: the criterion of the design against the multi-sine,
+        the share of each limit used."""
         c, b = self.criterion, self.baseline_criterion
         lines = [f"robot {self.robot}: excitation of {', '.join(self.effects)} over "
                  f"{self.trajectory.duration:g} s ({self.trajectory.harmonics} harmonics of "
@@ -123,6 +129,38 @@ class ExcitationResult:
                 ("position", "velocity", "effort")))
         lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
+
+    def plot(self, ax=None) -> list:
+        """The designed motion: :meth:`plot_trajectory` (``ax``: three Axes, for ``q``,
+        ``dq`` and the model's ``tau``; default a new figure); returns the lines."""
+        return self.plot_trajectory(ax)
+
+    def report(self, folder, *, force: bool = False, command: str | None = None) -> Path:
+        """Write ``trajectory.png``, ``regressors.png`` and ``index.html`` into ``folder``
+        (:func:`~fditk.design.report.write_report`).
+
+        Parameters
+        ----------
+        folder : path
+            Created if needed; a non-empty folder only with ``force``.
+        force : bool
+            Write into a folder that already holds files (replacing fditk's).
+        command : str, optional
+            The command line that made the design, shown at the top.
+
+        Returns
+        -------
+        Path
+            The HTML page (``index.html``).
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.design.report import write_report
+
+        return write_report(self, report_folder(folder, force), command=command)
 
     def plot_trajectory(self, axes=None):
         """q, dq and tau of the design over time (one axis each); returns the lines."""

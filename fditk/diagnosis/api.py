@@ -2,6 +2,7 @@
 the model file of the improved robot; and writing what it found."""
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -89,30 +90,34 @@ def diagnose_logs(robot: Robot, logs: RobotLog | Sequence[RobotLog], *,
         cands.append("link_inertia")
     diag = Diagnosis(robot, gain=gain, method=method, candidates=cands, **options)
     diag.fit(logs, progress=progress)
-    res = diag.result_
+    fitted = diag.result_
     wall, cpu = time.perf_counter(), time.process_time()
-    t = res.before.t
+    t = fitted.before.t
     bare = robot.without_effects()
-    gain = res.gain
-    if robot.effects:
-        res.nominal = _residual(bare, diag.logs_, gain, method, t)
+    gain = fitted.gain
+    nominal = _residual(bare, diag.logs_, gain, method, t) if robot.effects else None
     if options.get("check"):
         robot = diag.robot_
-    improved = res.improved_robot
+    improved = fitted.improved_robot
+    validation = None
     if validate is not None:
         v = validate.select(robot.joint_names)
-        res.validation = {"log": str(v.path)}
+        validation = {"log": str(v.path)}
         for key, model in (("nominal", bare), ("model", robot), ("improved", improved)):
-            res.validation[key] = _residual(model, [v], gain, method, v.t).rms
-    res.diagnostics = residual_diagnostics(diag.log_, res.before.r, res.after.r, res.joints)
-    names = ", ".join(Path(p).name for p in res.logs)
+            validation[key] = _residual(model, [v], gain, method, v.t).rms
+    diagnostics = residual_diagnostics(diag.log_, fitted.before.r, fitted.after.r,
+                                       fitted.joints)
+    names = ", ".join(Path(p).name for p in fitted.logs)
     header = (f"written by: fditk diagnose {names}; residual RMS after [N m]: "
-              + ", ".join(f"{j}={v:.4g}" for j, v in res.after.rms.items()))
-    res.model_text = model_toml(improved, source, header, gain=res.gain)
-    rep = res.timings.setdefault("report", {"wall_s": 0.0, "cpu_s": 0.0})
-    rep["wall_s"] += time.perf_counter() - wall
-    rep["cpu_s"] += time.process_time() - cpu
-    return res
+              + ", ".join(f"{j}={v:.4g}" for j, v in fitted.after.rms.items()))
+    model_text = model_toml(improved, source, header, gain=gain)
+    timings = {k: dict(v) for k, v in fitted.timings.items()}
+    spent = timings.setdefault("report", {"wall_s": 0.0, "cpu_s": 0.0})
+    spent["wall_s"] += time.perf_counter() - wall
+    spent["cpu_s"] += time.process_time() - cpu
+    # the estimator's result with what only the whole diagnosis knows, built in one call
+    return dataclasses.replace(fitted, nominal=nominal, validation=validation,
+                               diagnostics=diagnostics, model_text=model_text, timings=timings)
 
 
 def links_excited(robot, logs) -> bool:
@@ -162,5 +167,4 @@ def save_model_of(result: DiagnosisResult, path, *, force: bool = False, inputs=
         model_toml(result.improved_robot)          # raises on an effect outside its domain
     check_output_path(path, inputs, force)
     write_text(path, result.model_text)
-    result.outputs["model_file"] = str(path)
     return Path(path)

@@ -9,7 +9,8 @@ import numpy as np
 
 from fditk.io.files import write_text
 
-__all__ = ["plot_residuals", "plot_binned", "plot_xcorr", "plot_effects", "write_report"]
+__all__ = ["plot_residuals", "plot_binned", "plot_xcorr", "plot_effects", "write_report",
+           "rerun_command"]
 
 
 def plot_residuals(result):
@@ -169,8 +170,8 @@ def write_report(result, folder, *, command: str | None = None,
     Returns
     -------
     Path
-        ``report.html``.  ``result.outputs`` gets ``report``, ``suggested_model`` and
-        ``rerun_command``.
+        ``report.html``; the model file beside it is ``model.toml``
+        (:func:`rerun_command` re-runs the diagnosis with it).
     """
     from fditk.report import Report
 
@@ -178,8 +179,7 @@ def write_report(result, folder, *, command: str | None = None,
     folder.mkdir(parents=True, exist_ok=True)
     model_path = folder / "model.toml"
     write_text(model_path, result.model_text)
-    rerun = f"fditk diagnose {' '.join(result.logs)} --model {model_path}" + \
-        (f" {read_options}" if read_options else "")
+    rerun = rerun_command(result, model_path, read_options)
     joints = result.joints
     rep = Report(folder, f"Model vs measurement: {result.robot}")
     if command:
@@ -264,10 +264,14 @@ def write_report(result, folder, *, command: str | None = None,
     rep.preformatted(result.model_text)
     rep.text("Re-run with it:")
     rep.preformatted(rerun)
-    path = rep.write()
-    result.outputs.update({"report": str(path), "suggested_model": str(model_path)})
-    result.rerun_command = rerun
-    return path
+    return rep.write()
+
+
+def rerun_command(result, model_path, read_options: str = "") -> str:
+    """The command line re-running the diagnosis of ``result``'s logs with the model file
+    ``model_path`` (``read_options``: what the logs need to be read, e.g. ``--columns``)."""
+    return f"fditk diagnose {' '.join(result.logs)} --model {model_path}" + \
+        (f" {read_options}" if read_options else "")
 
 
 def _fmt(v):

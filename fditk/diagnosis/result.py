@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from fditk.model.effects import Effect
+from fditk.result import Result, artist_list, report_folder
 
 __all__ = ["FittedEffect", "DiagnosisResult"]
 
@@ -79,7 +81,7 @@ def _rms(r):
 
 
 @dataclass
-class DiagnosisResult:
+class DiagnosisResult(Result):
     """What :func:`~fditk.diagnosis.diagnose_logs` (or :class:`Diagnosis`) found.
 
     Attributes
@@ -114,10 +116,6 @@ class DiagnosisResult:
     logs : list of str
     validation : dict or None
         Residual RMS per joint on a held-out log: ``nominal``, ``model``, ``improved``.
-    outputs : dict
-        Files written from it (``model_file``, ``report``, ``suggested_model``).
-    rerun_command : str or None
-        The command re-running the diagnosis with the suggested model (set by the report).
     unexcited : list of dict
         Candidate effects the log does not excite (``{"effect", "joint", "reason"}``):
         nothing is claimed about them.
@@ -165,8 +163,6 @@ class DiagnosisResult:
     model_text: str = ""
     logs: list = field(default_factory=list)
     validation: dict | None = None
-    outputs: dict = field(default_factory=dict)
-    rerun_command: str | None = None
     unexcited: list = field(default_factory=list)
     outside_domain: list = field(default_factory=list)
     excitation: dict = field(default_factory=dict)
@@ -258,7 +254,6 @@ class DiagnosisResult:
         out["checked"] = [dict(c) for c in self.checked]
         if self.gain_choice:
             out["gain_choice"] = dict(self.gain_choice)
-        out.update(self.outputs)
         out["large_residual"] = list(self.large_residual)
         worst = self.worst_residual()
         if worst is not None:
@@ -322,8 +317,19 @@ class DiagnosisResult:
                 lines.append(f"{j:28s} {v['nominal'][j]:9.4f} {v['improved'][j]:19.4f}")
         return "\n".join(lines)
 
-    def plot(self, ax=None):
-        """Residual RMS per joint before and after adding the effects; returns the bars."""
+    def plot(self, ax=None) -> list:
+        """Residual RMS per joint before and after adding the effects.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Default: a new figure.
+
+        Returns
+        -------
+        list of matplotlib artists
+            The bars: the model's per joint, then those with the effects found.
+        """
         import matplotlib.pyplot as plt
 
         if ax is None:
@@ -336,7 +342,38 @@ class DiagnosisResult:
         ax.set_ylabel("residual RMS [N m]")
         ax.legend(fontsize="small")
         ax.grid(True, axis="y", alpha=0.3)
-        return bars
+        return artist_list(bars)
+
+    def report(self, folder, *, force: bool = False, command: str | None = None,
+               read_options: str = "") -> Path:
+        """Write ``model.toml``, the PNG figures and ``report.html`` into ``folder``
+        (:func:`~fditk.diagnosis.report.write_report`).
+
+        Parameters
+        ----------
+        folder : path
+            Created if needed; a non-empty folder only with ``force``.
+        force : bool
+            Write into a folder that already holds files (replacing fditk's).
+        command : str, optional
+            The command line that made the result, shown at the top.
+        read_options : str
+            Options the logs need to be read again, added to the re-run command.
+
+        Returns
+        -------
+        Path
+            The HTML page.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.diagnosis.report import write_report
+
+        return write_report(self, report_folder(folder, force), command=command,
+                            read_options=read_options)
 
 
 def _fmt_param(k, v, s):

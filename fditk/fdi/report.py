@@ -3,10 +3,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fditk.fdi.result import DetectionResult
+from fditk.fdi.result import DetectionResult, IsolabilityResult
 from fditk.report import Report, new_figure
 
-__all__ = ["detection_report"]
+__all__ = ["detection_report", "isolability_report"]
 
 
 def detection_report(result: DetectionResult, folder, title: str | None = None,
@@ -74,4 +74,30 @@ def detection_report(result: DetectionResult, folder, title: str | None = None,
         result.plot_identified(list(axes))
         rep.figure(fig, "identified", "the residual after each identified change, with and "
                    "without it")
+    return rep.write()
+
+
+def isolability_report(result: IsolabilityResult, folder) -> Path:
+    """Write ``folder/signatures.png`` and ``folder/report.html`` for a structural
+    isolability analysis: the signature table and each fault's status.
+
+    Returns
+    -------
+    Path
+        The HTML page.
+    """
+    sa = result.analysis
+    rep = Report(folder, f"Structural isolability: {result.robot}")
+    rep.text(f"Residuals {', '.join(result.residuals)}; all faults isolable even when "
+             f"concurrent: {sa['concurrent_isolable']}.")
+    rep.table(["fault", *result.residuals, "status"],
+              [[f, *s, "not detectable" if not sa["detectable"][f] else "isolable"
+                if sa["isolable"][f] else "not isolable from "
+                + ", ".join(result.not_isolable_from(f))]
+               for f, s in result.signatures.items()],
+              "signature table (1: the residual responds to the fault)")
+    fig = new_figure(figsize=(1.5 + 0.6 * len(result.residuals),
+                              1.2 + 0.35 * len(result.signatures)))
+    result.plot(fig.add_subplot())
+    rep.figure(fig, "signatures", "the signature table (dark: the residual responds)")
     return rep.write()

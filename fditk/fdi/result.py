@@ -2,10 +2,12 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from fditk.fdi.detector import Event
+from fditk.result import Result, report_folder, stacked_axes
 from fditk.fdi.thresholds import DetectionError, Thresholds, suspicious_message
 
 __all__ = ["DetectionResult", "IsolabilityResult", "EVENT_COLORS"]
@@ -28,19 +30,8 @@ def _gain_text(gain):
     return f"{g:g}" if isinstance(g, float) else "[" + ", ".join(f"{x:g}" for x in g) + "]"
 
 
-def _joint_axes(ax, nv) -> list:
-    """The axes ``ax`` given (one or a sequence) as a list, or ``nv`` new stacked axes."""
-    if ax is None:
-        import matplotlib.pyplot as plt
-
-        _, grid = plt.subplots(nv, 1, figsize=(10, 1.7 * nv + 1), sharex=True,
-                               squeeze=False)
-        return list(grid[:, 0])
-    return list(np.atleast_1d(np.asarray(ax, dtype=object)).ravel())
-
-
 @dataclass
-class DetectionResult:
+class DetectionResult(Result):
     """Events found on a log, with the thresholds and the residual they came from.
 
     Attributes
@@ -132,8 +123,10 @@ class DetectionResult:
 
     def to_dict(self) -> dict:
         """The JSON of ``fditk detect`` (strict: no NaN)."""
+        from fditk.io.files import jsonable
+
         thr, nom = self.thresholds, self.thresholds_nominal
-        return {"thresholds": dict(thr.values),
+        return jsonable({"thresholds": dict(thr.values),
                 "events": [e.to_dict() for e in self.events],
                 "threshold_rule": thr.rule, "thresholds_from": self.thresholds_from,
                 "collision_thresholds": thr.collision,
@@ -162,7 +155,7 @@ class DetectionResult:
                 "model_error_rms": None if self.model_error is None else {
                     j: float(np.sqrt(np.mean(self.model_error[:, i] ** 2)))
                     for i, j in enumerate(self.joints)},
-                "auto_design": None if self.auto_design is None else self.auto_design.to_dict()}
+                "auto_design": None if self.auto_design is None else self.auto_design.to_dict()})
 
     def threshold_rows(self) -> list:
         """``[joint, threshold, bare-model threshold or None, lowered by % or None]`` rows."""
@@ -255,7 +248,7 @@ class DetectionResult:
             raise DetectionError("no identification to draw: detect with identify=True "
                                  "(fditk detect --identify)")
         nv = len(self.joints)
-        axes = _joint_axes(ax, nv)
+        axes = stacked_axes(ax, nv)
         if len(axes) != nv:
             raise DetectionError(f"ax must be {nv} Axes (one per joint), got {len(axes)}")
         artists = []
@@ -299,7 +292,7 @@ class DetectionResult:
             (the smallest of its joints'), so the threshold stays visible.
         """
         nv = len(self.joints)
-        axes = _joint_axes(ax, nv)
+        axes = stacked_axes(ax, nv)
         if len(axes) not in (1, nv):
             raise DetectionError(f"ax must be one Axes or {nv} (one per joint), got "
                                  f"{len(axes)}")
@@ -370,6 +363,36 @@ class DetectionResult:
         axes[-1].set_xlabel("t [s]")
         return artists
 
+    def report(self, folder, *, force: bool = False, title: str | None = None,
+               faults=None) -> Path:
+        """Write ``detection.png`` (and ``identified.png`` with ``identify=True``) and
+        ``report.html`` into ``folder`` (:func:`~fditk.fdi.report.detection_report`).
+
+        Parameters
+        ----------
+        folder : path
+            Created if needed; a non-empty folder only with ``force``.
+        force : bool
+            Write into a folder that already holds files (replacing fditk's).
+        title : str, optional
+        faults : list of dict, optional
+            Known fault windows ``{"start", "end", "joints"?}`` [s] drawn in the figure.
+
+        Returns
+        -------
+        Path
+            The HTML page.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.fdi.report import detection_report
+
+        return detection_report(self, report_folder(folder, force), title=title,
+                                faults=faults)
+
 
 def _symlog_axis(ax, lin, peak):
     """Symlog y axis, linear within ``+-lin`` (the threshold), symmetric up to past ``peak``;
@@ -415,7 +438,7 @@ def event_line(e: Event) -> str:
 
 
 @dataclass
-class IsolabilityResult:
+class IsolabilityResult(Result):
     """Which faults a robot's residuals can detect and isolate (structural analysis).
 
     Attributes
@@ -444,8 +467,10 @@ class IsolabilityResult:
 
     def to_dict(self) -> dict:
         """The JSON of ``fditk isolability``."""
+        from fditk.io.files import jsonable
+
         sa = self.analysis
-        return {"residuals": list(self.residuals),
+        return jsonable({"residuals": list(self.residuals),
                 "signatures": {f: list(s) for f, s in self.signatures.items()},
                 "detectable": sa["detectable"], "isolable": sa["isolable"],
                 "concurrent_isolable": sa["concurrent_isolable"],
@@ -453,7 +478,7 @@ class IsolabilityResult:
                                      if v != "NA"},
                 # added with the result object
                 "robot": self.robot,
-                "not_isolable_from": {f: self.not_isolable_from(f) for f in self.signatures}}
+                "not_isolable_from": {f: self.not_isolable_from(f) for f in self.signatures}})
 
     def summary(self) -> str:
         """What ``fditk isolability`` prints: the signature table and each fault's status."""
@@ -471,3 +496,54 @@ class IsolabilityResult:
             lines.append(f"{f:{w}s}  {status}")
         lines.append(f"\nall faults isolable even when concurrent: {sa['concurrent_isolable']}")
         return "\n".join(lines)
+
+    def plot(self, ax=None) -> list:
+        """The signature table as an image: one row per fault, one column per residual,
+        dark where the residual responds; each fault's status in its row label.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Default: a new figure.
+
+        Returns
+        -------
+        list of matplotlib artists
+            The image and the cell texts.
+        """
+        faults = list(self.signatures)
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            _, ax = plt.subplots(figsize=(1.0 + 0.6 * len(self.residuals),
+                                          0.8 + 0.35 * len(faults)))
+        S = np.array([self.signatures[f] for f in faults], float).reshape(
+            len(faults), len(self.residuals))
+        artists = [ax.imshow(S, cmap="Greys", vmin=0, vmax=1.6, aspect="auto")]
+        for i in range(S.shape[0]):
+            for k in range(S.shape[1]):
+                artists.append(ax.text(k, i, f"{S[i, k]:.0f}", ha="center", va="center",
+                                       fontsize="x-small",
+                                       color="w" if S[i, k] else "k"))
+        sa = self.analysis
+        labels = [f + ("" if sa["isolable"][f] else " (not isolable)" if sa["detectable"][f]
+                       else " (not detectable)") for f in faults]
+        ax.set_xticks(range(len(self.residuals)), self.residuals, rotation=45, ha="right",
+                      fontsize="x-small")
+        ax.set_yticks(range(len(faults)), labels, fontsize="x-small")
+        ax.set_title(f"signatures of {self.robot} (1: the residual responds)",
+                     fontsize="small")
+        return artists
+
+    def report(self, folder, *, force: bool = False) -> Path:
+        """Write ``signatures.png`` and ``report.html`` (the signature table, each fault's
+        status) into ``folder``.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.fdi.report import isolability_report
+
+        return isolability_report(self, report_folder(folder, force))

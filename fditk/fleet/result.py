@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fditk.result import Result, artist_list, report_folder
+
 __all__ = ["FleetResult", "ROW_KEYS"]
 
 #: The keys of a row (the JSON's ``logs`` entries, the Parquet table's columns).
@@ -24,7 +26,7 @@ def _finite(x) -> bool:
 
 
 @dataclass
-class FleetResult:
+class FleetResult(Result):
     """What :func:`~fditk.fleet.run_fleet` found.
 
     Attributes
@@ -48,7 +50,6 @@ class FleetResult:
     workers: int = 0
     source: str = ""
     gain: float = 50.0
-    outputs: dict = field(default_factory=dict)
 
     @property
     def alarms(self) -> list:
@@ -65,8 +66,7 @@ class FleetResult:
         return jsonable({"logs": [dict(r) for r in self.rows],
                          "drift_alarms": [s.to_alarm() for s in self.alarms],
                          "scheduler": self.scheduler, "workers": self.workers,
-                         "kind": self.kind, "drift": [s.to_dict() for s in self.drift],
-                         **self.outputs})
+                         "kind": self.kind, "drift": [s.to_dict() for s in self.drift]})
 
     def to_arrow(self):
         """The rows as a pyarrow Table: one row per log, nested values as JSON text."""
@@ -140,15 +140,67 @@ class FleetResult:
             lines.append("no effect found in any log: nothing to trend")
         return "\n".join(lines)
 
-    def plot_drift(self, series, ax=None):
-        """Plot one parameter over time: estimates +- sigma and the trend; returns artists."""
+    def plot(self, ax=None) -> list:
+        """The residual RMS of each log per joint against the log's time (days since the
+        first log; the log's place in the fleet when a log has no time); failed logs are
+        left out.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes, optional
+            Default: a new figure.
+
+        Returns
+        -------
+        list of matplotlib artists
+            One line per joint.
+        """
+        if ax is None:
+            import matplotlib.pyplot as plt
+
+            _, ax = plt.subplots(figsize=(7, 3.2))
+        rows = [r for r in self.rows if not r["error"] and r.get("residual_rms")]
+        joints = list(dict.fromkeys(j for r in rows for j in r["residual_rms"]))
+        times = [r.get("time_unix") for r in rows]
+        if rows and all(_finite(x) for x in times):
+            x = (np.array(times, float) - min(times)) / 86400.0
+            ax.set_xlabel("days since the first log")
+        else:
+            x = np.arange(len(rows), dtype=float)
+            ax.set_xlabel("log (in the fleet's order)")
+        arts = []
+        for j in joints:
+            y = [r["residual_rms"].get(j) for r in rows]
+            arts += ax.plot(x, [np.nan if v is None else v for v in y], "o-", lw=0.8,
+                            label=j)
+        ax.set_ylabel("residual RMS [N m]")
+        ax.set_title(f"fleet {self.kind}: the model's residual per log", fontsize="small")
+        if joints:
+            ax.legend(loc="best", fontsize=7)
+        ax.grid(True, alpha=0.3)
+        return arts
+
+    def report(self, folder, *, force: bool = False) -> Path:
+        """Write ``residual_rms.png``, a PNG per effect (its parameters over time) and
+        ``report.html`` into ``folder`` (:meth:`write_report`).
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        return self.write_report(report_folder(folder, force))
+
+    def plot_drift(self, series, ax=None) -> list:
+        """Plot one parameter over time: estimates +- sigma and the trend; returns the
+        artists."""
         if ax is None:
             from fditk.report import new_figure
 
             ax = new_figure(figsize=(7, 3.2)).add_subplot()
         days = (series.time_unix - series.time_unix.min()) / 86400.0
-        arts = [ax.errorbar(days, series.value, yerr=np.nan_to_num(series.sigma), fmt="o",
-                            capsize=3, label="identified +- 1 sigma")]
+        arts = artist_list(ax.errorbar(days, series.value, yerr=np.nan_to_num(series.sigma),
+                                       fmt="o", capsize=3, label="identified +- 1 sigma"))
         if series.slope_per_day is not None:
             x = np.array([days.min(), days.max()])
             arts += ax.plot(x, series.intercept + series.slope_per_day * x,
@@ -162,7 +214,8 @@ class FleetResult:
         return arts
 
     def write_report(self, folder) -> Path:
-        """PNG per effect (its parameters over time) and ``report.html`` in ``folder``."""
+        """``residual_rms.png`` (:meth:`plot`), a PNG per effect (its parameters over time)
+        and ``report.html`` in ``folder``."""
         from fditk.report import Report, new_figure
 
         rep = Report(folder, f"fditk fleet {self.kind}")
@@ -172,6 +225,9 @@ class FleetResult:
                  r["error"] or ""] for r in self.rows]
         rep.table(["time (UTC)", "log", "samples",
                    "effects" if self.kind == "diagnose" else "events", "error"], rows)
+        fig = new_figure(figsize=(7, 3.2))
+        self.plot(fig.add_subplot())
+        rep.figure(fig, "residual_rms", "the model's residual RMS per joint, log by log")
         by_effect: dict = {}
         for s in self.drift:
             by_effect.setdefault(s.label, []).append(s)

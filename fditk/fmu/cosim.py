@@ -13,6 +13,7 @@ The parameters are checked before the run (:mod:`fditk.fmu.checks`).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +23,7 @@ from fditk.fmu.checks import (check_loop_step, check_plant_step, check_reference
 from fditk.fmu.export import _ident
 from fditk.fmu.faults import check_fault, check_faults, fault_inputs, parse_fault
 from fditk.fmu.stepping import open_plant
+from fditk.result import Result, report_folder, stacked_axes
 
 __all__ = ["parse_fault", "check_fault", "check_faults", "check_run", "cosimulate",
            "CosimResult"]
@@ -42,7 +44,7 @@ def _diverged(tk, joints, q, dq, dt, substeps, faults, cause=None):
 
 
 @dataclass
-class CosimResult:
+class CosimResult(Result):
     """What a co-simulation recorded: the standard log plus the online residual.
 
     Attributes
@@ -114,21 +116,30 @@ class CosimResult:
 
     def to_dict(self) -> dict:
         """The JSON of ``fditk cosim`` (strict: finite numbers only)."""
-        return {"fmu": str(self.fmu), "joints": list(self.joints), "samples": int(self.t.size),
+        from fditk.io.files import jsonable
+
+        return jsonable({"fmu": str(self.fmu), "joints": list(self.joints), "samples": int(self.t.size),
                 "duration_s": float(self.t[-1]), "faults": self.faults,
                 "residual_rms": self.residual_rms(), "method": self.method,
-                "gain": np.asarray(self.gain, float).tolist(), "controller": self.controller}
+                "gain": np.asarray(self.gain, float).tolist(), "controller": self.controller})
 
-    def plot(self, ax=None):
-        """The online residual and ``tau_applied - tau`` per joint; returns the lines."""
-        import matplotlib.pyplot as plt
+    def plot(self, ax=None) -> list:
+        """The online residual and ``tau_applied - tau`` per joint.
 
-        if ax is None:
-            _, ax = plt.subplots(len(self.joints), 1, sharex=True, squeeze=False)
-            ax = ax[:, 0]
-        axes = np.atleast_1d(ax)
-        if axes.size == 1 and len(self.joints) > 1:
-            axes = np.repeat(axes, len(self.joints))
+        Parameters
+        ----------
+        ax : matplotlib Axes or sequence of ``nv`` Axes, optional
+            One axes per joint (default: a new figure with ``nv`` stacked axes), or one
+            for all joints.
+
+        Returns
+        -------
+        list of matplotlib artists
+            The lines.
+        """
+        axes = stacked_axes(ax, len(self.joints))
+        if len(axes) == 1 and len(self.joints) > 1:
+            axes = axes * len(self.joints)
         lines = []
         for i, (a, j) in enumerate(zip(axes, self.joints)):
             lines += a.plot(self.t, self.tau_applied[:, i] - self.tau[:, i], color="0.6", lw=2,
@@ -137,6 +148,32 @@ class CosimResult:
             a.set_ylabel("[N m]")
         axes[-1].set_xlabel("t [s]")
         return lines
+
+    def report(self, folder, *, force: bool = False) -> Path:
+        """Write ``cosim.png`` and ``report.html`` (the fault schedule, the online
+        residual's RMS per joint and the figure) into ``folder``.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.report import Report, new_figure
+
+        rep = Report(report_folder(folder, force), f"Co-simulation: {self.fmu}")
+        rep.preformatted(self.summary())
+        if self.faults:
+            rep.table(["fault", "target", "start [s]", "end [s]", "value"],
+                      [[f["kind"], f["target"], f["start"], f["end"], str(f.get("value", ""))]
+                       for f in self.faults], "the fault schedule")
+        rep.table(["joint", "online residual RMS [N m]"],
+                  [[j, v] for j, v in self.residual_rms().items()])
+        nv = len(self.joints)
+        fig = new_figure(figsize=(10, 1.7 * nv + 1))
+        self.plot(list(fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]))
+        rep.figure(fig, "cosim", "the online residual and what the faulty actuators added "
+                   "(applied - commanded, grey) per joint")
+        return rep.write()
 
 
 def cosimulate(fmu_path, robot=None, *, duration=10.0, dt=1e-3, controller="pd", faults=(),

@@ -10,12 +10,13 @@ import numpy as np
 
 from fditk.errors import FMUError, SimulationError
 from fditk.fmu.stepping import open_plant
+from fditk.result import Result, report_folder, stacked_axes
 
 __all__ = ["IOCosimResult", "is_io_plant", "cosimulate_io"]
 
 
 @dataclass
-class IOCosimResult:
+class IOCosimResult(Result):
     """An open-loop run of an I/O plant FMU.
 
     Attributes
@@ -56,11 +57,63 @@ class IOCosimResult:
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
-        return {"fmu": self.fmu, "plant": self.plant, "samples": int(self.t.size),
-                "duration_s": float(self.t[-1]), "inputs": list(self.inputs),
-                "outputs": list(self.outputs),
-                "output_range": {n: [float(self.y[:, i].min()), float(self.y[:, i].max())]
-                                 for i, n in enumerate(self.outputs)}}
+        """The JSON of ``fditk cosim`` on an I/O plant (strict: no NaN)."""
+        from fditk.io.files import jsonable
+
+        return jsonable({"fmu": self.fmu, "plant": self.plant, "samples": int(self.t.size),
+                         "duration_s": float(self.t[-1]), "inputs": list(self.inputs),
+                         "outputs": list(self.outputs),
+                         "output_range": {n: [float(self.y[:, i].min()),
+                                              float(self.y[:, i].max())]
+                                          for i, n in enumerate(self.outputs)}})
+
+    def plot(self, ax=None) -> list:
+        """The commands (top) and the outputs (bottom) over time.
+
+        Parameters
+        ----------
+        ax : sequence of two matplotlib Axes, or one Axes, optional
+            Default: a new figure with two stacked axes; one axes takes both.
+
+        Returns
+        -------
+        list of matplotlib artists
+            The lines, commands first.
+        """
+        axes = stacked_axes(ax, 2, height=2.2)
+        top, bottom = axes[0], axes[-1]
+        lines = []
+        for i, n in enumerate(self.inputs):
+            lines += top.plot(self.t, self.u[:, i], lw=0.8, label=n)
+        for i, n in enumerate(self.outputs):
+            lines += bottom.plot(self.t, self.y[:, i], lw=0.8, label=n)
+        for a in {id(a): a for a in axes}.values():
+            a.legend(loc="upper right", fontsize="x-small", ncol=2)
+            a.grid(True, alpha=0.3)
+        top.set_title(f"{self.plant or self.fmu}: commands u and outputs y", fontsize="small")
+        bottom.set_xlabel("t [s]")
+        return lines
+
+    def report(self, folder, *, force: bool = False) -> Path:
+        """Write ``iocosim.png`` and ``report.html`` (the outputs' ranges and the figure)
+        into ``folder``.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.report import Report, new_figure
+
+        rep = Report(report_folder(folder, force), f"Open-loop co-simulation: {self.fmu}")
+        rep.preformatted(self.summary())
+        rep.table(["output", "min", "max"],
+                  [[n, float(self.y[:, i].min()), float(self.y[:, i].max())]
+                   for i, n in enumerate(self.outputs)])
+        fig = new_figure(figsize=(10, 5.4))
+        self.plot(list(fig.subplots(2, 1, sharex=True)))
+        rep.figure(fig, "iocosim", "the exciting commands and the plant's outputs")
+        return rep.write()
 
 
 def is_io_plant(fmu_path) -> bool:

@@ -17,6 +17,7 @@ exports.  The whole run is one CasADi ``mapaccum`` call.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -25,12 +26,13 @@ from fditk.model.contact import contact_point as default_contact_point
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.plant import forward_dynamics, rk4, robot_plant
 from fditk.model.robots import Robot
+from fditk.result import Result, report_folder, stacked_axes
 
 __all__ = ["SimulationResult", "simulate", "forward_dynamics"]
 
 
 @dataclass
-class SimulationResult:
+class SimulationResult(Result):
     """A simulated log.
 
     Attributes
@@ -75,6 +77,93 @@ class SimulationResult:
         """Write the log CSV (``t, q_*, dq_*, tau_*`` and, with ``extra``, the truth)."""
         from fditk.io import write_csv
         return write_csv(path, self.columns(extra), digits)
+
+    def _per_joint(self, arr, how) -> dict:
+        if not self.t.size:
+            return {j: None for j in self.joints}
+        v = np.sqrt(np.mean(arr ** 2, axis=0)) if how == "rms" else np.max(np.abs(arr), axis=0)
+        return {j: float(v[i]) for i, j in enumerate(self.joints)}
+
+    def to_dict(self) -> dict:
+        """JSON-ready summary: ``joints, samples, duration_s``, per joint the range of ``q``
+        [rad or m], the RMS of ``tau`` and the RMS and peak of ``tau_fault`` [N m]."""
+        from fditk.io.files import jsonable
+
+        return jsonable({
+            "joints": list(self.joints), "samples": int(self.t.size),
+            "duration_s": float(self.t[-1] - self.t[0]) if self.t.size else 0.0,
+            "q_range": {j: [float(self.q[:, i].min()), float(self.q[:, i].max())]
+                        for i, j in enumerate(self.joints)} if self.t.size else {},
+            "tau_rms": self._per_joint(self.tau, "rms"),
+            "tau_fault_rms": self._per_joint(self.tau_fault, "rms"),
+            "tau_fault_peak": self._per_joint(self.tau_fault, "peak")})
+
+    def summary(self) -> str:
+        """One line of context, then per joint the range of ``q`` and the torques."""
+        d = self.to_dict()
+        lines = [f"simulated {d['samples']} samples, {d['duration_s']:.3f} s",
+                 f"{'joint':28s} {'q min':>9s} {'q max':>9s} {'tau RMS':>9s} "
+                 f"{'fault RMS':>10s} {'fault peak':>11s}  [rad, N m]"]
+        for j in self.joints:
+            lo, hi = d["q_range"].get(j, [float("nan")] * 2)
+            lines.append(f"{j:28s} {lo:9.4g} {hi:9.4g} {d['tau_rms'][j] or 0:9.4g} "
+                         f"{d['tau_fault_rms'][j] or 0:10.4g} {d['tau_fault_peak'][j] or 0:11.4g}")
+        return "\n".join(lines)
+
+    def plot(self, ax=None) -> list:
+        """Per joint the commanded torque (grey) and ``tau_fault`` (red), the torque a
+        residual on the rigid-body model should reconstruct.
+
+        Parameters
+        ----------
+        ax : matplotlib Axes or sequence of ``nv`` Axes, optional
+            One axes per joint (default: a new figure with ``nv`` stacked axes), or one
+            for all joints.
+
+        Returns
+        -------
+        list of matplotlib artists
+        """
+        nv = len(self.joints)
+        axes = stacked_axes(ax, nv)
+        artists = []
+        for i, j in enumerate(self.joints):
+            a = axes[i] if len(axes) == nv else axes[0]
+            artists += a.plot(self.t, self.tau[:, i], lw=0.7, color="0.5", label=f"tau {j}")
+            artists += a.plot(self.t, self.tau_fault[:, i], lw=0.8, color="tab:red",
+                              label=f"tau_fault {j}")
+            a.set_ylabel(f"{j}\n[N m]" if len(axes) == nv else "torque [N m]",
+                         fontsize="small")
+            a.grid(True, alpha=0.3)
+        axes[0].legend(loc="upper right", fontsize="x-small")
+        axes[0].set_title("commanded torque (grey) and the fault torque tau_fault (red)",
+                          fontsize="small")
+        axes[-1].set_xlabel("t [s]")
+        return artists
+
+    def report(self, folder, *, force: bool = False) -> Path:
+        """Write ``simulation.png`` and ``report.html`` (the per-joint table and figure)
+        into ``folder``.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        from fditk.report import Report, new_figure
+
+        d = self.to_dict()
+        rep = Report(report_folder(folder, force), "Simulated log")
+        rep.text(f"{d['samples']} samples over {d['duration_s']:.3f} s.")
+        rep.table(["joint", "q min", "q max", "tau RMS [N m]", "tau_fault RMS [N m]",
+                   "tau_fault peak [N m]"],
+                  [[j, *d["q_range"].get(j, ["-", "-"]), d["tau_rms"][j],
+                    d["tau_fault_rms"][j], d["tau_fault_peak"][j]] for j in self.joints])
+        nv = len(self.joints)
+        fig = new_figure(figsize=(10, 1.7 * nv + 1))
+        self.plot(list(fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]))
+        rep.figure(fig, "simulation", "commanded torque and fault torque per joint")
+        return rep.write()
 
 
 def _per_sample(x, n, nv, name):

@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fditk.result import Result, report_folder
+
 __all__ = ["ResidualResult", "residual_report"]
 
 
@@ -15,7 +17,7 @@ def _num(x):
     return x if math.isfinite(x) else None
 
 
-class ResidualResult:
+class ResidualResult(Result):
     """Residuals of a log, with what made them (parameters are kept as attributes).
 
     Parameters
@@ -127,6 +129,35 @@ class ResidualResult:
         ax.legend(loc="best", fontsize="small")
         ax.grid(True, alpha=0.3)
         return lines
+
+    def report(self, folder, *, force: bool = False, title: str | None = None,
+               text: str | None = None) -> Path:
+        """Write ``residuals.png`` and ``report.html`` into ``folder``
+        (:func:`residual_report`).
+
+        Parameters
+        ----------
+        folder : path
+            Created if needed; a non-empty folder only with ``force``.
+        force : bool
+            Write into a folder that already holds files (replacing fditk's).
+        title : str, optional
+            Default ``"Momentum residual: <robot>"``.
+        text : str, optional
+            A paragraph before the table (default: the samples, gain and method).
+
+        Returns
+        -------
+        Path
+            The HTML page.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` is not empty and ``force`` is False.
+        """
+        return residual_report(self, report_folder(folder, force),
+                               title or f"Momentum residual: {self.robot or 'robot'}", text)
 
 
 def residual_report(result: ResidualResult, folder, title: str, text: str | None = None) -> Path:
