@@ -88,6 +88,15 @@ class Report:
                            f'src="data:image/png;base64,{data}"/>{cap}</figure>')
         return path
 
+    def plot(self, draw, name, caption=None, *, panels=1, width=10.0, height=1.7):
+        """Draw ``draw(ax)`` on a new figure of ``panels`` stacked axes sharing the time axis
+        (``ax``: one Axes for one panel, else the list), then :meth:`figure` it; e.g.
+        ``rep.plot(result.plot, "residuals", panels=nv)``."""
+        fig = new_figure(figsize=(width, height * panels + 1))
+        axes = list(fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0])
+        draw(axes[0] if panels == 1 else axes)
+        return self.figure(fig, name, caption)
+
     def write(self, name="report.html") -> Path:
         """Write the page, ``report.html`` unless ``name`` says otherwise (atomically), and
         return its path."""

@@ -43,8 +43,26 @@ class Result(ABC):
 
     @abstractmethod
     def report(self, folder, *, force: bool = False) -> Path:
-        """Write PNG figures and one self-contained HTML page into ``folder``; returns the
-        page (``OutputExistsError`` for a non-empty folder without ``force``)."""
+        """Write PNG figures and one self-contained HTML page into ``folder``.
+
+        Parameters
+        ----------
+        folder : path
+            Created if needed; one that holds files only with ``force``.
+        force : bool
+            Write into a folder that already holds files (replacing fditk's).
+
+        Returns
+        -------
+        Path
+            The HTML page.
+
+        Raises
+        ------
+        OutputExistsError
+            ``folder`` holds files and ``force`` is False, or is a file (nothing is
+            written).
+        """
 
 
 def report_folder(folder, force: bool = False) -> Path:

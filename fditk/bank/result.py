@@ -157,29 +157,9 @@ class IsolationResult(Result):
     def report(self, folder, *, force: bool = False, title: str | None = None,
                description: str | None = None) -> Path:
         """Write ``fi_signals.png`` and ``report.html`` into ``folder``
-        (:func:`~fditk.bank.report.isolation_report`).
-
-        Parameters
-        ----------
-        folder : path
-            Created if needed; a non-empty folder only with ``force``.
-        force : bool
-            Write into a folder that already holds files (replacing fditk's).
-        title : str, optional
-            Default ``"Fault isolation: <log file name>"``.
-        description : str, optional
-            A paragraph above the figure (e.g. from :meth:`ObserverBank.describe`).
-
-        Returns
-        -------
-        Path
-            The HTML page.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
+        (:func:`~fditk.bank.report.isolation_report`; ``folder`` and ``force`` as in
+        :meth:`fditk.result.Result.report`), with ``title`` and a ``description`` above
+        the figure (e.g. from :meth:`ObserverBank.describe`)."""
         from fditk.bank.report import isolation_report
 
         return isolation_report(self, report_folder(folder, force), title=title,

@@ -137,27 +137,9 @@ class ExcitationResult(Result):
 
     def report(self, folder, *, force: bool = False, command: str | None = None) -> Path:
         """Write ``trajectory.png``, ``regressors.png`` and ``index.html`` into ``folder``
-        (:func:`~fditk.design.report.write_report`).
-
-        Parameters
-        ----------
-        folder : path
-            Created if needed; a non-empty folder only with ``force``.
-        force : bool
-            Write into a folder that already holds files (replacing fditk's).
-        command : str, optional
-            The command line that made the design, shown at the top.
-
-        Returns
-        -------
-        Path
-            The HTML page (``index.html``).
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
+        (:func:`~fditk.design.report.write_report`; ``folder`` and ``force`` as in
+        :meth:`fditk.result.Result.report`), with the ``command`` that made the design
+        at the top."""
         from fditk.design.report import write_report
 
         return write_report(self, report_folder(folder, force), command=command)

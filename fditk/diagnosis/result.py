@@ -318,18 +318,9 @@ class DiagnosisResult(Result):
         return "\n".join(lines)
 
     def plot(self, ax=None) -> list:
-        """Residual RMS per joint before and after adding the effects.
-
-        Parameters
-        ----------
-        ax : matplotlib Axes, optional
-            Default: a new figure.
-
-        Returns
-        -------
-        list of matplotlib artists
-            The bars: the model's per joint, then those with the effects found.
-        """
+        """Residual RMS per joint before and after adding the effects, on ``ax`` (default:
+        a new figure); returns the bars, the model's per joint, then those with the
+        effects found."""
         import matplotlib.pyplot as plt
 
         if ax is None:
@@ -347,29 +338,9 @@ class DiagnosisResult(Result):
     def report(self, folder, *, force: bool = False, command: str | None = None,
                read_options: str = "") -> Path:
         """Write ``model.toml``, the PNG figures and ``report.html`` into ``folder``
-        (:func:`~fditk.diagnosis.report.write_report`).
-
-        Parameters
-        ----------
-        folder : path
-            Created if needed; a non-empty folder only with ``force``.
-        force : bool
-            Write into a folder that already holds files (replacing fditk's).
-        command : str, optional
-            The command line that made the result, shown at the top.
-        read_options : str
-            Options the logs need to be read again, added to the re-run command.
-
-        Returns
-        -------
-        Path
-            The HTML page.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
+        (:func:`~fditk.diagnosis.report.write_report`; ``folder`` and ``force`` as in
+        :meth:`fditk.result.Result.report`), with the ``command`` that made the result
+        at the top and the ``read_options`` the logs need in the re-run command."""
         from fditk.diagnosis.report import write_report
 
         return write_report(self, report_folder(folder, force), command=command,

@@ -126,7 +126,8 @@ class DetectionResult(Result):
         from fditk.io.files import jsonable
 
         thr, nom = self.thresholds, self.thresholds_nominal
-        return jsonable({"thresholds": dict(thr.values),
+        return jsonable({
+                "thresholds": dict(thr.values),
                 "events": [e.to_dict() for e in self.events],
                 "threshold_rule": thr.rule, "thresholds_from": self.thresholds_from,
                 "collision_thresholds": thr.collision,
@@ -366,28 +367,10 @@ class DetectionResult(Result):
     def report(self, folder, *, force: bool = False, title: str | None = None,
                faults=None) -> Path:
         """Write ``detection.png`` (and ``identified.png`` with ``identify=True``) and
-        ``report.html`` into ``folder`` (:func:`~fditk.fdi.report.detection_report`).
-
-        Parameters
-        ----------
-        folder : path
-            Created if needed; a non-empty folder only with ``force``.
-        force : bool
-            Write into a folder that already holds files (replacing fditk's).
-        title : str, optional
-        faults : list of dict, optional
-            Known fault windows ``{"start", "end", "joints"?}`` [s] drawn in the figure.
-
-        Returns
-        -------
-        Path
-            The HTML page.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
+        ``report.html`` into ``folder`` (:func:`~fditk.fdi.report.detection_report`;
+        ``folder`` and ``force`` as in :meth:`fditk.result.Result.report`), with
+        ``title`` and the known fault windows ``faults`` (``{"start", "end",
+        "joints"?}`` [s]) drawn in the figure."""
         from fditk.fdi.report import detection_report
 
         return detection_report(self, report_folder(folder, force), title=title,
@@ -470,7 +453,8 @@ class IsolabilityResult(Result):
         from fditk.io.files import jsonable
 
         sa = self.analysis
-        return jsonable({"residuals": list(self.residuals),
+        return jsonable({
+                "residuals": list(self.residuals),
                 "signatures": {f: list(s) for f, s in self.signatures.items()},
                 "detectable": sa["detectable"], "isolable": sa["isolable"],
                 "concurrent_isolable": sa["concurrent_isolable"],
@@ -498,19 +482,9 @@ class IsolabilityResult(Result):
         return "\n".join(lines)
 
     def plot(self, ax=None) -> list:
-        """The signature table as an image: one row per fault, one column per residual,
-        dark where the residual responds; each fault's status in its row label.
-
-        Parameters
-        ----------
-        ax : matplotlib Axes, optional
-            Default: a new figure.
-
-        Returns
-        -------
-        list of matplotlib artists
-            The image and the cell texts.
-        """
+        """The signature table as an image on ``ax`` (default: a new figure): one row per
+        fault, one column per residual, dark where the residual responds, each fault's
+        status in its row label; returns the image and the cell texts."""
         faults = list(self.signatures)
         if ax is None:
             import matplotlib.pyplot as plt
@@ -537,13 +511,7 @@ class IsolabilityResult(Result):
 
     def report(self, folder, *, force: bool = False) -> Path:
         """Write ``signatures.png`` and ``report.html`` (the signature table, each fault's
-        status) into ``folder``.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
+        status) into ``folder`` (:meth:`fditk.result.Result.report`)."""
         from fditk.fdi.report import isolability_report
 
         return isolability_report(self, report_folder(folder, force))

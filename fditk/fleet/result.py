@@ -142,19 +142,8 @@ class FleetResult(Result):
 
     def plot(self, ax=None) -> list:
         """The residual RMS of each log per joint against the log's time (days since the
-        first log; the log's place in the fleet when a log has no time); failed logs are
-        left out.
-
-        Parameters
-        ----------
-        ax : matplotlib Axes, optional
-            Default: a new figure.
-
-        Returns
-        -------
-        list of matplotlib artists
-            One line per joint.
-        """
+        first log; the log's place in the fleet when a log has no time), failed logs left
+        out, on ``ax`` (default: a new figure); returns the lines, one per joint."""
         if ax is None:
             import matplotlib.pyplot as plt
 
@@ -182,13 +171,8 @@ class FleetResult(Result):
 
     def report(self, folder, *, force: bool = False) -> Path:
         """Write ``residual_rms.png``, a PNG per effect (its parameters over time) and
-        ``report.html`` into ``folder`` (:meth:`write_report`).
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
+        ``report.html`` into ``folder`` (:meth:`write_report`;
+        :meth:`fditk.result.Result.report`)."""
         return self.write_report(report_folder(folder, force))
 
     def plot_drift(self, series, ax=None) -> list:

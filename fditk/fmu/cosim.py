@@ -118,25 +118,15 @@ class CosimResult(Result):
         """The JSON of ``fditk cosim`` (strict: finite numbers only)."""
         from fditk.io.files import jsonable
 
-        return jsonable({"fmu": str(self.fmu), "joints": list(self.joints), "samples": int(self.t.size),
-                "duration_s": float(self.t[-1]), "faults": self.faults,
-                "residual_rms": self.residual_rms(), "method": self.method,
-                "gain": np.asarray(self.gain, float).tolist(), "controller": self.controller})
+        return jsonable({"fmu": str(self.fmu), "joints": list(self.joints),
+                         "samples": int(self.t.size), "duration_s": float(self.t[-1]),
+                         "faults": self.faults, "residual_rms": self.residual_rms(),
+                         "method": self.method, "gain": np.asarray(self.gain, float).tolist(),
+                         "controller": self.controller})
 
     def plot(self, ax=None) -> list:
-        """The online residual and ``tau_applied - tau`` per joint.
-
-        Parameters
-        ----------
-        ax : matplotlib Axes or sequence of ``nv`` Axes, optional
-            One axes per joint (default: a new figure with ``nv`` stacked axes), or one
-            for all joints.
-
-        Returns
-        -------
-        list of matplotlib artists
-            The lines.
-        """
+        """The online residual and ``tau_applied - tau`` per joint; ``ax``: ``nv`` Axes,
+        one per joint, or one for all (default: a new figure).  Returns the lines."""
         axes = stacked_axes(ax, len(self.joints))
         if len(axes) == 1 and len(self.joints) > 1:
             axes = axes * len(self.joints)
@@ -151,14 +141,9 @@ class CosimResult(Result):
 
     def report(self, folder, *, force: bool = False) -> Path:
         """Write ``cosim.png`` and ``report.html`` (the fault schedule, the online
-        residual's RMS per joint and the figure) into ``folder``.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
-        from fditk.report import Report, new_figure
+        residual's RMS per joint and the figure) into ``folder``
+        (:meth:`fditk.result.Result.report`)."""
+        from fditk.report import Report
 
         rep = Report(report_folder(folder, force), f"Co-simulation: {self.fmu}")
         rep.preformatted(self.summary())
@@ -168,11 +153,8 @@ class CosimResult(Result):
                        for f in self.faults], "the fault schedule")
         rep.table(["joint", "online residual RMS [N m]"],
                   [[j, v] for j, v in self.residual_rms().items()])
-        nv = len(self.joints)
-        fig = new_figure(figsize=(10, 1.7 * nv + 1))
-        self.plot(list(fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]))
-        rep.figure(fig, "cosim", "the online residual and what the faulty actuators added "
-                   "(applied - commanded, grey) per joint")
+        rep.plot(self.plot, "cosim", "the online residual and what the faulty actuators "
+                 "added (applied - commanded, grey) per joint", panels=len(self.joints))
         return rep.write()
 
 

@@ -68,18 +68,8 @@ class IOCosimResult(Result):
                                           for i, n in enumerate(self.outputs)}})
 
     def plot(self, ax=None) -> list:
-        """The commands (top) and the outputs (bottom) over time.
-
-        Parameters
-        ----------
-        ax : sequence of two matplotlib Axes, or one Axes, optional
-            Default: a new figure with two stacked axes; one axes takes both.
-
-        Returns
-        -------
-        list of matplotlib artists
-            The lines, commands first.
-        """
+        """The commands (top) and the outputs (bottom) over time; ``ax``: two Axes, or one
+        for both (default: a new figure).  Returns the lines, commands first."""
         axes = stacked_axes(ax, 2, height=2.2)
         top, bottom = axes[0], axes[-1]
         lines = []
@@ -96,23 +86,16 @@ class IOCosimResult(Result):
 
     def report(self, folder, *, force: bool = False) -> Path:
         """Write ``iocosim.png`` and ``report.html`` (the outputs' ranges and the figure)
-        into ``folder``.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
-        from fditk.report import Report, new_figure
+        into ``folder`` (:meth:`fditk.result.Result.report`)."""
+        from fditk.report import Report
 
         rep = Report(report_folder(folder, force), f"Open-loop co-simulation: {self.fmu}")
         rep.preformatted(self.summary())
         rep.table(["output", "min", "max"],
                   [[n, float(self.y[:, i].min()), float(self.y[:, i].max())]
                    for i, n in enumerate(self.outputs)])
-        fig = new_figure(figsize=(10, 5.4))
-        self.plot(list(fig.subplots(2, 1, sharex=True)))
-        rep.figure(fig, "iocosim", "the exciting commands and the plant's outputs")
+        rep.plot(self.plot, "iocosim", "the exciting commands and the plant's outputs",
+                 panels=2, height=2.2)
         return rep.write()
 
 

@@ -112,18 +112,8 @@ class SimulationResult(Result):
 
     def plot(self, ax=None) -> list:
         """Per joint the commanded torque (grey) and ``tau_fault`` (red), the torque a
-        residual on the rigid-body model should reconstruct.
-
-        Parameters
-        ----------
-        ax : matplotlib Axes or sequence of ``nv`` Axes, optional
-            One axes per joint (default: a new figure with ``nv`` stacked axes), or one
-            for all joints.
-
-        Returns
-        -------
-        list of matplotlib artists
-        """
+        residual on the rigid-body model should reconstruct; ``ax``: ``nv`` Axes, one per
+        joint, or one for all (default: a new figure).  Returns the lines."""
         nv = len(self.joints)
         axes = stacked_axes(ax, nv)
         artists = []
@@ -143,14 +133,8 @@ class SimulationResult(Result):
 
     def report(self, folder, *, force: bool = False) -> Path:
         """Write ``simulation.png`` and ``report.html`` (the per-joint table and figure)
-        into ``folder``.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
-        from fditk.report import Report, new_figure
+        into ``folder`` (:meth:`fditk.result.Result.report`)."""
+        from fditk.report import Report
 
         d = self.to_dict()
         rep = Report(report_folder(folder, force), "Simulated log")
@@ -159,10 +143,8 @@ class SimulationResult(Result):
                    "tau_fault peak [N m]"],
                   [[j, *d["q_range"].get(j, ["-", "-"]), d["tau_rms"][j],
                     d["tau_fault_rms"][j], d["tau_fault_peak"][j]] for j in self.joints])
-        nv = len(self.joints)
-        fig = new_figure(figsize=(10, 1.7 * nv + 1))
-        self.plot(list(fig.subplots(nv, 1, sharex=True, squeeze=False)[:, 0]))
-        rep.figure(fig, "simulation", "commanded torque and fault torque per joint")
+        rep.plot(self.plot, "simulation", "commanded torque and fault torque per joint",
+                 panels=len(self.joints))
         return rep.write()
 
 

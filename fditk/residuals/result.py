@@ -133,29 +133,9 @@ class ResidualResult(Result):
     def report(self, folder, *, force: bool = False, title: str | None = None,
                text: str | None = None) -> Path:
         """Write ``residuals.png`` and ``report.html`` into ``folder``
-        (:func:`residual_report`).
-
-        Parameters
-        ----------
-        folder : path
-            Created if needed; a non-empty folder only with ``force``.
-        force : bool
-            Write into a folder that already holds files (replacing fditk's).
-        title : str, optional
-            Default ``"Momentum residual: <robot>"``.
-        text : str, optional
-            A paragraph before the table (default: the samples, gain and method).
-
-        Returns
-        -------
-        Path
-            The HTML page.
-
-        Raises
-        ------
-        OutputExistsError
-            ``folder`` is not empty and ``force`` is False.
-        """
+        (:func:`residual_report`; ``folder`` and ``force`` as in
+        :meth:`fditk.result.Result.report`), with ``title`` (default ``"Momentum residual:
+        <robot>"``) and a paragraph ``text`` before the table."""
         return residual_report(self, report_folder(folder, force),
                                title or f"Momentum residual: {self.robot or 'robot'}", text)
 
