@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fditk.result import Result, report_folder
+
 __all__ = ["ResidualResult", "residual_report"]
 
 
@@ -15,7 +17,7 @@ def _num(x):
     return x if math.isfinite(x) else None
 
 
-class ResidualResult:
+class ResidualResult(Result):
     """Residuals of a log, with what made them (parameters are kept as attributes).
 
     Parameters
@@ -127,6 +129,15 @@ class ResidualResult:
         ax.legend(loc="best", fontsize="small")
         ax.grid(True, alpha=0.3)
         return lines
+
+    def report(self, folder, *, force: bool = False, title: str | None = None,
+               text: str | None = None) -> Path:
+        """Write ``residuals.png`` and ``report.html`` into ``folder``
+        (:func:`residual_report`; ``folder`` and ``force`` as in
+        :meth:`fditk.result.Result.report`), with ``title`` (default ``"Momentum residual:
+        <robot>"``) and a paragraph ``text`` before the table."""
+        return residual_report(self, report_folder(folder, force),
+                               title or f"Momentum residual: {self.robot or 'robot'}", text)
 
 
 def residual_report(result: ResidualResult, folder, title: str, text: str | None = None) -> Path:
