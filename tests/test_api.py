@@ -114,10 +114,10 @@ def test_the_command_line_does_no_numerics_or_plotting(mod):
 #: room or from a room of a lower layer; the rooms of one layer do not import each other.
 #: ``_validation`` (the parameter checks) and ``plants`` (the entry points of plant
 #: packages) need nothing but the errors; ``report`` (figures and HTML pages) writes
-#: through ``io``; ``fdi`` builds on ``diagnosis`` (identifying a detected fault) and
+#: through ``io``, as ``result`` (the protocol of the result classes) does; ``fdi`` builds on ``diagnosis`` (identifying a detected fault) and
 #: ``design`` on it (the information of an effect), ``fleet`` runs both; ``fditk`` is
 #: the package's own ``__init__`` (its public names), which only the CLI reads.
-LAYERS = [("errors",), ("_validation",), ("plants",), ("io",), ("report",), ("model",),
+LAYERS = [("errors",), ("_validation",), ("plants",), ("io",), ("report", "result"), ("model",),
           ("codegen",), ("residuals",), ("diagnosis", "bank", "fmu"), ("fdi", "design"),
           ("fleet",), ("fditk",), ("cli",)]
 LEVEL = {room: i for i, rooms in enumerate(LAYERS) for room in rooms}

@@ -3,13 +3,12 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from fditk.fdi.result import DetectionResult, IsolabilityResult
 from fditk.report import Report, new_figure
 
 __all__ = ["detection_report", "isolability_report"]
 
 
-def detection_report(result: DetectionResult, folder, title: str | None = None,
+def detection_report(result, folder, title: str | None = None,
                      faults=None) -> Path:
     """Write ``folder/detection.png`` and ``folder/report.html`` for a detection.
 
@@ -77,9 +76,10 @@ def detection_report(result: DetectionResult, folder, title: str | None = None,
     return rep.write()
 
 
-def isolability_report(result: IsolabilityResult, folder) -> Path:
+def isolability_report(result, folder) -> Path:
     """Write ``folder/signatures.png`` and ``folder/report.html`` for a structural
-    isolability analysis: the signature table and each fault's status.
+    isolability analysis (``result``: an IsolabilityResult): the signature table and each
+    fault's status.
 
     Returns
     -------
