@@ -16,10 +16,10 @@ demo: $(STAMP)
 	$(PY) examples/demo.py out/demo
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto tests
+	$(PY) -m pytest -q -n auto --dist worksteal --durations=20 tests
 
 test-fast: $(STAMP)
-	$(PY) -m pytest -q -m "not slow" -n auto tests
+	$(PY) -m pytest -q -m "not slow" -n auto --dist worksteal tests
 
 docs-figures: $(STAMP)
 	$(PY) docs/figures.py
