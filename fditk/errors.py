@@ -9,7 +9,8 @@ lets anything else surface as the bug it is.
 from __future__ import annotations
 
 __all__ = ["FditkError", "LogFormatError", "RobotModelError", "EffectError", "ModelFileError",
-           "BankError", "DetectionError", "DiagnosisError", "FMUError", "CodegenError",
+           "BankError", "NotFittedError", "DetectionError", "DiagnosisError", "FMUError",
+           "CodegenError",
            "ResidualInputError", "SimulationError", "OutputExistsError", "OutputWriteError",
            "NominalDataWarning", "FditkWarning", "JointLimitWarning"]
 
@@ -36,6 +37,12 @@ class ModelFileError(FditkError, ValueError):
 
 class BankError(FditkError, ValueError):
     """Bad input to the observer bank (names the file, column or parameter)."""
+
+
+class NotFittedError(BankError, AttributeError):
+    """A fitted attribute (trailing underscore) or a method that needs one, asked of an
+    estimator before ``fit`` (scikit-learn's ``NotFittedError``; an ``AttributeError``
+    too, so ``hasattr`` and ``getattr(obj, name, default)`` work)."""
 
 
 class DiagnosisError(FditkError, ValueError):

@@ -453,7 +453,8 @@ def test_observer_gain_name_and_deprecated_a(small_bank):
     with pytest.warns(DeprecationWarning, match="observer_gain"):
         old = ObserverBank(a=3.0)
     assert old.observer_gain == 3.0
-    assert old.settle_ == pytest.approx(0.5 + 3.0 / 3.0)          # T + 3 / a
+    with pytest.raises(AttributeError, match="settle_ is a fitted attribute"):
+        old.settle_                                 # T + 3 / a once fitted, not before
     with pytest.warns(DeprecationWarning, match="observer_gain"):
         assert small_bank.a == small_bank.observer_gain == 5.0
     assert "a" not in small_bank.params() and small_bank.params()["observer_gain"] == 5.0

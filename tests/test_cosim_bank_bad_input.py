@@ -379,14 +379,14 @@ def test_threshold_floor_is_the_outputs_resolution(small_bank):
     res = bank.y_resolution_
     try:
         bank.y_resolution_ = 5.0 * bank.y_scale_
-        thr, _, _ = leave_one_out_thresholds(bank, train)
+        thr = leave_one_out_thresholds(bank, train).thresholds
         floor = bank.threshold_margin_ * resolution_floor(bank)     # the margin as tuned
         assert floor == pytest.approx(bank.threshold_margin_ * 5.0 * 4) and \
             np.all(bank.thresholds_ < floor)
         np.testing.assert_allclose(thr, floor)
     finally:
         bank.y_resolution_ = res
-    thr, _, _ = leave_one_out_thresholds(bank, train)
+    thr = leave_one_out_thresholds(bank, train).thresholds
     np.testing.assert_allclose(thr, bank.thresholds_)
 
 

@@ -30,6 +30,7 @@ learned modes.
 """
 from __future__ import annotations
 
+import copy
 import warnings
 
 import numpy as np
@@ -44,11 +45,14 @@ from fditk.bank.params import PARAMS, check_params
 from fditk.bank.rbf import features_u, merge
 from fditk.bank.result import IsolationResult, fi_statistics
 from fditk.bank.thresholds import leave_one_out_thresholds
-from fditk.errors import BankError
+from fditk.errors import BankError, NotFittedError
 from fditk.io.iolog import IOLog, read_io_log, read_training_dir
 
-__all__ = ["ObserverBank", "BankError", "IOLog", "read_io_log", "read_training_dir",
-           "IsolationResult", "fi_statistics"]
+__all__ = ["ObserverBank", "BankError", "NotFittedError", "IOLog", "read_io_log",
+           "read_training_dir", "IsolationResult", "fi_statistics"]
+
+#: The FI window [s] the training logs' sampling is checked against with ``T="auto"``.
+DEFAULT_T = 0.5
 
 
 class ObserverBank:
@@ -247,35 +251,36 @@ A bank of learned RBF FI observers (estimator API).
                       stacklevel=2)
         self.observer_gain = value
 
-    @property
-    def settle_(self) -> float:
-        """Start of each log [s] left out of thresholds and decisions: ``T + 3 /
-        observer_gain`` for the RBF class, the input history's warm-up plus ``T`` for
-        the output-error class."""
-        if self.settle is not None:
-            return float(self.settle)
-        if getattr(self, "model_class_", "rbf") == "oe":
-            return self.oe_spec_.warmup + self.T_
-        return self.T_ + 3.0 / self.gain_
+    def __getattr__(self, name):
+        # only reached when normal lookup fails: a fitted attribute asked before fit
+        if name.endswith("_") and not name.startswith("__"):
+            raise NotFittedError(
+                f"ObserverBank.{name} is a fitted attribute: it exists only after fit(); "
+                "call bank.fit(logs_by_mode) (or ObserverBank.load(path)) first")
+        raise AttributeError(f"'ObserverBank' object has no attribute {name!r}")
 
     @property
     def gain_(self) -> float:
-        """The FI observers' gain used [1/s]: ``observer_gain_`` as chosen on the training
-        logs (:mod:`fditk.bank.tuning`, ``T="auto"``), else ``observer_gain``.  The
+        """The FI observers' gain used [1/s]: :attr:`observer_gain_` (the parameter
+        ``observer_gain``, or the one chosen on the training logs with ``T="auto"``).  The
         identifier learns with ``observer_gain``."""
-        return float(getattr(self, "observer_gain_", self.observer_gain))
-
-    @property
-    def T_(self) -> float:
-        """The FI window used [s]: ``T``, or for ``T="auto"`` the one chosen on the
-        training logs (:mod:`fditk.bank.tuning`; 0.5 s before fitting)."""
-        if self.T == "auto":
-            return float(getattr(self, "fi_window_", 0.5))
-        return float(self.T)
+        return float(self.observer_gain_)
 
     @property
     def hypothesis_names_(self) -> list:
-        return [h["name"] for h in getattr(self, "hypotheses_", [])]
+        return [h["name"] for h in self.hypotheses_]
+
+    def settle_time(self, T=None, gain=None) -> float:
+        """Start of each log [s] left out of thresholds and decisions for the FI window
+        ``T`` [s] and observer gain ``gain`` [1/s] (default the fitted :attr:`T_` and
+        :attr:`gain_`): ``settle`` when given, else ``T + 3 / gain`` for the RBF class
+        and the input history's warm-up plus ``T`` for the output-error class."""
+        T = self.T_ if T is None else float(T)
+        if self.settle is not None:
+            return float(self.settle)
+        if self.model_class_ == "oe":
+            return self.oe_spec_.warmup + T
+        return T + 3.0 / (self.gain_ if gain is None else float(gain))
 
     def params(self) -> dict:
         """The constructor's parameters (``input_dynamics`` as a name or a dict)."""
@@ -287,6 +292,12 @@ A bank of learned RBF FI observers (estimator API).
     # -- fitting --------------------------------------------------------------------------
     def fit(self, logs_by_mode) -> "ObserverBank":
         """Learn one global model per mode and the thresholds.
+
+        The helpers (:mod:`~fditk.bank.learning`, :mod:`~fditk.bank.oe`,
+        :mod:`~fditk.bank.thresholds`, :mod:`~fditk.bank.tuning`,
+        :mod:`~fditk.bank.selection_cv`, :mod:`~fditk.bank.separability`) are functions
+        that return values; ``fit`` assigns them as the fitted attributes (trailing
+        underscore), which exist only after it.  A second ``fit`` starts afresh.
 
         Parameters
         ----------
@@ -306,98 +317,116 @@ A bank of learned RBF FI observers (estimator API).
             never moves (:func:`fditk.bank.learning.check_excitation`).
         """
         check_params(self)
-        # with T="auto" the logs must carry the pre-fit window (0.5 s); the tuning drops
-        # the candidates a log's sampling cannot span
-        ref = _learn.check_training_logs(logs_by_mode, self.T_)
-        self.modes_ = list(logs_by_mode)
-        self.y_names_ = list(ref.y_names)
-        self.u_names_ = list(ref.u_names)
+        for name in [k for k in vars(self) if k.endswith("_")]:
+            delattr(self, name)                 # a refit starts afresh
+        # with T="auto" the logs must carry DEFAULT_T; the tuning drops the candidates a
+        # log's sampling cannot span
+        ref = _learn.check_training_logs(logs_by_mode,
+                                         DEFAULT_T if self.T == "auto" else float(self.T))
+        modes, y_names = list(logs_by_mode), list(ref.y_names)
         # sensor hypotheses checked before the (long) learning
-        self.hypotheses_ = make_hypotheses(self.sensor_faults, self.sensor_groups,
-                                           self.modes_, self.y_names_)
-        (self.y_center_, self.y_scale_, self.u_center_,
-         self.u_scale_) = _learn.normalisation(logs_by_mode, self.y_names_)
-        self.y_resolution_, excitation_notes = _learn.check_excitation(
-            logs_by_mode, self.y_names_, self.u_names_)
-        self.notes_ = list(excitation_notes)
+        hypotheses = make_hypotheses(self.sensor_faults, self.sensor_groups, modes, y_names)
+        y_center, y_scale, u_center, u_scale = _learn.normalisation(logs_by_mode, y_names)
+        y_resolution, notes = _learn.check_excitation(logs_by_mode, y_names,
+                                                      list(ref.u_names))
+        notes = list(notes)
         if "nominal" not in logs_by_mode and len(logs_by_mode) > 1:
-            self.notes_.append(
+            notes.append(
                 "no 'nominal' mode (the paper's setup): a fault is isolated when its model "
                 "alone is below its threshold; fault-free stretches are explained by none of "
                 "the models, and a fault model close to fault-free behaviour (a small sensor "
                 "offset) can be isolated on them: a 'nominal' folder of fault-free logs gates "
                 "the decisions")
-        self.separability_ = self.model_selection_ = None
         cls = self.model_class
         rbf_only = [name for name, given in (
-            ("sensor_faults", bool(self.hypotheses_)), ("n_centers", self.n_centers is not None),
+            ("sensor_faults", bool(hypotheses)), ("n_centers", self.n_centers is not None),
             ("rbf_inputs", self.rbf_inputs not in (None, "auto"))) if given]
         if cls == "auto" and rbf_only:
             # options of the RBF form only (the sensor hypotheses correct its state)
             cls = "rbf"
-            self.notes_.append(f"model class: rbf ({', '.join(rbf_only)} given: options of "
-                               "the RBF form)")
+            notes.append(f"model class: rbf ({', '.join(rbf_only)} given: options of "
+                         "the RBF form)")
+        common = {"modes_": modes, "y_names_": y_names, "u_names_": list(ref.u_names),
+                  "hypotheses_": hypotheses, "y_center_": y_center, "y_scale_": y_scale,
+                  "u_center_": u_center, "u_scale_": u_scale, "y_resolution_": y_resolution,
+                  "notes_": notes, "model_selection_": None}
         if cls == "auto":
-            from fditk.bank.selection_cv import choose_class
+            from fditk.bank import selection_cv
 
-            choose_class(self, logs_by_mode)
-        elif cls == "oe":
-            self._fit_oe(logs_by_mode)
+            fitted = {}
+            for c in selection_cv.ORDER:
+                fitted[c] = self._fit_class(c, logs_by_mode, common)
+                if selection_cv.nothing_to_gain(c, fitted[c]["separability_"],
+                                                fitted[c]["tuning_"], fitted[c]["T_"]):
+                    break
+            best, selection = selection_cv.choose_class(
+                {c: f["separability_"] for c, f in fitted.items()})
+            state = dict(fitted[best], model_selection_=selection)
         else:
-            self._fit_rbf(logs_by_mode)
-        from fditk.bank.separability import separability
-
-        if getattr(self, "separability_", None) is None or cls != "auto":
-            self.separability_ = separability(self, logs_by_mode)
-        self.notes_ += self.separability_["warnings"]
+            state = self._fit_class(cls, logs_by_mode, common)
+        state["notes_"] = state["notes_"] + state["separability_"]["warnings"]
+        for name, value in state.items():
+            setattr(self, name, value)
         return self
 
-    def _fit_rbf(self, logs_by_mode):
-        self.model_class_ = "rbf"
-        sel, note = _learn.choose_rbf_inputs(self, logs_by_mode)
-        self.notes_ += [note] if note else []
-        self.lattice_ = _learn.make_lattice(sel, self.n_centers, self.max_neurons, self.width,
-                                            self.region_margin)
-        self.input_dynamics_ = _learn.resolve_input_dynamics(self, logs_by_mode)
-        (self.local_models_, self.learning_, self.adaptive_drift_,
-         notes) = _learn.learn_modes(self, logs_by_mode)
-        self.notes_ += notes
-        self.weights_ = {mode: merge(self.local_models_[mode], rule=self.merge_rule)[0]
-                         for mode in self.modes_}
-        self._finish(logs_by_mode)
+    def _fit_class(self, cls, logs_by_mode, common) -> dict:
+        """The fitted attributes of model class ``cls`` (``"rbf"`` or ``"oe"``) on top of
+        ``common`` (modes, columns, normalisation): learned on a scratch copy of the bank
+        (the helpers read a bank), returned as ``{name_: value}``; ``self`` is unchanged."""
+        from fditk.bank.separability import separability
 
-    def _fit_oe(self, logs_by_mode):
-        from fditk.bank import oe
-        from fditk.bank.rbf import LocalModel
-
-        self.model_class_ = "oe"
-        self.lattice_ = None
-        dyn = self.input_dynamics
-        # the features carry the input history: no separate dead time and lag unless given
-        self.input_dynamics_ = (InputDynamics.none(len(self.u_names_)) if dyn == "auto"
-                                else _learn.resolve_input_dynamics(self, logs_by_mode))
-        (self.oe_spec_, self.oe_scores_, self.oe_equations_, self.weights_,
-         self.error_scale_) = oe.fit_oe(self, logs_by_mode)
-        self.local_models_ = {m: [LocalModel(None, None, float("nan"), lg.path)
-                                  for lg in logs] for m, logs in logs_by_mode.items()}
-        self.learning_ = {m: "ridge" for m in self.modes_}
-        self.adaptive_drift_ = {}
-        self._finish(logs_by_mode)
-
-    def _finish(self, logs_by_mode):
-        self.tuning_ = None
-        self.observer_gain_ = float(self.observer_gain)
-        self.threshold_rule_ = self.threshold_rule
-        self.threshold_margin_ = float(self.threshold_margin)
-        if self.T == "auto":
-            from fditk.bank.tuning import tune
-
-            self.tuning_ = tune(self, logs_by_mode)
+        b = copy.copy(self)
+        b.__dict__ = {k: v for k, v in vars(self).items() if not k.endswith("_")}
+        for name, value in common.items():
+            setattr(b, name, copy.copy(value))
+        b.model_class_ = cls
+        b.oe_spec_ = b.oe_scores_ = b.oe_equations_ = b.error_scale_ = None
+        if cls == "rbf":
+            sel, note = _learn.choose_rbf_inputs(b, logs_by_mode)
+            b.notes_ += [note] if note else []
+            b.lattice_ = _learn.make_lattice(sel, self.n_centers, self.max_neurons,
+                                             self.width, self.region_margin)
+            b.input_dynamics_ = _learn.resolve_input_dynamics(b, logs_by_mode)
+            (b.local_models_, b.learning_, b.adaptive_drift_,
+             notes) = _learn.learn_modes(b, logs_by_mode)
+            b.notes_ += notes
+            b.weights_ = {mode: merge(b.local_models_[mode], rule=self.merge_rule)[0]
+                          for mode in b.modes_}
         else:
-            self.fi_window_ = float(self.T)
-            (self.thresholds_, self.correction_thresholds_,
-             self.loo_peaks_) = leave_one_out_thresholds(self, logs_by_mode)
-        self.drift_ = {m: [lm.drift for lm in v] for m, v in self.local_models_.items()}
+            from fditk.bank import oe
+            from fditk.bank.rbf import LocalModel
+
+            b.lattice_ = None
+            # the features carry the input history: no separate dead time and lag unless
+            # given
+            b.input_dynamics_ = (InputDynamics.none(len(b.u_names_))
+                                 if self.input_dynamics == "auto"
+                                 else _learn.resolve_input_dynamics(b, logs_by_mode))
+            (b.oe_spec_, b.oe_scores_, b.oe_equations_, b.weights_,
+             b.error_scale_) = oe.fit_oe(b, logs_by_mode)
+            b.local_models_ = {m: [LocalModel(None, None, float("nan"), lg.path)
+                                   for lg in logs] for m, logs in logs_by_mode.items()}
+            b.learning_ = {m: "ridge" for m in b.modes_}
+            b.adaptive_drift_ = {}
+        b.drift_ = {m: [lm.drift for lm in v] for m, v in b.local_models_.items()}
+        if self.T == "auto":
+            from fditk.bank.tuning import tuned
+
+            found = tuned(b, logs_by_mode)
+        else:
+            T, gain = float(self.T), float(self.observer_gain)
+            thr = leave_one_out_thresholds(b, logs_by_mode, self.threshold_rule,
+                                           self.threshold_margin, T=T, gain=gain)
+            found = {"T_": T, "observer_gain_": gain, "threshold_rule_": self.threshold_rule,
+                     "threshold_margin_": float(self.threshold_margin),
+                     "thresholds_": thr[0], "correction_thresholds_": thr[1],
+                     "loo_peaks_": thr[2], "component_thresholds_": thr[3],
+                     "tuning_": None}
+        for name, value in found.items():
+            setattr(b, name, value)
+        b.settle_ = b.settle_time()
+        b.separability_ = separability(b, logs_by_mode)
+        return {k: v for k, v in vars(b).items() if k.endswith("_")}
 
     def held_out_weights(self, mode, j):
         """The weights of ``mode`` learned without its training log ``j`` (for the
@@ -411,8 +440,9 @@ A bank of learned RBF FI observers (estimator API).
         return _held_out_weights(self.local_models_[mode], j, self.merge_rule)
 
     def _check_fitted(self):
-        if not hasattr(self, "weights_"):
-            raise BankError("ObserverBank: call fit() (or ObserverBank.load) first")
+        if "weights_" not in vars(self):
+            raise NotFittedError("ObserverBank: not fitted; call fit(logs_by_mode) (or "
+                                 "ObserverBank.load(path)) first")
 
     # -- coordinates ----------------------------------------------------------------------
     def normalized_outputs(self, y) -> np.ndarray:
@@ -426,8 +456,8 @@ A bank of learned RBF FI observers (estimator API).
     def effective_inputs(self, log: IOLog) -> np.ndarray:
         """The inputs the observers see, ``(n, m)``: the commands through the input
         dynamics (dead time and lag per input)."""
-        dyn = getattr(self, "input_dynamics_", None)
-        if dyn is None or dyn.is_identity:
+        dyn = self.input_dynamics_
+        if dyn.is_identity:
             return log.u
         return dyn.apply(log.t, log.u)
 
@@ -447,7 +477,8 @@ A bank of learned RBF FI observers (estimator API).
         Phi = features_u(self.lattice_.features(Z), V)
         return (Phi @ self.weights_[mode]) * self.y_scale_
 
-    def observer_signals(self, t, y, u, weights, raw=False):
+    def observer_signals(self, t, y, u, weights, raw=False, *, T=None, gain=None,
+                         component_thresholds=None):
         """FI signals of observers with ``weights`` (list of K arrays, the bank's modes
         in order) on ``t`` (n,) [s], ``y`` (n, p), effective inputs ``u`` (n, m):
         ``(signals (n, K), valid (n,), errors (n, K, p))`` (see
@@ -458,34 +489,43 @@ A bank of learned RBF FI observers (estimator API).
         mode is ``max_i s_i^k / rho_i^k``, each output's own FI signal
         ``1/T int |e_i^k|`` over its own threshold (so the mode's threshold is 1);
         ``raw=True`` gives the per-output signals ``(n, K, p)`` instead (for the
-        thresholds)."""
-        if getattr(self, "model_class_", "rbf") == "oe":
+        thresholds).
+
+        ``T`` [s], ``gain`` [1/s] and ``component_thresholds`` (K, p) default to the fitted
+        :attr:`T_`, :attr:`gain_` and :attr:`component_thresholds_`; the thresholds and
+        the self-tuning give them for the candidates they try."""
+        T = self.T_ if T is None else float(T)
+        if self.model_class_ == "oe":
             from fditk.bank.oe import oe_signals
 
-            sig, valid, e = oe_signals(self, t, y, u, weights, self.T_)
+            sig, valid, e = oe_signals(self, t, y, u, weights, T)
         else:
             sig, valid, e = _fi_signals(t, self.normalized_outputs(y),
                                         self.normalized_inputs(u), self.lattice_, weights,
-                                        self.gain_, self.T_)
+                                        self.gain_ if gain is None else float(gain), T)
         if self.fi_signal != "component":
             return sig, valid, e
         from fditk.bank.observers import moving_average
 
         n, K, p = e.shape
-        comp = moving_average(np.asarray(t, float), np.abs(e).reshape(n, -1), self.T_)[0]
+        comp = moving_average(np.asarray(t, float), np.abs(e).reshape(n, -1), T)[0]
         comp = comp.reshape(n, K, p)
         comp[~valid] = np.nan
         if raw:
             return comp, valid, e
-        thr = np.asarray(self.component_thresholds_, float)[:K]
+        thr = np.asarray(self.component_thresholds_ if component_thresholds is None
+                         else component_thresholds, float)[:K]
         return np.max(comp / thr[None], axis=2), valid, e
 
-    def hypothesis_signals(self, t, y, u, W):
+    def hypothesis_signals(self, t, y, u, W, *, T=None, gain=None):
         """FI signals ``(n, H)`` and correction sizes ``(n, H)`` of the sensor hypotheses
-        with nominal weights ``W`` (see :func:`fditk.bank.hypotheses.hypothesis_signals`)."""
+        with nominal weights ``W`` (see :func:`fditk.bank.hypotheses.hypothesis_signals`);
+        ``T``, ``gain`` as in :meth:`observer_signals`."""
         return hypothesis_signals(np.asarray(t, float), y, self.normalized_outputs(y),
                                   self.normalized_inputs(u), W, self.lattice_,
-                                  self.hypotheses_, self.y_scale_, self.gain_, self.T_)
+                                  self.hypotheses_, self.y_scale_,
+                                  self.gain_ if gain is None else float(gain),
+                                  self.T_ if T is None else float(T))
 
     def fi_signals(self, log: IOLog, modes=None):
         """``(signals (n, K), valid (n,))`` of the bank's observers on ``log``."""

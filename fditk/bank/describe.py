@@ -56,25 +56,27 @@ def bank_to_dict(bank) -> dict:
     })
 
 
-def learning_line(bank) -> str:
-    """One phrase: which learning was used for which modes, and why."""
-    used = dict(bank.learning_)
+def learning_line(used, drift, learning, drift_tol) -> str:
+    """One phrase: which learning was used for which modes (``used`` ``{mode: "adaptive"
+    or "batch"}``), and why (``drift`` ``{mode: median adaptive weight drift}``, the
+    parameters ``learning`` and ``drift_tol``)."""
+    used = dict(used)
     kinds = sorted(set(used.values()))
-    drift = getattr(bank, "adaptive_drift_", {}) or {}
+    drift = drift or {}
     if len(kinds) == 1:
         head = f"{kinds[0]} for all {len(used)} modes"
     else:
         head = "; ".join(f"{k} for " + ", ".join(m for m, h in used.items() if h == k)
                          for k in kinds)
-    if bank.learning == "auto" and "batch" in kinds and drift:
+    if learning == "auto" and "batch" in kinds and drift:
         d = [drift[m] for m, h in used.items() if h == "batch" and m in drift]
         head += (f" (the adaptive identifier's weights did not settle: median drift "
                  f"{min(d):.2f}-{max(d):.2f} over the averaging window > drift_tol "
-                 f"{bank.drift_tol})")
-    elif bank.learning == "auto" and kinds == ["adaptive"]:
-        head += f" (its weights settled within drift_tol {bank.drift_tol})"
-    elif bank.learning != "auto":
-        head += f" (learning={bank.learning!r})"
+                 f"{drift_tol})")
+    elif learning == "auto" and kinds == ["adaptive"]:
+        head += f" (its weights settled within drift_tol {drift_tol})"
+    elif learning != "auto":
+        head += f" (learning={learning!r})"
     return head
 
 

@@ -292,8 +292,8 @@ def learn_modes(bank, logs_by_mode):
     if bank.learning == "auto":
         from fditk.bank.describe import learning_line
 
-        bank.learning_, bank.adaptive_drift_ = learning, adaptive_drift
-        notes.append("learning: " + learning_line(bank))
+        notes.append("learning: " + learning_line(learning, adaptive_drift, bank.learning,
+                                                  bank.drift_tol))
     return local_models, learning, adaptive_drift, notes
 
 

@@ -14,7 +14,7 @@ from fditk.bank.rbf import RBFLattice
 from fditk.errors import BankError
 from fditk.io.files import atomic_write, check_output_path
 
-__all__ = ["FORMAT", "save_bank", "load_bank", "jsonable"]
+__all__ = ["FORMAT", "save_bank", "load_bank", "fitted_state", "jsonable"]
 
 FORMAT = "fditk-observer-bank-1"
 
@@ -53,16 +53,14 @@ def save_bank(bank, path, force=False) -> Path:
             "y_names": bank.y_names_, "u_names": bank.u_names_,
             "params": jsonable(bank.params()),
             "lattice": None if bank.lattice_ is None else jsonable(bank.lattice_.to_dict()),
-            "model_class": getattr(bank, "model_class_", "rbf"),
-            "oe_spec": None if getattr(bank, "oe_spec_", None) is None
-            else bank.oe_spec_.to_dict(),
-            "model_selection": getattr(bank, "model_selection_", None),
-            "separability": getattr(bank, "separability_", None),
-            "fi_window": bank.T_, "tuning": getattr(bank, "tuning_", None),
+            "model_class": bank.model_class_,
+            "oe_spec": None if bank.oe_spec_ is None else bank.oe_spec_.to_dict(),
+            "model_selection": bank.model_selection_,
+            "separability": bank.separability_,
+            "fi_window": bank.T_, "tuning": bank.tuning_,
             "observer_gain_used": bank.gain_,
-            "threshold_rule_used": getattr(bank, "threshold_rule_", bank.threshold_rule),
-            "threshold_margin_used": getattr(bank, "threshold_margin_",
-                                             bank.threshold_margin),
+            "threshold_rule_used": bank.threshold_rule_,
+            "threshold_margin_used": bank.threshold_margin_,
             "drift": bank.drift_, "loo_peaks": bank.loo_peaks_,
             "learning_used": bank.learning_, "adaptive_drift": bank.adaptive_drift_,
             "notes": bank.notes_, "hypotheses": bank.hypotheses_,
@@ -75,11 +73,11 @@ def save_bank(bank, path, force=False) -> Path:
               "input_lag": bank.input_dynamics_.lag,
               "correction_thresholds": bank.correction_thresholds_,
               "thresholds": bank.thresholds_}
-    if getattr(bank, "y_resolution_", None) is not None:
+    if bank.y_resolution_ is not None:
         arrays["y_resolution"] = bank.y_resolution_
-    if getattr(bank, "error_scale_", None) is not None:
+    if bank.error_scale_ is not None:
         arrays["error_scale"] = bank.error_scale_
-    if getattr(bank, "component_thresholds_", None) is not None:
+    if bank.component_thresholds_ is not None:
         arrays["component_thresholds"] = bank.component_thresholds_
     for i, m in enumerate(bank.modes_):
         arrays[f"W_{i}"] = bank.weights_[m]
@@ -231,53 +229,17 @@ def _check_layout(path, meta, arrays):
 
 
 def _build(cls, path, meta, arrays):
-    """The bank of a checked file's metadata and arrays."""
+    """The bank of a checked file's metadata and arrays: its parameters, and the fitted
+    attributes of :func:`fitted_state` set as a fit sets them."""
     prm = dict(meta["params"])
     if "a" in prm:
         prm.setdefault("observer_gain", prm.pop("a"))
     prm["average_window"] = tuple(prm["average_window"])
+    # parameters a file from before they existed does not name: what they meant then
     prm.setdefault("model_class", "rbf")
     prm.setdefault("fi_signal", "sum")
+    prm.setdefault("T", "auto")
     bank = cls(**prm)
-    bank.modes_ = meta["modes"]
-    bank.y_names_ = meta["y_names"]
-    bank.u_names_ = meta["u_names"]
-    bank.lattice_ = None if meta["lattice"] is None else RBFLattice.from_dict(meta["lattice"])
-    bank.model_class_ = meta.get("model_class", "rbf")
-    if bank.model_class_ == "oe":
-        from fditk.bank.oe import OESpec
-
-        bank.oe_spec_ = OESpec(**meta["oe_spec"])
-        bank.error_scale_ = arrays["error_scale"]
-    if "component_thresholds" in arrays:
-        bank.component_thresholds_ = arrays["component_thresholds"]
-    bank.model_selection_ = meta.get("model_selection")
-    bank.separability_ = meta.get("separability")
-    bank.tuning_ = meta.get("tuning")
-    if "fi_window" in meta:
-        bank.fi_window_ = float(meta["fi_window"])
-    bank.observer_gain_ = float(meta.get("observer_gain_used", bank.observer_gain))
-    bank.threshold_rule_ = meta.get("threshold_rule_used", bank.threshold_rule)
-    bank.threshold_margin_ = float(meta.get("threshold_margin_used", bank.threshold_margin))
-    bank.y_center_ = arrays["y_center"]
-    bank.y_scale_ = arrays["y_scale"]
-    bank.u_scale_ = arrays["u_scale"]
-    bank.u_center_ = arrays["u_center"]
-    m = len(meta["u_names"])
-    bank.input_dynamics_ = InputDynamics(arrays.get("input_delay", np.zeros(m)),
-                                         arrays.get("input_lag", np.zeros(m)))
-    bank.thresholds_ = arrays["thresholds"]
-    if "y_resolution" in arrays:
-        bank.y_resolution_ = arrays["y_resolution"]
-    bank.weights_ = {m: arrays[f"W_{i}"] for i, m in enumerate(bank.modes_)}
-    bank.drift_ = meta["drift"]
-    bank.loo_peaks_ = meta["loo_peaks"]
-    bank.learning_ = meta["learning_used"]
-    bank.adaptive_drift_ = meta["adaptive_drift"]
-    bank.notes_ = meta["notes"]
-    bank.hypotheses_ = meta.get("hypotheses", [])
-    bank.correction_thresholds_ = arrays.get("correction_thresholds", np.zeros(0))
-    bank.local_models_ = {m: [None] * k for m, k in meta["n_logs"].items()}
     from fditk.bank.params import check_params
 
     try:
@@ -285,9 +247,56 @@ def _build(cls, path, meta, arrays):
     except BankError as exc:
         raise BankError(f"{path}: {exc}; the file holds parameters fditk refuses: learn "
                         "the bank again (fditk bank learn)") from None
-    thr = np.asarray(bank.thresholds_, float)
-    if thr.shape != (len(bank.modes_) + len(bank.hypotheses_),) or \
+    state = fitted_state(meta, arrays, bank)
+    thr = np.asarray(state["thresholds_"], float)
+    if thr.shape != (len(state["modes_"]) + len(state["hypotheses_"]),) or \
             not np.all(np.isfinite(thr) & (thr > 0)):
         raise BankError(f"{path}: thresholds {thr.tolist()} are not one finite, positive "
                         "value per mode; learn the bank again (fditk bank learn)")
+    for name, value in state.items():
+        setattr(bank, name, value)
+    bank.settle_ = bank.settle_time()
     return bank
+
+
+def fitted_state(meta, arrays, params) -> dict:
+    """``{name_: value}``: the fitted attributes of a bank file's metadata and arrays;
+    ``params`` (the bank of the file's parameters) gives what a file written before a
+    fitted attribute existed means by it (the FI window: ``T``, or 0.5 s for
+    ``T="auto"`` before the window was tuned; the gain, rule and margin: the
+    parameters).  ``settle_`` is left to the bank (:meth:`ObserverBank.settle_time`)."""
+    m = len(meta["u_names"])
+    modes = meta["modes"]
+    T = params.T
+    state = {
+        "modes_": modes, "y_names_": meta["y_names"], "u_names_": meta["u_names"],
+        "lattice_": None if meta["lattice"] is None else RBFLattice.from_dict(meta["lattice"]),
+        "model_class_": meta.get("model_class", "rbf"),
+        "oe_spec_": None, "oe_scores_": None, "oe_equations_": None, "error_scale_": None,
+        "component_thresholds_": arrays.get("component_thresholds"),
+        "model_selection_": meta.get("model_selection"),
+        "separability_": meta.get("separability"),
+        "tuning_": meta.get("tuning"),
+        "T_": float(meta.get("fi_window", 0.5 if T == "auto" else T)),
+        "observer_gain_": float(meta.get("observer_gain_used", params.observer_gain)),
+        "threshold_rule_": meta.get("threshold_rule_used", params.threshold_rule),
+        "threshold_margin_": float(meta.get("threshold_margin_used",
+                                            params.threshold_margin)),
+        "y_center_": arrays["y_center"], "y_scale_": arrays["y_scale"],
+        "u_scale_": arrays["u_scale"], "u_center_": arrays["u_center"],
+        "input_dynamics_": InputDynamics(arrays.get("input_delay", np.zeros(m)),
+                                         arrays.get("input_lag", np.zeros(m))),
+        "thresholds_": arrays["thresholds"],
+        "y_resolution_": arrays.get("y_resolution"),
+        "weights_": {md: arrays[f"W_{i}"] for i, md in enumerate(modes)},
+        "drift_": meta["drift"], "loo_peaks_": meta["loo_peaks"],
+        "learning_": meta["learning_used"], "adaptive_drift_": meta["adaptive_drift"],
+        "notes_": meta["notes"], "hypotheses_": meta.get("hypotheses", []),
+        "correction_thresholds_": arrays.get("correction_thresholds", np.zeros(0)),
+        "local_models_": {md: [None] * k for md, k in meta["n_logs"].items()}}
+    if state["model_class_"] == "oe":
+        from fditk.bank.oe import OESpec
+
+        state["oe_spec_"] = OESpec(**meta["oe_spec"])
+        state["error_scale_"] = arrays["error_scale"]
+    return state

@@ -15,9 +15,10 @@ learned (nothing is left to gain on these data, and it costs far more on many ou
 """
 from __future__ import annotations
 
-import copy
+__all__ = ["ORDER", "nothing_to_gain", "choose_class"]
 
-__all__ = ["choose_class"]
+#: The order the classes are learned in (the cheap one first).
+ORDER = ("oe", "rbf")
 
 
 def _fmt(m):
@@ -28,28 +29,32 @@ def _score(sep):
     return (round(sep["correct"], 2), sep["min_margin"] or 0.0)
 
 
-def choose_class(bank, logs_by_mode):
-    """Fit ``bank`` (normalisation done) with the class its training logs favour; sets
-    the fitted attributes of the winner plus ``model_selection_`` and ``separability_``."""
-    from fditk.bank.separability import separability
+def nothing_to_gain(cls, separability, tuning, T) -> bool:
+    """Whether the class ``cls`` just learned leaves nothing for the next to gain: the
+    output-error class with no separability warning whose leave-logs-out isolation runs
+    at the window ``T`` [s] (``tuning``'s ``T`` table; none with a fixed window) are all
+    correct, none early."""
+    runs = (tuning or {}).get("T", {}).get("grid", [])
+    run_ok = all(r["correct"] == r["runs"] and not r["early"] for r in runs if r["T"] == T)
+    return cls == "oe" and not separability["warnings"] and run_ok
 
-    cands = {}
-    for cls in ("oe", "rbf"):
-        b = copy.copy(bank)
-        b.notes_ = list(bank.notes_)
-        getattr(b, f"_fit_{cls}")(logs_by_mode)
-        b.separability_ = separability(b, logs_by_mode)
-        cands[cls] = b
-        runs = (b.tuning_ or {}).get("T", {}).get("grid", [])
-        run_ok = all(r["correct"] == r["runs"] and not r["early"] for r in runs
-                     if r["T"] == b.T_)
-        if cls == "oe" and not b.separability_["warnings"] and run_ok:
-            break           # nothing left to gain on the held-out logs: the RBF form not tried
-    best = max(cands, key=lambda c: (_score(cands[c].separability_), c == "rbf"))
+
+def choose_class(separabilities) -> tuple:
+    """The class the training logs favour among ``separabilities`` ``{class:
+    separability estimate}`` (:func:`fditk.bank.separability.separability` of each class
+    learned, in :data:`ORDER`).
+
+    Returns
+    -------
+    best : {"rbf", "oe"}
+    model_selection : dict
+        ``{"chosen", "why", "candidates": {class: {"correct", "min_margin"}}}``.
+    """
+    best = max(separabilities, key=lambda c: (_score(separabilities[c]), c == "rbf"))
     other = "oe" if best == "rbf" else "rbf"
-    sb = cands[best].separability_
-    if other in cands:
-        so = cands[other].separability_
+    sb = separabilities[best]
+    if other in separabilities:
+        so = separabilities[other]
         why = (f"held-out training logs isolated as their own mode: worst mode "
                f"{100 * sb['correct']:.0f} % of the samples vs {100 * so['correct']:.0f} % "
                f"with {other}; smallest margin {_fmt(sb['min_margin'])} vs "
@@ -59,10 +64,6 @@ def choose_class(bank, logs_by_mode):
                f"mode {100 * sb['correct']:.0f} % of its samples, smallest margin "
                f"{_fmt(sb['min_margin'])}) and isolates every leave-logs-out run: the RBF "
                "form was not tried")
-    bank.__dict__.update({k: v for k, v in cands[best].__dict__.items() if k.endswith("_")})
-    bank.model_selection_ = {
-        "chosen": best, "why": why,
-        "candidates": {c: {"correct": b.separability_["correct"],
-                           "min_margin": b.separability_["min_margin"]}
-                       for c, b in cands.items()}}
-    return bank
+    return best, {"chosen": best, "why": why,
+                  "candidates": {c: {"correct": sp["correct"], "min_margin": sp["min_margin"]}
+                                 for c, sp in separabilities.items()}}

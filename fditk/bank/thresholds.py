@@ -20,14 +20,31 @@ barely moving training data) would be rounding error, and any real log would lea
 """
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from fditk.bank.rbf import merge
 from fditk.errors import BankError
 
-__all__ = ["RULES", "threshold", "resolution_floor", "leave_one_out_thresholds"]
+__all__ = ["RULES", "Thresholds", "threshold", "resolution_floor",
+           "leave_one_out_thresholds"]
 
 RULES = ("peak", "quantile", "robust")
+
+
+class Thresholds(NamedTuple):
+    """What :func:`leave_one_out_thresholds` returns (the bank's fitted attributes of the
+    same names)."""
+
+    #: (K + H,) learned modes, then hypotheses (all 1 with ``fi_signal="component"``)
+    thresholds: np.ndarray
+    #: (H,) the sensor hypotheses' correction thresholds
+    correction_thresholds: np.ndarray
+    #: ``{mode: [leave-one-out peak per log]}``
+    loo_peaks: dict
+    #: (K, p) per mode and output (``fi_signal="component"``), else None
+    component_thresholds: np.ndarray | None = None
 
 
 def threshold(signals, rule="peak", margin=1.2) -> float:
@@ -61,8 +78,9 @@ def _held_out_weights(models, j, merge_rule):
     return merge(rest, rule=merge_rule)[0]
 
 
-def leave_one_out_thresholds(bank, logs_by_mode, rule=None, margin=None):
-    """Thresholds of a bank whose local models are learned (``bank.local_models_``).
+def leave_one_out_thresholds(bank, logs_by_mode, rule=None, margin=None, *, T=None,
+                             gain=None):
+    """Thresholds of a bank whose models are learned (nothing on the bank is set).
 
     Parameters
     ----------
@@ -73,46 +91,46 @@ def leave_one_out_thresholds(bank, logs_by_mode, rule=None, margin=None):
         ``{mode: [IOLog, ...]}`` the bank was fitted on.
     rule, margin : optional
         The threshold rule and margin (default the bank's: ``threshold_rule_`` /
-        ``threshold_margin_`` as tuned, else its parameters).  A tuple of rules
-        (``fi_signal="sum"``): ``{rule: (thresholds, correction_thresholds, loo_peaks)}``
-        from one set of leave-one-out runs.
+        ``threshold_margin_`` as fitted, else its parameters).  A tuple of rules
+        (``fi_signal="sum"``): ``{rule: Thresholds}`` from one set of leave-one-out runs.
+    T, gain : float, optional
+        FI window [s] and observer gain [1/s] (default the bank's fitted ones).
 
     Returns
     -------
-    thresholds : (K + H,) array
-        Learned modes, then hypotheses.
-    correction_thresholds : (H,) array
-    loo_peaks : dict
-        ``{mode: [peak per log]}``.
+    Thresholds
+        ``(thresholds (K + H,), correction_thresholds (H,), loo_peaks {mode: [peak per
+        log]}, component_thresholds (K, p) or None)``.
     """
     hyps = bank.hypotheses_
     rule, margin = _rule_margin(bank, rule, margin)
+    settle = bank.settle_time(T, gain)
     thr = []
     loo_peaks = {}
     hyp_sigs = [[] for _ in hyps]
     hyp_beta = [[] for _ in hyps]
     if bank.fi_signal == "component":
-        return component_thresholds(bank, logs_by_mode, rule, margin)
+        return component_thresholds(bank, logs_by_mode, rule, margin, T=T, gain=gain)
     for mode in bank.modes_:
         peaks, sigs = [], []
         for j, lg in enumerate(logs_by_mode[mode]):
             W = bank.held_out_weights(mode, j)
             ue = bank.effective_inputs(lg)
-            sig = bank.observer_signals(lg.t, lg.y, ue, [W])[0][:, 0]
-            keep = (lg.t - lg.t[0]) >= bank.settle_
+            sig = bank.observer_signals(lg.t, lg.y, ue, [W], T=T, gain=gain)[0][:, 0]
+            keep = (lg.t - lg.t[0]) >= settle
             if not keep.any():
                 raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: the log "
                                 f"({lg.t[-1] - lg.t[0]:.2f} s) is shorter than "
-                                f"settle={bank.settle_:.2f} s; use longer training logs")
+                                f"settle={settle:.2f} s; use longer training logs")
             ok = keep & np.isfinite(sig)
             if not ok.any():
                 raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
-                                f"window (T={bank.T_} s) after settle; check the time "
-                                "stamps for gaps")
+                                f"window (T={bank.T_ if T is None else T} s) after settle; "
+                                "check the time stamps for gaps")
             peaks.append(float(np.max(sig[ok])))
             sigs.append(sig[ok])
             if mode == "nominal" and hyps:
-                hs, hb = bank.hypothesis_signals(lg.t, lg.y, ue, W)
+                hs, hb = bank.hypothesis_signals(lg.t, lg.y, ue, W, T=T, gain=gain)
                 for h in range(len(hyps)):
                     okh = keep & np.isfinite(hs[:, h])
                     hyp_sigs[h].append(hs[okh, h])
@@ -127,7 +145,7 @@ def leave_one_out_thresholds(bank, logs_by_mode, rule=None, margin=None):
     def by_rule(r):
         out = [threshold(s_, r, margin) for s_ in thr]
         out += [threshold(hyp_sigs[h], r, margin) for h in range(len(hyps))]
-        return np.maximum(np.array(out), floor), corr.copy(), loo_peaks
+        return Thresholds(np.maximum(np.array(out), floor), corr.copy(), loo_peaks)
 
     if isinstance(rule, (tuple, list)):
         return {r: by_rule(r) for r in rule}
@@ -135,22 +153,23 @@ def leave_one_out_thresholds(bank, logs_by_mode, rule=None, margin=None):
 
 
 def _rule_margin(bank, rule, margin):
-    """The rule and margin asked for, else the tuned ones, else the parameters."""
+    """The rule and margin asked for, else the fitted ones, else the parameters."""
     rule = getattr(bank, "threshold_rule_", bank.threshold_rule) if rule is None else rule
     margin = (getattr(bank, "threshold_margin_", bank.threshold_margin) if margin is None
               else margin)
     return rule, float(margin)
 
 
-def component_thresholds(bank, logs_by_mode, rule=None, margin=None):
+def component_thresholds(bank, logs_by_mode, rule=None, margin=None, *, T=None, gain=None):
     """``fi_signal="component"``: one threshold per mode and output (the paper's),
     ``rho_i^k`` by the threshold rule on the leave-one-out per-output FI signals, at least
-    the margin times the output's resolution step; sets ``bank.component_thresholds_``
-    ``(K, p)`` and returns the mode thresholds (all 1: the signal is the largest
-    per-output ratio), no correction thresholds and the per-log peaks of that ratio."""
+    the margin times the output's resolution step: :class:`Thresholds` with the mode
+    thresholds all 1 (the signal is the largest per-output ratio), no correction
+    thresholds, the per-log peaks of that ratio and ``component_thresholds`` ``(K, p)``."""
     if bank.hypotheses_:
         raise BankError("ObserverBank: sensor_faults need fi_signal='sum'")
     rule, margin = _rule_margin(bank, rule, margin)
+    settle = bank.settle_time(T, gain)
     K, p = len(bank.modes_), len(bank.y_names_)
     comp = np.zeros((K, p))
     per = {}
@@ -159,8 +178,8 @@ def component_thresholds(bank, logs_by_mode, rule=None, margin=None):
         for j, lg in enumerate(logs_by_mode[mode]):
             W = bank.held_out_weights(mode, j)
             c = bank.observer_signals(lg.t, lg.y, bank.effective_inputs(lg), [W],
-                                      raw=True)[0][:, 0, :]
-            ok = ((lg.t - lg.t[0]) >= bank.settle_) & np.all(np.isfinite(c), axis=1)
+                                      raw=True, T=T, gain=gain)[0][:, 0, :]
+            ok = ((lg.t - lg.t[0]) >= settle) & np.all(np.isfinite(c), axis=1)
             if not ok.any():
                 raise BankError(f"{lg.path or f'mode {mode!r} log {j}'}: no full FI "
                                 "window after settle; use longer training logs")
@@ -169,9 +188,8 @@ def component_thresholds(bank, logs_by_mode, rule=None, margin=None):
         for i in range(p):
             comp[k, i] = threshold([s_[:, i] for s_ in sigs], rule, margin)
     res = getattr(bank, "y_resolution_", None)
-    if res is not None and getattr(bank, "model_class_", "rbf") == "rbf":
+    if res is not None and bank.model_class_ == "rbf":
         comp = np.maximum(comp, margin * np.asarray(res) / np.asarray(bank.y_scale_))
-    bank.component_thresholds_ = comp
     peaks = {m: [float(np.max(s_ / comp[k])) for s_ in per[m]]
              for k, m in enumerate(bank.modes_)}
-    return np.ones(K), np.zeros(0), peaks
+    return Thresholds(np.ones(K), np.zeros(0), peaks, comp)

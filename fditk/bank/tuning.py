@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 __all__ = ["T_GRID", "RULE_GRID", "MARGIN_GRID", "GAIN_FACTORS", "isolation_runs",
-           "run_signals", "score_runs", "choose", "tune", "tune_window"]
+           "run_signals", "score_runs", "choose", "tuned", "tune", "tune_window"]
 
 #: Candidate FI windows [s].
 T_GRID = (0.25, 0.5, 1.0)
@@ -56,11 +56,14 @@ def _pairs(modes, n_logs, per_mode):
             for j in range(min(per_mode, n_logs[a], n_logs[b]))]
 
 
-def run_signals(bank, logs_by_mode, per_mode=4) -> list:
-    """The spliced runs through the bank's observers as fitted (window, gain):
+def run_signals(bank, logs_by_mode, per_mode=4, *, T=None, gain=None,
+                component_thresholds=None) -> list:
+    """The spliced runs through the bank's observers at window ``T`` [s] and gain ``gain``
+    [1/s] (default as fitted; see :meth:`ObserverBank.observer_signals`):
     ``[{"t", "sig" (n, K), "valid", "join" [s], "first", "second"}, ...]``."""
     modes = list(bank.modes_)
     n_logs = {m: len(v) for m, v in logs_by_mode.items()}
+    settle = bank.settle_time(T, gain)
     out = []
     for a, b, j in _pairs(modes, n_logs, per_mode):
         la, lb = logs_by_mode[a][j], logs_by_mode[b][j]
@@ -71,8 +74,9 @@ def run_signals(bank, logs_by_mode, per_mode=4) -> list:
         u = np.vstack([bank.effective_inputs(la), bank.effective_inputs(lb)])
         W = [bank.held_out_weights(m, j) if m in (a, b) else bank.weights_[m]
              for m in modes]
-        sig, valid, _ = bank.observer_signals(t, y, u, W)
-        valid = valid & (t >= bank.settle_)
+        sig, valid, _ = bank.observer_signals(t, y, u, W, T=T, gain=gain,
+                                              component_thresholds=component_thresholds)
+        valid = valid & (t >= settle)
         out.append({"t": t, "sig": sig, "valid": valid, "join": tj, "first": a,
                     "second": b})
     return out
@@ -138,47 +142,43 @@ def choose(rows, defaults, tol) -> int:
 
 
 def _grid(T, gain, bank, logs_by_mode, rules, margins, per_mode):
-    """Rows (and the thresholds to restore) of every rule x margin at window ``T`` and
-    the bank's current gain."""
+    """Rows, and the fitted values each stands for, of every rule x margin at window
+    ``T`` and observer gain ``gain`` (None: the output-error class)."""
     from fditk.bank.thresholds import leave_one_out_thresholds
 
-    bank.fi_window_ = float(T)
     K = len(bank.modes_)
+    g = bank.observer_gain if gain is None else gain
     rows, states = [], []
     if bank.fi_signal == "component":
         per_rule = {}
         for rule in rules:
-            thr = leave_one_out_thresholds(bank, logs_by_mode, rule, 1.0)
-            per_rule[rule] = (thr, bank.component_thresholds_.copy(),
-                              run_signals(bank, logs_by_mode, per_mode))
+            thr = leave_one_out_thresholds(bank, logs_by_mode, rule, 1.0, T=T, gain=g)
+            per_rule[rule] = (thr, run_signals(bank, logs_by_mode, per_mode, T=T, gain=g,
+                                               component_thresholds=thr.component_thresholds))
     else:
-        base = leave_one_out_thresholds(bank, logs_by_mode, tuple(rules), 1.0)
-        runs = run_signals(bank, logs_by_mode, per_mode)
-        per_rule = {rule: (base[rule], None, runs) for rule in rules}
+        base = leave_one_out_thresholds(bank, logs_by_mode, tuple(rules), 1.0, T=T, gain=g)
+        runs = run_signals(bank, logs_by_mode, per_mode, T=T, gain=g)
+        per_rule = {rule: (base[rule], runs) for rule in rules}
     for rule in rules:
-        thr1, comp1, runs = per_rule[rule]
+        thr1, runs = per_rule[rule]
         for m in margins:
-            r = score_runs(runs, m * np.asarray(thr1[0][:K]), bank.modes_)
+            r = score_runs(runs, m * np.asarray(thr1.thresholds[:K]), bank.modes_)
             rows.append(_row(T, rule, m, gain, r))
-            states.append((float(T), rule, float(m), gain, thr1, comp1))
+            states.append(_state(float(T), rule, float(m), float(g), thr1))
     return rows, states
 
 
-def _apply(bank, state):
-    T, rule, m, gain, thr1, comp1 = state
-    bank.fi_window_ = T
-    bank.threshold_rule_, bank.threshold_margin_ = rule, m
-    if gain is not None:
-        bank.observer_gain_ = gain
-    thr, corr, peaks = thr1
-    bank.thresholds_ = m * np.asarray(thr, float)
-    bank.correction_thresholds_ = m * np.asarray(corr, float)
-    if comp1 is not None:
-        bank.component_thresholds_ = m * comp1
-        bank.thresholds_ = np.asarray(thr, float).copy()     # all 1
-        bank.loo_peaks_ = {k: [p / m for p in v] for k, v in peaks.items()}
-    else:
-        bank.loo_peaks_ = peaks
+def _state(T, rule, m, gain, thr1):
+    """The fitted attributes of a candidate from its margin-1 thresholds ``thr1``."""
+    out = {"T_": T, "threshold_rule_": rule, "threshold_margin_": m, "observer_gain_": gain,
+           "thresholds_": m * np.asarray(thr1.thresholds, float),
+           "correction_thresholds_": m * np.asarray(thr1.correction_thresholds, float),
+           "loo_peaks_": thr1.loo_peaks, "component_thresholds_": None}
+    if thr1.component_thresholds is not None:
+        out["component_thresholds_"] = m * thr1.component_thresholds
+        out["thresholds_"] = np.asarray(thr1.thresholds, float).copy()     # all 1
+        out["loo_peaks_"] = {k: [p / m for p in v] for k, v in thr1.loo_peaks.items()}
+    return out
 
 
 def _fmt(r):
@@ -192,17 +192,20 @@ def _fmt(r):
     return s
 
 
-def tune(bank, logs_by_mode, grid=T_GRID, per_mode=4, rules=RULE_GRID, margins=MARGIN_GRID,
-         gain_factors=GAIN_FACTORS) -> dict:
+def tuned(bank, logs_by_mode, grid=T_GRID, per_mode=4, rules=RULE_GRID,
+          margins=MARGIN_GRID, gain_factors=GAIN_FACTORS) -> dict:
     """Choose the window, threshold rule and margin and (RBF form) observer gain of a
-    fitted ``bank`` (models learned) by the criterion of the module; sets
-    ``fi_window_``, ``threshold_rule_``, ``threshold_margin_``, ``observer_gain_`` and
-    the thresholds.
+    bank whose models are learned, by the criterion of the module (nothing on the bank
+    is set).
 
     Returns
     -------
     dict
-        ``{"T": {"grid", "chosen", "why"}, "candidates": [every row], "chosen": {...},
+        The fitted attributes the choice stands for, for :meth:`ObserverBank.fit` to
+        assign: ``T_``, ``threshold_rule_``, ``threshold_margin_``, ``observer_gain_``,
+        ``thresholds_``, ``correction_thresholds_``, ``loo_peaks_``,
+        ``component_thresholds_`` and ``tuning_``, the report of the search: ``{"T":
+        {"grid", "chosen", "why"}, "candidates": [every row], "chosen": {...},
         "criterion": str, "defaults_kept": [...], "seconds": float}``; a row is ``{"T",
         "threshold_rule", "threshold_margin", "observer_gain", "runs", "correct",
         "early", "mean_fi_time"}`` (``observer_gain`` None for the output-error class,
@@ -213,7 +216,7 @@ def tune(bank, logs_by_mode, grid=T_GRID, per_mode=4, rules=RULE_GRID, margins=M
     grid = [T for T in grid if T >= 2 * dt] or [max(grid)]   # a window spans >= 2 samples
     rules = list(dict.fromkeys(list(rules) + [bank.threshold_rule]))
     margins = sorted(set(float(m) for m in margins) | {float(bank.threshold_margin)})
-    rbf = getattr(bank, "model_class_", "rbf") == "rbf"
+    rbf = bank.model_class_ == "rbf"
     g0 = float(bank.observer_gain)
     gain = g0 if rbf else None
     defaults = {"threshold_rule": bank.threshold_rule,
@@ -231,13 +234,11 @@ def tune(bank, logs_by_mode, grid=T_GRID, per_mode=4, rules=RULE_GRID, margins=M
             g = float(f) * g0
             if g == g0:
                 continue
-            bank.observer_gain_ = g
             r_, s_ = _grid(T, g, bank, logs_by_mode, rules, margins, per_mode)
             rows += r_
             states += s_
-        bank.observer_gain_ = g0
         best = choose(rows, defaults, dt)
-    _apply(bank, states[best])
+    state = states[best]
     win = rows[best]
     # the window table: each T at the chosen rule, margin and gain
     t_rows = [r for r in rows[:stage1] if r["threshold_rule"] == win["threshold_rule"]
@@ -249,24 +250,32 @@ def tune(bank, logs_by_mode, grid=T_GRID, per_mode=4, rules=RULE_GRID, margins=M
              + ", ".join(_fmt(r) for r in t_rows))
     why = (f"{_fmt(win)} (most runs correct, then fewest early decisions, then the "
            f"shortest mean FI time to {dt:g} s, then the defaults)")
-    out = {"T": {"grid": [{k: r[k] for k in ("T", "runs", "correct", "early", "mean_fi_time")}
-                          for r in t_rows], "chosen": bank.fi_window_, "why": why_T},
-           "candidates": rows,
-           "chosen": {"T": bank.fi_window_, "threshold_rule": bank.threshold_rule_,
-                      "threshold_margin": bank.threshold_margin_,
-                      "observer_gain": win["observer_gain"]},
-           "why": why,
-           "criterion": "most leave-logs-out isolation runs correct; then fewest wrong early "
-                        "decisions; then shortest mean FI time after the join (within one "
-                        "sample interval is a tie); then most parameters at their defaults; "
-                        "then the shortest window",
-           "search": ("T x threshold rule x margin jointly" +
-                      (", then the observer gain at the chosen T (rule and margin chosen "
-                       "again)" if rbf and gain_factors else "; no observer gain (output-"
-                       "error class)")),
-           "defaults_kept": kept,
-           "seconds": time.perf_counter() - t_start}
-    return out
+    state["tuning_"] = {
+        "T": {"grid": [{k: r[k] for k in ("T", "runs", "correct", "early", "mean_fi_time")}
+                       for r in t_rows], "chosen": state["T_"], "why": why_T},
+        "candidates": rows,
+        "chosen": {"T": state["T_"], "threshold_rule": state["threshold_rule_"],
+                   "threshold_margin": state["threshold_margin_"],
+                   "observer_gain": win["observer_gain"]},
+        "why": why,
+        "criterion": "most leave-logs-out isolation runs correct; then fewest wrong early "
+                     "decisions; then shortest mean FI time after the join (within one "
+                     "sample interval is a tie); then most parameters at their defaults; "
+                     "then the shortest window",
+        "search": ("T x threshold rule x margin jointly" +
+                   (", then the observer gain at the chosen T (rule and margin chosen "
+                    "again)" if rbf and gain_factors else "; no observer gain (output-"
+                    "error class)")),
+        "defaults_kept": kept,
+        "seconds": time.perf_counter() - t_start}
+    return state
+
+
+def tune(bank, logs_by_mode, grid=T_GRID, per_mode=4, rules=RULE_GRID, margins=MARGIN_GRID,
+         gain_factors=GAIN_FACTORS) -> dict:
+    """The report of :func:`tuned` (its ``tuning_``): every candidate, the choice, the
+    criterion, the defaults kept and the seconds taken."""
+    return tuned(bank, logs_by_mode, grid, per_mode, rules, margins, gain_factors)["tuning_"]
 
 
 def _defaults_kept(rows, best, defaults, tol):
