@@ -56,9 +56,11 @@ DEFAULT_T = 0.5
 
 
 class ObserverBank:
-    """A bank of learned RBF FI observers (estimator API).
-
-A bank of learned RBF FI observers (estimator API).
+    """A bank of learned FI observers, one per mode (scikit-learn's estimator contract:
+    ``__init__`` stores the parameters, :meth:`fit` returns ``self``, the fitted
+    attributes end in ``_`` and exist only after :meth:`fit`; asked before, they raise
+    :class:`~fditk.errors.NotFittedError`, a :class:`BankError` and an
+    ``AttributeError``).
 
     Parameters
     ----------
@@ -86,7 +88,8 @@ A bank of learned RBF FI observers (estimator API).
         Fractions of each training log over which the weights are averaged (eq. 7;
         default the second half, after the transient).
     T : float or "auto", s
-        FI signal window.  ``"auto"`` (default): the **self-tuning**: the window among
+        FI signal window.  ``"auto"`` (default, see Notes): the **self-tuning**: the
+        window among
         0.25, 0.5 and 1 s, the threshold rule (peak / robust) and margin (1.1, 1.2,
         1.5) and, for the RBF form, the observer gain (0.5x, 1x, 2x ``observer_gain``)
         chosen by leave-logs-out isolation runs built from the training logs
@@ -166,6 +169,14 @@ A bank of learned RBF FI observers (estimator API).
 
     Attributes
     ----------
+    T_ : float, s
+        The FI window used (``T``, or the one chosen with ``T="auto"``).
+    settle_ : float, s
+        Start of each log left out of thresholds and decisions
+        (:meth:`settle_time`: ``settle``, else ``T_ + 3 / gain_`` for the RBF class and
+        the input history's warm-up plus ``T_`` for the output-error class).
+    gain_ : float, 1/s
+        The FI observers' gain used (reads ``observer_gain_``).
     modes_ : list of str
     y_names_, u_names_ : list of str
     y_center_, y_scale_ : (p,) arrays
@@ -197,8 +208,34 @@ A bank of learned RBF FI observers (estimator API).
         The FI observers' gain used (tuned for the RBF form with ``T="auto"``; the
         identifier learns with ``observer_gain``); :attr:`gain_` reads it.
     oe_spec_, error_scale_ : the output-error class's features and noise per output
-    component_thresholds_ : (K, p) array (``fi_signal="component"``)
+        (None for the RBF form)
+    component_thresholds_ : (K, p) array (``fi_signal="component"``; else None)
     local_models_, learning_, adaptive_drift_, drift_, loo_peaks_, notes_
+
+    Notes
+    -----
+    **Why the defaults search** (``model_class="auto"``, ``T="auto"``).  The paper's
+    method alone, and the plain per-mode ridge model of the input history alone, each
+    with one fixed window and threshold (``T=0.5``, ``threshold_rule="peak"``,
+    ``threshold_margin=1.2``, ``observer_gain=5``) and no search, fall short of Table I
+    of the paper on one of the two soft plants (``benchmarks/bench_bank.py``: 20
+    training logs of 30 s per mode, 40 cases per fault; FI rate (wrong early
+    decisions), mean FI time for faults 1-4; Table I: 40/40, 40/40, 36/40, 39/40 and
+    3.44, 3.34, 4.78, 1.28 s):
+
+    * ``model_class="oe"`` on the plain trunk, the paper's four modes: 1/40 (39), 4/40
+      (36), 2/40 (38), 2/40 (38); with a nominal mode 39/40, 31/40, 40/40, 34/40;
+    * ``model_class="rbf"`` on the 3D arm: RBF_ARM;
+    * the class chosen (``"auto"``, it takes ``"oe"`` there) with the fixed window on
+      the 3D arm, the paper's four modes: 39/40 (1), 39/40 (1), 39/40 (1), 38/40 (2)
+      at 1.60, 1.16, 0.94, 0.15 s; with ``T=0.25``: 36/40 (4), 36/40 (4), 35/40 (5),
+      35/40 (5).
+
+    With both searches (the defaults) every fault of both plants is isolated on
+    40/40 cases with no wrong early decision; on the arm, which the defaults were not
+    tuned on, the actuator faults take ARM_DEFAULTS s on average (the plain ridge model
+    with the fixed window: 1.59, 1.17, 0.94 s, the same but for the paper's setup
+    above).  Set ``model_class`` and a number ``T`` to search nothing.
     """
 
     def __init__(self, *, n_centers=None, max_neurons=300, width=1.0, region_margin=0.1,

@@ -32,7 +32,9 @@ def _learn_options(args) -> dict:
         v = getattr(args, name)
         if v is not None:
             kw[name] = v
-    if args.T is not None and args.T != "auto":
+    if args.T == "auto":
+        kw["T"] = "auto"
+    elif args.T is not None:
         try:
             kw["T"] = float(args.T)
         except ValueError:
