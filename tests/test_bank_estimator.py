@@ -8,20 +8,15 @@ import json
 import numpy as np
 import pytest
 
-from fditk.bank import BankError, IOLog, ObserverBank
+from fditk.bank import BankError, ObserverBank
 from fditk.errors import NotFittedError
 from fditk_models import soft_trunk as st
-
-
-def _iolog(cols, path=""):
-    return IOLog(cols["t"], np.column_stack([cols["y_" + n] for n in st.OUTPUTS]),
-                 np.column_stack([cols["u_" + n] for n in st.INPUTS]), list(st.OUTPUTS),
-                 list(st.INPUTS), path)
+from fditk_models.table_one import trunk_iolog
 
 
 @pytest.fixture(scope="module")
 def logs():
-    return {m: [_iolog(st.trunk_log(m, duration=8.0, seed=[5, k, j]), f"{m}_{j}.csv")
+    return {m: [trunk_iolog(st.trunk_log(m, duration=8.0, seed=[5, k, j]), f"{m}_{j}.csv")
                 for j in range(3)] for k, m in enumerate(["nominal", "pump_voltage"])}
 
 
