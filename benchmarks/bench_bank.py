@@ -15,8 +15,12 @@ mode); on the lagged plant also ``sensor hypotheses`` (no marker-fault training 
 the marker fault must be isolated as ``offset(y_x,y_z)``).  Then the speed: learning
 100 logs of 30 s, isolating a 40 s log, one online step.
 
+``--no-search`` adds each model class at one fixed window (``T = 0.5`` s), with and
+without the nominal folder: the measurements behind the defaults' searches (the Notes of
+:class:`~fditk.bank.ObserverBank`).
+
 ``python benchmarks/bench_bank.py [--plant plain|lagged|arm3d|all] [--cases 40] [--train 20]
-[--out DIR] [--quick] [--no-speed]``
+[--out DIR] [--quick] [--no-speed] [--no-search]``
 """
 import argparse
 import time
@@ -30,7 +34,7 @@ from fditk_models import soft_trunk as st
 from fditk_models.table_one import fault_cases, format_table, run_table, training_logs
 
 
-def run_plant(name, cases, train, out, quick=False):
+def run_plant(name, cases, train, out, quick=False, no_search=False):
     par = st.lagged_params() if name == "lagged" else None
     plant = "arm3d" if name == "arm3d" else "trunk"
     t0 = time.perf_counter()
@@ -52,6 +56,11 @@ def run_plant(name, cases, train, out, quick=False):
                 ({"merge_rule": "first", "model_class": "rbf"}, logs, None),
             "per-component FI signals and thresholds (the paper's)":
                 ({"fi_signal": "component"}, logs, None)})
+    if no_search:
+        for cls in ("oe", "rbf"):
+            for setup, lg_set in (("", logs), (", four fault modes", four)):
+                variants[f"no search ({cls}, T = 0.5 s{setup})"] = (
+                    {"model_class": cls, "T": 0.5}, lg_set, None)
     if name == "lagged" and not quick:
         no4 = {m: v for m, v in logs.items() if m != "sensor_displaced"}
         variants["sensor hypotheses (no marker-fault training logs, RBF)"] = (
@@ -137,11 +146,12 @@ def speed(logs, tests, bank0):
           f"{(time.perf_counter() - t1) / len(lg.t):9.6f}")
 
 
-def main(cases=40, train=20, out=None, plant="all", quick=False, no_speed=False):
+def main(cases=40, train=20, out=None, plant="all", quick=False, no_speed=False,
+         no_search=False):
     plants = ["plain", "lagged", "arm3d"] if plant == "all" else [plant]
     first = None
     for name in plants:
-        r = run_plant(name, cases, train, out, quick)
+        r = run_plant(name, cases, train, out, quick, no_search)
         first = first or r
     if not no_speed:
         speed(*first)
@@ -156,5 +166,8 @@ if __name__ == "__main__":
     ap.add_argument("--quick", action="store_true",
                     help="only the defaults and the paper's four-mode setup")
     ap.add_argument("--no-speed", action="store_true", help="skip the speed table")
+    ap.add_argument("--no-search", action="store_true",
+                    help="also each model class at one fixed window (T = 0.5 s), no search: "
+                    "why the defaults search (ObserverBank Notes)")
     a = ap.parse_args()
-    main(a.cases, a.train, a.out, a.plant, a.quick, a.no_speed)
+    main(a.cases, a.train, a.out, a.plant, a.quick, a.no_speed, a.no_search)

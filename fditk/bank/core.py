@@ -89,10 +89,10 @@ class ObserverBank:
         default the second half, after the transient).
     T : float or "auto", s
         FI signal window.  ``"auto"`` (default, see Notes): the **self-tuning**: the
-        window among
-        0.25, 0.5 and 1 s, the threshold rule (peak / robust) and margin (1.1, 1.2,
-        1.5) and, for the RBF form, the observer gain (0.5x, 1x, 2x ``observer_gain``)
-        chosen by leave-logs-out isolation runs built from the training logs
+        window among 0.25, 0.5 and 1 s, the threshold rule (peak / robust) and margin
+        (1.1, 1.2, 1.5) and, for the RBF form, the observer gain (0.5x, 1x, 2x
+        ``observer_gain``) chosen by leave-logs-out isolation runs built from the
+        training logs
         (:mod:`fditk.bank.tuning`: most runs correct, then fewest wrong early
         decisions, then shortest mean FI time, then the defaults); the values used are
         ``threshold_rule_``, ``threshold_margin_``, ``observer_gain_`` and every
@@ -154,8 +154,8 @@ class ObserverBank:
         The learned model: ``"rbf"`` the paper's ``dy/dt = f(y) + g(y) u`` on an RBF
         lattice; ``"oe"`` an output-error predictor of the outputs from the filtered,
         delayed inputs and their products (:mod:`fditk.bank.oe`; its filter, delays and
-        degree chosen by leave-one-log-out prediction error); ``"auto"`` (default): the
-        class whose held-out training logs separate best
+        degree chosen by leave-one-log-out prediction error); ``"auto"`` (default, see
+        Notes): the class whose held-out training logs separate best
         (:mod:`fditk.bank.selection_cv`), reported in ``model_selection_``.  Options of
         the RBF form only (``sensor_faults``, ``n_centers``, a list of ``rbf_inputs``)
         make ``"auto"`` the RBF form.
@@ -215,27 +215,29 @@ class ObserverBank:
     Notes
     -----
     **Why the defaults search** (``model_class="auto"``, ``T="auto"``).  The paper's
-    method alone, and the plain per-mode ridge model of the input history alone, each
-    with one fixed window and threshold (``T=0.5``, ``threshold_rule="peak"``,
-    ``threshold_margin=1.2``, ``observer_gain=5``) and no search, fall short of Table I
-    of the paper on one of the two soft plants (``benchmarks/bench_bank.py``: 20
-    training logs of 30 s per mode, 40 cases per fault; FI rate (wrong early
-    decisions), mean FI time for faults 1-4; Table I: 40/40, 40/40, 36/40, 39/40 and
-    3.44, 3.34, 4.78, 1.28 s):
+    method alone (the RBF form), and the plain per-mode ridge model of the input history
+    alone (``"oe"``), each with one fixed window and threshold (``T=0.5``,
+    ``threshold_rule="peak"``, ``threshold_margin=1.2``, ``observer_gain=5``) and no
+    search, fall short of Table I of the paper on one of the two soft plants
+    (``benchmarks/bench_bank.py``: 20 training logs of 30 s per mode, 40 cases per
+    fault; FI rate (wrong early decisions) for faults 1-4; Table I: 40/40, 40/40,
+    36/40, 39/40 at 3.44, 3.34, 4.78, 1.28 s):
 
-    * ``model_class="oe"`` on the plain trunk, the paper's four modes: 1/40 (39), 4/40
-      (36), 2/40 (38), 2/40 (38); with a nominal mode 39/40, 31/40, 40/40, 34/40;
-    * ``model_class="rbf"`` on the 3D arm: RBF_ARM;
-    * the class chosen (``"auto"``, it takes ``"oe"`` there) with the fixed window on
-      the 3D arm, the paper's four modes: 39/40 (1), 39/40 (1), 39/40 (1), 38/40 (2)
-      at 1.60, 1.16, 0.94, 0.15 s; with ``T=0.25``: 36/40 (4), 36/40 (4), 35/40 (5),
-      35/40 (5).
+    * ``model_class="oe"`` on the plain trunk, the paper's four modes: 1/40 (39),
+      4/40 (36), 2/40 (38), 2/40 (38); with a nominal mode 39/40, 31/40, 40/40, 34/40;
+    * ``model_class="rbf"`` on the 3D arm, with a nominal mode: 0/40 on every fault
+      (held-out separability 0 %);
+    * the class chosen (it takes ``"oe"`` on the arm) at the fixed window, on the arm,
+      the paper's four modes: 39/40 (1), 39/40 (1), 39/40 (1), 38/40 (2); at
+      ``T=0.25``: 36/40 (4), 36/40 (4), 35/40 (5), 35/40 (5).
 
-    With both searches (the defaults) every fault of both plants is isolated on
-    40/40 cases with no wrong early decision; on the arm, which the defaults were not
-    tuned on, the actuator faults take ARM_DEFAULTS s on average (the plain ridge model
-    with the fixed window: 1.59, 1.17, 0.94 s, the same but for the paper's setup
-    above).  Set ``model_class`` and a number ``T`` to search nothing.
+    With both searches (the defaults) every fault of the plain trunk, the lagged trunk
+    and the arm is isolated in 40/40 cases with no wrong early decision, in both setups
+    (``docs/bank.md``).  On the arm, which the defaults were not tuned on, the actuator
+    faults 1-3 take 1.50, 1.06, 0.82 s on average (1.13 s over the three; the paper's
+    four modes 1.67, 1.46, 0.98 s, 1.37 s), against 1.59, 1.17, 0.94 s (1.23 s) for the
+    plain ridge model at the fixed window.  Give ``model_class`` and a number ``T`` to
+    search nothing.
     """
 
     def __init__(self, *, n_centers=None, max_neurons=300, width=1.0, region_margin=0.1,
