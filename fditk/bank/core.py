@@ -404,8 +404,14 @@ class ObserverBank:
         else:
             state = self._fit_class(cls, logs_by_mode, common)
         state["notes_"] = state["notes_"] + state["separability_"]["warnings"]
+        return self._restore(state)
+
+    def _restore(self, state) -> "ObserverBank":
+        """Assign the fitted attributes ``state`` ``{name_: value}`` (of :meth:`fit`, or of
+        a bank file: :func:`fditk.bank.persistence.fitted_state`) and ``settle_``."""
         for name, value in state.items():
             setattr(self, name, value)
+        self.settle_ = self.settle_time()
         return self
 
     def _fit_class(self, cls, logs_by_mode, common) -> dict:
@@ -419,7 +425,8 @@ class ObserverBank:
         for name, value in common.items():
             setattr(b, name, copy.copy(value))
         b.model_class_ = cls
-        b.oe_spec_ = b.oe_scores_ = b.oe_equations_ = b.error_scale_ = None
+        b.oe_spec_ = b.oe_equations_ = b.error_scale_ = None
+        b.oe_scores_ = []
         if cls == "rbf":
             sel, note = _learn.choose_rbf_inputs(b, logs_by_mode)
             b.notes_ += [note] if note else []

@@ -230,7 +230,7 @@ def _check_layout(path, meta, arrays):
 
 def _build(cls, path, meta, arrays):
     """The bank of a checked file's metadata and arrays: its parameters, and the fitted
-    attributes of :func:`fitted_state` set as a fit sets them."""
+    attributes of :func:`fitted_state`, which the bank assigns as a fit does."""
     prm = dict(meta["params"])
     if "a" in prm:
         prm.setdefault("observer_gain", prm.pop("a"))
@@ -253,10 +253,7 @@ def _build(cls, path, meta, arrays):
             not np.all(np.isfinite(thr) & (thr > 0)):
         raise BankError(f"{path}: thresholds {thr.tolist()} are not one finite, positive "
                         "value per mode; learn the bank again (fditk bank learn)")
-    for name, value in state.items():
-        setattr(bank, name, value)
-    bank.settle_ = bank.settle_time()
-    return bank
+    return bank._restore(state)
 
 
 def fitted_state(meta, arrays, params) -> dict:
@@ -272,7 +269,7 @@ def fitted_state(meta, arrays, params) -> dict:
         "modes_": modes, "y_names_": meta["y_names"], "u_names_": meta["u_names"],
         "lattice_": None if meta["lattice"] is None else RBFLattice.from_dict(meta["lattice"]),
         "model_class_": meta.get("model_class", "rbf"),
-        "oe_spec_": None, "oe_scores_": None, "oe_equations_": None, "error_scale_": None,
+        "oe_spec_": None, "oe_scores_": [], "oe_equations_": None, "error_scale_": None,
         "component_thresholds_": arrays.get("component_thresholds"),
         "model_selection_": meta.get("model_selection"),
         "separability_": meta.get("separability"),
