@@ -149,3 +149,17 @@ def test_a_file_from_before_the_window_was_fitted_loads(logs, tmp_path):
     assert old.settle_ == pytest.approx(0.5 + 3.0 / 5.0) and old.tuning_ is None
     lg = logs["pump_voltage"][0]
     np.testing.assert_array_equal(old.isolate(lg).signals, b.isolate(lg).signals)
+
+
+@pytest.mark.parametrize("flags, T", [([], None), (["--fi-window", "auto"], "auto"),
+                                      (["--fi-window", "0.25"], 0.25)])
+def test_cli_fi_window_reaches_the_bank_as_given(flags, T):
+    """``fditk bank learn --fi-window``: absent, the library's default; ``auto`` asks for
+    the tuning by name; a number fixes the window."""
+    from fditk.cli import build_parser
+    from fditk.cli.bank import _learn_options
+
+    args = build_parser().parse_args(["bank", "learn", "train", "--out", "b.npz", *flags])
+    kw = _learn_options(args)
+    assert kw.get("T") == T
+    assert ObserverBank(**kw).T == (ObserverBank().T if T is None else T)
