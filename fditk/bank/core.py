@@ -227,7 +227,7 @@ class ObserverBank:
       4/40 (36), 2/40 (38), 2/40 (38); with a nominal mode 39/40, 31/40, 40/40, 34/40;
     * ``model_class="rbf"`` (the paper's method) on the 3D arm, with a nominal mode:
       0/40 on every fault (held-out separability 0 %), where on the plain trunk it
-      isolates 40/40 of every fault (1.45, 1.22, 2.19, 0.67 s);
+      isolates 40/40 of every fault in both setups (1.45, 1.22, 2.19, 0.67 s);
     * the class chosen (it takes ``"oe"`` on the arm) at the fixed window, on the arm,
       the paper's four modes: 39/40 (1), 39/40 (1), 39/40 (1), 38/40 (2); at
       ``T=0.25``: 36/40 (4), 36/40 (4), 35/40 (5), 35/40 (5).
