@@ -7,6 +7,7 @@ velocity noise; faults are sin^2 torque pulses added to the plant's joint torque
 import json
 import subprocess
 import sys
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -164,3 +165,39 @@ def test_flags_are_kept_and_the_model_error_is_named(r2, nominal, tmp_path):
     out = json.loads(js2.read_text())
     assert out["auto_design"] is None and out["gain"] == 50.0
     assert "detector designed" not in p.stdout
+
+
+def _ripple(nv, seed, sd=0.02, tc=0.1, rate=500.0):
+    """A torque disturbance ``(nv,)`` the model lacks: AR(1) noise of ``sd`` N m with
+    correlation time ``tc`` s (its peak grows with the time watched, as a model's error)."""
+    rng = np.random.default_rng(seed)
+    a = np.exp(-1.0 / (tc * rate))
+    state = np.zeros(nv)
+
+    def f(k, t, q, dq):
+        nonlocal state
+        state = a * state + np.sqrt(1 - a * a) * sd * rng.standard_normal(nv)
+        return state
+    return f
+
+
+@pytest.mark.slow
+def test_short_nominal_logs_do_not_make_the_design_too_tight_for_a_long_log(r2):
+    # an independent plant (tests/plants: Pinocchio's ABA under computed torque) with
+    # friction and a colored torque disturbance the model lacks; the detector is designed on
+    # three 3 s fault-free logs (6 s held out in all, after the start-ups) and must keep its
+    # promise of <= 1 false alarm per minute on a fault-free minute of another trajectory
+    # (counting the zero alarms of the short logs allowed designs that raised ~7 there)
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from plants.computed_torque import ct_log
+
+    kw = dict(friction={j: (0.05, 0.1) for j in r2.joint_names})
+    short = [ct_log(r2, duration=3.0, seed=s, disturbance=_ripple(r2.nv, s), **kw)
+             for s in (1, 2, 3)]
+    d = design_detector(r2, short, duration=0.3)
+    fr = d.to_dict()["false_alarm_rate"]
+    assert fr["upper"] <= 1.0 and fr["blocks"] >= 10
+    assert "extrapolated from the held-out tail" in d.why and "margin" in d.summary()
+    long = ct_log(r2, duration=60.0, seed=9, disturbance=_ripple(r2.nv, 9), **kw)
+    res = detect_log(r2, long, nominal=short, design=d)
+    assert len(res.events) <= 1, [(e.start, e.named) for e in res.events]

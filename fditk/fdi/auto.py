@@ -6,9 +6,16 @@ or adaptive), the sequential test (CUSUM or not) and the margin, by **leave-one-
 each nominal log in turn is monitored with thresholds set on the others, and each design is
 judged on the held-out logs by
 
-* its **false alarms** there (events on a fault-free log), at most ``false_alarms_per_minute``
-  of the held-out time: the smallest margin of :data:`MARGINS` that keeps them so, raised
-  by :data:`SAFETY` (the held-out time is a minute or less);
+* its **false-alarm rate** there, at most ``false_alarms_per_minute``: the smallest margin
+  of :data:`MARGINS` whose rate, **extrapolated from the tail** of the held-out detection
+  statistic, is allowed at :data:`CONFIDENCE` (and whose counted held-out false alarms are
+  too).  The held-out time is seconds to a minute: no alarm in it says little about one
+  per minute (the peak of a noise grows with the time watched), so the maxima of the
+  statistic over short blocks (:func:`_block_maxima`: the residual over its threshold, the
+  CUSUM over its alarm level, sustained for ``T_set``) are fitted by an exponential tail
+  and the rate of maxima above the alarm level is read off it, with the uncertainty of
+  the tail's scale (:func:`_tail_rate`).  Too few blocks to fit a tail: the design is
+  not offered;
 * its **minimum detectable pulse** there: a sin^2 torque pulse of ``duration`` s on one
   joint leaves ``A s(t)`` on the residual (``s`` the pulse through the observer), added to
   the held-out residual at onsets every :data:`ONSET_STEP` s; per onset and sign the
@@ -63,11 +70,21 @@ log = logging.getLogger("fditk")
 OBSERVERS = ((5.0, 10.0), (10.0, 20.0), (20.0, 40.0), (50.0, None))
 #: Compensations of the model's error tried (``detect_log(compensate=...)``).
 COMPENSATIONS = (False, True, "regressor")
-#: Margins tried, smallest first: the first that keeps the held-out false alarms allowed.
-MARGINS = (1.0, 1.1, 1.2, 1.35, 1.5, 1.75, 2.0, 2.5, 3.0)
-#: The margin used is this much above the smallest that kept the held-out false alarms
-#: allowed (they are counted on a minute of data or less).
-SAFETY = 1.1
+#: Margins tried, smallest first (5 % apart): the first whose false-alarm rate, extrapolated
+#: from the tail of the held-out detection statistic, is allowed at :data:`CONFIDENCE`.
+MARGINS = tuple(round(1.05 ** k, 4) for k in range(34))
+#: The held-out statistic's maxima are taken over blocks of this many time constants of the
+#: observer's slower pole (``1/min(K, K2)``), at least :data:`MIN_BLOCK` s: longer than the
+#: residual's memory, so that the blocks' maxima are about independent.
+BLOCK_TIME_CONSTANTS = 2.0
+MIN_BLOCK = 0.2
+#: The tail is fitted to the blocks' maxima above this quantile of them.
+TAIL_QUANTILE = 0.5
+#: The false-alarm rate a margin is judged by: its upper confidence bound at this level
+#: (the tail's scale at its chi-square bound).
+CONFIDENCE = 0.9
+#: Fewer held-out blocks than this: no tail can be fitted (the rate is unknown).
+MIN_BLOCKS = 10
 #: Pulse onsets on each held-out log every this many seconds.
 ONSET_STEP = 0.05
 #: Fixed choices of the automatic design (the lecture's T_set/T_reset stay the user's).
@@ -132,6 +149,10 @@ class AutoDesign:
     false_alarms_per_minute: float
     held_out: str = "logs"
     candidates: list = field(default_factory=list, repr=False)
+    #: The chosen margin's false-alarm rate extrapolated from the held-out tail: ``rate``
+    #: and ``upper`` (at :data:`CONFIDENCE`) per minute, ``blocks``, ``block_s``, the
+    #: tail's ``tail_level`` and ``tail_scale`` (threshold units), ``counted_blocks``.
+    false_alarm_rate: dict | None = None
 
     def label(self) -> str:
         """The design in words: ``K 5, K2 10, regressor compensation, adaptive, CUSUM``."""
@@ -155,13 +176,26 @@ class AutoDesign:
             "noise_only_thresholds": dict(self.noise_threshold),
             "model_error_dominates": dict(self.model_error_dominates),
             "pulse_duration": self.duration, "t_set": self.t_set, "held_out": self.held_out,
-            "candidates": self.candidates})
+            "candidates": self.candidates,
+            # added: the margin's rate extrapolated from the held-out tail
+            "false_alarm_rate": self.false_alarm_rate,
+            "margin_rule": (f"the smallest margin whose false-alarm rate, extrapolated from "
+                            f"an exponential tail of the held-out maxima of the detection "
+                            f"statistic, is <= {self.false_alarms_per_minute:g}/min at "
+                            f"{100 * CONFIDENCE:g} % confidence")})
 
     def summary(self) -> str:
         unit = "log" if self.held_out == "logs" else "block"
         lines = [f"detector designed on the nominal data (leave-one-{unit}-out, "
                  f"{self.held_out_minutes:.2f} min held out): {self.label()}",
                  f"  why: {self.why}"]
+        fr = self.false_alarm_rate
+        if fr and fr.get("upper") is not None:
+            lines.append(f"  margin {self.options['margin']:.3g}: false alarms extrapolated "
+                         f"from the held-out tail {fr['rate']:.2g}/min (<= {fr['upper']:.2g}"
+                         f"/min at {100 * CONFIDENCE:g} % confidence; {fr['blocks']} blocks "
+                         f"of {fr['block_s']:.2g} s), {self.false_alarms} counted in "
+                         f"{self.held_out_minutes:.2f} min")
         for j in self.joints:
             lines.append(f"  {j:20s} minimum detectable {self.duration:g} s pulse (caught by "
                          f"its end) A50 {self.min_detectable[j]:.3g} N m, A90 "
@@ -249,8 +283,7 @@ def design_detector(robot, logs, *, windows=None, duration: float = 0.3, t_set: 
             "reset_ratio": fixed.get("reset_ratio", RESET_RATIO)}
     ctx = SimpleNamespace(robot=robot, units=units, wins=wins, duration=duration,
                           t_set=t_set, t_reset=t_reset, far=far, resolution=resolution,
-                          margins=margins, safety=1.0 if "margin" in fixed else SAFETY,
-                          cache={})
+                          margins=margins, cache={})
     cands = []
     # stage 1: every observer x compensation, with the first threshold form and CUSUM choice
     for K, K2 in obs:
@@ -377,7 +410,7 @@ def _evaluate(ctx, opts):
     except DetectionError as exc:
         inf = {j: np.inf for j in ctx.robot.joint_names}
         return {"options": {**opts, "margin": None}, "false_alarms": None, "allowed": None,
-                "minutes": 0.0, "min_detectable": inf, "min_detectable_90": inf,
+                "minutes": 0.0, "rate": None, "min_detectable": inf, "min_detectable_90": inf,
                 "thresholds": {j: np.nan for j in ctx.robot.joint_names}, "score": np.inf,
                 "refused": str(exc)}
 
@@ -387,26 +420,165 @@ def _evaluate_margins(ctx, opts):
     minutes = sum(float(np.sum(np.diff(t)[keep[1:]])) for t, _, keep, _ in res) / 60.0
     allowed = int(np.floor(ctx.far * minutes + 1e-9))
     rec = {"options": {**opts, "margin": None}, "false_alarms": None, "allowed": allowed,
-           "minutes": minutes}
+           "minutes": minutes, "rate": None}
+    stats = [_unit_statistic(ctx, res, u, opts) for u in range(len(res))]
     for margin in ctx.margins:
-        # clean at the margin and at the margin used, a little above it (with the CUSUM the
-        # false alarms need not fall as the margin grows)
+        rate = _tail_rate(ctx, opts, stats, margin)
+        rec.update({"options": {**opts, "margin": margin}, "rate": rate})
+        if rate["upper"] > ctx.far and len(ctx.margins) > 1:
+            continue
+        # the extrapolated rate allowed: the false alarms counted there too
         fa, folds = _held_out_alarms(ctx, res, opts, margin, allowed)
-        if fa <= allowed and ctx.safety != 1.0:
-            margin = margin * ctx.safety
-            fa, folds = _held_out_alarms(ctx, res, opts, margin, allowed)
-        rec.update({"options": {**opts, "margin": margin}, "false_alarms": fa})
+        rec["false_alarms"] = fa
         if fa <= allowed:
             rec.update(_detectable(ctx, opts, folds))
             break
-    if rec["false_alarms"] > allowed:
+    if rec["false_alarms"] is None or rec["false_alarms"] > allowed or (
+            rec["rate"]["upper"] > ctx.far and len(ctx.margins) > 1):
         inf = {j: np.inf for j in ctx.robot.joint_names}
         rec.update({"min_detectable": inf, "min_detectable_90": dict(inf), "criterion":
                     dict(inf), "thresholds": {j: np.nan for j in ctx.robot.joint_names}})
     rec["score"] = _score(rec)
-    log.info("design %s: %s false alarms, A50 %s", describe(rec["options"]),
-             rec["false_alarms"], rec["min_detectable"])
+    log.info("design %s: %s false alarms, rate <= %.3g/min, A50 %s", describe(rec["options"]),
+             rec["false_alarms"], rec["rate"]["upper"], rec["min_detectable"])
     return rec
+
+
+def _unit_statistic(ctx, res, u, opts):
+    """Unit ``u`` held out at margin 1 (its thresholds set on the other units): its
+    spike-filtered residual in threshold units ``x`` on each stretch of kept samples, the
+    stretches' blocks, and the other units' ``x`` (what the CUSUM's alarm level is set on)."""
+    from fditk.fdi.adaptive import spike_filter
+
+    joints = ctx.robot.joint_names
+    thr = _calibrate(ctx, res, u, {**opts, "cusum": False}, 1.0)
+    t, r, keep, _ = res[u]
+    unit = ctx.units[u]
+    sw = opts["spike_window"]
+    x = spike_filter(np.asarray(r, float), sw) / thr.at(joints, t, unit.dq, unit.tau)
+    slow = np.min(opts["gain"] if opts["filter_gain"] is None
+                  else np.minimum(opts["gain"], opts["filter_gain"]))
+    block = max(BLOCK_TIME_CONSTANTS / float(slow), MIN_BLOCK)
+    segs = []
+    for a, b in _stretches(keep):
+        ts = t[a:b] - t[a]
+        n = max(int(round(ts[-1] / block)), 1)
+        segs.append((t[a:b], x[a:b], np.minimum((ts / (ts[-1] / n + 1e-300)).astype(int),
+                                                n - 1), n))
+    cal_x = []
+    if opts["cusum"]:
+        for v, tv, rv, m in _calibration_parts(ctx, res, u, opts):
+            tt = tv[m]
+            xx = spike_filter(rv[m], sw) / thr.at(joints, tt, np.asarray(ctx.units[v].dq)[m],
+                                                  np.asarray(ctx.units[v].tau)[m])
+            xx[tt < tt[0] + thr.startup - 1e-12] = 0.0
+            cal_x.append((tt, xx))
+    dt = float(np.median(np.diff(t)))
+    return {"segments": segs, "cal": cal_x, "n_set": int(round(ctx.t_set / dt)) + 1,
+            "seconds": float(sum(s[0][-1] - s[0][0] + dt for s in segs))}
+
+
+def _stretches(keep):
+    """``(start, end)`` index ranges of the runs of True in ``keep`` (two samples or more)."""
+    e = np.flatnonzero(np.diff(np.concatenate([[0], keep.astype(int), [0]])))
+    return [(a, b) for a, b in zip(e[::2], e[1::2]) if b - a >= 2]
+
+
+def _block_maxima(stat, margin, cusum_drift=0.3):
+    """The detection statistics' maxima in each held-out block at ``margin``, per joint:
+    ``|x|/margin`` and (with the CUSUM) ``g/h`` (``g`` the CUSUM on ``x/margin`` from each
+    stretch's start, ``h`` its alarm level set on the other units at that margin), each
+    its running minimum over ``T_set`` (an alarm must last that long); above 1 is an alarm.
+    ``(threshold (blocks, nv), CUSUM (blocks, nv) or None)``."""
+    from fditk.fdi.sequential import calibrate_cusum, cusum
+
+    h = None
+    if stat["cal"]:
+        h = np.max([calibrate_cusum(tt, xx / margin, nu=cusum_drift)
+                    for tt, xx in stat["cal"]], axis=0)
+    thr, cus = [], []
+    for ts, xs, blk, n in stat["segments"]:
+        parts = [np.abs(xs) / margin]
+        if h is not None:
+            parts.append(cusum(ts, xs / margin, cusum_drift) / h)
+        for s, out in zip(parts, (thr, cus)):
+            out.append(_per_block(_sustained(s, stat["n_set"]), blk, n))
+    nv = stat["segments"][0][1].shape[1] if stat["segments"] else 0
+    cat = (lambda x: np.vstack(x) if x else np.zeros((0, nv)))
+    return cat(thr), (cat(cus) if h is not None else None)
+
+
+def _sustained(s, k):
+    """The running minimum of ``s`` over ``k`` samples (a level held that long)."""
+    if k <= 1 or s.shape[0] < k:
+        return s
+    pad = np.concatenate([np.repeat(s[:1], k - 1, axis=0), s], axis=0)
+    return np.lib.stride_tricks.sliding_window_view(pad, k, axis=0).min(axis=-1)
+
+
+def _per_block(s, blk, n):
+    m = np.full((n, s.shape[1]), -np.inf)
+    np.maximum.at(m, blk, s)
+    return m
+
+
+def _tail_rate(ctx, opts, stats, margin):
+    """The false-alarm rate per minute of ``margin`` extrapolated from the held-out blocks'
+    maxima ``w`` of the detection statistics (alarm: ``w > 1``), per joint and statistic
+    (the threshold's, the CUSUM's) and summed over them (a union bound): an exponential
+    tail (the tail of the Gumbel law of maxima) fitted to the maxima above their
+    :data:`TAIL_QUANTILE` quantile ``u``, ``P(w > 1) = P(w > u) exp(-(1 - u)/sigma)``; the
+    upper bound at :data:`CONFIDENCE` takes ``sigma`` at its chi-square bound
+    (``2 k sigma_hat / sigma ~ chi2(2k)`` for ``k`` exceedances).  Counting the alarms of a
+    few seconds cannot tell 1 per minute from 0; the tail can.  A statistic that is zero
+    in most blocks (a CUSUM the nominal data hardly make accumulate: its alarm level is
+    then the floor, not the data's) has no tail to fit, and its rate is unknown."""
+    parts = [_block_maxima(s, margin) for s in stats]
+    seconds = sum(s["seconds"] for s in stats)
+    cols = [np.vstack([p[0] for p in parts])]
+    if parts and parts[0][1] is not None:
+        cols.append(np.vstack([p[1] for p in parts]))
+    n = cols[0].shape[0]
+    out = {"margin": float(margin), "blocks": int(n), "block_s": seconds / max(n, 1),
+           "counted_blocks": int(np.sum(np.max([c.max(axis=1) for c in cols], axis=0) > 1.0))
+           if n else 0}
+    if n < MIN_BLOCKS:
+        return {**out, "rate": np.inf, "upper": np.inf, "unknown": "too few held-out blocks"}
+    per_min = 60.0 * n / seconds
+    rate = upper = 0.0
+    for c, what in zip(cols, ("threshold", "CUSUM")):
+        for i in range(c.shape[1]):
+            p, pu = _exceedance(c[:, i])
+            if not np.isfinite(pu):
+                return {**out, "rate": np.inf, "upper": np.inf,
+                        "unknown": f"the {what} statistic of joint {i + 1} is zero in most "
+                                   "held-out blocks: no tail to extrapolate"}
+            rate, upper = rate + p * per_min, upper + pu * per_min
+    return {**out, "rate": float(rate), "upper": float(upper)}
+
+
+def _exceedance(w):
+    """``(P(w > 1), its upper bound at CONFIDENCE)`` per block, from the exponential tail of
+    the blocks' maxima ``w`` above their :data:`TAIL_QUANTILE` quantile (see
+    :func:`_tail_rate`); ``inf`` when that quantile is 0 (no tail)."""
+    from scipy.special import betaincinv, gammaincinv
+
+    n = w.size
+    u = float(np.quantile(w, TAIL_QUANTILE))
+    exc = w[w > u] - u
+    k = exc.size
+    if u <= 0.0:
+        return np.inf, np.inf
+    if u >= 1.0 or k < 2:
+        # the empirical fraction; its upper bound (Clopper-Pearson)
+        x = int(np.sum(w > 1.0))
+        up = 1.0 if x >= n else float(betaincinv(x + 1, n - x, CONFIDENCE))
+        return x / n, up
+    sigma = float(exc.mean())
+    # the chi-square quantile of 2k degrees of freedom: 2 x the Gamma(k) quantile
+    sigma_up = k * sigma / float(gammaincinv(k, 1.0 - CONFIDENCE))
+    frac = k / n
+    return frac * np.exp(-(1.0 - u) / sigma), frac * np.exp(-(1.0 - u) / sigma_up)
 
 
 def _held_out_alarms(ctx, res, opts, margin, allowed):
@@ -433,15 +605,27 @@ def _fold(ctx, res, u, opts, margin):
     return t, sig, keep, thr
 
 
+def _calibration_parts(ctx, res, u, opts):
+    """``(unit, t, r, mask)`` of every unit but ``u``: its residual (compensated without
+    ``u``) and the samples outside its windows.  The start-up stays in: the thresholds leave
+    out each unit's first ``5/bw`` s themselves, as :func:`~fditk.fdi.detect_log` does
+    (the held-out ``keep`` masks leave it out already; given those, the start-up would be
+    left out twice)."""
+    startup = STARTUP_TIME_CONSTANTS / float(np.min(_bandwidth(opts["gain"],
+                                                                 opts["filter_gain"])))
+    others = [v for v in range(len(res)) if v != u]
+    return [(v, tv, rv, kv | (tv < tv[0] + startup - 1e-12))
+            for v, (tv, rv, kv) in zip(others, res[u][3])]
+
+
 def _calibrate(ctx, res, u, opts, margin):
     """Thresholds of ``opts`` at ``margin`` on every unit but ``u``."""
-    others = [v for v in range(len(res)) if v != u]
-    cal = res[u][3]                       # (t, r, keep) of each other unit, without u
-    t = np.concatenate([tv[kv] for tv, _, kv in cal])
-    r = np.vstack([rv[kv] for _, rv, kv in cal])
-    dq = np.vstack([np.asarray(ctx.units[v].dq)[kv] for v, (_, _, kv) in zip(others, cal)])
-    tau = np.vstack([np.asarray(ctx.units[v].tau)[kv] for v, (_, _, kv) in zip(others, cal)])
-    runs = np.concatenate([np.full(int(kv.sum()), v) for v, (_, _, kv) in zip(others, cal)])
+    parts = _calibration_parts(ctx, res, u, opts)
+    t = np.concatenate([tv[m] for _, tv, _, m in parts])
+    r = np.vstack([rv[m] for _, _, rv, m in parts])
+    dq = np.vstack([np.asarray(ctx.units[v].dq)[m] for v, _, _, m in parts])
+    tau = np.vstack([np.asarray(ctx.units[v].tau)[m] for v, _, _, m in parts])
+    runs = np.concatenate([np.full(int(m.sum()), v) for v, _, _, m in parts])
     bw = _bandwidth(opts["gain"], opts["filter_gain"])
     bw = np.full(len(ctx.robot.joint_names), bw) if np.ndim(bw) == 0 else bw
     return calibrate_thresholds(t, r, ctx.robot.joint_names, rule="peak", margin=margin,
@@ -626,6 +810,11 @@ def _result(ctx, best, cands, how):
            f"quantile of the pulses caught by their end, geometric mean over the joints) at "
            f"{best['false_alarms']} held-out false alarm(s) in {best['minutes']:.2f} min "
            f"(allowed {best['allowed']}), of {len(cands)} designs tried")
+    fr = best.get("rate") or {}
+    if fr.get("upper") is not None and np.isfinite(fr["upper"]):
+        why += (f"; margin {o['margin']:.3g}, the smallest whose false-alarm rate extrapolated "
+                f"from the held-out tail is <= {ctx.far:g}/min at {100 * CONFIDENCE:g} % "
+                f"confidence ({fr['rate']:.2g}/min, <= {fr['upper']:.2g}/min)")
     if top is not best:
         why += (f"; the simplest within {100 * (SIMPLER_WITHIN - 1):.0f} % of the best "
                 f"({describe(top['options'])}: {_score(top):.3g} N m)")
@@ -641,8 +830,9 @@ def _result(ctx, best, cands, how):
                 "false alarms allowed")
     cl = [{"design": describe(c["options"]), "options": c["options"],
            "min_detectable": c["min_detectable"], "false_alarms": c["false_alarms"],
-           "score": _score(c), "refused": c.get("refused")} for c in cands]
+           "score": _score(c), "refused": c.get("refused"),
+           "false_alarm_rate": c.get("rate")} for c in cands]
     return AutoDesign(list(joints), o, best["min_detectable"], best["min_detectable_90"],
                       int(best["false_alarms"]), float(best["minutes"]),
                       best["thresholds"], noise_thr, dominated, why, ctx.duration, ctx.t_set,
-                      ctx.far, how, cl)
+                      ctx.far, how, cl, false_alarm_rate=best.get("rate"))
