@@ -303,7 +303,9 @@ def design_detector(robot, logs, *, windows=None, duration: float = 0.3, t_set: 
     if not np.isfinite(_score(best)):
         raise DetectionError("no design keeps the held-out false alarms within "
                              f"{far:g}/min at any margin up to {max(margins):g}: the nominal "
-                             "logs disagree too much (are they fault-free?)")
+                             "logs disagree too much (are they fault-free?) or are too short "
+                             f"to extrapolate the rate from (at least {MIN_BLOCKS} blocks of "
+                             "held-out time are needed): give longer fault-free logs")
     return _result(ctx, best, cands, how)
 
 
@@ -402,8 +404,9 @@ def _compensated(ctx, base, K, K2, comp):
 
 
 def _evaluate(ctx, opts):
-    """Leave-one-out of one design: the smallest margin whose held-out false alarms are
-    allowed, and the held-out ``A50`` there; a design the data cannot calibrate (too short
+    """Leave-one-out of one design: the smallest margin whose false-alarm rate extrapolated
+    from the held-out tail (and whose counted held-out false alarms) are allowed, and the
+    held-out ``A50`` there; a design the data cannot calibrate (too short
     after its start-up) is kept with its reason and an infinite score."""
     try:
         return _evaluate_margins(ctx, opts)

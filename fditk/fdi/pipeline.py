@@ -183,8 +183,6 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     NominalDataWarning
         The nominal data does not look fault-free (also in ``thresholds.suspicious``).
     """
-    from fditk.residuals.momentum import MomentumResidual
-
     if (nominal_until is None) == (nominal is None):
         raise DetectionError("give exactly one of nominal_until (seconds: a fault-free start "
                              "of the log) and nominal (a fault-free log) for the thresholds")
@@ -209,12 +207,7 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
     if nominal_until is not None:
         nominal_until = check_number("nominal_until", nominal_until, example=5.0,
                                      what="s: the log is fault-free up to this time")
-    if filter_gain is not None:
-        from fditk.residuals.filtered import FilteredMomentumResidual
-
-        gen = FilteredMomentumResidual(robot, gain, filter_gain, method=method)
-    else:
-        gen = MomentumResidual(robot, gain, method=method)
+    gen = _generator(robot, gain, filter_gain, method)
     bw = _bandwidth(gen)
     need = nominal_requirements(bw)
     log = _as_log(log, robot)
@@ -228,11 +221,9 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         r = gen.filter(np.asarray(log.t, float), r_raw)
     else:
         r = gen.run(log.t, log.q, log.dq, log.tau)
-    bare = robot.without_effects() if robot.effects else None
-    gen0 = None
-    if bare is not None:
-        gen0 = (FilteredMomentumResidual(bare, gain, filter_gain, method=method)
-                if filter_gain is not None else MomentumResidual(bare, gain, method=method))
+    # the bare model's residual on the same data: what the effects bought
+    gen0 = (_generator(robot.without_effects(), gain, filter_gain, method)
+            if robot.effects else None)
     if nominal_until is not None:
         nd = _segment_data(robot, gen, gen0, compensate, log, r, nominal_until, need)
     else:
@@ -269,6 +260,17 @@ def detect_log(robot: Robot, log, *, nominal=None, nominal_until: float | None =
         compensation_kind=(None if comp is None else "state table" if compensate == "table"
                            else "regressor" if compensate == "regressor" else "linear"),
         auto_design=auto, r_momentum=r_mom, r_identified=r_id)
+
+
+def _generator(robot, gain, filter_gain, method):
+    """The momentum residual of ``robot`` (second order with ``filter_gain``)."""
+    if filter_gain is not None:
+        from fditk.residuals.filtered import FilteredMomentumResidual
+
+        return FilteredMomentumResidual(robot, gain, filter_gain, method=method)
+    from fditk.residuals.momentum import MomentumResidual
+
+    return MomentumResidual(robot, gain, method=method)
 
 
 def _identify(robot, log, events, thr, gen, method, nominal_until, need, nlogs, quiet):

@@ -304,6 +304,91 @@ def suspicious_message(suspicious: list) -> str:
             "for the thresholds")
 
 
+def _checked_calibration(r, t, joints, rule, margin, q, floor, resolution,
+                         collision_factor, blocks, z_limit, tau):
+    """:func:`calibrate_thresholds`' data and numbers checked (the message names the
+    parameter and its range): ``r, t, margin, q, floor, resolution, collision_factor,
+    blocks, z_limit, tau``."""
+    r = np.asarray(r, float)
+    t = np.asarray(t, float)
+    if r.ndim != 2 or r.shape[1] != len(joints):
+        raise DetectionError(f"r must be (n, {len(joints)}), got {r.shape}")
+    if t.shape != (r.shape[0],):
+        raise DetectionError(f"t must be ({r.shape[0]},) like r's rows, got {t.shape}")
+    if rule not in ("peak", "quantile"):
+        raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
+    margin = check_number("margin", margin, low=0.0, low_open=True, example=1.5,
+                          what="the factor on the fault-free residual")
+    # q is checked whatever the rule: no NaN anywhere
+    q = check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True,
+                     example=0.999, what="the quantile of |r|; for q=1 use the peak rule")
+    floor = check_number("floor", floor, low=0.0, example=1e-6, what="N m")
+    resolution = check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
+                              example=TORQUE_RESOLUTION,
+                              what="the actuators' relative torque resolution")
+    if collision_factor is not None:
+        collision_factor = check_number(
+            "collision_factor", collision_factor, low=1.0, example=3.0,
+            what="the collision level in multiples of the contact level, which it cannot "
+                 "lie below")
+    blocks = int(blocks)
+    if blocks < 2:
+        raise DetectionError(f"blocks={blocks}: must be an integer >= 2")
+    z_limit = check_number("z_limit", z_limit, low=0.0, low_open=True, example=8.0)
+    if not np.all(np.isfinite(r)):
+        raise DetectionError("the fault-free residual r holds non-finite values (sample "
+                             f"{int(np.argwhere(~np.isfinite(r))[0, 0])})")
+    if tau is not None:
+        tau = np.asarray(tau, float)
+        if tau.shape != r.shape:
+            raise DetectionError(f"tau must have r's shape {r.shape}, got {tau.shape}")
+        if not np.all(np.isfinite(tau)):
+            raise DetectionError("the fault-free torques tau hold non-finite values")
+    return r, t, margin, q, floor, resolution, collision_factor, blocks, z_limit, tau
+
+
+def _suspicious_stretches(t, r, joints, floors, blocks, z_limit) -> list:
+    """The stretches (of ``blocks``) whose mean residual lies more than ``z_limit`` robust
+    standard deviations from the median of the stretches' means (a fault in the "nominal"
+    data), per joint."""
+    suspicious = []
+    edges = np.linspace(0, r.shape[0], blocks + 1).astype(int)
+    for i, j in enumerate(joints):
+        means = np.array([r[edges[b]:edges[b + 1], i].mean() for b in range(blocks)])
+        med = np.median(means)
+        mad = 1.4826 * np.median(np.abs(means - med))
+        # a spread below the floor is numerics, not a fault
+        spread = max(mad, 0.05 * np.std(r[:, i]), floors[i] / z_limit, 1e-12)
+        z = np.abs(means - med) / spread
+        for b in np.flatnonzero(z > z_limit):
+            suspicious.append({"joint": j, "start": float(t[edges[b]]),
+                               "end": float(t[edges[b + 1] - 1]), "mean": float(means[b]),
+                               "z": float(z[b])})
+    return suspicious
+
+
+def _cusum_levels(out, joints, t_full, r_full, keep, runs, dq, tau, spike_window,
+                  cusum_drift) -> dict:
+    """The CUSUM's drift and alarm levels (:func:`~fditk.fdi.sequential.calibrate_cusum`)
+    on the nominal residual in units of the thresholds ``out`` (each run's start-up at 0)."""
+    from fditk.fdi.adaptive import spike_filter
+    from fditk.fdi.sequential import calibrate_cusum
+
+    x = np.zeros_like(r_full)
+    for u in np.unique(runs):
+        m = runs == u
+        thr_u = out.at(joints, t_full[m], None if dq is None else np.asarray(dq)[m],
+                       None if tau is None else tau[m])
+        x[m] = spike_filter(r_full[m], spike_window) / thr_u
+    x[~keep] = 0.0
+    nu = cusum_drift
+    h = np.zeros(len(joints))
+    for u in np.unique(runs):
+        m = runs == u
+        h = np.maximum(h, calibrate_cusum(t_full[m], x[m], nu=nu))
+    return {"drift": float(nu), "margin": 1.5, "h": {j: float(v) for j, v in zip(joints, h)}}
+
+
 def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: str = "peak",
                          margin: float = 1.5, q: float = 0.999, floor: float = 1e-6,
                          collision_factor: float | None = None, blocks: int = 20,
@@ -381,41 +466,9 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
         start-up (fewer than ``2 * blocks`` samples or ``10/min(K)`` s), an unknown
         ``rule``, or a parameter outside its range (the message gives it).
     """
-    r = np.asarray(r, float)
-    t = np.asarray(t, float)
-    if r.ndim != 2 or r.shape[1] != len(joints):
-        raise DetectionError(f"r must be (n, {len(joints)}), got {r.shape}")
-    if t.shape != (r.shape[0],):
-        raise DetectionError(f"t must be ({r.shape[0]},) like r's rows, got {t.shape}")
-    if rule not in ("peak", "quantile"):
-        raise DetectionError(f"rule must be 'peak' or 'quantile', got {rule!r}")
-    margin = check_number("margin", margin, low=0.0, low_open=True, example=1.5,
-                          what="the factor on the fault-free residual")
-    # q is checked whatever the rule: no NaN anywhere
-    q = check_number("q", q, low=0.0, high=1.0, low_open=True, high_open=True,
-                     example=0.999, what="the quantile of |r|; for q=1 use the peak rule")
-    floor = check_number("floor", floor, low=0.0, example=1e-6, what="N m")
-    resolution = check_number("resolution", resolution, low=0.0, high=1.0, high_open=True,
-                              example=TORQUE_RESOLUTION,
-                              what="the actuators' relative torque resolution")
-    if collision_factor is not None:
-        collision_factor = check_number(
-            "collision_factor", collision_factor, low=1.0, example=3.0,
-            what="the collision level in multiples of the contact level, which it cannot "
-                 "lie below")
-    blocks = int(blocks)
-    if blocks < 2:
-        raise DetectionError(f"blocks={blocks}: must be an integer >= 2")
-    z_limit = check_number("z_limit", z_limit, low=0.0, low_open=True, example=8.0)
-    if not np.all(np.isfinite(r)):
-        raise DetectionError("the fault-free residual r holds non-finite values (sample "
-                             f"{int(np.argwhere(~np.isfinite(r))[0, 0])})")
-    if tau is not None:
-        tau = np.asarray(tau, float)
-        if tau.shape != r.shape:
-            raise DetectionError(f"tau must have r's shape {r.shape}, got {tau.shape}")
-        if not np.all(np.isfinite(tau)):
-            raise DetectionError("the fault-free torques tau hold non-finite values")
+    r, t, margin, q, floor, resolution, collision_factor, blocks, z_limit, tau = \
+        _checked_calibration(r, t, joints, rule, margin, q, floor, resolution,
+                             collision_factor, blocks, z_limit, tau)
     need = nominal_requirements(gain, blocks)
     spike_window = int(check_number("spike_window", spike_window, low=1, example=5,
                                     what="samples of the median filter on |r|"))
@@ -472,19 +525,7 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
                         "units": ["N m", "N m s^2/rad", "N m s/rad", "1"]}
             data[i] = margin * c[0]
     thr = np.maximum(data, floors)
-    suspicious = []
-    edges = np.linspace(0, r.shape[0], blocks + 1).astype(int)
-    for i, j in enumerate(joints):
-        means = np.array([r[edges[b]:edges[b + 1], i].mean() for b in range(blocks)])
-        med = np.median(means)
-        mad = 1.4826 * np.median(np.abs(means - med))
-        # a spread below the floor is numerics, not a fault
-        spread = max(mad, 0.05 * np.std(r[:, i]), floors[i] / z_limit, 1e-12)
-        z = np.abs(means - med) / spread
-        for b in np.flatnonzero(z > z_limit):
-            suspicious.append({"joint": j, "start": float(t[edges[b]]),
-                               "end": float(t[edges[b + 1] - 1]), "mean": float(means[b]),
-                               "z": float(z[b])})
+    suspicious = _suspicious_stretches(t, r, joints, floors, blocks, z_limit)
     if suspicious and warn:
         warnings.warn(suspicious_message(suspicious), NominalDataWarning, stacklevel=2)
     values = {j: float(v) for j, v in zip(joints, thr)}
@@ -513,22 +554,8 @@ def calibrate_thresholds(t: np.ndarray, r: np.ndarray, joints: list, *, rule: st
     if spike_window > 1:
         out.rule += f", spikes filtered ({spike_window} samples)"
     if cusum:
-        from fditk.fdi.sequential import calibrate_cusum
-
-        x = np.zeros_like(r_full)
-        for u in np.unique(runs):
-            m = runs == u
-            thr_u = out.at(joints, t_full[m], None if dq is None else np.asarray(dq)[m],
-                           None if tau is None else tau[m])
-            x[m] = spike_filter(r_full[m], spike_window) / thr_u
-        x[~keep] = 0.0
-        nu = cusum_drift
-        h = np.zeros(len(joints))
-        for u in np.unique(runs):
-            m = runs == u
-            h = np.maximum(h, calibrate_cusum(t_full[m], x[m], nu=nu))
-        out.cusum = {"drift": float(nu), "margin": 1.5,
-                     "h": {j: float(v) for j, v in zip(joints, h)}}
+        out.cusum = _cusum_levels(out, joints, t_full, r_full, keep, runs, dq, tau,
+                                  spike_window, cusum_drift)
     return out
 
 
