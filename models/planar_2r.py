@@ -240,7 +240,7 @@ def _inverse_dynamics(q, dq, ddq):
 
 
 class _RobotPlugin:
-    """Entry of the ``fditk.robots`` registry (see :mod:`fditk.plants`)."""
+    """Entry of the ``fditk.robots`` registry (see :mod:`fditk.registry`)."""
 
     description = "the lecture's planar 2R robot under gravity (fditk_models)"
     lock = ()

@@ -292,7 +292,7 @@ def export_fmu(path, params: ArmParams = None, *, force: bool = False) -> Path:
 
 
 class _FMUPlant:
-    """Entry of the ``fditk.fmu_plants`` registry (see :mod:`fditk.plants`)."""
+    """Entry of the ``fditk.fmu_plants`` registry (see :mod:`fditk.registry`)."""
 
     description = "three-segment pneumatic soft arm in 3D (fill/vent, hysteresis, marker)"
 

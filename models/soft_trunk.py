@@ -341,7 +341,7 @@ def export_fmu(path, params: TrunkParams = None, *, force: bool = False) -> Path
 
 
 class _FMUPlant:
-    """Entry of the ``fditk.fmu_plants`` registry (see :mod:`fditk.plants`)."""
+    """Entry of the ``fditk.fmu_plants`` registry (see :mod:`fditk.registry`)."""
 
     def __init__(self, description, params):
         self.description = description

@@ -87,7 +87,7 @@ def test_library_never_imports_the_plant_package(mod):
 
 
 def test_registered_plants_are_found():
-    from fditk.plants import registered_fmu_plants, registered_robots
+    from fditk.registry import registered_fmu_plants, registered_robots
 
     assert "planar_2r" in registered_robots()
     assert {"soft_trunk", "soft_trunk_lagged"} <= set(registered_fmu_plants())
@@ -112,13 +112,14 @@ def test_the_command_line_does_no_numerics_or_plotting(mod):
 # ------------------------------------------------------------------------- layering
 #: The rooms of the package from the bottom up: a module may import only from its own
 #: room or from a room of a lower layer; the rooms of one layer do not import each other.
-#: ``_validation`` (the parameter checks) and ``plants`` (the entry points of plant
+#: ``_validation`` (the parameter checks) and ``registry`` (the entry points of plant
 #: packages) need nothing but the errors; ``report`` (figures and HTML pages) writes
-#: through ``io``, as ``result`` (the protocol of the result classes) does; ``fdi`` builds on ``diagnosis`` (identifying a detected fault) and
-#: ``design`` on it (the information of an effect), ``fleet`` runs both; ``fditk`` is
-#: the package's own ``__init__`` (its public names), which only the CLI reads.
-LAYERS = [("errors",), ("_validation",), ("plants",), ("io",), ("report", "result"), ("model",),
-          ("codegen",), ("residuals",), ("diagnosis", "bank", "fmu"), ("fdi", "design"),
+#: through ``io``, as ``result`` (the protocol of the result classes) does; ``fdi``
+#: builds on ``diagnosis`` (identifying a detected fault) and ``design`` on it (the
+#: information of an effect), ``fleet`` runs both; ``fditk`` is the package's own
+#: ``__init__`` (its public names), which only the CLI reads.
+LAYERS = [("errors",), ("_validation",), ("registry",), ("io",), ("report", "result"),
+          ("model",), ("codegen",), ("residuals",), ("diagnosis", "bank", "fmu"), ("fdi", "design"),
           ("fleet",), ("fditk",), ("cli",)]
 LEVEL = {room: i for i, rooms in enumerate(LAYERS) for room in rooms}
 

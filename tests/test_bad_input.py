@@ -137,7 +137,7 @@ def test_a_gap_is_refused_with_its_line(tmp_path):
 
 
 def test_degrees_are_recognised():
-    from fditk.model.checks import check_positions
+    from fditk.model.log_checks import check_positions
 
     robot = fditk.load_robot("panda")
     panda = ROOT.parent / "shared" / "data" / "panda_gaz2019" / "panda_exciting_traj1.csv"

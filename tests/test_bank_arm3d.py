@@ -227,7 +227,7 @@ def test_arm_fmu_agrees_with_direct_simulation(tmp_path):
     from fmpy.validation import validate_fmu
 
     from fditk.fmu.export import FMUPlant
-    from fditk.plants import fmu_plant
+    from fditk.registry import fmu_plant
 
     entry = fmu_plant("soft_arm3d")
     assert entry is not None and "dead time" in entry.notes[0]

@@ -18,7 +18,7 @@ import pytest
 import fditk
 from fditk.fdi import detect_log, hysteresis
 from fditk.fdi.adaptive import fit_envelope, spike_filter
-from fditk.fdi.design import design_observer, estimate_noise, minimum_detectable_fault, step_rise
+from fditk.fdi.observer_design import design_observer, estimate_noise, minimum_detectable_fault, step_rise
 from fditk.fdi.sequential import calibrate_cusum, cusum
 from fditk.residuals.filtered import FilteredMomentumResidual, lowpass
 

@@ -325,21 +325,21 @@ def test_bandwidth_note_in_closed_form():
     deviation s sampled at fs, the RMS above fc is s sqrt(1 - 2 fc / fs); a slow model
     error below the bandwidth alone gives no note."""
     from fditk.diagnosis.notes import bandwidth_note
-    from fditk.diagnosis.signals import lowpass
+    from fditk.diagnosis.signals import zero_phase_lowpass
 
     fs, K = 1000.0, 50.0
     t = np.arange(0.0, 20.0, 1.0 / fs)
     slow_err = np.column_stack([np.sin(2 * np.pi * 0.5 * t), 0.5 * np.cos(2 * np.pi * 0.3 * t)])
     noise = np.random.default_rng(0).standard_normal(slow_err.shape)
     r = slow_err + noise
-    note = bandwidth_note(r, lowpass(t, r, K), K)
+    note = bandwidth_note(r, zero_phase_lowpass(t, r, K), K)
     high = np.sqrt(2 * (1 - 2 * K / (2 * np.pi) / fs))       # both joints, s = 1
     total = np.linalg.norm(np.sqrt(np.mean(r**2, axis=0)))
     assert note is not None and "lower --gain (now 50/s)" in note
     assert float(note.split(" N m")[0]) == pytest.approx(high, rel=0.03)
     assert f"{total:.3g} N m RMS" in note and "7.96 Hz" in note
     r = slow_err + 0.01 * noise
-    assert bandwidth_note(r, lowpass(t, r, K), K) is None
+    assert bandwidth_note(r, zero_phase_lowpass(t, r, K), K) is None
 
 
 @slow

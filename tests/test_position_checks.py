@@ -1,4 +1,4 @@
-"""Position checks of a log against its robot (``fditk.model.checks``): swing-ups, continuous
+"""Position checks of a log against its robot (``fditk.model.log_checks``): swing-ups, continuous
 joints and positions a little past the URDF's limits are accepted with a warning naming the
 joint and the amount; a log really in degrees (``q`` alone, or ``q`` and ``dq``) is refused."""
 from pathlib import Path
@@ -9,7 +9,7 @@ import pytest
 
 import fditk
 from fditk.errors import JointLimitWarning, LogFormatError
-from fditk.model.checks import check_positions
+from fditk.model.log_checks import check_positions
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 if not DATA.is_dir():

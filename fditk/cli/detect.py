@@ -61,7 +61,7 @@ def _detect(args):
               for k, v in MANUAL.items()}
     gain, filter_gain, design = manual["gain"], args.filter_gain, None
     if args.design:
-        from fditk.fdi.design import design_observer
+        from fditk.fdi.observer_design import design_observer
         from fditk.fdi.pipeline import _as_log
 
         if args.nominal is None:

@@ -15,7 +15,7 @@ KIND_HELP = ("me3: FMI 3.0 model exchange (default; the importer integrates); cs
 
 def cmd_fmu_export(args):
     from fditk.fmu.catalog import export_plant
-    from fditk.plants import fmu_plant
+    from fditk.registry import fmu_plant
 
     kind = args.kind
     if args.fmi is not None:

@@ -10,7 +10,7 @@ from fditk.io.files import write_json
 
 def cmd_robots(args):
     from fditk.model.robots import ROBOTS, load_robot
-    from fditk.plants import registered_robots, robot_plugin
+    from fditk.registry import registered_robots, robot_plugin
 
     out = {}
     descriptions = {name: entry.description for name, entry in ROBOTS.items()}
@@ -26,7 +26,7 @@ def cmd_robots(args):
 
 def cmd_residual(args):
     from fditk.io import log_joints, write_csv
-    from fditk.model.checks import check_positions
+    from fditk.model.log_checks import check_positions
     from fditk.residuals import MomentumResidual, residual_report
 
     robot, _ = _load_model_or_robot(args, args.log)

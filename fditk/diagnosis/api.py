@@ -15,7 +15,7 @@ from fditk.diagnosis.result import DiagnosisResult
 from fditk.diagnosis.signals import residual_diagnostics
 from fditk.io import RobotLog
 from fditk.io.files import check_output_path, write_text
-from fditk.model.checks import check_positions
+from fditk.model.log_checks import check_positions
 from fditk.model.modelfile import model_toml
 from fditk.model.robots import Robot
 from fditk.residuals.momentum import MomentumResidual, ResidualResult

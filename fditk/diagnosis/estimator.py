@@ -55,11 +55,11 @@ from fditk.diagnosis.selection import (
     rejected,
     select,
 )
-from fditk.diagnosis.signals import concatenate_logs, large_windows, lowpass
+from fditk.diagnosis.signals import concatenate_logs, large_windows, zero_phase_lowpass
 from fditk.diagnosis.statistics import parameter_std
 from fditk.diagnosis.timing import PhaseClock
 from fditk.io import RobotLog
-from fditk.model.checks import check_positions
+from fditk.model.log_checks import check_positions
 from fditk.model.dynamics import SymbolicDynamics
 from fditk.model.effects import EFFECTS
 from fditk.model.robots import Robot
@@ -229,7 +229,8 @@ class Diagnosis:
         r = np.concatenate([gen.run(lg.t, lg.q, lg.dq, lg.tau) for lg in logs], axis=0)
 
         def lp(x):
-            return np.concatenate([lowpass(lg.t, x[a:b], K) for lg, (a, b) in zip(logs, splits)])
+            return np.concatenate([zero_phase_lowpass(lg.t, x[a:b], K)
+                                   for lg, (a, b) in zip(logs, splits)])
 
         rms = np.sqrt(np.mean(r**2, axis=0))
         w = 1.0 / np.maximum(rms, 1e-6 * max(rms.max(), 1e-12))
@@ -511,10 +512,10 @@ def _lowpassed(logs, Rs, K, group=16):
     filtered in place, ``group`` columns at a time (each column is filtered alone: the
     same numbers as all at once, in the memory of a few columns)."""
     if len(logs) > 1:
-        return np.vstack([lowpass(lg.t, R, K) for lg, R in zip(logs, Rs)])
+        return np.vstack([zero_phase_lowpass(lg.t, R, K) for lg, R in zip(logs, Rs)])
     (lg,), (R,) = logs, Rs
     for j in range(0, R.shape[1], group):
-        R[:, j:j + group] = lowpass(lg.t, R[:, j:j + group], K)
+        R[:, j:j + group] = zero_phase_lowpass(lg.t, R[:, j:j + group], K)
     return R
 
 

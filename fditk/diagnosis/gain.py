@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fditk.diagnosis.signals import lowpass
+from fditk.diagnosis.signals import zero_phase_lowpass
 from fditk.residuals.momentum import MomentumResidual
 
 __all__ = ["GAIN_CANDIDATES", "choose_gain", "above_band_share"]
@@ -31,7 +31,7 @@ def above_band_share(robot, logs, gain, method="trapezoid") -> float:
     tot = hi = 0.0
     for lg in logs:
         r = gen.run(lg.t, lg.q, lg.dq, lg.tau)
-        rf = lowpass(lg.t, r, gen.K)
+        rf = zero_phase_lowpass(lg.t, r, gen.K)
         tot += float(np.sum(r**2))
         hi += float(np.sum((r - rf) ** 2))
     return float(np.sqrt(hi / tot)) if tot > 0 else 0.0

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from fditk.diagnosis.signals import lowpass
+from fditk.diagnosis.signals import zero_phase_lowpass
 from fditk.model.effects import EFFECTS, NEVER_REVERSES
 
 __all__ = ["excitation_notes", "outside_domain_note", "model_correction", "identifiability_note",
@@ -175,8 +175,8 @@ def remaining_residual(t, logs, splits, residual_before, residual_after, joints,
         can claim: a share of the joint's torque range).
     """
     def lp(x):
-        return np.concatenate([lowpass(lg.t, x[a:b], K) for lg, (a, b) in zip(logs, splits)],
-                              axis=0)
+        return np.concatenate([zero_phase_lowpass(lg.t, x[a:b], K)
+                               for lg, (a, b) in zip(logs, splits)], axis=0)
 
     fs = (len(t) - 1) / (t[-1] - t[0])
     r = residual_after

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from fditk.diagnosis.regressors import Candidate, joint_responses
-from fditk.diagnosis.signals import lowpass
+from fditk.diagnosis.signals import zero_phase_lowpass
 
 __all__ = ["refine_grid", "profile_shapes"]
 
@@ -38,7 +38,7 @@ def refine_grid(problem, dyn, logs, S, K, method) -> bool:
 
         def columns(logx, c=c, i=i, par=par):
             cc = Candidate(c.name, c.joint, c.cls, c.ncols, [i], {par: float(np.exp(logx))})
-            return _per_log(lambda lg: lowpass(lg.t, joint_responses(
+            return _per_log(lambda lg: zero_phase_lowpass(lg.t, joint_responses(
                 dyn, [cc], lg, K, method, [i])[:, 0], K), logs)
 
         def sse_for(logx, i=i, others=others):
@@ -66,7 +66,7 @@ def _grid_columns(dyn, logs, c, par, values, K, method):
     i = c.joints_idx[0]
     tmp = [Candidate(c.name, c.joint, c.cls, c.ncols, [i], {**c.fixed, par: float(v)})
            for v in values]
-    return _per_log(lambda lg: lowpass(lg.t, joint_responses(
+    return _per_log(lambda lg: zero_phase_lowpass(lg.t, joint_responses(
         dyn, tmp, lg, K, method, [i])[:, 0], K), logs)
 
 

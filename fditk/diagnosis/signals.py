@@ -9,11 +9,11 @@ import numpy as np
 
 from fditk.io import RobotLog
 
-__all__ = ["lowpass", "acf_time", "cross_correlation", "binned", "large_windows",
+__all__ = ["zero_phase_lowpass", "acf_time", "cross_correlation", "binned", "large_windows",
            "worst_windows", "concatenate_logs", "residual_diagnostics"]
 
 
-def lowpass(t, x, K):
+def zero_phase_lowpass(t, x, K):
     """Zero-phase 4th-order Butterworth at ``min(K) / 2 pi`` Hz (mean sample rate).
 
     Parameters

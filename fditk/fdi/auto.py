@@ -35,7 +35,7 @@ fixed (``fixed``) are not searched.
 
 The result also says whether the thresholds are set by the **model's error** or by the
 sensors: the residual that the estimated velocity and torque noise alone would leave
-(:func:`~fditk.fdi.design.estimate_noise`, white noise through the observer's
+(:func:`~fditk.fdi.observer_design.estimate_noise`, white noise through the observer's
 ``K s/(s+K)`` times the joint's inertia) against the thresholds chosen; when the model's
 error dominates, identifying it (``fditk diagnose NOMINAL --save-model M``, then
 ``--model M``) is what lowers them, not tuning.
@@ -772,7 +772,7 @@ def _noise_thresholds(ctx, opts, margin):
     import pinocchio as pin
 
     from fditk.fdi.adaptive import spike_filter
-    from fditk.fdi.design import estimate_noise
+    from fditk.fdi.observer_design import estimate_noise
     from fditk.residuals.filtered import lowpass
 
     robot = ctx.robot

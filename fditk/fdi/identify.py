@@ -128,10 +128,10 @@ def identify_events(robot, log, events, thresholds, gain, method="trapezoid", *,
     K = gen.K
     r_full = gen.run(log.t, log.q, log.dq, log.tau)
     r_id = r_full.copy()
-    from fditk.diagnosis.signals import lowpass
+    from fditk.diagnosis.signals import zero_phase_lowpass
 
     # judged at the observer's bandwidth (the thresholds may be of a filtered residual)
-    r_lp = lowpass(t, r_full, K)
+    r_lp = zero_phase_lowpass(t, r_full, K)
     thr = thresholds.array(joints)
     noise = np.array([(thresholds.noise or {}).get(j, np.nan) for j in joints], float)
     noise = np.where(np.isfinite(noise) & (noise > 0), noise, thr / 3.0)
@@ -267,14 +267,14 @@ def _problem(robot, dyn, lg, cands, K, method, folds, skip=()):
     of the fit (their low-passed residual and responses set to zero)."""
     from fditk.diagnosis.estimation import FitProblem
     from fditk.diagnosis.regressors import responses
-    from fditk.diagnosis.signals import lowpass
+    from fditk.diagnosis.signals import zero_phase_lowpass
     from fditk.residuals.momentum import MomentumResidual
 
     r = MomentumResidual(robot, K, method=method).run(lg.t, lg.q, lg.dq, lg.tau)
     parts = responses(dyn, cands, lg, K, method)
     raw = [(ids, R.copy()) for ids, R in parts]
-    per_joint = [(ids, lowpass(lg.t, R, K)) for ids, R in parts]
-    rf = lowpass(lg.t, r, K)
+    per_joint = [(ids, zero_phase_lowpass(lg.t, R, K)) for ids, R in parts]
+    rf = zero_phase_lowpass(lg.t, r, K)
     out = np.zeros(lg.t.shape, bool)
     for a, b in skip:
         out |= (lg.t >= a) & (lg.t <= b)
@@ -408,7 +408,7 @@ def _explains(fit, e, t, thr, joints, K) -> bool:
     removes at least half of the peak of the residual or brings it below threshold (both
     low-passed at the observer's bandwidth, as the fit sees them: the thresholds may be of a
     filtered residual)."""
-    from fditk.diagnosis.signals import lowpass
+    from fditk.diagnosis.signals import zero_phase_lowpass
 
     f = _best(fit)
     if f is None or fit["raw"] is None:
@@ -417,7 +417,7 @@ def _explains(fit, e, t, thr, joints, K) -> bool:
         fit["corrected"] = _corrected(fit, f)
     tw = t[fit["k0"]:fit["k1"]]
     if "lp" not in fit:
-        fit["lp"] = (fit["problem"].rf, lowpass(tw, fit["corrected"], K))
+        fit["lp"] = (fit["problem"].rf, zero_phase_lowpass(tw, fit["corrected"], K))
     m = (tw >= e.start) & (tw <= e.end)
     if not m.any():
         return True

@@ -37,7 +37,7 @@ def _as_log(log, robot, what="log"):
     import os
 
     from fditk.io import RobotLog, read_robot_log
-    from fditk.model.checks import check_positions
+    from fditk.model.log_checks import check_positions
 
     if isinstance(log, (str, os.PathLike)):
         log = read_robot_log(log, robot.joint_names, extra=False)
@@ -277,7 +277,7 @@ def _identify(robot, log, events, thr, gen, method, nominal_until, need, nlogs, 
     """:func:`~fditk.fdi.identify.identify_events` on the log, the change's share measured
     above the low-passed momentum residual's level on the nominal data: ``(momentum
     residual, the same with the identified effects on)``."""
-    from fditk.diagnosis.signals import lowpass
+    from fditk.diagnosis.signals import zero_phase_lowpass
     from fditk.fdi.identify import identify_events
     from fditk.residuals.momentum import MomentumResidual
 
@@ -290,7 +290,7 @@ def _identify(robot, log, events, thr, gen, method, nominal_until, need, nlogs, 
         if nlogs is None:
             keep &= t <= nominal_until
         if keep.sum() > 20:
-            rf = lowpass(t, mom.run(x.t, x.q, x.dq, x.tau), K)
+            rf = zero_phase_lowpass(t, mom.run(x.t, x.q, x.dq, x.tau), K)
             parts.append(rf[keep] ** 2)
     ms = np.vstack(parts).mean(axis=0) if parts else None
     r_id = identify_events(robot, log, events, thr, K, method, nominal_ms=ms, quiet=quiet)

@@ -6,7 +6,7 @@ file) exported as one of the three kinds (:data:`fditk.fmu.cgen.KINDS`: FMI 3.0 
 exchange, FMI 3.0 co-simulation, FMI 2.0 co-simulation), then checked with
 ``fmpy.validation.validate_fmu``.  :func:`export_all` exports every plant the installed
 plant packages register (``fditk.robots`` and ``fditk.fmu_plants``, see
-:mod:`fditk.plants`) in every kind: what ``make fmus`` runs through ``fmu/export_all.py``.
+:mod:`fditk.registry`) in every kind: what ``make fmus`` runs through ``fmu/export_all.py``.
 A registered plant's ``export(path)`` is called within :func:`fditk.fmu.export.fmu_kind`,
 so any plant built through :func:`fditk.fmu.export.export_dae_fmu` comes in every kind.
 """
@@ -154,7 +154,7 @@ def export_plant(spec, out, *, kind: str = "me3", fmi: int | None = None,
     from fditk.fmu.cgen import KINDS
     from fditk.fmu.export import fmu_kind
     from fditk.model.robots import Robot
-    from fditk.plants import fmu_plant
+    from fditk.registry import fmu_plant
 
     if fmi is not None:
         if fmi not in (2, 3):
@@ -214,7 +214,7 @@ def export_all(out_dir, *, force: bool = False, kinds=("me3", "cs3", "cs2"),
     """
     from fditk.model.contact import body_frame_of_joint
     from fditk.model.robots import load_robot
-    from fditk.plants import registered_fmu_plants, registered_robots
+    from fditk.registry import registered_fmu_plants, registered_robots
 
     out_dir = Path(out_dir)
     done = []

@@ -1,5 +1,5 @@
 """Effect plugins: the ``fditk.effects`` entry points of installed packages
-(:func:`fditk.plants.registered_effect_plugins`) and modules or ``.py`` files named on the
+(:func:`fditk.registry.registered_effect_plugins`) and modules or ``.py`` files named on the
 command line (``fditk --plugin``), whose import registers effects."""
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 
 from fditk.errors import EffectError
 from fditk.model.effects import EFFECTS, Effect, register_effect
-from fditk.plants import registered_effect_plugins
+from fditk.registry import registered_effect_plugins
 
 __all__ = ["load_effect_plugins"]
 

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from fditk.errors import RobotModelError
-from fditk.model.catalog import ROBOTS, robots_dir
+from fditk.model.known_robots import ROBOTS, robots_dir
 from fditk.model.urdf import _JOINT_KINDS, _build_pin_model, _urdf_link_inertias
-from fditk.plants import registered_robots, robot_plugin
+from fditk.registry import registered_robots, robot_plugin
 
 __all__ = ["ROBOTS", "Robot", "RobotModelError", "load_robot", "robots_dir"]
 
