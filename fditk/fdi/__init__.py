@@ -7,7 +7,8 @@ filtering; the valid range of every parameter), :mod:`~fditk.fdi.detector` (even
 :mod:`~fditk.fdi.pipeline` (:func:`detect_log`, :func:`isolability_analysis`: one call per
 question), :mod:`~fditk.fdi.report` (the HTML report), :mod:`~fditk.fdi.isolability`,
 :mod:`~fditk.fdi.metrics` (scoring against a known fault schedule),
-:mod:`~fditk.fdi.observer_design` (noise, observer bandwidth per joint, minimum detectable fault),
+:mod:`~fditk.fdi.observer_design` (noise, observer bandwidth per joint, minimum detectable
+fault),
 :mod:`~fditk.fdi.adaptive` (thresholds that follow the model's error, spike filter),
 :mod:`~fditk.fdi.sequential` (CUSUM change detection),
 :mod:`~fditk.fdi.compensation` (the model's error learned on nominal runs: linear in
@@ -33,7 +34,8 @@ from fditk.errors import NominalDataWarning
 from fditk.fdi.compensation import ModelErrorCompensator, StateErrorTable
 from fditk.fdi.adaptive import fit_envelope, spike_filter, threshold_features
 from fditk.fdi.auto import AutoDesign, design_detector
-from fditk.fdi.observer_design import ObserverDesign, design_observer, estimate_noise, minimum_detectable_fault
+from fditk.fdi.observer_design import (ObserverDesign, design_observer, estimate_noise,
+                                      minimum_detectable_fault)
 from fditk.fdi.bound import DetectabilityBound, bound_from_residuals, detectability_bound
 from fditk.fdi.detector import AMBIGUOUS_BAYES_FACTOR, Event, FaultDetector
 from fditk.fdi.identify import ChangeTracker, identify_events

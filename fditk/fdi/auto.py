@@ -53,6 +53,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from fditk.fdi.observer_design import check_pulse
 from fditk.fdi.thresholds import (
     STARTUP_TIME_CONSTANTS,
     TORQUE_RESOLUTION,
@@ -263,15 +264,10 @@ def design_detector(robot, logs, *, windows=None, duration: float = 0.3, t_set: 
     DetectionError
         No log, a pulse not longer than ``t_set``, or logs too short for every observer.
     """
-    duration = check_number("pulse", duration, low=0.0, low_open=True, example=0.3)
+    duration = check_pulse("pulse", duration, t_set, "to be caught by its end", logs,
+                           "design_detector")
     far = check_number("false_alarms_per_minute", false_alarms_per_minute, low=0.0,
                        example=1.0)
-    if duration <= t_set:
-        raise DetectionError(f"pulse={duration:g}: a pulse must last longer than "
-                             f"t_set={t_set:g} s to be caught by its end",
-                             parameter=("pulse", "t_set"))
-    if not logs:
-        raise DetectionError("design_detector needs at least one fault-free log")
     fixed = dict(fixed or {})
     units, wins, how = _held_out_units(list(logs), windows)
     obs = _observer_candidates(fixed, observers, units)

@@ -36,7 +36,7 @@ from fditk.fdi.thresholds import (
     check_number,
 )
 
-__all__ = ["estimate_noise", "step_rise", "design_observer", "ObserverDesign",
+__all__ = ["estimate_noise", "step_rise", "design_observer", "check_pulse", "ObserverDesign",
            "minimum_detectable_fault"]
 
 
@@ -144,6 +144,20 @@ class ObserverDesign:
         return "\n".join(lines)
 
 
+def check_pulse(name, duration, t_set, goal, logs, caller) -> float:
+    """The pulse length ``duration`` [s] a design is for, checked: positive, longer than
+    ``t_set`` (``goal``: what the pulse must last long enough for), with fault-free
+    ``logs`` to design on (``caller`` names the function in the error)."""
+    duration = check_number(name, duration, low=0.0, low_open=True, example=0.3)
+    if duration <= t_set:
+        raise DetectionError(f"{name}={duration:g}: a pulse must last longer than "
+                             f"t_set={t_set:g} s {goal}; give a longer pulse",
+                             parameter=(name, "t_set"))
+    if not logs:
+        raise DetectionError(f"{caller} needs at least one fault-free log")
+    return duration
+
+
 def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
                     margin: float = 1.2, gains=(2.0, 5.0, 10.0, 20.0, 50.0),
                     filter_gains=(None, 10.0, 20.0, 40.0), spike_window: int = 5,
@@ -181,15 +195,10 @@ def design_observer(robot, logs, *, duration: float = 0.3, t_set: float = 0.02,
     from fditk.residuals.filtered import FilteredMomentumResidual
     from fditk.residuals.momentum import MomentumResidual
 
-    duration = check_number("duration", duration, low=0.0, low_open=True, example=0.3)
     t_set = check_number("t_set", t_set, low=0.0, example=0.02)
+    duration = check_pulse("duration", duration, t_set, "to be declared at all", logs,
+                           "design_observer")
     margin = check_number("margin", margin, low=0.0, low_open=True, example=1.2)
-    if duration <= t_set:
-        raise DetectionError(f"duration={duration:g}: a pulse must last longer than "
-                             f"t_set={t_set:g} s to be declared at all; give a longer pulse",
-                             parameter=("duration", "t_set"))
-    if not logs:
-        raise DetectionError("design_observer needs at least one fault-free log")
     joints = list(robot.joint_names)
     cands = []
     best_all = None
