@@ -484,14 +484,14 @@ def test_isolation_result_verdict_on_a_hand_made_log():
     assert ruled.isolated_mode() == (None, None)
 
 
-def test_observer_gain_name_and_deprecated_a(small_bank):
-    with pytest.warns(DeprecationWarning, match="observer_gain"):
-        old = ObserverBank(a=3.0)
-    assert old.observer_gain == 3.0
+def test_observer_gain_name(small_bank):
+    bank = ObserverBank(observer_gain=3.0)
+    assert bank.observer_gain == 3.0
     with pytest.raises(AttributeError, match="settle_ is a fitted attribute"):
-        old.settle_                                 # T + 3 / a once fitted, not before
-    with pytest.warns(DeprecationWarning, match="observer_gain"):
-        assert small_bank.a == small_bank.observer_gain == 5.0
+        bank.settle_                                # T + 3 / gain once fitted, not before
+    with pytest.raises(TypeError):
+        ObserverBank(a=3.0)                         # the gain has one name
+    assert small_bank.observer_gain == 5.0
     assert "a" not in small_bank.params() and small_bank.params()["observer_gain"] == 5.0
     from fditk.cli import build_parser
     for flag in ("--a", "--observer-gain"):

@@ -31,7 +31,6 @@ learned modes.
 from __future__ import annotations
 
 import copy
-import warnings
 
 import numpy as np
 
@@ -164,8 +163,6 @@ class ObserverBank:
         summed, one threshold per mode; ``"component"``: the paper's per-output FI
         signals ``1/T int |e_i|`` with one threshold per mode and output
         (``component_thresholds_``), a mode below when every output is below its own.
-    a : float, optional
-        Deprecated name of ``observer_gain`` (DeprecationWarning).
 
     Attributes
     ----------
@@ -247,11 +244,7 @@ class ObserverBank:
                  extrapolation=0.02, learning="auto", drift_tol=0.1, ridge=1e-3,
                  input_dynamics="auto", sensor_faults=None, sensor_groups=None,
                  threshold_rule="peak", rbf_inputs="auto", backend="auto", progress=False,
-                 model_class="auto", fi_signal="sum", a=None):
-        if a is not None:
-            warnings.warn("ObserverBank(a=...) is deprecated; use observer_gain=...",
-                          DeprecationWarning, stacklevel=2)
-            observer_gain = a
+                 model_class="auto", fi_signal="sum"):
         self.n_centers = n_centers
         self.max_neurons = max_neurons
         self.width = width
@@ -277,19 +270,6 @@ class ObserverBank:
         self.progress = progress
         self.model_class = model_class
         self.fi_signal = fi_signal
-
-    @property
-    def a(self) -> float:
-        """Deprecated name of :attr:`observer_gain` [1/s]."""
-        warnings.warn("ObserverBank.a is deprecated; use observer_gain", DeprecationWarning,
-                      stacklevel=2)
-        return self.observer_gain
-
-    @a.setter
-    def a(self, value):
-        warnings.warn("ObserverBank.a is deprecated; use observer_gain", DeprecationWarning,
-                      stacklevel=2)
-        self.observer_gain = value
 
     def __getattr__(self, name):
         # only reached when normal lookup fails: a fitted attribute asked before fit
