@@ -247,13 +247,36 @@ def _build(cls, path, meta, arrays):
     except BankError as exc:
         raise BankError(f"{path}: {exc}; the file holds parameters fditk refuses: learn "
                         "the bank again (fditk bank learn)") from None
-    state = fitted_state(meta, arrays, bank)
+    try:
+        state = fitted_state(meta, arrays, bank)
+    except (TypeError, ValueError) as exc:
+        raise BankError(f"{path}: the fitted values in its metadata are not numbers ({exc}); "
+                        "learn the bank again (fditk bank learn)") from None
+    _check_fitted(path, meta, state)
     thr = np.asarray(state["thresholds_"], float)
     if thr.shape != (len(state["modes_"]) + len(state["hypotheses_"]),) or \
             not np.all(np.isfinite(thr) & (thr > 0)):
         raise BankError(f"{path}: thresholds {thr.tolist()} are not one finite, positive "
                         "value per mode; learn the bank again (fditk bank learn)")
     return bank._restore(state)
+
+
+def _check_fitted(path, meta, state):
+    """The fitted FI window, observer gain, threshold margin and rule a file names."""
+    from fditk._validation import check_choice, check_in_range
+    from fditk.bank.params import RULES
+
+    fields = (("fi_window", "T_"), ("observer_gain_used", "observer_gain_"),
+              ("threshold_margin_used", "threshold_margin_"))
+    try:
+        for key, name in fields:
+            check_in_range(f"metadata {key!r}", state[name], error=BankError, low=0.0,
+                           low_open=True)
+        check_choice("metadata 'threshold_rule_used'", state["threshold_rule_"], RULES,
+                     error=BankError)
+    except BankError as exc:
+        raise BankError(f"{path}: {exc}; the file is damaged or not written by fditk: learn "
+                        "the bank again (fditk bank learn)") from None
 
 
 def fitted_state(meta, arrays, params) -> dict:
