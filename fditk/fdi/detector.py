@@ -203,13 +203,10 @@ class Event:
                 "kind": self.kind, "joints": self.joints, "link": self.link,
                 "peak": self.peak, "force": self.force, "fit_error": self.fit,
                 "level": self.level, "peak_time": self.peak_time,
-                # added with issue 15
                 "candidates": self.candidates, "alternatives": list(self.alternatives),
                 "link_text": self.link_text, "force_sd": self.force_sd, "via": self.via,
-                # added with issue 15, round 4
                 "hypotheses": self.hypotheses, "ambiguous": self.ambiguous,
                 "named": self.named, "torque": self.torque, "joint": self.joint,
-                # added with issue 32 (identification)
                 "persistence": self.persistence, "identified": self.identified,
                 "identifiable": self.identifiable,
                 "identifiable_reason": self.identifiable_reason, "window": self.window,
@@ -234,11 +231,6 @@ class FaultDetector:
         Dynamic filtering times.
     group_window : float, s
         Detections starting within this time form one event.
-    collision_fit : float
-        Stored but not used (kept so that existing calls work): a several-joint event is a
-        collision on a link when ``|r - J^T F|`` is below the threshold on every joint
-        (see :meth:`classify`); the relative error ``|r - J^T F| / |r|`` is reported as
-        ``Event.fit``.
     contact_points : dict link -> (3,) array, optional
         Assumed contact point in the link frame (default the link's centre of mass,
         else its origin; off the joint axis, see :func:`fditk.model.contact.contact_point`).
@@ -257,7 +249,7 @@ class FaultDetector:
     """
 
     def __init__(self, robot: Robot, thresholds: Thresholds, *, t_set: float = 0.02,
-                 t_reset: float = 0.03, group_window: float = 0.1, collision_fit: float = 0.3,
+                 t_reset: float = 0.03, group_window: float = 0.1,
                  contact_points: dict | None = None, relative_error: float | None = None):
         self.robot = robot
         if not isinstance(thresholds, Thresholds):
@@ -276,7 +268,6 @@ class FaultDetector:
         self.t_set, self.t_reset = check_filter_times(t_set, t_reset)
         self.group_window = check_number("group_window", group_window, low=0.0, example=0.1,
                                          what="s: detections this close form one event")
-        self.collision_fit = collision_fit
         self.contact_points = contact_points or {}
         self.relative_error = (None if relative_error is None else check_number(
             "relative_error", relative_error, low=0.0, example=0.15,
@@ -608,7 +599,7 @@ class FaultDetector:
                                if h["kind"] == "collision" and h["link"] != link]
             z = np.linalg.norm(r[seg] / thr_t[seg], axis=1)
             ev.force_sd = self._force_spread(link, r[seg], q[seg], z)
-        # the relative misfit of the best collision (several joints: the former Event.fit)
+        # the relative misfit of the best collision (several joints)
         best_c = next((h for h in colls_rank), None)
         if best_c is not None and len(idx) > 1:
             J = np.array(self._jacobian_fn(best_c["link"])(q[kpk]))

@@ -136,7 +136,6 @@ class DetectionResult(Result):
                 "thresholds_made_of": thr.made_of(),
                 "t_set": self.t_set, "t_reset": self.t_reset, "gain": _json_gain(self.gain),
                 "method": self.method, "joints": list(self.joints),
-                # added with the result object
                 "robot": self.robot, "log": self.log, "samples": self.n_samples,
                 "duration": self.duration,
                 "nominal": {**self.nominal, "rule": thr.kind, "margin": thr.margin, "q": thr.q,
@@ -459,7 +458,6 @@ class IsolabilityResult(Result):
                 "concurrent_isolable": sa["concurrent_isolable"],
                 "isolation_matrix": {"".join(map(str, k)): v for k, v in self.matrix.items()
                                      if v != "NA"},
-                # added with the result object
                 "robot": self.robot,
                 "not_isolable_from": {f: self.not_isolable_from(f) for f in self.signatures}})
 

@@ -257,7 +257,6 @@ class Thresholds:
                 "collision": None if self.collision is None else dict(self.collision),
                 "n_samples": self.n_samples, "suspicious": list(self.suspicious),
                 "made_of": self.made_of(),
-                # added with issue 15
                 "adaptive": self.adaptive, "feature_gain": self.feature_gain,
                 "spike_window": self.spike_window, "reset_ratio": self.reset_ratio,
                 "cusum": self.cusum, "noise": self.noise}
