@@ -513,17 +513,25 @@ def _fditk_temp_folders():
     ("garbage_binary", r"the FMU.s binary .* cannot be loaded here .*invalid ELF header"),
     ("bomb", r"unpacks to \d+ bytes, more than \d+ \(a zip bomb\?\)"),
 ])
-def test_hostile_fmu_archives_are_refused_and_leave_nothing(tmp_path, fmu_2r, case, match):
+def test_hostile_fmu_archives_are_refused_and_leave_nothing(tmp_path, fmu_2r, case, match,
+                                                            monkeypatch):
     """Absolute, backslash or '..' entry names, a garbage binary, a zip bomb: an FMUError
     naming the file and entry, nothing unpacked outside a private folder, and that folder
-    removed (before: tracebacks, 840 MB in /tmp, /tmp/tmp* folders left)."""
+    removed (before: tracebacks, 840 MB in /tmp, /tmp/tmp* folders left).  The temporary
+    folder is this test's own (TMPDIR), so what other tests running beside it build there
+    does not count."""
     import hashlib
     import subprocess
     import sys
+    import tempfile
 
     from fditk.fmu.stepping import open_plant
 
     _, path = fmu_2r
+    private = tmp_path / "tmpdir"
+    private.mkdir()
+    monkeypatch.setenv("TMPDIR", str(private))
+    monkeypatch.setattr(tempfile, "tempdir", str(private))
     f = tmp_path / f"{case}.fmu"
     if case == "absolute":
         _variant(path, f, extra=[("/tmp/fditk_planted.txt", b"x")])
