@@ -57,11 +57,12 @@ class SymbolicDynamics:
         self._w = [ca.SX.zeros(3)]
         T = 0
         V = 0
+        subspaces = robot.motion_subspaces()
         for j in range(1, m.njoints):
             jm = m.joints[j]
             iv = jm.idx_v
             kind = robot.joint_kinds[j - 1]
-            S = self._motion_subspace(j)
+            S = subspaces[j - 1][:, 0]
             qj, dqj = self.q[iv], self.dq[iv]
             place = m.jointPlacements[j]
             R0 = ca.DM(np.array(place.rotation))
@@ -114,15 +115,6 @@ class SymbolicDynamics:
             Position of the frame origin in the world [m].
         """
         return self._v[j], self._w[j], self._R[j], self._p[j]
-
-    def _motion_subspace(self, j):
-        import pinocchio as pin
-
-        m = self.robot.model
-        d = m.createData()
-        pin.forwardKinematics(m, d, pin.neutral(m))
-        S = np.asarray(d.joints[j].S, dtype=float).reshape(6, -1)[:, 0]
-        return S
 
     # ------------------------------------------------------------ expressions
     @property

@@ -264,18 +264,26 @@ class Robot:
         self.model.inertias[j] = pin.Inertia.FromDynamicParameters(dyn)
         self.link_inertias[link] = new
 
-    def fingerprint(self) -> str:
-        """A hash of everything that enters the dynamics (for code-generation caches)."""
+    def motion_subspaces(self) -> list:
+        """Per joint of the model (``1 .. njoints - 1``), its motion subspace ``S`` in its
+        own frame: a ``(6, nv_j)`` array, linear part first (a revolute joint's axis is
+        ``S[3:, 0]``, a prismatic joint's ``S[:3, 0]``)."""
         import pinocchio as pin
 
-        h = hashlib.sha256()
         m = self.model
         d = m.createData()
         pin.forwardKinematics(m, d, pin.neutral(m))
-        for j in range(1, m.njoints):
+        return [np.asarray(d.joints[j].S, dtype=float).reshape(6, -1)
+                for j in range(1, m.njoints)]
+
+    def fingerprint(self) -> str:
+        """A hash of everything that enters the dynamics (for code-generation caches)."""
+        h = hashlib.sha256()
+        m = self.model
+        for j, S in enumerate(self.motion_subspaces(), start=1):
             h.update(m.names[j].encode())
             h.update(m.joints[j].shortname().encode())
-            h.update(np.asarray(d.joints[j].S, dtype=float).tobytes())    # the joint's axis
+            h.update(S.tobytes())                           # the joint's axis
             h.update(np.asarray(m.jointPlacements[j].homogeneous).tobytes())
             h.update(np.asarray(m.inertias[j].toDynamicParameters()).tobytes())
         h.update(np.asarray(m.armature).tobytes())

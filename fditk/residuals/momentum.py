@@ -84,38 +84,41 @@ def _c_identifier(name: str) -> str:
 #: The symbolic pieces of the residuals built in this process, by the robot's
 #: fingerprint (a diagnosis builds the same robot's residual at several gains: the gain
 #: is an input of the generated code, the graphs do not depend on it).
-_GRAPHS: "OrderedDict[tuple, tuple]" = OrderedDict()
+_GRAPHS: "OrderedDict[tuple, _Graphs]" = OrderedDict()
 _GRAPHS_KEPT = 16
-
-
-def _graphs(robot, prefix):
-    """``(dynamics, ingredients, step_function)`` of ``robot`` (built once per process)."""
-    key = (robot.fingerprint(), robot.name, prefix)
-    if key in _GRAPHS:
-        _GRAPHS.move_to_end(key)
-        return _GRAPHS[key]
-    dyn = SymbolicDynamics(robot)
-    h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(robot.nv))
-    # common subexpressions merged (e.g. each sin(q_i) once): the same operations on
-    # the same values, a quarter fewer instructions
-    p, a, h = ca.cse([ca.densify(x) for x in (dyn.momentum, dyn.drift, h)])
-    ingredients = ca.Function(prefix + "ingredients", [dyn.q, dyn.dq, dyn.tau], [p, a, h],
-                              ["q", "dq", "tau"], ["p", "a", "h"])
-    step = step_function(prefix + "step", dyn.q, dyn.dq, dyn.tau, p, a, h)
-    _GRAPHS[key] = (dyn, ingredients, step)
-    while len(_GRAPHS) > _GRAPHS_KEPT:
-        gone = id(_GRAPHS.popitem(last=False)[1][2])
-        for k in [k for k in _LIBS if k[0] == gone]:
-            del _LIBS[k]
-    return _GRAPHS[key]
-
-
-#: The loaded library of each step function of :data:`_GRAPHS`, with the file's size and
-#: time stamp when loaded (a library replaced or removed since is built and loaded anew).
-_LIBS: dict = {}
 #: What else decides which library a build gives.
 _BUILD_ENV = ("FDITK_CACHE_DIR", "XDG_CACHE_HOME", "HOME", "FDITK_CC", "FDITK_SIMD",
               "FDITK_SIMD_MATH")
+
+
+class _Graphs:
+    """One robot's residual graphs, and the libraries built from them and loaded, by the
+    build's environment: ``(path, (size, mtime, inode) when loaded, ctypes library)`` (a
+    library replaced or removed since is built and loaded anew)."""
+
+    def __init__(self, robot, prefix):
+        dyn = SymbolicDynamics(robot)
+        h = ca.substitute(dyn.drift, dyn.tau, ca.SX.zeros(robot.nv))
+        # common subexpressions merged (e.g. each sin(q_i) once): the same operations on
+        # the same values, a quarter fewer instructions
+        p, a, h = ca.cse([ca.densify(x) for x in (dyn.momentum, dyn.drift, h)])
+        self.dynamics = dyn
+        self.ingredients = ca.Function(prefix + "ingredients", [dyn.q, dyn.dq, dyn.tau],
+                                       [p, a, h], ["q", "dq", "tau"], ["p", "a", "h"])
+        self.step_function = step_function(prefix + "step", dyn.q, dyn.dq, dyn.tau, p, a, h)
+        self.libraries = {}
+
+
+def _graphs(robot, prefix) -> _Graphs:
+    """The residual graphs of ``robot`` (built once per process)."""
+    key = (robot.fingerprint(), prefix)
+    if key in _GRAPHS:
+        _GRAPHS.move_to_end(key)
+    else:
+        _GRAPHS[key] = _Graphs(robot, prefix)
+        while len(_GRAPHS) > _GRAPHS_KEPT:
+            _GRAPHS.popitem(last=False)
+    return _GRAPHS[key]
 
 
 def _stat(path):
@@ -182,7 +185,10 @@ class MomentumResidual:
         self.K = as_gain(gain, self.nv)
         self.method = method
         self.prefix = f"fditk_{_c_identifier(robot.name)}_"
-        self.dynamics, self.ingredients, self.step_function = _graphs(robot, self.prefix)
+        self._graphs = _graphs(robot, self.prefix)
+        self.dynamics = self._graphs.dynamics
+        self.ingredients = self._graphs.ingredients
+        self.step_function = self._graphs.step_function
         self._lib = None
         self._so = None
         self.backend = "casadi"
@@ -211,10 +217,10 @@ class MomentumResidual:
 
     # ------------------------------------------------------------- building
     def _load_c(self):
-        key = (id(self.step_function),) + tuple(os.environ.get(v) for v in _BUILD_ENV)
-        known = _LIBS.get(key)
-        if known is not None and known[0] is self.step_function and _same_file(*known[1:3]):
-            self._so, self._lib = known[1], known[3]
+        env = tuple(os.environ.get(v) for v in _BUILD_ENV)
+        known = self._graphs.libraries.get(env)
+        if known is not None and _same_file(*known[:2]):
+            self._so, self._lib = known[0], known[2]
             return
         so = build_library([self.ingredients, self.step_function], self.prefix, self.nv,
                            update=update_function(1))
@@ -232,7 +238,7 @@ class MomentumResidual:
         lib.fditk_ingredients_batch.restype = ctypes.c_int
         self._lib = lib
         self._so = so
-        _LIBS[key] = (self.step_function, so, _stat(so), lib)
+        self._graphs.libraries[env] = (so, _stat(so), lib)
 
     @property
     def library(self):
