@@ -252,7 +252,7 @@ def _build(cls, path, meta, arrays):
     except (TypeError, ValueError) as exc:
         raise BankError(f"{path}: the fitted values in its metadata are not numbers ({exc}); "
                         "learn the bank again (fditk bank learn)") from None
-    _check_fitted(path, meta, state)
+    _check_fitted(path, state)
     thr = np.asarray(state["thresholds_"], float)
     if thr.shape != (len(state["modes_"]) + len(state["hypotheses_"]),) or \
             not np.all(np.isfinite(thr) & (thr > 0)):
@@ -261,10 +261,10 @@ def _build(cls, path, meta, arrays):
     return bank._restore(state)
 
 
-def _check_fitted(path, meta, state):
+def _check_fitted(path, state):
     """The fitted FI window, observer gain, threshold margin and rule a file names."""
     from fditk._validation import check_choice, check_in_range
-    from fditk.bank.params import RULES
+    from fditk.bank.thresholds import RULES
 
     fields = (("fi_window", "T_"), ("observer_gain_used", "observer_gain_"),
               ("threshold_margin_used", "threshold_margin_"))
