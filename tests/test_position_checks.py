@@ -89,3 +89,21 @@ def test_detect_accepts_the_real_swing_up(pendubot, recwarn):
     res = detect_log(pendubot, runs[1], nominal=runs[0], gain=5.0)
     assert res.thresholds.values["Joint1"] > 0
     assert any(issubclass(w.category, JointLimitWarning) for w in recwarn)
+
+
+@pytest.mark.slow
+def test_cli_detect_says_a_log_past_its_limits_once(pendubot, capsys):
+    # the nominal log is read by the automatic design, the bound and the detection: the
+    # note about its swing-up past +-pi is printed once, not once per reading
+    from fditk.cli import main
+
+    run1, run2 = (str(PENDUBOT / f"pendubot_perturbed_0{k}.csv") for k in (1, 2))
+    with pytest.warns(UserWarning):          # the undeclared world link, repaired
+        assert main(["detect", run2, "--robot", str(PENDUBOT / "pendubot.urdf"),
+                     "--nominal", run1]) == 0
+    out = capsys.readouterr().out
+    assert "detector designed on the nominal data" in out and "detectability bound" in out
+    for run in (run1, run2):
+        notes = [x for x in out.splitlines()
+                 if x.startswith(f"note: {run}, column 'q_Joint1'") and "accepted" in x]
+        assert len(notes) == 1, out

@@ -27,11 +27,14 @@ def cmd_detect(args):
     with warnings.catch_warnings():
         # positions past the URDF's limits: a note, once per log and joint
         warnings.simplefilter("once", JointLimitWarning)
-        shown = warnings.showwarning
+        shown, said = warnings.showwarning, set()
 
         def note(message, category, *a, **k):
             if issubclass(category, JointLimitWarning):
-                print(f"note: {message}")
+                # a log is read by the design, the bound and the detection: said once
+                if str(message) not in said:
+                    said.add(str(message))
+                    print(f"note: {message}")
             else:
                 shown(message, category, *a, **k)
 
