@@ -514,3 +514,44 @@ def test_diagnose_logs_result_json_plot_and_report(tmp_path, robots, capsys):
 
 # the real Panda (Gaz et al. 2019): its one fit is tested in test_diagnosis_physical.py
 # (test_real_panda_physical_friction_and_down_80_percent)
+
+
+@slow
+def test_streamed_responses_match_the_whole_regressor_on_the_vm_and_in_c():
+    """The responses the diagnosis streams (stretch by stretch, on the CasADi virtual
+    machine and on generated C) equal the full regressor scanned at once; a robot's
+    candidates are built once per process and a changed fixed parameter is built anew."""
+    from fditk.diagnosis import regressors as rg
+    from fditk.model.dynamics import SymbolicDynamics
+
+    robot = fditk.load_robot("planar_2r")
+    rng = np.random.default_rng(3)
+    n = 2 * rg.STRETCH + 123
+    t = np.cumsum(rng.uniform(5e-4, 1.5e-3, n))
+    w = np.array([1.3, 2.1])
+    q = 0.6 * np.sin(w * t[:, None])
+    dq = 0.6 * w * np.cos(w * t[:, None]) + 0.01 * rng.standard_normal((n, 2))
+    log = RobotLog(t, q, dq, rng.normal(size=(n, 2)), robot.joint_names)
+    dyn = SymbolicDynamics(robot)
+    cands = rg.build_candidates(robot, DEFAULT_CANDIDATES)
+    K = np.array([20.0, 50.0])
+    Pi, Phi, Phh = (np.asarray(x) for x in
+                    rg.regressor_function(dyn, cands).map(n)(q.T, dq.T, log.tau.T))
+    ncols = Pi.shape[1] // n
+    for compile_ in (False, True):
+        f = rg._built(dyn, cands, [np.arange(ncols)] * 2, compile_)
+        assert rg._built(SymbolicDynamics(robot), cands, [np.arange(ncols)] * 2,
+                         compile_) is f
+        out = rg._stream(f, [np.arange(ncols)] * 2, log, K, "trapezoid")
+        for i in range(2):
+            # mapped: row i of each sample's (nv, ncols) block, the samples side by side
+            rows = [X[i].reshape(n, ncols) for X in (Pi, Phi, Phh)]
+            ref = scan_columns(t, *rows, np.full(ncols, K[i]), "trapezoid")
+            np.testing.assert_allclose(out[i], ref, rtol=1e-9, atol=1e-9)
+    # the same effect at another fixed value is another function
+    k = next(k for k, c in enumerate(cands) if c.fixed)
+    other = [c if j != k else rg.Candidate(c.name, c.joint, c.cls, c.ncols, c.joints_idx,
+                                           {p: 2 * v for p, v in c.fixed.items()})
+             for j, c in enumerate(cands)]
+    assert rg._built(dyn, other, [np.arange(ncols)] * 2, False) is not rg._built(
+        dyn, cands, [np.arange(ncols)] * 2, False)

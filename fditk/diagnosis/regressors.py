@@ -8,6 +8,7 @@ non-linear parameters) is read from the effect class's declarations.
 """
 from __future__ import annotations
 
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -147,9 +148,13 @@ def response_function(dyn, cands, ids):
                        ["q", "dq", "tau"], ["P", "A", "H"])
 
 
-#: Samples of a log above which the responses run on generated C (below it the CasADi
-#: virtual machine is faster than building the library; the numbers are the same).
-COMPILE_SAMPLES = 100_000
+#: Samples of a log from which the responses run on generated C (the numbers are the same
+#: as the CasADi virtual machine's).  Measured on a UR5 with the default candidates (4113
+#: instructions): the virtual machine takes ~40 ns per instruction and sample with the
+#: scan, gcc ~0.5 ms per instruction, so the library pays for itself from ~25k samples on
+#: one log; it is cached on disk, and a robot's candidates give the same function on every
+#: log (one build serves all its later diagnoses), hence a little below that.
+COMPILE_SAMPLES = 20_000
 #: Samples per stretch of :func:`responses` (a multiple of the scan's block).
 STRETCH = 4096
 #: Samples per call of the mapped regressor (building a CasADi map costs more than
@@ -157,13 +162,37 @@ STRETCH = 4096
 _MAP = 256
 
 
-def _response_evaluator(dyn, cands, ids, n_samples):
+#: The response functions built in this process, by robot, candidates, columns and form
+#: (symbolic or compiled): a fleet, or a diagnosis repeated, builds each once.
+_BUILT: "OrderedDict[tuple, ca.Function]" = OrderedDict()
+_BUILT_KEPT = 16
+
+
+def _built(dyn, cands, ids, compile_):
+    """:func:`response_function` of ``cands`` at ``ids`` (compiled if ``compile_``), built
+    once per process.  The key holds everything the function depends on: the robot's
+    fingerprint (its dynamics and effects) and each candidate's effect, joint, fixed
+    parameters, columns and joints."""
+    key = (dyn.robot.fingerprint(),
+           tuple((c.cls, c.joint, tuple(sorted(c.fixed.items())), c.ncols,
+                  tuple(c.joints_idx)) for c in cands),
+           tuple(tuple(int(g) for g in x) for x in ids), bool(compile_))
+    if key in _BUILT:
+        _BUILT.move_to_end(key)
+        return _BUILT[key]
     f = response_function(dyn, cands, ids)
-    if n_samples >= COMPILE_SAMPLES:
+    if compile_:
         from fditk.codegen.build import compiled
 
         f, = compiled([f], f"fditk_responses_{f.n_instructions()}_", warn=False)
+    _BUILT[key] = f
+    while len(_BUILT) > _BUILT_KEPT:
+        _BUILT.popitem(last=False)
     return f
+
+
+def _response_evaluator(dyn, cands, ids, n_samples):
+    return _built(dyn, cands, ids, n_samples >= COMPILE_SAMPLES)
 
 
 def responses(dyn, cands, log, K, method, evaluator=None):
@@ -227,6 +256,6 @@ def joint_responses(dyn, cands, log, K, method, joints):
     ncols = sum(c.ncols for c in cands)
     nv = log.q.shape[1]
     ids = [np.arange(ncols) if i in joints else np.zeros(0, dtype=int) for i in range(nv)]
-    f = response_function(dyn, cands, ids)
+    f = _built(dyn, cands, ids, False)
     out = _stream(f, ids, log, K, method)
     return np.stack([out[i] for i in joints], axis=1)
