@@ -155,6 +155,31 @@ def test_scan_columns_matches_the_generator():
                                    scan(t, P, A, K, method, None, 0.3 * A), atol=1e-10)
 
 
+def test_compiled_column_scan_equals_the_numpy_blocks_streamed_or_not(monkeypatch):
+    """The compiled scan (fditk_scan.c) and the NumPy block solution give the same
+    responses, on the whole log and fed in stretches of any length."""
+    from fditk.residuals import recursion as rc
+
+    rng = np.random.default_rng(1)
+    n, m = 3001, 7
+    t = np.cumsum(rng.uniform(5e-4, 3e-3, n))
+    P = rng.normal(size=(n, m)).cumsum(0) * 0.01
+    A, H = rng.normal(size=(n, m)), rng.normal(size=(n, m))
+    K = rng.choice([5.0, 20.0, 80.0], m)
+    assert rc._scan_kernel() is not None          # gcc is there: the kernel runs
+    for method in ("euler", "trapezoid"):
+        c = rc.scan_columns(t, P, A, H, K, method)
+        scan = rc.ColumnScan(t, K, method)
+        cuts = [0, 1, 700, 701, 2048, n]
+        streamed = np.vstack([scan.feed(t[a:b], P[a:b], A[a:b], H[a:b])
+                              for a, b in zip(cuts[:-1], cuts[1:])])
+        np.testing.assert_array_equal(streamed, c)
+        with monkeypatch.context() as mp:
+            mp.setitem(rc._SCAN, "f", None)
+            numpy_ = rc.scan_columns(t, P, A, H, K, method)
+        np.testing.assert_allclose(c, numpy_, rtol=0, atol=1e-11 * np.abs(numpy_).max())
+
+
 def _fditk(*args):
     return subprocess.run([sys.executable, "-m", "fditk.cli", *map(str, args)],
                           capture_output=True, text=True)

@@ -259,6 +259,28 @@ class FitProblem:
                   if all(g in pos for g in bc)]
         return solve_constrained(A, b, self.lo[cols], self.hi[cols], bodies)
 
+    def solve_many(self, cols, A, b):
+        """:meth:`solve` of each ``A[f], b[f]`` (``(F, m, m)``, ``(F, m)``): the unconstrained
+        solutions in one batched solve (the same LAPACK calls, the same numbers), the
+        constrained one only where they leave the bounds or a body indefinite."""
+        cols = np.asarray(cols, dtype=int)
+        m = cols.size
+        lo, hi = self.lo[cols], self.hi[cols]
+        d = np.sqrt(np.maximum(np.einsum("fii->fi", A), 0.0))
+        d = np.where(d > 1e-300, d, 1.0)                     # as _scaled, per problem
+        As = A / (d[:, :, None] * d[:, None, :])
+        z = -np.linalg.solve(As + 1e-10 * np.eye(m), (b / d)[..., None])[..., 0]
+        th = (1.0 / d) * z                                   # D z, as solve_constrained
+        bodies = self.local_bodies(cols)
+        out = np.empty_like(th)
+        for f in range(th.shape[0]):
+            if (np.any(th[f] < lo) or np.any(th[f] > hi)
+                    or (bodies and not _bodies_ok(th[f], bodies))):
+                out[f] = self.solve(cols, A[f], b[f])
+            else:
+                out[f] = th[f]
+        return out
+
     def is_body(self, k) -> bool:
         """Whether candidate k's columns form an inertial body (pseudo-inertia kept PSD)."""
         cols = set(self.cands[k].cols)
@@ -321,8 +343,7 @@ class FitProblem:
         At = self.A_tot[:, cols][:, :, cols]               # (F, m, m)
         bt = self.b_tot[:, cols]                           # (F, m)
         Aall, ball = At.sum(axis=0), bt.sum(axis=0)
-        th_f = np.stack([self.solve(cols, Aall - At[f], ball - bt[f])
-                         for f in range(F)])                                   # (F, m)
+        th_f = self.solve_many(cols, Aall[None] - At, ball[None] - bt)        # (F, m)
         Aij = self.A[:, :, cols][:, :, :, cols]            # (F, nv, m, m)
         bij = self.b[:, :, cols]                           # (F, nv, m)
         cv = (self.c + 2 * np.einsum("fim,fm->fi", bij, th_f)

@@ -155,6 +155,10 @@ def response_function(dyn, cands, ids):
 #: one log; it is cached on disk, and a robot's candidates give the same function on every
 #: log (one build serves all its later diagnoses), hence a little below that.
 COMPILE_SAMPLES = 20_000
+#: The same for the small functions of one effect's columns (:func:`joint_responses`, ~90
+#: instructions, e.g. the Coulomb-transition profile's): gcc's ~0.25 s start-up is paid back
+#: from ~170k samples.
+COMPILE_SAMPLES_SMALL = 200_000
 #: Samples per stretch of :func:`responses` (a multiple of the scan's block).
 STRETCH = 4096
 #: Samples per call of the mapped regressor (building a CasADi map costs more than
@@ -256,6 +260,6 @@ def joint_responses(dyn, cands, log, K, method, joints):
     ncols = sum(c.ncols for c in cands)
     nv = log.q.shape[1]
     ids = [np.arange(ncols) if i in joints else np.zeros(0, dtype=int) for i in range(nv)]
-    f = _built(dyn, cands, ids, False)
+    f = _built(dyn, cands, ids, log.n_samples >= COMPILE_SAMPLES_SMALL)
     out = _stream(f, ids, log, K, method)
     return np.stack([out[i] for i in joints], axis=1)

@@ -5,6 +5,8 @@ Time runs along axis 0 everywhere: ``(n_samples, n_joints)``.
 """
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from fditk.io import RobotLog
@@ -28,14 +30,24 @@ def zero_phase_lowpass(t, x, K):
     (n, ...) array
         ``x`` itself when the cut-off is above 0.45 times the sample rate.
     """
-    from scipy.signal import butter, sosfiltfilt
+    from scipy.signal import sosfiltfilt
 
-    fs = (len(t) - 1) / (t[-1] - t[0])
+    fs = float((len(t) - 1) / (t[-1] - t[0]))
     fc = float(np.min(K)) / (2 * np.pi)
     if fc >= 0.45 * fs:
         return x
+    return sosfiltfilt(_butter4(fc, fs).copy(), x, axis=0)
+
+
+@functools.lru_cache(maxsize=64)
+def _butter4(fc, fs):
+    """The 4th-order Butterworth low-pass at ``fc`` Hz (sample rate ``fs``), as SOS (a
+    diagnosis filters many blocks at the same cut-off: designed once)."""
+    from scipy.signal import butter
+
     sos = butter(4, fc, fs=fs, output="sos")
-    return sosfiltfilt(sos, x, axis=0)
+    sos.flags.writeable = False          # shared: each caller filters with a copy
+    return sos
 
 
 def acf_time(x, max_lag=None) -> float:

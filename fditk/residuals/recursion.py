@@ -209,10 +209,12 @@ def _blockwise(t, K, theta) -> bool:
 class ColumnScan:
     """The recursion (U) on many columns, fed one stretch of samples after another.
 
-    The same numbers as one :func:`scan_columns` call on the whole log: the block
-    solution starts its blocks at the same steps when every stretch but the last has a
-    multiple of ``block`` samples (the first ``1 +`` a multiple); only the last sample of a stretch is kept between
-    calls, so a log of any length is scanned in memory of one stretch.
+    The same numbers as one :func:`scan_columns` call on the whole log: the compiled
+    kernel (``fditk_scan.c``, built on first use) runs the plain recursion; without a
+    compiler the NumPy block solution does, and starts its blocks at the same steps when
+    every stretch but the last has a multiple of ``block`` samples (the first ``1 +`` a
+    multiple).  Only the last sample of a stretch is kept between calls, so a log of any
+    length is scanned in memory of one stretch.
 
     Parameters
     ----------
@@ -232,6 +234,9 @@ class ColumnScan:
 
     def feed(self, t, P, A, H) -> np.ndarray:
         """The residual ``(len(t), m)`` of the next stretch ``t, P, A, H``."""
+        f = _scan_kernel()
+        if f is not None:
+            return self._feed_c(f, t, P, A, H)
         theta, K = self.theta, self.K
         t = np.asarray(t, float)
         m = len(t)
@@ -267,6 +272,56 @@ class ColumnScan:
         s = s[1 - first:]
         self._last = (t[-1], P[-1].copy(), A[-1].copy(), H[-1].copy(), s[-1].copy())
         return K * (P - s)
+
+
+    def _feed_c(self, f, t, P, A, H):
+        """:meth:`feed` in the compiled kernel (``fditk_scan.c``: the plain recursion, the
+        same numbers to rounding)."""
+        t, P, A, H = (np.ascontiguousarray(x, dtype=float) for x in (t, P, A, H))
+        n, m = P.shape
+        R = np.empty((n, m))
+        K = np.ascontiguousarray(np.broadcast_to(self.K, (m,)), dtype=float)
+        if self._last is None:
+            s = np.empty(m)
+            lt, lP, lA, lH, has = 0.0, s, s, s, 0
+        else:
+            lt, lP, lA, lH, s = self._last
+            s = s.copy()
+            has = 1
+        if n:
+            f(n, m, _ptr(t), _ptr(K), self.theta, _ptr(P), _ptr(A), _ptr(H), has, float(lt),
+              _ptr(lP), _ptr(lA), _ptr(lH), _ptr(s), _ptr(R))
+            self._last = (t[-1], P[-1].copy(), A[-1].copy(), H[-1].copy(), s)
+        return R
+
+
+#: The compiled scan (ctypes function), None without a compiler, built on first use.
+_SCAN = {}
+
+
+def _scan_kernel():
+    """``fditk_scan_columns`` of ``fditk_scan.c`` (ctypes), or None: without a working
+    compiler the NumPy path runs (the same numbers to rounding, slower)."""
+    if "f" not in _SCAN:
+        import ctypes
+
+        from fditk.codegen.build import CodegenError, build_driver
+        try:
+            lib = ctypes.CDLL(str(build_driver("fditk_scan.c")))
+            f = lib.fditk_scan_columns
+            dp, i, d = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
+            f.argtypes = [i, i, dp, dp, d, dp, dp, dp, i, d, dp, dp, dp, dp, dp]
+            f.restype = ctypes.c_int
+            _SCAN["f"] = f
+        except (CodegenError, OSError):
+            _SCAN["f"] = None
+    return _SCAN["f"]
+
+
+def _ptr(a):
+    import ctypes
+
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
 def scan_columns(t, P, A, H, K, method: str = "trapezoid", block: int = 64) -> np.ndarray:
