@@ -509,16 +509,33 @@ def _block_maxima(stat, margin, cusum_drift=0.3):
 
 
 def _sustained(s, k):
-    """The running minimum of ``s`` over ``k`` samples (a level held that long)."""
+    """The running minimum of ``s`` over ``k`` samples (a level held that long).
+
+    Sample ``i`` is the minimum of the ``k`` samples ending at ``i`` (the first sample
+    repeated before the start); from minima over windows doubled ``log2 k`` times, the
+    last two overlapping (a minimum is exact in any order, so this is the plain
+    window's minimum, in ``O(n log k)``).
+    """
     if k <= 1 or s.shape[0] < k:
         return s
-    pad = np.concatenate([np.repeat(s[:1], k - 1, axis=0), s], axis=0)
-    return np.lib.stride_tricks.sliding_window_view(pad, k, axis=0).min(axis=-1)
+    n = s.shape[0]
+    m = np.concatenate([np.repeat(s[:1], k - 1, axis=0), s], axis=0)
+    w = 1
+    while 2 * w <= k:               # m[i]: the minimum of pad[i:i + 2w]
+        m = np.minimum(m[:-w], m[w:])
+        w *= 2
+    return np.minimum(m[:n], m[k - w:k - w + n])
 
 
 def _per_block(s, blk, n):
+    """The maximum of ``s`` in each of the ``n`` blocks (``blk``: each sample's block,
+    ascending), ``-inf`` in a block without samples."""
     m = np.full((n, s.shape[1]), -np.inf)
-    np.maximum.at(m, blk, s)
+    if len(blk) and np.all(blk[1:] >= blk[:-1]):
+        starts = np.flatnonzero(np.concatenate([[True], blk[1:] != blk[:-1]]))
+        m[blk[starts]] = np.maximum(m[blk[starts]], np.maximum.reduceat(s, starts, axis=0))
+    else:
+        np.maximum.at(m, blk, s)
     return m
 
 
