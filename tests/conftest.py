@@ -1,8 +1,17 @@
 import os
+from collections import defaultdict
 from pathlib import Path
 
-import numpy as np
-import pytest
+# The workers of ``pytest -n`` share the machine's cores: one BLAS thread each (set
+# before numpy is imported; inherited by the commands the tests run). Two workers each
+# running OpenBLAS on two threads over two cores fight for them: the bank's fits took
+# 40 % longer so.
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
 if not SHARED.is_dir():
@@ -10,10 +19,19 @@ if not SHARED.is_dir():
 DATA = SHARED / "data"
 
 
+def session_cache_dir(tmp_path_factory) -> Path:
+    """The compiled-library cache of this test run, never the user's: one for the run,
+    shared by the workers of ``pytest -n`` (each has its own ``basetemp`` inside the run's,
+    so a library is compiled once, not once per worker; the cache publishes atomically)."""
+    base = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        base = base.parent
+    return base / "cache"
+
+
 @pytest.fixture(autouse=True)
 def _cache(tmp_path_factory, monkeypatch):
-    # one compiled-library cache per test session, never the user's
-    monkeypatch.setenv("FDITK_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "cache"))
+    monkeypatch.setenv("FDITK_CACHE_DIR", str(session_cache_dir(tmp_path_factory)))
     monkeypatch.setenv("MPLBACKEND", "Agg")
 
 
@@ -105,8 +123,56 @@ def slow_ids(path=SLOW_LIST) -> set:
             if line.strip() and not line.startswith("#")}
 
 
+#: the longest tests of ``make test`` as measured, ``seconds test id`` a line
+#: (``tests/update_slow_list.py --order``): they start first
+SLOWEST = Path(__file__).with_name("slowest.txt")
+
+
+def known_seconds(path=SLOWEST) -> dict:
+    """``{test id: seconds}`` of ``slowest.txt`` (comments and blank lines skipped)."""
+    if not path.is_file():
+        return {}
+    out = {}
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.strip() and not line.startswith("#"):
+            sec, nodeid = line.strip().split(None, 1)
+            out[nodeid] = float(sec)
+    return out
+
+
+def _shares_fixtures(item) -> bool:
+    """Whether ``item`` uses a module-, class- or package-scoped fixture (made once for
+    the tests beside it: they must stay together, in their order)."""
+    info = getattr(item, "_fixtureinfo", None)
+    return info is not None and any(d.scope in ("module", "class", "package")
+                                    for defs in info.name2fixturedefs.values() for d in defs)
+
+
+def longest_first(items, seconds) -> list:
+    """``items`` with the files of the most known seconds first (the longest tests start
+    first, so none is left for the end of a parallel run), each file's tests together and
+    in their order, except that a file whose tests share no fixture has its longest first.
+
+    ``pytest -n --dist worksteal`` (and ``load``) hand out tests in this order."""
+    files = defaultdict(list)
+    for i, item in enumerate(items):
+        files[item.nodeid.split("::", 1)[0]].append(i)
+    weight = {f: sum(seconds.get(items[i].nodeid, 0.0) for i in idx) for f, idx in files.items()}
+    free = {f: not any(_shares_fixtures(items[i]) for i in idx) for f, idx in files.items()}
+    first = {f: idx[0] for f, idx in files.items()}
+
+    def key(i):
+        f = items[i].nodeid.split("::", 1)[0]
+        return (-weight[f], first[f], -seconds.get(items[i].nodeid, 0.0) if free[f] else 0.0, i)
+
+    return [items[i] for i in sorted(range(len(items)), key=key)]
+
+
 def pytest_collection_modifyitems(config, items):
     ids = slow_ids()
     for item in items:
         if item.nodeid in ids:
             item.add_marker(pytest.mark.slow)
+    seconds = known_seconds()
+    if seconds:
+        items[:] = longest_first(items, seconds)

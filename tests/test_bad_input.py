@@ -23,6 +23,7 @@ import pytest
 import fditk
 from fditk.errors import LogFormatError, RobotModelError
 from fditk_models import model_path
+from conftest import shared_file
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "examples" / "data"
@@ -140,9 +141,7 @@ def test_degrees_are_recognised():
     from fditk.model.log_checks import check_positions
 
     robot = fditk.load_robot("panda")
-    panda = ROOT.parent / "shared" / "data" / "panda_gaz2019" / "panda_exciting_traj1.csv"
-    if not panda.is_file():
-        pytest.skip("../shared is absent")
+    panda = shared_file("panda_gaz2019", "panda_exciting_traj1.csv")
     log = fditk.read_robot_log(panda, robot.joint_names)
     check_positions(robot, log)                      # the real log is in radians
     log.q = np.rad2deg(log.q)

@@ -24,19 +24,27 @@ from fditk_models.faults import fault_log
 ROBOTS = ["planar_2r", "ur5", "panda"]
 
 
-@pytest.fixture(scope="module")
-def setup():
-    """Per robot: model, residual generator and thresholds from a separate fault-free log."""
-    out = {}
-    for name in ROBOTS:
+class _PerRobot(dict):
+    """Per robot, made when first asked for (each from its own seed, so the same data in
+    any order): model, residual generator and thresholds from a separate fault-free log."""
+
+    def __missing__(self, name):
+        assert name in ROBOTS, name
         robot = fditk.load_robot(name)
         gen = fditk.MomentumResidual(robot, 50.0, method="trapezoid")
         nom, _ = fault_log(robot, [], duration=10.0, rng=100)
         r = gen.run(nom.t, nom.q, nom.dq, nom.tau)
         thr = calibrate_thresholds(nom.t, r, robot.joint_names)
         assert thr.suspicious == []
-        out[name] = (robot, gen, thr, nom)
-    return out
+        self[name] = (robot, gen, thr, nom)
+        return self[name]
+
+
+@pytest.fixture(scope="module")
+def setup():
+    """Per robot: model, residual generator and thresholds from a separate fault-free log
+    (a test of one robot makes only that robot's)."""
+    return _PerRobot()
 
 
 def _run(setup, name, faults, duration, rng):
