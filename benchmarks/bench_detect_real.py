@@ -13,7 +13,9 @@ of 50/100/200 ms, threshold the other runs' peak statistic; optionally after the
 error learned on the other runs (linear physical terms, or the state table
 :class:`~fditk.fdi.compensation.StateErrorTable`).
 
-``python benchmarks/bench_detect_real.py [--runs 1 2 3 4 5] [--arm]``
+``python benchmarks/bench_detect_real.py [--runs 1 2 3 4 5] [--arm] [--loop] [--only ROW ...]``
+(``--loop``: the URDF identified on the other runs by ``fditk diagnose --links
+--save-model``, then the defaults on it: the loop the plain command prints.)
 """
 import argparse
 import sys
@@ -124,6 +126,64 @@ def evaluate(robot, runs, opts, margin=1.2, t_set=0.02, t_reset=0.05):
     return out
 
 
+def evaluate_loop(runs, extra=("--links",)):
+    """The loop the plain command prints when the model's error sets the thresholds, on the
+    published URDF: per held-out run, ``fditk diagnose`` of the other runs (fault-free:
+    their perturbation added to ``tau``) ``--save-model M``, then the plain automatic design
+    on ``M`` (``fditk detect RUN --model M --nominal OTHERS``), scored as the rows are."""
+    import csv
+    import subprocess
+    import tempfile
+
+    from fditk.model.modelfile import load_model
+
+    folder = P.data_folder()
+    scores, designs = [], []
+    with tempfile.TemporaryDirectory(prefix="fditk-loop-") as tmp:
+        nominal = {}
+        for k in runs:
+            rows = list(csv.DictReader(open(folder / f"pendubot_perturbed_0{k}.csv")))
+            nominal[k] = Path(tmp) / f"nominal_{k}.csv"
+            with open(nominal[k], "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(["t"] + [f"{x}_Joint{i}" for x in ("q", "dq", "tau") for i in (1, 2)])
+                for r in rows:
+                    w.writerow([r["t"], r["q_Joint1"], r["q_Joint2"], r["dq_Joint1"],
+                                r["dq_Joint2"],
+                                float(r["tau_Joint1"]) + float(r["pert_Joint1"]),
+                                float(r["tau_Joint2"]) + float(r["pert_Joint2"])])
+        for k in runs:
+            others = [o for o in runs if o != k]
+            model = Path(tmp) / f"model_{k}.toml"
+            out = subprocess.run([sys.executable, "-m", "fditk.cli", "diagnose",
+                                  *[str(nominal[o]) for o in others], "--robot",
+                                  str(folder / "pendubot.urdf"), *extra, "--save-model",
+                                  str(model), "--json", str(Path(tmp) / f"d{k}.json")],
+                                 capture_output=True, text=True)
+            if out.returncode:
+                raise RuntimeError(f"fditk diagnose failed:\n{out.stderr[-2000:]}")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                robot = load_model(model)
+                data = {o: P.load_run(robot, o) for o in runs}
+                log, pert = data[k]
+                res = detect_log(robot, log, nominal=[data[o][0] for o in others],
+                                 nominal_windows=[windows(*data[o], robot.joint_names)
+                                                  for o in others],
+                                 t_set=0.02, t_reset=0.05, design="auto")
+            sched = P.schedule_of(log.t, pert, robot.joint_names)
+            scores.append(score_detections(res.events, sched, log.t[0], log.t[-1],
+                                           grace=GRACE))
+            d = res.auto_design
+            a50 = ", ".join(f"{j} {v:.2g}" for j, v in d.min_detectable.items())
+            designs.append(f"{d.label()} (A50 {a50} N m)")
+    out = _tally(scores)
+    out["designs"] = [f"{d} (caught {sum(r['detected'] for r in s['faults'])}/"
+                      f"{len(s['faults'])}, {s['false_alarms']} false alarm(s))"
+                      for d, s in zip(designs, scores)]
+    return out
+
+
 #: whitened GLR rows (fditk.fdi.glr): name -> (K, K2, compensate)
 #: compensate: False, True (ModelErrorCompensator, linear) or "knn" (StateErrorTable)
 GLR_DESIGNS = {
@@ -200,7 +260,7 @@ def _row(name, r):
           f"{r['fa_per_min']:7.2f}")
 
 
-def main(runs=P.RUNS, only=None):
+def main(runs=P.RUNS, only=None, loop=False):
     t0 = time.perf_counter()
     robot = P.identified_robot()
     print(f"real pendubot runs {list(runs)}, leave-one-out nominal, identified model")
@@ -223,6 +283,14 @@ def main(runs=P.RUNS, only=None):
         r = evaluate_glr(robot, runs, K, K2, comp)
         out["glr: " + name] = r
         _row(name, r)
+    if loop:
+        t1 = time.perf_counter()
+        r = evaluate_loop(runs)
+        out["loop"] = r
+        _row("URDF, diagnose loop", r)
+        print(f"  the URDF's model identified on the other runs (--links), then the defaults "
+              f"({time.perf_counter() - t1:.0f} s in all): "
+              + "; ".join(f"run {k}: {d}" for k, d in zip(runs, r["designs"])))
     print(f"goal: >= 80 % of the pulses, delay <= 100 ms, <= 1 false alarm/min; "
           f"total time {time.perf_counter() - t0:.1f} s")
     return out
@@ -360,7 +428,11 @@ if __name__ == "__main__":
     ap.add_argument("--arm", action="store_true", help="also the simulated 6-joint arm")
     ap.add_argument("--only", nargs="+", metavar="ROW",
                     help="only these rows (e.g. 'auto (defaults)' '+ CUSUM')")
+    ap.add_argument("--loop", action="store_true",
+                    help="also the loop the plain command prints: diagnose the published "
+                         "URDF on the other runs (--links --save-model), then detect with it "
+                         "(a few minutes)")
     a = ap.parse_args()
-    main(tuple(a.runs), a.only)
+    main(tuple(a.runs), a.only, a.loop)
     if a.arm:
         arm_table()
