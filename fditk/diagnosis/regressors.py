@@ -181,6 +181,10 @@ def _built(dyn, cands, ids, compile_):
            tuple((c.cls, c.joint, tuple(sorted(c.fixed.items())), c.ncols,
                   tuple(c.joints_idx)) for c in cands),
            tuple(tuple(int(g) for g in x) for x in ids), bool(compile_))
+    try:
+        hash(key)
+    except TypeError:                   # a plugin's fixed parameter that is not a number
+        key = None
     if key in _BUILT:
         _BUILT.move_to_end(key)
         return _BUILT[key]
@@ -189,6 +193,8 @@ def _built(dyn, cands, ids, compile_):
         from fditk.codegen.build import compiled
 
         f, = compiled([f], f"fditk_responses_{f.n_instructions()}_", warn=False)
+    if key is None:
+        return f
     _BUILT[key] = f
     while len(_BUILT) > _BUILT_KEPT:
         _BUILT.popitem(last=False)
