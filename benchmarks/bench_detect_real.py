@@ -131,27 +131,27 @@ def evaluate_loop(runs, extra=("--links",)):
     published URDF: per held-out run, ``fditk diagnose`` of the other runs (fault-free:
     their perturbation added to ``tau``) ``--save-model M``, then the plain automatic design
     on ``M`` (``fditk detect RUN --model M --nominal OTHERS``), scored as the rows are."""
-    import csv
+    import dataclasses
     import subprocess
     import tempfile
 
+    import fditk
+    from fditk.io import write_robot_log
     from fditk.model.modelfile import load_model
 
     folder = P.data_folder()
     scores, designs = [], []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")       # the URDF's undeclared world link, repaired
+        urdf = fditk.load_robot(str(folder / "pendubot.urdf"))
     with tempfile.TemporaryDirectory(prefix="fditk-loop-") as tmp:
         nominal = {}
         for k in runs:
-            rows = list(csv.DictReader(open(folder / f"pendubot_perturbed_0{k}.csv")))
-            nominal[k] = Path(tmp) / f"nominal_{k}.csv"
-            with open(nominal[k], "w", newline="") as f:
-                w = csv.writer(f)
-                w.writerow(["t"] + [f"{x}_Joint{i}" for x in ("q", "dq", "tau") for i in (1, 2)])
-                for r in rows:
-                    w.writerow([r["t"], r["q_Joint1"], r["q_Joint2"], r["dq_Joint1"],
-                                r["dq_Joint2"],
-                                float(r["tau_Joint1"]) + float(r["pert_Joint1"]),
-                                float(r["tau_Joint2"]) + float(r["pert_Joint2"])])
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")   # the swing-ups past the URDF's limits
+                log, pert = P.load_run(urdf, k)
+            nominal[k] = write_robot_log(Path(tmp) / f"nominal_{k}.csv",
+                                         dataclasses.replace(log, tau=log.tau + pert, extra={}))
         for k in runs:
             others = [o for o in runs if o != k]
             model = Path(tmp) / f"model_{k}.toml"

@@ -74,17 +74,15 @@ def _kernel():
         import ctypes
         import warnings
 
-        from fditk.codegen.build import CodegenError, build_driver
+        from fditk.codegen.build import CodegenError, driver_function
+        dp = ctypes.POINTER(ctypes.c_double)
+        ip = ctypes.POINTER(ctypes.c_int)
+        i, d = ctypes.c_int, ctypes.c_double
         try:
-            lib = ctypes.CDLL(str(build_driver("fditk_rbf.c")))
-            f = lib.fditk_rbf_identify
-            dp = ctypes.POINTER(ctypes.c_double)
-            ip = ctypes.POINTER(ctypes.c_int)
-            i, d = ctypes.c_int, ctypes.c_double
-            f.argtypes = [i, ip, ip, dp, dp, i, i, d, d, d, d, d, i, dp, dp, dp, dp, dp, dp, dp,
-                          dp, dp, dp]
-            f.restype = ctypes.c_int
-            _KERNEL["f"] = f
+            _KERNEL["f"] = driver_function(
+                "fditk_rbf.c", "fditk_rbf_identify",
+                [i, ip, ip, dp, dp, i, i, d, d, d, d, d, i, dp, dp, dp, dp, dp, dp, dp, dp, dp,
+                 dp])
         except (CodegenError, OSError) as exc:
             warnings.warn(f"{exc}; the RBF identifier runs in NumPy (same numbers, slower)",
                           RuntimeWarning, stacklevel=3)
@@ -92,13 +90,10 @@ def _kernel():
     return _KERNEL["f"]
 
 
-def _ptr(a):
-    import ctypes
-    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
-
-
 def _identify_c(lattice, t, Z, V, w, wh, a, g, gs):
     import ctypes
+
+    from fditk.codegen.build import double_pointer as _ptr
 
     f = _kernel()
     p, m = Z.shape[1], V.shape[1]

@@ -25,13 +25,13 @@ def cmd_detect(args):
     from fditk.errors import JointLimitWarning
 
     with warnings.catch_warnings():
-        # positions past the URDF's limits: a note, once per log and joint
-        warnings.simplefilter("once", JointLimitWarning)
+        # positions past the URDF's limits: a note, once per log and joint (``note``
+        # keeps what it printed: the design, the bound and the detection each read a log)
+        warnings.simplefilter("always", JointLimitWarning)
         shown, said = warnings.showwarning, set()
 
         def note(message, category, *a, **k):
             if issubclass(category, JointLimitWarning):
-                # a log is read by the design, the bound and the detection: said once
                 if str(message) not in said:
                     said.add(str(message))
                     print(f"note: {message}")

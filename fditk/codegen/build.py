@@ -203,6 +203,32 @@ def build_driver(name: str) -> Path:
         return cached_build(cc, f"{Path(name).stem}_", [c], what=name, timeout=300)
 
 
+_DRIVER_FUNCTIONS = {}
+
+
+def driver_function(name: str, symbol: str, argtypes):
+    """The C function ``symbol`` of the kernel ``name`` (:func:`build_driver`), loaded with
+    ctypes once per process, returning ``int``; raises :class:`CodegenError` (no compiler)
+    or ``OSError`` (the library does not load), for the caller's fallback."""
+    import ctypes
+
+    key = (name, symbol)
+    if key not in _DRIVER_FUNCTIONS:
+        f = getattr(ctypes.CDLL(str(build_driver(name))), symbol)
+        f.argtypes = list(argtypes)
+        f.restype = ctypes.c_int
+        _DRIVER_FUNCTIONS[key] = f
+    return _DRIVER_FUNCTIONS[key]
+
+
+def double_pointer(a):
+    """A ctypes ``double *`` to the data of the float64 array ``a`` (kept alive by the
+    caller)."""
+    import ctypes
+
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
 _PYSTEP = {}
 
 

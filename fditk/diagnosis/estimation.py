@@ -23,6 +23,8 @@ _PSD_MARGIN = 1e-9
 _PRIOR = 1e-3
 #: Tolerance of the certificate on bounds and pseudo-inertia eigenvalues (relative).
 _CERT_TOL = 1e-6
+#: Ridge of the scaled (unit-diagonal) normal equations.
+_RIDGE = 1e-10
 
 
 def solve(A, b):
@@ -33,10 +35,11 @@ def solve(A, b):
 
 
 def _scaled(A, b):
-    """Columns scaled to unit diagonal: ``A_s = D A D``, ``b_s = D b``, ``theta = D z``."""
-    d = np.sqrt(np.maximum(np.diag(A), 0.0))
+    """Columns scaled to unit diagonal: ``A_s = D A D``, ``b_s = D b``, ``theta = D z``
+    (``A (..., m, m)``, ``b (..., m)``: a stack of problems is scaled each on its own)."""
+    d = np.sqrt(np.maximum(np.diagonal(A, axis1=-2, axis2=-1), 0.0))
     d = np.where(d > 1e-300, d, 1.0)
-    return A / np.outer(d, d), b / d, 1.0 / d
+    return A / (d[..., :, None] * d[..., None, :]), b / d, 1.0 / d
 
 
 def _bodies_ok(theta, bodies) -> bool:
@@ -70,13 +73,12 @@ def solve_constrained(A, b, lo=None, hi=None, bodies=()):
     As, bs, D = _scaled(A, b)
     lo = np.full(m, -np.inf) if lo is None else np.asarray(lo, float)
     hi = np.full(m, np.inf) if hi is None else np.asarray(hi, float)
-    ridge = 1e-10
-    z = -np.linalg.solve(As + ridge * np.eye(m), bs)
+    z = -np.linalg.solve(As + _RIDGE * np.eye(m), bs)
     th = D * z
     if np.any(th < lo) or np.any(th > hi):
         from scipy.optimize import lsq_linear
 
-        R = np.linalg.cholesky(As + ridge * np.eye(m)).T          # As = R^T R
+        R = np.linalg.cholesky(As + _RIDGE * np.eye(m)).T          # As = R^T R
         t = -np.linalg.solve(R.T, bs)
         res = lsq_linear(R, t, bounds=(lo / D, hi / D), method="bvls")
         th = D * res.x
@@ -130,7 +132,7 @@ def _conic(As, bs, D, lo, hi, bodies):
     import clarabel
 
     m = As.shape[0]
-    P = As + 1e-10 * np.eye(m)
+    P = As + _RIDGE * np.eye(m)
     # the prior, per group of a body's parameters (mass, first moment, inertia): a weight of
     # _PRIOR times the best-determined direction of the group, so it decides only the
     # directions the log leaves (nearly) free, and pulls them to the URDF's values
@@ -254,23 +256,16 @@ class FitProblem:
     def solve(self, cols, A, b):
         """The constrained estimate of the global columns ``cols`` from their Gram data."""
         cols = np.asarray(cols, dtype=int)
-        pos = {g: i for i, g in enumerate(cols)}
-        bodies = [(np.array([pos[g] for g in bc]), base) for bc, base in self.bodies
-                  if all(g in pos for g in bc)]
-        return solve_constrained(A, b, self.lo[cols], self.hi[cols], bodies)
+        return solve_constrained(A, b, self.lo[cols], self.hi[cols], self.local_bodies(cols))
 
     def solve_many(self, cols, A, b):
         """:meth:`solve` of each ``A[f], b[f]`` (``(F, m, m)``, ``(F, m)``): the unconstrained
         solutions in one batched solve (the same LAPACK calls, the same numbers), the
         constrained one only where they leave the bounds or a body indefinite."""
         cols = np.asarray(cols, dtype=int)
-        m = cols.size
         lo, hi = self.lo[cols], self.hi[cols]
-        d = np.sqrt(np.maximum(np.einsum("fii->fi", A), 0.0))
-        d = np.where(d > 1e-300, d, 1.0)                     # as _scaled, per problem
-        As = A / (d[:, :, None] * d[:, None, :])
-        z = -np.linalg.solve(As + 1e-10 * np.eye(m), (b / d)[..., None])[..., 0]
-        th = (1.0 / d) * z                                   # D z, as solve_constrained
+        As, bs, D = _scaled(A, b)
+        th = D * -np.linalg.solve(As + _RIDGE * np.eye(cols.size), bs[..., None])[..., 0]
         bodies = self.local_bodies(cols)
         out = np.empty_like(th)
         for f in range(th.shape[0]):

@@ -273,10 +273,11 @@ class ColumnScan:
         self._last = (t[-1], P[-1].copy(), A[-1].copy(), H[-1].copy(), s[-1].copy())
         return K * (P - s)
 
-
     def _feed_c(self, f, t, P, A, H):
         """:meth:`feed` in the compiled kernel (``fditk_scan.c``: the plain recursion, the
         same numbers to rounding)."""
+        from fditk.codegen.build import double_pointer as _ptr
+
         t, P, A, H = (np.ascontiguousarray(x, dtype=float) for x in (t, P, A, H))
         n, m = P.shape
         R = np.empty((n, m))
@@ -295,7 +296,7 @@ class ColumnScan:
         return R
 
 
-#: The compiled scan (ctypes function), None without a compiler, built on first use.
+#: The compiled scan (ctypes function), None without a compiler, loaded on first use.
 _SCAN = {}
 
 
@@ -305,23 +306,14 @@ def _scan_kernel():
     if "f" not in _SCAN:
         import ctypes
 
-        from fditk.codegen.build import CodegenError, build_driver
+        from fditk.codegen.build import CodegenError, driver_function
+        dp, i, d = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
         try:
-            lib = ctypes.CDLL(str(build_driver("fditk_scan.c")))
-            f = lib.fditk_scan_columns
-            dp, i, d = ctypes.POINTER(ctypes.c_double), ctypes.c_int, ctypes.c_double
-            f.argtypes = [i, i, dp, dp, d, dp, dp, dp, i, d, dp, dp, dp, dp, dp]
-            f.restype = ctypes.c_int
-            _SCAN["f"] = f
+            _SCAN["f"] = driver_function("fditk_scan.c", "fditk_scan_columns",
+                                         [i, i, dp, dp, d, dp, dp, dp, i, d, dp, dp, dp, dp, dp])
         except (CodegenError, OSError):
             _SCAN["f"] = None
     return _SCAN["f"]
-
-
-def _ptr(a):
-    import ctypes
-
-    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
 
 
 def scan_columns(t, P, A, H, K, method: str = "trapezoid", block: int = 64) -> np.ndarray:
